@@ -19,19 +19,29 @@ import numpy as np
 
 from benchmarks.timing import print_table
 from calibration.boards import Board, detect, parse_board
-from calibration.evaluate import (distortion_field_rms, in_left_camera_frame, open_loop_error, prediction_rms,
-                                  rotation_error_deg)
+from calibration.evaluate import (
+    distortion_field_rms,
+    in_left_camera_frame,
+    open_loop_error,
+    prediction_rms,
+    rotation_error_deg,
+)
 from calibration.geometry_fit import fit_geometry
 from calibration.poses import candidate_poses, plan_calibration_poses
-from calibration.register import fit_registration, marker_correspondences, measure_markers, registered_cameras
+from calibration.register import (
+    fit_registration,
+    marker_correspondences,
+    measure_markers,
+    registered_cameras,
+)
 from calibration.render import RenderNoise, default_stereo_pair, render_stereo_views
 from calibration.stereo import calibrate_stereo
 from calibration.synthetic import synthetic_dataset
-from host.cameras import load_cameras
 from host.geometry import load_geometry, save_geometry
 from host.kinematics import extensions, forward_kinematics
-from host.render import StereoRenderer
-from host.simulation import perturbed_geometry
+from host.sim.render import StereoRenderer
+from host.sim.rig import perturbed_geometry
+from host.vision.cameras import load_cameras
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 NOMINAL = load_geometry(EXAMPLES / "paper-rig.yaml")

@@ -23,17 +23,16 @@ import can
 import numpy as np
 
 from benchmarks.timing import print_table
-from host.bus import CONTROL_PERIOD
-from host.cameras import load_cameras
-from host.experiment import ExperimentSettings, run_experiment
 from host.geometry import load_geometry, save_geometry
+from host.loop.link import CONTROL_PERIOD
 from host.packaged import paper_cameras, paper_rig
-from host.simulation import perturbed_geometry
-from host.table1 import format_table1
-from host.telemetry import read_telemetry
+from host.sim.experiment import ExperimentSettings, run_experiment
+from host.sim.rig import perturbed_geometry
+from host.sim.table1 import format_table1
+from host.telemetry.csvlog import read_telemetry
+from host.vision.cameras import load_cameras
 from protocol import default_codec
 from protocol.busload import BUDGET, frame_bits_worst
-
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -9,7 +9,12 @@ from pathlib import Path
 import numpy as np
 
 from host.geometry import load_geometry
-from host.trajectory import check_motion, load_trajectory, paper_trajectory, point_to_point
+from host.trajectory import (
+    check_motion,
+    load_trajectory,
+    paper_trajectory,
+    point_to_point,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 

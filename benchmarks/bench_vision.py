@@ -22,12 +22,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from host.cameras import StereoCameras, load_cameras
 from host.geometry import Geometry, load_geometry
-from host.pose_fit import fit_lsq
-from host.render import RenderOptions, StereoRenderer
-from host.stereo import candidate_pairs, identify
-from host.vision import PoseMeter, VisionError
+from host.sim.render import RenderOptions, StereoRenderer
+from host.vision.cameras import StereoCameras, load_cameras
+from host.vision.meter import PoseMeter, VisionError
+from host.vision.pose_fit import fit_lsq
+from host.vision.stereo import candidate_pairs, identify
 
 ROOT = Path(__file__).resolve().parents[1]
 LIMITS = np.array([0.15, 0.15, 0.05, math.radians(5), math.radians(5), math.radians(10)])

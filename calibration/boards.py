@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from host.errors import InputError
+from common.errors import InputError
 
 #: Largest half-window (px) and the criteria of the sub-pixel corner refinement.
 SUBPIX_MAX = 11

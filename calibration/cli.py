@@ -9,7 +9,7 @@ from __future__ import annotations
 import sys
 
 from calibration.commands import COMMANDS
-from host.cli import run_cli
+from common.cli import run_cli
 
 DESCRIPTION = ("Calibration of a Stewart platform: stereo cameras (stereo), cameras to the base frame (register), "
                "data collection on the rig (collect) and the 42 kinematic parameters (geometry).")

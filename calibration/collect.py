@@ -18,10 +18,9 @@ from typing import Callable
 import numpy as np
 
 from calibration.dataset import COLUMNS, format_table
-from host.config import parse_csv_table
 from calibration.rig import VisitSettings, run_tour
-from host.config import atomic_write_text
-from host.errors import InputError, JobError
+from common.errors import InputError, JobError
+from common.files import atomic_write_text, parse_csv_table
 from host.geometry import Geometry
 from host.kinematics import POSE_AXES
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.config import atomic_write_text, parse_csv_table, read_text
+from common.files import atomic_write_text, parse_csv_table, read_text
 from host.kinematics import POSE_AXES
 
 EXTENSION_COLUMNS = tuple(f"s{i}" for i in range(1, 7))

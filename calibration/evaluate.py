@@ -7,9 +7,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from host.cameras import StereoCameras
 from host.geometry import Geometry
 from host.kinematics import extensions_batch
+from host.vision.cameras import StereoCameras
 
 
 def prediction_rms(geometry: Geometry, truth: Geometry, poses: np.ndarray) -> float:
@@ -21,10 +21,10 @@ def open_loop_error(planning: Geometry, truth: Geometry, duration: float = 20.0,
     """Mean absolute TRUE - desired pose error (6,) (m, rad) of the simulated rig of geometry
     `truth` on the paper's trajectory of `duration` s, driven open-loop by a host planning
     with `planning` (firmware_sim nodes in lockstep, as `stewart-host sim`)."""
-    from host.bus import LinkManager, LockstepClock
     from host.kinematics import forward_kinematics
-    from host.loop import ClosedLoop, LoopSettings
-    from host.simulation import SimulatedRig
+    from host.loop.closed_loop import ClosedLoop, LoopSettings
+    from host.loop.link import LinkManager, LockstepClock
+    from host.sim.rig import SimulatedRig
     from host.trajectory import lead_in, paper_trajectory
 
     with SimulatedRig(truth, seed) as rig:

@@ -34,7 +34,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from calibration.dataset import CalibrationData
-from host.errors import InputError, JobError
+from common.errors import InputError, JobError
 from host.geometry import Geometry, geometry_from_dict
 from host.kinematics import POSE_AXES, leg_lengths_batch, rotations
 

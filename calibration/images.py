@@ -7,7 +7,7 @@ import glob
 import cv2
 import numpy as np
 
-from host.errors import InputError
+from common.errors import InputError
 
 
 def image_pairs(left_glob: str, right_glob: str) -> list[tuple[str, str]]:

@@ -26,7 +26,7 @@ from typing import Callable
 import numpy as np
 
 from calibration.geometry_fit import leg_jacobians
-from host.errors import InputError
+from common.errors import InputError
 from host.geometry import Geometry
 from host.kinematics import characteristic_length
 from host.workspace import WorkspaceLimits, check_pose
@@ -123,7 +123,7 @@ def plan_calibration_poses(geometry: Geometry, count: int = 40, seed: int = 0, w
 def markers_visible(geometry: Geometry, cameras, margin: float = 20.0) -> Callable[[np.ndarray], bool]:
     """A pose test: every marker (centre and rim) at least `margin` px inside both images and
     facing both cameras (cameras: host.cameras.StereoCameras in the base frame)."""
-    from host.eccentricity import facing, marker_outlines
+    from host.vision.eccentricity import facing, marker_outlines
 
     width, height = cameras.image_size
 

@@ -20,11 +20,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.cameras import Camera, StereoCameras
-from host.errors import InputError, JobError
+from common.errors import InputError, JobError
 from host.geometry import Geometry
 from host.kinematics import platform_points_in_base
-from host.pose_fit import rigid_transform
+from host.vision.cameras import Camera, StereoCameras
+from host.vision.pose_fit import rigid_transform
 
 #: A point is an outlier when its error exceeds this many times the median error ...
 OUTLIER_FACTOR = 4.0
@@ -99,7 +99,7 @@ def provisional_meter(geometry: Geometry, cameras: StereoCameras):
     The pipeline runs in a provisional base frame (see provisional_frame) that puts the
     platform about where the cameras look, so that it finds and sizes the markers' images, and
     the plausibility limits on the pose are lifted (the rigid-fit and reprojection limits stay)."""
-    from host.vision import Limits, PoseMeter
+    from host.vision.meter import Limits, PoseMeter
 
     rotation, translation = provisional_frame(cameras, geometry.home_height)
     provisional = registered_cameras(cameras, rotation, translation)
@@ -124,7 +124,7 @@ def mean_markers(measurements, rotation: np.ndarray, translation: np.ndarray, co
 def measure_markers(geometry: Geometry, cameras: StereoCameras, pairs, log=lambda message: None) -> np.ndarray:
     """(K, N, 3) triangulated marker centres (cameras' frame, m; NaN: not measured) in each
     (left, right) image pair, with the vision pipeline on a provisional_meter."""
-    from host.vision import VisionError
+    from host.vision.meter import VisionError
 
     meter, rotation, translation = provisional_meter(geometry, cameras)
     measured = np.full((len(pairs), len(geometry.markers), 3), np.nan)

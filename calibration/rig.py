@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 
-from host.errors import InputError, JobError, StewartError
+from common.errors import InputError, JobError, StewartError
 from host.geometry import Geometry
 from host.kinematics import forward_kinematics
 
@@ -100,7 +100,7 @@ def run_tour(manager, geometry: Geometry, targets: np.ndarray, vision, on_pose: 
     (workspace, leg speeds) before the legs are enabled, and the SYNC cycle never pauses
     between poses (a real node faults after 15 ms without a setpoint); the legs are disabled
     at the end. Any failure stops the legs in a controlled way (host.loop.ClosedLoop)."""
-    from host.loop import ClosedLoop, LoopSettings
+    from host.loop.closed_loop import ClosedLoop, LoopSettings
 
     if len(targets) == 0:
         return
@@ -121,7 +121,12 @@ def checked_move(geometry: Geometry, here: np.ndarray, then, settings: VisitSett
     legs stay within LEG_SPEED_MARGIN of host.trajectory's leg speed and acceleration limits;
     checked with check_motion (workspace and limits) before it is returned."""
     from host.kinematics import leg_lengths_batch
-    from host.trajectory import DEFAULT_MAX_LEG_ACCELERATION, DEFAULT_MAX_LEG_VELOCITY, check_motion, lead_in
+    from host.trajectory import (
+        DEFAULT_MAX_LEG_ACCELERATION,
+        DEFAULT_MAX_LEG_VELOCITY,
+        check_motion,
+        lead_in,
+    )
 
     velocity, acceleration = np.asarray(settings.max_velocity, float), np.asarray(settings.max_acceleration, float)
     move = lead_in(here, then, velocity, acceleration)
@@ -191,12 +196,13 @@ def rig_session(args, meter, render_cameras, seed: int = 0, files: tuple[str, st
     the markers, not just the pose), in a thread with `meter`. `render_cameras`: the cameras a
     simulated camera source (sim:T) renders with. On leaving: the legs disabled, or stopped in
     a controlled way after an error, and the bus, nodes and cameras shut down."""
-    from host.bus import LinkManager, LockstepClock, WallClock, open_bus
-    from host.camera_sources import open_camera_source
+    from common.canbus import open_bus
     from host.geometry import load_geometry
-    from host.loop import StopSignals
-    from host.simulation import PoseFromExtensions, SimulatedRig
-    from host.vision_feed import LockstepVision, ProcessVision, ThreadedVision
+    from host.loop.closed_loop import StopSignals
+    from host.loop.link import LinkManager, LockstepClock, WallClock
+    from host.sim.rig import PoseFromExtensions, SimulatedRig
+    from host.vision.feed import LockstepVision, ProcessVision, ThreadedVision
+    from host.vision.sources import open_camera_source
 
     camera = args.camera or (f"sim:{args.sim}" if args.sim else None)
     if camera is None:

@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from calibration.boards import Board, Detection
-from host.errors import JobError
+from common.errors import JobError
 
 #: A view is an outlier when its RMS error exceeds this many times the median view's ...
 OUTLIER_FACTOR = 3.0

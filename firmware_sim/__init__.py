@@ -5,7 +5,12 @@ python-can bus (see firmware_sim/runtime.py); `load_firmware_config(path)` reads
 overrides on the packaged defaults (firmware_sim/defaults.yaml).
 """
 
-from firmware_sim.config import FirmwareConfig, config_from_dict, default_config, load_firmware_config
+from firmware_sim.config import (
+    FirmwareConfig,
+    config_from_dict,
+    default_config,
+    load_firmware_config,
+)
 from firmware_sim.runtime import FirmwareRuntime
 
 __all__ = ["FirmwareConfig", "FirmwareRuntime", "config_from_dict", "default_config", "load_firmware_config"]

@@ -15,7 +15,15 @@ from collections import defaultdict
 
 import can
 
-from protocol import AckResult, Command, E2ESender, Frame, NodeState, ProtocolError, default_codec
+from protocol import (
+    AckResult,
+    Command,
+    E2ESender,
+    Frame,
+    NodeState,
+    ProtocolError,
+    default_codec,
+)
 
 _channels = itertools.count()
 

@@ -17,13 +17,10 @@ import signal
 import sys
 import threading
 
-import can
-
-from host.bus import open_bus, prepare_realtime
-
+from common.canbus import close_bus, open_bus, prepare_realtime
+from common.errors import InputError, JobError, StewartError
 from firmware_sim.config import default_config, load_firmware_config
 from firmware_sim.runtime import NODE_IDS, FirmwareRuntime
-from host.errors import InputError, JobError, StewartError
 
 PROG = "firmware_sim"
 
@@ -86,15 +83,6 @@ def run(args: argparse.Namespace) -> int:
     finally:
         close_bus(bus)
     return 0
-
-
-def close_bus(bus: can.BusABC) -> None:
-    """Shut the bus down; a bus that is already gone (e.g. the remote server died) is only logged."""
-    try:
-        bus.shutdown()
-    except Exception as exc:  # the back-end's own socket errors
-        logging.getLogger("firmware_sim").warning("firmware_sim: bus shutdown: %s", exc)
-        can.BusABC.shutdown(bus)  # mark it shut, so its finaliser does not try again
 
 
 def main(argv: list[str] | None = None) -> int:

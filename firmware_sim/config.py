@@ -16,10 +16,10 @@ from importlib import resources
 
 import yaml
 
+from common.errors import InputError
+from common.files import as_float, read_yaml_mapping
 from firmware_sim.actuator import BallScrewParams, HydraulicParams, StrokeParams
 from firmware_sim.control import ControlParams
-from host.config import as_float, read_yaml_mapping
-from host.errors import InputError
 
 ACTUATORS = ("hydraulic", "ballscrew")
 INTERPOLATIONS = ("linear", "extrapolate", "hold")

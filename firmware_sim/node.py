@@ -42,14 +42,32 @@ from collections import Counter, deque
 
 import can
 
+from common.errors import InputError
 from firmware_sim.actuator import Encoder, make_leg
 from firmware_sim.config import FirmwareConfig, check_consistency, field_value
 from firmware_sim.control import PositionLoop
 from firmware_sim.profile import approach, brake
-from firmware_sim.statemachine import (BOOT, DISABLED, ENABLED, FAULT, HOMING, MOVING, NO_FAULT, STOPPING,
-                                       NodeStateMachine)
-from host.errors import InputError
-from protocol import AckResult, Command, E2EReceiver, E2ESender, Fault, Param, ParamResult, ProtocolError
+from firmware_sim.statemachine import (
+    BOOT,
+    DISABLED,
+    ENABLED,
+    FAULT,
+    HOMING,
+    MOVING,
+    NO_FAULT,
+    STOPPING,
+    NodeStateMachine,
+)
+from protocol import (
+    AckResult,
+    Command,
+    E2EReceiver,
+    E2ESender,
+    Fault,
+    Param,
+    ParamResult,
+    ProtocolError,
+)
 
 log = logging.getLogger("firmware_sim")
 

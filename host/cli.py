@@ -1,69 +1,16 @@
 """`stewart-host`: one entry point, one module per sub-command in host/commands/.
 
-Every failure ends as one line on stderr and an exit status: 0 success, 1 the job failed,
-2 bad usage or input (DESIGN.md §3). `run` is the default sub-command, so
-`stewart-host --can can0 ...` works.
+`run` is the default sub-command, so `stewart-host --can can0 ...` works.
 """
 
 from __future__ import annotations
 
-import argparse
-import re
 import sys
 
+from common.cli import run_cli
 from host.commands import COMMANDS
-from host.errors import StewartError
 
 DEFAULT_COMMAND = "run"
-_NEGATIVE_VALUE = re.compile(r"^-\.?\d")
-
-
-def join_negative_values(argv: list[str]) -> list[str]:
-    """`--pose -0.1,0,...` -> `--pose=-0.1,0,...`: argparse would take the value for an option."""
-    joined: list[str] = []
-    i = 0
-    while i < len(argv):
-        token = argv[i]
-        if token.startswith("--") and "=" not in token and i + 1 < len(argv) and _NEGATIVE_VALUE.match(argv[i + 1]):
-            joined.append(f"{token}={argv[i + 1]}")
-            i += 2
-            continue
-        joined.append(token)
-        i += 1
-    return joined
-
-
-def build_parser(prog: str, description: str, commands) -> argparse.ArgumentParser:
-    """A parser with one sub-command per module of `commands` (NAME, register(sub))."""
-    parser = argparse.ArgumentParser(prog=prog, description=description)
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for module in commands:
-        module.register(sub)
-    return parser
-
-
-def run_cli(prog: str, description: str, commands, argv: list[str], default: str | None = None) -> int:
-    """Parse `argv` (with `default` as the sub-command when none is named) and run the
-    handler; every StewartError ends as one line on stderr and its exit status."""
-    parser = build_parser(prog, description, commands)
-    argv = join_negative_values(argv)
-    names = {module.NAME for module in commands}
-    if default and argv and argv[0] not in names and argv[0] not in ("-h", "--help"):
-        argv.insert(0, default)
-    args = parser.parse_args(argv)
-    if args.command is None:
-        parser.print_help()
-        return 2
-    try:
-        return args.handler(args) or 0
-    except StewartError as exc:
-        print(f"{parser.prog} {args.command}: error: {exc}", file=sys.stderr)
-        return exc.exit_status
-    except KeyboardInterrupt:
-        print(f"{parser.prog} {args.command}: interrupted", file=sys.stderr)
-        return 130
-
-
 DESCRIPTION = ("Vision-guided closed-loop control of a Stewart platform over CAN. "
                "Without a sub-command, `run` is assumed (stewart-host --can can0 ...).")
 

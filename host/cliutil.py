@@ -3,13 +3,11 @@ as JSON objects and as human tables (mm, degrees), one JSON object on stdout."""
 
 from __future__ import annotations
 
-import json
 import math
-import sys
 
 import numpy as np
 
-from host.errors import InputError
+from common.errors import InputError
 from host.kinematics import POSE_AXES
 
 
@@ -51,10 +49,3 @@ def format_pose(pose) -> str:
         f"x {x * 1e3:+9.4f} mm  y {y * 1e3:+9.4f} mm  z {z * 1e3:+9.4f} mm  "
         f"alpha {math.degrees(alpha):+8.4f}°  beta {math.degrees(beta):+8.4f}°  theta {math.degrees(theta):+8.4f}°"
     )
-
-
-def print_json(data: dict) -> None:
-    """One JSON object on one line of stdout."""
-    json.dump(data, sys.stdout, allow_nan=False)
-    sys.stdout.write("\n")
-    sys.stdout.flush()

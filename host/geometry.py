@@ -13,8 +13,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from host.config import as_array, as_float, read_yaml_mapping, require, write_yaml
-from host.errors import InputError
+from common.errors import InputError
+from common.files import as_array, as_float, read_yaml_mapping, require, write_yaml
 
 #: Two markers whose distance profiles differ by less than this (m) cannot be told apart.
 MARKER_DISTINCTION = 0.005

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.errors import JobError
+from common.errors import JobError
 from host.geometry import Geometry
 
 POSE_AXES = ("x", "y", "z", "alpha", "beta", "theta")

@@ -11,15 +11,15 @@ The maths is pure; `load_trajectory` is the only function that touches a file.
 from __future__ import annotations
 
 import math
-from abc import ABC, abstractmethod
 import os
+from abc import ABC, abstractmethod
 from pathlib import Path
 
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, PchipInterpolator
 
-from host.config import as_array, as_float, read_csv_table, read_yaml_mapping, require
-from host.errors import InputError
+from common.errors import InputError
+from common.files import as_array, as_float, read_csv_table, read_yaml_mapping, require
 from host.geometry import Geometry
 from host.kinematics import POSE_AXES, leg_lengths_batch
 from host.workspace import WorkspaceLimits, check_trajectory

@@ -9,7 +9,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from host.geometry import Geometry
-from host.kinematics import POSE_AXES, condition_number, leg_lengths_batch, leg_vectors, rotation
+from host.kinematics import (
+    POSE_AXES,
+    condition_number,
+    leg_lengths_batch,
+    leg_vectors,
+    rotation,
+)
 
 #: Default largest Jacobian condition number (rotations scaled by the platform radius).
 DEFAULT_MAX_CONDITION = 200.0

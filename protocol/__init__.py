@@ -5,7 +5,15 @@ Host and firmware_sim build and read frames only through `Codec` (see protocol/S
 
 from protocol.codec import Codec, Frame, ProtocolError, default_codec
 from protocol.e2e import E2EReceiver, E2ESender, crc8_sae_j1850
-from protocol.enums import AckResult, Command, EStopReason, Fault, NodeState, Param, ParamResult
+from protocol.enums import (
+           AckResult,
+           Command,
+           EStopReason,
+           Fault,
+           NodeState,
+           Param,
+           ParamResult,
+)
 
 __all__ = ["AckResult", "Codec", "Command", "E2EReceiver", "E2ESender", "EStopReason", "Fault", "Frame",
            "NodeState", "Param", "ParamResult", "ProtocolError", "crc8_sae_j1850", "default_codec"]

@@ -17,8 +17,17 @@ import can
 import cantools
 
 from protocol.e2e import e2e_crc
-from protocol.enums import (AckResult, Command, EStopReason, Fault, NodeState, Param, ParamResult,
-                            fault_code, fault_from_code)
+from protocol.enums import (
+    AckResult,
+    Command,
+    EStopReason,
+    Fault,
+    NodeState,
+    Param,
+    ParamResult,
+    fault_code,
+    fault_from_code,
+)
 
 NODE_IDS = tuple(range(1, 7))
 CRC_SIGNAL = "CRC"

@@ -10,7 +10,15 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from protocol.enums import AckResult, Command, EStopReason, Fault, NodeState, Param, ParamResult
+from protocol.enums import (
+    AckResult,
+    Command,
+    EStopReason,
+    Fault,
+    NodeState,
+    Param,
+    ParamResult,
+)
 
 PROTOCOL_VERSION = 1
 NODES = tuple(range(1, 7))

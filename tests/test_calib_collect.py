@@ -9,12 +9,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import run_module
+from calibration.collect import (
+    COLLECT_COLUMNS,
+    completed_rows,
+    read_collection,
+    row,
+    write_collection,
+)
 from calibration.evaluate import open_loop_error
-from calibration.collect import COLLECT_COLUMNS, completed_rows, read_collection, row, write_collection
-from host.errors import InputError
+from common.errors import InputError
 from host.geometry import load_geometry, save_geometry
-from host.simulation import perturbed_geometry
+from host.sim.rig import perturbed_geometry
+from tests.conftest import run_module
 
 ROOT = Path(__file__).resolve().parents[1]
 NOMINAL = load_geometry(ROOT / "examples" / "paper-rig.yaml")

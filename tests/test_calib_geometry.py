@@ -7,16 +7,24 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from tests.conftest import run_module
-from calibration.evaluate import prediction_rms
 from calibration.dataset import CalibrationData, read_dataset, write_dataset
-from calibration.geometry_fit import PARAMETERS, fit_geometry, full_jacobian, pack, residuals, unpack
+from calibration.evaluate import prediction_rms
+from calibration.geometry_fit import (
+    PARAMETERS,
+    fit_geometry,
+    full_jacobian,
+    pack,
+    residuals,
+    unpack,
+)
 from calibration.poses import candidate_poses, plan_calibration_poses
 from calibration.synthetic import synthetic_dataset
-from host.simulation import perturbed_geometry
 from host.geometry import load_geometry
+from host.sim.rig import perturbed_geometry
+from tests.conftest import run_module
 
 ROOT = Path(__file__).resolve().parents[1]
 NOMINAL = load_geometry(ROOT / "examples" / "paper-rig.yaml")
@@ -75,7 +83,7 @@ def test_planned_poses_are_reachable_spread_and_better_than_random():
     assert len(np.unique(np.round(poses, 9), axis=0)) == 30
     random = candidate_poses(NOMINAL, 30, np.random.default_rng(2))
     assert identification_condition(NOMINAL, poses)[0] < identification_condition(NOMINAL, random)[0]
-    from host.errors import InputError
+    from common.errors import InputError
     with pytest.raises(InputError, match="at least 30"):
         plan_calibration_poses(NOMINAL, 29, 2)
 

@@ -9,16 +9,16 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.conftest import run_module
 from calibration.dataset import format_dataset
-from calibration.poses import plan_calibration_poses
 from calibration.evaluate import in_left_camera_frame, rotation_error_deg
+from calibration.poses import plan_calibration_poses
 from calibration.register import fit_registration
-from host.cameras import load_cameras, save_cameras
-from host.errors import InputError
+from common.errors import InputError
 from host.geometry import load_geometry
 from host.kinematics import POSE_AXES
-from host.render import StereoRenderer
+from host.sim.render import StereoRenderer
+from host.vision.cameras import load_cameras, save_cameras
+from tests.conftest import run_module
 
 ROOT = Path(__file__).resolve().parents[1]
 GEOMETRY = load_geometry(ROOT / "examples" / "paper-rig.yaml")

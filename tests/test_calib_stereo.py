@@ -16,14 +16,14 @@ import numpy as np
 import pytest
 import yaml
 
-from tests.conftest import run_module
-from calibration.evaluate import distortion_field_rms, rotation_error_deg
 from calibration.boards import Board, detect, parse_board
+from calibration.evaluate import distortion_field_rms, rotation_error_deg
 from calibration.render import RenderNoise, default_stereo_pair, render_stereo_views
 from calibration.stereo import calibrate_stereo
-from host.cameras import load_cameras
-from host.config import to_plain
-from host.errors import InputError
+from common.errors import InputError
+from common.files import to_plain
+from host.vision.cameras import load_cameras
+from tests.conftest import run_module
 
 ROOT = Path(__file__).resolve().parents[1]
 CAMERAS = default_stereo_pair()

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from host.cli import join_negative_values
+from common.cli import join_negative_values
 from host.kinematics import POSE_AXES, extensions, leg_lengths
 from tests.conftest import PAPER_RIG, run_module
 

@@ -8,7 +8,12 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from host.control import CorrectorSettings, PoseCorrector, apply_correction, pose_error
+from host.loop.correction import (
+    CorrectorSettings,
+    PoseCorrector,
+    apply_correction,
+    pose_error,
+)
 
 small = st.floats(-1.0, 1.0, allow_nan=False)
 poses = st.lists(small, min_size=6, max_size=6).map(

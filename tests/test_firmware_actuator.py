@@ -2,7 +2,8 @@
 
 import random
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from firmware_sim.actuator import BallScrewLeg, Encoder, HydraulicLeg
 from firmware_sim.config import default_config

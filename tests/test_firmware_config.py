@@ -2,8 +2,8 @@
 
 import pytest
 
+from common.errors import InputError
 from firmware_sim.config import config_from_dict, default_config, load_firmware_config
-from host.errors import InputError
 
 
 def test_defaults_are_the_documented_ones():

@@ -2,8 +2,8 @@
 test starts and stops, driven by a test host through the codec; and its usage errors."""
 
 import os
-import socket
 import signal
+import socket
 import subprocess
 import sys
 import time

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
-from host.errors import InputError
+from common.errors import InputError
 from host.geometry import load_geometry, save_geometry, six_six_layout
 from tests.conftest import PAPER_RIG, run_module
 

@@ -6,18 +6,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from host.bus import BusFault, LinkManager, LockstepClock
-from host.camera_sources import SimulatedCameras
-from host.cameras import load_cameras
-from host.experiment import ExperimentSettings, run_experiment
 from host.geometry import load_geometry
-from host.loop import ClosedLoop, LoopSettings, VisionLost
+from host.loop.closed_loop import ClosedLoop, LoopSettings, VisionLost
+from host.loop.link import BusFault, LinkManager, LockstepClock
 from host.packaged import paper_cameras, paper_rig
-from host.render import StereoRenderer
-from host.simulation import SimulatedRig, perturbed_geometry
+from host.sim.experiment import ExperimentSettings, run_experiment
+from host.sim.render import StereoRenderer
+from host.sim.rig import SimulatedRig, perturbed_geometry
 from host.trajectory import concatenate, hold, paper_trajectory
-from host.vision import PoseMeter
-from host.vision_feed import LockstepVision
+from host.vision.cameras import load_cameras
+from host.vision.feed import LockstepVision
+from host.vision.meter import PoseMeter
+from host.vision.sources import SimulatedCameras
 from protocol import NodeState
 
 NOMINAL = load_geometry(paper_rig())

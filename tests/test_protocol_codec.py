@@ -9,9 +9,19 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from protocol import (Codec, Command, E2EReceiver, E2ESender, Fault, Frame, NodeState, ProtocolError,
-                      crc8_sae_j1850, default_codec)
-from protocol import dbcgen
+from protocol import (
+    Codec,
+    Command,
+    E2EReceiver,
+    E2ESender,
+    Fault,
+    Frame,
+    NodeState,
+    ProtocolError,
+    crc8_sae_j1850,
+    dbcgen,
+    default_codec,
+)
 from protocol.e2e import e2e_crc
 from protocol.enums import fault_code, fault_from_code
 

@@ -26,19 +26,19 @@ import can
 import numpy as np
 import pytest
 
+from common.errors import InputError, JobError
 from firmware_sim import FirmwareRuntime
-from host.bus import CONTROL_PERIOD, LinkManager, LockstepClock
-from host.camera_sources import SimulatedCameras, StereoFrame
-from host.cameras import load_cameras
-from host.errors import InputError, JobError
 from host.geometry import load_geometry
-from host.loop import ClosedLoop, LoopSettings, StopSignals
+from host.loop.closed_loop import ClosedLoop, LoopSettings, StopSignals
+from host.loop.link import CONTROL_PERIOD, LinkManager, LockstepClock
 from host.packaged import paper_cameras, paper_rig
-from host.render import RenderOptions, StereoRenderer
-from host.simulation import PoseFromExtensions, perturbed_geometry
+from host.sim.render import RenderOptions, StereoRenderer
+from host.sim.rig import PoseFromExtensions, perturbed_geometry
 from host.trajectory import check_motion, concatenate, hold, point_to_point
-from host.vision import PoseMeter
-from host.vision_feed import LockstepVision
+from host.vision.cameras import load_cameras
+from host.vision.feed import LockstepVision
+from host.vision.meter import PoseMeter
+from host.vision.sources import SimulatedCameras, StereoFrame
 from protocol import NodeState, default_codec
 from tests.test_reliability_fuzz import CrcOracle
 
@@ -686,10 +686,11 @@ def test_workspace_violation_is_refused_before_the_first_frame():
 def test_signal_before_the_legs_are_enabled_moves_nothing(monkeypatch):
     """SIGINT between bring-up and enable (e.g. while waiting for the cameras): the run ends
     without enabling a leg."""
-    from host.bus import LinkManager as Manager
-    from host.cli import DESCRIPTION, build_parser
+    from common.cli import build_parser
+    from host.cli import DESCRIPTION
     from host.commands import COMMANDS
-    from host.loop import StopRequested
+    from host.loop.closed_loop import StopRequested
+    from host.loop.link import LinkManager as Manager
 
     channel = f"reliability-signal-{os.getpid()}"
     node_bus = can.Bus(interface="virtual", channel=channel)

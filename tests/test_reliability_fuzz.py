@@ -14,7 +14,8 @@ from __future__ import annotations
 import math
 
 import can
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from firmware_sim import FirmwareRuntime
 from protocol import Command, NodeState, ProtocolError, default_codec

@@ -17,11 +17,11 @@ import yaml
 from calibration.dataset import COLUMNS, format_dataset, read_dataset
 from calibration.geometry_fit import check_identifiable, check_plausible
 from calibration.synthetic import synthetic_dataset
-from host.cameras import load_cameras
-from host.errors import InputError
+from common.errors import InputError
 from host.geometry import load_geometry
 from host.packaged import paper_cameras, paper_rig
 from host.trajectory import load_trajectory
+from host.vision.cameras import load_cameras
 from tests.conftest import REPO, run_module
 
 RIG = yaml.safe_load(paper_rig().read_text())

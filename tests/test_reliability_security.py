@@ -13,14 +13,14 @@ from pathlib import Path
 import can
 import pytest
 
+from common.canbus import open_bus
+from common.errors import InputError
 from firmware_sim.node import PARAMETERS, WRITE_RANGES
-from host.bus import open_bus
-from host.errors import InputError
 from protocol import NodeState, Param, ParamResult, default_codec
 from tests.conftest import REPO
 from tests.test_reliability_fuzz import NODE, FuzzNode
 
-SOURCES = sorted(p for top in ("host", "firmware_sim", "protocol", "calibration", "benchmarks", "tests")
+SOURCES = sorted(p for top in ("common", "host", "firmware_sim", "protocol", "calibration", "benchmarks", "tests")
                  for p in (REPO / top).rglob("*.py"))
 LOOPBACK = {"127.0.0.1", "localhost", "::1"}
 #: Calls that open a listening socket, and the argument position of the host to bind.
@@ -44,7 +44,7 @@ def _literal(node):
 
 
 def test_the_sources_are_found():
-    assert len(SOURCES) > 50 and any(p.name == "bus.py" for p in SOURCES)
+    assert len(SOURCES) > 50 and any(p.name == "link.py" for p in SOURCES)
 
 
 def test_every_bind_is_loopback():

@@ -25,13 +25,13 @@ from pathlib import Path
 
 import numpy as np
 
-from host.bus import LinkManager
-from host.errors import JobError
+from common.errors import JobError
 from host.geometry import load_geometry
 from host.kinematics import forward_kinematics
-from host.loop import ClosedLoop, LoopSettings
+from host.loop.closed_loop import ClosedLoop, LoopSettings
+from host.loop.link import LinkManager
 from host.packaged import paper_rig
-from host.telemetry import TelemetryCsv
+from host.telemetry.csvlog import TelemetryCsv
 from host.trajectory import concatenate, hold, lead_in, point_to_point
 from protocol import NodeState
 from tests.test_reliability_faults import DirectRig, JammedLeg, Reorder

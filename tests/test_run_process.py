@@ -12,8 +12,8 @@ import numpy as np
 
 from host.geometry import save_geometry
 from host.packaged import paper_cameras, paper_rig
-from host.simulation import perturbed_geometry
-from host.telemetry import read_telemetry
+from host.sim.rig import perturbed_geometry
+from host.telemetry.csvlog import read_telemetry
 from tests.conftest import run_module, start_module
 
 

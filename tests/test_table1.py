@@ -4,11 +4,12 @@ import json
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from host.errors import InputError
+from common.errors import InputError
 from host.kinematics import POSE_AXES
-from host.table1 import PAPER_TABLE1, aggregates, format_table1, table1
+from host.sim.table1 import PAPER_TABLE1, aggregates, format_table1, table1
 
 #: the paper prints mm for translation, rad for rotation; SI here
 TO_SI = np.r_[1e-3, 1e-3, 1e-3, 1.0, 1.0, 1.0]

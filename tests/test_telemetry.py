@@ -11,19 +11,13 @@ import cantools.logreader
 import numpy as np
 import pytest
 
-from host.errors import InputError
-from host.telemetry import (
-    StatusLine,
-    TelemetryCsv,
-    format_status,
-    make_run_directory,
-    open_can_log,
-    plot_error_comparison,
-    plot_pose_tracking,
-    read_telemetry,
-    telemetry_columns,
-    write_summary,
-)
+from common.errors import InputError
+from host.telemetry.canlog import open_can_log
+from host.telemetry.csvlog import TelemetryCsv, read_telemetry, telemetry_columns
+from host.telemetry.plots import plot_error_comparison, plot_pose_tracking
+from host.telemetry.rundir import make_run_directory
+from host.telemetry.status import StatusLine, format_status
+from host.telemetry.summary import write_summary
 from host.trajectory import paper_trajectory
 
 STATES = ["OP"] * 6

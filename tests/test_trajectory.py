@@ -5,9 +5,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from host.errors import InputError
+from common.errors import InputError
 from host.geometry import load_geometry
 from host.trajectory import (
     PAPER_LIMITS,

@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from host.errors import InputError
+from common.errors import InputError
 from host.geometry import load_geometry
 from host.trajectory import check_motion, load_trajectory
 

@@ -10,8 +10,8 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from host.cameras import cameras_from_dict, load_cameras, look_at, save_cameras
-from host.errors import InputError
+from common.errors import InputError
+from host.vision.cameras import cameras_from_dict, load_cameras, look_at, save_cameras
 
 ROOT = Path(__file__).resolve().parents[1]
 CAMERAS_FILE = ROOT / "examples" / "paper-cameras.yaml"

@@ -10,10 +10,10 @@ import cv2
 import numpy as np
 import pytest
 
-from host.cameras import load_cameras
 from host.geometry import load_geometry
 from host.kinematics import platform_points_in_base
-from host.render import StereoRenderer
+from host.sim.render import StereoRenderer
+from host.vision.cameras import load_cameras
 
 ROOT = Path(__file__).resolve().parents[1]
 GEOMETRY_FILE = ROOT / "examples" / "paper-rig.yaml"

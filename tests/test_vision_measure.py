@@ -9,13 +9,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from host.cameras import load_cameras
-from host.errors import JobError
+from common.errors import JobError
 from host.geometry import load_geometry
 from host.kinematics import platform_points_in_base
-from host.pose_fit import fit_lsq, fit_paper
-from host.render import RenderOptions, StereoRenderer
-from host.vision import Limits, PoseMeter, VisionError
+from host.sim.render import RenderOptions, StereoRenderer
+from host.vision.cameras import load_cameras
+from host.vision.meter import Limits, PoseMeter, VisionError
+from host.vision.pose_fit import fit_lsq, fit_paper
 
 ROOT = Path(__file__).resolve().parents[1]
 GEOMETRY = load_geometry(ROOT / "examples" / "paper-rig.yaml")

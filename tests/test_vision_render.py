@@ -5,10 +5,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from host.cameras import load_cameras
-from host.eccentricity import bias_offsets, marker_outlines
 from host.geometry import load_geometry
-from host.render import RenderOptions, StereoRenderer
+from host.sim.render import RenderOptions, StereoRenderer
+from host.vision.cameras import load_cameras
+from host.vision.eccentricity import bias_offsets, marker_outlines
 
 ROOT = Path(__file__).resolve().parents[1]
 GEOMETRY = load_geometry(ROOT / "examples" / "paper-rig.yaml")

@@ -6,13 +6,21 @@ import cv2
 import numpy as np
 import pytest
 
-from host.camera_sources import (EndOfFrames, FileCameras, FrameRecorder, OpenCVCameras, SimulatedCameras, StereoFrame,
-                                 open_camera_source, read_image)
-from host.cameras import load_cameras
-from host.errors import InputError, JobError
+from common.errors import InputError, JobError
 from host.geometry import load_geometry
-from host.render import StereoRenderer
-from host.vision import PoseMeter
+from host.sim.render import StereoRenderer
+from host.vision.cameras import load_cameras
+from host.vision.meter import PoseMeter
+from host.vision.sources import (
+    EndOfFrames,
+    FileCameras,
+    FrameRecorder,
+    OpenCVCameras,
+    SimulatedCameras,
+    StereoFrame,
+    open_camera_source,
+    read_image,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 GEOMETRY_FILE = ROOT / "examples" / "paper-rig.yaml"

@@ -7,11 +7,11 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from host.cameras import load_cameras
 from host.geometry import load_geometry
 from host.kinematics import platform_points_in_base
-from host.stereo import candidate_pairs, identify
-from host.vision import PoseMeter, VisionError
+from host.vision.cameras import load_cameras
+from host.vision.meter import PoseMeter, VisionError
+from host.vision.stereo import candidate_pairs, identify
 
 ROOT = Path(__file__).resolve().parents[1]
 FOUR = load_geometry(ROOT / "examples" / "four-marker-rig.yaml")

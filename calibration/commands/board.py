@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 
 from calibration.boards import parse_board
-from host.errors import InputError, JobError
+from common.errors import InputError, JobError
 
 NAME = "board"
 INCH = 0.0254

@@ -5,9 +5,14 @@ from __future__ import annotations
 import sys
 
 from calibration.collect import collect, completed_rows, read_collection
-from calibration.poses import MIN_PLANNED_POSES, PoseRange, markers_visible, plan_calibration_poses
+from calibration.poses import (
+    MIN_PLANNED_POSES,
+    PoseRange,
+    markers_visible,
+    plan_calibration_poses,
+)
 from calibration.rig import add_rig_arguments, rig_session, visit_settings
-from host.cliutil import print_json
+from common.cli import print_json
 
 NAME = "collect"
 DEFAULT_POSES = 40
@@ -44,9 +49,9 @@ def _log(message: str) -> None:
 
 
 def handle(args) -> int:
-    from host.cameras import load_cameras
     from host.geometry import load_geometry
-    from host.vision import PoseMeter
+    from host.vision.cameras import load_cameras
+    from host.vision.meter import PoseMeter
 
     geometry = load_geometry(args.geometry)
     cameras = load_cameras(args.cameras)

@@ -5,8 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 from calibration.dataset import read_dataset
-from calibration.geometry_fit import DEFAULT_HOLDOUT, PARAMETERS, GeometryFit, fit_geometry, parameter_names
-from host.cliutil import print_json
+from calibration.geometry_fit import (
+    DEFAULT_HOLDOUT,
+    PARAMETERS,
+    GeometryFit,
+    fit_geometry,
+    parameter_names,
+)
+from common.cli import print_json
 from host.geometry import load_geometry, save_geometry
 
 NAME = "geometry"

@@ -6,17 +6,24 @@ import sys
 
 import numpy as np
 
-from host.config import read_csv_table
 from calibration.images import image_pairs, read_grey
 from calibration.poses import registration_poses
-from calibration.register import (Registration, fit_registration, marker_correspondences, mean_markers, measure_markers,
-                                  provisional_meter, registered_cameras)
+from calibration.register import (
+    Registration,
+    fit_registration,
+    marker_correspondences,
+    mean_markers,
+    measure_markers,
+    provisional_meter,
+    registered_cameras,
+)
 from calibration.rig import add_rig_arguments, rig_session, run_tour, visit_settings
-from host.cameras import load_cameras, save_cameras
-from host.cliutil import print_json
-from host.errors import InputError, JobError
+from common.cli import print_json
+from common.errors import InputError, JobError
+from common.files import read_csv_table
 from host.geometry import load_geometry
 from host.kinematics import POSE_AXES
+from host.vision.cameras import load_cameras, save_cameras
 
 NAME = "register"
 POINT_COLUMNS = ("x", "y", "z", "cx", "cy", "cz")

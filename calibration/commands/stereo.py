@@ -7,8 +7,8 @@ import sys
 from calibration.boards import Board, detect, parse_board
 from calibration.images import image_pairs, read_grey
 from calibration.stereo import StereoCalibration, calibrate_stereo
-from host.cliutil import print_json
-from host.cameras import cameras_from_dict, save_cameras
+from common.cli import print_json
+from host.vision.cameras import cameras_from_dict, save_cameras
 
 NAME = "stereo"
 

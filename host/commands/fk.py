@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from host.cliutil import format_pose, parse_pose, parse_vector, pose_to_dict, print_json
+from common.cli import print_json
+from host.cliutil import format_pose, parse_pose, parse_vector, pose_to_dict
 from host.geometry import load_geometry
 from host.kinematics import forward_kinematics
 

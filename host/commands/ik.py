@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import sys
 
-from host.cliutil import format_pose, parse_pose, print_json
+from common.cli import print_json
+from host.cliutil import format_pose, parse_pose
 from host.geometry import load_geometry
 from host.kinematics import extensions, leg_lengths
 from host.workspace import check_pose

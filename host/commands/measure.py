@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from host.camera_sources import read_image
-from host.cameras import load_cameras
-from host.cliutil import format_pose, pose_to_dict, print_json
+from common.cli import print_json
+from host.cliutil import format_pose, pose_to_dict
 from host.geometry import load_geometry
-from host.markers import ESTIMATORS
-from host.pose_fit import METHODS
-from host.vision import PoseMeter
+from host.vision.cameras import load_cameras
+from host.vision.markers import ESTIMATORS
+from host.vision.meter import PoseMeter
+from host.vision.pose_fit import METHODS
+from host.vision.sources import read_image
 
 NAME = "measure"
 

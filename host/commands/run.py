@@ -7,8 +7,9 @@ import sys
 
 import numpy as np
 
-from host.cliutil import format_pose, parse_pose, pose_to_dict, print_json
-from host.errors import StewartError
+from common.cli import print_json
+from common.errors import StewartError
+from host.cliutil import format_pose, parse_pose, pose_to_dict
 
 NAME = "run"
 DEFAULT_HOLD = 2.0  # s at the target pose
@@ -53,18 +54,29 @@ def register(sub) -> None:
 
 
 def handle(args) -> int:
-    from host.bus import LinkManager, LockstepClock, WallClock, describe_faults, open_bus, prepare_realtime
-    from host.camera_sources import open_camera_source, parse_camera_spec
-    from host.cameras import load_cameras
-    from host.errors import InputError
+    from common.canbus import open_bus, prepare_realtime
+    from common.errors import InputError
     from host.geometry import load_geometry
     from host.kinematics import forward_kinematics
-    from host.loop import ClosedLoop, LoopSettings, StopRequested, StopSignals
-    from host.simulation import PoseFromExtensions
-    from host.telemetry import StatusLine, TelemetryCsv, make_run_directory, open_can_log, plot_pose_tracking, write_summary
+    from host.loop.closed_loop import (
+        ClosedLoop,
+        LoopSettings,
+        StopRequested,
+        StopSignals,
+    )
+    from host.loop.link import LinkManager, LockstepClock, WallClock, describe_faults
+    from host.sim.rig import PoseFromExtensions
+    from host.telemetry.canlog import open_can_log
+    from host.telemetry.csvlog import TelemetryCsv
+    from host.telemetry.plots import plot_pose_tracking
+    from host.telemetry.rundir import make_run_directory
+    from host.telemetry.status import StatusLine
+    from host.telemetry.summary import write_summary
     from host.trajectory import check_motion, hold, lead_in, load_trajectory
-    from host.vision import PoseMeter
-    from host.vision_feed import LockstepVision, ProcessVision
+    from host.vision.cameras import load_cameras
+    from host.vision.feed import LockstepVision, ProcessVision
+    from host.vision.meter import PoseMeter
+    from host.vision.sources import open_camera_source, parse_camera_spec
 
     geometry = load_geometry(args.geometry)
     cameras = load_cameras(args.cameras)

@@ -8,8 +8,8 @@ import sys
 import time
 from pathlib import Path
 
-from host.cliutil import print_json
-from host.errors import InputError
+from common.cli import print_json
+from common.errors import InputError
 from host.geometry import load_geometry
 from host.packaged import paper_cameras, paper_rig
 
@@ -47,12 +47,13 @@ def register(sub) -> None:
 def handle(args) -> int:
     # Imported here: the simulator pulls in OpenCV, firmware_sim and matplotlib, which the
     # other sub-commands do not need.
-    from host.cameras import load_cameras
-    from host.experiment import ExperimentSettings, run_experiment
-    from host.loop import StopSignals
-    from host.simulation import perturbed_geometry
-    from host.table1 import format_table1
-    from host.telemetry import StatusLine, make_run_directory
+    from host.loop.closed_loop import StopSignals
+    from host.sim.experiment import ExperimentSettings, run_experiment
+    from host.sim.rig import perturbed_geometry
+    from host.sim.table1 import format_table1
+    from host.telemetry.rundir import make_run_directory
+    from host.telemetry.status import StatusLine
+    from host.vision.cameras import load_cameras
 
     nominal = load_geometry(args.geometry or paper_rig())
     true = load_geometry(args.true_geometry) if args.true_geometry else perturbed_geometry(nominal, args.seed)

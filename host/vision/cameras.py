@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from host.config import as_array, read_yaml_mapping, require, to_plain, write_yaml
-from host.errors import InputError
+from common.errors import InputError
+from common.files import as_array, read_yaml_mapping, require, to_plain, write_yaml
 
 #: Distortion vector lengths OpenCV accepts.
 DIST_LENGTHS = (4, 5, 8, 12, 14)

@@ -14,9 +14,9 @@ from functools import lru_cache
 
 import numpy as np
 
-from host.cameras import Camera
 from host.geometry import Geometry
 from host.kinematics import pose_to_transform
+from host.vision.cameras import Camera
 
 #: Vertices of a projected marker outline; the centroid error of the inscribed polygon is
 #: of order (pi/n)^2 of the bias itself, negligible at 64.

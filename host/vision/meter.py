@@ -33,13 +33,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from host.cameras import StereoCameras
-from host.eccentricity import bias_offsets, marker_outlines
-from host.errors import JobError
+from common.errors import JobError
 from host.geometry import Geometry
-from host.markers import ESTIMATORS, MIN_CONTRAST, DetectorSettings, detect, grey_levels, reduce, to_grey, track
-from host.pose_fit import METHODS, PoseFitError, fit
-from host.stereo import candidate_pairs, identify
+from host.vision.cameras import StereoCameras
+from host.vision.eccentricity import bias_offsets, marker_outlines
+from host.vision.markers import (
+    ESTIMATORS,
+    MIN_CONTRAST,
+    DetectorSettings,
+    detect,
+    grey_levels,
+    reduce,
+    to_grey,
+    track,
+)
+from host.vision.pose_fit import METHODS, PoseFitError, fit
+from host.vision.stereo import candidate_pairs, identify
 
 VIEW_NAMES = ("left", "right")
 #: The bias correction has settled when it changes by less than this between rounds (px).

@@ -19,8 +19,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from host.camera_sources import EndOfFrames, open_camera_source
-from host.errors import JobError, StewartError
+from common.errors import JobError, StewartError
+from host.vision.sources import EndOfFrames, open_camera_source
 
 
 class FrozenCamera(JobError):
@@ -199,10 +199,10 @@ def _vision_process(camera, geometry_path, cameras_path, min_period, extensions,
     """The child: open the source, measure until told to stop; results as plain tuples."""
     import signal
 
-    from host.cameras import load_cameras
     from host.geometry import load_geometry
-    from host.simulation import PoseFromExtensions
-    from host.vision import PoseMeter
+    from host.sim.rig import PoseFromExtensions
+    from host.vision.cameras import load_cameras
+    from host.vision.meter import PoseMeter
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides how to stop
     try:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.errors import InputError
+from common.errors import InputError
 from host.kinematics import POSE_AXES
 
 #: The paper's Table 1 as printed: e in mm (x, y, z) and rad (alpha, beta, theta).

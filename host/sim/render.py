@@ -16,10 +16,15 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from host.cameras import Camera, StereoCameras
-from host.eccentricity import facing, marker_outlines, projected_markers, unit_circle
 from host.geometry import Geometry
 from host.kinematics import pose_to_transform
+from host.vision.cameras import Camera, StereoCameras
+from host.vision.eccentricity import (
+    facing,
+    marker_outlines,
+    projected_markers,
+    unit_circle,
+)
 
 #: Fixed-point bits for OpenCV polygon filling (1/256 px vertex precision).
 SHIFT = 8

@@ -11,7 +11,7 @@ import itertools
 
 import numpy as np
 
-from host.errors import JobError
+from common.errors import JobError
 from host.geometry import Geometry
 from host.kinematics import euler_from_rotation, rotation
 

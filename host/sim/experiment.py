@@ -16,20 +16,22 @@ from pathlib import Path
 
 import numpy as np
 
-from host.bus import LinkManager, LockstepClock
-from host.camera_sources import SimulatedCameras
-from host.cameras import StereoCameras
-from host.control import CorrectorSettings
 from host.geometry import Geometry
-from host.loop import ClosedLoop, LoopSettings
-from host.render import StereoRenderer
-from host.simulation import SimulatedRig
-from host.table1 import Table1, table1
-from host.telemetry import (TelemetryCsv, open_can_log, plot_error_comparison, plot_pose_tracking,
-                            write_summary)
+from host.loop.closed_loop import ClosedLoop, LoopSettings
+from host.loop.correction import CorrectorSettings
+from host.loop.link import LinkManager, LockstepClock
+from host.sim.render import StereoRenderer
+from host.sim.rig import SimulatedRig
+from host.sim.table1 import Table1, table1
+from host.telemetry.canlog import open_can_log
+from host.telemetry.csvlog import TelemetryCsv
+from host.telemetry.plots import plot_error_comparison, plot_pose_tracking
+from host.telemetry.summary import write_summary
 from host.trajectory import check_motion, concatenate, hold, paper_trajectory
-from host.vision import PoseMeter
-from host.vision_feed import LockstepVision
+from host.vision.cameras import StereoCameras
+from host.vision.feed import LockstepVision
+from host.vision.meter import PoseMeter
+from host.vision.sources import SimulatedCameras
 
 RUNS = (("open_loop", False), ("closed_loop", True))
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.cameras import StereoCameras
+from host.vision.cameras import StereoCameras
 
 #: Epipolar distance (px) under which a left and a right blob may be the same marker. Wide
 #: enough for the uncorrected eccentricity bias (about 1 px) and calibration errors.

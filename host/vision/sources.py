@@ -24,8 +24,8 @@ from typing import Callable, Protocol
 import cv2
 import numpy as np
 
-from host.errors import InputError, JobError
-from host.markers import to_grey
+from common.errors import InputError, JobError
+from host.vision.markers import to_grey
 
 PoseProvider = Callable[[], tuple[np.ndarray, float]]
 
@@ -251,7 +251,7 @@ def open_camera_source(spec: str, *, cameras=None, pose_provider: PoseProvider |
     if kind == "files":
         return FileCameras(argument)
     from host.geometry import load_geometry
-    from host.render import RenderOptions, StereoRenderer
+    from host.sim.render import RenderOptions, StereoRenderer
 
     if cameras is None or pose_provider is None:
         raise InputError(f"--camera {spec}: simulated cameras need a cameras file and the simulated rig's pose")

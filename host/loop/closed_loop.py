@@ -16,11 +16,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from host.control import CorrectorSettings, PoseCorrector, pose_error
-from host.errors import JobError, StewartError
+from common.errors import JobError, StewartError
 from host.geometry import Geometry
 from host.kinematics import extensions, jacobian
-from host.bus import CONTROL_PERIOD, LinkManager
+from host.loop.correction import CorrectorSettings, PoseCorrector, pose_error
+from host.loop.link import CONTROL_PERIOD, LinkManager
 
 #: Largest extension change per control period the loop will command (m): 0.25 m/s.
 MAX_SETPOINT_STEP = 0.25 * CONTROL_PERIOD

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from host.errors import InputError
+from common.errors import InputError
 
 
 def read_text(path: str | os.PathLike) -> str:

@@ -10,83 +10,35 @@ log), so the log holds both directions. Time comes from a clock: `WallClock` on 
 from __future__ import annotations
 
 import math
-import os
 import sys
 import threading
 import time
 from dataclasses import dataclass
 from typing import Iterable, Sequence
-from urllib.parse import urlparse
 
 import can
 
-from host.errors import InputError, JobError
-from protocol import AckResult, Command, E2EReceiver, E2ESender, Fault, NodeState, ProtocolError, default_codec
+from common.canbus import REALTIME_SWITCH_INTERVAL
+from common.errors import JobError
+from protocol import (
+    AckResult,
+    Command,
+    E2EReceiver,
+    E2ESender,
+    Fault,
+    NodeState,
+    ProtocolError,
+    default_codec,
+)
 
 CONTROL_PERIOD = 0.005  # s, 200 Hz SYNC
 HEARTBEAT_PERIOD = 0.100  # s, host heartbeat
 NODE_HEARTBEAT_TIMEOUT = 0.300  # s without a node heartbeat -> node lost
 MISSED_REPLIES_LIMIT = 3  # consecutive SYNCs without a node's status -> node lost
-LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
-REALTIME_SWITCH_INTERVAL = 0.001  # s, sys.setswitchinterval for real-time runs
-REALTIME_PRIORITY = 10  # SCHED_FIFO priority (1..99) of real-time runs, where allowed
 
 
 class BusFault(JobError):
     """A node faulted, went silent or refused a command: the platform must stop."""
-
-
-def open_bus(channel: str | None, interface: str | None, **options) -> can.BusABC:
-    """A python-can bus for the host and for firmware_sim. None for channel/interface defers
-    to python-can's config file and CAN_INTERFACE/CAN_CHANNEL; with a channel but no interface
-    configured anywhere, SocketCAN on Linux (`--can can0` just works). A remote bus must be on
-    this machine. JobError with python-can's reason (one line) when it cannot be opened."""
-    if interface == "remote" and channel is not None:
-        host = urlparse(channel).hostname
-        if host not in LOOPBACK_HOSTS:
-            raise InputError(f"--can: {channel}: remote buses are allowed on 127.0.0.1/localhost only")
-    if interface is None and channel is not None and sys.platform.startswith("linux") and not _interface_configured():
-        interface = "socketcan"
-    kwargs = {key: value for key, value in (("channel", channel), ("interface", interface)) if value is not None}
-    try:
-        return can.Bus(**kwargs, **options)
-    except Exception as exc:  # python-can raises many types (CanError, OSError, ValueError, ImportError)
-        where = f"{interface or 'default interface'}:{channel or 'default channel'}"
-        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        hint = ""
-        if interface == "socketcan" and "No such device" in reason:
-            hint = f" (a bench without hardware: sudo ip link add dev {channel} type vcan && sudo ip link set up {channel})"
-        elif interface == "socketcan" and "Address family not supported" in reason:
-            hint = " (this kernel has no SocketCAN: use the python-can-remote bench, --interface remote --can ws://127.0.0.1:PORT/)"
-        elif not kwargs:
-            hint = " (give --interface and --can, or set CAN_INTERFACE and CAN_CHANNEL)"
-        raise JobError(f"cannot open CAN bus {where}: {reason}{hint}") from None
-
-
-def _interface_configured() -> bool:
-    """Does python-can's config file or CAN_INTERFACE name an interface?"""
-    try:
-        return bool(can.util.load_config().get("interface"))
-    except can.CanInterfaceNotImplementedError:  # what load_config raises when none is named
-        return False
-
-
-def prepare_realtime() -> bool:
-    """Make this process fit for a 1 ms / 5 ms real-time loop (called by the command-line
-    tools, not by the library, so tests and embedding programs keep their scheduling): a 1 ms
-    GIL switch interval (a thread waiting for the GIL waits up to it: 5 ms by default, a whole
-    SYNC period), and the SCHED_FIFO real-time scheduling class where the system allows it
-    (root, or CAP_SYS_NICE / rtprio in limits.conf), reset for child processes (the vision
-    process keeps a normal priority). Returns whether real-time scheduling is on."""
-    sys.setswitchinterval(REALTIME_SWITCH_INTERVAL)
-    policy = getattr(os, "SCHED_FIFO", None)
-    if policy is None:
-        return False
-    try:
-        os.sched_setscheduler(0, policy | getattr(os, "SCHED_RESET_ON_FORK", 0), os.sched_param(REALTIME_PRIORITY))
-    except (PermissionError, OSError):
-        return False
-    return True
 
 
 def default_reply_timeout(bus: can.BusABC, clock) -> float:

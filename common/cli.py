@@ -1,0 +1,67 @@
+"""The command-line dispatcher shared by stewart-host, stewart-calib and firmware_sim: one
+sub-command per module (NAME, register(subparsers)), every StewartError one line on stderr
+with its exit status (0 success, 1 the job failed, 2 bad usage or input)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+
+from common.errors import StewartError
+
+_NEGATIVE_VALUE = re.compile(r"^-\.?\d")
+
+
+def join_negative_values(argv: list[str]) -> list[str]:
+    """`--pose -0.1,0,...` -> `--pose=-0.1,0,...`: argparse would take the value for an option."""
+    joined: list[str] = []
+    i = 0
+    while i < len(argv):
+        token = argv[i]
+        if token.startswith("--") and "=" not in token and i + 1 < len(argv) and _NEGATIVE_VALUE.match(argv[i + 1]):
+            joined.append(f"{token}={argv[i + 1]}")
+            i += 2
+            continue
+        joined.append(token)
+        i += 1
+    return joined
+
+
+def build_parser(prog: str, description: str, commands) -> argparse.ArgumentParser:
+    """A parser with one sub-command per module of `commands` (NAME, register(sub))."""
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for module in commands:
+        module.register(sub)
+    return parser
+
+
+def run_cli(prog: str, description: str, commands, argv: list[str], default: str | None = None) -> int:
+    """Parse `argv` (with `default` as the sub-command when none is named) and run the
+    handler; every StewartError ends as one line on stderr and its exit status."""
+    parser = build_parser(prog, description, commands)
+    argv = join_negative_values(argv)
+    names = {module.NAME for module in commands}
+    if default and argv and argv[0] not in names and argv[0] not in ("-h", "--help"):
+        argv.insert(0, default)
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        return args.handler(args) or 0
+    except StewartError as exc:
+        print(f"{parser.prog} {args.command}: error: {exc}", file=sys.stderr)
+        return exc.exit_status
+    except KeyboardInterrupt:
+        print(f"{parser.prog} {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+def print_json(data: dict) -> None:
+    """One JSON object on one line of stdout."""
+    json.dump(data, sys.stdout, allow_nan=False)
+    sys.stdout.write("\n")
+    sys.stdout.flush()

@@ -1,0 +1,165 @@
+"""The per-cycle telemetry CSV: columns with their units, a writer that loses nothing on a
+stop (flushed at least every second of data and on close, close safe from a signal
+handler's path), and a reader for plots and tests."""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from common.errors import InputError
+from host.kinematics import POSE_AXES
+
+#: Units of the six pose axes in files (SI).
+AXIS_UNITS = ("m", "m", "m", "rad", "rad", "rad")
+#: Pose groups in the CSV, in column order; "true" only in simulation.
+POSE_GROUPS = ("desired", "measured", "commanded", "correction", "true")
+#: Seconds of data between forced flushes of the CSV.
+FLUSH_EVERY = 1.0
+
+
+def telemetry_columns(has_truth: bool) -> list[str]:
+    """The CSV header: names carry their units (t_s, desired_x_m, ..., state1)."""
+    groups = [g for g in POSE_GROUPS if has_truth or g != "true"]
+    columns = ["t_s"]
+    for group in groups:
+        columns += [f"{group}_{axis}_{unit}" for axis, unit in zip(POSE_AXES, AXIS_UNITS)]
+    columns += [f"commanded_s{i}_m" for i in range(1, 7)]
+    columns += [f"reported_s{i}_m" for i in range(1, 7)]
+    columns += [f"state{i}" for i in range(1, 7)]
+    return columns
+
+
+class TelemetryCsv:
+    """One row per control cycle: time (s), desired, measured (NaN when no measurement this
+    row), commanded pose, correction, true pose (simulation only), six commanded and six
+    reported extensions (m), six node states. Usable as a context manager; `write` may be
+    called from several threads; after `close` further rows are counted in `dropped`."""
+
+    def __init__(self, path: str | os.PathLike, has_truth: bool):
+        self.path = Path(path)
+        self.has_truth = has_truth
+        self.columns = telemetry_columns(has_truth)
+        try:
+            self._file = self.path.open("w", newline="", encoding="utf-8")
+        except OSError as exc:
+            raise InputError(f"{self.path}: cannot write telemetry: {exc.strerror or exc}") from None
+        self._writer = csv.writer(self._file)
+        self._writer.writerow(self.columns)
+        self._file.flush()
+        self._lock = threading.RLock()
+        self._last_flush: float | None = None
+        self._close_pending = False
+        self.rows = 0
+        self.dropped = 0
+
+    def write(self, t: float, desired, measured, commanded, correction, commanded_extensions,
+              reported_extensions, states, true=None) -> None:
+        """Append one row. measured / true / reported_extensions may be None (written as NaN);
+        states are six names or numbers."""
+        poses = [desired, measured, commanded, correction] + ([true] if self.has_truth else [])
+        row = [_number(t)]
+        for pose in poses:
+            row += _numbers(pose, 6)
+        row += _numbers(commanded_extensions, 6) + _numbers(reported_extensions, 6)
+        row += [str(s) for s in (list(states) + [""] * 6)[:6]]
+        with self._lock:
+            handle = self._file
+            if handle is None or self._close_pending:
+                self.dropped += 1
+                return
+            try:
+                self._writer.writerow(row)
+                self.rows += 1
+                if self._last_flush is None or not t - self._last_flush < FLUSH_EVERY:
+                    handle.flush()
+                    self._last_flush = t
+            except ValueError:  # closed underneath us (a signal handler's close)
+                self.dropped += 1
+            if self._close_pending:  # a signal handler asked to close in the middle of this row
+                self.close()
+
+    def close(self) -> None:
+        """Flush and close; idempotent. Safe from a signal handler: it takes no lock, and when
+        the signal lands inside a buffered write (the file cannot be flushed re-entrantly) the
+        close is finished by that write as soon as its row is complete; later rows are dropped."""
+        handle = self._file
+        if handle is None:
+            return
+        try:
+            handle.flush()
+        except RuntimeError:  # re-entrant call inside the interrupted write
+            self._close_pending = True
+            return
+        except (OSError, ValueError):
+            pass
+        self._file = None
+        try:
+            os.fsync(handle.fileno())
+        except (OSError, ValueError):
+            pass
+        handle.close()
+
+    @property
+    def closed(self) -> bool:
+        return self._file is None or self._close_pending
+
+    def __enter__(self) -> "TelemetryCsv":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _number(value) -> str:
+    value = float(value)
+    return repr(value) if math.isfinite(value) else "nan"
+
+
+def _numbers(values, count: int) -> list[str]:
+    if values is None:
+        return ["nan"] * count
+    values = np.asarray(values, dtype=float).reshape(-1)
+    if values.shape != (count,):
+        raise ValueError(f"telemetry: expected {count} values, got {values.shape[0]}")
+    return [_number(v) for v in values]
+
+
+def read_telemetry(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """A telemetry CSV back as {column: array}; pose groups also as (N, 6) under their group
+    name ("desired", ...), extensions as "commanded_s" / "reported_s" (N, 6)."""
+    path = Path(path)
+    try:
+        with path.open(newline="", encoding="utf-8") as handle:
+            rows = list(csv.reader(handle))
+    except FileNotFoundError:
+        raise InputError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read: {exc}") from None
+    if not rows or rows[0][:1] != ["t_s"]:
+        raise InputError(f"{path}: row 1: expected a telemetry header starting with t_s")
+    header, body = rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]
+    data: dict[str, np.ndarray] = {}
+    for index, name in enumerate(header):
+        cells = [r[index] for r in body]
+        if name.startswith("state"):
+            data[name] = np.array(cells, dtype=object)
+            continue
+        try:
+            data[name] = np.array(cells, dtype=float)
+        except ValueError:
+            raise InputError(f"{path}: column {name}: expected numbers") from None
+    for group in POSE_GROUPS:
+        names = [f"{group}_{axis}_{unit}" for axis, unit in zip(POSE_AXES, AXIS_UNITS)]
+        if all(n in data for n in names):
+            data[group] = np.column_stack([data[n] for n in names]) if body else np.zeros((0, 6))
+    for group in ("commanded_s", "reported_s"):
+        names = [f"{group}{i}_m" for i in range(1, 7)]
+        if all(n in data for n in names):
+            data[group] = np.column_stack([data[n] for n in names]) if body else np.zeros((0, 6))
+    return data

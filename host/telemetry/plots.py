@@ -1,0 +1,118 @@
+"""Plots of a run from its telemetry CSV: the paper's Fig. 9 (tracking) and the per-axis
+error of the open- and the closed-loop run."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from host.telemetry.csvlog import read_telemetry
+
+_AXIS_LABELS = ("x", "y", "z", "α", "β", "θ")
+_COLOURS = ("tab:blue", "tab:orange", "tab:green")
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _scaled(poses: np.ndarray, rotation_scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 6) SI -> translation in mm (N, 3), rotation times rotation_scale (N, 3)."""
+    return poses[:, :3] * 1e3, poses[:, 3:] * rotation_scale
+
+
+def plot_pose_tracking(csv_path: str | os.PathLike, png_path: str | os.PathLike, title: str | None = None) -> None:
+    """The paper's Fig. 9 for one run: desired (line) vs measured (dots) and, in simulation,
+    true pose (dotted) over time, translation in mm and rotation in degrees, with the
+    measured - desired (and true - desired) error below in mm and mrad."""
+    data = read_telemetry(csv_path)
+    plt = _pyplot()
+    from matplotlib.lines import Line2D
+
+    t = data["t_s"]
+    fig, axes = plt.subplots(2, 2, figsize=(13, 8), sharex=True, gridspec_kw={"height_ratios": [3, 2]})
+    desired, measured = data["desired"], data["measured"]
+    true = data.get("true")
+    seen = np.all(np.isfinite(measured), axis=1)
+    styles = [("desired", dict(color="0.2", lw=1.6)), ("measured", dict(color="0.2", ls="", marker=".", ms=5))]
+    if true is not None:
+        styles.insert(1, ("true", dict(color="0.2", lw=1.0, ls=":")))
+    for column, (scale, unit) in enumerate(((1e3, "mm"), (math.degrees(1), "deg"))):
+        top, bottom = axes[0, column], axes[1, column]
+        for k in range(3):
+            axis = column * 3 + k
+            colour = _COLOURS[k]
+            # decreasing widths: axes moving in step (the paper trajectory) stay visible under each other
+            top.plot(t, desired[:, axis] * scale, color=colour, lw=(3.2, 2.0, 1.2)[k])
+            if true is not None:
+                top.plot(t, true[:, axis] * scale, color="k", lw=0.8, ls=":")
+            top.plot(t[seen], measured[seen, axis] * scale, ".", color=colour, ms=2.5)
+            bottom.plot(t[seen], (measured[seen, axis] - desired[seen, axis]) * 1e3, ".", color=colour, ms=2)
+            if true is not None:
+                bottom.plot(t, (true[:, axis] - desired[:, axis]) * 1e3, color=colour, lw=1.0)
+        handles = [Line2D([], [], color=_COLOURS[k], lw=3) for k in range(3)]
+        handles += [Line2D([], [], **style) for _, style in styles]
+        labels = list(_AXIS_LABELS[column * 3:column * 3 + 3]) + [name for name, _ in styles]
+        top.legend(handles, labels, fontsize=8, ncol=len(labels), loc="lower center", bbox_to_anchor=(0.5, 1.0),
+                   frameon=False)
+        top.set_ylabel(f"{'(a) translation' if column == 0 else '(b) rotation'} ({unit})")
+        what = "dots: measured − desired" + (", lines: true − desired" if true is not None else "")
+        bottom.set_ylabel(f"error ({'mm' if column == 0 else 'mrad'})")
+        bottom.set_title(what, fontsize=8, loc="left")
+        bottom.set_xlabel("time (s)")
+        for ax in (top, bottom):
+            ax.grid(True, alpha=0.3)
+    fig.suptitle(title or f"Pose tracking — {Path(csv_path).parent.name}/{Path(csv_path).name}")
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=110)
+    plt.close(fig)
+
+
+def pose_errors(data: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, str]:
+    """(times, |reference - desired| (N, 6), what the reference is): the true pose in simulation,
+    else the measured pose on rows with a measurement."""
+    if "true" in data:
+        return data["t_s"], np.abs(data["true"] - data["desired"]), "true"
+    seen = np.all(np.isfinite(data["measured"]), axis=1)
+    return data["t_s"][seen], np.abs(data["measured"][seen] - data["desired"][seen]), "measured"
+
+
+def plot_error_comparison(open_csv: str | os.PathLike, closed_csv: str | os.PathLike,
+                          png_path: str | os.PathLike) -> None:
+    """Per-axis |true - desired| (or |measured - desired| without ground truth) over time for
+    the open- and the closed-loop run, in mm and mrad, mean of each in the legend."""
+    plt = _pyplot()
+    runs = []
+    for name, path in (("open loop", open_csv), ("closed loop", closed_csv)):
+        runs.append((name, *pose_errors(read_telemetry(path))))
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), sharex=True)
+    for axis in range(6):
+        ax = axes.flat[axis]
+        unit = "mm" if axis < 3 else "mrad"
+        means = []
+        for (name, t, errors, reference), colour in zip(runs, ("tab:red", "tab:blue")):
+            values = errors[:, axis] * 1e3
+            means.append(float(np.mean(values)) if len(values) else math.nan)
+            ax.plot(t, values, color=colour, lw=0.9, label=f"{name}: mean {means[-1]:.3g} {unit}")
+        # closed loop is meant to be many times better: a log scale keeps both readable
+        if all(m > 0 for m in means) and max(means) > 10 * min(means):
+            ax.set_yscale("log")
+            ax.set_ylim(bottom=min(means) / 30)
+        ax.set_title(f"|{_AXIS_LABELS[axis]} {runs[0][3]} − desired|")
+        ax.set_ylabel(unit)
+        ax.grid(True, alpha=0.3, which="both" if ax.get_yscale() == "log" else "major")
+        ax.legend(fontsize=8, loc="best", framealpha=0.85)
+        if axis >= 3:
+            ax.set_xlabel("time (s)")
+    fig.suptitle("Pose error, open vs closed loop")
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=110)
+    plt.close(fig)

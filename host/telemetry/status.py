@@ -1,0 +1,64 @@
+"""The live one-line status of a run on stderr."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+
+class StatusLine:
+    """A live one-line status: node states, pose error (mm, mrad), loop rates (Hz). On a
+    terminal it is rewritten in place at most `max_rate` times a second; otherwise a plain
+    line is printed every `plain_every` seconds. `finish()` ends the line."""
+
+    def __init__(self, stream=None, max_rate: float = 5.0, plain_every: float = 5.0, clock=time.monotonic):
+        self.stream = sys.stderr if stream is None else stream
+        isatty = getattr(self.stream, "isatty", None)
+        self.tty = bool(isatty and isatty())
+        self.interval = 1.0 / max_rate if self.tty else plain_every
+        self.clock = clock
+        self._last: float | None = None
+        self._drawn = False
+        self._width = 0
+
+    def update(self, states, translation_error: float, rotation_error: float, rates: dict[str, float],
+               t: float | None = None, force: bool = False) -> bool:
+        """Show the status if it is time (or `force`); errors in m and rad, rates in Hz, t the
+        run time in s. Returns whether anything was written."""
+        now = self.clock()
+        if not force and self._last is not None and now - self._last < self.interval - 1e-9:
+            return False
+        self._last = now
+        text = format_status(states, translation_error, rotation_error, rates, t)
+        if self.tty:
+            pad = max(0, self._width - len(text))
+            self.stream.write("\r" + text + " " * pad)
+            self._width = len(text)
+            self._drawn = True
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+        return True
+
+    def finish(self) -> None:
+        """End the in-place line (a newline on a terminal); idempotent."""
+        if self._drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+            self._drawn = False
+
+
+def format_status(states, translation_error: float, rotation_error: float, rates: dict[str, float],
+                  t: float | None = None) -> str:
+    """'t 12.3 s | nodes OP OP OP OP OP OP | error 0.084 mm 0.12 mrad | sync 200 Hz vision 30 Hz'."""
+    parts = [] if t is None else [f"t {t:6.1f} s"]
+    parts.append("nodes " + " ".join(str(s) for s in states))
+    parts.append(f"error {_shown(translation_error * 1e3)} mm {_shown(rotation_error * 1e3)} mrad")
+    if rates:
+        parts.append(" ".join(f"{name} {value:.0f} Hz" for name, value in rates.items()))
+    return " | ".join(parts)
+
+
+def _shown(value: float) -> str:
+    return f"{value:.3f}" if math.isfinite(value) else "—"
