@@ -1,7 +1,7 @@
 """Reliability: the fault matrix with its figures (simulated time, lockstep), fuzzing of the
 decoder and the node's frame handler, and the soak with random faults.
 
-Reference (issue 8 goals): every row ends with all legs stopped within 3 control periods
+Reference: every row ends with all legs stopped within 3 control periods
 (15 ms) of the detection, or keeps running where that is the documented behaviour; zero
 unhandled exceptions in the soak; zero frames with a bad CRC accepted; fuzzing >= 10 000
 examples per property; soak >= 1 000 000 control cycles, no telemetry row lost, memory flat.
@@ -12,9 +12,8 @@ from __future__ import annotations
 import logging
 import time
 
-from tests.test_reliability_faults import KEEP_RUNNING, STOP_BOUND, scenarios
-from tests.test_reliability_fuzz import fuzzers
-from tests.test_reliability_soak import soak
+from harness.matrix import KEEP_RUNNING, STOP_BOUND, scenarios
+from harness.soak import soak
 
 FUZZ_EXAMPLES = 10_000
 SOAK_CYCLES = 1_000_000
@@ -48,6 +47,11 @@ def _matrix(quick: bool) -> None:
 def _fuzz(quick: bool) -> None:
     examples = 500 if quick else FUZZ_EXAMPLES
     print(f"\nfuzzing (hypothesis, {examples} examples per property, random seed)")
+    try:
+        from harness.fuzz import fuzzers
+    except ImportError:
+        print("  skipped: fuzzing needs hypothesis, from the test extra (pip install -e '.[test]')")
+        return
     for name, test in fuzzers(examples, derandomize=False).items():
         started = time.perf_counter()
         try:

@@ -18,6 +18,7 @@ import numpy as np
 from common.errors import InputError, JobError, StewartError
 from host.geometry import Geometry
 from host.kinematics import forward_kinematics
+from protocol.frames import SYNC_PERIOD, SYNC_RATE
 
 Log = Callable[[str], None]
 
@@ -130,7 +131,7 @@ def checked_move(geometry: Geometry, here: np.ndarray, then, settings: VisitSett
 
     velocity, acceleration = np.asarray(settings.max_velocity, float), np.asarray(settings.max_acceleration, float)
     move = lead_in(here, then, velocity, acceleration)
-    period = 1.0 / 200.0
+    period = SYNC_PERIOD
     lengths = leg_lengths_batch(geometry, move.sample_many(np.arange(-1, move.duration / period + 2) * period))
     speed = np.max(np.abs(np.diff(lengths, axis=0))) / period
     accel = np.max(np.abs(np.diff(lengths, n=2, axis=0))) / period**2
@@ -172,8 +173,8 @@ def visit_settings(args) -> VisitSettings:
     for option, value in (("--settle", args.settle), ("--measure", args.measure)):
         if not value > 0:
             raise InputError(f"{option}: must be > 0 s, got {value}")
-    if not 0 < args.camera_rate <= 200:
-        raise InputError(f"--camera-rate: must be in (0, 200] Hz, got {args.camera_rate}")
+    if not 0 < args.camera_rate <= SYNC_RATE:
+        raise InputError(f"--camera-rate: must be in (0, {SYNC_RATE:g}] Hz, got {args.camera_rate}")
     return VisitSettings(settle=args.settle, measure=args.measure)
 
 
@@ -230,7 +231,7 @@ def rig_session(args, meter, render_cameras, seed: int = 0, files: tuple[str, st
             truth = PoseFromExtensions(load_geometry(camera[4:])) if simulated else None
             source = open_camera_source(camera, cameras=render_cameras,
                                         pose_provider=lambda: (truth(manager.extensions()), manager.clock.now()))
-            vision = (LockstepVision(source, meter, max(1, round(200 / args.camera_rate))) if lockstep
+            vision = (LockstepVision(source, meter, max(1, round(SYNC_RATE / args.camera_rate))) if lockstep
                       else ThreadedVision(source, meter, min_period=pace))
             stack.callback(vision.close)
         try:

@@ -24,6 +24,7 @@ from protocol import (
     ProtocolError,
     default_codec,
 )
+from protocol.frames import NODE_IDS
 
 _channels = itertools.count()
 
@@ -35,7 +36,7 @@ class BenchHostError(RuntimeError):
 class BenchHost:
     """Host side of the protocol on `bus`: `cycle()`, `command()`, `param()`, received frames."""
 
-    def __init__(self, bus: can.BusABC, node_ids=(1, 2, 3, 4, 5, 6), timeout: float = 2.0,
+    def __init__(self, bus: can.BusABC, node_ids=NODE_IDS, timeout: float = 2.0,
                  heartbeat_every: int = 20, codec=None):
         self.bus = bus
         self.node_ids = tuple(node_ids)
@@ -170,7 +171,7 @@ def _per_node(values, node_ids) -> dict[int, float]:
 
 
 @contextlib.contextmanager
-def in_process(node_ids=(1, 2, 3, 4, 5, 6), **runtime_options):
+def in_process(node_ids=NODE_IDS, **runtime_options):
     """A FirmwareRuntime and a BenchHost on a fresh python-can virtual channel: (runtime, host)."""
     from firmware_sim.runtime import FirmwareRuntime
 

@@ -20,7 +20,8 @@ import threading
 from common.canbus import close_bus, open_bus, prepare_realtime
 from common.errors import InputError, JobError, StewartError
 from firmware_sim.config import default_config, load_firmware_config
-from firmware_sim.runtime import NODE_IDS, FirmwareRuntime
+from firmware_sim.runtime import FirmwareRuntime
+from protocol.frames import NODE_IDS
 
 PROG = "firmware_sim"
 

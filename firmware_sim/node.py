@@ -28,7 +28,7 @@ measured position and speed, holds `stop_settle` and until standstill, then clos
 lost encoder the valve closes at once (no position to control).
 
 Parameters over PARAM_REQUEST: readable in every state, writable in DISABLED and FAULT only
-(else WRONG_STATE); a value outside its `WRITE_RANGES` bounds or one that breaks the config
+(else WRONG_STATE); a value outside its bounds (`protocol.params.WRITE_BOUNDS`) or one that breaks the config
 rules is OUT_OF_RANGE. The bounds keep a write from switching a protection off (a 1e6 s host
 heartbeat timeout, a 1 km following-error limit): a config file may go beyond them, CAN may not.
 """
@@ -68,6 +68,8 @@ from protocol import (
     ParamResult,
     ProtocolError,
 )
+from protocol.enums import describe_faults, name_of
+from protocol.params import write_allowed
 
 log = logging.getLogger("firmware_sim")
 
@@ -84,20 +86,6 @@ PARAMETERS: dict[Param, tuple[str, str]] = {
     Param.HOST_HEARTBEAT_TIMEOUT: ("timing", "host_heartbeat_timeout"),
     Param.SETPOINT_TIMEOUT: ("timing", "setpoint_timeout"),
     Param.E2E_ERROR_LIMIT: ("limits", "e2e_error_limit"),
-}
-# parameter number -> inclusive bounds (SI units) a write over CAN must respect (protocol/SPEC.md)
-WRITE_RANGES: dict[Param, tuple[float, float]] = {
-    Param.POSITION_GAIN: (1.0, 1000.0),  # 1/s
-    Param.VELOCITY_FEED_FORWARD: (0.0, 2.0),
-    Param.FOLLOWING_ERROR_LIMIT: (0.0005, 0.05),  # m
-    Param.VELOCITY_LIMIT: (0.001, 0.5),  # m/s
-    Param.STROKE_MIN: (-0.524, 0.524),  # m, and within the actuator's end stops (config rules)
-    Param.STROKE_MAX: (-0.524, 0.524),  # m
-    Param.DECELERATION: (0.1, 20.0),  # m/s^2
-    Param.HOMING_SPEED: (0.001, 0.1),  # m/s
-    Param.HOST_HEARTBEAT_TIMEOUT: (0.15, 1.0),  # s (1.5 to 10 host heartbeat periods)
-    Param.SETPOINT_TIMEOUT: (0.005, 0.05),  # s (1 to 10 SYNC periods)
-    Param.E2E_ERROR_LIMIT: (1, 100),  # frames
 }
 WRITABLE_STATES = frozenset({DISABLED, FAULT})
 UPTIME_WRAP = (1 << 24) * 0.01  # s, HEARTBEAT.Uptime range
@@ -347,7 +335,7 @@ class LinkNode:
         result = self.sm.command(command, blocking)
         if result is not AckResult.ACCEPTED:
             self.counters["rejected_commands"] += 1
-            log.info("node %d: %s rejected in %s: %s", self.node_id, _name(command), self.sm.state.name,
+            log.info("node %d: %s rejected in %s: %s", self.node_id, name_of(command), self.sm.state.name,
                      result.name)
         self._send(self.codec.encode("command_ack", self.node_id, command=int(command), sequence=sequence,
                                      result=result, state=self.sm.state))
@@ -359,17 +347,17 @@ class LinkNode:
             result, value = ParamResult.UNKNOWN_PARAM, 0.0
         else:
             if write:
-                result = self._write_param(where, value, WRITE_RANGES[param])
+                result = self._write_param(param, where, value)
             else:
                 result = ParamResult.OK
             value = float(getattr(getattr(self.config, where[0]), where[1]))
         self._send(self.codec.encode("param_reply", self.node_id, param=int(param), write=int(bool(write)),
                                      result=result, value=value))
 
-    def _write_param(self, where: tuple[str, str], value: float, bounds: tuple[float, float]) -> ParamResult:
+    def _write_param(self, param: Param, where: tuple[str, str], value: float) -> ParamResult:
         if self.sm.state not in WRITABLE_STATES:
             return ParamResult.WRONG_STATE
-        if not bounds[0] <= value <= bounds[1]:
+        if not write_allowed(param, value):
             return ParamResult.OUT_OF_RANGE
         section, field = where
         kind = type(getattr(getattr(self.config, section), field))
@@ -430,7 +418,7 @@ class LinkNode:
         if not new:
             return
         self._emcy_count = (self._emcy_count + 1) & 0xFF
-        log.warning("node %d: fault %s at %.6f m (t = %.3f s)", self.node_id, _flags(new), self.measured,
+        log.warning("node %d: fault %s at %.6f m (t = %.3f s)", self.node_id, describe_faults(new), self.measured,
                     self.time)
         self._send(self.codec.encode("emcy", self.node_id, fault=new, faults=self.sm.faults, state=self.sm.state,
                                      position=self._clamp("position", self.measured), count=self._emcy_count))
@@ -573,11 +561,3 @@ def _share(share: float) -> float:
     if not 0.0 <= share <= 1.0:
         raise ValueError(f"share must be within 0..1, got {share}")
     return share
-
-
-def _name(command) -> str:
-    return command.name if isinstance(command, Command) else str(command)
-
-
-def _flags(bits: Fault) -> str:
-    return "|".join(f.name for f in Fault if f & bits) or "none"

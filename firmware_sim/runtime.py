@@ -43,13 +43,11 @@ import can
 from firmware_sim.config import FirmwareConfig, default_config
 from firmware_sim.node import LinkNode
 from protocol import ProtocolError, default_codec
+from protocol.frames import BROADCAST, HOST_TO_NODE, NODE_IDS
 
 log = logging.getLogger("firmware_sim")
 
 CLOCKS = ("lockstep", "realtime")
-NODE_IDS = (1, 2, 3, 4, 5, 6)
-HOST_TO_NODE = ("setpoint", "command", "param_request")
-BROADCAST = ("sync", "estop", "host_heartbeat")
 BUS_ERRORS_FATAL = 10  # receive errors in a row that mean the bus is gone
 MAX_CATCH_UP = 20  # realtime: steps run at once after a stall before giving up on the lost time
 

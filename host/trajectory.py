@@ -23,6 +23,7 @@ from common.files import as_array, as_float, read_csv_table, read_yaml_mapping, 
 from host.geometry import Geometry
 from host.kinematics import POSE_AXES, leg_lengths_batch
 from host.workspace import WorkspaceLimits, check_trajectory
+from protocol.frames import SYNC_RATE
 
 #: The paper's motion limits (§4): x, y 150 mm; z 50 mm; alpha, beta 5 deg; theta 10 deg.
 PAPER_LIMITS = (0.150, 0.150, 0.050, math.radians(5), math.radians(5), math.radians(10))
@@ -411,7 +412,7 @@ def _list(value, field: str, source: str) -> list:
 def check_motion(
     geometry: Geometry,
     trajectory: Trajectory,
-    rate: float = 200.0,
+    rate: float = SYNC_RATE,
     max_leg_velocity=DEFAULT_MAX_LEG_VELOCITY,
     max_leg_acceleration=DEFAULT_MAX_LEG_ACCELERATION,
     limits: WorkspaceLimits = WorkspaceLimits(),

@@ -4,7 +4,8 @@ Host and firmware_sim build and read frames only through `Codec` (see protocol/S
 """
 
 from protocol.codec import Codec, Frame, ProtocolError, default_codec
-from protocol.e2e import E2EReceiver, E2ESender, crc8_sae_j1850
+from protocol.crc import crc8_sae_j1850
+from protocol.e2e import E2EReceiver, E2ESender
 from protocol.enums import (
            AckResult,
            Command,

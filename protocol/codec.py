@@ -16,7 +16,7 @@ from typing import Any, Callable
 import can
 import cantools
 
-from protocol.e2e import e2e_crc
+from protocol.crc import e2e_crc
 from protocol.enums import (
     AckResult,
     Command,
@@ -28,8 +28,8 @@ from protocol.enums import (
     fault_code,
     fault_from_code,
 )
+from protocol.frames import NODE_IDS
 
-NODE_IDS = tuple(range(1, 7))
 CRC_SIGNAL = "CRC"
 
 

@@ -4,36 +4,10 @@ from __future__ import annotations
 
 from collections import Counter
 
+from protocol.codec import default_codec
+
 ALIVE_MODULO = 15          # counter runs 0..14 then 0 (profile 1: 15 is never sent)
 MAX_DELTA = 3              # a jump of up to this many counts is accepted (frames were lost)
-
-
-def _table() -> tuple[int, ...]:
-    """CRC-8 lookup table for the polynomial 0x1D (MSB first)."""
-    out = []
-    for byte in range(256):
-        crc = byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-        out.append(crc)
-    return tuple(out)
-
-
-_TABLE = _table()
-
-
-def crc8_sae_j1850(data: bytes) -> int:
-    """CRC-8 SAE J1850: poly 0x1D, init 0xFF, xor-out 0xFF, not reflected (check 0x4B)."""
-    crc = 0xFF
-    for byte in data:
-        crc = _TABLE[crc ^ byte]
-    return crc ^ 0xFF
-
-
-def e2e_crc(data_id: int, payload: bytes) -> int:
-    """CRC of a protected frame: over the data id (2 bytes little-endian) then the payload
-    without its CRC byte (byte 0)."""
-    return crc8_sae_j1850(bytes((data_id & 0xFF, (data_id >> 8) & 0xFF)) + bytes(payload[1:]))
 
 
 def next_alive(counter: int) -> int:
@@ -48,7 +22,6 @@ class E2ESender:
     """
 
     def __init__(self, codec=None) -> None:
-        from protocol.codec import default_codec
         self.codec = codec or default_codec()
         self._alive: dict[tuple[str, int | None], int] = {}
 

@@ -100,3 +100,17 @@ def fault_from_code(code: int) -> Fault:
     if code == 0:
         return Fault(0)
     return Fault(0x8000 if code == 15 else 1 << (code - 1))
+
+
+def name_of(value) -> str:
+    """An enum member's name, the value itself as text for a number the table does not know,
+    or "?" for None (not known yet)."""
+    if value is None:
+        return "?"
+    return value.name if getattr(value, "name", None) else str(value)
+
+
+def describe_faults(faults) -> str:
+    """Fault bits as names, 'FOLLOWING_ERROR|SETPOINT_TIMEOUT', or 'none'."""
+    names = [flag.name for flag in Fault if flag & Fault(int(faults))]
+    return "|".join(names) if names else "none"

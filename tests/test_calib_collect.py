@@ -18,9 +18,9 @@ from calibration.collect import (
 )
 from calibration.evaluate import open_loop_error
 from common.errors import InputError
+from harness.processes import run_module
 from host.geometry import load_geometry, save_geometry
 from host.sim.rig import perturbed_geometry
-from tests.conftest import run_module
 
 ROOT = Path(__file__).resolve().parents[1]
 NOMINAL = load_geometry(ROOT / "examples" / "paper-rig.yaml")

@@ -22,9 +22,9 @@ from calibration.geometry_fit import (
 )
 from calibration.poses import candidate_poses, plan_calibration_poses
 from calibration.synthetic import synthetic_dataset
+from harness.processes import run_module
 from host.geometry import load_geometry
 from host.sim.rig import perturbed_geometry
-from tests.conftest import run_module
 
 ROOT = Path(__file__).resolve().parents[1]
 NOMINAL = load_geometry(ROOT / "examples" / "paper-rig.yaml")

@@ -14,11 +14,11 @@ from calibration.evaluate import in_left_camera_frame, rotation_error_deg
 from calibration.poses import plan_calibration_poses
 from calibration.register import fit_registration
 from common.errors import InputError
+from harness.processes import run_module
 from host.geometry import load_geometry
 from host.kinematics import POSE_AXES
 from host.sim.render import StereoRenderer
 from host.vision.cameras import load_cameras, save_cameras
-from tests.conftest import run_module
 
 ROOT = Path(__file__).resolve().parents[1]
 GEOMETRY = load_geometry(ROOT / "examples" / "paper-rig.yaml")
@@ -118,7 +118,7 @@ def test_register_across_processes_on_a_loopback_bus(remote_url, tmp_path):
     import signal
     import time
 
-    from tests.conftest import start_module
+    from harness.processes import start_module
 
     save_cameras(in_left_camera_frame(TRUTH), tmp_path / "cameras.yaml")
     poses = tmp_path / "poses.csv"

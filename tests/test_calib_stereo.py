@@ -22,8 +22,8 @@ from calibration.render import RenderNoise, default_stereo_pair, render_stereo_v
 from calibration.stereo import calibrate_stereo
 from common.errors import InputError
 from common.files import to_plain
+from harness.processes import run_module
 from host.vision.cameras import load_cameras
-from tests.conftest import run_module
 
 ROOT = Path(__file__).resolve().parents[1]
 CAMERAS = default_stereo_pair()

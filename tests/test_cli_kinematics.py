@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from common.cli import join_negative_values
+from harness.processes import PAPER_RIG, run_module
 from host.kinematics import POSE_AXES, extensions, leg_lengths
-from tests.conftest import PAPER_RIG, run_module
 
 POSE = [-0.1, 0.02, -0.03, 0.01, -0.05, 0.1]
 POSE_TEXT = ",".join(str(v) for v in POSE)

@@ -9,8 +9,8 @@ import pytest
 import yaml
 
 from common.errors import InputError
+from harness.processes import PAPER_RIG, run_module
 from host.geometry import load_geometry, save_geometry, six_six_layout
-from tests.conftest import PAPER_RIG, run_module
 
 
 def write(tmp_path, data, name="rig.yaml"):

@@ -140,8 +140,8 @@ def test_fk_inverts_ik_from_home(geometry, pose):
 @settings(max_examples=60, deadline=None)
 @given(poses, st.lists(st.floats(-1, 1), min_size=6, max_size=6))
 def test_fk_warm_start_from_neighbour_converges_in_few_iterations(pose, nudge):
+    from harness.processes import PAPER_RIG
     from host.geometry import load_geometry
-    from tests.conftest import PAPER_RIG
 
     geometry = load_geometry(PAPER_RIG)
     neighbour = pose + np.array(nudge) * [0.001, 0.001, 0.001, 0.001, 0.001, 0.001]  # 1 mm / 1 mrad away

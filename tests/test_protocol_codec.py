@@ -22,7 +22,7 @@ from protocol import (
     dbcgen,
     default_codec,
 )
-from protocol.e2e import e2e_crc
+from protocol.crc import e2e_crc
 from protocol.enums import fault_code, fault_from_code
 
 CODEC = default_codec()

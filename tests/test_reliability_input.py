@@ -18,11 +18,11 @@ from calibration.dataset import COLUMNS, format_dataset, read_dataset
 from calibration.geometry_fit import check_identifiable, check_plausible
 from calibration.synthetic import synthetic_dataset
 from common.errors import InputError
+from harness.processes import REPO, run_module
 from host.geometry import load_geometry
 from host.packaged import paper_cameras, paper_rig
 from host.trajectory import load_trajectory
 from host.vision.cameras import load_cameras
-from tests.conftest import REPO, run_module
 
 RIG = yaml.safe_load(paper_rig().read_text())
 CAMS = yaml.safe_load(paper_cameras().read_text())

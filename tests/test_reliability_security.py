@@ -15,12 +15,13 @@ import pytest
 
 from common.canbus import open_bus
 from common.errors import InputError
-from firmware_sim.node import PARAMETERS, WRITE_RANGES
+from firmware_sim.node import PARAMETERS
+from harness.direct import NODE, LoneNode
+from harness.processes import REPO
 from protocol import NodeState, Param, ParamResult, default_codec
-from tests.conftest import REPO
-from tests.test_reliability_fuzz import NODE, FuzzNode
+from protocol.params import WRITE_BOUNDS
 
-SOURCES = sorted(p for top in ("common", "host", "firmware_sim", "protocol", "calibration", "benchmarks", "tests")
+SOURCES = sorted(p for top in ("common", "harness", "host", "firmware_sim", "protocol", "calibration", "benchmarks", "tests")
                  for p in (REPO / top).rglob("*.py"))
 LOOPBACK = {"127.0.0.1", "localhost", "::1"}
 #: Calls that open a listening socket, and the argument position of the host to bind.
@@ -110,7 +111,7 @@ def test_no_pickle_eval_or_unsafe_yaml():
 CODEC = default_codec()
 
 
-def _write(fuzz: FuzzNode, param: Param, value: float, raw_value: bytes | None = None):
+def _write(fuzz: LoneNode, param: Param, value: float, raw_value: bytes | None = None):
     """Send a parameter write (value as float32, or raw 4 bytes) and return the reply or None."""
     replies = []
     fuzz.runtime.bus.send = replies.append
@@ -127,7 +128,7 @@ def _write(fuzz: FuzzNode, param: Param, value: float, raw_value: bytes | None =
 
 
 def _outside(param: Param) -> list[float]:
-    low, high = WRITE_RANGES[param]
+    _, low, high = WRITE_BOUNDS[param]
     span = high - low
     return [low - max(1e-6, abs(low) * 1e-3), high + max(1e-6, abs(high) * 1e-3), low - span, high * 10 + 1,
             -1e6, 1e6, 0.0 if low > 0 else -0.6]
@@ -135,7 +136,7 @@ def _outside(param: Param) -> list[float]:
 
 @pytest.mark.parametrize("param", list(Param), ids=lambda p: p.name)
 def test_parameter_write_outside_its_bounds_is_refused(param):
-    fuzz = FuzzNode(enabled=False)
+    fuzz = LoneNode(enabled=False)
     assert fuzz.node.state is NodeState.DISABLED
     before = fuzz.node.config
     for value in _outside(param):
@@ -148,10 +149,10 @@ def test_parameter_write_outside_its_bounds_is_refused(param):
         assert fuzz.node.config == before
     section, field = PARAMETERS[param]
     default = getattr(getattr(before, section), field)
-    assert WRITE_RANGES[param][0] <= default <= WRITE_RANGES[param][1]  # the defaults are within the bounds
+    assert WRITE_BOUNDS[param][1] <= default <= WRITE_BOUNDS[param][2]  # the defaults are within the bounds
 
 
 def test_parameter_write_within_bounds_is_applied():
-    fuzz = FuzzNode(enabled=False)
+    fuzz = LoneNode(enabled=False)
     reply = _write(fuzz, Param.HOST_HEARTBEAT_TIMEOUT, 0.5)
     assert reply.signals["result"] is ParamResult.OK and fuzz.node.config.timing.host_heartbeat_timeout == 0.5

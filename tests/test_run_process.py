@@ -10,11 +10,11 @@ import time
 import can
 import numpy as np
 
+from harness.processes import run_module, start_module
 from host.geometry import save_geometry
 from host.packaged import paper_cameras, paper_rig
 from host.sim.rig import perturbed_geometry
 from host.telemetry.csvlog import read_telemetry
-from tests.conftest import run_module, start_module
 
 
 def bench(remote_url, tmp_path, *run_args):

@@ -10,6 +10,7 @@ import numpy as np
 from common.cli import print_json
 from common.errors import StewartError
 from host.cliutil import format_pose, parse_pose, pose_to_dict
+from protocol.frames import SYNC_RATE
 
 NAME = "run"
 DEFAULT_HOLD = 2.0  # s at the target pose
@@ -64,7 +65,7 @@ def handle(args) -> int:
         StopRequested,
         StopSignals,
     )
-    from host.loop.link import LinkManager, LockstepClock, WallClock, describe_faults
+    from host.loop.link import LinkManager, LockstepClock, WallClock
     from host.sim.rig import PoseFromExtensions
     from host.telemetry.canlog import open_can_log
     from host.telemetry.csvlog import TelemetryCsv
@@ -77,6 +78,7 @@ def handle(args) -> int:
     from host.vision.feed import LockstepVision, ProcessVision
     from host.vision.meter import PoseMeter
     from host.vision.sources import open_camera_source, parse_camera_spec
+    from protocol.enums import describe_faults
 
     geometry = load_geometry(args.geometry)
     cameras = load_cameras(args.cameras)
@@ -84,8 +86,8 @@ def handle(args) -> int:
     target = parse_pose(args.pose) if args.pose else None
     if not args.hold >= 0:
         raise InputError(f"--hold: must be >= 0 s, got {args.hold}")
-    if not 0 < args.camera_rate <= 200:
-        raise InputError(f"--camera-rate: must be in (0, 200] Hz, got {args.camera_rate}")
+    if not 0 < args.camera_rate <= SYNC_RATE:
+        raise InputError(f"--camera-rate: must be in (0, {SYNC_RATE:g}] Hz, got {args.camera_rate}")
     camera_kind, camera_argument = parse_camera_spec(args.camera)
     # sim:T: a bad true-geometry file is bad input, found before the bus opens
     true_geometry = load_geometry(camera_argument) if camera_kind == "sim" else None
@@ -113,7 +115,7 @@ def handle(args) -> int:
                 truth = PoseFromExtensions(true_geometry) if simulated else None
                 source = open_camera_source(args.camera, cameras=cameras,
                                             pose_provider=lambda: (truth(manager.extensions()), manager.clock.now()))
-                vision = LockstepVision(source, PoseMeter(geometry, cameras), max(1, round(200 / args.camera_rate)))
+                vision = LockstepVision(source, PoseMeter(geometry, cameras), max(1, round(SYNC_RATE / args.camera_rate)))
             else:
                 vision = ProcessVision(args.camera, args.geometry, args.cameras,
                                        min_period=1.0 / args.camera_rate if simulated else 0.0)

@@ -12,6 +12,7 @@ from common.cli import print_json
 from common.errors import InputError
 from host.geometry import load_geometry
 from host.packaged import paper_cameras, paper_rig
+from protocol.frames import SYNC_RATE
 
 MANUFACTURING_ERROR_MM = 2.0  # host.simulation.MANUFACTURING_ERROR, without importing the simulator for --help
 
@@ -58,8 +59,8 @@ def handle(args) -> int:
     nominal = load_geometry(args.geometry or paper_rig())
     true = load_geometry(args.true_geometry) if args.true_geometry else perturbed_geometry(nominal, args.seed)
     cameras = load_cameras(args.cameras or paper_cameras())
-    if not 0 < args.camera_rate <= 200:
-        raise InputError(f"--camera-rate: must be in (0, 200] Hz, got {args.camera_rate}")
+    if not 0 < args.camera_rate <= SYNC_RATE:
+        raise InputError(f"--camera-rate: must be in (0, {SYNC_RATE:g}] Hz, got {args.camera_rate}")
     run_directory = make_run_directory(Path(args.out), "sim")
     settings = ExperimentSettings(camera_rate=args.camera_rate, plots=not args.no_plots)
     print(f"stewart-host sim: run directory {run_directory}", file=sys.stderr)

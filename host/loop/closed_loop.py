@@ -21,6 +21,7 @@ from host.geometry import Geometry
 from host.kinematics import extensions, jacobian
 from host.loop.correction import CorrectorSettings, PoseCorrector, pose_error
 from host.loop.link import CONTROL_PERIOD, LinkManager
+from protocol.enums import name_of
 
 #: Largest extension change per control period the loop will command (m): 0.25 m/s.
 MAX_SETPOINT_STEP = 0.25 * CONTROL_PERIOD
@@ -150,13 +151,13 @@ class ClosedLoop:
                     commanded, ext = desired_all[k], np.asarray(result.last_extensions or self.manager.extensions())
                 if self.telemetry is not None:
                     self.telemetry.write(times[k], desired_all[k], measured, commanded, self.corrector.applied, ext,
-                                         [views[n].position for n in nodes], [_state_name(views[n].state) for n in nodes],
+                                         [views[n].position for n in nodes], [name_of(views[n].state) for n in nodes],
                                          true=true_pose)
                 if measured is not None:
                     last_error = pose_error(desired_all[k], measured)
                 if self.status_line is not None:
                     elapsed = max(clock.now() - start, 1e-9)  # clock time: simulated in lockstep
-                    self.status_line.update([_state_name(views[n].state) for n in nodes],
+                    self.status_line.update([name_of(views[n].state) for n in nodes],
                                             float(np.linalg.norm(last_error[:3])), float(np.linalg.norm(last_error[3:])),
                                             {"sync": k / elapsed, "vision": result.measurements / elapsed},
                                             t=float(times[k]))
@@ -206,7 +207,3 @@ def _sleep_until(deadline: float) -> None:
             return
         if left > 0.0005:
             time.sleep(left - 0.0004)
-
-
-def _state_name(state) -> str:
-    return state.name if state is not None and hasattr(state, "name") else "?"

@@ -30,9 +30,10 @@ from protocol import (
     ProtocolError,
     default_codec,
 )
+from protocol.enums import describe_faults, name_of
+from protocol.frames import HOST_HEARTBEAT_PERIOD, NODE_IDS, NODE_TO_HOST, SYNC_PERIOD
 
-CONTROL_PERIOD = 0.005  # s, 200 Hz SYNC
-HEARTBEAT_PERIOD = 0.100  # s, host heartbeat
+CONTROL_PERIOD = SYNC_PERIOD  # s, the host's SYNC (200 Hz)
 NODE_HEARTBEAT_TIMEOUT = 0.300  # s without a node heartbeat -> node lost
 MISSED_REPLIES_LIMIT = 3  # consecutive SYNCs without a node's status -> node lost
 
@@ -109,7 +110,7 @@ class LinkManager:
     def __init__(
         self,
         bus: can.BusABC,
-        node_ids: Sequence[int] = (1, 2, 3, 4, 5, 6),
+        node_ids: Sequence[int] = NODE_IDS,
         clock: WallClock | LockstepClock | None = None,
         listeners: Iterable[can.Listener] = (),
         reply_timeout: float | None = None,
@@ -137,15 +138,15 @@ class LinkManager:
 
     # -- frames in ------------------------------------------------------------------------
 
-    def _on_message(self, msg: can.Message) -> None:
+    def receive(self, msg: can.Message) -> None:
+        """Take one received frame (the Notifier calls this; a synchronous test bus may too)."""
         try:
             frame = self.codec.decode(msg)
         except ProtocolError as error:
             if error.reason != "unknown_id" or msg.arbitration_id >= 0x080:
                 self.receiver.reject(error)
             return
-        if frame.node not in self.nodes or frame.kind in ("setpoint", "sync", "command", "param_request",
-                                                            "host_heartbeat", "estop"):
+        if frame.node not in self.nodes or frame.kind not in NODE_TO_HOST:
             return  # another host's frames, or our own echoed back
         if not self.receiver.check(frame):
             return
@@ -214,7 +215,7 @@ class LinkManager:
         """One control period: heartbeat when due, setpoints (extension m, velocity m/s per
         node, in node order), SYNC, status replies, health check."""
         now = self.clock.now()
-        if now - self._last_heartbeat_sent >= HEARTBEAT_PERIOD - 1e-9:
+        if now - self._last_heartbeat_sent >= HOST_HEARTBEAT_PERIOD - 1e-9:
             self._send(self.codec.encode("host_heartbeat", None, version=self.codec.version,
                                          counter=self._heartbeat_counter))
             self._heartbeat_counter = (self._heartbeat_counter + 1) % 256
@@ -245,9 +246,9 @@ class LinkManager:
         now = self.clock.now()
         for view in self.nodes.values():
             if view.state == NodeState.FAULT or view.faults:
-                raise BusFault(f"node {view.node}: fault {describe_faults(view.faults)} (state {_name(view.state)})")
+                raise BusFault(f"node {view.node}: fault {describe_faults(view.faults)} (state {name_of(view.state)})")
             if self._expect_enabled and view.state not in (None, NodeState.ENABLED, NodeState.HOMING):
-                raise BusFault(f"node {view.node}: in {_name(view.state)} while enabled (rebooted, or stopped "
+                raise BusFault(f"node {view.node}: in {name_of(view.state)} while enabled (rebooted, or stopped "
                                "on its own)")
             if view.missed_replies >= MISSED_REPLIES_LIMIT:
                 raise BusFault(f"node {view.node}: no status for {view.missed_replies} SYNC periods (node silent)")
@@ -357,17 +358,7 @@ class _Receiver(can.Listener):
         self.manager = manager
 
     def on_message_received(self, msg: can.Message) -> None:
-        self.manager._on_message(msg)
+        self.manager.receive(msg)
 
     def on_error(self, exc: Exception) -> None:
         """A receive error (adapter gone): the health check will see the silence."""
-
-
-def _name(state) -> str:
-    return state.name if isinstance(state, NodeState) else str(state)
-
-
-def describe_faults(faults: Fault) -> str:
-    """'FOLLOWING_ERROR|SETPOINT_TIMEOUT' or 'none'."""
-    names = [f.name for f in Fault if f in faults and f.name]
-    return "|".join(names) if names else "none"

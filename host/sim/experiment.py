@@ -32,6 +32,7 @@ from host.vision.cameras import StereoCameras
 from host.vision.feed import LockstepVision
 from host.vision.meter import PoseMeter
 from host.vision.sources import SimulatedCameras
+from protocol.frames import SYNC_RATE
 
 RUNS = (("open_loop", False), ("closed_loop", True))
 
@@ -65,7 +66,7 @@ def run_experiment(nominal: Geometry, true: Geometry, cameras: StereoCameras, ru
     started = time.perf_counter()
     trajectory = concatenate(hold(np.zeros(6), settings.preroll), paper_trajectory(settings.duration))
     check_motion(nominal, trajectory)
-    every = max(1, round(200.0 / settings.camera_rate))
+    every = max(1, round(SYNC_RATE / settings.camera_rate))
     errors, measurements, failures, simulated = {}, {}, {}, 0.0
     can_log = open_can_log(run_directory / "can.log", channel="vcan0")
     try:

@@ -1,0 +1,115 @@
+"""A synchronous in-process CAN bus and a rig on it: six lockstep firmware nodes and the
+host's LinkManager, with every frame handed over inside `send` (no receive thread), so no
+thread timing can change a result."""
+
+from __future__ import annotations
+
+import threading
+
+import can
+
+from firmware_sim import FirmwareRuntime
+from host.loop.link import LinkManager, LockstepClock
+from protocol import Command, default_codec
+
+CODEC = default_codec()
+#: The node a LoneNode hosts.
+NODE = 3
+
+
+class DirectBus(can.BusABC):
+    """One end of a synchronous in-process CAN bus: `send` delivers the frame at once to the
+    `deliver` callback (that end's receiver) of every other end of `hub`, in the sender's
+    thread. `gone` = the adapter has vanished: send raises can.CanError, as it does after
+    `shutdown()`. `filter(msg)` (optional) returns the frames to deliver instead of msg
+    (none: lost; two: duplicated; a held one later: delayed or reordered)."""
+
+    def __init__(self, hub: list, deliver=None) -> None:
+        self.hub, self.deliver = hub, deliver
+        self.gone = False
+        self.filter = None
+        self._closed = threading.Event()
+        hub.append(self)
+        super().__init__(channel="direct")
+        self.channel_info = "direct"
+
+    def send(self, msg: can.Message, timeout=None) -> None:
+        if self.gone or self._closed.is_set():
+            raise can.CanOperationError("adapter vanished (bus-off or unplugged)")
+        frames = self.filter(msg) if self.filter is not None else (msg,)
+        for frame in frames:
+            for end in self.hub:
+                if end is not self and end.deliver is not None:
+                    end.deliver(frame)
+
+    def recv(self, timeout=None):
+        """Nothing ever arrives here (frames are delivered inside send); wait until shut down."""
+        self._closed.wait(timeout)
+        return None
+
+    def _recv_internal(self, timeout):
+        return self.recv(timeout), False
+
+    def shutdown(self) -> None:
+        self._closed.set()
+        super().shutdown()
+
+
+class DirectRig:
+    """Six lockstep firmware nodes and a host LinkManager on one DirectBus pair."""
+
+    def __init__(self, seed: int = 0, firmware_config=None) -> None:
+        hub: list = []
+        self.node_bus = DirectBus(hub)
+        self.host_bus = DirectBus(hub)
+        self.firmware = FirmwareRuntime(self.node_bus, clock="lockstep", seed=seed, config=firmware_config)
+        self.node_bus.deliver = self.firmware.on_message_received
+        # every reply arrives inside send(): waiting for a missing one cannot make it come
+        self.manager = LinkManager(self.host_bus, clock=LockstepClock(), reply_timeout=0.0)
+        self.host_bus.deliver = self.manager.receive
+
+    def true_extensions(self) -> list[float]:
+        return [self.firmware.nodes[n].true_extension for n in sorted(self.firmware.nodes)]
+
+    def dropped(self) -> int:
+        """Frames refused so far: by the nodes (codec, alive counter) and by the host."""
+        return sum(node.counters["dropped"] for node in self.firmware.nodes.values()) + self.manager.receiver.dropped
+
+    def close(self) -> None:
+        self.host_bus._closed.set()  # wake the manager's receive thread so the notifier stops at once
+        self.manager.close()
+        self.node_bus.shutdown()
+        self.host_bus.shutdown()
+
+
+class _Sink:
+    """A bus that keeps nothing: what the node sends is not under test here."""
+
+    channel_info = "sink"
+
+    def send(self, msg, timeout=None) -> None:
+        pass
+
+
+class LoneNode:
+    """One firmware node (id NODE) in lockstep on a bus that keeps nothing, driven frame by frame
+    like the host would (fuzzing, parameter-write tests)."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.runtime = FirmwareRuntime(_Sink(), node_ids=(NODE,), clock="lockstep")
+        self.node = self.runtime.nodes[NODE]
+        self._alive = 0
+        self.runtime.advance(60)  # boot
+        self.heartbeat()
+        if enabled:
+            self.deliver(CODEC.encode("command", NODE, command=Command.ENABLE, sequence=1))
+            self.sync()
+
+    def deliver(self, msg: can.Message) -> None:
+        self.runtime.on_message_received(msg)
+
+    def heartbeat(self) -> None:
+        self.deliver(CODEC.encode("host_heartbeat", None, version=CODEC.version, counter=0))
+
+    def sync(self) -> None:
+        self.deliver(CODEC.encode("sync", None, tick=1))
