@@ -23,22 +23,17 @@ def open_loop_error(planning: Geometry, truth: Geometry, duration: float = 20.0,
     with `planning` (firmware_sim nodes in lockstep, as `stewart-host sim`)."""
     from host.kinematics import forward_kinematics
     from host.loop.closed_loop import ClosedLoop, LoopSettings
-    from host.loop.link import LinkManager, LockstepClock
-    from host.sim.rig import SimulatedRig
+    from host.loop.session import RigSession, RigTarget
     from host.trajectory import lead_in, paper_trajectory
 
-    with SimulatedRig(truth, seed) as rig:
-        manager = LinkManager(rig.host_bus, clock=LockstepClock())
-        try:
-            manager.bring_up()
-            manager.enable()
-            here = forward_kinematics(planning, planning.leg_length_at_zero + np.array(manager.extensions())).pose
-            trajectory = lead_in(here, paper_trajectory(duration))
-            loop = ClosedLoop(manager, planning, None, truth=rig.true_pose, settings=LoopSettings(closed_loop=False))
-            result = loop.run(trajectory, record_from=trajectory.lead_time)
-            manager.controlled_stop()
-        finally:
-            manager.close()
+    with RigSession(RigTarget(simulated=truth, seed=seed)) as session:
+        manager = session.manager
+        manager.enable()
+        here = forward_kinematics(planning, planning.leg_length_at_zero + np.array(manager.extensions())).pose
+        trajectory = lead_in(here, paper_trajectory(duration))
+        loop = ClosedLoop(manager, planning, None, truth=session.rig.true_pose, settings=LoopSettings(closed_loop=False))
+        result = loop.run(trajectory, record_from=trajectory.lead_time)
+        manager.controlled_stop()
     return np.mean(np.abs(result.true_errors), axis=0)
 
 

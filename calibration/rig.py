@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 
-from common.errors import InputError, JobError, StewartError
+from common.errors import InputError, JobError
 from host.geometry import Geometry
 from host.kinematics import forward_kinematics
 from protocol.frames import SYNC_PERIOD, SYNC_RATE
@@ -180,62 +180,32 @@ def visit_settings(args) -> VisitSettings:
 
 #: Seconds of idle SYNC and heartbeats between planning a tour and enabling the legs.
 REVIVE_TIME = 0.2
-#: Seconds the legs may take to report their extensions after bring-up.
-STATUS_TIMEOUT = 2.0
-#: Seconds a vision child process may take to deliver its first pose.
-VISION_START_TIMEOUT = 30.0
+
+
+def camera_spec(args):
+    """The --camera spec, or with --sim and no --camera the simulated cameras of that rig."""
+    from host.vision.sources import parse_camera_spec
+
+    if args.camera:
+        return parse_camera_spec(args.camera)
+    if args.sim:
+        return parse_camera_spec(f"sim:{args.sim}")
+    raise InputError("--camera: needed with --can (opencv:I,J, files:DIR or sim:T)")
 
 
 @contextlib.contextmanager
-def rig_session(args, meter, render_cameras, seed: int = 0, files: tuple[str, str] | None = None):
-    """(manager, vision feed, stop signals) for the rig the options name, the nodes up (run_tour
-    enables and disables them).
-
-    Vision: in lockstep (--sim, --lockstep) measured in step with SYNC by `meter` (a
-    host.vision.PoseMeter); in real time in a child process from `files` (geometry, cameras),
-    so image processing never holds up the SYNC loop, or, without `files` (the caller needs
-    the markers, not just the pose), in a thread with `meter`. `render_cameras`: the cameras a
-    simulated camera source (sim:T) renders with. On leaving: the legs disabled, or stopped in
-    a controlled way after an error, and the bus, nodes and cameras shut down."""
-    from common.canbus import open_bus
+def rig_session(args, meter, true_cameras=None, seed: int = 0, files: tuple[str, str] | None = None):
+    """(manager, vision feed, stop signals) for the rig the options name, the nodes up and the
+    cameras started (host.loop.session.RigSession; run_tour enables and disables the legs).
+    `true_cameras`: where simulated cameras really are (default: `meter`'s cameras); `files`
+    (geometry, cameras paths): in real time, vision in a child process; without them (the
+    caller needs the markers, not just the pose) in a thread with `meter`."""
     from host.geometry import load_geometry
-    from host.loop.closed_loop import StopSignals
-    from host.loop.link import LinkManager, LockstepClock, WallClock
-    from host.sim.rig import PoseFromExtensions, SimulatedRig
-    from host.vision.feed import LockstepVision, ProcessVision, ThreadedVision
-    from host.vision.sources import open_camera_source
+    from host.loop.session import RigSession, RigTarget
 
-    camera = args.camera or (f"sim:{args.sim}" if args.sim else None)
-    if camera is None:
-        raise InputError("--camera: needed with --can (opencv:I,J, files:DIR or sim:T)")
-    simulated = camera.startswith("sim:")
-    lockstep = args.lockstep or bool(args.sim)
-    with contextlib.ExitStack() as stack:
-        if args.sim:
-            bus = stack.enter_context(SimulatedRig(load_geometry(args.sim), seed=seed)).host_bus
-        else:
-            bus = open_bus(args.can, args.interface)
-            stack.callback(bus.shutdown)
-        manager = LinkManager(bus, clock=LockstepClock() if lockstep else WallClock())
-        stack.callback(manager.close)
-        stop = stack.enter_context(StopSignals())
-        manager.bring_up(clear_faults=args.clear_faults)
-        if not manager.idle_until(lambda: np.all(np.isfinite(manager.extensions())), timeout=STATUS_TIMEOUT):
-            raise JobError(f"no extensions reported by the legs within {STATUS_TIMEOUT:g} s of bring-up")
-        pace = 1.0 / args.camera_rate if simulated else 0.0
-        if files is not None and not lockstep:
-            vision = ProcessVision(camera, files[0], files[1], min_period=pace)
-            stack.callback(vision.close)
-            vision.wait_for_first_pose(manager, camera, VISION_START_TIMEOUT)
-        else:
-            truth = PoseFromExtensions(load_geometry(camera[4:])) if simulated else None
-            source = open_camera_source(camera, cameras=render_cameras,
-                                        pose_provider=lambda: (truth(manager.extensions()), manager.clock.now()))
-            vision = (LockstepVision(source, meter, max(1, round(SYNC_RATE / args.camera_rate))) if lockstep
-                      else ThreadedVision(source, meter, min_period=pace))
-            stack.callback(vision.close)
-        try:
-            yield manager, vision, stop
-        except StewartError:
-            manager.controlled_stop()
-            raise
+    camera = camera_spec(args)
+    target = RigTarget(args.can, args.interface, lockstep=args.lockstep,
+                       simulated=load_geometry(args.sim) if args.sim else None, seed=seed)
+    with RigSession(target, clear_faults=args.clear_faults) as session:
+        vision = session.open_vision(camera, meter, args.camera_rate, files=files, true_cameras=true_cameras)
+        yield session.manager, vision, session.stop

@@ -110,7 +110,7 @@ class FaultyCamera:
     def read(self) -> StereoFrame:
         self.reads += 1
         if self.mode == "freeze" and self._last is not None:
-            timestamp = self.source._provider()[1]
+            timestamp = self.source.pose_now()[1]
             return StereoFrame(timestamp, self._last.left, self._last.right)
         source = self.mode if self.mode not in (None, "drop", "freeze") else self.source
         frame = source.read()

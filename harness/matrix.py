@@ -35,13 +35,13 @@ from host.geometry import load_geometry
 from host.loop.closed_loop import ClosedLoop, LoopSettings, StopSignals
 from host.loop.link import CONTROL_PERIOD
 from host.packaged import paper_cameras, paper_rig
-from host.sim.render import RenderOptions, StereoRenderer
+from host.sim.cameras import SimulatedCameras
+from host.sim.render import RenderOptions
 from host.sim.rig import PoseFromExtensions, perturbed_geometry
 from host.trajectory import check_motion, concatenate, hold, point_to_point
 from host.vision.cameras import load_cameras
 from host.vision.feed import LockstepVision
 from host.vision.meter import PoseMeter
-from host.vision.sources import SimulatedCameras
 from protocol import NodeState
 
 NOMINAL = load_geometry(paper_rig())
@@ -80,8 +80,8 @@ class Bench:
         self.raised_at: float | None = None
         self.vision = None
         if vision:
-            renderer = StereoRenderer(TRUE, CAMERAS, seed=seed, options=render_options)
-            self.camera = FaultyCamera(SimulatedCameras(renderer, self.pose_now))
+            self.camera = FaultyCamera(SimulatedCameras(TRUE, CAMERAS, self.rig.true_extensions, self.manager.clock.now,
+                                                        seed, render_options))
             self.vision = LockstepVision(self.camera, PoseMeter(NOMINAL, CAMERAS), every=4)
         self._cycle = self.manager.cycle
         self.manager.cycle = self._recorded_cycle
@@ -409,7 +409,7 @@ def vision_options(name: str, options: RenderOptions) -> Row:
     (a marker hidden, reflection blobs)."""
     bench = Bench(vision=True)
     try:
-        other = SimulatedCameras(StereoRenderer(TRUE, CAMERAS, seed=2, options=options), bench.pose_now)
+        other = SimulatedCameras(TRUE, CAMERAS, bench.rig.true_extensions, bench.manager.clock.now, 2, options)
         errors = []
         original = bench.vision.meter.measure
 

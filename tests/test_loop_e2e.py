@@ -10,14 +10,13 @@ from host.geometry import load_geometry
 from host.loop.closed_loop import ClosedLoop, LoopSettings, VisionLost
 from host.loop.link import BusFault, LinkManager, LockstepClock
 from host.packaged import paper_cameras, paper_rig
+from host.sim.cameras import SimulatedCameras
 from host.sim.experiment import ExperimentSettings, run_experiment
-from host.sim.render import StereoRenderer
 from host.sim.rig import SimulatedRig, perturbed_geometry
 from host.trajectory import concatenate, hold, paper_trajectory
 from host.vision.cameras import load_cameras
 from host.vision.feed import LockstepVision
 from host.vision.meter import PoseMeter
-from host.vision.sources import SimulatedCameras
 from protocol import NodeState
 
 NOMINAL = load_geometry(paper_rig())
@@ -57,7 +56,7 @@ def rig():
         manager = LinkManager(rig.host_bus, clock=LockstepClock())
         manager.bring_up()
         manager.enable()
-        source = Blinded(SimulatedCameras(StereoRenderer(TRUE, CAMERAS, seed=1), lambda: (rig.true_pose(), manager.clock.now())))
+        source = Blinded(SimulatedCameras(TRUE, CAMERAS, rig.true_extensions, manager.clock.now, seed=1))
         rig.manager, rig.source = manager, source
         yield rig
         manager.close()

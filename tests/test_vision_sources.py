@@ -8,15 +8,17 @@ import pytest
 
 from common.errors import InputError, JobError
 from host.geometry import load_geometry
+from host.kinematics import extensions_batch
+from host.sim.cameras import SimulatedCameras
 from host.sim.render import StereoRenderer
 from host.vision.cameras import load_cameras
 from host.vision.meter import PoseMeter
 from host.vision.sources import (
+    CameraContext,
     EndOfFrames,
     FileCameras,
     FrameRecorder,
     OpenCVCameras,
-    SimulatedCameras,
     StereoFrame,
     open_camera_source,
     read_image,
@@ -75,14 +77,15 @@ def test_replayed_frames_measure_like_live_ones(tmp_path):
     np.testing.assert_array_equal(meter.measure(replayed.left, replayed.right).pose, live)
 
 
-def test_simulated_cameras_render_the_provided_pose():
+def test_simulated_cameras_render_the_rig_at_its_extensions():
     calls = []
 
-    def provider():
+    def extensions():
         calls.append(1)
-        return POSE, 12.5
+        return extensions_batch(GEOMETRY, POSE[None])[0]
 
-    source = open_camera_source(f"sim:{GEOMETRY_FILE}", cameras=CAMERAS, pose_provider=provider)
+    context = CameraContext(cameras=CAMERAS, extensions=extensions, clock=lambda: 12.5)
+    source = open_camera_source(f"sim:{GEOMETRY_FILE}", context)
     assert isinstance(source, SimulatedCameras)
     frame = source.read()
     assert frame.timestamp == 12.5 and calls == [1]
@@ -91,13 +94,14 @@ def test_simulated_cameras_render_the_provided_pose():
 
 
 @pytest.mark.parametrize("spec, message", [
-    ("webcam:0", "expected opencv:I,J, files:DIR or sim:T"),
+    ("webcam:0", "expected opencv:I,J or files:DIR or sim:T"),
     ("opencv:0", "expected opencv:I,J with two device numbers"),
     ("opencv:a,b", "expected opencv:I,J"),
     ("files:", "expected files:DIR"),
     ("files:/nonexistent/dir", "not a directory"),
     ("sim:", "expected sim:T"),
     ("sim:examples/paper-rig.yaml", "need a cameras file"),
+    ("sim:/nonexistent.yaml", "file not found"),
 ])
 def test_bad_specs_are_input_errors(spec, message):
     with pytest.raises(InputError, match=message):

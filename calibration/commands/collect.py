@@ -68,7 +68,7 @@ def handle(args) -> int:
     done = completed_rows(plan, existing, args.out)
     if len(done):
         _log(f"resuming {args.out}: {len(done)} of {len(plan)} poses already recorded")
-    session = rig_session(args, PoseMeter(geometry, cameras), cameras, seed=args.seed, files=(args.geometry, args.cameras))
+    session = rig_session(args, PoseMeter(geometry, cameras), seed=args.seed, files=(args.geometry, args.cameras))
     with session as (manager, vision, stop):
         result = collect(manager, geometry, plan, vision, args.out, existing, settings, log=_log, stop_signals=stop)
     summary = {"rows": int(len(result.table)), "collected": result.collected,

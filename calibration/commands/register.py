@@ -17,7 +17,13 @@ from calibration.register import (
     provisional_meter,
     registered_cameras,
 )
-from calibration.rig import add_rig_arguments, rig_session, run_tour, visit_settings
+from calibration.rig import (
+    add_rig_arguments,
+    camera_spec,
+    rig_session,
+    run_tour,
+    visit_settings,
+)
 from common.cli import print_json
 from common.errors import InputError, JobError
 from common.files import read_csv_table
@@ -91,9 +97,8 @@ def recorded_pairs(args, cameras, count: int) -> list:
 def drive(args, geometry, cameras, poses: np.ndarray) -> np.ndarray:
     """(K, N, 3) mean marker centres (cameras' frame) measured at each pose the rig is driven to."""
     settings = visit_settings(args)
-    camera = args.camera or (f"sim:{args.sim}" if args.sim else "")
     render = None
-    if camera.startswith("sim:"):
+    if camera_spec(args).simulated:
         if not args.render_cameras:
             raise InputError("--render-cameras: simulated cameras need their true placement in the base frame")
         render = load_cameras(args.render_cameras)

@@ -10,11 +10,11 @@ import numpy as np
 from common.cli import print_json
 from common.errors import StewartError
 from host.cliutil import format_pose, parse_pose, pose_to_dict
+from host.vision.sources import camera_kinds_help
 from protocol.frames import SYNC_RATE
 
 NAME = "run"
 DEFAULT_HOLD = 2.0  # s at the target pose
-VISION_START_TIMEOUT = 20.0  # s for the cameras to deliver a first pose before anything moves
 
 
 def register(sub) -> None:
@@ -34,9 +34,7 @@ def register(sub) -> None:
                         "kvaser, vector, slcan, gs_usb, remote, virtual, ... (default: python-can's config / CAN_INTERFACE)")
     parser.add_argument("--geometry", required=True, metavar="G", help="geometry the host plans with (nominal or calibrated)")
     parser.add_argument("--cameras", required=True, metavar="C", help="stereo cameras file (stewart-calib stereo/register)")
-    parser.add_argument("--camera", required=True, metavar="SRC",
-                        help="opencv:I,J (two capture devices), files:DIR (recorded pairs) or sim:T (cameras simulated "
-                        "from the extensions the nodes report, on a rig of true geometry T)")
+    parser.add_argument("--camera", required=True, metavar="SRC", help=camera_kinds_help())
     target = parser.add_mutually_exclusive_group(required=True)
     target.add_argument("--pose", metavar="x,y,z,alpha,beta,theta", help="target pose relative to home (m, rad)")
     target.add_argument("--trajectory", metavar="F", help="trajectory file (YAML moves/waypoints or CSV t,x,..,theta)")
@@ -55,18 +53,12 @@ def register(sub) -> None:
 
 
 def handle(args) -> int:
-    from common.canbus import open_bus, prepare_realtime
+    from common.canbus import prepare_realtime
     from common.errors import InputError
     from host.geometry import load_geometry
     from host.kinematics import forward_kinematics
-    from host.loop.closed_loop import (
-        ClosedLoop,
-        LoopSettings,
-        StopRequested,
-        StopSignals,
-    )
-    from host.loop.link import LinkManager, LockstepClock, WallClock
-    from host.sim.rig import PoseFromExtensions
+    from host.loop.closed_loop import ClosedLoop, LoopSettings, StopRequested
+    from host.loop.session import RigSession, RigTarget
     from host.telemetry.canlog import open_can_log
     from host.telemetry.csvlog import TelemetryCsv
     from host.telemetry.plots import plot_pose_tracking
@@ -75,9 +67,8 @@ def handle(args) -> int:
     from host.telemetry.summary import write_summary
     from host.trajectory import check_motion, hold, lead_in, load_trajectory
     from host.vision.cameras import load_cameras
-    from host.vision.feed import LockstepVision, ProcessVision
     from host.vision.meter import PoseMeter
-    from host.vision.sources import open_camera_source, parse_camera_spec
+    from host.vision.sources import parse_camera_spec
     from protocol.enums import describe_faults
 
     geometry = load_geometry(args.geometry)
@@ -88,47 +79,36 @@ def handle(args) -> int:
         raise InputError(f"--hold: must be >= 0 s, got {args.hold}")
     if not 0 < args.camera_rate <= SYNC_RATE:
         raise InputError(f"--camera-rate: must be in (0, {SYNC_RATE:g}] Hz, got {args.camera_rate}")
-    camera_kind, camera_argument = parse_camera_spec(args.camera)
-    # sim:T: a bad true-geometry file is bad input, found before the bus opens
-    true_geometry = load_geometry(camera_argument) if camera_kind == "sim" else None
+    camera = parse_camera_spec(args.camera)  # a bad spec or true-geometry file is found before the bus opens
 
     run_directory = make_run_directory(args.log, "run") if args.log else None
     can_log = open_can_log(run_directory / "can.log", channel="can0") if run_directory else None
-    bus = open_bus(args.can, args.interface)
     if not args.lockstep and not prepare_realtime():
         print("stewart-host run: note: no real-time scheduling (not permitted); a loaded machine may delay SYNC",
               file=sys.stderr)
-    manager = LinkManager(bus, clock=LockstepClock() if args.lockstep else WallClock(),
-                          listeners=[can_log] if can_log else [])
-    telemetry = vision = None
+    session = RigSession(RigTarget(args.can, args.interface, lockstep=args.lockstep),
+                         listeners=[can_log] if can_log else [], clear_faults=args.clear_faults)
+    telemetry = None
     outcome: dict = {"pose_desired": None, "pose_measured": None, "extensions": [], "faults": []}
     status = StatusLine(sys.stderr)
     failure: StewartError | None = None
     try:
-        with StopSignals() as stop:
-            manager.bring_up(clear_faults=args.clear_faults)
+        with session:
+            manager = session.manager
             here = forward_kinematics(geometry, geometry.leg_length_at_zero + np.array(manager.extensions())).pose
             trajectory = lead_in(here, goal if goal is not None else hold(target, args.hold))
             check_motion(geometry, trajectory)
-            simulated = camera_kind == "sim"
-            if args.lockstep:
-                truth = PoseFromExtensions(true_geometry) if simulated else None
-                source = open_camera_source(args.camera, cameras=cameras,
-                                            pose_provider=lambda: (truth(manager.extensions()), manager.clock.now()))
-                vision = LockstepVision(source, PoseMeter(geometry, cameras), max(1, round(SYNC_RATE / args.camera_rate)))
-            else:
-                vision = ProcessVision(args.camera, args.geometry, args.cameras,
-                                       min_period=1.0 / args.camera_rate if simulated else 0.0)
-                vision.wait_for_first_pose(manager, args.camera, VISION_START_TIMEOUT, stop)
+            vision = session.open_vision(camera, PoseMeter(geometry, cameras), args.camera_rate,
+                                         files=(args.geometry, args.cameras))
             if run_directory:
                 telemetry = TelemetryCsv(run_directory / "telemetry.csv", has_truth=False)
             loop = ClosedLoop(manager, geometry, vision, telemetry, settings=LoopSettings(closed_loop=not args.open_loop),
                               status_line=status)
             print(f"stewart-host run: moving from {format_pose(here)} ({trajectory.duration:.1f} s)", file=sys.stderr)
-            if stop.received:
-                raise StopRequested(f"{stop.received} received before the legs were enabled: nothing was moved")
+            if session.stop.received:
+                raise StopRequested(f"{session.stop.received} received before the legs were enabled: nothing was moved")
             manager.enable()
-            result = loop.run(trajectory, stop_signals=stop)
+            result = loop.run(trajectory, stop_signals=session.stop)
             manager.disable()
             outcome["pose_desired"] = pose_to_dict(result.last_desired)
             if result.last_measured is not None:
@@ -137,18 +117,16 @@ def handle(args) -> int:
         failure = exc
     finally:
         status.finish()
-        if vision is not None:
-            vision.close()
         if telemetry is not None:
             telemetry.close()
-        outcome["extensions"] = [e if np.isfinite(e) else None for e in manager.extensions()]
-        outcome["faults"] = [f"node {v.node}: {describe_faults(v.faults)}" for v in manager.nodes.values() if v.faults]
-        if failure is not None:
-            outcome["faults"].append(str(failure))
-        manager.close()
-        bus.shutdown()
         if can_log is not None:
             can_log.stop()
+        manager = session.manager
+        if manager is not None:
+            outcome["extensions"] = [e if np.isfinite(e) else None for e in manager.extensions()]
+            outcome["faults"] = [f"node {v.node}: {describe_faults(v.faults)}" for v in manager.nodes.values() if v.faults]
+        if failure is not None:
+            outcome["faults"].append(str(failure))
         if run_directory:
             write_summary(run_directory / "summary.json", outcome)
             if telemetry is not None and telemetry.rows:

@@ -5,7 +5,6 @@ running the paper's trajectory open- and closed-loop and printing the paper's Ta
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 from common.cli import print_json
@@ -48,7 +47,6 @@ def register(sub) -> None:
 def handle(args) -> int:
     # Imported here: the simulator pulls in OpenCV, firmware_sim and matplotlib, which the
     # other sub-commands do not need.
-    from host.loop.closed_loop import StopSignals
     from host.sim.experiment import ExperimentSettings, run_experiment
     from host.sim.rig import perturbed_geometry
     from host.sim.table1 import format_table1
@@ -65,14 +63,12 @@ def handle(args) -> int:
     settings = ExperimentSettings(camera_rate=args.camera_rate, plots=not args.no_plots)
     print(f"stewart-host sim: run directory {run_directory}", file=sys.stderr)
     status = StatusLine(sys.stderr)
-    started = time.perf_counter()
-    with StopSignals() as stop:
-        result = run_experiment(nominal, true, cameras, run_directory, args.seed, settings, status, stop)
+    result = run_experiment(nominal, true, cameras, run_directory, args.seed, settings, status)
     status.finish()
     if args.json:
         print_json({**result.table.to_json(), "run_directory": str(run_directory)})
     else:
         print(format_table1(result.table))
-        print(f"\n{result.simulated_time:.0f} s simulated in {time.perf_counter() - started:.1f} s; "
+        print(f"\n{result.simulated_time:.0f} s simulated in {result.wall_time:.1f} s; "
               f"vision measurements {result.measurements}; telemetry, CAN log and plots in {run_directory}")
     return 0

@@ -10,7 +10,6 @@ log), so the log holds both directions. Time comes from a clock: `WallClock` on 
 from __future__ import annotations
 
 import math
-import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -18,7 +17,6 @@ from typing import Iterable, Sequence
 
 import can
 
-from common.canbus import REALTIME_SWITCH_INTERVAL
 from common.errors import JobError
 from protocol import (
     AckResult,
@@ -118,8 +116,6 @@ class LinkManager:
         self.bus = bus
         self.node_ids = tuple(node_ids)
         self.clock = clock or WallClock()
-        if not self.clock.lockstep:
-            sys.setswitchinterval(REALTIME_SWITCH_INTERVAL)  # see prepare_realtime
         self.codec = default_codec()
         self.sender = E2ESender(self.codec)
         self.receiver = E2EReceiver()
@@ -258,19 +254,26 @@ class LinkManager:
     # -- bring-up and stop ------------------------------------------------------------------
 
     def bring_up(self, timeout: float = 2.0, clear_faults: bool = False) -> None:
-        """Wait (cycling SYNC) until every node has sent a heartbeat with our protocol version
-        and left BOOT; with `clear_faults`, clear latched faults; otherwise a latched fault is
-        reported and nothing is enabled. Timeout in clock seconds."""
+        """Wait (cycling SYNC) until every node has sent a heartbeat with our protocol version,
+        left BOOT and answered a SYNC with a STATUS (so its extension is known); with
+        `clear_faults`, clear latched faults; otherwise a latched fault is reported and
+        nothing is enabled. Timeout in clock seconds; BusFault naming the nodes missing."""
         start = self.clock.now()
         while True:
             views = self.nodes.values()
-            ready = all(v.protocol_version is not None and v.state not in (None, NodeState.BOOT) for v in views)
+            ready = all(v.protocol_version is not None and v.state not in (None, NodeState.BOOT)
+                        and math.isfinite(v.position) for v in views)
             if ready:
                 break
             if self.clock.now() - start > timeout:
                 silent = [v.node for v in views if v.protocol_version is None]
-                raise BusFault(f"bring-up: no heartbeat from node(s) {silent} within {timeout:.1f} s "
-                               "(powered? right bus and bitrate? node ids 1..6?)")
+                booting = [v.node for v in views if v.protocol_version is not None and v.state in (None, NodeState.BOOT)]
+                mute = [v.node for v in views if v.node not in silent + booting and not math.isfinite(v.position)]
+                why = "; ".join(text for text in (
+                    f"no heartbeat from node(s) {silent} (powered? right bus and bitrate? node ids 1..6?)" if silent else "",
+                    f"node(s) {booting} still in BOOT" if booting else "",
+                    f"no STATUS from node(s) {mute} (do they see the SYNC?)" if mute else "") if text)
+                raise BusFault(f"bring-up: {why} within {timeout:.1f} s")
             self._cycle_without_health()
         for view in self.nodes.values():
             if view.protocol_version != self.codec.version:
@@ -328,7 +331,7 @@ class LinkManager:
         raise BusFault("disable: node(s) " + ", ".join(
             str(v.node) for v in self.nodes.values() if v.state != NodeState.DISABLED) + " did not reach DISABLED")
 
-    def controlled_stop(self, setpoint_hold: Sequence[tuple[float, float]] | None = None, timeout: float = 1.0) -> None:
+    def controlled_stop(self, timeout: float = 1.0) -> None:
         """Quick-stop every node (controlled deceleration, no fault latched), keep the SYNC
         cycle going until all report a standstill state or `timeout` (clock s), then disable."""
         self._expect_enabled = False
@@ -343,6 +346,11 @@ class LinkManager:
             if all(v.state in (NodeState.DISABLED, NodeState.FAULT) for v in self.nodes.values()):
                 return
         self.emergency_stop()
+
+    @property
+    def legs_may_move(self) -> bool:
+        """True between enable() and a stop, or while any node reports ENABLED or HOMING."""
+        return self._expect_enabled or any(v.state in (NodeState.ENABLED, NodeState.HOMING) for v in self.nodes.values())
 
     def extensions(self) -> list[float]:
         """The extensions (m) the nodes last reported, in node order."""

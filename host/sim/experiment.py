@@ -19,9 +19,7 @@ import numpy as np
 from host.geometry import Geometry
 from host.loop.closed_loop import ClosedLoop, LoopSettings
 from host.loop.correction import CorrectorSettings
-from host.loop.link import LinkManager, LockstepClock
-from host.sim.render import StereoRenderer
-from host.sim.rig import SimulatedRig
+from host.loop.session import RigSession, RigTarget
 from host.sim.table1 import Table1, table1
 from host.telemetry.canlog import open_can_log
 from host.telemetry.csvlog import TelemetryCsv
@@ -29,10 +27,7 @@ from host.telemetry.plots import plot_error_comparison, plot_pose_tracking
 from host.telemetry.summary import write_summary
 from host.trajectory import check_motion, concatenate, hold, paper_trajectory
 from host.vision.cameras import StereoCameras
-from host.vision.feed import LockstepVision
 from host.vision.meter import PoseMeter
-from host.vision.sources import SimulatedCameras
-from protocol.frames import SYNC_RATE
 
 RUNS = (("open_loop", False), ("closed_loop", True))
 
@@ -60,51 +55,43 @@ class ExperimentResult:
 
 
 def run_experiment(nominal: Geometry, true: Geometry, cameras: StereoCameras, run_directory: Path,
-                   seed: int = 0, settings: ExperimentSettings = ExperimentSettings(), status_line=None,
-                   stop_signals=None) -> ExperimentResult:
+                   seed: int = 0, settings: ExperimentSettings = ExperimentSettings(), status_line=None) -> ExperimentResult:
     """Both runs on one simulated rig; telemetry, CAN log, summary and plots in `run_directory`."""
     started = time.perf_counter()
     trajectory = concatenate(hold(np.zeros(6), settings.preroll), paper_trajectory(settings.duration))
     check_motion(nominal, trajectory)
-    every = max(1, round(SYNC_RATE / settings.camera_rate))
     errors, measurements, failures, simulated = {}, {}, {}, 0.0
     can_log = open_can_log(run_directory / "can.log", channel="vcan0")
     try:
-        with SimulatedRig(true, seed) as rig:
-            manager = LinkManager(rig.host_bus, clock=LockstepClock(), listeners=[can_log])
-            try:
-                manager.bring_up()
-                manager.enable()
-                renderer = StereoRenderer(true, cameras, seed=seed)
-                source = SimulatedCameras(renderer, lambda: (rig.true_pose(), manager.clock.now()))
-                for label, closed in RUNS:
-                    vision = LockstepVision(source, PoseMeter(nominal, cameras), every)
-                    loop_settings = LoopSettings(closed_loop=closed, corrector=settings.corrector)
-                    with TelemetryCsv(run_directory / f"{label}.csv", has_truth=True) as telemetry:
-                        if status_line is not None:
-                            status_line.stream.write(f"{label.replace('_', ' ')}: {trajectory.duration:.0f} s of the paper's trajectory\n")
-                        loop = ClosedLoop(manager, nominal, vision, telemetry, truth=rig.true_pose,
-                                          settings=loop_settings, status_line=status_line)
-                        result = loop.run(trajectory, record_from=settings.preroll, stop_signals=stop_signals)
+        with RigSession(RigTarget(simulated=true, seed=seed), listeners=[can_log]) as session:
+            manager = session.manager
+            manager.enable()
+            for label, closed in RUNS:
+                vision = session.open_vision(None, PoseMeter(nominal, cameras), settings.camera_rate)
+                loop_settings = LoopSettings(closed_loop=closed, corrector=settings.corrector)
+                with TelemetryCsv(run_directory / f"{label}.csv", has_truth=True) as telemetry:
                     if status_line is not None:
-                        status_line.finish()
-                    errors[label] = np.array(result.true_errors)
-                    measurements[label], failures[label] = result.measurements, result.vision_failures
-                    simulated += trajectory.duration
-                manager.controlled_stop()
-            finally:
-                manager.close()
+                        status_line.stream.write(f"{label.replace('_', ' ')}: {trajectory.duration:.0f} s of the paper's trajectory\n")
+                    loop = ClosedLoop(manager, nominal, vision, telemetry, truth=session.rig.true_pose,
+                                      settings=loop_settings, status_line=status_line)
+                    result = loop.run(trajectory, record_from=settings.preroll, stop_signals=session.stop)
+                if status_line is not None:
+                    status_line.finish()
+                errors[label] = np.array(result.true_errors)
+                measurements[label], failures[label] = result.measurements, result.vision_failures
+                simulated += trajectory.duration
+            manager.controlled_stop()
     finally:
         can_log.stop()
     table = table1(errors["open_loop"], errors["closed_loop"])
+    if settings.plots:
+        plot_pose_tracking(run_directory / "closed_loop.csv", run_directory / "closed_loop_tracking.png")
+        plot_error_comparison(run_directory / "open_loop.csv", run_directory / "closed_loop.csv",
+                              run_directory / "error_open_vs_closed.png", since=settings.preroll)
     wall = time.perf_counter() - started
     write_summary(run_directory / "summary.json", {
         **table.to_json(), "seed": seed, "wall_time_s": wall, "simulated_time_s": simulated,
         "vision_measurements": measurements, "vision_failures": failures,
         "nominal_geometry": nominal.source, "true_geometry": true.source,
     })
-    if settings.plots:
-        plot_pose_tracking(run_directory / "closed_loop.csv", run_directory / "closed_loop_tracking.png")
-        plot_error_comparison(run_directory / "open_loop.csv", run_directory / "closed_loop.csv",
-                              run_directory / "error_open_vs_closed.png")
     return ExperimentResult(table, run_directory, wall, simulated, measurements, failures)

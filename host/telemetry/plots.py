@@ -86,13 +86,16 @@ def pose_errors(data: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, st
 
 
 def plot_error_comparison(open_csv: str | os.PathLike, closed_csv: str | os.PathLike,
-                          png_path: str | os.PathLike) -> None:
+                          png_path: str | os.PathLike, since: float = 0.0) -> None:
     """Per-axis |true - desired| (or |measured - desired| without ground truth) over time for
-    the open- and the closed-loop run, in mm and mrad, mean of each in the legend."""
+    the open- and the closed-loop run, in mm and mrad, from `since` (s: a settling hold before
+    the trajectory is left out, as the accuracy table leaves it out), mean of each in the legend."""
     plt = _pyplot()
     runs = []
     for name, path in (("open loop", open_csv), ("closed loop", closed_csv)):
-        runs.append((name, *pose_errors(read_telemetry(path))))
+        t, errors, reference = pose_errors(read_telemetry(path))
+        kept = t >= since - 1e-9
+        runs.append((name, t[kept], errors[kept], reference))
     fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), sharex=True)
     for axis in range(6):
         ax = axes.flat[axis]

@@ -20,7 +20,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from common.errors import JobError, StewartError
-from host.vision.sources import EndOfFrames, open_camera_source
+from host.vision.sources import CameraContext, EndOfFrames, parse_camera_spec
 
 
 class FrozenCamera(JobError):
@@ -134,8 +134,8 @@ class ThreadedVision:
 class ProcessVision:
     """Camera and measurement in a child process ('spawn'); the parent only drains results.
 
-    `camera` is a camera spec (opencv:I,J, files:DIR, sim:T); for sim:T the child renders
-    the platform at forward kinematics of T on the extensions the parent publishes."""
+    `camera` is a camera spec (host.vision.sources); simulated cameras render the rig at the
+    extensions the parent publishes."""
 
     def __init__(self, camera: str, geometry_path: str, cameras_path: str, min_period: float = 0.0) -> None:
         context = multiprocessing.get_context("spawn")
@@ -200,21 +200,19 @@ def _vision_process(camera, geometry_path, cameras_path, min_period, extensions,
     import signal
 
     from host.geometry import load_geometry
-    from host.sim.rig import PoseFromExtensions
     from host.vision.cameras import load_cameras
     from host.vision.meter import PoseMeter
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides how to stop
+
+    def reported() -> list[float]:
+        with extensions.get_lock():
+            return list(extensions)
+
     try:
         geometry, cameras = load_geometry(geometry_path), load_cameras(cameras_path)
-        truth = PoseFromExtensions(load_geometry(camera[4:])) if camera.startswith("sim:") else None
-
-        def rig_pose():
-            with extensions.get_lock():
-                reported = list(extensions)
-            return truth(reported), time.monotonic()
-
-        source = FreshFrames(open_camera_source(camera, cameras=cameras, pose_provider=rig_pose if truth else None))
+        context = CameraContext(cameras=cameras, extensions=reported, clock=time.monotonic)
+        source = FreshFrames(parse_camera_spec(camera).open(context))
         meter = PoseMeter(geometry, cameras)
     except StewartError as exc:  # bad files or a camera that does not open: one line to the parent
         results.put(("failure", str(exc)))

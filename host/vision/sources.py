@@ -5,29 +5,29 @@
 - `files:DIR`: a recorded session (`FrameRecorder` writes it): `DIR/frames.csv` with
   `index,timestamp` and `DIR/NNNNNN_left.png`, `DIR/NNNNNN_right.png`; without frames.csv,
   every `*_left.png` with its `*_right.png`, in name order, at timestamps 0, 1, 2, ... s.
-- `sim:T` (or `SimulatedCameras` directly): rendered images of a platform of true geometry T
-  at the pose a provider returns (the closed loop gives the true pose).
+- `sim:T`: rendered images of a simulated rig of true geometry T (host.sim.cameras).
 
-Timestamps are seconds (time.monotonic for live cameras). Images are uint8 grey.
+The kinds live in one table, `CAMERA_KINDS` (python-can's interface table is the model): a
+new kind is one entry naming the function that opens it. Timestamps are seconds
+(time.monotonic for live cameras). Images are uint8 grey.
 """
 
 from __future__ import annotations
 
 import csv
+import importlib
 import io
 import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Protocol
+from typing import Callable, Protocol, Sequence
 
 import cv2
 import numpy as np
 
 from common.errors import InputError, JobError
 from host.vision.markers import to_grey
-
-PoseProvider = Callable[[], tuple[np.ndarray, float]]
 
 
 @dataclass(frozen=True)
@@ -51,7 +51,7 @@ class CameraSource(Protocol):
     def close(self) -> None: ...
 
 
-class _Closing:
+class ClosingSource:
     """Context-manager support for the sources."""
 
     def close(self) -> None:
@@ -75,7 +75,7 @@ def _quiet_capture(index: int) -> cv2.VideoCapture:
         logging.setLogLevel(previous)
 
 
-class OpenCVCameras(_Closing):
+class OpenCVCameras(ClosingSource):
     """Two cv2.VideoCapture devices read as a pair (grab both, then retrieve both).
     `open_capture(index)` makes a capture (tests pass a fake)."""
 
@@ -116,7 +116,7 @@ def frame_name(index: int, side: str) -> str:
     return f"{index:06d}_{side}.png"
 
 
-class FileCameras(_Closing):
+class FileCameras(ClosingSource):
     """Replays a recorded session (see the module docstring for the layout)."""
 
     def __init__(self, directory: str | os.PathLike):
@@ -182,7 +182,7 @@ def write_image(path: str | os.PathLike, image: np.ndarray) -> None:
     os.replace(tmp, path)
 
 
-class FrameRecorder(_Closing):
+class FrameRecorder(ClosingSource):
     """Writes stereo pairs as a session FileCameras replays. Each pair's images are written
     atomically before its line is appended to frames.csv (and flushed), so a crash leaves a
     readable session: at worst a partial last line, which the replay ignores."""
@@ -208,52 +208,107 @@ class FrameRecorder(_Closing):
             self._listing.close()
 
 
-class SimulatedCameras(_Closing):
-    """Renders the pose `pose_provider()` returns as (pose relative to home, timestamp s)."""
+# ---------------------------------------------------------------- the kinds
 
-    def __init__(self, renderer, pose_provider: PoseProvider):
-        self.renderer = renderer
-        self._provider = pose_provider
+@dataclass(frozen=True)
+class CameraContext:
+    """What opening a source may need besides its spec: the cameras the host believes
+    (`cameras`: image size, and what simulated cameras render with unless `true_cameras`
+    says where they really are), the rig's extensions (m, a callable: simulated cameras
+    render the pose they give), the clock (s) that stamps simulated frames, a seed and
+    render options."""
 
-    def read(self) -> StereoFrame:
-        pose, timestamp = self._provider()
-        left, right = self.renderer.render(pose)
-        return StereoFrame(float(timestamp), left, right)
-
-
-def parse_camera_spec(spec: str) -> tuple[str, str]:
-    """(kind, argument) of `opencv:I,J`, `files:DIR` or `sim:T`; InputError for a bad spec,
-    so a command can refuse it before it opens a bus or starts a vision process."""
-    kind, _, argument = spec.partition(":")
-    if kind == "opencv":
-        parts = argument.split(",")
-        if len(parts) != 2 or not all(part.strip().isdigit() for part in parts):
-            raise InputError(f"--camera {spec}: expected opencv:I,J with two device numbers")
-    elif kind == "files":
-        if not argument:
-            raise InputError(f"--camera {spec}: expected files:DIR")
-    elif kind == "sim":
-        if not argument:
-            raise InputError(f"--camera {spec}: expected sim:T with T a true-geometry file")
-    else:
-        raise InputError(f"--camera {spec}: expected opencv:I,J, files:DIR or sim:T")
-    return kind, argument
+    cameras: object = None
+    true_cameras: object = None
+    extensions: Callable[[], Sequence[float]] | None = None
+    clock: Callable[[], float] = time.monotonic
+    seed: int = 0
+    render_options: object = None
 
 
-def open_camera_source(spec: str, *, cameras=None, pose_provider: PoseProvider | None = None,
-                       render_options=None, seed: int = 0) -> CameraSource:
-    """`opencv:I,J`, `files:DIR` or `sim:T` (T a true-geometry file; needs `cameras`, a
-    StereoCameras, and `pose_provider`). InputError for a bad spec."""
-    kind, argument = parse_camera_spec(spec)
-    if kind == "opencv":
-        left, right = (int(part) for part in argument.split(","))
-        return OpenCVCameras(left, right)
-    if kind == "files":
-        return FileCameras(argument)
-    from host.geometry import load_geometry
-    from host.sim.render import RenderOptions, StereoRenderer
+@dataclass(frozen=True)
+class CameraKind:
+    """One kind of camera source: its usage (`sim:T`), what it is, and the functions (as
+    "module:name", imported when used) that check an argument (InputError) and open it."""
 
-    if cameras is None or pose_provider is None:
-        raise InputError(f"--camera {spec}: simulated cameras need a cameras file and the simulated rig's pose")
-    renderer = StereoRenderer(load_geometry(argument), cameras, seed, render_options or RenderOptions())
-    return SimulatedCameras(renderer, pose_provider)
+    usage: str
+    help: str
+    check: str
+    open: str
+    simulated: bool = False
+
+
+CAMERA_KINDS: dict[str, CameraKind] = {
+    "opencv": CameraKind("opencv:I,J", "two capture devices", "host.vision.sources:check_opencv",
+                         "host.vision.sources:open_opencv"),
+    "files": CameraKind("files:DIR", "recorded stereo pairs", "host.vision.sources:check_files",
+                        "host.vision.sources:open_files"),
+    "sim": CameraKind("sim:T", "cameras simulated from the extensions the legs report, on a rig of true geometry T",
+                      "host.sim.cameras:check", "host.sim.cameras:open_simulated", simulated=True),
+}
+
+
+def _resolve(target: str):
+    module, _, name = target.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """A parsed `--camera` spec: `kind` (a key of CAMERA_KINDS) and its `argument`."""
+
+    text: str
+    kind: str
+    argument: str
+
+    @property
+    def simulated(self) -> bool:
+        """True for sources that render a simulated rig (they need the rig's extensions)."""
+        return CAMERA_KINDS[self.kind].simulated
+
+    def open(self, context: CameraContext = CameraContext()) -> CameraSource:
+        """The source, opened (JobError if the device cannot be opened)."""
+        return _resolve(CAMERA_KINDS[self.kind].open)(self.argument, context)
+
+
+def camera_kinds_help() -> str:
+    """'opencv:I,J (two capture devices), files:DIR (...), sim:T (...)' for --help texts."""
+    return ", ".join(f"{kind.usage} ({kind.help})" for kind in CAMERA_KINDS.values())
+
+
+def parse_camera_spec(text: str) -> CameraSpec:
+    """The spec of `opencv:I,J`, `files:DIR`, `sim:T`, ...; InputError for a bad one (the
+    kind's own check runs too, e.g. that T is a valid geometry file), so a command refuses
+    it before it opens a bus or starts a vision process."""
+    kind, _, argument = text.partition(":")
+    if kind not in CAMERA_KINDS:
+        raise InputError(f"--camera {text}: expected {' or '.join(k.usage for k in CAMERA_KINDS.values())}")
+    _resolve(CAMERA_KINDS[kind].check)(argument, text)
+    return CameraSpec(text, kind, argument)
+
+
+def open_camera_source(text: str, context: CameraContext = CameraContext()) -> CameraSource:
+    """Parse `text` and open the source."""
+    return parse_camera_spec(text).open(context)
+
+
+def check_opencv(argument: str, text: str) -> None:
+    parts = argument.split(",")
+    if len(parts) != 2 or not all(part.strip().isdigit() for part in parts):
+        raise InputError(f"--camera {text}: expected opencv:I,J with two device numbers")
+
+
+def open_opencv(argument: str, context: CameraContext) -> OpenCVCameras:
+    left, right = (int(part) for part in argument.split(","))
+    return OpenCVCameras(left, right)
+
+
+def check_files(argument: str, text: str) -> None:
+    if not argument:
+        raise InputError(f"--camera {text}: expected files:DIR")
+    if not Path(argument).is_dir():
+        raise InputError(f"files:{argument}: not a directory")
+
+
+def open_files(argument: str, context: CameraContext) -> FileCameras:
+    return FileCameras(argument)

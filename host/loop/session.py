@@ -1,0 +1,134 @@
+"""A rig session: the one way every command drives the legs (run, calibration, the simulated
+experiment). It opens the bus, or an in-process simulated rig; brings the link nodes up;
+starts the cameras beside the SYNC loop; and on leaving, whatever ended it (a fault, a signal,
+a bug), stops the legs in a controlled way, then closes the cameras, the link and the bus.
+
+    with RigSession(RigTarget(can="can0"), listeners=[can_log]) as session:
+        vision = session.open_vision(parse_camera_spec("opencv:0,1"), PoseMeter(g, c), rate=50,
+                                     files=("rig.yaml", "cams.yaml"))
+        session.manager.enable(); ...; session.manager.disable()
+"""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass
+from typing import Callable, Iterable, Sequence
+
+import can
+
+from common.canbus import close_bus, open_bus
+from common.errors import StewartError
+from host.geometry import Geometry
+from host.loop.closed_loop import StopSignals
+from host.loop.link import LinkManager, LockstepClock, WallClock
+from host.vision.feed import LockstepVision, ProcessVision, ThreadedVision
+from host.vision.sources import CameraContext, CameraSpec
+from protocol.frames import SYNC_RATE
+
+#: Seconds a vision child process may take to deliver its first pose before anything moves.
+VISION_START_TIMEOUT = 30.0
+
+
+@dataclass(frozen=True)
+class RigTarget:
+    """Which rig to drive: a CAN bus (python-can channel and interface; `lockstep` when SYNC
+    drives the nodes' time, firmware_sim --lockstep), or, with `simulated` set, six
+    firmware_sim nodes in this process, in lockstep, on a rig of that true geometry."""
+
+    can: str | None = None
+    interface: str | None = None
+    lockstep: bool = False
+    simulated: Geometry | None = None
+    seed: int = 0
+    firmware_config: object = None
+
+
+class RigSession:
+    """`manager` (the LinkManager, nodes up), `stop` (SIGINT/SIGTERM flags), `rig` (the
+    in-process SimulatedRig, or None), `open_vision(...)`; a context manager."""
+
+    def __init__(self, target: RigTarget, *, listeners: Iterable[can.Listener] = (), clear_faults: bool = False,
+                 bring_up: bool = True) -> None:
+        self.target = target
+        self._listeners = list(listeners)
+        self._clear_faults = clear_faults
+        self._bring_up = bring_up
+        self._stack = contextlib.ExitStack()
+        self.rig = None
+        self.manager: LinkManager | None = None
+        self.stop: StopSignals | None = None
+
+    @property
+    def lockstep(self) -> bool:
+        return self.target.lockstep or self.target.simulated is not None
+
+    def __enter__(self) -> "RigSession":
+        try:
+            if self.target.simulated is not None:
+                from host.sim.rig import SimulatedRig
+
+                self.rig = self._stack.enter_context(SimulatedRig(self.target.simulated, self.target.seed,
+                                                                  self.target.firmware_config))
+                bus = self.rig.host_bus
+            else:
+                bus = open_bus(self.target.can, self.target.interface)
+                self._stack.callback(close_bus, bus)
+            self.manager = LinkManager(bus, clock=LockstepClock() if self.lockstep else WallClock(),
+                                       listeners=self._listeners)
+            self._stack.callback(self.manager.close)
+            self.stop = self._stack.enter_context(StopSignals())
+            if self._bring_up:
+                self.manager.bring_up(clear_faults=self._clear_faults)
+        except BaseException:
+            self._stack.close()
+            raise
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        try:
+            if exc_type is not None and self.manager is not None and self.manager.legs_may_move:
+                try:
+                    self.manager.controlled_stop()
+                except StewartError:
+                    pass  # the bus itself is gone: the nodes' own watchdogs stop the legs
+        finally:
+            self._stack.close()
+        return False
+
+    def extensions(self) -> Callable[[], Sequence[float]]:
+        """What simulated cameras render from: the actuators' true extensions (m) of an
+        in-process rig, else the extensions the legs report on the bus."""
+        return self.rig.true_extensions if self.rig is not None else self.manager.extensions
+
+    def open_vision(self, camera: CameraSpec | None, meter, rate: float, *, files: tuple[str, str] | None = None,
+                    true_cameras=None, render_options=None, start_timeout: float = VISION_START_TIMEOUT):
+        """Start the cameras beside the SYNC loop and return the feed (host.vision.feed).
+        In lockstep: measured in step with SYNC by `meter` every 1/rate s. In real time: in a
+        child process from `files` (geometry, cameras paths), so image processing never holds
+        up the SYNC loop, or, without `files` (a caller that needs more than the pose), in a
+        thread with `meter`; either way it waits (keeping the bus alive) for the first
+        measurement. `camera` None: the in-process simulated rig's own cameras. `true_cameras`:
+        where simulated cameras really are (default: `meter`'s)."""
+        simulated = camera is None or camera.simulated
+        pace = 1.0 / rate if simulated else 0.0
+        if files is not None and not self.lockstep:
+            vision = ProcessVision(camera.text, files[0], files[1], min_period=pace)
+            self._stack.callback(vision.close)
+            vision.wait_for_first_pose(self.manager, camera.text, start_timeout, self.stop)
+            return vision
+        context = CameraContext(cameras=meter.cameras, true_cameras=true_cameras, extensions=self.extensions(),
+                                clock=self.manager.clock.now, seed=self.target.seed, render_options=render_options)
+        if camera is None:
+            from host.sim.cameras import SimulatedCameras
+
+            source = SimulatedCameras(self.rig.true_geometry, true_cameras or meter.cameras, context.extensions,
+                                      context.clock, self.target.seed, render_options)
+        else:
+            source = camera.open(context)
+        if self.lockstep:
+            vision = LockstepVision(source, meter, max(1, round(SYNC_RATE / rate)))
+        else:
+            vision = ThreadedVision(source, meter, min_period=pace)
+        self._stack.callback(vision.close)
+        return vision
