@@ -2,7 +2,7 @@
 on rendered board views, camera registration, and end to end in simulation (collect -> fit ->
 open-loop error of the sim).
 
-Goals (issue 7): stereo RMS <= 0.3 px on clean rendered views; from 40 poses with 0.05 mm /
+Goals: stereo RMS <= 0.3 px on clean rendered views; from 40 poses with 0.05 mm /
 0.1 mrad pose noise, predicted leg extensions within 0.05 mm RMS of the truth on fresh poses
 (nominal: several mm); collect -> fit cuts the sim's open-loop error by >= 90 %."""
 

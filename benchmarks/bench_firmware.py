@@ -1,7 +1,7 @@
 """firmware_sim speed: lockstep real-time factor with six nodes, per-frame and per-step costs,
 and how many nodes a real-time (1 kHz) process sustains on one core.
 
-Reference (issue 4 goal): six nodes in lockstep >= 20x real time on one core, i.e. about
+Reference: six nodes in lockstep >= 20x real time on one core, i.e. about
 120 000 node steps per wall second including frame handling.
 """
 

@@ -1,7 +1,7 @@
 """Kinematics speed: IK single and batched, FK warm-started and from home, each beside a
 naive per-leg pure-Python implementation measured in the same run.
 
-Goals (issue 2): IK single <= 10 µs; batched >= 1 000 000 poses/s; FK <= 100 µs per
+Goals: IK single <= 10 µs; batched >= 1 000 000 poses/s; FK <= 100 µs per
 warm-started solve in <= 5 iterations to 1e-12 m."""
 
 from __future__ import annotations

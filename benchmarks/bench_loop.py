@@ -3,7 +3,7 @@ real-time factor, the bus load measured from the CAN log against SPEC.md's budge
 SYNC period and vision rate of a real-time bench run (firmware_sim and stewart-host as
 separate processes on a python-can-remote bus on 127.0.0.1).
 
-Goals (issue 6): closed-loop mean error per axis <= 0.1 mm and <= 0.2 mrad, >= 95% better than
+Goals: closed-loop mean error per axis <= 0.1 mm and <= 0.2 mrad, >= 95% better than
 open loop (the paper: 0.6-2.1 mm, 0.9-5.9 mrad, 36%); vision >= 30 Hz and SYNC at 200 Hz in
 real time; `stewart-host sim` both runs in < 60 s on 2 cores."""
 

@@ -44,6 +44,6 @@ def run(quick: bool) -> None:
     print(f"host codec time per 5 ms cycle (6 setpoint encodes + SYNC + 6 status decodes): {cycle:.0f} µs "
           f"= {cycle / 5000:.1%} of the cycle")
     print(f"\nworst-case bus load at {BITRATE / 1e6:g} Mbit/s with bit stuffing (budget {BUDGET:.0%}; "
-          f"DESIGN.md estimate about 35%)")
+          f"the first design estimate was about 35%)")
     print(load_table(codec.db))
     print(f"total {bus_load(codec.db):.2%} of {BUDGET:.0%}")

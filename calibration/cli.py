@@ -1,7 +1,7 @@
 """`stewart-calib`: one entry point, one module per sub-command in calibration/commands/.
 
 Every failure ends as one line on stderr and an exit status: 0 success, 1 the job failed,
-2 bad usage or input (DESIGN.md §3).
+2 bad usage or input.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Collecting calibration data on the rig: drive to each planned pose, let it settle, record
 the extensions the legs report and the pose vision measures, one D.csv row per pose.
 
-The file (DESIGN.md §3 columns plus `pose`, the plan index, `cmd_*`, the commanded pose, and
+The file (D.csv's columns of docs/files.md plus `pose`, the plan index, `cmd_*`, the commanded pose, and
 `measurements`, how many vision measurements were averaged) is rewritten atomically after
 every pose, so an interruption loses at most the pose in progress; a new run with the same
 plan (same geometry, --poses, --seed) resumes with the poses not yet in the file.

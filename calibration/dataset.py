@@ -1,4 +1,4 @@
-"""The calibration data file D.csv of DESIGN.md §3: read, validate, write atomically.
+"""The calibration data file D.csv (docs/files.md): read, validate, write atomically.
 
 A header row, then one row per configuration with columns s1..s6 (actuator extensions, m)
 and x, y, z, alpha, beta, theta (the pose measured by vision, m and rad, relative to home).

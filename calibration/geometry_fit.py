@@ -1,4 +1,4 @@
-"""Fitting the platform's 42 kinematic parameters to calibration data (DESIGN.md §3).
+"""Fitting the platform's 42 kinematic parameters to calibration data (D.csv).
 
 Parameters (m): base_joints (6 x xyz, base frame), platform_joints (6 x xyz, platform frame)
 and leg_length_at_zero (6). Residual of leg i at data row k:

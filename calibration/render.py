@@ -4,7 +4,7 @@ Each pixel's viewing ray is found by undistorting the pixel (OpenCV's model, ite
 convergence), intersected with the board plane and used to sample the printed board image;
 pixels are supersampled and area-averaged (anti-aliasing), then blurred (optics) and given
 Gaussian noise (sensor), with a gentle illumination gradient. Cameras are (K, dist, R, t)
-with x_cam = R X + t (metres, pixels), as in the cameras file of DESIGN.md §2.
+with x_cam = R X + t (metres, pixels), as in the cameras file (docs/files.md).
 """
 
 from __future__ import annotations

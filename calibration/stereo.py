@@ -65,7 +65,7 @@ class StereoCalibration:
         return float(np.linalg.norm(self.T))
 
     def cameras_dict(self) -> dict:
-        """The cameras file of DESIGN.md §2, with the left camera as the reference frame."""
+        """The cameras file (docs/files.md), with the left camera as the reference frame."""
         return {
             "image_size": list(self.image_size),
             "cameras": [

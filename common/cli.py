@@ -39,11 +39,16 @@ def build_parser(prog: str, description: str, commands) -> argparse.ArgumentPars
 
 
 def run_cli(prog: str, description: str, commands, argv: list[str], default: str | None = None) -> int:
-    """Parse `argv` (with `default` as the sub-command when none is named) and run the
-    handler; every StewartError ends as one line on stderr and its exit status."""
+    """Parse `argv` (with `default` as the sub-command when the first word is an option) and
+    run the handler; every StewartError ends as one line on stderr and its exit status. A
+    first word that names no sub-command is refused as such (exit 2)."""
     parser = build_parser(prog, description, commands)
     argv = join_negative_values(argv)
-    names = {module.NAME for module in commands}
+    names = [module.NAME for module in commands]
+    if argv and not argv[0].startswith("-") and argv[0] not in names:
+        print(f"{prog}: error: unknown command {argv[0]!r} (commands: {', '.join(names)}; {prog} --help)",
+              file=sys.stderr)
+        return 2
     if default and argv and argv[0] not in names and argv[0] not in ("-h", "--help"):
         argv.insert(0, default)
     args = parser.parse_args(argv)

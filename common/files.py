@@ -89,8 +89,16 @@ def read_yaml_mapping(path: str | os.PathLike) -> dict:
     return data
 
 
+def _umask() -> int:
+    """The process's file-creation mask (os has no getter: set it and put it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write text to path so that readers see the old file or the whole new one, never half."""
+    """Write text to path so that readers see the old file or the whole new one, never half.
+    The file's mode follows the umask like any other new file (mkstemp's temporary is 0600)."""
     path = Path(path)
     directory = path.parent if str(path.parent) else Path(".")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
@@ -98,6 +106,7 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
         with os.fdopen(fd, "w", encoding="utf-8") as handle:
             handle.write(text)
             handle.flush()
+            os.fchmod(handle.fileno(), 0o666 & ~_umask())
             os.fsync(handle.fileno())
         os.replace(tmp, path)
     except BaseException:

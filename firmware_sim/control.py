@@ -1,27 +1,5 @@
-"""The leg's position loop: PID on the encoder reading with velocity and acceleration feed-forward.
-
-``v_cmd = kp*e + ki*integral(e) + kd*de/dt + kff*v_setpoint + kaff*a_setpoint`` (m/s), limited to
-``max_velocity``; the drive command is ``u = v_cmd / rated_velocity`` limited to ``+-u_max``
-(output saturation). de/dt = v_setpoint - v_measured (filtered encoder derivative), so the D
-term damps a step without fighting the feed-forward on a ramp. Anti-windup by conditional
-integration: the integrator does not grow while the output is saturated in the direction the
-error pushes, nor while |e| exceeds ``integral_band`` (a step does not wind it up; tracking,
-where it removes the load's and friction's share of the error, does), and it is clamped to
-``integral_limit`` (m/s of correction). The filtered encoder derivative doubles as the
-velocity estimate the protections watch. Plain floats only: one `update()` per 1 kHz step.
-
-Measured with the defaults (tests/test_firmware_loop.py asserts the limits in brackets; SYNC
-every 5 ms, linear interpolation; kaff 0.006 s hydraulic, 0.002 s ball screw = each one's lag):
-
-| figure                                         | hydraulic | ball screw | limit    |
-|------------------------------------------------|-----------|------------|----------|
-| 1 mm step: rise time 10-90 %                   | 31 ms     | 29 ms      | <= 40 ms |
-| 1 mm step: overshoot                           | 0.5 %     | 0.9 %      | <= 5 %   |
-| 1 mm step: steady-state error (after 0.9 s)    | 0.4 um    | 0.5 um     | <= 2 um  |
-| 30 mm/s ramp: following error, steady          | 4 um      | 1 um       | <= 20 um |
-| 30 mm/s from rest at 0.5 m/s^2: max error      | 17.5 um   | 4 um       | <= 20 um |
-| instant 0 -> 30 mm/s: error above 20 um for    | 15 ms     | 8 ms       | 50 ms    |
-"""
+"""The leg's position loop: PID on the encoder reading with velocity and acceleration
+feed-forward, anti-windup and output saturation (docs/firmware.md has the law and its figures)."""
 
 from __future__ import annotations
 

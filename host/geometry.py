@@ -1,6 +1,6 @@
 """The platform's geometry: joint positions, home height, leg limits, markers.
 
-Loaded from (and written to) the geometry YAML file of DESIGN.md §2, validated on load so
+Loaded from (and written to) the geometry YAML file (docs/files.md), validated on load so
 that every later computation can trust it. All values SI (metres).
 """
 
@@ -42,7 +42,7 @@ class Geometry:
         return replace(self, **changes)
 
     def to_dict(self) -> dict:
-        """The file schema of DESIGN.md §2, all seven keys plus leg_length_at_zero."""
+        """The file schema (docs/files.md): all seven keys plus leg_length_at_zero."""
         return {
             "base_joints": self.base_joints,
             "platform_joints": self.platform_joints,

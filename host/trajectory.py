@@ -1,7 +1,7 @@
 """Desired-pose trajectories: the paper's experiment, smooth point-to-point moves, holds,
 waypoint files, and the motion check that runs before the first frame is sent.
 
-Poses are DESIGN.md §2 poses (x, y, z, alpha, beta, theta) relative to home, SI units
+Poses are (x, y, z, alpha, beta, theta) relative to home, SI units
 (m, rad); times in seconds from the trajectory's start. Every trajectory is clamped: before
 0 it is at its first pose, after `duration` at its last, with zero velocity.
 

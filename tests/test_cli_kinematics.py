@@ -1,4 +1,4 @@
-"""`stewart-host ik|fk`: the JSON contract of DESIGN.md §3, through a real subprocess."""
+"""`stewart-host ik|fk`: the documented JSON contract, through a real subprocess."""
 
 from __future__ import annotations
 

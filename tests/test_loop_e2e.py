@@ -3,6 +3,8 @@ virtual bus, a rig with 2 mm manufacturing errors, simulated cameras, the real h
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -13,6 +15,7 @@ from host.packaged import paper_cameras, paper_rig
 from host.sim.cameras import SimulatedCameras
 from host.sim.experiment import ExperimentSettings, run_experiment
 from host.sim.rig import SimulatedRig, perturbed_geometry
+from host.telemetry.plots import error_series
 from host.trajectory import concatenate, hold, paper_trajectory
 from host.vision.cameras import load_cameras
 from host.vision.feed import LockstepVision
@@ -32,6 +35,12 @@ def test_closed_loop_error_below_a_tenth_of_open_loop(tmp_path):
     assert table.closed_translation_3d < 0.1e-3  # m: the goal is 0.1 mm per axis
     assert (tmp_path / "open_loop.csv").stat().st_size > 0 and (tmp_path / "summary.json").exists()
     assert (tmp_path / "can.log").read_text().count("\n") > 10 * 800  # 13+ frames per cycle, both runs
+    # the error plot's legend means are Table 1's (the settling hold left out of both)
+    for label, table_errors in (("open_loop", table.open_errors), ("closed_loop", table.closed_errors)):
+        _, series, _ = error_series(tmp_path / f"{label}.csv", since=settings.preroll)
+        np.testing.assert_allclose(series.mean(axis=0), table_errors, rtol=1e-6)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["wall_time_s"] == result.wall_time  # what `stewart-host sim` prints
 
 
 class Blinded:

@@ -178,7 +178,8 @@ def test_status_line_rewrites_in_place_at_most_five_times_a_second():
     clock = iter(np.arange(0, 2, 0.05))  # 20 updates a second for 2 s
     stream = FakeTty()
     status = StatusLine(stream, clock=lambda: next(clock))
-    shown = sum(status.update(STATES, 84e-6, 1.2e-4, {"sync": 200.0, "vision": 30.0}, t=1.0) for _ in range(40))
+    shown = sum(status.update(STATES, 84e-6, 1.2e-4, {"sync": 10 * k, "vision": round(1.5 * k)}, t=0.05 * k)
+                for k in range(40))
     status.finish()
     status.finish()
     assert shown == 10
@@ -187,16 +188,26 @@ def test_status_line_rewrites_in_place_at_most_five_times_a_second():
     assert "nodes OP OP OP OP OP OP | error 0.084 mm 0.120 mrad | sync 200 Hz vision 30 Hz" in text
 
 
+def test_status_line_shows_no_rate_before_there_is_a_period_to_measure_it_over():
+    stream = io.StringIO()
+    status = StatusLine(stream, clock=iter([0.0, 10.0]).__next__)
+    status.update(STATES, 1e-4, 1e-4, {"sync": 0, "vision": 1}, t=0.0)
+    status.update(STATES, 1e-4, 1e-4, {"sync": 2000, "vision": 501}, t=10.0)
+    first, second = stream.getvalue().splitlines()
+    assert "Hz" not in first
+    assert second.endswith("sync 200 Hz vision 50 Hz")
+
+
 def test_status_line_prints_plain_lines_when_not_a_terminal():
     clock = iter(np.arange(0, 12, 0.5))
     stream = io.StringIO()
     status = StatusLine(stream, clock=lambda: next(clock))
-    for _ in range(24):
-        status.update(STATES, math.nan, math.nan, {})
+    for k in range(24):
+        status.update(STATES, math.nan, math.nan, {}, t=0.5 * k)
     status.finish()
     lines = stream.getvalue().splitlines()
     assert len(lines) == 3 and "\r" not in stream.getvalue()  # at 0, 5 and 10 s
-    assert lines[0] == "nodes OP OP OP OP OP OP | error — mm — mrad"
+    assert lines[0] == "t    0.0 s | nodes OP OP OP OP OP OP | error — mm — mrad"
     assert format_status([1, 2], 1e-3, 2e-3, {"sync": 199.6}, t=3.25) == "t    3.2 s | nodes 1 2 | error 1.000 mm 2.000 mrad | sync 200 Hz"
 
 

@@ -1,4 +1,4 @@
-"""`stewart-host measure` through a subprocess: the DESIGN.md §3 contract and exit codes."""
+"""`stewart-host measure` through a subprocess: the documented JSON contract and exit codes."""
 
 import json
 import os

@@ -30,7 +30,7 @@ def register(sub) -> None:
         "part of the rows validates a fit made without them; the written geometry is fitted on all rows. "
         "Nothing is written when the data or the fit is bad.",
     )
-    parser.add_argument("--nominal", required=True, metavar="G", help="nominal geometry YAML file (DESIGN.md §2)")
+    parser.add_argument("--nominal", required=True, metavar="G", help="nominal geometry YAML file (docs/files.md)")
     parser.add_argument("--data", required=True, metavar="D.csv",
                         help="calibration data: header s1..s6,x,y,z,alpha,beta,theta (m, rad)")
     parser.add_argument("--out", required=True, metavar="G2", help="fitted geometry file to write (same schema)")
@@ -58,7 +58,7 @@ def handle(args) -> int:
 
 
 def summary(fit: GeometryFit) -> dict:
-    """The JSON object: DESIGN.md §3 keys first, then validation and uncertainty (SI)."""
+    """The JSON object: the documented keys first, then validation and uncertainty (SI)."""
     std = fit.std
     return {
         "rms_before": fit.rms_before,

@@ -19,7 +19,7 @@ def register(sub) -> None:
         help="calibrate the stereo cameras from board image pairs",
         description="Find the board in every image pair, calibrate each camera (calibrateCamera), then the "
         "pair with the intrinsics fixed (stereoCalibrate), optionally refine everything jointly, and write "
-        "the cameras file (DESIGN.md §2) with the left camera as the reference frame until `register` runs. "
+        "the cameras file (docs/files.md) with the left camera as the reference frame until `register` runs. "
         "Views with outlier errors are reported and dropped. Progress and per-view errors go to stderr.",
     )
     parser.add_argument("--left", required=True, metavar="GLOB", help="left images, e.g. 'pairs/left_*.png'")

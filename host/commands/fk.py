@@ -17,7 +17,7 @@ def register(sub) -> None:
         description="The pose (relative to home) whose leg lengths are the given ones, by Newton-Raphson "
         "started from --guess (default: home). Exit 1 when it does not converge.",
     )
-    parser.add_argument("--geometry", required=True, metavar="G", help="geometry YAML file (DESIGN.md §2)")
+    parser.add_argument("--geometry", required=True, metavar="G", help="geometry YAML file (docs/files.md)")
     parser.add_argument("--lengths", required=True, metavar="l1,..,l6", help="six leg lengths, metres")
     parser.add_argument("--guess", metavar="x,y,z,alpha,beta,theta", help="start pose (default: home, all zeros)")
     parser.add_argument("--json", action="store_true", help='print {"pose": {...}, "iterations": n, "residual": r}')

@@ -20,7 +20,7 @@ def register(sub) -> None:
         description="Leg lengths and actuator extensions (m) for a pose. Warns on stderr when the "
         "pose is outside the workspace.",
     )
-    parser.add_argument("--geometry", required=True, metavar="G", help="geometry YAML file (DESIGN.md §2)")
+    parser.add_argument("--geometry", required=True, metavar="G", help="geometry YAML file (docs/files.md)")
     parser.add_argument(
         "--pose", required=True, metavar="x,y,z,alpha,beta,theta",
         help="pose relative to home, metres and radians (negative values: --pose=-0.1,... or --pose -0.1,...)",

@@ -25,8 +25,8 @@ def register(sub) -> None:
         "when the pair shows no trustworthy pose (blank or unreadable image, a missing marker, an "
         "inconsistent pair); exit 2 for a bad geometry or cameras file.",
     )
-    parser.add_argument("--geometry", required=True, metavar="G", help="geometry YAML file (DESIGN.md §2)")
-    parser.add_argument("--cameras", required=True, metavar="C", help="stereo cameras YAML file (DESIGN.md §2)")
+    parser.add_argument("--geometry", required=True, metavar="G", help="geometry YAML file (docs/files.md)")
+    parser.add_argument("--cameras", required=True, metavar="C", help="stereo cameras YAML file (docs/files.md)")
     parser.add_argument("--left", required=True, metavar="L.png", help="left camera image")
     parser.add_argument("--right", required=True, metavar="R.png", help="right camera image")
     parser.add_argument("--method", choices=METHODS, default="lsq",

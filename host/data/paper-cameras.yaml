@@ -1,5 +1,5 @@
 # The paper's stereo set-up (Zuo, Wu, Gruver §4): two 768x576 CCD cameras about 2.8 m from
-# the platform, for examples/paper-rig.yaml. DESIGN.md §2 schema: R base -> camera, t metres,
+# the platform, for examples/paper-rig.yaml. Schema (docs/files.md): R base -> camera, t metres,
 # x_cam = R X_base + t, OpenCV intrinsics and distortion (k1, k2, p1, p2, k3).
 #
 # Where the paper is silent, chosen here:

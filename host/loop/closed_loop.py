@@ -156,11 +156,9 @@ class ClosedLoop:
                 if measured is not None:
                     last_error = pose_error(desired_all[k], measured)
                 if self.status_line is not None:
-                    elapsed = max(clock.now() - start, 1e-9)  # clock time: simulated in lockstep
                     self.status_line.update([name_of(views[n].state) for n in nodes],
                                             float(np.linalg.norm(last_error[:3])), float(np.linalg.norm(last_error[3:])),
-                                            {"sync": k / elapsed, "vision": result.measurements / elapsed},
-                                            t=float(times[k]))
+                                            {"sync": k, "vision": result.measurements}, t=clock.now() - start)
                 result.last_desired = desired_all[k]
                 if k + 1 < count:
                     if not clock.lockstep:

@@ -2,7 +2,7 @@
 true geometry only the simulation knows, and the ground-truth pose from forward kinematics
 of that true geometry on the extensions the actuators really reached.
 
-`perturbed_geometry` makes the manufacturing errors of DESIGN.md §3 (`stewart-host sim`):
+`perturbed_geometry` makes the manufacturing errors `stewart-host sim` simulates:
 every joint coordinate and every leg zero off by a seeded amount up to ±2 mm.
 """
 

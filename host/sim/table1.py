@@ -1,19 +1,5 @@
-"""The paper's Table 1 (pose accuracy, open vs closed loop) computed for a run, pure.
-
-e^{a,o}, e^{a,c}: mean absolute error per axis a = x, y, z, alpha, beta, theta (m, rad) under
-open- and closed-loop control; delta^a = 1 - e^{a,c} / e^{a,o}; delta^t, delta^r: mean delta of
-the translations and of the rotations; delta^{3t}: 1 - (mean 3D translation error norm, closed)
-/ (the same, open); delta: mean of the six delta^a. Improvements are fractions (0.3 = 30%).
-
-The paper's own figures (PAPER_TABLE1) are copied as printed, translation in mm and rotation in
-rad. Checked against them: the x, y, z and alpha rows, delta^t, delta^r and delta are consistent
-(delta^r and delta are the means of the printed delta's), and delta^{3t} = 0.29974 is exactly
-1 - |(e^x, e^y, e^z)|_c / |(e^x, e^y, e^z)|_o, the norm of the per-axis means; we use the mean
-of the per-sample 3D norms (the 3D error itself), equal to that when the errors are steady. But the beta and theta rows are not: for beta
-1 - 0.00261/0.00552 = 0.527, not the printed 0.481 (which 0.00261/0.00503 would give), and for
-theta e^c = 0.00586 > e^o = 0.00503, i.e. closed loop worse, yet delta^theta is printed as 0.432.
-Our table computes delta from e and so shows -0.165 there; the paper's printed value is beside it.
-"""
+"""The paper's Table 1 (pose accuracy, open vs closed loop) computed for a run, pure (the
+definitions and the paper's own inconsistencies are in docs/accuracy.md)."""
 
 from __future__ import annotations
 
@@ -74,7 +60,7 @@ class Table1:
         return float(np.mean(self.improvement))
 
     def to_json(self) -> dict:
-        """DESIGN.md §3 `sim` JSON: open_loop, closed_loop (m, rad) and improvement (fractions)
+        """The `stewart-host sim --json` object: open_loop, closed_loop (m, rad) and improvement (fractions)
         keyed x..theta, plus the aggregates and the 3D translation errors."""
         return {
             "open_loop": _keyed(self.open_errors),

@@ -85,6 +85,13 @@ def pose_errors(data: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, st
     return data["t_s"][seen], np.abs(data["measured"][seen] - data["desired"][seen]), "measured"
 
 
+def error_series(csv_path: str | os.PathLike, since: float = 0.0) -> tuple[np.ndarray, np.ndarray, str]:
+    """`pose_errors` of a telemetry CSV from run time `since` (s) on."""
+    t, errors, reference = pose_errors(read_telemetry(csv_path))
+    kept = t >= since - 1e-9
+    return t[kept], errors[kept], reference
+
+
 def plot_error_comparison(open_csv: str | os.PathLike, closed_csv: str | os.PathLike,
                           png_path: str | os.PathLike, since: float = 0.0) -> None:
     """Per-axis |true - desired| (or |measured - desired| without ground truth) over time for
@@ -93,9 +100,7 @@ def plot_error_comparison(open_csv: str | os.PathLike, closed_csv: str | os.Path
     plt = _pyplot()
     runs = []
     for name, path in (("open loop", open_csv), ("closed loop", closed_csv)):
-        t, errors, reference = pose_errors(read_telemetry(path))
-        kept = t >= since - 1e-9
-        runs.append((name, t[kept], errors[kept], reference))
+        runs.append((name, *error_series(path, since)))
     fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), sharex=True)
     for axis in range(6):
         ax = axes.flat[axis]

@@ -10,7 +10,9 @@ import time
 class StatusLine:
     """A live one-line status: node states, pose error (mm, mrad), loop rates (Hz). On a
     terminal it is rewritten in place at most `max_rate` times a second; otherwise a plain
-    line is printed every `plain_every` seconds. `finish()` ends the line."""
+    line is printed every `plain_every` seconds. Rates are counted between two lines shown
+    (none on the first line: there is no period yet to measure them over). `finish()` ends
+    the line."""
 
     def __init__(self, stream=None, max_rate: float = 5.0, plain_every: float = 5.0, clock=time.monotonic):
         self.stream = sys.stderr if stream is None else stream
@@ -19,17 +21,24 @@ class StatusLine:
         self.interval = 1.0 / max_rate if self.tty else plain_every
         self.clock = clock
         self._last: float | None = None
+        self._counted: tuple[float, dict] | None = None  # (run time s, counts) at the last line shown
         self._drawn = False
         self._width = 0
 
-    def update(self, states, translation_error: float, rotation_error: float, rates: dict[str, float],
-               t: float | None = None, force: bool = False) -> bool:
-        """Show the status if it is time (or `force`); errors in m and rad, rates in Hz, t the
-        run time in s. Returns whether anything was written."""
+    def update(self, states, translation_error: float, rotation_error: float, counts: dict[str, int],
+               t: float, force: bool = False) -> bool:
+        """Show the status if it is time (or `force`); errors in m and rad, `counts` of events
+        so far by name (SYNC periods, vision measurements), t the run time in s (the clock the
+        counts run on). Returns whether anything was written."""
         now = self.clock()
         if not force and self._last is not None and now - self._last < self.interval - 1e-9:
             return False
         self._last = now
+        rates = {}
+        if self._counted is not None and t > self._counted[0]:
+            span = t - self._counted[0]
+            rates = {name: (count - self._counted[1].get(name, 0)) / span for name, count in counts.items()}
+        self._counted = (t, dict(counts))
         text = format_status(states, translation_error, rotation_error, rates, t)
         if self.tty:
             pad = max(0, self._width - len(text))

@@ -1,7 +1,7 @@
 """The stereo cameras: loading and validating the cameras file, projection, undistortion,
 epipolar geometry.
 
-OpenCV's model (DESIGN.md §2): x_cam = R · X_base + t, pixel = K · distort(x_cam / z),
+OpenCV's model: x_cam = R · X_base + t, pixel = K · distort(x_cam / z),
 distortion (k1, k2, p1, p2[, k3[, k4, k5, k6[, s1..s4[, tx, ty]]]]), pixel centres at
 integer coordinates. Lengths in metres, image coordinates in pixels.
 """
@@ -157,7 +157,7 @@ class StereoCameras:
         return StereoCameras(self.left.scaled(factor), self.right.scaled(factor), self.source)
 
     def to_dict(self) -> dict:
-        """The cameras-file schema of DESIGN.md §2."""
+        """The cameras-file schema (docs/files.md)."""
         return {"image_size": list(self.image_size), "cameras": [self.left.to_dict(), self.right.to_dict()]}
 
 
@@ -198,7 +198,7 @@ def camera_from_dict(data, index: int, image_size: tuple[int, int], source: str)
 
 
 def cameras_from_dict(data: dict, source: str = "<cameras>") -> StereoCameras:
-    """Validate a parsed cameras mapping (DESIGN.md §2); InputError naming file and field."""
+    """Validate a parsed cameras mapping (docs/files.md); InputError naming file and field."""
     size = as_array(require(data, "image_size", source), "image_size", source, (2,))
     if np.any(size < 1) or np.any(size != np.round(size)):
         raise InputError(f"{source}: image_size: expected two positive integers [width, height], got {to_plain(size)}")

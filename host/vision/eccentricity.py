@@ -2,7 +2,7 @@
 
 A circular marker of radius r on the platform projects to an ellipse (bent by lens
 distortion) whose centroid is not the image of the circle's centre: the perspective or
-eccentricity bias, about f·r²·sin(2τ)/(2Z²) px for a tilt τ at distance Z (DESIGN.md §5).
+eccentricity bias, about f·r²·sin(2τ)/(2Z²) px for a tilt τ at distance Z (docs/vision.md).
 Given a pose estimate we project each circle's outline, take its area centroid and subtract
 the projected centre: that offset is what a centroid-type detector measures on top of the
 true centre's image, so `measured - offset` is (to second order) the centre's image.

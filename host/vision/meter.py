@@ -1,31 +1,5 @@
-"""Stereo pose measurement of the platform from its circular markers: the pipeline.
-
-API (what the closed loop and the CLI call; SI units, pixels for images):
-
-- `host.cameras.load_cameras(path) -> StereoCameras` (`.left`, `.right`: `Camera` with name,
-  K, dist, R, t, image_size).
-- `host.render.StereoRenderer(geometry, cameras, seed=0, options=RenderOptions())`,
-  `.render(pose) -> (left, right)` uint8 grey images of the markers at `pose` (relative to
-  home). Options: blur, noise, exposure, occluded markers, spurious blobs.
-- `host.camera_sources.SimulatedCameras(renderer, pose_provider)`, `.read() ->
-  StereoFrame(timestamp, left, right)`, `.close()`; `open_camera_source(spec, ...)` for
-  `opencv:I,J`, `files:DIR`, `sim:T`.
-- `PoseMeter(geometry, cameras, method="lsq", *, estimator="centroid", bias_correction=True,
-  limits=Limits())`, `.measure(left, right, timestamp=None) -> Measurement(pose (6,),
-  markers_base (N, 3) m (NaN rows: not seen in both views), residual m, reprojection_error
-  px, timestamp, visible (N,), tracked, image_points (2, N, 2) px)`; raises `VisionError` (a
-  `host.errors.JobError`) when it cannot measure: blank image, no or too few markers,
-  inconsistent pair, implausible result. `.reset()` drops the track. `timestamp` (s) is
-  passed through and times the constant-velocity prediction of the markers' images.
-
-How: full-frame detection (reduced image, then sub-pixel refinement) when there is no track,
-region-of-interest tracking around the markers' images predicted from the last pose after
-that; stereo matching by the epipolar constraint and identity by the layout's distances;
-triangulation (midpoint of the rays, after undistortion); the pose by least squares over
-all measured markers (Kabsch) or the paper's §3.3 method; then the eccentricity bias of each
-marker image is computed at that pose, subtracted, and the pose re-solved until the
-correction settles (usually two rounds).
-"""
+"""The pose meter: stereo pose measurement of the platform from its circular markers, with
+tracking state between pairs (the pipeline is described in docs/vision.md)."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """The platform's pose from measured marker centres (base frame): least squares over all
 N >= 3 markers (Kabsch/Horn) and the paper's own intersection method (its §3.3).
 
-Both return a pose relative to home (DESIGN.md §2) and the rigid-fit residual: the RMS
+Both return a pose relative to home and the rigid-fit residual: the RMS
 distance (m) between the measured markers and the layout placed at that pose.
 """
 

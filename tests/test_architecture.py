@@ -1,0 +1,114 @@
+"""The map of docs/architecture.md, checked against the code: the direction of the imports
+between packages, no import cycles, and no document citing a file the repository lacks."""
+
+from __future__ import annotations
+
+import ast
+import re
+import subprocess
+
+import pytest
+
+from harness.processes import REPO
+
+PACKAGES = ("common", "protocol", "firmware_sim", "host", "calibration", "harness", "benchmarks", "tests")
+#: package -> the project packages it may import (itself always).
+ALLOWED = {
+    "common": set(),
+    "protocol": set(),
+    "firmware_sim": {"protocol", "common"},
+    "host": {"protocol", "common", "firmware_sim"},
+    "calibration": {"host", "protocol", "common", "firmware_sim"},
+    "harness": {"host", "protocol", "common", "firmware_sim", "calibration"},
+}
+
+
+def _module_name(path) -> str:
+    parts = list(path.relative_to(REPO).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _imports(path) -> set[str]:
+    """Every project module a file imports (module level and inside functions)."""
+    found = set()
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            found.add(node.module)
+            found |= {f"{node.module}.{alias.name}" for alias in node.names}
+    return {name for name in found if name.split(".")[0] in PACKAGES}
+
+
+@pytest.fixture(scope="module")
+def graph() -> dict[str, set[str]]:
+    modules = {_module_name(p): p for top in PACKAGES for p in (REPO / top).rglob("*.py")}
+    return {name: {m for m in _imports(path) if m in modules} - {name} for name, path in modules.items()}
+
+
+def test_packages_import_only_in_the_documented_direction(graph):
+    wrong = [f"{module} imports {target}" for module, targets in graph.items() for target in targets
+             if module.split(".")[0] in ALLOWED
+             and target.split(".")[0] not in ALLOWED[module.split(".")[0]] | {module.split(".")[0]}]
+    assert wrong == []
+
+
+def test_only_the_simulated_world_of_the_host_imports_firmware_sim(graph):
+    wrong = [module for module, targets in graph.items()
+             if module.startswith("host.") and not module.startswith("host.sim")
+             and any(t.startswith("firmware_sim") for t in targets)]
+    assert wrong == []
+
+
+def test_no_import_cycles(graph):
+    """Tarjan's strongly connected components: every one must be a single module."""
+    index, low, stack, on_stack, cycles = {}, {}, [], set(), []
+
+    def visit(node):
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for target in graph.get(node, ()):
+            if target not in index:
+                visit(target)
+                low[node] = min(low[node], low[target])
+            elif target in on_stack:
+                low[node] = min(low[node], index[target])
+        if low[node] == index[node]:
+            component = set()
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.add(member)
+                if member == node:
+                    break
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for module in sorted(graph):
+        if module not in index:
+            visit(module)
+    assert cycles == []
+
+
+def _tracked(*patterns: str) -> list:
+    listed = subprocess.run(["git", "ls-files", *patterns], cwd=REPO, capture_output=True, text=True, check=True)
+    return [REPO / name for name in listed.stdout.split()]
+
+
+def test_no_file_cites_what_the_repository_does_not_contain():
+    missing = []
+    for path in _tracked("*.md", "*.py", "*.yaml", "*.toml"):
+        text = path.read_text(encoding="utf-8")
+        for bad in ("DESIGN.md", "contract.md", "../shared"):
+            if bad in text and path.name != "test_architecture.py":
+                missing.append(f"{path.relative_to(REPO)}: cites {bad}")
+        if path.suffix == ".md":
+            for cited in re.findall(r"(?<![\w/.])((?:docs|protocol|examples|host|firmware_sim|calibration|benchmarks|"
+                                    r"tests|harness|common)/[\w./-]*\w)", text):
+                if not (REPO / cited).exists() and not any(ch in cited for ch in "*<"):
+                    missing.append(f"{path.relative_to(REPO)}: cites {cited}")
+    assert missing == []

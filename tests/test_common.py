@@ -1,0 +1,40 @@
+"""The shared leaf package: atomic writes that follow the umask, and the CLI dispatcher's
+refusal of an unknown sub-command."""
+
+from __future__ import annotations
+
+import os
+import stat
+
+import pytest
+
+from common.files import atomic_write_text, write_yaml
+from harness.processes import run_module
+
+
+@pytest.mark.parametrize("mask, mode", [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
+def test_atomic_writes_follow_the_umask(tmp_path, mask, mode):
+    previous = os.umask(mask)
+    try:
+        atomic_write_text(tmp_path / "summary.json", "{}\n")
+        write_yaml(tmp_path / "rig.yaml", {"a": 1})
+        (tmp_path / "plain.txt").write_text("x")
+    finally:
+        os.umask(previous)
+    for name in ("summary.json", "rig.yaml", "plain.txt"):
+        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == mode, name
+    assert (tmp_path / "summary.json").read_text() == "{}\n"
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+@pytest.mark.parametrize("module, word", [("host", "ikk"), ("calibration", "stero")])
+def test_an_unknown_subcommand_is_named_as_such(module, word):
+    result = run_module(module, word, "--geometry", "x.yaml")
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"unknown command '{word}'" in lines[0] and "Traceback" not in result.stderr
+
+
+def test_the_default_subcommand_still_takes_options_first():
+    result = run_module("host", "--geometry", "x.yaml")
+    assert result.returncode == 2 and "stewart-host run: error" in result.stderr
