@@ -1,9 +1,11 @@
 """A minimal host for benches and tests: drives link nodes through the codec, nothing more.
 
-`BenchHost(bus)` sends the host heartbeat (every `heartbeat_every` SYNCs, i.e. 100 ms of
-SYNC time), setpoints, SYNC, commands and parameter requests, and reads the nodes' frames
-with `bus.recv` in the caller's thread. It is not the real host (host.bus): no kinematics,
-no safety policy; it exists so the firmware can be exercised on any bus and any process.
+`BenchHost(bus)` keeps a bus time (SYNC count x 5 ms), sends the host heartbeat (every
+`heartbeat_every` SYNCs, i.e. 100 ms of SYNC time), time-stamped setpoints (by default for
+`lead` SYNC periods ahead), SYNC, commands and parameter requests, and reads the nodes'
+frames with `bus.recv` in the caller's thread. It is not the real host (host.loop.link): no
+kinematics, no pacing, no safety policy; it exists so the firmware can be exercised on any bus
+and any process.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from protocol import (
     ProtocolError,
     default_codec,
 )
-from protocol.frames import NODE_IDS
+from protocol.frames import NODE_IDS, SYNC_PERIOD, wire_time
 
 _channels = itertools.count()
 
@@ -37,15 +39,15 @@ class BenchHost:
     """Host side of the protocol on `bus`: `cycle()`, `command()`, `param()`, received frames."""
 
     def __init__(self, bus: can.BusABC, node_ids=NODE_IDS, timeout: float = 2.0,
-                 heartbeat_every: int = 20, codec=None):
+                 heartbeat_every: int = 20, lead: int = 4, codec=None):
         self.bus = bus
         self.node_ids = tuple(node_ids)
         self.timeout = timeout
         self.heartbeat_every = heartbeat_every
+        self.lead = lead
         self.codec = codec or default_codec()
         self.sender = E2ESender(self.codec)
         self.tick = 0
-        self._heartbeat_counter = 0
         self._sequence = 0
         self.frames: dict[str, list[Frame]] = defaultdict(list)  # by kind, all received
         self.errors = 0
@@ -57,19 +59,28 @@ class BenchHost:
 
     def host_heartbeat(self) -> None:
         """One host heartbeat frame."""
-        self.send("host_heartbeat", None, version=self.codec.version, counter=self._heartbeat_counter)
-        self._heartbeat_counter = (self._heartbeat_counter + 1) & 0xFF
+        self.send("host_heartbeat", None, version=self.codec.version)
+
+    def now(self) -> float:
+        """Bus time (s): the SYNC count times the SYNC period."""
+        return self.tick * SYNC_PERIOD
+
+    def setpoint(self, node: int, t: float, position: float, velocity: float = 0.0) -> None:
+        """One time-stamped setpoint: at bus time t (s), position (m), velocity (m/s)."""
+        self.send("setpoint", node, time=wire_time(t), position=position, velocity=velocity)
 
     def cycle(self, positions=None, velocities=None, wait_for=None, heartbeat: bool = True) -> dict[int, Frame]:
-        """One control period: heartbeat when due, setpoints (m, m/s per node; None = none), SYNC,
-        then wait for STATUS from `wait_for` (default: every node). Returns node -> STATUS frame."""
+        """One control period: heartbeat when due, setpoints (m, m/s per node; None = none) for
+        `lead` SYNC periods ahead, SYNC, then wait for STATUS from `wait_for` (default: every
+        node). Returns node -> STATUS frame."""
         if heartbeat and self.tick % self.heartbeat_every == 0:
             self.host_heartbeat()
         if positions is not None:
+            at = self.now() + self.lead * SYNC_PERIOD
             for node, position in _per_node(positions, self.node_ids).items():
                 velocity = _per_node(velocities, self.node_ids).get(node, 0.0) if velocities is not None else 0.0
-                self.send("setpoint", node, position=position, velocity=velocity)
-        self.send("sync", None, tick=self.tick & 0xFFFF)
+                self.setpoint(node, at, position, velocity)
+        self.send("sync", None, time=wire_time(self.now()))
         self.tick += 1
         waiting = set(self.node_ids if wait_for is None else wait_for)
         got: dict[int, Frame] = {}

@@ -22,7 +22,7 @@ from firmware_sim.actuator import BallScrewParams, HydraulicParams, StrokeParams
 from firmware_sim.control import ControlParams
 
 ACTUATORS = ("hydraulic", "ballscrew")
-INTERPOLATIONS = ("linear", "extrapolate", "hold")
+INTERPOLATIONS = ("cubic", "linear")
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,9 @@ class LimitsParams:
     encoder_jump: float  # m per control period, implausible reading
     deceleration: float  # m/s^2, controlled stop and homing acceleration
     homing_speed: float  # m/s
-    e2e_error_limit: int  # bad frames per window that trip E2E_ERRORS
+    setpoint_acceleration: float  # m/s^2, largest plausible velocity change between two setpoints
+    setpoint_jump: float  # m, slack on the distance between two setpoints
+    e2e_error_limit: int  # bad frames per window (with too few valid setpoints) that trip E2E_ERRORS
     e2e_window: float  # s
 
 
@@ -56,11 +58,15 @@ class TimingParams:
     control_period: float
     sync_period: float
     heartbeat_period: float
+    heartbeat_stagger: float
+    diagnostic_period: float
     boot_time: float
     host_heartbeat_timeout: float
     setpoint_timeout: float
+    max_lead: float
+    buffer_points: int
     stop_settle: float
-    interpolation: str  # linear | extrapolate | hold
+    interpolation: str  # cubic | linear
 
 
 @dataclass(frozen=True)
@@ -103,7 +109,8 @@ SECTIONS = {
 # fields that may be zero or negative (every other number must be > 0)
 _SIGNED = {"stroke.minimum", "stroke.maximum", "limits.stroke_min", "limits.stroke_max",
            "hydraulic.load_force", "ballscrew.load_force"}
-_NON_NEGATIVE = {"encoder.noise", "control.ki", "control.kd", "control.kff", "limits.overtravel",
+_NON_NEGATIVE = {"encoder.noise", "control.ki", "control.kd", "control.kff", "limits.overtravel", "limits.setpoint_jump",
+                 "timing.heartbeat_stagger",
                  "hydraulic.coulomb_friction", "hydraulic.viscous_friction",
                  "ballscrew.coulomb_friction", "ballscrew.viscous_friction", "timing.stop_settle"}
 
@@ -185,8 +192,11 @@ def check_consistency(config: FirmwareConfig, source: str) -> None:
     steps = t.sync_period / t.control_period
     if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
         raise InputError(f"{source}: timing.sync_period: must be a whole number of control periods")
-    for name in ("heartbeat_period", "boot_time", "host_heartbeat_timeout", "setpoint_timeout"):
+    for name in ("heartbeat_period", "diagnostic_period", "boot_time", "host_heartbeat_timeout", "setpoint_timeout",
+                 "max_lead"):
         if getattr(t, name) < t.control_period:
             raise InputError(f"{source}: timing.{name}: must be at least one control period")
+    if t.heartbeat_stagger * 5 >= t.heartbeat_period:
+        raise InputError(f"{source}: timing.heartbeat_stagger: six nodes' heartbeats must fit in one heartbeat period")
     if config.control.u_max > 1.0:
         raise InputError(f"{source}: control.u_max: must be <= 1 (the drive command is normalised)")

@@ -50,22 +50,30 @@ limits:                      # protections; each trips to STOPPING -> FAULT
   stroke_min: -0.295         # m, soft stroke limit (setpoints beyond it trip STROKE_LIMIT)
   stroke_max: 0.320          # m
   overtravel: 0.002          # m, measured position this far beyond a soft limit trips too
-  velocity: 0.18             # m/s, measured speed above it trips VELOCITY_LIMIT
+  velocity: 0.18             # m/s, measured speed above it trips VELOCITY_LIMIT; setpoints faster are refused
   following_error: 0.005     # m, |setpoint - measured| above it trips FOLLOWING_ERROR
   encoder_jump: 0.002        # m, a reading this far from the last one in 1 ms trips ENCODER
   deceleration: 2.0          # m/s^2, controlled stop (STOPPING) and homing acceleration
   homing_speed: 0.02         # m/s
-  e2e_error_limit: 10        # more dropped setpoints (CRC, DLC, range, repeated, stale) than this
-                             # within e2e_window trip E2E_ERRORS
+  setpoint_acceleration: 10.0  # m/s^2, a setpoint whose velocity changes faster than this from the point
+                             # before it is refused as implausible
+  setpoint_jump: 0.0002      # m, slack on the distance a point may lie from the one before it
+                             # (velocity * time between them + this), for the host's vision corrections
+  e2e_error_limit: 10        # the setpoint stream is degraded when more than this many frames on the node's
+                             # setpoint id fail their checks within e2e_window while fewer than half the
+                             # expected setpoints pass: E2E_ERRORS
   e2e_window: 0.1            # s
 
 timing:
-  control_period: 0.001      # s, the position loop's step (1 kHz)
+  control_period: 0.001      # s, the position loop's step (1 kHz): the node's own clock
   sync_period: 0.005         # s, the host's SYNC (lockstep: one SYNC advances this much)
   heartbeat_period: 0.1      # s
-  boot_time: 0.05            # s, BOOT -> DISABLED, announced by the first heartbeat
-  host_heartbeat_timeout: 0.3  # s, without a host heartbeat: HOST_HEARTBEAT_TIMEOUT
-  setpoint_timeout: 0.015    # s, ENABLED without a fresh setpoint: SETPOINT_TIMEOUT (3 SYNCs)
+  heartbeat_stagger: 0.016   # s, node n sends its heartbeats (n - 1) x this after node 1's (no in-phase bursts)
+  diagnostic_period: 0.5     # s, DIAGNOSTIC frames, half a heartbeat period after the heartbeat
+  boot_time: 0.05            # s, BOOT -> DISABLED (plus the stagger), announced by the first heartbeat
+  host_heartbeat_timeout: 0.3  # s, without a host heartbeat (or a SYNC): HOST_HEARTBEAT_TIMEOUT
+  setpoint_timeout: 0.2      # s, ENABLED without a first setpoint for this long: SETPOINT_TIMEOUT
+  max_lead: 1.0              # s, a setpoint further ahead of the node's clock than this is refused
+  buffer_points: 64          # setpoints the node buffers (64 x 5 ms = 320 ms)
   stop_settle: 0.01          # s, STOPPING holds this long at zero speed before closing the valve
-  interpolation: linear      # linear (ramp to each setpoint over one SYNC, one SYNC of delay),
-                             # extrapolate (apply at SYNC, continue at its Velocity), hold
+  interpolation: cubic       # cubic (Hermite through the points' positions and velocities) or linear

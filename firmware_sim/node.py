@@ -1,36 +1,32 @@
-"""One simulated link controller: frame handler ("ISR"), 1 kHz `step()`, SYNC service, protections.
+"""One simulated link controller: a frame handler ("ISR"), a fixed-rate 1 kHz `step()` and the
+protections, around an explicit state machine (firmware_sim/statemachine.py). The node keeps
+the time: setpoints are time-stamped points buffered on its own clock (firmware_sim/setpoints.py),
+which SYNC only disciplines (firmware_sim/clock.py), so a host that stutters does not stop the
+leg while the buffer lasts, and a buffer that runs dry is a controlled stop by the node itself.
 
-The node owns its actuator model, encoder, position loop and `NodeStateMachine`. The runtime
-calls, always under its one lock:
+The runtime calls, always under its one lock:
 
-- `handle(msg, frame=None)` for every frame addressed to this node (or broadcast); the
-  handler validates with the codec (id, DLC, CRC, ranges) and `E2EReceiver` (alive counter),
-  counts each drop by reason in `counters`, and too many bad frames within `e2e_window`
-  trip E2E_ERRORS. A SYNC latches the held setpoint, runs the SYNC-time watchdogs and sends
-  STATUS at once (before the control steps of that period run), in every state, BOOT too.
-- `step()` once per control period: encoder read, state action (position loop, homing
-  profile, controlled stop, or valve closed), protections, heartbeat, boot timer.
-
-Time is counted in control steps (`tick`), so watchdogs are exact and, in lockstep,
-deterministic. Setpoint interpolation (`timing.interpolation`): ``linear`` ramps from the
-present setpoint to the latched one over one SYNC period (feed-forward = that slope; one SYNC
-of delay, the CiA 402 interpolated-position way), ``extrapolate`` applies the latched position
-at the SYNC and moves on at the frame's Velocity, ``hold`` steps to it. A SYNC without a fresh
-setpoint keeps the present slope; three of them (``setpoint_timeout``) trip SETPOINT_TIMEOUT.
+- `handle(msg, kind, frame=None, arrival=None)` for every frame addressed to this node (or
+  broadcast): validated with the codec (DLC, CRC, ranges) and the E2E alive counter, each
+  refusal counted by reason (`counters`, and DIAGNOSTIC every `diagnostic_period`); then the
+  kind's handler. `arrival` is the local time the frame arrived (s; default: now).
+- `step()` once per control period: encoder read, state action (the buffered path, homing,
+  controlled stop, or valve closed), protections, heartbeat and diagnostics, boot timer.
 
 Protections (ENABLED and HOMING): following error, measured speed, stroke (a setpoint beyond
 the soft limits, or the measured position beyond them by `overtravel`), encoder lost or
-jumping, host heartbeat missing for `host_heartbeat_timeout`, setpoint timeout (ENABLED only:
-no valid fresh setpoint for `setpoint_timeout`), E2E errors (more dropped E2E-protected
-frames than `e2e_error_limit` within `e2e_window`). A trip latches the bit, sends EMCY and stops the leg at `deceleration` from its
-measured position and speed, holds `stop_settle` and until standstill, then closes the valve
-(a load-holding valve locks a hydraulic leg; a ball screw's brake engages) in FAULT. With a
-lost encoder the valve closes at once (no position to control).
+jumping, host heartbeat missing for `host_heartbeat_timeout`; in ENABLED the setpoint stream:
+no first point within `setpoint_timeout` of ENABLE, or the buffer run dry (SETPOINT_TIMEOUT,
+the stop begins at the last point), or the valid stream degraded (E2E_ERRORS: more than
+`e2e_error_limit` refused frames on the node's setpoint id within `e2e_window` while fewer
+than half the expected setpoints pass). A trip latches the bit, sends EMCY and stops the leg
+at `deceleration` from its present setpoint and speed, holds `stop_settle` and until
+standstill, then closes the valve (FAULT). Frames that fail their checks only ever count:
+they never change what the node does.
 
 Parameters over PARAM_REQUEST: readable in every state, writable in DISABLED and FAULT only
-(else WRONG_STATE); a value outside its bounds (`protocol.params.WRITE_BOUNDS`) or one that breaks the config
-rules is OUT_OF_RANGE. The bounds keep a write from switching a protection off (a 1e6 s host
-heartbeat timeout, a 1 km following-error limit): a config file may go beyond them, CAN may not.
+(else WRONG_STATE); a value outside its bounds (`protocol.params.WRITE_BOUNDS`) or one that
+breaks the config rules is OUT_OF_RANGE.
 """
 
 from __future__ import annotations
@@ -44,9 +40,11 @@ import can
 
 from common.errors import InputError
 from firmware_sim.actuator import Encoder, make_leg
+from firmware_sim.clock import BusClock, unwrap
 from firmware_sim.config import FirmwareConfig, check_consistency, field_value
 from firmware_sim.control import PositionLoop
 from firmware_sim.profile import approach, brake
+from firmware_sim.setpoints import Plausibility, SetpointBuffer
 from firmware_sim.statemachine import (
     BOOT,
     DISABLED,
@@ -91,6 +89,8 @@ WRITABLE_STATES = frozenset({DISABLED, FAULT})
 UPTIME_WRAP = (1 << 24) * 0.01  # s, HEARTBEAT.Uptime range
 STANDSTILL_SPEED = 0.001  # m/s, a stop ends once the measured speed is below this ...
 STOP_SETTLE_MAX = 0.1  # s, ... or this long after the settle time, whatever the speed
+#: Codec refusal reasons -> the DIAGNOSTIC field that counts them (the rest: malformed).
+DIAGNOSTIC_REASONS = {"bad_crc": "bad_crc", "alive": "bad_counter", "implausible": "implausible"}
 
 
 class LinkNode:
@@ -114,7 +114,6 @@ class LinkNode:
         self._handlers = {"sync": self._on_sync, "setpoint": self._on_setpoint, "command": self._on_command,
                           "param_request": self._on_param, "host_heartbeat": self._on_host_heartbeat,
                           "estop": self._on_estop}
-        self._protected = frozenset(k for k in self._handlers if codec.is_protected(k))
         self.config = self._boot_config = config
         self._power_on(initial_extension)
 
@@ -137,15 +136,20 @@ class LinkNode:
         self.tick = 0
         self.e2e = E2EReceiver()
         self._sender = E2ESender(self.codec)
+        self.clock = BusClock()
         self.u = 0.0
         self.setpoint = self.measured
         self.setpoint_velocity = 0.0
         self.setpoint_acceleration = 0.0
-        self._pending = None
-        self._setpoint_tick = 0
+        self._enabled_tick = 0
         self._host_tick = None
+        self._sync_tick = None
         self._next_heartbeat = None
-        self._bad_ticks: deque[int] = deque()
+        self._next_diagnostic = None
+        self._bad_setpoint_ticks: deque[int] = deque()
+        self._good_setpoint_ticks: deque[int] = deque()
+        self._diag: Counter[str] = Counter()
+        self._lead_min = None
         self._emcy_count = 0
         self._stop_controlled = False
         self._settle_left = 0
@@ -156,16 +160,15 @@ class LinkNode:
         cfg, dt = self.config, self.dt
         lim, t = cfg.limits, cfg.timing
         self.loop.configure(cfg.control, cfg.leg_rated_velocity)
-        self._sync_steps = round(t.sync_period / dt)
-        self._sync_period = self._sync_steps * dt
-        self._boot_ticks = max(1, round(t.boot_time / dt))
+        self._boot_ticks = max(1, round((t.boot_time + (self.node_id - 1) * t.heartbeat_stagger) / dt))
         self._heartbeat_ticks = max(1, round(t.heartbeat_period / dt))
+        self._diagnostic_ticks = max(1, round(t.diagnostic_period / dt))
         self._host_timeout_ticks = max(1, round(t.host_heartbeat_timeout / dt))
         self._setpoint_timeout_ticks = max(1, round(t.setpoint_timeout / dt))
         self._settle_ticks = round(t.stop_settle / dt)
         self._settle_max_ticks = round(STOP_SETTLE_MAX / dt)
         self._window_ticks = max(1, round(lim.e2e_window / dt))
-        self._interpolation = t.interpolation
+        self._expected_setpoints = lim.e2e_window / t.sync_period
         self._fe_limit = lim.following_error
         self._v_limit = lim.velocity
         self._soft_min, self._soft_max = lim.stroke_min, lim.stroke_max
@@ -173,6 +176,11 @@ class LinkNode:
         self._jump = lim.encoder_jump
         self._decel = lim.deceleration
         self._homing_speed = lim.homing_speed
+        plausible = Plausibility(lim.velocity, lim.setpoint_acceleration, lim.setpoint_jump, t.max_lead)
+        buffered = getattr(self, "buffer", None)
+        self.buffer = SetpointBuffer(t.buffer_points, plausible, cubic=t.interpolation == "cubic")
+        if buffered is not None:  # a parameter write keeps what is buffered
+            self.buffer.points, self.buffer.knot, self.buffer.received = buffered.points, buffered.knot, buffered.received
 
     # -- what the host and tests read -------------------------------------------------------
 
@@ -196,8 +204,12 @@ class LinkNode:
 
     @property
     def time(self) -> float:
-        """Time since power-on (s), counted in control steps."""
+        """Time since power-on (s), counted in control steps: the node's own clock."""
         return self.tick * self.dt
+
+    def bus_time(self) -> float | None:
+        """The node's idea of bus time now (s), None before the first SYNC."""
+        return self.clock.now(self.time)
 
     # -- fault injection --------------------------------------------------------------------
 
@@ -240,9 +252,10 @@ class LinkNode:
 
     # -- frame handler ("ISR") --------------------------------------------------------------
 
-    def handle(self, msg: can.Message, kind: str, frame=None) -> None:
+    def handle(self, msg: can.Message, kind: str, frame=None, arrival: float | None = None) -> None:
         """Validate and act on one received frame of `kind` (the runtime routes by id);
-        `frame` = the runtime's decode of a broadcast frame, None = decode here."""
+        `frame` = the runtime's decode of a broadcast frame, None = decode here; `arrival` =
+        the node's local time when it arrived (s; None = now)."""
         if self.frozen:
             return
         self.counters["received"] += 1
@@ -257,17 +270,23 @@ class LinkNode:
                 frame = self.codec.decode(msg)
             except ProtocolError as exc:
                 self.e2e.reject(exc)
-                self._bad_frame(exc.reason, kind)
+                self._refused(exc.reason, kind)
                 return
-        if not self.e2e.check(frame):
-            self._bad_frame("alive", kind)
+        # an emergency stop is obeyed whatever its alive counter (stopping is always safe)
+        if kind != "estop" and not self.e2e.check(frame):
+            self._refused("alive", kind)
             return
         self.counters["rx_" + kind] += 1
-        self._handlers[kind](frame)
+        self._handlers[kind](frame, self.time if arrival is None else arrival)
+
+    def foreign(self) -> None:
+        """A frame on an identifier the protocol does not use went by (counted, nothing else)."""
+        if not self.frozen:
+            self._diag["foreign"] += 1
 
     def _corrupted(self, msg: can.Message, kind: str) -> can.Message:
         data = bytearray(msg.data)
-        if len(data) > 1 and kind in self._protected:
+        if len(data) > 1 and self.codec.is_protected(kind):
             bit = self._rng.randrange(8, 8 * len(data))  # a payload bit (byte 0 is the CRC)
             data[bit // 8] ^= 1 << (bit % 8)
         else:
@@ -275,72 +294,69 @@ class LinkNode:
         return can.Message(arbitration_id=msg.arbitration_id, is_extended_id=msg.is_extended_id, data=data,
                            dlc=len(data), timestamp=msg.timestamp)
 
-    def _bad_frame(self, reason: str, kind: str) -> None:
-        """Count a dropped frame; dropped E2E-protected frames feed the E2E_ERRORS window."""
+    def _refused(self, reason: str, kind: str) -> None:
+        """Count a frame that failed its checks: it changes nothing else, but refused frames on
+        the setpoint id feed the degraded-stream window (E2E_ERRORS)."""
         self.counters["dropped"] += 1
         self.counters["dropped_" + reason] += 1
-        if kind not in self._protected:
-            return
-        self._bad_ticks.append(self.tick)
-        if self._e2e_errors_in_window() > self.config.limits.e2e_error_limit:
-            self._trip(Fault.E2E_ERRORS)
+        self._diag[DIAGNOSTIC_REASONS.get(reason, "malformed")] += 1
+        if kind == "setpoint":
+            self._bad_setpoint_ticks.append(self.tick)
 
     # -- frame kinds ------------------------------------------------------------------------
 
-    def _on_sync(self, frame) -> None:
-        """Latch the setpoint, run the SYNC watchdogs, reply with STATUS."""
-        state = self.sm.state
-        if state is ENABLED:
-            pending = self._pending
-            if pending is not None:
-                self._pending = None
-                self._latch(*pending)
-            self._watchdogs(True)
-        elif state is HOMING:
-            self._pending = None
-            self._watchdogs(False)
+    def _on_sync(self, frame, arrival: float) -> None:
+        """Discipline the clock and reply with STATUS."""
+        if self._sync_tick is not None:
+            gap = (self.tick - self._sync_tick) * self.dt
+            self._diag["sync_gap"] = max(self._diag["sync_gap"], round(gap * 1000))
+        self._sync_tick = self.tick
+        self.clock.sync(frame.signals["time"], arrival, allow_resync=self.sm.state not in MOVING)
         self.send_status()
 
-    def _latch(self, position: float, velocity: float) -> None:
+    def _on_setpoint(self, frame, arrival: float) -> None:
+        if self.sm.state is not ENABLED:
+            self.counters["setpoints_ignored"] += 1  # only a node that follows setpoints buffers them
+            return
+        now = self.clock.now(arrival)
+        if now is None:
+            self._refused("implausible", "setpoint")  # no time base: no SYNC seen yet
+            return
+        signals = frame.signals
+        t = unwrap(signals["time"], now)
+        position = signals["position"]
         if not self._soft_min <= position <= self._soft_max:
             self._trip(Fault.STROKE_LIMIT)
             return
-        mode = self._interpolation
-        previous = self.setpoint_velocity
-        if mode == "linear":
-            self.setpoint_velocity = (position - self.setpoint) / self._sync_period
-        elif mode == "extrapolate":
-            self.setpoint, self.setpoint_velocity = position, velocity
-        else:
-            self.setpoint, self.setpoint_velocity = position, 0.0
-        self.setpoint_acceleration = (self.setpoint_velocity - previous) / self._sync_period
+        refused = self.buffer.offer(t, position, signals["velocity"], now)
+        if refused is not None:
+            self.counters["refused_" + refused] += 1
+            self._refused("implausible", "setpoint")
+            return
+        self._good_setpoint_ticks.append(self.tick)
 
-    def _on_setpoint(self, frame) -> None:
-        signals = frame.signals
-        self._pending = (signals["position"], signals["velocity"])
-        self._setpoint_tick = self.tick
-
-    def _on_host_heartbeat(self, frame) -> None:
+    def _on_host_heartbeat(self, frame, arrival: float) -> None:
         if frame.signals["version"] != self.codec.version:
             self.counters["host_version_mismatch"] += 1
             return
         self._host_tick = self.tick
 
-    def _on_estop(self, frame) -> None:
+    def _on_estop(self, frame, arrival: float) -> None:
         self._emcy(self.sm.estop())
 
-    def _on_command(self, frame) -> None:
+    def _on_command(self, frame, arrival: float) -> None:
         command, sequence = frame.signals["command"], frame.signals["sequence"]
-        blocking = self.active_causes() if command in (Command.ENABLE, Command.CLEAR_FAULT) else NO_FAULT
-        result = self.sm.command(command, blocking)
+        causes = self.active_causes() if command in (Command.ENABLE, Command.CLEAR_FAULT) else NO_FAULT
+        result = self.sm.command(command, causes)
+        blocking = self.sm.blocking
         if result is not AckResult.ACCEPTED:
             self.counters["rejected_commands"] += 1
-            log.info("node %d: %s rejected in %s: %s", self.node_id, name_of(command), self.sm.state.name,
-                     result.name)
+            log.info("node %d: %s rejected in %s: %s%s", self.node_id, name_of(command), self.sm.state.name,
+                     result.name, f" ({describe_faults(blocking)})" if blocking else "")
         self._send(self.codec.encode("command_ack", self.node_id, command=int(command), sequence=sequence,
-                                     result=result, state=self.sm.state))
+                                     result=result, state=self.sm.state, causes=blocking))
 
-    def _on_param(self, frame) -> None:
+    def _on_param(self, frame, arrival: float) -> None:
         param, write, value = frame.signals["param"], frame.signals["write"], frame.signals["value"]
         where = PARAMETERS.get(param)
         if where is None:
@@ -380,32 +396,30 @@ class LinkNode:
     # -- protections ------------------------------------------------------------------------
 
     def active_causes(self) -> Fault:
-        """Fault causes present now (they block ENABLE, and CLEAR_FAULT of the same bit)."""
+        """Fault causes present now (they block ENABLE, and CLEAR_FAULT of the same bit): no
+        host heartbeat or no SYNC (no time base) within the heartbeat timeout, the encoder
+        lost, the leg beyond its stroke. Refused frames are never a cause."""
         causes = NO_FAULT
-        if self._host_tick is None or self.tick - self._host_tick >= self._host_timeout_ticks:
+        tick, timeout = self.tick, self._host_timeout_ticks
+        if (self._host_tick is None or tick - self._host_tick >= timeout or self._sync_tick is None
+                or tick - self._sync_tick >= timeout or not self.clock.known):
             causes |= Fault.HOST_HEARTBEAT_TIMEOUT
         if not self.encoder.ok:
             causes |= Fault.ENCODER
         if not self._hard_min <= self.measured <= self._hard_max:
             causes |= Fault.STROKE_LIMIT
-        if self._e2e_errors_in_window() > self.config.limits.e2e_error_limit:
-            causes |= Fault.E2E_ERRORS
         return causes
 
-    def _e2e_errors_in_window(self) -> int:
-        """Dropped protected frames within the last `e2e_window` (a sliding window)."""
-        bad, oldest = self._bad_ticks, self.tick - self._window_ticks
-        while bad and bad[0] <= oldest:
-            bad.popleft()
-        return len(bad)
-
-    def _watchdogs(self, enabled: bool) -> None:
-        """Host heartbeat timeout (ENABLED and HOMING) and setpoint timeout (ENABLED)."""
-        tick = self.tick
-        if self._host_tick is None or tick - self._host_tick >= self._host_timeout_ticks:
-            self._trip(Fault.HOST_HEARTBEAT_TIMEOUT)
-        if enabled and tick - self._setpoint_tick >= self._setpoint_timeout_ticks:
-            self._trip(Fault.SETPOINT_TIMEOUT)
+    def _stream_degraded(self) -> bool:
+        """More refused frames on the setpoint id than e2e_error_limit within the window, while
+        fewer than half the setpoints expected in it passed (a valid stream that keeps coming
+        beside a stray sender is not degraded)."""
+        oldest = self.tick - self._window_ticks
+        for ticks in (self._bad_setpoint_ticks, self._good_setpoint_ticks):
+            while ticks and ticks[0] <= oldest:
+                ticks.popleft()
+        return (len(self._bad_setpoint_ticks) > self.config.limits.e2e_error_limit
+                and len(self._good_setpoint_ticks) < 0.5 * self._expected_setpoints)
 
     def internal_error(self) -> None:
         """A firmware error (an exception in the handler): latch INTERNAL and stop, from any state."""
@@ -427,25 +441,27 @@ class LinkNode:
         log.info("node %d: %s -> %s", self.node_id, old.name, new.name)
         if old is BOOT and new is not BOOT and self._next_heartbeat is None:
             self._next_heartbeat = self.tick  # booted, or stopped by an ESTOP / internal error while booting
+            self._next_diagnostic = self.tick + self._heartbeat_ticks // 2
         if new is BOOT:
             self._power_on_firmware()
         elif new is ENABLED and old is DISABLED:
             self.measured = self.encoder.read(self.leg.position)  # a fresh reading to hold
             self.loop.reset(self.measured)
             self.setpoint, self.setpoint_velocity, self.setpoint_acceleration = self.measured, 0.0, 0.0
-            self._pending = None
-            self._setpoint_tick = self.tick
+            self.buffer.start(self.bus_time(), self.measured)
+            self._enabled_tick = self.tick
+            self._bad_setpoint_ticks.clear()
+            self._good_setpoint_ticks.clear()
         elif new is HOMING:
             self.setpoint_velocity = 0.0
-            self._setpoint_tick = self.tick
         elif new is STOPPING:
             self._stop_controlled = old in MOVING and self.encoder.ok
-            self.setpoint, self.setpoint_velocity = self.measured, self.loop.velocity
+            self.setpoint, self.setpoint_velocity, self.setpoint_acceleration = self.measured, self.loop.velocity, 0.0
             self._settle_left = self._settle_ticks if old in MOVING else 0
         elif new is ENABLED and old is HOMING:
             self.setpoint_acceleration = 0.0
-            self._pending = None
-            self._setpoint_tick = self.tick
+            self.buffer.start(self.bus_time(), self.setpoint)
+            self._enabled_tick = self.tick
 
     # -- the 1 kHz step ---------------------------------------------------------------------
 
@@ -461,7 +477,7 @@ class LinkNode:
         state = self.sm.state
         if state is ENABLED or state is HOMING:
             if state is ENABLED:
-                self.setpoint += self.setpoint_velocity * self.dt
+                self._follow_path()
             else:
                 before = self.setpoint_velocity
                 self.setpoint, self.setpoint_velocity, arrived = approach(
@@ -469,29 +485,13 @@ class LinkNode:
                 self.setpoint_acceleration = (self.setpoint_velocity - before) / self.dt
                 if arrived:
                     self.sm.homing_done()
-            sp = self.setpoint
-            u = self.loop.update(sp, self.setpoint_velocity, m, self.setpoint_acceleration)
-            self.u = u
-            leg.step(u)
-            bits = NO_FAULT
-            e = sp - m
-            if e > self._fe_limit or e < -self._fe_limit:
-                bits |= Fault.FOLLOWING_ERROR
-            v = self.loop.velocity
-            if v > self._v_limit or v < -self._v_limit:
-                bits |= Fault.VELOCITY_LIMIT
-            if m > self._hard_max or m < self._hard_min:
-                bits |= Fault.STROKE_LIMIT
-            d = m - last
-            if not self.encoder.ok or d > self._jump or d < -self._jump:
-                bits |= Fault.ENCODER
-            if bits:
-                self._trip(bits)
+            if self.sm.state is STOPPING:  # the path ran dry: the stop has begun
+                self._stop_step(m)
+            else:
+                self._drive(m, last, state)
             self.tick += 1
-            tick = self.tick
-            if (self._host_tick is None or tick - self._host_tick >= self._host_timeout_ticks
-                    or (state is ENABLED and tick - self._setpoint_tick >= self._setpoint_timeout_ticks)):
-                self._watchdogs(state is ENABLED)
+            if self._host_tick is None or self.tick - self._host_tick >= self._host_timeout_ticks:
+                self._trip(Fault.HOST_HEARTBEAT_TIMEOUT)
         else:
             if state is STOPPING:
                 self._stop_step(m)
@@ -502,9 +502,50 @@ class LinkNode:
             self.tick += 1
             if state is BOOT and self.tick >= self._boot_ticks:
                 self.sm.boot_done()  # the state change starts the heartbeat
-        if self._next_heartbeat is not None and self.tick >= self._next_heartbeat:
-            self._next_heartbeat += self._heartbeat_ticks
-            self.send_heartbeat()
+        self._periodic()
+
+    def _follow_path(self) -> None:
+        """ENABLED: the setpoint is the buffered path at the node's bus time; no first point
+        within setpoint_timeout, a buffer run dry or a degraded stream trips SETPOINT_TIMEOUT /
+        E2E_ERRORS (the stop then starts from the present setpoint and its speed)."""
+        buffer = self.buffer
+        now = self.clock.now(self.time + self.dt)
+        if not buffer.received:
+            if self.tick - self._enabled_tick >= self._setpoint_timeout_ticks:
+                self._trip(Fault.SETPOINT_TIMEOUT)
+            return
+        sample = buffer.sample(now)
+        if sample is None:
+            self.counters["buffer_dry"] += 1
+            self._trip(Fault.SETPOINT_TIMEOUT)
+            return
+        if self._stream_degraded():
+            self._trip(Fault.E2E_ERRORS)
+            return
+        self.setpoint, self.setpoint_velocity, self.setpoint_acceleration = sample
+        lead = round(buffer.lead(now) * 1000)
+        self._lead_min = lead if self._lead_min is None else min(self._lead_min, lead)
+
+    def _drive(self, m: float, last: float, state) -> None:
+        """The position loop on the present setpoint, and the protections that watch it."""
+        sp = self.setpoint
+        u = self.loop.update(sp, self.setpoint_velocity, m, self.setpoint_acceleration)
+        self.u = u
+        self.leg.step(u)
+        bits = NO_FAULT
+        e = sp - m
+        if e > self._fe_limit or e < -self._fe_limit:
+            bits |= Fault.FOLLOWING_ERROR
+        v = self.loop.velocity
+        if v > self._v_limit or v < -self._v_limit:
+            bits |= Fault.VELOCITY_LIMIT
+        if m > self._hard_max or m < self._hard_min:
+            bits |= Fault.STROKE_LIMIT
+        d = m - last
+        if not self.encoder.ok or d > self._jump or d < -self._jump:
+            bits |= Fault.ENCODER
+        if bits:
+            self._trip(bits)
 
     def _stop_step(self, m: float) -> None:
         """STOPPING: brake the setpoint at `deceleration`, hold it `stop_settle` and until the
@@ -534,6 +575,15 @@ class LinkNode:
         self.leg.hold()
         self.sm.stopped()
 
+    def _periodic(self) -> None:
+        """Heartbeat and diagnostics when due (staggered by node id from the end of BOOT)."""
+        if self._next_heartbeat is not None and self.tick >= self._next_heartbeat:
+            self._next_heartbeat += self._heartbeat_ticks
+            self.send_heartbeat()
+        if self._next_diagnostic is not None and self.tick >= self._next_diagnostic:
+            self._next_diagnostic += self._diagnostic_ticks
+            self.send_diagnostic()
+
     # -- frames the node sends --------------------------------------------------------------
 
     def _clamp(self, name: str, value: float) -> float:
@@ -554,6 +604,20 @@ class LinkNode:
         self._send(self.codec.encode(
             "heartbeat", self.node_id, state=self.sm.state, version=self.codec.version, faults=self.sm.faults,
             uptime=round(self.time % UPTIME_WRAP, 2), dropped=min(255, self.counters["dropped"])))
+
+    def send_diagnostic(self) -> None:
+        """DIAGNOSTIC: refused frames by reason over the last period, the buffer's reach, the
+        longest gap between SYNCs; the period's counts start again."""
+        diag, now = self._diag, self.bus_time()
+        lead = round(self.buffer.lead(now) * 1000) if now is not None and self.sm.state is ENABLED else 0
+        self._send(self.codec.encode(
+            "diagnostic", self.node_id, bad_crc=min(255, diag["bad_crc"]), bad_counter=min(255, diag["bad_counter"]),
+            implausible=min(255, diag["implausible"]), malformed=min(255, diag["malformed"]),
+            foreign=min(255, diag["foreign"]), lead=min(255, lead),
+            lead_min=min(255, lead if self._lead_min is None else self._lead_min),
+            sync_gap=min(255, diag["sync_gap"])))
+        self._diag.clear()
+        self._lead_min = None
 
 
 def _share(share: float) -> float:

@@ -84,6 +84,9 @@ class FirmwareRuntime:
             for n, node in self.nodes.items():
                 self._routes[self.codec.frame_id(kind, n)] = (kind, node)
         self._sync_steps = round(self.config.timing.sync_period / self.config.timing.control_period)
+        self._dt = self.config.timing.control_period
+        self._step_wall = time.monotonic()
+        self._protocol_ids = {message.frame_id for message in self.codec.db.messages}
         self._notifier: can.Notifier | None = None
         self._thread: threading.Thread | None = None
         self._running = threading.Event()
@@ -126,15 +129,20 @@ class FirmwareRuntime:
         self._bus_errors = 0
         route = self._routes.get(msg.arbitration_id)
         if route is None or msg.is_extended_id:
-            self.counters["foreign"] += 1
+            if msg.is_extended_id or msg.arbitration_id not in self._protocol_ids:
+                self.counters["foreign"] += 1
+                with self.lock:
+                    for each in self._node_list:
+                        each.foreign()
             return
         kind, node = route
         with self.lock:
             try:
+                arrival = self._arrival()
                 if node is not None:
-                    node.handle(msg, kind)
+                    node.handle(msg, kind, arrival=arrival)
                     return
-                self._broadcast(kind, msg)
+                self._broadcast(kind, msg, arrival)
             except Exception as exc:  # a firmware bug must not kill the receive thread: latch INTERNAL
                 self.counters["internal_errors"] += 1
                 if self.counters["internal_errors"] == 1:
@@ -145,13 +153,21 @@ class FirmwareRuntime:
                 for each in self._node_list:
                     each.internal_error()
 
-    def _broadcast(self, kind: str, msg: can.Message) -> None:
+    def _arrival(self) -> float | None:
+        """The nodes' local time now (s): in real time their step count plus the time since the
+        last step (frames arrive between steps); in lockstep None (the node's own step count)."""
+        if self.clock != "realtime" or not self._node_list:
+            return None
+        since = min(max(time.monotonic() - self._step_wall, 0.0), self._dt)
+        return self._node_list[0].time + since
+
+    def _broadcast(self, kind: str, msg: can.Message, arrival: float | None) -> None:
         try:
             frame = self.codec.decode(msg)
         except ProtocolError:
             frame = None  # each node decodes it again and counts the drop itself
         for node in self._node_list:
-            node.handle(msg, kind, frame)
+            node.handle(msg, kind, frame, arrival)
         if kind == "sync" and self.clock == "lockstep":
             self.advance(self._sync_steps)
 
@@ -199,6 +215,7 @@ class FirmwareRuntime:
             with self.lock:
                 for node in self._node_list:
                     node.step()
+                self._step_wall = time.monotonic()
             pause = deadline - time.monotonic()
             if pause > 0:
                 time.sleep(pause)

@@ -4,7 +4,8 @@ States (protocol.NodeState): BOOT, DISABLED, HOMING, ENABLED, STOPPING, FAULT.
 
 | event                     | from                       | to                               |
 |---------------------------|----------------------------|----------------------------------|
-| power-on, REBOOT          | any                        | BOOT (faults cleared)            |
+| power-on                  | any                        | BOOT (faults cleared)            |
+| REBOOT                    | BOOT, DISABLED, FAULT      | BOOT (faults cleared); refused while a leg may move and while ESTOP is latched |
 | boot time elapsed         | BOOT                       | DISABLED (first heartbeat)       |
 | ENABLE                    | DISABLED                   | ENABLED (hold = measured)        |
 | HOME                      | ENABLED                    | HOMING -> ENABLED at extension 0 |
@@ -17,8 +18,9 @@ States (protocol.NodeState): BOOT, DISABLED, HOMING, ENABLED, STOPPING, FAULT.
 | CLEAR_FAULT               | FAULT                      | DISABLED if no latched cause is still active |
 
 Every other (command, state) pair is rejected with WRONG_STATE; ENABLE with a blocking cause
-(no host heartbeat, encoder lost) and CLEAR_FAULT with an active cause are rejected with
-CAUSE_ACTIVE. The host-heartbeat watchdog runs in ENABLED and HOMING, the setpoint
+(no host heartbeat or SYNC, encoder lost, leg beyond its stroke), CLEAR_FAULT with an active
+cause and REBOOT with ESTOP latched are rejected with CAUSE_ACTIVE, and `blocking` says which
+causes. The host-heartbeat watchdog runs in ENABLED and HOMING, the setpoint
 watchdog in ENABLED only. QUICK_STOP in FAULT is accepted and the node stays in FAULT (it
 must not turn a fault into DISABLED without CLEAR_FAULT's cause check), and a stop already
 heading for FAULT keeps heading there.
@@ -36,14 +38,14 @@ BOOT, DISABLED, HOMING, ENABLED, STOPPING, FAULT = (NodeState.BOOT, NodeState.DI
                                                     NodeState.ENABLED, NodeState.STOPPING, NodeState.FAULT)
 NO_FAULT = Fault(0)
 
-# the states in which each command is valid (REBOOT: all)
+# the states in which each command is valid
 ALLOWED: dict[Command, frozenset] = {
     Command.ENABLE: frozenset({DISABLED}),
     Command.DISABLE: frozenset({ENABLED, HOMING}),
     Command.HOME: frozenset({ENABLED}),
     Command.CLEAR_FAULT: frozenset({FAULT}),
     Command.QUICK_STOP: frozenset({DISABLED, ENABLED, HOMING, STOPPING, FAULT}),
-    Command.REBOOT: frozenset(NodeState),
+    Command.REBOOT: frozenset({BOOT, DISABLED, FAULT}),
 }
 MOVING = frozenset({ENABLED, HOMING})
 
@@ -59,6 +61,7 @@ class NodeStateMachine:
         self.faults = NO_FAULT
         self.stop_target = DISABLED
         self.rejected = 0
+        self.blocking = NO_FAULT  # the causes that blocked the last command (CAUSE_ACTIVE)
         self._on_change = on_change
 
     def _go(self, new: NodeState) -> None:
@@ -68,6 +71,7 @@ class NodeStateMachine:
 
     def command(self, command: Command, blocking: Fault = NO_FAULT) -> AckResult:
         """Apply a host command; `blocking` = fault causes still active now. Returns the ack result."""
+        self.blocking = NO_FAULT
         if command not in ALLOWED:
             self.rejected += 1
             return AckResult.UNKNOWN_COMMAND
@@ -77,23 +81,28 @@ class NodeStateMachine:
             return AckResult.WRONG_STATE
         if command == Command.ENABLE:
             if blocking:
-                self.rejected += 1
-                return AckResult.CAUSE_ACTIVE
+                return self._blocked(blocking)
             self._go(ENABLED)
         elif command == Command.CLEAR_FAULT:
             if blocking & self.faults:
-                self.rejected += 1
-                return AckResult.CAUSE_ACTIVE
+                return self._blocked(blocking & self.faults)
             self.faults = NO_FAULT
             self._go(DISABLED)
         elif command == Command.HOME:
             self._go(HOMING)
         elif command == Command.REBOOT:
+            if self.faults & Fault.ESTOP:
+                return self._blocked(Fault.ESTOP)
             self.reboot()
         elif state in (DISABLED, ENABLED, HOMING):  # DISABLE or QUICK_STOP
             self.stop_target = DISABLED
             self._go(STOPPING)
         return AckResult.ACCEPTED
+
+    def _blocked(self, causes: Fault) -> AckResult:
+        self.rejected += 1
+        self.blocking = causes
+        return AckResult.CAUSE_ACTIVE
 
     def boot_done(self) -> None:
         """BOOT -> DISABLED after the boot time."""

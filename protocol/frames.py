@@ -18,7 +18,7 @@ from protocol.enums import (
     ParamResult,
 )
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 NODE_IDS = (1, 2, 3, 4, 5, 6)
 HOST = "HOST"
 LINKS = tuple(f"LINK{n}" for n in NODE_IDS)
@@ -65,18 +65,31 @@ class Kind:
     signals: tuple[Sig, ...]
 
 
-CRC = Sig("CRC", 0, 8, comment="E2E CRC-8 SAE J1850 over the data id (frame id, 2 bytes little-endian) and bytes 1..7")
+CRC = Sig("CRC", 0, 8, comment="E2E CRC-8 SAE J1850 over the data id (frame id, 2 bytes little-endian) and the "
+          "frame's other bytes")
 ALIVE = Sig("Alive", 8, 4, minimum=0, maximum=14,
             comment="E2E alive counter, 0..14 then 0 again, +1 per frame sent")
 STATE = dict(minimum=0, maximum=5, comment="Node state", table="NodeState")
+#: Bus time on the wire: milliseconds modulo 4096 (a receiver takes the value nearest its own clock).
+TIME_WRAP = 4.096  # s
+TIME = dict(minimum=0, maximum=4095, unit="ms")
+
+
+def wire_time(t: float) -> int:
+    """A bus time (s) as frames carry it: whole milliseconds modulo 4096."""
+    return round(t * 1000.0) % 4096
 
 KINDS: tuple[Kind, ...] = (
-    Kind("ESTOP", 0x000, 1, False, True, 0,
-         "Emergency stop, broadcast, highest priority: every node stops its leg and latches ESTOP",
-         (Sig("Reason", 0, 8, maximum=4, minimum=0, comment="Why the host stopped", table="EStopReason"),)),
-    Kind("SYNC", 0x080, 2, False, True, 5,
-         "Control tick, 200 Hz: each node applies the setpoint it holds and replies with STATUS",
-         (Sig("Tick", 0, 16, comment="SYNC counter, +1 per tick, wraps at 65536"),)),
+    Kind("ESTOP", 0x000, 2, False, True, 0,
+         "Emergency stop, broadcast, highest priority: every node stops its leg and latches ESTOP; repeated "
+         "by the host until every node reports it",
+         (CRC, ALIVE,
+          Sig("Reason", 12, 4, minimum=0, maximum=4, comment="Why the host stopped", table="EStopReason"))),
+    Kind("SYNC", 0x080, 3, False, True, 5,
+         "Control tick, 200 Hz: carries the bus time, which disciplines each node's clock; each node replies "
+         "with STATUS",
+         (CRC, ALIVE,
+          Sig("Time", 12, 12, **TIME, comment="Bus time when the SYNC was due, ms modulo 4096"))),
     Kind("EMCY", 0x080, 8, True, False, 0,
          "Emergency: sent once when a node latches a fault",
          (Sig("Fault", 0, 16, comment="Fault bits latched by this event", table="Fault"),
@@ -86,32 +99,48 @@ KINDS: tuple[Kind, ...] = (
               "Measured actuator extension when the fault tripped"),
           Sig("Count", 56, 8, comment="EMCY counter of this node, +1 per EMCY, wraps at 256"))),
     Kind("SETPOINT", 0x100, 8, True, True, 5,
-         "Leg setpoint, sent by the host before each SYNC, applied at the SYNC",
+         "A time-stamped point of the leg's path: buffered by the node and interpolated on its own clock; "
+         "a point not later than the last one buffered replaces it and everything after it",
          (CRC, ALIVE,
-          Sig("Position", 16, 24, True, 1e-7, -0.8, 0.8, "m", "Commanded actuator extension"),
-          Sig("Velocity", 40, 24, True, 1e-6, -1.0, 1.0, "m/s", "Velocity feed-forward"))),
+          Sig("Time", 12, 12, **TIME, comment="Bus time at which the point applies, ms modulo 4096"),
+          Sig("Position", 24, 24, True, 1e-7, -0.8, 0.8, "m", "Commanded actuator extension"),
+          Sig("Velocity", 48, 16, True, 1e-5, -0.32, 0.32, "m/s", "Commanded actuator velocity at that time"))),
     Kind("STATUS", 0x180, 8, True, False, 5,
-         "Leg status, the reply of a node to each SYNC (within 1 ms)",
+         "Leg status, the reply of a node to each SYNC (within 2 ms)",
          (CRC, ALIVE,
           Sig("State", 12, 4, **STATE),
           Sig("Position", 16, 20, True, 1e-6, -0.524288, 0.524287, "m", "Measured actuator extension"),
           Sig("Velocity", 36, 14, True, 5e-5, -0.4096, 0.40955, "m/s",
               "Measured actuator velocity, saturated at the range"),
           Sig("FollowingError", 50, 10, True, 1e-5, -0.00512, 0.00511, "m",
-              "Held setpoint minus measured extension, saturated at the range"),
+              "Present setpoint minus measured extension, saturated at the range"),
           Sig("Fault", 60, 4, comment="Lowest latched fault bit: 0 none, 1..8 bits 0..7, 15 INTERNAL",
               table="FaultCode"))),
-    Kind("COMMAND", 0x200, 2, True, True, 0,
+    Kind("COMMAND", 0x200, 3, True, True, 0,
          "Command to one node; always answered by COMMAND_ACK",
-         (Sig("Command", 0, 8, minimum=1, maximum=6, comment="What to do", table="Command"),
-          Sig("Sequence", 8, 8, comment="Host sequence number, echoed in COMMAND_ACK"))),
-    Kind("COMMAND_ACK", 0x280, 3, True, False, 0,
+         (CRC, ALIVE,
+          Sig("Command", 12, 4, minimum=1, maximum=6, comment="What to do", table="Command"),
+          Sig("Sequence", 16, 8, comment="Host sequence number, echoed in COMMAND_ACK"))),
+    Kind("COMMAND_ACK", 0x280, 5, True, False, 0,
          "Acknowledgement of a COMMAND: accepted or rejected and why",
-         (Sig("Command", 0, 8, comment="The command received (any value, unknown ones are rejected)",
-              table="Command"),
+         (Sig("Command", 0, 8, comment="The command received", table="Command"),
           Sig("Sequence", 8, 8, comment="Sequence number of the command"),
           Sig("Result", 16, 4, minimum=0, maximum=3, comment="Accepted or why rejected", table="AckResult"),
-          Sig("State", 20, 4, minimum=0, maximum=5, comment="Node state after the command", table="NodeState"))),
+          Sig("State", 20, 4, minimum=0, maximum=5, comment="Node state after the command", table="NodeState"),
+          Sig("Causes", 24, 16, comment="With CAUSE_ACTIVE: the fault causes that blocked the command",
+              table="Fault"))),
+    Kind("DIAGNOSTIC", 0x480, 8, True, False, 500,
+         "A node's link diagnostics over the last period: frames refused by reason (counts saturate at 255), "
+         "how far ahead its setpoint buffer reaches, the longest gap between SYNCs",
+         (Sig("BadCrc", 0, 8, comment="Frames refused for a wrong E2E CRC"),
+          Sig("BadCounter", 8, 8, comment="Frames refused for a repeated or stale alive counter"),
+          Sig("Implausible", 16, 8, comment="Setpoints refused: a jump beyond the leg's limits, too late or too "
+              "far ahead, or no time base"),
+          Sig("Malformed", 24, 8, comment="Frames refused for a wrong length or a value out of range"),
+          Sig("Foreign", 32, 8, comment="Frames seen on identifiers the protocol does not use"),
+          Sig("Lead", 40, 8, unit="ms", comment="Setpoint buffer: time from now to the last point, saturates"),
+          Sig("LeadMin", 48, 8, unit="ms", comment="The smallest Lead over the period (ENABLED only)"),
+          Sig("SyncGap", 56, 8, unit="ms", comment="The longest time between two SYNCs over the period, saturates"))),
     Kind("PARAM_REPLY", 0x580, 8, True, False, 0,
          "Reply to PARAM_REQUEST: the parameter value after the access",
          (Sig("Param", 0, 8, comment="Parameter number", table="Param"),
@@ -121,21 +150,21 @@ KINDS: tuple[Kind, ...] = (
               comment="Parameter value in SI units (m, m/s, m/s2, s, 1/s or a count)", is_float=True))),
     Kind("PARAM_REQUEST", 0x600, 8, True, True, 0,
          "Parameter read (Write=0) or write (Write=1) request to one node",
-         (Sig("Param", 0, 8, comment="Parameter number", table="Param"),
-          Sig("Write", 8, 1, comment="0 read, 1 write Value"),
+         (CRC, ALIVE,
+          Sig("Write", 12, 1, comment="0 read, 1 write Value"),
+          Sig("Param", 16, 8, comment="Parameter number", table="Param"),
           Sig("Value", 32, 32, minimum=-1e6, maximum=1e6,
               comment="Value to write in SI units, ignored on a read", is_float=True))),
-    Kind("HOST_HEARTBEAT", 0x700, 2, False, True, 100,
+    Kind("HOST_HEARTBEAT", 0x700, 3, False, True, 100,
          "Host heartbeat, 100 ms; a node that misses it for 300 ms faults",
-         (Sig("Version", 0, 8, comment="Protocol version of the host"),
-          Sig("Counter", 8, 8, comment="+1 per heartbeat, wraps at 256"))),
+         (CRC, ALIVE, Sig("Version", 16, 8, comment="Protocol version of the host"))),
     Kind("HEARTBEAT", 0x700, 8, True, False, 100,
-         "Node heartbeat, 100 ms; the first one ends BOOT",
+         "Node heartbeat, 100 ms, staggered by node; the first one ends BOOT",
          (Sig("State", 0, 4, **STATE),
           Sig("Version", 8, 8, comment="Protocol version of the node firmware"),
           Sig("Faults", 16, 16, comment="All latched fault bits", table="Fault"),
           Sig("Uptime", 32, 24, scale=0.01, unit="s", comment="Time since power-on, wraps after 46.6 h"),
-          Sig("Dropped", 56, 8, comment="Frames dropped by the node (DLC, CRC, counter, range), saturates at 255"))),
+          Sig("Dropped", 56, 8, comment="Frames refused by the node since power-on, saturates at 255"))),
 )
 
 TABLES: dict[str, dict[int, str]] = {

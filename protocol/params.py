@@ -18,7 +18,7 @@ WRITE_BOUNDS: dict[Param, tuple[str, float, float]] = {
     Param.DECELERATION: ("m/s^2", 0.1, 20.0),
     Param.HOMING_SPEED: ("m/s", 0.001, 0.1),
     Param.HOST_HEARTBEAT_TIMEOUT: ("s", 0.15, 1.0),
-    Param.SETPOINT_TIMEOUT: ("s", 0.005, 0.05),
+    Param.SETPOINT_TIMEOUT: ("s", 0.01, 1.0),
     Param.E2E_ERROR_LIMIT: ("frames", 1, 100),
 }
 

@@ -80,7 +80,7 @@ def stopped(rig) -> bool:
     """Every leg at a standstill in a non-moving state."""
     states = {node.state for node in rig.firmware.nodes.values()}
     before = rig.true_extensions()
-    rig.manager._cycle_without_health()
+    rig.manager.idle_cycle()
     moved = max(abs(a - b) for a, b in zip(before, rig.true_extensions()))
     return states <= {NodeState.DISABLED, NodeState.FAULT, NodeState.STOPPING} and moved < 1e-6
 
@@ -90,7 +90,7 @@ def test_vision_dropout_holds_the_correction_then_stops(rig):
     loop.run(hold(np.zeros(6), 0.5))
     learned = loop.corrector.correction.copy()
     rig.source.dark = True
-    loop.run(hold(np.zeros(6), 0.2))  # shorter than the timeout: keeps going on the last correction
+    loop.run(hold(np.zeros(6), 0.15))  # with the lead, 0.25 s: shorter than the timeout, keeps going on the last correction
     np.testing.assert_array_equal(loop.corrector.correction, learned)
     with pytest.raises(VisionLost, match="no valid vision measurement"):
         loop.run(hold(np.zeros(6), 1.0))
@@ -106,11 +106,11 @@ def test_node_fault_mid_run_stops_every_leg(rig):
     cycles = {"n": 0}
     original = rig.manager.cycle
 
-    def cycle_then_fault(setpoints=None):
+    def cycle_then_fault(at=None):
         cycles["n"] += 1
         if cycles["n"] == 200:  # 1 s into the move, at speed
             rig.firmware.nodes[4].inject_encoder_fault()
-        return original(setpoints)
+        return original(at)
 
     rig.manager.cycle = cycle_then_fault
     with pytest.raises(BusFault, match="node 4: fault ENCODER"):

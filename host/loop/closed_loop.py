@@ -1,6 +1,12 @@
 """The closed loop (the paper's Fig. 8, at 200 Hz): trajectory -> correction -> IK -> legs,
-with vision feeding the correction, safety checks before every frame, telemetry of every
+with vision feeding the correction, safety checks before every point, telemetry of every
 cycle, and a controlled stop on any fault, signal or lost camera.
+
+The legs follow time-stamped points that the host plans `lead` ahead of the nodes' clocks
+(host.loop.link), so a correction computed now takes effect `lead` later. The correction is
+therefore delay-aware: each measurement is compared with the command that was in effect when
+its image was exposed (kept in a `CommandHistory`), not with the present one, so the camera's
+latency and the lead add no loop dynamics (host.loop.correction).
 
 One `ClosedLoop.run()` drives one trajectory. Time is the bus manager's clock, so the same
 code runs in lockstep (simulation) and in real time (rig, bench).
@@ -8,10 +14,11 @@ code runs in lockstep (simulation) and in real time (rig, bench).
 
 from __future__ import annotations
 
-import math
+import bisect
 import signal
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -82,6 +89,38 @@ class StopSignals:
             signal.signal(sig, handler)
 
 
+class CommandHistory:
+    """The commanded poses of the points sent, by bus time, for the last `span` seconds:
+    what was in effect at any instant of that span (linear between points)."""
+
+    def __init__(self, span: float = 2.0) -> None:
+        self.span = span
+        self._times: deque[float] = deque()
+        self._entries: deque[tuple[np.ndarray, np.ndarray, np.ndarray]] = deque()
+
+    def add(self, t: float, commanded: np.ndarray, correction: np.ndarray, extensions: np.ndarray) -> None:
+        self._times.append(t)
+        self._entries.append((commanded, correction, extensions))
+        while self._times and self._times[0] < t - self.span:
+            self._times.popleft()
+            self._entries.popleft()
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(commanded pose, correction applied, extensions) in effect at bus time t, None when
+        t is outside the history."""
+        times = self._times
+        if not times or t < times[0] - 1e-9 or t > times[-1] + CONTROL_PERIOD:
+            return None
+        index = bisect.bisect_right(times, t) - 1
+        if index < 0:
+            return self._entries[0]
+        if index + 1 >= len(times):
+            return self._entries[index]
+        share = (t - times[index]) / (times[index + 1] - times[index])
+        a, b = self._entries[index], self._entries[index + 1]
+        return tuple(x + share * (y - x) for x, y in zip(a, b))
+
+
 class ClosedLoop:
     """Run trajectories on the legs through `manager`, planning with `geometry`."""
 
@@ -91,6 +130,7 @@ class ClosedLoop:
         self.telemetry, self.truth, self.settings = telemetry, truth, settings
         self.status_line = status_line
         self.corrector = PoseCorrector(settings.corrector)
+        self.history = CommandHistory()
         self.min_extension = geometry.leg_length_min - geometry.leg_length_at_zero
         self.max_extension = geometry.leg_length_max - geometry.leg_length_at_zero
         self._previous_setpoint: np.ndarray | None = None
@@ -114,65 +154,63 @@ class ClosedLoop:
         return commanded, ext, rates
 
     def run(self, trajectory, record_from: float = 0.0, stop_signals: StopSignals | None = None) -> LoopResult:
-        """Drive `trajectory` to its end, one SYNC per control period. At step k (time
-        t_k = k * period) the loop observes the platform (vision, and the truth in
-        simulation), then sends the setpoints for t_(k+1): the legs travel to them during
-        the period, so what is observed at t_k is compared with the desired pose at t_k.
-        Errors against the truth are recorded from trajectory time `record_from`. On any
+        """Drive `trajectory` to its end. Its time 0 is `lead` after the start, so the nodes'
+        buffers are full from the first point; every cycle plans the points that have come
+        within the lead (desired pose, correction, IK, limits checked before they are queued),
+        observes the platform (vision, and the truth in simulation) and records a telemetry
+        row for the present instant, then runs one SYNC cycle. Errors against the truth are
+        recorded from trajectory time `record_from`. After the end the final pose keeps being
+        streamed for a whole lead, so the caller can stop or disable the legs at rest. On any
         failure: controlled stop of all legs, then the error is raised."""
         result = LoopResult()
-        clock = self.manager.clock
-        count = int(math.floor(trajectory.duration / CONTROL_PERIOD + 1e-9)) + 1
-        times = np.arange(count) * CONTROL_PERIOD
-        desired_all = trajectory.sample_many(times)
-        velocity_all = trajectory.velocity_many(times)
-        start_wall, start = time.perf_counter(), clock.now()
-        last_valid = start
+        manager, clock = self.manager, self.manager.clock
+        period = CONTROL_PERIOD
+        start_wall = time.perf_counter()
+        begin = clock.now()
+        origin = begin + manager.lead  # bus time of trajectory time 0
+        last_valid = begin
         last_error = np.full(6, np.nan)
-        nodes = self.manager.node_ids
+        nodes = manager.node_ids
+        end_pose = trajectory.sample_many(np.array([trajectory.duration]))[0]
+        next_point = origin
+        due = begin
         try:
-            for k in range(count):
+            while True:
                 if stop_signals is not None and stop_signals.received:
                     raise StopRequested(f"{stop_signals.received} received: platform stopped")
-                measured = self._take_measurements(trajectory, start, result)
+                now = clock.now()
+                measured = self._take_measurements(trajectory, origin, result)
                 if measured is not None:
-                    last_valid = clock.now()
-                elif self.vision is not None and self.settings.closed_loop and clock.now() - last_valid > self.settings.vision_timeout:
-                    raise VisionLost(f"no valid vision measurement for {clock.now() - last_valid:.2f} s "
+                    last_valid = now
+                elif self.vision is not None and self.settings.closed_loop and now - last_valid > self.settings.vision_timeout:
+                    raise VisionLost(f"no valid vision measurement for {now - last_valid:.2f} s "
                                      f"({self.vision.last_failure or 'camera silent'}): platform stopped")
-                true_pose = self.truth() if self.truth is not None else None
-                if true_pose is not None and times[k] >= record_from - 1e-12:
-                    result.true_errors.append(desired_all[k] - true_pose)
-                views = self.manager.nodes
-                if k + 1 < count:
-                    self.corrector.slew(CONTROL_PERIOD)
-                    commanded, ext, rates = self.setpoints_for(desired_all[k + 1], velocity_all[k + 1])
-                else:
-                    commanded, ext = desired_all[k], np.asarray(result.last_extensions or self.manager.extensions())
-                if self.telemetry is not None:
-                    self.telemetry.write(times[k], desired_all[k], measured, commanded, self.corrector.applied, ext,
-                                         [views[n].position for n in nodes], [name_of(views[n].state) for n in nodes],
-                                         true=true_pose)
-                if measured is not None:
-                    last_error = pose_error(desired_all[k], measured)
+                while next_point <= now + manager.lead + 1e-9:
+                    self._plan(trajectory, next_point - origin, next_point, end_pose)
+                    next_point += period
+                tau = now - origin
+                if tau >= -1e-9:
+                    self._record(trajectory, tau, measured, record_from, result)
+                    if measured is not None:
+                        last_error = pose_error(result.last_desired, measured)
                 if self.status_line is not None:
+                    views = manager.nodes
                     self.status_line.update([name_of(views[n].state) for n in nodes],
                                             float(np.linalg.norm(last_error[:3])), float(np.linalg.norm(last_error[3:])),
-                                            {"sync": k, "vision": result.measurements}, t=clock.now() - start)
-                result.last_desired = desired_all[k]
-                if k + 1 < count:
-                    if not clock.lockstep:
-                        _sleep_until(start + times[k + 1] - CONTROL_PERIOD)
-                    self.manager.cycle(list(zip(ext.tolist(), rates.tolist())))
-                    if self.vision is not None:
-                        self.vision.publish_extensions(self.manager.extensions())
-                    self._previous_setpoint = ext
-                    result.last_extensions = ext.tolist()
+                                            {"sync": manager.cycles, "vision": result.measurements}, t=now - begin)
+                if tau >= trajectory.duration - 1e-9:
+                    break
+                if not clock.lockstep:
+                    due = _next_due(due, period)
+                    _sleep_until(due)
+                manager.cycle(at=due if not clock.lockstep else None)
+                if self.vision is not None:
+                    self.vision.publish_extensions(manager.extensions())
                 result.cycles += 1
         except BaseException:
             # Whatever ended the loop (a fault, a signal, a bug), the legs stop first.
             try:
-                self.manager.controlled_stop()
+                manager.controlled_stop()
             except StewartError:
                 pass  # the bus itself is gone: the nodes' watchdogs stop the legs
             raise
@@ -182,19 +220,57 @@ class ClosedLoop:
             result.vision_failures = self.vision.failures if self.vision is not None else 0
         return result
 
-    def _take_measurements(self, trajectory, start: float, result: LoopResult):
-        """Feed new vision measurements to the corrector; the newest pose, or None."""
+    def _plan(self, trajectory, tau: float, t: float, end_pose: np.ndarray) -> None:
+        """Queue the point for bus time t (trajectory time tau; the final pose beyond the end)."""
+        if tau <= trajectory.duration + 1e-9:
+            desired = trajectory.sample_many(np.array([max(tau, 0.0)]))[0]
+            velocity = trajectory.velocity_many(np.array([tau]))[0]
+        else:
+            desired, velocity = end_pose, np.zeros(6)
+        self.corrector.slew(CONTROL_PERIOD)
+        commanded, ext, rates = self.setpoints_for(desired, velocity)
+        self.manager.queue(t, list(zip(ext.tolist(), rates.tolist())))
+        self.history.add(t, commanded, self.corrector.applied.copy(), ext)
+        self._previous_setpoint = ext
+
+    def _record(self, trajectory, tau: float, measured, record_from: float, result: LoopResult) -> None:
+        """The observation at trajectory time tau: truth error (simulation) and a telemetry row."""
+        desired = trajectory.sample_many(np.array([tau]))[0]
+        true_pose = self.truth() if self.truth is not None else None
+        if true_pose is not None and tau >= record_from - 1e-12:
+            result.true_errors.append(desired - true_pose)
+        effect = self.history.at(self.manager.clock.now())
+        commanded, correction, ext = effect if effect is not None else (desired, np.zeros(6), np.full(6, np.nan))
+        views = self.manager.nodes
+        if self.telemetry is not None:
+            nodes = self.manager.node_ids
+            self.telemetry.write(tau, desired, measured, commanded, correction, ext,
+                                 [views[n].position for n in nodes], [name_of(views[n].state) for n in nodes],
+                                 true=true_pose)
+        result.last_desired = desired
+        result.last_extensions = ext.tolist()
+
+    def _take_measurements(self, trajectory, origin: float, result: LoopResult):
+        """Feed new vision measurements to the corrector, each against the command in effect
+        when its image was exposed; the newest pose, or None."""
         if self.vision is None:
             return None
         newest = None
         for measurement in self.vision.poll():
-            desired_at_image = trajectory.sample(measurement.timestamp - start)
             result.measurements += 1
             result.last_measured = measurement.pose
-            if self.settings.closed_loop and not self.corrector.update(desired_at_image, measurement.pose):
-                continue
+            if self.settings.closed_loop:
+                effect = self.history.at(measurement.timestamp)
+                if effect is None or not self.corrector.update(effect[0], measurement.pose):
+                    continue
             newest = measurement.pose
         return newest
+
+
+def _next_due(due: float, period: float) -> float:
+    """The next cycle's due time: one period on, or now if the host fell behind (a stall
+    is not made up by a burst of cycles)."""
+    return max(due + period, time.monotonic())
 
 
 def _sleep_until(deadline: float) -> None:

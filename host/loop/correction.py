@@ -1,11 +1,17 @@
-"""The outer (vision) loop's control law, pure: pose error on SE(3) and an integral
-correction of the commanded pose with anti-windup and limits on size and rate.
+"""The outer (vision) loop's control law, pure: pose error on SE(3) and a delay-aware
+correction of the commanded pose, with limits on its size, its steps and its rate.
 
-The rig's real pose differs from the commanded one by a slowly varying error (manufacturing
-tolerances, leg offsets: a few mm). At each vision measurement the corrector compares the
-desired pose at the image's timestamp with the measured pose and integrates the difference
-into a correction; the commanded pose = the desired pose displaced by the correction, which
-then goes through IK to the legs. Translations in m, rotations in rad (rotation vectors).
+The rig's real pose differs from the commanded one by a slowly varying error b (manufacturing
+tolerances, leg offsets: a few mm): true = command displaced by b. The correction c is applied
+to every desired pose (command = desired displaced by c) and should be b's inverse. Each
+vision measurement, taken at exposure time t_e, gives that inverse directly: the displacement
+from the measured pose to the command that was in effect at t_e, c* = command(t_e) ⊖
+measured(t_e), whatever correction was applied then. The corrector moves c a share `gain`
+of the way to c* (a first-order filter of the estimates: noise averaging). Because c* does not
+depend on the present c, a delay between the image and the moment the new command acts (the
+camera's latency, the setpoint lead) adds no loop dynamics: the loop is stable for any
+latency, which a plain integral of desired - measured is not. Translations in m, rotations in
+rad (rotation vectors, base frame).
 """
 
 from __future__ import annotations
@@ -36,12 +42,12 @@ def apply_correction(desired, correction) -> np.ndarray:
 
 @dataclass(frozen=True)
 class CorrectorSettings:
-    """Integral gain per vision update (dimensionless, 0..1), the largest correction the
-    loop may apply (m, rad) and the largest change per update (m, rad) — anti-windup and a
-    guard against a bad measurement throwing the platform. Outliers: errors larger than
-    `outlier_translation`/`outlier_rotation` are rejected, not integrated. The correction
-    actually applied follows the integrated one at `max_rate_*` (m/s, rad/s), so a vision
-    update never makes a leg jump between two setpoints."""
+    """Share of the way to each new estimate per vision update (dimensionless, 0..1], the
+    largest correction the loop may apply (m, rad) and the largest change per update (m, rad)
+    — a guard against a bad measurement throwing the platform. Outliers: estimates further
+    than `outlier_translation`/`outlier_rotation` from the present correction are rejected.
+    The correction actually applied follows the filtered one at `max_rate_*` (m/s, rad/s), so
+    a vision update never makes a leg jump between two setpoints."""
 
     gain: float = 0.6
     max_translation: float = 0.010
@@ -61,24 +67,23 @@ def _clamp_norm(vector: np.ndarray, limit: float) -> np.ndarray:
 
 @dataclass
 class PoseCorrector:
-    """Integral correction of the commanded pose from vision measurements."""
+    """The delay-aware correction of the commanded pose from vision measurements."""
 
     settings: CorrectorSettings = field(default_factory=CorrectorSettings)
-    correction: np.ndarray = field(default_factory=lambda: np.zeros(6))  # integrated
+    correction: np.ndarray = field(default_factory=lambda: np.zeros(6))  # the filtered estimate
     applied: np.ndarray = field(default_factory=lambda: np.zeros(6))  # what command() uses
     rejected: int = 0
     accepted: int = 0
 
-    def update(self, desired_at_image, measured) -> bool:
-        """Integrate one measurement; False (and nothing changes) when it is an outlier."""
+    def update(self, commanded_at_image, measured) -> bool:
+        """Take one measurement with the command that was in effect when its image was exposed;
+        False (and nothing changes) when it is an outlier."""
         s = self.settings
-        # With the correction c applied the rig reaches about desired - bias + c, so the
-        # error tends to bias - c: zero once the loop has converged.
-        error = pose_error(desired_at_image, measured)
-        if np.linalg.norm(error[:3]) > s.outlier_translation or np.linalg.norm(error[3:]) > s.outlier_rotation:
+        innovation = pose_error(commanded_at_image, measured) - self.correction
+        if np.linalg.norm(innovation[:3]) > s.outlier_translation or np.linalg.norm(innovation[3:]) > s.outlier_rotation:
             self.rejected += 1
             return False
-        step = s.gain * error
+        step = s.gain * innovation
         step[:3] = _clamp_norm(step[:3], s.max_step_translation)
         step[3:] = _clamp_norm(step[3:], s.max_step_rotation)
         corrected = self.correction + step

@@ -1,10 +1,20 @@
-"""The host's side of the CAN bus: open any python-can bus, bring the six link nodes up,
-run the SYNC cycle with E2E-protected setpoints, collect status, watch health.
+"""The host's side of the CAN bus (protocol version 2): bring the six link nodes up, stream
+time-stamped setpoints ahead of the nodes' clocks, send SYNC (which disciplines those clocks),
+collect status, watch health, stop.
 
-Frames are built and read only through the protocol codec. Received frames arrive through
-a python-can Notifier; every sent frame is also handed to the same extra listeners (the CAN
-log), so the log holds both directions. Time comes from a clock: `WallClock` on a real bus,
-`LockstepClock` when SYNC drives simulated time (firmware_sim --lockstep, `stewart-host sim`).
+The nodes keep the time: each buffers the points of its leg's path and follows them on its own
+1 kHz clock, so the host only has to stay ahead (`lead`, 100 ms by default); a host that pauses
+for less than that does not disturb the legs, and one that pauses for longer finds them
+stopped by themselves. Each cycle sends the host heartbeat when due, the points that are due
+(paced: at most two per node and a bit budget per cycle, so a refill after a pause never
+crowds a 5 ms window of the bus past 60 %), then SYNC. In real time the cycle never waits for
+the replies: a node is lost when it misses three SYNCs while others answer, the bus when no
+node answers for 0.2 s. In lockstep (SYNC drives the nodes' time) it waits for each reply, at
+most 0.5 s of wall time. Every stop path ends within a bounded wall time on both clocks.
+
+Frames are built and read only through the protocol codec. Received frames arrive through a
+python-can Notifier; every sent frame is also handed to the extra listeners (the CAN log), so
+the log holds both directions.
 """
 
 from __future__ import annotations
@@ -12,7 +22,8 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
 import can
@@ -23,33 +34,47 @@ from protocol import (
     Command,
     E2EReceiver,
     E2ESender,
+    EStopReason,
     Fault,
     NodeState,
     ProtocolError,
     default_codec,
 )
+from protocol.busload import frame_bits_worst
 from protocol.enums import describe_faults, name_of
-from protocol.frames import HOST_HEARTBEAT_PERIOD, NODE_IDS, NODE_TO_HOST, SYNC_PERIOD
+from protocol.frames import (
+    HOST_HEARTBEAT_PERIOD,
+    NODE_IDS,
+    NODE_TO_HOST,
+    SYNC_PERIOD,
+    wire_time,
+)
 
 CONTROL_PERIOD = SYNC_PERIOD  # s, the host's SYNC (200 Hz)
+#: How far ahead of the nodes' clocks the host keeps their setpoint buffers (s).
+DEFAULT_LEAD = 0.100
 NODE_HEARTBEAT_TIMEOUT = 0.300  # s without a node heartbeat -> node lost
-MISSED_REPLIES_LIMIT = 3  # consecutive SYNCs without a node's status -> node lost
+MISSED_REPLIES_LIMIT = 3  # SYNCs a node leaves unanswered while others answer -> node lost
+#: No STATUS from any node for this long (s): the bus or all nodes are gone.
+ALL_SILENT = 0.200
+#: A gap between two cycles longer than this (s) means the host itself stalled; for
+#: STALL_GRACE s after it, silence is not held against the nodes (their frames queued up).
+STALL, STALL_GRACE = 3 * CONTROL_PERIOD, 0.050
+#: Lockstep: longest wall time (s) to wait for the replies to one SYNC.
+LOCKSTEP_REPLY_TIMEOUT = 0.5
+#: Longest wall time (s) a stop path (controlled stop, disable, bring-up) may take, and the
+#: emergency stop's repetition.
+STOP_WALL_TIME, ESTOP_WALL_TIME = 2.0, 0.5
+#: Pacing: points per node per cycle, and the bits the host may put on the bus per 5 ms cycle
+#: (60 % of the window less the worst the nodes send in it: six STATUS, six EMCY, one
+#: heartbeat or diagnostic).
+POINTS_PER_CYCLE = 2
+WINDOW_BITS = 0.6 * 1_000_000 * CONTROL_PERIOD
+NODE_BITS = (6 + 6 + 1) * frame_bits_worst(8)
 
 
 class BusFault(JobError):
     """A node faulted, went silent or refused a command: the platform must stop."""
-
-
-def default_reply_timeout(bus: can.BusABC, clock) -> float:
-    """How long (s) to wait for the six status replies after a SYNC: in lockstep as long as
-    the simulated nodes take to compute (2 s, a dead node still ends the run); on a network
-    bus (python-can-remote) 4 ms of the 5 ms period, since each hop adds milliseconds; on a
-    CAN adapter the SPEC's 1 ms deadline plus 1 ms of adapter latency."""
-    if clock.lockstep:
-        return 2.0
-    if type(bus).__module__.startswith("can_remote"):
-        return 0.004
-    return 0.002
 
 
 class WallClock:
@@ -94,15 +119,18 @@ class NodeView:
     last_heartbeat: float = -math.inf
     last_status: float = -math.inf
     status_cycle: int = -1  # the SYNC cycle its last status answered
-    missed_replies: int = 0
+    unanswered: int = 0  # SYNCs sent since its last STATUS
+    diagnostics: dict = field(default_factory=dict)  # totals of its DIAGNOSTIC counts; lead_min, ms
+    pending: deque = field(default_factory=deque)  # planned points (t s, position m, velocity m/s) not yet sent
+    last_sent: float = -math.inf  # bus time of the last point sent (s)
 
 
 class LinkManager:
-    """Bring-up, SYNC cycle and health of the link nodes on one bus.
+    """Bring-up, setpoint streaming, SYNC cycle and health of the link nodes on one bus.
 
-    `cycle(setpoints)` is the only thing that moves time on: it sends the host heartbeat
-    when due, the six setpoints (if given), then SYNC, waits for the six status replies
-    (up to the reply deadline) and checks health, raising BusFault on any fault.
+    `queue(t, setpoints)` plans one point per node for bus time t; `cycle()` is the only
+    thing that moves time on: it sends what is due, then SYNC, and checks health, raising
+    BusFault on any fault.
     """
 
     def __init__(
@@ -112,6 +140,7 @@ class LinkManager:
         clock: WallClock | LockstepClock | None = None,
         listeners: Iterable[can.Listener] = (),
         reply_timeout: float | None = None,
+        lead: float = DEFAULT_LEAD,
     ) -> None:
         self.bus = bus
         self.node_ids = tuple(node_ids)
@@ -120,16 +149,24 @@ class LinkManager:
         self.sender = E2ESender(self.codec)
         self.receiver = E2EReceiver()
         self.nodes = {node: NodeView(node) for node in self.node_ids}
-        self.reply_timeout = reply_timeout if reply_timeout is not None else default_reply_timeout(bus, self.clock)
+        self.reply_timeout = LOCKSTEP_REPLY_TIMEOUT if reply_timeout is None else reply_timeout
+        self.lead = lead
         self.cycles = 0
         self.acks: dict[int, object] = {}
+        self.counters = {"late_points": 0, "stalls": 0}
+        self.longest_stall = 0.0  # s, the longest gap between two cycles
         self._sequence = 0
         self._last_heartbeat_sent = -math.inf
+        self._last_cycle: float | None = None
+        self._grace_until = -math.inf
+        self._last_any_status = -math.inf
         self._last_idle_cycle = -math.inf
-        self._heartbeat_counter = 0
+        self._streaming = False  # between enable() and a stop: points are sent
         self._expect_enabled = False  # between enable() and a stop: every node must be ENABLED/HOMING
         self._lock = threading.Condition()
         self._send_listeners = list(listeners)
+        self._setpoint_bits = frame_bits_worst(self.codec.db.get_message_by_name("SETPOINT_1").length)
+        self._sync_bits = frame_bits_worst(self.codec.db.get_message_by_name("SYNC").length)
         self._notifier = can.Notifier(bus, [_Receiver(self), *self._send_listeners])
 
     # -- frames in ------------------------------------------------------------------------
@@ -153,7 +190,8 @@ class LinkManager:
                 view.velocity, view.following_error = signals["velocity"], signals["following_error"]
                 if signals["fault"]:
                     view.faults |= signals["fault"]
-                view.last_status, view.status_cycle = now, self.cycles
+                view.last_status, view.status_cycle, view.unanswered = now, self.cycles, 0
+                self._last_any_status = now
             elif frame.kind == "heartbeat":
                 view.state, view.faults = signals["state"], Fault(signals["faults"])
                 view.protocol_version, view.last_heartbeat = signals["version"], now
@@ -162,6 +200,14 @@ class LinkManager:
                 view.state = signals["state"]
             elif frame.kind == "command_ack":
                 self.acks[frame.node] = signals
+            elif frame.kind == "diagnostic":
+                totals = view.diagnostics
+                for name in ("bad_crc", "bad_counter", "implausible", "malformed", "foreign"):
+                    totals[name] = totals.get(name, 0) + signals[name]
+                totals["lead"] = signals["lead"]
+                if view.state is NodeState.ENABLED:
+                    totals["lead_min"] = min(totals.get("lead_min", 255), signals["lead_min"])
+                totals["sync_gap_max"] = max(totals.get("sync_gap_max", 0), signals["sync_gap"])
             self._lock.notify_all()
 
     # -- frames out -----------------------------------------------------------------------
@@ -175,24 +221,31 @@ class LinkManager:
         for listener in self._send_listeners:
             listener.on_message_received(msg)
 
-    def emergency_stop(self, reason: int = 0) -> None:
-        """Broadcast the emergency stop (highest priority frame): every node stops, latches ESTOP."""
-        self._expect_enabled = False
-        self._send(self.codec.encode("estop", None, reason=reason))
+    def emergency_stop(self, reason: int = EStopReason.UNSPECIFIED) -> None:
+        """Broadcast the emergency stop (highest priority frame): every node stops and latches
+        ESTOP. Repeated every cycle until every node reports ESTOP latched, for at most
+        ESTOP_WALL_TIME of wall time (a node that is gone cannot report)."""
+        self._end_stream()
+        deadline = time.monotonic() + ESTOP_WALL_TIME
+        while True:
+            self._send(self.sender.encode("estop", None, reason=reason))
+            if all(Fault.ESTOP in v.faults for v in self.nodes.values()) or time.monotonic() > deadline:
+                return
+            self.idle_cycle()
 
     def command(self, command: Command, nodes: Iterable[int] | None = None, wait: bool = True) -> None:
         """Send a command to the nodes (default: all) and, with `wait`, require each ack to be
-        ACCEPTED (BusFault naming the node and the reason otherwise)."""
+        ACCEPTED (BusFault naming the node, the reason and any blocking cause otherwise)."""
         targets = tuple(self.node_ids if nodes is None else nodes)
         with self._lock:
             for node in targets:
                 self.acks.pop(node, None)
         self._sequence = (self._sequence + 1) % 256
         for node in targets:
-            self._send(self.codec.encode("command", node, command=command, sequence=self._sequence))
+            self._send(self.sender.encode("command", node, command=command, sequence=self._sequence))
         if not wait:
             return
-        deadline = time.monotonic() + max(self.reply_timeout, 0.1)
+        deadline = time.monotonic() + max(self.reply_timeout if self.clock.lockstep else 0.0, 0.1)
         with self._lock:
             while not all(node in self.acks for node in targets):
                 left = deadline - time.monotonic()
@@ -203,53 +256,128 @@ class LinkManager:
             for node in targets:
                 ack = self.acks[node]
                 if ack["result"] != AckResult.ACCEPTED:
-                    state = NodeState(ack["state"]).name if ack["state"] in NodeState._value2member_map_ else ack["state"]
-                    raise BusFault(f"node {node}: {command.name} rejected ({getattr(ack['result'], 'name', ack['result'])}, "
-                                   f"node in {state})")
+                    causes = f", cause {describe_faults(ack['causes'])}" if ack["causes"] else ""
+                    raise BusFault(f"node {node}: {command.name} rejected ({name_of(ack['result'])}{causes}, "
+                                   f"node in {name_of(ack['state'])})")
 
-    def cycle(self, setpoints: Sequence[tuple[float, float]] | None = None) -> dict[int, NodeView]:
-        """One control period: heartbeat when due, setpoints (extension m, velocity m/s per
-        node, in node order), SYNC, status replies, health check."""
+    # -- setpoints ----------------------------------------------------------------------------
+
+    def queue(self, t: float, setpoints: Sequence[tuple[float, float]]) -> None:
+        """Plan one point per node (extension m, velocity m/s, in node order) for bus time t (s);
+        points are planned in time order and sent by `cycle` ahead of the nodes' clocks."""
+        for view, point in zip(self.nodes.values(), setpoints):
+            view.pending.append((t, point[0], point[1]))
+
+    def replace_from(self, t: float) -> None:
+        """Forget what was planned for bus time t and later: the next point queued for a time
+        at or before the last one sent replaces it and everything after it in the nodes'
+        buffers (a new move, a stop)."""
+        for view in self.nodes.values():
+            while view.pending and view.pending[-1][0] >= t:
+                view.pending.pop()
+
+    @property
+    def planned_until(self) -> float:
+        """The bus time of the last point planned or sent (s), -inf before any."""
+        return max((v.pending[-1][0] if v.pending else v.last_sent) for v in self.nodes.values())
+
+    def _send_points(self, now: float, budget: float) -> None:
+        """The due points, earliest first, at most POINTS_PER_CYCLE per node and within
+        `budget` bits; a point whose time has passed is dropped (the node would refuse it)."""
+        for view in self.nodes.values():
+            while view.pending and view.pending[0][0] <= now:
+                view.pending.popleft()
+                self.counters["late_points"] += 1
+        horizon = now + self.lead + 1e-9
+        for _ in range(POINTS_PER_CYCLE):
+            for view in self.nodes.values():
+                if not view.pending or view.pending[0][0] > horizon or budget < self._setpoint_bits:
+                    continue
+                t, position, velocity = view.pending.popleft()
+                self._send(self.sender.encode("setpoint", view.node, time=wire_time(t), position=position,
+                                              velocity=velocity))
+                view.last_sent = t
+                budget -= self._setpoint_bits
+
+    # -- the cycle ------------------------------------------------------------------------------
+
+    def cycle(self, at: float | None = None) -> dict[int, NodeView]:
+        """One control period: heartbeat when due, the due points (while streaming), SYNC
+        stamped with bus time `at` (default now: the time the SYNC was due), the replies
+        (lockstep: waited for), health check."""
         now = self.clock.now()
+        self._note_stall(now)
+        budget = WINDOW_BITS - NODE_BITS - self._sync_bits
         if now - self._last_heartbeat_sent >= HOST_HEARTBEAT_PERIOD - 1e-9:
-            self._send(self.codec.encode("host_heartbeat", None, version=self.codec.version,
-                                         counter=self._heartbeat_counter))
-            self._heartbeat_counter = (self._heartbeat_counter + 1) % 256
+            heartbeat = self.sender.encode("host_heartbeat", None, version=self.codec.version)
+            self._send(heartbeat)
+            budget -= frame_bits_worst(len(heartbeat.data))
             self._last_heartbeat_sent = now
-        if setpoints is not None:
-            for node, (position, velocity) in zip(self.node_ids, setpoints):
-                self._send(self.sender.encode("setpoint", node, position=position, velocity=velocity))
+        if self._streaming:
+            self._send_points(now, budget)
         with self._lock:
             self.cycles += 1
-        self._send(self.codec.encode("sync", None, tick=self.cycles % 65536))
-        self._wait_for_replies()
+            for view in self.nodes.values():
+                view.unanswered += 1
+        self._send(self.sender.encode("sync", None, time=wire_time(now if at is None else at)))
+        if self.clock.lockstep:
+            self._wait_for_replies()
         self.clock.advance()
         self._check_health()
         return self.nodes
 
+    def _note_stall(self, now: float) -> None:
+        """Notice that the host itself stalled (a long gap since the last cycle)."""
+        if self._last_cycle is not None and not self.clock.lockstep:
+            gap = now - self._last_cycle
+            if gap > STALL:
+                self.counters["stalls"] += 1
+                self.longest_stall = max(self.longest_stall, gap)
+                self._grace_until = now + STALL_GRACE
+        self._last_cycle = now
+
     def _wait_for_replies(self) -> None:
+        """Lockstep: wait (at most reply_timeout of wall time) for every node that still answers."""
         deadline = time.monotonic() + self.reply_timeout
         with self._lock:
-            while any(v.status_cycle != self.cycles for v in self.nodes.values()):
+            while True:
+                waiting = [v for v in self.nodes.values() if 0 < v.unanswered <= MISSED_REPLIES_LIMIT]
                 left = deadline - time.monotonic()
-                if left <= 0:
-                    break
+                if not waiting or left <= 0:
+                    return
                 self._lock.wait(left)
-            for view in self.nodes.values():
-                view.missed_replies = 0 if view.status_cycle == self.cycles else view.missed_replies + 1
 
     def _check_health(self) -> None:
         now = self.clock.now()
-        for view in self.nodes.values():
+        views = self.nodes.values()
+        for view in views:
             if view.state == NodeState.FAULT or view.faults:
-                raise BusFault(f"node {view.node}: fault {describe_faults(view.faults)} (state {name_of(view.state)})")
+                raise BusFault(f"node {view.node}: fault {describe_faults(view.faults)} (state {name_of(view.state)})"
+                               + self._stall_note(view))
             if self._expect_enabled and view.state not in (None, NodeState.ENABLED, NodeState.HOMING):
                 raise BusFault(f"node {view.node}: in {name_of(view.state)} while enabled (rebooted, or stopped "
                                "on its own)")
-            if view.missed_replies >= MISSED_REPLIES_LIMIT:
-                raise BusFault(f"node {view.node}: no status for {view.missed_replies} SYNC periods (node silent)")
+        if now < self._grace_until:
+            return
+        pending = 0 if self.clock.lockstep else 1  # in real time the last SYNC's reply is not due yet
+        answering = [v for v in views if v.unanswered <= pending]
+        for view in views:
+            missed = view.unanswered - pending
+            if missed >= MISSED_REPLIES_LIMIT and (answering or self.clock.lockstep):
+                raise BusFault(f"node {view.node}: no status for {missed} SYNC periods (node silent)")
+        silent = now - max(self._last_any_status, self._grace_until - STALL_GRACE)
+        if not answering and silent > ALL_SILENT and self.cycles > MISSED_REPLIES_LIMIT:
+            raise BusFault(f"no STATUS from any node for {silent:.2f} s (bus or nodes lost)")
+        for view in views:
             if view.last_heartbeat > -math.inf and now - view.last_heartbeat > NODE_HEARTBEAT_TIMEOUT:
                 raise BusFault(f"node {view.node}: no heartbeat for {now - view.last_heartbeat:.3f} s (node lost)")
+
+    def _stall_note(self, view: NodeView) -> str:
+        """Why a SETPOINT_TIMEOUT happened, when the host knows: it paused longer than the lead."""
+        if Fault.SETPOINT_TIMEOUT in view.faults and self.longest_stall > self.lead:
+            return (f": its setpoint buffer ran dry while the host paused for {self.longest_stall:.2f} s "
+                    f"(longer than the {self.lead:.2f} s lead)")
+        return ""
 
     # -- bring-up and stop ------------------------------------------------------------------
 
@@ -257,15 +385,16 @@ class LinkManager:
         """Wait (cycling SYNC) until every node has sent a heartbeat with our protocol version,
         left BOOT and answered a SYNC with a STATUS (so its extension is known); with
         `clear_faults`, clear latched faults; otherwise a latched fault is reported and
-        nothing is enabled. Timeout in clock seconds; BusFault naming the nodes missing."""
-        start = self.clock.now()
+        nothing is enabled. Timeout in clock seconds (and as much wall time, at least
+        STOP_WALL_TIME); BusFault naming the nodes missing."""
+        start, wall = self.clock.now(), time.monotonic() + max(timeout, STOP_WALL_TIME)
         while True:
             views = self.nodes.values()
             ready = all(v.protocol_version is not None and v.state not in (None, NodeState.BOOT)
                         and math.isfinite(v.position) for v in views)
             if ready:
                 break
-            if self.clock.now() - start > timeout:
+            if self.clock.now() - start > timeout or time.monotonic() > wall:
                 silent = [v.node for v in views if v.protocol_version is None]
                 booting = [v.node for v in views if v.protocol_version is not None and v.state in (None, NodeState.BOOT)]
                 mute = [v.node for v in views if v.node not in silent + booting and not math.isfinite(v.position)]
@@ -274,7 +403,7 @@ class LinkManager:
                     f"node(s) {booting} still in BOOT" if booting else "",
                     f"no STATUS from node(s) {mute} (do they see the SYNC?)" if mute else "") if text)
                 raise BusFault(f"bring-up: {why} within {timeout:.1f} s")
-            self._cycle_without_health()
+            self.idle_cycle()
         for view in self.nodes.values():
             if view.protocol_version != self.codec.version:
                 raise BusFault(f"node {view.node}: protocol version {view.protocol_version}, host speaks {self.codec.version}")
@@ -288,16 +417,16 @@ class LinkManager:
                 for view in faulted:
                     view.faults = Fault(0)
             for _ in range(2):
-                self._cycle_without_health()
+                self.idle_cycle()
 
-    def _cycle_without_health(self) -> None:
-        """One SYNC without setpoints (the nodes are not enabled), paced at the control
-        period in real time; health is checked by whoever enables them next."""
+    def idle_cycle(self) -> None:
+        """One SYNC without setpoints, paced at the control period in real time; health is
+        checked by whoever enables the legs next (a BusFault here is not raised)."""
         if not self.clock.lockstep:
             time.sleep(max(0.0, CONTROL_PERIOD - (time.monotonic() - self._last_idle_cycle)))
             self._last_idle_cycle = time.monotonic()
         try:
-            self.cycle(None)
+            self.cycle()
         except BusFault:
             pass
 
@@ -308,44 +437,55 @@ class LinkManager:
         while not condition():
             if self.clock.now() - start > timeout:
                 return False
-            self._cycle_without_health()
+            self.idle_cycle()
         return True
 
     def enable(self) -> None:
-        """ENABLE every node (each holds its measured position: no jump); from then on a node
-        found in any other state than ENABLED or HOMING is a fault (e.g. it rebooted)."""
+        """ENABLE every node (each holds its measured position until the first point of the
+        stream, which must come within the nodes' setpoint timeout); from then on a node found
+        in any other state than ENABLED or HOMING is a fault (e.g. it rebooted)."""
+        for view in self.nodes.values():
+            view.pending.clear()
+            view.last_sent = -math.inf
         self.command(Command.ENABLE)
-        self._cycle_without_health()
-        self._expect_enabled = True
+        self._streaming = self._expect_enabled = True
+
+    def _end_stream(self) -> None:
+        self._streaming = self._expect_enabled = False
+        for view in self.nodes.values():
+            view.pending.clear()
+
+    def _idle_until_at_rest(self, states: tuple, timeout: float) -> bool:
+        """Cycle until every node is in one of `states`, for at most `timeout` clock seconds and
+        STOP_WALL_TIME of wall time; whether they got there."""
+        start, wall = self.clock.now(), time.monotonic() + STOP_WALL_TIME
+        while self.clock.now() - start < timeout and time.monotonic() < wall:
+            self.idle_cycle()
+            if all(v.state in states for v in self.nodes.values()):
+                return True
+        return False
 
     def disable(self, timeout: float = 1.0) -> None:
         """End of a run: DISABLE every node (controlled stop, then valve closed / brake on)
         and keep SYNC going until all report DISABLED or `timeout` (clock s)."""
-        self._expect_enabled = False
+        self._end_stream()
         self.command(Command.DISABLE)
-        start = self.clock.now()
-        while self.clock.now() - start < timeout:
-            self._cycle_without_health()
-            if all(v.state == NodeState.DISABLED for v in self.nodes.values()):
-                return
-        raise BusFault("disable: node(s) " + ", ".join(
-            str(v.node) for v in self.nodes.values() if v.state != NodeState.DISABLED) + " did not reach DISABLED")
+        if not self._idle_until_at_rest((NodeState.DISABLED,), timeout):
+            raise BusFault("disable: node(s) " + ", ".join(
+                str(v.node) for v in self.nodes.values() if v.state != NodeState.DISABLED) + " did not reach DISABLED")
 
     def controlled_stop(self, timeout: float = 1.0) -> None:
         """Quick-stop every node (controlled deceleration, no fault latched), keep the SYNC
-        cycle going until all report a standstill state or `timeout` (clock s), then disable."""
-        self._expect_enabled = False
+        cycle going until all report a standstill state or `timeout` (clock s; at most
+        STOP_WALL_TIME of wall time), else the emergency stop."""
+        self._end_stream()
         try:
             self.command(Command.QUICK_STOP, wait=False)
         except BusFault:
-            self.emergency_stop()
+            self.emergency_stop(EStopReason.HOST_FAULT)
             return
-        start = self.clock.now()
-        while self.clock.now() - start < timeout:
-            self._cycle_without_health()
-            if all(v.state in (NodeState.DISABLED, NodeState.FAULT) for v in self.nodes.values()):
-                return
-        self.emergency_stop()
+        if not self._idle_until_at_rest((NodeState.DISABLED, NodeState.FAULT), timeout):
+            self.emergency_stop(EStopReason.NODE_LOST)
 
     @property
     def legs_may_move(self) -> bool:
