@@ -1,6 +1,6 @@
 """A minimal host for benches and tests: drives link nodes through the codec, nothing more.
 
-`BenchHost(bus)` keeps a bus time (SYNC count x 5 ms), sends the host heartbeat (every
+`BenchHost(bus)` keeps a bus time (SYNC count x 5 ms, or the wall clock with `realtime`), sends the host heartbeat (every
 `heartbeat_every` SYNCs, i.e. 100 ms of SYNC time), time-stamped setpoints (by default for
 `lead` SYNC periods ahead), SYNC, commands and parameter requests, and reads the nodes'
 frames with `bus.recv` in the caller's thread. It is not the real host (host.loop.link): no
@@ -39,12 +39,14 @@ class BenchHost:
     """Host side of the protocol on `bus`: `cycle()`, `command()`, `param()`, received frames."""
 
     def __init__(self, bus: can.BusABC, node_ids=NODE_IDS, timeout: float = 2.0,
-                 heartbeat_every: int = 20, lead: int = 4, codec=None):
+                 heartbeat_every: int = 20, lead: int = 4, realtime: bool = False, codec=None):
         self.bus = bus
         self.node_ids = tuple(node_ids)
         self.timeout = timeout
         self.heartbeat_every = heartbeat_every
         self.lead = lead
+        self._epoch = time.monotonic() if realtime else None
+        self._recent: dict[int, list[tuple[float, float]]] = {}  # node -> its last (t, position) given
         self.codec = codec or default_codec()
         self.sender = E2ESender(self.codec)
         self.tick = 0
@@ -62,24 +64,42 @@ class BenchHost:
         self.send("host_heartbeat", None, version=self.codec.version)
 
     def now(self) -> float:
-        """Bus time (s): the SYNC count times the SYNC period."""
-        return self.tick * SYNC_PERIOD
+        """Bus time (s): the SYNC count times the SYNC period, or with `realtime` the wall
+        clock since this host started (a node disciplines its clock to what SYNC says)."""
+        return self.tick * SYNC_PERIOD if self._epoch is None else time.monotonic() - self._epoch
 
     def setpoint(self, node: int, t: float, position: float, velocity: float = 0.0) -> None:
         """One time-stamped setpoint: at bus time t (s), position (m), velocity (m/s)."""
         self.send("setpoint", node, time=wire_time(t), position=position, velocity=velocity)
 
+    def _through(self, node: int, at: float, position: float) -> None:
+        """A position without a velocity: the node's point one period before goes out now, with
+        the slope through its neighbours (Catmull-Rom, so the path neither kinks nor overshoots
+        where a move starts or stops); this one waits for the next."""
+        recent = self._recent.setdefault(node, [])
+        if recent and not 0 < at - recent[-1][0] < 1.5 * SYNC_PERIOD:
+            recent.clear()  # not the next point of the same path
+        recent.append((at, position))
+        del recent[:-3]
+        if len(recent) >= 2:
+            (t0, p0), (t1, p1) = recent[0], recent[-2]
+            slope = (position - p0) / (at - t0) if len(recent) == 3 else (position - p1) / (at - t1)
+            self.setpoint(node, t1, p1, self.codec.saturate("setpoint", velocity=slope)["velocity"])
+
     def cycle(self, positions=None, velocities=None, wait_for=None, heartbeat: bool = True) -> dict[int, Frame]:
         """One control period: heartbeat when due, setpoints (m, m/s per node; None = none) for
-        `lead` SYNC periods ahead, SYNC, then wait for STATUS from `wait_for` (default: every
-        node). Returns node -> STATUS frame."""
+        `lead` SYNC periods ahead (without velocities: one period later, see `_through`), SYNC,
+        then wait for STATUS from `wait_for` (default: every node). Returns node -> STATUS."""
         if heartbeat and self.tick % self.heartbeat_every == 0:
             self.host_heartbeat()
         if positions is not None:
             at = self.now() + self.lead * SYNC_PERIOD
+            given = _per_node(velocities, self.node_ids) if velocities is not None else None
             for node, position in _per_node(positions, self.node_ids).items():
-                velocity = _per_node(velocities, self.node_ids).get(node, 0.0) if velocities is not None else 0.0
-                self.setpoint(node, at, position, velocity)
+                if given is not None:
+                    self.setpoint(node, at, position, given.get(node, 0.0))
+                else:
+                    self._through(node, at, position)
         self.send("sync", None, time=wire_time(self.now()))
         self.tick += 1
         waiting = set(self.node_ids if wait_for is None else wait_for)

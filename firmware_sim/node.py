@@ -142,6 +142,7 @@ class LinkNode:
         self.setpoint_velocity = 0.0
         self.setpoint_acceleration = 0.0
         self._enabled_tick = 0
+        self._stream_tick = None  # when the first valid setpoint after ENABLE arrived
         self._host_tick = None
         self._sync_tick = None
         self._next_heartbeat = None
@@ -150,7 +151,6 @@ class LinkNode:
         self._good_setpoint_ticks: deque[int] = deque()
         self._diag: Counter[str] = Counter()
         self._lead_min = None
-        self._emcy_count = 0
         self._stop_controlled = False
         self._settle_left = 0
         self._configure()
@@ -168,7 +168,7 @@ class LinkNode:
         self._settle_ticks = round(t.stop_settle / dt)
         self._settle_max_ticks = round(STOP_SETTLE_MAX / dt)
         self._window_ticks = max(1, round(lim.e2e_window / dt))
-        self._expected_setpoints = lim.e2e_window / t.sync_period
+        self._setpoints_per_tick = dt / t.sync_period  # the host sends one point per node per SYNC
         self._fe_limit = lim.following_error
         self._v_limit = lim.velocity
         self._soft_min, self._soft_max = lim.stroke_min, lim.stroke_max
@@ -333,6 +333,8 @@ class LinkNode:
             self.counters["refused_" + refused] += 1
             self._refused("implausible", "setpoint")
             return
+        if not self._good_setpoint_ticks and self._stream_tick is None:
+            self._stream_tick = self.tick
         self._good_setpoint_ticks.append(self.tick)
 
     def _on_host_heartbeat(self, frame, arrival: float) -> None:
@@ -353,7 +355,7 @@ class LinkNode:
             self.counters["rejected_commands"] += 1
             log.info("node %d: %s rejected in %s: %s%s", self.node_id, name_of(command), self.sm.state.name,
                      result.name, f" ({describe_faults(blocking)})" if blocking else "")
-        self._send(self.codec.encode("command_ack", self.node_id, command=int(command), sequence=sequence,
+        self._send(self._sender.encode("command_ack", self.node_id, command=int(command), sequence=sequence,
                                      result=result, state=self.sm.state, causes=blocking))
 
     def _on_param(self, frame, arrival: float) -> None:
@@ -367,7 +369,7 @@ class LinkNode:
             else:
                 result = ParamResult.OK
             value = float(getattr(getattr(self.config, where[0]), where[1]))
-        self._send(self.codec.encode("param_reply", self.node_id, param=int(param), write=int(bool(write)),
+        self._send(self._sender.encode("param_reply", self.node_id, param=int(param), write=int(bool(write)),
                                      result=result, value=value))
 
     def _write_param(self, param: Param, where: tuple[str, str], value: float) -> ParamResult:
@@ -412,14 +414,17 @@ class LinkNode:
 
     def _stream_degraded(self) -> bool:
         """More refused frames on the setpoint id than e2e_error_limit within the window, while
-        fewer than half the setpoints expected in it passed (a valid stream that keeps coming
-        beside a stray sender is not degraded)."""
+        fewer than half the setpoints expected in it (since the stream began) passed: a valid
+        stream that keeps coming beside a stray sender is not degraded, nor one that pauses
+        (that is the buffer's business)."""
         oldest = self.tick - self._window_ticks
         for ticks in (self._bad_setpoint_ticks, self._good_setpoint_ticks):
             while ticks and ticks[0] <= oldest:
                 ticks.popleft()
-        return (len(self._bad_setpoint_ticks) > self.config.limits.e2e_error_limit
-                and len(self._good_setpoint_ticks) < 0.5 * self._expected_setpoints)
+        if len(self._bad_setpoint_ticks) <= self.config.limits.e2e_error_limit or self._stream_tick is None:
+            return False
+        span = min(self._window_ticks, self.tick - self._stream_tick)
+        return len(self._good_setpoint_ticks) < 0.5 * span * self._setpoints_per_tick
 
     def internal_error(self) -> None:
         """A firmware error (an exception in the handler): latch INTERNAL and stop, from any state."""
@@ -431,11 +436,10 @@ class LinkNode:
     def _emcy(self, new: Fault) -> None:
         if not new:
             return
-        self._emcy_count = (self._emcy_count + 1) & 0xFF
         log.warning("node %d: fault %s at %.6f m (t = %.3f s)", self.node_id, describe_faults(new), self.measured,
                     self.time)
-        self._send(self.codec.encode("emcy", self.node_id, fault=new, faults=self.sm.faults, state=self.sm.state,
-                                     position=self._clamp("position", self.measured), count=self._emcy_count))
+        self._send(self._sender.encode("emcy", self.node_id, fault=new, faults=self.sm.faults, state=self.sm.state,
+                                       position=self._clamp("position", self.measured)))
 
     def _on_state_change(self, old, new) -> None:
         log.info("node %d: %s -> %s", self.node_id, old.name, new.name)
@@ -450,6 +454,7 @@ class LinkNode:
             self.setpoint, self.setpoint_velocity, self.setpoint_acceleration = self.measured, 0.0, 0.0
             self.buffer.start(self.bus_time(), self.measured)
             self._enabled_tick = self.tick
+            self._stream_tick = None
             self._bad_setpoint_ticks.clear()
             self._good_setpoint_ticks.clear()
         elif new is HOMING:
@@ -600,10 +605,10 @@ class LinkNode:
             following_error=self._clamp("following_error", error), fault=self.sm.faults))
 
     def send_heartbeat(self) -> None:
-        """HEARTBEAT: state, firmware protocol version, faults, uptime, frames dropped."""
-        self._send(self.codec.encode(
+        """HEARTBEAT: state, firmware protocol version, faults, uptime."""
+        self._send(self._sender.encode(
             "heartbeat", self.node_id, state=self.sm.state, version=self.codec.version, faults=self.sm.faults,
-            uptime=round(self.time % UPTIME_WRAP, 2), dropped=min(255, self.counters["dropped"])))
+            uptime=round(self.time % UPTIME_WRAP, 2)))
 
     def send_diagnostic(self) -> None:
         """DIAGNOSTIC: refused frames by reason over the last period, the buffer's reach, the

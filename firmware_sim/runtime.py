@@ -42,7 +42,7 @@ import can
 
 from firmware_sim.config import FirmwareConfig, default_config
 from firmware_sim.node import LinkNode
-from protocol import ProtocolError, default_codec
+from protocol import E2EReceiver, ProtocolError, default_codec
 from protocol.frames import BROADCAST, HOST_TO_NODE, NODE_IDS
 
 log = logging.getLogger("firmware_sim")
@@ -87,6 +87,7 @@ class FirmwareRuntime:
         self._dt = self.config.timing.control_period
         self._step_wall = time.monotonic()
         self._protocol_ids = {message.frame_id for message in self.codec.db.messages}
+        self._sync_check = E2EReceiver()  # lockstep: which SYNCs move the clock
         self._notifier: can.Notifier | None = None
         self._thread: threading.Thread | None = None
         self._running = threading.Event()
@@ -168,7 +169,9 @@ class FirmwareRuntime:
             frame = None  # each node decodes it again and counts the drop itself
         for node in self._node_list:
             node.handle(msg, kind, frame, arrival)
-        if kind == "sync" and self.clock == "lockstep":
+        # in lockstep a SYNC that passes its checks moves time on (a corrupt one is a lost SYNC,
+        # a repeated one no new tick); each node still checks it for itself
+        if kind == "sync" and self.clock == "lockstep" and frame is not None and self._sync_check.check(frame):
             self.advance(self._sync_steps)
 
     def on_error(self, exc: Exception) -> None:

@@ -10,7 +10,8 @@ import can
 
 from firmware_sim import FirmwareRuntime
 from host.loop.link import LinkManager, LockstepClock
-from protocol import Command, default_codec
+from protocol import Command, E2ESender, default_codec
+from protocol.frames import wire_time
 
 CODEC = default_codec()
 #: The node a LoneNode hosts.
@@ -93,23 +94,30 @@ class _Sink:
 
 class LoneNode:
     """One firmware node (id NODE) in lockstep on a bus that keeps nothing, driven frame by frame
-    like the host would (fuzzing, parameter-write tests)."""
+    like the host would (fuzzing, parameter-write tests); `frame(kind, ...)` encodes as a host
+    does (alive counters included)."""
 
     def __init__(self, enabled: bool) -> None:
         self.runtime = FirmwareRuntime(_Sink(), node_ids=(NODE,), clock="lockstep")
         self.node = self.runtime.nodes[NODE]
-        self._alive = 0
-        self.runtime.advance(60)  # boot
+        self.sender = E2ESender(CODEC)
+        self.runtime.advance(200)  # boot (staggered by node id)
         self.heartbeat()
+        self.sync()
         if enabled:
-            self.deliver(CODEC.encode("command", NODE, command=Command.ENABLE, sequence=1))
+            self.deliver(self.frame("command", NODE, command=Command.ENABLE, sequence=1))
             self.sync()
+
+    def frame(self, kind: str, node: int | None = None, **signals) -> can.Message:
+        return self.sender.encode(kind, node, **signals)
 
     def deliver(self, msg: can.Message) -> None:
         self.runtime.on_message_received(msg)
 
     def heartbeat(self) -> None:
-        self.deliver(CODEC.encode("host_heartbeat", None, version=CODEC.version, counter=0))
+        self.deliver(self.frame("host_heartbeat", version=CODEC.version))
 
     def sync(self) -> None:
-        self.deliver(CODEC.encode("sync", None, tick=1))
+        """A SYNC at the node's own bus time (its clock is unchanged, one SYNC period passes)."""
+        now = self.node.bus_time()
+        self.deliver(self.frame("sync", time=wire_time(self.node.time if now is None else now)))

@@ -11,6 +11,7 @@ import numpy as np
 
 from host.vision.sources import StereoFrame
 from protocol import default_codec
+from protocol.frames import BROADCAST, HOST_TO_NODE, NODE_IDS
 
 
 class JammedLeg:
@@ -163,3 +164,29 @@ class CrcOracle:
 
     def remove(self) -> None:
         self.codec.__dict__.pop("decode", None)
+
+
+class StrayDevice:
+    """A third sender on the bus: random frames at `rate` per second (Poisson), 70 % on the
+    identifiers the host sends (the emergency stop aside) with random lengths and bytes, the
+    rest on identifiers the protocol does not use. `burst(seconds)` returns the frames of that
+    span; `sent` counts them."""
+
+    def __init__(self, rate: float, seed: int = 0) -> None:
+        codec = default_codec()
+        self.rate, self.rng = rate, random.Random(seed)
+        self.host_ids = [codec.frame_id(kind, node) for kind in HOST_TO_NODE for node in NODE_IDS]
+        self.host_ids += [codec.frame_id(kind) for kind in BROADCAST if kind != "estop"]
+        used = {message.frame_id for message in codec.db.messages}
+        self.unused = [i for i in range(0x001, 0x800) if i not in used]
+        self.sent = 0
+
+    def frame(self) -> can.Message:
+        ids = self.host_ids if self.rng.random() < 0.7 else self.unused
+        data = bytes(self.rng.randrange(256) for _ in range(self.rng.randrange(0, 9)))
+        return can.Message(arbitration_id=self.rng.choice(ids), data=data, is_extended_id=False)
+
+    def burst(self, seconds: float) -> list[can.Message]:
+        count = np.random.default_rng(self.rng.randrange(1 << 30)).poisson(self.rate * seconds)
+        self.sent += int(count)
+        return [self.frame() for _ in range(count)]

@@ -30,6 +30,7 @@ from harness.faults import (
     FaultyCamera,
     JammedLeg,
     Reorder,
+    StrayDevice,
 )
 from host.geometry import load_geometry
 from host.loop.closed_loop import ClosedLoop, LoopSettings, StopSignals
@@ -48,7 +49,8 @@ NOMINAL = load_geometry(paper_rig())
 CAMERAS = load_cameras(paper_cameras())
 TRUE = perturbed_geometry(NOMINAL, seed=3)
 MOVING = (NodeState.ENABLED, NodeState.HOMING)
-STOP_BOUND = 3 * CONTROL_PERIOD  # s: every leg stopping within 3 control periods of the detection
+STOP_BOUND = 3 * CONTROL_PERIOD  # s: every leg the host can reach stopping within 3 control periods of the detection
+SELF_STOP_BOUND = 0.015  # s: a leg the host cannot reach begins its stop within this of its last buffered point
 INJECT_AT = 200  # control cycle of the injection: 1 s into the trajectory, at speed
 STANDSTILL = 1e-6  # m per period
 
@@ -72,8 +74,10 @@ class Bench:
     """A DirectRig enabled and ready, optional vision, and a recorder of every control period:
     (time s, node states, true extensions m) after each SYNC or firmware advance."""
 
-    def __init__(self, seed: int = 1, vision: bool = False, render_options: RenderOptions = RenderOptions()) -> None:
+    def __init__(self, seed: int = 1, vision: bool = False, render_options: RenderOptions = RenderOptions(),
+                 stray: StrayDevice | None = None) -> None:
         self.rig = DirectRig(seed)
+        self.stray = stray  # frames of a third device, delivered before every host cycle
         self.manager = self.rig.manager
         self.truth = PoseFromExtensions(TRUE)
         self.samples: list[tuple[float, tuple, tuple]] = []
@@ -94,15 +98,19 @@ class Bench:
     def pose_now(self):
         return self.truth(self.rig.true_extensions()), self.manager.clock.now()
 
-    def _recorded_cycle(self, setpoints=None):
-        if setpoints is not None:
+    def _recorded_cycle(self, at=None):
+        if self.stray is not None:
+            for frame in self.stray.burst(CONTROL_PERIOD):
+                self.rig.firmware.on_message_received(frame)
+                self.manager.receive(frame)
+        if self.manager._streaming:
             self.setpoint_cycles += 1
             action = self.hooks.pop(self.setpoint_cycles, None)
             if action is not None:
                 self.injected_at = self.manager.clock.now()
                 action()
         try:
-            return self._cycle(setpoints)
+            return self._cycle(at)
         except JobError:
             if self.raised_at is None:
                 self.raised_at = self.manager.clock.now()
@@ -129,7 +137,7 @@ class Bench:
     def idle(self, seconds: float) -> None:
         """The host keeps SYNC going (no setpoints) for `seconds`: the legs finish their stops."""
         for _ in range(int(round(seconds / CONTROL_PERIOD))):
-            self.manager._cycle_without_health()
+            self.manager.idle_cycle()
 
     def loop(self, closed: bool = False, **settings) -> ClosedLoop:
         return ClosedLoop(self.manager, NOMINAL, self.vision, truth=None,
@@ -178,6 +186,28 @@ class Bench:
             row.stop_distance_mm = max(travelled) * 1e3
         return row
 
+    def self_stop(self, *nodes: int) -> dict:
+        """For nodes the host could not reach: how long after its buffer's last point each
+        began its stop (ms), worst of them."""
+        left = {}
+        for index, node in ((n - 1, self.rig.firmware.nodes[n]) for n in nodes):
+            when = next((t for t, states, _ in self.samples if t > self.injected_at - 1e-9
+                         and states[index] not in MOVING), None)
+            if when is not None:
+                left[node.node_id] = (when - node.buffer.last_time) * 1e3
+        return {"self-stop after the last buffered point, ms (worst)": max(left.values())} if left else {}
+
+    def path_errors(self) -> list[float]:
+        """Each leg's true extension minus the host's planned one at that instant (m), over the
+        recorded samples of the last run (following error included)."""
+        history = self.last_loop.history
+        out = []
+        for t, _, true in self.samples:
+            planned = history.at(t)
+            if planned is not None:
+                out += [a - b for a, b in zip(true, planned[2])]
+        return out
+
     def close(self) -> None:
         self.rig.close()
 
@@ -192,12 +222,15 @@ def moving_trajectory(duration: float = 3.0):
 
 
 def node_silent() -> Row:
-    """Node 3's transceiver goes deaf and mute (it receives nothing, SYNC included)."""
+    """Node 3's transceiver goes deaf and mute (it receives nothing, SYNC included): the host
+    stops the five it can reach; node 3 follows its buffer to the end and stops by itself."""
     bench = Bench()
     try:
         error = bench.run(moving_trajectory(), lambda: bench.rig.firmware.nodes[3].inject_frame_loss(1.0))
         bench.idle(0.3)
-        return bench.row("node silent (link lost)", error)
+        row = bench.row("node silent (link lost)", error, ignore=(3,))
+        row.extra.update(bench.self_stop(3))
+        return row
     finally:
         bench.close()
 
@@ -315,7 +348,9 @@ def adapter_gone() -> Row:
 
         error = bench.run(moving_trajectory(), unplug)
         bench.nodes_run_on(60)
-        return bench.row("bus adapter vanishes", error)
+        row = bench.row("bus adapter vanishes", error)
+        row.extra.update(bench.self_stop(*range(1, 7)))
+        return row
     finally:
         bench.close()
 
@@ -432,6 +467,50 @@ def vision_options(name: str, options: RenderOptions) -> Row:
         bench.close()
 
 
+def process_killed() -> Row:
+    """The firmware process is killed (kill -9 on a bench): no node receives, sends or steps
+    any more. The host finds all six silent and stops; in wall time that ends within a bound
+    (benchmarks/bench_reliability.py measures it across processes)."""
+    bench = Bench()
+    try:
+        def kill():
+            bench.rig.node_bus.deliver = None
+            bench.rig.firmware.stop()
+
+        error = bench.run(moving_trajectory(), kill)
+        row = bench.row("firmware process killed", error)
+        row.kept_running = error is None
+        return row
+    finally:
+        bench.close()
+
+
+def stray_device(rate: float) -> Row:
+    """A third device sends random frames at `rate` per second on the host's identifiers (the
+    emergency stop aside) and on unused ones, from before bring-up to the end: every frame
+    that fails its checks is counted and changes nothing; the rig enables and runs."""
+    stray = StrayDevice(rate, seed=int(rate))
+    bench = Bench(stray=stray)
+    try:
+        oracle = CrcOracle(bench.rig.firmware.codec)
+        try:
+            error = bench.run(moving_trajectory(), lambda: None)
+            bench.idle(0.1)
+        finally:
+            oracle.remove()
+        row = bench.row(f"stray device, {rate:g} frames/s", error)
+        nodes = bench.rig.firmware.nodes.values()
+        row.extra["stray frames sent"] = stray.sent
+        row.extra["refused by the nodes"] = sum(n.counters["dropped"] for n in nodes)
+        row.extra["setpoints refused as implausible"] = sum(n.counters["dropped_implausible"] for n in nodes)
+        row.extra["bad-CRC frames accepted"] = oracle.accepted_bad
+        worst = max(abs(e) for e in bench.path_errors()) if bench.path_errors() else 0.0
+        row.extra["largest leg error from the host's path, mm"] = worst * 1e3
+        return row
+    finally:
+        bench.close()
+
+
 def scenarios(quick: bool = False):
     """(name, function) of every matrix row, in the README's order."""
     rng = random.Random(20261213)
@@ -448,18 +527,23 @@ def scenarios(quick: bool = False):
         ("marker_hidden", lambda: vision_options("marker hidden (left view)", RenderOptions(occluded=((0, 1),)))),
         ("reflection", lambda: vision_options("reflection blob (2 per image)", RenderOptions(spurious=2))),
         ("leg_jam", leg_jam), ("node_reboot", node_reboot), ("leaves_workspace", leaves_workspace),
+        ("process_killed", process_killed),
+        ("stray_100", lambda: stray_device(100.0)), ("stray_1000", lambda: stray_device(1000.0)),
     ]
     for sig, cycles in moments.items():
         rows += [(f"{sig}_{at}", lambda sig=sig, at=at: stop_signal(sig, at)) for at in cycles]
     return rows
 
 
-KEEP_RUNNING = {"corrupt_1", "duplicated", "reordered", "camera_drops", "reflection"}
+KEEP_RUNNING = {"corrupt_1", "duplicated", "delayed", "reordered", "camera_drops", "reflection", "stray_100",
+                "stray_1000"}
+#: Rows where nodes the host cannot reach stop by themselves at the end of their buffers.
+SELF_STOPPING = {"node_silent", "host_silent", "adapter_gone"}
 #: What the one-line reason of each stopping row says.
 REASONS = {
     "node_silent": "SETPOINT_TIMEOUT|no status", "node_hang": "no status for 3 SYNC periods",
     "host_silent": "SETPOINT_TIMEOUT", "host_heartbeat_lost": "HOST_HEARTBEAT_TIMEOUT",
-    "corrupt_10": "no status|E2E_ERRORS|SETPOINT_TIMEOUT", "delayed": "no status|SETPOINT_TIMEOUT",
+    "corrupt_10": "no status|E2E_ERRORS|SETPOINT_TIMEOUT", "process_killed": "no status",
     "adapter_gone": "CAN send failed", "camera_freezes": "camera frozen", "marker_hidden": "no valid vision",
     "leg_jam": "FOLLOWING_ERROR", "node_reboot": "node 5: in BOOT", "leaves_workspace": "setpoint refused",
     "SIG": "received: platform stopped",

@@ -173,11 +173,11 @@ def soak(cycles: int, seed: int = 0, directory: Path | None = None, fault_every:
     counted = {"setpoint_cycles": 0}
     original_cycle = rig.manager.cycle
 
-    def counting_cycle(setpoints=None):
-        if setpoints is not None:
+    def counting_cycle(at=None):
+        if rig.manager._streaming:
             counted["setpoint_cycles"] += 1
         injector.tick(counted["setpoint_cycles"])
-        return original_cycle(setpoints)
+        return original_cycle(at)
 
     injector = _Injector(rig, rng)
     oracle = CrcOracle(rig.firmware.codec)
@@ -203,7 +203,6 @@ def soak(cycles: int, seed: int = 0, directory: Path | None = None, fault_every:
                                       settings=LoopSettings(closed_loop=False))
                     try:
                         loop.run(trajectory)
-                        report.telemetry_expected += counted["setpoint_cycles"] + 1
                     except JobError as exc:
                         stopped = True
                         report.stops += 1
@@ -212,7 +211,7 @@ def soak(cycles: int, seed: int = 0, directory: Path | None = None, fault_every:
                         report.first_seen.setdefault(reason, (report.segments, injector.kind))
                         if on_stop is not None:
                             on_stop(rig, reason, injector.kind)
-                        report.telemetry_expected += counted["setpoint_cycles"]
+                    report.telemetry_expected += loop.recorded
                 rig.manager.cycle = original_cycle
                 report.telemetry_rows += sum(1 for _ in path.open()) - 1
                 injector.clear()

@@ -39,26 +39,32 @@ def test_rotation_error_is_on_so3_not_euler_differences():
     np.testing.assert_allclose(pose_error(a, b), 0.0, atol=1e-6)
 
 
-@settings(max_examples=30, deadline=None)
-@given(poses, corrections)
-def test_integral_correction_cancels_a_static_rig_error(desired, rig_error):
-    """A rig that lands `rig_error` short of every command: the loop learns to add it
-    (errors up to 5 mm / 5 mrad per axis, inside the correction's 10 mm / 10 mrad cap)."""
+@settings(max_examples=40, deadline=None)
+@given(poses, corrections, st.integers(0, 12))
+def test_correction_cancels_a_static_rig_error_whatever_the_delay(desired, rig_error, delay):
+    """A rig that lands `rig_error` short of every command, seen by a camera `delay` frames
+    late (each measurement pairs the pose reached then with the command in effect then): the
+    loop learns to add the error, monotonically, for any delay (errors up to 5 mm / 5 mrad
+    per axis, inside the correction's 10 mm / 10 mrad cap)."""
     rig_error = rig_error / 2
     corrector = PoseCorrector(CorrectorSettings(gain=0.5))
-    for _ in range(60):
-        reached = apply_correction(corrector.command(desired), -rig_error)
-        corrector.update(desired, reached)
-        corrector.slew(0.02)  # one 50 Hz camera frame
-    reached = apply_correction(corrector.command(desired), -rig_error)
-    assert np.linalg.norm(pose_error(desired, reached)[:3]) < 1e-6
-    assert np.linalg.norm(pose_error(desired, reached)[3:]) < 1e-6
+    history = []
+    remaining = []
+    for _ in range(60 + delay):
+        command = corrector.command(desired)
+        history.append((command, apply_correction(command, -rig_error)))
+        if len(history) > delay:
+            corrector.update(*history[-1 - delay])
+        remaining.append(np.linalg.norm(pose_error(desired, apply_correction(corrector.command(desired), -rig_error))))
+        corrector.slew(1.0)  # the applied correction follows at once (its rate limit is tested below)
+    assert remaining[-1] < 1e-6
+    assert all(b <= a + 1e-12 for a, b in zip(remaining, remaining[1:]))  # no overshoot, no ringing
 
 
 def test_outliers_are_rejected_and_steps_limited():
     s = CorrectorSettings(gain=1.0, max_step_translation=0.001, outlier_translation=0.015)
     corrector = PoseCorrector(s)
-    assert not corrector.update(np.zeros(6), [0.05, 0, 0, 0, 0, 0])  # 50 mm off: a bad measurement
+    assert not corrector.update(np.zeros(6), [0.05, 0, 0, 0, 0, 0])  # 50 mm off the command: a bad measurement
     assert corrector.rejected == 1 and np.all(corrector.correction == 0)
     assert corrector.update(np.zeros(6), [-0.005, 0, 0, 0, 0, 0])
     assert corrector.correction[0] == np.float64(0.001)  # 5 mm error, 1 mm step at most

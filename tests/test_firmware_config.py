@@ -11,7 +11,8 @@ def test_defaults_are_the_documented_ones():
     assert config.actuator == "hydraulic"
     assert config.encoder.resolution == 1e-6
     assert config.timing.control_period == 0.001 and config.timing.sync_period == 0.005
-    assert config.timing.host_heartbeat_timeout == 0.3 and config.timing.setpoint_timeout == 0.015
+    assert config.timing.host_heartbeat_timeout == 0.3 and config.timing.setpoint_timeout == 0.2
+    assert config.timing.buffer_points * config.timing.sync_period >= 0.1  # at least 100 ms of points
     assert config.timing.heartbeat_period == 0.1
     assert config.stroke.minimum <= config.limits.stroke_min < config.limits.stroke_max <= config.stroke.maximum
 
@@ -36,7 +37,7 @@ def test_a_file_overrides_a_subset(tmp_path):
     ({"hydraulic": {"piston_area": float("nan")}}, "f.yaml: hydraulic.piston_area: must be finite"),
     ({"limits": {"stroke_max": 0.5}}, "f.yaml: limits.stroke_min: soft limits must satisfy"),
     ({"timing": {"sync_period": 0.0055}}, "f.yaml: timing.sync_period: must be a whole number"),
-    ({"timing": {"interpolation": "cubic"}}, "f.yaml: timing.interpolation: expected one of"),
+    ({"timing": {"interpolation": "spline"}}, "f.yaml: timing.interpolation: expected one of"),
     ({"limits": {"e2e_error_limit": True}}, "f.yaml: limits.e2e_error_limit: expected a whole number"),
     ({"control": {"u_max": 1.5}}, "f.yaml: control.u_max: must be <= 1"),
     ({"timing": 5}, "f.yaml: timing: expected a mapping"),

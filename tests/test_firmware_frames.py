@@ -9,6 +9,7 @@ import pytest
 from firmware_sim.benchhost import in_process
 from firmware_sim.config import default_config
 from protocol import AckResult, Command, Fault, NodeState, Param, ParamResult
+from protocol.frames import wire_time
 
 NODES = (1, 2, 3, 4, 5, 6)
 
@@ -46,10 +47,11 @@ def test_repeated_and_corrupt_frames_are_dropped_and_counted():
     with in_process((1,)) as (runtime, host):
         host.bring_up()
         node = runtime.nodes[1]
-        message = host.sender.encode("setpoint", 1, position=0.0, velocity=0.0)
+        at = wire_time(host.now() + 0.02)
+        message = host.sender.encode("setpoint", 1, time=at, position=0.0, velocity=0.0)
         host.bus.send(message)
         host.bus.send(message)                                            # repeated
-        damaged = host.sender.encode("setpoint", 1, position=0.0, velocity=0.0)
+        damaged = host.sender.encode("setpoint", 1, time=at, position=0.0, velocity=0.0)
         damaged.data[5] ^= 0x40                                           # bad CRC
         host.bus.send(damaged)
         short = can.Message(arbitration_id=message.arbitration_id, is_extended_id=False,
@@ -62,10 +64,12 @@ def test_repeated_and_corrupt_frames_are_dropped_and_counted():
         assert node.counters["dropped"] == 3 and node.counters["rx_setpoint"] == 1
         assert runtime.counters["foreign"] >= 1
         assert node.state is NodeState.ENABLED                            # 3 drops: under the E2E limit
-        for _ in range(20):
+        for _ in range(120):
             host.cycle(positions=0.0)
         host.drain(0.05)
-        assert host.frames["heartbeat"][-1].signals["dropped"] == 3
+        diagnostics = [f.signals for f in host.frames["diagnostic"] if f.node == 1]
+        assert sum(d["bad_counter"] for d in diagnostics) == 1 and sum(d["bad_crc"] for d in diagnostics) == 1
+        assert sum(d["malformed"] for d in diagnostics) == 1 and sum(d["foreign"] for d in diagnostics) == 1
 
 
 def _unanswered_cycles(node, host, cycles):
@@ -93,10 +97,10 @@ def test_injected_loss_and_corruption_are_counted_by_reason():
         host.cycle(positions=0.0)
         counts = node.counters
         assert counts["injected_corruption"] > 10 and counts["injected_loss"] > 20
-        # each corrupt frame is caught; long gaps from the losses make stale counters (also dropped)
+        # each corrupt frame is caught by its CRC (every frame a host sends is protected); long
+        # gaps from the losses make stale counters (also dropped)
         assert counts["dropped"] == counts["injected_corruption"] + node.e2e.counts["stale"]
-        assert counts["dropped_bad_crc"] > 0 and counts["dropped_wrong_dlc"] > 0
-        assert counts["injected_corruption"] == counts["dropped_bad_crc"] + counts["dropped_wrong_dlc"]
+        assert counts["injected_corruption"] == counts["dropped_bad_crc"]
 
 
 def test_parameters_read_write_with_acknowledgement():
@@ -126,7 +130,11 @@ def test_parameters_read_write_with_acknowledgement():
         host.command(1, Command.ENABLE)
         assert host.param(1, Param.POSITION_GAIN, 90.0).signals["result"] is ParamResult.WRONG_STATE
         assert host.param(1, Param.POSITION_GAIN).signals["value"] == 80.0  # reads work in any state
-        host.command(1, Command.REBOOT)                                      # parameters live in RAM
+        assert host.command(1, Command.REBOOT).signals["result"] is AckResult.WRONG_STATE  # not while enabled
+        host.command(1, Command.DISABLE)
+        for _ in range(10):
+            host.cycle()
+        assert host.command(1, Command.REBOOT).signals["result"] is AckResult.ACCEPTED  # parameters live in RAM
         assert node.config.control.kp == default_config().control.kp
 
 
@@ -143,9 +151,10 @@ def test_a_host_of_another_protocol_version_is_not_a_host():
     with in_process((1,)) as (runtime, host):
         for _ in range(12):
             host.cycle(heartbeat=False)
-        host.send("host_heartbeat", None, version=host.codec.version + 1, counter=0)
+        host.send("host_heartbeat", None, version=host.codec.version + 1)
         ack = host.command(1, Command.ENABLE)
         assert ack.signals["result"] is AckResult.CAUSE_ACTIVE
+        assert ack.signals["causes"] == Fault.HOST_HEARTBEAT_TIMEOUT  # the ack names the cause
         assert runtime.nodes[1].counters["host_version_mismatch"] == 1
 
 
@@ -154,7 +163,7 @@ def test_a_firmware_error_latches_internal_and_stops(monkeypatch):
         host.bring_up()
         host.cycle(positions=0.0)
 
-        def broken(frame):
+        def broken(frame, arrival):
             raise ZeroDivisionError("firmware bug")
 
         monkeypatch.setitem(runtime.nodes[1]._handlers, "setpoint", broken)

@@ -6,6 +6,7 @@ import pytest
 from firmware_sim.config import default_config
 from firmware_sim.node import LinkNode
 from protocol import Command, E2ESender, NodeState, default_codec
+from protocol.frames import wire_time
 
 CODEC = default_codec()
 STEP = 0.001          # m
@@ -28,24 +29,27 @@ def _smooth_ramp(t, accel=0.5):
     return 0.5 * accel * ramp_up * ramp_up + RAMP_SPEED * (since - ramp_up), RAMP_SPEED
 
 
-def _drive(config, target, duration):
-    """One node fed SETPOINT + SYNC every 5 ms (heartbeat every 100 ms) from target(t) -> (m, m/s);
-    returns per 1 ms step the true extension and the firmware's following error."""
+def _drive(config, target, duration, lead: int = 4):
+    """One node fed SYNC every 5 ms (bus time k x 5 ms, heartbeat every 100 ms) and, with each,
+    the time-stamped point `lead` SYNC periods ahead from target(t) -> (m, m/s); returns per
+    1 ms step (the step ending at bus time i + 1 ms) the true extension and the firmware's
+    following error."""
     node = LinkNode(1, config, codec=CODEC, send=lambda msg: None)
     sender = E2ESender(CODEC)
-    beat = CODEC.encode("host_heartbeat", None, version=CODEC.version, counter=0)
-    node.handle(beat, "host_heartbeat")
+    node.handle(sender.encode("host_heartbeat", None, version=CODEC.version), "host_heartbeat")
     while node.sm.state is NodeState.BOOT:
         node.step()
-    node.handle(CODEC.encode("command", 1, command=Command.ENABLE, sequence=1), "command")
+    node.handle(sender.encode("sync", None, time=0), "sync")
+    node.handle(sender.encode("command", 1, command=Command.ENABLE, sequence=1), "command")
     assert node.sm.state is NodeState.ENABLED
     positions, errors = [], []
     for k in range(round(duration / 0.005)):
         if k % 20 == 0:
-            node.handle(beat, "host_heartbeat")
-        node.handle(sender.encode("setpoint", 1, **dict(zip(("position", "velocity"), target(k * 0.005)))),
-                    "setpoint")
-        node.handle(CODEC.encode("sync", None, tick=k), "sync")
+            node.handle(sender.encode("host_heartbeat", None, version=CODEC.version), "host_heartbeat")
+        at = (k + lead) * 0.005
+        position, velocity = target(at)
+        node.handle(sender.encode("setpoint", 1, time=wire_time(at), position=position, velocity=velocity), "setpoint")
+        node.handle(sender.encode("sync", None, time=wire_time(k * 0.005)), "sync")
         for _ in range(5):
             node.step()
             positions.append(node.true_extension)
@@ -64,7 +68,7 @@ def test_step_response_rise_overshoot_steady_state(actuator):
     overshoot = (max(after) - STEP) / STEP
     steady = max(abs(x - STEP) for x in positions[-100:])
     assert t90 - t10 <= 40          # ms, documented: 31 (hydraulic), 29 (ball screw)
-    assert t10 <= 5                 # ms of delay: one SYNC of interpolation at most
+    assert t10 <= 5                 # ms: the points apply at their time (the step is smoothed over one)
     assert overshoot <= 0.05        # documented: 0.5 %, 0.9 %
     assert steady <= 2e-6           # m, documented: < 1 um (quantisation 1 um, noise 0.3 um)
 
@@ -85,7 +89,7 @@ def test_smooth_start_keeps_the_following_error_within_goal_throughout(actuator)
 
 
 def test_interpolation_modes_all_track_a_ramp():
-    for mode in ("linear", "extrapolate", "hold"):
+    for mode in ("cubic", "linear"):
         config = default_config().with_changes(timing={"interpolation": mode})
         positions, _ = _drive(config, lambda t: (t * 0.01, 0.01), 0.5)
         assert positions[-1] == pytest.approx(0.005, abs=1e-4), mode

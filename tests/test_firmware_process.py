@@ -34,10 +34,11 @@ def finish(process, sig=signal.SIGINT):
 def host_on(remote_url):
     buses = []
 
-    def connect(node_ids):
+    def connect(node_ids, realtime=False):
         bus = can.Bus(interface="remote", channel=remote_url)
         buses.append(bus)
-        return BenchHost(bus, node_ids=node_ids, timeout=5.0)
+        # in real time this test host stutters like any Python process: a 100 ms lead as the host's
+        return BenchHost(bus, node_ids=node_ids, timeout=5.0, realtime=realtime, lead=20 if realtime else 4)
 
     yield connect
     for bus in buses:
@@ -78,7 +79,7 @@ def test_realtime_process_follows_the_wall_clock(remote_url, host_on, tmp_path):
     config.write_text("timing:\n  setpoint_timeout: 0.5\n  host_heartbeat_timeout: 1.0\n")
     process = firmware("--interface", "remote", "--can", remote_url, "--nodes", "2,5", "--config", str(config))
     try:
-        host = host_on((2, 5))
+        host = host_on((2, 5), realtime=True)
         host.wait_ready()
         host.bring_up()
         for k in range(1, 61):  # paced at about the SYNC period: the nodes run on the wall clock

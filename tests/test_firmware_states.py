@@ -6,24 +6,26 @@ from firmware_sim.benchhost import in_process
 from protocol import AckResult, Command, Fault, NodeState
 
 S = NodeState
-ACC, WRONG = AckResult.ACCEPTED, AckResult.WRONG_STATE
+ACC = AckResult.ACCEPTED
 
-# What each command does in each state: the state right after it, "-" = rejected WRONG_STATE
-# (state unchanged). Columns: the Command members in order.
+# What each command does in each state: the state right after it, "-" = rejected WRONG_STATE,
+# "!" = rejected CAUSE_ACTIVE (state unchanged). Columns: the Command members in order. FAULT
+# is reached by an emergency stop, so REBOOT finds ESTOP latched: refused until CLEAR_FAULT.
 TABLE = """
             ENABLE    DISABLE   HOME      CLEAR     QUICK     REBOOT
 BOOT        -         -         -         -         -         BOOT
 DISABLED    ENABLED   -         -         -         STOPPING  BOOT
-ENABLED     -         STOPPING  HOMING    -         STOPPING  BOOT
-HOMING      -         STOPPING  -         -         STOPPING  BOOT
-STOPPING    -         -         -         -         STOPPING  BOOT
-FAULT       -         -         -         DISABLED  FAULT     BOOT
+ENABLED     -         STOPPING  HOMING    -         STOPPING  -
+HOMING      -         STOPPING  -         -         STOPPING  -
+STOPPING    -         -         -         -         STOPPING  -
+FAULT       -         -         -         DISABLED  FAULT     !
 """
+REFUSED = {"-": AckResult.WRONG_STATE, "!": AckResult.CAUSE_ACTIVE}
 
 
 def _expected():
     rows = [line.split() for line in TABLE.strip().splitlines()[1:]]
-    return {S[row[0]]: {command: (WRONG, S[row[0]]) if cell == "-" else (ACC, S[cell])
+    return {S[row[0]]: {command: (REFUSED[cell], S[row[0]]) if cell in REFUSED else (ACC, S[cell])
                         for command, cell in zip(Command, row[1:])} for row in rows}
 
 
@@ -150,3 +152,18 @@ def test_enable_and_clear_are_refused_while_the_cause_is_active():
         host.host_heartbeat()
         assert host.command(1, Command.CLEAR_FAULT).signals["result"] is ACC
         assert runtime.nodes[1].state is S.DISABLED and runtime.nodes[1].faults == Fault(0)
+
+
+def test_reboot_in_fault_is_refused_only_while_an_estop_is_latched():
+    with in_process((1,)) as (runtime, host):
+        host.bring_up()
+        for _ in range(50):  # ENABLED but no setpoint: SETPOINT_TIMEOUT after 0.2 s
+            host.cycle()
+        assert runtime.nodes[1].state is S.FAULT and runtime.nodes[1].faults == Fault.SETPOINT_TIMEOUT
+        host.send("estop", None, reason=1)
+        host.cycle()
+        ack = host.command(1, Command.REBOOT)
+        assert ack.signals["result"] is AckResult.CAUSE_ACTIVE and ack.signals["causes"] == Fault.ESTOP
+        assert host.command(1, Command.CLEAR_FAULT).signals["result"] is ACC
+        assert host.command(1, Command.REBOOT).signals["result"] is ACC
+        assert runtime.nodes[1].state is S.BOOT

@@ -12,6 +12,8 @@ from firmware_sim import FirmwareRuntime
 from harness.matrix import (
     KEEP_RUNNING,
     REASONS,
+    SELF_STOP_BOUND,
+    SELF_STOPPING,
     STOP_BOUND,
     corrupted,
     leaves_workspace,
@@ -34,8 +36,19 @@ def test_fault_matrix_row_ends_safe(name, scenario):
     assert not row.kept_running, row
     key = "SIG" if name.startswith("SIG") else name
     assert any(part in row.outcome for part in REASONS[key].split("|")), row.outcome
-    assert row.stop_ms is not None and row.stop_ms <= STOP_BOUND * 1e3 + 1e-6, row
+    if name == "process_killed":  # nothing left to stop: the host names the loss and ends
+        return
+    if name in SELF_STOPPING:  # nodes the host cannot reach stop at the end of their buffers
+        assert row.extra.get("self-stop after the last buffered point, ms (worst)", 0.0) <= SELF_STOP_BOUND * 1e3, row
+    if name not in ("host_silent", "adapter_gone"):  # the host stops every node it can reach
+        assert row.stop_ms is not None and row.stop_ms <= STOP_BOUND * 1e3 + 1e-6, row
     assert row.standstill_ms is not None and row.standstill_ms < 200, row
+
+
+def test_a_stray_device_is_counted_and_never_moves_a_leg():
+    row = dict(CASES)["stray_1000"]()
+    assert row.kept_running and row.extra["refused by the nodes"] >= row.extra["stray frames sent"] > 1000
+    assert row.extra["largest leg error from the host's path, mm"] < 0.1
 
 
 def test_corruption_is_counted_and_never_accepted():
@@ -92,19 +105,21 @@ def test_a_node_stopped_while_booting_still_sends_heartbeats():
     """An emergency stop that reaches a node still in BOOT (it rebooted mid-run) takes it to
     FAULT; once cleared it must announce itself like any other node (the soak found one that
     never sent a heartbeat again)."""
-    from protocol import Command
+    from protocol import Command, E2ESender
 
     sent = []
     sink = type("Sink", (), {"send": lambda self, msg, timeout=None: sent.append(msg), "channel_info": "sink"})()
     codec = default_codec()
+    host = E2ESender(codec)
     firmware = FirmwareRuntime(sink, node_ids=(2,), clock="lockstep")  # not started: frames handed in below
     node = firmware.nodes[2]
     node.reboot()
-    firmware.on_message_received(codec.encode("estop", None, reason=0))
+    firmware.on_message_received(host.encode("estop", None, reason=0))
     firmware.advance(60)
     assert node.state is NodeState.FAULT
-    firmware.on_message_received(codec.encode("host_heartbeat", None, version=codec.version, counter=0))
-    firmware.on_message_received(codec.encode("command", 2, command=Command.CLEAR_FAULT, sequence=1))
+    firmware.on_message_received(host.encode("host_heartbeat", None, version=codec.version))
+    firmware.on_message_received(host.encode("sync", None, time=0))
+    firmware.on_message_received(host.encode("command", 2, command=Command.CLEAR_FAULT, sequence=1))
     sent.clear()
     firmware.advance(300)
     assert node.state is NodeState.DISABLED

@@ -19,6 +19,7 @@ from firmware_sim.node import PARAMETERS
 from harness.direct import NODE, LoneNode
 from harness.processes import REPO
 from protocol import NodeState, Param, ParamResult, default_codec
+from protocol.crc import e2e_crc
 from protocol.params import WRITE_BOUNDS
 
 SOURCES = sorted(p for top in ("common", "harness", "host", "firmware_sim", "protocol", "calibration", "benchmarks", "tests")
@@ -115,13 +116,12 @@ def _write(fuzz: LoneNode, param: Param, value: float, raw_value: bytes | None =
     """Send a parameter write (value as float32, or raw 4 bytes) and return the reply or None."""
     replies = []
     fuzz.runtime.bus.send = replies.append
-    msg = CODEC.encode("param_request", NODE, param=int(param), write=1, value=0.0)
-    if raw_value is not None:
+    msg = fuzz.frame("param_request", NODE, param=int(param), write=1, value=0.0 if raw_value is not None else value)
+    if raw_value is not None:  # a value the encoder would refuse: packed by hand, with a good CRC
         data = bytearray(msg.data)
         data[4:8] = raw_value
+        data[0] = e2e_crc(msg.arbitration_id, data)
         msg = can.Message(arbitration_id=msg.arbitration_id, data=bytes(data), is_extended_id=False)
-    else:
-        msg = CODEC.encode("param_request", NODE, param=int(param), write=1, value=value)
     fuzz.deliver(msg)
     frames = [CODEC.decode(m) for m in replies]
     return next((f for f in frames if f.kind == "param_reply"), None)

@@ -131,6 +131,7 @@ class ClosedLoop:
         self.status_line = status_line
         self.corrector = PoseCorrector(settings.corrector)
         self.history = CommandHistory()
+        self.recorded = 0  # observations recorded (telemetry rows written), over every run
         self.min_extension = geometry.leg_length_min - geometry.leg_length_at_zero
         self.max_extension = geometry.leg_length_max - geometry.leg_length_at_zero
         self._previous_setpoint: np.ndarray | None = None
@@ -249,6 +250,7 @@ class ClosedLoop:
                                  true=true_pose)
         result.last_desired = desired
         result.last_extensions = ext.tolist()
+        self.recorded += 1
 
     def _take_measurements(self, trajectory, origin: float, result: LoopResult):
         """Feed new vision measurements to the corrector, each against the command in effect
