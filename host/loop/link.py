@@ -54,7 +54,11 @@ CONTROL_PERIOD = SYNC_PERIOD  # s, the host's SYNC (200 Hz)
 #: How far ahead of the nodes' clocks the host keeps their setpoint buffers (s).
 DEFAULT_LEAD = 0.100
 NODE_HEARTBEAT_TIMEOUT = 0.300  # s without a node heartbeat -> node lost
-MISSED_REPLIES_LIMIT = 3  # SYNCs a node leaves unanswered while others answer -> node lost
+#: SYNCs a node may leave unanswered while others answer before it counts as lost: in lockstep
+#: (every reply is waited for), and in real time (replies come in bursts when a process on the
+#: way stalls: 50 ms, still well inside the lead, so a node that is really gone has not yet
+#: finished its buffer when the others are stopped).
+MISSED_REPLIES_LIMIT, MISSED_REPLIES_LIMIT_REALTIME = 3, 10
 #: No STATUS from any node for this long (s): the bus or all nodes are gone.
 ALL_SILENT = 0.200
 #: A gap between two cycles longer than this (s) means the host itself stalled; for
@@ -69,6 +73,12 @@ STOP_WALL_TIME, ESTOP_WALL_TIME = 2.0, 0.5
 #: (60 % of the window less the worst the nodes send in it: six STATUS, six EMCY, one
 #: heartbeat or diagnostic).
 POINTS_PER_CYCLE = 2
+#: Commands: how long to wait for each acknowledgement in real time (s), and attempts in all.
+COMMAND_ACK_TIMEOUT, COMMAND_ATTEMPTS = 0.1, 3
+#: The states a command leaves a node in (a repeated command that finds it there is done).
+GOALS = {Command.ENABLE: {NodeState.ENABLED}, Command.DISABLE: {NodeState.STOPPING, NodeState.DISABLED},
+         Command.QUICK_STOP: {NodeState.STOPPING, NodeState.DISABLED, NodeState.FAULT},
+         Command.CLEAR_FAULT: {NodeState.DISABLED}, Command.HOME: {NodeState.HOMING}, Command.REBOOT: {NodeState.BOOT}}
 WINDOW_BITS = 0.6 * 1_000_000 * CONTROL_PERIOD
 NODE_BITS = (6 + 6 + 1) * frame_bits_worst(8)
 
@@ -200,6 +210,7 @@ class LinkManager:
                 view.state = signals["state"]
             elif frame.kind == "command_ack":
                 self.acks[frame.node] = signals
+                view.state = signals["state"]  # newer than any STATUS received before it
             elif frame.kind == "diagnostic":
                 totals = view.diagnostics
                 for name in ("bad_crc", "bad_counter", "implausible", "malformed", "foreign"):
@@ -235,30 +246,41 @@ class LinkManager:
 
     def command(self, command: Command, nodes: Iterable[int] | None = None, wait: bool = True) -> None:
         """Send a command to the nodes (default: all) and, with `wait`, require each ack to be
-        ACCEPTED (BusFault naming the node, the reason and any blocking cause otherwise)."""
+        ACCEPTED (BusFault naming the node, the reason and any blocking cause otherwise). A
+        node that does not answer is asked again, up to COMMAND_ATTEMPTS times in all (a frame
+        lost, or the first frame of a new host whose alive counter the node finds stale); a
+        repeat that finds the node already where the command takes it counts as done."""
         targets = tuple(self.node_ids if nodes is None else nodes)
-        with self._lock:
-            for node in targets:
-                self.acks.pop(node, None)
         self._sequence = (self._sequence + 1) % 256
+        pending = list(targets)
+        acks: dict[int, dict] = {}
+        for attempt in range(COMMAND_ATTEMPTS if wait else 1):
+            with self._lock:
+                for node in pending:
+                    self.acks.pop(node, None)
+            for node in pending:
+                self._send(self.sender.encode("command", node, command=command, sequence=self._sequence))
+            if not wait:
+                return
+            deadline = time.monotonic() + (self.reply_timeout if self.clock.lockstep else COMMAND_ACK_TIMEOUT)
+            with self._lock:
+                while any(node not in self.acks for node in pending) and time.monotonic() < deadline:
+                    self._lock.wait(max(0.0, deadline - time.monotonic()))
+                for node in [n for n in pending if n in self.acks]:
+                    ack = self.acks[node]
+                    repeat_done = attempt > 0 and ack["result"] == AckResult.WRONG_STATE and ack["state"] in GOALS[command]
+                    acks[node] = {**ack, "result": AckResult.ACCEPTED} if repeat_done else ack
+                pending = [n for n in pending if n not in acks]
+            if not pending:
+                break
+        if pending:
+            raise BusFault(f"{command.name}: no acknowledgement from node(s) {pending}")
         for node in targets:
-            self._send(self.sender.encode("command", node, command=command, sequence=self._sequence))
-        if not wait:
-            return
-        deadline = time.monotonic() + max(self.reply_timeout if self.clock.lockstep else 0.0, 0.1)
-        with self._lock:
-            while not all(node in self.acks for node in targets):
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    missing = [n for n in targets if n not in self.acks]
-                    raise BusFault(f"{command.name}: no acknowledgement from node(s) {missing}")
-                self._lock.wait(left)
-            for node in targets:
-                ack = self.acks[node]
-                if ack["result"] != AckResult.ACCEPTED:
-                    causes = f", cause {describe_faults(ack['causes'])}" if ack["causes"] else ""
-                    raise BusFault(f"node {node}: {command.name} rejected ({name_of(ack['result'])}{causes}, "
-                                   f"node in {name_of(ack['state'])})")
+            ack = acks[node]
+            if ack["result"] != AckResult.ACCEPTED:
+                causes = f", cause {describe_faults(ack['causes'])}" if ack["causes"] else ""
+                raise BusFault(f"node {node}: {command.name} rejected ({name_of(ack['result'])}{causes}, "
+                               f"node in {name_of(ack['state'])})")
 
     # -- setpoints ----------------------------------------------------------------------------
 
@@ -360,10 +382,11 @@ class LinkManager:
         if now < self._grace_until:
             return
         pending = 0 if self.clock.lockstep else 1  # in real time the last SYNC's reply is not due yet
+        limit = MISSED_REPLIES_LIMIT if self.clock.lockstep else MISSED_REPLIES_LIMIT_REALTIME
         answering = [v for v in views if v.unanswered <= pending]
         for view in views:
             missed = view.unanswered - pending
-            if missed >= MISSED_REPLIES_LIMIT and (answering or self.clock.lockstep):
+            if missed >= limit and (answering or self.clock.lockstep):
                 raise BusFault(f"node {view.node}: no status for {missed} SYNC periods (node silent)")
         silent = now - max(self._last_any_status, self._grace_until - STALL_GRACE)
         if not answering and silent > ALL_SILENT and self.cycles > MISSED_REPLIES_LIMIT:
