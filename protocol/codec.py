@@ -84,10 +84,11 @@ class _SignalSpec:
 
     dbc: str
     name: str
-    minimum: float
+    minimum: float  # declared range, SI
     maximum: float
     raw_min: float
     raw_max: float
+    accepted: tuple[float, float]  # what the encoder takes (SI): the declared range and every decoded value
     is_float: bool
     to_raw_scale: Any
     to_python: Callable[[Any], Any] | None
@@ -114,10 +115,15 @@ def _signal_spec(kind: str, sig) -> _SignalSpec:
     lo, hi = sig.minimum, sig.maximum
     if sig.is_float:
         raw_lo, raw_hi = lo, hi
+        accepted = (lo, hi)
     else:
         raw_lo = sig.conversion.numeric_scaled_to_raw(lo)
         raw_hi = sig.conversion.numeric_scaled_to_raw(hi)
-    return _SignalSpec(sig.name, snake(sig.name), lo, hi, raw_lo, raw_hi, sig.is_float, sig.conversion,
+        # raw * scale may land a rounding error past the declared bound (511 * 1e-5 > 0.00511):
+        # the encoder takes back whatever the decoder returns.
+        scaled = [sig.conversion.raw_to_scaled(raw, decode_choices=False) for raw in (raw_lo, raw_hi)]
+        accepted = (min(lo, scaled[0]), max(hi, scaled[1]))
+    return _SignalSpec(sig.name, snake(sig.name), lo, hi, raw_lo, raw_hi, accepted, sig.is_float, sig.conversion,
                        _DECODE_BY_KIND.get((kind, sig.name), _DECODE_BY_SIGNAL.get(sig.name)),
                        _ENCODE_BY_KIND.get((kind, sig.name)))
 
@@ -243,7 +249,7 @@ class Codec:
                 value = float(value)
             except (TypeError, ValueError):
                 raise ProtocolError("out_of_range", f"{spec.label}: {s.name}: not a number: {value!r}") from None
-        if not (math.isfinite(value) and s.minimum <= value <= s.maximum):
+        if not (math.isfinite(value) and s.accepted[0] <= value <= s.accepted[1]):
             raise ProtocolError("out_of_range",
                                 f"{spec.label}: {s.name}: {value!r} outside [{s.minimum}, {s.maximum}]")
         return value
