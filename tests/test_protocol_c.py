@@ -4,7 +4,6 @@ Python codec byte for byte in both directions (CRC included)."""
 from __future__ import annotations
 
 import math
-import random
 import shutil
 import subprocess
 import sys
@@ -12,10 +11,12 @@ from pathlib import Path
 
 import can
 import pytest
+from hypothesis import example, given, settings
+from hypothesis import strategies as st
 
+from harness.signals import ADDRESSES, extreme_signals, signals_of, to_wire
 from protocol import E2EReceiver, Frame, default_codec
 from protocol.codec import snake
-from protocol.enums import fault_code, fault_from_code
 
 ROOT = Path(__file__).resolve().parents[1]
 C_DIR = ROOT / "protocol" / "c"
@@ -52,62 +53,95 @@ def _run(exe, *args: str, stdin: str = "") -> list[str]:
     return done.stdout.splitlines()
 
 
-def _signals(fields: list[str]) -> dict[str, float]:
+def _fields(fields: list[str]) -> dict[str, float]:
+    """"Name=value" fields printed by the C program, by the codec's snake_case names."""
     return {snake(k): float(v) for k, v in (f.split("=") for f in fields)}
 
 
-def _python_value(kind: str, name: str, value: float):
-    """A value printed by the C program as the codec takes it (STATUS fault: code -> Fault)."""
-    return fault_from_code(int(value)) if (kind, name) == ("status", "fault") else value
+def _frame_line(msg: can.Message) -> str:
+    return f"{msg.arbitration_id:03x} {bytes(msg.data).hex()}\n"
 
 
-def _wire(kind: str, name: str, value) -> float:
-    """A decoded value as the C program prints it (STATUS fault: Fault -> code)."""
-    return float(fault_code(value) if (kind, name) == ("status", "fault") else value)
+def _assert_same_values(frame: Frame, printed: dict[str, float], context: str) -> None:
+    """The C program's numbers are the codec's values, signal for signal (CRC aside)."""
+    assert set(printed) == set(frame.signals), context
+    for name, value in printed.items():
+        assert math.isclose(to_wire(frame.kind, name, frame.signals[name]), value, abs_tol=1e-12), (context, name)
 
 
-@needs_cc
-def test_c_crc_check_value(program):
-    assert _run(program, "crc") == ["4b"]
+#: One frame of every (kind, node) of the DBC per example; two more with every signal at an end of its range.
+EVERY_FRAME = st.tuples(*(signals_of(kind, node) for kind, node in ADDRESSES))
+EXTREMES = [tuple(extreme_signals(kind, node, high) for kind, node in ADDRESSES) for high in (False, True)]
+C_SETTINGS = settings(max_examples=10, deadline=None, derandomize=True, database=None)
 
 
-@needs_cc
-def test_frames_packed_in_c_decode_identically_and_python_packs_the_same_bytes(program):
-    lines = _run(program, "pack")
-    assert len(lines) >= 16
-    for line in lines:
-        fid, hexdata, *fields = line.split()
-        msg = can.Message(arbitration_id=int(fid, 16), is_extended_id=False, data=bytes.fromhex(hexdata))
-        frame = CODEC.decode(msg)
-        want = _signals(fields)
-        for name, value in want.items():
-            assert math.isclose(_wire(frame.kind, name, frame.signals[name]), value, abs_tol=1e-12), (line, name)
-        again = CODEC.encode(frame.kind, frame.node, **{k: _python_value(frame.kind, k, v) for k, v in want.items()})
-        assert bytes(again.data) == msg.data, line
+def _with_examples(test):
+    for batch in EXTREMES:
+        test = example(batch)(test)
+    return test
 
 
 @needs_cc
-def test_frames_packed_in_python_unpack_identically_in_c(program):
-    rng = random.Random(7)
-    msgs = []
-    for node in range(1, 7):
-        for _ in range(10):
-            msgs.append(CODEC.encode("setpoint", node, alive=rng.randrange(15), position=rng.uniform(-0.8, 0.8),
-                                     velocity=rng.uniform(-1, 1)))
-            msgs.append(CODEC.encode("status", node, alive=rng.randrange(15), state=rng.randrange(6),
-                                     position=rng.uniform(-0.52, 0.52), velocity=rng.uniform(-0.4, 0.4),
-                                     following_error=rng.uniform(-0.005, 0.005), fault=1 << rng.randrange(8)))
-    corrupt = bytearray(msgs[0].data)
-    corrupt[3] ^= 0x10
-    stdin = "".join(f"{m.arbitration_id:03x} {bytes(m.data).hex()}\n" for m in msgs)
-    lines = _run(program, "unpack", stdin=stdin + f"{msgs[0].arbitration_id:03x} {corrupt.hex()}\n")
-    assert len(lines) == len(msgs) + 1 and lines[-1].split()[1] == "crc=bad"
+@C_SETTINGS
+@_with_examples
+@given(EVERY_FRAME)
+def test_every_frame_packed_in_c_is_the_codecs_bytes(program, batch):
+    lines = [f"{CODEC.frame_id(kind, node):03x} " + " ".join(
+        f"{spec.dbc}={to_wire(kind, spec.name, signals[spec.name])!r}" for spec in CODEC._spec(kind, node).signals
+        if spec.name in signals) for (kind, node), signals in zip(ADDRESSES, batch)]
+    packed = _run(program, "pack", stdin="".join(line + "\n" for line in lines))
+    assert len(packed) == len(ADDRESSES)
+    for (kind, node), signals, line, out in zip(ADDRESSES, batch, lines, packed):
+        fid, hexdata = out.split()
+        msg = CODEC.encode(kind, node, **signals)
+        assert int(fid, 16) == msg.arbitration_id and bytes.fromhex(hexdata) == bytes(msg.data), (line, out)
+        _assert_same_values(CODEC.decode(can.Message(arbitration_id=msg.arbitration_id, is_extended_id=False,
+                                                     data=bytes.fromhex(hexdata))), _fields(line.split()[1:]), line)
+
+
+@needs_cc
+@C_SETTINGS
+@_with_examples
+@given(EVERY_FRAME)
+def test_every_frame_packed_by_the_codec_unpacks_identically_in_c(program, batch):
+    msgs = [CODEC.encode(kind, node, **signals) for (kind, node), signals in zip(ADDRESSES, batch)]
+    lines = _run(program, "unpack", stdin="".join(_frame_line(m) for m in msgs))
+    assert len(lines) == len(msgs)
     for msg, line in zip(msgs, lines):
         fid, crc, *fields = line.split()
-        assert int(fid, 16) == msg.arbitration_id and crc == "crc=ok", line
         frame = CODEC.decode(msg)
-        for name, value in _signals(fields).items():
-            assert math.isclose(_wire(frame.kind, name, frame.signals[name]), value, abs_tol=1e-12), (line, name)
+        printed = _fields(fields)
+        assert int(fid, 16) == msg.arbitration_id, line
+        if CODEC.is_protected(frame.kind):
+            assert crc == "crc=ok" and printed.pop("crc") == msg.data[0], line
+        else:
+            assert crc == "crc=none", line
+        _assert_same_values(frame, printed, line)
+
+
+@needs_cc
+@C_SETTINGS
+@given(st.data())
+def test_c_refuses_every_protected_frame_with_a_flipped_bit(program, data):
+    msgs = []
+    for kind, node in ADDRESSES:
+        if CODEC.is_protected(kind):
+            good = CODEC.encode(kind, node, **data.draw(signals_of(kind, node)))
+            bad = bytearray(good.data)
+            bit = data.draw(st.integers(0, 8 * len(bad) - 1))
+            bad[bit // 8] ^= 1 << (bit % 8)
+            msgs.append(can.Message(arbitration_id=good.arbitration_id, is_extended_id=False, data=bytes(bad)))
+    lines = _run(program, "unpack", stdin="".join(_frame_line(m) for m in msgs))
+    assert len(lines) == len(msgs) and all(line.split()[1] == "crc=bad" for line in lines), lines
+
+
+@needs_cc
+def test_c_refuses_a_frame_of_the_wrong_length_or_an_incomplete_one(program):
+    short = CODEC.encode("sync", None, alive=0, time=1)
+    for args, stdin in ((("unpack",), f"{short.arbitration_id:03x} {bytes(short.data[:2]).hex()}\n"),
+                        (("pack",), "080 Alive=0\n"), (("pack",), "080 Alive=0 Time=1 CRC=0\n")):
+        done = subprocess.run([str(program), *args], input=stdin, capture_output=True, text=True)
+        assert done.returncode == 2 and "bad input line" in done.stderr, (args, stdin)
 
 
 @needs_cc
