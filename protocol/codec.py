@@ -68,7 +68,7 @@ def _member(enum: type) -> Callable[[int], Any]:
 
 _DECODE_BY_SIGNAL: dict[str, Callable[[int], Any]] = {
     "State": _member(NodeState), "Command": _member(Command), "Param": _member(Param),
-    "Reason": _member(EStopReason), "Fault": Fault, "Faults": Fault,
+    "Reason": _member(EStopReason), "Fault": Fault, "Faults": Fault, "Causes": Fault,
 }
 _DECODE_BY_KIND: dict[tuple[str, str], Callable[[int], Any]] = {
     ("status", "Fault"): fault_from_code,
