@@ -9,6 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from harness.signals import ADDRESSES, KINDS, PROTECTED, extreme_signals, frames
 from protocol import (
     Codec,
     Command,
@@ -24,32 +25,11 @@ from protocol import (
 )
 from protocol.crc import e2e_crc
 from protocol.enums import fault_code, fault_from_code
+from protocol.frames import BROADCAST, HOST_TO_NODE, TIME_WRAP, wire_time
 
 CODEC = default_codec()
-ADDRESSES = sorted(CODEC._by_address)  # every (kind, node) of the DBC
 SETTINGS = settings(max_examples=40, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow])
-
-
-def _signal_value(spec):
-    """A strategy for one signal within its declared range (raw grid for integer signals)."""
-    if spec.is_float:
-        return st.floats(spec.minimum, spec.maximum, width=32)
-    return st.integers(int(spec.raw_min), int(spec.raw_max)).map(
-        lambda raw: spec.to_raw_scale.raw_to_scaled(raw, decode_choices=False))
-
-
-KINDS = sorted({k for k, _ in ADDRESSES})
-
-
-@st.composite
-def frames(draw, kinds=tuple(KINDS)):
-    kind, node = draw(st.sampled_from([a for a in ADDRESSES if a[0] in kinds]))
-    spec = CODEC._spec(kind, node)
-    signals = {s.name: draw(_signal_value(s)) for s in spec.signals if s.dbc != "CRC"}
-    if kind == "status":
-        signals["fault"] = fault_from_code(int(signals["fault"]))
-    return kind, node, signals
 
 
 def test_crc8_check_value():
@@ -59,9 +39,14 @@ def test_crc8_check_value():
 
 def test_every_frame_kind_and_node_is_addressable():
     assert {k for k, _ in ADDRESSES} == {"estop", "sync", "emcy", "setpoint", "status", "command", "command_ack",
-                                        "param_request", "param_reply", "heartbeat", "host_heartbeat"}
+                                        "diagnostic", "param_request", "param_reply", "heartbeat", "host_heartbeat"}
     assert {n for k, n in ADDRESSES if k == "status"} == set(range(1, 7))
     assert CODEC.frame_id("setpoint", 3) == 0x103 and CODEC.frame_id("estop") == 0
+    assert CODEC.frame_id("diagnostic", 6) == 0x486
+
+
+def test_every_frame_the_host_sends_is_protected_and_so_is_status():
+    assert set(PROTECTED) == set(HOST_TO_NODE + BROADCAST) | {"status"}
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -82,16 +67,51 @@ def test_round_trip_every_message(kind, data):
         assert math.isclose(got, want, abs_tol=tol + 1e-12), (kind, spec.name, got, want)
 
 
+@pytest.mark.parametrize("kind", KINDS)
 @SETTINGS
-@given(kind=st.sampled_from(["setpoint", "status"]), node=st.integers(1, 6),
-       position=st.floats(-0.5, 0.5), velocity=st.floats(-0.4, 0.4))
-def test_round_trip_si_values_within_resolution(kind, node, position, velocity):
-    extra = dict(state=NodeState.ENABLED, following_error=0.0, fault=Fault(0)) if kind == "status" else {}
+@given(data=st.data())
+def test_a_decoded_frame_encodes_to_the_same_bytes(kind, data):
+    kind, node, signals = data.draw(frames((kind,)))
+    msg = CODEC.encode(kind, node, **signals)
+    decoded = CODEC.decode(msg)
+    assert bytes(CODEC.encode(kind, node, **decoded.signals).data) == bytes(msg.data)
+
+
+@pytest.mark.parametrize("kind, node", ADDRESSES)
+@pytest.mark.parametrize("high", [False, True])
+def test_both_ends_of_every_range_round_trip(kind, node, high):
+    signals = extreme_signals(kind, node, high)
+    decoded = CODEC.decode(CODEC.encode(kind, node, **signals)).signals
+    assert {k: float(v) for k, v in decoded.items()} == pytest.approx({k: float(v) for k, v in signals.items()},
+                                                                    rel=1e-7, abs=1e-12)
+    assert CODEC.encode(kind, node, **decoded).data == CODEC.encode(kind, node, **signals).data
+
+
+#: (kind, position resolution m, velocity resolution m/s, velocity range m/s)
+RESOLUTIONS = {"setpoint": (1e-7, 1e-5, 0.32), "status": (1e-6, 5e-5, 0.4)}
+
+
+@SETTINGS
+@given(kind=st.sampled_from(sorted(RESOLUTIONS)), node=st.integers(1, 6), position=st.floats(-0.5, 0.5),
+       speed=st.floats(-1.0, 1.0), t=st.floats(0.0, 1e6))
+def test_round_trip_si_values_within_resolution(kind, node, position, speed, t):
+    pos_res, vel_res, vel_range = RESOLUTIONS[kind]
+    velocity = speed * vel_range
+    extra = (dict(state=NodeState.ENABLED, following_error=0.0, fault=Fault(0)) if kind == "status"
+             else dict(time=wire_time(t)))
     msg = CODEC.encode(kind, node, alive=3, position=position, velocity=velocity, **extra)
     got = CODEC.decode(msg).signals
-    pos_res = 1e-7 if kind == "setpoint" else 1e-6
     assert abs(got["position"] - position) <= pos_res / 2 + 1e-12
-    assert abs(got["velocity"] - velocity) <= (1e-6 if kind == "setpoint" else 5e-5) / 2 + 1e-12
+    assert abs(got["velocity"] - velocity) <= vel_res / 2 + 1e-12
+    assert got.get("time") == extra.get("time")
+
+
+@SETTINGS
+@given(t=st.floats(0.0, 1e6))
+def test_wire_time_is_the_bus_time_in_ms_modulo_4096(t):
+    ms = CODEC.decode(CODEC.encode("sync", None, alive=0, time=wire_time(t))).signals["time"]
+    assert round(TIME_WRAP * 1000) == 4096 and 0 <= ms < 4096
+    assert abs((ms - t * 1000.0 + 2048) % 4096 - 2048) <= 0.5 + 1e-6
 
 
 def test_enums_come_back_as_enums():
@@ -99,9 +119,12 @@ def test_enums_come_back_as_enums():
                        following_error=0.0, fault=Fault.ESTOP | Fault.ENCODER)
     f = CODEC.decode(msg)
     assert f.signals["state"] is NodeState.FAULT and f.signals["fault"] == Fault.ENCODER
-    ack = CODEC.decode(CODEC.encode("command_ack", 1, command=99, sequence=1, result=3, state=1))
+    ack = CODEC.decode(CODEC.encode("command_ack", 1, command=99, sequence=1, result=2, state=1,
+                                    causes=Fault.HOST_HEARTBEAT_TIMEOUT | Fault.ENCODER))
     assert ack.signals["command"] == 99 and ack.signals["state"] is NodeState.DISABLED
-    cmd = CODEC.decode(CODEC.encode("command", 1, command=Command.HOME, sequence=7))
+    assert ack.signals["causes"] == Fault.HOST_HEARTBEAT_TIMEOUT | Fault.ENCODER
+    assert isinstance(ack.signals["causes"], Fault)
+    cmd = CODEC.decode(CODEC.encode("command", 1, alive=0, command=Command.HOME, sequence=7))
     assert cmd.signals["command"] is Command.HOME
 
 
@@ -112,8 +135,13 @@ def test_fault_code_names_each_defined_bit(bit):
 
 
 def _setpoint(**over):
-    signals = dict(alive=1, position=0.01, velocity=0.0) | over
+    signals = dict(alive=1, time=100, position=0.01, velocity=0.0) | over
     return CODEC.encode("setpoint", 1, **signals)
+
+
+def _with_crc(frame_id: int, data: bytes) -> can.Message:
+    """A frame of `data` with a correct E2E CRC in byte 0."""
+    return can.Message(arbitration_id=frame_id, is_extended_id=False, data=bytes([e2e_crc(frame_id, data)]) + data[1:])
 
 
 @pytest.mark.parametrize("make, reason", [
@@ -125,7 +153,10 @@ def _setpoint(**over):
     (lambda: can.Message(arbitration_id=0x101, is_extended_id=False,
                          data=bytes([_setpoint().data[0] ^ 1]) + bytes(_setpoint().data[1:])), "bad_crc"),
     (lambda: can.Message(arbitration_id=0x102, is_extended_id=False, data=bytes(_setpoint().data)), "bad_crc"),
-    (lambda: can.Message(arbitration_id=0x201, is_extended_id=False, data=b"\x09\x00"), "out_of_range"),
+    (lambda: can.Message(arbitration_id=0x080, is_extended_id=False, data=bytes(_setpoint().data[:3])), "bad_crc"),
+    (lambda: _with_crc(0x201, b"\x00\x90\x00"), "out_of_range"),  # command 9
+    (lambda: _with_crc(0x000, b"\x00\x50"), "out_of_range"),  # reason 5
+    (lambda: can.Message(arbitration_id=0x000, is_extended_id=False, data=b"\x00"), "wrong_dlc"),
 ])
 def test_decode_errors(make, reason):
     with pytest.raises(ProtocolError) as err:
@@ -145,16 +176,21 @@ def test_out_of_range_alive_is_refused_even_with_a_good_crc():
 
 @pytest.mark.parametrize("call, reason", [
     (lambda: CODEC.encode("nope", 1), "unknown_kind"),
-    (lambda: CODEC.encode("setpoint", 7, alive=0, position=0, velocity=0), "bad_node"),
-    (lambda: CODEC.encode("setpoint", None, alive=0, position=0, velocity=0), "bad_node"),
-    (lambda: CODEC.encode("sync", 1, tick=0), "bad_node"),
-    (lambda: CODEC.encode("setpoint", 1, alive=0, position=0), "missing_signal"),
-    (lambda: CODEC.encode("setpoint", 1, alive=0, position=0, velocity=0, crc=3), "unknown_signal"),
-    (lambda: CODEC.encode("setpoint", 1, alive=0, position=0.9, velocity=0), "out_of_range"),
-    (lambda: CODEC.encode("setpoint", 1, alive=15, position=0, velocity=0), "out_of_range"),
-    (lambda: CODEC.encode("setpoint", 1, alive=0, position=math.nan, velocity=0), "out_of_range"),
-    (lambda: CODEC.encode("setpoint", 1, alive=0, position="x", velocity=0), "out_of_range"),
-    (lambda: CODEC.encode("param_request", 1, param=1, write=1, value=math.inf), "out_of_range"),
+    (lambda: CODEC.encode("setpoint", 7, alive=0, time=0, position=0, velocity=0), "bad_node"),
+    (lambda: CODEC.encode("setpoint", None, alive=0, time=0, position=0, velocity=0), "bad_node"),
+    (lambda: CODEC.encode("sync", 1, alive=0, time=0), "bad_node"),
+    (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position=0), "missing_signal"),
+    (lambda: CODEC.encode("sync", None, time=0), "missing_signal"),
+    (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position=0, velocity=0, crc=3), "unknown_signal"),
+    (lambda: CODEC.encode("sync", None, alive=0, time=0, tick=1), "unknown_signal"),
+    (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position=0.9, velocity=0), "out_of_range"),
+    (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position=0, velocity=0.33), "out_of_range"),
+    (lambda: CODEC.encode("setpoint", 1, alive=0, time=4096, position=0, velocity=0), "out_of_range"),
+    (lambda: CODEC.encode("setpoint", 1, alive=15, time=0, position=0, velocity=0), "out_of_range"),
+    (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position=math.nan, velocity=0), "out_of_range"),
+    (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position="x", velocity=0), "out_of_range"),
+    (lambda: CODEC.encode("command", 1, alive=0, command=7, sequence=0), "out_of_range"),
+    (lambda: CODEC.encode("param_request", 1, alive=0, param=1, write=1, value=math.inf), "out_of_range"),
 ])
 def test_encode_errors(call, reason):
     with pytest.raises(ProtocolError) as err:
@@ -177,14 +213,17 @@ def test_fuzz_decoder_raises_only_protocol_error(fid, extended, data):
         assert isinstance(frame, Frame)
 
 
+@pytest.mark.parametrize("kind", PROTECTED)
 @SETTINGS
-@given(frames(("setpoint", "status")), st.integers(0, 63))
-def test_any_single_bit_flip_of_a_protected_frame_is_caught(frame, bit):
-    kind, node, signals = frame
-    data = bytearray(CODEC.encode(kind, node, **signals).data)
-    data[bit // 8] ^= 1 << (bit % 8)
+@given(data=st.data())
+def test_any_single_bit_flip_of_a_protected_frame_is_caught(kind, data):
+    kind, node, signals = data.draw(frames((kind,)))
+    payload = bytearray(CODEC.encode(kind, node, **signals).data)
+    bit = data.draw(st.integers(0, 8 * len(payload) - 1))
+    payload[bit // 8] ^= 1 << (bit % 8)
     with pytest.raises(ProtocolError) as err:
-        CODEC.decode(can.Message(arbitration_id=CODEC.frame_id(kind, node), is_extended_id=False, data=bytes(data)))
+        CODEC.decode(can.Message(arbitration_id=CODEC.frame_id(kind, node), is_extended_id=False,
+                                 data=bytes(payload)))
     assert err.value.reason == "bad_crc"
 
 
@@ -203,7 +242,7 @@ def test_receiver_accepts_fresh_drops_repeated_and_stale():
     verdicts = [rx.check(_status_with_alive(a)) for a in (3, 4, 4, 7, 12, 13, 0, 0)]
     assert verdicts == [True, True, False, True, False, True, True, False]
     assert rx.counts["repeated"] == 2 and rx.counts["stale"] == 1 and rx.counts["lost"] == 3
-    assert rx.check(Frame("sync", None, {"tick": 1}))  # not protected: always fresh
+    assert rx.check(Frame("heartbeat", 4, {"version": 2}))  # not protected: always fresh
     rx.reject(ProtocolError("bad_crc", "x"))
     assert rx.counts["bad_crc"] == 1 and rx.dropped == 4
 
@@ -221,12 +260,15 @@ def test_sender_counts_0_to_14_per_kind_and_node():
     sender, rx = E2ESender(CODEC), E2EReceiver(max_delta=1)
     seen = []
     for _ in range(16):
-        f = CODEC.decode(sender.encode("setpoint", 2, position=0.0, velocity=0.0))
+        f = CODEC.decode(sender.encode("setpoint", 2, time=0, position=0.0, velocity=0.0))
         assert rx.check(f)
         seen.append(f.signals["alive"])
     assert seen == list(range(15)) + [0]
-    assert CODEC.decode(sender.encode("setpoint", 3, position=0.0, velocity=0.0)).signals["alive"] == 0
-    assert CODEC.decode(sender.encode("sync", None, tick=1)).signals == {"tick": 1}
+    assert CODEC.decode(sender.encode("setpoint", 3, time=0, position=0.0, velocity=0.0)).signals["alive"] == 0
+    assert CODEC.decode(sender.encode("sync", None, time=1)).signals == {"alive": 0, "time": 1}
+    assert CODEC.decode(sender.encode("host_heartbeat", None, version=2)).signals == {"alive": 0, "version": 2}
+    assert CODEC.decode(sender.encode("diagnostic", 1, **dict.fromkeys(CODEC.signal_names("diagnostic"), 0))
+                        ).signals == dict.fromkeys(CODEC.signal_names("diagnostic"), 0)
 
 
 def test_codec_loads_a_dbc_from_a_path(tmp_path):
