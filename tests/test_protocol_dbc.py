@@ -54,7 +54,7 @@ def test_priority_order(db):
     order = ["ESTOP", "SYNC", "EMCY", "SETPOINT", "STATUS", "COMMAND", "COMMAND_ACK"]
     assert [first[k] for k in order] == sorted(first[k] for k in order)
     assert first["ESTOP"] == min(first.values())
-    last = [first[k] for k in ("PARAM_REQUEST", "PARAM_REPLY", "HEARTBEAT", "HOST_HEARTBEAT")]
+    last = [first[k] for k in ("DIAGNOSTIC", "PARAM_REQUEST", "PARAM_REPLY", "HEARTBEAT", "HOST_HEARTBEAT")]
     assert min(last) > max(first[k] for k in order)
 
 
@@ -68,9 +68,21 @@ def test_comments_units_and_value_tables(db):
                 assert s.unit == "m"
             if s.name == "Velocity":
                 assert s.unit == "m/s"
+            if s.name == "Time":  # bus time on the wire: ms modulo 4096
+                assert (s.unit, s.length, s.scale, s.minimum, s.maximum) == ("ms", 12, 1, 0, 4095), m.name
             if s.name in ("State", "Command", "Result", "Fault", "Faults", "Param", "Reason"):
                 assert s.choices, f"{m.name}.{s.name} has no VAL_ table"
         assert all(s.byte_order == "little_endian" for s in m.signals), m.name
+
+
+def test_every_host_frame_and_status_carries_the_e2e_header(db):
+    for m in db.messages:
+        layout = {s.name: (s.start, s.length) for s in m.signals}
+        protected = m.senders == ["HOST"] or m.name.startswith("STATUS_")
+        assert ("CRC" in layout) == protected, m.name
+        if protected:
+            assert layout["CRC"] == (0, 8) and layout["Alive"] == (8, 4), m.name
+            assert db.get_message_by_name(m.name).get_signal_by_name("Alive").maximum == 14, m.name
 
 
 def test_position_resolution_is_1_um_or_better(db):
@@ -82,13 +94,17 @@ def test_position_resolution_is_1_um_or_better(db):
 
 def test_cycle_times(db):
     cyclic = {re.sub(r"_\d$", "", m.name): m.cycle_time for m in db.messages if m.cycle_time}
-    assert cyclic == {"SYNC": 5, "SETPOINT": 5, "STATUS": 5, "HEARTBEAT": 100, "HOST_HEARTBEAT": 100}
+    assert cyclic == {"SYNC": 5, "SETPOINT": 5, "STATUS": 5, "HEARTBEAT": 100, "HOST_HEARTBEAT": 100,
+                      "DIAGNOSTIC": 500}
     assert "GenMsgCycleTime" in db.dbc.attribute_definitions
     assert sum(1 for m in db.messages if m.cycle_time == 5) == 13
 
 
 def test_worst_case_frame_bits():
     assert frame_bits_worst(8) == 135 and frame_bits_worst(0) == 55 and frame_bits_worst(2) == 75
+    assert frame_bits_worst(3) == 85 and frame_bits_worst(5) == 105
+    with pytest.raises(ValueError):
+        frame_bits_worst(9)
 
 
 def test_bus_load_within_budget_and_stated_in_spec(db):
