@@ -11,7 +11,7 @@ import cantools
 import pytest
 
 from protocol import dbcgen
-from protocol.busload import BUDGET, bus_load, frame_bits_worst, load_table
+from protocol.busload import BUDGET, bus_load, frame_bits_worst
 
 ROOT = Path(__file__).resolve().parents[1]
 DBC = ROOT / "protocol" / "stewart.dbc"
@@ -107,11 +107,8 @@ def test_worst_case_frame_bits():
         frame_bits_worst(9)
 
 
-def test_bus_load_within_budget_and_stated_in_spec(db):
-    load = bus_load(db)
-    assert load <= BUDGET
-    spec = (ROOT / "protocol" / "SPEC.md").read_text(encoding="utf-8")
-    assert load_table(db) in spec
+def test_bus_load_within_budget(db):
+    assert bus_load(db) <= BUDGET  # the table in SPEC.md: test_protocol_busload
 
 
 def test_cantools_dump_reads_the_dbc():
