@@ -1,19 +1,33 @@
-"""Codec speed per frame and the worst-case bus load computed from stewart.dbc."""
+"""Codec speed per frame, and the worst-case bus load computed from stewart.dbc: the steady
+state, the busiest 5 ms window of each situation under the host's pacing, the STATUS reply time."""
 
 from __future__ import annotations
 
 import time
 
-from protocol import E2ESender, Fault, NodeState, default_codec
-from protocol.busload import BITRATE, BUDGET, bus_load, load_table
+from firmware_sim.config import default_config
+from harness.signals import ADDRESSES, extreme_signals
+from host.loop import link
+from protocol import E2ESender, default_codec
+from protocol.busload import (
+    BITRATE,
+    BUDGET,
+    NODE_PROCESSING,
+    PEAK_BUDGET,
+    STATUS_DEADLINE,
+    Pacing,
+    bus_load,
+    busiest_windows,
+    load_table,
+    node_bits,
+    node_periodic_frames,
+    status_reply_frames,
+    status_reply_worst,
+    window_table,
+)
 
-CASES = {
-    "setpoint": dict(position=0.0123456, velocity=-0.0123),
-    "status": dict(state=NodeState.ENABLED, position=0.012345, velocity=0.0123, following_error=1e-5,
-                   fault=Fault(0)),
-    "sync": dict(tick=1234),
-    "heartbeat": dict(state=NodeState.ENABLED, version=1, faults=Fault(0), uptime=12.5, dropped=0),
-}
+#: What the host does per 5 ms cycle: frames of each kind it encodes and decodes.
+CYCLE = {"setpoint": (6, 0), "sync": (1, 0), "status": (0, 6)}
 
 
 def _per_call_us(fn, repeat: int) -> float:
@@ -27,23 +41,54 @@ def _per_call_us(fn, repeat: int) -> float:
     return best / repeat * 1e6
 
 
-def run(quick: bool) -> None:
+def _codec_times(repeat: int) -> None:
+    """Encode (with the alive counter, as the senders do) and decode time of one frame of each kind."""
     codec = default_codec()
     sender = E2ESender(codec)
-    repeat = 200 if quick else 5000
-    print("codec per frame (µs; reference: a 5 ms cycle has 13 frames, the host encodes 7 and decodes 6)")
-    print(f"{'kind':<10} {'encode':>8} {'decode':>8}")
+    print("codec per frame (µs; every signal at the top of its range)")
+    print(f"{'kind':<15} {'encode':>8} {'decode':>8}")
     cycle = 0.0
-    for kind, signals in CASES.items():
-        node = None if kind == "sync" else 1
+    for kind, node in ADDRESSES:
+        if node not in (None, 1):
+            continue
+        signals = extreme_signals(kind, node, high=True)
+        signals.pop("alive", None)
         msg = sender.encode(kind, node, **signals)
         enc = _per_call_us(lambda: sender.encode(kind, node, **signals), repeat)
         dec = _per_call_us(lambda: codec.decode(msg), repeat)
-        cycle += {"setpoint": 6 * enc, "status": 6 * dec, "sync": enc}.get(kind, 0.0)
-        print(f"{kind:<10} {enc:>8.1f} {dec:>8.1f}")
+        encodes, decodes = CYCLE.get(kind, (0, 0))
+        cycle += encodes * enc + decodes * dec
+        print(f"{kind:<15} {enc:>8.1f} {dec:>8.1f}")
     print(f"host codec time per 5 ms cycle (6 setpoint encodes + SYNC + 6 status decodes): {cycle:.0f} µs "
           f"= {cycle / 5000:.1%} of the cycle")
-    print(f"\nworst-case bus load at {BITRATE / 1e6:g} Mbit/s with bit stuffing (budget {BUDGET:.0%}; "
-          f"the first design estimate was about 35%)")
-    print(load_table(codec.db))
-    print(f"total {bus_load(codec.db):.2%} of {BUDGET:.0%}")
+
+
+def _status_reply() -> None:
+    """The STATUS reply time, term by term."""
+    print(f"\nSTATUS reply, worst case at {BITRATE / 1e6:g} Mbit/s: "
+          + " + ".join(f"{name} {bits} bits" for name, bits in status_reply_frames())
+          + f" + node processing {NODE_PROCESSING * 1e3:g} ms")
+    worst = status_reply_worst()
+    print(f"= {worst * 1e3:.3f} ms against the stated deadline of {STATUS_DEADLINE * 1e3:g} ms: "
+          + ("met" if worst <= STATUS_DEADLINE else f"MISSED by {(worst - STATUS_DEADLINE) * 1e6:.0f} µs"))
+
+
+def run(quick: bool) -> None:
+    _codec_times(200 if quick else 5000)
+    db = default_codec().db
+    print(f"\n(a) steady-state worst-case bus load at {BITRATE / 1e6:g} Mbit/s with bit stuffing "
+          f"(budget {BUDGET:.0%})")
+    print(load_table(db))
+    print(f"total {bus_load(db):.2%} of {BUDGET:.0%}")
+    stagger = default_config().timing.heartbeat_stagger
+    periodic = node_periodic_frames(stagger)
+    print(f"\n(b) busiest {link.CONTROL_PERIOD * 1e3:g} ms window of each situation (budget {PEAK_BUDGET:.0%}); "
+          f"host pacing: {link.WINDOW_BITS:.0f} bits less {link.NODE_BITS} for the nodes, at most "
+          f"{link.POINTS_PER_CYCLE} points per node per cycle; node heartbeats {stagger * 1e3:g} ms apart, "
+          f"diagnostics half a heartbeat period after them: up to {periodic} of them in one window, so the nodes "
+          f"may send {node_bits(periodic)} bits besides command acks")
+    windows = busiest_windows(Pacing(link.WINDOW_BITS, link.NODE_BITS, link.POINTS_PER_CYCLE), periodic)
+    print(window_table(windows))
+    over = [w.situation for w in windows if w.load() > PEAK_BUDGET]
+    print("every window within the budget" if not over else f"OVER the budget: {', '.join(over)}")
+    _status_reply()
