@@ -69,7 +69,7 @@ timing:
   sync_period: 0.005         # s, the host's SYNC (lockstep: one SYNC advances this much)
   heartbeat_period: 0.1      # s
   heartbeat_stagger: 0.016   # s, node n sends its heartbeats (n - 1) x this after node 1's (no in-phase bursts)
-  diagnostic_period: 0.5     # s, DIAGNOSTIC frames, half a heartbeat period after the heartbeat
+  diagnostic_period: 0.5     # s, DIAGNOSTIC frames, half a stagger after the node's heartbeat
   boot_time: 0.05            # s, BOOT -> DISABLED (plus the stagger), announced by the first heartbeat
   host_heartbeat_timeout: 0.3  # s, without a host heartbeat (or a SYNC): HOST_HEARTBEAT_TIMEOUT
   setpoint_timeout: 0.2      # s, ENABLED without a first setpoint for this long: SETPOINT_TIMEOUT

@@ -163,6 +163,7 @@ class LinkNode:
         self._boot_ticks = max(1, round((t.boot_time + (self.node_id - 1) * t.heartbeat_stagger) / dt))
         self._heartbeat_ticks = max(1, round(t.heartbeat_period / dt))
         self._diagnostic_ticks = max(1, round(t.diagnostic_period / dt))
+        self._diagnostic_delay_ticks = max(1, round(t.heartbeat_stagger / 2 / dt))  # between two nodes' heartbeats
         self._host_timeout_ticks = max(1, round(t.host_heartbeat_timeout / dt))
         self._setpoint_timeout_ticks = max(1, round(t.setpoint_timeout / dt))
         self._settle_ticks = round(t.stop_settle / dt)
@@ -445,7 +446,7 @@ class LinkNode:
         log.info("node %d: %s -> %s", self.node_id, old.name, new.name)
         if old is BOOT and new is not BOOT and self._next_heartbeat is None:
             self._next_heartbeat = self.tick  # booted, or stopped by an ESTOP / internal error while booting
-            self._next_diagnostic = self.tick + self._heartbeat_ticks // 2
+            self._next_diagnostic = self.tick + self._diagnostic_delay_ticks
         if new is BOOT:
             self._power_on_firmware()
         elif new is ENABLED and old is DISABLED:

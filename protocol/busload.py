@@ -15,7 +15,7 @@ BITRATE = 1_000_000    # bit/s
 BUDGET = 0.40          # the protocol's steady-state bus-load budget
 PEAK_BUDGET = 0.60     # the most any one window (a SYNC period) may carry
 WINDOW = SYNC_PERIOD   # s, the window the peak budget applies to
-STATUS_DEADLINE = 0.002    # s, SYNC to the last STATUS, as the frame table states it
+STATUS_DEADLINE = 0.0025   # s, SYNC to the last STATUS, as the frame table states it
 NODE_PROCESSING = 0.0003   # s, a node's time from a received SYNC to its STATUS queued for sending
 NODES = len(NODE_IDS)
 
@@ -91,9 +91,10 @@ def most_in_window(series: list[tuple[float, float]], window: float = WINDOW) ->
 def node_periodic_frames(stagger: float, diagnostic_delay: float | None = None, window: float = WINDOW) -> int:
     """The most node HEARTBEAT and DIAGNOSTIC frames in any window, when node n sends its
     heartbeats (n - 1) * `stagger` s after node 1's and its diagnostics `diagnostic_delay` s
-    after one of its heartbeats (default half a heartbeat period), at the frame table's periods."""
+    after one of its heartbeats (default half a stagger, the protocol's schedule), at the frame
+    table's periods."""
     heartbeat, diagnostic = (kind(name).cycle_ms / 1000.0 for name in ("HEARTBEAT", "DIAGNOSTIC"))
-    delay = heartbeat / 2 if diagnostic_delay is None else diagnostic_delay
+    delay = stagger / 2 if diagnostic_delay is None else diagnostic_delay
     return most_in_window([(n * stagger, heartbeat) for n in range(NODES)]
                           + [(n * stagger + delay, diagnostic) for n in range(NODES)], window)
 
@@ -107,11 +108,13 @@ def node_bits(periodic: int) -> int:
 @dataclass(frozen=True)
 class Pacing:
     """The host's pacing rule: per cycle SYNC, the host heartbeat when due and setpoints, at
-    most `points_per_cycle` per node, within `window_bits` less `node_bits` (bits)."""
+    most `points_per_cycle` per node, within `window_bits` less `node_bits` (bits); commands
+    (only while setpoints do not stream) at most `commands_per_cycle` per window."""
 
     window_bits: float
     node_bits: float
     points_per_cycle: int
+    commands_per_cycle: int = NODES
 
     def setpoints(self, heartbeat: bool) -> int:
         """Setpoints sent in one cycle when every node has points due (with the heartbeat due or not)."""
@@ -145,7 +148,7 @@ def busiest_windows(pacing: Pacing, periodic: int) -> list[Window]:
     `periodic` = the most node heartbeats and diagnostics in one window (node_periodic_frames).
     Commands and their acks, and ESTOP, come only while setpoints are not streaming."""
     status = (("STATUS", NODES), ("HEARTBEAT|DIAGNOSTIC", periodic))
-    emcy, acks = (("EMCY", NODES),), (("COMMAND_ACK", NODES),)
+    emcy, acks = (("EMCY", NODES),), (("COMMAND_ACK", pacing.commands_per_cycle),)
 
     def cycle(heartbeat: bool, *frames: tuple[str, int]) -> Frames:
         return (("SYNC", 1),) + ((("HOST_HEARTBEAT", 1),) if heartbeat else ()) + frames
@@ -157,7 +160,7 @@ def busiest_windows(pacing: Pacing, periodic: int) -> list[Window]:
         return cycle(heartbeat, ("SETPOINT", pacing.setpoints(heartbeat)))
 
     def commands(heartbeat: bool) -> Frames:
-        return cycle(heartbeat, ("COMMAND", NODES))
+        return cycle(heartbeat, ("COMMAND", pacing.commands_per_cycle))
 
     def estop(heartbeat: bool) -> Frames:
         return (("ESTOP", 1),) + cycle(heartbeat)

@@ -1,4 +1,5 @@
-"""Writes protocol/stewart.dbc from the frame table below: `python -m protocol.dbcgen [PATH]`.
+"""Writes protocol/stewart.dbc from the frame table (protocol/frames.py): `python -m protocol.dbcgen [PATH]`;
+`python -m protocol.dbcgen --spec` prints the frame and signal tables SPEC.md carries.
 
 The DBC is the contract; this module only avoids typing the six per-node copies of each frame
 by hand. A test checks the committed stewart.dbc equals what this module writes.
@@ -9,6 +10,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from protocol.codec import snake
 from protocol.frames import HOST, KINDS, LINKS, NODE_IDS, PROTOCOL_VERSION, TABLES, Kind
 
 NODE_COMMENTS = {HOST: "Host computer: kinematics, vision, SYNC master", **{
@@ -67,8 +69,39 @@ def render() -> str:
     return "\n".join(lines) + "\n"
 
 
+def frame_table() -> str:
+    """Markdown table of the frame kinds, for SPEC.md: id, DLC, sender, period, protection."""
+    lines = ["| kind (`codec.encode`) | id | DLC | sender | period | E2E | purpose |", "|---|---|---|---|---|---|---|"]
+    for k in sorted(KINDS, key=lambda k: k.base_id + (1 if k.per_node else 0)):
+        ident = f"0x{k.base_id:03X}" + ("+n" if k.per_node else "")
+        sender = ("HOST" if k.from_host else "LINKn") + (" -> LINKn" if k.from_host and k.per_node else
+                                                          " -> all" if k.from_host else " -> HOST")
+        period = f"{k.cycle_ms} ms" if k.cycle_ms else "event"
+        protected = "CRC + alive" if any(s.name == "CRC" for s in k.signals) else "none"
+        lines.append(f"| `{k.name.lower()}` | {ident} | {k.dlc} | {sender} | {period} | {protected} | {k.comment} |")
+    return "\n".join(lines)
+
+
+def signal_table() -> str:
+    """Markdown table of every signal, for SPEC.md: bits, scale, range, unit, meaning."""
+    lines = ["| frame | signal (`python`) | bits | scale | range | unit | meaning |", "|---|---|---|---|---|---|---|"]
+    for k in sorted(KINDS, key=lambda k: k.base_id + (1 if k.per_node else 0)):
+        for s in k.signals:
+            lo, hi = s.limits()
+            bits = f"{s.start}\\|{s.length}" + (" s" if s.signed else "") + (" float" if s.is_float else "")
+            scale = "" if s.is_float else _num(s.scale)
+            meaning = s.comment + (f" (`{s.table}`)" if s.table else "")
+            lines.append(f"| {k.name} | {s.name} (`{snake(s.name)}`) | {bits} | {scale} | {_num(lo)}..{_num(hi)} "
+                         f"| {s.unit} | {meaning} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str]) -> int:
-    """Write the DBC to argv[0] (default: stewart.dbc next to this module)."""
+    """Write the DBC to argv[0] (default: stewart.dbc next to this module); with --spec, print
+    the frame and signal tables of SPEC.md instead."""
+    if argv[:1] == ["--spec"]:
+        print(frame_table() + "\n\n" + signal_table())
+        return 0
     path = Path(argv[0]) if argv else Path(__file__).with_name("stewart.dbc")
     tmp = path.with_suffix(".tmp")
     tmp.write_text(render(), encoding="ascii")

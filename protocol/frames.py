@@ -106,7 +106,7 @@ KINDS: tuple[Kind, ...] = (
           Sig("Position", 24, 24, True, 1e-7, -0.8, 0.8, "m", "Commanded actuator extension"),
           Sig("Velocity", 48, 16, True, 1e-5, -0.32, 0.32, "m/s", "Commanded actuator velocity at that time"))),
     Kind("STATUS", 0x180, 8, True, False, 5,
-         "Leg status, the reply of a node to each SYNC (within 2 ms)",
+         "Leg status, the reply of a node to each SYNC (within 2.5 ms)",
          (CRC, ALIVE,
           Sig("State", 12, 4, **STATE),
           Sig("Position", 16, 20, True, 1e-6, -0.524288, 0.524287, "m", "Measured actuator extension"),
@@ -119,7 +119,8 @@ KINDS: tuple[Kind, ...] = (
     Kind("COMMAND", 0x200, 3, True, True, 0,
          "Command to one node; always answered by COMMAND_ACK",
          (CRC, ALIVE,
-          Sig("Command", 12, 4, minimum=1, maximum=6, comment="What to do", table="Command"),
+          Sig("Command", 12, 4, comment="What to do (a value the node does not know is answered "
+              "UNKNOWN_COMMAND)", table="Command"),
           Sig("Sequence", 16, 8, comment="Host sequence number, echoed in COMMAND_ACK"))),
     Kind("COMMAND_ACK", 0x280, 7, True, False, 0,
          "Acknowledgement of a COMMAND: accepted or rejected and why",

@@ -12,7 +12,7 @@ WRITE_BOUNDS: dict[Param, tuple[str, float, float]] = {
     Param.POSITION_GAIN: ("1/s", 1.0, 1000.0),
     Param.VELOCITY_FEED_FORWARD: ("1", 0.0, 2.0),
     Param.FOLLOWING_ERROR_LIMIT: ("m", 0.0005, 0.05),
-    Param.VELOCITY_LIMIT: ("m/s", 0.001, 0.5),
+    Param.VELOCITY_LIMIT: ("m/s", 0.001, 0.3),  # within SETPOINT.Velocity's +-0.32 m/s
     Param.STROKE_MIN: ("m", -0.524, 0.524),
     Param.STROKE_MAX: ("m", -0.524, 0.524),
     Param.DECELERATION: ("m/s^2", 0.1, 20.0),

@@ -173,3 +173,11 @@ def test_a_firmware_error_latches_internal_and_stops(monkeypatch):
         for n in (1, 2):  # the runtime cannot tell which node's state is damaged: all stop
             assert statuses[n].signals["state"] is NodeState.FAULT
             assert runtime.nodes[n].faults & Fault.INTERNAL
+
+
+def test_an_unknown_command_is_answered_unknown_command():
+    with in_process((1,)) as (runtime, host):
+        host.bring_up(enable=False)
+        ack = host.command(1, 9)
+        assert ack.signals["result"] is AckResult.UNKNOWN_COMMAND and ack.signals["command"] == 9
+        assert runtime.nodes[1].state is NodeState.DISABLED

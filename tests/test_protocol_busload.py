@@ -31,18 +31,10 @@ from protocol import default_codec
 from protocol.frames import PROTOCOL_VERSION, kind
 
 SPEC = (Path(__file__).resolve().parents[1] / "protocol" / "SPEC.md").read_text(encoding="utf-8")
-PACING = Pacing(link.WINDOW_BITS, link.NODE_BITS, link.POINTS_PER_CYCLE)
+PACING = Pacing(link.WINDOW_BITS, link.NODE_BITS, link.POINTS_PER_CYCLE, link.COMMANDS_PER_WINDOW)
 STAGGER = default_config().timing.heartbeat_stagger
 PERIODIC = node_periodic_frames(STAGGER)
 WINDOWS = {w.situation: w for w in busiest_windows(PACING, PERIODIC)}
-#: Situations whose busiest window the present rules let past PEAK_BUDGET, and why.
-OVER_BUDGET = {
-    "six EMCY while streaming": "the host budgets one node heartbeat or diagnostic per window, but node n's "
-                                "diagnostic falls 2 ms after node n+3's heartbeat (50 ms = 3 x 16 ms + 2 ms)",
-    "quick stop after six EMCY": "commands are not paced: six COMMAND and six acks on top of six EMCY",
-}
-
-
 def test_the_host_paces_by_the_analysed_rule():
     assert link.WINDOW_BITS == pytest.approx(PEAK_BUDGET * BITRATE * WINDOW)
     assert link.NODE_BITS == node_bits(1)  # six STATUS, six EMCY, one heartbeat or diagnostic
@@ -57,11 +49,10 @@ def test_most_in_window_counts_events_less_than_a_window_apart():
     assert most_in_window([(0.0, 0.1), (0.0049, 0.1)]) == 2
     assert most_in_window([(0.0, 0.1), (0.005, 0.1)]) == 1
     assert most_in_window([(0.098, 0.1), (0.0, 0.5)]) == 2  # across the period's end
-    assert node_periodic_frames(0.0) == 6  # no stagger: six heartbeats at once
+    assert node_periodic_frames(0.0) == 12  # no stagger: six heartbeats and six diagnostics at once
     assert node_periodic_frames(STAGGER, diagnostic_delay=STAGGER / 2) == 1
 
 
-@pytest.mark.xfail(strict=True, reason=OVER_BUDGET["six EMCY while streaming"])
 def test_at_most_one_node_heartbeat_or_diagnostic_per_window():
     assert PERIODIC <= 1
 
@@ -70,12 +61,11 @@ def test_window_bits_add_up():
     steady = WINDOWS["steady streaming"]
     assert steady.host == (("SYNC", 1), ("HOST_HEARTBEAT", 1), ("SETPOINT", 6))
     assert steady.bits == 85 + 85 + 6 * 135 + 6 * 135 + PERIODIC * 135
-    assert kind_bits("COMMAND_ACK") == frame_bits_worst(kind("COMMAND_ACK").dlc) == 105
+    assert kind_bits("COMMAND_ACK") == frame_bits_worst(kind("COMMAND_ACK").dlc) == 125
     assert WINDOWS["emergency stop"].bits == 75 + 85 + 85 + 12 * 135 + PERIODIC * 135
 
 
-@pytest.mark.parametrize("situation", [pytest.param(name, marks=pytest.mark.xfail(strict=True, reason=OVER_BUDGET[name]))
-                                       if name in OVER_BUDGET else name for name in WINDOWS])
+@pytest.mark.parametrize("situation", list(WINDOWS))
 def test_busiest_window_within_the_peak_budget(situation):
     assert WINDOWS[situation].load() <= PEAK_BUDGET
 
@@ -90,8 +80,6 @@ def test_status_reply_worst_case_adds_up():
     assert status_reply_worst(emcy=0) == pytest.approx(status_reply_worst() - 6 * 135e-6)
 
 
-@pytest.mark.xfail(strict=True, reason="2.14 ms: SYNC 85 + a heartbeat already sending 135 + six EMCY 810 + six "
-                   "STATUS 810 bits + 0.3 ms processing (2.005 ms even without the heartbeat)")
 def test_status_replies_meet_their_deadline():
     assert status_reply_worst() <= STATUS_DEADLINE
 

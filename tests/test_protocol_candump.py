@@ -37,11 +37,11 @@ def _one_cycle(sender: E2ESender, t: float) -> list[can.Message]:
         sender.encode("param_request", 3, write=1, param=Param.VELOCITY_LIMIT, value=0.25),
         sender.encode("param_reply", 3, param=Param.VELOCITY_LIMIT, write=1, result=ParamResult.OK, value=0.25),
         sender.encode("heartbeat", 4, state=NodeState.FAULT, version=CODEC.version,
-                      faults=Fault.ESTOP | Fault.ENCODER, uptime=12.5, dropped=3),
+                      faults=Fault.ESTOP | Fault.ENCODER, uptime=12.5),
         sender.encode("diagnostic", 5, bad_crc=1, bad_counter=2, implausible=3, malformed=4, foreign=5, lead=100,
                       lead_min=95, sync_gap=6),
         sender.encode("emcy", 4, fault=Fault.ESTOP, faults=Fault.ESTOP | Fault.ENCODER,
-                      state=NodeState.STOPPING, position=0.01, count=2),
+                      state=NodeState.STOPPING, position=0.01),
         sender.encode("estop", None, reason=EStopReason.OPERATOR),
     ]
     return msgs

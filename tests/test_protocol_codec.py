@@ -25,7 +25,7 @@ from protocol import (
 )
 from protocol.crc import e2e_crc
 from protocol.enums import fault_code, fault_from_code
-from protocol.frames import BROADCAST, HOST_TO_NODE, TIME_WRAP, wire_time
+from protocol.frames import BROADCAST, HOST_TO_NODE, NODE_TO_HOST, TIME_WRAP, wire_time
 
 CODEC = default_codec()
 SETTINGS = settings(max_examples=40, deadline=None, derandomize=True,
@@ -45,8 +45,8 @@ def test_every_frame_kind_and_node_is_addressable():
     assert CODEC.frame_id("diagnostic", 6) == 0x486
 
 
-def test_every_frame_the_host_sends_is_protected_and_so_is_status():
-    assert set(PROTECTED) == set(HOST_TO_NODE + BROADCAST) | {"status"}
+def test_every_frame_is_protected_but_the_diagnostics():
+    assert set(PROTECTED) == set(HOST_TO_NODE + BROADCAST + NODE_TO_HOST) - {"diagnostic"}
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -119,7 +119,7 @@ def test_enums_come_back_as_enums():
                        following_error=0.0, fault=Fault.ESTOP | Fault.ENCODER)
     f = CODEC.decode(msg)
     assert f.signals["state"] is NodeState.FAULT and f.signals["fault"] == Fault.ENCODER
-    ack = CODEC.decode(CODEC.encode("command_ack", 1, command=99, sequence=1, result=2, state=1,
+    ack = CODEC.decode(CODEC.encode("command_ack", 1, alive=0, command=99, sequence=1, result=2, state=1,
                                     causes=Fault.HOST_HEARTBEAT_TIMEOUT | Fault.ENCODER))
     assert ack.signals["command"] == 99 and ack.signals["state"] is NodeState.DISABLED
     assert ack.signals["causes"] == Fault.HOST_HEARTBEAT_TIMEOUT | Fault.ENCODER
@@ -154,7 +154,6 @@ def _with_crc(frame_id: int, data: bytes) -> can.Message:
                          data=bytes([_setpoint().data[0] ^ 1]) + bytes(_setpoint().data[1:])), "bad_crc"),
     (lambda: can.Message(arbitration_id=0x102, is_extended_id=False, data=bytes(_setpoint().data)), "bad_crc"),
     (lambda: can.Message(arbitration_id=0x080, is_extended_id=False, data=bytes(_setpoint().data[:3])), "bad_crc"),
-    (lambda: _with_crc(0x201, b"\x00\x90\x00"), "out_of_range"),  # command 9
     (lambda: _with_crc(0x000, b"\x00\x50"), "out_of_range"),  # reason 5
     (lambda: can.Message(arbitration_id=0x000, is_extended_id=False, data=b"\x00"), "wrong_dlc"),
 ])
@@ -189,7 +188,7 @@ def test_out_of_range_alive_is_refused_even_with_a_good_crc():
     (lambda: CODEC.encode("setpoint", 1, alive=15, time=0, position=0, velocity=0), "out_of_range"),
     (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position=math.nan, velocity=0), "out_of_range"),
     (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position="x", velocity=0), "out_of_range"),
-    (lambda: CODEC.encode("command", 1, alive=0, command=7, sequence=0), "out_of_range"),
+    (lambda: CODEC.encode("command", 1, alive=0, command=16, sequence=0), "out_of_range"),
     (lambda: CODEC.encode("param_request", 1, alive=0, param=1, write=1, value=math.inf), "out_of_range"),
 ])
 def test_encode_errors(call, reason):

@@ -75,10 +75,10 @@ def test_comments_units_and_value_tables(db):
         assert all(s.byte_order == "little_endian" for s in m.signals), m.name
 
 
-def test_every_host_frame_and_status_carries_the_e2e_header(db):
+def test_every_frame_but_the_diagnostics_carries_the_e2e_header(db):
     for m in db.messages:
         layout = {s.name: (s.start, s.length) for s in m.signals}
-        protected = m.senders == ["HOST"] or m.name.startswith("STATUS_")
+        protected = not m.name.startswith("DIAGNOSTIC_")
         assert ("CRC" in layout) == protected, m.name
         if protected:
             assert layout["CRC"] == (0, 8) and layout["Alive"] == (8, 4), m.name
@@ -86,10 +86,13 @@ def test_every_host_frame_and_status_carries_the_e2e_header(db):
 
 
 def test_position_resolution_is_1_um_or_better(db):
+    """Setpoints and status: 1 um or finer over +-0.5 m (EMCY's position is a record of where a
+    fault tripped: 20 um is enough there)."""
     for m in db.messages:
         for s in m.signals:
             if s.name == "Position":
-                assert s.scale <= 1e-6 and s.maximum >= 0.5 and s.minimum <= -0.5, m.name
+                fine = 2e-5 if m.name.startswith("EMCY_") else 1e-6
+                assert s.scale <= fine and s.maximum >= 0.5 and s.minimum <= -0.5, m.name
 
 
 def test_cycle_times(db):
@@ -115,3 +118,10 @@ def test_cantools_dump_reads_the_dbc():
     out = subprocess.run([sys.executable, "-m", "cantools", "dump", str(DBC)], capture_output=True,
                          text=True, check=True).stdout
     assert "SETPOINT_1" in out and "0x101" in out
+
+
+def test_spec_carries_the_frame_and_signal_tables_of_the_frame_table():
+    from protocol.dbcgen import frame_table, signal_table
+
+    spec = (Path(__file__).resolve().parents[1] / "protocol" / "SPEC.md").read_text(encoding="utf-8")
+    assert frame_table() in spec and signal_table() in spec

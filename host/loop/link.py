@@ -73,8 +73,9 @@ STOP_WALL_TIME, ESTOP_WALL_TIME = 2.0, 0.5
 #: (60 % of the window less the worst the nodes send in it: six STATUS, six EMCY, one
 #: heartbeat or diagnostic).
 POINTS_PER_CYCLE = 2
-#: Commands: how long to wait for each acknowledgement in real time (s), and attempts in all.
-COMMAND_ACK_TIMEOUT, COMMAND_ATTEMPTS = 0.1, 3
+#: Commands: how long to wait for each acknowledgement in real time (s), attempts in all, and
+#: how many go out per 5 ms window (with their acks, six EMCY and the cycle they stay under 60 %).
+COMMAND_ACK_TIMEOUT, COMMAND_ATTEMPTS, COMMANDS_PER_WINDOW = 0.1, 3, 3
 #: The states a command leaves a node in (a repeated command that finds it there is done).
 GOALS = {Command.ENABLE: {NodeState.ENABLED}, Command.DISABLE: {NodeState.STOPPING, NodeState.DISABLED},
          Command.QUICK_STOP: {NodeState.STOPPING, NodeState.DISABLED, NodeState.FAULT},
@@ -170,7 +171,7 @@ class LinkManager:
         self._last_cycle: float | None = None
         self._grace_until = -math.inf
         self._last_any_status = -math.inf
-        self._last_idle_cycle = -math.inf
+        self._window_start = -math.inf  # wall time the last cycle or command group began
         self._streaming = False  # between enable() and a stop: points are sent
         self._expect_enabled = False  # between enable() and a stop: every node must be ENABLED/HOMING
         self._lock = threading.Condition()
@@ -258,7 +259,9 @@ class LinkManager:
             with self._lock:
                 for node in pending:
                     self.acks.pop(node, None)
-            for node in pending:
+            for index, node in enumerate(pending):
+                if index and index % COMMANDS_PER_WINDOW == 0:
+                    self._next_window()
                 self._send(self.sender.encode("command", node, command=command, sequence=self._sequence))
             if not wait:
                 return
@@ -329,6 +332,7 @@ class LinkManager:
         (lockstep: waited for), health check."""
         now = self.clock.now()
         self._note_stall(now)
+        self._window_start = time.monotonic()
         budget = WINDOW_BITS - NODE_BITS - self._sync_bits
         if now - self._last_heartbeat_sent >= HOST_HEARTBEAT_PERIOD - 1e-9:
             heartbeat = self.sender.encode("host_heartbeat", None, version=self.codec.version)
@@ -347,6 +351,13 @@ class LinkManager:
         self.clock.advance()
         self._check_health()
         return self.nodes
+
+    def _next_window(self) -> None:
+        """Real time: wait until a 5 ms window has passed since the last frames of a cycle or a
+        command group, so the next group does not crowd the same window (lockstep: no wait)."""
+        if not self.clock.lockstep:
+            time.sleep(max(0.0, self._window_start + CONTROL_PERIOD - time.monotonic()))
+        self._window_start = time.monotonic()
 
     def _note_stall(self, now: float) -> None:
         """Notice that the host itself stalled (a long gap since the last cycle)."""
@@ -446,8 +457,7 @@ class LinkManager:
         """One SYNC without setpoints, paced at the control period in real time; health is
         checked by whoever enables the legs next (a BusFault here is not raised)."""
         if not self.clock.lockstep:
-            time.sleep(max(0.0, CONTROL_PERIOD - (time.monotonic() - self._last_idle_cycle)))
-            self._last_idle_cycle = time.monotonic()
+            time.sleep(max(0.0, CONTROL_PERIOD - (time.monotonic() - self._window_start)))
         try:
             self.cycle()
         except BusFault:
@@ -503,6 +513,7 @@ class LinkManager:
         STOP_WALL_TIME of wall time), else the emergency stop."""
         self._end_stream()
         try:
+            self._next_window()  # not in the window of the last streaming cycle
             self.command(Command.QUICK_STOP, wait=False)
         except BusFault:
             self.emergency_stop(EStopReason.HOST_FAULT)

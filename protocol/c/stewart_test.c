@@ -23,8 +23,8 @@
 /* Signal lists: X(message, struct member, DBC name). */
 #define ESTOP_SIGNALS(X, M) X(M, crc, "CRC") X(M, alive, "Alive") X(M, reason, "Reason")
 #define SYNC_SIGNALS(X, M) X(M, crc, "CRC") X(M, alive, "Alive") X(M, time, "Time")
-#define EMCY_SIGNALS(X, M) X(M, fault, "Fault") X(M, faults, "Faults") X(M, state, "State") \
-    X(M, position, "Position") X(M, count, "Count")
+#define EMCY_SIGNALS(X, M) X(M, crc, "CRC") X(M, alive, "Alive") X(M, state, "State") X(M, fault, "Fault") \
+    X(M, faults, "Faults") X(M, position, "Position")
 #define SETPOINT_SIGNALS(X, M) X(M, crc, "CRC") X(M, alive, "Alive") X(M, time, "Time") \
     X(M, position, "Position") X(M, velocity, "Velocity")
 #define STATUS_SIGNALS(X, M) X(M, crc, "CRC") X(M, alive, "Alive") X(M, state, "State") \
@@ -32,18 +32,18 @@
     X(M, fault, "Fault")
 #define COMMAND_SIGNALS(X, M) X(M, crc, "CRC") X(M, alive, "Alive") X(M, command, "Command") \
     X(M, sequence, "Sequence")
-#define COMMAND_ACK_SIGNALS(X, M) X(M, command, "Command") X(M, sequence, "Sequence") \
-    X(M, result, "Result") X(M, state, "State") X(M, causes, "Causes")
+#define COMMAND_ACK_SIGNALS(X, M) X(M, crc, "CRC") X(M, alive, "Alive") X(M, result, "Result") \
+    X(M, command, "Command") X(M, sequence, "Sequence") X(M, state, "State") X(M, causes, "Causes")
 #define DIAGNOSTIC_SIGNALS(X, M) X(M, bad_crc, "BadCrc") X(M, bad_counter, "BadCounter") \
     X(M, implausible, "Implausible") X(M, malformed, "Malformed") X(M, foreign, "Foreign") \
     X(M, lead, "Lead") X(M, lead_min, "LeadMin") X(M, sync_gap, "SyncGap")
-#define PARAM_REPLY_SIGNALS(X, M) X(M, param, "Param") X(M, write, "Write") X(M, result, "Result") \
-    X(M, value, "Value")
+#define PARAM_REPLY_SIGNALS(X, M) X(M, crc, "CRC") X(M, alive, "Alive") X(M, write, "Write") \
+    X(M, param, "Param") X(M, result, "Result") X(M, value, "Value")
 #define PARAM_REQUEST_SIGNALS(X, M) X(M, crc, "CRC") X(M, alive, "Alive") X(M, write, "Write") \
     X(M, param, "Param") X(M, value, "Value")
 #define HOST_HEARTBEAT_SIGNALS(X, M) X(M, crc, "CRC") X(M, alive, "Alive") X(M, version, "Version")
-#define HEARTBEAT_SIGNALS(X, M) X(M, state, "State") X(M, version, "Version") X(M, faults, "Faults") \
-    X(M, uptime, "Uptime") X(M, dropped, "Dropped")
+#define HEARTBEAT_SIGNALS(X, M) X(M, crc, "CRC") X(M, alive, "Alive") X(M, state, "State") \
+    X(M, version, "Version") X(M, faults, "Faults") X(M, uptime, "Uptime")
 
 /* Every message: X(message, MESSAGE, KIND); per-node kinds once per node id 1..6. */
 #define NODES(X, m, M, K) X(m##_1, M##_1, K) X(m##_2, M##_2, K) X(m##_3, M##_3, K) \
