@@ -1,12 +1,22 @@
-"""Kinematics speed: IK single and batched, FK warm-started and from home, each beside a
-naive per-leg pure-Python implementation measured in the same run.
+"""Kinematics speed: IK single and batched, FK warm-started and from home, each beside its
+naive baseline measured in the same run, with the ratio.
 
-Goals (issue 2): IK single <= 10 µs; batched >= 1 000 000 poses/s; FK <= 100 µs per
-warm-started solve in <= 5 iterations to 1e-12 m."""
+The baselines are frozen here, so that a ratio means the same from one run to the next:
+
+- IK single: `naive_leg_lengths`, eq. (7) leg by leg in pure Python, fed plain lists of
+  floats (the joints and the pose as Python lists, not numpy arrays);
+- IK batched: that loop over the poses, each a plain list;
+- FK: `naive_fk`, Newton-Raphson on the Euler angles with a forward-difference Jacobian of
+  the naive IK (step 1e-7), the step from numpy's solve, same tolerance (1e-12 m).
+
+Goals: IK single (numpy in, numpy out) no slower than the naive loop on a list; batched
+>= 15x the naive loop; FK warm-started (1 mm / 1 mrad away) >= 5x the naive FK in <= 3
+iterations."""
 
 from __future__ import annotations
 
 import math
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -17,10 +27,12 @@ from host.kinematics import forward_kinematics, leg_lengths, leg_lengths_batch
 
 RIG = Path(__file__).resolve().parents[1] / "examples" / "paper-rig.yaml"
 LIMITS = np.array([0.15, 0.15, 0.05, math.radians(5), math.radians(5), math.radians(10)])
+#: Forward-difference step of the naive FK's Jacobian (m, rad).
+NAIVE_FD_STEP = 1e-7
 
 
 def naive_leg_lengths(base, platform, home_height, pose):
-    """Eq. (7) leg by leg in plain Python lists: the baseline."""
+    """Eq. (7) leg by leg in plain Python lists: the IK baseline. All arguments plain lists."""
     x, y, z, a, b, t = pose
     ca, sa, cb, sb, ct, st = math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(t), math.sin(t)
     r = [[ct * cb, ct * sb * sa - st * ca, st * sa + ct * sb * ca],
@@ -35,21 +47,33 @@ def naive_leg_lengths(base, platform, home_height, pose):
     return out
 
 
-def naive_fk(base, platform, home_height, target, guess, tolerance=1e-12):
-    """Newton-Raphson with a finite-difference Jacobian on the naive IK: the FK baseline."""
+def naive_fk(base, platform, home_height, target, guess, tolerance=1e-12, max_iterations=50):
+    """The FK baseline: Newton-Raphson on (x, y, z, alpha, beta, theta) with a
+    forward-difference Jacobian of naive_leg_lengths. Plain lists in; (pose, iterations) out."""
     pose = list(guess)
-    for iteration in range(50):
+    for iteration in range(max_iterations + 1):
         current = naive_leg_lengths(base, platform, home_height, pose)
         error = [c - t for c, t in zip(current, target)]
         if max(abs(e) for e in error) <= tolerance:
             return pose, iteration
-        jac = np.empty((6, 6))
+        columns = []
         for k in range(6):
             shifted = list(pose)
-            shifted[k] += 1e-7
-            jac[:, k] = (np.array(naive_leg_lengths(base, platform, home_height, shifted)) - current) / 1e-7
-        pose = list(np.array(pose) - np.linalg.solve(jac, error))
-    return pose, 50
+            shifted[k] += NAIVE_FD_STEP
+            moved = naive_leg_lengths(base, platform, home_height, shifted)
+            columns.append([(m - c) / NAIVE_FD_STEP for m, c in zip(moved, current)])
+        step = np.linalg.solve(np.array(columns).T, error).tolist()
+        pose = [p - s for p, s in zip(pose, step)]
+    return pose, max_iterations
+
+
+def _histogram(iterations) -> str:
+    """'2: 180, 3: 20' — how many solves took each number of iterations."""
+    return ", ".join(f"{k}: {n}" for k, n in sorted(Counter(iterations).items()))
+
+
+def _ratio(baseline: float, ours: float) -> str:
+    return f"{baseline / ours:.2f}x"
 
 
 def run(quick: bool = False) -> None:
@@ -57,41 +81,47 @@ def run(quick: bool = False) -> None:
     rng = np.random.default_rng(0)
     poses = rng.uniform(-1, 1, (100_000, 6)) * LIMITS
     pose = poses[0]
+    pose_list = pose.tolist()
     base, platform, h = geometry.base_joints.tolist(), geometry.platform_joints.tolist(), geometry.home_height
     calls = 2_000 if quick else 20_000
+    naive_count = 2_000 if quick else 10_000
+    naive_poses = poses[:naive_count].tolist()
 
     ik_single = per_call_seconds(lambda: leg_lengths(geometry, pose), calls)
-    ik_naive = per_call_seconds(lambda: naive_leg_lengths(base, platform, h, pose), calls)
-    batch_time = per_call_seconds(lambda: leg_lengths_batch(geometry, poses), 1, repeats=3 if quick else 10)
-    naive_batch = per_call_seconds(lambda: [naive_leg_lengths(base, platform, h, p) for p in poses[:10_000]], 1, 1) * 10
+    ik_naive = per_call_seconds(lambda: naive_leg_lengths(base, platform, h, pose_list), calls)
+    batch_time = per_call_seconds(lambda: leg_lengths_batch(geometry, poses), 1, repeats=3 if quick else 10) / len(poses)
+    naive_batch = per_call_seconds(
+        lambda: [naive_leg_lengths(base, platform, h, p) for p in naive_poses], 1, 3) / naive_count
 
-    targets = leg_lengths_batch(geometry, poses[:200])
-    neighbours = poses[:200] + rng.uniform(-1, 1, (200, 6)) * 0.001
+    solves = 50 if quick else 200
+    targets = leg_lengths_batch(geometry, poses[:solves])
+    neighbours = poses[:solves] + rng.uniform(-1, 1, (solves, 6)) * 0.001  # 1 mm / 1 mrad away
     warm = [forward_kinematics(geometry, l, g) for l, g in zip(targets, neighbours)]
     home = [forward_kinematics(geometry, l) for l in targets]
-    fk_calls = 50 if quick else 200
-    fk_warm = per_call_seconds(lambda: [forward_kinematics(geometry, l, g) for l, g in zip(targets[:fk_calls], neighbours)], 1) / fk_calls
-    fk_home = per_call_seconds(lambda: [forward_kinematics(geometry, l) for l in targets[:fk_calls]], 1) / fk_calls
+    fk_warm = per_call_seconds(lambda: [forward_kinematics(geometry, l, g) for l, g in zip(targets, neighbours)], 1) / solves
+    fk_home = per_call_seconds(lambda: [forward_kinematics(geometry, l) for l in targets], 1) / solves
+    target_lists, neighbour_lists = targets.tolist(), neighbours.tolist()
+    naive_warm_runs = [naive_fk(base, platform, h, l, g) for l, g in zip(target_lists, neighbour_lists)]
     naive_warm = per_call_seconds(
-        lambda: [naive_fk(base, platform, h, l, g) for l, g in zip(targets[:50], neighbours)], 1, 2) / 50
+        lambda: [naive_fk(base, platform, h, l, g) for l, g in zip(target_lists, neighbour_lists)], 1, 3) / solves
 
     print_table(
         "Inverse kinematics (paper rig, poses uniform in the paper's workspace)",
-        ("case", "this code", "naive pure Python", "goal"),
+        ("case", "this code", "naive baseline", "ratio", "goal"),
         [
-            ("IK single call", f"{ik_single * 1e6:.1f} µs", f"{ik_naive * 1e6:.1f} µs", "<= 10 µs"),
-            ("IK batched, N = 100 000", f"{len(poses) / batch_time / 1e6:.2f} M poses/s",
-             f"{1 / naive_batch * 1e5 / 1e6:.3f} M poses/s", ">= 1 M poses/s"),
+            ("IK single call (numpy in/out; baseline on a list)", f"{ik_single * 1e6:.2f} µs",
+             f"{ik_naive * 1e6:.2f} µs", _ratio(ik_naive, ik_single), ">= 1x"),
+            (f"IK batched, N = {len(poses):,} (baseline N = {naive_count:,})", f"{1 / batch_time / 1e6:.2f} M poses/s",
+             f"{1 / naive_batch / 1e6:.3f} M poses/s", _ratio(naive_batch, batch_time), ">= 15x"),
         ],
     )
     print_table(
-        "Forward kinematics (Newton-Raphson, analytic Jacobian, tolerance 1e-12 m)",
-        ("start", "time per solve", "iterations (mean / max)", "naive (FD Jacobian)", "goal"),
+        f"Forward kinematics ({solves} solves, tolerance 1e-12 m; baseline: Newton, finite-difference Jacobian)",
+        ("start", "this code", "iterations (count: solves)", "naive baseline", "baseline iterations", "ratio", "goal"),
         [
-            ("warm, 1 mm / 1 mrad away", f"{fk_warm * 1e6:.0f} µs",
-             f"{np.mean([s.iterations for s in warm]):.1f} / {max(s.iterations for s in warm)}",
-             f"{naive_warm * 1e6:.0f} µs", "<= 100 µs, <= 5 it"),
-            ("from home", f"{fk_home * 1e6:.0f} µs",
-             f"{np.mean([s.iterations for s in home]):.1f} / {max(s.iterations for s in home)}", "", ""),
+            ("warm, 1 mm / 1 mrad away", f"{fk_warm * 1e6:.1f} µs", _histogram(s.iterations for s in warm),
+             f"{naive_warm * 1e6:.1f} µs", _histogram(n for _, n in naive_warm_runs), _ratio(naive_warm, fk_warm),
+             ">= 5x, <= 3 it"),
+            ("from home", f"{fk_home * 1e6:.1f} µs", _histogram(s.iterations for s in home), "", "", "", ""),
         ],
     )
