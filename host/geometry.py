@@ -10,6 +10,7 @@ import itertools
 import math
 import os
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -36,6 +37,14 @@ class Geometry:
     marker_radius: float  # m
     leg_length_at_zero: np.ndarray  # (6,) m
     source: str = field(default="<geometry>", compare=False)
+
+    @cached_property
+    def joint_rows(self) -> tuple[tuple[float, ...], ...]:
+        """Per leg (px, py, pz, bx, by, bz) as plain floats (m): the platform joint in the
+        platform frame, the base joint in the home frame (z less home_height). Computed once,
+        for the float maths of host.kinematics, where numpy's per-call cost would dominate."""
+        base = self.base_joints - (0.0, 0.0, self.home_height)
+        return tuple(tuple(p) + tuple(b) for p, b in zip(self.platform_joints.tolist(), base.tolist()))
 
     def with_changes(self, **changes) -> "Geometry":
         """A copy with some fields replaced (for calibration and simulated errors)."""

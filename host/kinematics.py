@@ -25,18 +25,21 @@ class KinematicsError(JobError):
     """Forward kinematics did not converge, or the platform is at a singularity."""
 
 
-def rotation(alpha: float, beta: float, theta: float) -> np.ndarray:
-    """R = Rz(theta) Ry(beta) Rx(alpha), the paper's eq. (5)."""
+def _rotation_floats(alpha: float, beta: float, theta: float) -> tuple[float, ...]:
+    """Eq. (5) as nine plain floats, row by row (m00, m01, m02, m10, ..., m22)."""
     ca, sa = math.cos(alpha), math.sin(alpha)
     cb, sb = math.cos(beta), math.sin(beta)
     ct, st = math.cos(theta), math.sin(theta)
-    return np.array(
-        [
-            [ct * cb, ct * sb * sa - st * ca, st * sa + ct * sb * ca],
-            [st * cb, ct * ca + st * sb * sa, st * sb * ca - ct * sa],
-            [-sb, cb * sa, cb * ca],
-        ]
+    return (
+        ct * cb, ct * sb * sa - st * ca, st * sa + ct * sb * ca,
+        st * cb, ct * ca + st * sb * sa, st * sb * ca - ct * sa,
+        -sb, cb * sa, cb * ca,
     )
+
+
+def rotation(alpha: float, beta: float, theta: float) -> np.ndarray:
+    """R = Rz(theta) Ry(beta) Rx(alpha), the paper's eq. (5)."""
+    return np.array(_rotation_floats(alpha, beta, theta)).reshape(3, 3)
 
 
 def rotations(angles: np.ndarray) -> np.ndarray:
@@ -97,10 +100,24 @@ def leg_vectors(geometry: Geometry, pose) -> np.ndarray:
     return platform_points_in_base(geometry, pose, geometry.platform_joints) - geometry.base_joints
 
 
+def _lengths(rows, m: tuple[float, ...], x: float, y: float, z: float) -> list[float]:
+    """Leg lengths (m) as plain floats: `rows` is Geometry.joint_rows, `m` a rotation as nine
+    floats, (x, y, z) the translation from the home frame."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
+    out = []
+    for px, py, pz, bx, by, bz in rows:
+        lx = m00 * px + m01 * py + m02 * pz + x - bx
+        ly = m10 * px + m11 * py + m12 * pz + y - by
+        lz = m20 * px + m21 * py + m22 * pz + z - bz
+        out.append(math.sqrt(lx * lx + ly * ly + lz * lz))
+    return out
+
+
 def leg_lengths(geometry: Geometry, pose) -> np.ndarray:
-    """(6,) leg lengths in metres for one pose."""
-    legs = leg_vectors(geometry, pose)
-    return np.sqrt(np.einsum("ij,ij->i", legs, legs))
+    """(6,) leg lengths in metres for one pose. Plain float maths: for six legs it beats
+    numpy's per-call cost several times over."""
+    x, y, z, alpha, beta, theta = np.asarray(pose, dtype=float).tolist()
+    return np.array(_lengths(geometry.joint_rows, _rotation_floats(alpha, beta, theta), x, y, z))
 
 
 def leg_lengths_batch(geometry: Geometry, poses: np.ndarray) -> np.ndarray:

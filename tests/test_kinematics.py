@@ -107,6 +107,28 @@ def test_leg_length_matches_eq7_by_hand(paper_geometry):
         assert leg_lengths(paper_geometry, pose)[i] == pytest.approx(np.linalg.norm(vector), abs=1e-14)
 
 
+@settings(max_examples=100, deadline=None)
+@given(geometries(), st.lists(unit, min_size=3, max_size=3), angles, angles, angles)
+def test_ik_equals_eq7_on_random_poses(geometry, position, alpha, beta, theta):
+    # any orientation and up to 0.3 m off home, reachable or not: the formula holds everywhere
+    pose = np.array([*(np.array(position) * 0.3), alpha, beta, theta])
+    vectors = (geometry.platform_joints @ reference_rotation(alpha, beta, theta).T + pose[:3]
+               + [0, 0, geometry.home_height] - geometry.base_joints)
+    expected = np.sqrt(np.sum(vectors ** 2, axis=1))
+    np.testing.assert_allclose(leg_lengths(geometry, pose), expected, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(leg_lengths(geometry, list(pose)), expected, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(leg_lengths_batch(geometry, pose[None, :])[0], expected, rtol=0, atol=1e-14)
+
+
+def test_ik_follows_a_changed_geometry(paper_geometry):
+    # the per-geometry float rows are computed once per Geometry: a changed copy gets its own
+    leg_lengths(paper_geometry, np.zeros(6))
+    higher = paper_geometry.with_changes(home_height=paper_geometry.home_height + 0.1)
+    expected = np.linalg.norm(higher.platform_joints + [0, 0, higher.home_height] - higher.base_joints, axis=1)
+    np.testing.assert_allclose(leg_lengths(higher, np.zeros(6)), expected, atol=1e-15)
+    assert not np.allclose(leg_lengths(higher, np.zeros(6)), leg_lengths(paper_geometry, np.zeros(6)))
+
+
 @settings(max_examples=50, deadline=None)
 @given(geometries(), st.lists(poses, min_size=1, max_size=20))
 def test_batched_ik_equals_single(geometry, pose_list):
