@@ -42,22 +42,29 @@ def rotation(alpha: float, beta: float, theta: float) -> np.ndarray:
     return np.array(_rotation_floats(alpha, beta, theta)).reshape(3, 3)
 
 
+def _fill_rotations(angles: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Eq. (5) for many poses, entries row by row: angles (3, N) rows alpha, beta, theta ->
+    out (9, N) rows m00, m01, ..., m22. Row-wise so every operation runs on contiguous rows."""
+    ca, cb, ct = np.cos(angles)
+    sa, sb, st = np.sin(angles)
+    sbsa, sbca = sb * sa, sb * ca
+    np.multiply(ct, cb, out=out[0])
+    np.subtract(ct * sbsa, st * ca, out=out[1])
+    np.add(st * sa, ct * sbca, out=out[2])
+    np.multiply(st, cb, out=out[3])
+    np.add(ct * ca, st * sbsa, out=out[4])
+    np.subtract(st * sbca, ct * sa, out=out[5])
+    np.negative(sb, out=out[6])
+    np.multiply(cb, sa, out=out[7])
+    np.multiply(cb, ca, out=out[8])
+    return out
+
+
 def rotations(angles: np.ndarray) -> np.ndarray:
     """Vectorised rotation(): (N, 3) angles (alpha, beta, theta) -> (N, 3, 3)."""
     angles = np.asarray(angles, dtype=float)
-    ca, cb, ct = np.cos(angles).T
-    sa, sb, st = np.sin(angles).T
-    out = np.empty((len(angles), 3, 3))
-    out[:, 0, 0] = ct * cb
-    out[:, 0, 1] = ct * sb * sa - st * ca
-    out[:, 0, 2] = st * sa + ct * sb * ca
-    out[:, 1, 0] = st * cb
-    out[:, 1, 1] = ct * ca + st * sb * sa
-    out[:, 1, 2] = st * sb * ca - ct * sa
-    out[:, 2, 0] = -sb
-    out[:, 2, 1] = cb * sa
-    out[:, 2, 2] = cb * ca
-    return out
+    entries = _fill_rotations(angles.T, np.empty((9, len(angles))))
+    return np.ascontiguousarray(entries.T).reshape(-1, 3, 3)
 
 
 def euler_from_rotation(matrix: np.ndarray) -> tuple[float, float, float]:
@@ -120,14 +127,27 @@ def leg_lengths(geometry: Geometry, pose) -> np.ndarray:
     return np.array(_lengths(geometry.joint_rows, _rotation_floats(alpha, beta, theta), x, y, z))
 
 
+#: Poses per block in leg_lengths_batch: a block's temporaries (about 0.7 MB) stay in cache.
+_BATCH_BLOCK = 4096
+
+
 def leg_lengths_batch(geometry: Geometry, poses: np.ndarray) -> np.ndarray:
-    """(N, 6) poses -> (N, 6) leg lengths, vectorised."""
+    """(N, 6) poses -> (N, 6) leg lengths (m), vectorised in cache-sized blocks, pose index
+    last so that every operation runs on contiguous rows."""
     poses = np.asarray(poses, dtype=float)
-    rot = rotations(poses[:, 3:])
-    centre = poses[:, :3] + (0.0, 0.0, geometry.home_height)
-    legs = np.einsum("nij,kj->nki", rot, geometry.platform_joints)
-    legs += centre[:, None, :] - geometry.base_joints
-    return np.sqrt(np.einsum("nki,nki->nk", legs, legs))
+    platform = geometry.platform_joints
+    base = (geometry.base_joints - (0.0, 0.0, geometry.home_height)).T[:, :, None]  # (3, 6, 1), home frame
+    out = np.empty((len(poses), 6))
+    for start in range(0, len(poses), _BATCH_BLOCK):
+        block = poses[start:start + _BATCH_BLOCK].T  # (6, n)
+        count = block.shape[1]
+        matrices = _fill_rotations(block[3:], np.empty((9, count))).reshape(3, 3, count)
+        legs = np.matmul(platform, matrices)  # (3, 6, n): legs[i, k] = (R p_k)_i
+        legs += block[:3, None, :]
+        legs -= base
+        legs *= legs
+        out[start:start + count] = np.sqrt(legs[0] + legs[1] + legs[2]).T
+    return out
 
 
 def extensions(geometry: Geometry, pose) -> np.ndarray:
