@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dgesv
 
 from common.errors import JobError
 from host.geometry import Geometry
@@ -67,18 +68,23 @@ def rotations(angles: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(entries.T).reshape(-1, 3, 3)
 
 
+def _euler(m: tuple[float, ...]) -> tuple[float, float, float]:
+    """euler_from_rotation for a rotation given as nine floats, row by row."""
+    m00, m01, _, m10, m11, _, m20, m21, m22 = m
+    cos_beta = math.hypot(m00, m10)
+    beta = math.atan2(-m20, cos_beta)
+    if cos_beta > GIMBAL_LOCK_COS:
+        return math.atan2(m21, m22), beta, math.atan2(m10, m00)
+    sign = 1.0 if beta > 0 else -1.0
+    return math.atan2(sign * m01, m11), beta, 0.0
+
+
 def euler_from_rotation(matrix: np.ndarray) -> tuple[float, float, float]:
     """(alpha, beta, theta) with R = Rz(theta) Ry(beta) Rx(alpha); beta in [-pi/2, pi/2].
 
     At gimbal lock (beta = ±pi/2) only alpha ∓ theta is defined: theta is set to 0.
     """
-    m = np.asarray(matrix, dtype=float)
-    cos_beta = math.hypot(m[0, 0], m[1, 0])
-    beta = math.atan2(-m[2, 0], cos_beta)
-    if cos_beta > GIMBAL_LOCK_COS:
-        return math.atan2(m[2, 1], m[2, 2]), beta, math.atan2(m[1, 0], m[0, 0])
-    sign = 1.0 if beta > 0 else -1.0
-    return math.atan2(sign * m[0, 1], m[1, 1]), beta, 0.0
+    return _euler(tuple(np.asarray(matrix, dtype=float).reshape(9).tolist()))
 
 
 def pose_to_transform(pose, home_height: float = 0.0) -> np.ndarray:
@@ -186,31 +192,26 @@ def _rotation_derivatives(alpha: float, beta: float, theta: float) -> np.ndarray
     )
 
 
-def _twist_lengths_and_jacobian(joints: list, matrix: np.ndarray, centre) -> tuple[np.ndarray, np.ndarray]:
-    """Leg lengths and d(lengths)/d(translation, small rotation vector in the base frame).
-
-    `joints` is [(platform joint, base joint), ...] as plain floats. With q_i = R p_i, a
-    rotation by a small vector w moves q_i by w x q_i, so dL_i/dw = w . (q_i x u_i): free of
-    Euler-angle singularities. Plain Python floats: for six legs they beat numpy's per-call
-    overhead by 2x, and this is FK's inner loop.
-    """
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = matrix.tolist()
-    cx, cy, cz = centre
-    lengths, rows = [], []
-    for (px, py, pz), (bx, by, bz) in joints:
+def _newton_system(rows, m: tuple[float, ...], x: float, y: float, z: float, goal: list) -> tuple[list, list, list]:
+    """FK's Newton system at one pose, plain floats (this is FK's inner loop): the leg-length
+    errors L_i - goal_i (m), and J s = e with each row scaled by L_i, as a flat row-major
+    list of 36 and a right-hand side of 6. J is d(lengths)/d(translation, small rotation
+    vector in the base frame): with q_i = R p_i and l_i the leg vector, a rotation by a small
+    w moves q_i by w x q_i, so L_i J_i = (l_i, q_i x l_i), free of Euler-angle singularities.
+    Arguments as for _lengths."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
+    errors, scaled, rhs = [], [], []
+    for (px, py, pz, bx, by, bz), wanted in zip(rows, goal):
         qx = m00 * px + m01 * py + m02 * pz
         qy = m10 * px + m11 * py + m12 * pz
         qz = m20 * px + m21 * py + m22 * pz
-        lx, ly, lz = qx + cx - bx, qy + cy - by, qz + cz - bz
+        lx, ly, lz = qx + x - bx, qy + y - by, qz + z - bz
         length = math.sqrt(lx * lx + ly * ly + lz * lz)
-        ux, uy, uz = lx / length, ly / length, lz / length
-        lengths.append(length)
-        rows.append((ux, uy, uz, qy * uz - qz * uy, qz * ux - qx * uz, qx * uy - qy * ux))
-    return np.array(lengths), np.array(rows)
-
-
-def _joint_pairs(geometry: Geometry) -> list:
-    return list(zip(geometry.platform_joints.tolist(), geometry.base_joints.tolist()))
+        error = length - wanted
+        errors.append(error)
+        scaled += (lx, ly, lz, qy * lz - qz * ly, qz * lx - qx * lz, qx * ly - qy * lx)
+        rhs.append(error * length)
+    return errors, scaled, rhs
 
 
 def jacobian(geometry: Geometry, pose) -> np.ndarray:
@@ -223,11 +224,21 @@ def jacobian(geometry: Geometry, pose) -> np.ndarray:
     return np.hstack((units, np.einsum("ij,kji->ik", units, moved)))
 
 
+def twist_jacobians(geometry: Geometry, poses: np.ndarray) -> np.ndarray:
+    """(N, 6) poses -> (N, 6, 6) d(leg lengths)/d(translation, small rotation vector), base
+    frame: the Jacobian of the mechanism itself, without the Euler-angle parametrisation
+    (m per m, m per rad). Row i is (u_i, q_i x u_i), u_i the leg's unit vector, q_i = R p_i."""
+    poses = np.asarray(poses, dtype=float)
+    matrices = rotations(poses[:, 3:])
+    moved = np.einsum("nij,kj->nki", matrices, geometry.platform_joints)  # q_i, (N, 6, 3)
+    legs = moved + (poses[:, None, :3] - (geometry.base_joints - (0.0, 0.0, geometry.home_height)))
+    units = legs / np.sqrt(np.einsum("nki,nki->nk", legs, legs))[:, :, None]
+    return np.concatenate((units, np.cross(moved, units)), axis=2)
+
+
 def twist_jacobian(geometry: Geometry, pose) -> np.ndarray:
-    """6x6 d(leg lengths)/d(translation, small rotation vector), base frame: the Jacobian
-    of the mechanism itself, without the Euler-angle parametrisation (m per m, m per rad)."""
-    x, y, z, alpha, beta, theta = pose
-    return _twist_lengths_and_jacobian(_joint_pairs(geometry), rotation(alpha, beta, theta), (x, y, z + geometry.home_height))[1]
+    """twist_jacobians for one pose: (6, 6)."""
+    return twist_jacobians(geometry, np.asarray(pose, dtype=float)[None, :])[0]
 
 
 def characteristic_length(geometry: Geometry) -> float:
@@ -249,21 +260,30 @@ class ForwardSolution:
     residual: float  # max |leg length error|, metres
 
 
-def _rotation_vector_matrix(wx: float, wy: float, wz: float) -> np.ndarray:
-    """Rodrigues: the rotation matrix of rotation vector (wx, wy, wz) (rad)."""
+def _rotated(m: tuple[float, ...], wx: float, wy: float, wz: float) -> tuple[float, ...]:
+    """exp([w]x) @ m for a rotation m as nine floats and a rotation vector w (rad), by
+    Rodrigues' formula; nine floats again."""
     angle = math.sqrt(wx * wx + wy * wy + wz * wz)
     if angle < 1e-300:
-        return np.eye(3)
+        return m
     kx, ky, kz = wx / angle, wy / angle, wz / angle
     s, c = math.sin(angle), math.cos(angle)
     v = 1.0 - c
-    return np.array(
-        [
-            [c + kx * kx * v, kx * ky * v - kz * s, kx * kz * v + ky * s],
-            [ky * kx * v + kz * s, c + ky * ky * v, ky * kz * v - kx * s],
-            [kz * kx * v - ky * s, kz * ky * v + kx * s, c + kz * kz * v],
-        ]
+    d00, d01, d02 = c + kx * kx * v, kx * ky * v - kz * s, kx * kz * v + ky * s
+    d10, d11, d12 = ky * kx * v + kz * s, c + ky * ky * v, ky * kz * v - kx * s
+    d20, d21, d22 = kz * kx * v - ky * s, kz * ky * v + kx * s, c + kz * kz * v
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
+    return (
+        d00 * m00 + d01 * m10 + d02 * m20, d00 * m01 + d01 * m11 + d02 * m21, d00 * m02 + d01 * m12 + d02 * m22,
+        d10 * m00 + d11 * m10 + d12 * m20, d10 * m01 + d11 * m11 + d12 * m21, d10 * m02 + d11 * m12 + d12 * m22,
+        d20 * m00 + d21 * m10 + d22 * m20, d20 * m01 + d21 * m11 + d22 * m21, d20 * m02 + d21 * m12 + d22 * m22,
     )
+
+
+#: After a Newton step no larger than this (m, rad) the residual is of the order of its
+#: square, within the default tolerance for 94% of 1 mm / 1 mrad warm starts: the next
+#: check computes the lengths alone, and the Jacobian only if another step is needed.
+_SMALL_STEP = 1e-5
 
 
 def forward_kinematics(
@@ -277,30 +297,43 @@ def forward_kinematics(
     home), with the analytic Jacobian. Iterates on the rotation matrix (small-rotation
     updates), so it works at any orientation, gimbal lock included; converges to the
     assembly mode nearest the guess. Raises KinematicsError when it does not reach
-    `tolerance` (max leg-length error, m) or meets a singular Jacobian."""
+    `tolerance` (max leg-length error, m) or meets a singular Jacobian.
+
+    Plain float maths but for the 6x6 solve (LAPACK dgesv, called directly: numpy's solve
+    costs twice as much for six unknowns)."""
     target = np.asarray(lengths, dtype=float)
-    if target.shape != (6,) or not np.all(np.isfinite(target)) or np.any(target <= 0):
+    goal = target.tolist()
+    if target.shape != (6,) or not (math.isfinite(sum(goal)) and min(goal) > 0.0):
         raise KinematicsError(f"forward kinematics needs six positive, finite leg lengths, got {target}")
-    start = np.zeros(6) if guess is None else np.asarray(guess, dtype=float)
-    matrix = rotation(start[3], start[4], start[5])
-    centre = (float(start[0]), float(start[1]), float(start[2]) + geometry.home_height)
-    joints = _joint_pairs(geometry)
-    residual = math.inf
+    start = (0.0,) * 6 if guess is None else np.asarray(guess, dtype=float).tolist()
+    if len(start) != 6 or not math.isfinite(sum(start)):
+        raise KinematicsError(f"forward kinematics needs a guess of six finite numbers {','.join(POSE_AXES)}, got {guess}")
+    x, y, z, alpha, beta, theta = start
+    m = _rotation_floats(alpha, beta, theta)
+    rows = geometry.joint_rows
+    residual, small_step = math.inf, False
+    # every pose visited is finite (finite start, finite steps), so no error is NaN
     for iteration in range(max_iterations + 1):
-        current, jac = _twist_lengths_and_jacobian(joints, matrix, centre)
-        error = current - target
-        residual = float(np.max(np.abs(error)))
+        scaled = None
+        if small_step:
+            errors = [length - wanted for length, wanted in zip(_lengths(rows, m, x, y, z), goal)]
+        else:
+            errors, scaled, rhs = _newton_system(rows, m, x, y, z, goal)
+        residual = max(map(abs, errors))
         if residual <= tolerance:
-            pose = np.array([centre[0], centre[1], centre[2] - geometry.home_height, *euler_from_rotation(matrix)])
-            return ForwardSolution(pose, iteration, residual)
-        if iteration == max_iterations or not math.isfinite(residual):
+            return ForwardSolution(np.array((x, y, z, *_euler(m))), iteration, residual)
+        if iteration == max_iterations:
             break
-        try:
-            step = np.linalg.solve(jac, error)
-        except np.linalg.LinAlgError:
-            raise KinematicsError("forward kinematics: singular Jacobian (platform at a singularity)") from None
-        centre = (centre[0] - step[0], centre[1] - step[1], centre[2] - step[2])
-        matrix = _rotation_vector_matrix(-step[3], -step[4], -step[5]) @ matrix
+        if scaled is None:
+            errors, scaled, rhs = _newton_system(rows, m, x, y, z, goal)
+        _, _, step, info = dgesv(np.fromiter(scaled, float, 36).reshape(6, 6), rhs)
+        sx, sy, sz, wx, wy, wz = step.tolist()
+        size = sx * sx + sy * sy + sz * sz + wx * wx + wy * wy + wz * wz
+        if info > 0 or not math.isfinite(size):
+            raise KinematicsError("forward kinematics: singular Jacobian (platform at a singularity)")
+        x, y, z = x - sx, y - sy, z - sz
+        m = _rotated(m, -wx, -wy, -wz)
+        small_step = size <= _SMALL_STEP * _SMALL_STEP
     raise KinematicsError(
         f"forward kinematics did not converge in {max_iterations} iterations "
         f"(leg length residual {residual:.3g} m); try a guess closer to the platform's pose"

@@ -22,6 +22,8 @@ from host.kinematics import (
     rotation,
     rotations,
     transform_to_pose,
+    twist_jacobian,
+    twist_jacobians,
 )
 from host.workspace import check_pose
 
@@ -168,8 +170,37 @@ def test_fk_warm_start_from_neighbour_converges_in_few_iterations(pose, nudge):
     geometry = load_geometry(PAPER_RIG)
     neighbour = pose + np.array(nudge) * [0.001, 0.001, 0.001, 0.001, 0.001, 0.001]  # 1 mm / 1 mrad away
     solution = forward_kinematics(geometry, leg_lengths(geometry, pose), guess=neighbour)
-    assert solution.iterations <= 4
+    assert solution.iterations <= 3  # the Newton step's quadratic convergence: 1e-3 -> 1e-6 -> 1e-12
     np.testing.assert_allclose(solution.pose, pose, atol=1e-10)
+
+
+def _spin(w):
+    """exp([w]x): the rotation by rotation vector w (Rodrigues)."""
+    angle = np.linalg.norm(w)
+    k = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+    if angle == 0:
+        return np.eye(3)
+    return np.eye(3) + k * (np.sin(angle) / angle) + k @ k * ((1 - np.cos(angle)) / angle ** 2)
+
+
+@settings(max_examples=60, deadline=None)
+@given(geometries(), st.lists(poses, min_size=1, max_size=4), st.lists(unit, min_size=6, max_size=6))
+def test_twist_jacobian_is_the_derivative_along_a_rigid_motion(geometry, pose_list, direction):
+    # translate by h*v and rotate by exp(h*[w]) about the platform origin, base axes; each row of
+    # the batch on its own pose, and the one-pose function the same
+    step, twist = 1e-6, np.array(direction)
+    batch = twist_jacobians(geometry, np.array(pose_list))
+    for pose, matrix in zip(pose_list, batch):
+        spun = _spin(twist[3:] * step) @ rotation(*pose[3:])
+        moved = np.concatenate((pose[:3] + twist[:3] * step, euler_from_rotation(spun)))
+        numeric = (leg_lengths(geometry, moved) - leg_lengths(geometry, pose)) / step
+        np.testing.assert_allclose(matrix @ twist, numeric, atol=1e-5)
+        np.testing.assert_allclose(twist_jacobian(geometry, pose), matrix, atol=1e-15)
+
+
+def test_fk_refuses_a_non_finite_guess(paper_geometry):
+    with pytest.raises(KinematicsError, match="guess of six finite numbers"):
+        forward_kinematics(paper_geometry, leg_lengths(paper_geometry, np.zeros(6)), [0, 0, math.nan, 0, 0, 0])
 
 
 def test_fk_fails_clearly_on_unreachable_lengths(paper_geometry):
