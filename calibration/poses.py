@@ -123,19 +123,10 @@ def plan_calibration_poses(geometry: Geometry, count: int = 40, seed: int = 0, w
 def markers_visible(geometry: Geometry, cameras, margin: float = 20.0) -> Callable[[np.ndarray], bool]:
     """A pose test: every marker (centre and rim) at least `margin` px inside both images and
     facing both cameras (cameras: host.cameras.StereoCameras in the base frame)."""
-    from host.vision.eccentricity import facing, marker_outlines
-
-    width, height = cameras.image_size
+    from host.reach import view_violations
 
     def visible(pose: np.ndarray) -> bool:
-        centres, outlines, normals = marker_outlines(geometry, pose, 16)
-        for camera in cameras.views:
-            if not np.all(facing(camera, centres, normals)):
-                return False
-            pixels = camera.project(outlines.reshape(-1, 3))
-            if not np.all((pixels >= margin) & (pixels <= [width - 1 - margin, height - 1 - margin])):
-                return False
-        return True
+        return not view_violations(geometry, pose, cameras, margin)
 
     return visible
 

@@ -24,21 +24,41 @@ DEFAULT_MAX_CONDITION = 200.0
 @dataclass(frozen=True)
 class WorkspaceLimits:
     """Limits beyond the geometry's own leg-length range. Angles in radians, measured between
-    a leg and the joint's axis (the base's or the platform's +Z); None = not checked."""
+    a leg and the joint's axis (the base's or the platform's +Z); None = not checked.
+    `image_margin` (px): how far inside both images every marker's rim must stay, checked
+    only where cameras are given (host.reach)."""
 
     base_cone: float | None = None
     platform_cone: float | None = None
     max_condition: float = DEFAULT_MAX_CONDITION
+    image_margin: float = 0.0
+
+
+#: Limits whose value must stay above the bound (the others must stay below it).
+_LOWER_BOUNDS = ("leg_length_min", "image_margin")
 
 
 @dataclass(frozen=True)
 class Violation:
-    """One limit a pose breaks: `limit` names it, `leg` is 1-based (None if not per leg)."""
+    """One limit a pose breaks: `limit` names it, `leg` is 1-based (None if not per leg);
+    for the cameras' view, `marker` (1-based) and `camera` name what left it."""
 
     limit: str
     leg: int | None
     value: float
     bound: float
+    marker: int | None = None
+    camera: str | None = None
+
+    @property
+    def excess(self) -> float:
+        """How far beyond the bound (>= 0; m, rad, px or condition number; NaN if not a number)."""
+        return self.bound - self.value if self.limit in _LOWER_BOUNDS else self.value - self.bound
+
+    def to_dict(self) -> dict:
+        """Plain values for JSON."""
+        return {"limit": self.limit, "leg": self.leg, "marker": self.marker, "camera": self.camera,
+                "value": self.value, "bound": self.bound, "excess": self.excess}
 
     def __str__(self) -> str:
         who = f"leg {self.leg} " if self.leg is not None else ""
@@ -46,6 +66,11 @@ class Violation:
             return f"{who}condition number {self.value:.4g} beyond {self.bound:.4g} (near a singularity)"
         if "cone" in self.limit:
             return f"{who}{self.limit}: {math.degrees(self.value):.3f} deg beyond {math.degrees(self.bound):.3f} deg"
+        if self.limit == "marker_facing":
+            return f"marker {self.marker} faces away from camera {self.camera}"
+        if self.limit == "image_margin":
+            return (f"marker {self.marker} in camera {self.camera}: {self.value:.1f} px inside the image, "
+                    f"{self.excess:.3g} px short of image_margin {self.bound:g} px")
         if math.isnan(self.value):
             return f"{who}{self.limit}"
         return (f"{who}{self.limit}: {self.value:.6f} m is {abs(self.value - self.bound) * 1e3:.3f} mm beyond "
