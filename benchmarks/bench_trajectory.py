@@ -1,13 +1,19 @@
 """Trajectory costs against the 200 Hz SYNC loop's 5 ms period: sampling one pose, a whole
-run vectorised, and the motion check that runs before the first frame."""
+run vectorised, and the motion check that runs before the first frame, beside the motion
+check as it was (one check_pose per sample) measured in the same run.
+
+Goal: check_motion of a 1.25 s point-to-point move within 50 ms (a controller plans and
+checks a move per interactive command)."""
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 
+from benchmarks.timing import per_call_seconds
 from host.geometry import load_geometry
 from host.trajectory import (
     check_motion,
@@ -15,8 +21,26 @@ from host.trajectory import (
     paper_trajectory,
     point_to_point,
 )
+from host.workspace import WorkspaceLimits, check_pose
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def naive_check_trajectory(geometry, poses, limits=WorkspaceLimits()):
+    """The baseline, frozen: the workspace check before vectorising — leg lengths batched,
+    then check_pose (cones, one condition number) sample by sample up to the first bad one."""
+    from host.kinematics import leg_lengths_batch
+
+    lengths = leg_lengths_batch(geometry, poses)
+    bad = np.flatnonzero(np.any((lengths < geometry.leg_length_min) | (lengths > geometry.leg_length_max), axis=1))
+    first_bad = int(bad[0]) if bad.size else len(poses)
+    for index in range(first_bad):
+        found = check_pose(geometry, poses[index], limits)
+        if found:
+            return index, found
+    if bad.size:
+        return first_bad, check_pose(geometry, poses[first_bad], limits)
+    return None
 
 
 def _per_call(function, repeat: int) -> float:
@@ -29,17 +53,23 @@ def _per_call(function, repeat: int) -> float:
 def run(quick: bool) -> None:
     geometry = load_geometry(ROOT / "examples" / "paper-rig.yaml")
     repeat = 200 if quick else 2000
+    rounds = 2 if quick else 5
     cases = [
+        ("move 1.25 s (trapezoid)", point_to_point(np.zeros(6), [0.05, 0.02, 0.01, 0.02, 0, 0.03])),
         ("paper trajectory (20 s)", paper_trajectory()),
         ("S-curve move 100 mm", point_to_point(np.zeros(6), [0.1, 0, 0.02, 0, 0, 0.05], profile="scurve")),
         ("waypoints CSV", load_trajectory(ROOT / "examples" / "trajectory-waypoints.csv")),
         ("moves YAML", load_trajectory(ROOT / "examples" / "trajectory-moves.yaml")),
     ]
-    print("reference: one SYNC period at 200 Hz = 5000 us")
-    print(f"{'trajectory':<26} {'sample(t) us':>13} {'sample_many 200 Hz':>19} {'check_motion':>13}")
+    print("reference: one SYNC period at 200 Hz = 5000 us; check_motion best of", rounds)
+    print(f"{'trajectory':<26} {'duration':>8} {'sample(t) us':>13} {'sample_many 200 Hz':>19} "
+          f"{'check_motion':>13} {'before':>9} {'ratio':>7}")
     for name, trajectory in cases:
         one = _per_call(lambda: trajectory.sample(trajectory.duration * 0.37), repeat)
         times = np.arange(int(trajectory.duration * 200) + 1) / 200
         many = _per_call(lambda: trajectory.sample_many(times), max(5, repeat // 100))
-        check = _per_call(lambda: check_motion(geometry, trajectory), 1 if quick else 3)
-        print(f"{name:<26} {one * 1e6:>13.1f} {many * 1e3:>15.2f} ms {check * 1e3:>10.0f} ms")
+        check = per_call_seconds(lambda: check_motion(geometry, trajectory), 1, rounds)
+        with mock.patch("host.trajectory.check_trajectory", naive_check_trajectory):
+            before = per_call_seconds(lambda: check_motion(geometry, trajectory), 1, rounds)
+        print(f"{name:<26} {trajectory.duration:>6.2f} s {one * 1e6:>13.1f} {many * 1e3:>16.2f} ms "
+              f"{check * 1e3:>10.1f} ms {before * 1e3:>6.1f} ms {before / check:>6.1f}x")

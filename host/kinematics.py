@@ -224,21 +224,29 @@ def jacobian(geometry: Geometry, pose) -> np.ndarray:
     return np.hstack((units, np.einsum("ij,kji->ik", units, moved)))
 
 
+def leg_directions(geometry: Geometry, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 6) poses -> (q, u): q_i = R p_i, the platform joints turned (N, 6, 3, m), and u_i
+    the legs' unit vectors base joint -> platform joint (N, 6, 3), base frame."""
+    poses = np.asarray(poses, dtype=float)
+    moved = np.einsum("nij,kj->nki", rotations(poses[:, 3:]), geometry.platform_joints)
+    legs = moved + (poses[:, None, :3] - (geometry.base_joints - (0.0, 0.0, geometry.home_height)))
+    return moved, legs / np.sqrt(np.einsum("nki,nki->nk", legs, legs))[:, :, None]
+
+
 def twist_jacobians(geometry: Geometry, poses: np.ndarray) -> np.ndarray:
     """(N, 6) poses -> (N, 6, 6) d(leg lengths)/d(translation, small rotation vector), base
     frame: the Jacobian of the mechanism itself, without the Euler-angle parametrisation
-    (m per m, m per rad). Row i is (u_i, q_i x u_i), u_i the leg's unit vector, q_i = R p_i."""
-    poses = np.asarray(poses, dtype=float)
-    matrices = rotations(poses[:, 3:])
-    moved = np.einsum("nij,kj->nki", matrices, geometry.platform_joints)  # q_i, (N, 6, 3)
-    legs = moved + (poses[:, None, :3] - (geometry.base_joints - (0.0, 0.0, geometry.home_height)))
-    units = legs / np.sqrt(np.einsum("nki,nki->nk", legs, legs))[:, :, None]
+    (m per m, m per rad). Row i is (u_i, q_i x u_i) (see leg_directions)."""
+    moved, units = leg_directions(geometry, poses)
     return np.concatenate((units, np.cross(moved, units)), axis=2)
 
 
 def twist_jacobian(geometry: Geometry, pose) -> np.ndarray:
-    """twist_jacobians for one pose: (6, 6)."""
-    return twist_jacobians(geometry, np.asarray(pose, dtype=float)[None, :])[0]
+    """twist_jacobians for one pose, (6, 6), in float maths (FK's Newton system against
+    zero lengths: its errors are the lengths themselves)."""
+    x, y, z, alpha, beta, theta = np.asarray(pose, dtype=float).tolist()
+    lengths, scaled, _ = _newton_system(geometry.joint_rows, _rotation_floats(alpha, beta, theta), x, y, z, (0.0,) * 6)
+    return np.array(scaled).reshape(6, 6) / np.array(lengths)[:, None]
 
 
 def characteristic_length(geometry: Geometry) -> float:
@@ -246,11 +254,19 @@ def characteristic_length(geometry: Geometry) -> float:
     return float(np.mean(np.linalg.norm(geometry.platform_joints[:, :2], axis=1)))
 
 
+def _rotation_scale(geometry: Geometry) -> np.ndarray:
+    return np.r_[np.ones(3), np.full(3, 1.0 / characteristic_length(geometry))]
+
+
 def condition_number(geometry: Geometry, pose) -> float:
     """Condition number of the twist Jacobian with rotation columns scaled by
     characteristic_length, so it depends neither on metres vs radians nor on Euler angles."""
-    scaled = twist_jacobian(geometry, pose) * np.r_[np.ones(3), np.full(3, 1.0 / characteristic_length(geometry))]
-    return float(np.linalg.cond(scaled))
+    return float(np.linalg.cond(twist_jacobian(geometry, pose) * _rotation_scale(geometry)))
+
+
+def condition_numbers(geometry: Geometry, poses: np.ndarray) -> np.ndarray:
+    """condition_number for (N, 6) poses -> (N,), vectorised."""
+    return np.linalg.cond(twist_jacobians(geometry, poses) * _rotation_scale(geometry))
 
 
 @dataclass(frozen=True)

@@ -12,9 +12,10 @@ from host.geometry import Geometry
 from host.kinematics import (
     POSE_AXES,
     condition_number,
+    condition_numbers,
+    leg_directions,
     leg_lengths_batch,
-    leg_vectors,
-    rotation,
+    rotations,
 )
 
 #: Default largest Jacobian condition number (rotations scaled by the platform radius).
@@ -78,22 +79,17 @@ class Violation:
 
 
 def check_pose(geometry: Geometry, pose, limits: WorkspaceLimits = WorkspaceLimits()) -> list[Violation]:
-    """Every limit that `pose` violates (empty list: the pose is reachable)."""
+    """Every limit that `pose` violates (empty list: the pose is reachable). The condition
+    number is checked only when every other limit holds."""
     pose = np.asarray(pose, dtype=float)
     if pose.shape != (6,) or not np.all(np.isfinite(pose)):
         return [Violation("pose must be six finite numbers " + ",".join(POSE_AXES), None, math.nan, math.nan)]
-    found = _length_violations(geometry, leg_lengths_batch(geometry, pose[None, :])[0])
-    legs = leg_vectors(geometry, pose)
-    directions = legs / np.linalg.norm(legs, axis=1)[:, None]
-    if limits.base_cone is not None:
-        angles = np.arccos(np.clip(directions[:, 2], -1, 1))
-        found += [Violation("base_cone", i + 1, a, limits.base_cone) for i, a in enumerate(angles) if a > limits.base_cone]
-    if limits.platform_cone is not None:
-        normal = rotation(*pose[3:]) @ (0.0, 0.0, 1.0)
-        angles = np.arccos(np.clip(directions @ normal, -1, 1))
-        found += [
-            Violation("platform_cone", i + 1, a, limits.platform_cone) for i, a in enumerate(angles) if a > limits.platform_cone
-        ]
+    found = length_violations(geometry, leg_lengths_batch(geometry, pose[None, :])[0])
+    if limits.base_cone is not None or limits.platform_cone is not None:
+        for name, angles, bound in zip(("base_cone", "platform_cone"), cone_angles(geometry, pose[None, :]),
+                                       (limits.base_cone, limits.platform_cone)):
+            if bound is not None:
+                found += [Violation(name, i + 1, float(a), bound) for i, a in enumerate(angles[0]) if a > bound]
     if not found:
         cond = condition_number(geometry, pose)
         if not cond <= limits.max_condition:
@@ -101,7 +97,8 @@ def check_pose(geometry: Geometry, pose, limits: WorkspaceLimits = WorkspaceLimi
     return found
 
 
-def _length_violations(geometry: Geometry, lengths: np.ndarray) -> list[Violation]:
+def length_violations(geometry: Geometry, lengths) -> list[Violation]:
+    """The legs of six lengths (m) outside [leg_length_min, leg_length_max]."""
     found = []
     for i, length in enumerate(lengths):
         if length < geometry.leg_length_min:
@@ -111,21 +108,51 @@ def _length_violations(geometry: Geometry, lengths: np.ndarray) -> list[Violatio
     return found
 
 
+def cone_angles(geometry: Geometry, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 6) poses -> angles (rad) between each leg and the base's +Z, and between each leg
+    and the platform's +Z, both (N, 6)."""
+    _, units = leg_directions(geometry, poses)
+    normals = rotations(np.asarray(poses, dtype=float)[:, 3:])[:, :, 2]
+    base = np.arccos(np.clip(units[:, :, 2], -1, 1))
+    platform = np.arccos(np.clip(np.einsum("nki,ni->nk", units, normals), -1, 1))
+    return base, platform
+
+
+def first_violation(geometry: Geometry, poses: np.ndarray, limits: WorkspaceLimits = WorkspaceLimits()) -> int:
+    """Index of the first of (N, 6) finite poses that breaks a limit (N if none), vectorised
+    and cheapest first: leg lengths for every pose, joint cones only up to the first pose
+    already found, condition numbers (an SVD each) only up to the first after that."""
+    lengths = leg_lengths_batch(geometry, poses)
+    end = _first_true(np.any((lengths < geometry.leg_length_min) | (lengths > geometry.leg_length_max), axis=1), len(poses))
+    if limits.base_cone is not None or limits.platform_cone is not None:
+        base, platform = cone_angles(geometry, poses[:end])
+        broken = np.zeros(end, dtype=bool)
+        for angles, bound in ((base, limits.base_cone), (platform, limits.platform_cone)):
+            if bound is not None:
+                broken |= np.any(angles > bound, axis=1)
+        end = _first_true(broken, end)
+    return _first_true(~(condition_numbers(geometry, poses[:end]) <= limits.max_condition), end)
+
+
+def _first_true(mask: np.ndarray, default: int) -> int:
+    hits = np.flatnonzero(mask)
+    return int(hits[0]) if hits.size else default
+
+
 def check_trajectory(
     geometry: Geometry, poses: np.ndarray, limits: WorkspaceLimits = WorkspaceLimits()
 ) -> tuple[int, list[Violation]] | None:
     """The first sample of an (N, 6) trajectory that leaves the workspace, with its
-    violations, or None when every sample is reachable."""
+    violations (check_pose's), or None when every sample is reachable."""
     poses = np.asarray(poses, dtype=float)
     if poses.ndim != 2 or poses.shape[1] != 6 or not np.all(np.isfinite(poses)):
         return 0, [Violation("trajectory must be N x 6 finite poses", None, math.nan, math.nan)]
-    lengths = leg_lengths_batch(geometry, poses)
-    bad = np.flatnonzero(np.any((lengths < geometry.leg_length_min) | (lengths > geometry.leg_length_max), axis=1))
-    first_bad = int(bad[0]) if bad.size else len(poses)
-    for index in range(first_bad):
+    index = 0
+    while True:
+        index += first_violation(geometry, poses[index:], limits)
+        if index == len(poses):
+            return None
         found = check_pose(geometry, poses[index], limits)
         if found:
             return index, found
-    if bad.size:
-        return first_bad, check_pose(geometry, poses[first_bad], limits)
-    return None
+        index += 1  # a sample exactly at a bound, rounded differently one pose at a time: go on
