@@ -21,8 +21,9 @@ from scipy.interpolate import CubicHermiteSpline, PchipInterpolator
 from common.errors import InputError
 from common.files import as_array, as_float, read_csv_table, read_yaml_mapping, require
 from host.geometry import Geometry
+from host.cliutil import format_pose
 from host.kinematics import POSE_AXES, leg_lengths_batch
-from host.workspace import WorkspaceLimits, check_trajectory
+from host.workspace import WorkspaceLimits, check_pose, check_trajectory
 from protocol.frames import SYNC_RATE
 
 #: The paper's motion limits (§4): x, y 150 mm; z 50 mm; alpha, beta 5 deg; theta 10 deg.
@@ -69,6 +70,11 @@ class Trajectory(ABC):
     @abstractmethod
     def _evaluate(self, times: np.ndarray, derivative: int) -> np.ndarray:
         """Poses (derivative 0) or their rates (1) at clamped times (N,) -> (N, 6)."""
+
+    def targets(self) -> tuple[np.ndarray, np.ndarray]:
+        """The poses it is sent to, with their times: (K,) s and (K, 6). Here its end (a
+        move's goal, a hold's pose); waypoints and sequences say more."""
+        return np.array([self.duration]), self.end[None, :]
 
     @property
     def start(self) -> np.ndarray:
@@ -157,12 +163,17 @@ class Waypoints(Trajectory):
         self.source = source
         self.offset = float(times[0])
         self.duration = float(times[-1] - times[0])
+        self.times, self.poses = times - self.offset, poses
         slopes = PchipInterpolator(times, poses, axis=0).derivative()(times)
         slopes[0] = slopes[-1] = 0.0
         self.spline = CubicHermiteSpline(times - self.offset, poses, slopes, axis=0)
 
     def _evaluate(self, times: np.ndarray, derivative: int) -> np.ndarray:
         return self.spline(times, derivative)
+
+    def targets(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every waypoint."""
+        return self.times, self.poses
 
 
 class Sequence(Trajectory):
@@ -183,6 +194,12 @@ class Sequence(Trajectory):
             local = np.clip(times[chosen] - self.starts[index], 0.0, piece.duration)
             out[chosen] = piece._evaluate(local, derivative)
         return out
+
+    def targets(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every piece's targets, in order."""
+        parts = [piece.targets() for piece in self.pieces]
+        times = np.concatenate([start + t for start, (t, _) in zip(self.starts, parts)])
+        return times, np.concatenate([poses for _, poses in parts])
 
 
 def paper_trajectory(duration: float = 20.0, limits=PAPER_LIMITS, blend: float = 0.5) -> Trajectory:
@@ -421,7 +438,8 @@ def check_motion(
 ) -> None:
     """Raise InputError naming the time (s), the leg or axis and the limit when the trajectory,
     sampled at `rate` (Hz, the SYNC rate) as the legs will receive it, leaves the workspace
-    (host.workspace.check_trajectory) or breaks a limit: leg speed (m/s) and acceleration
+    (host.workspace.check_trajectory; the message says first how far the first target out of
+    reach is, see Trajectory.targets) or breaks a limit: leg speed (m/s) and acceleration
     (m/s²), scalars or (6,), and, when given, pose-space speed and acceleration (6,) per axis.
     Speeds are the change between consecutive setpoints per period and accelerations the
     change of that, so a move planned exactly at its limits passes. Run before the first frame."""
@@ -438,7 +456,8 @@ def check_motion(
     found = check_trajectory(geometry, poses[1:-1], limits)
     if found is not None:
         index, violations = found
-        raise InputError(f"{trajectory.source}: t={times[index + 1]:.3f} s: {'; '.join(map(str, violations))}")
+        leaves = f"t={times[index + 1]:.3f} s: {'; '.join(map(str, violations))}"
+        raise InputError(f"{trajectory.source}: {_target_out_of_reach(geometry, trajectory, limits)}{leaves}")
     lengths = leg_lengths_batch(geometry, poses)
     checks = [("leg", lengths, max_leg_velocity, max_leg_acceleration)]
     if max_velocity is not None or max_acceleration is not None:
@@ -448,6 +467,19 @@ def check_motion(
         acceleration = np.diff(velocity, axis=0) / period  # at setpoint k+1
         _check_rate(trajectory.source, kind, "velocity", velocity, vmax, times[:-1])
         _check_rate(trajectory.source, kind, "acceleration", acceleration, amax, times[1:-1])
+
+
+def _target_out_of_reach(geometry: Geometry, trajectory: Trajectory, limits: WorkspaceLimits) -> str:
+    """For the first of the trajectory's targets out of the workspace: how far, its worst
+    limit first, as the head of check_motion's message; '' when every target is reachable."""
+    for time, pose in zip(*trajectory.targets()):
+        found = check_pose(geometry, pose, limits)
+        if found:
+            worst = max(found, key=lambda v: v.excess if math.isfinite(v.excess) else 0.0)
+            more = f" (and {len(found) - 1} more)" if len(found) > 1 else ""
+            return (f"the target at t={time:.3f} s ({format_pose(pose)}) is out of reach: {worst}{more}; "
+                    f"the motion leaves the workspace first at ")
+    return ""
 
 
 def _check_rate(source: str, kind: str, what: str, values: np.ndarray, bound, times: np.ndarray) -> None:

@@ -1,6 +1,7 @@
 """Trajectories: the paper's experiment, synchronised moves, holds, sequences, the motion check."""
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,7 @@ from common.errors import InputError
 from host.geometry import load_geometry
 from host.trajectory import (
     PAPER_LIMITS,
+    Waypoints,
     check_motion,
     concatenate,
     hold,
@@ -170,3 +172,48 @@ def test_check_motion_catches_a_jump_between_setpoints():
 def test_check_motion_passes_a_move_planned_at_the_leg_limits():
     move = point_to_point(np.zeros(6), [0.05, 0, 0, 0, 0, 0], [0.03] * 6, [0.1] * 6)
     check_motion(GEOMETRY, move, max_leg_velocity=0.05, max_leg_acceleration=0.2)
+
+
+def _height_over_reach(excess: float) -> float:
+    """The z (m) at which the longest leg of the paper rig is `excess` m beyond leg_length_max."""
+    horizontal = np.linalg.norm((GEOMETRY.platform_joints - GEOMETRY.base_joints)[:, :2], axis=1)
+    return math.sqrt((GEOMETRY.leg_length_max + excess) ** 2 - np.min(horizontal) ** 2) - GEOMETRY.home_height
+
+
+def test_a_refused_move_says_first_how_far_its_target_is_out():
+    move = point_to_point(np.zeros(6), [0, 0, _height_over_reach(0.048), 0, 0, 0])
+    with pytest.raises(InputError) as refused:
+        check_motion(GEOMETRY, move)
+    message = str(refused.value)
+    assert re.match(
+        rf"move: the target at t={move.duration:.3f} s \(x +\+0\.0000 mm .*\) is out of reach: "
+        r"leg \d leg_length_max: [\d.]+ m is 48\.000 mm beyond 1\.350000 m \(and 5 more\); "
+        r"the motion leaves the workspace first at t=\d+\.\d{3} s: leg \d leg_length_max: [\d.]+ m is 0\.\d{3} mm beyond",
+        message,
+    ), message
+    assert "\n" not in message
+
+
+def test_a_refused_sequence_names_the_first_target_out_of_reach():
+    reachable_goal = np.array([0.02, 0, 0, 0, 0, 0])
+    far = np.array([0, 0, _height_over_reach(0.010), 0, 0, 0])
+    path = concatenate(point_to_point(np.zeros(6), reachable_goal), hold(reachable_goal, 0.5),
+                       point_to_point(reachable_goal, far), hold(far, 0.5))
+    with pytest.raises(InputError, match=r"the target at t=(\d+\.\d{3}) s .* is 10\.000 mm beyond") as refused:
+        check_motion(GEOMETRY, path)
+    target_time = float(re.search(r"target at t=(\d+\.\d{3}) s", str(refused.value)).group(1))
+    assert target_time == pytest.approx(path.duration - 0.5, abs=1e-3)  # the third piece's end, not the last hold's
+
+
+def test_a_path_that_leaves_between_reachable_targets_names_only_the_sample():
+    # the paper's triangle wave to z 0.5 m and back ends at home, which is reachable
+    too_far = paper_trajectory(limits=(0, 0, 0.5, 0, 0, 0))  # ends at home: reachable
+    with pytest.raises(InputError) as refused:
+        check_motion(GEOMETRY, too_far)
+    assert "target" not in str(refused.value) and re.match(r"paper trajectory: t=\d+\.\d{3} s: leg \d", str(refused.value))
+
+
+def test_waypoint_targets_are_the_waypoints():
+    times, poses = Waypoints([1.0, 2.0, 4.0], [[0] * 6, [0.01] + [0] * 5, [0.02] + [0] * 5]).targets()
+    np.testing.assert_allclose(times, [0, 1, 3])
+    np.testing.assert_allclose(poses[:, 0], [0, 0.01, 0.02])
