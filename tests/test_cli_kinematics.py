@@ -83,3 +83,17 @@ def test_join_negative_values_only_touches_option_values():
     assert join_negative_values(["--pose", "-.5"]) == ["--pose=-.5"]
     assert join_negative_values(["--json", "--pose=-1"]) == ["--json", "--pose=-1"]
     assert join_negative_values(["--seed", "3"]) == ["--seed", "3"]
+
+
+def test_fk_warns_on_lengths_outside_the_leg_range(paper_geometry):
+    # 3 m legs on a rig whose legs reach 1.35 m: solved if it can be, but never silently
+    lengths = [1.0, 1.0, 1.0, 1.0, 1.0, 3.0]
+    result = run_module("host", "fk", "--geometry", str(PAPER_RIG), "--lengths", ",".join(map(str, lengths)), "--json")
+    warnings = [line for line in result.stderr.splitlines() if "warning" in line]
+    assert warnings == [
+        "stewart-host fk: warning: leg length outside the workspace: leg 6 leg_length_max: "
+        f"3.000000 m is {(3.0 - paper_geometry.leg_length_max) * 1e3:.3f} mm beyond {paper_geometry.leg_length_max:.6f} m"
+    ]
+    assert "Traceback" not in result.stderr and result.returncode in (0, 1)
+    inside = run_module("host", "fk", "--geometry", str(PAPER_RIG), "--lengths", "1,1,1,1,1,1", "--json")
+    assert inside.returncode == 0 and "warning" not in inside.stderr

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import sys
+
 from common.cli import print_json
 from host.cliutil import format_pose, parse_pose, parse_vector, pose_to_dict
 from host.geometry import load_geometry
 from host.kinematics import forward_kinematics
+from host.workspace import length_violations
 
 NAME = "fk"
 
@@ -15,7 +18,8 @@ def register(sub) -> None:
         NAME,
         help="forward kinematics: leg lengths -> pose",
         description="The pose (relative to home) whose leg lengths are the given ones, by Newton-Raphson "
-        "started from --guess (default: home). Exit 1 when it does not converge.",
+        "started from --guess (default: home). Warns on stderr when a length is outside "
+        "[leg_length_min, leg_length_max]. Exit 1 when it does not converge.",
     )
     parser.add_argument("--geometry", required=True, metavar="G", help="geometry YAML file (DESIGN.md §2)")
     parser.add_argument("--lengths", required=True, metavar="l1,..,l6", help="six leg lengths, metres")
@@ -28,6 +32,8 @@ def handle(args) -> int:
     geometry = load_geometry(args.geometry)
     lengths = parse_vector(args.lengths, 6, "--lengths")
     guess = parse_pose(args.guess, "--guess") if args.guess else None
+    for violation in length_violations(geometry, lengths):
+        print(f"stewart-host fk: warning: leg length outside the workspace: {violation}", file=sys.stderr)
     solution = forward_kinematics(geometry, lengths, guess)
     if args.json:
         print_json({"pose": pose_to_dict(solution.pose), "iterations": solution.iterations, "residual": solution.residual})
