@@ -13,9 +13,9 @@ import numpy as np
 from common.errors import InputError
 from host.frames import Frames, frames_to_home
 from host.geometry import Geometry
-from host.kinematics import POSE_AXES
-from host.vision.eccentricity import facing, marker_outlines
-from host.workspace import Violation, WorkspaceLimits, check_pose
+from host.kinematics import POSE_AXES, rotations
+from host.vision.eccentricity import unit_circle
+from host.workspace import Violation, WorkspaceLimits, check_pose, first_violation
 
 #: Points on each marker's rim projected for the view check.
 RIM_POINTS = 16
@@ -45,24 +45,40 @@ class Reach:
         return "reachable" if self.reachable else "; ".join(map(str, self.violations))
 
 
+def view_margins(geometry: Geometry, poses: np.ndarray, cameras) -> tuple[np.ndarray, np.ndarray]:
+    """For (N, 6) poses (home convention), per camera and marker: whether the camera sees the
+    marker's front with its whole rim in front of the lens, and the rim's smallest distance
+    inside the image (px; 16 rim points projected with the camera's lens model). Both
+    (N, cameras, markers)."""
+    poses = np.asarray(poses, dtype=float)
+    matrices = rotations(poses[:, 3:])
+    origins = poses[:, :3] + (0.0, 0.0, geometry.home_height)
+    centres = np.einsum("nij,mj->nmi", matrices, geometry.markers) + origins[:, None, :]
+    ring = np.einsum("nij,cj->nci", matrices[:, :, :2], unit_circle(RIM_POINTS) * geometry.marker_radius)
+    rims = (centres[:, :, None, :] + ring[:, None, :, :]).reshape(-1, 3)
+    shape = (len(poses), len(geometry.markers), RIM_POINTS)
+    far_corner = np.array(cameras.image_size) - 1.0
+    seen, inside = [], []
+    for camera in cameras.views:
+        front = np.einsum("nmi,ni->nm", camera.centre - centres, matrices[:, :, 2]) > 0
+        seen.append(front & np.all((camera.to_camera(rims)[:, 2] > 0).reshape(shape), axis=2))
+        pixels = camera.project(rims).reshape(*shape, 2)
+        inside.append(np.min(np.minimum(pixels, far_corner - pixels), axis=(2, 3)))
+    return np.stack(seen, axis=1), np.stack(inside, axis=1)
+
+
 def view_violations(geometry: Geometry, pose, cameras, margin: float = 0.0) -> list[Violation]:
     """Markers that leave a camera's view at `pose` (home convention): facing away from the
-    camera, or a rim point (16 per marker, projected with the camera's lens model) closer
-    than `margin` px to the image edge (value: the rim's smallest distance inside, px)."""
-    centres, outlines, normals = marker_outlines(geometry, pose, RIM_POINTS)
-    width, height = cameras.image_size
+    camera (marker_facing) or closer than `margin` px to the image edge (image_margin, value:
+    the rim's smallest distance inside, px); see view_margins."""
+    seen, inside = (values[0] for values in view_margins(geometry, np.asarray(pose, dtype=float)[None, :], cameras))
     found = []
-    rims = outlines.reshape(-1, 3)
-    for camera in cameras.views:
-        in_front = np.all(camera.to_camera(rims)[:, 2].reshape(len(centres), -1) > 0, axis=1)
-        seen = facing(camera, centres, normals) & in_front
-        pixels = camera.project(rims).reshape(len(centres), -1, 2)
-        inside = np.min(np.minimum(pixels, np.array([width - 1, height - 1]) - pixels), axis=(1, 2))
-        for index in range(len(centres)):
-            if not seen[index]:
-                found.append(Violation("marker_facing", None, math.nan, margin, marker=index + 1, camera=camera.name))
-            elif inside[index] < margin:
-                found.append(Violation("image_margin", None, float(inside[index]), margin, marker=index + 1, camera=camera.name))
+    for c, camera in enumerate(cameras.views):
+        for m in range(len(geometry.markers)):
+            if not seen[c, m]:
+                found.append(Violation("marker_facing", None, math.nan, margin, marker=m + 1, camera=camera.name))
+            elif inside[c, m] < margin:
+                found.append(Violation("image_margin", None, float(inside[c, m]), margin, marker=m + 1, camera=camera.name))
     return found
 
 
@@ -127,40 +143,61 @@ def limits(
     if not reach_limit > 0:
         raise InputError(f"limits: max_travel: must be > 0, got {max_travel}")
 
+    def poses_at(offsets: np.ndarray) -> np.ndarray:
+        moved = np.repeat(start[None, :], len(offsets), axis=0)
+        moved[:, index] += offsets
+        if frames is None:
+            return moved
+        return np.array([frames_to_home(pose, frames, geometry.home_height) for pose in moved])
+
     def check(offset: float) -> Reach:
-        moved = start.copy()
-        moved[index] += offset
-        pose = moved if frames is None else frames_to_home(moved, frames, geometry.home_height)
-        return reachable(geometry, pose, workspace, cameras)
+        return reachable(geometry, poses_at(np.array([offset]))[0], workspace, cameras)
 
     here = check(0.0)
     if not here:
         stopped = Travel(0.0, here.violations[0])
         return AxisLimits(POSE_AXES[index], float(start[index]), stopped, stopped)
+    scan = np.minimum(np.arange(1, math.ceil(reach_limit / SCAN_STEP[index]) + 1) * SCAN_STEP[index], reach_limit)
     negative, positive = (
-        _travel(check, sign, SCAN_STEP[index], RESOLUTION[index], reach_limit) for sign in (-1.0, 1.0)
+        _travel(check, sign * scan, _first_unreachable(geometry, poses_at(sign * scan), workspace, cameras), RESOLUTION[index])
+        for sign in (-1.0, 1.0)
     )
     return AxisLimits(POSE_AXES[index], float(start[index]), negative, positive)
 
 
-def _travel(check, sign: float, step: float, resolution: float, reach_limit: float) -> Travel:
-    """Scan out in `step`s to the first unreachable offset, then bisect the bracket."""
-    good = 0.0
-    while good < reach_limit:
-        trial = min(good + step, reach_limit)
-        found = check(sign * trial)
+def _first_unreachable(geometry: Geometry, poses: np.ndarray, workspace: WorkspaceLimits, cameras):
+    """A function of k: the index of the first of (N, 6) poses from k on that `reachable`
+    would refuse (N if none), found for all of them at once."""
+
+    def first_from(k: int) -> int:
+        end = k + first_violation(geometry, poses[k:], workspace)
+        if cameras is not None:
+            seen, inside = view_margins(geometry, poses[k:end], cameras)
+            hidden = np.flatnonzero(~np.all(seen & (inside >= workspace.image_margin), axis=(1, 2)))
+            end = k + int(hidden[0]) if hidden.size else end
+        return end
+
+    return first_from
+
+
+def _travel(check, offsets: np.ndarray, first_from, resolution: float) -> Travel:
+    """Along the scan `offsets` to the first unreachable one (first_from, vectorised,
+    confirmed by `check`), then bisection between it and the offset before."""
+    index = first_from(0)
+    while index < len(offsets):
+        found = check(offsets[index])
         if not found:
-            bad = trial
-            while bad - good > resolution:
+            good, bad = (0.0 if index == 0 else float(offsets[index - 1])), float(offsets[index])
+            while abs(bad - good) > resolution:
                 middle = 0.5 * (good + bad)
-                at_middle = check(sign * middle)
+                at_middle = check(middle)
                 if at_middle:
                     good = middle
                 else:
                     bad, found = middle, at_middle
-            return Travel(good, found.violations[0])
-        good = trial
-    return Travel(reach_limit, None)
+            return Travel(abs(good), found.violations[0])
+        index = first_from(index + 1)  # at a bound, rounded differently one pose at a time: go on
+    return Travel(float(abs(offsets[-1])), None)
 
 
 def _axis_index(axis) -> int:
