@@ -1,5 +1,5 @@
 """Kinematics speed: IK single and batched, FK warm-started and from home, each beside its
-naive baseline measured in the same run, with the ratio.
+naive baseline measured in the same run (alternating rounds, best of each), with the ratio.
 
 The baselines are frozen here, so that a ratio means the same from one run to the next:
 
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.timing import per_call_seconds, print_table
+from benchmarks.timing import paired_per_call_seconds, per_call_seconds, print_table
 from host.geometry import load_geometry
 from host.kinematics import forward_kinematics, leg_lengths, leg_lengths_batch
 
@@ -87,23 +87,26 @@ def run(quick: bool = False) -> None:
     naive_count = 2_000 if quick else 10_000
     naive_poses = poses[:naive_count].tolist()
 
-    ik_single = per_call_seconds(lambda: leg_lengths(geometry, pose), calls)
-    ik_naive = per_call_seconds(lambda: naive_leg_lengths(base, platform, h, pose_list), calls)
-    batch_time = per_call_seconds(lambda: leg_lengths_batch(geometry, poses), 1, repeats=3 if quick else 10) / len(poses)
-    naive_batch = per_call_seconds(
-        lambda: [naive_leg_lengths(base, platform, h, p) for p in naive_poses], 1, 3) / naive_count
+    rounds = 3 if quick else 9
+    ik_single, ik_naive = paired_per_call_seconds(
+        lambda: leg_lengths(geometry, pose), lambda: naive_leg_lengths(base, platform, h, pose_list), calls, rounds)
+    batch_time, naive_batch = paired_per_call_seconds(
+        lambda: leg_lengths_batch(geometry, poses), lambda: [naive_leg_lengths(base, platform, h, p) for p in naive_poses],
+        1, rounds)
+    batch_time, naive_batch = batch_time / len(poses), naive_batch / naive_count
 
     solves = 50 if quick else 200
     targets = leg_lengths_batch(geometry, poses[:solves])
     neighbours = poses[:solves] + rng.uniform(-1, 1, (solves, 6)) * 0.001  # 1 mm / 1 mrad away
     warm = [forward_kinematics(geometry, l, g) for l, g in zip(targets, neighbours)]
     home = [forward_kinematics(geometry, l) for l in targets]
-    fk_warm = per_call_seconds(lambda: [forward_kinematics(geometry, l, g) for l, g in zip(targets, neighbours)], 1) / solves
     fk_home = per_call_seconds(lambda: [forward_kinematics(geometry, l) for l in targets], 1) / solves
     target_lists, neighbour_lists = targets.tolist(), neighbours.tolist()
     naive_warm_runs = [naive_fk(base, platform, h, l, g) for l, g in zip(target_lists, neighbour_lists)]
-    naive_warm = per_call_seconds(
-        lambda: [naive_fk(base, platform, h, l, g) for l, g in zip(target_lists, neighbour_lists)], 1, 3) / solves
+    fk_warm, naive_warm = paired_per_call_seconds(
+        lambda: [forward_kinematics(geometry, l, g) for l, g in zip(targets, neighbours)],
+        lambda: [naive_fk(base, platform, h, l, g) for l, g in zip(target_lists, neighbour_lists)], 1, rounds)
+    fk_warm, naive_warm = fk_warm / solves, naive_warm / solves
 
     print_table(
         "Inverse kinematics (paper rig, poses uniform in the paper's workspace)",

@@ -13,7 +13,7 @@ from unittest import mock
 
 import numpy as np
 
-from benchmarks.timing import per_call_seconds
+from benchmarks.timing import paired_per_call_seconds
 from host.geometry import load_geometry
 from host.trajectory import (
     check_motion,
@@ -43,6 +43,12 @@ def naive_check_trajectory(geometry, poses, limits=WorkspaceLimits()):
     return None
 
 
+def _check_motion_before(geometry, trajectory) -> None:
+    """check_motion with the frozen per-sample workspace check in place of today's."""
+    with mock.patch("host.trajectory.check_trajectory", naive_check_trajectory):
+        check_motion(geometry, trajectory)
+
+
 def _per_call(function, repeat: int) -> float:
     started = time.perf_counter()
     for _ in range(repeat):
@@ -61,15 +67,14 @@ def run(quick: bool) -> None:
         ("waypoints CSV", load_trajectory(ROOT / "examples" / "trajectory-waypoints.csv")),
         ("moves YAML", load_trajectory(ROOT / "examples" / "trajectory-moves.yaml")),
     ]
-    print("reference: one SYNC period at 200 Hz = 5000 us; check_motion best of", rounds)
+    print(f"reference: one SYNC period at 200 Hz = 5000 us; check_motion and before: best of {rounds}, alternating")
     print(f"{'trajectory':<26} {'duration':>8} {'sample(t) us':>13} {'sample_many 200 Hz':>19} "
           f"{'check_motion':>13} {'before':>9} {'ratio':>7}")
     for name, trajectory in cases:
         one = _per_call(lambda: trajectory.sample(trajectory.duration * 0.37), repeat)
         times = np.arange(int(trajectory.duration * 200) + 1) / 200
         many = _per_call(lambda: trajectory.sample_many(times), max(5, repeat // 100))
-        check = per_call_seconds(lambda: check_motion(geometry, trajectory), 1, rounds)
-        with mock.patch("host.trajectory.check_trajectory", naive_check_trajectory):
-            before = per_call_seconds(lambda: check_motion(geometry, trajectory), 1, rounds)
+        check, before = paired_per_call_seconds(lambda: check_motion(geometry, trajectory),
+                                                lambda: _check_motion_before(geometry, trajectory), 1, rounds)
         print(f"{name:<26} {trajectory.duration:>6.2f} s {one * 1e6:>13.1f} {many * 1e3:>16.2f} ms "
               f"{check * 1e3:>10.1f} ms {before * 1e3:>6.1f} ms {before / check:>6.1f}x")

@@ -17,6 +17,20 @@ def per_call_seconds(function: Callable[[], object], calls: int, repeats: int = 
     return best
 
 
+def paired_per_call_seconds(first: Callable[[], object], second: Callable[[], object], calls: int,
+                            repeats: int = 9) -> tuple[float, float]:
+    """per_call_seconds of two functions in alternating rounds, so that both meet the same
+    load from other jobs: best mean seconds per call of each, (first, second)."""
+    best = [float("inf"), float("inf")]
+    for _ in range(repeats):
+        for slot, function in enumerate((first, second)):
+            started = time.perf_counter()
+            for _ in range(calls):
+                function()
+            best[slot] = min(best[slot], (time.perf_counter() - started) / calls)
+    return best[0], best[1]
+
+
 def print_table(title: str, header: tuple[str, ...], rows: list[tuple]) -> None:
     """A plain aligned text table."""
     cells = [tuple(str(c) for c in header)] + [tuple(str(c) for c in row) for row in rows]
