@@ -44,6 +44,10 @@ class Reach:
     def __str__(self) -> str:
         return "reachable" if self.reachable else "; ".join(map(str, self.violations))
 
+    def to_dict(self) -> dict:
+        """Plain values for strict JSON."""
+        return {"reachable": self.reachable, "violations": [v.to_dict() for v in self.violations]}
+
 
 def view_margins(geometry: Geometry, poses: np.ndarray, cameras) -> tuple[np.ndarray, np.ndarray]:
     """For (N, 6) poses (home convention), per camera and marker: whether the camera sees the
@@ -102,6 +106,10 @@ class Travel:
     distance: float
     stop: Violation | None
 
+    def to_dict(self) -> dict:
+        """Plain values for strict JSON."""
+        return {"distance": self.distance, "stop": None if self.stop is None else self.stop.to_dict()}
+
 
 @dataclass(frozen=True)
 class AxisLimits:
@@ -119,6 +127,11 @@ class AxisLimits:
     @property
     def high(self) -> float:
         return self.start + self.positive.distance
+
+    def to_dict(self) -> dict:
+        """Plain values for strict JSON."""
+        return {"axis": self.axis, "start": self.start, "low": self.low, "high": self.high,
+                "negative": self.negative.to_dict(), "positive": self.positive.to_dict()}
 
 
 def limits(

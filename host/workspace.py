@@ -57,9 +57,12 @@ class Violation:
         return self.bound - self.value if self.limit in _LOWER_BOUNDS else self.value - self.bound
 
     def to_dict(self) -> dict:
-        """Plain values for JSON."""
+        """Plain values for strict JSON (a number that is not finite becomes None)."""
+        def number(value: float) -> float | None:
+            return float(value) if math.isfinite(value) else None
+
         return {"limit": self.limit, "leg": self.leg, "marker": self.marker, "camera": self.camera,
-                "value": self.value, "bound": self.bound, "excess": self.excess}
+                "value": number(self.value), "bound": number(self.bound), "excess": number(self.excess)}
 
     def __str__(self) -> str:
         who = f"leg {self.leg} " if self.leg is not None else ""

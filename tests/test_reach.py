@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -56,6 +57,15 @@ def test_a_marker_leaving_the_view_names_marker_camera_and_pixels(paper_geometry
 def test_a_marker_turned_away_from_a_camera(paper_geometry):
     flipped = view_violations(paper_geometry, np.array([0, 0, 0, math.pi, 0, 0]), CAMERAS)
     assert flipped and {v.limit for v in flipped} == {"marker_facing"}
+
+
+def test_answers_are_strict_json(paper_geometry):
+    flipped = reachable(paper_geometry, [0, 0, 0, math.pi, 0, 0], cameras=CAMERAS)
+    data = json.loads(json.dumps(flipped.to_dict(), allow_nan=False))
+    assert data["reachable"] is False and data["violations"][0]["limit"]
+    travel = json.loads(json.dumps(limits(paper_geometry, "z", np.zeros(6)).to_dict(), allow_nan=False))
+    assert travel["axis"] == "z" and travel["positive"]["stop"]["limit"] == "leg_length_max"
+    assert travel["high"] == pytest.approx(travel["positive"]["distance"])
 
 
 def test_z_travel_matches_the_leg_lengths_by_hand(paper_geometry):
