@@ -12,7 +12,8 @@ from calibration.commands import COMMANDS
 from common.cli import run_cli
 
 DESCRIPTION = ("Calibration of a Stewart platform: stereo cameras (stereo), cameras to the base frame (register), "
-               "data collection on the rig (collect) and the 42 kinematic parameters (geometry).")
+               "data collection on the rig (collect), the 42 kinematic parameters (geometry), and cameras and geometry in one "
+               "joint fit (bundle).")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -212,13 +212,19 @@ def _solve(nominal: Geometry, data: CalibrationData, loss: str, scale: float, st
     return result
 
 
+def robust_scale(residuals: np.ndarray, floor: float) -> float:
+    """Soft-L1 loss scale: ROBUST_SCALE_SIGMAS robust standard deviations (1.4826 x the median
+    absolute deviation) of a plain fit's residuals, at least `floor` (their units)."""
+    spread = residuals - np.median(residuals)
+    return max(ROBUST_SCALE_SIGMAS * 1.4826 * float(np.median(np.abs(spread))), floor)
+
+
 def _fit_vector(nominal: Geometry, data: CalibrationData, robust: bool) -> tuple[np.ndarray, float, int]:
     """Best 42-vector, the robust scale used (m; 0 for a plain fit) and the outlier count."""
     plain = _solve(nominal, data, "linear", 1.0, pack(nominal))
     if not robust:
         return plain.x, 0.0, 0
-    spread = plain.fun - np.median(plain.fun)
-    scale = max(ROBUST_SCALE_SIGMAS * 1.4826 * float(np.median(np.abs(spread))), 1e-7)
+    scale = robust_scale(plain.fun, 1e-7)
     result = _solve(nominal, data, "soft_l1", scale, plain.x)
     return result.x, scale, int(np.sum(np.abs(result.fun) > 3 * scale))
 

@@ -32,9 +32,10 @@ def read_text(path: str | os.PathLike) -> str:
         raise InputError(f"{path}: cannot read: {exc}") from None
 
 
-def parse_csv_table(text: str, source: str, columns: tuple[str, ...]) -> np.ndarray:
-    """A CSV with a header naming at least `columns` -> (N, len(columns)) finite floats;
-    InputError '<source>: line N: <column>: ...' on any fault. Extra columns are ignored."""
+def parse_csv_table(text: str, source: str, columns: tuple[str, ...], nan_columns: frozenset = frozenset()) -> np.ndarray:
+    """A CSV with a header naming at least `columns` -> (N, len(columns)) finite floats (`nan`
+    allowed, and only, in the columns named in `nan_columns`); InputError '<source>: line N:
+    <column>: ...' on any fault. Extra columns are ignored."""
     rows = list(csv.reader(io.StringIO(text)))
     while rows and not any(cell.strip() for cell in rows[-1]):
         rows.pop()
@@ -54,7 +55,7 @@ def parse_csv_table(text: str, source: str, columns: tuple[str, ...]) -> np.ndar
             continue
         if len(row) != len(header):
             raise InputError(f"{source}: line {line}: expected {len(header)} fields, got {len(row)}")
-        values.append([_number(row[i], line, name, source) for i, name in zip(index, columns)])
+        values.append([_number(row[i], line, name, source, name in nan_columns) for i, name in zip(index, columns)])
     if not values:
         raise InputError(f"{source}: no data rows after the header")
     return np.array(values, dtype=float)
@@ -65,11 +66,13 @@ def read_csv_table(path: str | os.PathLike, columns: tuple[str, ...]) -> np.ndar
     return parse_csv_table(read_text(path), str(path), columns)
 
 
-def _number(cell: str, line: int, column: str, source: str) -> float:
+def _number(cell: str, line: int, column: str, source: str, nan_ok: bool = False) -> float:
     try:
         value = float(cell)
     except ValueError:
         raise InputError(f"{source}: line {line}: {column}: not a number: {cell.strip()!r}") from None
+    if nan_ok and math.isnan(value):
+        return value
     if not math.isfinite(value):
         raise InputError(f"{source}: line {line}: {column}: must be finite, got {cell.strip()!r}")
     return value

@@ -17,8 +17,14 @@ import numpy as np
 from firmware_sim import FirmwareRuntime
 from host.geometry import Geometry
 from host.kinematics import forward_kinematics
+from host.vision.cameras import Camera, StereoCameras
 
 MANUFACTURING_ERROR = 0.002  # m, largest error per joint coordinate and per leg zero
+#: What a board calibration good by the usual standard leaves, largest error of each kind:
+BOARD_PRINCIPAL_ERROR = 0.5  # px, on cx and cy
+BOARD_ROTATION_ERROR = 0.2e-3  # rad, each camera's rotation (about its centre)
+BOARD_FOCAL_ERROR = 1e-3  # relative, on fx and fy
+BOARD_BASELINE_ERROR = 1e-4  # m, the right camera along the baseline
 _channels = itertools.count()
 
 
@@ -33,6 +39,31 @@ def perturbed_geometry(nominal: Geometry, seed: int, error: float = MANUFACTURIN
         leg_length_at_zero=nominal.leg_length_at_zero + rng.uniform(-error, error, 6),
         source=f"{nominal.source} + {error * 1e3:g} mm errors (seed {seed})",
     )
+
+
+def perturbed_cameras(cameras: StereoCameras, seed: int, principal: float = BOARD_PRINCIPAL_ERROR,
+                      rotation: float = BOARD_ROTATION_ERROR, focal: float = BOARD_FOCAL_ERROR,
+                      baseline: float = BOARD_BASELINE_ERROR) -> StereoCameras:
+    """`cameras` with seeded errors of a good board calibration, each a uniform draw within ±
+    its bound: cx, cy (px), fx, fy (relative), each camera turned about its optical centre by
+    an angle (rad) about a random axis, the right camera moved along the baseline (m).
+    Distortion is left as it is."""
+    import cv2
+
+    rng = np.random.default_rng([seed, 17])
+    along = (cameras.right.centre - cameras.left.centre) / cameras.baseline
+    moved = []
+    for index, camera in enumerate(cameras.views):
+        K = camera.K.copy()
+        K[0, 0] *= 1 + rng.uniform(-focal, focal)
+        K[1, 1] *= 1 + rng.uniform(-focal, focal)
+        K[:2, 2] += rng.uniform(-principal, principal, 2)
+        axis = rng.normal(size=3)
+        turn = cv2.Rodrigues(axis / np.linalg.norm(axis) * rng.uniform(-rotation, rotation))[0]
+        centre = camera.centre + (along * rng.uniform(-baseline, baseline) if index == 1 else 0.0)
+        R = turn @ camera.R
+        moved.append(Camera(camera.name, K, camera.dist, R, -R @ centre, camera.image_size))
+    return StereoCameras(*moved, source=f"{cameras.source} + board-calibration errors (seed {seed})")
 
 
 class PoseFromExtensions:

@@ -36,12 +36,21 @@ def marker_outlines(geometry: Geometry, pose, count: int = OUTLINE_POINTS) -> tu
     """(centres (N, 3), outlines (N, count, 3), normals (N, 3)) of the markers in the base frame
     at `pose` (relative to home)."""
     transform = pose_to_transform(pose, geometry.home_height)
-    rotation, origin = transform[:3, :3], transform[:3, 3]
-    centres = geometry.markers @ rotation.T + origin
-    ring = unit_circle(count) * geometry.marker_radius
-    ring_base = ring @ rotation[:, :2].T  # (count, 3) offsets in the platform's XY plane
-    outlines = centres[:, None, :] + ring_base[None, :, :]
-    normals = np.repeat(rotation[:, 2][None, :], len(centres), axis=0)
+    centres, outlines, normals = circle_outlines(geometry.markers, geometry.marker_radius, transform[None, :3, :3],
+                                                 transform[None, :3, 3], count)
+    return centres[0], outlines[0], normals[0]
+
+
+def circle_outlines(markers: np.ndarray, radius: float, rotations: np.ndarray, origins: np.ndarray,
+                    count: int = OUTLINE_POINTS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Batched marker_outlines for K platform placements: markers (N, 3) in the platform frame
+    (m), rotations (K, 3, 3) and origins (K, 3) platform -> base; returns centres (K, N, 3),
+    outlines (K, N, count, 3) and normals (K, N, 3) in the base frame (m)."""
+    centres = np.einsum("kij,nj->kni", rotations, markers) + origins[:, None, :]
+    ring = unit_circle(count) * radius
+    ring_base = np.einsum("kij,vj->kvi", rotations[:, :, :2], ring)  # (K, count, 3) in the platform's XY plane
+    outlines = centres[:, :, None, :] + ring_base[:, None, :, :]
+    normals = np.repeat(rotations[:, None, :, 2], len(markers), axis=1)
     return centres, outlines, normals
 
 
