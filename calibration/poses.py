@@ -16,6 +16,15 @@ calibration.geometry_fit), i.e. the volume of information about the parameters. 
   geometry is a few mm off the nominal one.
 The chosen poses are finally ordered by a nearest-neighbour tour from home, so the rig
 travels little between them.
+
+For `stewart-calib bundle` (design "bundle") the information is that of the joint fit
+(calibration.bundle): the 42 geometry parameters (less the base-frame gauge), the cameras'
+free intrinsics and their placement, with each pose's own 6 unknowns eliminated (the Schur
+complement of its 12 image and 6 leg residuals), so a pose is worth what it adds about the
+shared parameters once it has been located. Lens parameters are told apart by where the
+markers fall in the images, so this design also spreads the markers' images over as much of
+each image as the workspace allows; on the paper's rig that is about a fifth of it
+(image_coverage), and the distortion outside it is left to the board calibration.
 """
 
 from __future__ import annotations
@@ -91,6 +100,60 @@ def d_optimal_selection(geometry: Geometry, candidates: np.ndarray, count: int) 
     return np.array(chosen)
 
 
+#: The pose designs: D-optimal for the 42 geometry parameters, or for the bundle fit.
+DESIGNS = ("geometry", "bundle")
+#: Outline vertices of the marker images in the bundle design's Jacobian (the eccentricity's
+#: derivative is a small part of it; the fit itself uses the full outline).
+DESIGN_OUTLINE_POINTS = 16
+#: Information per optimisation unit (calibration.bundle) that every parameter starts with.
+DESIGN_PRIOR = 1e-6
+
+
+def d_optimal_bundle_selection(geometry: Geometry, cameras, candidates: np.ndarray, count: int) -> np.ndarray:
+    """Indices of `count` candidates picked greedily to maximise log det of the bundle fit's
+    information about its shared parameters (each pick adds log det(I + F A^-1 F^T), F the
+    candidate's Jacobian with its own pose projected out)."""
+    from calibration.bundle import FULL, BundleProblem, BundleSettings, predicted_images
+    from calibration.dataset import BundleData
+    from host.kinematics import extensions_batch
+
+    data = BundleData(extensions_batch(geometry, candidates), candidates,
+                      predicted_images(geometry, cameras, candidates, DESIGN_OUTLINE_POINTS), "<pose design>")
+    problem = BundleProblem(geometry, cameras, data, BundleSettings(), FULL, outline=DESIGN_OUTLINE_POINTS)
+    shared, own = problem.pose_blocks(np.zeros(problem.E.shape[1]))
+    basis, _ = np.linalg.qr(own)
+    reduced = shared - basis @ (basis.transpose(0, 2, 1) @ shared)  # (C, rows, G): the pose located
+    inverse = np.eye(shared.shape[2]) / DESIGN_PRIOR
+    identity = np.eye(reduced.shape[1])
+    chosen: list[int] = []
+    available = np.ones(len(candidates), dtype=bool)
+    for _ in range(count):
+        gain = np.linalg.slogdet(identity + reduced @ inverse @ reduced.transpose(0, 2, 1))[1]
+        gain[~available] = -np.inf
+        best = int(np.argmax(gain))
+        chosen.append(best)
+        available[best] = False
+        f = reduced[best]
+        inverse = inverse - inverse @ f.T @ np.linalg.solve(identity + f @ inverse @ f.T, f @ inverse)
+    return np.array(chosen)
+
+
+def image_coverage(geometry: Geometry, cameras, poses: np.ndarray) -> tuple[float, float]:
+    """Share of each image (left, right) inside the convex hull of the markers' images over
+    `poses` (centres, px)."""
+    import cv2
+
+    from calibration.bundle import predicted_images
+
+    images = predicted_images(geometry, cameras, poses, DESIGN_OUTLINE_POINTS)
+    width, height = cameras.image_size
+    shares = []
+    for view in range(2):
+        points = images[:, view].reshape(-1, 2).astype(np.float32)
+        shares.append(float(cv2.contourArea(cv2.convexHull(points))) / (width * height))
+    return shares[0], shares[1]
+
+
 def nearest_neighbour_order(poses: np.ndarray, scale: float) -> np.ndarray:
     """Order poses into a short tour starting nearest home (angles weighted by `scale`, m/rad)."""
     weights = np.r_[np.ones(3), np.full(3, scale)]
@@ -104,11 +167,15 @@ def nearest_neighbour_order(poses: np.ndarray, scale: float) -> np.ndarray:
     return np.array(order).reshape(-1, 6)
 
 
-def plan_calibration_poses(geometry: Geometry, count: int = 40, seed: int = 0, where: PoseRange = PoseRange()) -> np.ndarray:
+def plan_calibration_poses(geometry: Geometry, count: int = 40, seed: int = 0, where: PoseRange = PoseRange(),
+                           design: str = "geometry", cameras=None) -> np.ndarray:
     """`count` (>= 30) well-conditioned calibration poses (count, 6), m and rad, relative to home,
-    each inside the workspace and in `where` (see the module docstring for the choice)."""
+    each inside the workspace and in `where` (see the module docstring for the choice);
+    design "bundle" needs the cameras (host.vision.cameras.StereoCameras, base frame)."""
     if count < MIN_PLANNED_POSES:
         raise InputError(f"--poses: need at least {MIN_PLANNED_POSES} calibration poses, got {count}")
+    if design not in DESIGNS or (design == "bundle" and cameras is None):
+        raise ValueError(f"design must be one of {DESIGNS} (bundle with cameras), got {design!r}")
     rng = np.random.default_rng(seed)
     candidates = candidate_poses(geometry, CANDIDATES_PER_POSE * count, rng, where)
     if len(candidates) < 2 * count:
@@ -116,7 +183,10 @@ def plan_calibration_poses(geometry: Geometry, count: int = 40, seed: int = 0, w
             f"{geometry.source}: only {len(candidates)} reachable candidate poses for {count} calibration poses; "
             "reduce the translation/tilt ranges, check the leg limits (and that the cameras see the platform)"
         )
-    picked = candidates[d_optimal_selection(geometry, candidates, count)]
+    if design == "bundle":
+        picked = candidates[d_optimal_bundle_selection(geometry, cameras, candidates, count)]
+    else:
+        picked = candidates[d_optimal_selection(geometry, candidates, count)]
     return nearest_neighbour_order(picked, characteristic_length(geometry))
 
 

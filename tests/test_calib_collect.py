@@ -5,17 +5,20 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from calibration.collect import (
-    COLLECT_COLUMNS,
+    collect_columns,
     completed_rows,
+    mean_image_points,
     read_collection,
     row,
     write_collection,
 )
+from calibration.dataset import image_columns, read_bundle_dataset
 from calibration.evaluate import open_loop_error
 from common.errors import InputError
 from harness.processes import run_module
@@ -27,12 +30,19 @@ NOMINAL = load_geometry(ROOT / "examples" / "paper-rig.yaml")
 FAST = ("--poses", "30", "--settle", "0.3", "--measure", "0.1")
 
 
+def _images(k: int) -> np.ndarray:
+    """(2, 3, 2) image points of pose k, marker 2 unseen in the right camera."""
+    points = 100.0 + k + np.arange(12.0).reshape(2, 3, 2)
+    points[1, 1] = np.nan
+    return points
+
+
 def test_completed_rows_follow_the_plan_and_reject_another_plan(tmp_path):
     plan = np.random.default_rng(0).uniform(-0.1, 0.1, (30, 6))
-    table = np.array([row(k, plan[k], np.zeros(6), plan[k], 5) for k in (7, 2, 11)])
-    write_collection(tmp_path / "D.csv", table)
-    again = read_collection(tmp_path / "D.csv")
-    assert list(again[:, COLLECT_COLUMNS.index("pose")]) == [2, 7, 11]  # written in plan order
+    table = np.array([row(k, plan[k], np.zeros(6), plan[k], 5, _images(k)) for k in (7, 2, 11)])
+    write_collection(tmp_path / "D.csv", table, 3)
+    again = read_collection(tmp_path / "D.csv", 3)
+    assert list(again[:, collect_columns(3).index("pose")]) == [2, 7, 11]  # written in plan order
     assert list(completed_rows(plan, again, "D.csv")) == [2, 7, 11]
     other = plan.copy()
     other[7, 0] += 1e-6
@@ -40,7 +50,27 @@ def test_completed_rows_follow_the_plan_and_reject_another_plan(tmp_path):
         completed_rows(other, again, "D.csv")
     with pytest.raises(InputError, match="appears twice"):
         completed_rows(plan, np.vstack((again, again[:1])), "D.csv")
-    assert read_collection(tmp_path / "missing.csv") is None
+    assert read_collection(tmp_path / "missing.csv", 3) is None
+
+
+def test_collection_file_writes_counts_as_integers_and_unseen_markers_as_nan(tmp_path):
+    plan = np.random.default_rng(1).uniform(-0.1, 0.1, (30, 6))
+    write_collection(tmp_path / "D.csv", np.array([row(4, plan[4], np.zeros(6), plan[4], 25, _images(4))]), 3)
+    header, line = (tmp_path / "D.csv").read_text().splitlines()
+    cells = dict(zip(header.split(","), line.split(",")))
+    assert cells["pose"] == "4" and cells["measurements"] == "25"
+    assert cells["m2_right_u"] == cells["m2_right_v"] == "nan" and float(cells["m1_left_u"]) == 104.0
+    assert header.split(",")[-12:] == list(image_columns(3))
+    data = read_bundle_dataset(tmp_path / "D.csv", 3, (768, 576))  # what `bundle` reads
+    assert np.array_equal(data.image_points[0], _images(4), equal_nan=True)
+
+
+def test_image_points_are_averaged_per_marker_over_the_frames_that_found_it():
+    first, second = _images(0), _images(2)
+    second[0, 0] = np.nan  # marker 1 lost in the left image of the second frame
+    mean = mean_image_points([SimpleNamespace(image_points=first), SimpleNamespace(image_points=second)], 3)
+    assert np.allclose(mean[0, 0], first[0, 0]) and np.allclose(mean[0, 2], first[0, 2] + 1.0)
+    assert np.all(np.isnan(mean[1, 1]))
 
 
 @pytest.fixture(scope="module")
@@ -57,6 +87,8 @@ def collected(tmp_path_factory):
 def test_collect_then_fit_cuts_the_open_loop_error_by_90_percent(collected, tmp_path):
     folder, truth, summary = collected
     assert summary == {"rows": 30, "collected": 30, "skipped": [], "out": str(folder / "D.csv")}
+    images = read_bundle_dataset(folder / "D.csv", 3, (768, 576)).image_points
+    assert np.isfinite(images).all()  # every marker seen in both images at every pose
     fitted_file = tmp_path / "fitted.yaml"
     fit = run_module("calibration", "geometry", "--nominal", "examples/paper-rig.yaml", "--data", str(folder / "D.csv"),
                     "--out", str(fitted_file), "--json")

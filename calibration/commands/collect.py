@@ -6,6 +6,7 @@ import sys
 
 from calibration.collect import collect, completed_rows, read_collection
 from calibration.poses import (
+    DESIGNS,
     MIN_PLANNED_POSES,
     PoseRange,
     markers_visible,
@@ -22,10 +23,11 @@ def register(sub) -> None:
     parser = sub.add_parser(
         NAME,
         help="drive the rig through calibration poses, record extensions and vision poses (D.csv)",
-        description="Plan a well-conditioned set of calibration poses (D-optimal for the 42 parameters, inside the "
-        "workspace, markers in view of both cameras), drive the rig to each one open-loop (every move checked "
+        description="Plan a well-conditioned set of calibration poses (D-optimal for the 42 parameters, or with "
+        "--design bundle for cameras and geometry together; inside the workspace, markers in view of both cameras), drive the rig to each one open-loop (every move checked "
         "against the workspace and leg speed limits first), let it settle, and record the extensions the legs "
-        "report and the pose the cameras measure (averaged) as one row of --out, rewritten atomically after "
+        "report, the pose the cameras measure and each marker's image centroid in each camera (averaged; nan where not "
+        "seen) as one row of --out, rewritten atomically after "
         "every pose. Run it again with the same plan to resume after an interruption. Any fault or "
         "SIGINT/SIGTERM stops the legs in a controlled way.",
     )
@@ -39,6 +41,9 @@ def register(sub) -> None:
     parser.add_argument("--translation", type=float, metavar="M", help="x, y range ± (m; default 0.35 x platform radius)")
     parser.add_argument("--lift", type=float, metavar="M", help="z range ± (m; default a quarter of the stroke)")
     parser.add_argument("--tilt", type=float, default=0.2, metavar="RAD", help="angle range ± (rad; default 0.2)")
+    parser.add_argument("--design", choices=DESIGNS, default="geometry",
+                        help="what the poses are chosen to determine: the 42 geometry parameters (default, for "
+                        "`geometry`) or cameras and geometry together (for `bundle`; spreads the markers over the images)")
     parser.add_argument("--plan-only", action="store_true", help="print the planned poses (CSV) and move nothing")
     parser.add_argument("--json", action="store_true", help='print {"rows": n, "collected": n, "skipped": [...], "out": D.csv}')
     parser.set_defaults(handler=handle)
@@ -57,14 +62,14 @@ def handle(args) -> int:
     cameras = load_cameras(args.cameras)
     settings = visit_settings(args)
     where = PoseRange(args.translation, args.lift, args.tilt, accept=markers_visible(geometry, cameras))
-    plan = plan_calibration_poses(geometry, args.poses, args.seed, where)
+    plan = plan_calibration_poses(geometry, args.poses, args.seed, where, args.design, cameras)
     if args.plan_only:
         from calibration.dataset import format_table
         from host.kinematics import POSE_AXES
 
         sys.stdout.write(format_table(POSE_AXES, plan))
         return 0
-    existing = read_collection(args.out)
+    existing = read_collection(args.out, len(geometry.markers))
     done = completed_rows(plan, existing, args.out)
     if len(done):
         _log(f"resuming {args.out}: {len(done)} of {len(plan)} poses already recorded")

@@ -182,8 +182,8 @@ class ProcessVision:
             except queue.Empty:
                 return found
             if kind == "pose":
-                timestamp, pose = payload
-                found.append(SimpleNamespace(timestamp=timestamp, pose=np.array(pose)))
+                timestamp, pose, image_points = payload
+                found.append(SimpleNamespace(timestamp=timestamp, pose=np.array(pose), image_points=np.array(image_points)))
             else:
                 self.failures += 1
                 self.last_failure = payload
@@ -225,7 +225,7 @@ def _vision_process(camera, geometry_path, cameras_path, min_period, extensions,
             try:
                 frame = source.read()
                 measurement = meter.measure(frame.left, frame.right, frame.timestamp)
-                results.put(("pose", (measurement.timestamp, measurement.pose.tolist())))
+                results.put(("pose", (measurement.timestamp, measurement.pose.tolist(), measurement.image_points.tolist())))
             except EndOfFrames as exc:
                 results.put(("failure", str(exc)))
                 return
