@@ -44,6 +44,7 @@ from scipy.optimize import least_squares
 from calibration import baseframe
 from calibration.dataset import VIEWS, BundleData, CalibrationData
 from calibration.geometry_fit import (
+    DEFAULT_HOLDOUT,
     check_plausible,
     holdout_split,
     pack,
@@ -66,11 +67,11 @@ LENGTH_UNIT = 1e-3  # m
 ANGLE_UNIT = 1e-3  # rad
 DEFAULT_IMAGE_NOISE = 0.05  # px, per image coordinate of an averaged marker centroid
 DEFAULT_ENCODER_NOISE = 1e-6  # m, per extension
-DEFAULT_HOLDOUT = 0.2
 #: The fewest poses accepted (enough to fit, and to hold some out).
 MIN_POSES = 12
-#: Largest condition number of the column-normalised, noise-weighted Jacobian at the start.
-MAX_CONDITION = 1e8
+#: Largest condition number of the column-normalised, noise-weighted Jacobian at the start
+#: (a healthy 40-pose set: 3e4; no rotation: 3e7, the finite differences' floor).
+MAX_CONDITION = 1e6
 #: An observed marker image this far (px) from where the starting model puts it is refused
 #: (a marker named wrongly, a cameras file of another rig).
 PLAUSIBLE_PIXELS = 20.0
@@ -397,7 +398,7 @@ def check_images_plausible(geometry: Geometry, cameras: StereoCameras, data: Bun
 def _solve(problem: BundleProblem, loss: str, scale: float, start: np.ndarray):
     try:
         result = least_squares(problem.residuals, start, jac=problem.jacobian, method="trf", tr_solver="exact",
-                               loss=loss, f_scale=scale, x_scale="jac", xtol=1e-10, ftol=1e-12, gtol=1e-10,
+                               loss=loss, f_scale=scale, x_scale="jac", xtol=1e-10, ftol=1e-9, gtol=1e-10,
                                max_nfev=problem.settings.max_iterations)
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise JobError(f"{problem.data.source}: bundle fit failed: {exc}") from None

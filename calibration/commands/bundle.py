@@ -12,13 +12,13 @@ import numpy as np
 from calibration.bundle import (
     DEFAULT_ENCODER_NOISE,
     DEFAULT_FREE_INTRINSICS,
-    DEFAULT_HOLDOUT,
     DEFAULT_IMAGE_NOISE,
     BundleFit,
     BundleSettings,
     describe,
     fit_bundle,
 )
+from calibration.commands.geometry import add_fit_arguments
 from calibration.dataset import read_bundle_dataset
 from common.cli import print_json
 from common.errors import InputError, JobError
@@ -57,11 +57,7 @@ def register(sub) -> None:
                         help=f"standard deviation of a marker image coordinate (px, default {DEFAULT_IMAGE_NOISE:g})")
     parser.add_argument("--encoder-noise", type=float, default=DEFAULT_ENCODER_NOISE, metavar="M",
                         help=f"standard deviation of an encoder's extension (m, default {DEFAULT_ENCODER_NOISE:g})")
-    parser.add_argument("--robust", action="store_true",
-                        help="soft-L1 loss (scale from the residuals' median absolute deviation) against outliers")
-    parser.add_argument("--holdout", type=float, default=DEFAULT_HOLDOUT, metavar="F",
-                        help=f"fraction of poses held out for validation (default {DEFAULT_HOLDOUT}; 0: none)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the hold-out split (default 0)")
+    add_fit_arguments(parser, "poses")
     parser.add_argument("--json", action="store_true",
                         help='print {"rms_px_before": px, "rms_px_after": px, "parameters": n, "rms_holdout_px_after": px, '
                         '"condition_number": c, ...} (std in SI units)')

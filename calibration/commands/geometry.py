@@ -34,15 +34,20 @@ def register(sub) -> None:
     parser.add_argument("--data", required=True, metavar="D.csv",
                         help="calibration data: header s1..s6,x,y,z,alpha,beta,theta (m, rad)")
     parser.add_argument("--out", required=True, metavar="G2", help="fitted geometry file to write (same schema)")
-    parser.add_argument("--robust", action="store_true",
-                        help="soft-L1 loss (scale from the residuals' median absolute deviation) against outliers")
-    parser.add_argument("--holdout", type=float, default=DEFAULT_HOLDOUT, metavar="F",
-                        help=f"fraction of rows held out for validation (default {DEFAULT_HOLDOUT}; 0: none)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the hold-out split (default 0)")
+    add_fit_arguments(parser, "rows")
     parser.add_argument("--json", action="store_true",
                         help='print {"rms_before": m, "rms_after": m, "parameters": 42, ...} '
                         "(leg-extension residual RMS in metres; also hold-out RMS, condition number, std)")
     parser.set_defaults(handler=handle)
+
+
+def add_fit_arguments(parser, rows: str) -> None:
+    """--robust, --holdout and --seed, shared by the fitting commands (`rows`: what is held out)."""
+    parser.add_argument("--robust", action="store_true",
+                        help="soft-L1 loss (scale from the residuals' median absolute deviation) against outliers")
+    parser.add_argument("--holdout", type=float, default=DEFAULT_HOLDOUT, metavar="F",
+                        help=f"fraction of {rows} held out for validation (default {DEFAULT_HOLDOUT}; 0: none)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the hold-out split (default 0)")
 
 
 def handle(args) -> int:
