@@ -1,6 +1,7 @@
-"""Calibration accuracy and speed: the 42-parameter fit from noisy poses, stereo calibration
-on rendered board views, camera registration, and end to end in simulation (collect -> fit ->
-open-loop error of the sim).
+"""Calibration accuracy and speed: the 42-parameter fit from noisy poses, the bundle fit of
+cameras and geometry from marker images and encoders, stereo calibration on rendered board
+views, camera registration, and end to end in simulation (collect -> fit -> open-loop error of
+the sim).
 
 Goals (issue 7): stereo RMS <= 0.3 px on clean rendered views; from 40 poses with 0.05 mm /
 0.1 mrad pose noise, predicted leg extensions within 0.05 mm RMS of the truth on fresh poses
@@ -25,9 +26,11 @@ from calibration.evaluate import (
     open_loop_error,
     prediction_rms,
     rotation_error_deg,
+    vision_errors,
 )
+from calibration.bundle import BundleSettings, fit_bundle
 from calibration.geometry_fit import fit_geometry
-from calibration.poses import candidate_poses, plan_calibration_poses
+from calibration.poses import PoseRange, candidate_poses, image_coverage, markers_visible, plan_calibration_poses
 from calibration.register import (
     fit_registration,
     marker_correspondences,
@@ -36,11 +39,11 @@ from calibration.register import (
 )
 from calibration.render import RenderNoise, default_stereo_pair, render_stereo_views
 from calibration.stereo import calibrate_stereo
-from calibration.synthetic import synthetic_dataset
+from calibration.synthetic import synthetic_bundle_dataset, synthetic_dataset
 from host.geometry import load_geometry, save_geometry
 from host.kinematics import extensions, forward_kinematics
 from host.sim.render import StereoRenderer
-from host.sim.rig import perturbed_geometry
+from host.sim.rig import perturbed_cameras, perturbed_geometry
 from host.vision.cameras import load_cameras
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -82,6 +85,43 @@ def geometry_fit(quick: bool) -> None:
         "prediction <= 0.05 mm RMS at 40 poses",
         ("poses", "plan", "fresh fit [mm] median", "max", "fresh nominal [mm]", "rms_after [mm]", "held-out [mm]",
          "condition", "fit [ms]"),
+        rows,
+    )
+
+
+def bundle_fit(quick: bool) -> None:
+    """The bundle fit on seeded rigs (+-2 mm joints, board-calibration camera errors), 40
+    poses, 0.05 px image and 1 um encoder noise: its figures, its time, and what it does for
+    the loop on 100 fresh poses (measured from the images alone) against the board-calibrated
+    cameras with the nominal geometry."""
+    seeds = range(1 if quick else 3)
+    where = PoseRange(accept=markers_visible(NOMINAL, CAMERAS))
+    rows = []
+    for design in ("geometry",) if quick else ("geometry", "bundle"):
+        for seed in seeds:
+            truth, true_cameras = perturbed_geometry(NOMINAL, seed), perturbed_cameras(CAMERAS, seed)
+            poses = plan_calibration_poses(NOMINAL, 40, seed, where, design, CAMERAS)
+            data = synthetic_bundle_dataset(truth, true_cameras, poses, seed)
+            started = time.perf_counter()
+            fit = fit_bundle(NOMINAL, CAMERAS, data, BundleSettings(seed=seed))
+            seconds = time.perf_counter() - started
+            fresh = candidate_poses(NOMINAL, 100, np.random.default_rng([seed, 5]), where)
+            legs_before, pose_before = vision_errors(NOMINAL, CAMERAS, truth, true_cameras, fresh)
+            legs_after, pose_after = vision_errors(fit.geometry, fit.cameras, truth, true_cameras, fresh)
+            pose_std = np.median(np.array(fit.std["poses"]), axis=0)
+            rows.append((design, seed, f"{seconds:.1f}", f"{fit.rms_px_before:.3f}", f"{fit.rms_px_after:.4f}",
+                         f"{fit.holdout_rms_px_after:.4f}", f"{fit.identifiability.condition_number:.2g}",
+                         f"{min(image_coverage(NOMINAL, CAMERAS, poses)) * 100:.0f}",
+                         f"{legs_before * 1e3:.3f} -> {legs_after * 1e3:.3f}",
+                         f"{np.max(pose_before[:3]) * 1e3:.2f} -> {np.max(pose_after[:3]) * 1e3:.2f}",
+                         f"{np.max(pose_before[3:]) * 1e3:.2f} -> {np.max(pose_after[3:]) * 1e3:.2f}",
+                         f"{np.max(pose_std[:3]) * 1e3:.2f} / {np.max(pose_std[3:]) * 1e3:.2f}"))
+    print_table(
+        "bundle fit, 40 poses, seeded rigs (+-2 mm joints; cameras: pp 0.5 px, 0.2 mrad, focal 0.1 %, baseline 0.1 mm), "
+        "noise 0.05 px / 1 um; loop figures on 100 fresh poses measured from the images alone, board-calibrated "
+        "cameras + nominal geometry -> fitted; goal: fit < 60 s",
+        ("design", "seed", "fit [s]", "rms before [px]", "rms after [px]", "held-out [px]", "condition", "coverage [%]",
+         "legs [mm RMS]", "pose xyz [mm RMS, worst axis]", "angles [mrad]", "pose std in frame [mm / mrad]"),
         rows,
     )
 
@@ -171,6 +211,8 @@ def end_to_end(quick: bool) -> None:
 
 def run(quick: bool) -> None:
     geometry_fit(quick)
+    print()
+    bundle_fit(quick)
     print()
     stereo(quick)
     print()

@@ -1,6 +1,7 @@
 """Figures of merit for calibration results against a known truth (simulation, tests,
 benchmarks): prediction error of a fitted geometry, the sim's open-loop error, lens-model
-differences, and the cameras as `stereo` leaves them (before `register`)."""
+differences, the cameras as `stereo` leaves them (before `register`), and what a (geometry,
+cameras) pair does for the vision loop."""
 
 from __future__ import annotations
 
@@ -68,3 +69,22 @@ def in_left_camera_frame(cameras: StereoCameras) -> StereoCameras:
 def rotation_error_deg(a: np.ndarray, b: np.ndarray) -> float:
     """Angle (deg) of the rotation a b^T."""
     return float(np.degrees(np.linalg.norm(cv2.Rodrigues(np.asarray(a) @ np.asarray(b).T)[0])))
+
+
+def vision_errors(geometry: Geometry, cameras: StereoCameras, truth: Geometry, true_cameras: StereoCameras,
+                  poses: np.ndarray) -> tuple[float, np.ndarray]:
+    """What a model (geometry, cameras) does for the loop at true poses (K, 6) of the rig
+    (truth, true_cameras): each pose measured from its noise-free marker images alone with the
+    model's cameras, then (RMS m of the extensions the model commands there minus those the
+    true rig needs, RMS (6,) m/rad of the measured minus the true pose, both poses in the
+    base-frame convention of calibration.baseframe)."""
+    from calibration.baseframe import express
+    from calibration.bundle import BundleSettings, fit_poses
+    from calibration.synthetic import synthetic_bundle_dataset
+
+    images = synthetic_bundle_dataset(truth, true_cameras, poses, 0, image_noise=1e-9, encoder_noise=1e-12)
+    model = express(geometry, cameras)
+    measured, _ = fit_poses(model[0], model[1], images, BundleSettings(encoder_noise=1.0))  # legs carry no weight
+    _, _, true_poses = express(truth, true_cameras, poses)
+    legs = float(np.sqrt(np.mean((extensions_batch(model[0], measured) - extensions_batch(truth, poses)) ** 2)))
+    return legs, np.sqrt(np.mean((measured - true_poses) ** 2, axis=0))

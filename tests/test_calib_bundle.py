@@ -14,15 +14,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from calibration import baseframe
-from calibration.bundle import FULL, BundleProblem, BundleSettings, fit_bundle, fit_poses
+from calibration.bundle import FULL, BundleProblem, BundleSettings, fit_bundle
 from calibration.dataset import BundleData, write_dataset
+from calibration.evaluate import vision_errors
 from calibration.geometry_fit import pack
 from calibration.poses import PoseRange, candidate_poses, markers_visible, plan_calibration_poses
 from calibration.synthetic import IMAGE_NOISE, synthetic_bundle_dataset
 from common.errors import InputError
 from harness.processes import run_module
 from host.geometry import load_geometry
-from host.kinematics import extensions_batch, pose_to_transform, transform_to_pose
+from host.kinematics import pose_to_transform, transform_to_pose
 from host.sim.rig import perturbed_cameras, perturbed_geometry
 from host.vision.cameras import Camera, StereoCameras, load_cameras
 
@@ -81,12 +82,8 @@ def test_fit_recovers_the_true_cameras_and_geometry_in_the_convention(seeded_fit
 
 
 def _loop_error(geometry, cameras, truth, true_cameras) -> float:
-    """What the loop needs (m RMS): the extensions a model commands for the pose its cameras
-    measure (from the images alone) minus those the true rig needs there, over fresh poses."""
-    fresh = candidate_poses(NOMINAL, 60, np.random.default_rng(8), WHERE)
-    images = synthetic_bundle_dataset(truth, true_cameras, fresh, 8, image_noise=1e-9, encoder_noise=1e-12)
-    measured, _ = fit_poses(geometry, cameras, images, BundleSettings(encoder_noise=1.0))
-    return float(np.sqrt(np.mean((extensions_batch(geometry, measured) - extensions_batch(truth, fresh)) ** 2)))
+    """Extension RMS (m) a model commands for the poses its cameras measure, over fresh poses."""
+    return vision_errors(geometry, cameras, truth, true_cameras, candidate_poses(NOMINAL, 60, np.random.default_rng(8), WHERE))[0]
 
 
 def test_degenerate_data_is_refused_naming_the_parameters():
