@@ -426,8 +426,11 @@ def fit_poses(geometry: Geometry, cameras: StereoCameras, data: BundleData, sett
     """(poses (K, 6), image residuals (observed points,) px): each pose fitted to its own images
     and extensions with the cameras and geometry held."""
     problem = BundleProblem(geometry, cameras, data, settings, ("poses",))
-    result = _solve(problem, "soft_l1" if settings.robust else "linear", robust_scale(problem.residuals(
-        np.zeros(problem.E.shape[1])), 1.0) if settings.robust else 1.0, np.zeros(problem.E.shape[1]))
+    start = np.zeros(problem.E.shape[1])
+    if settings.robust:
+        result = _solve(problem, "soft_l1", robust_scale(problem.residuals(start), 1.0), start)
+    else:
+        result = _solve(problem, "linear", 1.0, start)
     images, _ = problem.parts(result.x)
     return problem.scene(result.x)[2], images
 
