@@ -20,6 +20,7 @@ import threading
 from common.canbus import close_bus, open_bus, prepare_realtime
 from common.errors import InputError, JobError, StewartError
 from firmware_sim.config import default_config, load_firmware_config
+from firmware_sim.record import StepRecorder
 from firmware_sim.runtime import FirmwareRuntime
 from protocol.frames import NODE_IDS
 
@@ -57,6 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--config", metavar="FILE", help="YAML overriding firmware_sim/defaults.yaml")
     parser.add_argument("--seed", type=int, default=0, help="seed of encoder noise and fault injection")
     parser.add_argument("--quiet", action="store_true", help="log faults only, not state changes")
+    parser.add_argument("--record", metavar="FILE.npz", help="record every node's every control step (clock, bus "
+                        "time, state, setpoint, true extension, buffer lead) and write it on exit")
     return parser
 
 
@@ -74,13 +77,18 @@ def run(args: argparse.Namespace) -> int:
         logging.getLogger("firmware_sim").info("firmware_sim: no real-time scheduling (not permitted); "
                                                "a loaded machine may delay the 1 kHz loop")
     try:
+        recorder = StepRecorder(nodes) if args.record else None
         runtime = FirmwareRuntime(bus, node_ids=nodes, clock="lockstep" if args.lockstep else "realtime",
-                                  config=config, seed=args.seed)
-        with runtime:
-            while not stop.wait(0.2):
-                if runtime.bus_failed.is_set():
-                    raise JobError(f"CAN bus lost: {args.can or 'default channel'}")
-        logging.getLogger("firmware_sim").info("firmware_sim: stopped by signal")
+                                  config=config, seed=args.seed, recorder=recorder)
+        try:
+            with runtime:
+                while not stop.wait(0.2):
+                    if runtime.bus_failed.is_set():
+                        raise JobError(f"CAN bus lost: {args.can or 'default channel'}")
+            logging.getLogger("firmware_sim").info("firmware_sim: stopped by signal")
+        finally:
+            if recorder is not None:
+                recorder.save(args.record)
     finally:
         close_bus(bus)
     return 0

@@ -57,7 +57,8 @@ class FirmwareRuntime:
 
     def __init__(self, bus: can.BusABC, node_ids: Iterable[int] = NODE_IDS, clock: str = "lockstep",
                  config: FirmwareConfig | None = None, seed: int = 0,
-                 initial_extensions: Sequence[float] | Mapping[int, float] | None = None, codec=None):
+                 initial_extensions: Sequence[float] | Mapping[int, float] | None = None, codec=None,
+                 recorder=None):
         if clock not in CLOCKS:
             raise ValueError(f"clock must be one of {', '.join(CLOCKS)}, got {clock!r}")
         node_ids = tuple(node_ids)
@@ -77,6 +78,7 @@ class FirmwareRuntime:
             n: LinkNode(n, self.config, codec=self.codec, send=self._send, lock=self.lock, seed=seed,
                         initial_extension=starts[n]) for n in node_ids}
         self._node_list = tuple(self.nodes.values())
+        self.recorder = recorder  # a firmware_sim.record.StepRecorder, sampled after every step
         self._routes: dict[int, tuple[str, LinkNode | None]] = {}
         for kind in BROADCAST:
             self._routes[self.codec.frame_id(kind)] = (kind, None)
@@ -202,6 +204,8 @@ class FirmwareRuntime:
             for _ in range(steps):
                 for node in nodes:
                     node.step()
+                if self.recorder is not None:
+                    self.recorder.sample(nodes)
 
     def _realtime_loop(self) -> None:
         dt = self.config.timing.control_period
@@ -218,6 +222,8 @@ class FirmwareRuntime:
             with self.lock:
                 for node in self._node_list:
                     node.step()
+                if self.recorder is not None:
+                    self.recorder.sample(self._node_list)
                 self._step_wall = time.monotonic()
             pause = deadline - time.monotonic()
             if pause > 0:

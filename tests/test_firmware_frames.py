@@ -77,7 +77,7 @@ def _unanswered_cycles(node, host, cycles):
     the node has handled every frame sent."""
     before = node.counters["received"]
     for _ in range(cycles):
-        host.cycle(positions=0.0, wait_for=(), heartbeat=False)
+        host.cycle(positions=0.0, velocities=0.0, wait_for=(), heartbeat=False)
     deadline = time.monotonic() + 10
     while node.counters["received"] < before + 2 * cycles and time.monotonic() < deadline:
         time.sleep(0.005)
