@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -40,49 +41,68 @@ def test_rotation_error_is_on_so3_not_euler_differences():
 
 
 @settings(max_examples=40, deadline=None)
-@given(poses, corrections, st.integers(0, 12))
-def test_correction_cancels_a_static_rig_error_whatever_the_delay(desired, rig_error, delay):
+@given(poses, corrections, st.integers(0, 12), st.sampled_from(("constant", "affine")))
+def test_correction_cancels_a_static_rig_error_whatever_the_delay(desired, rig_error, delay, model):
     """A rig that lands `rig_error` short of every command, seen by a camera `delay` frames
     late (each measurement pairs the pose reached then with the command in effect then): the
     loop learns to add the error, monotonically, for any delay (errors up to 5 mm / 5 mrad
     per axis, inside the correction's 10 mm / 10 mrad cap)."""
     rig_error = rig_error / 2
-    corrector = PoseCorrector(CorrectorSettings(gain=0.5))
-    history = []
-    remaining = []
+    corrector = PoseCorrector(CorrectorSettings(gain=0.5, model=model))
+    history, remaining = [], []
     for _ in range(60 + delay):
-        command = corrector.command(desired)
-        history.append((command, apply_correction(command, -rig_error)))
+        command = corrector.command(desired, period=1.0)  # the rate limit is tested below
+        history.append((command, apply_correction(command, -rig_error), desired))
         if len(history) > delay:
             corrector.update(*history[-1 - delay])
-        remaining.append(np.linalg.norm(pose_error(desired, apply_correction(corrector.command(desired), -rig_error))))
-        corrector.slew(1.0)  # the applied correction follows at once (its rate limit is tested below)
+        remaining.append(np.linalg.norm(pose_error(desired, apply_correction(corrector.command(desired, 0.0), -rig_error))))
     assert remaining[-1] < 1e-6
     assert all(b <= a + 1e-12 for a, b in zip(remaining, remaining[1:]))  # no overshoot, no ringing
 
 
-def test_outliers_are_rejected_and_steps_limited():
-    s = CorrectorSettings(gain=1.0, max_step_translation=0.001, outlier_translation=0.015)
-    corrector = PoseCorrector(s)
+def _rig(pose):
+    """A rig whose error grows along x: 1 mm at home, 2 mm further per 100 mm of x."""
+    return np.array([0.001 + 0.02 * pose[0], 0.0, 0.0005, 0.0, 0.0, 0.0])
+
+
+def test_an_affine_map_follows_an_error_that_changes_along_the_path_a_constant_one_lags():
+    """The platform moves along x at 31 mm/s and is measured 100 ms late at 50 Hz: the error
+    left at the end is the affine map's fit error, against the constant correction's lag."""
+    left = {}
+    for model in ("constant", "affine"):
+        corrector = PoseCorrector(CorrectorSettings(model=model))
+        history = []
+        for k in range(500):
+            desired = np.array([0.031 * k * 0.02 - 0.15, 0, 0, 0, 0, 0])
+            command = corrector.command(desired, period=0.02)
+            history.append((command, apply_correction(command, -_rig(desired)), desired))
+            if len(history) > 5:
+                corrector.update(*history[-6])
+        reached = apply_correction(corrector.command(desired, 0.02), -_rig(desired))
+        left[model] = np.linalg.norm(pose_error(desired, reached)[:3])
+    assert left["affine"] < 5e-6 < 0.3 * left["constant"]
+
+
+def test_outliers_are_rejected():
+    corrector = PoseCorrector(CorrectorSettings(gain=1.0, outlier_translation=0.015))
     assert not corrector.update(np.zeros(6), [0.05, 0, 0, 0, 0, 0])  # 50 mm off the command: a bad measurement
     assert corrector.rejected == 1 and np.all(corrector.correction == 0)
     assert corrector.update(np.zeros(6), [-0.005, 0, 0, 0, 0, 0])
-    assert corrector.correction[0] == np.float64(0.001)  # 5 mm error, 1 mm step at most
+    assert corrector.correction[0] == pytest.approx(0.005)
 
 
-def test_applied_correction_slews_at_the_rate_limit():
+def test_applied_correction_moves_at_the_rate_limit():
     corrector = PoseCorrector(CorrectorSettings(gain=1.0, max_rate_translation=0.02))
     corrector.update(np.zeros(6), [-0.002, 0, 0, 0, 0, 0])
-    corrector.slew(0.005)
-    assert corrector.applied[0] == np.float64(0.0001)  # 20 mm/s for 5 ms
+    corrector.command(np.zeros(6), 0.005)
+    assert corrector.applied[0] == pytest.approx(0.0001)  # 20 mm/s for 5 ms
     for _ in range(30):
-        corrector.slew(0.005)
-    assert corrector.applied[0] == np.float64(0.002)
+        corrector.command(np.zeros(6), 0.005)
+    assert corrector.applied[0] == pytest.approx(0.002)
 
 
 def test_correction_size_is_capped():
-    s = CorrectorSettings(gain=1.0, max_translation=0.004, max_step_translation=0.01)
-    corrector = PoseCorrector(s)
+    corrector = PoseCorrector(CorrectorSettings(gain=1.0, max_translation=0.004))
     for _ in range(10):
         corrector.update(np.zeros(6), [-0.009, 0, 0, 0, 0, 0])
-    assert corrector.magnitude()[0] == np.float64(0.004)
+    assert corrector.magnitude()[0] == pytest.approx(0.004)

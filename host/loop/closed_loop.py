@@ -96,18 +96,19 @@ class CommandHistory:
     def __init__(self, span: float = 2.0) -> None:
         self.span = span
         self._times: deque[float] = deque()
-        self._entries: deque[tuple[np.ndarray, np.ndarray, np.ndarray]] = deque()
+        self._entries: deque[tuple[np.ndarray, ...]] = deque()
 
-    def add(self, t: float, commanded: np.ndarray, correction: np.ndarray, extensions: np.ndarray) -> None:
+    def add(self, t: float, commanded: np.ndarray, correction: np.ndarray, extensions: np.ndarray,
+            desired: np.ndarray) -> None:
         self._times.append(t)
-        self._entries.append((commanded, correction, extensions))
+        self._entries.append((commanded, correction, extensions, desired))
         while self._times and self._times[0] < t - self.span:
             self._times.popleft()
             self._entries.popleft()
 
-    def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """(commanded pose, correction applied, extensions) in effect at bus time t, None when
-        t is outside the history."""
+    def at(self, t: float) -> tuple[np.ndarray, ...] | None:
+        """(commanded pose, correction applied, extensions, desired pose) in effect at bus time
+        t, None when t is outside the history."""
         times = self._times
         if not times or t < times[0] - 1e-9 or t > times[-1] + CONTROL_PERIOD:
             return None
@@ -138,8 +139,10 @@ class ClosedLoop:
 
     def setpoints_for(self, desired, velocity) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(commanded pose, extensions m, extension rates m/s) for a desired pose and its
-        rate; raises JobError before anything is sent if a leg limit would be broken."""
-        commanded = self.corrector.command(desired) if self.settings.closed_loop else np.asarray(desired, float)
+        rate, one control period after the last; raises JobError before anything is sent if a
+        leg limit would be broken."""
+        commanded = (self.corrector.command(desired, CONTROL_PERIOD) if self.settings.closed_loop
+                     else np.asarray(desired, float))
         ext = extensions(self.geometry, commanded)
         rates = jacobian(self.geometry, commanded) @ velocity
         low, high = ext < self.min_extension, ext > self.max_extension
@@ -228,10 +231,9 @@ class ClosedLoop:
             velocity = trajectory.velocity_many(np.array([tau]))[0]
         else:
             desired, velocity = end_pose, np.zeros(6)
-        self.corrector.slew(CONTROL_PERIOD)
         commanded, ext, rates = self.setpoints_for(desired, velocity)
         self.manager.queue(t, list(zip(ext.tolist(), rates.tolist())))
-        self.history.add(t, commanded, self.corrector.applied.copy(), ext)
+        self.history.add(t, commanded, self.corrector.applied.copy(), ext, np.asarray(desired, float))
         self._previous_setpoint = ext
 
     def _record(self, trajectory, tau: float, measured, record_from: float, result: LoopResult) -> None:
@@ -241,7 +243,7 @@ class ClosedLoop:
         if true_pose is not None and tau >= record_from - 1e-12:
             result.true_errors.append(desired - true_pose)
         effect = self.history.at(self.manager.clock.now())
-        commanded, correction, ext = effect if effect is not None else (desired, np.zeros(6), np.full(6, np.nan))
+        commanded, correction, ext, _ = effect if effect is not None else (desired, np.zeros(6), np.full(6, np.nan), desired)
         views = self.manager.nodes
         if self.telemetry is not None:
             nodes = self.manager.node_ids
@@ -263,7 +265,7 @@ class ClosedLoop:
             result.last_measured = measurement.pose
             if self.settings.closed_loop:
                 effect = self.history.at(measurement.timestamp)
-                if effect is None or not self.corrector.update(effect[0], measurement.pose):
+                if effect is None or not self.corrector.update(effect[0], measurement.pose, effect[3]):
                     continue
             newest = measurement.pose
         return newest

@@ -1,17 +1,21 @@
-"""The outer (vision) loop's control law, pure: pose error on SE(3) and a delay-aware
-correction of the commanded pose, with limits on its size, its steps and its rate.
+"""The outer (vision) loop's control law, pure: pose error on SE(3) and a delay-aware,
+pose-dependent correction of the commanded pose, with limits on its size and its rate.
 
-The rig's real pose differs from the commanded one by a slowly varying error b (manufacturing
-tolerances, leg offsets: a few mm): true = command displaced by b. The correction c is applied
-to every desired pose (command = desired displaced by c) and should be b's inverse. Each
-vision measurement, taken at exposure time t_e, gives that inverse directly: the displacement
-from the measured pose to the command that was in effect at t_e, c* = command(t_e) ⊖
-measured(t_e), whatever correction was applied then. The corrector moves c a share `gain`
-of the way to c* (a first-order filter of the estimates: noise averaging). Because c* does not
-depend on the present c, a delay between the image and the moment the new command acts (the
-camera's latency, the setpoint lead) adds no loop dynamics: the loop is stable for any
-latency, which a plain integral of desired - measured is not. Translations in m, rotations in
-rad (rotation vectors, base frame).
+The rig's real pose differs from the commanded one by an error b (manufacturing tolerances,
+leg offsets: a few mm) that varies slowly over the workspace: true = command displaced by b.
+The correction c applied to a desired pose (command = desired displaced by c) should be b's
+inverse there. Each vision measurement, taken at exposure time t_e, gives that inverse
+directly, c* = command(t_e) ⊖ measured(t_e), whatever correction was applied then; the
+corrector fits a map from the desired pose to c* to these samples (exponentially weighted
+least squares: each new sample weighs `gain`, the older ones fade by 1 - gain per sample) and
+corrects every planned point with the map's value at that point's desired pose. Because c*
+does not depend on the present correction, a delay between an image and the moment its
+correction acts (the camera's latency, the setpoint lead) adds no loop dynamics: the loop is
+stable for any latency, which a plain integral of desired - measured is not. Because the map
+depends on the pose (`model="affine"`: an offset plus a linear term in the six pose
+coordinates, ridge-regularised towards no slope), the correction moves with the platform
+instead of chasing the error as it drifts along a trajectory; `model="constant"` fits one
+correction for every pose. Translations in m, rotations in rad (rotation vectors, base frame).
 """
 
 from __future__ import annotations
@@ -42,22 +46,30 @@ def apply_correction(desired, correction) -> np.ndarray:
 
 @dataclass(frozen=True)
 class CorrectorSettings:
-    """Share of the way to each new estimate per vision update (dimensionless, 0..1], the
-    largest correction the loop may apply (m, rad) and the largest change per update (m, rad)
-    — a guard against a bad measurement throwing the platform. Outliers: estimates further
-    than `outlier_translation`/`outlier_rotation` from the present correction are rejected.
-    The correction actually applied follows the filtered one at `max_rate_*` (m/s, rad/s), so
-    a vision update never makes a leg jump between two setpoints."""
+    """`gain`: the weight of each new measurement (0..1]; the older ones fade by 1 - gain per
+    measurement, so 1 / gain measurements are remembered. `model`: "affine" (the correction
+    depends on the pose) or "constant". `slope_prior`: how many samples' worth of evidence a
+    slope needs before it departs from zero (ridge regularisation, in the model's scaled
+    units). The largest correction the loop may apply (m, rad); outliers: estimates further
+    than `outlier_translation`/`outlier_rotation` from the model's prediction are rejected. The
+    correction actually applied follows the model at `max_rate_*` (m/s, rad/s), so a vision
+    update never makes a leg jump between two setpoints."""
 
-    gain: float = 0.6
+    gain: float = 0.02
+    model: str = "affine"
+    slope_prior: float = 0.01
     max_translation: float = 0.010
     max_rotation: float = 0.010
-    max_step_translation: float = 0.002
-    max_step_rotation: float = 0.002
     outlier_translation: float = 0.015
     outlier_rotation: float = 0.02
     max_rate_translation: float = 0.020  # m/s: how fast the applied correction may change
     max_rate_rotation: float = 0.020  # rad/s
+
+
+MODELS = ("affine", "constant")
+#: The pose coordinates are divided by this (m, rad) in the affine model's features, so its
+#: slopes are the correction's change over a 0.1 m / 0.1 rad move (well conditioned).
+FEATURE_SCALE = 0.1
 
 
 def _clamp_norm(vector: np.ndarray, limit: float) -> np.ndarray:
@@ -65,47 +77,87 @@ def _clamp_norm(vector: np.ndarray, limit: float) -> np.ndarray:
     return vector if norm <= limit else vector * (limit / norm)
 
 
+class CorrectionMap:
+    """Exponentially weighted ridge regression of corrections (6,) on the desired pose: features
+    [1] (constant) or [1, pose / FEATURE_SCALE] (affine); `forgetting` per sample, the offset
+    unregularised, each slope held towards zero by `slope_prior` samples' worth of evidence."""
+
+    def __init__(self, model: str, forgetting: float, slope_prior: float) -> None:
+        if model not in MODELS:
+            raise ValueError(f"model must be one of {MODELS}, got {model!r}")
+        size = 7 if model == "affine" else 1
+        self.forgetting = forgetting
+        self._gram = np.zeros((size, size))
+        self._moments = np.zeros((size, 6))
+        self._prior = np.diag([1e-12] + [slope_prior] * (size - 1))
+        self._theta = np.zeros((size, 6))
+
+    def _features(self, pose) -> np.ndarray:
+        if len(self._theta) == 1:
+            return np.ones(1)
+        return np.concatenate(([1.0], np.asarray(pose, float) / FEATURE_SCALE))
+
+    def add(self, pose, correction) -> None:
+        phi = self._features(pose)
+        self._gram = self.forgetting * self._gram + np.outer(phi, phi)
+        self._moments = self.forgetting * self._moments + np.outer(phi, correction)
+        self._theta = np.linalg.solve(self._gram + self._prior, self._moments)
+
+    def predict(self, pose) -> np.ndarray:
+        """The correction (6,) the map gives at this desired pose (zero before any sample)."""
+        return self._features(pose) @ self._theta
+
+
 @dataclass
 class PoseCorrector:
     """The delay-aware correction of the commanded pose from vision measurements."""
 
     settings: CorrectorSettings = field(default_factory=CorrectorSettings)
-    correction: np.ndarray = field(default_factory=lambda: np.zeros(6))  # the filtered estimate
-    applied: np.ndarray = field(default_factory=lambda: np.zeros(6))  # what command() uses
+    correction: np.ndarray = field(default_factory=lambda: np.zeros(6))  # the map at the last desired pose
+    applied: np.ndarray = field(default_factory=lambda: np.zeros(6))  # what the last command used
     rejected: int = 0
     accepted: int = 0
 
-    def update(self, commanded_at_image, measured) -> bool:
-        """Take one measurement with the command that was in effect when its image was exposed;
-        False (and nothing changes) when it is an outlier."""
+    def __post_init__(self) -> None:
         s = self.settings
-        innovation = pose_error(commanded_at_image, measured) - self.correction
+        if not 0.0 < s.gain <= 1.0:
+            raise ValueError(f"gain must be in (0, 1], got {s.gain}")
+        self.map = CorrectionMap(s.model, 1.0 - s.gain, s.slope_prior)
+
+    def _limited(self, correction: np.ndarray) -> np.ndarray:
+        s = self.settings
+        out = correction.copy()
+        out[:3] = _clamp_norm(out[:3], s.max_translation)
+        out[3:] = _clamp_norm(out[3:], s.max_rotation)
+        return out
+
+    def update(self, commanded_at_image, measured, desired_at_image=None) -> bool:
+        """Take one measurement with the command that was in effect when its image was exposed
+        (and the desired pose it was commanded for; default: the command itself); False (and
+        nothing changes) when it is an outlier."""
+        s = self.settings
+        where = commanded_at_image if desired_at_image is None else desired_at_image
+        target = pose_error(commanded_at_image, measured)
+        innovation = target - self.map.predict(where) if self.accepted else target - self.correction
         if np.linalg.norm(innovation[:3]) > s.outlier_translation or np.linalg.norm(innovation[3:]) > s.outlier_rotation:
             self.rejected += 1
             return False
-        step = s.gain * innovation
-        step[:3] = _clamp_norm(step[:3], s.max_step_translation)
-        step[3:] = _clamp_norm(step[3:], s.max_step_rotation)
-        corrected = self.correction + step
-        corrected[:3] = _clamp_norm(corrected[:3], s.max_translation)
-        corrected[3:] = _clamp_norm(corrected[3:], s.max_rotation)
-        self.correction = corrected
+        self.map.add(where, target)
+        self.correction = self._limited(self.map.predict(where))
         self.accepted += 1
         return True
 
-    def slew(self, period: float) -> None:
-        """Move the applied correction towards the integrated one for one control period (s)."""
+    def command(self, desired, period: float) -> np.ndarray:
+        """The pose to send through IK for this desired pose: the map's correction there, the
+        applied correction moving towards it by at most the rate limits over `period` (s)."""
         s = self.settings
+        self.correction = self._limited(self.map.predict(desired)) if self.accepted else self.correction
         change = self.correction - self.applied
         change[:3] = _clamp_norm(change[:3], s.max_rate_translation * period)
         change[3:] = _clamp_norm(change[3:], s.max_rate_rotation * period)
         self.applied = self.applied + change
-
-    def command(self, desired) -> np.ndarray:
-        """The pose to send through IK for this desired pose (with the applied correction)."""
         return apply_correction(desired, self.applied)
 
     def magnitude(self) -> tuple[float, float]:
         """(|translation| m, |rotation| rad) of the current correction."""
         return float(np.linalg.norm(self.correction[:3])), float(np.linalg.norm(self.correction[3:]))
-
