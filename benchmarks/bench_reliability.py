@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 import time
 
-from harness.matrix import KEEP_RUNNING, STOP_BOUND, scenarios
+from harness.matrix import KEEP_RUNNING, SELF_STOP_BOUND, SELF_STOPPING, STOP_BOUND, scenarios
 from harness.soak import soak
 
 FUZZ_EXAMPLES = 10_000
@@ -24,15 +24,18 @@ def _ms(value) -> str:
 
 
 def _matrix(quick: bool) -> None:
-    print(f"fault matrix (lockstep, simulated time; goal: stop <= {STOP_BOUND * 1e3:.0f} ms after detection)")
+    print(f"fault matrix (lockstep, simulated time; goal: stop <= {STOP_BOUND * 1e3:.0f} ms after detection, "
+          f"or, for a leg the host cannot reach, <= {SELF_STOP_BOUND * 1e3:.0f} ms after its last buffered point)")
     print(f"{'row':38s} {'outcome':14s} {'detect ms':>9s} {'stop ms':>7s} {'still ms':>8s} "
           f"{'stop mm':>7s} {'rejected':>8s}  reason / notes")
-    worst = 0.0
+    worst = worst_self_stop = 0.0
     for name, scenario in scenarios(quick):
         row = scenario()
         outcome = "keeps running" if row.kept_running else "stops"
         expected = (name in KEEP_RUNNING) == row.kept_running
-        if row.stop_ms is not None and not row.kept_running:
+        if name in SELF_STOPPING:
+            worst_self_stop = max(worst_self_stop, row.extra.get("self-stop after the last buffered point, ms (worst)", 0.0))
+        elif row.stop_ms is not None and not row.kept_running:
             worst = max(worst, row.stop_ms)
         distance = "-" if row.stop_distance_mm is None else f"{row.stop_distance_mm:.2f}"
         notes = "; ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.extra.items()
@@ -41,7 +44,8 @@ def _matrix(quick: bool) -> None:
         print(f"{row.name:38s} {outcome + ('' if expected else ' (!)'):14s} {_ms(row.detection_ms):>9s} "
               f"{_ms(row.stop_ms):>7s} {_ms(row.standstill_ms):>8s} {distance:>7s} {row.rejected:>8d}  "
               f"{reason[:90]}{' | ' + notes if notes else ''}")
-    print(f"worst stop after detection: {worst:.0f} ms (goal <= {STOP_BOUND * 1e3:.0f} ms)")
+    print(f"worst stop after detection: {worst:.0f} ms (goal <= {STOP_BOUND * 1e3:.0f} ms); worst self-stop after "
+          f"the last buffered point: {worst_self_stop:.0f} ms (goal <= {SELF_STOP_BOUND * 1e3:.0f} ms)")
 
 
 def _fuzz(quick: bool) -> None:

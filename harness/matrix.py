@@ -276,6 +276,7 @@ def host_silent() -> Row:
         else:
             raise AssertionError("the stall hook did not run")
         row.kept_running, row.outcome = False, "every node trips SETPOINT_TIMEOUT by itself"
+        row.extra.update(bench.self_stop(*range(1, 7)))
         return row
     finally:
         bench.close()

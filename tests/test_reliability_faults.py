@@ -39,7 +39,7 @@ def test_fault_matrix_row_ends_safe(name, scenario):
     if name == "process_killed":  # nothing left to stop: the host names the loss and ends
         return
     if name in SELF_STOPPING:  # nodes the host cannot reach stop at the end of their buffers
-        assert row.extra.get("self-stop after the last buffered point, ms (worst)", 0.0) <= SELF_STOP_BOUND * 1e3, row
+        assert row.extra["self-stop after the last buffered point, ms (worst)"] <= SELF_STOP_BOUND * 1e3, row
     if name not in ("host_silent", "adapter_gone"):  # the host stops every node it can reach
         assert row.stop_ms is not None and row.stop_ms <= STOP_BOUND * 1e3 + 1e-6, row
     assert row.standstill_ms is not None and row.standstill_ms < 200, row
