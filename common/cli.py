@@ -38,20 +38,28 @@ def build_parser(prog: str, description: str, commands) -> argparse.ArgumentPars
     return parser
 
 
-def run_cli(prog: str, description: str, commands, argv: list[str], default: str | None = None) -> int:
-    """Parse `argv` (with `default` as the sub-command when the first word is an option) and
-    run the handler; every StewartError ends as one line on stderr and its exit status. A
-    first word that names no sub-command is refused as such (exit 2)."""
+def parse_cli(prog: str, description: str, commands, argv: list[str], default: str | None = None):
+    """(parser, args) for `argv`, with `default` as the sub-command when the first word is an
+    option; args is None when the first word names no sub-command (said on stderr). Bad usage
+    exits 2 through argparse."""
     parser = build_parser(prog, description, commands)
     argv = join_negative_values(argv)
     names = [module.NAME for module in commands]
     if argv and not argv[0].startswith("-") and argv[0] not in names:
         print(f"{prog}: error: unknown command {argv[0]!r} (commands: {', '.join(names)}; {prog} --help)",
               file=sys.stderr)
-        return 2
+        return parser, None
     if default and argv and argv[0] not in names and argv[0] not in ("-h", "--help"):
         argv.insert(0, default)
-    args = parser.parse_args(argv)
+    return parser, parser.parse_args(argv)
+
+
+def run_cli(prog: str, description: str, commands, argv: list[str], default: str | None = None) -> int:
+    """Parse `argv` (parse_cli) and run the handler; every StewartError ends as one line on
+    stderr and its exit status."""
+    parser, args = parse_cli(prog, description, commands, argv, default)
+    if args is None:
+        return 2
     if args.command is None:
         parser.print_help()
         return 2
