@@ -2,8 +2,9 @@
 command line of stewart-host, stewart-calib and firmware_sim is accepted by the real parser,
 every `python -m` module exists, and every file of the repository a command names is there.
 
-A block preceded by `<!-- not run: reason -->` is not executed (it needs a rig, a camera or
-minutes); its command lines are still parsed.
+Every block runs as written, in order, in a scratch working directory, unless it is preceded
+by `<!-- not run: reason -->` (it needs a rig, a camera, root, or many minutes); the command
+lines of those are still parsed.
 """
 
 from __future__ import annotations
@@ -12,8 +13,11 @@ import importlib.util
 import os
 import re
 import shlex
+import signal
+import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -32,11 +36,11 @@ PARSERS = {
     "stewart-calib": lambda argv: parse_cli("stewart-calib", calib_cli.DESCRIPTION, calib_cli.COMMANDS, argv),
     "firmware_sim": lambda argv: (None, firmware_cli.build_parser().parse_args(argv)),
 }
-#: Commands quick and local enough to run in a walk-through (program, sub-command).
-QUICK = {("stewart-host", "ik"), ("stewart-host", "fk"), ("stewart-host", "measure"), ("stewart-calib", "board")}
-#: How a step runs an installed program without relying on PATH.
-PROGRAMS = {"python": [sys.executable], "stewart-host": [sys.executable, "-m", "host"],
-            "stewart-calib": [sys.executable, "-m", "calibration"]}
+#: How a step runs a program of the documents without relying on PATH or a shell.
+PROGRAMS = {"python": [sys.executable], "python3": [sys.executable], "stewart-host": [sys.executable, "-m", "host"],
+            "stewart-calib": [sys.executable, "-m", "calibration"], "firmware_sim": [sys.executable, "-m", "firmware_sim"]}
+#: The bench's python-can-remote port in the documents, replaced by a free one when run.
+DOCUMENTED_PORT = "54701"
 #: Repository paths a command may name.
 TRACKED_PREFIXES = ("examples/", "protocol/", "firmware_sim/", "host/data/")
 
@@ -56,9 +60,10 @@ def blocks(lang: str):
                 yield name, line, body, skip
 
 
-def command_lines(body: str):
+def command_lines(body: str, with_background: bool = False):
     """The commands of a shell block: continuations joined, comments dropped, split at the
-    shell's operators (&&, ;, |, &), redirections left out."""
+    shell's operators (&&, ;, |, &), redirections left out; with `with_background`, as
+    (words, whether & sends it to the background)."""
     joined = re.sub(r"\\\n\s*", " ", body)
     for line in joined.splitlines():
         lexer = shlex.shlex(line, posix=True, punctuation_chars=True)
@@ -69,14 +74,14 @@ def command_lines(body: str):
         for token in tokens:
             if token in ("&&", "||", ";", "|", "&"):
                 if words:
-                    yield words
+                    yield (words, token == "&") if with_background else words
                 words = []
             elif token in ("<", ">", ">>", "2>"):
                 next(tokens, None)
             else:
                 words.append(token)
         if words:
-            yield words
+            yield (words, False) if with_background else words
 
 
 def workspace(directory: Path) -> Path:
@@ -96,28 +101,53 @@ def test_the_documents_have_examples():
     assert len(PYTHON_BLOCKS) >= 4 and len(COMMANDS) >= 40
 
 
-def steps(document: Path):
-    """What a reader of `document` runs in order on a laptop: each Python block (not marked
-    `not run`) and each quick, local command of its shell blocks, as (line, argv)."""
-    for name, line, body, skip, lang in all_blocks(document):
-        if skip:
-            continue
-        if lang == "python":
-            yield line, [sys.executable, "-c", body]
-        elif lang == "sh":
-            for words in command_lines(body):
-                if words[:2] == ["python", "-c"] or tuple(words[:2]) in QUICK:
-                    yield line, PROGRAMS[words[0]] + words[1:]
+def free_port() -> str:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return str(probe.getsockname()[1])
+
+
+def run_block(document: str, line: int, body: str, lang: str, directory: Path) -> None:
+    """Run one block as a reader would, in `directory`: a Python block as a script; a shell
+    block command by command (`&` in the background, stopped at the end of the block). Every
+    command must exit 0."""
+    if lang == "python":
+        commands = [([sys.executable, "-c", body], False)]
+    else:
+        port = free_port()
+        commands = [([*PROGRAMS[words[0]], *words[1:]] if words[0] in PROGRAMS else words, background)
+                    for words, background in command_lines(body.replace(DOCUMENTED_PORT, port), with_background=True)]
+    started = []
+    try:
+        for argv, background in commands:
+            where = f"{document}:{line}: {' '.join(argv)[:200]}"
+            assert argv[0] == sys.executable, f"{where}: not a project command; mark the block <!-- not run: why -->"
+            if background:
+                started.append(subprocess.Popen(argv, cwd=directory, env=ENV, stdout=subprocess.DEVNULL,
+                                                stderr=subprocess.PIPE, text=True))
+                time.sleep(1.0)  # as a reader waits for a server to listen
+                continue
+            result = subprocess.run(argv, cwd=directory, env=ENV, capture_output=True, text=True, timeout=300)
+            assert result.returncode == 0, f"{where}\n{result.stderr[-2000:]}"
+    finally:
+        for process in started:
+            process.send_signal(signal.SIGINT)
+        for process in started:
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
 
 
 @pytest.mark.parametrize("document", DOCUMENTS, ids=[d.name for d in DOCUMENTS])
 def test_walk_through_the_document(document, tmp_path):
-    """Every step runs, in order, in one working directory (a step may use what an earlier one
-    wrote), and exits 0."""
+    """Every block not marked `not run` runs, in order, in one working directory (a block may
+    use what an earlier one wrote)."""
     directory = workspace(tmp_path)
-    for line, argv in steps(document):
-        result = subprocess.run(argv, cwd=directory, env=ENV, capture_output=True, text=True, timeout=300)
-        assert result.returncode == 0, f"{document.name}:{line}: {' '.join(argv)[:200]}\n{result.stderr[-2000:]}"
+    for name, line, body, skip, lang in all_blocks(document):
+        if not skip and lang in ("python", "sh"):
+            run_block(name, line, body, lang, directory)
 
 
 @pytest.mark.parametrize("document, line, words", COMMANDS, ids=[f"{d}:{n}:{w[0]}" for d, n, w in COMMANDS])
