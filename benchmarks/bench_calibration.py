@@ -20,6 +20,7 @@ import numpy as np
 
 from benchmarks.timing import print_table
 from calibration.boards import Board, detect, parse_board
+from calibration.bundle import BundleSettings, fit_bundle
 from calibration.evaluate import (
     distortion_field_rms,
     in_left_camera_frame,
@@ -28,9 +29,14 @@ from calibration.evaluate import (
     rotation_error_deg,
     vision_errors,
 )
-from calibration.bundle import BundleSettings, fit_bundle
 from calibration.geometry_fit import fit_geometry
-from calibration.poses import PoseRange, candidate_poses, image_coverage, markers_visible, plan_calibration_poses
+from calibration.poses import (
+    PoseRange,
+    candidate_poses,
+    image_coverage,
+    markers_visible,
+    plan_calibration_poses,
+)
 from calibration.register import (
     fit_registration,
     marker_correspondences,

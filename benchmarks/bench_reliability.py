@@ -12,7 +12,13 @@ from __future__ import annotations
 import logging
 import time
 
-from harness.matrix import KEEP_RUNNING, SELF_STOP_BOUND, SELF_STOPPING, STOP_BOUND, scenarios
+from harness.matrix import (
+    KEEP_RUNNING,
+    SELF_STOP_BOUND,
+    SELF_STOPPING,
+    STOP_BOUND,
+    scenarios,
+)
 from harness.soak import soak
 
 FUZZ_EXAMPLES = 10_000

@@ -49,10 +49,10 @@ from calibration.geometry_fit import (
     holdout_split,
     pack,
     parameter_names,
-    residuals as leg_residuals,
     robust_scale,
     unpack,
 )
+from calibration.geometry_fit import residuals as leg_residuals
 from common.errors import InputError, JobError
 from host.geometry import Geometry, geometry_from_dict
 from host.kinematics import POSE_AXES, rotations

@@ -20,8 +20,8 @@ from scipy.interpolate import CubicHermiteSpline, PchipInterpolator
 
 from common.errors import InputError
 from common.files import as_array, as_float, read_csv_table, read_yaml_mapping, require
-from host.geometry import Geometry
 from host.cliutil import format_pose
+from host.geometry import Geometry
 from host.kinematics import POSE_AXES, leg_lengths_batch
 from host.workspace import WorkspaceLimits, check_pose, check_trajectory
 from protocol.frames import SYNC_RATE

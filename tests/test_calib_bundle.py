@@ -18,7 +18,12 @@ from calibration.bundle import FULL, BundleProblem, BundleSettings, fit_bundle
 from calibration.dataset import BundleData, write_dataset
 from calibration.evaluate import vision_errors
 from calibration.geometry_fit import pack
-from calibration.poses import PoseRange, candidate_poses, markers_visible, plan_calibration_poses
+from calibration.poses import (
+    PoseRange,
+    candidate_poses,
+    markers_visible,
+    plan_calibration_poses,
+)
 from calibration.synthetic import IMAGE_NOISE, synthetic_bundle_dataset
 from common.errors import InputError
 from harness.processes import run_module

@@ -4,14 +4,20 @@ could be, running dry at its last point)."""
 
 from __future__ import annotations
 
-import math
-
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from firmware_sim.clock import DRIFT, RESYNC, BusClock, unwrap
-from firmware_sim.setpoints import AHEAD, FAST, FULL, JUMP, LATE, Plausibility, SetpointBuffer
+from firmware_sim.setpoints import (
+    AHEAD,
+    FAST,
+    FULL,
+    JUMP,
+    LATE,
+    Plausibility,
+    SetpointBuffer,
+)
 from protocol.frames import TIME_WRAP, wire_time
 
 LIMITS = Plausibility(velocity=0.18, acceleration=10.0, jump=0.0002, max_lead=1.0)

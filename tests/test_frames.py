@@ -11,7 +11,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from common.errors import InputError
-from host.frames import Frames, convert, frames_from_dict, frames_to_home, home_to_frames, load_frames, pivot_in_base
+from host.frames import (
+    Frames,
+    convert,
+    frames_from_dict,
+    frames_to_home,
+    home_to_frames,
+    load_frames,
+    pivot_in_base,
+)
 
 HOME_HEIGHT = 0.9
 unit = st.floats(-1.0, 1.0, allow_nan=False)

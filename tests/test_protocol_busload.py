@@ -10,6 +10,7 @@ import pytest
 
 from firmware_sim.config import default_config
 from host.loop import link
+from protocol import default_codec
 from protocol.busload import (
     BITRATE,
     NODE_PROCESSING,
@@ -27,7 +28,6 @@ from protocol.busload import (
     status_reply_worst,
     window_table,
 )
-from protocol import default_codec
 from protocol.frames import PROTOCOL_VERSION, kind
 
 SPEC = (Path(__file__).resolve().parents[1] / "protocol" / "SPEC.md").read_text(encoding="utf-8")

@@ -13,7 +13,17 @@ from pathlib import Path
 import can
 
 from harness.signals import KINDS, to_wire
-from protocol import AckResult, Command, E2ESender, EStopReason, Fault, NodeState, Param, ParamResult, default_codec
+from protocol import (
+    AckResult,
+    Command,
+    E2ESender,
+    EStopReason,
+    Fault,
+    NodeState,
+    Param,
+    ParamResult,
+    default_codec,
+)
 from protocol.codec import snake
 from protocol.frames import wire_time
 

@@ -85,3 +85,22 @@ def test_sigint_stops_the_platform_and_keeps_the_logs(remote_url, tmp_path):
     summary = json.loads((run_directory / "summary.json").read_text())
     assert summary["faults"] == report["faults"]
     assert "STOPPING" in log or "DISABLED" in log
+    # seconds of plotting are left out when the user asked to stop, and can be had afterwards
+    assert not (run_directory / "tracking.png").exists() and f"stewart-host plot {run_directory}" in err
+    drawn = run_module("host", "plot", str(run_directory))
+    assert drawn.returncode == 0, drawn.stderr
+    assert (run_directory / "tracking.png").stat().st_size > 10_000
+
+
+def test_plot_names_what_is_missing(tmp_path):
+    result = run_module("host", "plot", str(tmp_path))
+    assert result.returncode == 2 and "no telemetry.csv" in result.stderr and "Traceback" not in result.stderr
+    result = run_module("host", "plot", str(tmp_path / "nowhere"))
+    assert result.returncode == 2 and "not a directory" in result.stderr
+
+
+def test_a_lead_outside_its_range_is_refused_before_the_bus_opens():
+    result = run_module("host", "run", "--can", "ws://127.0.0.1:9/", "--interface", "remote", "--geometry",
+                        str(paper_rig()), "--cameras", str(paper_cameras()), "--camera", "files:.", "--pose",
+                        "0,0,0,0,0,0", "--lead", "0.5")
+    assert result.returncode == 2 and "--lead: must be in [0.02, 0.25] s" in result.stderr

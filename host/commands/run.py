@@ -10,6 +10,7 @@ import numpy as np
 from common.cli import print_json
 from common.errors import StewartError
 from host.cliutil import format_pose, parse_pose, pose_to_dict
+from host.loop.link import DEFAULT_LEAD, MAX_LEAD, MIN_LEAD
 from host.vision.sources import camera_kinds_help
 from protocol.frames import SYNC_RATE
 
@@ -45,6 +46,10 @@ def register(sub) -> None:
                         help="rate of simulated cameras (sim:T) and of lockstep vision (default 50)")
     parser.add_argument("--lockstep", action="store_true",
                         help="SYNC drives simulated time (only with firmware_sim --lockstep): deterministic, as fast as it computes")
+    parser.add_argument("--lead", type=float, default=DEFAULT_LEAD, metavar="S",
+                        help=f"how far ahead of the legs the host keeps their setpoint buffers, {MIN_LEAD:g}..{MAX_LEAD:g} s "
+                        f"(default {DEFAULT_LEAD:g}): a host pause shorter than this does not disturb the legs; longer "
+                        "makes vision corrections act later and a lost host's legs finish more of their path")
     parser.add_argument("--clear-faults", action="store_true", help="clear latched node faults at bring-up (otherwise they stop the run)")
     parser.add_argument("--log", metavar="DIR", help="write telemetry CSV, CAN log (candump .log), summary and plots in a run directory under DIR")
     parser.add_argument("--json", action="store_true",
@@ -61,7 +66,7 @@ def handle(args) -> int:
     from host.loop.session import RigSession, RigTarget
     from host.telemetry.canlog import open_can_log
     from host.telemetry.csvlog import TelemetryCsv
-    from host.telemetry.plots import plot_pose_tracking
+    from host.telemetry.plots import plot_run_directory
     from host.telemetry.rundir import make_run_directory
     from host.telemetry.status import StatusLine
     from host.telemetry.summary import write_summary
@@ -77,6 +82,8 @@ def handle(args) -> int:
     target = parse_pose(args.pose) if args.pose else None
     if not args.hold >= 0:
         raise InputError(f"--hold: must be >= 0 s, got {args.hold}")
+    if not MIN_LEAD <= args.lead <= MAX_LEAD:
+        raise InputError(f"--lead: must be in [{MIN_LEAD:g}, {MAX_LEAD:g}] s, got {args.lead}")
     if not 0 < args.camera_rate <= SYNC_RATE:
         raise InputError(f"--camera-rate: must be in (0, {SYNC_RATE:g}] Hz, got {args.camera_rate}")
     camera = parse_camera_spec(args.camera)  # a bad spec or true-geometry file is found before the bus opens
@@ -87,7 +94,7 @@ def handle(args) -> int:
         print("stewart-host run: note: no real-time scheduling (not permitted); a loaded machine may delay SYNC",
               file=sys.stderr)
     session = RigSession(RigTarget(args.can, args.interface, lockstep=args.lockstep),
-                         listeners=[can_log] if can_log else [], clear_faults=args.clear_faults)
+                         listeners=[can_log] if can_log else [], clear_faults=args.clear_faults, lead=args.lead)
     telemetry = None
     outcome: dict = {"pose_desired": None, "pose_measured": None, "extensions": [], "faults": []}
     status = StatusLine(sys.stderr)
@@ -130,7 +137,11 @@ def handle(args) -> int:
         if run_directory:
             write_summary(run_directory / "summary.json", outcome)
             if telemetry is not None and telemetry.rows:
-                plot_pose_tracking(run_directory / "telemetry.csv", run_directory / "tracking.png")
+                if isinstance(failure, StopRequested):  # the user wants out: no seconds of plotting
+                    print(f"stewart-host run: plots left out to exit at once; draw them with: stewart-host plot "
+                          f"{run_directory}", file=sys.stderr)
+                else:
+                    plot_run_directory(run_directory)
     if args.json:
         print_json(outcome)
     elif outcome["pose_measured"] is not None:

@@ -53,6 +53,9 @@ from protocol.frames import (
 CONTROL_PERIOD = SYNC_PERIOD  # s, the host's SYNC (200 Hz)
 #: How far ahead of the nodes' clocks the host keeps their setpoint buffers (s).
 DEFAULT_LEAD = 0.100
+#: The lead's range (s): at least four SYNC periods; at most what a node's 64-point buffer
+#: holds at one point per SYNC period (320 ms) less a margin for the points queued behind.
+MIN_LEAD, MAX_LEAD = 0.020, 0.250
 NODE_HEARTBEAT_TIMEOUT = 0.300  # s without a node heartbeat -> node lost
 #: SYNCs a node may leave unanswered while others answer before it counts as lost: in lockstep
 #: (every reply is waited for), and in real time (replies come in bursts when a process on the

@@ -21,7 +21,7 @@ from common.canbus import close_bus, open_bus
 from common.errors import StewartError
 from host.geometry import Geometry
 from host.loop.closed_loop import StopSignals
-from host.loop.link import LinkManager, LockstepClock, WallClock
+from host.loop.link import DEFAULT_LEAD, LinkManager, LockstepClock, WallClock
 from host.vision.feed import LockstepVision, ProcessVision, ThreadedVision
 from host.vision.sources import CameraContext, CameraSpec
 from protocol.frames import SYNC_RATE
@@ -49,8 +49,9 @@ class RigSession:
     in-process SimulatedRig, or None), `open_vision(...)`; a context manager."""
 
     def __init__(self, target: RigTarget, *, listeners: Iterable[can.Listener] = (), clear_faults: bool = False,
-                 bring_up: bool = True) -> None:
+                 bring_up: bool = True, lead: float = DEFAULT_LEAD) -> None:
         self.target = target
+        self.lead = lead
         self._listeners = list(listeners)
         self._clear_faults = clear_faults
         self._bring_up = bring_up
@@ -75,7 +76,7 @@ class RigSession:
                 bus = open_bus(self.target.can, self.target.interface)
                 self._stack.callback(close_bus, bus)
             self.manager = LinkManager(bus, clock=LockstepClock() if self.lockstep else WallClock(),
-                                       listeners=self._listeners)
+                                       listeners=self._listeners, lead=self.lead)
             self._stack.callback(self.manager.close)
             self.stop = self._stack.enter_context(StopSignals())
             if self._bring_up:

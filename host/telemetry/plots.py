@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from common.errors import InputError
+from common.files import read_yaml_mapping
 from host.telemetry.csvlog import read_telemetry
 
 _AXIS_LABELS = ("x", "y", "z", "α", "β", "θ")
@@ -124,3 +126,26 @@ def plot_error_comparison(open_csv: str | os.PathLike, closed_csv: str | os.Path
     fig.tight_layout()
     fig.savefig(png_path, dpi=110)
     plt.close(fig)
+
+
+def plot_run_directory(directory: str | os.PathLike) -> list[Path]:
+    """Draw the plots of a run directory from its telemetry: `tracking.png` for a run's
+    `telemetry.csv`; `closed_loop_tracking.png` and `error_open_vs_closed.png` for a
+    simulation's `open_loop.csv` and `closed_loop.csv` (its settling hold, `preroll_s` in
+    summary.json, left out of the error plot). The paths written; InputError when there is
+    no telemetry to plot."""
+    directory = Path(directory)
+    written = []
+    if (directory / "telemetry.csv").is_file():
+        plot_pose_tracking(directory / "telemetry.csv", directory / "tracking.png")
+        written.append(directory / "tracking.png")
+    if (directory / "open_loop.csv").is_file() and (directory / "closed_loop.csv").is_file():
+        summary = directory / "summary.json"
+        preroll = float(read_yaml_mapping(summary).get("preroll_s", 0.0)) if summary.is_file() else 0.0
+        plot_pose_tracking(directory / "closed_loop.csv", directory / "closed_loop_tracking.png")
+        plot_error_comparison(directory / "open_loop.csv", directory / "closed_loop.csv",
+                              directory / "error_open_vs_closed.png", since=preroll)
+        written += [directory / "closed_loop_tracking.png", directory / "error_open_vs_closed.png"]
+    if not written:
+        raise InputError(f"{directory}: no telemetry.csv, or open_loop.csv and closed_loop.csv, to plot")
+    return written
