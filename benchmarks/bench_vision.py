@@ -95,6 +95,26 @@ def accuracy(geometry: Geometry, cameras: StereoCameras, count: int) -> None:
     print(f"{'the paper (closed-loop pose errors, Table 1)':44s} {'0.6-2.1':>9s} {'0.9-5.9':>9s}")
 
 
+def layouts(cameras: StereoCameras, count: int) -> None:
+    """The default pipeline on each shipped marker layout: a symmetric one (named from the prior,
+    here home for every pose, as `measure` without --guess) measures as well as a scalene one."""
+    rng = np.random.default_rng(11)
+    poses = rng.uniform(-1.0, 1.0, (count, 6)) * LIMITS
+    print(f"\nmarker layouts over {count} random poses (centroid, bias corrected, lsq; prior: home)")
+    print(f"{'layout':44s} {'RMS 3D mm':>9s} {'RMS mrad':>9s}   per axis RMS x y z (mm) alpha beta theta (mrad)")
+    for name, file in (("scalene triangle (paper-rig)", "paper-rig.yaml"), ("120-degree triangle (symmetric-rig)",
+                       "symmetric-rig.yaml"), ("four markers (four-marker-rig)", "four-marker-rig.yaml")):
+        geometry = load_geometry(ROOT / "examples" / file)
+        meter = PoseMeter(geometry, cameras)
+        errors = []
+        for i, pose in enumerate(poses):
+            meter.reset()
+            meter.prior = np.zeros(6)
+            errors.append(meter.measure(*StereoRenderer(geometry, cameras, seed=i).render(pose)).pose - pose)
+        errors = np.array(errors)
+        print(f"{name:44s} {_rms(errors)[0]:9.4f} {_rms(errors)[1]:9.4f}   {_per_axis(errors)}")
+
+
 def estimators(geometry: Geometry, cameras: StereoCameras, count: int) -> None:
     """Which sub-pixel estimator is most accurate, as the images get worse (and at 2048x1536)."""
     rng = np.random.default_rng(7)
@@ -177,6 +197,7 @@ def run(quick: bool) -> None:
         geometry = load_geometry(ROOT / "examples" / "paper-rig.yaml")
         cameras = load_cameras(ROOT / "examples" / "paper-cameras.yaml")
         accuracy(geometry, cameras, 20 if quick else 100)
+        layouts(cameras, 20 if quick else 100)
         estimators(geometry, cameras, 8 if quick else 30)
         speed(geometry, cameras, 20 if quick else 60, 1 if quick else 3)
     finally:

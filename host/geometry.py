@@ -17,8 +17,6 @@ import numpy as np
 from common.errors import InputError
 from common.files import as_array, as_float, read_yaml_mapping, require, write_yaml
 
-#: Two markers whose distance profiles differ by less than this (m) cannot be told apart.
-MARKER_DISTINCTION = 0.005
 #: Markers closer than this to a line through the others define no orientation (m).
 MARKER_MIN_SPREAD = 0.01
 
@@ -99,7 +97,8 @@ def geometry_from_dict(data: dict, source: str = "<geometry>") -> Geometry:
 
 
 def check_marker_layout(markers: np.ndarray, radius: float, source: str) -> None:
-    """Markers must define a pose and be told apart by their mutual distances alone."""
+    """Markers must define a pose (three or more, in one plane, not collinear) and not overlap.
+    A symmetric layout is allowed: vision names its markers from a prior pose."""
     if len(markers) < 3:
         raise InputError(f"{source}: markers: need at least 3 markers, got {len(markers)}")
     if np.ptp(markers[:, 2]) > 1e-9:
@@ -112,13 +111,6 @@ def check_marker_layout(markers: np.ndarray, radius: float, source: str) -> None
     for i, j in itertools.combinations(range(len(markers)), 2):
         if distances[i, j] < 2 * radius:
             raise InputError(f"{source}: markers: markers {i + 1} and {j + 1} overlap (centres {distances[i, j]:.3f} m apart, radius {radius} m)")
-    profiles = np.sort(distances, axis=1)
-    for i, j in itertools.combinations(range(len(markers)), 2):
-        if np.max(np.abs(profiles[i] - profiles[j])) < MARKER_DISTINCTION:
-            raise InputError(
-                f"{source}: markers: markers {i + 1} and {j + 1} are symmetric (same distances to the others "
-                f"within {MARKER_DISTINCTION * 1000:.0f} mm), so they cannot be told apart"
-            )
 
 
 def load_geometry(path: str | os.PathLike) -> Geometry:

@@ -38,3 +38,21 @@ def test_an_unknown_subcommand_is_named_as_such(module, word):
 def test_the_default_subcommand_still_takes_options_first():
     result = run_module("host", "--geometry", "x.yaml")
     assert result.returncode == 2 and "stewart-host run: error" in result.stderr
+
+
+def test_a_reader_that_went_away_gets_no_traceback():
+    """`stewart-host ik ... | head -0`: stdout is a pipe nobody reads."""
+    import os
+    import subprocess
+    import sys
+
+    from harness.processes import PAPER_RIG, REPO
+
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        result = subprocess.run([sys.executable, "-m", "host", "ik", "--geometry", str(PAPER_RIG), "--pose", "0,0,0,0,0,0"],
+                                stdout=write_end, stderr=subprocess.PIPE, text=True, cwd=REPO, timeout=60)
+    finally:
+        os.close(write_end)
+    assert result.returncode == 1 and result.stderr == ""

@@ -73,7 +73,6 @@ CASES = [
     ("leg_length_at_zero", [1.0] * 5, "leg_length_at_zero: expected shape 6"),
     ("markers", [[0.4, 0, 0], [-0.15, 0.35, 0]], "markers: need at least 3 markers"),
     ("markers", [[0.4, 0, 0], [0.0, 0, 0], [-0.4, 0, 0]], "markers: collinear"),
-    ("markers", [[0.4, 0, 0], [-0.2, 0.3464, 0], [-0.2, -0.3464, 0]], "are symmetric"),
     ("markers", [[0.4, 0, 0], [0.3, 0.05, 0], [-0.25, -0.28, 0]], "overlap"),
     ("markers", [[0.4, 0, 0], [-0.15, 0.35, 0.05], [-0.25, -0.28, 0]], "in one plane"),
 ]

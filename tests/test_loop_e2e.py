@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from harness.processes import REPO
 from host.geometry import load_geometry
 from host.loop.closed_loop import ClosedLoop, LoopSettings, VisionLost
 from host.loop.link import BusFault, LinkManager, LockstepClock
@@ -41,6 +42,15 @@ def test_closed_loop_error_below_a_tenth_of_open_loop(tmp_path):
         np.testing.assert_allclose(series.mean(axis=0), table_errors, rtol=1e-6)
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["wall_time_s"] == result.wall_time  # what `stewart-host sim` prints
+
+
+def test_a_symmetric_marker_layout_closes_the_loop_as_well(tmp_path):
+    """Three markers 120 degrees apart, named from the prior pose all along the trajectory."""
+    symmetric = load_geometry(REPO / "examples" / "symmetric-rig.yaml")
+    settings = ExperimentSettings(duration=8.0, preroll=0.5, plots=False)
+    result = run_experiment(symmetric, perturbed_geometry(symmetric, seed=3), CAMERAS, tmp_path, seed=3,
+                            settings=settings)
+    assert result.vision_failures["closed_loop"] == 0 and result.table.closed_translation_3d < 0.1e-3
 
 
 class Blinded:

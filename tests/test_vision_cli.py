@@ -89,3 +89,21 @@ def test_options_change_the_measurement(pair):
     assert abs(uncorrected["pose"]["z"] - POSE[2]) > 1e-3  # the eccentricity bias: millimetres
     ellipse = json.loads(_measure(pair, "L.png", "R.png", "--estimator", "ellipse", "--json").stdout)
     assert abs(ellipse["pose"]["z"] - POSE[2]) < 1e-4
+
+
+def test_a_symmetric_layout_is_measured_from_the_guess(tmp_path):
+    """Three markers 120 degrees apart, the platform turned 0.4 rad: home (the default guess)
+    and a near guess name them; a guess 1 rad off cannot, and says so."""
+    symmetric = ROOT / "examples" / "symmetric-rig.yaml"
+    pose = np.array([0.05, -0.03, 0.01, 0.02, -0.01, 0.4])
+    left, right = StereoRenderer(load_geometry(symmetric), load_cameras(CAMERAS_FILE)).render(pose)
+    cv2.imwrite(str(tmp_path / "L.png"), left)
+    cv2.imwrite(str(tmp_path / "R.png"), right)
+    for guess in ([], ["--guess", "0,0,0,0,0,0.3"]):
+        done = _measure(tmp_path, "L.png", "R.png", *guess, "--json", geometry=symmetric)
+        assert done.returncode == 0, done.stderr
+        measured = np.array(list(json.loads(done.stdout)["pose"].values()))
+        assert np.abs(measured - pose)[:3].max() < 1e-4 and np.abs(measured - pose)[3:].max() < 3e-4
+    refused = _measure(tmp_path, "L.png", "R.png", "--guess", "0,0,0,0,0,-0.6", geometry=symmetric)
+    assert refused.returncode == 1 and "prior pose cannot tell which marker is which" in refused.stderr
+    assert _measure(tmp_path, "L.png", "R.png", "--guess", "0,0,0", geometry=symmetric).returncode == 2

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from common.cli import print_json
-from host.cliutil import format_pose, pose_to_dict
+from host.cliutil import format_pose, parse_pose, pose_to_dict
 from host.geometry import load_geometry
 from host.vision.cameras import load_cameras
 from host.vision.markers import ESTIMATORS
@@ -34,6 +34,9 @@ def register(sub) -> None:
     parser.add_argument("--estimator", choices=ESTIMATORS, default="centroid",
                         help="sub-pixel marker centre: background-subtracted intensity centroid (default, fastest) or "
                         "ellipse fit on sub-pixel edges (a little more accurate, slower)")
+    parser.add_argument("--guess", metavar="x,y,z,alpha,beta,theta",
+                        help="roughly where the platform is (m, rad; default: home): names the markers of a symmetric "
+                        "layout, which their distances cannot")
     parser.add_argument("--no-bias-correction", action="store_true", help="skip the eccentricity (perspective) bias correction")
     parser.add_argument("--json", action="store_true",
                         help='print {"pose": {...}, "markers": [[x,y,z],...], "residual": r} (SI, markers in the base frame)')
@@ -41,10 +44,12 @@ def register(sub) -> None:
 
 
 def handle(args) -> int:
+    prior = parse_pose(args.guess, "--guess") if args.guess else np.zeros(6)
     geometry = load_geometry(args.geometry)
     cameras = load_cameras(args.cameras)
     left, right = read_image(args.left), read_image(args.right)
     meter = PoseMeter(geometry, cameras, args.method, estimator=args.estimator, bias_correction=not args.no_bias_correction)
+    meter.prior = prior
     result = meter.measure(left, right)
     markers = [None if not np.all(np.isfinite(p)) else [float(v) for v in p] for p in result.markers_base]
     if args.json:

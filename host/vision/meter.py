@@ -9,6 +9,7 @@ import numpy as np
 
 from common.errors import JobError
 from host.geometry import Geometry
+from host.kinematics import pose_to_transform
 from host.vision.cameras import StereoCameras
 from host.vision.eccentricity import bias_offsets, marker_outlines
 from host.vision.markers import (
@@ -22,7 +23,7 @@ from host.vision.markers import (
     track,
 )
 from host.vision.pose_fit import METHODS, PoseFitError, fit
-from host.vision.stereo import candidate_pairs, identify
+from host.vision.stereo import MarkerAmbiguity, candidate_pairs, identify
 
 VIEW_NAMES = ("left", "right")
 #: The bias correction has settled when it changes by less than this between rounds (px).
@@ -98,6 +99,10 @@ class PoseMeter:
         self._home_offsets = home.offsets  # first guess of the bias
         self._settings = [self._detector_settings(home, v, estimator) for v in range(2)]
         self._track: _Track | None = None
+        #: Where the platform is believed to be (pose, m and rad) when the markers' distances
+        #: cannot name them (a symmetric layout): home at first, then each measured pose; a
+        #: caller that knows better (forward kinematics of the legs, `measure --guess`) sets it.
+        self.prior = np.zeros(6)
 
     @staticmethod
     def _detector_settings(home: _Images, view: int, estimator: str) -> DetectorSettings:
@@ -163,7 +168,12 @@ class PoseMeter:
         centres = [np.array([b.centre for b in found]) for found in blobs]
         normalised = [camera.undistort(c) for camera, c in zip(self.cameras.views, centres)]
         pairs, points = candidate_pairs(self.cameras, *normalised)
-        assignment = identify(self.geometry.markers, pairs, points)
+        transform = pose_to_transform(self.prior, self.geometry.home_height)
+        prior = self.geometry.markers @ transform[:3, :3].T + transform[:3, 3]
+        try:
+            assignment = identify(self.geometry.markers, pairs, points, prior)
+        except MarkerAmbiguity as exc:
+            raise VisionError(str(exc)) from None
         if assignment is None:
             raise VisionError(
                 f"inconsistent stereo pair: {len(centres[0])} blobs left, {len(centres[1])} right, {len(pairs)} pair(s) on "
@@ -227,6 +237,7 @@ class PoseMeter:
         visible = np.zeros(n, bool)
         visible[ids] = True
         self._track = self._next_track(pose, timestamp, levels)
+        self.prior = pose
         return Measurement(pose, markers_base, residual, reprojection, timestamp, visible, tracked, observed)
 
     def _next_track(self, pose: np.ndarray, timestamp, levels: list) -> _Track:

@@ -4,7 +4,8 @@ Candidate pairs satisfy the epipolar constraint; each is triangulated; the marke
 named by the known layout (the paper's "relative positions"): the assignment of markers to
 candidate points whose mutual distances best match the layout's, with every blob used at most
 once. Up to N - 3 markers may be missing (hidden in a view); blobs matching nothing
-(reflections, spurious candidates) are left out.
+(reflections, spurious candidates) are left out. When distances cannot name the markers (a
+symmetric layout), the naming nearest a prior pose does.
 """
 
 from __future__ import annotations
@@ -20,6 +21,9 @@ from host.vision.cameras import StereoCameras
 EPIPOLAR_TOLERANCE = 4.0
 #: Largest difference (m) between a measured and a layout distance in an accepted assignment.
 DISTANCE_TOLERANCE = 0.012
+#: A prior pose decides between namings of a symmetric layout when the nearest naming is at
+#: least this many times nearer to it than the next.
+PRIOR_DECISION = 2.0
 
 
 @dataclass(frozen=True)
@@ -50,26 +54,29 @@ def candidate_pairs(cameras: StereoCameras, left_norm: np.ndarray, right_norm: n
     return pairs[in_front], points[in_front]
 
 
-def identify(layout: np.ndarray, pairs: np.ndarray, points: np.ndarray,
+class MarkerAmbiguity(ValueError):
+    """The markers' distances fit more than one naming of the points, and no prior pose tells
+    which (a symmetric layout, e.g. three markers 120 degrees apart)."""
+
+
+def identify(layout: np.ndarray, pairs: np.ndarray, points: np.ndarray, prior: np.ndarray | None = None,
              tolerance: float = DISTANCE_TOLERANCE) -> Assignment | None:
-    """The assignment of the layout's N markers to candidate points with the most markers
-    found (at least 3, at most N - 3 missing) and then the least squared distance error;
-    None when there is none within `tolerance`."""
+    """The assignment of the layout's N markers to candidate points: the most markers found
+    (at least 3, at most N - 3 missing), then the set of points whose distances best match the
+    layout's; when several namings of those points match within `tolerance` (a symmetric
+    layout), the one nearest `prior` (N, 3), where the markers are expected (m, base frame).
+    None when no assignment is within `tolerance`; MarkerAmbiguity when the prior is missing,
+    or is not at least twice as near one naming as the next."""
     n = len(layout)
     layout_distances = np.linalg.norm(layout[:, None] - layout[None, :], axis=2)
     point_distances = np.linalg.norm(points[:, None] - points[None, :], axis=2)
     allowed_missing = n - 3
-    best: tuple | None = None
+    found: list[tuple[int, float, float, tuple[int, ...]]] = []  # (missing, cost, worst, chosen)
     chosen: list[int] = []
 
     def search(k: int, missing: int, cost: float, worst: float) -> None:
-        nonlocal best
         if k == n:
-            key = (missing, cost)
-            if best is None or key < best[0]:
-                best = (key, list(chosen), worst)
-            return
-        if best is not None and (missing, cost) > best[0] and missing >= best[0][0]:
+            found.append((missing, cost, worst, tuple(chosen)))
             return
         for c in range(len(points)):
             if any(c == d or pairs[c, 0] == pairs[d, 0] or pairs[c, 1] == pairs[d, 1] for d in chosen if d >= 0):
@@ -86,11 +93,36 @@ def identify(layout: np.ndarray, pairs: np.ndarray, points: np.ndarray,
             chosen.pop()
 
     search(0, 0, 0.0, 0.0)
-    if best is None:
+    if not found:
         return None
-    found = np.array(best[1])
-    left = np.where(found >= 0, pairs[np.maximum(found, 0), 0], -1) if len(pairs) else np.full(n, -1)
-    right = np.where(found >= 0, pairs[np.maximum(found, 0), 1], -1) if len(pairs) else np.full(n, -1)
+    fewest = min(f[0] for f in found)
+    complete = [f for f in found if f[0] == fewest]
+    best_set = frozenset(min(complete, key=lambda f: f[1])[3]) - {-1}
+    namings = [f for f in complete if frozenset(f[3]) - {-1} == best_set]
+    if len(namings) > 1:
+        namings = _by_prior(namings, points, prior)
+    _, _, worst, assignment = namings[0]
+    assignment = np.array(assignment)
+    left = np.where(assignment >= 0, pairs[np.maximum(assignment, 0), 0], -1) if len(pairs) else np.full(n, -1)
+    right = np.where(assignment >= 0, pairs[np.maximum(assignment, 0), 1], -1) if len(pairs) else np.full(n, -1)
     marker_points = np.full((n, 3), np.nan)
-    marker_points[found >= 0] = points[found[found >= 0]]
-    return Assignment(left, right, marker_points, float(best[2]))
+    marker_points[assignment >= 0] = points[assignment[assignment >= 0]]
+    return Assignment(left, right, marker_points, float(worst))
+
+
+def _by_prior(namings: list, points: np.ndarray, prior: np.ndarray | None) -> list:
+    """The namings sorted by their RMS distance from the prior marker positions; refuses
+    (MarkerAmbiguity) when there is no prior or it does not decide."""
+    if prior is None:
+        raise MarkerAmbiguity(f"the markers' layout is symmetric: {len(namings)} namings of the blobs fit its "
+                              "distances, and no prior pose was given to choose")
+    def rms(naming) -> float:
+        ids = [k for k, c in enumerate(naming[3]) if c >= 0]
+        return float(np.sqrt(np.mean(np.sum((points[[naming[3][k] for k in ids]] - prior[ids]) ** 2, axis=1))))
+
+    ranked = sorted(namings, key=rms)
+    nearest, next_nearest = rms(ranked[0]), rms(ranked[1])
+    if not nearest * PRIOR_DECISION < next_nearest:
+        raise MarkerAmbiguity(f"the markers' layout is symmetric and the prior pose cannot tell which marker is which "
+                              f"(the two nearest namings are {nearest * 1e3:.0f} and {next_nearest * 1e3:.0f} mm from it)")
+    return ranked
