@@ -9,8 +9,8 @@ p1, p2, 1 mm and 1 mrad for the rest):
   of each image, too little to tell higher-order distortion from the other parameters);
 - the left camera relative to the base frame (x_cam = R X + t: a small rotation exp(w) R0 and
   t0 + dt), the right camera relative to the left one (the same, on R_rl, t_rl);
-- the 42 geometry parameters of calibration.geometry_fit, the base joints with the 6
-  directions that only move the base frame removed (calibration.baseframe);
+- the 42 geometry parameters of calibration.geometry_fit, less the 6 directions that only
+  move the base frame (the gauge, below);
 - with fit_markers, the markers' in-plane coordinates, less the 3 in-plane rigid motions
   (the markers define the platform frame: only the layout's shape is fitted);
 - every pose (x, y, z, alpha, beta, theta), each its own 6 unknowns.
@@ -25,9 +25,11 @@ scipy least_squares (trust region, exact solve); the Jacobian by forward differe
 groups of columns that share no residual (the problem's sparsity: every pose touches only
 its own rows, so all poses cost 6 evaluations together), about 60 evaluations per Jacobian.
 
-Gauge: moving the whole scene rigidly changes no residual; the base joints are therefore
-constrained to the convention of calibration.baseframe (to first order in the fit, exactly
-afterwards, by re-expressing the result), so the fitted pair is in that frame.
+Gauge: moving the whole scene rigidly changes no residual; the geometry is therefore
+constrained to a base-frame convention of calibration.baseframe (to first order in the fit:
+only the directions of the parameters it depends on that leave it unchanged are free; exactly
+afterwards, by re-expressing the result), so the fitted pair, the poses and their standard
+deviations are in that frame.
 """
 
 from __future__ import annotations
@@ -97,9 +99,12 @@ class BundleSettings:
     holdout: float = DEFAULT_HOLDOUT
     seed: int = 0
     max_iterations: int = 50
+    frame: str = baseframe.DEFAULT_CONVENTION  # the base-frame convention (calibration.baseframe)
 
     def check(self) -> None:
         """InputError naming the option that is wrong."""
+        if self.frame not in baseframe.CONVENTIONS:
+            raise InputError(f"--frame: unknown convention {self.frame!r} (choose from {', '.join(baseframe.CONVENTIONS)})")
         unknown = [name for name in self.free_intrinsics if name not in INTRINSICS]
         if unknown:
             raise InputError(f"--intrinsics: unknown {', '.join(unknown)} (choose from {','.join(INTRINSICS)}, or none)")
@@ -210,9 +215,13 @@ class BundleProblem:
                 unit(index)
         if "geometry" in free:
             start = self.slices["geometry"][0]
-            combination(start, _null_space(baseframe.frame_sensitivity(self.geometry)))
-            for index in range(start + 18, start + 42):
-                unit(index)
+            sensitivity = baseframe.frame_sensitivity(self.geometry, self.settings.frame)
+            seen = np.flatnonzero(np.any(sensitivity != 0.0, axis=0))  # the parameters the convention depends on
+            directions = np.zeros((42, len(seen) - 6))
+            directions[seen] = _null_space(sensitivity[:, seen])
+            combination(start, directions)
+            for index in np.setdiff1d(np.arange(42), seen):
+                unit(start + index)
         if "markers" in free:
             combination(self.slices["markers"][0], _null_space(in_plane_motions(self.geometry.markers)))
         if "poses" in free:
@@ -462,6 +471,7 @@ class BundleFit:
     outliers: list  # [(pose 1.., view, marker 1.., residual px)] beyond OUTLIER_SCALES robust scales
     loss: str
     seconds: float
+    frame: str  # the base-frame convention of geometry, cameras, poses and std
 
 
 def fit_bundle(nominal: Geometry, cameras: StereoCameras, data: BundleData, settings: BundleSettings = BundleSettings(),
@@ -476,7 +486,7 @@ def fit_bundle(nominal: Geometry, cameras: StereoCameras, data: BundleData, sett
         raise InputError(f"{data.source}: too few poses: {len(data)} rows, need at least {MIN_POSES}")
     check_plausible(nominal, data.legs())
     check_images_plausible(nominal, cameras, data)
-    geometry, cameras, poses = baseframe.express(nominal, cameras, data.poses)
+    geometry, cameras, poses = baseframe.express(nominal, cameras, data.poses, settings.frame)
     data = BundleData(data.extensions, poses, data.image_points, data.source)
     start_poses, before_images = fit_poses(geometry, cameras, data, settings)  # the starting model, each pose alone
     data = BundleData(data.extensions, start_poses, data.image_points, data.source)
@@ -509,7 +519,8 @@ def fit_bundle(nominal: Geometry, cameras: StereoCameras, data: BundleData, sett
     sigma0 = float(np.sqrt(whitened @ whitened / dof))
     std = _standard_deviations(problem, jac, sigma0)
     fitted_geometry, fitted_cameras, fitted_poses = problem.scene(result.x)
-    fitted_geometry, fitted_cameras, fitted_poses = baseframe.express(fitted_geometry, fitted_cameras, fitted_poses)
+    fitted_geometry, fitted_cameras, fitted_poses = baseframe.express(fitted_geometry, fitted_cameras, fitted_poses,
+                                                                      settings.frame)
     fitted_geometry, fitted_cameras = _validated(fitted_geometry, fitted_cameras, nominal, data)
     outliers = []
     if settings.robust:
@@ -527,6 +538,7 @@ def fit_bundle(nominal: Geometry, cameras: StereoCameras, data: BundleData, sett
         identifiability=found, std=std, sigma0=sigma0,
         holdout_poses=len(held_rows), holdout_rms_px_before=held_before, holdout_rms_px_after=held_after,
         outliers=outliers, loss="soft_l1" if settings.robust else "linear", seconds=time.perf_counter() - started,
+        frame=settings.frame,
     )
 
 

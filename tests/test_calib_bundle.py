@@ -95,7 +95,7 @@ def test_degenerate_data_is_refused_naming_the_parameters():
     truth, true_cameras = _rig(5)
     flat = _poses(5, 30)
     flat[:, 3:] = 0.0  # no rotation: platform and base joints trade
-    with pytest.raises(InputError, match=r"degenerate data: condition number .* platform_joints\[\d\]"):
+    with pytest.raises(InputError, match=r"degenerate data: condition number .* -?platform_joints\[\d\]"):
         fit_bundle(NOMINAL, CAMERAS, synthetic_bundle_dataset(truth, true_cameras, flat, 5))
     few = synthetic_bundle_dataset(truth, true_cameras, _poses(5, 30)[:10], 5)
     with pytest.raises(InputError, match="too few poses: 10 rows, need at least 12"):
@@ -214,7 +214,7 @@ def test_cli_writes_both_files_and_one_json_object(files, tmp_path):
     assert "iteration" in result.stderr  # progress
     fitted, cameras = load_geometry(tmp_path / "rig.yaml"), load_cameras(tmp_path / "cams.yaml")
     assert np.allclose(fitted.markers, NOMINAL.markers) and cameras.image_size == CAMERAS.image_size
-    assert np.allclose(baseframe.frame_offset(fitted.base_joints, fitted.home_height), 0.0, atol=1e-12)
+    assert np.allclose(baseframe.frame_offset(fitted), 0.0, atol=1e-9) and summary["frame"] == "zero-pose"
 
 
 def _lines(files: Path) -> list[str]:

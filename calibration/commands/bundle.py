@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from calibration.baseframe import CONVENTIONS, DEFAULT_CONVENTION
 from calibration.bundle import (
     DEFAULT_ENCODER_NOISE,
     DEFAULT_FREE_INTRINSICS,
@@ -36,8 +37,8 @@ def register(sub) -> None:
         description="Fit both cameras (intrinsics named by --intrinsics, the right camera relative to the left, the "
         "pair relative to the base), the 42 kinematic parameters (and with --fit-markers the marker layout's shape) "
         "and every pose at once, minimising the markers' reprojection error (px, the area centroid of each projected "
-        "circle) with the encoders' extensions as measurements. The base frame is the convention of docs/calibration.md "
-        "(centroid and plane of the base joints, x towards joints 1 and 2). D.csv needs s1..s6, x..theta and the image "
+        "circle) with the encoders' extensions as measurements. The base frame is a convention of docs/calibration.md "
+        "(--frame). D.csv needs s1..s6, x..theta and the image "
         "columns m{j}_left_u, m{j}_left_v, m{j}_right_u, m{j}_right_v (nan where not seen), as `collect` writes them. "
         "A held-out part of the poses validates a fit made without them. Nothing is written when the data or the fit "
         "is bad. Progress goes to stderr.",
@@ -57,6 +58,11 @@ def register(sub) -> None:
                         help=f"standard deviation of a marker image coordinate (px, default {DEFAULT_IMAGE_NOISE:g})")
     parser.add_argument("--encoder-noise", type=float, default=DEFAULT_ENCODER_NOISE, metavar="M",
                         help=f"standard deviation of an encoder's extension (m, default {DEFAULT_ENCODER_NOISE:g})")
+    parser.add_argument("--frame", choices=CONVENTIONS, default=DEFAULT_CONVENTION,
+                        help="base-frame convention of the results: zero-pose (default: the platform frame where every "
+                        "leg reads 0 is home, the base frame that lowered by home_height; as well determined as a pose) "
+                        "or base-joints (centroid and plane of the six base joints, x towards joints 1 and 2; for a rig "
+                        "whose base joints are surveyed; uncertain by the base joints' heights)")
     add_fit_arguments(parser, "poses")
     parser.add_argument("--json", action="store_true",
                         help='print {"rms_px_before": px, "rms_px_after": px, "parameters": n, "rms_holdout_px_after": px, '
@@ -88,7 +94,7 @@ def _check_outputs(args) -> None:
 def handle(args) -> int:
     settings = BundleSettings(free_intrinsics=_intrinsics(args.intrinsics), fit_markers=args.fit_markers,
                               image_noise=args.image_noise, encoder_noise=args.encoder_noise, robust=args.robust,
-                              holdout=args.holdout, seed=args.seed)
+                              holdout=args.holdout, seed=args.seed, frame=args.frame)
     settings.check()
     _check_outputs(args)
     nominal = load_geometry(args.nominal)
@@ -140,6 +146,7 @@ def summary(fit: BundleFit) -> dict:
         "outliers": [{"pose": k, "camera": view, "marker": j, "residual_px": r} for k, view, j, r in fit.outliers],
         "weakest": [{"singular_value_ratio": ratio, "parameters": dict(combination)} for ratio, combination in found.weakest],
         "std": {key: value for key, value in fit.std.items() if key != "poses"},
+        "frame": fit.frame,
         "pose_std_median": dict(zip(POSE_AXES, np.median(np.array(fit.std["poses"]), axis=0).tolist())),
         "seconds": fit.seconds,
     }
@@ -175,4 +182,4 @@ def _header(fit: BundleFit, args) -> str:
     return (f"# Fitted by stewart-calib bundle from {args.nominal}, {args.cameras} and {args.data} ({len(fit.poses)} poses, "
             f"{fit.loss} loss).\n"
             f"# Reprojection RMS {fit.rms_px_before:.4f} px before, {fit.rms_px_after:.4f} px after;{held}\n"
-            "# Base frame: the base-joint convention of docs/calibration.md (calibration/baseframe.py).\n")
+            f"# Base frame: the {args.frame} convention of docs/calibration.md (calibration/baseframe.py).\n")
