@@ -28,6 +28,7 @@ from host.loop.link import CONTROL_PERIOD
 from host.packaged import paper_cameras, paper_rig
 from host.sim.experiment import ExperimentSettings, run_experiment
 from host.sim.rig import perturbed_geometry
+from host.sim.world import Truth
 from host.sim.table1 import format_table1
 from host.telemetry.csvlog import read_telemetry
 from host.vision.cameras import load_cameras
@@ -98,7 +99,7 @@ def run(quick: bool = False) -> None:
     duration = 8.0 if quick else 20.0
     with tempfile.TemporaryDirectory() as directory:
         started = time.perf_counter()
-        result = run_experiment(nominal, perturbed_geometry(nominal, 0), cameras, Path(directory), seed=0,
+        result = run_experiment(nominal, Truth(perturbed_geometry(nominal, 0), cameras), cameras, Path(directory), seed=0,
                                 settings=ExperimentSettings(duration=duration, plots=False))
         wall = time.perf_counter() - started
         load, syncs = measured_bus_load(Path(directory) / "can.log")

@@ -100,7 +100,8 @@ class DropKind:
 class FaultyCamera:
     """A camera source wrapper: `mode` None (normal), "drop" (every `drop_every`-th pair
     comes back black: a lost frame), "freeze" (the driver keeps returning the last pair,
-    with fresh timestamps), or another source to switch to (e.g. one that hides a marker)."""
+    with fresh timestamps), or another source to switch to (e.g. one that hides a marker).
+    Wraps `poll(now)` (simulated cameras, lockstep) as well as `read()`."""
 
     def __init__(self, source, drop_every: int = 3) -> None:
         self.source, self.drop_every = source, drop_every
@@ -108,13 +109,19 @@ class FaultyCamera:
         self.reads = 0
         self._last = None
 
+    def _current(self):
+        return self.mode if self.mode not in (None, "drop", "freeze") else self.source
+
     def read(self) -> StereoFrame:
+        return self._faulty(self._current().read())
+
+    def poll(self, now: float) -> list[StereoFrame]:
+        return [self._faulty(frame) for frame in self._current().poll(now)]
+
+    def _faulty(self, frame: StereoFrame) -> StereoFrame:
         self.reads += 1
         if self.mode == "freeze" and self._last is not None:
-            timestamp = self.source.pose_now()[1]
-            return StereoFrame(timestamp, self._last.left, self._last.right)
-        source = self.mode if self.mode not in (None, "drop", "freeze") else self.source
-        frame = source.read()
+            return StereoFrame(frame.timestamp, self._last.left, self._last.right)
         self._last = frame
         if self.mode == "drop" and self.reads % self.drop_every == 0:
             return StereoFrame(frame.timestamp, np.zeros_like(frame.left), np.zeros_like(frame.right))

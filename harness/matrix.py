@@ -85,8 +85,8 @@ class Bench:
         self.vision = None
         if vision:
             self.camera = FaultyCamera(SimulatedCameras(TRUE, CAMERAS, self.rig.true_extensions, self.manager.clock.now,
-                                                        seed, render_options))
-            self.vision = LockstepVision(self.camera, PoseMeter(NOMINAL, CAMERAS), every=4)
+                                                        seed, options=render_options))
+            self.vision = LockstepVision(self.camera, PoseMeter(NOMINAL, CAMERAS), every=4, clock=self.manager.clock.now)
         self._cycle = self.manager.cycle
         self.manager.cycle = self._recorded_cycle
         self.manager.bring_up()
@@ -444,7 +444,7 @@ def vision_options(name: str, options: RenderOptions) -> Row:
     (a marker hidden, reflection blobs)."""
     bench = Bench(vision=True)
     try:
-        other = SimulatedCameras(TRUE, CAMERAS, bench.rig.true_extensions, bench.manager.clock.now, 2, options)
+        other = SimulatedCameras(TRUE, CAMERAS, bench.rig.true_extensions, bench.manager.clock.now, 2, options=options)
         errors = []
         original = bench.vision.meter.measure
 

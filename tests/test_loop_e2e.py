@@ -15,6 +15,7 @@ from host.packaged import paper_cameras, paper_rig
 from host.sim.cameras import SimulatedCameras
 from host.sim.experiment import ExperimentSettings, run_experiment
 from host.sim.rig import SimulatedRig, perturbed_geometry
+from host.sim.world import Truth
 from host.telemetry.plots import error_series
 from host.trajectory import concatenate, hold, paper_trajectory
 from host.vision.cameras import load_cameras
@@ -29,7 +30,7 @@ TRUE = perturbed_geometry(NOMINAL, seed=3)
 
 def test_closed_loop_error_below_a_tenth_of_open_loop(tmp_path):
     settings = ExperimentSettings(duration=8.0, preroll=0.5, plots=False)
-    result = run_experiment(NOMINAL, TRUE, CAMERAS, tmp_path, seed=3, settings=settings)
+    result = run_experiment(NOMINAL, Truth(TRUE, CAMERAS), CAMERAS, tmp_path, seed=3, settings=settings)
     table = result.table
     assert np.all(table.closed_errors < 0.1 * table.open_errors), table.to_json()
     assert table.closed_translation_3d < 0.1e-3  # m: the goal is 0.1 mm per axis
@@ -49,11 +50,11 @@ class Blinded:
     def __init__(self, source):
         self.source, self.dark = source, False
 
-    def read(self):
-        frame = self.source.read()
+    def poll(self, now):
+        frames = self.source.poll(now)
         if self.dark:
-            return type(frame)(frame.timestamp, np.zeros_like(frame.left), np.zeros_like(frame.right))
-        return frame
+            return [type(frame)(frame.timestamp, np.zeros_like(frame.left), np.zeros_like(frame.right)) for frame in frames]
+        return frames
 
     def close(self):
         self.source.close()
@@ -72,7 +73,7 @@ def rig():
 
 
 def make_loop(rig, **settings):
-    vision = LockstepVision(rig.source, PoseMeter(NOMINAL, CAMERAS), every=4)
+    vision = LockstepVision(rig.source, PoseMeter(NOMINAL, CAMERAS), every=4, clock=rig.manager.clock.now)
     return ClosedLoop(rig.manager, NOMINAL, vision, truth=rig.true_pose, settings=LoopSettings(**settings))
 
 

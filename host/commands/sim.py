@@ -1,6 +1,7 @@
 """`stewart-host sim`: the whole system on this machine — six firmware_sim nodes in lockstep
-on a virtual CAN bus, a simulated rig with manufacturing errors, simulated stereo cameras —
-running the paper's trajectory open- and closed-loop and printing the paper's Table 1."""
+on a virtual CAN bus, a simulated rig with manufacturing errors, simulated stereo cameras that
+behave as a simulated world says (docs/world.md) — running the paper's trajectory open- and
+closed-loop and printing the paper's Table 1."""
 
 from __future__ import annotations
 
@@ -10,12 +11,11 @@ from pathlib import Path
 from common.cli import print_json
 from common.errors import InputError
 from host.geometry import load_geometry
-from host.packaged import paper_cameras, paper_rig
-from protocol.frames import SYNC_RATE
-
-MANUFACTURING_ERROR_MM = 2.0  # host.simulation.MANUFACTURING_ERROR, without importing the simulator for --help
+from host.packaged import paper_rig
 
 NAME = "sim"
+DEFAULT_WORLD = "lab"
+WORLD_PRESETS = ("ideal", "lab", "paper")  # host.sim.world.PRESETS, without importing the simulator for --help
 
 
 def register(sub) -> None:
@@ -23,20 +23,28 @@ def register(sub) -> None:
         NAME,
         help="the whole system simulated on this machine (nothing to plug in)",
         description="Six simulated link controllers in lockstep on a virtual CAN bus, a simulated rig whose "
-        "true geometry differs from the nominal one, simulated stereo cameras; runs the paper's trajectory "
+        "true geometry differs from the nominal one, simulated stereo cameras that behave as the world says "
+        "(frame rate, exposure, latency, trigger skew, drift, ...; docs/world.md); runs the paper's trajectory "
         "(all six axes at uniform velocity to x, y 150 mm, z 50 mm, alpha, beta 5 deg, theta 10 deg, 20 s) "
         "open-loop and then closed-loop, prints the paper's Table 1 for this run beside the paper's, and "
         "writes telemetry, the CAN log, a summary and plots to a run directory. Errors are the TRUE pose "
         "minus the desired pose (mean absolute, m and rad in JSON).",
     )
+    parser.add_argument("--world", default=DEFAULT_WORLD, metavar="W",
+                        help=f"the simulated world: {', '.join(WORLD_PRESETS)} or a world file (default {DEFAULT_WORLD}): "
+                        "ideal = the host's cameras are the true ones and images are instant; lab = industrial "
+                        "cameras, board-calibrated; paper = the paper's 768x576 CCD cameras at 12.5 Hz")
     parser.add_argument("--geometry", metavar="G", help="nominal geometry the host plans with (default: the paper's rig)")
     parser.add_argument("--true-geometry", metavar="T",
-                        help=f"the rig's real geometry (default: G plus seeded errors up to ±{MANUFACTURING_ERROR_MM:g} mm "
-                        "per joint coordinate and per leg zero)")
-    parser.add_argument("--cameras", metavar="C", help="stereo cameras file (default: the paper's set-up, 768x576)")
+                        help="the rig's real geometry (default: the world's: G plus its seeded manufacturing errors)")
+    parser.add_argument("--true-cameras", metavar="TC", help="where the cameras really are, a cameras file (default: the world's)")
+    parser.add_argument("--cameras", metavar="C",
+                        help="the cameras file the host measures with (default: the world's board-calibrated one)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the manufacturing errors, encoder and image noise (default 0)")
-    parser.add_argument("--camera-rate", type=float, default=50.0, metavar="HZ",
-                        help="vision measurements per second, a divisor of the 200 Hz SYNC (default 50)")
+    parser.add_argument("--camera-rate", type=float, metavar="HZ", help="the cameras' frame rate (default: the world's)")
+    parser.add_argument("--vision-latency", type=float, metavar="S",
+                        help="from the middle of an exposure to the pair's delivery (s, default: the world's)")
+    parser.add_argument("--gain", type=float, metavar="G", help="the vision correction's gain, (0, 1] (default 0.6)")
     parser.add_argument("--out", default="runs", metavar="DIR", help="where the run directory is made (default ./runs)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--json", action="store_true",
@@ -44,31 +52,48 @@ def register(sub) -> None:
     parser.set_defaults(handler=handle)
 
 
+def corrector_settings(gain: float | None):
+    """CorrectorSettings with --gain (InputError outside (0, 1])."""
+    from host.loop.correction import CorrectorSettings
+
+    if gain is None:
+        return CorrectorSettings()
+    if not 0 < gain <= 1:
+        raise InputError(f"--gain: must be in (0, 1], got {gain}")
+    return CorrectorSettings(gain=gain)
+
+
 def handle(args) -> int:
     # Imported here: the simulator pulls in OpenCV, firmware_sim and matplotlib, which the
     # other sub-commands do not need.
     from host.sim.experiment import ExperimentSettings, run_experiment
-    from host.sim.rig import perturbed_geometry
     from host.sim.table1 import format_table1
+    from host.sim.world import load_world, truth_of, with_camera_overrides
     from host.telemetry.rundir import make_run_directory
     from host.telemetry.status import StatusLine
     from host.vision.cameras import load_cameras
 
+    world = with_camera_overrides(load_world(args.world), args.camera_rate, args.vision_latency)
     nominal = load_geometry(args.geometry or paper_rig())
-    true = load_geometry(args.true_geometry) if args.true_geometry else perturbed_geometry(nominal, args.seed)
-    cameras = load_cameras(args.cameras or paper_cameras())
-    if not 0 < args.camera_rate <= SYNC_RATE:
-        raise InputError(f"--camera-rate: must be in (0, {SYNC_RATE:g}] Hz, got {args.camera_rate}")
+    true_geometry = load_geometry(args.true_geometry) if args.true_geometry else None
+    true_cameras = load_cameras(args.true_cameras) if args.true_cameras else None
+    truth = truth_of(world, nominal, args.seed, true_geometry, true_cameras)
+    cameras = load_cameras(args.cameras or world.host_cameras)
+    labels = {"world": world.name, "world_description": world.description}
+    settings = ExperimentSettings(corrector=corrector_settings(args.gain), plots=not args.no_plots, labels=labels)
     run_directory = make_run_directory(Path(args.out), "sim")
-    settings = ExperimentSettings(camera_rate=args.camera_rate, plots=not args.no_plots)
-    print(f"stewart-host sim: run directory {run_directory}", file=sys.stderr)
+    print(f"stewart-host sim: world {world.name}, run directory {run_directory}", file=sys.stderr)
     status = StatusLine(sys.stderr)
-    result = run_experiment(nominal, true, cameras, run_directory, args.seed, settings, status)
+    result = run_experiment(nominal, truth, cameras, run_directory, args.seed, settings, status)
     status.finish()
     if args.json:
-        print_json({**result.table.to_json(), "run_directory": str(run_directory)})
+        print_json({**result.table.to_json(), "run_directory": str(run_directory), **labels,
+                    "host_cameras": cameras.source, "wall_time_s": result.wall_time})
     else:
-        print(format_table1(result.table))
+        behaviour = truth.behaviour
+        setting = (f"world {world.name}: cameras {behaviour.rate:g} Hz, latency {behaviour.latency * 1e3:g} ms; "
+                   f"host cameras {cameras.source}; true cameras {truth.cameras.source}")
+        print(format_table1(result.table, setting))
         print(f"\n{result.simulated_time:.0f} s simulated in {result.wall_time:.1f} s; "
               f"vision measurements {result.measurements}; telemetry, CAN log and plots in {run_directory}")
     return 0

@@ -53,6 +53,13 @@ class LoopSettings:
     corrector: CorrectorSettings = field(default_factory=CorrectorSettings)
 
 
+def vision_timeout(rate: float, latency: float = 0.0) -> float:
+    """The vision timeout (s) for cameras at `rate` (Hz) delivering `latency` (s) after the
+    exposure: three frame periods plus the latency, at least 0.5 s (a slow camera is not a
+    lost one)."""
+    return max(0.5, 3.0 / rate + latency)
+
+
 @dataclass
 class LoopResult:
     """What a run did: the per-cycle truth errors (simulation), the last poses, counters."""

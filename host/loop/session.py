@@ -42,6 +42,7 @@ class RigTarget:
     simulated: Geometry | None = None
     seed: int = 0
     firmware_config: object = None
+    leg_growth: Callable[[float], object] | None = None  # simulated: each leg's thermal growth (m) at time t (s)
 
 
 class RigSession:
@@ -69,7 +70,7 @@ class RigSession:
                 from host.sim.rig import SimulatedRig
 
                 self.rig = self._stack.enter_context(SimulatedRig(self.target.simulated, self.target.seed,
-                                                                  self.target.firmware_config))
+                                                                  self.target.firmware_config, self.target.leg_growth))
                 bus = self.rig.host_bus
             else:
                 bus = open_bus(self.target.can, self.target.interface)
@@ -102,33 +103,34 @@ class RigSession:
         return self.rig.true_extensions if self.rig is not None else self.manager.extensions
 
     def open_vision(self, camera: CameraSpec | None, meter, rate: float, *, files: tuple[str, str] | None = None,
-                    true_cameras=None, render_options=None, start_timeout: float = VISION_START_TIMEOUT):
+                    true_cameras=None, true_cameras_path: str | None = None, simulated_cameras=None,
+                    start_timeout: float = VISION_START_TIMEOUT):
         """Start the cameras beside the SYNC loop and return the feed (host.vision.feed).
-        In lockstep: measured in step with SYNC by `meter` every 1/rate s. In real time: in a
-        child process from `files` (geometry, cameras paths), so image processing never holds
-        up the SYNC loop, or, without `files` (a caller that needs more than the pose), in a
-        thread with `meter`; either way it waits (keeping the bus alive) for the first
-        measurement. `camera` None: the in-process simulated rig's own cameras. `true_cameras`:
-        where simulated cameras really are (default: `meter`'s)."""
-        simulated = camera is None or camera.simulated
-        pace = 1.0 / rate if simulated else 0.0
+        In lockstep: measured in step with SYNC by `meter` (simulated cameras: each pair when
+        it is delivered; others every 1/rate s). In real time: in a child process from `files`
+        (geometry, cameras paths), so image processing never holds up the SYNC loop, or,
+        without `files` (a caller that needs more than the pose), in a thread with `meter`;
+        either way it waits (keeping the bus alive) for the first measurement. `rate` (Hz)
+        is also the frame rate of simulated cameras. `camera` None: `simulated_cameras(truth
+        extensions, clock)` makes the in-process simulated rig's own source. `true_cameras`
+        (`true_cameras_path` for the child process): where simulated cameras really are
+        (default: `meter`'s)."""
         if files is not None and not self.lockstep:
-            vision = ProcessVision(camera.text, files[0], files[1], min_period=pace)
+            vision = ProcessVision(camera.text, files[0], files[1], camera_rate=rate, true_cameras_path=true_cameras_path,
+                                   seed=self.target.seed)
             self._stack.callback(vision.close)
             vision.wait_for_first_pose(self.manager, camera.text, start_timeout, self.stop)
             return vision
-        context = CameraContext(cameras=meter.cameras, true_cameras=true_cameras, extensions=self.extensions(),
-                                clock=self.manager.clock.now, seed=self.target.seed, render_options=render_options)
+        clock = self.manager.clock.now
         if camera is None:
-            from host.sim.cameras import SimulatedCameras
-
-            source = SimulatedCameras(self.rig.true_geometry, true_cameras or meter.cameras, context.extensions,
-                                      context.clock, self.target.seed, render_options)
+            source = simulated_cameras(self.rig.true_extensions, clock)
         else:
-            source = camera.open(context)
+            source = camera.open(CameraContext(cameras=meter.cameras, true_cameras=true_cameras, geometry=meter.geometry,
+                                               extensions=self.extensions(), clock=clock, seed=self.target.seed,
+                                               camera_rate=rate))
         if self.lockstep:
-            vision = LockstepVision(source, meter, max(1, round(SYNC_RATE / rate)))
+            vision = LockstepVision(source, meter, max(1, round(SYNC_RATE / rate)), clock=clock)
         else:
-            vision = ThreadedVision(source, meter, min_period=pace)
+            vision = ThreadedVision(source, meter)
         self._stack.callback(vision.close)
         return vision

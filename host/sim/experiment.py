@@ -2,6 +2,9 @@
 with vision feedback, on a rig whose true geometry differs from the one the host plans with;
 errors are the TRUE pose (ground truth) minus the desired pose, as Table 1.
 
+The world decides what the host is not told: the true geometry and cameras, and how the
+cameras behave (host.sim.world.Truth); the host measures with the cameras it believes.
+
 Both runs start at home with a settling hold (`preroll`, s) that is not counted: the closed
 loop uses it to converge on the rig's static error before the trajectory starts, as one
 would on a real rig; the open loop holds just the same so both are measured over the same
@@ -11,16 +14,18 @@ would on a real rig; the open loop holds just the same so both are measured over
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from host.geometry import Geometry
-from host.loop.closed_loop import ClosedLoop, LoopSettings
+from host.loop.closed_loop import ClosedLoop, LoopSettings, vision_timeout
 from host.loop.correction import CorrectorSettings
 from host.loop.session import RigSession, RigTarget
+from host.sim.cameras import SimulatedCameras
 from host.sim.table1 import Table1, table1
+from host.sim.world import Truth
 from host.telemetry.canlog import open_can_log
 from host.telemetry.csvlog import TelemetryCsv
 from host.telemetry.plots import plot_error_comparison, plot_pose_tracking
@@ -34,14 +39,14 @@ RUNS = (("open_loop", False), ("closed_loop", True))
 
 @dataclass(frozen=True)
 class ExperimentSettings:
-    """camera_rate: vision measurements per second (Hz, a divisor of the 200 Hz SYNC);
-    duration: the paper's trajectory (s); preroll: settling hold at home before it (s)."""
+    """duration: the paper's trajectory (s); preroll: settling hold at home before it (s);
+    the corrector's settings; `labels`: what the summary says the run used (world, files)."""
 
-    camera_rate: float = 50.0
     duration: float = 20.0
     preroll: float = 1.0
     corrector: CorrectorSettings = CorrectorSettings()
     plots: bool = True
+    labels: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -54,25 +59,39 @@ class ExperimentResult:
     vision_failures: dict
 
 
-def run_experiment(nominal: Geometry, true: Geometry, cameras: StereoCameras, run_directory: Path,
+def run_experiment(nominal: Geometry, truth: Truth, cameras: StereoCameras, run_directory: Path,
                    seed: int = 0, settings: ExperimentSettings = ExperimentSettings(), status_line=None) -> ExperimentResult:
-    """Both runs on one simulated rig; telemetry, CAN log, summary and plots in `run_directory`."""
+    """Both runs on one simulated rig of `truth`, planned with `nominal` and measured with
+    the host's `cameras`; telemetry, CAN log, summary and plots in `run_directory`."""
+    behaviour = truth.behaviour
+
+    def cameras_of_the_rig(extensions, clock):
+        return SimulatedCameras(truth.geometry, truth.cameras, extensions, clock, seed, behaviour, truth.leg_growth,
+                                truth.since_calibration)
+
     started = time.perf_counter()
     trajectory = concatenate(hold(np.zeros(6), settings.preroll), paper_trajectory(settings.duration))
     check_motion(nominal, trajectory)
     errors, measurements, failures, simulated = {}, {}, {}, 0.0
     can_log = open_can_log(run_directory / "can.log", channel="vcan0")
     try:
-        with RigSession(RigTarget(simulated=true, seed=seed), listeners=[can_log]) as session:
+        with RigSession(RigTarget(simulated=truth.geometry, seed=seed, leg_growth=truth.leg_growth),
+                        listeners=[can_log]) as session:
             manager = session.manager
             manager.enable()
+
+            def true_pose():
+                return session.rig.true_pose(manager.clock.now())
+
             for label, closed in RUNS:
-                vision = session.open_vision(None, PoseMeter(nominal, cameras), settings.camera_rate)
-                loop_settings = LoopSettings(closed_loop=closed, corrector=settings.corrector)
+                vision = session.open_vision(None, PoseMeter(nominal, cameras), behaviour.rate,
+                                             simulated_cameras=cameras_of_the_rig)
+                loop_settings = LoopSettings(closed_loop=closed, corrector=settings.corrector,
+                                             vision_timeout=vision_timeout(behaviour.rate, behaviour.latency))
                 with TelemetryCsv(run_directory / f"{label}.csv", has_truth=True) as telemetry:
                     if status_line is not None:
                         status_line.stream.write(f"{label.replace('_', ' ')}: {trajectory.duration:.0f} s of the paper's trajectory\n")
-                    loop = ClosedLoop(manager, nominal, vision, telemetry, truth=session.rig.true_pose,
+                    loop = ClosedLoop(manager, nominal, vision, telemetry, truth=true_pose,
                                       settings=loop_settings, status_line=status_line)
                     result = loop.run(trajectory, record_from=settings.preroll, stop_signals=session.stop)
                 if status_line is not None:
@@ -92,6 +111,8 @@ def run_experiment(nominal: Geometry, true: Geometry, cameras: StereoCameras, ru
     write_summary(run_directory / "summary.json", {
         **table.to_json(), "seed": seed, "wall_time_s": wall, "simulated_time_s": simulated,
         "vision_measurements": measurements, "vision_failures": failures,
-        "nominal_geometry": nominal.source, "true_geometry": true.source,
+        "nominal_geometry": nominal.source, "true_geometry": truth.geometry.source, "true_cameras": truth.cameras.source,
+        "host_cameras": cameras.source, "camera_rate_hz": behaviour.rate, "vision_latency_s": behaviour.latency,
+        "corrector_gain": settings.corrector.gain, **settings.labels,
     })
     return ExperimentResult(table, run_directory, wall, simulated, measurements, failures)

@@ -86,27 +86,44 @@ class StereoRenderer:
 
     def render(self, pose) -> tuple[np.ndarray, np.ndarray]:
         """(left, right) uint8 images of the platform at `pose` (relative to home, m and rad)."""
+        return tuple(self.render_view(view, [pose]) for view in range(len(self.cameras.views)))
+
+    def render_view(self, view: int, poses, camera: Camera | None = None, gain: float = 1.0) -> np.ndarray:
+        """One camera's uint8 image of an exposure during which the platform passed through
+        `poses` (relative to home; one pose: a still image): the average of their renders (motion
+        blur), then the sensor noise. `camera`: where the camera is now (default its place in
+        `cameras`); `gain`: the scene's brightness relative to the options' exposure."""
+        camera = self.cameras.views[view] if camera is None else camera
+        background = self._backgrounds[view] if gain == 1.0 else cv2.convertScaleAbs(self._backgrounds[view], alpha=gain)
+        if len(poses) == 1:
+            image = self._render_still(view, camera, poses[0], background, gain)
+        else:
+            total = np.zeros(background.shape, np.float32)
+            for pose in poses:
+                total += self._render_still(view, camera, pose, background, gain)
+            image = np.clip(total * (1.0 / len(poses)) + 0.5, 0, 255).astype(np.uint8)
+        if self.options.spurious:
+            self._draw_reflections(image, camera, pose_to_transform(poses[len(poses) // 2], self.geometry.home_height))
+        if self._noise[view]:
+            self._add_noise(image, self._noise[view])
+        return image
+
+    def _render_still(self, view, camera, pose, background, gain) -> np.ndarray:
+        """The noiseless uint8 image of the platform at one pose."""
+        options = self.options
         centres, outlines, normals = marker_outlines(self.geometry, pose, RENDER_OUTLINE_POINTS)
         transform = pose_to_transform(pose, self.geometry.home_height)
         body = self._body_ring @ transform[:3, :2].T + transform[:3, 3]
-        return tuple(self._render_view(v, camera, centres, outlines, normals, body, transform) for v, camera in enumerate(self.cameras.views))
-
-    def _render_view(self, view, camera, centres, outlines, normals, body, transform) -> np.ndarray:
-        options = self.options
-        image = self._backgrounds[view].copy()
+        image = background.copy()
         body_px = camera.project(body)
-        body_level = min(255.0, options.body * options.exposure)
+        body_level = min(255.0, options.body * options.exposure * gain)
         cv2.fillPoly(image, [np.round(body_px * (1 << SHIFT)).astype(np.int32)], body_level, cv2.LINE_AA, SHIFT)
         visible = facing(camera, centres, normals)
         _, outline_px = projected_markers(camera, centres, outlines)
-        marker_level = options.marker * options.exposure
+        marker_level = options.marker * options.exposure * gain
         for index in range(len(centres)):
             if visible[index] and (view, index) not in self._occluded:
                 self._draw_marker(image, outline_px[index], marker_level)
-        if options.spurious:
-            self._draw_reflections(image, camera, transform)
-        if self._noise[view]:
-            self._add_noise(image, self._noise[view])
         return image
 
     def _draw_marker(self, image: np.ndarray, outline: np.ndarray, level: float) -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import os
+from typing import Callable
 
 import can
 import numpy as np
@@ -48,8 +49,6 @@ def perturbed_cameras(cameras: StereoCameras, seed: int, principal: float = BOAR
     its bound: cx, cy (px), fx, fy (relative), each camera turned about its optical centre by
     an angle (rad) about a random axis, the right camera moved along the baseline (m).
     Distortion is left as it is."""
-    import cv2
-
     rng = np.random.default_rng([seed, 17])
     along = (cameras.right.centre - cameras.left.centre) / cameras.baseline
     moved = []
@@ -59,23 +58,36 @@ def perturbed_cameras(cameras: StereoCameras, seed: int, principal: float = BOAR
         K[1, 1] *= 1 + rng.uniform(-focal, focal)
         K[:2, 2] += rng.uniform(-principal, principal, 2)
         axis = rng.normal(size=3)
-        turn = cv2.Rodrigues(axis / np.linalg.norm(axis) * rng.uniform(-rotation, rotation))[0]
+        turn = axis / np.linalg.norm(axis) * rng.uniform(-rotation, rotation)
         centre = camera.centre + (along * rng.uniform(-baseline, baseline) if index == 1 else 0.0)
-        R = turn @ camera.R
-        moved.append(Camera(camera.name, K, camera.dist, R, -R @ centre, camera.image_size))
+        moved.append(turned_camera(Camera(camera.name, K, camera.dist, camera.R, camera.t, camera.image_size), turn, centre))
     return StereoCameras(*moved, source=f"{cameras.source} + board-calibration errors (seed {seed})")
+
+
+def turned_camera(camera: Camera, rotation_vector, centre=None) -> Camera:
+    """`camera` turned by a rotation vector (rad, camera frame) about its optical centre, and
+    moved to `centre` (m, base frame) if given."""
+    import cv2
+
+    centre = camera.centre if centre is None else np.asarray(centre, float)
+    R = cv2.Rodrigues(np.asarray(rotation_vector, float).reshape(3, 1))[0] @ camera.R
+    return Camera(camera.name, camera.K, camera.dist, R, -R @ centre, camera.image_size)
 
 
 class PoseFromExtensions:
     """The platform pose (relative to home) of `geometry` for six actuator extensions (m),
-    by forward kinematics warm-started from the previous answer."""
+    by forward kinematics warm-started from the previous answer. `leg_growth(t)` (m, (6,)):
+    how much longer each leg really is at time t (s) than the geometry says (thermal growth)."""
 
-    def __init__(self, geometry: Geometry) -> None:
+    def __init__(self, geometry: Geometry, leg_growth: Callable[[float], np.ndarray] | None = None) -> None:
         self.geometry = geometry
+        self.leg_growth = leg_growth
         self._last = np.zeros(6)
 
-    def __call__(self, extensions) -> np.ndarray:
+    def __call__(self, extensions, t: float = 0.0) -> np.ndarray:
         lengths = self.geometry.leg_length_at_zero + np.asarray(extensions, dtype=float)
+        if self.leg_growth is not None:
+            lengths = lengths + self.leg_growth(t)
         self._last = forward_kinematics(self.geometry, lengths, self._last).pose
         return self._last
 
@@ -85,22 +97,24 @@ class SimulatedRig:
     process), six firmware_sim nodes on it in lockstep, and the true geometry. `host_bus` is
     the host's end of the same virtual bus."""
 
-    def __init__(self, true_geometry: Geometry, seed: int = 0, firmware_config=None) -> None:
+    def __init__(self, true_geometry: Geometry, seed: int = 0, firmware_config=None,
+                 leg_growth: Callable[[float], np.ndarray] | None = None) -> None:
         channel = f"stewart-sim-{os.getpid()}-{next(_channels)}"
         self.true_geometry = true_geometry
         self.host_bus = can.Bus(interface="virtual", channel=channel)
         self._node_bus = can.Bus(interface="virtual", channel=channel)
         self.firmware = FirmwareRuntime(self._node_bus, clock="lockstep", config=firmware_config, seed=seed)
-        self._truth = PoseFromExtensions(true_geometry)
+        self._truth = PoseFromExtensions(true_geometry, leg_growth)
         self.firmware.start()
 
     def true_extensions(self) -> list[float]:
         """The actuators' real extensions (m), node order 1..6."""
         return [self.firmware.nodes[n].true_extension for n in sorted(self.firmware.nodes)]
 
-    def true_pose(self) -> np.ndarray:
-        """The platform's real pose now (relative to home): FK of the true geometry."""
-        return self._truth(self.true_extensions())
+    def true_pose(self, t: float = 0.0) -> np.ndarray:
+        """The platform's real pose now (relative to home): FK of the true geometry, its legs
+        grown as they are at clock time t (s)."""
+        return self._truth(self.true_extensions(), t)
 
     def close(self) -> None:
         self.firmware.stop()

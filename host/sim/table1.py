@@ -100,12 +100,14 @@ def aggregates(improvement) -> dict:
     }
 
 
-def format_table1(table: Table1) -> str:
-    """Table 1 for people, this run beside the paper's: e in mm and mrad, delta in %."""
+def format_table1(table: Table1, setting: str = "") -> str:
+    """Table 1 for people, this run beside the paper's: e in mm and mrad, delta in %;
+    `setting`: a line under the title saying what the run simulated (world, host files)."""
     paper = PAPER_TABLE1
     ours = table.improvement
     lines = [
         "Table 1 — pose accuracy: this run vs the paper (Zuo & Wu); e in mm and mrad",
+        *([setting] if setting else []),
         f"{'axis':<6} {'e_open':>13} {'e_closed':>13} {'δ':>7} | {'paper e_o':>13} {'paper e_c':>13} {'paper δ':>7}",
     ]
     for index, axis in enumerate(POSE_AXES):

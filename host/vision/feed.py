@@ -1,6 +1,8 @@
 """Vision beside the SYNC loop: measurements delivered to the control loop as they come.
 
-`LockstepVision` measures synchronously every N control periods (simulation: deterministic);
+`LockstepVision` measures synchronously in step with the control loop (simulation:
+deterministic): the pairs a simulated source delivered by the clock's time (`poll(now)`), or
+one pair every N control periods from other sources (`read()`, e.g. files:DIR);
 `ThreadedVision` runs the camera and the measurement in a thread at the camera's own rate;
 `ProcessVision` runs them in a child process, so image processing never holds the GIL the
 200 Hz SYNC loop needs (the rig and the bench in real time). All: `poll() -> list of
@@ -39,7 +41,10 @@ class FreshFrames:
         self._timestamp = -float("inf")
 
     def read(self):
-        frame = self.source.read()
+        return self.check(self.source.read())
+
+    def check(self, frame):
+        """`frame`, or FrozenCamera when it repeats the previous one."""
         digest = hashlib.blake2b(digest_size=16)
         for image in (frame.left, frame.right):
             digest.update(np.ascontiguousarray(image[::4, ::4]).data)
@@ -57,27 +62,44 @@ class FreshFrames:
 
 
 class LockstepVision:
-    """Measure the pair the source gives every `every` polls (one poll per SYNC period)."""
+    """Measure in step with the control loop (one poll per SYNC period): every pair the source
+    delivered by `clock()` (sources with `poll(now)`), or the pair `read()` gives every
+    `every` polls (other sources)."""
 
-    def __init__(self, source, meter, every: int) -> None:
+    def __init__(self, source, meter, every: int, clock=None) -> None:
         self.source, self.meter, self.every = FreshFrames(source), meter, max(1, int(every))
+        self.clock = clock
         self.polls = 0
         self.failures = 0
         self.last_failure = ""
 
+    def _due(self) -> list:
+        """The frames to measure at this poll."""
+        if self.clock is not None and hasattr(self.source.source, "poll"):
+            return self.source.source.poll(self.clock())
+        return [self.source.source.read()] if (self.polls - 1) % self.every == 0 else []
+
     def poll(self) -> list:
         self.polls += 1
-        if (self.polls - 1) % self.every:
-            return []
+        found = []
         try:
-            frame = self.source.read()
-            return [self.meter.measure(frame.left, frame.right, frame.timestamp)]
+            frames = self._due()
         except EndOfFrames:
             raise
         except JobError as exc:
-            self.failures += 1
-            self.last_failure = str(exc)
-            return []
+            self._failed(exc)
+            return found
+        for frame in frames:
+            try:
+                frame = self.source.check(frame)
+                found.append(self.meter.measure(frame.left, frame.right, frame.timestamp))
+            except JobError as exc:
+                self._failed(exc)
+        return found
+
+    def _failed(self, exc: JobError) -> None:
+        self.failures += 1
+        self.last_failure = str(exc)
 
     def publish_extensions(self, extensions) -> None:
         """Lockstep sources read the rig directly."""
@@ -87,11 +109,11 @@ class LockstepVision:
 
 
 class ThreadedVision:
-    """Read and measure continuously in a worker thread; `poll` returns what is new.
-    `min_period` (s) paces sources that do not block on a frame rate (simulated cameras)."""
+    """Read and measure continuously in a worker thread (the source's `read()` waits for
+    each pair); `poll` returns what is new."""
 
-    def __init__(self, source, meter, min_period: float = 0.0) -> None:
-        self.source, self.meter, self.min_period = FreshFrames(source), meter, min_period
+    def __init__(self, source, meter) -> None:
+        self.source, self.meter = FreshFrames(source), meter
         self.failures = 0
         self.last_failure = ""
         self._results: queue.Queue = queue.Queue()
@@ -101,7 +123,6 @@ class ThreadedVision:
 
     def _work(self) -> None:
         while not self._stop.is_set():
-            started = time.monotonic()
             try:
                 frame = self.source.read()
                 self._results.put(self.meter.measure(frame.left, frame.right, frame.timestamp))
@@ -112,7 +133,6 @@ class ThreadedVision:
             except JobError as exc:
                 self.failures += 1
                 self.last_failure = str(exc)
-            self._stop.wait(max(0.0, self.min_period - (time.monotonic() - started)))
 
     def poll(self) -> list:
         found = []
@@ -135,9 +155,11 @@ class ProcessVision:
     """Camera and measurement in a child process ('spawn'); the parent only drains results.
 
     `camera` is a camera spec (host.vision.sources); simulated cameras render the rig at the
-    extensions the parent publishes."""
+    extensions the parent publishes, at `camera_rate` (Hz, None: their own), placed as the
+    cameras file `true_cameras_path` says (None: as the host's)."""
 
-    def __init__(self, camera: str, geometry_path: str, cameras_path: str, min_period: float = 0.0) -> None:
+    def __init__(self, camera: str, geometry_path: str, cameras_path: str, camera_rate: float | None = None,
+                 true_cameras_path: str | None = None, seed: int = 0) -> None:
         context = multiprocessing.get_context("spawn")
         self._extensions = context.Array("d", 6)
         self._results = context.Queue()
@@ -147,7 +169,8 @@ class ProcessVision:
         self._pending: list = []
         self._process = context.Process(
             target=_vision_process, name="vision", daemon=True,
-            args=(camera, geometry_path, cameras_path, min_period, self._extensions, self._results, self._stop))
+            args=(camera, geometry_path, cameras_path, camera_rate, true_cameras_path, seed, self._extensions,
+                  self._results, self._stop))
         self._process.start()
 
     def wait_for_first_pose(self, manager, camera: str, timeout: float, stop=None) -> None:
@@ -195,7 +218,8 @@ class ProcessVision:
             self._process.terminate()
 
 
-def _vision_process(camera, geometry_path, cameras_path, min_period, extensions, results, stop) -> None:
+def _vision_process(camera, geometry_path, cameras_path, camera_rate, true_cameras_path, seed, extensions, results,
+                    stop) -> None:
     """The child: open the source, measure until told to stop; results as plain tuples."""
     import signal
 
@@ -211,7 +235,9 @@ def _vision_process(camera, geometry_path, cameras_path, min_period, extensions,
 
     try:
         geometry, cameras = load_geometry(geometry_path), load_cameras(cameras_path)
-        context = CameraContext(cameras=cameras, extensions=reported, clock=time.monotonic)
+        true_cameras = load_cameras(true_cameras_path) if true_cameras_path else None
+        context = CameraContext(cameras=cameras, true_cameras=true_cameras, geometry=geometry, extensions=reported,
+                                clock=time.monotonic, seed=seed, camera_rate=camera_rate)
         source = FreshFrames(parse_camera_spec(camera).open(context))
         meter = PoseMeter(geometry, cameras)
     except StewartError as exc:  # bad files or a camera that does not open: one line to the parent
@@ -219,7 +245,6 @@ def _vision_process(camera, geometry_path, cameras_path, min_period, extensions,
         return
     try:
         while not stop.is_set():
-            started = time.monotonic()
             try:
                 frame = source.read()
                 measurement = meter.measure(frame.left, frame.right, frame.timestamp)
@@ -229,6 +254,5 @@ def _vision_process(camera, geometry_path, cameras_path, min_period, extensions,
                 return
             except JobError as exc:
                 results.put(("failure", str(exc)))
-            stop.wait(max(0.0, min_period - (time.monotonic() - started)))
     finally:
         source.close()

@@ -5,7 +5,10 @@
 - `files:DIR`: a recorded session (`FrameRecorder` writes it): `DIR/frames.csv` with
   `index,timestamp` and `DIR/NNNNNN_left.png`, `DIR/NNNNNN_right.png`; without frames.csv,
   every `*_left.png` with its `*_right.png`, in name order, at timestamps 0, 1, 2, ... s.
-- `sim:T`: rendered images of a simulated rig of true geometry T (host.sim.cameras).
+- `sim:T`: rendered images of a simulated rig of true geometry T, or `sim:WORLD` of a simulated
+  world (a preset name or world file: true geometry, true cameras and how they behave), by
+  host.sim.cameras. Simulated sources also have `poll(now) -> list[StereoFrame]`: the pairs
+  delivered by clock time `now` (s), which lockstep vision uses instead of `read()`.
 
 The kinds live in one table, `CAMERA_KINDS` (python-can's interface table is the model): a
 new kind is one entry naming the function that opens it. Timestamps are seconds
@@ -214,16 +217,19 @@ class FrameRecorder(ClosingSource):
 class CameraContext:
     """What opening a source may need besides its spec: the cameras the host believes
     (`cameras`: image size, and what simulated cameras render with unless `true_cameras`
-    says where they really are), the rig's extensions (m, a callable: simulated cameras
-    render the pose they give), the clock (s) that stamps simulated frames, a seed and
-    render options."""
+    says where they really are), the geometry the host plans with (`geometry`: the nominal a
+    simulated world may add its manufacturing errors to), the rig's extensions (m, a
+    callable: simulated cameras render the pose they give), the clock (s) that stamps
+    simulated frames, a seed and the frame rate simulated cameras run at (`camera_rate`, Hz;
+    None: their own)."""
 
     cameras: object = None
     true_cameras: object = None
+    geometry: object = None
     extensions: Callable[[], Sequence[float]] | None = None
     clock: Callable[[], float] = time.monotonic
     seed: int = 0
-    render_options: object = None
+    camera_rate: float | None = None
 
 
 @dataclass(frozen=True)
@@ -243,7 +249,8 @@ CAMERA_KINDS: dict[str, CameraKind] = {
                          "host.vision.sources:open_opencv"),
     "files": CameraKind("files:DIR", "recorded stereo pairs", "host.vision.sources:check_files",
                         "host.vision.sources:open_files"),
-    "sim": CameraKind("sim:T", "cameras simulated from the extensions the legs report, on a rig of true geometry T",
+    "sim": CameraKind("sim:T", "cameras simulated from the extensions the legs report, on a rig of true geometry T, "
+                      "or sim:WORLD, a simulated world (ideal, lab, paper or a world file)",
                       "host.sim.cameras:check", "host.sim.cameras:open_simulated", simulated=True),
 }
 
