@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from calibration.render import meeting_point
 from common.errors import InputError, JobError
 from host.geometry import Geometry
 from host.kinematics import platform_points_in_base
@@ -146,14 +147,9 @@ def provisional_frame(cameras: StereoCameras, home_height: float) -> tuple[np.nd
     images; the registration itself does not depend on it."""
     centres = [camera.centre for camera in cameras.views]
     axes = [camera.R.T @ np.array([0.0, 0.0, 1.0]) for camera in cameras.views]
-    w0 = centres[0] - centres[1]
-    b = axes[0] @ axes[1]
-    denominator = 1.0 - b * b
-    if denominator < 1e-9:
+    home = meeting_point(centres, axes)
+    if home is None:
         raise InputError(f"{cameras.source}: the cameras' optical axes are parallel; cannot guess where the platform is")
-    s = (b * (axes[1] @ w0) - (axes[0] @ w0)) / denominator
-    u = ((axes[1] @ w0) - b * (axes[0] @ w0)) / denominator
-    home = 0.5 * (centres[0] + s * axes[0] + centres[1] + u * axes[1])
     z = -(axes[0] + axes[1])
     z /= np.linalg.norm(z)
     x = centres[1] - centres[0]

@@ -177,11 +177,71 @@ def render_stereo_views(
     count: int,
     seed: int,
     noise: RenderNoise = RenderNoise(),
+    place=random_board_poses,
 ) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[np.ndarray]]:
     """`count` rendered (left, right) image pairs of the board at random poses seen by both
-    cameras, and those poses (4x4 board -> rig)."""
+    cameras, and those poses (4x4 board -> rig); `place(cameras, board, count, rng)` draws
+    them (default: in front of the first camera, random_board_poses)."""
     rng = np.random.default_rng(seed)
-    poses = random_board_poses(list(cameras), board, count, rng)
+    poses = place(list(cameras), board, count, rng)
     rays = [pixel_rays(camera, noise.supersample) for camera in cameras]
     images = [tuple(render_board(c, board, pose, rng, noise, r) for c, r in zip(cameras, rays)) for pose in poses]
     return images, poses
+
+
+def sim_cameras(cameras) -> tuple[SimCamera, SimCamera]:
+    """The pair of a cameras file (host.vision.cameras.StereoCameras) as SimCameras."""
+    return tuple(SimCamera(c.K, c.dist, c.R, c.t, c.image_size) for c in cameras.views)
+
+
+def meeting_point(centres, axes) -> np.ndarray | None:
+    """(3,) m: the midpoint of the shortest segment between two lines (points `centres`, unit
+    directions `axes`), where two converging cameras' optical axes pass closest; None for
+    (nearly) parallel lines."""
+    w0 = np.asarray(centres[0], float) - centres[1]
+    b = axes[0] @ axes[1]
+    denominator = 1.0 - b * b
+    if denominator < 1e-9:
+        return None
+    s = (b * (axes[1] @ w0) - (axes[0] @ w0)) / denominator
+    u = ((axes[1] @ w0) - b * (axes[0] @ w0)) / denominator
+    return 0.5 * (centres[0] + s * axes[0] + centres[1] + u * axes[1])
+
+
+def facing_board_poses(
+    cameras: list[SimCamera],
+    board: Board,
+    count: int,
+    rng: np.random.Generator,
+    spread: float = 0.3,
+    tilt: float = 0.5,
+    border: float = 12.0,
+) -> list[np.ndarray]:
+    """`count` 4x4 board -> rig transforms around where the cameras look (meeting_point:
+    the platform's distance, for the rig's cameras), each within ±`spread` m of it along every
+    axis, facing the cameras' mean position, tilted up to `tilt` rad and turned up to 0.4 rad
+    in its plane, the whole board (and margin) at least `border` px inside every image."""
+    outline = board_outline(board)
+    centre = np.r_[0.5 * np.array(board.size), 0.0]
+    centres = [-np.asarray(c.R).T @ c.t for c in cameras]
+    target = meeting_point(centres, [np.asarray(c.R)[2] for c in cameras])
+    if target is None:
+        raise ValueError("the cameras' optical axes are parallel: they look at no common point")
+    towards = np.mean(centres, axis=0) - target
+    z = -towards / np.linalg.norm(towards)  # board z points away from the cameras
+    x = np.cross(np.asarray(cameras[0].R)[1], z)
+    x /= np.linalg.norm(x)
+    facing = np.column_stack([x, np.cross(z, x), z])
+    poses: list[np.ndarray] = []
+    for _ in range(200 * count):
+        if len(poses) == count:
+            break
+        turn = cv2.Rodrigues(np.r_[rng.uniform(-tilt, tilt, 2), rng.uniform(-0.4, 0.4)])[0]
+        transform = np.eye(4)
+        transform[:3, :3] = facing @ turn
+        transform[:3, 3] = target + rng.uniform(-spread, spread, 3) - transform[:3, :3] @ centre
+        if all(_inside(camera, transform, outline, border) for camera in cameras):
+            poses.append(transform)
+    if len(poses) < count:
+        raise ValueError(f"could place only {len(poses)} of {count} board views in every camera")
+    return poses

@@ -158,7 +158,10 @@ def add_rig_arguments(parser, required: bool = True) -> None:
     bus.add_argument("--sim", metavar="T", help="instead of a bus: six firmware_sim nodes in this process, in lockstep, "
                      "on a simulated rig of true geometry T, watched by simulated cameras")
     parser.add_argument("--interface", metavar="I", help="python-can interface: socketcan, pcan, kvaser, remote, ...")
-    parser.add_argument("--camera", metavar="SRC", help="opencv:I,J, files:DIR or sim:T (default with --sim: sim:T)")
+    parser.add_argument("--camera", metavar="SRC", help="opencv:I,J, files:DIR, sim:T or sim:WORLD (default with --sim: sim:T)")
+    parser.add_argument("--true-cameras", "--render-cameras", dest="true_cameras", metavar="TC",
+                        help="with simulated cameras (sim:...): where they really are in the base frame, a cameras "
+                        "file to render with (default: a world's own, else --cameras)")
     parser.add_argument("--settle", type=float, default=VisitSettings.settle, metavar="S",
                         help=f"hold before measuring at each pose (s, default {VisitSettings.settle:g})")
     parser.add_argument("--measure", type=float, default=VisitSettings.measure, metavar="S",
@@ -193,19 +196,32 @@ def camera_spec(args):
     raise InputError("--camera: needed with --can (opencv:I,J, files:DIR or sim:T)")
 
 
+def true_cameras(args):
+    """The cameras of --true-cameras (InputError unless the cameras are simulated), or None."""
+    from host.vision.cameras import load_cameras
+
+    if not args.true_cameras:
+        return None
+    if not camera_spec(args).simulated:
+        raise InputError(f"--true-cameras: only for simulated cameras (sim:...), not {args.camera}")
+    return load_cameras(args.true_cameras)
+
+
 @contextlib.contextmanager
-def rig_session(args, meter, true_cameras=None, seed: int = 0, files: tuple[str, str] | None = None):
+def rig_session(args, meter, seed: int = 0, files: tuple[str, str] | None = None):
     """(manager, vision feed, stop signals) for the rig the options name, the nodes up and the
     cameras started (host.loop.session.RigSession; run_tour enables and disables the legs).
-    `true_cameras`: where simulated cameras really are (default: `meter`'s cameras); `files`
+    Simulated cameras are where --true-cameras says (default: `meter`'s cameras); `files`
     (geometry, cameras paths): in real time, vision in a child process; without them (the
     caller needs the markers, not just the pose) in a thread with `meter`."""
     from host.geometry import load_geometry
     from host.loop.session import RigSession, RigTarget
 
     camera = camera_spec(args)
+    placed = true_cameras(args)
     target = RigTarget(args.can, args.interface, lockstep=args.lockstep,
                        simulated=load_geometry(args.sim) if args.sim else None, seed=seed)
     with RigSession(target, clear_faults=args.clear_faults) as session:
-        vision = session.open_vision(camera, meter, args.camera_rate, files=files, true_cameras=true_cameras)
+        vision = session.open_vision(camera, meter, args.camera_rate, files=files, true_cameras=placed,
+                                     true_cameras_path=args.true_cameras)
         yield session.manager, vision, session.stop

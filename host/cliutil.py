@@ -1,5 +1,5 @@
 """Small helpers shared by the command-line tools: vectors from the command line, poses
-as JSON objects and as human tables (mm, degrees), one JSON object on stdout."""
+as JSON objects and as human tables (mm, degrees), the correction's settings from --gain."""
 
 from __future__ import annotations
 
@@ -49,3 +49,15 @@ def format_pose(pose) -> str:
         f"x {x * 1e3:+9.4f} mm  y {y * 1e3:+9.4f} mm  z {z * 1e3:+9.4f} mm  "
         f"alpha {math.degrees(alpha):+8.4f}°  beta {math.degrees(beta):+8.4f}°  theta {math.degrees(theta):+8.4f}°"
     )
+
+
+def corrector_settings(gain: float | None):
+    """host.loop.correction.CorrectorSettings with --gain (None: the default gain);
+    InputError outside (0, 1]."""
+    from host.loop.correction import CorrectorSettings
+
+    if gain is None:
+        return CorrectorSettings()
+    if not 0 < gain <= 1:
+        raise InputError(f"--gain: must be in (0, 1], got {gain}")
+    return CorrectorSettings(gain=gain)

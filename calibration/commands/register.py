@@ -29,6 +29,7 @@ from common.errors import InputError, JobError
 from common.files import read_csv_table
 from host.geometry import load_geometry
 from host.kinematics import POSE_AXES
+from host.sim.world import is_world
 from host.vision.cameras import load_cameras, save_cameras
 
 NAME = "register"
@@ -56,8 +57,6 @@ def register(sub) -> None:
     parser.add_argument("--right", metavar="GLOB", help="right images, paired with --left in sorted order")
     parser.add_argument("--out", metavar="C2", help="cameras file to write (default: rewrite --cameras)")
     add_rig_arguments(parser, required=False)
-    parser.add_argument("--render-cameras", metavar="TC",
-                        help="with simulated cameras (sim:T): the cameras' true placement in the base frame, to render with")
     parser.add_argument("--json", action="store_true",
                         help='print {"residual": m, "points": n, "dropped": n, "centres": [[x, y, z], [x, y, z]]}')
     parser.set_defaults(handler=handle)
@@ -97,11 +96,9 @@ def recorded_pairs(args, cameras, count: int) -> list:
 def drive(args, geometry, cameras, poses: np.ndarray) -> np.ndarray:
     """(K, N, 3) mean marker centres (cameras' frame) measured at each pose the rig is driven to."""
     settings = visit_settings(args)
-    render = None
-    if camera_spec(args).simulated:
-        if not args.render_cameras:
-            raise InputError("--render-cameras: simulated cameras need their true placement in the base frame")
-        render = load_cameras(args.render_cameras)
+    camera = camera_spec(args)
+    if camera.simulated and not args.true_cameras and not is_world(camera.argument):
+        raise InputError("--true-cameras: simulated cameras (sim:T) need their true placement in the base frame")
     meter, rotation, translation = provisional_meter(geometry, cameras)
     count = len(geometry.markers)
     measured = np.full((len(poses), count, 3), np.nan)
@@ -113,7 +110,7 @@ def drive(args, geometry, cameras, poses: np.ndarray) -> np.ndarray:
         else:
             _log(f"pose {index + 1}: markers not measured ({vision.last_failure or 'no frames'}); left out")
 
-    with rig_session(args, meter, render) as (manager, vision, stop):
+    with rig_session(args, meter) as (manager, vision, stop):
         run_tour(manager, geometry, poses, vision, on_pose, settings, stop, _log)
     if not np.any(np.isfinite(measured)):
         raise JobError("register: the markers were not measured at any pose")

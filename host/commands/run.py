@@ -9,7 +9,7 @@ import numpy as np
 
 from common.cli import print_json
 from common.errors import StewartError
-from host.cliutil import format_pose, parse_pose, pose_to_dict
+from host.cliutil import corrector_settings, format_pose, parse_pose, pose_to_dict
 from host.vision.sources import camera_kinds_help
 from protocol.frames import SYNC_RATE
 
@@ -42,7 +42,12 @@ def register(sub) -> None:
                         help=f"with --pose: seconds to hold it, correcting (default {DEFAULT_HOLD:g})")
     parser.add_argument("--open-loop", action="store_true", help="no vision correction (the cameras still measure)")
     parser.add_argument("--camera-rate", type=float, default=50.0, metavar="HZ",
-                        help="rate of simulated cameras (sim:T) and of lockstep vision (default 50)")
+                        help="rate of simulated cameras (sim:T) and of lockstep vision (default 50); the vision "
+                        "timeout is three frame periods, at least 0.5 s")
+    parser.add_argument("--true-cameras", metavar="TC",
+                        help="with simulated cameras (sim:...): where they really are, a cameras file (default: "
+                        "a world's own, else --cameras)")
+    parser.add_argument("--gain", type=float, metavar="G", help="the vision correction's gain, (0, 1] (default 0.6)")
     parser.add_argument("--lockstep", action="store_true",
                         help="SYNC drives simulated time (only with firmware_sim --lockstep): deterministic, as fast as it computes")
     parser.add_argument("--clear-faults", action="store_true", help="clear latched node faults at bring-up (otherwise they stop the run)")
@@ -57,7 +62,7 @@ def handle(args) -> int:
     from common.errors import InputError
     from host.geometry import load_geometry
     from host.kinematics import forward_kinematics
-    from host.loop.closed_loop import ClosedLoop, LoopSettings, StopRequested
+    from host.loop.closed_loop import ClosedLoop, LoopSettings, StopRequested, vision_timeout
     from host.loop.session import RigSession, RigTarget
     from host.telemetry.canlog import open_can_log
     from host.telemetry.csvlog import TelemetryCsv
@@ -80,6 +85,11 @@ def handle(args) -> int:
     if not 0 < args.camera_rate <= SYNC_RATE:
         raise InputError(f"--camera-rate: must be in (0, {SYNC_RATE:g}] Hz, got {args.camera_rate}")
     camera = parse_camera_spec(args.camera)  # a bad spec or true-geometry file is found before the bus opens
+    if args.true_cameras and not camera.simulated:
+        raise InputError(f"--true-cameras: only for simulated cameras (sim:...), not {args.camera}")
+    true_cameras = load_cameras(args.true_cameras) if args.true_cameras else None
+    loop_settings = LoopSettings(closed_loop=not args.open_loop, vision_timeout=vision_timeout(args.camera_rate),
+                                 corrector=corrector_settings(args.gain))
 
     run_directory = make_run_directory(args.log, "run") if args.log else None
     can_log = open_can_log(run_directory / "can.log", channel="can0") if run_directory else None
@@ -99,11 +109,11 @@ def handle(args) -> int:
             trajectory = lead_in(here, goal if goal is not None else hold(target, args.hold))
             check_motion(geometry, trajectory)
             vision = session.open_vision(camera, PoseMeter(geometry, cameras), args.camera_rate,
-                                         files=(args.geometry, args.cameras))
+                                         files=(args.geometry, args.cameras), true_cameras=true_cameras,
+                                         true_cameras_path=args.true_cameras)
             if run_directory:
                 telemetry = TelemetryCsv(run_directory / "telemetry.csv", has_truth=False)
-            loop = ClosedLoop(manager, geometry, vision, telemetry, settings=LoopSettings(closed_loop=not args.open_loop),
-                              status_line=status)
+            loop = ClosedLoop(manager, geometry, vision, telemetry, settings=loop_settings, status_line=status)
             print(f"stewart-host run: moving from {format_pose(here)} ({trajectory.duration:.1f} s)", file=sys.stderr)
             if session.stop.received:
                 raise StopRequested(f"{session.stop.received} received before the legs were enabled: nothing was moved")

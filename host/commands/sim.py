@@ -10,6 +10,7 @@ from pathlib import Path
 
 from common.cli import print_json
 from common.errors import InputError
+from host.cliutil import corrector_settings
 from host.geometry import load_geometry
 from host.packaged import paper_rig
 
@@ -45,22 +46,13 @@ def register(sub) -> None:
     parser.add_argument("--vision-latency", type=float, metavar="S",
                         help="from the middle of an exposure to the pair's delivery (s, default: the world's)")
     parser.add_argument("--gain", type=float, metavar="G", help="the vision correction's gain, (0, 1] (default 0.6)")
+    parser.add_argument("--duration", type=float, default=20.0, metavar="S",
+                        help="the paper's trajectory done in S seconds (default 20, the paper's)")
     parser.add_argument("--out", default="runs", metavar="DIR", help="where the run directory is made (default ./runs)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--json", action="store_true",
                         help='print {"open_loop": {...}, "closed_loop": {...}, "improvement": {...}, ...} (m, rad, fractions)')
     parser.set_defaults(handler=handle)
-
-
-def corrector_settings(gain: float | None):
-    """CorrectorSettings with --gain (InputError outside (0, 1])."""
-    from host.loop.correction import CorrectorSettings
-
-    if gain is None:
-        return CorrectorSettings()
-    if not 0 < gain <= 1:
-        raise InputError(f"--gain: must be in (0, 1], got {gain}")
-    return CorrectorSettings(gain=gain)
 
 
 def handle(args) -> int:
@@ -73,6 +65,8 @@ def handle(args) -> int:
     from host.telemetry.status import StatusLine
     from host.vision.cameras import load_cameras
 
+    if not args.duration > 0:
+        raise InputError(f"--duration: must be > 0 s, got {args.duration}")
     world = with_camera_overrides(load_world(args.world), args.camera_rate, args.vision_latency)
     nominal = load_geometry(args.geometry or paper_rig())
     true_geometry = load_geometry(args.true_geometry) if args.true_geometry else None
@@ -80,7 +74,8 @@ def handle(args) -> int:
     truth = truth_of(world, nominal, args.seed, true_geometry, true_cameras)
     cameras = load_cameras(args.cameras or world.host_cameras)
     labels = {"world": world.name, "world_description": world.description}
-    settings = ExperimentSettings(corrector=corrector_settings(args.gain), plots=not args.no_plots, labels=labels)
+    settings = ExperimentSettings(duration=args.duration, corrector=corrector_settings(args.gain), plots=not args.no_plots,
+                                  labels=labels)
     run_directory = make_run_directory(Path(args.out), "sim")
     print(f"stewart-host sim: world {world.name}, run directory {run_directory}", file=sys.stderr)
     status = StatusLine(sys.stderr)
