@@ -63,6 +63,16 @@ def test_only_the_simulated_world_of_the_host_imports_firmware_sim(graph):
     assert wrong == []
 
 
+def test_only_the_simulation_its_commands_and_calibration_read_worlds(graph):
+    """The host is given cameras files, never the simulated world's truth (host.sim.world):
+    outside tests and benchmarks (which use everything), only host.sim, host.commands and
+    calibration import it."""
+    allowed = ("host.sim", "host.commands", "calibration", "tests", "benchmarks")
+    wrong = [module for module, targets in graph.items()
+             if "host.sim.world" in targets and not any(module == a or module.startswith(a + ".") for a in allowed)]
+    assert wrong == []
+
+
 def test_no_import_cycles(graph):
     """Tarjan's strongly connected components: every one must be a single module."""
     index, low, stack, on_stack, cycles = {}, {}, [], set(), []
