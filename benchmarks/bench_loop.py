@@ -1,5 +1,6 @@
-"""The closed loop: the paper's Table 1 reproduced by `stewart-host sim`, the simulation's
-real-time factor, the bus load measured from the CAN log against SPEC.md's budget, and the
+"""The closed loop: the paper's Table 1 reproduced by `stewart-host sim --world ideal` (the
+control law alone: the host's cameras are the true ones, images instant; benchmarks/bench_world.py
+adds the world's imperfections one at a time), the simulation's real-time factor, the bus load measured from the CAN log against SPEC.md's budget, and the
 SYNC period and vision rate of a real-time bench run (firmware_sim and stewart-host as
 separate processes on a python-can-remote bus on 127.0.0.1).
 
@@ -105,7 +106,7 @@ def run(quick: bool = False) -> None:
         load, syncs = measured_bus_load(Path(directory) / "can.log")
     print(format_table1(result.table))
     print()
-    print_table("Simulation speed (stewart-host sim: both runs, lockstep, vision at 50 Hz)",
+    print_table("Simulation speed (stewart-host sim --world ideal: both runs, lockstep, vision at 50 Hz)",
                 ("figure", "measured", "goal"),
                 [("simulated time", f"{result.simulated_time:.0f} s", ""),
                  ("wall time", f"{wall:.1f} s", "< 60 s"),

@@ -11,7 +11,7 @@ import pytest
 
 from harness.processes import run_module
 from host.cli import main as stewart_host
-from host.packaged import paper_cameras
+from host.packaged import paper_cameras, paper_rig
 from host.sim.world import PRESETS, CameraBehaviour, load_world
 from host.vision.cameras import Camera, StereoCameras, load_cameras, save_cameras
 
@@ -160,3 +160,11 @@ def test_true_cameras_are_honoured(tmp_path, capsys):
     fooled = _sim(tmp_path / "b", capsys, "--world", "ideal", "--true-cameras", str(tmp_path / "moved.yaml"))
     assert honest["closed_loop"]["x"] < 0.1e-3
     assert fooled["closed_loop"]["x"] == pytest.approx(0.003, rel=0.2)
+
+
+def test_true_cameras_are_refused_for_real_cameras(tmp_path, capsys):
+    status = stewart_host(["run", "--geometry", str(paper_rig()), "--cameras", CAMERAS, "--camera", f"files:{tmp_path}",
+                           "--true-cameras", CAMERAS, "--pose", "0,0,0,0,0,0"])
+    err = capsys.readouterr().err
+    assert status == 2 and err.count("\n") == 1
+    assert "--true-cameras: only for simulated cameras (sim:...)" in err
