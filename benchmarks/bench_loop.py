@@ -1,5 +1,6 @@
-"""The closed loop: the paper's Table 1 reproduced by `stewart-host sim`, the simulation's
-real-time factor, the bus load measured from the CAN log against SPEC.md's budget, and the
+"""The closed loop: the paper's Table 1 reproduced by `stewart-host sim --world ideal` (the
+control law alone: the host's cameras are the true ones, images instant; benchmarks/bench_world.py
+adds the world's imperfections one at a time), the simulation's real-time factor, the bus load measured from the CAN log against SPEC.md's budget, and the
 SYNC period and vision rate of a real-time bench run (firmware_sim and stewart-host as
 separate processes on a python-can-remote bus on 127.0.0.1).
 
@@ -28,6 +29,7 @@ from host.loop.link import CONTROL_PERIOD
 from host.packaged import paper_cameras, paper_rig
 from host.sim.experiment import ExperimentSettings, run_experiment
 from host.sim.rig import perturbed_geometry
+from host.sim.world import Truth
 from host.sim.table1 import format_table1
 from host.telemetry.csvlog import read_telemetry
 from host.vision.cameras import load_cameras
@@ -98,13 +100,13 @@ def run(quick: bool = False) -> None:
     duration = 8.0 if quick else 20.0
     with tempfile.TemporaryDirectory() as directory:
         started = time.perf_counter()
-        result = run_experiment(nominal, perturbed_geometry(nominal, 0), cameras, Path(directory), seed=0,
+        result = run_experiment(nominal, Truth(perturbed_geometry(nominal, 0), cameras), cameras, Path(directory), seed=0,
                                 settings=ExperimentSettings(duration=duration, plots=False))
         wall = time.perf_counter() - started
         load, syncs = measured_bus_load(Path(directory) / "can.log")
     print(format_table1(result.table))
     print()
-    print_table("Simulation speed (stewart-host sim: both runs, lockstep, vision at 50 Hz)",
+    print_table("Simulation speed (stewart-host sim --world ideal: both runs, lockstep, vision at 50 Hz)",
                 ("figure", "measured", "goal"),
                 [("simulated time", f"{result.simulated_time:.0f} s", ""),
                  ("wall time", f"{wall:.1f} s", "< 60 s"),
