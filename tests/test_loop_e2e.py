@@ -49,7 +49,7 @@ def test_a_symmetric_marker_layout_closes_the_loop_as_well(tmp_path):
     """Three markers 120 degrees apart, named from the prior pose all along the trajectory."""
     symmetric = load_geometry(REPO / "examples" / "symmetric-rig.yaml")
     settings = ExperimentSettings(duration=8.0, preroll=0.5, plots=False)
-    result = run_experiment(symmetric, perturbed_geometry(symmetric, seed=3), CAMERAS, tmp_path, seed=3,
+    result = run_experiment(symmetric, Truth(perturbed_geometry(symmetric, seed=3), CAMERAS), CAMERAS, tmp_path, seed=3,
                             settings=settings)
     assert result.vision_failures["closed_loop"] == 0 and result.table.closed_translation_3d < 0.1e-3
 
