@@ -13,10 +13,11 @@ from host.kinematics import extensions_batch
 from host.packaged import paper_cameras, paper_rig
 from host.sim.cameras import SimulatedCameras
 from host.sim.rig import PoseFromExtensions
-from host.sim.world import CameraBehaviour, LegWarming, Lighting, Truth
+from host.sim.world import CameraBehaviour, LegWarming, Lighting, Truth, load_world, truth_of
 from host.vision.cameras import load_cameras
 from host.vision.feed import LockstepVision
 from host.vision.meter import PoseMeter
+from host.vision.sources import CameraContext, open_camera_source
 
 GEOMETRY = load_geometry(paper_rig())
 CAMERAS = load_cameras(paper_cameras())
@@ -182,3 +183,24 @@ def test_the_legs_thermal_growth_lifts_the_true_pose():
     assert warm[2] - cold[2] > growth[0]  # legs at about 50 deg: the platform rises more than they grow
     np.testing.assert_allclose(warm[[0, 1, 3, 4, 5]], cold[[0, 1, 3, 4, 5]], atol=1e-7)
 
+
+
+def test_the_sim_kind_takes_a_world_and_the_hosts_frame_rate():
+    """`sim:lab`: the lab's true rig (nominal plus the seed's errors) seen by its true cameras,
+    at the rate the host asks for; the host's board-calibrated cameras measure it to a fraction
+    of a millimetre."""
+    world = load_world("lab")
+    host = load_cameras(world.host_cameras)
+    truth = truth_of(world, GEOMETRY, seed=4)
+    pose = np.array([0.03, -0.02, 0.01, 0.02, -0.01, 0.03])
+    clock = Clock()
+    context = CameraContext(cameras=host, geometry=GEOMETRY, extensions=lambda: extensions_batch(truth.geometry, pose[None])[0],
+                            clock=clock, seed=4, camera_rate=40.0)
+    source = open_camera_source("sim:lab", context)
+    assert isinstance(source, SimulatedCameras) and source.behaviour.rate == 40.0
+    assert source.behaviour.latency == world.cameras.latency
+    frames = [frame for _, frame in polled(source, clock, 0.2)]
+    np.testing.assert_allclose(np.diff([f.timestamp for f in frames]), 1 / 40.0, atol=6 * world.cameras.jitter + 1e-12)
+    assert frames[0].left.shape == (1024, 1280)
+    measured = PoseMeter(GEOMETRY, host).measure(frames[-1].left, frames[-1].right).pose
+    assert np.max(np.abs(measured - pose)[:3]) < 5e-4
