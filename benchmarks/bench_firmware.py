@@ -13,13 +13,16 @@ import time
 
 import can
 
-from firmware_sim.benchhost import in_process
+from firmware_sim.benchhost import BenchHost, in_process
 from firmware_sim.config import default_config
 from firmware_sim.runtime import FirmwareRuntime
 from protocol import Command, E2ESender, NodeState, default_codec
+from protocol.busload import STATUS_DEADLINE
+from protocol.frames import wire_time
 
 GOAL_FACTOR = 20.0
-PERIOD = 0.005
+PERIOD = 0.005  # s, the SYNC period
+LEAD = 4  # SYNC periods a setpoint is sent ahead of its time
 NODES = (1, 2, 3, 4, 5, 6)
 
 
@@ -33,45 +36,49 @@ class _NullBus:
 
 
 def _trajectory(k: int) -> tuple[float, float]:
-    """Setpoint of SYNC k: a 50 mm sine of 10 s period (up to 31 mm/s): (m, m/s)."""
+    """Setpoint k SYNC periods into the move: a 50 mm sine of 10 s period (up to 31 mm/s): (m, m/s)."""
     w = 2 * math.pi / 10.0
     return 0.05 * math.sin(w * k * PERIOD), 0.05 * w * math.cos(w * k * PERIOD)
 
 
-def _host_frames(cycles: int) -> list[list[can.Message]]:
-    """Pre-encoded host traffic per SYNC: heartbeat every 100 ms, six setpoints, SYNC."""
-    codec = default_codec()
-    sender = E2ESender(codec)
-    beat = codec.encode("host_heartbeat", None, version=codec.version, counter=0)
+def _host_frames(sender: E2ESender, first: int, cycles: int, nodes=NODES) -> list[list[can.Message]]:
+    """Host traffic of SYNCs first .. first + cycles - 1 (bus time k x 5 ms): heartbeat every
+    100 ms, per node the setpoint LEAD periods ahead (the move starting at SYNC `first`), SYNC."""
+    version = sender.codec.version
     out = []
-    for k in range(cycles):
-        frames = [beat] if k % 20 == 0 else []
-        position, velocity = _trajectory(k)
-        frames += [sender.encode("setpoint", n, position=position, velocity=velocity) for n in NODES]
-        frames.append(codec.encode("sync", None, tick=k & 0xFFFF))
+    for k in range(first, first + cycles):
+        frames = [sender.encode("host_heartbeat", None, version=version)] if k % 20 == 0 else []
+        position, velocity = _trajectory(k - first)
+        at = wire_time((k + LEAD) * PERIOD)
+        frames += [sender.encode("setpoint", n, time=at, position=position, velocity=velocity) for n in nodes]
+        frames.append(sender.encode("sync", None, time=wire_time(k * PERIOD)))
         out.append(frames)
     return out
 
 
-def _enabled_runtime() -> FirmwareRuntime:
+def _enabled_runtime(nodes=NODES) -> tuple[FirmwareRuntime, E2ESender, int]:
+    """A lockstep runtime on a null bus, its nodes booted and ENABLED by frames from a host
+    sender; returns (runtime, the sender, the next SYNC's number)."""
     codec = default_codec()
-    runtime = FirmwareRuntime(_NullBus())
-    beat = codec.encode("host_heartbeat", None, version=codec.version, counter=0)
-    sync = codec.encode("sync", None, tick=0)
-    for _ in range(12):
-        runtime.on_message_received(beat)
-        runtime.on_message_received(sync)
-    for n in NODES:
-        runtime.on_message_received(codec.encode("command", n, command=Command.ENABLE, sequence=n))
-    return runtime
+    runtime = FirmwareRuntime(_NullBus(), node_ids=nodes)
+    sender = E2ESender(codec)
+    k = 0
+    while any(node.sm.state is NodeState.BOOT for node in runtime.nodes.values()):
+        if k % 20 == 0:
+            runtime.on_message_received(sender.encode("host_heartbeat", None, version=codec.version))
+        runtime.on_message_received(sender.encode("sync", None, time=wire_time(k * PERIOD)))
+        k += 1
+    for n in nodes:
+        runtime.on_message_received(sender.encode("command", n, command=Command.ENABLE, sequence=n))
+    return runtime, sender, k
 
 
 def lockstep_firmware_only(cycles: int, repeats: int) -> tuple[float, float]:
     """Best (simulated s per wall s, node steps per wall s) feeding frames straight to the runtime."""
-    frames = _host_frames(cycles)
     best = 0.0
     for _ in range(repeats):
-        runtime = _enabled_runtime()
+        runtime, sender, first = _enabled_runtime()
+        frames = _host_frames(sender, first, cycles)
         handle = runtime.on_message_received
         started = time.perf_counter()
         for batch in frames:
@@ -92,20 +99,32 @@ def lockstep_virtual_bus(cycles: int) -> float:
             position, velocity = _trajectory(k)
             host.cycle(positions=position, velocities=velocity)
         wall = time.perf_counter() - started
+        assert all(node.sm.state is NodeState.ENABLED for node in runtime.nodes.values())
     return cycles * PERIOD / wall
 
 
 def costs(n: int) -> dict[str, float]:
-    """Microseconds per node step, STATUS encode, SETPOINT decode, SYNC decode."""
-    runtime = _enabled_runtime()
+    """Microseconds per node step (ENABLED, following the sine), STATUS encode, SETPOINT
+    decode, SYNC decode."""
+    runtime, sender, first = _enabled_runtime((1,))
     node = runtime.nodes[1]
-    node._host_tick = node._setpoint_tick = 10 ** 12  # no watchdog during the timing loop
+    stepping = 0.0
+    for batch in _host_frames(sender, first, n // 5, (1,)):
+        *frames, sync = batch
+        for msg in frames:
+            runtime.on_message_received(msg)
+        node.handle(sync, "sync")  # the node's share of a SYNC, without the runtime's steps
+        started = time.perf_counter()
+        for _ in range(5):
+            node.step()
+        stepping += time.perf_counter() - started
+    assert node.sm.state is NodeState.ENABLED, node.sm.faults
     codec = default_codec()
-    setpoint = E2ESender(codec).encode("setpoint", 1, position=0.0, velocity=0.0)
-    sync = codec.encode("sync", None, tick=1)
-    out = {}
-    for name, call in (("node step", node.step), ("STATUS encode", node.send_status),
-                       ("SETPOINT decode", lambda: codec.decode(setpoint)), ("SYNC decode", lambda: codec.decode(sync))):
+    setpoint = sender.encode("setpoint", 1, time=0, position=0.0, velocity=0.0)
+    sync = sender.encode("sync", None, time=1)
+    out = {"node step": stepping / (n // 5 * 5) * 1e6}
+    for name, call in (("STATUS encode", node.send_status), ("SETPOINT decode", lambda: codec.decode(setpoint)),
+                       ("SYNC decode", lambda: codec.decode(sync))):
         started = time.perf_counter()
         for _ in range(n):
             call()
@@ -115,19 +134,17 @@ def costs(n: int) -> dict[str, float]:
 
 def realtime_reply_latency(cycles: int) -> tuple[list[float], int]:
     """Seconds from sending SYNC to receiving the sixth STATUS (decoded), real-time clock,
-    bench host in-process on the virtual bus; and how many nodes ended in FAULT (a host
-    thread that stalls past the 15 ms setpoint timeout trips it)."""
+    a bench host on the wall clock in-process on the virtual bus; and how many nodes ended in
+    FAULT (a host thread that stalls past its lead runs the buffers dry)."""
     latencies = []
-    with in_process(NODES, clock="realtime") as (runtime, host):
+    with in_process(NODES, clock="realtime") as (runtime, in_process_host):
+        host = BenchHost(in_process_host.bus, NODES, realtime=True, lead=20)
         host.bring_up()
-        for k in range(cycles):
-            position, velocity = _trajectory(k)
-            for node in NODES:
-                host.send("setpoint", node, position=position, velocity=velocity)
-            if k % 20 == 0:
-                host.host_heartbeat()
+        origin = host.now()
+        for _ in range(cycles):
+            position, velocity = _trajectory(round((host.now() - origin) / PERIOD))
             started = time.perf_counter()
-            host.cycle(heartbeat=False)
+            host.cycle(positions=position, velocities=velocity)
             latencies.append(time.perf_counter() - started)
             pause = PERIOD - (time.perf_counter() - started)
             if pause > 0:
@@ -184,7 +201,8 @@ def run(quick: bool) -> None:
         quiet.setLevel(level)
     print(f"six nodes, 200 Hz SETPOINT+SYNC from an in-process host: SYNC sent .. sixth STATUS decoded: "
           f"median {latencies[len(latencies) // 2] * 1e3:.2f} ms, 99% {latencies[int(len(latencies) * 0.99)] * 1e3:.2f}"
-          f" ms, max {latencies[-1] * 1e3:.2f} ms (reply deadline 1 ms, SPEC.md); nodes faulted: {faulted}")
+          f" ms, max {latencies[-1] * 1e3:.2f} ms (reply deadline {STATUS_DEADLINE * 1e3:g} ms, SPEC.md); "
+          f"nodes faulted: {faulted}")
     print(f"{'nodes (6 per runtime)':<24}{'achieved rate':>16}{'overruns':>10}")
     for count in ((1, 4) if quick else (1, 2, 4, 8)):
         rate, overruns = realtime_sustained(count, 0.5 if quick else 2.0)

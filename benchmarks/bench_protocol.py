@@ -87,7 +87,8 @@ def run(quick: bool) -> None:
           f"{link.POINTS_PER_CYCLE} points per node per cycle; node heartbeats {stagger * 1e3:g} ms apart, "
           f"diagnostics half a heartbeat period after them: up to {periodic} of them in one window, so the nodes "
           f"may send {node_bits(periodic)} bits besides command acks")
-    windows = busiest_windows(Pacing(link.WINDOW_BITS, link.NODE_BITS, link.POINTS_PER_CYCLE), periodic)
+    windows = busiest_windows(Pacing(link.WINDOW_BITS, link.NODE_BITS, link.POINTS_PER_CYCLE, link.COMMANDS_PER_WINDOW),
+                               periodic)
     print(window_table(windows))
     over = [w.situation for w in windows if w.load() > PEAK_BUDGET]
     print("every window within the budget" if not over else f"OVER the budget: {', '.join(over)}")
