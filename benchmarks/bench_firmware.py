@@ -1,21 +1,26 @@
 """firmware_sim speed: lockstep real-time factor with six nodes, per-frame and per-step costs,
-and how many nodes a real-time (1 kHz) process sustains on one core.
+the CPU a real-time `firmware_sim` process uses (idle and following setpoints), its STATUS
+reply time, and how many nodes a real-time (1 kHz) process sustains on one core; every figure
+beside the baseline commit's, measured in the same run (benchmarks/baseline.py).
 
 Reference: six nodes in lockstep >= 20x real time on one core, i.e. about
-120 000 node steps per wall second including frame handling.
+120 000 node steps per wall second including frame handling; a real-time process of six nodes
+<= 5 % of one core idle and <= 15 % following setpoints.
 """
 
 from __future__ import annotations
 
-import logging
 import math
+import os
 import time
 
 import can
 
+from benchmarks.baseline import BASELINE, measure, print_comparison, side_by_side
 from firmware_sim.benchhost import BenchHost, in_process
 from firmware_sim.config import default_config
 from firmware_sim.runtime import FirmwareRuntime
+from harness.processes import remote_server, start_module
 from protocol import Command, E2ESender, NodeState, default_codec
 from protocol.busload import STATUS_DEADLINE
 from protocol.frames import wire_time
@@ -35,10 +40,10 @@ class _NullBus:
         pass
 
 
-def _trajectory(k: int) -> tuple[float, float]:
-    """Setpoint k SYNC periods into the move: a 50 mm sine of 10 s period (up to 31 mm/s): (m, m/s)."""
+def _trajectory(t: float) -> tuple[float, float]:
+    """Setpoint t seconds into the move: a 50 mm sine of 10 s period (up to 31 mm/s): (m, m/s)."""
     w = 2 * math.pi / 10.0
-    return 0.05 * math.sin(w * k * PERIOD), 0.05 * w * math.cos(w * k * PERIOD)
+    return 0.05 * math.sin(w * t), 0.05 * w * math.cos(w * t)
 
 
 def _host_frames(sender: E2ESender, first: int, cycles: int, nodes=NODES) -> list[list[can.Message]]:
@@ -48,7 +53,7 @@ def _host_frames(sender: E2ESender, first: int, cycles: int, nodes=NODES) -> lis
     out = []
     for k in range(first, first + cycles):
         frames = [sender.encode("host_heartbeat", None, version=version)] if k % 20 == 0 else []
-        position, velocity = _trajectory(k - first)
+        position, velocity = _trajectory((k - first) * PERIOD)
         at = wire_time((k + LEAD) * PERIOD)
         frames += [sender.encode("setpoint", n, time=at, position=position, velocity=velocity) for n in nodes]
         frames.append(sender.encode("sync", None, time=wire_time(k * PERIOD)))
@@ -96,7 +101,7 @@ def lockstep_virtual_bus(cycles: int) -> float:
         host.bring_up()
         started = time.perf_counter()
         for k in range(cycles):
-            position, velocity = _trajectory(k)
+            position, velocity = _trajectory(k * PERIOD)
             host.cycle(positions=position, velocities=velocity)
         wall = time.perf_counter() - started
         assert all(node.sm.state is NodeState.ENABLED for node in runtime.nodes.values())
@@ -132,25 +137,88 @@ def costs(n: int) -> dict[str, float]:
     return out
 
 
+def _paced(cycles: int):
+    """Yield 0 .. cycles - 1, one per SYNC period of the wall clock (a late one is not made up)."""
+    started = time.monotonic()
+    for k in range(cycles):
+        yield k
+        pause = started + (k + 1) * PERIOD - time.monotonic()
+        if pause > 0:
+            time.sleep(pause)
+
+
 def realtime_reply_latency(cycles: int) -> tuple[list[float], int]:
     """Seconds from sending SYNC to receiving the sixth STATUS (decoded), real-time clock,
-    a bench host on the wall clock in-process on the virtual bus; and how many nodes ended in
-    FAULT (a host thread that stalls past its lead runs the buffers dry)."""
+    a bench host on the wall clock in-process on the virtual bus (setpoints sent before the
+    SYNC, 100 ms ahead); and how many nodes ended in FAULT (a host thread that stalls past its
+    lead runs the buffers dry)."""
     latencies = []
     with in_process(NODES, clock="realtime") as (runtime, in_process_host):
         host = BenchHost(in_process_host.bus, NODES, realtime=True, lead=20)
         host.bring_up()
         origin = host.now()
-        for _ in range(cycles):
-            position, velocity = _trajectory(round((host.now() - origin) / PERIOD))
+        for k in _paced(cycles):
+            at = host.now() + host.lead * PERIOD
+            position, velocity = _trajectory(at - origin)
+            for node in NODES:
+                host.setpoint(node, at, position, velocity)
+            if k % host.heartbeat_every == 0:
+                host.host_heartbeat()
             started = time.perf_counter()
-            host.cycle(positions=position, velocities=velocity)
+            host.cycle(heartbeat=False)
             latencies.append(time.perf_counter() - started)
-            pause = PERIOD - (time.perf_counter() - started)
-            if pause > 0:
-                time.sleep(pause)
         faulted = sum(node.state is NodeState.FAULT for node in runtime.nodes.values())
     return sorted(latencies), faulted
+
+
+def _cpu_seconds(pid: int) -> float:
+    """CPU time (user + system, all threads) a process has used so far (s), from /proc."""
+    with open(f"/proc/{pid}/stat", encoding="ascii") as stat:
+        fields = stat.read().rpartition(")")[2].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_percent(pid: int, during) -> float:
+    """% of one core that process `pid` uses while `during()` runs."""
+    cpu, wall = _cpu_seconds(pid), time.monotonic()
+    during()
+    return 100 * (_cpu_seconds(pid) - cpu) / (time.monotonic() - wall)
+
+
+def realtime_cpu(seconds: float) -> dict[str, float]:
+    """CPU of a real-time `firmware_sim` process with six nodes on a python-can-remote server on
+    127.0.0.1, in % of one core: `idle` (nodes DISABLED, no host traffic) for `seconds`, then
+    `enabled` following the sine from a bench host at 200 Hz (100 ms ahead) for `seconds`;
+    `still_enabled`, the nodes ENABLED at the end."""
+    with remote_server() as url:
+        process = start_module("firmware_sim", "--interface", "remote", "--can", url)
+        try:
+            for line in process.stderr:  # until it is on the bus
+                if "firmware_sim: nodes" in line:
+                    break
+            time.sleep(1.0)  # the nodes boot (130 ms)
+            idle = _cpu_percent(process.pid, lambda: time.sleep(seconds))
+            bus = can.Bus(interface="remote", channel=url)
+            try:
+                host = BenchHost(bus, NODES, realtime=True, lead=20)
+                host.wait_ready()
+                host.bring_up()
+                origin = host.now()
+
+                def follow(cycles: int) -> None:
+                    for _ in _paced(cycles):
+                        position, velocity = _trajectory(host.now() + host.lead * PERIOD - origin)
+                        host.cycle(positions=position, velocities=velocity)
+
+                follow(200)  # 1 s to settle
+                enabled = _cpu_percent(process.pid, lambda: follow(round(seconds / PERIOD)))
+                still = sum(f.signals["state"] is NodeState.ENABLED for f in host.cycle().values())
+            finally:
+                bus.shutdown()
+        finally:
+            process.terminate()
+            process.communicate(timeout=20)
+    return {"idle": idle, "enabled": enabled, "still_enabled": still}
 
 
 def realtime_sustained(runtimes: int, seconds: float) -> tuple[float, int]:
@@ -173,37 +241,59 @@ def realtime_sustained(runtimes: int, seconds: float) -> tuple[float, int]:
     return ticks / (elapsed * 1000), sum(runtime.overruns for runtime in group)
 
 
+def _per_sync(per: dict[str, float]) -> float:
+    """us of one 5 ms SYNC period of six nodes, from the per-call costs."""
+    return 6 * (5 * per["node step"] + per["STATUS encode"] + per["SETPOINT decode"]) + per["SYNC decode"]
+
+
 def run(quick: bool) -> None:
-    cycles = 400 if quick else 4000
-    factor, steps = lockstep_firmware_only(cycles, 1 if quick else 5)
-    bus_factor = lockstep_virtual_bus(cycles // 4 if quick else 1000)
+    cycles, rounds = (400, 1) if quick else (2000, 3)
+    now, then = side_by_side(lockstep_firmware_only, cycles, rounds, rounds=rounds)
+    bus_now, bus_then = side_by_side(lockstep_virtual_bus, cycles // 4 if quick else 1000, rounds=rounds)
+    factor, base_factor = max(f for f, _ in now), max(f for f, _ in then)
     print("lockstep, six nodes (50 mm sine, up to 31 mm/s, on every leg; heartbeats; SETPOINT+SYNC+STATUS "
-          "every 5 ms)")
-    print(f"{'configuration':<52}{'x real time':>12}{'node steps/s':>14}{'goal':>8}")
-    print(f"{'firmware alone (frames fed to the runtime)':<52}{factor:>12.1f}{steps:>14.0f}{GOAL_FACTOR:>8.0f}")
-    print(f"{'+ bench host on python-can virtual bus, 2 threads':<52}{bus_factor:>12.1f}"
-          f"{bus_factor * 6000:>14.0f}{'-':>8}")
-    per = costs(2000 if quick else 20000)
-    print("\ncost per call (us), one core")
-    for name, us in per.items():
-        print(f"  {name:<20}{us:>8.2f}")
-    per_sync = 6 * (5 * per["node step"] + per["STATUS encode"] + per["SETPOINT decode"]) + per["SYNC decode"]
-    print(f"  one 5 ms SYNC period, six nodes: {per_sync:.0f} us -> {PERIOD * 1e6 / per_sync:.1f}x real time "
-          f"({per['STATUS encode'] * 6 / per_sync:.0%} of it STATUS encoding in protocol.codec)")
+          f"every 5 ms); best of {rounds * rounds} alone, of {rounds} with the bus; goal {GOAL_FACTOR:g}x real time")
+    print_comparison("lockstep", [
+        ("firmware alone (frames fed to the runtime), x real time", base_factor, factor, ".1f"),
+        ("  node steps per wall second", base_factor * 6000, factor * 6000, ".0f"),
+        ("+ bench host on python-can virtual bus, x real time", max(bus_then), max(bus_now), ".1f")])
+    per_now, per_then = side_by_side(costs, 2000 if quick else 20000, rounds=rounds)
+    per = {name: min(r[name] for r in per_now) for name in per_now[0]}
+    base = {name: min(r[name] for r in per_then) for name in per_then[0]}
+    print()
+    print_comparison("cost per call (us), best of each", [(name, base[name], per[name], ".2f") for name in per]
+                     + [("one 5 ms SYNC period, six nodes (us)", _per_sync(base), _per_sync(per), ".0f")])
+    print(f"  now: {PERIOD * 1e6 / _per_sync(per):.1f}x real time from the costs, "
+          f"{per['STATUS encode'] * 6 / _per_sync(per):.0%} of it STATUS encoding in protocol.codec")
     node_cost = per["node step"] + (per["STATUS encode"] + per["SETPOINT decode"]) / 5
-    print(f"\nreal time (1 kHz), one process: a node costs {node_cost:.1f} us per ms with its frames "
+    print(f"  real time (1 kHz), one process: a node costs {node_cost:.1f} us per ms with its frames "
           f"-> about {1000 / node_cost:.0f} nodes per core at 100% load")
-    quiet = logging.getLogger("firmware_sim")
-    level, quiet.level = quiet.level, logging.ERROR
-    try:
-        latencies, faulted = realtime_reply_latency(100 if quick else 1000)
-    finally:
-        quiet.setLevel(level)
-    print(f"six nodes, 200 Hz SETPOINT+SYNC from an in-process host: SYNC sent .. sixth STATUS decoded: "
-          f"median {latencies[len(latencies) // 2] * 1e3:.2f} ms, 99% {latencies[int(len(latencies) * 0.99)] * 1e3:.2f}"
-          f" ms, max {latencies[-1] * 1e3:.2f} ms (reply deadline {STATUS_DEADLINE * 1e3:g} ms, SPEC.md); "
-          f"nodes faulted: {faulted}")
-    print(f"{'nodes (6 per runtime)':<24}{'achieved rate':>16}{'overruns':>10}")
+    seconds = 2.0 if quick else 10.0
+    cpu_now, cpu_then = side_by_side(realtime_cpu, seconds)
+    cpu, base_cpu = cpu_now[0], cpu_then[0]
+    print()
+    print_comparison(f"firmware_sim process, six nodes in real time on a python-can-remote bus, % of one core "
+                     f"over {seconds:g} s (goals: idle <= 5 %, enabled <= 15 %)", [
+                         ("idle: DISABLED, no host traffic", base_cpu["idle"], cpu["idle"], ".1f"),
+                         ("enabled: following setpoints, 200 Hz SYNC", base_cpu["enabled"], cpu["enabled"], ".1f")])
+    print(f"  nodes still ENABLED at the end: {cpu['still_enabled']} of 6 (baseline {base_cpu['still_enabled']})")
+    (latency, faulted), (base_latency, base_faulted) = (measure(realtime_reply_latency, 100 if quick else 1000,
+                                                                commit=commit) for commit in (None, BASELINE))
+    print()
+    print_comparison("six nodes in real time, 200 Hz SETPOINT+SYNC from an in-process host: SYNC sent .. sixth "
+                     f"STATUS decoded, ms (reply deadline {STATUS_DEADLINE * 1e3:g} ms, SPEC.md)",
+                     [(name, _quantile(base_latency, q) * 1e3, _quantile(latency, q) * 1e3, ".2f")
+                      for name, q in (("median", 0.5), ("99 %", 0.99), ("max", 1.0))])
+    print(f"  nodes faulted: {faulted} (baseline {base_faulted})")
+    rows = []
     for count in ((1, 4) if quick else (1, 2, 4, 8)):
-        rate, overruns = realtime_sustained(count, 0.5 if quick else 2.0)
-        print(f"{count * 6:<24}{rate:>15.1%}{overruns:>10}")
+        (rate, overruns), (base_rate, base_overruns) = (measure(realtime_sustained, count, 0.5 if quick else 2.0,
+                                                                commit=commit) for commit in (None, BASELINE))
+        rows += [(f"{count * 6} nodes ({count} runtimes): achieved step rate, %", 100 * base_rate, 100 * rate, ".1f"),
+                 ("  overruns", base_overruns, overruns, ".0f")]
+    print()
+    print_comparison("real-time runtimes in one process, no bus traffic", rows)
+
+
+def _quantile(ordered: list[float], q: float) -> float:
+    return ordered[min(len(ordered) - 1, int(len(ordered) * q))]

@@ -3,8 +3,8 @@ state, the busiest 5 ms window of each situation under the host's pacing, the ST
 
 from __future__ import annotations
 
-import time
-
+from benchmarks.baseline import print_comparison, side_by_side
+from benchmarks.timing import per_call_seconds
 from firmware_sim.config import default_config
 from harness.signals import ADDRESSES, extreme_signals
 from host.loop import link
@@ -30,37 +30,37 @@ from protocol.busload import (
 CYCLE = {"setpoint": (6, 0), "sync": (1, 0), "status": (0, 6)}
 
 
-def _per_call_us(fn, repeat: int) -> float:
-    """Best of 5 runs of `repeat` calls, in µs per call."""
-    best = float("inf")
-    for _ in range(5):
-        start = time.perf_counter()
-        for _ in range(repeat):
-            fn()
-        best = min(best, time.perf_counter() - start)
-    return best / repeat * 1e6
-
-
-def _codec_times(repeat: int) -> None:
-    """Encode (with the alive counter, as the senders do) and decode time of one frame of each kind."""
+def codec_times(repeat: int) -> dict[str, tuple[float, float]]:
+    """Encode (with the alive counter, as the senders do) and decode time of one frame of each
+    kind (node 1), every signal at the top of its range: kind -> (encode us, decode us), best of 5."""
     codec = default_codec()
     sender = E2ESender(codec)
-    print("codec per frame (µs; every signal at the top of its range)")
-    print(f"{'kind':<15} {'encode':>8} {'decode':>8}")
-    cycle = 0.0
+    out = {}
     for kind, node in ADDRESSES:
         if node not in (None, 1):
             continue
         signals = extreme_signals(kind, node, high=True)
         signals.pop("alive", None)
         msg = sender.encode(kind, node, **signals)
-        enc = _per_call_us(lambda: sender.encode(kind, node, **signals), repeat)
-        dec = _per_call_us(lambda: codec.decode(msg), repeat)
-        encodes, decodes = CYCLE.get(kind, (0, 0))
-        cycle += encodes * enc + decodes * dec
-        print(f"{kind:<15} {enc:>8.1f} {dec:>8.1f}")
-    print(f"host codec time per 5 ms cycle (6 setpoint encodes + SYNC + 6 status decodes): {cycle:.0f} µs "
-          f"= {cycle / 5000:.1%} of the cycle")
+        out[kind] = (per_call_seconds(lambda: sender.encode(kind, node, **signals), repeat) * 1e6,
+                     per_call_seconds(lambda: codec.decode(msg), repeat) * 1e6)
+    return out
+
+
+def _cycle_us(times: dict[str, tuple[float, float]]) -> float:
+    """The host's codec time per 5 ms cycle (us), from the per-kind times."""
+    return sum(encodes * times[kind][0] + decodes * times[kind][1] for kind, (encodes, decodes) in CYCLE.items())
+
+
+def _codec_times(repeat: int, rounds: int) -> None:
+    """The codec's times per kind beside the baseline commit's."""
+    now, then = side_by_side(codec_times, repeat, rounds=rounds)
+    best = [{kind: [min(r[kind][i] for r in runs) for i in (0, 1)] for kind in runs[0]} for runs in (now, then)]
+    rows = [(f"{kind} {what}", best[1][kind][i], best[0][kind][i], ".1f")
+            for kind in best[0] for i, what in enumerate(("encode", "decode"))]
+    print_comparison(f"codec per frame (us; every signal at the top of its range), best of {rounds * 5}",
+                     rows + [("host per 5 ms cycle: 6 setpoint encodes + SYNC + 6 status decodes", _cycle_us(best[1]),
+                              _cycle_us(best[0]), ".0f")])
 
 
 def _status_reply() -> None:
@@ -74,7 +74,7 @@ def _status_reply() -> None:
 
 
 def run(quick: bool) -> None:
-    _codec_times(200 if quick else 5000)
+    _codec_times(200 if quick else 5000, 1 if quick else 3)
     db = default_codec().db
     print(f"\n(a) steady-state worst-case bus load at {BITRATE / 1e6:g} Mbit/s with bit stuffing "
           f"(budget {BUDGET:.0%})")
