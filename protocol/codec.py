@@ -1,13 +1,20 @@
-"""Encode and decode the frames of stewart.dbc by kind and node id; a thin layer on cantools.
+"""Encode and decode the frames of stewart.dbc by kind and node id, on top of cantools.
 
-cantools packs and unpacks every byte; this module adds the (kind, node) addressing, SI
-signal names in snake_case, enum conversion, the E2E CRC and strict checks on decode.
+cantools reads the DBC and stays the source of truth: each signal's bit layout, range and
+conversion (its own `numeric_scaled_to_raw` / `raw_to_scaled`) are taken from its database at
+load time, and this module packs and unpacks a frame itself, all its signals in one
+little-endian integer (the DBC's signals are plain little-endian ones, fixed per frame), at
+half the cost of going through cantools' encode and decode per frame;
+tests/test_protocol_fastpath.py holds the bytes and the decoded values to cantools' own. On
+top: the (kind, node) addressing, SI signal names in snake_case, enum conversion, the E2E CRC
+and strict checks on decode.
 """
 
 from __future__ import annotations
 
 import math
 import re
+import struct
 from dataclasses import dataclass, field
 from functools import lru_cache
 from importlib import resources
@@ -31,6 +38,7 @@ from protocol.enums import (
 from protocol.frames import NODE_IDS
 
 CRC_SIGNAL = "CRC"
+_FLOAT32 = struct.Struct("<f")  # the DBC's float signals: IEEE single, little-endian
 
 
 class ProtocolError(Exception):
@@ -63,24 +71,30 @@ def snake(name: str) -> str:
 
 def _member(enum: type) -> Callable[[int], Any]:
     """Converter raw int -> enum member, leaving values the enum does not define as int."""
-    return lambda v: enum(v) if v in enum._value2member_map_ else v
+    members = {m.value: m for m in enum}
+    return lambda v: members.get(v, v)
 
 
+#: Fault words as Fault flags; an enum's constructor costs more than the rest of a decode.
+_fault_word = lru_cache(maxsize=4096)(Fault)
 _DECODE_BY_SIGNAL: dict[str, Callable[[int], Any]] = {
     "State": _member(NodeState), "Command": _member(Command), "Param": _member(Param),
-    "Reason": _member(EStopReason), "Fault": Fault, "Faults": Fault, "Causes": Fault,
+    "Reason": _member(EStopReason), "Fault": _fault_word, "Faults": _fault_word, "Causes": _fault_word,
 }
 _DECODE_BY_KIND: dict[tuple[str, str], Callable[[int], Any]] = {
-    ("status", "Fault"): fault_from_code,
+    ("status", "Fault"): tuple(fault_from_code(code) for code in range(16)).__getitem__,  # a 4-bit code
     ("command_ack", "Result"): _member(AckResult),
     ("param_reply", "Result"): _member(ParamResult),
 }
-_ENCODE_BY_KIND: dict[tuple[str, str], Callable[[Any], Any]] = {("status", "Fault"): fault_code}
+_ENCODE_BY_KIND: dict[tuple[str, str], Callable[[Any], Any]] = {
+    ("status", "Fault"): lru_cache(maxsize=4096)(fault_code),
+}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class _SignalSpec:
-    """What the codec needs of one DBC signal."""
+    """What the codec needs of one DBC signal: its names, range and converters, and where it
+    lies in the frame read as one little-endian integer (bits start .. start + mask's length)."""
 
     dbc: str
     name: str
@@ -88,30 +102,43 @@ class _SignalSpec:
     maximum: float
     raw_min: float
     raw_max: float
-    accepted: tuple[float, float]  # what the encoder takes (SI): the declared range and every decoded value
+    low: float  # what the encoder takes (SI): the declared range and every decoded value
+    high: float
     is_float: bool
     to_raw_scale: Any
     to_python: Callable[[Any], Any] | None
     from_python: Callable[[Any], Any] | None
+    start: int  # bit of the signal's least significant bit
+    mask: int  # (1 << length) - 1
+    sign: int  # the sign bit of a signed integer signal (1 << (length - 1)), else 0
+    to_raw: Callable[[float], Any]  # cantools' conversion: SI -> raw number
+    to_scaled: Callable[[Any, bool], Any]  # raw number -> SI (decode_choices False)
 
 
 @dataclass(frozen=True)
 class _MessageSpec:
-    """One DBC message with its (kind, node) address."""
+    """One DBC message with its (kind, node) address; `fields` are its signals but the CRC."""
 
     kind: str
     node: int | None
     message: Any
     signals: tuple[_SignalSpec, ...]
     protected: bool
+    frame_id: int
+    length: int
+    fields: tuple[_SignalSpec, ...]
 
     @property
     def label(self) -> str:
         return f"frame 0x{self.message.frame_id:03X} {self.message.name}"
 
 
-def _signal_spec(kind: str, sig) -> _SignalSpec:
-    """Pre-computed limits (scaled and raw) and converters of a signal."""
+def _signal_spec(kind: str, message, sig) -> _SignalSpec:
+    """Pre-computed limits (scaled and raw), converters and bit position of a signal."""
+    if sig.byte_order != "little_endian" or sig.multiplexer_ids or sig.is_multiplexer or (sig.is_float
+                                                                                          and sig.length != 32):
+        raise ProtocolError("bad_dbc", f"frame 0x{message.frame_id:03X} {message.name}: {sig.name}: the codec "
+                            "packs plain little-endian signals only (floats of 32 bits)")
     lo, hi = sig.minimum, sig.maximum
     if sig.is_float:
         raw_lo, raw_hi = lo, hi
@@ -123,9 +150,11 @@ def _signal_spec(kind: str, sig) -> _SignalSpec:
         # the encoder takes back whatever the decoder returns.
         scaled = [sig.conversion.raw_to_scaled(raw, decode_choices=False) for raw in (raw_lo, raw_hi)]
         accepted = (min(lo, scaled[0]), max(hi, scaled[1]))
-    return _SignalSpec(sig.name, snake(sig.name), lo, hi, raw_lo, raw_hi, accepted, sig.is_float, sig.conversion,
+    return _SignalSpec(sig.name, snake(sig.name), lo, hi, raw_lo, raw_hi, *accepted, sig.is_float, sig.conversion,
                        _DECODE_BY_KIND.get((kind, sig.name), _DECODE_BY_SIGNAL.get(sig.name)),
-                       _ENCODE_BY_KIND.get((kind, sig.name)))
+                       _ENCODE_BY_KIND.get((kind, sig.name)), sig.start, (1 << sig.length) - 1,
+                       1 << (sig.length - 1) if sig.is_signed and not sig.is_float else 0,
+                       sig.conversion.numeric_scaled_to_raw, sig.conversion.raw_to_scaled)
 
 
 def _address(name: str) -> tuple[str, int | None]:
@@ -157,8 +186,9 @@ class Codec:
         self._by_id: dict[int, _MessageSpec] = {}
         for message in self.db.messages:
             kind, node = _address(message.name)
-            spec = _MessageSpec(kind, node, message, tuple(_signal_spec(kind, s) for s in message.signals),
-                                any(s.name == CRC_SIGNAL for s in message.signals))
+            signals = tuple(_signal_spec(kind, message, s) for s in message.signals)
+            spec = _MessageSpec(kind, node, message, signals, any(s.dbc == CRC_SIGNAL for s in signals),
+                                message.frame_id, message.length, tuple(s for s in signals if s.dbc != CRC_SIGNAL))
             if spec.protected:
                 crc = message.get_signal_by_name(CRC_SIGNAL)
                 if (crc.start, crc.length) != (0, 8):
@@ -167,6 +197,7 @@ class Codec:
             self._by_address[(kind, node)] = spec
             self._by_id[message.frame_id] = spec
         self.kinds = tuple(sorted({k for k, _ in self._by_address}))
+        self._protected = {spec.kind: spec.protected for spec in self._by_address.values()}
         self.version = int(self.db.dbc.attributes["ProtocolVersion"].value)
 
     # -- addressing -------------------------------------------------------------------------
@@ -183,8 +214,10 @@ class Codec:
 
     def is_protected(self, kind: str) -> bool:
         """True if frames of `kind` carry an alive counter and a CRC."""
-        node = None if (kind, None) in self._by_address else NODE_IDS[0]
-        return self._spec(kind, node).protected
+        protected = self._protected.get(kind)
+        if protected is None:
+            self._spec(kind, None)  # raises unknown_kind
+        return protected
 
     def frame_id(self, kind: str, node: int | None = None) -> int:
         """The 11-bit arbitration id of (kind, node)."""
@@ -193,7 +226,7 @@ class Codec:
     def signal_names(self, kind: str) -> tuple[str, ...]:
         """The signals a caller passes to `encode` for `kind` (the CRC is the codec's)."""
         node = None if (kind, None) in self._by_address else NODE_IDS[0]
-        return tuple(s.name for s in self._spec(kind, node).signals if s.dbc != CRC_SIGNAL)
+        return tuple(s.name for s in self._spec(kind, node).fields)
 
     def limits(self, kind: str, signal: str) -> tuple[float, float]:
         """Declared (min, max) of a signal in SI units."""
@@ -218,28 +251,28 @@ class Codec:
         """A can.Message of (kind, node) from SI signals by snake_case name; the CRC of a
         protected kind is computed here, its `alive` counter is the caller's."""
         spec = self._spec(kind, node)
-        values: dict[str, Any] = {}
-        for s in spec.signals:
-            if s.dbc == CRC_SIGNAL:
-                values[s.dbc] = 0
-                continue
-            if s.name not in signals:
-                raise ProtocolError("missing_signal", f"{spec.label}: signal {s.name!r} missing")
-            value = signals[s.name]
+        packed = 0
+        for s in spec.fields:
+            try:
+                value = signals[s.name]
+            except KeyError:
+                raise ProtocolError("missing_signal", f"{spec.label}: signal {s.name!r} missing") from None
             if s.from_python is not None:
                 value = s.from_python(value)
-            values[s.dbc] = self._checked(spec, s, value)
-        extra = set(signals) - {s.name for s in spec.signals if s.dbc != CRC_SIGNAL}
-        if extra:
+            if not ((type(value) is float or type(value) is int) and s.low <= value <= s.high):
+                value = self._checked(spec, s, value)  # the rest: other types, and every refusal
+            if s.is_float:
+                packed |= int.from_bytes(_FLOAT32.pack(s.to_raw(value)), "little") << s.start
+            else:
+                packed |= (s.to_raw(value) & s.mask) << s.start
+        if len(signals) > len(spec.fields):
+            extra = set(signals) - {s.name for s in spec.fields}
             raise ProtocolError("unknown_signal", f"{spec.label}: unknown signal(s) {', '.join(sorted(extra))}; "
                                 f"it has {', '.join(self.signal_names(kind))}")
-        fid = spec.message.frame_id
-        # Every value was range-checked above, so cantools packs once without its own
-        # (costly) strict checks; the CRC of a protected frame is its byte 0 (CRC : 0|8).
-        data = bytearray(spec.message.encode(values, scaling=True, padding=False, strict=False))
+        data = bytearray(packed.to_bytes(spec.length, "little"))  # the CRC byte (CRC : 0|8) still 0
         if spec.protected:
-            data[0] = e2e_crc(fid, data)
-        return can.Message(arbitration_id=fid, is_extended_id=False, data=data, dlc=len(data))
+            data[0] = e2e_crc(spec.frame_id, data)
+        return can.Message(arbitration_id=spec.frame_id, is_extended_id=False, data=data, dlc=spec.length)
 
     @staticmethod
     def _checked(spec: _MessageSpec, s: _SignalSpec, value: Any) -> float:
@@ -249,7 +282,7 @@ class Codec:
                 value = float(value)
             except (TypeError, ValueError):
                 raise ProtocolError("out_of_range", f"{spec.label}: {s.name}: not a number: {value!r}") from None
-        if not (math.isfinite(value) and s.accepted[0] <= value <= s.accepted[1]):
+        if not (math.isfinite(value) and s.low <= value <= s.high):
             raise ProtocolError("out_of_range",
                                 f"{spec.label}: {s.name}: {value!r} outside [{s.minimum}, {s.maximum}]")
         return value
@@ -267,24 +300,25 @@ class Codec:
             kind = "extended" if msg.is_extended_id else "standard"
             raise ProtocolError("unknown_id", f"frame 0x{fid:X}: unknown {kind} id")
         data = bytes(msg.data)
-        if len(data) != spec.message.length or msg.dlc != len(data):
+        if len(data) != spec.length or msg.dlc != len(data):
             raise ProtocolError("wrong_dlc", f"{spec.label}: DLC {msg.dlc} with {len(data)} data bytes, "
-                                f"expected {spec.message.length}")
+                                f"expected {spec.length}")
         if spec.protected:
             expected = e2e_crc(fid, data)
             if data[0] != expected:
                 raise ProtocolError("bad_crc", f"{spec.label}: bad CRC 0x{data[0]:02X}, expected 0x{expected:02X}")
-        raw = self.db.decode_message(fid, data, decode_choices=False, scaling=False)
+        packed = int.from_bytes(data, "little")
         signals: dict[str, Any] = {}
-        for s in spec.signals:
-            if s.dbc == CRC_SIGNAL:
-                continue
-            value = raw[s.dbc]
-            if not (s.raw_min <= value <= s.raw_max):  # NaN fails too
-                scaled = s.to_raw_scale.raw_to_scaled(value, decode_choices=False)
-                raise ProtocolError("out_of_range",
-                                    f"{spec.label}: {s.name}: {scaled!r} outside [{s.minimum}, {s.maximum}]")
-            value = s.to_raw_scale.raw_to_scaled(value, decode_choices=False)
+        for s in spec.fields:
+            raw = (packed >> s.start) & s.mask
+            if s.is_float:
+                raw = _FLOAT32.unpack(raw.to_bytes(4, "little"))[0]
+            elif raw & s.sign:
+                raw -= s.mask + 1
+            if not (s.raw_min <= raw <= s.raw_max):  # NaN fails too
+                raise ProtocolError("out_of_range", f"{spec.label}: {s.name}: {s.to_scaled(raw, False)!r} outside "
+                                    f"[{s.minimum}, {s.maximum}]")
+            value = s.to_scaled(raw, False)
             signals[s.name] = s.to_python(value) if s.to_python is not None else value
         return Frame(spec.kind, spec.node, signals, float(msg.timestamp))
 

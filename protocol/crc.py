@@ -18,15 +18,21 @@ def _table() -> tuple[int, ...]:
 _TABLE = _table()
 
 
+def _update(crc: int, data) -> int:
+    """The CRC register after feeding it `data` (bytes, or any iterable of byte values)."""
+    table = _TABLE
+    for byte in data:
+        crc = table[crc ^ byte]
+    return crc
+
+
 def crc8_sae_j1850(data: bytes) -> int:
     """CRC-8 SAE J1850: poly 0x1D, init 0xFF, xor-out 0xFF, not reflected (check 0x4B)."""
-    crc = 0xFF
-    for byte in data:
-        crc = _TABLE[crc ^ byte]
-    return crc ^ 0xFF
+    return _update(0xFF, data) ^ 0xFF
 
 
 def e2e_crc(data_id: int, payload: bytes) -> int:
     """CRC of a protected frame: over the data id (2 bytes little-endian) then the payload
     without its CRC byte (byte 0)."""
-    return crc8_sae_j1850(bytes((data_id & 0xFF, (data_id >> 8) & 0xFF)) + bytes(payload[1:]))
+    crc = _TABLE[_TABLE[0xFF ^ (data_id & 0xFF)] ^ ((data_id >> 8) & 0xFF)]
+    return _update(crc, payload[1:]) ^ 0xFF
