@@ -89,6 +89,8 @@ WRITABLE_STATES = frozenset({DISABLED, FAULT})
 UPTIME_WRAP = (1 << 24) * 0.01  # s, HEARTBEAT.Uptime range
 STANDSTILL_SPEED = 0.001  # m/s, a stop ends once the measured speed is below this ...
 STOP_SETTLE_MAX = 0.1  # s, ... or this long after the settle time, whatever the speed
+FOLLOWING_ERROR, VELOCITY_LIMIT, STROKE_LIMIT, ENCODER = (int(f) for f in (
+    Fault.FOLLOWING_ERROR, Fault.VELOCITY_LIMIT, Fault.STROKE_LIMIT, Fault.ENCODER))
 #: Codec refusal reasons -> the DIAGNOSTIC field that counts them (the rest: malformed).
 DIAGNOSTIC_REASONS = {"bad_crc": "bad_crc", "alive": "bad_counter", "implausible": "implausible"}
 
@@ -109,8 +111,8 @@ class LinkNode:
         self._drop_share = 0.0
         self._corrupt_share = 0.0
         self.frozen = False
-        self._status_limits = {name: codec.limits("status", name) for name in ("position", "velocity",
-                                                                               "following_error")}
+        self._position_range, self._velocity_range, self._error_range = (
+            codec.limits("status", name) for name in ("position", "velocity", "following_error"))
         self._handlers = {"sync": self._on_sync, "setpoint": self._on_setpoint, "command": self._on_command,
                           "param_request": self._on_param, "host_heartbeat": self._on_host_heartbeat,
                           "estop": self._on_estop}
@@ -169,6 +171,7 @@ class LinkNode:
         self._settle_ticks = round(t.stop_settle / dt)
         self._settle_max_ticks = round(STOP_SETTLE_MAX / dt)
         self._window_ticks = max(1, round(lim.e2e_window / dt))
+        self._e2e_limit = lim.e2e_error_limit
         self._setpoints_per_tick = dt / t.sync_period  # the host sends one point per node per SYNC
         self._fe_limit = lim.following_error
         self._v_limit = lim.velocity
@@ -337,6 +340,7 @@ class LinkNode:
         if not self._good_setpoint_ticks and self._stream_tick is None:
             self._stream_tick = self.tick
         self._good_setpoint_ticks.append(self.tick)
+        self._expire(self._good_setpoint_ticks)  # kept to the window here, so the step need not
 
     def _on_host_heartbeat(self, frame, arrival: float) -> None:
         if frame.signals["version"] != self.codec.version:
@@ -413,16 +417,22 @@ class LinkNode:
             causes |= Fault.STROKE_LIMIT
         return causes
 
+    def _expire(self, ticks: deque) -> None:
+        """Drop the ticks that have left the e2e window."""
+        oldest = self.tick - self._window_ticks
+        while ticks and ticks[0] <= oldest:
+            ticks.popleft()
+
     def _stream_degraded(self) -> bool:
         """More refused frames on the setpoint id than e2e_error_limit within the window, while
         fewer than half the setpoints expected in it (since the stream began) passed: a valid
         stream that keeps coming beside a stray sender is not degraded, nor one that pauses
         (that is the buffer's business)."""
-        oldest = self.tick - self._window_ticks
-        for ticks in (self._bad_setpoint_ticks, self._good_setpoint_ticks):
-            while ticks and ticks[0] <= oldest:
-                ticks.popleft()
-        if len(self._bad_setpoint_ticks) <= self.config.limits.e2e_error_limit or self._stream_tick is None:
+        if len(self._bad_setpoint_ticks) <= self._e2e_limit:
+            return False  # fewer still once the old ones expire
+        self._expire(self._bad_setpoint_ticks)
+        self._expire(self._good_setpoint_ticks)
+        if len(self._bad_setpoint_ticks) <= self._e2e_limit or self._stream_tick is None:
             return False
         span = min(self._window_ticks, self.tick - self._stream_tick)
         return len(self._good_setpoint_ticks) < 0.5 * span * self._setpoints_per_tick
@@ -440,7 +450,7 @@ class LinkNode:
         log.warning("node %d: fault %s at %.6f m (t = %.3f s)", self.node_id, describe_faults(new), self.measured,
                     self.time)
         self._send(self._sender.encode("emcy", self.node_id, fault=new, faults=self.sm.faults, state=self.sm.state,
-                                       position=self._clamp("position", self.measured)))
+                                       position=_clamp(self.measured, self._position_range)))
 
     def _on_state_change(self, old, new) -> None:
         log.info("node %d: %s -> %s", self.node_id, old.name, new.name)
@@ -510,12 +520,24 @@ class LinkNode:
                 self.sm.boot_done()  # the state change starts the heartbeat
         self._periodic()
 
+    def deferrable_steps(self) -> int:
+        """How many of the coming steps may run late, caught up just before the next frame is
+        handled or the next one runs on time, without changing anything the node does: none
+        while the leg may move (ENABLED, HOMING, STOPPING, or a frozen MCU's valve as it was);
+        otherwise (BOOT, DISABLED, FAULT: the leg held) the steps before the one that ends
+        BOOT or sends a heartbeat or a diagnostic, which only count and track the encoder."""
+        state = self.sm.state
+        if self.frozen or state in MOVING or state is STOPPING:
+            return 0
+        due = self._boot_ticks if state is BOOT else min(self._next_heartbeat, self._next_diagnostic)
+        return max(0, due - self.tick - 1)
+
     def _follow_path(self) -> None:
         """ENABLED: the setpoint is the buffered path at the node's bus time; no first point
         within setpoint_timeout, a buffer run dry or a degraded stream trips SETPOINT_TIMEOUT /
         E2E_ERRORS (the stop then starts from the present setpoint and its speed)."""
         buffer = self.buffer
-        now = self.clock.now(self.time + self.dt)
+        now = self.clock.now(self.tick * self.dt + self.dt)  # the end of this step
         if not buffer.received:
             if self.tick - self._enabled_tick >= self._setpoint_timeout_ticks:
                 self._trip(Fault.SETPOINT_TIMEOUT)
@@ -530,7 +552,8 @@ class LinkNode:
             return
         self.setpoint, self.setpoint_velocity, self.setpoint_acceleration = sample
         lead = round(buffer.lead(now) * 1000)
-        self._lead_min = lead if self._lead_min is None else min(self._lead_min, lead)
+        if self._lead_min is None or lead < self._lead_min:
+            self._lead_min = lead
 
     def _drive(self, m: float, last: float, state) -> None:
         """The position loop on the present setpoint, and the protections that watch it."""
@@ -538,20 +561,20 @@ class LinkNode:
         u = self.loop.update(sp, self.setpoint_velocity, m, self.setpoint_acceleration)
         self.u = u
         self.leg.step(u)
-        bits = NO_FAULT
+        bits = 0  # plain int: Fault arithmetic costs more than the checks
         e = sp - m
         if e > self._fe_limit or e < -self._fe_limit:
-            bits |= Fault.FOLLOWING_ERROR
+            bits |= FOLLOWING_ERROR
         v = self.loop.velocity
         if v > self._v_limit or v < -self._v_limit:
-            bits |= Fault.VELOCITY_LIMIT
+            bits |= VELOCITY_LIMIT
         if m > self._hard_max or m < self._hard_min:
-            bits |= Fault.STROKE_LIMIT
+            bits |= STROKE_LIMIT
         d = m - last
         if not self.encoder.ok or d > self._jump or d < -self._jump:
-            bits |= Fault.ENCODER
+            bits |= ENCODER
         if bits:
-            self._trip(bits)
+            self._trip(Fault(bits))
 
     def _stop_step(self, m: float) -> None:
         """STOPPING: brake the setpoint at `deceleration`, hold it `stop_settle` and until the
@@ -592,18 +615,15 @@ class LinkNode:
 
     # -- frames the node sends --------------------------------------------------------------
 
-    def _clamp(self, name: str, value: float) -> float:
-        lo, hi = self._status_limits[name]
-        return lo if value < lo else hi if value > hi else value
 
     def send_status(self) -> None:
         """STATUS: state, measured extension and speed, following error, lowest fault bit."""
         state = self.sm.state
         error = self.setpoint - self.measured if state is ENABLED or state is HOMING or state is STOPPING else 0.0
         self._send(self._sender.encode(
-            "status", self.node_id, state=state, position=self._clamp("position", self.measured),
-            velocity=self._clamp("velocity", self.loop.velocity),
-            following_error=self._clamp("following_error", error), fault=self.sm.faults))
+            "status", self.node_id, state=state, position=_clamp(self.measured, self._position_range),
+            velocity=_clamp(self.loop.velocity, self._velocity_range),
+            following_error=_clamp(error, self._error_range), fault=self.sm.faults))
 
     def send_heartbeat(self) -> None:
         """HEARTBEAT: state, firmware protocol version, faults, uptime."""
@@ -624,6 +644,12 @@ class LinkNode:
             sync_gap=min(255, diag["sync_gap"])))
         self._diag.clear()
         self._lead_min = None
+
+
+def _clamp(value: float, limits: tuple[float, float]) -> float:
+    """`value` within (lo, hi)."""
+    lo, hi = limits
+    return lo if value < lo else hi if value > hi else value
 
 
 def _share(share: float) -> float:

@@ -13,8 +13,9 @@ API (what the host's simulator and the CLI call)::
                                                   # unfreeze(), inject_encoder_fault(),
                                                   # clear_encoder_fault(), reboot()
 
-- `bus`: any python-can bus (virtual, socketcan, remote, ...); the runtime only listens with
-  a `can.Notifier` and sends with `bus.send`; it neither opens nor shuts the bus.
+- `bus`: any python-can bus (virtual, socketcan, remote, ...); the runtime only receives
+  (`can.Notifier` in lockstep, `bus.recv` in its own thread in real time) and sends with
+  `bus.send`; it neither opens nor shuts the bus.
 - `config`: a `FirmwareConfig` (`load_firmware_config(path)`), None = packaged defaults.
 - `initial_extensions`: per node extension at power-on (m): a sequence in node_ids order or
   a dict id -> m; None = 0 (home).
@@ -22,9 +23,15 @@ API (what the host's simulator and the CLI call)::
 
 Clocks. ``lockstep``: simulated time advances only with the host's SYNC; at each SYNC every
 node latches its setpoint and sends STATUS at once, then every node runs the control steps
-of one SYNC period (5 x 1 ms); heartbeats and watchdogs count those steps. ``realtime``: a
+of one SYNC period (5 x 1 ms); heartbeats and watchdogs count those steps. ``realtime``: one
 thread runs the 1 kHz step on the wall clock (monotonic, catching up at most
-`MAX_CATCH_UP` steps, counting `overruns`), and SYNC is served whenever it arrives.
+`MAX_CATCH_UP` steps, counting `overruns`) and serves each frame as it arrives: it waits in
+`bus.recv` until the next step that must run on time, all nodes at once (one thread: no
+hand-over of the GIL between a receiver and a stepper). That is every step while a leg may
+move; while every node is in BOOT, DISABLED or FAULT (the legs held) it is the next heartbeat,
+diagnostic or end of BOOT, at most IDLE_WAKE_STEPS ahead, and the steps before it run just
+before it or just before a frame is handled: the same steps in the same order, so an idle
+process wakes some 60 times a second instead of a thousand.
 
 Every frame is handled, and every step run, under one lock; the node properties take it too,
 so a reader never sees a half-done SYNC period: after the six STATUS replies of a SYNC,
@@ -49,7 +56,9 @@ log = logging.getLogger("firmware_sim")
 
 CLOCKS = ("lockstep", "realtime")
 BUS_ERRORS_FATAL = 10  # receive errors in a row that mean the bus is gone
+BUS_ERROR_PAUSE = 0.05  # s, no receiving after a receive error
 MAX_CATCH_UP = 20  # realtime: steps run at once after a stall before giving up on the lost time
+IDLE_WAKE_STEPS = 20  # realtime: the most steps left to run late while every leg is held (a frame waits for them)
 
 
 class FirmwareRuntime:
@@ -87,7 +96,9 @@ class FirmwareRuntime:
                 self._routes[self.codec.frame_id(kind, n)] = (kind, node)
         self._sync_steps = round(self.config.timing.sync_period / self.config.timing.control_period)
         self._dt = self.config.timing.control_period
-        self._step_wall = time.monotonic()
+        self._epoch = time.monotonic()  # realtime: wall time when step 0 is due (moves on after a stall)
+        self._steps = 0  # realtime: steps run
+        self._on_time = 0  # realtime: the step the thread wakes to run on time
         self._protocol_ids = {message.frame_id for message in self.codec.db.messages}
         self._sync_check = E2EReceiver()  # lockstep: which SYNCs move the clock
         self._notifier: can.Notifier | None = None
@@ -97,14 +108,16 @@ class FirmwareRuntime:
     # -- life cycle -------------------------------------------------------------------------
 
     def start(self) -> "FirmwareRuntime":
-        """Listen on the bus (and, in real time, start the 1 kHz thread)."""
-        if self._notifier is not None:
+        """Listen on the bus: a Notifier in lockstep, the 1 kHz thread in real time."""
+        if self._running.is_set():
             return self
         self._running.set()
-        self._notifier = can.Notifier(self.bus, [_Receiver(self)], timeout=0.02)
         if self.clock == "realtime":
+            self._epoch, self._steps, self._on_time = time.monotonic(), 0, 0
             self._thread = threading.Thread(target=self._realtime_loop, name="firmware-1kHz", daemon=True)
             self._thread.start()
+        else:
+            self._notifier = can.Notifier(self.bus, [_Receiver(self)], timeout=0.02)
         log.info("firmware_sim: nodes %s on %s, %s clock", ",".join(map(str, self.nodes)),
                  getattr(self.bus, "channel_info", "bus"), self.clock)
         return self
@@ -141,11 +154,11 @@ class FirmwareRuntime:
         kind, node = route
         with self.lock:
             try:
-                arrival = self._arrival()
+                since = self._since_step()
                 if node is not None:
-                    node.handle(msg, kind, arrival=arrival)
-                    return
-                self._broadcast(kind, msg, arrival)
+                    node.handle(msg, kind, arrival=None if since is None else node.time + since)
+                else:
+                    self._broadcast(kind, msg, since)
             except Exception as exc:  # a firmware bug must not kill the receive thread: latch INTERNAL
                 self.counters["internal_errors"] += 1
                 if self.counters["internal_errors"] == 1:
@@ -156,35 +169,37 @@ class FirmwareRuntime:
                 for each in self._node_list:
                     each.internal_error()
 
-    def _arrival(self) -> float | None:
-        """The nodes' local time now (s): in real time their step count plus the time since the
-        last step (frames arrive between steps); in lockstep None (the node's own step count)."""
-        if self.clock != "realtime" or not self._node_list:
+    def _since_step(self) -> float | None:
+        """Real time: run the steps due by now, then the time since the last one was due (s,
+        0..dt: frames arrive between steps; a node's local time is its own step count plus
+        this); lockstep: None (the node's own step count)."""
+        if self.clock != "realtime":
             return None
-        since = min(max(time.monotonic() - self._step_wall, 0.0), self._dt)
-        return self._node_list[0].time + since
+        now = time.monotonic()
+        self._run_due(now)
+        return min(max(now - (self._epoch + (self._steps - 1) * self._dt), 0.0), self._dt)
 
-    def _broadcast(self, kind: str, msg: can.Message, arrival: float | None) -> None:
+    def _broadcast(self, kind: str, msg: can.Message, since: float | None) -> None:
         try:
             frame = self.codec.decode(msg)
         except ProtocolError:
             frame = None  # each node decodes it again and counts the drop itself
         for node in self._node_list:
-            node.handle(msg, kind, frame, arrival)
+            node.handle(msg, kind, frame, None if since is None else node.time + since)
         # in lockstep a SYNC that passes its checks moves time on (a corrupt one is a lost SYNC,
         # a repeated one no new tick); each node still checks it for itself
         if kind == "sync" and self.clock == "lockstep" and frame is not None and self._sync_check.check(frame):
             self.advance(self._sync_steps)
 
     def on_error(self, exc: Exception) -> None:
-        """A bus receive error (e.g. the remote server went away): log it once, pause, and after
-        BUS_ERRORS_FATAL in a row set `bus_failed` (the CLI then exits 1)."""
+        """A bus receive error (e.g. the remote server went away): log it once, and after
+        BUS_ERRORS_FATAL in a row set `bus_failed` (the CLI then exits 1). Receiving pauses
+        BUS_ERROR_PAUSE after each (in real time the steps go on meanwhile)."""
         self._bus_errors += 1
         if self._bus_errors == 1:
             log.error("firmware_sim: bus error: %s", str(exc) or type(exc).__name__)
         if self._bus_errors >= BUS_ERRORS_FATAL:
             self.bus_failed.set()
-        time.sleep(0.05)
 
     def _send(self, msg: can.Message) -> None:
         try:
@@ -207,27 +222,52 @@ class FirmwareRuntime:
                 if self.recorder is not None:
                     self.recorder.sample(nodes)
 
+    def _run_due(self, now: float) -> None:
+        """Real time, under the lock: run every step due by `now` (monotonic s); after a stall
+        of more than MAX_CATCH_UP steps past the one due on time, the rest of the lost time is
+        skipped (counted in `overruns`)."""
+        due = int((now - self._epoch) / self._dt) + 1  # steps due by now, in all
+        late = due - self._on_time - 1
+        if late > MAX_CATCH_UP:
+            self.overruns += late - MAX_CATCH_UP
+            self._epoch += (late - MAX_CATCH_UP) * self._dt
+            due -= late - MAX_CATCH_UP
+        if due > self._steps:
+            self.advance(due - self._steps)
+            self._steps = due
+
+    def _next_on_time(self) -> int:
+        """Real time: the next step that must run on time (the steps before it may run late)."""
+        defer = IDLE_WAKE_STEPS
+        for node in self._node_list:
+            defer = min(defer, node.deferrable_steps())
+            if not defer:
+                break  # a leg may move: every step on time
+        return self._steps + defer
+
     def _realtime_loop(self) -> None:
-        dt = self.config.timing.control_period
-        deadline = time.monotonic()
+        """Receive until the next step due on time, serve what arrives, run the steps due."""
+        retry = 0.0  # monotonic s: no receiving before this, after a bus error
         while self._running.is_set():
-            deadline += dt
-            now = time.monotonic()
-            behind = int((now - deadline) / dt)
-            if behind > MAX_CATCH_UP:
-                self.overruns += behind - MAX_CATCH_UP
-                deadline += (behind - MAX_CATCH_UP) * dt
-            elif behind > 0:
-                self.overruns += 1
             with self.lock:
-                for node in self._node_list:
-                    node.step()
-                if self.recorder is not None:
-                    self.recorder.sample(self._node_list)
-                self._step_wall = time.monotonic()
-            pause = deadline - time.monotonic()
-            if pause > 0:
-                time.sleep(pause)
+                self._on_time = self._next_on_time()
+                wake = self._epoch + self._on_time * self._dt
+            msg = None
+            if time.monotonic() < retry:
+                time.sleep(max(0.0, min(wake, retry) - time.monotonic()))
+            else:
+                try:
+                    msg = self.bus.recv(max(0.0, wake - time.monotonic()))
+                except Exception as exc:  # python-can raises many types; the bus may be gone
+                    self.on_error(exc)
+                    retry = time.monotonic() + BUS_ERROR_PAUSE
+            if msg is not None:
+                self.on_message_received(msg)  # runs the steps due by its arrival first
+            now = time.monotonic()
+            with self.lock:
+                if msg is None and now - wake >= 2 * self._dt:
+                    self.overruns += 1  # woke more than a whole step after the one due on time
+                self._run_due(now)  # also when frames keep coming faster than the steps
 
 
 class _Receiver(can.Listener):
@@ -241,6 +281,7 @@ class _Receiver(can.Listener):
 
     def on_error(self, exc: Exception) -> None:
         self._runtime.on_error(exc)
+        time.sleep(BUS_ERROR_PAUSE)
 
 
 def _initial(values, node_ids: tuple[int, ...]) -> dict[int, float]:
