@@ -12,6 +12,7 @@ figures beside each other with their ratio.
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -93,7 +94,8 @@ def side_by_side(function: Callable[..., Any], *args: Any, rounds: int = 1,
 
 
 def print_comparison(title: str, rows: list[tuple[str, float, float, str]], commit: str = BASELINE) -> None:
-    """A table of (figure, baseline value, this checkout's value, format spec) with now/baseline."""
+    """A table of (figure, baseline value, this checkout's value, format spec) with now/baseline
+    (none where a value is missing: NaN)."""
     print_table(f"{title} (baseline {commit[:10]}, measured in this run)", ("figure", "baseline", "now", "now/baseline"),
-                [(name, format(then, spec), format(now, spec), f"{now / then:.2f}x" if then else "-")
-                 for name, then, now, spec in rows])
+                [(name, format(then, spec), format(now, spec),
+                  f"{now / then:.2f}x" if then and math.isfinite(now / then) else "-") for name, then, now, spec in rows])

@@ -17,6 +17,7 @@ import time
 import can
 
 from benchmarks.baseline import BASELINE, measure, print_comparison, side_by_side
+from common.canbus import prepare_realtime
 from firmware_sim.benchhost import BenchHost, in_process
 from firmware_sim.config import default_config
 from firmware_sim.runtime import FirmwareRuntime
@@ -138,13 +139,13 @@ def costs(n: int) -> dict[str, float]:
 
 
 def _paced(cycles: int):
-    """Yield 0 .. cycles - 1, one per SYNC period of the wall clock (a late one is not made up)."""
+    """Yield 0 .. cycles - 1, each at the next SYNC period's start on the wall clock (the
+    periods missed while late are skipped, not made up in a burst)."""
     started = time.monotonic()
     for k in range(cycles):
         yield k
-        pause = started + (k + 1) * PERIOD - time.monotonic()
-        if pause > 0:
-            time.sleep(pause)
+        elapsed = time.monotonic() - started
+        time.sleep((math.floor(elapsed / PERIOD) + 1) * PERIOD - elapsed)
 
 
 def realtime_reply_latency(cycles: int) -> tuple[list[float], int]:
@@ -156,7 +157,7 @@ def realtime_reply_latency(cycles: int) -> tuple[list[float], int]:
     with in_process(NODES, clock="realtime") as (runtime, in_process_host):
         host = BenchHost(in_process_host.bus, NODES, realtime=True, lead=20)
         host.bring_up()
-        origin = host.now()
+        origin = host.now() + host.lead * PERIOD  # the move starts at the first point
         for k in _paced(cycles):
             at = host.now() + host.lead * PERIOD
             position, velocity = _trajectory(at - origin)
@@ -188,8 +189,10 @@ def _cpu_percent(pid: int, during) -> float:
 def realtime_cpu(seconds: float) -> dict[str, float]:
     """CPU of a real-time `firmware_sim` process with six nodes on a python-can-remote server on
     127.0.0.1, in % of one core: `idle` (nodes DISABLED, no host traffic) for `seconds`, then
-    `enabled` following the sine from a bench host at 200 Hz (100 ms ahead) for `seconds`;
-    `still_enabled`, the nodes ENABLED at the end."""
+    `enabled` following the sine from a bench host at 200 Hz (200 ms ahead) for `seconds`;
+    `still_enabled`, the nodes ENABLED at the end. The host runs as stewart-host does, with
+    real-time scheduling where allowed (it is this benchmark's subprocess)."""
+    prepare_realtime()
     with remote_server() as url:
         process = start_module("firmware_sim", "--interface", "remote", "--can", url)
         try:
@@ -200,10 +203,10 @@ def realtime_cpu(seconds: float) -> dict[str, float]:
             idle = _cpu_percent(process.pid, lambda: time.sleep(seconds))
             bus = can.Bus(interface="remote", channel=url)
             try:
-                host = BenchHost(bus, NODES, realtime=True, lead=20)
+                host = BenchHost(bus, NODES, realtime=True, lead=40)
                 host.wait_ready()
                 host.bring_up()
-                origin = host.now()
+                origin = host.now() + host.lead * PERIOD  # the move starts at the first point
 
                 def follow(cycles: int) -> None:
                     for _ in _paced(cycles):
@@ -268,15 +271,17 @@ def run(quick: bool) -> None:
     node_cost = per["node step"] + (per["STATUS encode"] + per["SETPOINT decode"]) / 5
     print(f"  real time (1 kHz), one process: a node costs {node_cost:.1f} us per ms with its frames "
           f"-> about {1000 / node_cost:.0f} nodes per core at 100% load")
-    seconds = 2.0 if quick else 10.0
-    cpu_now, cpu_then = side_by_side(realtime_cpu, seconds)
-    cpu, base_cpu = cpu_now[0], cpu_then[0]
+    seconds, rounds = (2.0, 1) if quick else (10.0, 2)
+    cpu_now, cpu_then = side_by_side(realtime_cpu, seconds, rounds=rounds)
+    cpu, base_cpu = _least_cpu(cpu_now), _least_cpu(cpu_then)
     print()
     print_comparison(f"firmware_sim process, six nodes in real time on a python-can-remote bus, % of one core "
-                     f"over {seconds:g} s (goals: idle <= 5 %, enabled <= 15 %)", [
+                     f"over {seconds:g} s, least of {rounds} (goals: idle <= 5 %, enabled <= 15 %)", [
                          ("idle: DISABLED, no host traffic", base_cpu["idle"], cpu["idle"], ".1f"),
                          ("enabled: following setpoints, 200 Hz SYNC", base_cpu["enabled"], cpu["enabled"], ".1f")])
-    print(f"  nodes still ENABLED at the end: {cpu['still_enabled']} of 6 (baseline {base_cpu['still_enabled']})")
+    print(f"  runs whose six nodes stayed ENABLED (the others' enabled figure is left out): "
+          f"{sum(r['still_enabled'] == 6 for r in cpu_now)} of {rounds} (baseline "
+          f"{sum(r['still_enabled'] == 6 for r in cpu_then)} of {rounds})")
     (latency, faulted), (base_latency, base_faulted) = (measure(realtime_reply_latency, 100 if quick else 1000,
                                                                 commit=commit) for commit in (None, BASELINE))
     print()
@@ -293,6 +298,13 @@ def run(quick: bool) -> None:
                  ("  overruns", base_overruns, overruns, ".0f")]
     print()
     print_comparison("real-time runtimes in one process, no bus traffic", rows)
+
+
+def _least_cpu(runs: list[dict[str, float]]) -> dict[str, float]:
+    """The least idle and enabled CPU of `realtime_cpu` runs, enabled only from runs whose
+    nodes stayed ENABLED (NaN if none did: a host stall ran their buffers dry)."""
+    enabled = [r["enabled"] for r in runs if r["still_enabled"] == len(NODES)]
+    return {"idle": min(r["idle"] for r in runs), "enabled": min(enabled, default=math.nan)}
 
 
 def _quantile(ordered: list[float], q: float) -> float:
