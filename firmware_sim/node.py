@@ -281,7 +281,7 @@ class LinkNode:
             self._refused("alive", kind)
             return
         self.counters["rx_" + kind] += 1
-        self._handlers[kind](frame, self.time if arrival is None else arrival)
+        self._handlers[kind](frame, self.tick * self.dt if arrival is None else arrival)  # default: now
 
     def foreign(self) -> None:
         """A frame on an identifier the protocol does not use went by (counted, nothing else)."""
@@ -427,9 +427,8 @@ class LinkNode:
         """More refused frames on the setpoint id than e2e_error_limit within the window, while
         fewer than half the setpoints expected in it (since the stream began) passed: a valid
         stream that keeps coming beside a stray sender is not degraded, nor one that pauses
-        (that is the buffer's business)."""
-        if len(self._bad_setpoint_ticks) <= self._e2e_limit:
-            return False  # fewer still once the old ones expire
+        (that is the buffer's business). The step asks only with more refused frames than the
+        limit on record (fewer still once the old ones expire)."""
         self._expire(self._bad_setpoint_ticks)
         self._expire(self._good_setpoint_ticks)
         if len(self._bad_setpoint_ticks) <= self._e2e_limit or self._stream_tick is None:
@@ -518,7 +517,9 @@ class LinkNode:
             self.tick += 1
             if state is BOOT and self.tick >= self._boot_ticks:
                 self.sm.boot_done()  # the state change starts the heartbeat
-        self._periodic()
+        tick = self.tick
+        if self._next_heartbeat is not None and (tick >= self._next_heartbeat or tick >= self._next_diagnostic):
+            self._periodic()
 
     def deferrable_steps(self) -> int:
         """How many of the coming steps may run late, caught up just before the next frame is
@@ -547,7 +548,7 @@ class LinkNode:
             self.counters["buffer_dry"] += 1
             self._trip(Fault.SETPOINT_TIMEOUT)
             return
-        if self._stream_degraded():
+        if len(self._bad_setpoint_ticks) > self._e2e_limit and self._stream_degraded():
             self._trip(Fault.E2E_ERRORS)
             return
         self.setpoint, self.setpoint_velocity, self.setpoint_acceleration = sample

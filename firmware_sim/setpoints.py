@@ -111,4 +111,5 @@ class SetpointBuffer:
 
     def lead(self, now: float) -> float:
         """How far the buffered path reaches beyond `now` (s, >= 0)."""
-        return max(0.0, self.last_time - now)
+        reach = self.last_time - now
+        return reach if reach > 0.0 else 0.0

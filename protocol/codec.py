@@ -259,7 +259,8 @@ class Codec:
                 raise ProtocolError("missing_signal", f"{spec.label}: signal {s.name!r} missing") from None
             if s.from_python is not None:
                 value = s.from_python(value)
-            if not ((type(value) is float or type(value) is int) and s.low <= value <= s.high):
+            if not ((type(value) is float or (isinstance(value, int) and type(value) is not bool))
+                    and s.low <= value <= s.high):
                 value = self._checked(spec, s, value)  # the rest: other types, and every refusal
             if s.is_float:
                 packed |= int.from_bytes(_FLOAT32.pack(s.to_raw(value)), "little") << s.start

@@ -28,7 +28,8 @@ class E2ESender:
     def next(self, kind: str, node: int | None) -> int:
         """The alive counter for the next frame of (kind, node), starting at 0."""
         key = (kind, node)
-        value = next_alive(self._alive[key]) if key in self._alive else 0
+        last = self._alive.get(key)
+        value = 0 if last is None else next_alive(last)
         self._alive[key] = value
         return value
 
