@@ -1,5 +1,7 @@
 """Reliability: the fault matrix with its figures (simulated time, lockstep), fuzzing of the
-decoder and the node's frame handler, and the soak with random faults.
+decoder and the node's frame handler, the soak with random faults, and rows across processes
+(wall time: firmware_sim and stewart-host run as their own processes on a python-can-remote
+bus, harness/bench.py): the firmware process killed mid-run, a stray device on the bus.
 
 Reference: every row ends with all legs stopped within 3 control periods
 (15 ms) of the detection, or keeps running where that is the documented behaviour; zero
@@ -9,14 +11,28 @@ examples per property; soak >= 1 000 000 control cycles, no telemetry row lost, 
 
 from __future__ import annotations
 
+import json
 import logging
+import math
+import signal
+import tempfile
 import time
+from collections import Counter
+from pathlib import Path
 
+from benchmarks.timing import print_table
+from harness.bench import Bench, load_average, sigterm_exits
 from harness.matrix import KEEP_RUNNING, STOP_BOUND, scenarios
+from harness.runlog import REFUSAL_FIELDS, CanLog
 from harness.soak import soak
+from host.telemetry.csvlog import read_telemetry
 
 FUZZ_EXAMPLES = 10_000
 SOAK_CYCLES = 1_000_000
+POSE = "0.05,0,0,0,0,0"
+KILL_AFTER = 3.0  # s after the host's "moving from" line
+EXIT_GOAL = 3.0  # s from the kill to the host's exit
+STRAY_RATES = (100, 1000)  # frames/s
 
 
 def _ms(value) -> str:
@@ -82,8 +98,182 @@ def _soak(quick: bool) -> None:
         print(f"  traced Python heap: {report.heap_start / 2**20:.2f} -> {report.heap_end / 2**20:.2f} MiB")
 
 
+# -- across processes (wall time) ---------------------------------------------------------------
+
+def _logs_complete(run) -> tuple[bool, str]:
+    """summary.json written and naming the failure, can.log and telemetry.csv readable."""
+    if run.run_directory is None:
+        return False, "no run directory"
+    notes, ok = [], True
+    try:
+        summary = json.loads((run.run_directory / "summary.json").read_text())
+        named = any(run.last_line.split("error: ", 1)[-1] in fault for fault in summary.get("faults", []))
+        notes.append(f"summary.json ok{'' if named else ' (reason NOT in faults)'}")
+        ok &= named
+    except (OSError, ValueError) as exc:
+        notes.append(f"summary.json: {exc}")
+        ok = False
+    try:
+        notes.append(f"can.log {len(CanLog(run.run_directory / 'can.log')):,} frames")
+    except Exception as exc:  # a truncated last line, an unreadable file
+        notes.append(f"can.log: {exc}")
+        ok = False
+    try:
+        rows = len(read_telemetry(run.run_directory / "telemetry.csv")["t_s"])
+        notes.append(f"telemetry.csv {rows:,} rows")
+        ok &= rows > 0
+    except Exception as exc:
+        notes.append(f"telemetry.csv: {exc}")
+        ok = False
+    return ok, ", ".join(notes)
+
+
+def _kill_firmware(directory: Path, lockstep: bool, hold: float) -> tuple:
+    """(run, s from the kill to the host's exit, whether the host was still streaming
+    setpoints at the kill: a real-time run on a loaded machine may have stopped by itself)."""
+    with Bench(directory) as bench:
+        bench.start_bus()
+        firmware = bench.start_firmware(lockstep=lockstep)
+        host = bench.start_host("--pose", POSE, "--hold", f"{hold:g}", lockstep=lockstep)
+        seen = bench.wait_for_text(host, "moving from", 120.0)
+        if seen is None:
+            return bench.finish_host(host, 60.0), math.nan, False
+        time.sleep(max(0.0, seen + KILL_AFTER - time.monotonic()))
+        killed, killed_wall = time.monotonic(), time.time()
+        firmware.send(signal.SIGKILL)
+        run = bench.finish_host(host, timeout=60.0)
+    span = CanLog(run.run_directory / "can.log").setpoint_span() if run.run_directory else None
+    streaming = span is not None and span[1] >= killed_wall - 0.1
+    return run, (run.ended - killed) if run.ended else math.nan, streaming
+
+
+ATTEMPTS = 3  # a real-time run that stops by itself before the kill is tried again
+
+
+def _kills(quick: bool, directory: Path) -> None:
+    rows = []
+    before = load_average()
+    for label, lockstep in (("lockstep", True), ("real time", False)):
+        failed = []
+        for attempt in range(ATTEMPTS):
+            run, wall, streaming = _kill_firmware(directory / f"g-{label.replace(' ', '-')}-{attempt}", lockstep, 20.0)
+            if streaming:
+                break
+            failed.append(run.last_line.split("error: ", 1)[-1][:80])
+        complete, notes = _logs_complete(run)
+        rows.append((label, f"{attempt + 1}" + (f" (before: {'; '.join(failed)})" if failed else ""),
+                     f"{wall:.2f}" if streaming else "-", run.status, run.last_line[:110],
+                     ("complete: " if complete else "INCOMPLETE: ") + notes))
+    print_table(f"\ng. firmware_sim killed (SIGKILL) {KILL_AFTER:g} s into `stewart-host run --pose {POSE} --hold 20` "
+                f"(wall time; goal: exit 1 within {EXIT_GOAL:g} s, one-line reason, logs complete) "
+                f"[{before} -> {load_average()}]",
+                ("clocks", "attempt (runs that stopped by themselves before the kill)", "kill -> host exit s", "exit",
+                 "reason (host's last stderr line)", "logs"), rows)
+
+
+#: What a frame of each kind would do to an ENABLED node if taken (CRC matched by chance and
+#: the alive counter within its window), and which of them count as harmful.
+HARM = {"setpoint": "position beyond the soft stroke: trips STROKE_LIMIT at once (checked before plausibility)",
+        "command": "DISABLE, HOME or QUICK_STOP: obeyed (the run stops, or the leg homes)",
+        "sync": "a time 0.1-0.5 s ahead (400 of 4096 values): the node's clock jumps past its buffer, "
+                "which runs dry",
+        "param_request": "none while ENABLED (writable in DISABLED and FAULT only)",
+        "host_heartbeat": "none (keeps the node's heartbeat watchdog fed)"}
+ALIVE_WINDOW = 3 / 15  # the alive counter takes a jump of 1..3 of its 15 values
+SYNC_AHEAD = 400 / 4096
+
+
+def _forgery_rates(frames: int) -> list[tuple]:
+    """How often StrayDevice frames would be obeyed: of `frames` random frames, those the codec
+    decodes (their CRC-8 matches by chance), and of those the ones that would harm an ENABLED
+    node if the alive counter took them."""
+    from firmware_sim.config import default_config
+    from harness.faults import StrayDevice
+    from protocol import Command, ProtocolError, default_codec
+
+    limits = default_config().limits
+    codec, device = default_codec(), StrayDevice(1000, seed=12345)
+    decoded, harmful = Counter(), Counter()
+    for _ in range(frames):
+        msg = device.frame()
+        try:
+            frame = codec.decode(msg)
+        except ProtocolError:
+            continue
+        decoded[frame.kind] += 1
+        signals = frame.signals
+        if frame.kind == "setpoint" and not limits.stroke_min <= signals["position"] <= limits.stroke_max:
+            harmful[frame.kind] += 1
+        elif frame.kind == "command" and signals["command"] in (Command.DISABLE, Command.HOME, Command.QUICK_STOP):
+            harmful[frame.kind] += 1
+    rows = []
+    for kind in sorted(HARM):
+        count = decoded[kind]
+        bad = harmful[kind] if kind != "sync" else count * SYNC_AHEAD
+        per_frame = bad / frames * ALIVE_WINDOW
+        rows.append((kind, count, f"{count / frames:.1e}", HARM[kind], f"{bad:.1f}" if kind == "sync" else bad,
+                     " / ".join(f"{per_frame * rate * 3600:.1f}" for rate in STRAY_RATES) if bad else "0"))
+    return rows
+
+
+def _strays(quick: bool, directory: Path) -> None:
+    hold = 3.0 if quick else 20.0
+    rows = []
+    before = load_average()
+    for rate, lockstep in [(rate, lockstep) for lockstep in (False, True) for rate in STRAY_RATES]:
+        with Bench(directory / f"h-{rate}-{'lockstep' if lockstep else 'realtime'}") as bench:
+            bench.start_bus()
+            bench.start_firmware(lockstep=lockstep)
+            stray = bench.start_stray(rate, seed=rate)
+            run = bench.finish_host(bench.start_host("--pose", POSE, "--hold", f"{hold:g}", lockstep=lockstep),
+                                    timeout=hold + 120.0)
+            stray.stop()
+        clocks = "lockstep" if lockstep else "real time"
+        try:
+            sent = json.loads(stray.summary.read_text())
+        except (OSError, ValueError):
+            sent = {"sent": "?", "decodable_by_kind": {}}
+        if run.run_directory is None:
+            rows.append((rate, clocks, sent["sent"], run.status, run.last_line[:100], "", "", ""))
+            continue
+        log = CanLog(run.run_directory / "can.log")
+        diagnostics = log.diagnostics()
+        per_node = " ".join(f"{n}:{d.refused_total}" for n, d in diagnostics.items())
+        reasons = Counter()
+        for d in diagnostics.values():
+            reasons.update(d.refused)
+        rows.append((rate, clocks, sent["sent"], "ok" if run.status == 0 else f"exit {run.status}: {run.last_line[:100]}",
+                     per_node, ", ".join(f"{k} {reasons[k]}" for k in REFUSAL_FIELDS),
+                     ", ".join(f"{k} {v}" for k, v in sorted(log.host_refusals.items())) or "0",
+                     ", ".join(f"{k} {v}" for k, v in sorted(sent["decodable_by_kind"].items())) or "none"))
+    print_table(f"\nh. a stray device (harness.faults.StrayDevice, its own process and bus connection) from before "
+                f"bring-up to the end of a closed-loop run (--pose {POSE} --hold {hold:g}; in lockstep the stray "
+                f"still sends per second of wall time) [{before} -> {load_average()}]",
+                ("frames/s", "clocks", "stray frames sent", "run", "refused per node (DIAGNOSTIC sums)",
+                 "nodes' refusals by reason", "host's refusals (replayed from its CAN log)",
+                 "stray frames whose CRC matched, by kind"), rows)
+    print("  The host does not print or record its own counts; the figure above replays its CAN log through the"
+          " host's receive rule.\n  On a real bus a foreign sender on the host's identifiers also causes bit errors"
+          " and error frames whenever both transmit at once (CAN arbitration does not resolve two senders of one id);"
+          " the loopback bench, which has no bit timing, cannot show those.")
+    frames = 100_000 if quick else 1_000_000
+    print_table(f"  what such frames can do: of {frames:,} StrayDevice frames, those whose CRC-8 matches by chance, "
+                f"and what an ENABLED node does with one the alive counter takes (1 in 5)",
+                ("decoded as", "frames", "share", "harm if taken", "harmful", "expected harmful per hour at "
+                 f"{' / '.join(map(str, STRAY_RATES))} frames/s"), _forgery_rates(frames))
+
+
+def _processes(quick: bool) -> None:
+    print("\nacross processes (wall time: firmware_sim and stewart-host run as processes on a python-can-remote bus "
+          "on 127.0.0.1)")
+    with sigterm_exits(), tempfile.TemporaryDirectory(prefix="bench-reliability-") as tmp:
+        _kills(quick, Path(tmp))
+        _strays(quick, Path(tmp))
+
+
 def run(quick: bool) -> None:
     logging.getLogger("firmware_sim").setLevel(logging.ERROR)  # thousands of fault lines otherwise
+    _processes(quick)
     _matrix(quick)
     _fuzz(quick)
     _soak(quick)

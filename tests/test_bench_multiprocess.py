@@ -1,0 +1,131 @@
+"""The multi-process bench as a user runs it (README, "a bench without vcan"): a
+python-can-remote server on 127.0.0.1, firmware_sim and `stewart-host run`, each its own
+process (harness/bench.py starts them and stops every one of them, also on a failure).
+
+Outcomes only: every timing goal (how fast the host exits, how far a leg strays during a
+freeze) is measured by `python -m benchmarks realtime` and `reliability`, never asserted here.
+Robust on a loaded 2-core machine: generous timeouts; the relay server runs with real-time
+scheduling where the system allows it (as the host and firmware_sim ask for it themselves),
+so that a busy CPU cannot hold up the stand-in for the CAN bus, which a real bus never is;
+what a plain server does under load is the realtime benchmark's row a. The stray device and
+the killed firmware run in lockstep, where nothing depends on the machine's load. A real-time
+run can still lose its setpoint lead to the host's own stalls on a loaded machine (the
+realtime benchmark's row b measures them): a real-time run that stops with such a reason is
+run again on a fresh bench, twice at most, and every attempt's reason is in the failure.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+
+import pytest
+
+from harness.bench import Bench
+from harness.runlog import CanLog
+from host.telemetry.csvlog import read_telemetry
+
+POSE = "0.05,0,0,0,0,0"
+RELAY_PRIORITY = 10
+RUN_TIMEOUT = 90.0  # s of wall time for a short run, however loaded the machine
+
+
+#: How a real-time run ends when the machine, not the code under test, held it up.
+LOAD_SYMPTOMS = ("SETPOINT_TIMEOUT", "no status for", "no STATUS from any node", "no valid vision measurement",
+                 "no heartbeat for")
+ATTEMPTS = 3
+
+
+@pytest.fixture
+def bench(tmp_path):
+    with Bench(tmp_path / "bench") as bench:
+        bench.start_bus(priority=RELAY_PRIORITY)
+        yield bench
+
+
+def real_time(tmp_path, body):
+    """`body(bench)` -> (run, extra) on a fresh bench until the run succeeds or stops for a
+    reason that is not a load symptom, ATTEMPTS times at most; the last (run, extra) and the
+    reasons of the attempts before it."""
+    reasons = []
+    for attempt in range(ATTEMPTS):
+        with Bench(tmp_path / f"attempt{attempt}") as bench:
+            bench.start_bus(priority=RELAY_PRIORITY)
+            run, extra = body(bench)
+        if run.status == 0 or not any(symptom in run.last_line for symptom in LOAD_SYMPTOMS):
+            return run, extra, reasons
+        reasons.append(run.last_line)
+    return run, extra, reasons
+
+
+def logs_complete(run) -> dict:
+    """The run directory's summary (parsed), its CAN log and telemetry read back."""
+    assert run.run_directory is not None, run.stderr
+    summary = json.loads((run.run_directory / "summary.json").read_text())
+    log = CanLog(run.run_directory / "can.log")
+    telemetry = read_telemetry(run.run_directory / "telemetry.csv")
+    assert len(log) > 100 and len(log.sync_times()) > 10
+    assert len(telemetry["t_s"]) > 10
+    return summary
+
+
+def test_the_readme_recipe_succeeds(tmp_path):
+    def recipe(bench):
+        bench.start_firmware()
+        return bench.finish_host(bench.start_host("--pose", POSE, "--hold", "1"), timeout=RUN_TIMEOUT), None
+
+    run, _, reasons = real_time(tmp_path, recipe)
+    assert run.status == 0, (reasons, run.stderr)
+    assert "Traceback" not in run.stderr
+    summary = logs_complete(run)
+    assert summary["faults"] == []
+    assert summary["pose_desired"]["x"] == pytest.approx(0.05)
+    assert abs(summary["pose_measured"]["x"] - 0.05) < 1e-3
+
+
+def test_a_killed_lockstep_firmware_ends_the_run_with_a_reason_and_complete_logs(bench):
+    firmware = bench.start_firmware(lockstep=True)
+    host = bench.start_host("--pose", POSE, "--hold", "20", lockstep=True)
+    assert bench.wait_for_text(host, "moving from", RUN_TIMEOUT) is not None, host.stderr_text()
+    time.sleep(0.5)
+    assert host.alive(), host.stderr_text()
+    firmware.send(signal.SIGKILL)
+    run = bench.finish_host(host, timeout=30.0)  # the 3 s goal is the reliability benchmark's row g
+    assert run.status == 1, run.stderr
+    assert "Traceback" not in run.stderr
+    assert run.last_line.startswith("stewart-host run: error: ") and "node" in run.last_line
+    summary = logs_complete(run)
+    assert any(run.last_line.split("error: ", 1)[1] in fault for fault in summary["faults"])
+
+
+def test_a_stray_device_at_1000_frames_per_second_does_not_keep_the_rig_from_running(bench):
+    """Frames that fail their checks only ever count. The stray sends only such frames
+    (harness.stray --refusable leaves out the 1 in ~4000 whose CRC matches by chance, which a
+    node then obeys 1 time in 5: the reliability benchmark's row h measures those)."""
+    bench.start_firmware(lockstep=True)
+    stray = bench.start_stray(1000, seed=1, refusable=True)
+    run = bench.finish_host(bench.start_host("--pose", POSE, "--hold", "1", lockstep=True), timeout=RUN_TIMEOUT)
+    stray.stop()
+    assert run.status == 0, run.stderr
+    logs_complete(run)
+    diagnostics = CanLog(run.run_directory / "can.log").diagnostics()
+    assert all(d.refused_total > 0 for d in diagnostics.values()), diagnostics
+    assert json.loads(stray.summary.read_text())["sent"] > 1000
+
+
+def test_the_host_frozen_for_50_ms_mid_run_does_not_stop_it(tmp_path):
+    def frozen(bench):
+        bench.start_firmware()
+        host = bench.start_host("--pose", POSE, "--hold", "2")
+        seen = bench.wait_for_text(host, "moving from", RUN_TIMEOUT)
+        assert seen is not None, host.stderr_text()
+        freeze = bench.freeze(host, after=1.0, duration=0.050, start=seen)  # in the move to the pose
+        run = bench.finish_host(host, timeout=RUN_TIMEOUT)
+        freeze.done.wait(5.0)
+        return run, freeze
+
+    run, freeze, reasons = real_time(tmp_path, frozen)
+    assert run.status == 0, (reasons, run.stderr)
+    assert freeze.stopped_at is not None and freeze.continued_at is not None
+    assert logs_complete(run)["faults"] == []
