@@ -17,15 +17,19 @@ Rows (protocol/SPEC.md, version 2: the nodes keep the time; the host streams 100
   f. the CPU of each process over a 30 s hold, cameras at 50 Hz and at 1 Hz, with the SYNC periods.
 
 Figures are measured, never asserted; every table names the machine's load (other jobs share it).
+The processes' files and run directories go to a temporary directory, or are kept under
+$STEWART_BENCH_DIR.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-import tempfile
 
 import numpy as np
 
@@ -52,6 +56,7 @@ FREEZE_AT = DEFAULT_LEAD + 1.7
 DECELERATION = 2.0  # m/s^2, firmware_sim's controlled stop
 SELF_STOP_GOAL = 0.015  # s
 DEVIATION_GOAL = 20e-6  # m
+RELAY_PRIORITY = 10  # the second series of row a: the relay at the host's and firmware_sim's priority
 
 
 @dataclass(frozen=True)
@@ -90,7 +95,8 @@ def _streaming(run: Run, log: CanLog | None = None) -> dict:
     gaps = [d.sync_gap for d in diagnostics.values() if d.sync_gap is not None]
     return {"log": log, "span": span, "seconds": span[1] - span[0], "sync": period_stats(periods),
             "stalls": int((periods > STALL * 1e3).sum()), "diagnostics": diagnostics,
-            "lead_min": min(leads) if leads else None, "sync_gap": max(gaps) if gaps else None}
+            "lead_min": min(leads) if leads else None, "sync_gap": max(gaps) if gaps else None,
+            "status_gap": log.status_gap(*span), "enable": log.enable_to_stream()}
 
 
 def _vision_rate(run: Run) -> float:
@@ -110,15 +116,18 @@ def _outcome(run: Run) -> str:
 
 # -- a. the recipe 20 times ---------------------------------------------------------------------
 
-def row_a(settings: Settings, directory: Path) -> None:
+def row_a(settings: Settings, directory: Path, relay_priority: int | None = None) -> None:
     before = load_average()
     results = []
-    with Bench(directory / "a-burner") as burners:
+    tag = "" if relay_priority is None else "-fifo"
+    with Bench(directory / f"a{tag}-burner") as burners:
         burners.start_burners(1)
         for index in range(settings.repeats):
-            with Bench(directory / f"a{index:02d}") as bench:
+            with Bench(directory / f"a{tag}{index:02d}") as bench:
                 try:
-                    bench.start_bus()
+                    bench.start_bus(priority=relay_priority)
+                    if relay_priority is not None and not bench.server_realtime:
+                        print("  (SCHED_FIFO not permitted here: the relay runs plainly)")
                     bench.start_firmware()
                     run = bench.finish_host(bench.start_host("--pose", POSE), timeout=120.0)
                 except RuntimeError as exc:  # the bench itself did not come up
@@ -130,12 +139,16 @@ def row_a(settings: Settings, directory: Path) -> None:
     for index, run, outcome, figures in results:
         sync = figures.get("sync", {"n": 0})
         lead, gap = figures.get("lead_min"), figures.get("sync_gap")
-        rows.append((index + 1, f"{run.wall:.1f}" if run else "-", _ms(sync.get("max")) if sync["n"] else "-",
+        rows.append((index + 1, f"{run.wall:.1f}" if run else "-", _ms(figures.get("enable"), 0),
+                     _ms(sync.get("max")) if sync["n"] else "-", _ms(figures.get("status_gap")),
                      "-" if lead is None else lead, "-" if gap is None else gap, outcome[:150]))
-    print_table(f"a. the README recipe (server, firmware_sim, stewart-host --pose {POSE}, default 2 s hold), "
+    how = ("" if relay_priority is None else
+           f"; NOT the README's: the relay server at SCHED_FIFO {relay_priority}, to tell its share of the failures")
+    print_table(f"a. the README recipe (server, firmware_sim, stewart-host --pose {POSE}, default 2 s hold{how}), "
                 f"{settings.repeats} times beside one CPU burner: {ok}/{settings.repeats} succeeded "
                 f"[{before} -> {load_average()}]",
-                ("run", "wall s", "SYNC max ms", "lead_min ms", "sync_gap ms", "outcome (host's last stderr line)"), rows)
+                ("run", "wall s", "ENABLE -> 1st point ms", "SYNC max ms (host)", "STATUS gap max ms (replies)",
+                 "lead_min ms", "sync_gap ms (nodes)", "outcome (host's last stderr line)"), rows)
 
 
 # -- b. the long hold, e. its bus load ------------------------------------------------------------
@@ -347,11 +360,24 @@ def row_f(settings: Settings, directory: Path) -> None:
           " the cameras still measure)\n")
 
 
+def bench_directory(prefix: str):
+    """Where the benches' files go: $STEWART_BENCH_DIR (kept, to look into a failure), else a
+    temporary directory (removed)."""
+    kept = os.environ.get("STEWART_BENCH_DIR")
+    if kept:
+        path = Path(kept) / f"{prefix}{time.strftime('%Y%m%d-%H%M%S')}"
+        path.mkdir(parents=True, exist_ok=True)
+        return contextlib.nullcontext(str(path))
+    return tempfile.TemporaryDirectory(prefix=prefix)
+
+
 def run(quick: bool = False) -> None:
     settings = QUICK if quick else FULL
-    with sigterm_exits(), tempfile.TemporaryDirectory(prefix="bench-realtime-") as tmp:
+    with sigterm_exits(), bench_directory("bench-realtime-") as tmp:
         directory = Path(tmp)
-        for name, step in (("a", lambda: row_a(settings, directory)), ("b, e", lambda: row_b_e(settings, directory)),
+        for name, step in (("a", lambda: row_a(settings, directory)),
+                           ("a, relay at SCHED_FIFO", lambda: row_a(settings, directory, RELAY_PRIORITY)),
+                           ("b, e", lambda: row_b_e(settings, directory)),
                            ("c", lambda: row_c(directory)), ("d", lambda: row_d(directory)),
                            ("f", lambda: row_f(settings, directory))):
             started = time.monotonic()

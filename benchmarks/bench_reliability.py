@@ -15,7 +15,6 @@ import json
 import logging
 import math
 import signal
-import tempfile
 import time
 from collections import Counter
 from pathlib import Path
@@ -142,21 +141,46 @@ def _kill_firmware(directory: Path, lockstep: bool, hold: float) -> tuple:
         killed, killed_wall = time.monotonic(), time.time()
         firmware.send(signal.SIGKILL)
         run = bench.finish_host(host, timeout=60.0)
-    span = CanLog(run.run_directory / "can.log").setpoint_span() if run.run_directory else None
+    log = CanLog(run.run_directory / "can.log") if run.run_directory else None
+    span = log.setpoint_span() if log is not None else None
     streaming = span is not None and span[1] >= killed_wall - 0.1
-    return run, (run.ended - killed) if run.ended else math.nan, streaming
+    return run, (run.ended - killed) if run.ended else math.nan, streaming, _after_kill(log, killed_wall)
+
+
+def _after_kill(log: CanLog | None, killed: float) -> str:
+    """What the host sent after the kill (log time from the kill, s): its rounds of
+    QUICK_STOP commands, how long it repeated ESTOP, its last frame."""
+    if log is None:
+        return ""
+    commands = log.t[log.of("command") & (log.t > killed)] - killed
+    estops = log.t[log.of("estop") & (log.t > killed)] - killed
+    rounds = [commands[0]] + [b for a, b in zip(commands, commands[1:]) if b - a > 0.05] if len(commands) else []
+    spans, start = [], None
+    for a, b in zip(estops, list(estops[1:]) + [None]):
+        start = a if start is None else start
+        if b is None or b - a > 0.1:
+            spans.append(f"{start:.2f}-{a:.2f}")
+            start = None
+    last = float(log.t[log.t > killed].max() - killed) if (log.t > killed).any() else math.nan
+    return (f"QUICK_STOP rounds at {', '.join(f'{r:.2f}' for r in rounds) or '-'} s; ESTOP repeated "
+            f"{', '.join(spans) or '-'} s; last frame {last:.2f} s")
 
 
 ATTEMPTS = 3  # a real-time run that stops by itself before the kill is tried again
+#: How a real-time run ends when the machine held it up (the host's own stalls, the relay's):
+#: such a run of row h is tried again; a stop for any other reason is the stray device's doing.
+LOAD_SYMPTOMS = ("SETPOINT_TIMEOUT", "no status for", "no STATUS from any node", "no valid vision measurement",
+                 "no heartbeat for")
 
 
 def _kills(quick: bool, directory: Path) -> None:
-    rows = []
+    rows, details = [], []
     before = load_average()
     for label, lockstep in (("lockstep", True), ("real time", False)):
         failed = []
         for attempt in range(ATTEMPTS):
-            run, wall, streaming = _kill_firmware(directory / f"g-{label.replace(' ', '-')}-{attempt}", lockstep, 20.0)
+            run, wall, streaming, sent = _kill_firmware(directory / f"g-{label.replace(' ', '-')}-{attempt}", lockstep,
+                                                        20.0)
             if streaming:
                 break
             failed.append(run.last_line.split("error: ", 1)[-1][:80])
@@ -164,11 +188,14 @@ def _kills(quick: bool, directory: Path) -> None:
         rows.append((label, f"{attempt + 1}" + (f" (before: {'; '.join(failed)})" if failed else ""),
                      f"{wall:.2f}" if streaming else "-", run.status, run.last_line[:110],
                      ("complete: " if complete else "INCOMPLETE: ") + notes))
+        details.append(f"  {label}: after the kill (s): {sent}; exit {wall:.2f} s (the rest: closing the bus, the "
+                       f"summary, tracking.png)")
     print_table(f"\ng. firmware_sim killed (SIGKILL) {KILL_AFTER:g} s into `stewart-host run --pose {POSE} --hold 20` "
                 f"(wall time; goal: exit 1 within {EXIT_GOAL:g} s, one-line reason, logs complete) "
                 f"[{before} -> {load_average()}]",
                 ("clocks", "attempt (runs that stopped by themselves before the kill)", "kill -> host exit s", "exit",
                  "reason (host's last stderr line)", "logs"), rows)
+    print("\n".join(details))
 
 
 #: What a frame of each kind would do to an ENABLED node if taken (CRC matched by chance and
@@ -218,23 +245,29 @@ def _forgery_rates(frames: int) -> list[tuple]:
 
 def _strays(quick: bool, directory: Path) -> None:
     hold = 3.0 if quick else 20.0
-    rows = []
+    rows, counts = [], []
     before = load_average()
     for rate, lockstep in [(rate, lockstep) for lockstep in (False, True) for rate in STRAY_RATES]:
-        with Bench(directory / f"h-{rate}-{'lockstep' if lockstep else 'realtime'}") as bench:
-            bench.start_bus()
-            bench.start_firmware(lockstep=lockstep)
-            stray = bench.start_stray(rate, seed=rate)
-            run = bench.finish_host(bench.start_host("--pose", POSE, "--hold", f"{hold:g}", lockstep=lockstep),
-                                    timeout=hold + 120.0)
-            stray.stop()
-        clocks = "lockstep" if lockstep else "real time"
+        earlier = []
+        for attempt in range(ATTEMPTS):
+            with Bench(directory / f"h-{rate}-{'lockstep' if lockstep else 'realtime'}-{attempt}") as bench:
+                bench.start_bus()
+                bench.start_firmware(lockstep=lockstep)
+                stray = bench.start_stray(rate, seed=rate + attempt)
+                run = bench.finish_host(bench.start_host("--pose", POSE, "--hold", f"{hold:g}", lockstep=lockstep),
+                                        timeout=hold + 120.0)
+                stray.stop()
+            if run.status == 0 or not any(symptom in run.last_line for symptom in LOAD_SYMPTOMS):
+                break
+            earlier.append(run.last_line.split("error: ", 1)[-1][:70])
+        clocks = ("lockstep" if lockstep else "real time") + (f" (attempt {attempt + 1}; before: {'; '.join(earlier)})"
+                                                              if earlier else "")
         try:
             sent = json.loads(stray.summary.read_text())
         except (OSError, ValueError):
             sent = {"sent": "?", "decodable_by_kind": {}}
         if run.run_directory is None:
-            rows.append((rate, clocks, sent["sent"], run.status, run.last_line[:100], "", "", ""))
+            rows.append((rate, clocks, sent["sent"], f"exit {run.status}: {run.last_line[:100]}", ""))
             continue
         log = CanLog(run.run_directory / "can.log")
         diagnostics = log.diagnostics()
@@ -243,15 +276,15 @@ def _strays(quick: bool, directory: Path) -> None:
         for d in diagnostics.values():
             reasons.update(d.refused)
         rows.append((rate, clocks, sent["sent"], "ok" if run.status == 0 else f"exit {run.status}: {run.last_line[:100]}",
-                     per_node, ", ".join(f"{k} {reasons[k]}" for k in REFUSAL_FIELDS),
-                     ", ".join(f"{k} {v}" for k, v in sorted(log.host_refusals.items())) or "0",
                      ", ".join(f"{k} {v}" for k, v in sorted(sent["decodable_by_kind"].items())) or "none"))
+        counts.append((rate, clocks, per_node, ", ".join(f"{k} {reasons[k]}" for k in REFUSAL_FIELDS),
+                       ", ".join(f"{k} {v}" for k, v in sorted(log.host_refusals.items())) or "0"))
     print_table(f"\nh. a stray device (harness.faults.StrayDevice, its own process and bus connection) from before "
                 f"bring-up to the end of a closed-loop run (--pose {POSE} --hold {hold:g}; in lockstep the stray "
                 f"still sends per second of wall time) [{before} -> {load_average()}]",
-                ("frames/s", "clocks", "stray frames sent", "run", "refused per node (DIAGNOSTIC sums)",
-                 "nodes' refusals by reason", "host's refusals (replayed from its CAN log)",
-                 "stray frames whose CRC matched, by kind"), rows)
+                ("frames/s", "clocks", "stray frames sent", "run", "stray frames whose CRC matched, by kind"), rows)
+    print_table("   refused frames", ("frames/s", "clocks", "refused per node (DIAGNOSTIC sums)",
+                                      "the nodes' by reason", "the host's (replayed from its CAN log)"), counts)
     print("  The host does not print or record its own counts; the figure above replays its CAN log through the"
           " host's receive rule.\n  On a real bus a foreign sender on the host's identifiers also causes bit errors"
           " and error frames whenever both transmit at once (CAN arbitration does not resolve two senders of one id);"
@@ -266,7 +299,9 @@ def _strays(quick: bool, directory: Path) -> None:
 def _processes(quick: bool) -> None:
     print("\nacross processes (wall time: firmware_sim and stewart-host run as processes on a python-can-remote bus "
           "on 127.0.0.1)")
-    with sigterm_exits(), tempfile.TemporaryDirectory(prefix="bench-reliability-") as tmp:
+    from benchmarks.bench_realtime import bench_directory
+
+    with sigterm_exits(), bench_directory("bench-reliability-") as tmp:
         _kills(quick, Path(tmp))
         _strays(quick, Path(tmp))
 

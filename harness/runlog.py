@@ -127,6 +127,24 @@ class CanLog:
         """SYNC periods (ms) within [start, end]."""
         return np.diff(self.sync_times(start, end)) * 1e3
 
+    def status_gap(self, start: float = -math.inf, end: float = math.inf) -> float:
+        """The longest gap (ms) between two STATUS frames of one node logged within [start,
+        end]: how long the replies were held up on their way (relay, firmware)."""
+        codec, longest = default_codec(), 0.0
+        inside = (self.t >= start) & (self.t <= end) & self.ok
+        for node in range(1, 7):
+            stamps = self.t[inside & (self.id == codec.frame_id("status", node))]
+            if len(stamps) > 1:
+                longest = max(longest, float(np.diff(stamps).max()) * 1e3)
+        return longest
+
+    def enable_to_stream(self) -> float | None:
+        """ms from the first COMMAND the host sent (ENABLE) to its first SETPOINT."""
+        commands, span = self.t[self.of("command")], self.setpoint_span()
+        if not len(commands) or span is None or commands[0] > span[0]:
+            return None
+        return (span[0] - commands[0]) * 1e3
+
     def first_emcy(self) -> float | None:
         return self.emcy[0][0] if self.emcy else None
 
