@@ -56,7 +56,10 @@ FREEZE_AT = DEFAULT_LEAD + 1.7
 DECELERATION = 2.0  # m/s^2, firmware_sim's controlled stop
 SELF_STOP_GOAL = 0.015  # s
 DEVIATION_GOAL = 20e-6  # m
-RELAY_PRIORITY = 10  # the second series of row a: the relay at the host's and firmware_sim's priority
+#: The second series of row a: the relay server at SCHED_FIFO, below the host's and firmware_sim's
+#: priority (common.canbus.REALTIME_PRIORITY 10), so it never takes their CPU but every other job's.
+RELAY_PRIORITY = 5
+ATTEMPTS = 3  # row f: a hold that stops by itself inside the CPU window is run again
 
 
 @dataclass(frozen=True)
@@ -96,7 +99,8 @@ def _streaming(run: Run, log: CanLog | None = None) -> dict:
     return {"log": log, "span": span, "seconds": span[1] - span[0], "sync": period_stats(periods),
             "stalls": int((periods > STALL * 1e3).sum()), "diagnostics": diagnostics,
             "lead_min": min(leads) if leads else None, "sync_gap": max(gaps) if gaps else None,
-            "status_gap": log.status_gap(*span), "enable": log.enable_to_stream()}
+            "status_gap": log.status_gap(*span), "enable": log.enable_to_stream(),
+            "latency": period_stats(log.reply_latency(*span))}
 
 
 def _vision_rate(run: Run) -> float:
@@ -116,39 +120,54 @@ def _outcome(run: Run) -> str:
 
 # -- a. the recipe 20 times ---------------------------------------------------------------------
 
-def row_a(settings: Settings, directory: Path, relay_priority: int | None = None) -> None:
+def row_a(settings: Settings, directory: Path) -> None:
+    """The recipe `repeats` times beside one burner, and as often with the relay server at
+    SCHED_FIFO (below the host's and firmware_sim's priority), the two in alternating runs so
+    that both meet the same load from other jobs."""
+    variants = {"plain": None, "fifo": RELAY_PRIORITY}
     before = load_average()
-    results = []
-    tag = "" if relay_priority is None else "-fifo"
-    with Bench(directory / f"a{tag}-burner") as burners:
+    results = {name: [] for name in variants}
+    notes = set()
+    with Bench(directory / "a-burner") as burners:
         burners.start_burners(1)
         for index in range(settings.repeats):
-            with Bench(directory / f"a{tag}{index:02d}") as bench:
-                try:
-                    bench.start_bus(priority=relay_priority)
-                    if relay_priority is not None and not bench.server_realtime:
-                        print("  (SCHED_FIFO not permitted here: the relay runs plainly)")
-                    bench.start_firmware()
-                    run = bench.finish_host(bench.start_host("--pose", POSE), timeout=120.0)
-                except RuntimeError as exc:  # the bench itself did not come up
-                    results.append((index, None, f"bench: {exc}", {}))
-                    continue
-            results.append((index, run, _outcome(run), _streaming(run)))
-    ok = sum(1 for _, run, _, _ in results if run is not None and run.status == 0)
-    rows = []
-    for index, run, outcome, figures in results:
-        sync = figures.get("sync", {"n": 0})
-        lead, gap = figures.get("lead_min"), figures.get("sync_gap")
-        rows.append((index + 1, f"{run.wall:.1f}" if run else "-", _ms(figures.get("enable"), 0),
-                     _ms(sync.get("max")) if sync["n"] else "-", _ms(figures.get("status_gap")),
-                     "-" if lead is None else lead, "-" if gap is None else gap, outcome[:150]))
-    how = ("" if relay_priority is None else
-           f"; NOT the README's: the relay server at SCHED_FIFO {relay_priority}, to tell its share of the failures")
-    print_table(f"a. the README recipe (server, firmware_sim, stewart-host --pose {POSE}, default 2 s hold{how}), "
-                f"{settings.repeats} times beside one CPU burner: {ok}/{settings.repeats} succeeded "
-                f"[{before} -> {load_average()}]",
-                ("run", "wall s", "ENABLE -> 1st point ms", "SYNC max ms (host)", "STATUS gap max ms (replies)",
-                 "lead_min ms", "sync_gap ms (nodes)", "outcome (host's last stderr line)"), rows)
+            for name, priority in variants.items():
+                with Bench(directory / f"a-{name}{index:02d}") as bench:
+                    try:
+                        bench.start_bus(priority=priority)
+                        if priority is not None and not bench.server_realtime:
+                            notes.add("SCHED_FIFO not permitted here: the second series runs the relay plainly too")
+                        bench.start_firmware()
+                        run = bench.finish_host(bench.start_host("--pose", POSE), timeout=120.0)
+                    except RuntimeError as exc:  # the bench itself did not come up
+                        results[name].append((index, None, f"bench: {exc}", {}))
+                        continue
+                results[name].append((index, run, _outcome(run), _streaming(run)))
+    after = load_average()
+    for name, runs in results.items():
+        ok = sum(1 for _, run, _, _ in runs if run is not None and run.status == 0)
+        rows = []
+        for index, run, outcome, figures in runs:
+            sync, latency = figures.get("sync", {"n": 0}), figures.get("latency", {"n": 0})
+            lead, gap = figures.get("lead_min"), figures.get("sync_gap")
+            rows.append((index + 1, f"{run.wall:.1f}" if run else "-", _ms(figures.get("enable"), 0),
+                         _ms(sync.get("max")) if sync["n"] else "-", _ms(figures.get("status_gap")),
+                         f"{latency['p50']:.1f} / {latency['max']:.1f}" if latency["n"] else "-",
+                         "-" if lead is None else lead, "-" if gap is None else gap, outcome[:150]))
+        how = ("the README's: every process plainly but for the host's and firmware_sim's own SCHED_FIFO request"
+               if variants[name] is None else
+               f"NOT the README's: the relay server at SCHED_FIFO {RELAY_PRIORITY}, to tell its share of the failures")
+        print_table(f"a. the README recipe (server, firmware_sim, stewart-host --pose {POSE}, default 2 s hold) beside one "
+                    f"CPU burner, {how}: {ok}/{settings.repeats} succeeded [{before} -> {after}; the two series alternate]",
+                    ("run", "wall s", "ENABLE -> 1st point ms", "SYNC max ms (host)", "STATUS gap max ms",
+                     "SYNC -> STATUS p50 / max ms", "lead_min ms", "sync_gap ms (nodes)",
+                     "outcome (host's last stderr line)"), rows)
+        print()
+    for note in sorted(notes):
+        print(f"  ({note})")
+    print("  SYNC -> STATUS: from the host's SYNC to node 1's reply as the relay put it on its bus; a backlog on the "
+          "way there\n  shows as a growing latency, not as a gap, so the host's silence checks do not see it while "
+          "the nodes' buffers drain.\n")
 
 
 # -- b. the long hold, e. its bus load ------------------------------------------------------------
@@ -183,6 +202,9 @@ def row_b_e(settings: Settings, directory: Path) -> None:
                 ("streamed (first to last setpoint)", f"{figures['seconds']:.1f} s", f"{settings.hold:g} s + move"),
                 ("SYNC period mean / std / p99 / max (host CAN log)", f"{_stats(figures['sync'])} ms",
                  "5 ms; < lead"),
+                ("SYNC -> STATUS latency p50 / p99 / max (node 1, see row a)",
+                 f"{figures['latency']['p50']:.1f} / {figures['latency']['p99']:.1f} / {figures['latency']['max']:.1f} ms"
+                 if figures["latency"]["n"] else "-", "< lead (100 ms)"),
                 ("host stalls (SYNC gaps > 15 ms, the host's STALL rule)",
                  f"{figures['stalls']} (longest {figures['sync']['max']:.1f} ms)", "0"),
                 ("DIAGNOSTIC lead_min per node, min over the run",
@@ -310,54 +332,67 @@ def row_d(directory: Path) -> None:
 
 # -- f. CPU ---------------------------------------------------------------------------------
 
+def _cpu_case(directory: Path, rate: str, options: tuple, window: float) -> dict:
+    """One hold: the CPU each process used over `window` s of it, and the SYNC periods then."""
+    with Bench(directory) as bench:
+        bench.start_bus()
+        firmware = bench.start_firmware()
+        hold = window + 8.0
+        host = bench.start_host("--pose", POSE, "--hold", f"{hold:g}", "--camera-rate", rate, *options)
+        seen = bench.wait_for_text(host, "moving from", 120.0)
+        pids = {"server": bench.server.pid, "firmware_sim": firmware.pid, "host": host.pid,
+                "vision": vision_child(host.pid)}
+        policies = ", ".join(f"{k} {policy(p) if p else '-'}" for k, p in pids.items())
+        if seen is None:
+            return {"run": bench.finish_host(host, timeout=60.0), "early": True}
+        time.sleep(max(0.0, seen + 3.0 - time.monotonic()))
+        first, start, wall_start = {k: cpu_seconds(p) if p else None for k, p in pids.items()}, time.monotonic(), time.time()
+        time.sleep(window)
+        early = not host.alive()
+        last, end, wall_end = {k: cpu_seconds(p) if p else None for k, p in pids.items()}, time.monotonic(), time.time()
+        run = bench.finish_host(host, timeout=hold + 120.0)
+    share = {k: (last[k] - first[k]) / (end - start) if first[k] is not None and last[k] is not None else math.nan
+             for k in pids}
+    figures = _streaming(run)
+    sync = period_stats(figures["log"].sync_periods(wall_start, wall_end)) if figures.get("log") else {"n": 0}
+    return {"run": run, "early": early or run.status != 0, "share": share, "policies": policies, "sync": sync,
+            "vision_hz": _vision_rate(run)}
+
+
 def row_f(settings: Settings, directory: Path) -> None:
-    rows, sync_rows = [], []
+    rows, sync_rows, policies = [], [], ""
     cases = (("50 Hz, closed loop", "50", ()), ("50 Hz, open loop", "50", ("--open-loop",)),
              ("1 Hz, open loop", "1", ("--open-loop",)))
     load = load_average()
     for label, rate, options in cases:
-        with Bench(directory / f"f-{rate}-{len(options)}") as bench:
-            bench.start_bus()
-            firmware = bench.start_firmware()
-            hold = settings.cpu_window + 8.0
-            host = bench.start_host("--pose", POSE, "--hold", f"{hold:g}", "--camera-rate", rate, *options)
-            seen = bench.wait_for_text(host, "moving from", 120.0)
-            vision = vision_child(host.pid)
-            pids = {"server": bench.server.pid, "firmware_sim": firmware.pid, "host": host.pid, "vision": vision}
-            policies = ", ".join(f"{k} {policy(p) if p else '-'}" for k, p in pids.items())
-            if seen is None:
-                run = bench.finish_host(host, timeout=60.0)
-                rows.append((label, f"no run: {_outcome(run)}", "", "", "", "", ""))
-                continue
-            time.sleep(max(0.0, seen + 3.0 - time.monotonic()))
-            start, first = time.monotonic(), {k: cpu_seconds(p) if p else None for k, p in pids.items()}
-            wall_start = time.time()
-            time.sleep(settings.cpu_window)
-            ended_early = not host.alive()
-            end, last = time.monotonic(), {k: cpu_seconds(p) if p else None for k, p in pids.items()}
-            wall_end = time.time()
-            run = bench.finish_host(host, timeout=hold + 120.0)
-        span = end - start
-        share = {k: (last[k] - first[k]) / span if first[k] is not None and last[k] is not None else math.nan
-                 for k in pids}
+        failed = []
+        for attempt in range(ATTEMPTS):
+            case = _cpu_case(directory / f"f-{rate}-{len(options)}-{attempt}", rate, options, settings.cpu_window)
+            if not case["early"]:
+                break
+            failed.append(_outcome(case["run"]).split("error: ", 1)[-1][:60])
+        note = (f"attempt {attempt + 1}" if not case["early"] else "NO RUN LASTED THE WINDOW") + (
+            f" (before: {'; '.join(failed)})" if failed else "")
+        if "share" not in case:
+            rows.append((label, *["-"] * 6, note))
+            continue
+        share = case["share"]
+        policies = case["policies"]
         total = sum(v for v in share.values() if math.isfinite(v))
         without = total - (share["vision"] if math.isfinite(share["vision"]) else 0.0)
-        note = "ok" if run.status == 0 else _outcome(run)[:100]
-        rows.append((label, *(f"{share[k] * 100:.1f}" for k in pids), f"{total * 100:.1f}", f"{without * 100:.1f}",
-                     ("ENDED INSIDE THE WINDOW: " if ended_early else "") + note))
-        figures = _streaming(run)
-        if figures.get("log") is not None:
-            stats = period_stats(figures["log"].sync_periods(wall_start, wall_end))
-            sync_rows.append((label, f"{_stats(stats)}", f"{_vision_rate(run):.1f}"))
-    print_table(f"f. CPU per process over {settings.cpu_window:g} s of a closed/open-loop hold (utime+stime from "
-                f"/proc/PID/stat; % of one core; the machine has 2) [{load} -> {load_average()}]",
+        rows.append((label, *(f"{share[k] * 100:.1f}" for k in ("server", "firmware_sim", "host", "vision")),
+                     f"{total * 100:.1f}", f"{without * 100:.1f}", note))
+        sync_rows.append((label, _stats(case["sync"]) if case["sync"]["n"] else "-", f"{case['vision_hz']:.1f}"))
+    print_table(f"f. CPU per process over {settings.cpu_window:g} s of a hold (utime+stime from /proc/PID/stat; % of one "
+                f"core; the machine has 2, so 200 % is all of it) [{load} -> {load_average()}]",
                 ("cameras", "server %", "firmware_sim %", "host %", "vision child %", "all four %",
                  "without vision %", "run"), rows)
     print(f"  scheduling: {policies}")
     print_table("   the SYNC periods over the same windows (host CAN log)",
                 ("cameras", "SYNC mean / std / p99 / max ms", "vision Hz"), sync_rows)
-    print("  (1 Hz runs open loop: the closed loop stops after 0.5 s without a valid measurement, by design;"
-          " the cameras still measure)\n")
+    print("  (1 Hz runs open loop: the closed loop stops after 0.5 s without a valid measurement, by design; the "
+          "cameras still measure;\n  a run that stops by itself inside the window is run again, "
+          f"{ATTEMPTS} times at most)\n")
 
 
 def bench_directory(prefix: str):
@@ -376,7 +411,6 @@ def run(quick: bool = False) -> None:
     with sigterm_exits(), bench_directory("bench-realtime-") as tmp:
         directory = Path(tmp)
         for name, step in (("a", lambda: row_a(settings, directory)),
-                           ("a, relay at SCHED_FIFO", lambda: row_a(settings, directory, RELAY_PRIORITY)),
                            ("b, e", lambda: row_b_e(settings, directory)),
                            ("c", lambda: row_c(directory)), ("d", lambda: row_d(directory)),
                            ("f", lambda: row_f(settings, directory))):

@@ -292,8 +292,10 @@ class Bench:
         waits until it accepts connections; returns its ws:// URL. `priority`: SCHED_FIFO at
         that priority where allowed (`server_realtime` says whether it was), set before any
         client connects, so the threads it starts per connection inherit it: the relay then
-        stands in for a CAN bus, which a busy CPU cannot hold up, as the host and firmware_sim
-        ask for real-time scheduling themselves. The README's recipe runs it plainly."""
+        stands in for a CAN bus, which a busy CPU cannot hold up. Below the host's and
+        firmware_sim's own priority (common.canbus.REALTIME_PRIORITY), or it takes their CPU:
+        SCHED_FIFO threads of one priority do not preempt each other. The README's recipe runs
+        it plainly."""
         port = free_port()
         server = self.start("server", sys.executable, "-m", "can_remote", "-i", "virtual", "-c", "0", "-H", "127.0.0.1", "-p", str(port))
         self.server_realtime = False

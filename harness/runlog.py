@@ -138,6 +138,22 @@ class CanLog:
                 longest = max(longest, float(np.diff(stamps).max()) * 1e3)
         return longest
 
+    def reply_latency(self, start: float = -math.inf, end: float = math.inf, node: int = 1) -> np.ndarray:
+        """ms from each host SYNC to the node's STATUS that answers it, for the replies logged
+        within [start, end]: the k-th reply from the end answers the k-th SYNC from the end (a
+        node answers every SYNC it gets, in every state). The host logs a SYNC when it sends it;
+        a received frame carries the time the remote server put it on its bus, so this is the
+        way there and back but for the last hop. A backlog on that way shows here long before
+        it shows as a gap: replies keep coming, later and later, while the nodes' buffers
+        (100 ms ahead) drain."""
+        syncs = self.t[self.of("sync")]
+        replies = self.t[self.of("status") & (self.id == default_codec().frame_id("status", node))]
+        shift = len(syncs) - len(replies)
+        if shift < 0 or not len(replies):
+            return np.array([])
+        latency = (replies - syncs[shift:]) * 1e3
+        return latency[(replies >= start) & (replies <= end)]
+
     def enable_to_stream(self) -> float | None:
         """ms from the first COMMAND the host sent (ENABLE) to its first SETPOINT."""
         commands, span = self.t[self.of("command")], self.setpoint_span()
@@ -183,11 +199,12 @@ class CanLog:
 
 
 def period_stats(periods_ms: np.ndarray) -> dict:
-    """mean, std, p99, max (ms) and the count of a series of periods."""
+    """mean, std, p50, p99, max (ms) and the count of a series of periods."""
     if len(periods_ms) == 0:
-        return {"n": 0, "mean": math.nan, "std": math.nan, "p99": math.nan, "max": math.nan}
+        return {"n": 0, "mean": math.nan, "std": math.nan, "p50": math.nan, "p99": math.nan, "max": math.nan}
     return {"n": len(periods_ms), "mean": float(periods_ms.mean()), "std": float(periods_ms.std()),
-            "p99": float(np.percentile(periods_ms, 99)), "max": float(periods_ms.max())}
+            "p50": float(np.median(periods_ms)), "p99": float(np.percentile(periods_ms, 99)),
+            "max": float(periods_ms.max())}
 
 
 @dataclass

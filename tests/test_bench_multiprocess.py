@@ -5,8 +5,8 @@ process (harness/bench.py starts them and stops every one of them, also on a fai
 Outcomes only: every timing goal (how fast the host exits, how far a leg strays during a
 freeze) is measured by `python -m benchmarks realtime` and `reliability`, never asserted here.
 Robust on a loaded 2-core machine: generous timeouts; the relay server runs with real-time
-scheduling where the system allows it (as the host and firmware_sim ask for it themselves),
-so that a busy CPU cannot hold up the stand-in for the CAN bus, which a real bus never is;
+scheduling where the system allows it, below the host's and firmware_sim's own, so that other
+jobs cannot hold up the stand-in for the CAN bus, which a real bus never is;
 what a plain server does under load is the realtime benchmark's row a. The stray device and
 the killed firmware run in lockstep, where nothing depends on the machine's load. A real-time
 run can still lose its setpoint lead to the host's own stalls on a loaded machine (the
@@ -27,7 +27,7 @@ from harness.runlog import CanLog
 from host.telemetry.csvlog import read_telemetry
 
 POSE = "0.05,0,0,0,0,0"
-RELAY_PRIORITY = 10
+RELAY_PRIORITY = 5  # SCHED_FIFO, below the host's and firmware_sim's own 10 (harness.bench.Bench.start_bus)
 RUN_TIMEOUT = 90.0  # s of wall time for a short run, however loaded the machine
 
 
