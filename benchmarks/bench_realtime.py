@@ -16,6 +16,9 @@ Rows (protocol/SPEC.md, version 2: the nodes keep the time; the host streams 100
   e. the bus load of the hold's CAN log: steady state (budget 40 %) and per SYNC window (60 %);
   f. the CPU of each process over a 30 s hold, cameras at 50 Hz and at 1 Hz, with the SYNC periods.
 
+Row a runs the relay server as the README does, and as often at SCHED_FIFO below the host's and
+firmware_sim's own priority (harness.bench.RELAY_PRIORITY); rows b-f use the latter, so that
+they measure the host and the nodes rather than the relay's share of a loaded machine.
 Figures are measured, never asserted; every table names the machine's load (other jobs share it).
 The processes' files and run directories go to a temporary directory, or are kept under
 $STEWART_BENCH_DIR.
@@ -34,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.timing import print_table
-from harness.bench import Bench, Run, cpu_seconds, load_average, policy, sigterm_exits, vision_child
+from harness.bench import RELAY_PRIORITY, Bench, Run, cpu_seconds, load_average, policy, sigterm_exits, vision_child
 from harness.runlog import CanLog, Record, deviation, path_versus_points, period_stats, self_stop
 from host.loop.link import DEFAULT_LEAD, STALL
 from host.telemetry.csvlog import read_telemetry
@@ -56,9 +59,10 @@ FREEZE_AT = DEFAULT_LEAD + 1.7
 DECELERATION = 2.0  # m/s^2, firmware_sim's controlled stop
 SELF_STOP_GOAL = 0.015  # s
 DEVIATION_GOAL = 20e-6  # m
-#: The second series of row a: the relay server at SCHED_FIFO, below the host's and firmware_sim's
-#: priority (common.canbus.REALTIME_PRIORITY 10), so it never takes their CPU but every other job's.
-RELAY_PRIORITY = 5
+#: Rows b-f run the relay server at SCHED_FIFO RELAY_PRIORITY (harness.bench), below the host's
+#: and firmware_sim's: on a loaded machine a plain relay stops most runs by itself (row a shows
+#: how often), and these rows are about the host and the nodes. `RELAY` names it in the titles.
+RELAY = f"relay at SCHED_FIFO {RELAY_PRIORITY}"
 ATTEMPTS = 3  # row f: a hold that stops by itself inside the CPU window is run again
 
 
@@ -124,7 +128,7 @@ def row_a(settings: Settings, directory: Path) -> None:
     """The recipe `repeats` times beside one burner, and as often with the relay server at
     SCHED_FIFO (below the host's and firmware_sim's priority), the two in alternating runs so
     that both meet the same load from other jobs."""
-    variants = {"plain": None, "fifo": RELAY_PRIORITY}
+    variants = {"plain": None, "fifo": RELAY_PRIORITY}  # the README's, and the one rows b-f use
     before = load_average()
     results = {name: [] for name in variants}
     notes = set()
@@ -175,7 +179,7 @@ def row_a(settings: Settings, directory: Path) -> None:
 def _hold(directory: Path, burners: int, hold: float) -> tuple[Run, dict, str]:
     before = load_average()
     with Bench(directory) as bench:
-        bench.start_bus()
+        bench.start_bus(priority=RELAY_PRIORITY)
         bench.start_firmware()
         bench.start_burners(burners)
         run = bench.finish_host(bench.start_host("--pose", POSE, "--hold", f"{hold:g}"), timeout=hold + 180.0)
@@ -188,7 +192,7 @@ def row_b_e(settings: Settings, directory: Path) -> None:
         run, figures, load = _hold(directory / f"b{burners}", burners, settings.hold)
         held[burners] = (run, figures, load)
         title = (f"b. closed-loop hold of {settings.hold:g} s (--pose {POSE} --hold {settings.hold:g}) beside "
-                 f"{burners} CPU burner{'s' if burners > 1 else ''} [{load}]")
+                 f"{burners} CPU burner{'s' if burners > 1 else ''}, {RELAY} [{load}]")
         if not figures.get("span"):
             print(f"{title}\n  no streaming: {_outcome(run)}\n")
             continue
@@ -232,7 +236,7 @@ def row_b_e(settings: Settings, directory: Path) -> None:
                 ("windows above 60 % without a burst", f"{load_figures.above(unbunched=True)}", "0"),
                 ("window p50 / p99 / p99.9", f"{load_figures.percentile(50) * 100:.1f} / "
                  f"{load_figures.percentile(99) * 100:.1f} / {load_figures.percentile(99.9) * 100:.1f} %", "")]
-        print_table(f"e. bus load of the b-row hold beside {burners} burner(s), from its CAN log (worst-case bit "
+        print_table(f"e. bus load of the b-row hold beside {burners} burner(s) ({RELAY}), from its CAN log (worst-case bit "
                     f"stuffing, 1 Mbit/s; remote-bench time stamps are host receive times, so windows are taken "
                     f"between SYNCs in log order) [{load}]", ("figure", "measured", "budget"), rows)
         print()
@@ -249,7 +253,7 @@ def _frozen_run(directory: Path, duration: float, *options: str):
     move.write_text(MOVE)
     record_path = directory / "record.npz"
     with Bench(directory) as bench:
-        bench.start_bus()
+        bench.start_bus(priority=RELAY_PRIORITY)
         firmware = bench.start_firmware(record=record_path)
         host = bench.start_host("--trajectory", str(move), *options)
         seen = bench.wait_for_text(host, "moving from", 120.0)
@@ -272,7 +276,7 @@ def _stopped_before(run: Run, freeze) -> bool:
 def row_c(directory: Path) -> None:
     for label, options in (("open loop", ("--open-loop",)), ("closed loop", ())):
         run, freeze, record, wraps, load = _frozen_run(directory / f"c-{label.replace(' ', '-')}", 0.050, *options)
-        title = f"c. host SIGSTOPped for 50 ms in the middle of a 30 mm/s move ({label}) [{load}]"
+        title = f"c. host SIGSTOPped for 50 ms in the middle of a 30 mm/s move ({label}, {RELAY}) [{load}]"
         if freeze is None or freeze.stopped_at is None or record is None:
             print(f"{title}\n  not frozen (the run had ended): {_outcome(run)}\n")
             continue
@@ -303,7 +307,7 @@ def row_c(directory: Path) -> None:
 
 def row_d(directory: Path) -> None:
     run, freeze, record, wraps, load = _frozen_run(directory / "d", 1.0)
-    title = f"d. host SIGSTOPped for 1 s in the middle of a 30 mm/s move (closed loop) [{load}]"
+    title = f"d. host SIGSTOPped for 1 s in the middle of a 30 mm/s move (closed loop, {RELAY}) [{load}]"
     if freeze is None or freeze.stopped_at is None or record is None:
         print(f"{title}\n  not frozen (the run had ended): {_outcome(run)}\n")
         return
@@ -335,7 +339,7 @@ def row_d(directory: Path) -> None:
 def _cpu_case(directory: Path, rate: str, options: tuple, window: float) -> dict:
     """One hold: the CPU each process used over `window` s of it, and the SYNC periods then."""
     with Bench(directory) as bench:
-        bench.start_bus()
+        bench.start_bus(priority=RELAY_PRIORITY)
         firmware = bench.start_firmware()
         hold = window + 8.0
         host = bench.start_host("--pose", POSE, "--hold", f"{hold:g}", "--camera-rate", rate, *options)
@@ -383,7 +387,7 @@ def row_f(settings: Settings, directory: Path) -> None:
         rows.append((label, *(f"{share[k] * 100:.1f}" for k in ("server", "firmware_sim", "host", "vision")),
                      f"{total * 100:.1f}", f"{without * 100:.1f}", note))
         sync_rows.append((label, _stats(case["sync"]) if case["sync"]["n"] else "-", f"{case['vision_hz']:.1f}"))
-    print_table(f"f. CPU per process over {settings.cpu_window:g} s of a hold (utime+stime from /proc/PID/stat; % of one "
+    print_table(f"f. CPU per process over {settings.cpu_window:g} s of a hold, {RELAY} (utime+stime from /proc/PID/stat; % of one "
                 f"core; the machine has 2, so 200 % is all of it) [{load} -> {load_average()}]",
                 ("cameras", "server %", "firmware_sim %", "host %", "vision child %", "all four %",
                  "without vision %", "run"), rows)

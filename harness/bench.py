@@ -38,6 +38,10 @@ CLOCK_TICK = os.sysconf("SC_CLK_TCK")
 #: SCHED_FIFO priority of the thread that sends SIGSTOP/SIGCONT, where allowed: above the
 #: host's own (common.canbus.REALTIME_PRIORITY), so the freeze lasts what it should.
 FREEZER_PRIORITY = 20
+#: SCHED_FIFO priority for the relay server when a bench asks for it (`start_bus(priority=)`):
+#: below the host's and firmware_sim's own 10, above every ordinary job. On a loaded machine a
+#: plain relay is the bench's weak link (the realtime benchmark's row a measures both).
+RELAY_PRIORITY = 5
 
 
 def _env() -> dict:

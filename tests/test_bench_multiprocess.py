@@ -22,12 +22,11 @@ import time
 
 import pytest
 
-from harness.bench import Bench
+from harness.bench import RELAY_PRIORITY, Bench
 from harness.runlog import CanLog
 from host.telemetry.csvlog import read_telemetry
 
 POSE = "0.05,0,0,0,0,0"
-RELAY_PRIORITY = 5  # SCHED_FIFO, below the host's and firmware_sim's own 10 (harness.bench.Bench.start_bus)
 RUN_TIMEOUT = 90.0  # s of wall time for a short run, however loaded the machine
 
 
