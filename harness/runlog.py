@@ -145,13 +145,15 @@ class CanLog:
         a received frame carries the time the remote server put it on its bus, so this is the
         way there and back but for the last hop. A backlog on that way shows here long before
         it shows as a gap: replies keep coming, later and later, while the nodes' buffers
-        (100 ms ahead) drain."""
+        (100 ms ahead) drain. Empty when the pairing fails (a reply went missing)."""
         syncs = self.t[self.of("sync")]
         replies = self.t[self.of("status") & (self.id == default_codec().frame_id("status", node))]
         shift = len(syncs) - len(replies)
         if shift < 0 or not len(replies):
             return np.array([])
         latency = (replies - syncs[shift:]) * 1e3
+        if latency.min() < -1.0:  # a reply missing somewhere: the pairing no longer holds
+            return np.array([])
         return latency[(replies >= start) & (replies <= end)]
 
     def enable_to_stream(self) -> float | None:
