@@ -29,8 +29,8 @@ from host.loop.link import CONTROL_PERIOD
 from host.packaged import paper_cameras, paper_rig
 from host.sim.experiment import ExperimentSettings, run_experiment
 from host.sim.rig import perturbed_geometry
-from host.sim.world import Truth
 from host.sim.table1 import format_table1
+from host.sim.world import Truth
 from host.telemetry.csvlog import read_telemetry
 from host.vision.cameras import load_cameras
 from protocol import default_codec

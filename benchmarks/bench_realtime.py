@@ -37,8 +37,24 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.timing import print_table
-from harness.bench import RELAY_PRIORITY, Bench, Run, cpu_seconds, load_average, policy, sigterm_exits, vision_child
-from harness.runlog import CanLog, Record, deviation, path_versus_points, period_stats, self_stop
+from harness.bench import (
+    RELAY_PRIORITY,
+    Bench,
+    Run,
+    cpu_seconds,
+    load_average,
+    policy,
+    sigterm_exits,
+    vision_child,
+)
+from harness.runlog import (
+    CanLog,
+    Record,
+    deviation,
+    path_versus_points,
+    period_stats,
+    self_stop,
+)
 from host.loop.link import DEFAULT_LEAD, STALL
 from host.telemetry.csvlog import read_telemetry
 from protocol import NodeState
