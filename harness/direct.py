@@ -1,13 +1,12 @@
-"""A synchronous in-process CAN bus and a rig on it: six lockstep firmware nodes and the
-host's LinkManager, with every frame handed over inside `send` (no receive thread), so no
-thread timing can change a result."""
+"""Rigs on the synchronous in-process CAN bus (common.directbus): six lockstep firmware nodes
+and the host's LinkManager, every frame handed over inside `send` (no receive thread), so no
+thread timing can change a result; and one node alone, driven frame by frame."""
 
 from __future__ import annotations
 
-import threading
-
 import can
 
+from common.directbus import DirectBus
 from firmware_sim import FirmwareRuntime
 from host.loop.link import LinkManager, LockstepClock
 from protocol import Command, E2ESender, default_codec
@@ -16,44 +15,6 @@ from protocol.frames import wire_time
 CODEC = default_codec()
 #: The node a LoneNode hosts.
 NODE = 3
-
-
-class DirectBus(can.BusABC):
-    """One end of a synchronous in-process CAN bus: `send` delivers the frame at once to the
-    `deliver` callback (that end's receiver) of every other end of `hub`, in the sender's
-    thread. `gone` = the adapter has vanished: send raises can.CanError, as it does after
-    `shutdown()`. `filter(msg)` (optional) returns the frames to deliver instead of msg
-    (none: lost; two: duplicated; a held one later: delayed or reordered)."""
-
-    def __init__(self, hub: list, deliver=None) -> None:
-        self.hub, self.deliver = hub, deliver
-        self.gone = False
-        self.filter = None
-        self._closed = threading.Event()
-        hub.append(self)
-        super().__init__(channel="direct")
-        self.channel_info = "direct"
-
-    def send(self, msg: can.Message, timeout=None) -> None:
-        if self.gone or self._closed.is_set():
-            raise can.CanOperationError("adapter vanished (bus-off or unplugged)")
-        frames = self.filter(msg) if self.filter is not None else (msg,)
-        for frame in frames:
-            for end in self.hub:
-                if end is not self and end.deliver is not None:
-                    end.deliver(frame)
-
-    def recv(self, timeout=None):
-        """Nothing ever arrives here (frames are delivered inside send); wait until shut down."""
-        self._closed.wait(timeout)
-        return None
-
-    def _recv_internal(self, timeout):
-        return self.recv(timeout), False
-
-    def shutdown(self) -> None:
-        self._closed.set()
-        super().shutdown()
 
 
 class DirectRig:

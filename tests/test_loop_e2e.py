@@ -11,7 +11,7 @@ import pytest
 from harness.processes import REPO
 from host.geometry import load_geometry
 from host.loop.closed_loop import ClosedLoop, LoopSettings, VisionLost
-from host.loop.link import BusFault, LinkManager, LockstepClock
+from host.loop.link import BusFault
 from host.packaged import paper_cameras, paper_rig
 from host.sim.cameras import SimulatedCameras
 from host.sim.experiment import ExperimentSettings, run_experiment
@@ -73,7 +73,7 @@ class Blinded:
 @pytest.fixture
 def rig():
     with SimulatedRig(TRUE, seed=1) as rig:
-        manager = LinkManager(rig.host_bus, clock=LockstepClock())
+        manager = rig.link()
         manager.bring_up()
         manager.enable()
         source = Blinded(SimulatedCameras(TRUE, CAMERAS, rig.true_extensions, manager.clock.now, seed=1))

@@ -67,7 +67,12 @@ def handle(args) -> int:
     from common.errors import InputError
     from host.geometry import load_geometry
     from host.kinematics import forward_kinematics
-    from host.loop.closed_loop import ClosedLoop, LoopSettings, StopRequested, vision_timeout
+    from host.loop.closed_loop import (
+        ClosedLoop,
+        LoopSettings,
+        StopRequested,
+        vision_timeout,
+    )
     from host.loop.session import RigSession, RigTarget
     from host.telemetry.canlog import open_can_log
     from host.telemetry.csvlog import TelemetryCsv

@@ -72,12 +72,12 @@ class RigSession:
 
                 self.rig = self._stack.enter_context(SimulatedRig(self.target.simulated, self.target.seed,
                                                                   self.target.firmware_config, self.target.leg_growth))
-                bus = self.rig.host_bus
+                self.manager = self.rig.link(self._listeners, self.lead)
             else:
                 bus = open_bus(self.target.can, self.target.interface)
                 self._stack.callback(close_bus, bus)
-            self.manager = LinkManager(bus, clock=LockstepClock() if self.lockstep else WallClock(),
-                                       listeners=self._listeners, lead=self.lead)
+                self.manager = LinkManager(bus, clock=LockstepClock() if self.lockstep else WallClock(),
+                                           listeners=self._listeners, lead=self.lead)
             self._stack.callback(self.manager.close)
             self.stop = self._stack.enter_context(StopSignals())
             if self._bring_up:

@@ -1,4 +1,4 @@
-"""The simulated rig: six firmware_sim nodes in lockstep on python-can's virtual bus, a
+"""The simulated rig: six firmware_sim nodes in lockstep on a synchronous in-process bus, a
 true geometry only the simulation knows, and the ground-truth pose from forward kinematics
 of that true geometry on the extensions the actuators really reached.
 
@@ -8,16 +8,15 @@ every joint coordinate and every leg zero off by a seeded amount up to ±2 mm.
 
 from __future__ import annotations
 
-import itertools
-import os
 from typing import Callable
 
-import can
 import numpy as np
 
+from common.directbus import DirectBus
 from firmware_sim import FirmwareRuntime
 from host.geometry import Geometry
 from host.kinematics import forward_kinematics
+from host.loop.link import DEFAULT_LEAD, LinkManager, LockstepClock
 from host.vision.cameras import Camera, StereoCameras
 
 MANUFACTURING_ERROR = 0.002  # m, largest error per joint coordinate and per leg zero
@@ -26,7 +25,6 @@ BOARD_PRINCIPAL_ERROR = 0.5  # px, on cx and cy
 BOARD_ROTATION_ERROR = 0.2e-3  # rad, each camera's rotation (about its centre)
 BOARD_FOCAL_ERROR = 1e-3  # relative, on fx and fy
 BOARD_BASELINE_ERROR = 1e-4  # m, the right camera along the baseline
-_channels = itertools.count()
 
 
 def perturbed_geometry(nominal: Geometry, seed: int, error: float = MANUFACTURING_ERROR) -> Geometry:
@@ -93,19 +91,30 @@ class PoseFromExtensions:
 
 
 class SimulatedRig:
-    """The nodes' side of the simulation: a virtual bus of its own (a unique channel in this
-    process), six firmware_sim nodes on it in lockstep, and the true geometry. `host_bus` is
-    the host's end of the same virtual bus."""
+    """The nodes' side of the simulation: six firmware_sim nodes in lockstep on a synchronous
+    in-process bus (common.directbus: each frame reaches the others inside `send`, so a
+    lockstep cycle runs in one thread), and the true geometry. `link()` is the host's end: a
+    LinkManager on `host_bus`."""
 
     def __init__(self, true_geometry: Geometry, seed: int = 0, firmware_config=None,
                  leg_growth: Callable[[float], np.ndarray] | None = None) -> None:
-        channel = f"stewart-sim-{os.getpid()}-{next(_channels)}"
         self.true_geometry = true_geometry
-        self.host_bus = can.Bus(interface="virtual", channel=channel)
-        self._node_bus = can.Bus(interface="virtual", channel=channel)
+        self._hub: list = []
+        self._node_bus = DirectBus(self._hub)
+        self.host_bus = DirectBus(self._hub)
         self.firmware = FirmwareRuntime(self._node_bus, clock="lockstep", config=firmware_config, seed=seed)
+        self._node_bus.deliver = self.firmware.on_message_received
         self._truth = PoseFromExtensions(true_geometry, leg_growth)
-        self.firmware.start()
+
+    def link(self, listeners=(), lead: float = DEFAULT_LEAD) -> LinkManager:
+        """The host's LinkManager on this rig, in lockstep; `listeners` (a CAN log) see every
+        frame on the bus in bus order. Every reply arrives inside send(), so the manager never
+        waits for one (a missing reply cannot come later)."""
+        for listener in listeners:
+            DirectBus.monitor(self._hub, listener)
+        manager = LinkManager(self.host_bus, clock=LockstepClock(), lead=lead, reply_timeout=0.0)
+        self.host_bus.deliver = manager.receive
+        return manager
 
     def true_extensions(self) -> list[float]:
         """The actuators' real extensions (m), node order 1..6."""
@@ -117,9 +126,8 @@ class SimulatedRig:
         return self._truth(self.true_extensions(), t)
 
     def close(self) -> None:
-        self.firmware.stop()
-        self._node_bus.shutdown()
-        self.host_bus.shutdown()
+        for end in self._hub:  # the nodes', the host's and any monitors'
+            end.shutdown()
 
     def __enter__(self) -> "SimulatedRig":
         return self
