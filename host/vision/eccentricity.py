@@ -5,7 +5,10 @@ distortion) whose centroid is not the image of the circle's centre: the perspect
 eccentricity bias, about f·r²·sin(2τ)/(2Z²) px for a tilt τ at distance Z (docs/vision.md).
 Given a pose estimate we project each circle's outline, take its area centroid and subtract
 the projected centre: that offset is what a centroid-type detector measures on top of the
-true centre's image, so `measured - offset` is (to second order) the centre's image.
+true centre's image, so `measured - offset` is (to second order) the centre's image. The
+outline's image is a smooth closed curve, so its area and centroid are taken by Green's
+theorem with spectral derivatives of the sampled outline, which converge geometrically with
+the number of samples (an inscribed polygon's centroid converges only as its square).
 """
 
 from __future__ import annotations
@@ -18,9 +21,11 @@ from host.geometry import Geometry
 from host.kinematics import pose_to_transform
 from host.vision.cameras import Camera
 
-#: Vertices of a projected marker outline; the centroid error of the inscribed polygon is
-#: of order (pi/n)^2 of the bias itself, negligible at 64.
-OUTLINE_POINTS = 64
+#: Samples of a projected marker outline. Within 1e-6 px of the exact bias at 16 over the
+#: workspace, and within 1e-5 px at 8 with tilts of 0.6 rad (the shoelace centroid of a
+#: 64-vertex polygon was 2e-3 px off); a multiple of 4, so the samples reach the outline's
+#: extremes along the platform axes (the image sizes at home are those of the exact ellipses).
+OUTLINE_POINTS = 16
 
 
 @lru_cache(maxsize=8)
@@ -41,6 +46,13 @@ def marker_outlines(geometry: Geometry, pose, count: int = OUTLINE_POINTS) -> tu
     return centres[0], outlines[0], normals[0]
 
 
+def platform_outlines(geometry: Geometry, count: int = OUTLINE_POINTS) -> np.ndarray:
+    """(N, 1 + count, 3): each marker's centre, then its outline, in the platform frame (m)."""
+    ring = np.column_stack([unit_circle(count) * geometry.marker_radius, np.zeros(count)])
+    centres = geometry.markers[:, None, :]
+    return np.concatenate([centres, centres + ring], axis=1)
+
+
 def circle_outlines(markers: np.ndarray, radius: float, rotations: np.ndarray, origins: np.ndarray,
                     count: int = OUTLINE_POINTS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Batched marker_outlines for K platform placements: markers (N, 3) in the platform frame
@@ -59,16 +71,30 @@ def facing(camera: Camera, centres: np.ndarray, normals: np.ndarray) -> np.ndarr
     return np.einsum("ij,ij->i", camera.centre - centres, normals) > 0
 
 
-def polygon_centroids(polygons: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Area centroids (N, 2) and signed areas (N,) of polygons (N, V, 2) (shoelace)."""
-    x, y = polygons[..., 0], polygons[..., 1]
-    xn = np.concatenate([x[:, 1:], x[:, :1]], axis=1)
-    yn = np.concatenate([y[:, 1:], y[:, :1]], axis=1)
-    cross = x * yn - xn * y
-    area = 0.5 * cross.sum(axis=1)
-    cx = ((x + xn) * cross).sum(axis=1) / (6.0 * area)
-    cy = ((y + yn) * cross).sum(axis=1) / (6.0 * area)
-    return np.column_stack([cx, cy]), area
+@lru_cache(maxsize=8)
+def _derivative_matrix(count: int) -> np.ndarray:
+    """(count, count) M: f @ M is the derivative, per sample step, of the trigonometric
+    interpolant of `count` periodic samples f (without the Nyquist term). Read-only, cached."""
+    wavenumbers = np.fft.fftfreq(count, 1.0 / count)
+    if count % 2 == 0:
+        wavenumbers[count // 2] = 0.0
+    spectrum = np.fft.fft(np.eye(count), axis=0) * (2j * np.pi / count * wavenumbers)[:, None]
+    matrix = np.ascontiguousarray(np.fft.ifft(spectrum, axis=0).real.T)
+    matrix.flags.writeable = False
+    return matrix
+
+
+def outline_centroids(outlines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Area centroids (..., 2) and signed areas (...) of the regions inside closed curves
+    sampled evenly in their parameter, outlines (..., V, 2): Green's theorem,
+    A = sum x y', cx = sum x^2 y' / 2A, cy = -sum y^2 x' / 2A, with spectral derivatives."""
+    derivative = _derivative_matrix(outlines.shape[-2])
+    x, y = outlines[..., 0], outlines[..., 1]
+    dx, dy = x @ derivative, y @ derivative
+    area = np.einsum("...v,...v->...", x, dy)
+    cx = 0.5 * np.einsum("...v,...v->...", x * x, dy) / area
+    cy = -0.5 * np.einsum("...v,...v->...", y * y, dx) / area
+    return np.stack([cx, cy], axis=-1), area
 
 
 def projected_markers(camera: Camera, centres: np.ndarray, outlines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -82,5 +108,5 @@ def bias_offsets(camera: Camera, centres: np.ndarray, outlines: np.ndarray) -> t
     """(offsets (N, 2) px = outline centroid - centre image, centre images (N, 2), outline
     images (N, V, 2), image areas (N,) px) for one camera."""
     centre_px, outline_px = projected_markers(camera, centres, outlines)
-    centroids, areas = polygon_centroids(outline_px)
-    return centroids - centre_px, centre_px, outline_px, np.abs(areas)
+    offsets, areas = outline_centroids(outline_px - centre_px[:, None, :])
+    return offsets, centre_px, outline_px, np.abs(areas)

@@ -9,9 +9,9 @@ import numpy as np
 
 from common.errors import JobError
 from host.geometry import Geometry
-from host.kinematics import pose_to_transform
+from host.kinematics import pose_to_transform, rotation
 from host.vision.cameras import StereoCameras
-from host.vision.eccentricity import bias_offsets, marker_outlines
+from host.vision.eccentricity import outline_centroids, platform_outlines
 from host.vision.markers import (
     ESTIMATORS,
     MIN_CONTRAST,
@@ -61,11 +61,11 @@ class Measurement:
 
 @dataclass(frozen=True)
 class _Images:
-    """The markers' images at one pose: centre images (2, N, 2) px, outlines per view
-    (N, V, 2) px, eccentricity offsets (2, N, 2) px, areas (2, N) px."""
+    """The markers' images at one pose: centre images (2, N, 2) px, outlines (2, N, V, 2) px,
+    eccentricity offsets (2, N, 2) px, areas (2, N) px."""
 
     centres: np.ndarray
-    outlines: list
+    outlines: np.ndarray
     offsets: np.ndarray
     areas: np.ndarray
 
@@ -95,6 +95,9 @@ class PoseMeter:
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
         self.geometry, self.cameras, self.method = geometry, cameras, method
         self.bias_correction, self.limits = bias_correction, limits
+        outlines = platform_outlines(geometry)
+        self._outline_points = outlines.reshape(-1, 3)  # platform frame, m
+        self._outline_shape = (2, *outlines.shape[:2], 2)  # views, markers, centre + outline, xy
         home = self._images_at(np.zeros(6))
         self._home_offsets = home.offsets  # first guess of the bias
         self._settings = [self._detector_settings(home, v, estimator) for v in range(2)]
@@ -251,10 +254,12 @@ class PoseMeter:
 
     def _images_at(self, pose) -> _Images:
         """The markers' images (centres, outlines, eccentricity offsets, areas) at a pose."""
-        centres, outlines, _ = marker_outlines(self.geometry, pose)
-        results = [bias_offsets(camera, centres, outlines) for camera in self.cameras.views]
-        offsets, centre_px, outline_px, areas = zip(*results)
-        return _Images(np.stack(centre_px), list(outline_px), np.stack(offsets), np.stack(areas))
+        x, y, z, alpha, beta, theta = pose
+        points = self._outline_points @ rotation(alpha, beta, theta).T + (x, y, z + self.geometry.home_height)
+        pixels = np.stack([camera.project(points) for camera in self.cameras.views]).reshape(self._outline_shape)
+        centres, outlines = pixels[:, :, 0], pixels[:, :, 1:]
+        offsets, areas = outline_centroids(outlines - centres[:, :, None])
+        return _Images(centres, outlines, offsets, np.abs(areas))
 
     def _check(self, pose: np.ndarray, residual: float, reprojection: float) -> None:
         limits = self.limits
