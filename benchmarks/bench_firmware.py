@@ -1,25 +1,34 @@
 """firmware_sim speed: lockstep real-time factor with six nodes, per-frame and per-step costs,
-and how many nodes a real-time (1 kHz) process sustains on one core.
+the CPU a real-time `firmware_sim` process uses (idle and following setpoints), its STATUS
+reply time, and how many nodes a real-time (1 kHz) process sustains on one core; every figure
+beside the baseline commit's, measured in the same run (benchmarks/baseline.py).
 
 Reference: six nodes in lockstep >= 20x real time on one core, i.e. about
-120 000 node steps per wall second including frame handling.
+120 000 node steps per wall second including frame handling; a real-time process of six nodes
+<= 5 % of one core idle and <= 15 % following setpoints.
 """
 
 from __future__ import annotations
 
-import logging
 import math
+import os
 import time
 
 import can
 
-from firmware_sim.benchhost import in_process
+from benchmarks.baseline import BASELINE, measure, print_comparison, side_by_side
+from common.canbus import prepare_realtime
+from firmware_sim.benchhost import BenchHost, in_process
 from firmware_sim.config import default_config
 from firmware_sim.runtime import FirmwareRuntime
+from harness.processes import remote_server, start_module
 from protocol import Command, E2ESender, NodeState, default_codec
+from protocol.busload import STATUS_DEADLINE
+from protocol.frames import wire_time
 
 GOAL_FACTOR = 20.0
-PERIOD = 0.005
+PERIOD = 0.005  # s, the SYNC period
+LEAD = 4  # SYNC periods a setpoint is sent ahead of its time
 NODES = (1, 2, 3, 4, 5, 6)
 
 
@@ -32,46 +41,50 @@ class _NullBus:
         pass
 
 
-def _trajectory(k: int) -> tuple[float, float]:
-    """Setpoint of SYNC k: a 50 mm sine of 10 s period (up to 31 mm/s): (m, m/s)."""
+def _trajectory(t: float) -> tuple[float, float]:
+    """Setpoint t seconds into the move: a 50 mm sine of 10 s period (up to 31 mm/s): (m, m/s)."""
     w = 2 * math.pi / 10.0
-    return 0.05 * math.sin(w * k * PERIOD), 0.05 * w * math.cos(w * k * PERIOD)
+    return 0.05 * math.sin(w * t), 0.05 * w * math.cos(w * t)
 
 
-def _host_frames(cycles: int) -> list[list[can.Message]]:
-    """Pre-encoded host traffic per SYNC: heartbeat every 100 ms, six setpoints, SYNC."""
-    codec = default_codec()
-    sender = E2ESender(codec)
-    beat = codec.encode("host_heartbeat", None, version=codec.version, counter=0)
+def _host_frames(sender: E2ESender, first: int, cycles: int, nodes=NODES) -> list[list[can.Message]]:
+    """Host traffic of SYNCs first .. first + cycles - 1 (bus time k x 5 ms): heartbeat every
+    100 ms, per node the setpoint LEAD periods ahead (the move starting at SYNC `first`), SYNC."""
+    version = sender.codec.version
     out = []
-    for k in range(cycles):
-        frames = [beat] if k % 20 == 0 else []
-        position, velocity = _trajectory(k)
-        frames += [sender.encode("setpoint", n, position=position, velocity=velocity) for n in NODES]
-        frames.append(codec.encode("sync", None, tick=k & 0xFFFF))
+    for k in range(first, first + cycles):
+        frames = [sender.encode("host_heartbeat", None, version=version)] if k % 20 == 0 else []
+        position, velocity = _trajectory((k - first) * PERIOD)
+        at = wire_time((k + LEAD) * PERIOD)
+        frames += [sender.encode("setpoint", n, time=at, position=position, velocity=velocity) for n in nodes]
+        frames.append(sender.encode("sync", None, time=wire_time(k * PERIOD)))
         out.append(frames)
     return out
 
 
-def _enabled_runtime() -> FirmwareRuntime:
+def _enabled_runtime(nodes=NODES) -> tuple[FirmwareRuntime, E2ESender, int]:
+    """A lockstep runtime on a null bus, its nodes booted and ENABLED by frames from a host
+    sender; returns (runtime, the sender, the next SYNC's number)."""
     codec = default_codec()
-    runtime = FirmwareRuntime(_NullBus())
-    beat = codec.encode("host_heartbeat", None, version=codec.version, counter=0)
-    sync = codec.encode("sync", None, tick=0)
-    for _ in range(12):
-        runtime.on_message_received(beat)
-        runtime.on_message_received(sync)
-    for n in NODES:
-        runtime.on_message_received(codec.encode("command", n, command=Command.ENABLE, sequence=n))
-    return runtime
+    runtime = FirmwareRuntime(_NullBus(), node_ids=nodes)
+    sender = E2ESender(codec)
+    k = 0
+    while any(node.sm.state is NodeState.BOOT for node in runtime.nodes.values()):
+        if k % 20 == 0:
+            runtime.on_message_received(sender.encode("host_heartbeat", None, version=codec.version))
+        runtime.on_message_received(sender.encode("sync", None, time=wire_time(k * PERIOD)))
+        k += 1
+    for n in nodes:
+        runtime.on_message_received(sender.encode("command", n, command=Command.ENABLE, sequence=n))
+    return runtime, sender, k
 
 
 def lockstep_firmware_only(cycles: int, repeats: int) -> tuple[float, float]:
     """Best (simulated s per wall s, node steps per wall s) feeding frames straight to the runtime."""
-    frames = _host_frames(cycles)
     best = 0.0
     for _ in range(repeats):
-        runtime = _enabled_runtime()
+        runtime, sender, first = _enabled_runtime()
+        frames = _host_frames(sender, first, cycles)
         handle = runtime.on_message_received
         started = time.perf_counter()
         for batch in frames:
@@ -89,23 +102,35 @@ def lockstep_virtual_bus(cycles: int) -> float:
         host.bring_up()
         started = time.perf_counter()
         for k in range(cycles):
-            position, velocity = _trajectory(k)
+            position, velocity = _trajectory(k * PERIOD)
             host.cycle(positions=position, velocities=velocity)
         wall = time.perf_counter() - started
+        assert all(node.sm.state is NodeState.ENABLED for node in runtime.nodes.values())
     return cycles * PERIOD / wall
 
 
 def costs(n: int) -> dict[str, float]:
-    """Microseconds per node step, STATUS encode, SETPOINT decode, SYNC decode."""
-    runtime = _enabled_runtime()
+    """Microseconds per node step (ENABLED, following the sine), STATUS encode, SETPOINT
+    decode, SYNC decode."""
+    runtime, sender, first = _enabled_runtime((1,))
     node = runtime.nodes[1]
-    node._host_tick = node._setpoint_tick = 10 ** 12  # no watchdog during the timing loop
+    stepping = 0.0
+    for batch in _host_frames(sender, first, n // 5, (1,)):
+        *frames, sync = batch
+        for msg in frames:
+            runtime.on_message_received(msg)
+        node.handle(sync, "sync")  # the node's share of a SYNC, without the runtime's steps
+        started = time.perf_counter()
+        for _ in range(5):
+            node.step()
+        stepping += time.perf_counter() - started
+    assert node.sm.state is NodeState.ENABLED, node.sm.faults
     codec = default_codec()
-    setpoint = E2ESender(codec).encode("setpoint", 1, position=0.0, velocity=0.0)
-    sync = codec.encode("sync", None, tick=1)
-    out = {}
-    for name, call in (("node step", node.step), ("STATUS encode", node.send_status),
-                       ("SETPOINT decode", lambda: codec.decode(setpoint)), ("SYNC decode", lambda: codec.decode(sync))):
+    setpoint = sender.encode("setpoint", 1, time=0, position=0.0, velocity=0.0)
+    sync = sender.encode("sync", None, time=1)
+    out = {"node step": stepping / (n // 5 * 5) * 1e6}
+    for name, call in (("STATUS encode", node.send_status), ("SETPOINT decode", lambda: codec.decode(setpoint)),
+                       ("SYNC decode", lambda: codec.decode(sync))):
         started = time.perf_counter()
         for _ in range(n):
             call()
@@ -113,27 +138,90 @@ def costs(n: int) -> dict[str, float]:
     return out
 
 
+def _paced(cycles: int):
+    """Yield 0 .. cycles - 1, each at the next SYNC period's start on the wall clock (the
+    periods missed while late are skipped, not made up in a burst)."""
+    started = time.monotonic()
+    for k in range(cycles):
+        yield k
+        elapsed = time.monotonic() - started
+        time.sleep((math.floor(elapsed / PERIOD) + 1) * PERIOD - elapsed)
+
+
 def realtime_reply_latency(cycles: int) -> tuple[list[float], int]:
     """Seconds from sending SYNC to receiving the sixth STATUS (decoded), real-time clock,
-    bench host in-process on the virtual bus; and how many nodes ended in FAULT (a host
-    thread that stalls past the 15 ms setpoint timeout trips it)."""
+    a bench host on the wall clock in-process on the virtual bus (setpoints sent before the
+    SYNC, 100 ms ahead); and how many nodes ended in FAULT (a host thread that stalls past its
+    lead runs the buffers dry)."""
     latencies = []
-    with in_process(NODES, clock="realtime") as (runtime, host):
+    with in_process(NODES, clock="realtime") as (runtime, in_process_host):
+        host = BenchHost(in_process_host.bus, NODES, realtime=True, lead=20)
         host.bring_up()
-        for k in range(cycles):
-            position, velocity = _trajectory(k)
+        origin = host.now() + host.lead * PERIOD  # the move starts at the first point
+        for k in _paced(cycles):
+            at = host.now() + host.lead * PERIOD
+            position, velocity = _trajectory(at - origin)
             for node in NODES:
-                host.send("setpoint", node, position=position, velocity=velocity)
-            if k % 20 == 0:
+                host.setpoint(node, at, position, velocity)
+            if k % host.heartbeat_every == 0:
                 host.host_heartbeat()
             started = time.perf_counter()
             host.cycle(heartbeat=False)
             latencies.append(time.perf_counter() - started)
-            pause = PERIOD - (time.perf_counter() - started)
-            if pause > 0:
-                time.sleep(pause)
         faulted = sum(node.state is NodeState.FAULT for node in runtime.nodes.values())
     return sorted(latencies), faulted
+
+
+def _cpu_seconds(pid: int) -> float:
+    """CPU time (user + system, all threads) a process has used so far (s), from /proc."""
+    with open(f"/proc/{pid}/stat", encoding="ascii") as stat:
+        fields = stat.read().rpartition(")")[2].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_percent(pid: int, during) -> float:
+    """% of one core that process `pid` uses while `during()` runs."""
+    cpu, wall = _cpu_seconds(pid), time.monotonic()
+    during()
+    return 100 * (_cpu_seconds(pid) - cpu) / (time.monotonic() - wall)
+
+
+def realtime_cpu(seconds: float) -> dict[str, float]:
+    """CPU of a real-time `firmware_sim` process with six nodes on a python-can-remote server on
+    127.0.0.1, in % of one core: `idle` (nodes DISABLED, no host traffic) for `seconds`, then
+    `enabled` following the sine from a bench host at 200 Hz (200 ms ahead) for `seconds`;
+    `still_enabled`, the nodes ENABLED at the end. The host runs as stewart-host does, with
+    real-time scheduling where allowed (it is this benchmark's subprocess)."""
+    prepare_realtime()
+    with remote_server() as url:
+        process = start_module("firmware_sim", "--interface", "remote", "--can", url)
+        try:
+            for line in process.stderr:  # until it is on the bus
+                if "firmware_sim: nodes" in line:
+                    break
+            time.sleep(1.0)  # the nodes boot (130 ms)
+            idle = _cpu_percent(process.pid, lambda: time.sleep(seconds))
+            bus = can.Bus(interface="remote", channel=url)
+            try:
+                host = BenchHost(bus, NODES, realtime=True, lead=40)
+                host.wait_ready()
+                host.bring_up()
+                origin = host.now() + host.lead * PERIOD  # the move starts at the first point
+
+                def follow(cycles: int) -> None:
+                    for _ in _paced(cycles):
+                        position, velocity = _trajectory(host.now() + host.lead * PERIOD - origin)
+                        host.cycle(positions=position, velocities=velocity)
+
+                follow(200)  # 1 s to settle
+                enabled = _cpu_percent(process.pid, lambda: follow(round(seconds / PERIOD)))
+                still = sum(f.signals["state"] is NodeState.ENABLED for f in host.cycle().values())
+            finally:
+                bus.shutdown()
+        finally:
+            process.terminate()
+            process.communicate(timeout=20)
+    return {"idle": idle, "enabled": enabled, "still_enabled": still}
 
 
 def realtime_sustained(runtimes: int, seconds: float) -> tuple[float, int]:
@@ -156,36 +244,68 @@ def realtime_sustained(runtimes: int, seconds: float) -> tuple[float, int]:
     return ticks / (elapsed * 1000), sum(runtime.overruns for runtime in group)
 
 
+def _per_sync(per: dict[str, float]) -> float:
+    """us of one 5 ms SYNC period of six nodes, from the per-call costs."""
+    return 6 * (5 * per["node step"] + per["STATUS encode"] + per["SETPOINT decode"]) + per["SYNC decode"]
+
+
 def run(quick: bool) -> None:
-    cycles = 400 if quick else 4000
-    factor, steps = lockstep_firmware_only(cycles, 1 if quick else 5)
-    bus_factor = lockstep_virtual_bus(cycles // 4 if quick else 1000)
+    cycles, rounds = (400, 1) if quick else (2000, 3)
+    now, then = side_by_side(lockstep_firmware_only, cycles, rounds, rounds=rounds)
+    bus_now, bus_then = side_by_side(lockstep_virtual_bus, cycles // 4 if quick else 1000, rounds=rounds)
+    factor, base_factor = max(f for f, _ in now), max(f for f, _ in then)
     print("lockstep, six nodes (50 mm sine, up to 31 mm/s, on every leg; heartbeats; SETPOINT+SYNC+STATUS "
-          "every 5 ms)")
-    print(f"{'configuration':<52}{'x real time':>12}{'node steps/s':>14}{'goal':>8}")
-    print(f"{'firmware alone (frames fed to the runtime)':<52}{factor:>12.1f}{steps:>14.0f}{GOAL_FACTOR:>8.0f}")
-    print(f"{'+ bench host on python-can virtual bus, 2 threads':<52}{bus_factor:>12.1f}"
-          f"{bus_factor * 6000:>14.0f}{'-':>8}")
-    per = costs(2000 if quick else 20000)
-    print("\ncost per call (us), one core")
-    for name, us in per.items():
-        print(f"  {name:<20}{us:>8.2f}")
-    per_sync = 6 * (5 * per["node step"] + per["STATUS encode"] + per["SETPOINT decode"]) + per["SYNC decode"]
-    print(f"  one 5 ms SYNC period, six nodes: {per_sync:.0f} us -> {PERIOD * 1e6 / per_sync:.1f}x real time "
-          f"({per['STATUS encode'] * 6 / per_sync:.0%} of it STATUS encoding in protocol.codec)")
+          f"every 5 ms); best of {rounds * rounds} alone, of {rounds} with the bus; goal {GOAL_FACTOR:g}x real time")
+    print_comparison("lockstep", [
+        ("firmware alone (frames fed to the runtime), x real time", base_factor, factor, ".1f"),
+        ("  node steps per wall second", base_factor * 6000, factor * 6000, ".0f"),
+        ("+ bench host on python-can virtual bus, x real time", max(bus_then), max(bus_now), ".1f")])
+    per_now, per_then = side_by_side(costs, 2000 if quick else 20000, rounds=rounds)
+    per = {name: min(r[name] for r in per_now) for name in per_now[0]}
+    base = {name: min(r[name] for r in per_then) for name in per_then[0]}
+    print()
+    print_comparison("cost per call (us), best of each", [(name, base[name], per[name], ".2f") for name in per]
+                     + [("one 5 ms SYNC period, six nodes (us)", _per_sync(base), _per_sync(per), ".0f")])
+    print(f"  now: {PERIOD * 1e6 / _per_sync(per):.1f}x real time from the costs, "
+          f"{per['STATUS encode'] * 6 / _per_sync(per):.0%} of it STATUS encoding in protocol.codec")
     node_cost = per["node step"] + (per["STATUS encode"] + per["SETPOINT decode"]) / 5
-    print(f"\nreal time (1 kHz), one process: a node costs {node_cost:.1f} us per ms with its frames "
+    print(f"  real time (1 kHz), one process: a node costs {node_cost:.1f} us per ms with its frames "
           f"-> about {1000 / node_cost:.0f} nodes per core at 100% load")
-    quiet = logging.getLogger("firmware_sim")
-    level, quiet.level = quiet.level, logging.ERROR
-    try:
-        latencies, faulted = realtime_reply_latency(100 if quick else 1000)
-    finally:
-        quiet.setLevel(level)
-    print(f"six nodes, 200 Hz SETPOINT+SYNC from an in-process host: SYNC sent .. sixth STATUS decoded: "
-          f"median {latencies[len(latencies) // 2] * 1e3:.2f} ms, 99% {latencies[int(len(latencies) * 0.99)] * 1e3:.2f}"
-          f" ms, max {latencies[-1] * 1e3:.2f} ms (reply deadline 1 ms, SPEC.md); nodes faulted: {faulted}")
-    print(f"{'nodes (6 per runtime)':<24}{'achieved rate':>16}{'overruns':>10}")
+    seconds, rounds = (2.0, 1) if quick else (10.0, 2)
+    cpu_now, cpu_then = side_by_side(realtime_cpu, seconds, rounds=rounds)
+    cpu, base_cpu = _least_cpu(cpu_now), _least_cpu(cpu_then)
+    print()
+    print_comparison(f"firmware_sim process, six nodes in real time on a python-can-remote bus, % of one core "
+                     f"over {seconds:g} s, least of {rounds} (goals: idle <= 5 %, enabled <= 15 %)", [
+                         ("idle: DISABLED, no host traffic", base_cpu["idle"], cpu["idle"], ".1f"),
+                         ("enabled: following setpoints, 200 Hz SYNC", base_cpu["enabled"], cpu["enabled"], ".1f")])
+    print(f"  runs whose six nodes stayed ENABLED (the others' enabled figure is left out): "
+          f"{sum(r['still_enabled'] == 6 for r in cpu_now)} of {rounds} (baseline "
+          f"{sum(r['still_enabled'] == 6 for r in cpu_then)} of {rounds})")
+    (latency, faulted), (base_latency, base_faulted) = (measure(realtime_reply_latency, 100 if quick else 1000,
+                                                                commit=commit) for commit in (None, BASELINE))
+    print()
+    print_comparison("six nodes in real time, 200 Hz SETPOINT+SYNC from an in-process host: SYNC sent .. sixth "
+                     f"STATUS decoded, ms (reply deadline {STATUS_DEADLINE * 1e3:g} ms, SPEC.md)",
+                     [(name, _quantile(base_latency, q) * 1e3, _quantile(latency, q) * 1e3, ".2f")
+                      for name, q in (("median", 0.5), ("99 %", 0.99), ("max", 1.0))])
+    print(f"  nodes faulted: {faulted} (baseline {base_faulted})")
+    rows = []
     for count in ((1, 4) if quick else (1, 2, 4, 8)):
-        rate, overruns = realtime_sustained(count, 0.5 if quick else 2.0)
-        print(f"{count * 6:<24}{rate:>15.1%}{overruns:>10}")
+        (rate, overruns), (base_rate, base_overruns) = (measure(realtime_sustained, count, 0.5 if quick else 2.0,
+                                                                commit=commit) for commit in (None, BASELINE))
+        rows += [(f"{count * 6} nodes ({count} runtimes): achieved step rate, %", 100 * base_rate, 100 * rate, ".1f"),
+                 ("  overruns", base_overruns, overruns, ".0f")]
+    print()
+    print_comparison("real-time runtimes in one process, no bus traffic", rows)
+
+
+def _least_cpu(runs: list[dict[str, float]]) -> dict[str, float]:
+    """The least idle and enabled CPU of `realtime_cpu` runs, enabled only from runs whose
+    nodes stayed ENABLED (NaN if none did: a host stall ran their buffers dry)."""
+    enabled = [r["enabled"] for r in runs if r["still_enabled"] == len(NODES)]
+    return {"idle": min(r["idle"] for r in runs), "enabled": min(enabled, default=math.nan)}
+
+
+def _quantile(ordered: list[float], q: float) -> float:
+    return ordered[min(len(ordered) - 1, int(len(ordered) * q))]
