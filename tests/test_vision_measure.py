@@ -15,7 +15,7 @@ from host.kinematics import platform_points_in_base
 from host.sim.render import RenderOptions, StereoRenderer
 from host.vision.cameras import load_cameras
 from host.vision.meter import Limits, PoseMeter, VisionError
-from host.vision.pose_fit import fit_lsq, fit_paper
+from host.vision.pose_fit import PoseFitError, fit_lsq, fit_paper
 
 ROOT = Path(__file__).resolve().parents[1]
 GEOMETRY = load_geometry(ROOT / "examples" / "paper-rig.yaml")
@@ -77,6 +77,16 @@ def test_paper_method_equals_least_squares_on_noise_free_points(pose, geometry):
     np.testing.assert_allclose(paper, lsq, atol=1e-12)
     np.testing.assert_allclose(lsq, pose, atol=1e-12)
     assert lsq_residual < 1e-12 and paper_residual < 1e-12
+
+
+@pytest.mark.filterwarnings("ignore:invalid value")
+@pytest.mark.parametrize("bad", [np.inf, np.nan])
+def test_markers_that_are_not_finite_are_refused_not_hung_on(bad):
+    """LAPACK's SVD never returns on an infinity: the fit refuses such points first."""
+    points = platform_points_in_base(GEOMETRY, POSE, GEOMETRY.markers)
+    points[1, 2] = bad
+    with pytest.raises(PoseFitError, match="not finite"):
+        fit_lsq(GEOMETRY, np.arange(3), points)
 
 
 def test_bias_correction_removes_the_eccentricity_error():

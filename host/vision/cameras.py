@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -41,12 +42,12 @@ class Camera:
     def __post_init__(self) -> None:
         object.__setattr__(self, "rvec", cv2.Rodrigues(np.asarray(self.R, dtype=float))[0])
 
-    @property
+    @cached_property
     def centre(self) -> np.ndarray:
-        """The optical centre in the base frame (m)."""
-        return -self.R.T @ self.t
+        """The optical centre in the base frame (m; computed once, read-only)."""
+        return _read_only(-self.R.T @ self.t)
 
-    @property
+    @cached_property
     def focal(self) -> float:
         """Mean focal length (px)."""
         return 0.5 * (self.K[0, 0] + self.K[1, 1])
@@ -122,10 +123,14 @@ class StereoCameras:
         """F with u_right^T F u_left = 0 for undistorted pixel coordinates."""
         return np.linalg.inv(self.right.K).T @ self.essential_matrix() @ np.linalg.inv(self.left.K)
 
+    @cached_property
+    def _essential(self) -> np.ndarray:
+        return _read_only(self.essential_matrix())
+
     def epipolar_distances(self, left_normalised: np.ndarray, right_normalised: np.ndarray) -> np.ndarray:
         """(NL, NR) symmetric epipolar distances in pixels between every left and every right
         point, given in undistorted normalised coordinates (N, 2)."""
-        essential = self.essential_matrix()
+        essential = self._essential
         left_h = np.column_stack([left_normalised, np.ones(len(left_normalised))])
         right_h = np.column_stack([right_normalised, np.ones(len(right_normalised))])
         lines_right = left_h @ essential.T  # epipolar lines in the right view, (NL, 3)
@@ -139,8 +144,8 @@ class StereoCameras:
         """Matched normalised points (N, 2) in each view -> base-frame points (N, 3), by the
         midpoint of the common perpendicular of the two rays (unbiased for small noise)."""
         origins = (self.left.centre, self.right.centre)
-        d_left = np.column_stack([left_normalised, np.ones(len(left_normalised))]) @ self.left.R
-        d_right = np.column_stack([right_normalised, np.ones(len(right_normalised))]) @ self.right.R
+        d_left = left_normalised @ self.left.R[:2] + self.left.R[2]  # (x, y, 1) @ R
+        d_right = right_normalised @ self.right.R[:2] + self.right.R[2]
         w0 = origins[0] - origins[1]
         a = np.einsum("ij,ij->i", d_left, d_left)
         b = np.einsum("ij,ij->i", d_left, d_right)
@@ -159,6 +164,11 @@ class StereoCameras:
     def to_dict(self) -> dict:
         """The cameras-file schema (docs/files.md)."""
         return {"image_size": list(self.image_size), "cameras": [self.left.to_dict(), self.right.to_dict()]}
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array
 
 
 def _cross_matrix(v: np.ndarray) -> np.ndarray:

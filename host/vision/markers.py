@@ -110,9 +110,7 @@ def track(image: np.ndarray, predicted: np.ndarray, box: tuple[int, int, int, in
     if x1 - x0 < 3 or y1 - y0 < 3:
         return None
     window = image[y0:y1, x0:x1]
-    ring = np.concatenate([window[0], window[-1], window[1:-1, 0], window[1:-1, -1]])
-    border = float(np.partition(ring, len(ring) // 2)[len(ring) // 2])
-    peak = float(window.max())
+    border, peak = _border_level(window), float(window.max())
     if peak - border < 0.3 * contrast:
         return None
     return measure_window(image, (x0, y0, x1, y1), 0.5 * (border + peak), settings,
@@ -156,29 +154,42 @@ def measure_window(image: np.ndarray, box: tuple[int, int, int, int], level: flo
     wx0, wy0, wx1, wy1 = bx - m, by - m, bx + bw + m, by + bh + m
     if wx0 < 0 or wy0 < 0 or wx1 > x1 - x0 or wy1 > y1 - y0:
         return None
-    window = image[y0 + wy0:y0 + wy1, x0 + wx0:x0 + wx1].astype(np.float32)
-    ring = np.concatenate([window[0], window[-1], window[1:-1, 0], window[1:-1, -1]])
-    background = float(np.partition(ring, len(ring) // 2)[len(ring) // 2])
+    window = image[y0 + wy0:y0 + wy1, x0 + wx0:x0 + wx1]
+    background = _border_level(window)
     if count > 2:
         others = labels[wy0:wy1, wx0:wx1]
         others = ((others > 0) & (others != main)).astype(np.uint8)
         if others.any():
             spill = cv2.dilate(others, np.ones((2 * m + 1, 2 * m + 1), np.uint8))
+            window = window.copy()
             window[spill > 0] = background
     if settings.estimator == "ellipse":
         centre = _ellipse_centre(window, 0.5 * (background + float(np.max(window))))
     else:
-        centre = _centroid(window - background)
+        centre = _centroid(window, background)
     if centre is None:
         return None
     return Blob(centre + (x0 + wx0, y0 + wy0), float(area), (x0 + bx, y0 + by, x0 + bx + bw, y0 + by + bh))
 
 
-def _centroid(weights: np.ndarray) -> np.ndarray | None:
-    moments = cv2.moments(weights)
-    if moments["m00"] <= 0:
+def _border_level(window: np.ndarray) -> float:
+    """The median grey level of a window's outermost pixels (the upper one of an even count)."""
+    ring = np.concatenate([window[0], window[-1], window[1:-1, 0], window[1:-1, -1]])
+    middle = len(ring) // 2
+    ring.partition(middle)
+    return float(ring[middle])
+
+
+def _centroid(window: np.ndarray, background: float) -> np.ndarray | None:
+    """The intensity centroid of `window` - `background` (px, in the window), from the
+    moments of the uint8 window itself: sum(w - b) x = m10 - b n (width - 1) / 2, and so on."""
+    moments = cv2.moments(window)
+    height, width = window.shape
+    count = background * height * width
+    mass = moments["m00"] - count
+    if mass <= 0:
         return None
-    return np.array([moments["m10"] / moments["m00"], moments["m01"] / moments["m00"]])
+    return np.array([moments["m10"] - count * 0.5 * (width - 1), moments["m01"] - count * 0.5 * (height - 1)]) / mass
 
 
 _NEIGHBOURS = np.array([[1, 0], [-1, 0], [0, 1], [0, -1]])
@@ -187,9 +198,9 @@ _NEIGHBOURS = np.array([[1, 0], [-1, 0], [0, 1], [0, -1]])
 def _ellipse_centre(window: np.ndarray, level: float) -> np.ndarray | None:
     """Centre of the ellipse fitted (OpenCV, direct least squares) to the sub-pixel crossings
     of `level` between the blob's outer boundary pixels and their outside neighbours."""
-    d = window - level
-    height, width = d.shape
-    contours, _ = cv2.findContours((d > 0).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    height, width = window.shape
+    _, above = cv2.threshold(window, level, 1, cv2.THRESH_BINARY)
+    contours, _ = cv2.findContours(above, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
         return None
     boundary = np.tile(max(contours, key=len).reshape(-1, 2), (4, 1))
@@ -197,7 +208,8 @@ def _ellipse_centre(window: np.ndarray, level: float) -> np.ndarray | None:
     neighbour = boundary + step
     ok = (neighbour[:, 0] >= 0) & (neighbour[:, 0] < width) & (neighbour[:, 1] >= 0) & (neighbour[:, 1] < height)
     boundary, step, neighbour = boundary[ok], step[ok], neighbour[ok]
-    inner, outer = d[boundary[:, 1], boundary[:, 0]], d[neighbour[:, 1], neighbour[:, 0]]
+    inner = window[boundary[:, 1], boundary[:, 0]] - level
+    outer = window[neighbour[:, 1], neighbour[:, 0]] - level
     cross = outer <= 0
     fraction = inner[cross] / (inner[cross] - outer[cross])
     points = (boundary[cross] + step[cross] * fraction[:, None]).astype(np.float32)

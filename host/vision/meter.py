@@ -3,6 +3,7 @@ tracking state between pairs (the pipeline is described in docs/vision.md)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -72,16 +73,21 @@ class _Images:
 
 @dataclass(frozen=True)
 class _Track:
-    pose: np.ndarray  # last measured pose
-    velocity: np.ndarray  # pose change per frame (timestamp None) or per second
+    images: _Images  # the markers' images at the last measured pose
+    velocity: np.ndarray  # (2, 2, N, 2) change of (centres, offsets) per frame (timestamp None) or per second, px
     timestamp: float | None
     levels: list  # per view (threshold, marker contrast) grey levels
 
-    def predict(self, timestamp: float | None) -> np.ndarray:
-        """The pose expected at `timestamp` (or at the next frame), at constant velocity."""
-        if timestamp is None or self.timestamp is None:
-            return self.pose + self.velocity
-        return self.pose + self.velocity * (timestamp - self.timestamp)
+    def predict(self, timestamp: float | None) -> _Images:
+        """The markers' images expected at `timestamp` (or at the next frame), each moving at
+        constant velocity in the image, without projecting the outlines again. To second order
+        in the motion these are the images at the pose predicted at constant velocity: on the
+        benchmark's path (up to 3 mm and 3.5 mrad a frame) within 3e-3 px of them (2e-5 px in
+        the eccentricity offsets), where either is 0.04 px from where the markers then are."""
+        dt = 1.0 if timestamp is None or self.timestamp is None else timestamp - self.timestamp
+        (centres, offsets), images = self.velocity * dt, self.images
+        return _Images(images.centres + centres, images.outlines + centres[:, :, None], images.offsets + offsets,
+                       images.areas)
 
 
 class PoseMeter:
@@ -125,7 +131,7 @@ class PoseMeter:
         images = [self._grey(image, v) for v, image in enumerate((left, right))]
         if self._track is not None:
             track_state = self._track
-            predicted = self._images_at(track_state.predict(timestamp))
+            predicted = track_state.predict(timestamp)
             observed = self._tracked_points(images, predicted, track_state.levels)
             if np.count_nonzero(np.all(np.isfinite(observed), axis=(0, 2))) >= 3:
                 try:
@@ -193,13 +199,13 @@ class PoseMeter:
         n = len(self.geometry.markers)
         observed = np.full((2, n, 2), np.nan)
         centroids = predicted.centres + predicted.offsets
+        lows = np.floor(predicted.outlines.min(axis=2)).astype(int).tolist()
+        highs = (np.ceil(predicted.outlines.max(axis=2)).astype(int) + 1).tolist()
+        areas = predicted.areas.tolist()
         for v, image in enumerate(images):
-            outlines = predicted.outlines[v]
-            lows = np.floor(outlines.min(axis=1)).astype(int)
-            highs = np.ceil(outlines.max(axis=1)).astype(int) + 1
             for k in range(n):
-                box = (lows[k, 0], lows[k, 1], highs[k, 0], highs[k, 1])
-                blob = track(image, centroids[v, k], box, predicted.areas[v, k], levels[v][1], self._settings[v])
+                box = (*lows[v][k], *highs[v][k])
+                blob = track(image, centroids[v, k], box, areas[v][k], levels[v][1], self._settings[v])
                 if blob is not None:
                     observed[v, k] = blob.centre
         return observed
@@ -208,7 +214,9 @@ class PoseMeter:
         """Pose from the (2, N, 2) observed centroids, with the eccentricity correction
         starting from `offsets` (the predicted ones when tracking; None: those at home)."""
         tracked = offsets is not None
-        ids = np.flatnonzero(np.all(np.isfinite(observed), axis=(0, 2)))
+        found = np.all(np.isfinite(observed), axis=2)  # (2, N)
+        visible = np.all(found, axis=0)
+        ids = np.flatnonzero(visible)
         if len(ids) < 3:
             raise VisionError(f"only {len(ids)} marker(s) seen in both images, need 3")
         n = len(self.geometry.markers)
@@ -216,10 +224,10 @@ class PoseMeter:
             offsets = np.zeros((2, n, 2))
         elif offsets is None:
             offsets = self._home_offsets
+        seen = observed[:, ids]
         for _ in range(BIAS_ROUNDS):
-            corrected = observed - offsets
-            normalised = [camera.undistort(corrected[v, ids]) for v, camera in enumerate(self.cameras.views)]
-            points = self.cameras.triangulate(*normalised)
+            corrected = seen - offsets[:, ids]
+            points = self.cameras.triangulate(*(camera.undistort(c) for camera, c in zip(self.cameras.views, corrected)))
             try:
                 pose, residual = fit(self.method, self.geometry, ids, points)
             except PoseFitError as exc:
@@ -227,30 +235,29 @@ class PoseMeter:
             images = self._images_at(pose)
             if not self.bias_correction:
                 break
-            settled = np.max(np.abs(images.offsets - offsets)[:, ids]) < BIAS_SETTLED
+            settled = np.max(np.abs(images.offsets[:, ids] - offsets[:, ids])) < BIAS_SETTLED
             offsets = images.offsets
             if settled:
                 break
-        predicted = images.centres + (offsets if self.bias_correction else 0.0)
-        found = np.all(np.isfinite(observed), axis=2)
-        reprojection = float(np.sqrt(np.mean(np.sum((observed[found] - predicted[found]) ** 2, axis=1))))
+        errors = (observed - images.centres - offsets)[found]
+        reprojection = math.sqrt(float(np.einsum("ij,ij->", errors, errors)) / len(errors))
         self._check(pose, residual, reprojection)
         markers_base = np.full((n, 3), np.nan)
         markers_base[ids] = points
-        visible = np.zeros(n, bool)
-        visible[ids] = True
-        self._track = self._next_track(pose, timestamp, levels)
+        self._track = self._next_track(images, timestamp, levels)
         self.prior = pose
         return Measurement(pose, markers_base, residual, reprojection, timestamp, visible, tracked, observed)
 
-    def _next_track(self, pose: np.ndarray, timestamp, levels: list) -> _Track:
-        """The track after measuring `pose`, with the velocity from the previous pose."""
+    def _next_track(self, images: _Images, timestamp, levels: list) -> _Track:
+        """The track after measuring a pose where the markers' images are `images`, with the
+        velocity from the previous ones."""
         last = self._track
         if last is None:
-            return _Track(pose, np.zeros(6), timestamp, levels)
+            return _Track(images, np.zeros((2, *images.offsets.shape)), timestamp, levels)
+        change = np.stack([images.centres - last.images.centres, images.offsets - last.images.offsets])
         if timestamp is not None and last.timestamp is not None and timestamp > last.timestamp:
-            return _Track(pose, (pose - last.pose) / (timestamp - last.timestamp), timestamp, levels)
-        return _Track(pose, pose - last.pose, None, levels)
+            return _Track(images, change / (timestamp - last.timestamp), timestamp, levels)
+        return _Track(images, change, None, levels)
 
     def _images_at(self, pose) -> _Images:
         """The markers' images (centres, outlines, eccentricity offsets, areas) at a pose."""
@@ -262,13 +269,13 @@ class PoseMeter:
         return _Images(centres, outlines, offsets, np.abs(areas))
 
     def _check(self, pose: np.ndarray, residual: float, reprojection: float) -> None:
-        limits = self.limits
-        if not np.all(np.isfinite(pose)):
+        limits, values = self.limits, pose.tolist()
+        if not math.isfinite(sum(values)):
             raise VisionError("implausible measurement: the pose is not finite")
         if residual > limits.max_residual:
             raise VisionError(f"implausible measurement: rigid-fit residual {residual * 1e3:.2f} mm > {limits.max_residual * 1e3:.2f} mm")
         if reprojection > limits.max_reprojection:
             raise VisionError(f"implausible measurement: reprojection error {reprojection:.2f} px > {limits.max_reprojection:.2f} px")
-        if np.max(np.abs(pose[:3])) > limits.max_translation or np.max(np.abs(pose[3:])) > limits.max_angle:
+        if max(map(abs, values[:3])) > limits.max_translation or max(map(abs, values[3:])) > limits.max_angle:
             raise VisionError("implausible measurement: the pose is far outside the workspace "
                               f"(|x|, |y|, |z| <= {limits.max_translation} m, angles <= {limits.max_angle} rad)")

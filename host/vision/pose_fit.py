@@ -8,8 +8,10 @@ distance (m) between the measured markers and the layout placed at that pose.
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
+from scipy.linalg.lapack import dgesdd
 
 from common.errors import JobError
 from host.geometry import Geometry
@@ -23,18 +25,26 @@ class PoseFitError(JobError):
 
 
 def rigid_transform(model: np.ndarray, measured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(R, t) minimising sum |R model_i + t - measured_i|^2 with det R = +1 (Kabsch/Horn)."""
-    model_mean, measured_mean = model.mean(axis=0), measured.mean(axis=0)
+    """(R, t) minimising sum |R model_i + t - measured_i|^2 with det R = +1 (Kabsch/Horn).
+    PoseFitError for points that are not finite (LAPACK's SVD never returns on an infinity).
+    The SVD is LAPACK's, called directly: numpy's wrapper costs three times as much for 3x3."""
+    model_mean, measured_mean = model.sum(axis=0) / len(model), measured.sum(axis=0) / len(measured)
     covariance = (measured - measured_mean).T @ (model - model_mean)
-    u, _, vt = np.linalg.svd(covariance)
-    d = np.sign(np.linalg.det(u @ vt)) or 1.0
-    rot = u @ np.diag([1.0, 1.0, d]) @ vt
+    if not math.isfinite(covariance.sum()):
+        raise PoseFitError("the measured marker positions are not finite")
+    u, _, vt, info = dgesdd(covariance)
+    if info != 0:
+        raise PoseFitError(f"the markers' singular value decomposition failed (LAPACK info {info})")
+    rot = u @ vt
+    if np.linalg.det(rot) < 0.0:
+        rot = (u * (1.0, 1.0, -1.0)) @ vt
     return rot, measured_mean - rot @ model_mean
 
 
 def fit_residual(rot: np.ndarray, translation: np.ndarray, model: np.ndarray, measured: np.ndarray) -> float:
     """RMS distance (m) between measured points and the model placed by (R, t)."""
-    return float(np.sqrt(np.mean(np.sum((model @ rot.T + translation - measured) ** 2, axis=1))))
+    error = model @ rot.T + (translation - measured)
+    return math.sqrt(float(np.einsum("ij,ij->", error, error)) / len(error))
 
 
 def pose_from_transform(rot: np.ndarray, translation: np.ndarray, home_height: float) -> np.ndarray:

@@ -68,8 +68,10 @@ def identify(layout: np.ndarray, pairs: np.ndarray, points: np.ndarray, prior: n
     None when no assignment is within `tolerance`; MarkerAmbiguity when the prior is missing,
     or is not at least twice as near one naming as the next."""
     n = len(layout)
-    layout_distances = np.linalg.norm(layout[:, None] - layout[None, :], axis=2)
-    point_distances = np.linalg.norm(points[:, None] - points[None, :], axis=2)
+    # plain lists: the search below reads them element by element
+    layout_distances = np.linalg.norm(layout[:, None] - layout[None, :], axis=2).tolist()
+    point_distances = np.linalg.norm(points[:, None] - points[None, :], axis=2).tolist()
+    lefts, rights = pairs[:, 0].tolist(), pairs[:, 1].tolist()
     allowed_missing = n - 3
     found: list[tuple[int, float, float, tuple[int, ...]]] = []  # (missing, cost, worst, chosen)
     chosen: list[int] = []
@@ -79,9 +81,9 @@ def identify(layout: np.ndarray, pairs: np.ndarray, points: np.ndarray, prior: n
             found.append((missing, cost, worst, tuple(chosen)))
             return
         for c in range(len(points)):
-            if any(c == d or pairs[c, 0] == pairs[d, 0] or pairs[c, 1] == pairs[d, 1] for d in chosen if d >= 0):
+            if any(c == d or lefts[c] == lefts[d] or rights[c] == rights[d] for d in chosen if d >= 0):
                 continue
-            errors = [abs(point_distances[c, d] - layout_distances[k, j]) for j, d in enumerate(chosen) if d >= 0]
+            errors = [abs(point_distances[c][d] - layout_distances[k][j]) for j, d in enumerate(chosen) if d >= 0]
             if errors and max(errors) > tolerance:
                 continue
             chosen.append(c)
