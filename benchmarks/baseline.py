@@ -4,8 +4,8 @@ judged against, under the same load from other jobs.
 `side_by_side(function, *args)` runs a module-level measurement function of `benchmarks/` (its
 arguments and result JSON) in a subprocess on this checkout and in one on the code of
 `BASELINE` (a git worktree of that commit, made once in the temporary directory), alternately.
-Both run this checkout's measurement code; only the code it measures (every other package)
-comes from the commit, and the subprocess checks that it did. `print_comparison` prints the
+Both run this checkout's measurement code (benchmarks/ and harness/); only the code it
+measures (every other package) comes from the commit, and the subprocess checks that it did. `print_comparison` prints the
 figures beside each other with their ratio.
 """
 
@@ -34,12 +34,13 @@ _RUNNER = """
 import importlib, importlib.util, json, sys
 from pathlib import Path
 tree, bench, module, function, args = sys.argv[1:]
-spec = importlib.util.spec_from_file_location("benchmarks", Path(bench) / "__init__.py",
-                                              submodule_search_locations=[bench])
-sys.modules["benchmarks"] = package = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(package)
+for name in ("benchmarks", "harness"):  # the measuring code, from this checkout
+    folder = Path(bench).parent / name
+    spec = importlib.util.spec_from_file_location(name, folder / "__init__.py", submodule_search_locations=[str(folder)])
+    sys.modules[name] = package = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(package)
 result = getattr(importlib.import_module(module), function)(*json.loads(args))
-packages = {p.name for p in Path(tree).iterdir() if (p / "__init__.py").is_file()} - {"benchmarks"}
+packages = {p.name for p in Path(tree).iterdir() if (p / "__init__.py").is_file()} - {"benchmarks", "harness"}
 stray = sorted(name for name, m in list(sys.modules.items()) if name.split(".")[0] in packages
                and getattr(m, "__file__", None) and not Path(m.__file__).resolve().is_relative_to(Path(tree).resolve()))
 if stray:

@@ -1,12 +1,10 @@
-"""Valid frames of stewart.dbc for the protocol tests (hypothesis, from the test extra): every
-(kind, node) of the DBC with each signal within its declared range on its raw grid, as the
-codec takes them, and the conversion of a signal between the codec's value and the wire's
-number (the STATUS fault: a Fault in Python, a 4-bit code on the wire).
+"""The frames of stewart.dbc for the protocol tests and benchmarks: every (kind, node) of the
+DBC, each signal at the ends of its declared range, and the conversion of a signal between
+the codec's value and the wire's number (the STATUS fault: a Fault in Python, a 4-bit code
+on the wire). Needs nothing from the test extra; harness.strategies draws random frames.
 """
 
 from __future__ import annotations
-
-from hypothesis import strategies as st
 
 from protocol import default_codec
 from protocol.codec import CRC_SIGNAL
@@ -29,32 +27,11 @@ def to_wire(kind: str, name: str, value) -> float:
     return float(fault_code(value) if (kind, name) == ("status", "fault") else value)
 
 
-def _specs(kind: str, node: int | None):
+def specs(kind: str, node: int | None):
     """The codec's signal specs of (kind, node) without the CRC (which the codec sets)."""
     return [s for s in CODEC._spec(kind, node).signals if s.dbc != CRC_SIGNAL]
 
 
-def _value(spec) -> st.SearchStrategy:
-    """One signal's wire number within its declared range (raw grid for integer signals)."""
-    if spec.is_float:
-        return st.floats(spec.minimum, spec.maximum, width=32)
-    return st.integers(int(spec.raw_min), int(spec.raw_max)).map(
-        lambda raw: spec.to_raw_scale.raw_to_scaled(raw, decode_choices=False))
-
-
-def signals_of(kind: str, node: int | None) -> st.SearchStrategy:
-    """The signals of a valid frame of (kind, node), by snake_case name, as the codec takes them."""
-    return st.fixed_dictionaries({s.name: _value(s).map(lambda v, n=s.name: to_codec(kind, n, v))
-                                  for s in _specs(kind, node)})
-
-
 def extreme_signals(kind: str, node: int | None, high: bool) -> dict:
     """Every signal of (kind, node) at the top (`high`) or bottom of its declared range."""
-    return {s.name: to_codec(kind, s.name, s.maximum if high else s.minimum) for s in _specs(kind, node)}
-
-
-@st.composite
-def frames(draw, kinds=KINDS):
-    """(kind, node, signals) of a valid frame of one of `kinds`."""
-    kind, node = draw(st.sampled_from([a for a in ADDRESSES if a[0] in kinds]))
-    return kind, node, draw(signals_of(kind, node))
+    return {s.name: to_codec(kind, s.name, s.maximum if high else s.minimum) for s in specs(kind, node)}

@@ -14,7 +14,8 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from harness.signals import ADDRESSES, extreme_signals, signals_of, to_wire
+from harness.signals import ADDRESSES, extreme_signals, to_wire
+from harness.strategies import signals_of
 from protocol import E2EReceiver, Frame, default_codec
 from protocol.codec import snake
 

@@ -9,7 +9,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from harness.signals import ADDRESSES, KINDS, PROTECTED, extreme_signals, frames
+from harness.signals import ADDRESSES, KINDS, PROTECTED, extreme_signals
+from harness.strategies import frames
 from protocol import (
     Codec,
     Command,

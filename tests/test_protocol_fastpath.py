@@ -10,7 +10,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from harness.signals import ADDRESSES, KINDS, frames, signals_of, to_wire
+from harness.signals import ADDRESSES, KINDS, to_wire
+from harness.strategies import frames, signals_of
 from protocol import ProtocolError, default_codec
 from protocol.crc import e2e_crc
 

@@ -13,7 +13,14 @@ from host.kinematics import extensions_batch
 from host.packaged import paper_cameras, paper_rig
 from host.sim.cameras import SimulatedCameras
 from host.sim.rig import PoseFromExtensions
-from host.sim.world import CameraBehaviour, LegWarming, Lighting, Truth, load_world, truth_of
+from host.sim.world import (
+    CameraBehaviour,
+    LegWarming,
+    Lighting,
+    Truth,
+    load_world,
+    truth_of,
+)
 from host.vision.cameras import load_cameras
 from host.vision.feed import LockstepVision
 from host.vision.meter import PoseMeter
