@@ -6,6 +6,7 @@ from __future__ import annotations
 import ast
 import re
 import subprocess
+import sys
 
 import pytest
 
@@ -122,3 +123,24 @@ def test_no_file_cites_what_the_repository_does_not_contain():
                 if not (REPO / cited).exists() and not any(ch in cited for ch in "*<"):
                     missing.append(f"{path.relative_to(REPO)}: cites {cited}")
     assert missing == []
+
+
+#: Imported here with pytest and hypothesis hidden, as in the main job's venv (`pip install -e .`).
+_WITHOUT_TEST_EXTRAS = """
+import importlib, pkgutil, sys
+class Hide:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("pytest", "_pytest", "hypothesis"):
+            raise ModuleNotFoundError(f"No module named {name!r}")
+sys.meta_path.insert(0, Hide())
+import benchmarks
+for m in pkgutil.iter_modules(benchmarks.__path__):
+    importlib.import_module("benchmarks." + m.name)
+"""
+
+
+def test_the_benchmarks_load_without_the_test_extras():
+    """`python -m benchmarks` runs in the main job's venv: no benchmark takes pytest or
+    hypothesis in at import (the rows that need them import them inside and say so)."""
+    done = subprocess.run([sys.executable, "-c", _WITHOUT_TEST_EXTRAS], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr.strip().splitlines()[-1:]
