@@ -56,6 +56,7 @@ BAD_WORLDS = [
     (_yaml(cameras={"skew": -0.001}), "cameras.skew: must be in [0"),
     (_yaml(cameras={"drop": 1.0}), "cameras.drop: must be a share in [0, 1)"),
     (_yaml(cameras={"jitter": 0.01}), "cameras.jitter: must be <= a frame period / 8"),
+    (_yaml(cameras={"stamp_each_view": "yes"}), "cameras.stamp_each_view: expected true or false"),
     (_yaml(cameras={"mount_drift": [1e-8]}), "cameras.mount_drift: expected shape 2"),
     (_yaml(cameras={"mount_drift": [-1e-8, 0.0]}), "cameras.mount_drift: expected two rates in [0, 1e-3] rad/s"),
     (_yaml(cameras={"lighting": {"amplitude": 1.5}}), "cameras.lighting.amplitude: must be in [0, 1)"),

@@ -59,6 +59,26 @@ def test_tracking_follows_a_moving_platform():
     assert not meter.measure(*RENDERER.render(end)).tracked
 
 
+@pytest.mark.parametrize("stamped", [False, True])
+def test_trigger_skew_is_compensated_when_the_right_image_has_its_own_timestamp(stamped):
+    """The right camera exposes 5 ms after the left while the platform moves at 60 mm/s and
+    0.1 rad/s: with the right image's own timestamp the meter moves its markers back to the
+    left's instant at the tracked velocity (from the third pair on: the track needs two poses);
+    with one timestamp per pair the rays meet where the platform never was (0.2 mm off)."""
+    meter = PoseMeter(GEOMETRY, CAMERAS)
+    velocity, skew = np.array([0.05, -0.03, 0.01, 0.0, 0.02, 0.1]), 0.005
+    errors = []
+    for t in np.arange(8) * 0.02:
+        left, right = (RENDERER.render_view(view, [velocity * (t + view * skew)]) for view in range(2))
+        result = meter.measure(left, right, timestamp=t, right_timestamp=t + skew if stamped else None)
+        errors.append(_errors(result.pose, velocity * t))
+    translation, rotation = np.array(errors[-3:]).T
+    if stamped:
+        assert translation.max() < 5e-5 and rotation.max() < 2e-4
+    else:
+        assert translation.min() > 1.2e-4
+
+
 def test_a_jump_beyond_the_track_falls_back_to_full_frame():
     meter = PoseMeter(GEOMETRY, CAMERAS)
     meter.measure(*RENDERER.render(-LIMITS))

@@ -6,11 +6,12 @@ host.vision.sources.
 
 Timing (s on the source's clock): exposure k is centred on k / rate, the right camera's
 `skew` after the left's; the pair is delivered `latency` after the middle of the left
-exposure, stamped with that middle plus Gaussian jitter, or lost (a share `drop`). The true
-pose is sampled each time the source is polled (every SYNC in lockstep, every few ms while
-`read()` waits in real time) and interpolated at any instant of an exposure; a moving platform
-is rendered at several instants across the exposure and averaged (motion blur), as many as
-its markers' images need to move at most BLUR_STEP px between two, so a still one costs one
+exposure, stamped with that middle plus Gaussian jitter (with `stamp_each_view`, the right
+image with its own middle plus the same error), or lost (a share `drop`). The true pose is
+sampled each time the source is polled (every SYNC in lockstep, every few ms while `read()`
+waits in real time) and interpolated at any instant of an exposure; a moving platform is
+rendered at several instants across the exposure and averaged (motion blur), as many as its
+markers' images need to move at most BLUR_STEP px between two, so a still one costs one
 render. Each camera turns about its optical centre at its mount drift; the lighting changes
 the exposure gain slowly.
 """
@@ -175,7 +176,8 @@ class SimulatedCameras(ClosingSource):
         images = [self.renderer.render_view(view, self._exposure_poses(k, view, camera), camera, gain)
                   for view, camera in enumerate(self.cameras_at(middle))]
         self._history.forget_before(self.exposure_middle(k + 1) - b.exposure / 2)
-        return StereoFrame(middle + jitter, images[0], images[1])
+        right = self.exposure_middle(k, 1) + jitter if b.stamp_each_view else None
+        return StereoFrame(middle + jitter, images[0], images[1], right)
 
     def cameras_at(self, t: float):
         """(left, right) where the cameras really are at clock time t (s): each turned by its

@@ -32,7 +32,8 @@ SECTIONS = {
     "description": None,
     "truth": ("geometry", "manufacturing_error", "cameras"),
     "host": ("cameras",),
-    "cameras": ("rate", "exposure", "latency", "skew", "jitter", "drop", "mount_drift", "noise", "blur", "lighting"),
+    "cameras": ("rate", "exposure", "latency", "skew", "stamp_each_view", "jitter", "drop", "mount_drift", "noise", "blur",
+                "lighting"),
     "legs": ("expansion", "warming"),
     "since_calibration": None,
 }
@@ -60,13 +61,15 @@ class CameraBehaviour:
     """How the simulated cameras really behave. Exposures are centred on k / rate (s on the
     rig's clock); the right camera's is `skew` later than the left's; a pair is delivered
     `latency` after the middle of the left exposure and stamped with that middle plus a
-    Gaussian error of `jitter`; a share `drop` of the pairs never arrives; each camera's mount
+    Gaussian error of `jitter` (with `stamp_each_view`, the right image also with its own
+    middle, so the host can compensate the skew); a share `drop` of the pairs never arrives; each camera's mount
     turns at `mount_drift` (rad/s, about an axis of its own)."""
 
     rate: float = 50.0  # Hz
     exposure: float = 0.0  # s, 0: instantaneous
     latency: float = 0.0  # s, middle of the left exposure -> the pair's delivery
     skew: float = 0.0  # s, right exposure after the left
+    stamp_each_view: bool = True  # False: one timestamp per pair (the left's)
     jitter: float = 0.0  # s, standard deviation of the timestamp error
     drop: float = 0.0  # share of the pairs lost, [0, 1)
     mount_drift: tuple[float, float] = (0.0, 0.0)  # rad/s, left and right
@@ -233,7 +236,10 @@ def _behaviour(data: dict, source: str) -> CameraBehaviour:
         raise InputError(f"{source}: cameras.lighting.amplitude: must be in [0, 1), got {light.amplitude:g}")
     if not light.period > 0:
         raise InputError(f"{source}: cameras.lighting.period: must be > 0 s, got {light.period:g}")
-    behaviour = CameraBehaviour(**values, mount_drift=(float(drift[0]), float(drift[1])), lighting=light)
+    stamp = data.get("stamp_each_view", default.stamp_each_view)
+    if not isinstance(stamp, bool):
+        raise InputError(f"{source}: cameras.stamp_each_view: expected true or false, got {stamp!r}")
+    behaviour = CameraBehaviour(**values, stamp_each_view=stamp, mount_drift=(float(drift[0]), float(drift[1])), lighting=light)
     problem = behaviour.problem()
     if problem is not None:
         raise InputError(f"{source}: cameras.{problem[0]}: {problem[1]}")

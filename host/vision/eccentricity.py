@@ -1,4 +1,5 @@
-"""The markers as 3D circles and their images: outlines, and the eccentricity bias.
+"""The markers as 3D circles and their images: outlines, the eccentricity bias, and how far
+the images move over a short time (what a trigger skew between the two views costs).
 
 A circular marker of radius r on the platform projects to an ellipse (bent by lens
 distortion) whose centroid is not the image of the circle's centre: the perspective or
@@ -15,7 +16,7 @@ from functools import lru_cache
 import numpy as np
 
 from host.geometry import Geometry
-from host.kinematics import pose_to_transform
+from host.kinematics import platform_points_in_base, pose_to_transform
 from host.vision.cameras import Camera
 
 #: Vertices of a projected marker outline; the centroid error of the inscribed polygon is
@@ -84,3 +85,12 @@ def bias_offsets(camera: Camera, centres: np.ndarray, outlines: np.ndarray) -> t
     centre_px, outline_px = projected_markers(camera, centres, outlines)
     centroids, areas = polygon_centroids(outline_px)
     return centroids - centre_px, centre_px, outline_px, np.abs(areas)
+
+
+def image_motion(camera: Camera, geometry: Geometry, pose, velocity, dt: float) -> np.ndarray:
+    """(N, 2) px: how far the markers' centre images move in `camera` in `dt` (s) from `pose`
+    at `velocity` (pose per second: m/s, rad/s)."""
+    pose, markers = np.asarray(pose, float), geometry.markers
+    later = pose + np.asarray(velocity, float) * dt
+    return (camera.project(platform_points_in_base(geometry, later, markers))
+            - camera.project(platform_points_in_base(geometry, pose, markers)))

@@ -92,7 +92,7 @@ class LockstepVision:
         for frame in frames:
             try:
                 frame = self.source.check(frame)
-                found.append(self.meter.measure(frame.left, frame.right, frame.timestamp))
+                found.append(self.meter.measure(frame.left, frame.right, frame.timestamp, frame.right_timestamp))
             except JobError as exc:
                 self._failed(exc)
         return found
@@ -125,7 +125,7 @@ class ThreadedVision:
         while not self._stop.is_set():
             try:
                 frame = self.source.read()
-                self._results.put(self.meter.measure(frame.left, frame.right, frame.timestamp))
+                self._results.put(self.meter.measure(frame.left, frame.right, frame.timestamp, frame.right_timestamp))
             except EndOfFrames as exc:
                 self.failures += 1
                 self.last_failure = str(exc)
@@ -247,7 +247,7 @@ def _vision_process(camera, geometry_path, cameras_path, camera_rate, true_camer
         while not stop.is_set():
             try:
                 frame = source.read()
-                measurement = meter.measure(frame.left, frame.right, frame.timestamp)
+                measurement = meter.measure(frame.left, frame.right, frame.timestamp, frame.right_timestamp)
                 results.put(("pose", (measurement.timestamp, measurement.pose.tolist(), measurement.image_points.tolist())))
             except EndOfFrames as exc:
                 results.put(("failure", str(exc)))

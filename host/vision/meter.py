@@ -11,7 +11,7 @@ from common.errors import JobError
 from host.geometry import Geometry
 from host.kinematics import pose_to_transform
 from host.vision.cameras import StereoCameras
-from host.vision.eccentricity import bias_offsets, marker_outlines
+from host.vision.eccentricity import bias_offsets, image_motion, marker_outlines
 from host.vision.markers import (
     ESTIMATORS,
     MIN_CONTRAST,
@@ -56,7 +56,7 @@ class Measurement:
     timestamp: float | None
     visible: np.ndarray = field(repr=False)  # (N,) bool: measured in both views
     tracked: bool = False  # True: found by ROI tracking; False: full-frame detection
-    image_points: np.ndarray = field(default=None, repr=False)  # (2, N, 2) measured centroids px, NaN if not found
+    image_points: np.ndarray = field(default=None, repr=False)  # (2, N, 2) measured centroids px (the right's moved to the left's instant), NaN if not found
 
 
 @dataclass(frozen=True)
@@ -117,25 +117,41 @@ class PoseMeter:
         """Forget the track: the next measurement searches the whole frames."""
         self._track = None
 
-    def measure(self, left: np.ndarray, right: np.ndarray, timestamp: float | None = None) -> Measurement:
-        """The pose seen in this stereo pair (raises VisionError when there is none to trust)."""
+    def measure(self, left: np.ndarray, right: np.ndarray, timestamp: float | None = None,
+                right_timestamp: float | None = None) -> Measurement:
+        """The pose seen in this stereo pair at `timestamp` (s, the left exposure) (raises
+        VisionError when there is none to trust). When the right image carries its own
+        exposure instant, its markers are moved back to the left's at the tracked velocity."""
         images = [self._grey(image, v) for v, image in enumerate((left, right))]
+        motion = self._skew_motion(timestamp, right_timestamp)
         if self._track is not None:
             track_state = self._track
             predicted = self._images_at(track_state.predict(timestamp))
             observed = self._tracked_points(images, predicted, track_state.levels)
             if np.count_nonzero(np.all(np.isfinite(observed), axis=(0, 2))) >= 3:
                 try:
-                    return self._solve(observed, track_state.levels, timestamp, predicted.offsets)
+                    return self._solve(observed - motion, track_state.levels, timestamp, predicted.offsets)
                 except VisionError:
                     pass
         try:
-            return self._full_frame(images, timestamp)
+            return self._full_frame(images, timestamp, motion)
         except VisionError:
             self._track = None
             raise
 
-    def _full_frame(self, images: list, timestamp) -> Measurement:
+    def _skew_motion(self, timestamp, right_timestamp) -> np.ndarray:
+        """(2, N, 2) px: how far each view's markers moved after the left exposure (the right
+        one's trigger skew at the tracked velocity); zero without both timestamps or a track
+        with a velocity per second."""
+        motion = np.zeros((2, len(self.geometry.markers), 2))
+        track_state = self._track
+        if timestamp is None or right_timestamp is None or track_state is None or track_state.timestamp is None:
+            return motion
+        motion[1] = image_motion(self.cameras.views[1], self.geometry, track_state.predict(timestamp),
+                                 track_state.velocity, right_timestamp - timestamp)
+        return motion
+
+    def _full_frame(self, images: list, timestamp, motion: np.ndarray) -> Measurement:
         levels = []
         reduced = [reduce(image, self._settings[v].scale) for v, image in enumerate(images)]
         for v, small in enumerate(reduced):
@@ -144,7 +160,7 @@ class PoseMeter:
                 raise VisionError(f"{VIEW_NAMES[v]} image: blank (no contrast: grey levels {low:.0f} to {high:.0f})")
             levels.append((level, high - low))
         observed = self._detected_points(images, levels, reduced)
-        return self._solve(observed, levels, timestamp, None)
+        return self._solve(observed - motion, levels, timestamp, None)
 
     def _grey(self, image, view: int) -> np.ndarray:
         name = VIEW_NAMES[view]

@@ -35,11 +35,13 @@ from host.vision.markers import to_grey
 
 @dataclass(frozen=True)
 class StereoFrame:
-    """One stereo pair: timestamp (s), left and right uint8 grey images."""
+    """One stereo pair: timestamp (s, the left exposure), left and right uint8 grey images, and
+    the right image's own exposure instant (s) when the source knows it (None: the same)."""
 
     timestamp: float
     left: np.ndarray
     right: np.ndarray
+    right_timestamp: float | None = None
 
 
 class EndOfFrames(JobError):
