@@ -26,7 +26,7 @@ import numpy as np
 from common.errors import JobError, StewartError
 from host.geometry import Geometry
 from host.kinematics import extensions, jacobian
-from host.loop.correction import CorrectorSettings, PoseCorrector, pose_error
+from host.loop.correction import CorrectorSettings, PoseCorrector, apply_correction, pose_error
 from host.loop.link import CONTROL_PERIOD, LinkManager
 from protocol.enums import name_of
 
@@ -272,7 +272,11 @@ class ClosedLoop:
             result.last_measured = measurement.pose
             if self.settings.closed_loop:
                 effect = self.history.at(measurement.timestamp)
-                if effect is None or not self.corrector.update(effect[0], measurement.pose, effect[3]):
+                if effect is None:
+                    continue
+                commanded = (effect[0] if self.settings.corrector.delay_aware
+                             else apply_correction(effect[3], self.corrector.applied))
+                if not self.corrector.update(commanded, measurement.pose, effect[3]):
                     continue
             newest = measurement.pose
         return newest

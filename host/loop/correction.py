@@ -53,7 +53,10 @@ class CorrectorSettings:
     units). The largest correction the loop may apply (m, rad); outliers: estimates further
     than `outlier_translation`/`outlier_rotation` from the model's prediction are rejected. The
     correction actually applied follows the model at `max_rate_*` (m/s, rad/s), so a vision
-    update never makes a leg jump between two setpoints."""
+    update never makes a leg jump between two setpoints. `delay_aware` False sets each
+    measurement against the correction applied now instead of the one in effect at its
+    exposure: the plain integral of the error, which a delay destabilises (kept to measure
+    that: benchmarks/bench_world.py, docs/world.md)."""
 
     gain: float = 0.02
     model: str = "affine"
@@ -64,6 +67,7 @@ class CorrectorSettings:
     outlier_rotation: float = 0.02
     max_rate_translation: float = 0.020  # m/s: how fast the applied correction may change
     max_rate_rotation: float = 0.020  # rad/s
+    delay_aware: bool = True
 
 
 MODELS = ("affine", "constant")

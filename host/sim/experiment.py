@@ -57,6 +57,7 @@ class ExperimentResult:
     simulated_time: float  # s, both runs
     measurements: dict  # run label -> vision measurements taken
     vision_failures: dict
+    true_errors: dict  # run label -> (samples, 6) desired - true pose every control period (m, rad)
 
 
 def run_experiment(nominal: Geometry, truth: Truth, cameras: StereoCameras, run_directory: Path,
@@ -115,4 +116,4 @@ def run_experiment(nominal: Geometry, truth: Truth, cameras: StereoCameras, run_
         "host_cameras": cameras.source, "camera_rate_hz": behaviour.rate, "vision_latency_s": behaviour.latency,
         "corrector_gain": settings.corrector.gain, **settings.labels,
     })
-    return ExperimentResult(table, run_directory, wall, simulated, measurements, failures)
+    return ExperimentResult(table, run_directory, wall, simulated, measurements, failures, errors)
