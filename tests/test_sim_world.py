@@ -169,3 +169,14 @@ def test_true_cameras_are_refused_for_real_cameras(tmp_path, capsys):
     err = capsys.readouterr().err
     assert status == 2 and err.count("\n") == 1
     assert "--true-cameras: only for simulated cameras (sim:...)" in err
+
+
+def test_run_takes_the_cameras_file_from_a_sim_world_and_needs_one_otherwise(tmp_path, capsys):
+    """`run --camera sim:lab` measures with the lab's board-calibrated cameras by default (the
+    command gets past every file to the next check); any other camera needs --cameras."""
+    status = stewart_host(["run", "--geometry", str(paper_rig()), "--camera", "sim:lab", "--pose", "0,0,0,0,0,0",
+                           "--hold", "-1"])
+    assert status == 2 and "--hold: must be >= 0 s" in capsys.readouterr().err
+    status = stewart_host(["run", "--geometry", str(paper_rig()), "--camera", f"files:{tmp_path}", "--pose", "0,0,0,0,0,0"])
+    err = capsys.readouterr().err
+    assert status == 2 and err.count("\n") == 1 and "--cameras: required" in err

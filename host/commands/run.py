@@ -16,6 +16,7 @@ from protocol.frames import SYNC_RATE
 
 NAME = "run"
 DEFAULT_HOLD = 2.0  # s at the target pose
+DEFAULT_CAMERA_RATE = 50.0  # Hz
 
 
 def register(sub) -> None:
@@ -34,7 +35,8 @@ def register(sub) -> None:
     parser.add_argument("--interface", metavar="I", help="python-can interface: socketcan (default on Linux), pcan, "
                         "kvaser, vector, slcan, gs_usb, remote, virtual, ... (default: python-can's config / CAN_INTERFACE)")
     parser.add_argument("--geometry", required=True, metavar="G", help="geometry the host plans with (nominal or calibrated)")
-    parser.add_argument("--cameras", required=True, metavar="C", help="stereo cameras file (stewart-calib stereo/register)")
+    parser.add_argument("--cameras", metavar="C", help="stereo cameras file (stewart-calib stereo/register); required "
+                        "but with --camera sim:WORLD, where it defaults to the world's board-calibrated one")
     parser.add_argument("--camera", required=True, metavar="SRC", help=camera_kinds_help())
     target = parser.add_mutually_exclusive_group(required=True)
     target.add_argument("--pose", metavar="x,y,z,alpha,beta,theta", help="target pose relative to home (m, rad)")
@@ -42,9 +44,9 @@ def register(sub) -> None:
     parser.add_argument("--hold", type=float, default=DEFAULT_HOLD, metavar="S",
                         help=f"with --pose: seconds to hold it, correcting (default {DEFAULT_HOLD:g})")
     parser.add_argument("--open-loop", action="store_true", help="no vision correction (the cameras still measure)")
-    parser.add_argument("--camera-rate", type=float, default=50.0, metavar="HZ",
-                        help="rate of simulated cameras (sim:T) and of lockstep vision (default 50); the vision "
-                        "timeout is three frame periods, at least 0.5 s")
+    parser.add_argument("--camera-rate", type=float, metavar="HZ",
+                        help=f"rate of simulated cameras (sim:...) and of lockstep vision (default: a sim:WORLD's own, "
+                        f"else {DEFAULT_CAMERA_RATE:g}); the vision timeout is three frame periods plus the latency, at least 0.5 s")
     parser.add_argument("--true-cameras", metavar="TC",
                         help="with simulated cameras (sim:...): where they really are, a cameras file (default: "
                         "a world's own, else --cameras)")
@@ -69,6 +71,7 @@ def handle(args) -> int:
     from host.kinematics import forward_kinematics
     from host.loop.closed_loop import ClosedLoop, LoopSettings, StopRequested, vision_timeout
     from host.loop.session import RigSession, RigTarget
+    from host.sim.world import is_world, load_world
     from host.telemetry.canlog import open_can_log
     from host.telemetry.csvlog import TelemetryCsv
     from host.telemetry.plots import plot_run_directory
@@ -82,20 +85,26 @@ def handle(args) -> int:
     from protocol.enums import describe_faults
 
     geometry = load_geometry(args.geometry)
-    cameras = load_cameras(args.cameras)
+    camera = parse_camera_spec(args.camera)  # a bad spec or true-geometry file is found before the bus opens
+    world = load_world(camera.argument) if camera.kind == "sim" and is_world(camera.argument) else None
+    cameras_path = args.cameras or (str(world.host_cameras) if world is not None else None)
+    if cameras_path is None:
+        raise InputError("--cameras: required (only --camera sim:WORLD has a default, the world's cameras file)")
+    cameras = load_cameras(cameras_path)
+    rate = args.camera_rate if args.camera_rate is not None else (world.cameras.rate if world else DEFAULT_CAMERA_RATE)
+    latency = world.cameras.latency if world is not None else 0.0
     goal = load_trajectory(args.trajectory) if args.trajectory else None
     target = parse_pose(args.pose) if args.pose else None
     if not args.hold >= 0:
         raise InputError(f"--hold: must be >= 0 s, got {args.hold}")
     if not MIN_LEAD <= args.lead <= MAX_LEAD:
         raise InputError(f"--lead: must be in [{MIN_LEAD:g}, {MAX_LEAD:g}] s, got {args.lead}")
-    if not 0 < args.camera_rate <= SYNC_RATE:
-        raise InputError(f"--camera-rate: must be in (0, {SYNC_RATE:g}] Hz, got {args.camera_rate}")
-    camera = parse_camera_spec(args.camera)  # a bad spec or true-geometry file is found before the bus opens
+    if not 0 < rate <= SYNC_RATE:
+        raise InputError(f"--camera-rate: must be in (0, {SYNC_RATE:g}] Hz, got {rate}")
     if args.true_cameras and not camera.simulated:
         raise InputError(f"--true-cameras: only for simulated cameras (sim:...), not {args.camera}")
     true_cameras = load_cameras(args.true_cameras) if args.true_cameras else None
-    loop_settings = LoopSettings(closed_loop=not args.open_loop, vision_timeout=vision_timeout(args.camera_rate),
+    loop_settings = LoopSettings(closed_loop=not args.open_loop, vision_timeout=vision_timeout(rate, latency),
                                  corrector=corrector_settings(args.gain))
 
     run_directory = make_run_directory(args.log, "run") if args.log else None
@@ -115,8 +124,8 @@ def handle(args) -> int:
             here = forward_kinematics(geometry, geometry.leg_length_at_zero + np.array(manager.extensions())).pose
             trajectory = lead_in(here, goal if goal is not None else hold(target, args.hold))
             check_motion(geometry, trajectory)
-            vision = session.open_vision(camera, PoseMeter(geometry, cameras), args.camera_rate,
-                                         files=(args.geometry, args.cameras), true_cameras=true_cameras,
+            vision = session.open_vision(camera, PoseMeter(geometry, cameras), rate,
+                                         files=(args.geometry, cameras_path), true_cameras=true_cameras,
                                          true_cameras_path=args.true_cameras)
             if run_directory:
                 telemetry = TelemetryCsv(run_directory / "telemetry.csv", has_truth=False)
