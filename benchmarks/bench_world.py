@@ -12,9 +12,10 @@ mrad).
 3. Latency at 12.5 Hz in the ideal world: 80 ms against none, per axis, against the goal
    (within 1.5x plus 0.01 mm / 0.02 mrad).
 4. Stability without retuning: latencies 0-250 ms x frame rates 1-100 Hz at the default gain.
-   The ripple is the 3D error minus its 1 s moving mean (what oscillates faster than about
-   1 Hz: a limit cycle of the loop, not the rig's error along the trajectory), RMS over the
-   trajectory's first and last quarters; more than 0.1 mm in the last quarter is unstable.
+   A run is unstable when, over the trajectory's last quarter, its 3D error is above 0.5 mm
+   RMS (a correction swinging between its limits or stuck on them; stable runs stay under
+   0.25 mm) or its ripple above 0.1 mm RMS (the ripple: the 3D error minus its 1 s moving
+   mean, what oscillates faster than about 1 Hz, not the rig's error along the trajectory).
 5. The gain margin: the largest gain that stays stable at 50 Hz for a few latencies, for the
    delay-aware correction and for the plain integral (CorrectorSettings.delay_aware False),
    both with the constant model the discrete-time model describes (host.loop.margin), beside
@@ -73,10 +74,10 @@ GRID_RATES = (1.0, 5.0, 12.5, 50.0, 100.0)
 SWEEP_LATENCIES = (0.0, 0.040, 0.080, 0.150)
 SWEEP_GAINS = (0.05, 0.07, 0.1, 0.14, 0.2, 0.28, 0.4, 0.56, 0.8, 1.0)
 SWEEP_RATE = 50.0
-#: The ripple's moving mean (control periods: 1 s), and the ripple (m RMS, the last quarter)
-#: beyond which a run is unstable.
+#: The ripple's moving mean (control periods: 1 s); the 3D error and the ripple (m RMS, the
+#: last quarter) beyond which a run is unstable.
 RIPPLE_WINDOW = 200
-UNSTABLE_RIPPLE = 1e-4
+UNSTABLE_ERROR, UNSTABLE_RIPPLE = 5e-4, 1e-4
 #: The goal for 80 ms at 12.5 Hz: within this factor of no latency, plus (m, rad).
 LATENCY_FACTOR, LATENCY_SLACK = 1.5, (1e-5, 2e-5)
 
@@ -103,8 +104,14 @@ def closed_ripple(result: ExperimentResult) -> tuple[float, float]:
     return ripple(result.true_errors["closed_loop"])
 
 
+def last_quarter_error(result: ExperimentResult) -> float:
+    """RMS 3D translation error (m) over the last quarter of the closed-loop run."""
+    errors = np.asarray(result.true_errors["closed_loop"])
+    return float(np.sqrt(np.mean(np.sum(errors[-(len(errors) // 4):, :3] ** 2, axis=1))))
+
+
 def stable(result: ExperimentResult) -> bool:
-    return closed_ripple(result)[1] < UNSTABLE_RIPPLE
+    return last_quarter_error(result) < UNSTABLE_ERROR and closed_ripple(result)[1] < UNSTABLE_RIPPLE
 
 
 def milli(values) -> list[str]:
@@ -168,10 +175,12 @@ def stability_grid(nominal, duration: float, rates, latencies) -> None:
             result = simulate(nominal, *ideal_world(rate, latency, nominal), duration)
             closed, (first, last) = result.table.closed_errors, closed_ripple(result)
             rows.append((f"{rate:g}", f"{latency * 1e3:g}", f"{np.linalg.norm(closed[:3]) * 1e3:.3f}",
-                         f"{np.linalg.norm(closed[3:]) * 1e3:.3f}", f"{first * 1e3:.4f}", f"{last * 1e3:.4f}",
+                         f"{np.linalg.norm(closed[3:]) * 1e3:.3f}", f"{last_quarter_error(result) * 1e3:.3f}",
+                         f"{first * 1e3:.4f}", f"{last * 1e3:.4f}",
                          "yes" if stable(result) else "NO", f"{result.wall_time:.0f}"))
     print_table(f"4. Stability without retuning (ideal world, gain {CorrectorSettings.gain}, the trajectory in {duration:g} s)",
-                ("Hz", "latency ms", "|xyz| mm", "|rot| mrad", "ripple first mm", "ripple last mm", "stable", "wall s"), rows)
+                ("Hz", "latency ms", "|xyz| mm", "|rot| mrad", "last quarter mm", "ripple first mm", "ripple last mm",
+                 "stable", "wall s"), rows)
 
 
 def measured_margin(nominal, latency: float, delay_aware: bool, duration: float) -> tuple[float, float]:
