@@ -210,7 +210,7 @@ def gain_margins(nominal, duration: float, latencies) -> None:
             d = delay_samples(SWEEP_RATE, latency + DEFAULT_LEAD + CONTROL_PERIOD)
             largest, first_unstable = measured_margin(nominal, latency, delay_aware, duration)
             theory = gain_margin(d, delay_aware)
-            measured[delay_aware, latency] = largest, theory
+            measured[delay_aware, latency] = largest, first_unstable
             rows.append(("delay-aware" if delay_aware else "plain integral", f"{latency * 1e3:g}", f"{d}", f"{theory:.3f}",
                          f"{largest:g}", f"{first_unstable:g}"))
     print_table(f"5. Gain margin at {SWEEP_RATE:g} Hz (ideal world, lead {DEFAULT_LEAD * 1e3:g} ms; the trajectory in "
@@ -220,7 +220,8 @@ def gain_margins(nominal, duration: float, latencies) -> None:
 
 
 def plot_margins(measured: dict, latencies, path: Path) -> None:
-    """Gain margin against latency: the model's (lines) and the measured (markers)."""
+    """Gain margin against latency: the model's (lines) and the measured, (largest stable,
+    first unstable) gains per (delay_aware, latency) in `measured` (markers)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -233,6 +234,9 @@ def plot_margins(measured: dict, latencies, path: Path) -> None:
         axes.plot(fine * 1e3, theory, color=colour, label=f"{label}: model")
         axes.plot([t * 1e3 for t in latencies], [measured[delay_aware, t][0] for t in latencies], "o", color=colour,
                   label=f"{label}: largest stable gain measured")
+        unstable = [(t * 1e3, measured[delay_aware, t][1]) for t in latencies if np.isfinite(measured[delay_aware, t][1])]
+        if unstable:
+            axes.plot(*zip(*unstable), "x", color=colour, label=f"{label}: smallest unstable gain measured")
     axes.axhline(max(SWEEP_GAINS), color="grey", linestyle=":", label="largest gain the correction allows")
     axes.set(xlabel="camera latency (ms)", ylabel="gain per update", yscale="log",
              title=f"Gain margin at {SWEEP_RATE:g} Hz, lead {DEFAULT_LEAD * 1e3:g} ms")
