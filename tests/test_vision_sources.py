@@ -1,5 +1,6 @@
 """Camera sources: recorded sessions (write, replay), simulated cameras, source specs."""
 
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -38,6 +39,7 @@ def _frames(count):
 
 def test_recorded_session_replays_exactly(tmp_path):
     frames = _frames(3)
+    frames[1] = replace(frames[1], right_timestamp=frames[1].timestamp + 0.005)  # each view stamped
     with FrameRecorder(tmp_path / "session") as recorder:
         for frame in frames:
             recorder.write(frame)
@@ -45,7 +47,7 @@ def test_recorded_session_replays_exactly(tmp_path):
     assert len(source) == 3
     for frame in frames:
         replayed = source.read()
-        assert replayed.timestamp == frame.timestamp
+        assert replayed.timestamp == frame.timestamp and replayed.right_timestamp == frame.right_timestamp
         np.testing.assert_array_equal(replayed.left, frame.left)
         np.testing.assert_array_equal(replayed.right, frame.right)
     with pytest.raises(EndOfFrames, match="no more frames after 3 pairs"):

@@ -3,7 +3,8 @@
 - `opencv:I,J`: two capture devices; both are grabbed, then both retrieved, so the pair is as
   simultaneous as the USB bus allows; timestamp = the clock between the two grabs.
 - `files:DIR`: a recorded session (`FrameRecorder` writes it): `DIR/frames.csv` with
-  `index,timestamp` and `DIR/NNNNNN_left.png`, `DIR/NNNNNN_right.png`; without frames.csv,
+  `index,timestamp[,right_timestamp]` (the right image's own exposure instant, when the camera
+  gave one) and `DIR/NNNNNN_left.png`, `DIR/NNNNNN_right.png`; without frames.csv,
   every `*_left.png` with its `*_right.png`, in name order, at timestamps 0, 1, 2, ... s.
 - `sim:T`: rendered images of a simulated rig of true geometry T, or `sim:WORLD` of a simulated
   world (a preset name or world file: true geometry, true cameras and how they behave), by
@@ -133,12 +134,12 @@ class FileCameras(ClosingSource):
             raise InputError(f"files:{directory}: no stereo pairs (*_left.png with *_right.png) found")
         self._next = 0
 
-    def _index(self) -> list[tuple[float, Path, Path]]:
+    def _index(self) -> list[tuple[float, float | None, Path, Path]]:
         listing = self.directory / "frames.csv"
         if not listing.exists():
             lefts = sorted(self.directory.glob("*_left.png"))
             pairs = [(left, left.with_name(left.name[: -len("_left.png")] + "_right.png")) for left in lefts]
-            return [(float(i), left, right) for i, (left, right) in enumerate(pairs) if right.exists()]
+            return [(float(i), None, left, right) for i, (left, right) in enumerate(pairs) if right.exists()]
         entries = []
         text = listing.read_text(encoding="utf-8")
         if text and not text.endswith("\n"):
@@ -146,9 +147,11 @@ class FileCameras(ClosingSource):
         for line, row in enumerate(csv.DictReader(io.StringIO(text)), start=2):
             try:
                 index, timestamp = int(row["index"]), float(row["timestamp"])
+                right_timestamp = float(row["right_timestamp"]) if row.get("right_timestamp") else None
             except (KeyError, TypeError, ValueError):
-                raise InputError(f"{listing}: line {line}: expected columns index,timestamp") from None
-            entries.append((timestamp, self.directory / frame_name(index, "left"), self.directory / frame_name(index, "right")))
+                raise InputError(f"{listing}: line {line}: expected columns index,timestamp[,right_timestamp]") from None
+            entries.append((timestamp, right_timestamp, self.directory / frame_name(index, "left"),
+                            self.directory / frame_name(index, "right")))
         return entries
 
     def __len__(self) -> int:
@@ -157,12 +160,12 @@ class FileCameras(ClosingSource):
     def read(self) -> StereoFrame:
         if self._next >= len(self._entries):
             raise EndOfFrames(f"files:{self.directory}: no more frames after {len(self._entries)} pairs")
-        timestamp, left, right = self._entries[self._next]
+        timestamp, right_timestamp, left, right = self._entries[self._next]
         self._next += 1
         for path in (left, right):
             if not path.is_file():
                 raise JobError(f"files:{self.directory}: frame {self._next - 1}: {path.name} is missing")
-        return StereoFrame(timestamp, read_image(left), read_image(right))
+        return StereoFrame(timestamp, read_image(left), read_image(right), right_timestamp)
 
 
 def read_image(path: str | os.PathLike) -> np.ndarray:
@@ -197,14 +200,15 @@ class FrameRecorder(ClosingSource):
         self.directory.mkdir(parents=True, exist_ok=True)
         self._count = 0
         self._listing = (self.directory / "frames.csv").open("w", encoding="utf-8")
-        self._listing.write("index,timestamp\n")
+        self._listing.write("index,timestamp,right_timestamp\n")
         self._listing.flush()
 
     def write(self, frame: StereoFrame) -> None:
         index = self._count
         write_image(self.directory / frame_name(index, "left"), frame.left)
         write_image(self.directory / frame_name(index, "right"), frame.right)
-        self._listing.write(f"{index},{frame.timestamp!r}\n")
+        right = "" if frame.right_timestamp is None else repr(frame.right_timestamp)
+        self._listing.write(f"{index},{frame.timestamp!r},{right}\n")
         self._listing.flush()
         self._count += 1
 
