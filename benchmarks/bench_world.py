@@ -14,7 +14,7 @@ mrad).
 4. Stability without retuning: latencies 0-250 ms x frame rates 1-100 Hz at the default gain.
    A run is unstable when, over the trajectory's last quarter, its 3D error is above 0.5 mm
    RMS (a correction swinging between its limits or stuck on them; stable runs stay under
-   0.25 mm) or its ripple above 0.1 mm RMS (the ripple: the 3D error minus its 1 s moving
+   0.2 mm) or its ripple above 0.1 mm RMS (the ripple: the 3D error minus its 1 s moving
    mean, what oscillates faster than about 1 Hz, not the rig's error along the trajectory).
 5. The gain margin: the largest gain that stays stable at 50 Hz for a few latencies, for the
    delay-aware correction and for the plain integral (CorrectorSettings.delay_aware False),
