@@ -1,4 +1,5 @@
-"""The outer loop's control law: SE(3) error, correction, integral convergence, limits."""
+"""The outer loop's control law: SE(3) error, correction, integral convergence, stability
+margins, limits."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from host.loop.correction import (
     apply_correction,
     pose_error,
 )
+from host.loop.margin import gain_margin
 
 small = st.floats(-1.0, 1.0, allow_nan=False)
 poses = st.lists(small, min_size=6, max_size=6).map(
@@ -58,6 +60,32 @@ def test_correction_cancels_a_static_rig_error_whatever_the_delay(desired, rig_e
         remaining.append(np.linalg.norm(pose_error(desired, apply_correction(corrector.command(desired, 0.0), -rig_error))))
     assert remaining[-1] < 1e-6
     assert all(b <= a + 1e-12 for a, b in zip(remaining, remaining[1:]))  # no overshoot, no ringing
+
+
+def _final_error(gain: float, delay: int, delay_aware: bool, steps: int = 300) -> float:
+    """|error| (m, rad together) left after `steps` frames on a static rig seen `delay` frames
+    late; the plain integral pairs each measurement with the correction applied now."""
+    desired, rig_error = np.zeros(6), np.array([0.002, -0.001, 0.001, 0.001, -0.002, 0.001])
+    corrector = PoseCorrector(CorrectorSettings(gain=gain, model="constant"))
+    history = []
+    for _ in range(steps + delay):
+        command = corrector.command(desired, period=1.0)
+        history.append((command, apply_correction(command, -rig_error), desired))
+        if len(history) > delay:
+            then, measured, wanted = history[-1 - delay]
+            corrector.update(then if delay_aware else apply_correction(wanted, corrector.applied), measured, wanted)
+    return float(np.linalg.norm(pose_error(desired, apply_correction(corrector.command(desired, 0.0), -rig_error))))
+
+
+@pytest.mark.parametrize("delay", [2, 3, 6])
+def test_the_plain_integral_is_stable_only_within_the_models_margin_the_delay_aware_at_any_gain(delay):
+    """host.loop.margin's model against the corrector itself: the plain integral converges at
+    0.8x the model's margin and runs away to the correction's cap at 1.2x; the delay-aware
+    correction converges at the largest gain it allows."""
+    margin = gain_margin(delay, delay_aware=False)
+    assert _final_error(0.8 * margin, delay, delay_aware=False) < 1e-4
+    assert _final_error(1.2 * margin, delay, delay_aware=False) > 5e-3
+    assert _final_error(1.0, delay, delay_aware=True) < 1e-9
 
 
 def _rig(pose):
