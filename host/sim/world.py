@@ -62,8 +62,8 @@ class CameraBehaviour:
     rig's clock); the right camera's is `skew` later than the left's; a pair is delivered
     `latency` after the middle of the left exposure and stamped with that middle plus a
     Gaussian error of `jitter` (with `stamp_each_view`, the right image also with its own
-    middle, so the host can compensate the skew); a share `drop` of the pairs never arrives; each camera's mount
-    turns at `mount_drift` (rad/s, about an axis of its own)."""
+    middle, so the host can compensate the skew); a share `drop` of the pairs never arrives;
+    each camera's mount turns at `mount_drift` (rad/s, about an axis of its own)."""
 
     rate: float = 50.0  # Hz
     exposure: float = 0.0  # s, 0: instantaneous
