@@ -1,4 +1,5 @@
-"""The markers as 3D circles and their images: outlines, and the eccentricity bias.
+"""The markers as 3D circles and their images: outlines, the eccentricity bias, and how far
+the images move over a short time (what a trigger skew between the two views costs).
 
 A circular marker of radius r on the platform projects to an ellipse (bent by lens
 distortion) whose centroid is not the image of the circle's centre: the perspective or
