@@ -109,7 +109,7 @@ def run_experiment(nominal: Geometry, truth: Truth, cameras: StereoCameras, run_
                               run_directory / "error_open_vs_closed.png", since=settings.preroll)
     wall = time.perf_counter() - started
     write_summary(run_directory / "summary.json", {
-        **table.to_json(), "seed": seed, "wall_time_s": wall, "simulated_time_s": simulated,
+        **table.to_json(), "seed": seed, "wall_time_s": wall, "simulated_time_s": simulated, "preroll_s": settings.preroll,
         "vision_measurements": measurements, "vision_failures": failures,
         "nominal_geometry": nominal.source, "true_geometry": truth.geometry.source, "true_cameras": truth.cameras.source,
         "host_cameras": cameras.source, "camera_rate_hz": behaviour.rate, "vision_latency_s": behaviour.latency,

@@ -1,0 +1,97 @@
+"""`stewart-calib evaluate`: in simulation, the TRUE pose error a calibration leaves, against
+the simulated rig's truth: of a model (geometry + cameras) measuring the paper's trajectory, or
+of a closed-loop run of `stewart-host sim`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from calibration.baseframe import CONVENTIONS, DEFAULT_CONVENTION
+from common.cli import print_json
+from common.errors import InputError
+from host.kinematics import POSE_AXES
+
+NAME = "evaluate"
+#: Poses along the paper's trajectory a model is evaluated at (the first is home).
+TRAJECTORY_POSES = 41
+
+
+def register(sub) -> None:
+    parser = sub.add_parser(
+        NAME,
+        help="in simulation: the TRUE pose error of a model or of a closed-loop run (needs the truth)",
+        description="Compare with a simulated rig's truth, in mm and mrad per axis (mean absolute): with --cameras, "
+        "the poses of the paper's trajectory measured from noise-free marker images with the model (--geometry, "
+        "--cameras); with --run, the true pose of a `stewart-host sim` run's closed loop (closed_loop.csv). "
+        "Absolute: against the truth expressed in the base-frame convention (--frame, docs/calibration.md); "
+        "relative: the motion from home against the true motion (no frame needed).",
+    )
+    parser.add_argument("--true-geometry", required=True, metavar="T", help="the simulated rig's true geometry")
+    parser.add_argument("--true-cameras", metavar="TC", help="where the cameras really are (with --cameras)")
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument("--cameras", metavar="C", help="the model's cameras file")
+    what.add_argument("--run", metavar="DIR", help="a run directory of stewart-host sim")
+    parser.add_argument("--geometry", metavar="G", help="the model's geometry (with --cameras; default: the paper's rig)")
+    parser.add_argument("--unregistered", action="store_true",
+                        help="the cameras are in the left camera's frame (stereo's result, before register): "
+                        "relative error only")
+    parser.add_argument("--frame", choices=CONVENTIONS, default=DEFAULT_CONVENTION,
+                        help=f"base-frame convention of the absolute error (default {DEFAULT_CONVENTION})")
+    parser.add_argument("--json", action="store_true",
+                        help='print {"absolute": {x..theta} or null, "relative": {x..theta}, "samples": n} (m, rad)')
+    parser.set_defaults(handler=handle)
+
+
+def handle(args) -> int:
+    from calibration.evaluate import model_errors, trajectory_poses
+    from host.geometry import load_geometry
+    from host.packaged import paper_rig
+    from host.vision.cameras import load_cameras
+
+    truth = load_geometry(args.true_geometry)
+    if args.run:
+        errors = run_directory_errors(truth, Path(args.run), args.frame)
+    else:
+        if not args.true_cameras:
+            raise InputError("--true-cameras: needed with --cameras (where the simulated cameras really are)")
+        errors = model_errors(load_geometry(args.geometry or paper_rig()), load_cameras(args.cameras), truth,
+                              load_cameras(args.true_cameras), trajectory_poses(count=TRAJECTORY_POSES), args.frame,
+                              registered=not args.unregistered)
+    if args.json:
+        print_json(errors.to_json())
+    else:
+        print(report(errors, args.frame))
+    return 0
+
+
+def run_directory_errors(truth, run: Path, frame: str):
+    """TrueErrors of the closed loop of run directory `run` (closed_loop.csv, summary.json)."""
+    from calibration.evaluate import run_errors
+    from host.telemetry.csvlog import read_telemetry
+
+    summary_path = run / "summary.json"
+    try:
+        preroll = json.loads(summary_path.read_text(encoding="utf-8"))["preroll_s"]
+    except FileNotFoundError:
+        raise InputError(f"{summary_path}: file not found (a run directory of stewart-host sim?)") from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"{summary_path}: preroll_s: cannot read ({exc})") from None
+    data = read_telemetry(run / "closed_loop.csv")
+    if "true" not in data:
+        raise InputError(f"{run / 'closed_loop.csv'}: no true_* columns (not a simulated run)")
+    try:
+        return run_errors(truth, data["t_s"], data["desired"], data["true"], float(preroll), frame)
+    except ValueError as exc:
+        raise InputError(f"{run / 'closed_loop.csv'}: {exc}") from None
+
+
+def report(errors, frame: str) -> str:
+    """Two lines for people, mm and mrad."""
+    def line(values) -> str:
+        return "  ".join(f"{axis} {value * 1e3:.4f} {'mm' if i < 3 else 'mrad'}"
+                         for i, (axis, value) in enumerate(zip(POSE_AXES, values)))
+
+    absolute = ("not in the base frame (stereo's result)" if errors.absolute is None else line(errors.absolute))
+    return (f"TRUE pose error, mean absolute over {errors.samples} poses\n"
+            f"  absolute ({frame} frame): {absolute}\n  relative (motion from home): {line(errors.relative)}")
