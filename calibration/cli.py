@@ -13,7 +13,7 @@ from common.cli import run_cli
 
 DESCRIPTION = ("Calibration of a Stewart platform: stereo cameras (stereo), cameras to the base frame (register), "
                "data collection on the rig (collect), the 42 kinematic parameters (geometry), and cameras and geometry in one "
-               "joint fit (bundle).")
+               "joint fit (bundle); in simulation, the TRUE error a calibration leaves (evaluate).")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -47,6 +47,22 @@ SESSIONS = {
 }
 
 
+def board_steps(world, session, true_geometry: Path, planning: Path, folder: Path, seed: int, views: int) -> list[list[str]]:
+    """The board calibration of `world`'s true cameras as command lines: render-board (the
+    board of `session`, a BoardSession), stereo (-> folder/stereo.yaml),
+    register --sim on the rig `true_geometry` planned with `planning` (-> folder/registered.yaml)."""
+    return [
+        ["render-board", "--cameras", str(world.true_cameras), "--board", session.board,
+         "--square", f"{session.square!r}", "--printed-square", f"{session.square * (1 + session.ruler_error)!r}",
+         "--views", str(views), "--blur", f"{world.cameras.blur!r}", "--noise", f"{world.cameras.noise!r}",
+         "--seed", str(seed), "--out", str(folder / "views")],
+        ["stereo", "--left", str(folder / "views" / "left_*.png"), "--right", str(folder / "views" / "right_*.png"),
+         "--board", session.board, "--square", f"{session.square!r}", "--out", str(folder / "stereo.yaml")],
+        ["register", "--cameras", str(folder / "stereo.yaml"), "--geometry", str(planning),
+         "--sim", str(true_geometry), "--true-cameras", str(world.true_cameras), "--out", str(folder / "registered.yaml")],
+    ]
+
+
 def make_board_cameras(name: str, log=print) -> Path:
     """Calibrate world `name`'s true cameras as the host would; writes and returns its host
     cameras file."""
@@ -55,18 +71,9 @@ def make_board_cameras(name: str, log=print) -> Path:
     truth = truth_of(world, load_geometry(paper_rig()), seed=0)
     with tempfile.TemporaryDirectory() as folder:
         folder = Path(folder)
-        save_geometry(truth.geometry, folder / "true-geometry.yaml")
-        steps = [
-            ["render-board", "--cameras", str(world.true_cameras), "--board", session.board,
-             "--square", f"{session.square!r}", "--printed-square", f"{session.square * (1 + session.ruler_error)!r}",
-             "--views", str(session.views), "--blur", f"{world.cameras.blur!r}", "--noise", f"{world.cameras.noise!r}",
-             "--seed", str(session.seed), "--out", str(folder / "views")],
-            ["stereo", "--left", str(folder / "views" / "left_*.png"), "--right", str(folder / "views" / "right_*.png"),
-             "--board", session.board, "--square", f"{session.square!r}", "--out", str(folder / "stereo.yaml")],
-            ["register", "--cameras", str(folder / "stereo.yaml"), "--geometry", str(folder / "true-geometry.yaml"),
-             "--sim", str(folder / "true-geometry.yaml"), "--true-cameras", str(world.true_cameras),
-             "--out", str(folder / "registered.yaml")],
-        ]
+        true_path = folder / "true-geometry.yaml"
+        save_geometry(truth.geometry, true_path)
+        steps = board_steps(world, session, true_path, true_path, folder, session.seed, session.views)
         for step in steps:
             log(f"stewart-calib {step[0]} ...")
             if calib(step) != 0:

@@ -31,7 +31,8 @@ def register(sub) -> None:
     parser.add_argument("--true-cameras", metavar="TC", help="where the cameras really are (with --cameras)")
     what = parser.add_mutually_exclusive_group(required=True)
     what.add_argument("--cameras", metavar="C", help="the model's cameras file")
-    what.add_argument("--run", metavar="DIR", help="a run directory of stewart-host sim")
+    what.add_argument("--run", metavar="DIR", help="a run directory of stewart-host sim, or the folder of them "
+                      "(its --out: the newest run is taken)")
     parser.add_argument("--geometry", metavar="G", help="the model's geometry (with --cameras; default: the paper's rig)")
     parser.add_argument("--unregistered", action="store_true",
                         help="the cameras are in the left camera's frame (stereo's result, before register): "
@@ -66,10 +67,14 @@ def handle(args) -> int:
 
 
 def run_directory_errors(truth, run: Path, frame: str):
-    """TrueErrors of the closed loop of run directory `run` (closed_loop.csv, summary.json)."""
+    """TrueErrors of the closed loop of run directory `run` (closed_loop.csv, summary.json), or
+    of the newest run directory in the folder `run`."""
     from calibration.evaluate import run_errors
     from host.telemetry.csvlog import read_telemetry
 
+    if not (run / "summary.json").exists():
+        runs = sorted(path.parent for path in run.glob("*/summary.json"))
+        run = runs[-1] if runs else run
     summary_path = run / "summary.json"
     try:
         preroll = json.loads(summary_path.read_text(encoding="utf-8"))["preroll_s"]

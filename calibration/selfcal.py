@@ -1,0 +1,188 @@
+"""The self-calibration chain in simulation, step by step as docs/calibration.md runs it, with
+the TRUE pose error after each step (`stewart-calib evaluate`'s figures):
+
+  board views rendered by the world's true cameras (render-board) -> stereo -> register --sim
+  -> collect --sim -> bundle -> the closed loop (stewart-host sim) with the board-calibrated
+  files and with the self-calibrated ones.
+
+Without the board step (`board=False`) the chain starts `collect` and `bundle` from the true
+cameras with a good board calibration's errors (host.sim.rig.perturbed_cameras: principal
+point 0.5 px, 0.2 mrad, focal 0.1 %, baseline 0.1 mm). The truth (the world's rig for the
+seed) is written to true.yaml for the simulated rig's `--sim`/`--true-geometry` only; every
+host-side step plans with the nominal geometry. Used by benchmarks/bench_selfcal.py, the
+tests and `python -m calibration.presets`. Lengths m, angles rad, times s.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from calibration.cli import main as calib
+from calibration.evaluate import TrueErrors, model_errors, trajectory_poses
+from common.errors import JobError
+from host.geometry import load_geometry, save_geometry
+from host.packaged import paper_rig
+from host.vision.cameras import load_cameras, save_cameras
+
+Log = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class ChainSettings:
+    """board: the board step (render-board, stereo, register) or, False, starting cameras with
+    seeded board-calibration errors; views: board views; poses: collected poses; settle and
+    measure: collect's holds at each pose (s); duration: the paper's trajectory (s)."""
+
+    board: bool = True
+    views: int = 20
+    poses: int = 40
+    settle: float = 1.0
+    measure: float = 0.5
+    duration: float = 20.0
+
+
+@dataclass
+class ChainResult:
+    """TRUE errors per step (`models`: stereo, register or start, bundle; `closed_loop`: the
+    host's starting files, the fitted ones), bundle's JSON summary and the files written."""
+
+    models: dict[str, TrueErrors] = field(default_factory=dict)
+    closed_loop: dict[str, TrueErrors] = field(default_factory=dict)
+    bundle: dict = field(default_factory=dict)
+    files: dict[str, Path] = field(default_factory=dict)
+
+
+def step(argv: list[str], log: Log, program=calib) -> str:
+    """Run one command line of stewart-calib (or `program`) in this process; its stdout.
+    JobError naming the step (with its last error line) when it fails."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        status = program(argv)
+    if status != 0:
+        raise JobError(f"{argv[0]} failed: {err.getvalue().strip().splitlines()[-1:] or ['(no message)']}")
+    log(f"{argv[0]}: done")
+    return out.getvalue()
+
+
+def closed_loop(world_name: str, true_geometry: Path, cameras: Path, geometry: Path, folder: Path, seed: int,
+                duration: float, log: Log) -> TrueErrors:
+    """`stewart-host sim` on the world with the host's (cameras, geometry) and the rig
+    `true_geometry`, run into `folder`; the closed loop's TRUE errors."""
+    from calibration.commands.evaluate import run_directory_errors
+    from host.cli import main as host
+
+    step(["sim", "--world", world_name, "--true-geometry", str(true_geometry), "--cameras", str(cameras),
+          "--geometry", str(geometry), "--seed", str(seed), "--duration", f"{duration!r}", "--no-plots",
+          "--out", str(folder)], log, program=host)
+    return run_directory_errors(load_geometry(true_geometry), folder, "zero-pose")
+
+
+def run_chain(world_name: str, seed: int, folder: Path, settings: ChainSettings = ChainSettings(),
+              log: Log = lambda message: None) -> ChainResult:
+    """The chain on world `world_name`'s rig for `seed` (its manufacturing errors; the seed of
+    the board views, the starting cameras' errors, the pose plan and the noise), in `folder`."""
+    from calibration.presets import SESSIONS, board_steps
+    from host.sim.rig import perturbed_cameras
+    from host.sim.world import load_world, truth_of
+
+    world = load_world(world_name)
+    folder = Path(folder)
+    nominal_path = paper_rig()
+    truth = truth_of(world, load_geometry(nominal_path), seed)
+    true_path = folder / "true.yaml"
+    save_geometry(truth.geometry, true_path)
+    poses = trajectory_poses(settings.duration)
+    result = ChainResult(files={"true_geometry": true_path})
+
+    def evaluate(label: str, geometry_path: Path, cameras_path: Path, registered: bool = True) -> None:
+        errors = model_errors(load_geometry(geometry_path), load_cameras(cameras_path), truth.geometry, truth.cameras,
+                              poses, registered=registered)
+        result.models[label] = errors
+        log(f"{label}: {describe(errors)}")
+
+    if settings.board:
+        for argv in board_steps(world, SESSIONS[world_name], true_path, nominal_path, folder, seed, settings.views):
+            step(argv, log)
+            if argv[0] == "stereo":
+                evaluate("stereo", nominal_path, folder / "stereo.yaml", registered=False)
+        start = folder / "registered.yaml"
+        evaluate("register", nominal_path, start)
+    else:
+        start = folder / "start-cameras.yaml"
+        save_cameras(perturbed_cameras(truth.cameras, seed), start)
+        evaluate("start", nominal_path, start)
+    data, fitted, fitted_cameras = folder / "D.csv", folder / "fitted.yaml", folder / "fitted-cameras.yaml"
+    step(["collect", "--sim", str(true_path), "--true-cameras", str(world.true_cameras), "--geometry", str(nominal_path),
+          "--cameras", str(start), "--design", "bundle", "--poses", str(settings.poses), "--seed", str(seed),
+          "--settle", f"{settings.settle!r}", "--measure", f"{settings.measure!r}", "--out", str(data)], log)
+    result.bundle = json.loads(step(["bundle", "--nominal", str(nominal_path), "--cameras", str(start), "--data", str(data),
+                                     "--out", str(fitted), "--out-cameras", str(fitted_cameras), "--seed", str(seed),
+                                     "--json"], log))
+    log(f"bundle: {result.bundle['rms_px_before']:.4f} px -> {result.bundle['rms_px_after']:.4f} px, "
+        f"held out {result.bundle['rms_holdout_px_after']:.4f} px, {result.bundle['seconds']:.0f} s")
+    evaluate("bundle", fitted, fitted_cameras)
+    for label, cameras, geometry in (("start", start, nominal_path), ("bundle", fitted_cameras, fitted)):
+        errors = closed_loop(world_name, true_path, cameras, geometry, folder / f"runs-{label}", seed, settings.duration, log)
+        result.closed_loop[label] = errors
+        log(f"closed loop with the {label} files: {describe(errors)}")
+    result.files.update(cameras=start, fitted_geometry=fitted, fitted_cameras=fitted_cameras, data=data)
+    return result
+
+
+def describe(errors: TrueErrors) -> str:
+    """'absolute x .. mm .. | relative ..' (mm, mrad; worst translation and angle axes)."""
+    def worst(values) -> str:
+        return f"{max(values[:3]) * 1e3:.3f} mm, {max(values[3:]) * 1e3:.3f} mrad"
+
+    absolute = "-" if errors.absolute is None else worst(errors.absolute)
+    return f"worst axis absolute {absolute}; relative {worst(errors.relative)}"
+
+
+#: The shipped self-calibrated cameras of a world (host/data/worlds/NAME-selfcal-cameras.yaml).
+SELFCAL_CAMERAS = "{name}-selfcal-cameras.yaml"
+
+
+def make_selfcal_cameras(name: str, log: Log = print) -> Path:
+    """Run the chain (board step included, the full settings) on world `name`'s rig of seed
+    0 and write the self-calibrated cameras next to the world's file; returns the path."""
+    import tempfile
+
+    from host.sim.world import load_world, preset_path
+
+    true_cameras = load_world(name).true_cameras.name
+    out = preset_path(name).parent / SELFCAL_CAMERAS.format(name=name)
+    with tempfile.TemporaryDirectory() as folder:
+        result = run_chain(name, 0, Path(folder), ChainSettings(), log)
+        fit = result.bundle
+        save_cameras(load_cameras(result.files["fitted_cameras"]), out, header=(
+            f"# The {name} world's self-calibrated host cameras (docs/world.md), in the rig's zero-pose frame. Made by\n"
+            f"# `python -m calibration.selfcal {name}` (calibration/selfcal.py, seed 0): the board calibration of "
+            f"{true_cameras},\n# then collect --sim ({fit['poses']} poses) and bundle: reprojection "
+            f"{fit['rms_px_before']:.4f} px -> {fit['rms_px_after']:.4f} px, held out {fit['rms_holdout_px_after']:.4f} px.\n"
+            f"# Closed loop after it (stewart-host sim, seed 0): {describe(result.closed_loop['bundle'])}.\n"))
+    log(f"wrote {out}")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    import sys
+
+    from calibration.presets import SESSIONS
+
+    names = list(sys.argv[1:] if argv is None else argv) or ["lab"]
+    unknown = [name for name in names if name not in SESSIONS]
+    if unknown:
+        print(f"python -m calibration.selfcal: unknown world {unknown[0]!r} (worlds: {', '.join(SESSIONS)})", file=sys.stderr)
+        return 2
+    for name in names:
+        make_selfcal_cameras(name, log=lambda message: print(message, file=sys.stderr, flush=True))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
