@@ -152,19 +152,24 @@ def make_selfcal_cameras(name: str, log: Log = print) -> Path:
     0 and write the self-calibrated cameras next to the world's file; returns the path."""
     import tempfile
 
+    with tempfile.TemporaryDirectory() as folder:
+        return write_selfcal_cameras(name, run_chain(name, 0, Path(folder), ChainSettings(), log), log)
+
+
+def write_selfcal_cameras(name: str, result: ChainResult, log: Log = print) -> Path:
+    """The fitted cameras of a chain `result` on world `name` (seed 0) as the world's shipped
+    self-calibrated cameras (host/data/worlds/NAME-selfcal-cameras.yaml, atomically)."""
     from host.sim.world import load_world, preset_path
 
     true_cameras = load_world(name).true_cameras.name
     out = preset_path(name).parent / SELFCAL_CAMERAS.format(name=name)
-    with tempfile.TemporaryDirectory() as folder:
-        result = run_chain(name, 0, Path(folder), ChainSettings(), log)
-        fit = result.bundle
-        save_cameras(load_cameras(result.files["fitted_cameras"]), out, header=(
-            f"# The {name} world's self-calibrated host cameras (docs/world.md), in the rig's zero-pose frame. Made by\n"
-            f"# `python -m calibration.selfcal {name}` (calibration/selfcal.py, seed 0): the board calibration of "
-            f"{true_cameras},\n# then collect --sim ({fit['poses']} poses) and bundle: reprojection "
-            f"{fit['rms_px_before']:.4f} px -> {fit['rms_px_after']:.4f} px, held out {fit['rms_holdout_px_after']:.4f} px.\n"
-            f"# Closed loop after it (stewart-host sim, seed 0): {describe(result.closed_loop['bundle'])}.\n"))
+    fit = result.bundle
+    save_cameras(load_cameras(result.files["fitted_cameras"]), out, header=(
+        f"# The {name} world's self-calibrated host cameras (docs/world.md), in the rig's zero-pose frame. Made by\n"
+        f"# `python -m calibration.selfcal {name}` (calibration/selfcal.py, seed 0): the board calibration of "
+        f"{true_cameras},\n# then collect --sim ({fit['poses']} poses) and bundle: reprojection "
+        f"{fit['rms_px_before']:.4f} px -> {fit['rms_px_after']:.4f} px, held out {fit['rms_holdout_px_after']:.4f} px.\n"
+        f"# Closed loop after it (stewart-host sim, seed 0, fitted geometry): {describe(result.closed_loop['bundle'])}.\n"))
     log(f"wrote {out}")
     return out
 

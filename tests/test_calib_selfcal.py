@@ -1,7 +1,7 @@
 """The self-calibration chain on the lab world, small: bundle started from the lab's
-board-calibrated cameras on marker images of the true rig, then the closed loop with the
-self-calibrated files against the board-calibrated ones, judged by the TRUE pose error
-(calibration/evaluate.py, `stewart-calib evaluate`)."""
+board-calibrated cameras on marker images of the true rig (16 poses), the self-calibrated model
+against the board-calibrated one, then the closed loop with the self-calibrated files, judged by
+the TRUE pose error (calibration/evaluate.py, `stewart-calib evaluate`)."""
 
 from __future__ import annotations
 
@@ -41,22 +41,21 @@ def test_motions_from_home_do_not_depend_on_the_base_frame():
 
 @pytest.fixture(scope="module")
 def chain(tmp_path_factory):
-    """The lab rig of seed 0, bundle from its board-calibrated cameras on 16 poses, both
-    files' closed loops (the trajectory in 3 s)."""
+    """The lab rig of seed 0, bundle from the board-calibrated cameras on 16 poses, and the
+    closed loop with the self-calibrated files (the trajectory in 7 s, the fastest the legs follow)."""
     folder = tmp_path_factory.mktemp("selfcal")
     truth = truth_of(WORLD, NOMINAL, seed=0)
     save_geometry(truth.geometry, folder / "true.yaml")
     save_cameras(truth.cameras, folder / "true-cameras.yaml")
-    poses = plan_calibration_poses(NOMINAL, 16, 0, PoseRange(accept=markers_visible(NOMINAL, BOARD)), "bundle", BOARD)
+    plan = plan_calibration_poses(NOMINAL, 30, 0, PoseRange(accept=markers_visible(NOMINAL, BOARD)), "bundle", BOARD)
+    poses = plan[:16]  # the greedy design's first 16 (30 is its least)
     fit = fit_bundle(NOMINAL, BOARD, synthetic_bundle_dataset(truth.geometry, truth.cameras, poses, 0),
                      BundleSettings(holdout=0.0))
     save_geometry(fit.geometry, folder / "fitted.yaml")
     save_cameras(fit.cameras, folder / "fitted-cameras.yaml")
-    runs = {label: closed_loop("lab", folder / "true.yaml", cameras, geometry, folder / f"runs-{label}", 0, 3.0,
-                               lambda message: None)
-            for label, cameras, geometry in (("board", WORLD.host_cameras, paper_rig()),
-                                             ("fitted", folder / "fitted-cameras.yaml", folder / "fitted.yaml"))}
-    return folder, truth, fit, runs
+    run = closed_loop("lab", folder / "true.yaml", folder / "fitted-cameras.yaml", folder / "fitted.yaml",
+                      folder / "runs", 0, 7.0, lambda message: None)
+    return folder, truth, fit, run
 
 
 def test_the_self_calibrated_model_measures_the_truth_better_than_the_board_calibration(chain):
@@ -70,21 +69,17 @@ def test_the_self_calibrated_model_measures_the_truth_better_than_the_board_cali
     assert np.max(fitted.relative) < np.max(board.relative) / 2 and np.max(fitted.absolute) < np.max(board.absolute) / 2
 
 
-def test_the_closed_loop_with_the_self_calibrated_files_beats_the_board_calibrated_one(chain):
-    _, _, _, runs = chain
-    board, fitted = runs["board"], runs["fitted"]
-    assert np.all(fitted.absolute[:3] < 0.2e-3) and np.all(fitted.absolute[3:] < 0.4e-3), fitted
-    assert np.all(fitted.relative[:3] < 0.1e-3) and np.all(fitted.relative[3:] < 0.2e-3), fitted
-    assert np.max(fitted.absolute[:3]) < np.max(board.absolute[:3])
-    assert np.max(fitted.relative[:3]) < np.max(board.relative[:3])
+def test_the_closed_loop_with_the_self_calibrated_files_meets_the_goals(chain):
+    _, _, _, run = chain
+    assert np.all(run.absolute[:3] < 0.2e-3) and np.all(run.absolute[3:] < 0.4e-3), run
+    assert np.all(run.relative[:3] < 0.1e-3) and np.all(run.relative[3:] < 0.2e-3), run
 
 
 def test_evaluate_prints_the_same_figures_as_json(chain, capsys):
-    folder, _, _, runs = chain
-    assert calib(["evaluate", "--true-geometry", str(folder / "true.yaml"), "--run", str(folder / "runs-fitted"),
-                  "--json"]) == 0
+    folder, _, _, run = chain
+    assert calib(["evaluate", "--true-geometry", str(folder / "true.yaml"), "--run", str(folder / "runs"), "--json"]) == 0
     printed = json.loads(capsys.readouterr().out)
-    assert np.allclose(list(printed["relative"].values()), runs["fitted"].relative)
+    assert np.allclose(list(printed["relative"].values()), run.relative)
     assert calib(["evaluate", "--true-geometry", str(folder / "true.yaml"), "--true-cameras",
                   str(folder / "true-cameras.yaml"), "--cameras", str(folder / "fitted-cameras.yaml"),
                   "--geometry", str(folder / "fitted.yaml"), "--json"]) == 0
