@@ -83,11 +83,11 @@ def handle(args) -> int:
     status.finish()
     if args.json:
         print_json({**result.table.to_json(), "run_directory": str(run_directory), **labels,
-                    "host_cameras": cameras.source, "wall_time_s": result.wall_time})
+                    "host_cameras": cameras.source, "host_geometry": nominal.source, "wall_time_s": result.wall_time})
     else:
         behaviour = truth.behaviour
         setting = (f"world {world.name}: cameras {behaviour.rate:g} Hz, latency {behaviour.latency * 1e3:g} ms; "
-                   f"host cameras {cameras.source}; true cameras {truth.cameras.source}")
+                   f"host cameras {cameras.source}; host geometry {nominal.source}; true cameras {truth.cameras.source}")
         print(format_table1(result.table, setting))
         print(f"\n{result.simulated_time:.0f} s simulated in {result.wall_time:.1f} s; "
               f"vision measurements {result.measurements}; telemetry, CAN log and plots in {run_directory}")
