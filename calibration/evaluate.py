@@ -131,19 +131,38 @@ def trajectory_poses(duration: float = 20.0, count: int = 41) -> np.ndarray:
     return paper_trajectory(duration).sample_many(np.linspace(0.0, duration, count))
 
 
+def host_measured(geometry: Geometry, cameras: StereoCameras, truth: Geometry, true_cameras: StereoCameras,
+                  poses: np.ndarray, frame: str = "zero-pose") -> tuple[np.ndarray, np.ndarray]:
+    """(measured, true) poses (K, 6), both in the base-frame convention `frame`: the rig
+    (truth, true_cameras) rendered noise-free at `poses` (truth's frame) and measured as the
+    host measures it, by host.vision's PoseMeter with the model (geometry, cameras). Not the
+    bundle's own estimator (measured_and_true): with cameras that do not agree with each other
+    (a board calibration's scale error) the two estimators settle differently, by up to
+    0.7 mrad on the lab rig, and the loop follows the host's."""
+    from calibration.baseframe import express
+    from host.sim.render import RenderOptions, StereoRenderer
+    from host.vision.meter import PoseMeter
+
+    renderer = StereoRenderer(truth, true_cameras, seed=0, options=RenderOptions(noise=0.0))
+    model_geometry, model_cameras, _ = express(geometry, cameras, convention=frame)
+    meter = PoseMeter(model_geometry, model_cameras)
+    measured = np.array([meter.measure(*renderer.render(pose)).pose for pose in np.asarray(poses, float)])
+    return measured, express(truth, true_cameras, poses, frame)[2]
+
+
 def model_errors(geometry: Geometry, cameras: StereoCameras, truth: Geometry, true_cameras: StereoCameras,
                  poses: np.ndarray, frame: str = "zero-pose", registered: bool = True) -> TrueErrors:
     """The TRUE pose error of measuring the rig (truth, true_cameras) at `poses` (K, 6; the
-    first home, truth's frame) with the model (geometry, cameras), from noise-free marker
-    images. `registered` False: the cameras are in the left camera's frame (`stewart-calib
-    stereo`'s result), so they are placed on the true left camera first and only the relative
-    error means anything."""
+    first home, truth's frame) with the model (geometry, cameras), as the host measures it
+    from noise-free images (host_measured). `registered` False: the cameras are in the left
+    camera's frame (`stewart-calib stereo`'s result), so they are placed on the true left
+    camera first and only the relative error means anything."""
     if not registered:
         from calibration.baseframe import express
 
         left = express(truth, true_cameras, convention=frame)[1].left
         cameras = registered_cameras(cameras, left.R, left.t)
-    measured, true_poses, _ = measured_and_true(geometry, cameras, truth, true_cameras, poses, frame)
+    measured, true_poses = host_measured(geometry, cameras, truth, true_cameras, poses, frame)
     relative = motions_from(measured[0], measured) - motions_from(true_poses[0], true_poses)
     absolute = np.mean(np.abs(measured - true_poses), axis=0) if registered else None
     return TrueErrors(absolute, np.mean(np.abs(relative), axis=0), len(poses))

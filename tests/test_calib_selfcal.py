@@ -66,7 +66,8 @@ def test_the_self_calibrated_model_measures_the_truth_better_than_the_board_cali
     assert fit.rms_px_after < 0.06
     assert np.all(fitted.absolute[:3] < 0.05e-3) and np.all(fitted.absolute[3:] < 0.1e-3), fitted
     assert np.all(fitted.relative[:3] < 0.02e-3) and np.all(fitted.relative[3:] < 0.05e-3), fitted
-    assert np.max(fitted.relative) < np.max(board.relative) / 2 and np.max(fitted.absolute) < np.max(board.absolute) / 2
+    assert np.max(fitted.relative[:3]) < np.max(board.relative[:3]) / 2  # the board's scale error
+    assert np.max(fitted.absolute[:3]) < np.max(board.absolute[:3]) / 2
 
 
 def test_the_closed_loop_with_the_self_calibrated_files_meets_the_goals(chain):
