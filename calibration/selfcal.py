@@ -9,8 +9,8 @@ Without the board step (`board=False`) the chain starts `collect` and `bundle` f
 cameras with a good board calibration's errors (host.sim.rig.perturbed_cameras: principal
 point 0.5 px, 0.2 mrad, focal 0.1 %, baseline 0.1 mm). The truth (the world's rig for the
 seed) is written to true.yaml for the simulated rig's `--sim`/`--true-geometry` only; every
-host-side step plans with the nominal geometry. Used by benchmarks/bench_selfcal.py, the
-tests and `python -m calibration.presets`. Lengths m, angles rad, times s.
+host-side step plans with the nominal geometry. Used by benchmarks/bench_selfcal.py and the
+tests. Lengths m, angles rad, times s.
 """
 
 from __future__ import annotations
@@ -64,7 +64,8 @@ def step(argv: list[str], log: Log, program=calib) -> str:
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         status = program(argv)
     if status != 0:
-        raise JobError(f"{argv[0]} failed: {err.getvalue().strip().splitlines()[-1:] or ['(no message)']}")
+        lines = err.getvalue().strip().splitlines()
+        raise JobError(f"{argv[0]} failed: {lines[-1] if lines else '(no message)'}")
     log(f"{argv[0]}: done")
     return out.getvalue()
 
@@ -135,59 +136,10 @@ def run_chain(world_name: str, seed: int, folder: Path, settings: ChainSettings 
 
 
 def describe(errors: TrueErrors) -> str:
-    """'absolute x .. mm .. | relative ..' (mm, mrad; worst translation and angle axes)."""
+    """'worst axis absolute .. mm, .. mrad; relative .. mm, .. mrad' (the worst translation and angle)."""
     def worst(values) -> str:
         return f"{max(values[:3]) * 1e3:.3f} mm, {max(values[3:]) * 1e3:.3f} mrad"
 
     absolute = "-" if errors.absolute is None else worst(errors.absolute)
     return f"worst axis absolute {absolute}; relative {worst(errors.relative)}"
 
-
-#: The shipped self-calibrated cameras of a world (host/data/worlds/NAME-selfcal-cameras.yaml).
-SELFCAL_CAMERAS = "{name}-selfcal-cameras.yaml"
-
-
-def make_selfcal_cameras(name: str, log: Log = print) -> Path:
-    """Run the chain (board step included, the full settings) on world `name`'s rig of seed
-    0 and write the self-calibrated cameras next to the world's file; returns the path."""
-    import tempfile
-
-    with tempfile.TemporaryDirectory() as folder:
-        return write_selfcal_cameras(name, run_chain(name, 0, Path(folder), ChainSettings(), log), log)
-
-
-def write_selfcal_cameras(name: str, result: ChainResult, log: Log = print) -> Path:
-    """The fitted cameras of a chain `result` on world `name` (seed 0) as the world's shipped
-    self-calibrated cameras (host/data/worlds/NAME-selfcal-cameras.yaml, atomically)."""
-    from host.sim.world import load_world, preset_path
-
-    true_cameras = load_world(name).true_cameras.name
-    out = preset_path(name).parent / SELFCAL_CAMERAS.format(name=name)
-    fit = result.bundle
-    save_cameras(load_cameras(result.files["fitted_cameras"]), out, header=(
-        f"# The {name} world's self-calibrated host cameras (docs/world.md), in the rig's zero-pose frame. Made by\n"
-        f"# `python -m calibration.selfcal {name}` (calibration/selfcal.py, seed 0): the board calibration of "
-        f"{true_cameras},\n# then collect --sim ({fit['poses']} poses) and bundle: reprojection "
-        f"{fit['rms_px_before']:.4f} px -> {fit['rms_px_after']:.4f} px, held out {fit['rms_holdout_px_after']:.4f} px.\n"
-        f"# Closed loop after it (stewart-host sim, seed 0, fitted geometry): {describe(result.closed_loop['bundle'])}.\n"))
-    log(f"wrote {out}")
-    return out
-
-
-def main(argv: list[str] | None = None) -> int:
-    import sys
-
-    from calibration.presets import SESSIONS
-
-    names = list(sys.argv[1:] if argv is None else argv) or ["lab"]
-    unknown = [name for name in names if name not in SESSIONS]
-    if unknown:
-        print(f"python -m calibration.selfcal: unknown world {unknown[0]!r} (worlds: {', '.join(SESSIONS)})", file=sys.stderr)
-        return 2
-    for name in names:
-        make_selfcal_cameras(name, log=lambda message: print(message, file=sys.stderr, flush=True))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
