@@ -67,7 +67,8 @@ def report(label: str, done: list) -> None:
             if values[0] is not None:
                 rows.append((name, kind, *_figures(values)))
     print_table(f"lab world, {label}: TRUE pose error, mean absolute per axis over the paper's trajectory "
-                f"(models: {first.models[next(iter(first.models))].samples} poses rendered noise-free, measured as the host does; closed loop: "
+                f"(models: {first.models[next(iter(first.models))].samples} poses rendered noise-free, measured as the "
+                "host does; closed loop: "
                 f"stewart-host sim), mean/worst over seeds {', '.join(str(s) for s, _, _ in done)}; mm and mrad; goals "
                 "after the chain, closed loop: relative <= 0.1 mm / 0.2 mrad, absolute <= 0.2 mm / 0.4 mrad",
                 ("step", "error", *AXES), rows)

@@ -23,7 +23,8 @@ def register(sub) -> None:
         help="in simulation: the TRUE pose error of a model or of a closed-loop run (needs the truth)",
         description="Compare with a simulated rig's truth, in mm and mrad per axis (mean absolute): with --cameras, "
         "the poses of the paper's trajectory rendered noise-free and measured as the host does (PoseMeter) with the "
-        "model (--geometry, --cameras); with --run, the true pose of a `stewart-host sim` run's closed loop (closed_loop.csv). "
+        "model (--geometry, --cameras); with --run, the true pose of a `stewart-host sim` run's closed loop "
+        "(closed_loop.csv). "
         "Absolute: against the truth expressed in the base-frame convention (--frame, docs/calibration.md); "
         "relative: the motion from home against the true motion (no frame needed).",
     )
