@@ -29,18 +29,28 @@ def register(sub) -> None:
         "Example: stewart-host --can can0 --geometry rig.yaml --cameras cams.yaml --camera opencv:0,1 "
         "--pose 0,0,0.02,0,0,0",
     )
-    parser.add_argument("--can", metavar="CH", help="python-can channel: can0, vcan0, ws://127.0.0.1:PORT/ (remote), ... "
-                        "(default: python-can's config / CAN_CHANNEL)")
-    parser.add_argument("--interface", metavar="I", help="python-can interface: socketcan (default on Linux), pcan, "
-                        "kvaser, vector, slcan, gs_usb, remote, virtual, ... (default: python-can's config / CAN_INTERFACE)")
-    parser.add_argument("--geometry", required=True, metavar="G", help="geometry the host plans with (nominal or calibrated)")
-    parser.add_argument("--cameras", required=True, metavar="C", help="stereo cameras file (stewart-calib stereo/register)")
-    parser.add_argument("--camera", required=True, metavar="SRC", help=camera_kinds_help())
+    add_rig_options(parser)
     target = parser.add_mutually_exclusive_group(required=True)
     target.add_argument("--pose", metavar="x,y,z,alpha,beta,theta", help="target pose relative to home (m, rad)")
     target.add_argument("--trajectory", metavar="F", help="trajectory file (YAML moves/waypoints or CSV t,x,..,theta)")
     parser.add_argument("--hold", type=float, default=DEFAULT_HOLD, metavar="S",
                         help=f"with --pose: seconds to hold it, correcting (default {DEFAULT_HOLD:g})")
+    parser.add_argument("--json", action="store_true",
+                        help='print {"pose_desired": {...}, "pose_measured": {...}, "extensions": [6], "faults": [...]} at the end')
+    parser.set_defaults(handler=handle)
+
+
+def add_rig_options(parser, required: bool = True) -> None:
+    """The bus, geometry, camera and loop options of every command that drives the rig
+    (run, serve); `required` False when another option (serve --sim) can stand in for
+    --geometry, --cameras and --camera."""
+    parser.add_argument("--can", metavar="CH", help="python-can channel: can0, vcan0, ws://127.0.0.1:PORT/ (remote), ... "
+                        "(default: python-can's config / CAN_CHANNEL)")
+    parser.add_argument("--interface", metavar="I", help="python-can interface: socketcan (default on Linux), pcan, "
+                        "kvaser, vector, slcan, gs_usb, remote, virtual, ... (default: python-can's config / CAN_INTERFACE)")
+    parser.add_argument("--geometry", required=required, metavar="G", help="geometry the host plans with (nominal or calibrated)")
+    parser.add_argument("--cameras", required=required, metavar="C", help="stereo cameras file (stewart-calib stereo/register)")
+    parser.add_argument("--camera", required=required, metavar="SRC", help=camera_kinds_help())
     parser.add_argument("--open-loop", action="store_true", help="no vision correction (the cameras still measure)")
     parser.add_argument("--camera-rate", type=float, default=50.0, metavar="HZ",
                         help="rate of simulated cameras (sim:T) and of lockstep vision (default 50); the vision "
@@ -57,36 +67,19 @@ def register(sub) -> None:
                         "makes vision corrections act later and a lost host's legs finish more of their path")
     parser.add_argument("--clear-faults", action="store_true", help="clear latched node faults at bring-up (otherwise they stop the run)")
     parser.add_argument("--log", metavar="DIR", help="write telemetry CSV, CAN log (candump .log), summary and plots in a run directory under DIR")
-    parser.add_argument("--json", action="store_true",
-                        help='print {"pose_desired": {...}, "pose_measured": {...}, "extensions": [6], "faults": [...]} at the end')
-    parser.set_defaults(handler=handle)
 
 
-def handle(args) -> int:
-    from common.canbus import prepare_realtime
+def rig_options(args):
+    """(geometry, cameras, camera spec, true cameras or None, LoopSettings) from the options
+    add_rig_options adds, checked before any bus is opened; InputError naming the option."""
     from common.errors import InputError
     from host.geometry import load_geometry
-    from host.kinematics import forward_kinematics
-    from host.loop.closed_loop import ClosedLoop, LoopSettings, StopRequested, vision_timeout
-    from host.loop.session import RigSession, RigTarget
-    from host.telemetry.canlog import open_can_log
-    from host.telemetry.csvlog import TelemetryCsv
-    from host.telemetry.plots import plot_run_directory
-    from host.telemetry.rundir import make_run_directory
-    from host.telemetry.status import StatusLine
-    from host.telemetry.summary import write_summary
-    from host.trajectory import check_motion, hold, lead_in, load_trajectory
+    from host.loop.closed_loop import LoopSettings, vision_timeout
     from host.vision.cameras import load_cameras
-    from host.vision.meter import PoseMeter
     from host.vision.sources import parse_camera_spec
-    from protocol.enums import describe_faults
 
     geometry = load_geometry(args.geometry)
     cameras = load_cameras(args.cameras)
-    goal = load_trajectory(args.trajectory) if args.trajectory else None
-    target = parse_pose(args.pose) if args.pose else None
-    if not args.hold >= 0:
-        raise InputError(f"--hold: must be >= 0 s, got {args.hold}")
     if not MIN_LEAD <= args.lead <= MAX_LEAD:
         raise InputError(f"--lead: must be in [{MIN_LEAD:g}, {MAX_LEAD:g}] s, got {args.lead}")
     if not 0 < args.camera_rate <= SYNC_RATE:
@@ -97,6 +90,30 @@ def handle(args) -> int:
     true_cameras = load_cameras(args.true_cameras) if args.true_cameras else None
     loop_settings = LoopSettings(closed_loop=not args.open_loop, vision_timeout=vision_timeout(args.camera_rate),
                                  corrector=corrector_settings(args.gain))
+    return geometry, cameras, camera, true_cameras, loop_settings
+
+
+def handle(args) -> int:
+    from common.canbus import prepare_realtime
+    from common.errors import InputError
+    from host.kinematics import forward_kinematics
+    from host.loop.closed_loop import ClosedLoop, StopRequested
+    from host.loop.session import RigSession, RigTarget
+    from host.telemetry.canlog import open_can_log
+    from host.telemetry.csvlog import TelemetryCsv
+    from host.telemetry.plots import plot_run_directory
+    from host.telemetry.rundir import make_run_directory
+    from host.telemetry.status import StatusLine
+    from host.telemetry.summary import write_summary
+    from host.trajectory import check_motion, hold, lead_in, load_trajectory
+    from host.vision.meter import PoseMeter
+    from protocol.enums import describe_faults
+
+    goal = load_trajectory(args.trajectory) if args.trajectory else None
+    target = parse_pose(args.pose) if args.pose else None
+    if not args.hold >= 0:
+        raise InputError(f"--hold: must be >= 0 s, got {args.hold}")
+    geometry, cameras, camera, true_cameras, loop_settings = rig_options(args)
 
     run_directory = make_run_directory(args.log, "run") if args.log else None
     can_log = open_can_log(run_directory / "can.log", channel="can0") if run_directory else None

@@ -20,6 +20,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -164,7 +165,8 @@ class ClosedLoop:
                 raise JobError(f"setpoint refused: leg {leg + 1} would jump {jump[leg] * 1e3:.3f} mm in one period")
         return commanded, ext, rates
 
-    def run(self, trajectory, record_from: float = 0.0, stop_signals: StopSignals | None = None) -> LoopResult:
+    def run(self, trajectory, record_from: float = 0.0, stop_signals: StopSignals | None = None,
+            on_cycle: Callable[[LoopResult], None] | None = None) -> LoopResult:
         """Drive `trajectory` to its end. Its time 0 is `lead` after the start, so the nodes'
         buffers are full from the first point; every cycle plans the points that have come
         within the lead (desired pose, correction, IK, limits checked before they are queued),
@@ -172,7 +174,8 @@ class ClosedLoop:
         row for the present instant, then runs one SYNC cycle. Errors against the truth are
         recorded from trajectory time `record_from`. After the end the final pose keeps being
         streamed for a whole lead, so the caller can stop or disable the legs at rest. On any
-        failure: controlled stop of all legs, then the error is raised."""
+        failure: controlled stop of all legs, then the error is raised. `on_cycle(result)`, when
+        given, is called once a cycle before its SYNC (what it raises stops the legs too)."""
         result = LoopResult()
         manager, clock = self.manager, self.manager.clock
         period = CONTROL_PERIOD
@@ -211,6 +214,8 @@ class ClosedLoop:
                                             {"sync": manager.cycles, "vision": result.measurements}, t=now - begin)
                 if tau >= trajectory.duration - 1e-9:
                     break
+                if on_cycle is not None:
+                    on_cycle(result)
                 if not clock.lockstep:
                     due = _next_due(due, period)
                     _sleep_until(due)

@@ -449,12 +449,20 @@ class LinkManager:
             raise BusFault("bring-up: latched fault(s): " + "; ".join(
                 f"node {v.node} {describe_faults(v.faults)}" for v in faulted) + " (clear them with --clear-faults)")
         if faulted:
-            self.command(Command.CLEAR_FAULT, [v.node for v in faulted])
-            with self._lock:
-                for view in faulted:
-                    view.faults = Fault(0)
-            for _ in range(2):
-                self.idle_cycle()
+            self.clear_faults()
+
+    def clear_faults(self) -> None:
+        """CLEAR_FAULT every node with a latched fault (BusFault when one refuses: its cause
+        is still there), then two idle cycles so their states are fresh."""
+        faulted = [v for v in self.nodes.values() if v.state == NodeState.FAULT or v.faults]
+        if not faulted:
+            return
+        self.command(Command.CLEAR_FAULT, [v.node for v in faulted])
+        with self._lock:
+            for view in faulted:
+                view.faults = Fault(0)
+        for _ in range(2):
+            self.idle_cycle()
 
     def idle_cycle(self) -> None:
         """One SYNC without setpoints, paced at the control period in real time; health is

@@ -1,0 +1,41 @@
+"""What the client sub-commands (where, move, stop, enable, limits) share: the options that
+find the server and the output (--json: one JSON object on stdout; else lines for people)."""
+
+from __future__ import annotations
+
+from common.cli import print_json
+from host.cliutil import format_pose, parse_pose
+from host.kinematics import POSE_AXES
+
+
+def add_client_options(parser) -> None:
+    parser.add_argument("--wait-for-server", type=float, default=0.0, metavar="S",
+                        help="wait up to S seconds for a server to appear (default: none)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def connect(args):
+    """The Hexapod of the one server on this machine (JobError naming the server file if none)."""
+    from host.client import Hexapod
+
+    return Hexapod(wait_for_server=max(0.0, args.wait_for_server))
+
+
+def pose_option(text: str, option: str, frame: str) -> dict:
+    """--pose x,y,z,alpha,beta,theta (m, rad) -> a pose dict in `frame`."""
+    return {**dict(zip(POSE_AXES, parse_pose(text, option).tolist())), "frame": frame}
+
+
+def show_pose(label: str, pose: dict | None) -> str:
+    """One line for people: the label, the pose in mm and degrees, its frame."""
+    if pose is None:
+        return f"{label:<10}unknown"
+    return f"{label:<10}{format_pose([pose[axis] for axis in POSE_AXES])}  ({pose['frame']})"
+
+
+def report(args, data: dict, lines: list[str]) -> None:
+    """--json: `data`; else `lines`."""
+    if args.json:
+        print_json(data)
+    else:
+        print("\n".join(lines))

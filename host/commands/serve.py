@@ -1,0 +1,196 @@
+"""`stewart-host serve`: bring the rig up, hold the platform in closed loop and run the
+commands local clients send (host.client, `stewart-host move/where/stop/limits/enable`, the
+dashboard) until told to stop (docs/serve.md)."""
+
+from __future__ import annotations
+
+import multiprocessing
+import sys
+from dataclasses import dataclass
+from typing import Callable
+
+from common.errors import InputError, StewartError
+from host.cliutil import corrector_settings
+from host.commands.run import add_rig_options
+
+NAME = "serve"
+DEFAULT_WORLD = "lab"
+#: Seconds the web process may take to listen.
+WEB_START_TIMEOUT = 30.0
+
+
+def register(sub) -> None:
+    parser = sub.add_parser(
+        NAME,
+        help="hold the platform and take commands from local clients; a dashboard in the browser",
+        description="Bring the six link nodes up and hold the platform where it is, in closed loop, then run the "
+        "moves local clients ask for one after another, each planned from the pose the platform comes to rest at, "
+        "smooth, and checked against the workspace, the cameras' views and the leg limits before anything moves. "
+        "Every protection of `run` stays: a fault, a lost node or camera stops the legs in a controlled way and "
+        "the server reports why (stewart-host where); nothing moves again before `stewart-host enable` and a new "
+        "move. A client that goes away moves or stops nothing. Prints the dashboard's address on stderr; the "
+        "server file (port and token, mode 0600) tells clients where it is. Ends on `stewart-host stop` or "
+        "SIGINT/SIGTERM. Example: stewart-host serve --sim",
+    )
+    add_rig_options(parser, required=False)
+    parser.add_argument("--sim", action="store_true",
+                        help="the whole rig simulated in this process (as `stewart-host sim`), in real time")
+    parser.add_argument("--world", default=DEFAULT_WORLD, metavar="W",
+                        help=f"with --sim: the simulated world, a preset or file (default {DEFAULT_WORLD}; docs/world.md)")
+    parser.add_argument("--seed", type=int, default=0, help="with --sim: seed of the rig's errors and the noise (default 0)")
+    parser.add_argument("--frames", metavar="F",
+                        help="frames file (pivot, work, tool; docs/serve.md): poses in frame 'work' are in these")
+    parser.add_argument("--port", type=int, default=0, help="the port on 127.0.0.1 (default: any free one)")
+    parser.set_defaults(handler=handle)
+
+
+def handle(args) -> int:
+    from common.canbus import prepare_realtime
+    from host.frames import load_frames
+    from host.loop.closed_loop import ClosedLoop
+    from host.loop.session import RigSession
+    from host.serve.channel import Channel
+    from host.serve.controller import Controller
+    from host.serve.pictures import FrameTap, MeasurementTap
+    from host.serve.serverfile import (
+        claim,
+        new_token,
+        remove_server_file,
+        server_file,
+        write_server_file,
+    )
+    from host.serve.web import WebSettings, web_main
+    from host.telemetry.rotation import RotatingCanLog, RotatingTelemetry
+    from host.telemetry.rundir import make_run_directory
+    from host.telemetry.summary import write_summary
+    from host.vision.meter import PoseMeter
+
+    if not 0 <= args.port <= 65535:
+        raise InputError(f"--port: expected 0..65535, got {args.port}")
+    if args.frames:
+        load_frames(args.frames)  # a bad file is found before anything starts
+    rig = _simulated_rig(args) if args.sim else _real_rig(args)
+    path = server_file()
+    claim(path)
+    token = new_token()
+    run_directory = make_run_directory(args.log, "serve") if args.log else None
+    can_log = RotatingCanLog(run_directory, channel="can0") if run_directory else None
+    telemetry = RotatingTelemetry(run_directory) if run_directory else None
+    if not (args.sim or args.lockstep) and not prepare_realtime():
+        print("stewart-host serve: note: no real-time scheduling (not permitted); a loaded machine may delay SYNC",
+              file=sys.stderr)
+
+    channel = Channel()
+    web = multiprocessing.get_context("spawn").Process(
+        target=web_main, name="stewart-host-web", daemon=True,
+        args=(channel, WebSettings(args.port, token, rig.geometry_path, rig.cameras_path, args.frames)))
+
+    def listening(port: int) -> None:
+        write_server_file(path, port, token)
+        print(f"stewart-host serve: dashboard http://127.0.0.1:{port}/#token={token} (server file {path})",
+              file=sys.stderr, flush=True)
+
+    session = RigSession(rig.target, listeners=[can_log] if can_log else [], clear_faults=args.clear_faults,
+                         lead=args.lead)
+    outcome: dict = {"ended": None, "faults": []}
+    failure: StewartError | None = None
+    try:
+        web.start()
+        with session:
+            frames_tap = FrameTap(None)
+            meter = PoseMeter(rig.geometry, rig.cameras)
+            if args.sim:
+                def tapped_cameras(extensions, clock):
+                    frames_tap.source = rig.simulated_cameras(extensions, clock)
+                    return frames_tap
+                feed = session.open_vision(None, meter, rig.rate, simulated_cameras=tapped_cameras)
+            else:
+                feed = session.open_vision(rig.camera, meter, rig.rate, files=(args.geometry, args.cameras),
+                                           true_cameras=rig.true_cameras, true_cameras_path=args.true_cameras)
+            loop = ClosedLoop(session.manager, rig.geometry, MeasurementTap(feed), telemetry, settings=rig.loop_settings)
+            controller = Controller(loop, channel, pace=session.lockstep, frames=frames_tap if args.sim else None,
+                                    on_listening=listening)
+            outcome["ended"] = controller.serve(session.stop)
+            print(f"stewart-host serve: {outcome['ended']}", file=sys.stderr)
+            if session.manager.legs_may_move:
+                session.manager.disable()
+    except StewartError as exc:
+        failure = exc
+    finally:
+        remove_server_file(path)
+        if web.is_alive():
+            web.terminate()
+            web.join(5)
+        if telemetry is not None:
+            telemetry.close()
+        if can_log is not None:
+            can_log.stop()
+        if failure is not None:
+            outcome["faults"].append(str(failure))
+        if run_directory:
+            write_summary(run_directory / "summary.json", outcome)
+    if failure is not None:
+        raise failure
+    return 0
+
+
+@dataclass
+class Rig:
+    """What serve drives: the session's target, the geometry and cameras the host plans and
+    measures with (and their files, for the web process), the loop's settings, the camera
+    (or, simulated, a maker of the simulated rig's cameras) and its rate (Hz)."""
+
+    target: object
+    geometry: object
+    cameras: object
+    geometry_path: str
+    cameras_path: str
+    loop_settings: object
+    rate: float
+    camera: object = None
+    true_cameras: object = None
+    simulated_cameras: Callable | None = None
+
+
+def _real_rig(args) -> Rig:
+    from host.commands.run import rig_options
+    from host.loop.session import RigTarget
+
+    missing = [option for option in ("geometry", "cameras", "camera") if getattr(args, option) is None]
+    if missing:
+        raise InputError(f"--{missing[0]}: required (or --sim for the simulated rig)")
+    geometry, cameras, camera, true_cameras, loop_settings = rig_options(args)
+    return Rig(RigTarget(args.can, args.interface, lockstep=args.lockstep), geometry, cameras, args.geometry,
+               args.cameras, loop_settings, args.camera_rate, camera, true_cameras)
+
+
+def _simulated_rig(args) -> Rig:
+    """The embedded simulated rig of `stewart-host sim`: six firmware_sim nodes, a rig with
+    the world's errors and its simulated cameras; the host plans with --geometry (default
+    the paper's rig) and measures with the world's host cameras (or --cameras)."""
+    from host.geometry import load_geometry
+    from host.loop.closed_loop import LoopSettings, vision_timeout
+    from host.loop.session import RigTarget
+    from host.packaged import paper_rig
+    from host.sim.cameras import SimulatedCameras
+    from host.sim.world import load_world, truth_of
+    from host.vision.cameras import load_cameras
+
+    if args.camera or args.can or args.interface:
+        raise InputError("--sim: the simulated rig has its own bus and cameras (no --can, --interface, --camera)")
+    world = load_world(args.world)
+    geometry_path = str(args.geometry or paper_rig())
+    cameras_path = str(args.cameras or world.host_cameras)
+    geometry = load_geometry(geometry_path)
+    truth = truth_of(world, geometry, args.seed)
+    behaviour = truth.behaviour
+
+    def cameras_of_the_rig(extensions, clock):
+        return SimulatedCameras(truth.geometry, truth.cameras, extensions, clock, args.seed, behaviour,
+                                truth.leg_growth, truth.since_calibration)
+
+    settings = LoopSettings(closed_loop=not args.open_loop, corrector=corrector_settings(args.gain),
+                            vision_timeout=vision_timeout(behaviour.rate, behaviour.latency))
+    return Rig(RigTarget(simulated=truth.geometry, seed=args.seed, leg_growth=truth.leg_growth), geometry,
+               load_cameras(cameras_path), geometry_path, cameras_path, settings, behaviour.rate,
+               simulated_cameras=cameras_of_the_rig)

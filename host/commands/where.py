@@ -1,0 +1,24 @@
+"""`stewart-host where`: the state of the running server and the desired, measured and
+commanded poses."""
+
+from __future__ import annotations
+
+from host.commands.clientcli import add_client_options, connect, report, show_pose
+
+NAME = "where"
+
+
+def register(sub) -> None:
+    parser = sub.add_parser(NAME, help="where the platform is (a running stewart-host serve)",
+                            description="The state of `stewart-host serve` (holding, moving, stopped or fault, and why) "
+                            "and the desired, measured and commanded poses (m, rad in JSON; mm and degrees otherwise).")
+    parser.add_argument("--frame", default="home", help="the frame of the poses (default home)")
+    add_client_options(parser)
+    parser.set_defaults(handler=handle)
+
+
+def handle(args) -> int:
+    status = connect(args).status(args.frame)
+    state = status["state"] + (f": {status['reason']}" if status["reason"] else "")
+    report(args, status, [f"state     {state}", *(show_pose(key, status[key]) for key in ("desired", "measured", "commanded"))])
+    return 0

@@ -1,0 +1,86 @@
+"""Camera pictures for the dashboard. The control process taps the frames a simulated or
+in-process camera delivers and the measurements made of them, and hands the web process a
+half-size copy of the newest pair a few times a second; the web process draws the markers
+found (green) and the model projected at the measured pose (red) and encodes small JPEGs."""
+
+from __future__ import annotations
+
+import base64
+
+import cv2
+import numpy as np
+
+from host.kinematics import platform_points_in_base
+
+#: Pictures are sent at this fraction of the camera's size.
+SCALE = 0.5
+#: JPEG quality (0..100).
+QUALITY = 70
+
+
+class FrameTap:
+    """A camera source (read/poll/close) that remembers the last pair it delivered."""
+
+    def __init__(self, source) -> None:
+        self.source = source
+        self.last = None
+
+    def read(self):
+        self.last = self.source.read()
+        return self.last
+
+    def poll(self, now: float):
+        frames = self.source.poll(now)
+        if frames:
+            self.last = frames[-1]
+        return frames
+
+    def close(self) -> None:
+        self.source.close()
+
+
+class MeasurementTap:
+    """A vision feed (host.vision.feed) that remembers its newest measurement."""
+
+    def __init__(self, feed) -> None:
+        self.feed = feed
+        self.last = None
+
+    def poll(self) -> list:
+        found = self.feed.poll()
+        if found:
+            self.last = found[-1]
+        return found
+
+    def __getattr__(self, name):
+        return getattr(self.feed, name)
+
+
+def picture_message(frames: FrameTap | None, measurements: MeasurementTap) -> dict | None:
+    """{"images": two half-size uint8 arrays, "points": measured marker images (2, N, 2) px
+    of the full image or None, "pose": the measured pose (6,) or None}, or None without a pair."""
+    frame = frames.last if frames is not None else None
+    if frame is None:
+        return None
+    last = measurements.last
+    half = [cv2.resize(image, None, fx=SCALE, fy=SCALE, interpolation=cv2.INTER_AREA) for image in (frame.left, frame.right)]
+    points = None if last is None or last.image_points is None else np.asarray(last.image_points, float)
+    return {"images": half, "points": points, "pose": None if last is None else np.asarray(last.pose, float)}
+
+
+def draw_jpegs(message: dict, geometry, cameras) -> list[str]:
+    """The pair as two data: URLs of JPEGs, the markers found and the model drawn on them."""
+    urls = []
+    for view, (image, camera) in enumerate(zip(message["images"], cameras.views)):
+        picture = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+        if message["pose"] is not None:
+            model = platform_points_in_base(geometry, message["pose"], geometry.markers)
+            for u, v in camera.project(model) * SCALE:
+                cv2.circle(picture, (int(round(u)), int(round(v))), 9, (0, 0, 255), 1, cv2.LINE_AA)
+        if message["points"] is not None:
+            for u, v in message["points"][view] * SCALE:
+                if np.isfinite(u) and np.isfinite(v):
+                    cv2.drawMarker(picture, (int(round(u)), int(round(v))), (0, 220, 0), cv2.MARKER_CROSS, 12, 1)
+        ok, data = cv2.imencode(".jpg", picture, [cv2.IMWRITE_JPEG_QUALITY, QUALITY])
+        urls.append("data:image/jpeg;base64," + base64.b64encode(data.tobytes()).decode("ascii") if ok else "")
+    return urls

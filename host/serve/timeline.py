@@ -1,0 +1,74 @@
+"""The serving controller's desired pose over time: a hold at one pose, then moves appended
+one after another as clients ask, each a checked rest-to-rest trajectory. Times are the
+closed loop's trajectory time (s); poses home convention (m, rad)."""
+
+from __future__ import annotations
+
+import bisect
+import math
+
+import numpy as np
+
+from common.errors import InputError
+from host.trajectory import Trajectory, hold
+
+#: Largest distance (m or rad) between the end of the timeline and a move's start.
+JOIN_TOLERANCE = 1e-9
+
+
+class Timeline(Trajectory):
+    """A trajectory without end: at `pose` until the first move, each move starting where
+    and after the one before ends, at rest after the last. `sequence` counts the moves."""
+
+    duration = math.inf
+    source = "serve"
+
+    def __init__(self, pose) -> None:
+        self._starts: list[float] = [0.0]
+        self._pieces: list[Trajectory] = [hold(pose, 0.0)]
+        self._end_time = 0.0
+        self.sequence = 0
+
+    @property
+    def end(self) -> np.ndarray:
+        """The pose the timeline comes to rest at after its last move."""
+        return self._pieces[-1].end
+
+    @property
+    def end_time(self) -> float:
+        """When the last move ends (s)."""
+        return self._end_time
+
+    def append(self, move: Trajectory, earliest: float) -> float:
+        """Run `move` (already checked) from the later of `earliest` and the end of the last
+        move; returns its start time (s). InputError if it does not start at `end`."""
+        jump = float(np.max(np.abs(move.start - self.end)))
+        if jump > JOIN_TOLERANCE:
+            raise InputError(f"move: starts {jump:.3g} away from where the platform comes to rest; plan it again")
+        start = max(earliest, self._end_time)
+        self._starts.append(start)
+        self._pieces.append(move)
+        self._end_time = start + move.duration
+        self.sequence += 1
+        return start
+
+    def moving_at(self, t: float) -> bool:
+        """Whether a move is in progress or still to come at time t (s)."""
+        return t < self._end_time
+
+    def forget_before(self, t: float) -> None:
+        """Drop the moves that ended before time t (s), so a day of moves does not pile up."""
+        keep = max(bisect.bisect_right(self._starts, t) - 1, 0)
+        del self._starts[:keep], self._pieces[:keep]
+
+    def _evaluate(self, times: np.ndarray, derivative: int) -> np.ndarray:
+        out = np.empty((len(times), 6))
+        for k, t in enumerate(times):
+            index = max(bisect.bisect_right(self._starts, t) - 1, 0)
+            local = np.array([t - self._starts[index]])
+            piece = self._pieces[index]
+            out[k] = piece.sample_many(local)[0] if derivative == 0 else piece.velocity_many(local)[0]
+        return out
+
+    def targets(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.array([self._end_time]), self.end[None, :]
