@@ -27,15 +27,16 @@ TIMEOUT = 30.0
 
 
 class Hexapod:
-    """A connection to the running server (read from the server file), or to `port` with
-    `token`. `wait_for_server` (s): wait that long for a server to appear."""
+    """A connection to the running server (read from the server file, or `server_file`), or
+    to `port` with `token`. `wait_for_server` (s): wait that long for a server to appear."""
 
-    def __init__(self, port: int | None = None, token: str | None = None, wait_for_server: float = 0.0) -> None:
+    def __init__(self, port: int | None = None, token: str | None = None, wait_for_server: float = 0.0,
+                 server_file=None) -> None:
         if port is None or token is None:
             deadline = time.monotonic() + wait_for_server
             while True:
                 try:
-                    found = read_server_file()
+                    found = read_server_file(server_file)
                     break
                 except NoServer:
                     if time.monotonic() >= deadline:

@@ -1,0 +1,143 @@
+"""`stewart-host serve --sim` as users drive it: the server file, the token and the Host check,
+where/move/stop/limits from the command line and the Python client, frames, refusals
+before anything moves, a client that goes away, stop and enable."""
+
+from __future__ import annotations
+
+import json
+import math
+import stat
+import urllib.error
+import urllib.request
+
+import numpy as np
+import pytest
+
+from common.errors import InputError, JobError
+from harness.serving import served
+from host.kinematics import POSE_AXES
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    with served(tmp_path_factory.mktemp("serve")) as running:
+        yield running
+
+
+def as_array(pose: dict) -> np.ndarray:
+    return np.array([pose[axis] for axis in POSE_AXES])
+
+
+def raw(server, route: str, headers: dict) -> int:
+    port = json.loads(server.server_file.read_text())["port"]
+    request = urllib.request.Request(f"http://127.0.0.1:{port}{route}", headers=headers)
+    try:
+        with urllib.request.urlopen(request, timeout=10) as response:
+            return response.status
+    except urllib.error.HTTPError as exc:
+        return exc.code
+
+
+def test_server_file_is_private_and_the_address_is_printed(server):
+    mode = stat.S_IMODE(server.server_file.stat().st_mode)
+    assert mode == 0o600
+    data = json.loads(server.server_file.read_text())
+    assert set(data) >= {"port", "token", "pid"}
+    log = (server.server_file.parent / "serve.stderr").read_text()
+    assert f"http://127.0.0.1:{data['port']}/" in log
+
+
+def test_token_and_host_are_checked(server):
+    token = json.loads(server.server_file.read_text())["token"]
+    assert raw(server, "/api/status", {}) == 401
+    assert raw(server, "/api/status", {"Authorization": "Bearer wrong"}) == 401
+    assert raw(server, "/api/status", {"Authorization": f"Bearer {token}"}) == 200
+    assert raw(server, "/api/status", {"Authorization": f"Bearer {token}", "Host": "evil.example:80"}) == 400
+
+
+def test_where_json_names_three_poses_and_their_frame(server):
+    result = server.command("where", "--json")
+    assert result.returncode == 0, result.stderr
+    data = json.loads(result.stdout)
+    for key in ("desired", "measured", "commanded"):
+        assert set(data[key]) == {*POSE_AXES, "frame"} and data[key]["frame"] == "home"
+    assert data["state"] in ("holding", "moving")
+
+
+def test_move_reaches_the_pose_measured(server):
+    result = server.command("move", "--pose", "0.01,-0.005,0.004,0,0,0.01", "--velocity", "0.04", "--json")
+    assert result.returncode == 0, result.stderr
+    data = json.loads(result.stdout)
+    goal = np.array([0.01, -0.005, 0.004, 0, 0, 0.01])
+    assert np.allclose(as_array(data["desired"]), goal, atol=1e-9)
+    assert np.abs(as_array(data["measured"])[:3] - goal[:3]).max() < 5e-4
+
+
+def test_refused_before_anything_moves(server):
+    before = server.client.status()["sequence"]
+    unreachable = server.command("move", "--pose", "0.6,0,0,0,0,0")
+    assert unreachable.returncode == 2 and "out of reach" in unreachable.stderr and "leg" in unreachable.stderr
+    assert len(unreachable.stderr.strip().splitlines()) == 1
+    with pytest.raises(InputError, match="velocity"):
+        server.client.move({"x": 0.0}, velocity=1.0)
+    with pytest.raises(InputError, match=r"pose\.x"):
+        server.client.move({"x": "far"})
+    with pytest.raises(InputError, match="frame"):
+        server.client.move({"x": 0.0}, frame="nowhere")
+    assert server.client.status()["sequence"] == before
+
+
+def test_reachable_and_limits_name_the_limit(server):
+    found = server.client.reachable({"z": 0.5})
+    assert not found["reachable"] and found["violations"][0]["excess"] > 0
+    assert server.client.reachable({"z": 0.01})["reachable"]
+    travel = server.client.limits("x", [0, 0, 0, 0, 0, 0])
+    assert -0.6 < travel["low"] < 0 < travel["high"] < 0.6
+    assert travel["positive"]["stop"]["limit"]
+    assert server.command("limits", "--axis", "z").returncode == 0
+
+
+def test_a_rotation_about_a_pivot_keeps_the_pivot_in_place(server):
+    server.client.define_frame("tcp", pivot=[0.0, 0.0, 0.3])
+    client = server.client
+    client.move([0.0] * 6, frame="tcp").wait()
+    client.move({"beta": 0.02}, frame="tcp").wait()
+    held = client.pose("tcp")["desired"]
+    assert held["frame"] == "tcp"
+    assert np.allclose(as_array(held), [0, 0, 0, 0, 0.02, 0], atol=1e-9)
+    home = as_array(client.pose()["desired"])  # the platform's origin moved so that the pivot did not
+    assert np.allclose(home, [-0.3 * math.sin(0.02), 0, 0.3 * (1 - math.cos(0.02)), 0, 0.02, 0], atol=1e-9)
+    client.move([0.0] * 6).wait()
+
+
+def test_a_client_that_goes_away_neither_moves_nor_stops_the_platform(server):
+    result = server.command("move", "--pose", "0,0.01,0,0,0,0", "--no-wait")
+    assert result.returncode == 0, result.stderr
+    done = server.client.wait(timeout=30)
+    assert done["state"] == "holding"
+    assert np.allclose(as_array(done["desired"]), [0, 0.01, 0, 0, 0, 0], atol=1e-9)
+
+
+def test_stop_refuses_moves_until_enable(server):
+    stopped = server.command("stop", "--keep-serving", "--json")
+    assert stopped.returncode == 0, stopped.stderr
+    assert json.loads(stopped.stdout)["state"] == "stopped"
+    status = server.client.status()
+    assert all(leg["state"] in ("DISABLED", "STOPPING") for leg in status["legs"])
+    refused = server.command("move", "--pose", "0,0,0,0,0,0")
+    assert refused.returncode == 1 and "enable" in refused.stderr
+    with pytest.raises(JobError, match="stopped"):
+        server.client.wait(timeout=5)
+    assert server.command("enable").returncode == 0
+    server.client.move([0.0] * 6).wait()
+    assert server.client.status()["state"] == "holding"
+
+
+def test_stop_ends_the_server_and_then_no_server_is_found(tmp_path):
+    with served(tmp_path) as running:
+        assert running.command("stop").returncode == 0
+        assert running.process.wait(timeout=30) == 0
+        assert not running.server_file.exists()
+        gone = running.command("where", "--json")
+        assert gone.returncode == 1
+        assert gone.stderr.strip() == f"stewart-host where: error: no stewart-host serve running (looked in {running.server_file})"
