@@ -38,7 +38,7 @@ class Channel:
             self.events.put({"reply": request["id"], "ok": True, "result": result})
         else:
             self.events.put({"reply": request["id"], "ok": False, "error": str(error),
-                             "status": getattr(error, "exit_status", 1)})
+                             "exit_status": getattr(error, "exit_status", 1)})
 
     def publish(self, kind: str, data) -> None:
         """A status snapshot ("status") or camera pictures ("images") for every client."""

@@ -63,7 +63,7 @@ class Bridge:
             reply = self._waiting.pop(request_id)[0]
         if reply["ok"]:
             return reply["result"]
-        raise (InputError if reply["status"] == 2 else JobError)(reply["error"])
+        raise (InputError if reply["exit_status"] == 2 else JobError)(reply["error"])
 
     def wait_for_update(self, seen: int, timeout: float) -> int:
         """Block until a status newer than update number `seen` arrives (or timeout s)."""

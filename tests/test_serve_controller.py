@@ -1,0 +1,129 @@
+"""The serving controller on an in-process simulated rig (lockstep, paced to wall time as serve --sim):
+a lost node stops the platform and the status says why; moves are refused until an enable
+that clears the fault; a stop with shutdown ends serving. And the Timeline it runs."""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from common.errors import InputError
+from host.geometry import load_geometry
+from host.loop.closed_loop import ClosedLoop, LoopSettings
+from host.loop.session import RigSession, RigTarget
+from host.serve.channel import Channel
+from host.serve.controller import Controller
+from host.serve.timeline import Timeline
+from host.trajectory import check_motion, point_to_point
+
+GEOMETRY = load_geometry("examples/paper-rig.yaml")
+
+
+class Client(threading.Thread):
+    """Plays the web process: sends requests, reads replies and snapshots."""
+
+    def __init__(self, channel: Channel, script) -> None:
+        super().__init__(daemon=True)
+        self.channel, self.script = channel, script
+        self.status, self.failure = None, None
+        self._replies: dict = {}
+        self._ids = iter(range(1, 10_000))
+
+    def call(self, op: str, **args) -> dict:
+        request_id = next(self._ids)
+        self.channel.requests.put({"id": request_id, "op": op, **args})
+        return self.until(lambda: self._replies.get(request_id))
+
+    def until(self, condition, timeout: float = 30.0):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            found = condition()
+            if found:
+                return found
+            try:
+                event = self.channel.events.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if "status" in event:
+                self.status = event["status"]
+            elif "reply" in event:
+                self._replies[event["reply"]] = event
+        raise AssertionError("timed out")
+
+    def run(self) -> None:
+        try:
+            self.script(self)
+        except BaseException as exc:  # reported by the test, after the controller ended
+            self.failure = exc
+        finally:
+            self.channel.requests.put({"op": "stop", "shutdown": True})
+
+
+def serve_with(script) -> tuple[str, Client]:
+    channel = Channel()
+    with RigSession(RigTarget(simulated=GEOMETRY)) as session:
+        loop = ClosedLoop(session.manager, GEOMETRY, None, settings=LoopSettings(closed_loop=False))
+        controller = Controller(loop, channel, pace=True)
+        client = Client(channel, lambda c: script(c, session))
+        client.start()
+        ended = controller.serve(session.stop)
+        client.join(10)
+    if client.failure is not None:
+        raise client.failure
+    return ended, client
+
+
+def test_a_lost_node_stops_the_platform_until_enable():
+    def script(client, session):
+        client.until(lambda: client.status and client.status["state"] == "holding")
+        base = client.call("base")
+        move = point_to_point(np.array(base["result"]["pose"]), [0.0, 0.0, 0.01, 0, 0, 0])
+        check_motion(GEOMETRY, move)
+        assert client.call("append", move=move, sequence=base["result"]["sequence"])["ok"]
+        client.until(lambda: client.status["state"] == "moving")
+        session.rig.firmware.nodes[3].inject_encoder_fault()
+        client.until(lambda: client.status["state"] == "fault")
+        assert "node 3" in client.status["reason"]
+        assert all(leg["state"] != "ENABLED" for leg in client.status["legs"])
+        refused = client.call("base")
+        assert not refused["ok"] and "enable" in refused["error"]
+        still_faulty = client.call("enable")
+        assert not still_faulty["ok"] and "node 3" in still_faulty["error"]
+        session.rig.firmware.nodes[3].clear_encoder_fault()
+        assert client.call("enable")["ok"]
+        client.until(lambda: client.status["state"] == "holding")
+        assert client.call("base")["ok"]
+
+    ended, _ = serve_with(script)
+    assert ended.startswith("stopped by a client")
+
+
+def test_a_stale_plan_is_refused():
+    def script(client, _session):
+        base = client.call("base")["result"]
+        move = point_to_point(np.array(base["pose"]), [0.0, 0.0, 0.005, 0, 0, 0])
+        assert client.call("append", move=move, sequence=base["sequence"])["ok"]
+        again = client.call("append", move=move, sequence=base["sequence"])
+        assert not again["ok"] and "plan it again" in again["error"]
+
+    serve_with(script)
+
+
+def test_timeline_holds_then_runs_moves_one_after_another():
+    timeline = Timeline(np.zeros(6))
+    first = point_to_point(np.zeros(6), [0.01, 0, 0, 0, 0, 0])
+    second = point_to_point(first.end, [0.01, 0.01, 0, 0, 0, 0])
+    assert timeline.append(first, earliest=1.0) == 1.0
+    start = timeline.append(second, earliest=1.0)
+    assert start == pytest.approx(1.0 + first.duration)
+    poses = timeline.sample_many([0.0, 1.0, start, start + second.duration + 5])
+    assert np.allclose(poses, [np.zeros(6), np.zeros(6), first.end, second.end])
+    assert timeline.moving_at(start) and not timeline.moving_at(start + second.duration)
+    timeline.forget_before(start + 1.0)
+    assert np.allclose(timeline.sample(start + second.duration), second.end)
+    with pytest.raises(InputError, match="plan it again"):
+        timeline.append(first, earliest=0.0)
