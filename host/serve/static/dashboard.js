@@ -33,14 +33,14 @@ function errorSeries() {
   ];
 }
 
-function drawPlot(canvas, title, lines, colours, now) {
+function drawPlot(canvas, title, lines, colours, now, span) {
   const ctx = canvas.getContext("2d"), w = canvas.width, h = canvas.height;
   ctx.clearRect(0, 0, w, h);
   let low = Infinity, high = -Infinity;
   for (const line of lines) for (const p of line) if (p) { low = Math.min(low, p[1]); high = Math.max(high, p[1]); }
   if (!isFinite(low)) { low = -1; high = 1; }
   const pad = Math.max((high - low) * 0.1, 1e-3); low -= pad; high += pad;
-  const x = t => 50 + (w - 60) * (1 - (now - t) / WINDOW), y = v => h - 12 - (h - 24) * (v - low) / (high - low);
+  const x = t => 50 + (w - 60) * (1 - (now - t) / span), y = v => h - 12 - (h - 24) * (v - low) / (high - low);
   ctx.strokeStyle = "#ddd"; ctx.beginPath(); ctx.moveTo(50, y(0)); ctx.lineTo(w - 10, y(0)); ctx.stroke();
   lines.forEach((line, k) => {
     ctx.strokeStyle = colours[k]; ctx.lineWidth = 1.5; ctx.beginPath();
@@ -60,9 +60,10 @@ function drawPlot(canvas, title, lines, colours, now) {
 function redraw() {
   if (!history.length) return;
   const now = history[history.length - 1].t;
-  AXES.forEach((axis, i) => drawPlot(plots[i], `${axis} ${UNITS[i]}`,
-    ["desired", "measured", "commanded"].map(key => series(key, i)), [COLOURS.desired, COLOURS.measured, COLOURS.commanded], now));
-  drawPlot(plots[6], "error |measured - desired|: mm, mrad", errorSeries(), ["#c62828", "#6a1b9a"], now);
+  const span = Math.min(WINDOW, Math.max(10, now - history[0].t));  // s across the plot
+  AXES.forEach((axis, i) => drawPlot(plots[i], `${axis} ${UNITS[i]} (last ${span.toFixed(0)} s)`,
+    ["desired", "measured", "commanded"].map(key => series(key, i)), [COLOURS.desired, COLOURS.measured, COLOURS.commanded], now, span));
+  drawPlot(plots[6], "error |measured - desired|: mm (red), mrad (purple)", errorSeries(), ["#c62828", "#6a1b9a"], now, span);
 }
 
 function show(status) {
