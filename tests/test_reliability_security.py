@@ -59,8 +59,8 @@ def test_every_bind_is_loopback():
             position = BINDERS[name]
             host = call.args[position] if len(call.args) > position else next(
                 (k.value for k in call.keywords if k.arg in ("host", "address", "hostname")), None)
-            if name == "bind" and host is not None and isinstance(_literal(host), tuple):
-                host = ast.Constant(_literal(host)[0])
+            if name == "bind" and isinstance(host, ast.Tuple) and host.elts:
+                host = host.elts[0]  # (host, port): the port may be any expression
             value = _literal(host) if host is not None else None
             assert value in LOOPBACK, f"{where}: {name}(...) binds {value!r}, not loopback"
             found.append(where)

@@ -70,7 +70,7 @@ def serve_with(script) -> tuple[str, Client]:
         controller = Controller(loop, channel, pace=True)
         client = Client(channel, lambda c: script(c, session))
         client.start()
-        ended = controller.serve(session.stop)
+        ended = controller.run(session.stop)
         client.join(10)
     if client.failure is not None:
         raise client.failure

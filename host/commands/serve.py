@@ -110,7 +110,7 @@ def handle(args) -> int:
             loop = ClosedLoop(session.manager, rig.geometry, MeasurementTap(feed), telemetry, settings=rig.loop_settings)
             controller = Controller(loop, channel, pace=session.lockstep, frames=frames_tap if args.sim else None,
                                     on_listening=listening)
-            outcome["ended"] = controller.serve(session.stop)
+            outcome["ended"] = controller.run(session.stop)
             print(f"stewart-host serve: {outcome['ended']}", file=sys.stderr)
             if session.manager.legs_may_move:
                 session.manager.disable()

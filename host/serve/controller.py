@@ -40,7 +40,7 @@ class StopCommand(JobError):
 
 
 class Controller:
-    """Serve one rig: `serve(stop_signals)` returns the line that says why it ended.
+    """Serve one rig: `run(stop_signals)` returns the line that says why it ended.
     `pace`: slow a lockstep clock to wall time, so a simulated rig moves in real time."""
 
     def __init__(self, loop: ClosedLoop, channel: Channel, *, pace: bool,
@@ -67,7 +67,7 @@ class Controller:
 
     # -- the outer loop ----------------------------------------------------------------------
 
-    def serve(self, stop_signals) -> str:
+    def run(self, stop_signals) -> str:
         """Arm, hold and move until a client's stop with shutdown, or a signal."""
         while True:
             if stop_signals.received:
