@@ -1,0 +1,208 @@
+"""`stewart-host serve` on the real-time bench (python-can-remote on 127.0.0.1, firmware_sim
+--record in its own process, serve with its vision and web processes): the command-to-motion
+latency, from the client's call to the first changed setpoint a node applies (the nodes'
+record: their bus time is the host's monotonic clock), p50/p99 over moves; the 200 Hz loop's
+cycle period (p50/p99/max, the server's own statistics over the last 10 s) and the server's
+CPU with no client, while a client moves it, and with the dashboard open in headless
+chromium; the dashboard's update rate.
+
+Goal: latency p99 <= the setpoint lead + 50 ms, planning and the motion check included (a move
+starts at the first point not yet planned, a lead ahead of the legs). The bench runs with
+`--lead 0.25`, as the README's bench recipe does on a shared 2-core machine, and the relay
+at SCHED_FIFO (harness.bench.RELAY_PRIORITY, as benchmarks/bench_realtime.py's rows b-f) (a 0.1 s lead
+faults there when the machine stalls the host); the overhead beyond the lead is the figure
+to hold against the 50 ms. Open loop (the cameras still measure, in their process), so a
+hold's setpoints are constant and the first changed one is the move's."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.timing import print_table
+from common.errors import JobError
+from harness.bench import (
+    CAMERAS,
+    GEOMETRY,
+    RELAY_PRIORITY,
+    Bench,
+    children,
+    cpu_seconds,
+    load_average,
+)
+from host.client import Hexapod
+
+#: The setpoint lead of the bench (s): the README's bench recipe on a loaded laptop.
+LEAD = 0.25
+#: Seconds each phase is watched (the server's timing window is 10 s).
+PHASE = 10.0
+#: The dashboard's browser (Debian's chromium), its flags as the tests use them.
+CHROMIUM = "/usr/bin/chromium"
+BROWSER_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+def server_cpu(pid: int) -> tuple[float, float]:
+    """CPU seconds so far of the control process and of its children (web, vision)."""
+    own = cpu_seconds(pid) or 0.0
+    return own, sum(cpu_seconds(child) or 0.0 for child in children(pid))
+
+
+def watch(client: Hexapod, pid: int, seconds: float, during=None) -> dict:
+    """Over `seconds` (calling `during()` meanwhile, if given): CPU shares of the control
+    process and its children, and the server's cycle timing at the end."""
+    start, began = server_cpu(pid), time.monotonic()
+    if during is not None:
+        during()
+    time.sleep(max(0.0, seconds - (time.monotonic() - began)))
+    end, wall = server_cpu(pid), time.monotonic() - began
+    status = client.status()
+    return {"control_cpu": (end[0] - start[0]) / wall, "children_cpu": (end[1] - start[1]) / wall,
+            **status["timing"], "loop_hz": status["rates"]["loop"], "state": status["state"], "reason": status["reason"]}
+
+
+def latencies(record: Path, calls: list[float]) -> list[float]:
+    """For each call (monotonic s): the bus time of the first step, on any node, whose
+    setpoint differs from the one held at the call, minus the call's time (s). The nodes'
+    bus time is the host's clock modulo the frames' 4.096 s, unwrapped from their first SYNC:
+    the offset (a multiple of 4.096 s) is the one that puts the first move's onset just after
+    the first call."""
+    data = np.load(record)
+    bus, setpoint = np.nanmax(data["bus_time"], axis=1), data["setpoint"]
+    moving = np.concatenate(([False], np.any(np.abs(np.diff(setpoint, axis=0)) > 1e-9, axis=1)))
+    onsets = bus[np.flatnonzero(moving & ~np.concatenate(([False], moving[:-1])))]
+    if not calls or not onsets.size:
+        return []
+    wrap = 4.096
+    first = onsets[np.argmin(np.mod(onsets - calls[0], wrap))]
+    offset = round((calls[0] + np.mod(first - calls[0], wrap) - first) / wrap) * wrap
+    found = []
+    for t0 in calls:
+        later = onsets + offset - t0
+        later = later[later >= 0]
+        if later.size:
+            found.append(float(later.min()))
+    return found
+
+
+def moves(client: Hexapod, count: int, faults: list[str], accepted: list[float]) -> list[float]:
+    """`count` small moves, each from rest, alternating +-5 mm in x; the monotonic time of
+    each call that ran to its end, and in `accepted` how long each call took to be planned,
+    checked and queued (s). A fault (a machine too loaded for the lead) is noted in
+    `faults`, the server enabled again and the next move tried."""
+    calls = []
+    for k in range(count):
+        started = time.monotonic()
+        try:
+            client.move({"x": 0.005 if k % 2 == 0 else 0.0})
+            accepted.append(time.monotonic() - started)
+            client.wait(timeout=30)
+            calls.append(started)
+        except JobError as exc:
+            faults.append(str(exc))
+            recover(client)
+        time.sleep(0.2)
+    return calls
+
+
+def recover(client: Hexapod) -> None:
+    """Enable the server again after a fault (a few tries: a lost node may take a moment)."""
+    for _ in range(5):
+        try:
+            client.enable()
+            client.wait(timeout=30)
+            return
+        except JobError:
+            time.sleep(1.0)
+
+
+@contextlib.contextmanager
+def browser(url: str, directory: Path):
+    """The dashboard open in headless chromium; yields the page (None without chromium)."""
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        yield None
+        return
+    if not shutil.which("chromium"):
+        yield None
+        return
+    with sync_playwright() as playwright:
+        context = playwright.chromium.launch_persistent_context(str(directory / "profile"), executable_path=CHROMIUM,
+                                                                headless=True, args=BROWSER_ARGS)
+        page = context.new_page()
+        page.goto(url)
+        page.wait_for_function("window.dashboard.updates > 0", timeout=60_000)
+        try:
+            yield page
+        finally:
+            context.close()
+
+
+def run(quick: bool = False) -> None:
+    import tempfile
+
+    count = 6 if quick else 20
+    with tempfile.TemporaryDirectory(prefix="bench-serve-") as scratch, Bench(Path(scratch)) as bench:
+        directory = Path(scratch)
+        server_file = directory / "server.json"
+        os.environ["STEWART_HOST_SERVER_FILE"] = str(server_file)
+        try:
+            bench.start_bus(priority=RELAY_PRIORITY)
+            record = directory / "steps.npz"
+            firmware = bench.start_firmware(record=record)
+            host = bench.start("serve", sys.executable, "-m", "host", "serve", "--interface", "remote",
+                               "--can", bench.url, "--geometry", str(GEOMETRY), "--cameras", str(CAMERAS),
+                               "--camera", f"sim:{bench.true_geometry()}", "--open-loop", "--lead", str(LEAD))
+            client = Hexapod(server_file=server_file, wait_for_server=90)
+            faults: list[str] = []
+            recover(client)
+            rows = [("no client", watch(client, host.pid, PHASE))]
+            calls, accepted = [], []
+            rows.append(("a client moving it",
+                         watch(client, host.pid, PHASE, lambda: calls.extend(moves(client, count, faults, accepted)))))
+            info = json.loads(server_file.read_text())
+            with browser(f"{info['url']}#token={info['token']}", directory) as page:
+                if page is not None:
+                    seen = page.evaluate("window.dashboard.updates")
+                    rows.append(("dashboard open", watch(client, host.pid, PHASE)))
+                    dashboard_hz = (page.evaluate("window.dashboard.updates") - seen) / PHASE
+            client.stop(shutdown=True)
+            host.wait(30)
+            firmware.stop()
+        finally:
+            del os.environ["STEWART_HOST_SERVER_FILE"]
+        delays = np.array(latencies(record, calls)) * 1e3
+    print(f"serve on the real-time bench, open loop ({load_average()} at the end)")
+    if delays.size:
+        over = delays - LEAD * 1e3
+        print_table(f"command-to-motion latency (client call -> first changed setpoint a node applies; lead {LEAD * 1e3:.0f} ms)",
+                    ("moves", "p50 ms", "p99 ms", "max ms", "beyond the lead p50 ms", "p99 ms", "goal p99 ms"),
+                    [(delays.size, f"{np.percentile(delays, 50):.1f}", f"{np.percentile(delays, 99):.1f}",
+                      f"{delays.max():.1f}", f"{np.percentile(over, 50):.1f}", f"{np.percentile(over, 99):.1f}", "50")])
+    else:
+        print("command-to-motion latency: no move found in the nodes' record")
+    if accepted:
+        took = np.array(accepted) * 1e3
+        print(f"move call (plan, reach and motion checks, queued in the control process): p50 "
+              f"{np.percentile(took, 50):.1f} ms, p99 {np.percentile(took, 99):.1f} ms over {took.size}")
+    print_table("200 Hz loop and server CPU (share of one core)",
+                ("phase", "state", "loop Hz", "period p50 ms", "p99 ms", "max ms", "control CPU", "web+vision CPU"),
+                [(name, r["state"], f"{r['loop_hz']:.1f}", f"{r['period_ms_p50']:.2f}", f"{r['period_ms_p99']:.2f}",
+                  f"{r['period_ms_max']:.1f}", f"{r['control_cpu']:.0%}", f"{r['children_cpu']:.0%}") for name, r in rows])
+    for name, r in rows:
+        if r["reason"]:
+            print(f"{name}: {r['reason']}")
+    for fault in faults:
+        print(f"a move ended in a fault (the server was enabled again): {fault}")
+    if len(rows) == 3:
+        print(f"dashboard: {dashboard_hz:.1f} status updates/s in the browser")
+    else:
+        print("dashboard: not measured (no chromium or playwright)")
