@@ -23,7 +23,7 @@ from host.kinematics import POSE_AXES
 from host.serve.serverfile import NoServer, read_server_file
 
 #: Seconds a request may take (a stop waits for the legs to come to rest; limits compute).
-TIMEOUT = 30.0
+TIMEOUT = 60.0
 
 
 class Hexapod:

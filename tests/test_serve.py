@@ -141,3 +141,22 @@ def test_stop_ends_the_server_and_then_no_server_is_found(tmp_path):
         gone = running.command("where", "--json")
         assert gone.returncode == 1
         assert gone.stderr.strip() == f"stewart-host where: error: no stewart-host serve running (looked in {running.server_file})"
+
+
+def test_a_second_server_is_refused(server):
+    second = server.command("serve", "--sim")
+    assert second.returncode == 1
+    assert "already running" in second.stderr and len(second.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("args, message", [
+    ((), "--geometry: required (or --sim"),
+    (("--sim", "--camera", "opencv:0,1"), "--sim: the simulated rig has its own bus and cameras"),
+    (("--sim", "--port", "70000"), "--port: expected 0..65535"),
+])
+def test_bad_usage_is_one_line_and_exit_2(tmp_path, args, message):
+    from harness.processes import run_module
+
+    result = run_module("host", "serve", *args, cwd=tmp_path)
+    assert result.returncode == 2 and message in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1

@@ -15,8 +15,8 @@ from host.commands.run import add_rig_options
 
 NAME = "serve"
 DEFAULT_WORLD = "lab"
-#: Seconds the web process may take to listen.
-WEB_START_TIMEOUT = 30.0
+#: Seconds the web process may take to finish its answers when serve ends.
+WEB_EXIT_TIMEOUT = 3.0
 
 
 def register(sub) -> None:
@@ -118,6 +118,9 @@ def handle(args) -> int:
         failure = exc
     finally:
         remove_server_file(path)
+        if web.is_alive():
+            channel.publish("exit", True)  # the web process sends the answers in flight, then ends
+            web.join(WEB_EXIT_TIMEOUT)
         if web.is_alive():
             web.terminate()
             web.join(5)

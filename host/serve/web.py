@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import queue
 import socket
 import threading
 import time
@@ -15,7 +16,7 @@ from common.errors import InputError, JobError
 from host.serve.channel import Channel
 
 #: Seconds a request waits for the control process's answer.
-REPLY_TIMEOUT = 10.0
+REPLY_TIMEOUT = 30.0
 
 
 @dataclass(frozen=True)
@@ -33,11 +34,13 @@ class WebSettings:
 class Bridge:
     """The web process's end of the channel: `call(op, **args)` waits for the control
     process's answer (raising its error: InputError exit 2, JobError exit 1); `status` and
-    `pictures` are the newest it published (pictures already drawn by `draw`)."""
+    `pictures` are the newest it published (pictures already drawn by `draw`); `on_exit()`
+    is called when the control process says it is ending."""
 
     def __init__(self, channel: Channel, draw=None) -> None:
         self.channel = channel
         self.draw = draw
+        self.on_exit = None
         self.status: dict | None = None
         self.pictures: list[str] | None = None
         self.updates = 0  # status snapshots received
@@ -76,9 +79,12 @@ class Bridge:
         while True:
             try:
                 event = self.channel.events.get(timeout=1.0)
-            except Exception:  # queue.Empty; the parent's death ends this process
+            except queue.Empty:  # the parent's death ends this process
                 if os.getppid() != parent:
                     os._exit(0)
+                continue
+            if "exit" in event and self.on_exit is not None:
+                self.on_exit()
                 continue
             if "pictures" in event and self.draw is not None:
                 self.pictures = self.draw(event["pictures"])
@@ -115,4 +121,10 @@ def web_main(channel: Channel, settings: WebSettings) -> None:
     channel.requests.put({"op": "listening", "port": listener.getsockname()[1]})
     config = uvicorn.Config(make_app(bridge, planner, settings.token), log_level="warning", lifespan="off",
                             ws="websockets-sansio", access_log=False)
-    uvicorn.Server(config).run(sockets=[listener])
+    server = uvicorn.Server(config)
+
+    def finish() -> None:  # answers in flight are still sent (uvicorn's graceful shutdown)
+        server.should_exit = True
+
+    bridge.on_exit = finish
+    server.run(sockets=[listener])
