@@ -97,6 +97,19 @@ def test_reachable_and_limits_name_the_limit(server):
     assert server.command("limits", "--axis", "z").returncode == 0
 
 
+def test_frames_are_defined_and_listed(server):
+    client = server.client
+    assert client.set_pivot([0.0, 0.0, 0.1], frame="probe")["pivot"] == [0.0, 0.0, 0.1]
+    client.define_frame("table", work=[0.1, 0, 0.9, 0, 0, 0])
+    listed = client.frames()
+    assert listed["probe"]["pivot"] == [0.0, 0.0, 0.1] and listed["table"]["work"][0] == 0.1
+    in_table = client.pose("table")["desired"]  # the same pose, seen from a work frame 0.1 m along x
+    assert in_table["frame"] == "table"
+    assert in_table["x"] == pytest.approx(client.pose()["desired"]["x"] - 0.1, abs=1e-9)
+    with pytest.raises(InputError, match="home"):
+        client.set_pivot([0, 0, 0.1], frame="home")
+
+
 def test_a_rotation_about_a_pivot_keeps_the_pivot_in_place(server):
     server.client.define_frame("tcp", pivot=[0.0, 0.0, 0.3])
     client = server.client
