@@ -50,6 +50,7 @@ def test_the_plots_follow_a_move(dashboard):
     page.wait_for_function("(() => { const h = window.dashboard.history; const last = h[h.length - 1];"
                            " return last.measured && last.measured[0] > 0.015; })()", timeout=30_000)
     server.client.wait(timeout=30)
+    page.wait_for_function("window.dashboard.status.desired[0] > 0.0199", timeout=10_000)  # the stream lags a little
     desired_x = page.evaluate("window.dashboard.history.map(h => h.desired[0])")
     assert min(desired_x) < 0.001 and max(desired_x) > 0.0199  # the plot's data went from home to the goal
     page.wait_for_timeout(600)  # a redraw and a fresh camera picture

@@ -48,9 +48,12 @@ def status_in(status: dict | None, planner: Planner, frame: str) -> dict:
 
 
 def _field(body: dict, name: str, kind, default=None):
+    """body[name] (or `default`) if it is a `kind` (bool, str, or (int, float) for a number);
+    InputError naming the field otherwise."""
     value = body.get(name, default)
     if value is not None and (not isinstance(value, kind) or (kind is not bool and isinstance(value, bool))):
-        raise InputError(f"{name}: expected {getattr(kind, '__name__', kind)}, got {value!r}")
+        expected = {bool: "true or false", str: "a name"}.get(kind, "a number")
+        raise InputError(f"{name}: expected {expected}, got {value!r}")
     return value
 
 

@@ -69,6 +69,3 @@ class Timeline(Trajectory):
             piece = self._pieces[index]
             out[k] = piece.sample_many(local)[0] if derivative == 0 else piece.velocity_many(local)[0]
         return out
-
-    def targets(self) -> tuple[np.ndarray, np.ndarray]:
-        return np.array([self._end_time]), self.end[None, :]
