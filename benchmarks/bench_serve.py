@@ -37,6 +37,7 @@ from harness.bench import (
     cpu_seconds,
     load_average,
 )
+from harness.serving import served
 from host.client import Hexapod
 
 #: The setpoint lead of the bench (s): the README's bench recipe on a loaded laptop.
@@ -146,6 +147,24 @@ def browser(url: str, directory: Path):
             context.close()
 
 
+def simulated_dashboard(directory: Path) -> dict | None:
+    """`serve --sim` (lockstep, paced to wall time, in-process cameras): the dashboard's
+    status updates and camera pictures per second in the browser, and the server's CPU
+    without and with it open; None without chromium or playwright."""
+    with served(directory) as server:
+        server.client.wait(timeout=60)
+        pid = server.process.pid
+        idle = watch(server.client, pid, PHASE)
+        info = json.loads(server.server_file.read_text())
+        with browser(f"{info['url']}#token={info['token']}", directory) as page:
+            if page is None:
+                return None
+            seen = page.evaluate("[window.dashboard.updates, window.dashboard.pictures]")
+            shown = watch(server.client, pid, PHASE)
+            now = page.evaluate("[window.dashboard.updates, window.dashboard.pictures]")
+    return {"idle": idle, "shown": shown, "updates": (now[0] - seen[0]) / PHASE, "pictures": (now[1] - seen[1]) / PHASE}
+
+
 def run(quick: bool = False) -> None:
     import tempfile
 
@@ -206,3 +225,12 @@ def run(quick: bool = False) -> None:
         print(f"dashboard: {dashboard_hz:.1f} status updates/s in the browser")
     else:
         print("dashboard: not measured (no chromium or playwright)")
+    with tempfile.TemporaryDirectory(prefix="bench-serve-sim-") as scratch:
+        sim = simulated_dashboard(Path(scratch))
+    if sim is not None:
+        print_table("serve --sim with the dashboard (lockstep paced to wall time; CPU: share of one core)",
+                    ("browser", "loop Hz", "control CPU", "web CPU", "status updates/s", "pictures/s"),
+                    [("closed", f"{sim['idle']['loop_hz']:.1f}", f"{sim['idle']['control_cpu']:.0%}",
+                      f"{sim['idle']['children_cpu']:.0%}", "", ""),
+                     ("open", f"{sim['shown']['loop_hz']:.1f}", f"{sim['shown']['control_cpu']:.0%}",
+                      f"{sim['shown']['children_cpu']:.0%}", f"{sim['updates']:.1f}", f"{sim['pictures']:.1f}")])
