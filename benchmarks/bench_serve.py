@@ -4,7 +4,9 @@ latency, from the client's call to the first changed setpoint a node applies (th
 record: their bus time is the host's monotonic clock), p50/p99 over moves; the 200 Hz loop's
 cycle period (p50/p99/max, the server's own statistics over the last 10 s) and the server's
 CPU with no client, while a client moves it, and with the dashboard open in headless
-chromium; the dashboard's update rate.
+chromium; the dashboard's update rate. Then `serve --sim` (cameras in the control process):
+the dashboard's status updates and camera pictures per second, and the server's CPU with the
+browser closed and open.
 
 Goal: latency p99 <= the setpoint lead + 50 ms, planning and the motion check included (a move
 starts at the first point not yet planned, a lead ahead of the legs). The bench runs with
@@ -42,6 +44,8 @@ from host.client import Hexapod
 
 #: The setpoint lead of the bench (s): the README's bench recipe on a loaded laptop.
 LEAD = 0.25
+#: A move whose onset is not found this soon after its call (s) is left out, counted as unmatched.
+MATCH_WITHIN = 2.0
 #: Seconds each phase is watched (the server's timing window is 10 s).
 PHASE = 10.0
 #: The dashboard's browser (Debian's chromium), its flags as the tests use them.
@@ -87,7 +91,7 @@ def latencies(record: Path, calls: list[float]) -> list[float]:
     found = []
     for t0 in calls:
         later = onsets + offset - t0
-        later = later[later >= 0]
+        later = later[(later >= 0) & (later < MATCH_WITHIN)]
         if later.size:
             found.append(float(later.min()))
     return found
@@ -203,8 +207,8 @@ def run(quick: bool = False) -> None:
     if delays.size:
         over = delays - LEAD * 1e3
         print_table(f"command-to-motion latency (client call -> first changed setpoint a node applies; lead {LEAD * 1e3:.0f} ms)",
-                    ("moves", "p50 ms", "p99 ms", "max ms", "beyond the lead p50 ms", "p99 ms", "goal p99 ms"),
-                    [(delays.size, f"{np.percentile(delays, 50):.1f}", f"{np.percentile(delays, 99):.1f}",
+                    ("moves matched", "p50 ms", "p99 ms", "max ms", "beyond the lead p50 ms", "p99 ms", "goal p99 ms"),
+                    [(f"{delays.size} of {len(calls)}", f"{np.percentile(delays, 50):.1f}", f"{np.percentile(delays, 99):.1f}",
                       f"{delays.max():.1f}", f"{np.percentile(over, 50):.1f}", f"{np.percentile(over, 99):.1f}", "50")])
     else:
         print("command-to-motion latency: no move found in the nodes' record")
