@@ -87,6 +87,29 @@ def test_refused_before_anything_moves(server):
     assert server.client.status()["sequence"] == before
 
 
+def post(server, route: str, data: bytes) -> tuple[int, dict]:
+    info = json.loads(server.server_file.read_text())
+    request = urllib.request.Request(f"http://127.0.0.1:{info['port']}{route}", data=data, method="POST",
+                                     headers={"Authorization": f"Bearer {info['token']}",
+                                              "Content-Type": "application/json"})
+    try:
+        with urllib.request.urlopen(request, timeout=30) as response:
+            return response.status, json.loads(response.read())
+    except urllib.error.HTTPError as exc:
+        return exc.code, json.loads(exc.read())
+
+
+@pytest.mark.parametrize("data, field", [
+    (b"{not json", "body"), (b"[1, 2]", "body"), (b'{"pose": {"x": 0}, "relative": "yes"}', "relative"),
+    (b'{"pose": {"x": 0, "roll": 1}}', "pose.roll"), (b'{"timeout": -1}', "timeout"),
+])
+def test_bad_requests_are_one_line_naming_the_field(server, data, field):
+    route = "/api/wait" if b"timeout" in data else "/api/move"
+    status, answer = post(server, route, data)
+    assert status == 400 and answer["status"] == 2
+    assert answer["error"].startswith(field) and "\n" not in answer["error"]
+
+
 def test_reachable_and_limits_name_the_limit(server):
     found = server.client.reachable({"z": 0.5})
     assert not found["reachable"] and found["violations"][0]["excess"] > 0

@@ -79,8 +79,8 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
     @app.exception_handler(RequestValidationError)
     def bad_request(_request, exc: RequestValidationError):
         first = exc.errors()[0] if exc.errors() else {}
-        where = ".".join(str(part) for part in first.get("loc", ()) if part != "body") or "body"
-        return JSONResponse({"error": f"{where}: {first.get('msg', 'invalid')}", "status": 2}, status_code=400)
+        where = ".".join(str(part) for part in first.get("loc", ()) if part != "body" and not isinstance(part, int))
+        return JSONResponse({"error": f"{where or 'body'}: {first.get('msg', 'invalid')}", "status": 2}, status_code=400)
 
     @app.get("/", include_in_schema=False)
     def dashboard():
@@ -114,6 +114,8 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
         seen = bridge.wait_for_update(bridge.updates, timeout)  # a status made after this request
         while True:
             now = bridge.status
+            if now is None:
+                raise JobError("the control process has not reported yet")
             if now["state"] in ("stopped", "fault"):
                 raise JobError(f"platform {now['state']}: {now['reason']}")
             if now["state"] == "holding" and now["moving_for"] == 0:
