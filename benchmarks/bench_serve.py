@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.timing import print_table
+from benchmarks.timing import per_call_seconds, print_table
 from common.errors import JobError
 from harness.bench import (
     CAMERAS,
@@ -169,9 +169,23 @@ def simulated_dashboard(directory: Path) -> dict | None:
     return {"idle": idle, "shown": shown, "updates": (now[0] - seen[0]) / PHASE, "pictures": (now[1] - seen[1]) / PHASE}
 
 
+def planning_seconds() -> tuple[float, float]:
+    """(duration s, best mean s per call) of planning and checking a 50 mm move in the web
+    process's Planner (reach with the cameras' views, check_motion at 200 Hz)."""
+    from host.geometry import load_geometry
+    from host.serve.planner import Planner
+    from host.vision.cameras import load_cameras
+
+    planner = Planner(load_geometry(GEOMETRY), load_cameras(CAMERAS))
+    goal = np.array([0.05, 0, 0, 0, 0, 0])
+    return planner.plan(np.zeros(6), goal).duration, per_call_seconds(lambda: planner.plan(np.zeros(6), goal), 20)
+
+
 def run(quick: bool = False) -> None:
     import tempfile
 
+    duration, planning = planning_seconds()
+    print(f"planning and checking a {duration:.2f} s move (reach, views, check_motion): {planning * 1e3:.2f} ms")
     count = 6 if quick else 20
     with tempfile.TemporaryDirectory(prefix="bench-serve-") as scratch, Bench(Path(scratch)) as bench:
         directory = Path(scratch)
