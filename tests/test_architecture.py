@@ -117,7 +117,7 @@ def test_no_file_cites_what_the_repository_does_not_contain():
             if bad in text and path.name != "test_architecture.py":
                 missing.append(f"{path.relative_to(REPO)}: cites {bad}")
         if path.suffix == ".md":
-            for cited in re.findall(r"(?<![\w/.])((?:docs|protocol|examples|host|firmware_sim|calibration|benchmarks|"
+            for cited in re.findall(r"(?<![\w/.-])((?:docs|protocol|examples|host|firmware_sim|calibration|benchmarks|"
                                     r"tests|harness|common)/[\w./-]*\w)", text):
                 if not (REPO / cited).exists() and not any(ch in cited for ch in "*<"):
                     missing.append(f"{path.relative_to(REPO)}: cites {cited}")
