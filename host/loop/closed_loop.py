@@ -144,6 +144,7 @@ class ClosedLoop:
         self.min_extension = geometry.leg_length_min - geometry.leg_length_at_zero
         self.max_extension = geometry.leg_length_max - geometry.leg_length_at_zero
         self._previous_setpoint: np.ndarray | None = None
+        self.origin = 0.0  # bus time of the running trajectory's time 0 (s)
 
     def setpoints_for(self, desired, velocity) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(commanded pose, extensions m, extension rates m/s) for a desired pose and its
@@ -181,7 +182,7 @@ class ClosedLoop:
         period = CONTROL_PERIOD
         start_wall = time.perf_counter()
         begin = clock.now()
-        origin = begin + manager.lead  # bus time of trajectory time 0
+        origin = self.origin = begin + manager.lead  # bus time of trajectory time 0
         last_valid = begin
         last_error = np.full(6, np.nan)
         nodes = manager.node_ids

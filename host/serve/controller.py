@@ -53,7 +53,6 @@ class Controller:
         self.on_listening = on_listening
         self.state, self.reason = "starting", ""
         self.timeline: Timeline | None = None
-        self._origin = 0.0  # bus time of the timeline's time 0
         self._result = LoopResult()
         self._arm_requests: list[dict] = [{}]  # arm once at the start
         self._stop_requests: list[dict] = []
@@ -88,7 +87,6 @@ class Controller:
                                       + np.array(self.manager.extensions())).pose
             # hold the desired pose that the correction in force commands to where the legs are
             self.timeline = Timeline(apply_correction(here, -self.loop.corrector.applied))
-            self._origin = self.manager.clock.now() + self.manager.lead
             self.manager.enable()
         except StewartError as exc:
             self._stopped("fault", str(exc))
@@ -160,7 +158,7 @@ class Controller:
 
     def _tau(self) -> float:
         """The timeline's time now (s)."""
-        return self.manager.clock.now() - self._origin
+        return self.manager.clock.now() - self.loop.origin
 
     # -- requests ------------------------------------------------------------------------------
 
