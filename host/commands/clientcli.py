@@ -33,6 +33,11 @@ def show_pose(label: str, pose: dict | None) -> str:
     return f"{label:<10}{format_pose([pose[axis] for axis in POSE_AXES])}  ({pose['frame']})"
 
 
+def state_line(status: dict) -> str:
+    """'state     holding', or with the reason: 'state     fault: node 3: ...'."""
+    return f"state     {status['state']}" + (f": {status['reason']}" if status["reason"] else "")
+
+
 def report(args, data: dict, lines: list[str]) -> None:
     """--json: `data`; else `lines`."""
     if args.json:

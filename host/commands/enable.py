@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from host.commands.clientcli import add_client_options, connect, report
+from host.commands.clientcli import add_client_options, connect, report, state_line
 
 NAME = "enable"
 
@@ -17,5 +17,5 @@ def register(sub) -> None:
 
 def handle(args) -> int:
     result = connect(args).enable()
-    report(args, result, [f"state     {result['state']}" + (f": {result['reason']}" if result["reason"] else "")])
+    report(args, result, [state_line(result)])
     return 0

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from host.commands.clientcli import add_client_options, connect, report
+from host.commands.clientcli import add_client_options, connect, report, state_line
 
 NAME = "stop"
 
@@ -19,5 +19,5 @@ def register(sub) -> None:
 
 def handle(args) -> int:
     result = connect(args).stop(shutdown=not args.keep_serving)
-    report(args, result, [f"state     {result['state']}" + (f": {result['reason']}" if result["reason"] else "")])
+    report(args, result, [state_line(result)])
     return 0

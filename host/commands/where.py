@@ -3,7 +3,13 @@ commanded poses."""
 
 from __future__ import annotations
 
-from host.commands.clientcli import add_client_options, connect, report, show_pose
+from host.commands.clientcli import (
+    add_client_options,
+    connect,
+    report,
+    show_pose,
+    state_line,
+)
 
 NAME = "where"
 
@@ -19,6 +25,5 @@ def register(sub) -> None:
 
 def handle(args) -> int:
     status = connect(args).status(args.frame)
-    state = status["state"] + (f": {status['reason']}" if status["reason"] else "")
-    report(args, status, [f"state     {state}", *(show_pose(key, status[key]) for key in ("desired", "measured", "commanded"))])
+    report(args, status, [state_line(status), *(show_pose(key, status[key]) for key in ("desired", "measured", "commanded"))])
     return 0
