@@ -80,7 +80,7 @@ def latencies(record: Path, calls: list[float]) -> list[float]:
     the offset (a multiple of 4.096 s) is the one that puts the first move's onset just after
     the first call."""
     data = np.load(record)
-    bus, setpoint = np.nanmax(data["bus_time"], axis=1), data["setpoint"]
+    bus, setpoint = np.fmax.reduce(data["bus_time"], axis=1), data["setpoint"]  # NaN before a node's first SYNC
     moving = np.concatenate(([False], np.any(np.abs(np.diff(setpoint, axis=0)) > 1e-9, axis=1)))
     onsets = bus[np.flatnonzero(moving & ~np.concatenate(([False], moving[:-1])))]
     if not calls or not onsets.size:
