@@ -93,10 +93,17 @@ def test_a_lost_node_stops_the_platform_until_enable():
         assert not refused["ok"] and "enable" in refused["error"]
         still_faulty = client.call("enable")
         assert not still_faulty["ok"] and "node 3" in still_faulty["error"]
-        session.rig.firmware.nodes[3].clear_encoder_fault()
+        node = session.rig.firmware.nodes[3]
+        node.clear_encoder_fault()
+        node.leg.position += 0.003  # it coasted on 3 mm while stopped: the hold starts where it is
         assert client.call("enable")["ok"]
         client.until(lambda: client.status["state"] == "holding")
-        assert client.call("base")["ok"]
+        base = client.call("base")["result"]
+        back = point_to_point(np.array(base["pose"]), np.zeros(6))
+        assert client.call("append", move=back, sequence=base["sequence"])["ok"]
+        client.until(lambda: client.status["state"] == "moving")
+        client.until(lambda: client.status["state"] == "holding" and client.status["moving_for"] == 0)
+        assert client.status["reason"] == ""
 
     ended, _ = serve_with(script)
     assert ended.startswith("stopped by a client")

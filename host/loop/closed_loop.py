@@ -146,6 +146,12 @@ class ClosedLoop:
         self._previous_setpoint: np.ndarray | None = None
         self.origin = 0.0  # bus time of the running trajectory's time 0 (s)
 
+    def forget_setpoints(self) -> None:
+        """The legs were stopped and are enabled again where they are now: the next setpoint
+        is checked against the leg limits only, not as a step from the last one sent before
+        the stop (a lost leg may have followed its buffer on for millimetres meanwhile)."""
+        self._previous_setpoint = None
+
     def setpoints_for(self, desired, velocity) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(commanded pose, extensions m, extension rates m/s) for a desired pose and its
         rate, one control period after the last; raises JobError before anything is sent if a

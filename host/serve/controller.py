@@ -87,6 +87,7 @@ class Controller:
                                       + np.array(self.manager.extensions())).pose
             # hold the desired pose that the correction in force commands to where the legs are
             self.timeline = Timeline(apply_correction(here, -self.loop.corrector.applied))
+            self.loop.forget_setpoints()
             self.manager.enable()
         except StewartError as exc:
             self._stopped("fault", str(exc))
