@@ -170,10 +170,13 @@ def test_stop_refuses_moves_until_enable(server):
 
 
 def test_stop_ends_the_server_and_then_no_server_is_found(tmp_path):
-    with served(tmp_path) as running:
+    with served(tmp_path, "--log", str(tmp_path / "logs")) as running:
         assert running.command("stop").returncode == 0
         assert running.process.wait(timeout=30) == 0
         assert not running.server_file.exists()
+        [run_directory] = (tmp_path / "logs").iterdir()
+        assert {"telemetry-0001.csv", "can-0001.log", "summary.json"} <= {p.name for p in run_directory.iterdir()}
+        assert json.loads((run_directory / "summary.json").read_text())["ended"].startswith("stopped by a client")
         gone = running.command("where", "--json")
         assert gone.returncode == 1
         assert gone.stderr.strip() == f"stewart-host where: error: no stewart-host serve running (looked in {running.server_file})"
