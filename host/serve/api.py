@@ -62,6 +62,7 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
     app = FastAPI(title="stewart-host serve", docs_url=None, redoc_url=None, openapi_url=None)
     app.add_middleware(TrustedHostMiddleware, allowed_hosts=ALLOWED_HOSTS)
     moving = threading.Lock()  # one move planned at a time
+    rest: dict = {}  # where the last move queued by this process ends, and the timeline's count of moves then
 
     def authorised(request: Request) -> None:
         given = request.headers.get("authorization", "")
@@ -97,13 +98,24 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
     def move(body: dict = Body(...)):
         pose, frame = parse_pose(body.get("pose"))
         relative = _field(body, "relative", bool, False)
-        with moving:
-            base = bridge.call("base")
+
+        def queue(base: dict) -> dict:
             start = np.array(base["pose"])
             goal_in_frame = planner.from_home(start, frame) + pose if relative else pose
             trajectory = planner.plan(start, planner.to_home(goal_in_frame, frame), body.get("velocity"))
             result = bridge.call("append", move=trajectory, sequence=base["sequence"])
-        return {**result, "goal": pose_dict(goal_in_frame, frame)}
+            rest.update(pose=trajectory.end.tolist(), sequence=result["sequence"])
+            return {**result, "goal": pose_dict(goal_in_frame, frame)}
+
+        with moving:
+            if rest:  # planned from where the last move queued here ends: one hop to the control process
+                known = dict(rest)
+                rest.clear()
+                try:
+                    return queue(known)
+                except StewartError:
+                    pass  # the timeline changed meanwhile (a stop, an enable): plan from what it says
+            return queue(bridge.call("base"))
 
     @app.post("/api/wait", dependencies=api)
     def wait(body: dict = Body(default={})):
