@@ -41,9 +41,12 @@ from harness.bench import (
 )
 from harness.serving import served
 from host.client import Hexapod
+from protocol.enums import NodeState
 
 #: The setpoint lead of the bench (s): the README's bench recipe on a loaded laptop.
 LEAD = 0.25
+#: Bus time as frames carry it wraps every 4.096 s (protocol.frames.wire_time).
+WIRE_WRAP = 4.096
 #: A move whose onset is not found this soon after its call (s) is left out, counted as unmatched.
 MATCH_WITHIN = 2.0
 #: Seconds each phase is watched (the server's timing window is 10 s).
@@ -74,26 +77,21 @@ def watch(client: Hexapod, pid: int, seconds: float, during=None) -> dict:
 
 
 def latencies(record: Path, calls: list[float]) -> list[float]:
-    """For each call (monotonic s): the bus time of the first step, on any node, whose
-    setpoint differs from the one held at the call, minus the call's time (s). The nodes'
-    bus time is the host's clock modulo the frames' 4.096 s, unwrapped from their first SYNC:
-    the offset (a multiple of 4.096 s) is the one that puts the first move's onset just after
-    the first call."""
+    """For each call (monotonic s): from the call to the first step after it, on any node,
+    where an ENABLED node's setpoint starts to change (s). The nodes' bus time is the host's
+    clock modulo the frames' 4.096 s, unwrapped from their first SYNC, so the delay is taken
+    modulo 4.096 s: the nearest onset after the call, if within MATCH_WITHIN."""
     data = np.load(record)
     bus, setpoint = np.fmax.reduce(data["bus_time"], axis=1), data["setpoint"]  # NaN before a node's first SYNC
+    enabled = np.all(data["state"] == int(NodeState.ENABLED), axis=1)
     moving = np.concatenate(([False], np.any(np.abs(np.diff(setpoint, axis=0)) > 1e-9, axis=1)))
-    onsets = bus[np.flatnonzero(moving & ~np.concatenate(([False], moving[:-1])))]
-    if not calls or not onsets.size:
-        return []
-    wrap = 4.096
-    first = onsets[np.argmin(np.mod(onsets - calls[0], wrap))]
-    offset = round((calls[0] + np.mod(first - calls[0], wrap) - first) / wrap) * wrap
+    onsets = bus[moving & ~np.concatenate(([False], moving[:-1])) & enabled]
     found = []
     for t0 in calls:
-        later = onsets + offset - t0
-        later = later[(later >= 0) & (later < MATCH_WITHIN)]
-        if later.size:
-            found.append(float(later.min()))
+        delays = np.mod(onsets - t0, WIRE_WRAP)
+        delays = delays[delays < MATCH_WITHIN]
+        if delays.size:
+            found.append(float(delays.min()))
     return found
 
 
