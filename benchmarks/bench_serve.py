@@ -41,14 +41,15 @@ from harness.bench import (
 )
 from harness.serving import served
 from host.client import Hexapod
+from host.loop.link import CONTROL_PERIOD
 from protocol.enums import NodeState
 
 #: The setpoint lead of the bench (s): the README's bench recipe on a loaded laptop.
 LEAD = 0.25
 #: Bus time as frames carry it wraps every 4.096 s (protocol.frames.wire_time).
 WIRE_WRAP = 4.096
-#: A move whose onset is not found this soon after its call (s) is left out, counted as unmatched.
-MATCH_WITHIN = 2.0
+#: A move whose onset is not found this soon after a lead from its call (s) is left out, counted as unmatched.
+MATCH_WITHIN = 1.0
 #: Seconds each phase is watched (the server's timing window is 10 s).
 PHASE = 10.0
 #: The dashboard's browser (Debian's chromium), its flags as the tests use them.
@@ -80,7 +81,9 @@ def latencies(record: Path, calls: list[float]) -> list[float]:
     """For each call (monotonic s): from the call to the first step after it, on any node,
     where an ENABLED node's setpoint starts to change (s). The nodes' bus time is the host's
     clock modulo the frames' 4.096 s, unwrapped from their first SYNC, so the delay is taken
-    modulo 4.096 s: the nearest onset after the call, if within MATCH_WITHIN."""
+    modulo 4.096 s: the nearest onset at least a lead (less two cycles) after the call, if
+    within MATCH_WITHIN beyond it (no point is planned sooner than a lead ahead, and moves a
+    few seconds apart would otherwise alias into each other's wrap)."""
     data = np.load(record)
     bus, setpoint = np.fmax.reduce(data["bus_time"], axis=1), data["setpoint"]  # NaN before a node's first SYNC
     enabled = np.all(data["state"] == int(NodeState.ENABLED), axis=1)
@@ -89,7 +92,7 @@ def latencies(record: Path, calls: list[float]) -> list[float]:
     found = []
     for t0 in calls:
         delays = np.mod(onsets - t0, WIRE_WRAP)
-        delays = delays[delays < MATCH_WITHIN]
+        delays = delays[(delays >= LEAD - 2 * CONTROL_PERIOD) & (delays < LEAD + MATCH_WITHIN)]
         if delays.size:
             found.append(float(delays.min()))
     return found
