@@ -449,8 +449,8 @@ def vision_options(name: str, options: RenderOptions) -> Row:
         errors = []
         original = bench.vision.meter.measure
 
-        def measure(left, right, timestamp=None):
-            found = original(left, right, timestamp)
+        def measure(left, right, *times):
+            found = original(left, right, *times)
             errors.append(np.abs(found.pose - bench.pose_now()[0]))
             return found
 
