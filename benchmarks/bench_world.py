@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.timing import print_table
+from common.errors import JobError
 from host.geometry import load_geometry
 from host.loop.correction import CorrectorSettings
 from host.loop.link import CONTROL_PERIOD, DEFAULT_LEAD
@@ -186,12 +187,16 @@ def stability_grid(nominal, duration: float, rates, latencies) -> None:
 def measured_margin(nominal, latency: float, delay_aware: bool, duration: float) -> tuple[float, float]:
     """(the largest of SWEEP_GAINS stable at SWEEP_RATE and `latency`, the smallest unstable or
     inf), by bisection over SWEEP_GAINS, the largest tried first (the model's stable gains are
-    an interval from 0)."""
+    an interval from 0); a run that stops (a node's protection tripped) is unstable."""
     truth, cameras = ideal_world(SWEEP_RATE, latency, nominal)
 
     def holds(index: int) -> bool:
         corrector = CorrectorSettings(gain=SWEEP_GAINS[index], model="constant", delay_aware=delay_aware)
-        return stable(simulate(nominal, truth, cameras, duration, corrector=corrector))
+        try:
+            return stable(simulate(nominal, truth, cameras, duration, corrector=corrector))
+        except JobError as exc:  # e.g. a leg's following error tripped by the oscillating correction
+            print(f"  (gain {SWEEP_GAINS[index]:g}, latency {latency * 1e3:g} ms: the run stopped: {exc})")
+            return False
 
     top = len(SWEEP_GAINS) - 1
     if holds(top):
