@@ -254,7 +254,7 @@ def plot_margins(measured: dict, latencies, path: Path) -> None:
 
 def run(quick: bool = False) -> None:
     nominal, cameras = load_geometry(paper_rig()), load_cameras(paper_cameras())
-    long, short = (7.0, 7.0) if quick else (20.0, 8.0)  # s: 7 s is as fast as the legs allow
+    long, short = (7.0, 8.0) if quick else (20.0, 8.0)  # s: at 7 s the legs reach their speed limit
     tolerance_budget(nominal, cameras, long)
     paper_world(nominal, long, (0,) if quick else (0, 1, 2))
     latency_goal(nominal, long)
