@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.timing import print_table
+from common.errors import JobError
 from host.geometry import load_geometry
 from host.loop.correction import CorrectorSettings
 from host.loop.link import CONTROL_PERIOD, DEFAULT_LEAD
@@ -186,12 +187,16 @@ def stability_grid(nominal, duration: float, rates, latencies) -> None:
 def measured_margin(nominal, latency: float, delay_aware: bool, duration: float) -> tuple[float, float]:
     """(the largest of SWEEP_GAINS stable at SWEEP_RATE and `latency`, the smallest unstable or
     inf), by bisection over SWEEP_GAINS, the largest tried first (the model's stable gains are
-    an interval from 0)."""
+    an interval from 0); a run that stops (a node's protection tripped) is unstable."""
     truth, cameras = ideal_world(SWEEP_RATE, latency, nominal)
 
     def holds(index: int) -> bool:
         corrector = CorrectorSettings(gain=SWEEP_GAINS[index], model="constant", delay_aware=delay_aware)
-        return stable(simulate(nominal, truth, cameras, duration, corrector=corrector))
+        try:
+            return stable(simulate(nominal, truth, cameras, duration, corrector=corrector))
+        except JobError as exc:  # e.g. a leg's following error tripped by the oscillating correction
+            print(f"  (gain {SWEEP_GAINS[index]:g}, latency {latency * 1e3:g} ms: the run stopped: {exc})")
+            return False
 
     top = len(SWEEP_GAINS) - 1
     if holds(top):
@@ -249,7 +254,7 @@ def plot_margins(measured: dict, latencies, path: Path) -> None:
 
 def run(quick: bool = False) -> None:
     nominal, cameras = load_geometry(paper_rig()), load_cameras(paper_cameras())
-    long, short = (7.0, 7.0) if quick else (20.0, 8.0)  # s: 7 s is as fast as the legs allow
+    long, short = (7.0, 8.0) if quick else (20.0, 8.0)  # s: at 7 s the legs reach their speed limit
     tolerance_budget(nominal, cameras, long)
     paper_world(nominal, long, (0,) if quick else (0, 1, 2))
     latency_goal(nominal, long)
