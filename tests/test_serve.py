@@ -6,9 +6,12 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
 import stat
 import urllib.error
 import urllib.request
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -199,3 +202,19 @@ def test_bad_usage_is_one_line_and_exit_2(tmp_path, args, message):
     result = run_module("host", "serve", *args, cwd=tmp_path)
     assert result.returncode == 2 and message in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_a_lost_web_process_stops_the_platform_and_ends_the_server(tmp_path):
+    """With its web process gone no client can reach the server: it stops the platform and
+    ends with exit 1 and the reason, instead of holding with no way to be told anything."""
+    with served(tmp_path) as running:
+        pid = running.process.pid
+        children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+        web = [int(c) for c in children if b"spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes()]
+        assert len(web) == 1
+        os.kill(web[0], signal.SIGKILL)
+        assert running.process.wait(timeout=30) == 1
+        assert not running.server_file.exists()
+    last = (tmp_path / "serve.stderr").read_text().strip().splitlines()[-1]
+    assert last == ("stewart-host serve: error: the web process ended (no client can reach the server): "
+                    "platform stopped")

@@ -109,7 +109,7 @@ def handle(args) -> int:
                                            true_cameras=rig.true_cameras, true_cameras_path=args.true_cameras)
             loop = ClosedLoop(session.manager, rig.geometry, MeasurementTap(feed), telemetry, settings=rig.loop_settings)
             controller = Controller(loop, channel, pace=session.lockstep, frames=frames_tap if args.sim else None,
-                                    on_listening=listening)
+                                    on_listening=listening, web_alive=web.is_alive)
             outcome["ended"] = controller.run(session.stop)
             print(f"stewart-host serve: {outcome['ended']}", file=sys.stderr)
             if session.manager.legs_may_move:

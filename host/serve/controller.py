@@ -39,18 +39,24 @@ class StopCommand(JobError):
     """A client asked for a stop: the platform was stopped in a controlled way."""
 
 
+class WebProcessLost(JobError):
+    """The web process ended: no client can reach the server, so it stops the platform and
+    ends (exit 1) rather than hold with no way to be told anything but a signal."""
+
+
 class Controller:
     """Serve one rig: `run(stop_signals)` returns the line that says why it ended.
     `pace`: slow a lockstep clock to wall time, so a simulated rig moves in real time."""
 
     def __init__(self, loop: ClosedLoop, channel: Channel, *, pace: bool,
-                 frames: FrameTap | None = None, on_listening=None) -> None:
+                 frames: FrameTap | None = None, on_listening=None, web_alive=None) -> None:
         self.loop, self.manager, self.geometry = loop, loop.manager, loop.geometry
         self.channel = channel
         self.vision = loop.vision
         self.pace = pace
         self.frames = frames
         self.on_listening = on_listening
+        self.web_alive = web_alive  # () -> bool, checked with every status; None: not watched
         self.state, self.reason = "starting", ""
         self.timeline: Timeline | None = None
         self._result = LoopResult()
@@ -100,6 +106,8 @@ class Controller:
         try:
             self._result = LoopResult()
             self.loop.run(self.timeline, stop_signals=stop_signals, on_cycle=self._on_cycle)
+        except WebProcessLost:
+            raise
         except StopCommand as exc:
             self._stopped("stopped", str(exc))
         except StopRequested as exc:
@@ -137,6 +145,8 @@ class Controller:
             self._handle(request)
         if wall >= self._next_status:
             self._next_status = wall + STATUS_PERIOD
+            if self.web_alive is not None and not self.web_alive():
+                raise WebProcessLost("the web process ended (no client can reach the server): platform stopped")
             self._publish_status()
         if wall >= self._next_picture:
             self._next_picture = wall + PICTURE_PERIOD
