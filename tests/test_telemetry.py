@@ -222,3 +222,37 @@ def test_can_log_stop_from_a_signal_handler_keeps_what_was_logged(tmp_path):
     finally:
         signal.signal(signal.SIGUSR1, previous)
     assert [m.arbitration_id for m in can.LogReader(str(log.path))] == [0x100 + k for k in range(61)]
+
+
+def test_logs_off_the_loop_thread_keep_everything_and_a_stalled_disk_does_not_hold_the_caller(tmp_path):
+    """Through the off-thread writer a row or a frame costs the caller a queue put: with the
+    file's writes held up (a disk under writeback throttling), the loop's writes return at
+    once; after close every row and frame is in the files, in order."""
+    from host.telemetry.offthread import LogWriter, OffThreadCanLog, OffThreadTelemetry
+
+    writer = LogWriter()
+    csv_file = TelemetryCsv(tmp_path / "t.csv", has_truth=False)
+    telemetry = OffThreadTelemetry(csv_file, writer)
+    can_log = OffThreadCanLog(open_can_log(tmp_path / "can.log"), writer)
+    stalled = threading.Event()
+    write_row = csv_file.write_row
+
+    def slow_write_row(row):
+        stalled.wait(10.0)  # the disk holds the first write until the loop has written everything
+        write_row(row)
+        csv_file.write_row = write_row
+
+    csv_file.write_row = slow_write_row
+    pose = np.arange(6.0)
+    for k in range(200):
+        telemetry.write(k / 200, pose, None, pose, pose, pose, None, STATES)
+        can_log.on_message_received(can.Message(arbitration_id=0x100 + k % 16, data=[k % 256], is_extended_id=False))
+        pose[0] += 1.0  # the caller's array changes after each write, as the loop's do
+    assert (tmp_path / "t.csv").read_text().count("\n") == 1  # the header only: every row is still queued
+    stalled.set()
+    telemetry.close()
+    can_log.stop()
+    rows = read_telemetry(tmp_path / "t.csv")
+    assert np.array_equal(rows["desired_x_m"], np.arange(200.0))
+    frames = list(can.LogReader(str(tmp_path / "can.log")))
+    assert [f.data[0] for f in frames] == [k % 256 for k in range(200)]

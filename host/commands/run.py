@@ -126,6 +126,7 @@ def handle(args) -> int:
     from host.loop.session import RigSession, RigTarget
     from host.telemetry.canlog import open_can_log
     from host.telemetry.csvlog import TelemetryCsv
+    from host.telemetry.offthread import LogWriter, OffThreadCanLog, OffThreadTelemetry
     from host.telemetry.plots import plot_run_directory
     from host.telemetry.rundir import make_run_directory
     from host.telemetry.status import StatusLine
@@ -142,7 +143,8 @@ def handle(args) -> int:
     geometry = rig.geometry
 
     run_directory = make_run_directory(args.log, "run") if args.log else None
-    can_log = open_can_log(run_directory / "can.log", channel="can0") if run_directory else None
+    writer = LogWriter() if run_directory else None  # the files are written off the SYNC loop's thread
+    can_log = OffThreadCanLog(open_can_log(run_directory / "can.log", channel="can0"), writer) if writer else None
     if not args.lockstep and not prepare_realtime():
         print("stewart-host run: note: no real-time scheduling (not permitted); a loaded machine may delay SYNC",
               file=sys.stderr)
@@ -162,7 +164,7 @@ def handle(args) -> int:
                                          files=(args.geometry, rig.cameras_path), true_cameras=rig.true_cameras,
                                          true_cameras_path=args.true_cameras)
             if run_directory:
-                telemetry = TelemetryCsv(run_directory / "telemetry.csv", has_truth=False)
+                telemetry = OffThreadTelemetry(TelemetryCsv(run_directory / "telemetry.csv", has_truth=False), writer)
             loop = ClosedLoop(manager, geometry, vision, telemetry, settings=rig.loop_settings, status_line=status)
             print(f"stewart-host run: moving from {format_pose(here)} ({trajectory.duration:.1f} s)", file=sys.stderr)
             if session.stop.received:

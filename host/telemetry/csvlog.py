@@ -62,12 +62,23 @@ class TelemetryCsv:
               reported_extensions, states, true=None) -> None:
         """Append one row. measured / true / reported_extensions may be None (written as NaN);
         states are six names or numbers."""
+        self.write_row(self.format_row(t, desired, measured, commanded, correction, commanded_extensions,
+                                       reported_extensions, states, true))
+
+    def format_row(self, t: float, desired, measured, commanded, correction, commanded_extensions,
+                   reported_extensions, states, true=None) -> list[str]:
+        """One row as text, from values that may change after the call (write's arguments)."""
         poses = [desired, measured, commanded, correction] + ([true] if self.has_truth else [])
         row = [_number(t)]
         for pose in poses:
             row += _numbers(pose, 6)
         row += _numbers(commanded_extensions, 6) + _numbers(reported_extensions, 6)
         row += [str(s) for s in (list(states) + [""] * 6)[:6]]
+        return row
+
+    def write_row(self, row: list[str]) -> None:
+        """Append a row made by format_row; flushed at least every FLUSH_EVERY s of data."""
+        t = float(row[0])
         with self._lock:
             handle = self._file
             if handle is None or self._close_pending:
