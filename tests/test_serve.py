@@ -9,6 +9,8 @@ import math
 import os
 import signal
 import stat
+import sys
+import time
 import urllib.error
 import urllib.request
 from pathlib import Path
@@ -218,3 +220,34 @@ def test_a_lost_web_process_stops_the_platform_and_ends_the_server(tmp_path):
     last = (tmp_path / "serve.stderr").read_text().strip().splitlines()[-1]
     assert last == ("stewart-host serve: error: the web process ended (no client can reach the server): "
                     "platform stopped")
+
+
+def test_a_real_time_rig_sends_its_camera_pictures(tmp_path, monkeypatch):
+    """On a bus (python-can-remote, firmware_sim in its own process) the vision child process
+    measures; it also sends reduced pairs, which reach a dashboard's stream as two JPEGs."""
+    from websockets.sync.client import connect
+
+    from harness.bench import RELAY_PRIORITY, Bench
+    from harness.processes import REPO
+    from host.client import Hexapod
+
+    server_file = tmp_path / "server.json"
+    monkeypatch.setenv("STEWART_HOST_SERVER_FILE", str(server_file))
+    with Bench(tmp_path / "bench") as bench:
+        bench.start_bus(priority=RELAY_PRIORITY)
+        bench.start_firmware()
+        host = bench.start("serve", sys.executable, "-m", "host", "serve", "--interface", "remote", "--can", bench.url,
+                           "--geometry", str(REPO / "examples" / "paper-rig.yaml"), "--cameras",
+                           str(REPO / "examples" / "paper-cameras.yaml"), "--camera", f"sim:{bench.true_geometry()}",
+                           "--lead", "0.25")
+        client = Hexapod(server_file=server_file, wait_for_server=90)
+        info = json.loads(server_file.read_text())
+        pictures = None
+        with connect(f"ws://127.0.0.1:{info['port']}/api/stream?token={info['token']}", open_timeout=30) as stream:
+            deadline = time.monotonic() + 60
+            while pictures is None and time.monotonic() < deadline:
+                pictures = json.loads(stream.recv(timeout=30)).get("pictures")
+        client.stop(shutdown=True)
+        host.wait(30)
+    assert pictures is not None, host.stderr_text()[-2000:]
+    assert len(pictures) == 2 and all(p.startswith("data:image/jpeg;base64,") and len(p) > 2000 for p in pictures)

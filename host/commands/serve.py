@@ -51,6 +51,7 @@ def handle(args) -> int:
     from host.loop.session import RigSession
     from host.serve.channel import Channel
     from host.serve.controller import Controller
+    from host.serve.pictures import SCALE as PICTURE_SCALE
     from host.serve.pictures import FrameTap, MeasurementTap
     from host.serve.serverfile import (
         claim,
@@ -63,6 +64,7 @@ def handle(args) -> int:
     from host.telemetry.rotation import RotatingCanLog, RotatingTelemetry
     from host.telemetry.rundir import make_run_directory
     from host.telemetry.summary import write_summary
+    from host.vision.feed import ProcessVision
     from host.vision.meter import PoseMeter
 
     if not 0 <= args.port <= 65535:
@@ -106,9 +108,11 @@ def handle(args) -> int:
                 feed = session.open_vision(None, meter, rig.rate, simulated_cameras=tapped_cameras)
             else:
                 feed = session.open_vision(rig.camera, meter, rig.rate, files=(rig.geometry_path, rig.cameras_path),
-                                           true_cameras=rig.true_cameras, true_cameras_path=args.true_cameras)
+                                           true_cameras=rig.true_cameras, true_cameras_path=args.true_cameras,
+                                           picture_scale=PICTURE_SCALE)
             loop = ClosedLoop(session.manager, rig.geometry, MeasurementTap(feed), telemetry, settings=rig.loop_settings)
-            controller = Controller(loop, channel, pace=session.lockstep, frames=frames_tap if args.sim else None,
+            pictures = frames_tap if args.sim else (feed if isinstance(feed, ProcessVision) else None)
+            controller = Controller(loop, channel, pace=session.lockstep, frames=pictures,
                                     on_listening=listening, web_alive=web.is_alive)
             outcome["ended"] = controller.run(session.stop)
             print(f"stewart-host serve: {outcome['ended']}", file=sys.stderr)

@@ -105,7 +105,7 @@ class RigSession:
 
     def open_vision(self, camera: CameraSpec | None, meter, rate: float, *, files: tuple[str, str] | None = None,
                     true_cameras=None, true_cameras_path: str | None = None, simulated_cameras=None,
-                    start_timeout: float = VISION_START_TIMEOUT):
+                    start_timeout: float = VISION_START_TIMEOUT, picture_scale: float | None = None):
         """Start the cameras beside the SYNC loop and return the feed (host.vision.feed).
         In lockstep: measured in step with SYNC by `meter` (simulated cameras: each pair when
         it is delivered; others every 1/rate s). In real time: in a child process from `files`
@@ -115,10 +115,11 @@ class RigSession:
         is also the frame rate of simulated cameras. `camera` None: `simulated_cameras(truth
         extensions, clock)` makes the in-process simulated rig's own source. `true_cameras`
         (`true_cameras_path` for the child process): where simulated cameras really are
-        (default: `meter`'s)."""
+        (default: `meter`'s). `picture_scale`: the child process also keeps reduced pairs for a
+        dashboard (ProcessVision)."""
         if files is not None and not self.lockstep:
             vision = ProcessVision(camera.text, files[0], files[1], camera_rate=rate, true_cameras_path=true_cameras_path,
-                                   seed=self.target.seed)
+                                   seed=self.target.seed, picture_scale=picture_scale)
             self._stack.callback(vision.close)
             vision.wait_for_first_pose(self.manager, camera.text, start_timeout, self.stop)
             return vision

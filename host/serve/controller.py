@@ -22,7 +22,7 @@ from host.loop.closed_loop import ClosedLoop, LoopResult, StopRequested
 from host.loop.correction import apply_correction
 from host.loop.link import CONTROL_PERIOD
 from host.serve.channel import Channel
-from host.serve.pictures import FrameTap, MeasurementTap, picture_message
+from host.serve.pictures import MeasurementTap, picture_message
 from host.serve.timeline import Timeline
 from protocol.enums import describe_faults, name_of
 
@@ -46,10 +46,11 @@ class WebProcessLost(JobError):
 
 class Controller:
     """Serve one rig: `run(stop_signals)` returns the line that says why it ended.
-    `pace`: slow a lockstep clock to wall time, so a simulated rig moves in real time."""
+    `pace`: slow a lockstep clock to wall time, so a simulated rig moves in real time;
+    `frames`: where the newest camera pair is (`.last`: a FrameTap, a ProcessVision), or None."""
 
     def __init__(self, loop: ClosedLoop, channel: Channel, *, pace: bool,
-                 frames: FrameTap | None = None, on_listening=None, web_alive=None) -> None:
+                 frames=None, on_listening=None, web_alive=None) -> None:
         self.loop, self.manager, self.geometry = loop, loop.manager, loop.geometry
         self.channel = channel
         self.vision = loop.vision

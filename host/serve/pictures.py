@@ -1,6 +1,7 @@
 """Camera pictures for the dashboard. The control process taps the frames a simulated or
-in-process camera delivers and the measurements made of them, and hands the web process a
-half-size copy of the newest pair a few times a second; the web process draws the markers
+in-process camera delivers (or takes the reduced copies a vision child process sends) and the
+measurements made of them, and hands the web process a half-size copy of the newest pair a
+few times a second; the web process draws the markers
 found (green) and the model projected at the measured pose (red) and encodes small JPEGs."""
 
 from __future__ import annotations
@@ -63,7 +64,9 @@ def picture_message(frames: FrameTap | None, measurements: MeasurementTap) -> di
     if frame is None:
         return None
     last = measurements.last
-    half = [cv2.resize(image, None, fx=SCALE, fy=SCALE, interpolation=cv2.INTER_AREA) for image in (frame.left, frame.right)]
+    factor = SCALE / getattr(frame, "scale", 1.0)  # a vision child process sends pairs already reduced
+    half = [image if factor == 1.0 else cv2.resize(image, None, fx=factor, fy=factor, interpolation=cv2.INTER_AREA)
+            for image in (frame.left, frame.right)]
     points = None if last is None or last.image_points is None else np.asarray(last.image_points, float)
     return {"images": half, "points": points, "pose": None if last is None else np.asarray(last.pose, float)}
 

@@ -151,15 +151,21 @@ class ThreadedVision:
         self.source.close()
 
 
+#: Seconds between the reduced copies of a pair a ProcessVision child sends for a dashboard.
+PICTURE_PERIOD = 0.3
+
+
 class ProcessVision:
     """Camera and measurement in a child process ('spawn'); the parent only drains results.
 
     `camera` is a camera spec (host.vision.sources); simulated cameras render the rig at the
     extensions the parent publishes, at `camera_rate` (Hz, None: their own), placed as the
-    cameras file `true_cameras_path` says (None: as the host's)."""
+    cameras file `true_cameras_path` says (None: as the host's). With `picture_scale` set the
+    child also sends a copy of a pair reduced by that factor every PICTURE_PERIOD s, kept as
+    `last` (timestamp, left, right, scale) for a dashboard."""
 
     def __init__(self, camera: str, geometry_path: str, cameras_path: str, camera_rate: float | None = None,
-                 true_cameras_path: str | None = None, seed: int = 0) -> None:
+                 true_cameras_path: str | None = None, seed: int = 0, picture_scale: float | None = None) -> None:
         context = multiprocessing.get_context("spawn")
         self._extensions = context.Array("d", 6)
         self._results = context.Queue()
@@ -167,10 +173,11 @@ class ProcessVision:
         self.failures = 0
         self.last_failure = ""
         self._pending: list = []
+        self.last = None  # the newest reduced pair (picture_scale), or None
         self._process = context.Process(
             target=_vision_process, name="vision", daemon=True,
             args=(camera, geometry_path, cameras_path, camera_rate, true_cameras_path, seed, self._extensions,
-                  self._results, self._stop))
+                  self._results, self._stop, picture_scale))
         self._process.start()
 
     def wait_for_first_pose(self, manager, camera: str, timeout: float, stop=None) -> None:
@@ -207,6 +214,9 @@ class ProcessVision:
             if kind == "pose":
                 timestamp, pose, image_points = payload
                 found.append(SimpleNamespace(timestamp=timestamp, pose=np.array(pose), image_points=np.array(image_points)))
+            elif kind == "picture":
+                timestamp, left, right, scale = payload
+                self.last = SimpleNamespace(timestamp=timestamp, left=left, right=right, scale=scale)
             else:
                 self.failures += 1
                 self.last_failure = payload
@@ -219,9 +229,11 @@ class ProcessVision:
 
 
 def _vision_process(camera, geometry_path, cameras_path, camera_rate, true_cameras_path, seed, extensions, results,
-                    stop) -> None:
+                    stop, picture_scale) -> None:
     """The child: open the source, measure until told to stop; results as plain tuples."""
     import signal
+
+    import cv2
 
     from host.geometry import load_geometry
     from host.vision.cameras import load_cameras
@@ -243,10 +255,16 @@ def _vision_process(camera, geometry_path, cameras_path, camera_rate, true_camer
     except StewartError as exc:  # bad files or a camera that does not open: one line to the parent
         results.put(("failure", str(exc)))
         return
+    next_picture = 0.0
     try:
         while not stop.is_set():
             try:
                 frame = source.read()
+                if picture_scale is not None and time.monotonic() >= next_picture:
+                    next_picture = time.monotonic() + PICTURE_PERIOD
+                    left, right = (cv2.resize(image, None, fx=picture_scale, fy=picture_scale,
+                                              interpolation=cv2.INTER_AREA) for image in (frame.left, frame.right))
+                    results.put(("picture", (frame.timestamp, left, right, picture_scale)))
                 measurement = meter.measure(frame.left, frame.right, frame.timestamp, frame.right_timestamp)
                 results.put(("pose", (measurement.timestamp, measurement.pose.tolist(), measurement.image_points.tolist())))
             except EndOfFrames as exc:
