@@ -128,6 +128,7 @@ def handle(args) -> int:
         if web.is_alive():
             web.terminate()
             web.join(5)
+        channel.abandon()
         if telemetry is not None:
             telemetry.close()
         if can_log is not None:

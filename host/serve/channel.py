@@ -43,3 +43,8 @@ class Channel:
     def publish(self, kind: str, data) -> None:
         """A status snapshot ("status") or camera pictures ("images") for every client."""
         self.events.put({kind: data})
+
+    def abandon(self) -> None:
+        """The web process is gone: what is still queued for it is dropped, so this process
+        does not wait at exit for a reader that will never come."""
+        self.events.cancel_join_thread()
