@@ -192,7 +192,7 @@ def handle(args) -> int:
         if run_directory:
             write_summary(run_directory / "summary.json", outcome)
             if telemetry is not None and telemetry.rows:
-                if isinstance(failure, StopRequested):  # the user wants out: no seconds of plotting
+                if failure is not None:  # a stop or a fault: exit at once (bounded), not after seconds of plotting
                     print(f"stewart-host run: plots left out to exit at once; draw them with: stewart-host plot "
                           f"{run_directory}", file=sys.stderr)
                 else:
