@@ -534,8 +534,12 @@ class LinkManager:
 
     @property
     def legs_may_move(self) -> bool:
-        """True between enable() and a stop, or while any node reports ENABLED or HOMING."""
-        return self._expect_enabled or any(v.state in (NodeState.ENABLED, NodeState.HOMING) for v in self.nodes.values())
+        """True between enable() and a stop, or while any node that still answers reports
+        ENABLED or HOMING. A node gone silent keeps the last state it reported, but no stop
+        can reach it (its own watchdog stops its leg): it is not waited for a second time."""
+        limit = MISSED_REPLIES_LIMIT if self.clock.lockstep else MISSED_REPLIES_LIMIT_REALTIME
+        return self._expect_enabled or any(v.state in (NodeState.ENABLED, NodeState.HOMING) and v.unanswered <= limit
+                                           for v in self.nodes.values())
 
     def extensions(self) -> list[float]:
         """The extensions (m) the nodes last reported, in node order."""
