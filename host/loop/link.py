@@ -62,6 +62,9 @@ NODE_HEARTBEAT_TIMEOUT = 0.300  # s without a node heartbeat -> node lost
 #: way stalls: 50 ms, still well inside the lead, so a node that is really gone has not yet
 #: finished its buffer when the others are stopped).
 MISSED_REPLIES_LIMIT, MISSED_REPLIES_LIMIT_REALTIME = 3, 10
+#: The receive thread's wait for a frame (s): also how long close() can wait for it to end
+#: (python-can's default of 1 s added a second to every exit, a simulated run's included).
+RECEIVE_TIMEOUT = 0.05
 #: No STATUS from any node for this long (s): the bus or all nodes are gone.
 ALL_SILENT = 0.200
 #: A gap between two cycles longer than this (s) means the host itself stalled; for
@@ -181,7 +184,7 @@ class LinkManager:
         self._send_listeners = list(listeners)
         self._setpoint_bits = frame_bits_worst(self.codec.db.get_message_by_name("SETPOINT_1").length)
         self._sync_bits = frame_bits_worst(self.codec.db.get_message_by_name("SYNC").length)
-        self._notifier = can.Notifier(bus, [_Receiver(self), *self._send_listeners])
+        self._notifier = can.Notifier(bus, [_Receiver(self), *self._send_listeners], timeout=RECEIVE_TIMEOUT)
 
     # -- frames in ------------------------------------------------------------------------
 
