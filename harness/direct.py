@@ -6,9 +6,8 @@ from __future__ import annotations
 
 import can
 
-from common.directbus import DirectBus
 from firmware_sim import FirmwareRuntime
-from host.loop.link import LinkManager, LockstepClock
+from host.sim.rig import SimulatedRig
 from protocol import Command, E2ESender, default_codec
 from protocol.frames import wire_time
 
@@ -17,31 +16,21 @@ CODEC = default_codec()
 NODE = 3
 
 
-class DirectRig:
-    """Six lockstep firmware nodes and a host LinkManager on one DirectBus pair."""
+class DirectRig(SimulatedRig):
+    """The simulated rig's six lockstep nodes with the host's LinkManager on it (`manager`),
+    no true geometry: for the fault matrix and the soak, which inject on `host_bus`."""
 
     def __init__(self, seed: int = 0, firmware_config=None) -> None:
-        hub: list = []
-        self.node_bus = DirectBus(hub)
-        self.host_bus = DirectBus(hub)
-        self.firmware = FirmwareRuntime(self.node_bus, clock="lockstep", seed=seed, config=firmware_config)
-        self.node_bus.deliver = self.firmware.on_message_received
-        # every reply arrives inside send(): waiting for a missing one cannot make it come
-        self.manager = LinkManager(self.host_bus, clock=LockstepClock(), reply_timeout=0.0)
-        self.host_bus.deliver = self.manager.receive
-
-    def true_extensions(self) -> list[float]:
-        return [self.firmware.nodes[n].true_extension for n in sorted(self.firmware.nodes)]
+        super().__init__(None, seed, firmware_config)
+        self.manager = self.link()
 
     def dropped(self) -> int:
         """Frames refused so far: by the nodes (codec, alive counter) and by the host."""
         return sum(node.counters["dropped"] for node in self.firmware.nodes.values()) + self.manager.receiver.dropped
 
     def close(self) -> None:
-        self.host_bus._closed.set()  # wake the manager's receive thread so the notifier stops at once
+        super().close()  # shut every end first: the manager's receive thread then ends at once
         self.manager.close()
-        self.node_bus.shutdown()
-        self.host_bus.shutdown()
 
 
 class _Sink:

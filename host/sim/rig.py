@@ -93,17 +93,18 @@ class PoseFromExtensions:
 class SimulatedRig:
     """The nodes' side of the simulation: six firmware_sim nodes in lockstep on a synchronous
     in-process bus (common.directbus: each frame reaches the others inside `send`, so a
-    lockstep cycle runs in one thread), and the true geometry. `link()` is the host's end: a
-    LinkManager on `host_bus`."""
+    lockstep cycle runs in one thread), and the true geometry (None: no truth is asked for).
+    `link()` is the host's end: a LinkManager on `host_bus`; `node_bus` and `host_bus` carry
+    the DirectBus fault hooks (filter, gone) for tests."""
 
-    def __init__(self, true_geometry: Geometry, seed: int = 0, firmware_config=None,
+    def __init__(self, true_geometry: Geometry | None, seed: int = 0, firmware_config=None,
                  leg_growth: Callable[[float], np.ndarray] | None = None) -> None:
         self.true_geometry = true_geometry
         self._hub: list = []
-        self._node_bus = DirectBus(self._hub)
+        self.node_bus = DirectBus(self._hub)
         self.host_bus = DirectBus(self._hub)
-        self.firmware = FirmwareRuntime(self._node_bus, clock="lockstep", config=firmware_config, seed=seed)
-        self._node_bus.deliver = self.firmware.on_message_received
+        self.firmware = FirmwareRuntime(self.node_bus, clock="lockstep", config=firmware_config, seed=seed)
+        self.node_bus.deliver = self.firmware.on_message_received
         self._truth = PoseFromExtensions(true_geometry, leg_growth)
 
     def link(self, listeners=(), lead: float = DEFAULT_LEAD) -> LinkManager:
