@@ -4,6 +4,7 @@ process set-up of real-time command-line runs."""
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import sys
@@ -16,6 +17,10 @@ from common.errors import InputError, JobError
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 REALTIME_SWITCH_INTERVAL = 0.001  # s, sys.setswitchinterval for real-time runs
 REALTIME_PRIORITY = 10  # SCHED_FIFO priority (1..99) of real-time runs, where allowed
+#: The real-time host's vision process: below the SYNC loop and the nodes (and a bench's relay,
+#: which stands in for the bus), above every ordinary job, so a busy machine does not starve
+#: the measurements the closed loop needs.
+VISION_PRIORITY = 4
 
 
 def open_bus(channel: str | None, interface: str | None, **options) -> can.BusABC:
@@ -53,22 +58,57 @@ def _interface_configured() -> bool:
         return False
 
 
-def prepare_realtime() -> bool:
+def prepare_realtime(priority: int = REALTIME_PRIORITY) -> bool:
     """Make this process fit for a 1 ms / 5 ms real-time loop (called by the command-line
     tools, not by the library, so tests and embedding programs keep their scheduling): a 1 ms
     GIL switch interval (a thread waiting for the GIL waits up to it: 5 ms by default, a whole
-    SYNC period), and the SCHED_FIFO real-time scheduling class where the system allows it
-    (root, or CAP_SYS_NICE / rtprio in limits.conf), reset for child processes (the vision
-    process keeps a normal priority). Returns whether real-time scheduling is on."""
+    SYNC period), and the SCHED_FIFO real-time class at `priority` where the system allows it
+    (root, or CAP_SYS_NICE / rtprio in limits.conf) for every thread of the process, those
+    it starts later included: a thread at a normal priority that holds the GIL (python-can's
+    receive thread, a log writer) would make the real-time one wait for whatever else the
+    machine runs. Child processes are started at a normal priority (`ordinary_scheduling`)
+    and choose their own.
+    Returns whether real-time scheduling is on."""
     sys.setswitchinterval(REALTIME_SWITCH_INTERVAL)
     policy = getattr(os, "SCHED_FIFO", None)
     if policy is None:
         return False
     try:
-        os.sched_setscheduler(0, policy | getattr(os, "SCHED_RESET_ON_FORK", 0), os.sched_param(REALTIME_PRIORITY))
+        for thread in _threads():
+            os.sched_setscheduler(thread, policy, os.sched_param(priority))
     except (PermissionError, OSError):
         return False
     return True
+
+
+def is_realtime() -> bool:
+    """Does the calling thread run in the SCHED_FIFO real-time class?"""
+    return hasattr(os, "sched_getscheduler") and os.sched_getscheduler(0) == os.SCHED_FIFO
+
+
+def _threads() -> list[int]:
+    """This process's thread ids (Linux), or [0]: the calling thread."""
+    try:
+        return [int(tid) for tid in os.listdir("/proc/self/task")]
+    except OSError:
+        return [0]
+
+
+@contextlib.contextmanager
+def ordinary_scheduling():
+    """Run the block with the calling thread at the normal scheduling class, then restore it:
+    a child process started inside (the vision process, the web process) does not inherit the
+    real-time class, so its image processing never takes the CPU from the SYNC loop."""
+    if not is_realtime():
+        yield
+        return
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    try:
+        yield
+    finally:
+        with contextlib.suppress(PermissionError, OSError):
+            os.sched_setscheduler(0, policy, param)
 
 
 def close_bus(bus: can.BusABC) -> None:

@@ -45,7 +45,7 @@ def register(sub) -> None:
 
 
 def handle(args) -> int:
-    from common.canbus import prepare_realtime
+    from common.canbus import ordinary_scheduling, prepare_realtime
     from host.frames import load_frames
     from host.loop.closed_loop import ClosedLoop
     from host.loop.session import RigSession
@@ -97,7 +97,8 @@ def handle(args) -> int:
     outcome: dict = {"ended": None, "faults": []}
     failure: StewartError | None = None
     try:
-        web.start()
+        with ordinary_scheduling():
+            web.start()
         with session:
             frames_tap = FrameTap(None)
             meter = PoseMeter(rig.geometry, rig.cameras)

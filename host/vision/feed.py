@@ -21,6 +21,12 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from common.canbus import (
+    VISION_PRIORITY,
+    is_realtime,
+    ordinary_scheduling,
+    prepare_realtime,
+)
 from common.errors import JobError, StewartError
 from host.vision.sources import CameraContext, EndOfFrames, parse_camera_spec
 
@@ -119,7 +125,8 @@ class ThreadedVision:
         self._results: queue.Queue = queue.Queue()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._work, name="vision", daemon=True)
-        self._thread.start()
+        with ordinary_scheduling():  # image processing is no real-time work
+            self._thread.start()
 
     def _work(self) -> None:
         while not self._stop.is_set():
@@ -155,6 +162,36 @@ class ThreadedVision:
 PICTURE_PERIOD = 0.3
 
 
+class SharedExtensions:
+    """The six leg extensions (m) the host publishes for its vision child, without a lock.
+
+    The host runs at real-time priority and the child at a normal one: a lock between them
+    lets a child descheduled while holding it stop the host's SYNC loop (priority inversion).
+    A sequence number instead, odd while the single writer writes: the reader copies the
+    values and takes them only if the number was even and unchanged around the copy."""
+
+    def __init__(self, context) -> None:
+        self._cells = context.RawArray("d", 7)  # [sequence, e1 .. e6]
+
+    def publish(self, extensions) -> None:
+        """Writer (the host): never waits."""
+        cells = self._cells
+        values = [float(e) for e in extensions]
+        cells[0] += 1.0
+        cells[1:7] = values
+        cells[0] += 1.0
+
+    def read(self) -> list[float]:
+        """Reader (the child): the last complete set, retried while a write is under way."""
+        cells = self._cells
+        while True:
+            sequence = cells[0]
+            values = cells[1:7]
+            if sequence % 2.0 == 0.0 and cells[0] == sequence:
+                return values
+            time.sleep(0)
+
+
 class ProcessVision:
     """Camera and measurement in a child process ('spawn'); the parent only drains results.
 
@@ -162,23 +199,26 @@ class ProcessVision:
     extensions the parent publishes, at `camera_rate` (Hz, None: their own), placed as the
     cameras file `true_cameras_path` says (None: as the host's). With `picture_scale` set the
     child also sends a copy of a pair reduced by that factor every PICTURE_PERIOD s, kept as
-    `last` (timestamp, left, right, scale) for a dashboard."""
+    `last` (timestamp, left, right, scale) for a dashboard. A real-time parent's child runs at
+    the real-time VISION_PRIORITY once it has started (below the parent's)."""
 
     def __init__(self, camera: str, geometry_path: str, cameras_path: str, camera_rate: float | None = None,
                  true_cameras_path: str | None = None, seed: int = 0, picture_scale: float | None = None) -> None:
         context = multiprocessing.get_context("spawn")
-        self._extensions = context.Array("d", 6)
-        self._results = context.Queue()
-        self._stop = context.Event()
         self.failures = 0
         self.last_failure = ""
         self._pending: list = []
         self.last = None  # the newest reduced pair (picture_scale), or None
-        self._process = context.Process(
-            target=_vision_process, name="vision", daemon=True,
-            args=(camera, geometry_path, cameras_path, camera_rate, true_cameras_path, seed, self._extensions,
-                  self._results, self._stop, picture_scale))
-        self._process.start()
+        realtime = is_realtime()
+        with ordinary_scheduling():  # the child, and multiprocessing's resource tracker, start at a normal priority
+            self._extensions = SharedExtensions(context)
+            self._results = context.Queue()
+            self._stop = context.Event()
+            self._process = context.Process(
+                target=_vision_process, name="vision", daemon=True,
+                args=(camera, geometry_path, cameras_path, camera_rate, true_cameras_path, seed, self._extensions,
+                      self._results, self._stop, picture_scale, realtime))
+            self._process.start()
 
     def wait_for_first_pose(self, manager, camera: str, timeout: float, stop=None) -> None:
         """Keep the bus alive (`manager.idle_until`) until the child has measured a pose;
@@ -196,8 +236,7 @@ class ProcessVision:
         raise JobError(f"--camera {camera}: no pose measured within {timeout:.0f} s ({why}); nothing was moved")
 
     def publish_extensions(self, extensions) -> None:
-        with self._extensions.get_lock():
-            self._extensions[:] = [float(e) for e in extensions]
+        self._extensions.publish(extensions)
 
     def ready(self) -> bool:
         """True once the child has delivered a pose (kept for the next poll)."""
@@ -229,7 +268,7 @@ class ProcessVision:
 
 
 def _vision_process(camera, geometry_path, cameras_path, camera_rate, true_cameras_path, seed, extensions, results,
-                    stop, picture_scale) -> None:
+                    stop, picture_scale, realtime) -> None:
     """The child: open the source, measure until told to stop; results as plain tuples."""
     import signal
 
@@ -241,20 +280,18 @@ def _vision_process(camera, geometry_path, cameras_path, camera_rate, true_camer
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides how to stop
 
-    def reported() -> list[float]:
-        with extensions.get_lock():
-            return list(extensions)
-
     try:
         geometry, cameras = load_geometry(geometry_path), load_cameras(cameras_path)
         true_cameras = load_cameras(true_cameras_path) if true_cameras_path else None
-        context = CameraContext(cameras=cameras, true_cameras=true_cameras, geometry=geometry, extensions=reported,
+        context = CameraContext(cameras=cameras, true_cameras=true_cameras, geometry=geometry, extensions=extensions.read,
                                 clock=time.monotonic, seed=seed, camera_rate=camera_rate)
         source = FreshFrames(parse_camera_spec(camera).open(context))
         meter = PoseMeter(geometry, cameras)
     except StewartError as exc:  # bad files or a camera that does not open: one line to the parent
         results.put(("failure", str(exc)))
         return
+    if realtime:
+        prepare_realtime(VISION_PRIORITY)
     next_picture = 0.0
     try:
         while not stop.is_set():
