@@ -57,10 +57,10 @@ DEFAULT_LEAD = 0.100
 #: holds at one point per SYNC period (320 ms) less a margin for the points queued behind.
 MIN_LEAD, MAX_LEAD = 0.020, 0.250
 NODE_HEARTBEAT_TIMEOUT = 0.300  # s without a node heartbeat -> node lost
-#: SYNCs a node may leave unanswered while others answer before it counts as lost: in lockstep
-#: (every reply is waited for), and in real time (replies come in bursts when a process on the
-#: way stalls: 50 ms, still well inside the lead, so a node that is really gone has not yet
-#: finished its buffer when the others are stopped).
+#: SYNCs a node may leave unanswered before it counts as lost in lockstep (every reply is waited
+#: for), and health checks in a row in real time without its STATUS while others' came (replies
+#: come in bursts when a process on the way stalls, in node order; 50 ms, still well inside the
+#: lead, so a node that is really gone has not yet finished its buffer when the others are stopped).
 MISSED_REPLIES_LIMIT, MISSED_REPLIES_LIMIT_REALTIME = 3, 10
 #: The receive thread's wait for a frame (s): also how long close() can wait for it to end
 #: (python-can's default of 1 s added a second to every exit, a simulated run's included).
@@ -137,6 +137,8 @@ class NodeView:
     last_status: float = -math.inf
     status_cycle: int = -1  # the SYNC cycle its last status answered
     unanswered: int = 0  # SYNCs sent since its last STATUS
+    answered: bool = False  # a STATUS came since the last health check
+    behind: int = 0  # health checks in a row without its STATUS while others' came (real time)
     diagnostics: dict = field(default_factory=dict)  # totals of its DIAGNOSTIC counts; lead_min, ms
     pending: deque = field(default_factory=deque)  # planned points (t s, position m, velocity m/s) not yet sent
     last_sent: float = -math.inf  # bus time of the last point sent (s)
@@ -207,7 +209,7 @@ class LinkManager:
                 view.velocity, view.following_error = signals["velocity"], signals["following_error"]
                 if signals["fault"]:
                     view.faults |= signals["fault"]
-                view.last_status, view.status_cycle, view.unanswered = now, self.cycles, 0
+                view.last_status, view.status_cycle, view.unanswered, view.answered = now, self.cycles, 0, True
                 self._last_any_status = now
             elif frame.kind == "heartbeat":
                 view.state, view.faults = signals["state"], Fault(signals["faults"])
@@ -396,15 +398,22 @@ class LinkManager:
             if self._expect_enabled and view.state not in (None, NodeState.ENABLED, NodeState.HOMING):
                 raise BusFault(f"node {view.node}: in {name_of(view.state)} while enabled (rebooted, or stopped "
                                "on its own)")
+        with self._lock:
+            answered = {view.node: view.answered for view in views}
+            for view in views:
+                view.answered = False
         if now < self._grace_until:
             return
-        pending = 0 if self.clock.lockstep else 1  # in real time the last SYNC's reply is not due yet
-        limit = MISSED_REPLIES_LIMIT if self.clock.lockstep else MISSED_REPLIES_LIMIT_REALTIME
-        answering = [v for v in views if v.unanswered <= pending]
-        for view in views:
-            missed = view.unanswered - pending
-            if missed >= limit and (answering or self.clock.lockstep):
-                raise BusFault(f"node {view.node}: no status for {missed} SYNC periods (node silent)")
+        if self.clock.lockstep:
+            answering = [v for v in views if v.unanswered == 0]
+            silent_nodes = [v for v in views if v.unanswered >= MISSED_REPLIES_LIMIT]
+        else:  # replies come in bursts after a stall on the way, in node order: count checks, not SYNCs
+            answering = [v for v in views if answered[v.node]]
+            for view in views:
+                view.behind = 0 if answered[view.node] else view.behind + bool(answering)
+            silent_nodes = [v for v in views if v.behind >= MISSED_REPLIES_LIMIT_REALTIME]
+        for view in silent_nodes:
+            raise BusFault(f"node {view.node}: no status for {view.unanswered} SYNC periods (node silent)")
         silent = now - max(self._last_any_status, self._grace_until - STALL_GRACE)
         if not answering and silent > ALL_SILENT and self.cycles > MISSED_REPLIES_LIMIT:
             raise BusFault(f"no STATUS from any node for {silent:.2f} s (bus or nodes lost)")
