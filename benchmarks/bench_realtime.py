@@ -281,12 +281,17 @@ def _frozen_run(directory: Path, duration: float, *options: str):
     return run, freeze, record, wraps, f"{before} -> {load_average()}"
 
 
+#: A stream alive at the SIGSTOP sent its last point at most this long before it (s): a few
+#: SYNC periods (a frozen host sends nothing more, and after a long freeze nothing at all).
+STREAMING_AT_FREEZE = 0.050
+
+
 def _stopped_before(run: Run, freeze) -> bool:
     """Did the run's streaming end before the freeze began (a failure of its own)?"""
     if run.run_directory is None or not (run.run_directory / "can.log").exists():
         return True
     span = CanLog(run.run_directory / "can.log").setpoint_span()
-    return span is None or span[1] - (time.time() - time.monotonic()) < freeze.stopped_at
+    return span is None or span[1] - (time.time() - time.monotonic()) < freeze.stopped_at - STREAMING_AT_FREEZE
 
 
 def row_c(directory: Path) -> None:
