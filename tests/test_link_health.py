@@ -55,3 +55,17 @@ def test_a_node_that_stops_answering_while_the_others_answer_is_named(manager):
             for node in NODE_IDS if cycle < 3 else NODE_IDS[:-1]:
                 manager.receive(_status(sender, node))
             manager.cycle()
+
+
+def test_a_pause_before_streaming_is_not_the_pause_a_timeout_is_blamed_on(manager):
+    """Planning a long run before the legs are enabled pauses the cycle (0.58 s for a 10-minute
+    hold); a SETPOINT_TIMEOUT much later must not be put down to it."""
+    import time
+
+    sender = E2ESender(default_codec())
+    for pause in (0.0, 0.06):
+        time.sleep(pause)
+        for node in NODE_IDS:
+            manager.receive(_status(sender, node))
+        manager.cycle()
+    assert manager.counters["stalls"] == 1 and manager.longest_stall == 0.0

@@ -173,7 +173,7 @@ class LinkManager:
         self.cycles = 0
         self.acks: dict[int, object] = {}
         self.counters = {"late_points": 0, "stalls": 0}
-        self.longest_stall = 0.0  # s, the longest gap between two cycles
+        self.longest_stall = 0.0  # s, the longest gap between two cycles while streaming
         self._sequence = 0
         self._last_heartbeat_sent = -math.inf
         self._last_cycle: float | None = None
@@ -373,7 +373,8 @@ class LinkManager:
             gap = now - self._last_cycle
             if gap > STALL:
                 self.counters["stalls"] += 1
-                self.longest_stall = max(self.longest_stall, gap)
+                if self._streaming:  # only then can a pause empty the nodes' buffers
+                    self.longest_stall = max(self.longest_stall, gap)
                 self._grace_until = now + STALL_GRACE
         self._last_cycle = now
 
