@@ -31,9 +31,10 @@ def _rotation_floats(alpha: float, beta: float, theta: float) -> tuple[float, ..
     ca, sa = math.cos(alpha), math.sin(alpha)
     cb, sb = math.cos(beta), math.sin(beta)
     ct, st = math.cos(theta), math.sin(theta)
+    ctsb, stsb = ct * sb, st * sb  # the products ct * sb * sa etc. start with, as Python groups them
     return (
-        ct * cb, ct * sb * sa - st * ca, st * sa + ct * sb * ca,
-        st * cb, ct * ca + st * sb * sa, st * sb * ca - ct * sa,
+        ct * cb, ctsb * sa - st * ca, st * sa + ctsb * ca,
+        st * cb, ct * ca + stsb * sa, stsb * ca - ct * sa,
         -sb, cb * sa, cb * ca,
     )
 
