@@ -65,7 +65,7 @@ class Trajectory(ABC):
         return out
 
     def _clamp(self, times) -> np.ndarray:
-        return np.clip(np.asarray(times, dtype=float).reshape(-1), 0.0, self.duration)
+        return _clamped(np.asarray(times, dtype=float).reshape(-1), self.duration)
 
     @abstractmethod
     def _evaluate(self, times: np.ndarray, derivative: int) -> np.ndarray:
@@ -105,18 +105,21 @@ class Profile:
         self.positions = np.array(positions[:-1])
         self.velocities = np.array(velocities[:-1])
         self.final = positions[-1]
+        #: per segment its start (s), s, ds/dt, acceleration and jerk at its start: one
+        #: gather per evaluation instead of five
+        self._table = np.array([self.starts, self.positions, self.velocities, self.accelerations, self.jerks])
 
     def evaluate(self, times: np.ndarray, derivative: int = 0) -> np.ndarray:
         """s, ds/dt or d²s/dt² at times already clamped to [0, duration]."""
         if self.duration == 0:
             return np.zeros_like(times)
-        k = np.clip(np.searchsorted(self.starts, times, side="right") - 1, 0, len(self.starts) - 1)
-        tau = times - self.starts[k]
-        a, j = self.accelerations[k], self.jerks[k]
+        # starts[0] is 0 and the times are clamped: every index is a segment's
+        start, position, velocity, a, j = self._table[:, self.starts.searchsorted(times, side="right") - 1]
+        tau = times - start
         if derivative == 0:
-            return self.positions[k] + self.velocities[k] * tau + a * tau ** 2 / 2 + j * tau ** 3 / 6
+            return position + velocity * tau + a * tau ** 2 / 2 + j * tau ** 3 / 6
         if derivative == 1:
-            return self.velocities[k] + a * tau + j * tau ** 2 / 2
+            return velocity + a * tau + j * tau ** 2 / 2
         return a + j * tau
 
 
@@ -186,14 +189,19 @@ class Sequence(Trajectory):
         self.source = source
 
     def _evaluate(self, times: np.ndarray, derivative: int) -> np.ndarray:
-        k = np.clip(np.searchsorted(self.starts, times, side="right") - 1, 0, len(self.pieces) - 1)
+        k = self.starts.searchsorted(times, side="right") - 1  # clamped times: each a piece's
+        if len(times) == 1:  # the control loop's case: no masks
+            return self._local(int(k[0]), times, derivative)
         out = np.empty((len(times), 6))
         for index in np.unique(k):
             chosen = k == index
-            piece = self.pieces[index]
-            local = np.clip(times[chosen] - self.starts[index], 0.0, piece.duration)
-            out[chosen] = piece._evaluate(local, derivative)
+            out[chosen] = self._local(index, times[chosen], derivative)
         return out
+
+    def _local(self, index: int, times: np.ndarray, derivative: int) -> np.ndarray:
+        """Piece `index` at sequence times (s) within it."""
+        piece = self.pieces[index]
+        return piece._evaluate(_clamped(times - self.starts[index], piece.duration), derivative)
 
     def targets(self) -> tuple[np.ndarray, np.ndarray]:
         """Every piece's targets, in order."""
@@ -498,6 +506,12 @@ def _check_rate(source: str, kind: str, what: str, values: np.ndarray, bound, ti
         unit = ("m/s" if column < 3 else "rad/s") if what == "velocity" else ("m/s²" if column < 3 else "rad/s²")
         who, shown, limit = POSE_AXES[column], f"{value:.4g} {unit}", f"{bound[column]:.4g} {unit}"
     raise InputError(f"{source}: t={max(times[row], 0.0):.3f} s: {who} {what} {shown} beyond max_{'leg_' if kind == 'leg' else ''}{what} {limit}")
+
+
+def _clamped(times: np.ndarray, duration: float) -> np.ndarray:
+    """Times (s) clamped to [0, duration]: np.clip's result at a fraction of its cost on the
+    one-element arrays of the control loop."""
+    return np.minimum(np.maximum(times, 0.0), duration)
 
 
 def _pose(value, name: str) -> np.ndarray:
