@@ -190,7 +190,7 @@ class ClosedLoop:
         begin = clock.now()
         origin = self.origin = begin + manager.lead  # bus time of trajectory time 0
         last_valid = begin
-        last_error = np.full(6, np.nan)
+        last_seen = None  # (desired, measured) poses at the newest measurement
         nodes = manager.node_ids
         end_pose = trajectory.sample_many(np.array([trajectory.duration]))[0]
         next_point = origin
@@ -213,8 +213,9 @@ class ClosedLoop:
                 if tau >= -1e-9:
                     self._record(trajectory, tau, measured, record_from, result)
                     if measured is not None:
-                        last_error = pose_error(result.last_desired, measured)
-                if self.status_line is not None:
+                        last_seen = result.last_desired, measured
+                if self.status_line is not None and self.status_line.due():
+                    last_error = np.full(6, np.nan) if last_seen is None else pose_error(*last_seen)
                     views = manager.nodes
                     self.status_line.update([name_of(views[n].state) for n in nodes],
                                             float(np.linalg.norm(last_error[:3])), float(np.linalg.norm(last_error[3:])),

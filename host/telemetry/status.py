@@ -31,7 +31,7 @@ class StatusLine:
         so far by name (SYNC periods, vision measurements), t the run time in s (the clock the
         counts run on). Returns whether anything was written."""
         now = self.clock()
-        if not force and self._last is not None and now - self._last < self.interval - 1e-9:
+        if not (force or self._due(now)):
             return False
         self._last = now
         rates = {}
@@ -49,6 +49,14 @@ class StatusLine:
             self.stream.write(text + "\n")
         self.stream.flush()
         return True
+
+    def due(self) -> bool:
+        """Whether `update` would show the status now: a caller can leave the figures it
+        takes uncomputed until then."""
+        return self._due(self.clock())
+
+    def _due(self, now: float) -> bool:
+        return self._last is None or now - self._last >= self.interval - 1e-9
 
     def finish(self) -> None:
         """End the in-place line (a newline on a terminal); idempotent."""
