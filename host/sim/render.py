@@ -11,6 +11,7 @@ rendered at the fine scale, so a 768x576 stereo pair takes about a millisecond o
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -130,10 +131,9 @@ class StereoRenderer:
         """Composite one marker (outline in distorted pixels) into image, in its ROI only."""
         height, width = image.shape
         margin = 3.0 * self.options.blur + 2.0
-        x0 = max(int(np.floor(outline[:, 0].min() - margin)), 0)
-        y0 = max(int(np.floor(outline[:, 1].min() - margin)), 0)
-        x1 = min(int(np.ceil(outline[:, 0].max() + margin)) + 1, width)
-        y1 = min(int(np.ceil(outline[:, 1].max() + margin)) + 1, height)
+        (left, top), (right, bottom) = outline.min(axis=0).tolist(), outline.max(axis=0).tolist()
+        x0, y0 = max(math.floor(left - margin), 0), max(math.floor(top - margin), 0)
+        x1, y1 = min(math.ceil(right + margin) + 1, width), min(math.ceil(bottom + margin) + 1, height)
         if x1 <= x0 or y1 <= y0:
             return
         s = self.options.supersample
@@ -142,12 +142,19 @@ class StereoRenderer:
         # (fine index + 1/2) / s - 1/2 in ROI pixels.
         vertices = ((outline - (x0, y0)) + 0.5) * s - 0.5
         cv2.fillPoly(fine, [np.round(vertices * (1 << SHIFT)).astype(np.int32)], 255, cv2.LINE_8, SHIFT)
-        coverage = cv2.resize(fine, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA).astype(np.float32) * (1.0 / 255.0)
+        coverage = np.multiply(cv2.resize(fine, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA), np.float32(1.0 / 255.0),
+                               dtype=np.float32)
         if self.options.blur > 0:
             coverage = cv2.GaussianBlur(coverage, (0, 0), self.options.blur)
+        # roi + coverage * (level - roi) + 0.5 within [0, 255], in place (float32 throughout)
         roi = image[y0:y1, x0:x1].astype(np.float32)
-        roi += coverage * (level - roi)
-        image[y0:y1, x0:x1] = np.clip(roi + 0.5, 0, 255).astype(np.uint8)
+        mix = np.subtract(np.float32(level), roi)
+        mix *= coverage
+        roi += mix
+        roi += np.float32(0.5)
+        np.maximum(roi, 0.0, out=roi)
+        np.minimum(roi, 255.0, out=roi)
+        image[y0:y1, x0:x1] = roi  # truncated to uint8, as astype does
 
     def _draw_reflections(self, image: np.ndarray, camera: Camera, transform: np.ndarray) -> None:
         """Small saturated blobs at random points of the platform (away from the markers)."""
