@@ -152,7 +152,7 @@ class LinkNode:
         self._bad_setpoint_ticks: deque[int] = deque()
         self._good_setpoint_ticks: deque[int] = deque()
         self._diag: Counter[str] = Counter()
-        self._lead_min = None
+        self._lead_min = None  # the buffer's least reach since the last DIAGNOSTIC (s)
         self._stop_controlled = False
         self._settle_left = 0
         self._configure()
@@ -552,9 +552,9 @@ class LinkNode:
             self._trip(Fault.E2E_ERRORS)
             return
         self.setpoint, self.setpoint_velocity, self.setpoint_acceleration = sample
-        lead = round(buffer.lead(now) * 1000)
-        if self._lead_min is None or lead < self._lead_min:
-            self._lead_min = lead
+        reach = buffer.lead(now)  # rounded to ms when sent: the least of the rounded is the rounded least
+        if self._lead_min is None or reach < self._lead_min:
+            self._lead_min = reach
 
     def _drive(self, m: float, last: float, state) -> None:
         """The position loop on the present setpoint, and the protections that watch it."""
@@ -641,7 +641,7 @@ class LinkNode:
             "diagnostic", self.node_id, bad_crc=min(255, diag["bad_crc"]), bad_counter=min(255, diag["bad_counter"]),
             implausible=min(255, diag["implausible"]), malformed=min(255, diag["malformed"]),
             foreign=min(255, diag["foreign"]), lead=min(255, lead),
-            lead_min=min(255, lead if self._lead_min is None else self._lead_min),
+            lead_min=min(255, lead if self._lead_min is None else round(self._lead_min * 1000)),
             sync_gap=min(255, diag["sync_gap"])))
         self._diag.clear()
         self._lead_min = None
