@@ -138,7 +138,7 @@ def _numbers(values, count: int) -> list[str]:
     values = np.asarray(values, dtype=float).reshape(-1)
     if values.shape != (count,):
         raise ValueError(f"telemetry: expected {count} values, got {values.shape[0]}")
-    return [_number(v) for v in values]
+    return [_number(v) for v in values.tolist()]  # plain floats: float() of a numpy scalar costs more
 
 
 def read_telemetry(path: str | os.PathLike) -> dict[str, np.ndarray]:
