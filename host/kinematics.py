@@ -167,32 +167,6 @@ def extensions_batch(geometry: Geometry, poses: np.ndarray) -> np.ndarray:
     return leg_lengths_batch(geometry, poses) - geometry.leg_length_at_zero
 
 
-def _rotation_derivatives(alpha: float, beta: float, theta: float) -> np.ndarray:
-    """(3, 3, 3): dR/dalpha, dR/dbeta, dR/dtheta."""
-    ca, sa = math.cos(alpha), math.sin(alpha)
-    cb, sb = math.cos(beta), math.sin(beta)
-    ct, st = math.cos(theta), math.sin(theta)
-    return np.array(
-        [
-            [
-                [0.0, ct * sb * ca + st * sa, st * ca - ct * sb * sa],
-                [0.0, -ct * sa + st * sb * ca, -st * sb * sa - ct * ca],
-                [0.0, cb * ca, -cb * sa],
-            ],
-            [
-                [-ct * sb, ct * cb * sa, ct * cb * ca],
-                [-st * sb, st * cb * sa, st * cb * ca],
-                [-cb, -sb * sa, -sb * ca],
-            ],
-            [
-                [-st * cb, -st * sb * sa - ct * ca, ct * sa - st * sb * ca],
-                [ct * cb, -st * ca + ct * sb * sa, ct * sb * ca + st * sa],
-                [0.0, 0.0, 0.0],
-            ],
-        ]
-    )
-
-
 def _newton_system(rows, m: tuple[float, ...], x: float, y: float, z: float, goal: list) -> tuple[list, list, list]:
     """FK's Newton system at one pose, plain floats (this is FK's inner loop): the leg-length
     errors L_i - goal_i (m), and J s = e with each row scaled by L_i, as a flat row-major
@@ -216,13 +190,20 @@ def _newton_system(rows, m: tuple[float, ...], x: float, y: float, z: float, goa
 
 
 def jacobian(geometry: Geometry, pose) -> np.ndarray:
-    """6x6 d(leg lengths)/d(pose) (m per m, m per rad of each Euler angle), analytic."""
-    x, y, z, alpha, beta, theta = pose
-    legs = leg_vectors(geometry, pose)
-    units = legs / np.linalg.norm(legs, axis=1)[:, None]
-    # d(platform joint)/d(angle k) = dR_k @ p_i; dL_i/d(angle k) = u_i . (dR_k @ p_i)
-    moved = _rotation_derivatives(alpha, beta, theta) @ geometry.platform_joints.T  # (3, 3, 6)
-    return np.hstack((units, np.einsum("ij,kji->ik", units, moved)))
+    """6x6 d(leg lengths)/d(pose) (m per m, m per rad of each Euler angle), analytic, in float
+    maths: the twist Jacobian's rotation part (q_i x u_i, see _newton_system) dotted with the
+    angular velocity a unit rate of each angle gives (base frame): R's first column for
+    alpha, Rz(theta)'s y axis for beta, z for theta."""
+    x, y, z, alpha, beta, theta = np.asarray(pose, dtype=float).tolist()
+    m = _rotation_floats(alpha, beta, theta)
+    lengths, scaled, _ = _newton_system(geometry.joint_rows, m, x, y, z, (0.0,) * 6)
+    m00, m10, m20 = m[0], m[3], m[6]
+    ct, st = math.cos(theta), math.sin(theta)
+    rows = []
+    for leg in range(6):
+        lx, ly, lz, cx, cy, cz = scaled[6 * leg:6 * leg + 6]
+        rows += (lx, ly, lz, cx * m00 + cy * m10 + cz * m20, cy * ct - cx * st, cz)
+    return np.array(rows).reshape(6, 6) / np.array(lengths)[:, None]
 
 
 def leg_directions(geometry: Geometry, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
