@@ -24,6 +24,7 @@ from host.loop.closed_loop import ClosedLoop, LoopSettings, vision_timeout
 from host.loop.correction import CorrectorSettings
 from host.loop.session import RigSession, RigTarget
 from host.sim.cameras import SimulatedCameras
+from host.sim.render import one_opencv_thread
 from host.sim.table1 import Table1, table1
 from host.sim.world import Truth
 from host.telemetry.canlog import open_can_log
@@ -76,7 +77,7 @@ def run_experiment(nominal: Geometry, truth: Truth, cameras: StereoCameras, run_
     errors, measurements, failures, simulated = {}, {}, {}, 0.0
     can_log = open_can_log(run_directory / "can.log", channel="vcan0")
     try:
-        with RigSession(RigTarget(simulated=truth.geometry, seed=seed, leg_growth=truth.leg_growth),
+        with one_opencv_thread(), RigSession(RigTarget(simulated=truth.geometry, seed=seed, leg_growth=truth.leg_growth),
                         listeners=[can_log]) as session:
             manager = session.manager
             manager.enable()

@@ -12,6 +12,7 @@ rendered at the fine scale, so a 768x576 stereo pair takes about a millisecond o
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import cv2
@@ -34,6 +35,20 @@ RENDER_OUTLINE_POINTS = 256
 #: Pre-drawn noise fields per camera; each frame takes a random window of one.
 NOISE_BANK = 4
 NOISE_PAD = 64
+
+
+@contextmanager
+def one_opencv_thread():
+    """OpenCV on the calling thread alone while the block runs, as a lockstep simulation
+    wants: on its small images (a marker's supersampled ROI, about 500x370) OpenCV's worker
+    threads cost more in hand-offs than they share (cv2.resize of one: 57 us on one thread,
+    89 us on two, on a 2-core machine with other jobs)."""
+    previous = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(previous)
 
 
 @dataclass(frozen=True)
