@@ -16,7 +16,6 @@ from abc import ABC, abstractmethod
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline, PchipInterpolator
 
 from common.errors import InputError
 from common.files import as_array, as_float, read_csv_table, read_yaml_mapping, require
@@ -167,6 +166,10 @@ class Waypoints(Trajectory):
         self.offset = float(times[0])
         self.duration = float(times[-1] - times[0])
         self.times, self.poses = times - self.offset, poses
+        # imported here: scipy.interpolate (and the scipy.optimize it loads) takes 0.2-0.4 s,
+        # which runs of the other trajectories (stewart-host sim) need not wait for
+        from scipy.interpolate import CubicHermiteSpline, PchipInterpolator
+
         slopes = PchipInterpolator(times, poses, axis=0).derivative()(times)
         slopes[0] = slopes[-1] = 0.0
         self.spline = CubicHermiteSpline(times - self.offset, poses, slopes, axis=0)
