@@ -11,7 +11,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from common.errors import InputError
-from host.vision.cameras import cameras_from_dict, load_cameras, look_at, save_cameras
+from host.kinematics import rotation
+from host.vision.cameras import (
+    Camera,
+    StereoCameras,
+    cameras_from_dict,
+    load_cameras,
+    look_at,
+    save_cameras,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 CAMERAS_FILE = ROOT / "examples" / "paper-cameras.yaml"
@@ -152,3 +160,22 @@ def test_file_errors_name_the_file(tmp_path):
         load_cameras(path)
     with pytest.raises(InputError, match="file not found"):
         load_cameras(tmp_path / "missing.yaml")
+
+
+@settings(max_examples=20, deadline=None, derandomize=True)
+@given(st.sampled_from([4, 5, 8, 12, 14]), st.integers(0, 2**32 - 1))
+def test_projecting_a_rigid_body_into_both_views_is_opencvs_projection(length, seed):
+    """project_rigid (the distortion model in numpy, both views at once) is Camera.project
+    (cv2.projectPoints) for every length of distortion vector, to 1e-9 px."""
+    rng = np.random.default_rng(seed)
+    views = []
+    for camera in CAMERAS.views:
+        dist = rng.normal(0.0, 0.02, length)
+        if length == 14:
+            dist[12:] = rng.normal(0.0, 0.05, 2)  # sensor tilt, rad
+        views.append(Camera(camera.name, camera.K, dist, camera.R, camera.t, camera.image_size))
+    stereo = StereoCameras(*views)
+    points = rng.normal(0.0, 0.2, (20, 3))
+    rot, translation = rotation(*rng.normal(0.0, 0.2, 3)), np.array([0.0, 0.0, 0.9]) + rng.normal(0.0, 0.05, 3)
+    expected = [camera.project(points @ rot.T + translation) for camera in stereo.views]
+    np.testing.assert_allclose(stereo.project_rigid(points, rot, translation), expected, atol=1e-9)

@@ -140,6 +140,30 @@ class StereoCameras:
         to_left = np.abs(algebraic) / np.hypot(lines_left[:, 0], lines_left[:, 1])[None, :]
         return 0.5 * (to_right * self.right.focal + to_left * self.left.focal)
 
+    @cached_property
+    def _projection(self) -> tuple[np.ndarray, ...]:
+        """Both views' constants for project_rigid: R^T (2, 3, 3), t (2, 1, 3) m, focal
+        lengths and principal points (2, 1, 2) px, distortion (n, 2, 1) (the shorter vector
+        zero-padded)."""
+        views = self.views
+        dist = np.zeros((max(len(camera.dist) for camera in views), 2, 1))
+        for v, camera in enumerate(views):
+            dist[:len(camera.dist), v, 0] = camera.dist
+        constants = (np.array([camera.R.T for camera in views]), np.array([[camera.t] for camera in views]),
+                     np.array([[[camera.K[0, 0], camera.K[1, 1]]] for camera in views]),
+                     np.array([[[camera.K[0, 2], camera.K[1, 2]]] for camera in views]), dist)
+        return tuple(_read_only(array) for array in constants)
+
+    def project_rigid(self, points: np.ndarray, rotation: np.ndarray, translation) -> np.ndarray:
+        """Distorted pixels (2, P, 2) in each view of points (P, 3) of a body placed in the base
+        frame by `rotation` (3, 3) and `translation` (3,) m: Camera.project for both views in
+        one go, without the Jacobians cv2.projectPoints computes (most of its cost)."""
+        rotations_t, t, focal, principal, dist = self._projection
+        in_camera = (points @ rotation.T + translation) @ rotations_t + t  # (2, P, 3)
+        ideal = in_camera[..., :2] / in_camera[..., 2:]
+        distorted = distort(ideal.view(complex)[..., 0], dist)
+        return distorted.view(float).reshape(ideal.shape) * focal + principal
+
     def triangulate(self, left_normalised: np.ndarray, right_normalised: np.ndarray) -> np.ndarray:
         """Matched normalised points (N, 2) in each view -> base-frame points (N, 3), by the
         midpoint of the common perpendicular of the two rays (unbiased for small noise)."""
@@ -164,6 +188,44 @@ class StereoCameras:
     def to_dict(self) -> dict:
         """The cameras-file schema (docs/files.md)."""
         return {"image_size": list(self.image_size), "cameras": [self.left.to_dict(), self.right.to_dict()]}
+
+
+def distort(z: np.ndarray, dist) -> np.ndarray:
+    """OpenCV's lens distortion of ideal normalised coordinates z = x/z + i y/z (complex):
+    radial (k1, k2, k3; k4, k5, k6 dividing), tangential (p1, p2), thin prism (s1..s4), sensor
+    tilt (tau_x, tau_y), for a distortion vector of 4, 5, 8, 12 or 14 coefficients, each
+    broadcasting against z. Returns the distorted normalised coordinates, complex.
+
+    With q = p2 + i p1 the tangential term is q r^2 + 2 z Re(conj(q) z), OpenCV's
+    (2 p1 x y + p2 (r^2 + 2 x^2), p1 (r^2 + 2 y^2) + 2 p2 x y)."""
+    k1, k2, p1, p2, *more = dist
+    k3 = more[0] if more else 0.0
+    r2 = z.real * z.real + z.imag * z.imag
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    if len(more) >= 4:
+        radial = radial / (1.0 + r2 * (more[1] + r2 * (more[2] + r2 * more[3])))
+    tangential = p2 + 1j * p1
+    distorted = z * (radial + 2.0 * (tangential.conjugate() * z).real) + tangential * r2
+    if len(more) >= 8:
+        s1, s2, s3, s4 = more[4:8]
+        distorted = distorted + r2 * ((s1 + 1j * s3) + r2 * (s2 + 1j * s4))
+    if len(more) == 10:
+        distorted = _tilt(distorted, more[8], more[9])
+    return distorted
+
+
+def _tilt(z: np.ndarray, tau_x, tau_y) -> np.ndarray:
+    """OpenCV's tilted-sensor projection (computeTiltProjectionMatrix) of distorted
+    normalised coordinates z (complex), angles in radians broadcasting against them."""
+    cx, sx, cy, sy = np.cos(tau_x), np.sin(tau_x), np.cos(tau_y), np.sin(tau_y)
+    # rot = Ry(tau_y) Rx(tau_x); tilt = [[r22, 0, -r02], [0, r22, -r12], [0, 0, 1]] rot
+    r00, r01, r02 = cy, sy * sx, -sy * cx
+    r11, r12 = cx, sx
+    r20, r21, r22 = sy, -cy * sx, cy * cx
+    x, y = z.real, z.imag
+    hx = (r22 * r00 - r02 * r20) * x + (r22 * r01 - r02 * r21) * y
+    hy = -r12 * r20 * x + (r22 * r11 - r12 * r21) * y
+    return (hx + 1j * hy) / (r20 * x + r21 * y + r22)
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:

@@ -72,6 +72,10 @@ def facing(camera: Camera, centres: np.ndarray, normals: np.ndarray) -> np.ndarr
     return np.einsum("ij,ij->i", camera.centre - centres, normals) > 0
 
 
+#: (1/2, -1/2): cx = sum x^2 y' / 2A, cy = -sum y^2 x' / 2A.
+_HALF_SIGNS = np.array([0.5, -0.5])
+
+
 @lru_cache(maxsize=8)
 def _derivative_matrix(count: int) -> np.ndarray:
     """(count, count) M: f @ M is the derivative, per sample step, of the trigonometric
@@ -89,13 +93,10 @@ def outline_centroids(outlines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Area centroids (..., 2) and signed areas (...) of the regions inside closed curves
     sampled evenly in their parameter, outlines (..., V, 2): Green's theorem,
     A = sum x y', cx = sum x^2 y' / 2A, cy = -sum y^2 x' / 2A, with spectral derivatives."""
-    derivative = _derivative_matrix(outlines.shape[-2])
-    x, y = outlines[..., 0], outlines[..., 1]
-    dx, dy = x @ derivative, y @ derivative
-    area = np.einsum("...v,...v->...", x, dy)
-    cx = 0.5 * np.einsum("...v,...v->...", x * x, dy) / area
-    cy = -0.5 * np.einsum("...v,...v->...", y * y, dx) / area
-    return np.stack([cx, cy], axis=-1), area
+    derivatives = _derivative_matrix(outlines.shape[-2]).T @ outlines  # (..., V, 2): x', y'
+    area = (outlines[..., 0] * derivatives[..., 1]).sum(axis=-1)
+    moments = (outlines * outlines * derivatives[..., ::-1]).sum(axis=-2)  # sum x^2 y', sum y^2 x'
+    return moments * (_HALF_SIGNS / area[..., None]), area
 
 
 def projected_markers(camera: Camera, centres: np.ndarray, outlines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

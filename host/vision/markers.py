@@ -110,7 +110,7 @@ def track(image: np.ndarray, predicted: np.ndarray, box: tuple[int, int, int, in
     if x1 - x0 < 3 or y1 - y0 < 3:
         return None
     window = image[y0:y1, x0:x1]
-    border, peak = _border_level(window), float(window.max())
+    border, peak = _border_level(window), cv2.minMaxLoc(window)[1]
     if peak - border < 0.3 * contrast:
         return None
     return measure_window(image, (x0, y0, x1, y1), 0.5 * (border + peak), settings,
@@ -164,12 +164,13 @@ def measure_window(image: np.ndarray, box: tuple[int, int, int, int], level: flo
             window = window.copy()
             window[spill > 0] = background
     if settings.estimator == "ellipse":
-        centre = _ellipse_centre(window, 0.5 * (background + float(np.max(window))))
+        centre = _ellipse_centre(window, 0.5 * (background + cv2.minMaxLoc(window)[1]))
     else:
         centre = _centroid(window, background)
     if centre is None:
         return None
-    return Blob(centre + (x0 + wx0, y0 + wy0), float(area), (x0 + bx, y0 + by, x0 + bx + bw, y0 + by + bh))
+    return Blob(np.array((centre[0] + (x0 + wx0), centre[1] + (y0 + wy0))), float(area),
+                (x0 + bx, y0 + by, x0 + bx + bw, y0 + by + bh))
 
 
 def _border_level(window: np.ndarray) -> float:
@@ -180,8 +181,8 @@ def _border_level(window: np.ndarray) -> float:
     return float(ring[middle])
 
 
-def _centroid(window: np.ndarray, background: float) -> np.ndarray | None:
-    """The intensity centroid of `window` - `background` (px, in the window), from the
+def _centroid(window: np.ndarray, background: float) -> tuple[float, float] | None:
+    """The intensity centroid (x, y) of `window` - `background` (px, in the window), from the
     moments of the uint8 window itself: sum(w - b) x = m10 - b n (width - 1) / 2, and so on."""
     moments = cv2.moments(window)
     height, width = window.shape
@@ -189,31 +190,32 @@ def _centroid(window: np.ndarray, background: float) -> np.ndarray | None:
     mass = moments["m00"] - count
     if mass <= 0:
         return None
-    return np.array([moments["m10"] - count * 0.5 * (width - 1), moments["m01"] - count * 0.5 * (height - 1)]) / mass
+    return (moments["m10"] - count * 0.5 * (width - 1)) / mass, (moments["m01"] - count * 0.5 * (height - 1)) / mass
 
 
+#: The four neighbours of a pixel, (dx, dy).
 _NEIGHBOURS = np.array([[1, 0], [-1, 0], [0, 1], [0, -1]])
 
 
-def _ellipse_centre(window: np.ndarray, level: float) -> np.ndarray | None:
-    """Centre of the ellipse fitted (OpenCV, direct least squares) to the sub-pixel crossings
-    of `level` between the blob's outer boundary pixels and their outside neighbours."""
-    height, width = window.shape
+def _ellipse_centre(window: np.ndarray, level: float) -> tuple[float, float] | None:
+    """Centre (x, y) of the ellipse fitted (OpenCV, direct least squares) to the sub-pixel
+    crossings of `level` between the blob's outer boundary pixels and their outside neighbours
+    (those outside the window never count: they are read from a border above the level)."""
+    width = window.shape[1]
     _, above = cv2.threshold(window, level, 1, cv2.THRESH_BINARY)
     contours, _ = cv2.findContours(above, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
         return None
-    boundary = np.tile(max(contours, key=len).reshape(-1, 2), (4, 1))
-    step = np.repeat(_NEIGHBOURS, len(boundary) // 4, axis=0)
-    neighbour = boundary + step
-    ok = (neighbour[:, 0] >= 0) & (neighbour[:, 0] < width) & (neighbour[:, 1] >= 0) & (neighbour[:, 1] < height)
-    boundary, step, neighbour = boundary[ok], step[ok], neighbour[ok]
-    inner = window[boundary[:, 1], boundary[:, 0]] - level
-    outer = window[neighbour[:, 1], neighbour[:, 0]] - level
-    cross = outer <= 0
-    fraction = inner[cross] / (inner[cross] - outer[cross])
-    points = (boundary[cross] + step[cross] * fraction[:, None]).astype(np.float32)
+    boundary = max(contours, key=len).reshape(-1, 2)
+    grey = cv2.copyMakeBorder(window, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=255).ravel()
+    index = (boundary[:, 1] + 1) * (width + 2) + (boundary[:, 0] + 1)
+    inner = grey[index] - level
+    outer = grey[index + np.array([[1], [-1], [width + 2], [-width - 2]])] - level  # (4, n) per neighbour
+    direction, pixel = np.nonzero(outer <= 0)
+    crossed_inner = inner[pixel]
+    fraction = crossed_inner / (crossed_inner - outer[direction, pixel])
+    points = (boundary[pixel] + _NEIGHBOURS[direction] * fraction[:, None]).astype(np.float32)
     if len(points) < 6:
         return None
     (cx, cy), _, _ = cv2.fitEllipseDirect(points)
-    return np.array([cx, cy], dtype=float)
+    return cx, cy

@@ -62,11 +62,13 @@ class Measurement:
 
 @dataclass(frozen=True)
 class _Images:
-    """The markers' images at one pose: centre images (2, N, 2) px, outlines (2, N, V, 2) px,
-    eccentricity offsets (2, N, 2) px, areas (2, N) px."""
+    """The markers' images at one pose: centre images (2, N, 2) px, the outlines' lowest and
+    highest (x, y) relative to the centre images (2, N, 2) px, eccentricity offsets (2, N, 2)
+    px, areas (2, N) px."""
 
     centres: np.ndarray
-    outlines: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
     offsets: np.ndarray
     areas: np.ndarray
 
@@ -86,8 +88,7 @@ class _Track:
         the eccentricity offsets), where either is 0.04 px from where the markers then are."""
         dt = 1.0 if timestamp is None or self.timestamp is None else timestamp - self.timestamp
         (centres, offsets), images = self.velocity * dt, self.images
-        return _Images(images.centres + centres, images.outlines + centres[:, :, None], images.offsets + offsets,
-                       images.areas)
+        return _Images(images.centres + centres, images.low, images.high, images.offsets + offsets, images.areas)
 
 
 class PoseMeter:
@@ -118,7 +119,7 @@ class PoseMeter:
         """Blob size limits and the reduction for full-frame detection, from the markers'
         images at home."""
         areas = home.areas[view]
-        extent = np.min(np.ptp(home.outlines[view], axis=1))  # smallest marker image's shortest side, px
+        extent = np.min(home.high[view] - home.low[view])  # smallest marker image's shortest side, px
         return DetectorSettings(min_area=0.3 * float(np.min(areas)), max_area=3.0 * float(np.max(areas)),
                                 scale=max(1, int(extent // 16)), estimator=estimator)
 
@@ -214,8 +215,8 @@ class PoseMeter:
         n = len(self.geometry.markers)
         observed = np.full((2, n, 2), np.nan)
         centroids = predicted.centres + predicted.offsets
-        lows = np.floor(predicted.outlines.min(axis=2)).astype(int).tolist()
-        highs = (np.ceil(predicted.outlines.max(axis=2)).astype(int) + 1).tolist()
+        lows = np.floor(predicted.centres + predicted.low).astype(int).tolist()
+        highs = (np.ceil(predicted.centres + predicted.high).astype(int) + 1).tolist()
         areas = predicted.areas.tolist()
         for v, image in enumerate(images):
             for k in range(n):
@@ -277,11 +278,12 @@ class PoseMeter:
     def _images_at(self, pose) -> _Images:
         """The markers' images (centres, outlines, eccentricity offsets, areas) at a pose."""
         x, y, z, alpha, beta, theta = pose
-        points = self._outline_points @ rotation(alpha, beta, theta).T + (x, y, z + self.geometry.home_height)
-        pixels = np.stack([camera.project(points) for camera in self.cameras.views]).reshape(self._outline_shape)
-        centres, outlines = pixels[:, :, 0], pixels[:, :, 1:]
-        offsets, areas = outline_centroids(outlines - centres[:, :, None])
-        return _Images(centres, outlines, offsets, np.abs(areas))
+        pixels = self.cameras.project_rigid(self._outline_points, rotation(alpha, beta, theta),
+                                            (x, y, z + self.geometry.home_height)).reshape(self._outline_shape)
+        centres = pixels[:, :, 0]
+        outlines = pixels[:, :, 1:] - centres[:, :, None]
+        offsets, areas = outline_centroids(outlines)
+        return _Images(centres, outlines.min(axis=2), outlines.max(axis=2), offsets, np.abs(areas))
 
     def _check(self, pose: np.ndarray, residual: float, reprojection: float) -> None:
         limits, values = self.limits, pose.tolist()

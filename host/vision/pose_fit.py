@@ -36,9 +36,15 @@ def rigid_transform(model: np.ndarray, measured: np.ndarray) -> tuple[np.ndarray
     if info != 0:
         raise PoseFitError(f"the markers' singular value decomposition failed (LAPACK info {info})")
     rot = u @ vt
-    if np.linalg.det(rot) < 0.0:
+    if _determinant(rot) < 0.0:
         rot = (u * (1.0, 1.0, -1.0)) @ vt
     return rot, measured_mean - rot @ model_mean
+
+
+def _determinant(matrix: np.ndarray) -> float:
+    """det of a 3x3 matrix, on floats (np.linalg.det costs more than the SVD for 3x3)."""
+    a, b, c, d, e, f, g, h, i = matrix.ravel().tolist()
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
 def fit_residual(rot: np.ndarray, translation: np.ndarray, model: np.ndarray, measured: np.ndarray) -> float:
