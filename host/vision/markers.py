@@ -24,6 +24,8 @@ MIN_CONTRAST = 20.0
 #: A detected blob must fill at least this fraction of its bounding box (an ellipse fills
 #: pi/4 when axis-aligned, about 0.55 at 45 deg with axes 3:2).
 MIN_FILL = 0.45
+#: Tracking first looks this far (px) around the predicted box, beyond the margin.
+NEAR = 3
 
 
 @dataclass(frozen=True)
@@ -102,11 +104,23 @@ def track(image: np.ndarray, predicted: np.ndarray, box: tuple[int, int, int, in
     blob of about `expected_area` (px) and at least 30 % of the expected `contrast` (grey levels
     above its surroundings) is there (hidden marker, lost track). The threshold is local:
     halfway between the window's border and its brightest pixel, so tracking follows
-    exposure changes."""
+    exposure changes. The usual case, the marker where predicted, is found in a smaller
+    window first: `box` grown by the margin and NEAR px (on the paper's cameras, 60 % of the
+    pixels), with room for that marker only, so without labelling its blobs."""
+    near = settings.margin + NEAR
+    if settings.track_margin > near:
+        blob = _track_within(image, predicted, box, near, expected_area, contrast, settings, label=False)
+        if blob is not None:
+            return blob
+    return _track_within(image, predicted, box, settings.track_margin, expected_area, contrast, settings)
+
+
+def _track_within(image: np.ndarray, predicted: np.ndarray, box: tuple[int, int, int, int], grow: int,
+                  expected_area: float, contrast: float, settings: DetectorSettings, label: bool = True) -> Blob | None:
+    """track's search in `box` grown by `grow` px (`label`: as for measure_window)."""
     height, width = image.shape
-    m = settings.track_margin
-    x0, y0 = max(box[0] - m, 0), max(box[1] - m, 0)
-    x1, y1 = min(box[2] + m, width), min(box[3] + m, height)
+    x0, y0 = max(box[0] - grow, 0), max(box[1] - grow, 0)
+    x1, y1 = min(box[2] + grow, width), min(box[3] + grow, height)
     if x1 - x0 < 3 or y1 - y0 < 3:
         return None
     window = image[y0:y1, x0:x1]
@@ -114,26 +128,28 @@ def track(image: np.ndarray, predicted: np.ndarray, box: tuple[int, int, int, in
     if peak - border < 0.3 * contrast:
         return None
     return measure_window(image, (x0, y0, x1, y1), 0.5 * (border + peak), settings,
-                          predicted=predicted, area_range=(0.4 * expected_area, 2.5 * expected_area))
+                          predicted=predicted, area_range=(0.4 * expected_area, 2.5 * expected_area), label=label)
 
 
 def measure_window(image: np.ndarray, box: tuple[int, int, int, int], level: float, settings: DetectorSettings,
-                   predicted: np.ndarray | None = None, area_range: tuple[float, float] | None = None) -> Blob | None:
+                   predicted: np.ndarray | None = None, area_range: tuple[float, float] | None = None,
+                   label: bool = True) -> Blob | None:
     """The sub-pixel centre of one blob inside `box` (x0, y0, x1, y1): the one under
     `predicted` if given, else the largest (within `area_range` px if given). Other bright
-    blobs nearby are masked out. None when there is none, or its window (the blob grown by
-    the margin) leaves the box or the image."""
+    blobs nearby are masked out; with `label` False, every pixel above `level` is taken as the
+    blob (a box with room for the one only). None when there is none, or its window (the blob
+    grown by the margin) leaves the box or the image."""
     height, width = image.shape
     x0, y0, x1, y1 = max(box[0], 0), max(box[1], 0), min(box[2], width), min(box[3], height)
     if x1 - x0 < 3 or y1 - y0 < 3:
         return None
     _, binary = cv2.threshold(image[y0:y1, x0:x1], level, 1, cv2.THRESH_BINARY)
-    count, labels = cv2.connectedComponents(binary, connectivity=8)
+    count, labels = cv2.connectedComponents(binary, connectivity=8) if label else (2, None)
     if count < 2:
         return None
     if count == 2:  # the usual case: one blob, no bookkeeping
-        main, area, mask = 1, cv2.countNonZero(binary), binary
-        if area_range is not None and not area_range[0] <= area <= area_range[1]:
+        area, mask = cv2.countNonZero(binary), binary
+        if area == 0 or area_range is not None and not area_range[0] <= area <= area_range[1]:
             return None
     else:
         areas = np.bincount(labels.ravel(), minlength=count)
