@@ -127,18 +127,20 @@ def _track_within(image: np.ndarray, predicted: np.ndarray, box: tuple[int, int,
     border, peak = _border_level(window), cv2.minMaxLoc(window)[1]
     if peak - border < 0.3 * contrast:
         return None
-    return measure_window(image, (x0, y0, x1, y1), 0.5 * (border + peak), settings,
-                          predicted=predicted, area_range=(0.4 * expected_area, 2.5 * expected_area), label=label)
+    return measure_window(image, (x0, y0, x1, y1), 0.5 * (border + peak), settings, predicted=predicted,
+                          area_range=(0.4 * expected_area, 2.5 * expected_area), label=label, background=border)
 
 
 def measure_window(image: np.ndarray, box: tuple[int, int, int, int], level: float, settings: DetectorSettings,
                    predicted: np.ndarray | None = None, area_range: tuple[float, float] | None = None,
-                   label: bool = True) -> Blob | None:
+                   label: bool = True, background: float | None = None) -> Blob | None:
     """The sub-pixel centre of one blob inside `box` (x0, y0, x1, y1): the one under
     `predicted` if given, else the largest (within `area_range` px if given). Other bright
     blobs nearby are masked out; with `label` False, every pixel above `level` is taken as the
-    blob (a box with room for the one only). None when there is none, or its window (the blob
-    grown by the margin) leaves the box or the image."""
+    blob (a box with room for the one only). `background`: the grey level around the blob if
+    known (tracking: the border of the box), else the median of its window's border. None
+    when there is none, or its window (the blob grown by the margin) leaves the box or the
+    image."""
     height, width = image.shape
     x0, y0, x1, y1 = max(box[0], 0), max(box[1], 0), min(box[2], width), min(box[3], height)
     if x1 - x0 < 3 or y1 - y0 < 3:
@@ -171,7 +173,8 @@ def measure_window(image: np.ndarray, box: tuple[int, int, int, int], level: flo
     if wx0 < 0 or wy0 < 0 or wx1 > x1 - x0 or wy1 > y1 - y0:
         return None
     window = image[y0 + wy0:y0 + wy1, x0 + wx0:x0 + wx1]
-    background = _border_level(window)
+    if background is None:
+        background = _border_level(window)
     if count > 2:
         others = labels[wy0:wy1, wx0:wx1]
         others = ((others > 0) & (others != main)).astype(np.uint8)

@@ -138,29 +138,29 @@ class PoseMeter:
             track_state = self._track
             predicted = track_state.predict(timestamp)
             observed = self._tracked_points(images, predicted, track_state.levels)
-            if np.count_nonzero(np.all(np.isfinite(observed), axis=(0, 2))) >= 3:
-                try:
-                    return self._solve(observed - motion, track_state.levels, timestamp, predicted.offsets)
-                except VisionError:
-                    pass
+            try:
+                return self._solve(observed if motion is None else observed - motion, track_state.levels, timestamp,
+                                   predicted.offsets)
+            except VisionError:
+                pass
         try:
             return self._full_frame(images, timestamp, motion)
         except VisionError:
             self._track = None
             raise
 
-    def _skew_motion(self, timestamp, right_timestamp) -> np.ndarray:
+    def _skew_motion(self, timestamp, right_timestamp) -> np.ndarray | None:
         """(2, N, 2) px: how far each view's markers moved after the left exposure (the right
-        one's trigger skew at the tracked velocity); zero without both timestamps or a track
-        with a velocity per second."""
-        motion = np.zeros((2, len(self.geometry.markers), 2))
+        one's trigger skew at the tracked velocity); None (no motion) without both timestamps
+        or a track with a velocity per second."""
         track_state = self._track
         if timestamp is None or right_timestamp is None or track_state is None or track_state.timestamp is None:
-            return motion
+            return None
+        motion = np.zeros((2, len(self.geometry.markers), 2))
         motion[1] = track_state.velocity[0, 1] * (right_timestamp - timestamp)  # right view's centres, px/s
         return motion
 
-    def _full_frame(self, images: list, timestamp, motion: np.ndarray) -> Measurement:
+    def _full_frame(self, images: list, timestamp, motion: np.ndarray | None) -> Measurement:
         levels = []
         reduced = [reduce(image, self._settings[v].scale) for v, image in enumerate(images)]
         for v, small in enumerate(reduced):
@@ -169,7 +169,7 @@ class PoseMeter:
                 raise VisionError(f"{VIEW_NAMES[v]} image: blank (no contrast: grey levels {low:.0f} to {high:.0f})")
             levels.append((level, high - low))
         observed = self._detected_points(images, levels, reduced)
-        return self._solve(observed - motion, levels, timestamp, None)
+        return self._solve(observed if motion is None else observed - motion, levels, timestamp, None)
 
     def _grey(self, image, view: int) -> np.ndarray:
         name = VIEW_NAMES[view]
@@ -230,8 +230,8 @@ class PoseMeter:
         """Pose from the (2, N, 2) observed centroids, with the eccentricity correction
         starting from `offsets` (the predicted ones when tracking; None: those at home)."""
         tracked = offsets is not None
-        found = np.all(np.isfinite(observed), axis=2)  # (2, N)
-        visible = np.all(found, axis=0)
+        found = np.isfinite(observed).all(axis=2)  # (2, N)
+        visible = found.all(axis=0)
         ids = np.flatnonzero(visible)
         if len(ids) < 3:
             raise VisionError(f"only {len(ids)} marker(s) seen in both images, need 3")
@@ -240,9 +240,10 @@ class PoseMeter:
             offsets = np.zeros((2, n, 2))
         elif offsets is None:
             offsets = self._home_offsets
-        seen = observed[:, ids]
+        chosen = slice(None) if len(ids) == n else ids  # a view, not a copy, when every marker is seen
+        seen = observed[:, chosen]
         for _ in range(BIAS_ROUNDS):
-            corrected = seen - offsets[:, ids]
+            corrected = seen - offsets[:, chosen]
             points = self.cameras.triangulate(*(camera.undistort(c) for camera, c in zip(self.cameras.views, corrected)))
             try:
                 pose, residual = fit(self.method, self.geometry, ids, points)
@@ -251,15 +252,18 @@ class PoseMeter:
             images = self._images_at(pose)
             if not self.bias_correction:
                 break
-            settled = np.max(np.abs(images.offsets[:, ids] - offsets[:, ids])) < BIAS_SETTLED
+            settled = np.abs(images.offsets[:, chosen] - offsets[:, chosen]).max() < BIAS_SETTLED
             offsets = images.offsets
             if settled:
                 break
         errors = (observed - images.centres - offsets)[found]
         reprojection = math.sqrt(float(np.einsum("ij,ij->", errors, errors)) / len(errors))
         self._check(pose, residual, reprojection)
-        markers_base = np.full((n, 3), np.nan)
-        markers_base[ids] = points
+        if len(ids) == n:
+            markers_base = points
+        else:
+            markers_base = np.full((n, 3), np.nan)
+            markers_base[ids] = points
         self._track = self._next_track(images, timestamp, levels)
         self.prior = pose
         return Measurement(pose, markers_base, residual, reprojection, timestamp, visible, tracked, observed)
@@ -283,7 +287,8 @@ class PoseMeter:
         centres = pixels[:, :, 0]
         outlines = pixels[:, :, 1:] - centres[:, :, None]
         offsets, areas = outline_centroids(outlines)
-        return _Images(centres, outlines.min(axis=2), outlines.max(axis=2), offsets, np.abs(areas))
+        return _Images(centres, np.minimum.reduce(outlines, axis=2), np.maximum.reduce(outlines, axis=2), offsets,
+                       np.abs(areas))
 
     def _check(self, pose: np.ndarray, residual: float, reprojection: float) -> None:
         limits, values = self.limits, pose.tolist()
