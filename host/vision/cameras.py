@@ -164,22 +164,25 @@ class StereoCameras:
         distorted = distort(ideal.view(complex)[..., 0], dist)
         return distorted.view(float).reshape(ideal.shape) * focal + principal
 
+    @cached_property
+    def _rays(self) -> tuple[np.ndarray, ...]:
+        """Constants of triangulate: each view's R[:2], R[2], and the left centre minus the
+        right one, half their sum (m)."""
+        left, right = self.left, self.right
+        constants = (left.R[:2], left.R[2], right.R[:2], right.R[2], left.centre - right.centre,
+                     0.5 * (left.centre + right.centre))
+        return tuple(_read_only(np.array(array)) for array in constants)
+
     def triangulate(self, left_normalised: np.ndarray, right_normalised: np.ndarray) -> np.ndarray:
         """Matched normalised points (N, 2) in each view -> base-frame points (N, 3), by the
         midpoint of the common perpendicular of the two rays (unbiased for small noise)."""
-        origins = (self.left.centre, self.right.centre)
-        d_left = left_normalised @ self.left.R[:2] + self.left.R[2]  # (x, y, 1) @ R
-        d_right = right_normalised @ self.right.R[:2] + self.right.R[2]
-        w0 = origins[0] - origins[1]
-        a = np.einsum("ij,ij->i", d_left, d_left)
-        b = np.einsum("ij,ij->i", d_left, d_right)
-        c = np.einsum("ij,ij->i", d_right, d_right)
-        d = d_left @ w0
-        e = d_right @ w0
-        denom = a * c - b * b
-        s = (b * e - c * d) / denom
-        u = (a * e - b * d) / denom
-        return 0.5 * (origins[0] + s[:, None] * d_left + origins[1] + u[:, None] * d_right)
+        left_xy, left_z, right_xy, right_z, w0, middle = self._rays
+        d_left = left_normalised @ left_xy + left_z  # (x, y, 1) @ R
+        d_right = right_normalised @ right_xy + right_z
+        a, b, c = (d_left * d_left).sum(axis=1), (d_left * d_right).sum(axis=1), (d_right * d_right).sum(axis=1)
+        d, e = d_left @ w0, d_right @ w0
+        half = 0.5 / (a * c - b * b)
+        return ((b * e - c * d) * half)[:, None] * d_left + ((a * e - b * d) * half)[:, None] * d_right + middle
 
     def scaled(self, factor: float) -> "StereoCameras":
         """Both cameras with images `factor` times larger each way."""
