@@ -124,7 +124,8 @@ def _track_within(image: np.ndarray, predicted: np.ndarray, box: tuple[int, int,
     if x1 - x0 < 3 or y1 - y0 < 3:
         return None
     window = image[y0:y1, x0:x1]
-    border, peak = _border_level(window), cv2.minMaxLoc(window)[1]
+    peak = cv2.minMaxLoc(window)[1]  # first: it reads the window row by row, which the border median then finds cached
+    border = _border_level(window)
     if peak - border < 0.3 * contrast:
         return None
     return measure_window(image, (x0, y0, x1, y1), 0.5 * (border + peak), settings, predicted=predicted,
