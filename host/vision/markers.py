@@ -214,13 +214,14 @@ def _centroid(window: np.ndarray, background: float) -> tuple[float, float] | No
 
 
 #: The four neighbours of a pixel, (dx, dy).
-_NEIGHBOURS = np.array([[1, 0], [-1, 0], [0, 1], [0, -1]])
+_NEIGHBOURS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 
 
 def _ellipse_centre(window: np.ndarray, level: float) -> tuple[float, float] | None:
     """Centre (x, y) of the ellipse fitted (OpenCV, direct least squares) to the sub-pixel
     crossings of `level` between the blob's outer boundary pixels and their outside neighbours
-    (those outside the window never count: they are read from a border above the level)."""
+    (those outside the window never count: they are read from a border above the level).
+    Gathers by `take`, several times quicker than fancy indexing on arrays this small."""
     width = window.shape[1]
     _, above = cv2.threshold(window, level, 1, cv2.THRESH_BINARY)
     contours, _ = cv2.findContours(above, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
@@ -229,13 +230,16 @@ def _ellipse_centre(window: np.ndarray, level: float) -> tuple[float, float] | N
     boundary = max(contours, key=len).reshape(-1, 2)
     grey = cv2.copyMakeBorder(window, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=255).ravel()
     index = (boundary[:, 1] + 1) * (width + 2) + (boundary[:, 0] + 1)
-    inner = grey[index] - level
-    outer = grey[index + np.array([[1], [-1], [width + 2], [-width - 2]])] - level  # (4, n) per neighbour
-    direction, pixel = np.nonzero(outer <= 0)
-    crossed_inner = inner[pixel]
-    fraction = crossed_inner / (crossed_inner - outer[direction, pixel])
-    points = (boundary[pixel] + _NEIGHBOURS[direction] * fraction[:, None]).astype(np.float32)
+    inner = grey.take(index) - level
+    outer = grey.take(index + np.array([[1], [-1], [width + 2], [-width - 2]])) - level  # (4, n) per neighbour
+    crossing = np.flatnonzero(outer <= 0)
+    direction, pixel = np.divmod(crossing, len(boundary))
+    crossed_inner = inner.take(pixel)
+    fraction = crossed_inner / (crossed_inner - outer.take(crossing))
+    points = _NEIGHBOURS.take(direction, axis=0)
+    points *= fraction[:, None]
+    points += boundary.take(pixel, axis=0)
     if len(points) < 6:
         return None
-    (cx, cy), _, _ = cv2.fitEllipseDirect(points)
+    (cx, cy), _, _ = cv2.fitEllipseDirect(points.astype(np.float32))
     return cx, cy
