@@ -85,14 +85,18 @@ def detect(image: np.ndarray, level: float, settings: DetectorSettings, small: n
     _, binary = cv2.threshold(small, level, 255, cv2.THRESH_BINARY)
     contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     grow = scale + settings.margin + 1
+    rects = [cv2.boundingRect(contour) for contour in contours]
+    reach = -(-grow // scale)  # the box's growth in reduced pixels, rounded up
     blobs = []
-    for contour in contours:
-        x, y, w, h = cv2.boundingRect(contour)
+    for contour, (x, y, w, h) in zip(contours, rects):
         area = cv2.contourArea(contour) + 0.5 * cv2.arcLength(contour, True)  # pixels, not centre-to-centre
         if not settings.min_area <= area * scale * scale <= settings.max_area or area < MIN_FILL * w * h:
             continue
         box = (x * scale - grow, y * scale - grow, (x + w) * scale + grow, (y + h) * scale + grow)
-        blob = measure_window(image, box, level, settings)
+        # alone in its box on the reduced image: no labelling of the blobs at full resolution
+        neighbours = sum(u < x + w + reach and u + p > x - reach and v < y + h + reach and v + q > y - reach
+                         for u, v, p, q in rects)
+        blob = measure_window(image, box, level, settings, label=neighbours > 1)
         if blob is not None:
             blobs.append(blob)
     return blobs
