@@ -163,16 +163,20 @@ def test_file_errors_name_the_file(tmp_path):
 
 
 @settings(max_examples=20, deadline=None, derandomize=True)
-@given(st.sampled_from([4, 5, 8, 12, 14]), st.integers(0, 2**32 - 1))
-def test_projecting_a_rigid_body_into_both_views_is_opencvs_projection(length, seed):
+@given(st.lists(st.sampled_from([4, 5, 8, 12, 14]), min_size=2, max_size=2), st.integers(0, 2**32 - 1),
+       st.booleans())
+def test_projecting_a_rigid_body_into_both_views_is_opencvs_projection(lengths, seed, trailing_zeros):
     """project_rigid (the distortion model in numpy, both views at once) is Camera.project
-    (cv2.projectPoints) for every length of distortion vector, to 1e-9 px."""
+    (cv2.projectPoints) for every length of distortion vector, either view's, to 1e-9 px
+    (with zero coefficients at the end too, which it leaves out)."""
     rng = np.random.default_rng(seed)
     views = []
-    for camera in CAMERAS.views:
+    for camera, length in zip(CAMERAS.views, lengths):
         dist = rng.normal(0.0, 0.02, length)
         if length == 14:
             dist[12:] = rng.normal(0.0, 0.05, 2)  # sensor tilt, rad
+        if trailing_zeros:
+            dist[4:] = 0.0
         views.append(Camera(camera.name, camera.K, dist, camera.R, camera.t, camera.image_size))
     stereo = StereoCameras(*views)
     points = rng.normal(0.0, 0.2, (20, 3))

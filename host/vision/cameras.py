@@ -143,12 +143,14 @@ class StereoCameras:
     @cached_property
     def _projection(self) -> tuple[np.ndarray, ...]:
         """Both views' constants for project_rigid: R^T (2, 3, 3), t (2, 1, 3) m, focal
-        lengths and principal points (2, 1, 2) px, distortion (n, 2, 1) (the shorter vector
-        zero-padded)."""
+        lengths and principal points (2, 1, 2) px, distortion (n, 2, 1): the shortest of
+        OpenCV's lengths that holds both views' non-zero coefficients (fewer terms to evaluate)."""
         views = self.views
-        dist = np.zeros((max(len(camera.dist) for camera in views), 2, 1))
+        used = max((int(np.flatnonzero(camera.dist)[-1]) + 1 for camera in views if camera.dist.any()), default=0)
+        dist = np.zeros((min(n for n in DIST_LENGTHS if n >= used), 2, 1))
         for v, camera in enumerate(views):
-            dist[:len(camera.dist), v, 0] = camera.dist
+            kept = camera.dist[:len(dist)]
+            dist[:len(kept), v, 0] = kept
         constants = (np.array([camera.R.T for camera in views]), np.array([[camera.t] for camera in views]),
                      np.array([[[camera.K[0, 0], camera.K[1, 1]]] for camera in views]),
                      np.array([[[camera.K[0, 2], camera.K[1, 2]]] for camera in views]), dist)
@@ -202,9 +204,9 @@ def distort(z: np.ndarray, dist) -> np.ndarray:
     With q = p2 + i p1 the tangential term is q r^2 + 2 z Re(conj(q) z), OpenCV's
     (2 p1 x y + p2 (r^2 + 2 x^2), p1 (r^2 + 2 y^2) + 2 p2 x y)."""
     k1, k2, p1, p2, *more = dist
-    k3 = more[0] if more else 0.0
     r2 = z.real * z.real + z.imag * z.imag
-    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    quadratic = k2 + r2 * more[0] if more else k2
+    radial = 1.0 + r2 * (k1 + r2 * quadratic)
     if len(more) >= 4:
         radial = radial / (1.0 + r2 * (more[1] + r2 * (more[2] + r2 * more[3])))
     tangential = p2 + 1j * p1
