@@ -280,7 +280,7 @@ class PoseMeter:
         return _Track(images, change, None, levels)
 
     def _images_at(self, pose) -> _Images:
-        """The markers' images (centres, outlines, eccentricity offsets, areas) at a pose."""
+        """The markers' images (centres, outline extents, eccentricity offsets, areas) at a pose."""
         x, y, z, alpha, beta, theta = pose
         pixels = self.cameras.project_rigid(self._outline_points, rotation(alpha, beta, theta),
                                             (x, y, z + self.geometry.home_height)).reshape(self._outline_shape)
