@@ -24,6 +24,8 @@ MIN_CONTRAST = 20.0
 #: A detected blob must fill at least this fraction of its bounding box (an ellipse fills
 #: pi/4 when axis-aligned, about 0.55 at 45 deg with axes 3:2).
 MIN_FILL = 0.45
+#: Tracking first looks this far (px) around the predicted box, beyond the margin.
+NEAR = 3
 
 
 @dataclass(frozen=True)
@@ -83,14 +85,18 @@ def detect(image: np.ndarray, level: float, settings: DetectorSettings, small: n
     _, binary = cv2.threshold(small, level, 255, cv2.THRESH_BINARY)
     contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     grow = scale + settings.margin + 1
+    rects = [cv2.boundingRect(contour) for contour in contours]
+    reach = -(-grow // scale)  # the box's growth in reduced pixels, rounded up
     blobs = []
-    for contour in contours:
-        x, y, w, h = cv2.boundingRect(contour)
+    for contour, (x, y, w, h) in zip(contours, rects):
         area = cv2.contourArea(contour) + 0.5 * cv2.arcLength(contour, True)  # pixels, not centre-to-centre
         if not settings.min_area <= area * scale * scale <= settings.max_area or area < MIN_FILL * w * h:
             continue
         box = (x * scale - grow, y * scale - grow, (x + w) * scale + grow, (y + h) * scale + grow)
-        blob = measure_window(image, box, level, settings)
+        # alone in its box on the reduced image: no labelling of the blobs at full resolution
+        neighbours = sum(u < x + w + reach and u + p > x - reach and v < y + h + reach and v + q > y - reach
+                         for u, v, p, q in rects)
+        blob = measure_window(image, box, level, settings, label=neighbours > 1)
         if blob is not None:
             blobs.append(blob)
     return blobs
@@ -102,38 +108,55 @@ def track(image: np.ndarray, predicted: np.ndarray, box: tuple[int, int, int, in
     blob of about `expected_area` (px) and at least 30 % of the expected `contrast` (grey levels
     above its surroundings) is there (hidden marker, lost track). The threshold is local:
     halfway between the window's border and its brightest pixel, so tracking follows
-    exposure changes."""
+    exposure changes. The usual case, the marker where predicted, is found in a smaller
+    window first: `box` grown by the margin and NEAR px (on the paper's cameras, 60 % of the
+    pixels), with room for that marker only, so without labelling its blobs."""
+    near = settings.margin + NEAR
+    if settings.track_margin > near:
+        blob = _track_within(image, predicted, box, near, expected_area, contrast, settings, label=False)
+        if blob is not None:
+            return blob
+    return _track_within(image, predicted, box, settings.track_margin, expected_area, contrast, settings)
+
+
+def _track_within(image: np.ndarray, predicted: np.ndarray, box: tuple[int, int, int, int], grow: int,
+                  expected_area: float, contrast: float, settings: DetectorSettings, label: bool = True) -> Blob | None:
+    """track's search in `box` grown by `grow` px (`label`: as for measure_window)."""
     height, width = image.shape
-    m = settings.track_margin
-    x0, y0 = max(box[0] - m, 0), max(box[1] - m, 0)
-    x1, y1 = min(box[2] + m, width), min(box[3] + m, height)
+    x0, y0 = max(box[0] - grow, 0), max(box[1] - grow, 0)
+    x1, y1 = min(box[2] + grow, width), min(box[3] + grow, height)
     if x1 - x0 < 3 or y1 - y0 < 3:
         return None
     window = image[y0:y1, x0:x1]
-    border, peak = _border_level(window), float(window.max())
+    peak = cv2.minMaxLoc(window)[1]  # first: it reads the window row by row, which the border median then finds cached
+    border = _border_level(window)
     if peak - border < 0.3 * contrast:
         return None
-    return measure_window(image, (x0, y0, x1, y1), 0.5 * (border + peak), settings,
-                          predicted=predicted, area_range=(0.4 * expected_area, 2.5 * expected_area))
+    return measure_window(image, (x0, y0, x1, y1), 0.5 * (border + peak), settings, predicted=predicted,
+                          area_range=(0.4 * expected_area, 2.5 * expected_area), label=label, background=border)
 
 
 def measure_window(image: np.ndarray, box: tuple[int, int, int, int], level: float, settings: DetectorSettings,
-                   predicted: np.ndarray | None = None, area_range: tuple[float, float] | None = None) -> Blob | None:
+                   predicted: np.ndarray | None = None, area_range: tuple[float, float] | None = None,
+                   label: bool = True, background: float | None = None) -> Blob | None:
     """The sub-pixel centre of one blob inside `box` (x0, y0, x1, y1): the one under
     `predicted` if given, else the largest (within `area_range` px if given). Other bright
-    blobs nearby are masked out. None when there is none, or its window (the blob grown by
-    the margin) leaves the box or the image."""
+    blobs nearby are masked out; with `label` False, every pixel above `level` is taken as the
+    blob (a box with room for the one only). `background`: the grey level around the blob if
+    known (tracking: the border of the box), else the median of its window's border. None
+    when there is none, or its window (the blob grown by the margin) leaves the box or the
+    image."""
     height, width = image.shape
     x0, y0, x1, y1 = max(box[0], 0), max(box[1], 0), min(box[2], width), min(box[3], height)
     if x1 - x0 < 3 or y1 - y0 < 3:
         return None
     _, binary = cv2.threshold(image[y0:y1, x0:x1], level, 1, cv2.THRESH_BINARY)
-    count, labels = cv2.connectedComponents(binary, connectivity=8)
+    count, labels = cv2.connectedComponents(binary, connectivity=8) if label else (2, None)
     if count < 2:
         return None
     if count == 2:  # the usual case: one blob, no bookkeeping
-        main, area, mask = 1, cv2.countNonZero(binary), binary
-        if area_range is not None and not area_range[0] <= area <= area_range[1]:
+        area, mask = cv2.countNonZero(binary), binary
+        if area == 0 or area_range is not None and not area_range[0] <= area <= area_range[1]:
             return None
     else:
         areas = np.bincount(labels.ravel(), minlength=count)
@@ -155,7 +178,8 @@ def measure_window(image: np.ndarray, box: tuple[int, int, int, int], level: flo
     if wx0 < 0 or wy0 < 0 or wx1 > x1 - x0 or wy1 > y1 - y0:
         return None
     window = image[y0 + wy0:y0 + wy1, x0 + wx0:x0 + wx1]
-    background = _border_level(window)
+    if background is None:
+        background = _border_level(window)
     if count > 2:
         others = labels[wy0:wy1, wx0:wx1]
         others = ((others > 0) & (others != main)).astype(np.uint8)
@@ -164,12 +188,13 @@ def measure_window(image: np.ndarray, box: tuple[int, int, int, int], level: flo
             window = window.copy()
             window[spill > 0] = background
     if settings.estimator == "ellipse":
-        centre = _ellipse_centre(window, 0.5 * (background + float(np.max(window))))
+        centre = _ellipse_centre(window, 0.5 * (background + cv2.minMaxLoc(window)[1]))
     else:
         centre = _centroid(window, background)
     if centre is None:
         return None
-    return Blob(centre + (x0 + wx0, y0 + wy0), float(area), (x0 + bx, y0 + by, x0 + bx + bw, y0 + by + bh))
+    return Blob(np.array((centre[0] + (x0 + wx0), centre[1] + (y0 + wy0))), float(area),
+                (x0 + bx, y0 + by, x0 + bx + bw, y0 + by + bh))
 
 
 def _border_level(window: np.ndarray) -> float:
@@ -180,8 +205,8 @@ def _border_level(window: np.ndarray) -> float:
     return float(ring[middle])
 
 
-def _centroid(window: np.ndarray, background: float) -> np.ndarray | None:
-    """The intensity centroid of `window` - `background` (px, in the window), from the
+def _centroid(window: np.ndarray, background: float) -> tuple[float, float] | None:
+    """The intensity centroid (x, y) of `window` - `background` (px, in the window), from the
     moments of the uint8 window itself: sum(w - b) x = m10 - b n (width - 1) / 2, and so on."""
     moments = cv2.moments(window)
     height, width = window.shape
@@ -189,31 +214,36 @@ def _centroid(window: np.ndarray, background: float) -> np.ndarray | None:
     mass = moments["m00"] - count
     if mass <= 0:
         return None
-    return np.array([moments["m10"] - count * 0.5 * (width - 1), moments["m01"] - count * 0.5 * (height - 1)]) / mass
+    return (moments["m10"] - count * 0.5 * (width - 1)) / mass, (moments["m01"] - count * 0.5 * (height - 1)) / mass
 
 
-_NEIGHBOURS = np.array([[1, 0], [-1, 0], [0, 1], [0, -1]])
+#: The four neighbours of a pixel, (dx, dy).
+_NEIGHBOURS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 
 
-def _ellipse_centre(window: np.ndarray, level: float) -> np.ndarray | None:
-    """Centre of the ellipse fitted (OpenCV, direct least squares) to the sub-pixel crossings
-    of `level` between the blob's outer boundary pixels and their outside neighbours."""
-    height, width = window.shape
+def _ellipse_centre(window: np.ndarray, level: float) -> tuple[float, float] | None:
+    """Centre (x, y) of the ellipse fitted (OpenCV, direct least squares) to the sub-pixel
+    crossings of `level` between the blob's outer boundary pixels and their outside neighbours
+    (those outside the window never count: they are read from a border above the level).
+    Gathers by `take`, several times quicker than fancy indexing on arrays this small."""
+    width = window.shape[1]
     _, above = cv2.threshold(window, level, 1, cv2.THRESH_BINARY)
     contours, _ = cv2.findContours(above, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
         return None
-    boundary = np.tile(max(contours, key=len).reshape(-1, 2), (4, 1))
-    step = np.repeat(_NEIGHBOURS, len(boundary) // 4, axis=0)
-    neighbour = boundary + step
-    ok = (neighbour[:, 0] >= 0) & (neighbour[:, 0] < width) & (neighbour[:, 1] >= 0) & (neighbour[:, 1] < height)
-    boundary, step, neighbour = boundary[ok], step[ok], neighbour[ok]
-    inner = window[boundary[:, 1], boundary[:, 0]] - level
-    outer = window[neighbour[:, 1], neighbour[:, 0]] - level
-    cross = outer <= 0
-    fraction = inner[cross] / (inner[cross] - outer[cross])
-    points = (boundary[cross] + step[cross] * fraction[:, None]).astype(np.float32)
+    boundary = max(contours, key=len).reshape(-1, 2)
+    grey = cv2.copyMakeBorder(window, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=255).ravel()
+    index = (boundary[:, 1] + 1) * (width + 2) + (boundary[:, 0] + 1)
+    inner = grey.take(index) - level
+    outer = grey.take(index + np.array([[1], [-1], [width + 2], [-width - 2]])) - level  # (4, n) per neighbour
+    crossing = np.flatnonzero(outer <= 0)
+    direction, pixel = np.divmod(crossing, len(boundary))
+    crossed_inner = inner.take(pixel)
+    fraction = crossed_inner / (crossed_inner - outer.take(crossing))
+    points = _NEIGHBOURS.take(direction, axis=0)
+    points *= fraction[:, None]
+    points += boundary.take(pixel, axis=0)
     if len(points) < 6:
         return None
-    (cx, cy), _, _ = cv2.fitEllipseDirect(points)
-    return np.array([cx, cy], dtype=float)
+    (cx, cy), _, _ = cv2.fitEllipseDirect(points.astype(np.float32))
+    return cx, cy

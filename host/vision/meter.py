@@ -62,11 +62,13 @@ class Measurement:
 
 @dataclass(frozen=True)
 class _Images:
-    """The markers' images at one pose: centre images (2, N, 2) px, outlines (2, N, V, 2) px,
-    eccentricity offsets (2, N, 2) px, areas (2, N) px."""
+    """The markers' images at one pose: centre images (2, N, 2) px, the outlines' lowest and
+    highest (x, y) relative to the centre images (2, N, 2) px, eccentricity offsets (2, N, 2)
+    px, areas (2, N) px."""
 
     centres: np.ndarray
-    outlines: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
     offsets: np.ndarray
     areas: np.ndarray
 
@@ -86,8 +88,7 @@ class _Track:
         the eccentricity offsets), where either is 0.04 px from where the markers then are."""
         dt = 1.0 if timestamp is None or self.timestamp is None else timestamp - self.timestamp
         (centres, offsets), images = self.velocity * dt, self.images
-        return _Images(images.centres + centres, images.outlines + centres[:, :, None], images.offsets + offsets,
-                       images.areas)
+        return _Images(images.centres + centres, images.low, images.high, images.offsets + offsets, images.areas)
 
 
 class PoseMeter:
@@ -118,7 +119,7 @@ class PoseMeter:
         """Blob size limits and the reduction for full-frame detection, from the markers'
         images at home."""
         areas = home.areas[view]
-        extent = np.min(np.ptp(home.outlines[view], axis=1))  # smallest marker image's shortest side, px
+        extent = np.min(home.high[view] - home.low[view])  # smallest marker image's shortest side, px
         return DetectorSettings(min_area=0.3 * float(np.min(areas)), max_area=3.0 * float(np.max(areas)),
                                 scale=max(1, int(extent // 16)), estimator=estimator)
 
@@ -137,29 +138,29 @@ class PoseMeter:
             track_state = self._track
             predicted = track_state.predict(timestamp)
             observed = self._tracked_points(images, predicted, track_state.levels)
-            if np.count_nonzero(np.all(np.isfinite(observed), axis=(0, 2))) >= 3:
-                try:
-                    return self._solve(observed - motion, track_state.levels, timestamp, predicted.offsets)
-                except VisionError:
-                    pass
+            try:
+                return self._solve(observed if motion is None else observed - motion, track_state.levels, timestamp,
+                                   predicted.offsets)
+            except VisionError:
+                pass
         try:
             return self._full_frame(images, timestamp, motion)
         except VisionError:
             self._track = None
             raise
 
-    def _skew_motion(self, timestamp, right_timestamp) -> np.ndarray:
+    def _skew_motion(self, timestamp, right_timestamp) -> np.ndarray | None:
         """(2, N, 2) px: how far each view's markers moved after the left exposure (the right
-        one's trigger skew at the tracked velocity); zero without both timestamps or a track
-        with a velocity per second."""
-        motion = np.zeros((2, len(self.geometry.markers), 2))
+        one's trigger skew at the tracked velocity); None (no motion) without both timestamps
+        or a track with a velocity per second."""
         track_state = self._track
         if timestamp is None or right_timestamp is None or track_state is None or track_state.timestamp is None:
-            return motion
+            return None
+        motion = np.zeros((2, len(self.geometry.markers), 2))
         motion[1] = track_state.velocity[0, 1] * (right_timestamp - timestamp)  # right view's centres, px/s
         return motion
 
-    def _full_frame(self, images: list, timestamp, motion: np.ndarray) -> Measurement:
+    def _full_frame(self, images: list, timestamp, motion: np.ndarray | None) -> Measurement:
         levels = []
         reduced = [reduce(image, self._settings[v].scale) for v, image in enumerate(images)]
         for v, small in enumerate(reduced):
@@ -168,7 +169,7 @@ class PoseMeter:
                 raise VisionError(f"{VIEW_NAMES[v]} image: blank (no contrast: grey levels {low:.0f} to {high:.0f})")
             levels.append((level, high - low))
         observed = self._detected_points(images, levels, reduced)
-        return self._solve(observed - motion, levels, timestamp, None)
+        return self._solve(observed if motion is None else observed - motion, levels, timestamp, None)
 
     def _grey(self, image, view: int) -> np.ndarray:
         name = VIEW_NAMES[view]
@@ -214,8 +215,8 @@ class PoseMeter:
         n = len(self.geometry.markers)
         observed = np.full((2, n, 2), np.nan)
         centroids = predicted.centres + predicted.offsets
-        lows = np.floor(predicted.outlines.min(axis=2)).astype(int).tolist()
-        highs = (np.ceil(predicted.outlines.max(axis=2)).astype(int) + 1).tolist()
+        lows = np.floor(predicted.centres + predicted.low).astype(int).tolist()
+        highs = (np.ceil(predicted.centres + predicted.high).astype(int) + 1).tolist()
         areas = predicted.areas.tolist()
         for v, image in enumerate(images):
             for k in range(n):
@@ -229,8 +230,8 @@ class PoseMeter:
         """Pose from the (2, N, 2) observed centroids, with the eccentricity correction
         starting from `offsets` (the predicted ones when tracking; None: those at home)."""
         tracked = offsets is not None
-        found = np.all(np.isfinite(observed), axis=2)  # (2, N)
-        visible = np.all(found, axis=0)
+        found = np.isfinite(observed).all(axis=2)  # (2, N)
+        visible = found.all(axis=0)
         ids = np.flatnonzero(visible)
         if len(ids) < 3:
             raise VisionError(f"only {len(ids)} marker(s) seen in both images, need 3")
@@ -239,9 +240,10 @@ class PoseMeter:
             offsets = np.zeros((2, n, 2))
         elif offsets is None:
             offsets = self._home_offsets
-        seen = observed[:, ids]
+        chosen = slice(None) if len(ids) == n else ids  # a view, not a copy, when every marker is seen
+        seen = observed[:, chosen]
         for _ in range(BIAS_ROUNDS):
-            corrected = seen - offsets[:, ids]
+            corrected = seen - offsets[:, chosen]
             points = self.cameras.triangulate(*(camera.undistort(c) for camera, c in zip(self.cameras.views, corrected)))
             try:
                 pose, residual = fit(self.method, self.geometry, ids, points)
@@ -250,15 +252,18 @@ class PoseMeter:
             images = self._images_at(pose)
             if not self.bias_correction:
                 break
-            settled = np.max(np.abs(images.offsets[:, ids] - offsets[:, ids])) < BIAS_SETTLED
+            settled = np.abs(images.offsets[:, chosen] - offsets[:, chosen]).max() < BIAS_SETTLED
             offsets = images.offsets
             if settled:
                 break
         errors = (observed - images.centres - offsets)[found]
         reprojection = math.sqrt(float(np.einsum("ij,ij->", errors, errors)) / len(errors))
         self._check(pose, residual, reprojection)
-        markers_base = np.full((n, 3), np.nan)
-        markers_base[ids] = points
+        if len(ids) == n:
+            markers_base = points
+        else:
+            markers_base = np.full((n, 3), np.nan)
+            markers_base[ids] = points
         self._track = self._next_track(images, timestamp, levels)
         self.prior = pose
         return Measurement(pose, markers_base, residual, reprojection, timestamp, visible, tracked, observed)
@@ -275,13 +280,15 @@ class PoseMeter:
         return _Track(images, change, None, levels)
 
     def _images_at(self, pose) -> _Images:
-        """The markers' images (centres, outlines, eccentricity offsets, areas) at a pose."""
+        """The markers' images (centres, outline extents, eccentricity offsets, areas) at a pose."""
         x, y, z, alpha, beta, theta = pose
-        points = self._outline_points @ rotation(alpha, beta, theta).T + (x, y, z + self.geometry.home_height)
-        pixels = np.stack([camera.project(points) for camera in self.cameras.views]).reshape(self._outline_shape)
-        centres, outlines = pixels[:, :, 0], pixels[:, :, 1:]
-        offsets, areas = outline_centroids(outlines - centres[:, :, None])
-        return _Images(centres, outlines, offsets, np.abs(areas))
+        pixels = self.cameras.project_rigid(self._outline_points, rotation(alpha, beta, theta),
+                                            (x, y, z + self.geometry.home_height)).reshape(self._outline_shape)
+        centres = pixels[:, :, 0]
+        outlines = pixels[:, :, 1:] - centres[:, :, None]
+        offsets, areas = outline_centroids(outlines)
+        return _Images(centres, np.minimum.reduce(outlines, axis=2), np.maximum.reduce(outlines, axis=2), offsets,
+                       np.abs(areas))
 
     def _check(self, pose: np.ndarray, residual: float, reprojection: float) -> None:
         limits, values = self.limits, pose.tolist()
