@@ -434,6 +434,14 @@ def _fit(geometry: Geometry, cameras: StereoCameras, data: BundleData, settings:
 def fit_poses(geometry: Geometry, cameras: StereoCameras, data: BundleData, settings: BundleSettings) -> tuple[np.ndarray, np.ndarray]:
     """(poses (K, 6), image residuals (observed points,) px): each pose fitted to its own images
     and extensions with the cameras and geometry held."""
+    poses, images, _ = _located(geometry, cameras, data, settings)
+    return poses, images
+
+
+def _located(geometry: Geometry, cameras: StereoCameras, data: BundleData, settings: BundleSettings,
+             redundancy: bool = False) -> tuple[np.ndarray, np.ndarray, float | None]:
+    """fit_poses, and with `redundancy` the image rows' degrees of freedom left by the poses'
+    6 unknowns each (image_redundancy)."""
     problem = BundleProblem(geometry, cameras, data, settings, ("poses",))
     start = np.zeros(problem.E.shape[1])
     if settings.robust:
@@ -441,7 +449,28 @@ def fit_poses(geometry: Geometry, cameras: StereoCameras, data: BundleData, sett
     else:
         result = _solve(problem, "linear", 1.0, start)
     images, _ = problem.parts(result.x)
-    return problem.scene(result.x)[2], images
+    left = image_redundancy(problem.jacobian(result.x), len(images)) if redundancy else None
+    return problem.scene(result.x)[2], images, left
+
+
+def image_redundancy(jac: np.ndarray, images: int) -> float:
+    """The degrees of freedom a least-squares fit leaves in its first `images` residual rows
+    (the image points): the sum over them of 1 - h_ii, h_ii the leverages (the diagonal of the
+    hat matrix J (J^T J)^-1 J^T of the noise-weighted Jacobian `jac`). When the noise is as
+    weighted up to a common factor, the image residuals' expected sum of squares is the image
+    noise variance times this, not times `images`: the fitted parameters absorb the rest."""
+    norms = np.linalg.norm(jac, axis=0)
+    norms[norms == 0] = 1.0
+    u, values, _ = np.linalg.svd(jac / norms, full_matrices=False)
+    rank = int(np.sum(values > values[0] * 1e-10)) if len(values) and values[0] > 0 else 0
+    return float(images - np.sum(np.square(u[:images, :rank])))
+
+
+def _dof_corrected(rms: float | None, images: int, redundancy: float | None) -> float | None:
+    """An image RMS scaled by sqrt(images / redundancy): the image noise it estimates."""
+    if rms is None or redundancy is None or not redundancy > 0:
+        return None
+    return float(rms * np.sqrt(images / redundancy))
 
 
 def _rms(values: np.ndarray) -> float:
@@ -457,6 +486,7 @@ class BundleFit:
     poses: np.ndarray  # (K, 6) fitted poses, same frame
     rms_px_before: float  # starting model, each pose fitted alone
     rms_px_after: float
+    rms_px_after_dof: float | None  # rms_px_after * sqrt(image points / their redundancy): the image noise estimate
     rms_leg_before: float  # m
     rms_leg_after: float  # m
     parameters: int  # free parameters, poses included
@@ -468,6 +498,7 @@ class BundleFit:
     holdout_poses: int
     holdout_rms_px_before: float | None
     holdout_rms_px_after: float | None
+    holdout_rms_px_after_dof: float | None  # the same corrected for each held-out pose's own 6 unknowns
     outliers: list  # [(pose 1.., view, marker 1.., residual px)] beyond OUTLIER_SCALES robust scales
     loss: str
     seconds: float
@@ -496,7 +527,7 @@ def fit_bundle(nominal: Geometry, cameras: StereoCameras, data: BundleData, sett
     log(f"bundle: {len(data)} poses, {int(start_problem.observed.sum())} image points, {start_problem.E.shape[1]} free parameters")
 
     fit_rows, held_rows = holdout_split(len(data), settings.holdout, settings.seed)
-    held_before = held_after = None
+    held_before = held_after = held_after_dof = None
     if len(held_rows):
         if len(fit_rows) < MIN_POSES:
             raise InputError(f"{data.source}: too few poses: {len(data)} rows leave {len(fit_rows)} to fit once "
@@ -506,7 +537,9 @@ def fit_bundle(nominal: Geometry, cameras: StereoCameras, data: BundleData, sett
         trained_geometry, trained_cameras, _ = problem.scene(result.x)
         held = data.subset(held_rows)
         held_before = _rms(fit_poses(geometry, cameras, held, settings)[1])
-        held_after = _rms(fit_poses(trained_geometry, trained_cameras, held, settings)[1])
+        _, held_images, held_redundancy = _located(trained_geometry, trained_cameras, held, settings, redundancy=True)
+        held_after = _rms(held_images)
+        held_after_dof = _dof_corrected(held_after, len(held_images), held_redundancy)
         log(f"bundle: {len(held_rows)} held-out poses: {held_before:.4f} px -> {held_after:.4f} px")
 
     problem, result, scale = _fit(geometry, cameras, data, settings, log, f"fit ({len(data)} poses)")
@@ -533,10 +566,12 @@ def fit_bundle(nominal: Geometry, cameras: StereoCameras, data: BundleData, sett
     return BundleFit(
         geometry=fitted_geometry, cameras=fitted_cameras, poses=fitted_poses,
         rms_px_before=_rms(before_images), rms_px_after=_rms(images),
+        rms_px_after_dof=_dof_corrected(_rms(images), len(images), image_redundancy(jac, len(images))),
         rms_leg_before=_rms(start_legs), rms_leg_after=_rms(legs),
         parameters=int(problem.E.shape[1]), parameter_counts=counts, observations=int(problem.observed.sum()),
         identifiability=found, std=std, sigma0=sigma0,
         holdout_poses=len(held_rows), holdout_rms_px_before=held_before, holdout_rms_px_after=held_after,
+        holdout_rms_px_after_dof=held_after_dof,
         outliers=outliers, loss="soft_l1" if settings.robust else "linear", seconds=time.perf_counter() - started,
         frame=settings.frame,
     )

@@ -65,6 +65,9 @@ def test_fit_reaches_the_noise_and_the_held_out_poses_too(seeded_fit):
     assert 0.85 * IMAGE_NOISE < fit.rms_px_after < 1.02 * IMAGE_NOISE
     assert abs(fit.holdout_rms_px_after / IMAGE_NOISE - 1) < 0.2 and fit.holdout_rms_px_before > 10 * IMAGE_NOISE
     assert 0.85 < fit.sigma0 < 1.15 and fit.rms_leg_after < 2e-6
+    # corrected for the degrees of freedom the fitted parameters take from the images: the noise
+    assert fit.rms_px_after < fit.rms_px_after_dof and abs(fit.rms_px_after_dof / IMAGE_NOISE - 1) < 0.1
+    assert fit.holdout_rms_px_after <= fit.holdout_rms_px_after_dof < 1.3 * IMAGE_NOISE
     assert fit.parameters == 12 + 12 + 36 + 6 * 40 and fit.identifiability.condition_number < 1e5
 
 
@@ -306,3 +309,22 @@ def test_fit_markers_recovers_the_layout_shape():
     assert fitted.rms_px_after < 1.02 * IMAGE_NOISE < 1.3 * IMAGE_NOISE < fixed.rms_px_after
     assert np.max(np.abs(sides(fitted.geometry.markers) - sides(markers))) < 0.2e-3 < 1e-3 < np.max(
         np.abs(sides(NOMINAL.markers) - sides(markers)))
+
+
+def test_image_redundancy_is_what_a_linear_fit_leaves_in_the_image_rows():
+    from calibration.bundle import image_redundancy
+
+    rng = np.random.default_rng(0)
+    jac = rng.normal(size=(30, 5))
+    assert image_redundancy(jac, 30) == pytest.approx(25.0)  # n - p when every row is an image row
+    # a parameter only one leg row sees takes its degree of freedom from that row, not from the images
+    jac = np.zeros((12, 4))
+    jac[:10, :3] = rng.normal(size=(10, 3))
+    jac[10:, 3] = 1.0, 0.0
+    assert image_redundancy(jac, 10) == pytest.approx(7.0)
+    # redundancy * sigma^2 is the expected sum of squares of the fitted image residuals
+    jac = rng.normal(size=(40, 6))
+    jac[30:] *= 30.0  # ten precise rows (legs) take most of the parameters' degrees of freedom
+    hat = jac @ np.linalg.pinv(jac)
+    trials = [(np.eye(40) - hat) @ rng.normal(size=40) for _ in range(4000)]
+    assert np.mean([np.sum(r[:30] ** 2) for r in trials]) == pytest.approx(image_redundancy(jac, 30), rel=0.03)

@@ -131,6 +131,7 @@ def summary(fit: BundleFit) -> dict:
     return {
         "rms_px_before": fit.rms_px_before,
         "rms_px_after": fit.rms_px_after,
+        "rms_px_after_dof": fit.rms_px_after_dof,
         "rms_leg_before": fit.rms_leg_before,
         "rms_leg_after": fit.rms_leg_after,
         "parameters": fit.parameters,
@@ -140,6 +141,7 @@ def summary(fit: BundleFit) -> dict:
         "holdout_poses": fit.holdout_poses,
         "rms_holdout_px_before": fit.holdout_rms_px_before,
         "rms_holdout_px_after": fit.holdout_rms_px_after,
+        "rms_holdout_px_after_dof": fit.holdout_rms_px_after_dof,
         "condition_number": found.condition_number,
         "sigma0": fit.sigma0,
         "loss": fit.loss,
@@ -158,9 +160,14 @@ def report(fit: BundleFit) -> str:
     lines = [f"reprojection RMS over {len(fit.poses)} poses ({fit.observations} image points): starting model "
              f"{fit.rms_px_before:.4f} px -> fitted {fit.rms_px_after:.4f} px ({fit.loss} loss, {len(fit.outliers)} outliers); "
              f"leg residual RMS {fit.rms_leg_before * 1e3:.4f} mm -> {fit.rms_leg_after * 1e3:.5f} mm"]
+    if fit.rms_px_after_dof is not None:
+        lines.append(f"image noise estimate (the fitted RMS corrected for the parameters' degrees of freedom) "
+                     f"{fit.rms_px_after_dof:.4f} px")
     if fit.holdout_poses:
+        corrected = ("" if fit.holdout_rms_px_after_dof is None
+                     else f" ({fit.holdout_rms_px_after_dof:.4f} px corrected for each pose's own 6 unknowns)")
         lines.append(f"held-out validation on {fit.holdout_poses} poses not used in the fit: starting model "
-                     f"{fit.holdout_rms_px_before:.4f} px -> fitted {fit.holdout_rms_px_after:.4f} px")
+                     f"{fit.holdout_rms_px_before:.4f} px -> fitted {fit.holdout_rms_px_after:.4f} px{corrected}")
     lines.append(f"{fit.parameters} free parameters {fit.parameter_counts}; a-posteriori sigma0 {fit.sigma0:.3f}; "
                  f"condition number {found.condition_number:.3g}; {fit.seconds:.1f} s")
     lines.append("least determined combinations (singular value / largest):")
