@@ -10,8 +10,10 @@ bundle; and bundle started from the true cameras with a good board calibration's
 (principal point 0.5 px, each camera turned 0.2 mrad, focal 0.1 %, baseline 0.1 mm), no board
 step at all. Goals, after the whole chain, closed loop: relative <= 0.1 mm and 0.2 mrad,
 absolute <= 0.2 mm and 0.4 mrad per axis (the paper: 0.6-2.1 mm, 0.9-5.9 mrad); bundle's
-reprojection RMS at the image noise (<= 0.05 px), its hold-out within 20 % of it, a 40-pose
-fit (with its hold-out fit) under 60 s. `--quick`: one seed."""
+reprojection RMS at the image noise (<= 0.05 px), its hold-out within 20 % of it (both RMS
+corrected for their degrees of freedom: the raw ratio of a correct model is about +18 % for 40
+poses, docs/calibration.md), a 40-pose fit (with its hold-out fit) under 60 s. `--quick`: one
+seed."""
 
 from __future__ import annotations
 
@@ -75,12 +77,16 @@ def report(label: str, done: list) -> None:
     bundle_rows = [(seed, f"{r.bundle['rms_px_before']:.4f}", f"{r.bundle['rms_px_after']:.4f}",
                     f"{r.bundle['rms_holdout_px_after']:.4f}",
                     f"{100 * (r.bundle['rms_holdout_px_after'] / r.bundle['rms_px_after'] - 1):+.0f}",
+                    f"{r.bundle['rms_px_after_dof']:.4f}", f"{r.bundle['rms_holdout_px_after_dof']:.4f}",
+                    f"{100 * (r.bundle['rms_holdout_px_after_dof'] / r.bundle['rms_px_after_dof'] - 1):+.0f}",
                     f"{r.bundle['sigma0']:.2f}", f"{r.bundle['condition_number']:.2g}", f"{r.bundle['seconds']:.1f}",
                     f"{wall:.0f}") for seed, r, wall in done]
     print_table(f"bundle in that chain ({done[0][1].bundle['poses']} poses rendered and measured by the host's vision); "
-                "goals: rms after <= 0.05 px, hold-out within 20 %, fit < 60 s",
-                ("seed", "rms before [px]", "rms after [px]", "held-out [px]", "held-out vs after [%]", "sigma0",
-                 "condition", "fit [s]", "chain wall [s]"), bundle_rows)
+                "goals: rms after <= 0.05 px, hold-out within 20 % (of the degrees-of-freedom-corrected figures, "
+                "'dof': docs/calibration.md), fit < 60 s",
+                ("seed", "rms before [px]", "rms after [px]", "held-out [px]", "held-out vs after [%]", "after, dof [px]",
+                 "held-out, dof [px]", "held-out vs after, dof [%]", "sigma0", "condition", "fit [s]", "chain wall [s]"),
+                bundle_rows)
 
 
 def run(quick: bool = False) -> None:
