@@ -10,6 +10,7 @@ import multiprocessing
 import os
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -49,14 +50,15 @@ def test_every_thread_is_real_time_and_children_are_not():
                         "main_after": os.SCHED_FIFO}
 
 
-def _count_torn(shared, done, result) -> None:
-    """The vision child's side: read until told to stop; how many reads mixed two publishes."""
-    torn = reads = 0
+def _count_torn(shared, reads, done, result) -> None:
+    """The vision child's side: read until told to stop, counting the reads in `reads`; how
+    many of them mixed two publishes."""
+    torn = 0
     while not done.is_set():
         values = shared.read()
-        reads += 1
+        reads.value += 1
         torn += len(set(values)) != 1  # every publish writes six equal values
-    result.put((torn, reads))
+    result.put(torn)
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="fork start method")
@@ -64,13 +66,15 @@ def test_shared_extensions_are_read_whole_while_written_from_another_process():
     context = multiprocessing.get_context("fork")
     shared = SharedExtensions(context)
     assert shared.read() == [0.0] * 6
-    done, result = context.Event(), context.Queue()
-    reader = context.Process(target=_count_torn, args=(shared, done, result))
+    reads, done, result = context.RawValue("q", 0), context.Event(), context.Queue()
+    reader = context.Process(target=_count_torn, args=(shared, reads, done, result))
     reader.start()
-    for k in range(200_000):
-        shared.publish([float(k)] * 6)
+    published, deadline = 0, time.monotonic() + 30.0
+    while reads.value < 20_000 and time.monotonic() < deadline:  # write while the reader reads
+        published += 1
+        shared.publish([float(published)] * 6)
     done.set()
-    torn, reads = result.get(timeout=30)
+    torn = result.get(timeout=30)
     reader.join(timeout=30)
-    assert reads > 1000 and torn == 0
-    assert shared.read() == [199_999.0] * 6
+    assert reads.value >= 20_000 and torn == 0
+    assert shared.read() == [float(published)] * 6
