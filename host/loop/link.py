@@ -135,7 +135,6 @@ class NodeView:
     protocol_version: int | None = None
     last_heartbeat: float = -math.inf
     last_status: float = -math.inf
-    status_cycle: int = -1  # the SYNC cycle its last status answered
     unanswered: int = 0  # SYNCs sent since its last STATUS
     answered: bool = False  # a STATUS came since the last health check
     behind: int = 0  # health checks in a row without its STATUS while others' came (real time)
@@ -209,7 +208,7 @@ class LinkManager:
                 view.velocity, view.following_error = signals["velocity"], signals["following_error"]
                 if signals["fault"]:
                     view.faults |= signals["fault"]
-                view.last_status, view.status_cycle, view.unanswered, view.answered = now, self.cycles, 0, True
+                view.last_status, view.unanswered, view.answered = now, 0, True
                 self._last_any_status = now
             elif frame.kind == "heartbeat":
                 view.state, view.faults = signals["state"], Fault(signals["faults"])
