@@ -16,9 +16,10 @@ Rows (protocol/SPEC.md, version 2: the nodes keep the time; the host streams 100
   e. the bus load of the hold's CAN log: steady state (budget 40 %) and per SYNC window (60 %);
   f. the CPU of each process over a 30 s hold, cameras at 50 Hz and at 1 Hz, with the SYNC periods.
 
-Row a runs the relay server as the README does, and as often at SCHED_FIFO below the host's and
-firmware_sim's own priority (harness.bench.RELAY_PRIORITY); rows b-f use the latter, so that
-they measure the host and the nodes rather than the relay's share of a loaded machine.
+Row a runs the recipe as the README gives it (stewart-relay, at SCHED_FIFO RELAY_PRIORITY where
+allowed, below the host's and firmware_sim's own priority), and as often with python-can-remote's
+own server at a normal priority in its place, to show what the relay's priority is worth; rows
+b-f use stewart-relay.
 Figures are measured, never asserted; every table names the machine's load (other jobs share it).
 The processes' files and run directories go to a temporary directory, or are kept under
 $STEWART_BENCH_DIR.
@@ -37,8 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.timing import print_table
+from common.canbus import RELAY_PRIORITY
 from harness.bench import (
-    RELAY_PRIORITY,
     Bench,
     Run,
     cpu_seconds,
@@ -75,10 +76,10 @@ FREEZE_AT = DEFAULT_LEAD + 1.7
 DECELERATION = 2.0  # m/s^2, firmware_sim's controlled stop
 SELF_STOP_GOAL = 0.015  # s
 DEVIATION_GOAL = 20e-6  # m
-#: Rows b-f run the relay server at SCHED_FIFO RELAY_PRIORITY (harness.bench), below the host's
-#: and firmware_sim's: on a loaded machine a plain relay stops most runs by itself (row a shows
-#: how often), and these rows are about the host and the nodes. `RELAY` names it in the titles.
-RELAY = f"relay at SCHED_FIFO {RELAY_PRIORITY}"
+#: The relay of every row (stewart-relay, harness.bench.start_bus), named in the titles.
+RELAY = f"stewart-relay at SCHED_FIFO {RELAY_PRIORITY}"
+#: The README recipe's `--lead` (s): four processes on two cores need more than the default.
+README_LEAD = "0.25"
 ATTEMPTS = 3  # row f: a hold that stops by itself inside the CPU window is run again
 
 
@@ -141,24 +142,25 @@ def _outcome(run: Run) -> str:
 # -- a. the recipe 20 times ---------------------------------------------------------------------
 
 def row_a(settings: Settings, directory: Path) -> None:
-    """The recipe `repeats` times beside one burner, and as often with the relay server at
-    SCHED_FIFO (below the host's and firmware_sim's priority), the two in alternating runs so
-    that both meet the same load from other jobs."""
-    variants = {"plain": None, "fifo": RELAY_PRIORITY}  # the README's, and the one rows b-f use
+    """The README recipe `repeats` times beside one burner, and as often with python-can-remote's
+    own server at a normal priority as the relay, the two in alternating runs so that both meet
+    the same load from other jobs."""
+    variants = {"stewart-relay": False, "python -m can_remote": True}  # name: plain
     before = load_average()
     results = {name: [] for name in variants}
     notes = set()
     with Bench(directory / "a-burner") as burners:
         burners.start_burners(1)
         for index in range(settings.repeats):
-            for name, priority in variants.items():
-                with Bench(directory / f"a-{name}{index:02d}") as bench:
+            for name, plain in variants.items():
+                with Bench(directory / f"a-{'plain' if plain else 'relay'}{index:02d}") as bench:
                     try:
-                        bench.start_bus(priority=priority)
-                        if priority is not None and not bench.server_realtime:
-                            notes.add("SCHED_FIFO not permitted here: the second series runs the relay plainly too")
+                        bench.start_bus(plain=plain)
+                        if not plain and not bench.server_realtime:
+                            notes.add("SCHED_FIFO not permitted here: stewart-relay ran at a normal priority too")
                         bench.start_firmware()
-                        run = bench.finish_host(bench.start_host("--pose", POSE), timeout=120.0)
+                        run = bench.finish_host(bench.start_host("--pose", POSE, "--lead", README_LEAD),
+                                                timeout=120.0)
                     except RuntimeError as exc:  # the bench itself did not come up
                         results[name].append((index, None, f"bench: {exc}", {}))
                         continue
@@ -174,10 +176,11 @@ def row_a(settings: Settings, directory: Path) -> None:
                          _ms(sync.get("max")) if sync["n"] else "-", _ms(figures.get("status_gap")),
                          f"{latency['p50']:.1f} / {latency['max']:.1f}" if latency["n"] else "-",
                          "-" if lead is None else lead, "-" if gap is None else gap, outcome[:150]))
-        how = ("the README's: every process plainly but for the host's and firmware_sim's own SCHED_FIFO request"
-               if variants[name] is None else
-               f"NOT the README's: the relay server at SCHED_FIFO {RELAY_PRIORITY}, to tell its share of the failures")
-        print_table(f"a. the README recipe (server, firmware_sim, stewart-host --pose {POSE}, default 2 s hold) beside one "
+        how = (f"the README's: {RELAY}, firmware_sim and stewart-host at their own SCHED_FIFO 10"
+               if not variants[name] else
+               "NOT the README's: python-can-remote's own server at a normal priority as the relay")
+        print_table(f"a. the README recipe (relay, firmware_sim, stewart-host --pose {POSE} --lead {README_LEAD}, "
+                    "default 2 s hold) beside one "
                     f"CPU burner, {how}: {ok}/{settings.repeats} succeeded [{before} -> {after}; the two series alternate]",
                     ("run", "wall s", "ENABLE -> 1st point ms", "SYNC max ms (host)", "STATUS gap max ms",
                      "SYNC -> STATUS p50 / max ms", "lead_min ms", "sync_gap ms (nodes)",
@@ -195,7 +198,7 @@ def row_a(settings: Settings, directory: Path) -> None:
 def _hold(directory: Path, burners: int, hold: float) -> tuple[Run, dict, str]:
     before = load_average()
     with Bench(directory) as bench:
-        bench.start_bus(priority=RELAY_PRIORITY)
+        bench.start_bus()
         bench.start_firmware()
         bench.start_burners(burners)
         run = bench.finish_host(bench.start_host("--pose", POSE, "--hold", f"{hold:g}"), timeout=hold + 180.0)
@@ -269,7 +272,7 @@ def _frozen_run(directory: Path, duration: float, *options: str):
     move.write_text(MOVE)
     record_path = directory / "record.npz"
     with Bench(directory) as bench:
-        bench.start_bus(priority=RELAY_PRIORITY)
+        bench.start_bus()
         firmware = bench.start_firmware(record=record_path)
         host = bench.start_host("--trajectory", str(move), *options)
         seen = bench.wait_for_text(host, "moving from", 120.0)
@@ -360,7 +363,7 @@ def row_d(directory: Path) -> None:
 def _cpu_case(directory: Path, rate: str, options: tuple, window: float) -> dict:
     """One hold: the CPU each process used over `window` s of it, and the SYNC periods then."""
     with Bench(directory) as bench:
-        bench.start_bus(priority=RELAY_PRIORITY)
+        bench.start_bus()
         firmware = bench.start_firmware()
         hold = window + 8.0
         host = bench.start_host("--pose", POSE, "--hold", f"{hold:g}", "--camera-rate", rate, *options)

@@ -20,7 +20,8 @@ from collections import Counter
 from pathlib import Path
 
 from benchmarks.timing import print_table
-from harness.bench import RELAY_PRIORITY, Bench, load_average, sigterm_exits
+from common.canbus import RELAY_PRIORITY
+from harness.bench import Bench, load_average, sigterm_exits
 from harness.matrix import (
     KEEP_RUNNING,
     SELF_STOP_BOUND,
@@ -141,7 +142,7 @@ def _kill_firmware(directory: Path, lockstep: bool, hold: float) -> tuple:
     """(run, s from the kill to the host's exit, whether the host was still streaming
     setpoints at the kill: a real-time run on a loaded machine may have stopped by itself)."""
     with Bench(directory) as bench:
-        bench.start_bus(priority=RELAY_PRIORITY)
+        bench.start_bus()
         firmware = bench.start_firmware(lockstep=lockstep)
         host = bench.start_host("--pose", POSE, "--hold", f"{hold:g}", lockstep=lockstep)
         seen = bench.wait_for_text(host, "moving from", 120.0)
@@ -261,7 +262,7 @@ def _strays(quick: bool, directory: Path) -> None:
         earlier = []
         for attempt in range(ATTEMPTS):
             with Bench(directory / f"h-{rate}-{'lockstep' if lockstep else 'realtime'}-{attempt}") as bench:
-                bench.start_bus(priority=RELAY_PRIORITY)
+                bench.start_bus()
                 bench.start_firmware(lockstep=lockstep)
                 stray = bench.start_stray(rate, seed=rate + attempt)
                 run = bench.finish_host(bench.start_host("--pose", POSE, "--hold", f"{hold:g}", lockstep=lockstep),
@@ -308,7 +309,7 @@ def _strays(quick: bool, directory: Path) -> None:
 
 def _processes(quick: bool) -> None:
     print("\nacross processes (wall time: firmware_sim and stewart-host run as processes on a python-can-remote bus "
-          f"on 127.0.0.1, the relay server at SCHED_FIFO {RELAY_PRIORITY} where allowed: see harness/bench.py)")
+          f"on 127.0.0.1, stewart-relay at SCHED_FIFO {RELAY_PRIORITY} where allowed)")
     from benchmarks.bench_realtime import bench_directory
 
     with sigterm_exits(), bench_directory("bench-reliability-") as tmp:

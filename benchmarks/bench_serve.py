@@ -10,9 +10,8 @@ browser closed and open.
 
 Goal: latency p99 <= the setpoint lead + 50 ms, planning and the motion check included (a move
 starts at the first point not yet planned, a lead ahead of the legs). The bench runs with
-`--lead 0.25`, as the README's bench recipe does on a shared 2-core machine, and the relay
-at SCHED_FIFO (harness.bench.RELAY_PRIORITY, as benchmarks/bench_realtime.py's rows b-f) (a 0.1 s lead
-faults there when the machine stalls the host); the overhead beyond the lead is the figure
+`--lead 0.25`, as the README's bench recipe does on a shared 2-core machine, with stewart-relay
+as the bus (a 0.1 s lead faults there when the machine stalls the host); the overhead beyond the lead is the figure
 to hold against the 50 ms. Open loop (the cameras still measure, in their process), so a
 hold's setpoints are constant and the first changed one is the move's."""
 
@@ -33,7 +32,6 @@ from common.errors import JobError
 from harness.bench import (
     CAMERAS,
     GEOMETRY,
-    RELAY_PRIORITY,
     Bench,
     children,
     cpu_seconds,
@@ -193,7 +191,7 @@ def run(quick: bool = False) -> None:
         server_file = directory / "server.json"
         os.environ["STEWART_HOST_SERVER_FILE"] = str(server_file)
         try:
-            bench.start_bus(priority=RELAY_PRIORITY)
+            bench.start_bus()
             record = directory / "steps.npz"
             firmware = bench.start_firmware(record=record)
             host = bench.start("serve", sys.executable, "-m", "host", "serve", "--interface", "remote",

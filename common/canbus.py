@@ -21,6 +21,11 @@ REALTIME_PRIORITY = 10  # SCHED_FIFO priority (1..99) of real-time runs, where a
 #: which stands in for the bus), above every ordinary job, so a busy machine does not starve
 #: the measurements the closed loop needs.
 VISION_PRIORITY = 4
+#: stewart-relay, the bench's python-can-remote bus: it stands in for a CAN bus, which a busy CPU
+#: cannot hold up, so above every ordinary job; below the host's and firmware_sim's own
+#: REALTIME_PRIORITY, or it would take their CPU (SCHED_FIFO threads of one priority do not
+#: preempt each other).
+RELAY_PRIORITY = 5
 
 
 def open_bus(channel: str | None, interface: str | None, **options) -> can.BusABC:

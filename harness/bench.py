@@ -5,7 +5,7 @@ group; SIGSTOP/SIGCONT of a process after a delay measured with time.monotonic; 
 leaves: exit status, stderr's last line, the run directory.
 
     with Bench(tmp_path) as bench:                  # or Bench(tmp_path, url=remote_url)
-        bench.start_bus()                        # python -m can_remote ... -H 127.0.0.1
+        bench.start_bus()                        # stewart-relay --port PORT (127.0.0.1)
         bench.start_firmware(record=tmp_path / "rec.npz")
         bench.start_burners(1)
         host = bench.start_host("--pose", "0.05,0,0,0,0,0", "--hold", "2")
@@ -38,10 +38,6 @@ CLOCK_TICK = os.sysconf("SC_CLK_TCK")
 #: SCHED_FIFO priority of the thread that sends SIGSTOP/SIGCONT, where allowed: above the
 #: host's own (common.canbus.REALTIME_PRIORITY), so the freeze lasts what it should.
 FREEZER_PRIORITY = 20
-#: SCHED_FIFO priority for the relay server when a bench asks for it (`start_bus(priority=)`):
-#: below the host's and firmware_sim's own 10, above every ordinary job. On a loaded machine a
-#: plain relay is the bench's weak link (the realtime benchmark's row a measures both).
-RELAY_PRIORITY = 5
 
 
 def _env() -> dict:
@@ -291,31 +287,29 @@ class Bench:
         self.processes.append(process)
         return process
 
-    def start_bus(self, timeout: float = 30.0, priority: int | None = None) -> str:
-        """`python -m can_remote -i virtual -c 0 -H 127.0.0.1 -p PORT` (the README's command);
-        waits until it accepts connections; returns its ws:// URL. `priority`: SCHED_FIFO at
-        that priority where allowed (`server_realtime` says whether it was), set before any
-        client connects, so the threads it starts per connection inherit it: the relay then
-        stands in for a CAN bus, which a busy CPU cannot hold up. Below the host's and
-        firmware_sim's own priority (common.canbus.REALTIME_PRIORITY), or it takes their CPU:
-        SCHED_FIFO threads of one priority do not preempt each other. The README's recipe runs
-        it plainly."""
+    def start_bus(self, timeout: float = 30.0, plain: bool = False) -> str:
+        """`stewart-relay --port PORT` (the README's command: python-can-remote's server on
+        127.0.0.1 at SCHED_FIFO common.canbus.RELAY_PRIORITY where allowed; `server_realtime`
+        says whether it got it); or, `plain`, python-can-remote's own `python -m can_remote -i
+        virtual -c 0 -H 127.0.0.1 -p PORT` at a normal priority, to measure what the priority
+        is worth. Waits until it accepts connections; returns its ws:// URL."""
         port = free_port()
-        server = self.start("server", sys.executable, "-m", "can_remote", "-i", "virtual", "-c", "0", "-H", "127.0.0.1", "-p", str(port))
-        self.server_realtime = False
-        if priority is not None:
-            with contextlib.suppress(AttributeError, PermissionError, OSError):
-                os.sched_setscheduler(server.pid, os.SCHED_FIFO, os.sched_param(priority))
-                self.server_realtime = True
+        if plain:
+            argv = ("-m", "can_remote", "-i", "virtual", "-c", "0", "-H", "127.0.0.1", "-p", str(port))
+        else:
+            argv = ("-m", "common.relay", "--port", str(port))
+        server = self.start("server", sys.executable, *argv)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if not server.alive():
-                raise RuntimeError(f"python-can-remote server ended: {last_line(server.stderr_text())}")
+                raise RuntimeError(f"bus relay ended: {last_line(server.stderr_text())}")
             with contextlib.suppress(OSError), socket.create_connection(("127.0.0.1", port), timeout=0.5):
                 break
             time.sleep(0.05)
         else:
-            raise RuntimeError(f"python-can-remote server not listening on 127.0.0.1:{port} within {timeout:.0f} s")
+            raise RuntimeError(f"bus relay not listening on 127.0.0.1:{port} within {timeout:.0f} s")
+        with contextlib.suppress(AttributeError, OSError):
+            self.server_realtime = os.sched_getscheduler(server.pid) == os.SCHED_FIFO
         self.server = server
         self.url = f"ws://127.0.0.1:{port}/"
         return self.url

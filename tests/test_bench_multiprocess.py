@@ -22,7 +22,7 @@ import time
 
 import pytest
 
-from harness.bench import RELAY_PRIORITY, Bench
+from harness.bench import Bench
 from harness.runlog import CanLog
 from host.telemetry.csvlog import read_telemetry
 
@@ -39,7 +39,7 @@ ATTEMPTS = 3
 @pytest.fixture
 def bench(tmp_path):
     with Bench(tmp_path / "bench") as bench:
-        bench.start_bus(priority=RELAY_PRIORITY)
+        bench.start_bus()
         yield bench
 
 
@@ -50,7 +50,7 @@ def real_time(tmp_path, body):
     reasons = []
     for attempt in range(ATTEMPTS):
         with Bench(tmp_path / f"attempt{attempt}") as bench:
-            bench.start_bus(priority=RELAY_PRIORITY)
+            bench.start_bus()
             run, extra = body(bench)
         if run.status == 0 or not any(symptom in run.last_line for symptom in LOAD_SYMPTOMS):
             return run, extra, reasons

@@ -23,6 +23,7 @@ from pathlib import Path
 import pytest
 
 from calibration import cli as calib_cli
+from common import relay
 from common.cli import parse_cli
 from firmware_sim import cli as firmware_cli
 from harness.processes import REPO
@@ -35,10 +36,12 @@ PARSERS = {
                                            default=host_cli.DEFAULT_COMMAND),
     "stewart-calib": lambda argv: parse_cli("stewart-calib", calib_cli.DESCRIPTION, calib_cli.COMMANDS, argv),
     "firmware_sim": lambda argv: (None, firmware_cli.build_parser().parse_args(argv)),
+    "stewart-relay": lambda argv: (None, relay.build_parser().parse_args(argv)),
 }
 #: How a step runs a program of the documents without relying on PATH or a shell.
 PROGRAMS = {"python": [sys.executable], "python3": [sys.executable], "stewart-host": [sys.executable, "-m", "host"],
-            "stewart-calib": [sys.executable, "-m", "calibration"], "firmware_sim": [sys.executable, "-m", "firmware_sim"]}
+            "stewart-calib": [sys.executable, "-m", "calibration"], "firmware_sim": [sys.executable, "-m", "firmware_sim"],
+            "stewart-relay": [sys.executable, "-m", "common.relay"]}
 #: The bench's python-can-remote port in the documents, replaced by a free one when run.
 DOCUMENTED_PORT = "54701"
 #: Repository paths a command may name.

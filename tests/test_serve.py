@@ -227,14 +227,14 @@ def test_a_real_time_rig_sends_its_camera_pictures(tmp_path, monkeypatch):
     measures; it also sends reduced pairs, which reach a dashboard's stream as two JPEGs."""
     from websockets.sync.client import connect
 
-    from harness.bench import RELAY_PRIORITY, Bench
+    from harness.bench import Bench
     from harness.processes import REPO
     from host.client import Hexapod
 
     server_file = tmp_path / "server.json"
     monkeypatch.setenv("STEWART_HOST_SERVER_FILE", str(server_file))
     with Bench(tmp_path / "bench") as bench:
-        bench.start_bus(priority=RELAY_PRIORITY)
+        bench.start_bus()
         bench.start_firmware()
         host = bench.start("serve", sys.executable, "-m", "host", "serve", "--interface", "remote", "--can", bench.url,
                            "--geometry", str(REPO / "examples" / "paper-rig.yaml"), "--cameras",
