@@ -103,36 +103,87 @@ def detect(image: np.ndarray, level: float, settings: DetectorSettings, small: n
 
 
 def track(image: np.ndarray, predicted: np.ndarray, box: tuple[int, int, int, int], expected_area: float,
-          contrast: float, settings: DetectorSettings) -> Blob | None:
-    """The blob at `predicted` (px) inside `box` grown by the track margin, or None when no
-    blob of about `expected_area` (px) and at least 30 % of the expected `contrast` (grey levels
-    above its surroundings) is there (hidden marker, lost track). The threshold is local:
-    halfway between the window's border and its brightest pixel, so tracking follows
-    exposure changes. The usual case, the marker where predicted, is found in a smaller
-    window first: `box` grown by the margin and NEAR px (on the paper's cameras, 60 % of the
-    pixels), with room for that marker only, so without labelling its blobs."""
+          contrast: float, settings: DetectorSettings) -> tuple[float, float] | None:
+    """The sub-pixel centre (x, y) px of the blob at `predicted` (px) inside `box` grown by the
+    track margin, or None when no blob of about `expected_area` (px) and at least 30 % of the
+    expected `contrast` (grey levels above its surroundings) is there (hidden marker, lost
+    track). The threshold is local: halfway between the window's border and its brightest
+    pixel, so tracking follows exposure changes. The usual case, the marker where predicted,
+    is found in a smaller window first: `box` grown by the margin and NEAR px (on the paper's
+    cameras, 60 % of the pixels), with room for that marker only, so without labelling its
+    blobs."""
     near = settings.margin + NEAR
     if settings.track_margin > near:
-        blob = _track_within(image, predicted, box, near, expected_area, contrast, settings, label=False)
-        if blob is not None:
-            return blob
-    return _track_within(image, predicted, box, settings.track_margin, expected_area, contrast, settings)
+        if settings.estimator == "centroid":
+            centre = _centroid_near(image, box, near, expected_area, contrast, settings.margin)
+        else:
+            blob = _track_within(image, predicted, box, near, expected_area, contrast, settings, label=False)
+            centre = None if blob is None else (float(blob.centre[0]), float(blob.centre[1]))
+        if centre is not None:
+            return centre
+    blob = _track_within(image, predicted, box, settings.track_margin, expected_area, contrast, settings)
+    return None if blob is None else (float(blob.centre[0]), float(blob.centre[1]))
 
 
-def _track_within(image: np.ndarray, predicted: np.ndarray, box: tuple[int, int, int, int], grow: int,
-                  expected_area: float, contrast: float, settings: DetectorSettings, label: bool = True) -> Blob | None:
-    """track's search in `box` grown by `grow` px (`label`: as for measure_window)."""
+def _search_window(image: np.ndarray, box: tuple[int, int, int, int], grow: int) -> tuple[int, int, int, int] | None:
+    """`box` grown by `grow` px and clipped to the image (x0, y0, x1, y1), or None when less
+    than 3 px remain either way."""
     height, width = image.shape
     x0, y0 = max(box[0] - grow, 0), max(box[1] - grow, 0)
     x1, y1 = min(box[2] + grow, width), min(box[3] + grow, height)
     if x1 - x0 < 3 or y1 - y0 < 3:
         return None
-    window = image[y0:y1, x0:x1]
+    return x0, y0, x1, y1
+
+
+def _local_levels(window: np.ndarray, contrast: float) -> tuple[float, float] | None:
+    """(background, threshold) grey levels of a search window: its border's median and
+    halfway from there to its brightest pixel; None below 30 % of the marker `contrast`."""
     peak = cv2.minMaxLoc(window)[1]  # first: it reads the window row by row, which the border median then finds cached
     border = _border_level(window)
     if peak - border < 0.3 * contrast:
         return None
-    return measure_window(image, (x0, y0, x1, y1), 0.5 * (border + peak), settings, predicted=predicted,
+    return border, 0.5 * (border + peak)
+
+
+def _centroid_near(image: np.ndarray, box: tuple[int, int, int, int], grow: int, expected_area: float,
+                   contrast: float, margin: int) -> tuple[float, float] | None:
+    """_track_within without labelling, for the centroid estimator, in one flat function
+    (the same centre to the last bit: the per-call overhead of its layers was a sixth of a
+    marker's time): every pixel above the local level in `box` grown by `grow` px is the blob."""
+    bounds = _search_window(image, box, grow)
+    if bounds is None:
+        return None
+    x0, y0, x1, y1 = bounds
+    window = image[y0:y1, x0:x1]
+    levels = _local_levels(window, contrast)
+    if levels is None:
+        return None
+    border, level = levels
+    binary = cv2.threshold(window, level, 1, cv2.THRESH_BINARY)[1]
+    area = cv2.countNonZero(binary)
+    if area == 0 or not 0.4 * expected_area <= area <= 2.5 * expected_area:
+        return None
+    bx, by, bw, bh = cv2.boundingRect(binary)
+    wx0, wy0, wx1, wy1 = bx - margin, by - margin, bx + bw + margin, by + bh + margin
+    if wx0 < 0 or wy0 < 0 or wx1 > x1 - x0 or wy1 > y1 - y0:
+        return None
+    centre = _centroid(window[wy0:wy1, wx0:wx1], border)
+    return None if centre is None else (centre[0] + (x0 + wx0), centre[1] + (y0 + wy0))
+
+
+def _track_within(image: np.ndarray, predicted: np.ndarray, box: tuple[int, int, int, int], grow: int,
+                  expected_area: float, contrast: float, settings: DetectorSettings, label: bool = True) -> Blob | None:
+    """track's search in `box` grown by `grow` px (`label`: as for measure_window)."""
+    bounds = _search_window(image, box, grow)
+    if bounds is None:
+        return None
+    x0, y0, x1, y1 = bounds
+    levels = _local_levels(image[y0:y1, x0:x1], contrast)
+    if levels is None:
+        return None
+    border, level = levels
+    return measure_window(image, bounds, level, settings, predicted=predicted,
                           area_range=(0.4 * expected_area, 2.5 * expected_area), label=label, background=border)
 
 

@@ -221,9 +221,9 @@ class PoseMeter:
         for v, image in enumerate(images):
             for k in range(n):
                 box = (*lows[v][k], *highs[v][k])
-                blob = track(image, centroids[v, k], box, areas[v][k], levels[v][1], self._settings[v])
-                if blob is not None:
-                    observed[v, k] = blob.centre
+                centre = track(image, centroids[v, k], box, areas[v][k], levels[v][1], self._settings[v])
+                if centre is not None:
+                    observed[v, k] = centre
         return observed
 
     def _solve(self, observed: np.ndarray, levels: list, timestamp, offsets: np.ndarray | None) -> Measurement:
