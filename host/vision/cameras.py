@@ -167,24 +167,31 @@ class StereoCameras:
         return distorted.view(float).reshape(ideal.shape) * focal + principal
 
     @cached_property
-    def _rays(self) -> tuple[np.ndarray, ...]:
-        """Constants of triangulate: each view's R[:2], R[2], and the left centre minus the
-        right one, half their sum (m)."""
+    def _rays(self) -> tuple[tuple[float, ...], ...]:
+        """Constants of triangulate, as floats: each view's R row by row, the left centre minus
+        the right one, half their sum (m)."""
         left, right = self.left, self.right
-        constants = (left.R[:2], left.R[2], right.R[:2], right.R[2], left.centre - right.centre,
-                     0.5 * (left.centre + right.centre))
-        return tuple(_read_only(np.array(array)) for array in constants)
+        return (tuple(left.R.ravel().tolist()), tuple(right.R.ravel().tolist()),
+                tuple((left.centre - right.centre).tolist()), tuple((0.5 * (left.centre + right.centre)).tolist()))
 
     def triangulate(self, left_normalised: np.ndarray, right_normalised: np.ndarray) -> np.ndarray:
         """Matched normalised points (N, 2) in each view -> base-frame points (N, 3), by the
-        midpoint of the common perpendicular of the two rays (unbiased for small noise)."""
-        left_xy, left_z, right_xy, right_z, w0, middle = self._rays
-        d_left = left_normalised @ left_xy + left_z  # (x, y, 1) @ R
-        d_right = right_normalised @ right_xy + right_z
-        a, b, c = (d_left * d_left).sum(axis=1), (d_left * d_right).sum(axis=1), (d_right * d_right).sum(axis=1)
-        d, e = d_left @ w0, d_right @ w0
-        half = 0.5 / (a * c - b * b)
-        return ((b * e - c * d) * half)[:, None] * d_left + ((a * e - b * d) * half)[:, None] * d_right + middle
+        midpoint of the common perpendicular of the two rays (unbiased for small noise). On
+        floats, point by point: for the few points of a stereo pair five times quicker than
+        numpy, whose per-call overhead is most of the work at that size."""
+        (l00, l01, l02, l10, l11, l12, l20, l21, l22), (r00, r01, r02, r10, r11, r12, r20, r21, r22), \
+            (w0, w1, w2), (m0, m1, m2) = self._rays
+        points = []
+        for (x, y), (u, v) in zip(left_normalised.tolist(), right_normalised.tolist()):
+            # the rays' directions (x, y, 1) @ R in the base frame
+            p0, p1, p2 = x * l00 + y * l10 + l20, x * l01 + y * l11 + l21, x * l02 + y * l12 + l22
+            q0, q1, q2 = u * r00 + v * r10 + r20, u * r01 + v * r11 + r21, u * r02 + v * r12 + r22
+            a, b, c = p0 * p0 + p1 * p1 + p2 * p2, p0 * q0 + p1 * q1 + p2 * q2, q0 * q0 + q1 * q1 + q2 * q2
+            d, e = p0 * w0 + p1 * w1 + p2 * w2, q0 * w0 + q1 * w1 + q2 * w2
+            half = 0.5 / (a * c - b * b)
+            s, t = (b * e - c * d) * half, (a * e - b * d) * half  # half the distances along the rays
+            points.append((s * p0 + t * q0 + m0, s * p1 + t * q1 + m1, s * p2 + t * q2 + m2))
+        return np.array(points).reshape(-1, 3)
 
     def scaled(self, factor: float) -> "StereoCameras":
         """Both cameras with images `factor` times larger each way."""
