@@ -27,18 +27,35 @@ class PoseFitError(JobError):
 def rigid_transform(model: np.ndarray, measured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(R, t) minimising sum |R model_i + t - measured_i|^2 with det R = +1 (Kabsch/Horn).
     PoseFitError for points that are not finite (LAPACK's SVD never returns on an infinity).
-    The SVD is LAPACK's, called directly: numpy's wrapper costs three times as much for 3x3."""
-    model_mean, measured_mean = model.sum(axis=0) / len(model), measured.sum(axis=0) / len(measured)
-    covariance = (measured - measured_mean).T @ (model - model_mean)
-    if not math.isfinite(covariance.sum()):
+    The SVD is LAPACK's, called directly: numpy's wrapper costs three times as much for 3x3;
+    the means, the covariance and t on floats (the few markers of a pose: 15 us, not 22)."""
+    (a0, a1, a2), (b0, b1, b2), covariance = _means_and_covariance(model.tolist(), measured.tolist())
+    if not math.isfinite(sum(covariance)):
         raise PoseFitError("the measured marker positions are not finite")
-    u, _, vt, info = dgesdd(covariance)
+    u, _, vt, info = dgesdd(np.array(covariance).reshape(3, 3))
     if info != 0:
         raise PoseFitError(f"the markers' singular value decomposition failed (LAPACK info {info})")
     rot = u @ vt
     if _determinant(rot) < 0.0:
         rot = (u * (1.0, 1.0, -1.0)) @ vt
-    return rot, measured_mean - rot @ model_mean
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot.ravel().tolist()
+    return rot, np.array([b0 - (r00 * a0 + r01 * a1 + r02 * a2), b1 - (r10 * a0 + r11 * a1 + r12 * a2),
+                          b2 - (r20 * a0 + r21 * a1 + r22 * a2)])
+
+
+def _means_and_covariance(model: list, measured: list) -> tuple[tuple[float, ...], tuple[float, ...], list[float]]:
+    """(mean of model, mean of measured, the 3x3 sum of (measured_i - its mean)(model_i - its
+    mean)^T row by row) of points given as lists of (x, y, z)."""
+    n = len(model)
+    a0, a1, a2 = (sum(column) / n for column in zip(*model))
+    b0, b1, b2 = (sum(column) / n for column in zip(*measured))
+    c00 = c01 = c02 = c10 = c11 = c12 = c20 = c21 = c22 = 0.0
+    for (x, y, z), (u, v, w) in zip(model, measured):
+        x, y, z, u, v, w = x - a0, y - a1, z - a2, u - b0, v - b1, w - b2
+        c00, c01, c02 = c00 + u * x, c01 + u * y, c02 + u * z
+        c10, c11, c12 = c10 + v * x, c11 + v * y, c12 + v * z
+        c20, c21, c22 = c20 + w * x, c21 + w * y, c22 + w * z
+    return (a0, a1, a2), (b0, b1, b2), [c00, c01, c02, c10, c11, c12, c20, c21, c22]
 
 
 def _determinant(matrix: np.ndarray) -> float:
@@ -48,9 +65,15 @@ def _determinant(matrix: np.ndarray) -> float:
 
 
 def fit_residual(rot: np.ndarray, translation: np.ndarray, model: np.ndarray, measured: np.ndarray) -> float:
-    """RMS distance (m) between measured points and the model placed by (R, t)."""
-    error = model @ rot.T + (translation - measured)
-    return math.sqrt(float(np.einsum("ij,ij->", error, error)) / len(error))
+    """RMS distance (m) between measured points and the model placed by (R, t), on floats."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot.ravel().tolist()
+    t0, t1, t2 = translation.tolist()
+    total = 0.0
+    for (x, y, z), (u, v, w) in zip(model.tolist(), measured.tolist()):
+        ex, ey = r00 * x + r01 * y + r02 * z + t0 - u, r10 * x + r11 * y + r12 * z + t1 - v
+        ez = r20 * x + r21 * y + r22 * z + t2 - w
+        total += ex * ex + ey * ey + ez * ez
+    return math.sqrt(total / len(model))
 
 
 def pose_from_transform(rot: np.ndarray, translation: np.ndarray, home_height: float) -> np.ndarray:
