@@ -211,13 +211,13 @@ def distort(z: np.ndarray, dist) -> np.ndarray:
     With q = p2 + i p1 the tangential term is q r^2 + 2 z Re(conj(q) z), OpenCV's
     (2 p1 x y + p2 (r^2 + 2 x^2), p1 (r^2 + 2 y^2) + 2 p2 x y)."""
     k1, k2, p1, p2, *more = dist
-    r2 = z.real * z.real + z.imag * z.imag
+    r2 = (z * z.conjugate()).real
     quadratic = k2 + r2 * more[0] if more else k2
     radial = 1.0 + r2 * (k1 + r2 * quadratic)
     if len(more) >= 4:
         radial = radial / (1.0 + r2 * (more[1] + r2 * (more[2] + r2 * more[3])))
     tangential = p2 + 1j * p1
-    distorted = z * (radial + 2.0 * (tangential.conjugate() * z).real) + tangential * r2
+    distorted = z * (radial + (2.0 * tangential.conjugate() * z).real) + tangential * r2
     if len(more) >= 8:
         s1, s2, s3, s4 = more[4:8]
         distorted = distorted + r2 * ((s1 + 1j * s3) + r2 * (s2 + 1j * s4))

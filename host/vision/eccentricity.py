@@ -94,8 +94,9 @@ def outline_centroids(outlines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     sampled evenly in their parameter, outlines (..., V, 2): Green's theorem,
     A = sum x y', cx = sum x^2 y' / 2A, cy = -sum y^2 x' / 2A, with spectral derivatives."""
     derivatives = _derivative_matrix(outlines.shape[-2]).T @ outlines  # (..., V, 2): x', y'
-    area = (outlines[..., 0] * derivatives[..., 1]).sum(axis=-1)
-    moments = (outlines * outlines * derivatives[..., ::-1]).sum(axis=-2)  # sum x^2 y', sum y^2 x'
+    crossed = outlines * derivatives[..., ::-1]  # x y', y x'
+    area = crossed[..., 0].sum(axis=-1)
+    moments = (outlines * crossed).sum(axis=-2)  # sum x^2 y', sum y^2 x'
     return moments * (_HALF_SIGNS / area[..., None]), area
 
 

@@ -230,9 +230,9 @@ class PoseMeter:
         """Pose from the (2, N, 2) observed centroids, with the eccentricity correction
         starting from `offsets` (the predicted ones when tracking; None: those at home)."""
         tracked = offsets is not None
-        found = np.isfinite(observed).all(axis=2)  # (2, N)
-        visible = found.all(axis=0)
-        ids = np.flatnonzero(visible)
+        found = np.isfinite(observed[..., 0] + observed[..., 1])  # (2, N); numpy's all() and flatnonzero() cost more
+        visible = found[0] & found[1]
+        ids = visible.nonzero()[0]
         if len(ids) < 3:
             raise VisionError(f"only {len(ids)} marker(s) seen in both images, need 3")
         n = len(self.geometry.markers)
@@ -257,7 +257,7 @@ class PoseMeter:
             if settled:
                 break
         errors = (observed - images.centres - offsets)[found]
-        reprojection = math.sqrt(float(np.einsum("ij,ij->", errors, errors)) / len(errors))
+        reprojection = math.sqrt(float(np.vdot(errors, errors)) / len(errors))
         self._check(pose, residual, reprojection)
         if len(ids) == n:
             markers_base = points
@@ -274,14 +274,16 @@ class PoseMeter:
         last = self._track
         if last is None:
             return _Track(images, np.zeros((2, *images.offsets.shape)), timestamp, levels)
-        change = np.stack([images.centres - last.images.centres, images.offsets - last.images.offsets])
+        change = np.empty((2, *images.centres.shape))  # filled in place: np.stack costs three times as much
+        np.subtract(images.centres, last.images.centres, out=change[0])
+        np.subtract(images.offsets, last.images.offsets, out=change[1])
         if timestamp is not None and last.timestamp is not None and timestamp > last.timestamp:
             return _Track(images, change / (timestamp - last.timestamp), timestamp, levels)
         return _Track(images, change, None, levels)
 
     def _images_at(self, pose) -> _Images:
         """The markers' images (centres, outline extents, eccentricity offsets, areas) at a pose."""
-        x, y, z, alpha, beta, theta = pose
+        x, y, z, alpha, beta, theta = pose.tolist()  # floats: quicker to unpack and to use than numpy's scalars
         pixels = self.cameras.project_rigid(self._outline_points, rotation(alpha, beta, theta),
                                             (x, y, z + self.geometry.home_height)).reshape(self._outline_shape)
         centres = pixels[:, :, 0]
