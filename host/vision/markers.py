@@ -11,6 +11,7 @@ the image of the marker's centre. Coordinates in pixels, pixel centres at intege
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -19,6 +20,7 @@ import numpy as np
 ESTIMATORS = ("centroid", "ellipse")
 #: Percentiles (of the reduced image's histogram) taken as "background" and "marker" levels.
 LOW_PERCENTILE, HIGH_PERCENTILE = 50.0, 99.9
+_LEVEL_QUANTILES = np.array([LOW_PERCENTILE, HIGH_PERCENTILE]) / 100.0
 #: Below this spread between those levels (grey levels) an image is called blank.
 MIN_CONTRAST = 20.0
 #: A detected blob must fill at least this fraction of its bounding box (an ellipse fills
@@ -62,11 +64,10 @@ def to_grey(image: np.ndarray) -> np.ndarray:
 def grey_levels(small: np.ndarray) -> tuple[float, float, float]:
     """(background, marker, threshold) grey levels of an image (or its `reduce`d copy) from
     its histogram: the median, the 99.9th percentile, and halfway between them."""
-    hist = cv2.calcHist([small], [0], None, [256], [0, 256]).ravel()
-    cumulative = np.cumsum(hist) / hist.sum()
-    low = float(np.searchsorted(cumulative, LOW_PERCENTILE / 100.0))
-    high = float(np.searchsorted(cumulative, HIGH_PERCENTILE / 100.0))
-    return low, high, 0.5 * (low + high)
+    cumulative = cv2.calcHist([small], [0], None, [256], [0, 256]).ravel().cumsum()
+    cumulative /= cumulative[-1]
+    low, high = cumulative.searchsorted(_LEVEL_QUANTILES).tolist()
+    return float(low), float(high), 0.5 * (low + high)
 
 
 def reduce(image: np.ndarray, scale: int) -> np.ndarray:
@@ -96,10 +97,24 @@ def detect(image: np.ndarray, level: float, settings: DetectorSettings, small: n
         # alone in its box on the reduced image: no labelling of the blobs at full resolution
         neighbours = sum(u < x + w + reach and u + p > x - reach and v < y + h + reach and v + q > y - reach
                          for u, v, p, q in rects)
-        blob = measure_window(image, box, level, settings, label=neighbours > 1)
+        if neighbours > 1 or settings.estimator != "centroid":
+            blob = measure_window(image, box, level, settings, label=neighbours > 1)
+        else:
+            blob = _lone_blob(image, box, level, settings.margin)
         if blob is not None:
             blobs.append(blob)
     return blobs
+
+
+def _lone_blob(image: np.ndarray, box: tuple[int, int, int, int], level: float, margin: int) -> Blob | None:
+    """measure_window without labelling, for the centroid estimator, in fewer calls (the same
+    Blob to the last bit)."""
+    bounds = _search_window(image, box, 0)
+    if bounds is None:
+        return None
+    x0, y0, x1, y1 = bounds
+    found = _lone_centroid(image[y0:y1, x0:x1], (x0, y0), level, margin, None, (0.0, math.inf))
+    return None if found is None else Blob(np.array(found[:2]), float(found[2]), found[3])
 
 
 def track(image: np.ndarray, predicted: np.ndarray, box: tuple[int, int, int, int], expected_area: float,
@@ -148,7 +163,7 @@ def _local_levels(window: np.ndarray, contrast: float) -> tuple[float, float] | 
 
 def _centroid_near(image: np.ndarray, box: tuple[int, int, int, int], grow: int, expected_area: float,
                    contrast: float, margin: int) -> tuple[float, float] | None:
-    """_track_within without labelling, for the centroid estimator, in one flat function
+    """_track_within without labelling, for the centroid estimator, flat and without a Blob
     (the same centre to the last bit: the per-call overhead of its layers was a sixth of a
     marker's time): every pixel above the local level in `box` grown by `grow` px is the blob."""
     bounds = _search_window(image, box, grow)
@@ -159,17 +174,30 @@ def _centroid_near(image: np.ndarray, box: tuple[int, int, int, int], grow: int,
     levels = _local_levels(window, contrast)
     if levels is None:
         return None
-    border, level = levels
+    found = _lone_centroid(window, (x0, y0), levels[1], margin, levels[0], (0.4 * expected_area, 2.5 * expected_area))
+    return None if found is None else found[:2]
+
+
+def _lone_centroid(window: np.ndarray, origin: tuple[int, int], level: float, margin: int, background: float | None,
+                   area_range: tuple[float, float]) -> tuple[float, float, int, tuple[int, int, int, int]] | None:
+    """measure_window's centroid of every pixel above `level` in `window` (whose first pixel
+    is at `origin` (x, y) px in the image) taken as one blob: (x, y px, area px, bounding box
+    (x0, y0, x1, y1) px), or None (as measure_window)."""
     binary = cv2.threshold(window, level, 1, cv2.THRESH_BINARY)[1]
     area = cv2.countNonZero(binary)
-    if area == 0 or not 0.4 * expected_area <= area <= 2.5 * expected_area:
+    if area == 0 or not area_range[0] <= area <= area_range[1]:
         return None
     bx, by, bw, bh = cv2.boundingRect(binary)
     wx0, wy0, wx1, wy1 = bx - margin, by - margin, bx + bw + margin, by + bh + margin
-    if wx0 < 0 or wy0 < 0 or wx1 > x1 - x0 or wy1 > y1 - y0:
+    height, width = window.shape
+    if wx0 < 0 or wy0 < 0 or wx1 > width or wy1 > height:
         return None
-    centre = _centroid(window[wy0:wy1, wx0:wx1], border)
-    return None if centre is None else (centre[0] + (x0 + wx0), centre[1] + (y0 + wy0))
+    inner = window[wy0:wy1, wx0:wx1]
+    centre = _centroid(inner, _border_level(inner) if background is None else background)
+    if centre is None:
+        return None
+    x0, y0 = origin
+    return centre[0] + (x0 + wx0), centre[1] + (y0 + wy0), area, (x0 + bx, y0 + by, x0 + bx + bw, y0 + by + bh)
 
 
 def _track_within(image: np.ndarray, predicted: np.ndarray, box: tuple[int, int, int, int], grow: int,
