@@ -10,6 +10,7 @@ symmetric layout), the naming nearest a prior pose does.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,9 +49,7 @@ def candidate_pairs(cameras: StereoCameras, left_norm: np.ndarray, right_norm: n
     if len(pairs) == 0:
         return np.zeros((0, 2), int), np.zeros((0, 3))
     points = cameras.triangulate(left_norm[pairs[:, 0]], right_norm[pairs[:, 1]])
-    in_front = np.ones(len(pairs), bool)
-    for camera in cameras.views:
-        in_front &= camera.to_camera(points)[:, 2] > 0
+    in_front = (points @ cameras.left.R[2] + cameras.left.t[2] > 0) & (points @ cameras.right.R[2] + cameras.right.t[2] > 0)
     return pairs[in_front], points[in_front]
 
 
@@ -69,8 +68,7 @@ def identify(layout: np.ndarray, pairs: np.ndarray, points: np.ndarray, prior: n
     or is not at least twice as near one naming as the next."""
     n = len(layout)
     # plain lists: the search below reads them element by element
-    layout_distances = np.linalg.norm(layout[:, None] - layout[None, :], axis=2).tolist()
-    point_distances = np.linalg.norm(points[:, None] - points[None, :], axis=2).tolist()
+    layout_distances, point_distances = _distance_table(layout), _distance_table(points)
     lefts, rights = pairs[:, 0].tolist(), pairs[:, 1].tolist()
     allowed_missing = n - 3
     found: list[tuple[int, float, float, tuple[int, ...]]] = []  # (missing, cost, worst, chosen)
@@ -104,12 +102,19 @@ def identify(layout: np.ndarray, pairs: np.ndarray, points: np.ndarray, prior: n
     if len(namings) > 1:
         namings = _by_prior(namings, points, prior)
     _, _, worst, assignment = namings[0]
-    assignment = np.array(assignment)
-    left = np.where(assignment >= 0, pairs[np.maximum(assignment, 0), 0], -1) if len(pairs) else np.full(n, -1)
-    right = np.where(assignment >= 0, pairs[np.maximum(assignment, 0), 1], -1) if len(pairs) else np.full(n, -1)
+    left = np.array([lefts[c] if c >= 0 else -1 for c in assignment])
+    right = np.array([rights[c] if c >= 0 else -1 for c in assignment])
     marker_points = np.full((n, 3), np.nan)
-    marker_points[assignment >= 0] = points[assignment[assignment >= 0]]
+    named = [k for k, c in enumerate(assignment) if c >= 0]
+    marker_points[named] = points[[assignment[k] for k in named]]
     return Assignment(left, right, marker_points, float(worst))
+
+
+def _distance_table(points: np.ndarray) -> list[list[float]]:
+    """The distances between every two of the points (N, 3), as plain lists (math.dist on the
+    few points of a layout: a fifth of np.linalg.norm's cost over broadcast differences)."""
+    rows = points.tolist()
+    return [[math.dist(p, q) for q in rows] for p in rows]
 
 
 def _by_prior(namings: list, points: np.ndarray, prior: np.ndarray | None) -> list:
