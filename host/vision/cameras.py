@@ -131,8 +131,8 @@ class StereoCameras:
         """(NL, NR) symmetric epipolar distances in pixels between every left and every right
         point, given in undistorted normalised coordinates (N, 2)."""
         essential = self._essential  # applied to (x, y, 1) without building the homogeneous points
-        lines_right = left_normalised @ essential[:, :2].T + essential[:, 2]  # epipolar lines in the right view, (NL, 3)
-        lines_left = right_normalised @ essential[:2] + essential[2]  # epipolar lines in the left view, (NR, 3)
+        lines_right = left_normalised @ essential[:, :2].T + essential[:, 2]  # epipolar lines, right view (NL, 3)
+        lines_left = right_normalised @ essential[:2] + essential[2]  # epipolar lines, left view (NR, 3)
         algebraic = lines_right[:, :2] @ right_normalised.T + lines_right[:, 2:]  # (NL, NR)
         to_right = np.abs(algebraic) / np.hypot(lines_right[:, 0], lines_right[:, 1])[:, None]
         to_left = np.abs(algebraic) / np.hypot(lines_left[:, 0], lines_left[:, 1])[None, :]

@@ -49,7 +49,8 @@ def candidate_pairs(cameras: StereoCameras, left_norm: np.ndarray, right_norm: n
     if len(pairs) == 0:
         return np.zeros((0, 2), int), np.zeros((0, 3))
     points = cameras.triangulate(left_norm[pairs[:, 0]], right_norm[pairs[:, 1]])
-    in_front = (points @ cameras.left.R[2] + cameras.left.t[2] > 0) & (points @ cameras.right.R[2] + cameras.right.t[2] > 0)
+    depths = [points @ camera.R[2] + camera.t[2] for camera in cameras.views]  # m, along each optical axis
+    in_front = (depths[0] > 0) & (depths[1] > 0)
     return pairs[in_front], points[in_front]
 
 
@@ -111,8 +112,9 @@ def identify(layout: np.ndarray, pairs: np.ndarray, points: np.ndarray, prior: n
 
 
 def _distance_table(points: np.ndarray) -> list[list[float]]:
-    """The distances between every two of the points (N, 3), as plain lists (math.dist on the
-    few points of a layout: a fifth of np.linalg.norm's cost over broadcast differences)."""
+    """The distances between every two of the points (N, 3), as plain lists: math.dist, for
+    the few points of a layout quicker than np.linalg.norm over broadcast differences (3
+    points: 2.5 vs 6.1 us; 9: 15 vs 10 us)."""
     rows = points.tolist()
     return [[math.dist(p, q) for q in rows] for p in rows]
 
