@@ -98,6 +98,17 @@ DIAGNOSTIC_REASONS = {"bad_crc": "bad_crc", "alive": "bad_counter", "implausible
 class LinkNode:
     """A link controller. Read `state`, `faults`, `true_extension` (m), `measured` (m), `counters`."""
 
+    __slots__ = (  # the step reads some 60 of them per ms: slots are quicker than a large instance dict
+        "node_id", "codec", "_send", "_lock", "counters", "sm", "_rng", "_encoder_rng", "_drop_share", "_corrupt_share",
+        "frozen", "_position_range", "_velocity_range", "_error_range", "_handlers", "config", "_boot_config", "dt",
+        "leg", "encoder", "measured", "loop", "tick", "e2e", "_sender", "_status_frame", "clock", "u", "setpoint",
+        "setpoint_velocity", "setpoint_acceleration", "_enabled_tick", "_stream_tick", "_host_tick", "_sync_tick",
+        "_next_heartbeat", "_next_diagnostic", "_bad_setpoint_ticks", "_good_setpoint_ticks", "_diag", "_lead_min",
+        "_stop_controlled", "_settle_left", "_boot_ticks", "_heartbeat_ticks", "_diagnostic_ticks",
+        "_diagnostic_delay_ticks", "_host_timeout_ticks", "_setpoint_timeout_ticks", "_settle_ticks",
+        "_settle_max_ticks", "_window_ticks", "_e2e_limit", "_setpoints_per_tick", "_fe_limit", "_v_limit", "_soft_min",
+        "_soft_max", "_hard_min", "_hard_max", "_jump", "_decel", "_homing_speed", "buffer")
+
     def __init__(self, node_id: int, config: FirmwareConfig, *, codec, send, lock=None, seed: int = 0,
                  initial_extension: float = 0.0):
         self.node_id = node_id
@@ -138,6 +149,7 @@ class LinkNode:
         self.tick = 0
         self.e2e = E2EReceiver()
         self._sender = E2ESender(self.codec)
+        self._status_frame = self._sender.encoder("status", self.node_id)
         self.clock = BusClock()
         self.u = 0.0
         self.setpoint = self.measured
@@ -181,10 +193,11 @@ class LinkNode:
         self._decel = lim.deceleration
         self._homing_speed = lim.homing_speed
         plausible = Plausibility(lim.velocity, lim.setpoint_acceleration, lim.setpoint_jump, t.max_lead)
-        buffered = getattr(self, "buffer", None)
+        buffered = getattr(self, "buffer", None)  # unset at power-on
         self.buffer = SetpointBuffer(t.buffer_points, plausible, cubic=t.interpolation == "cubic")
         if buffered is not None:  # a parameter write keeps what is buffered
-            self.buffer.points, self.buffer.knot, self.buffer.received = buffered.points, buffered.knot, buffered.received
+            for name in ("points", "knot", "last_time", "received"):
+                setattr(self.buffer, name, getattr(buffered, name))
 
     # -- what the host and tests read -------------------------------------------------------
 
@@ -552,7 +565,7 @@ class LinkNode:
             self._trip(Fault.E2E_ERRORS)
             return
         self.setpoint, self.setpoint_velocity, self.setpoint_acceleration = sample
-        reach = buffer.lead(now)  # rounded to ms when sent: the least of the rounded is the rounded least
+        reach = buffer.last_time - now  # buffer.lead(now), >= 0 while the path lasts (the least, rounded, is sent)
         if self._lead_min is None or reach < self._lead_min:
             self._lead_min = reach
 
@@ -621,8 +634,8 @@ class LinkNode:
         """STATUS: state, measured extension and speed, following error, lowest fault bit."""
         state = self.sm.state
         error = self.setpoint - self.measured if state is ENABLED or state is HOMING or state is STOPPING else 0.0
-        self._send(self._sender.encode(
-            "status", self.node_id, state=state, position=_clamp(self.measured, self._position_range),
+        self._send(self._status_frame(
+            state=state, position=_clamp(self.measured, self._position_range),
             velocity=_clamp(self.loop.velocity, self._velocity_range),
             following_error=_clamp(error, self._error_range), fault=self.sm.faults))
 

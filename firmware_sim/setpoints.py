@@ -44,18 +44,15 @@ class SetpointBuffer:
         self.cubic = cubic
         self.points: deque[tuple[float, float, float]] = deque()
         self.knot: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self.last_time = 0.0  # s, bus time of the last point of the path (the knot's when none is buffered)
         self.received = False  # a point arrived since the buffer was (re)started
 
     def start(self, now: float, position: float) -> None:
         """Hold `position` from bus time `now`, nothing buffered (ENABLE)."""
         self.points.clear()
         self.knot = (now, position, 0.0)
+        self.last_time = now
         self.received = False
-
-    @property
-    def last_time(self) -> float:
-        """Bus time of the last point of the path (s)."""
-        return self.points[-1][0] if self.points else self.knot[0]
 
     def offer(self, t: float, p: float, v: float, now: float) -> str | None:
         """Buffer the point (t s, p m, v m/s) received at bus time `now`; None when taken,
@@ -82,6 +79,7 @@ class SetpointBuffer:
         while len(points) > kept:
             points.pop()
         points.append((t, p, v))
+        self.last_time = t
         self.received = True
         return None
 

@@ -39,6 +39,20 @@ class E2ESender:
             signals["alive"] = self.next(kind, node)
         return self.codec.encode(kind, node, **signals)
 
+    def encoder(self, kind: str, node: int | None):
+        """`encode` of one (kind, node) for a frame sent over and over (STATUS at every SYNC):
+        a function of its signals but `alive` by name, on the same counter, looked up once."""
+        encode = self.codec.encode
+        if not self.codec.is_protected(kind):
+            return lambda **signals: encode(kind, node, **signals)
+        key, counters = (kind, node), self._alive
+
+        def stamped(**signals):
+            last = counters.get(key)
+            counters[key] = signals["alive"] = 0 if last is None else next_alive(last)
+            return encode(kind, node, **signals)
+        return stamped
+
 
 class E2EReceiver:
     """Alive-counter check per (kind, node), after profile 1 with MaxDeltaCounter = max_delta.
@@ -78,7 +92,8 @@ class E2EReceiver:
             self.counts["stale"] += 1
             return False
         self.counts["ok"] += 1
-        self.counts["lost"] += delta - 1
+        if delta > 1:
+            self.counts["lost"] += delta - 1
         return True
 
     def reject(self, error) -> None:
