@@ -69,7 +69,8 @@ class PositionLoop:
     def update(self, setpoint: float, setpoint_velocity: float, measured: float,
                setpoint_acceleration: float = 0.0) -> float:
         """One control step (m, m/s, m, m/s^2): the drive command u in [-u_max, u_max]."""
-        vel = self.velocity + ((measured - self._last) * self._inv_dt - self.velocity) * self._alpha
+        vel = self.velocity
+        vel += ((measured - self._last) * self._inv_dt - vel) * self._alpha
         self.velocity = vel
         self._last = measured
         e = setpoint - measured
@@ -84,13 +85,10 @@ class PositionLoop:
             v_cmd = -vmax
         u = v_cmd * self._inv_vr
         umax = self._umax
-        saturated = False
         if u > umax:
             u = umax
-            saturated = True
         elif u < -umax:
             u = -umax
-            saturated = True
         high = v_cmd >= vmax or u >= umax
         low = v_cmd <= -vmax or u <= -umax
         if -self._iband < e < self._iband and not ((high and e > 0.0) or (low and e < 0.0)):
@@ -101,5 +99,5 @@ class PositionLoop:
             elif integral < -ilim:
                 integral = -ilim
             self.integral = integral
-        self.saturated = saturated or high or low
+        self.saturated = high or low  # a clamped u is at +-umax: high or low
         return u

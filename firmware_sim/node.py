@@ -576,16 +576,13 @@ class LinkNode:
         self.u = u
         self.leg.step(u)
         bits = 0  # plain int: Fault arithmetic costs more than the checks
-        e = sp - m
-        if e > self._fe_limit or e < -self._fe_limit:
+        if abs(sp - m) > self._fe_limit:
             bits |= FOLLOWING_ERROR
-        v = self.loop.velocity
-        if v > self._v_limit or v < -self._v_limit:
+        if abs(self.loop.velocity) > self._v_limit:
             bits |= VELOCITY_LIMIT
         if m > self._hard_max or m < self._hard_min:
             bits |= STROKE_LIMIT
-        d = m - last
-        if not self.encoder.ok or d > self._jump or d < -self._jump:
+        if not self.encoder.ok or abs(m - last) > self._jump:
             bits |= ENCODER
         if bits:
             self._trip(Fault(bits))
