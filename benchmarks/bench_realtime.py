@@ -205,9 +205,10 @@ def _hold(directory: Path, burners: int, hold: float) -> tuple[Run, dict, str]:
     return run, _streaming(run), f"{before} -> {load_average()}"
 
 
-def row_b_e(settings: Settings, directory: Path) -> None:
+def row_b_e(settings: Settings, directory: Path, burner_counts: tuple[int, ...] = (1, 2)) -> None:
+    """The long hold beside each count of burners (one hold can be re-run alone), then its bus load."""
     held = {}
-    for burners in (1, 2):
+    for burners in burner_counts:
         run, figures, load = _hold(directory / f"b{burners}", burners, settings.hold)
         held[burners] = (run, figures, load)
         title = (f"b. closed-loop hold of {settings.hold:g} s (--pose {POSE} --hold {settings.hold:g}) beside "
