@@ -29,16 +29,16 @@ from common.canbus import RELAY_PRIORITY, prepare_realtime
 PROG = "stewart-relay"
 
 
-def start_relay(port: int, channel: str = "stewart-relay") -> RemoteServer:
+def start_relay(port: int) -> RemoteServer:
     """A python-can-remote server on 127.0.0.1:`port` (0: any free port, see `server_port`)
-    over python-can's `virtual` interface `channel` (relays of one process on one channel are
-    one bus), accepting connections in a daemon thread. Each client's threads start from that
-    thread, so they share its scheduling. OSError if the port is taken."""
+    over python-can's `virtual` interface, accepting connections in a daemon thread. Each
+    client's threads start from that thread, so they share its scheduling. OSError if the
+    port is taken."""
     server_log = logging.getLogger("can_remote.server")
     level = server_log.level
     server_log.setLevel(logging.WARNING)  # its start-up lines name port 0 and a web page
     try:
-        server = RemoteServer("127.0.0.1", port, interface="virtual", channel=channel)
+        server = RemoteServer("127.0.0.1", port, interface="virtual", channel="stewart-relay")
     finally:
         server_log.setLevel(level)
     threading.Thread(target=server.serve_forever, name="stewart-relay", daemon=True).start()

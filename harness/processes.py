@@ -34,12 +34,15 @@ def start_module(module: str, *args: str, cwd: Path = REPO) -> subprocess.Popen:
 
 @contextlib.contextmanager
 def remote_server(channel: str | None = None):
-    """stewart-relay's python-can-remote server on 127.0.0.1 (a free port) over a python-can
-    virtual channel of its own, in a thread of this process (at this process's scheduling);
-    yields its ws:// URL and stops it on leaving."""
-    from common.relay import start_relay
+    """A python-can-remote server on 127.0.0.1 (a free port) over a python-can virtual
+    channel, in a thread of this process; yields its ws:// URL and stops it on leaving.
+    python-can-remote's own server, not common.relay's: the benchmarks also measure older
+    commits (benchmarks/baseline.py), whose trees have no common.relay."""
+    from can_remote.server import RemoteServer
 
-    server = start_relay(0, channel or f"remote-{os.getpid()}-{threading.get_ident()}-{id(object())}")
+    server = RemoteServer("127.0.0.1", 0, interface="virtual",
+                          channel=channel or f"remote-{os.getpid()}-{threading.get_ident()}-{id(object())}")
+    threading.Thread(target=server.serve_forever, daemon=True).start()
     try:
         yield f"ws://127.0.0.1:{server.server_port}/"
     finally:
