@@ -39,6 +39,7 @@ import numpy as np
 
 from benchmarks.timing import print_table
 from common.canbus import RELAY_PRIORITY
+from firmware_sim.config import default_config
 from harness.bench import (
     Bench,
     Run,
@@ -74,6 +75,7 @@ moves:
 #: in the middle of its constant-speed part.
 FREEZE_AT = DEFAULT_LEAD + 1.7
 DECELERATION = 2.0  # m/s^2, firmware_sim's controlled stop
+DIAGNOSTIC_PERIOD = default_config().timing.diagnostic_period  # s, how much time a DIAGNOSTIC report covers
 SELF_STOP_GOAL = 0.015  # s
 DEVIATION_GOAL = 20e-6  # m
 #: The relay of every row (stewart-relay, harness.bench.start_bus), named in the titles.
@@ -114,7 +116,9 @@ def _streaming(run: Run, log: CanLog | None = None) -> dict:
     if span is None:
         return {"log": log}
     periods = log.sync_periods(*span)
-    diagnostics = log.diagnostics(*span)
+    # A report gives the least lead of the period before it: the first ones of the span also
+    # cover the node ENABLED before its first point arrived (lead 0, by definition).
+    diagnostics = log.diagnostics(span[0] + DIAGNOSTIC_PERIOD, span[1])
     leads = [d.lead_min for d in diagnostics.values() if d.lead_min is not None]
     gaps = [d.sync_gap for d in diagnostics.values() if d.sync_gap is not None]
     return {"log": log, "span": span, "seconds": span[1] - span[0], "sync": period_stats(periods),
