@@ -65,6 +65,15 @@ class StrokeParams:
     maximum: float  # m, longest extension
 
 
+def _end_stops(x: float, v: float, low: float, high: float) -> tuple[float, float]:
+    """Position and velocity after the hard stops: at a stop, no speed into it."""
+    if x >= high:
+        return high, (0.0 if v > 0.0 else v)
+    if x <= low:
+        return low, (0.0 if v < 0.0 else v)
+    return x, v
+
+
 def _lag_factor(time_constant: float, dt: float) -> float:
     """Exact discrete first-order lag gain: y += (x - y) * factor each step of dt."""
     return 1.0 - math.exp(-dt / time_constant)
@@ -122,17 +131,7 @@ class HydraulicLeg(_Leg):
         else:
             target = 0.0
         v += (target - v) * self._am
-        x = self.position + v * self._dt  # the hard end stops: at a stop, no speed into it
-        if x >= self._smax:
-            x = self._smax
-            if v > 0.0:
-                v = 0.0
-        elif x <= self._smin:
-            x = self._smin
-            if v < 0.0:
-                v = 0.0
-        self.position = x
-        self.velocity = v
+        self.position, self.velocity = _end_stops(self.position + v * self._dt, v, self._smin, self._smax)
 
     def hold(self) -> None:
         """Disabled drive: the load-holding (blocking) valve locks the cylinder, the leg stops at
@@ -171,17 +170,7 @@ class BallScrewLeg(_Leg):
         elif wanted < floor:
             wanted = floor
         v += wanted * self._dt
-        x = self.position + v * self._dt  # the hard end stops: at a stop, no speed into it
-        if x >= self._smax:
-            x = self._smax
-            if v > 0.0:
-                v = 0.0
-        elif x <= self._smin:
-            x = self._smin
-            if v < 0.0:
-                v = 0.0
-        self.position = x
-        self.velocity = v
+        self.position, self.velocity = _end_stops(self.position + v * self._dt, v, self._smin, self._smax)
 
     def hold(self) -> None:
         """Brake on: the screw stops at once and holds against the load."""
