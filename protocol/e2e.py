@@ -42,14 +42,12 @@ class E2ESender:
     def encoder(self, kind: str, node: int | None):
         """`encode` of one (kind, node) for a frame sent over and over (STATUS at every SYNC):
         a function of its signals but `alive` by name, on the same counter, looked up once."""
-        encode = self.codec.encode
+        encode, alive = self.codec.encode, self.next
         if not self.codec.is_protected(kind):
             return lambda **signals: encode(kind, node, **signals)
-        key, counters = (kind, node), self._alive
 
         def stamped(**signals):
-            last = counters.get(key)
-            counters[key] = signals["alive"] = 0 if last is None else next_alive(last)
+            signals["alive"] = alive(kind, node)
             return encode(kind, node, **signals)
         return stamped
 
