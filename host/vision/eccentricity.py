@@ -78,13 +78,14 @@ _HALF_SIGNS = np.array([0.5, -0.5])
 
 @lru_cache(maxsize=8)
 def _derivative_matrix(count: int) -> np.ndarray:
-    """(count, count) M: f @ M is the derivative, per sample step, of the trigonometric
-    interpolant of `count` periodic samples f (without the Nyquist term). Read-only, cached."""
+    """(count, count) D: D @ f is the derivative, per sample step, of the trigonometric
+    interpolant of `count` periodic samples f (a column per curve coordinate; without the
+    Nyquist term). Read-only, cached."""
     wavenumbers = np.fft.fftfreq(count, 1.0 / count)
     if count % 2 == 0:
         wavenumbers[count // 2] = 0.0
     spectrum = np.fft.fft(np.eye(count), axis=0) * (2j * np.pi / count * wavenumbers)[:, None]
-    matrix = np.ascontiguousarray(np.fft.ifft(spectrum, axis=0).real.T)
+    matrix = np.ascontiguousarray(np.fft.ifft(spectrum, axis=0).real)
     matrix.flags.writeable = False
     return matrix
 
@@ -93,7 +94,7 @@ def outline_centroids(outlines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Area centroids (..., 2) and signed areas (...) of the regions inside closed curves
     sampled evenly in their parameter, outlines (..., V, 2): Green's theorem,
     A = sum x y', cx = sum x^2 y' / 2A, cy = -sum y^2 x' / 2A, with spectral derivatives."""
-    derivatives = _derivative_matrix(outlines.shape[-2]).T @ outlines  # (..., V, 2): x', y'
+    derivatives = _derivative_matrix(outlines.shape[-2]) @ outlines  # (..., V, 2): x', y'
     crossed = outlines * derivatives[..., ::-1]  # x y', y x'
     area = crossed[..., 0].sum(axis=-1)
     moments = (outlines * crossed).sum(axis=-2)  # sum x^2 y', sum y^2 x'

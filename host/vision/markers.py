@@ -117,7 +117,7 @@ def _lone_blob(image: np.ndarray, box: tuple[int, int, int, int], level: float, 
     return None if found is None else Blob(np.array(found[:2]), float(found[2]), found[3])
 
 
-def track(image: np.ndarray, predicted: np.ndarray, box: tuple[int, int, int, int], expected_area: float,
+def track(image: np.ndarray, predicted: tuple[float, float], box: tuple[int, int, int, int], expected_area: float,
           contrast: float, settings: DetectorSettings) -> tuple[float, float] | None:
     """The sub-pixel centre (x, y) px of the blob at `predicted` (px) inside `box` grown by the
     track margin, or None when no blob of about `expected_area` (px) and at least 30 % of the
@@ -200,7 +200,7 @@ def _lone_centroid(window: np.ndarray, origin: tuple[int, int], level: float, ma
     return centre[0] + (x0 + wx0), centre[1] + (y0 + wy0), area, (x0 + bx, y0 + by, x0 + bx + bw, y0 + by + bh)
 
 
-def _track_within(image: np.ndarray, predicted: np.ndarray, box: tuple[int, int, int, int], grow: int,
+def _track_within(image: np.ndarray, predicted: tuple[float, float], box: tuple[int, int, int, int], grow: int,
                   expected_area: float, contrast: float, settings: DetectorSettings, label: bool = True) -> Blob | None:
     """track's search in `box` grown by `grow` px (`label`: as for measure_window)."""
     bounds = _search_window(image, box, grow)
@@ -216,7 +216,7 @@ def _track_within(image: np.ndarray, predicted: np.ndarray, box: tuple[int, int,
 
 
 def measure_window(image: np.ndarray, box: tuple[int, int, int, int], level: float, settings: DetectorSettings,
-                   predicted: np.ndarray | None = None, area_range: tuple[float, float] | None = None,
+                   predicted: tuple[float, float] | None = None, area_range: tuple[float, float] | None = None,
                    label: bool = True, background: float | None = None) -> Blob | None:
     """The sub-pixel centre of one blob inside `box` (x0, y0, x1, y1): the one under
     `predicted` if given, else the largest (within `area_range` px if given). Other bright
@@ -244,7 +244,7 @@ def measure_window(image: np.ndarray, box: tuple[int, int, int, int], level: flo
             areas[(areas < area_range[0]) | (areas > area_range[1])] = 0
         main = int(np.argmax(areas))
         if predicted is not None:
-            px, py = int(round(predicted[0])) - x0, int(round(predicted[1])) - y0
+            px, py = round(predicted[0]) - x0, round(predicted[1]) - y0
             if 0 <= px < x1 - x0 and 0 <= py < y1 - y0 and areas[labels[py, px]] > 0:
                 main = int(labels[py, px])
         area = int(areas[main])
@@ -277,8 +277,11 @@ def measure_window(image: np.ndarray, box: tuple[int, int, int, int], level: flo
 
 
 def _border_level(window: np.ndarray) -> float:
-    """The median grey level of a window's outermost pixels (the upper one of an even count)."""
-    ring = np.concatenate([window[0], window[-1], window[1:-1, 0], window[1:-1, -1]])
+    """The median grey level of a window's outermost pixels (the upper one of an even count),
+    for windows of at least 2 px each way: the first and last rows beside the columns between
+    them, two slices rather than four."""
+    height, width = window.shape
+    ring = np.concatenate((window[::height - 1], window[1:-1, ::width - 1].T), axis=1).ravel()
     middle = len(ring) // 2
     ring.partition(middle)
     return float(ring[middle])

@@ -212,19 +212,17 @@ class PoseMeter:
 
     def _tracked_points(self, images: list, predicted: _Images, levels: list) -> np.ndarray:
         """(2, N, 2) marker centroids found near their predicted images, NaN where lost."""
-        n = len(self.geometry.markers)
-        observed = np.full((2, n, 2), np.nan)
-        centroids = predicted.centres + predicted.offsets
+        # as lists of floats and ints, read marker by marker: numpy's indexing costs more
+        centroids = (predicted.centres + predicted.offsets).tolist()
         lows = np.floor(predicted.centres + predicted.low).astype(int).tolist()
         highs = (np.ceil(predicted.centres + predicted.high).astype(int) + 1).tolist()
         areas = predicted.areas.tolist()
-        for v, image in enumerate(images):
-            for k in range(n):
-                box = (*lows[v][k], *highs[v][k])
-                centre = track(image, centroids[v, k], box, areas[v][k], levels[v][1], self._settings[v])
-                if centre is not None:
-                    observed[v, k] = centre
-        return observed
+        lost = (math.nan, math.nan)
+        observed = []
+        for image, level, settings, *view in zip(images, levels, self._settings, centroids, lows, highs, areas):
+            observed.append([track(image, centroid, (*low, *high), area, level[1], settings) or lost
+                             for centroid, low, high, area in zip(*view)])
+        return np.array(observed)
 
     def _solve(self, observed: np.ndarray, levels: list, timestamp, offsets: np.ndarray | None) -> Measurement:
         """Pose from the (2, N, 2) observed centroids, with the eccentricity correction
@@ -256,8 +254,10 @@ class PoseMeter:
             offsets = images.offsets
             if settled:
                 break
-        errors = (observed - images.centres - offsets)[found]
-        reprojection = math.sqrt(float(np.vdot(errors, errors)) / len(errors))
+        errors = observed - images.centres - offsets
+        if len(ids) < n:  # the usual case, every marker in both views, needs no gather
+            errors = errors[found]
+        reprojection = math.sqrt(float(np.vdot(errors, errors)) / (errors.size // 2))
         self._check(pose, residual, reprojection)
         if len(ids) == n:
             markers_base = points
