@@ -139,10 +139,11 @@ class StereoCameras:
         return 0.5 * (to_right * self.right.focal + to_left * self.left.focal)
 
     @cached_property
-    def _projection(self) -> tuple[np.ndarray, ...]:
+    def _projection(self) -> tuple:
         """Both views' constants for project_rigid: R^T (2, 3, 3), t (2, 1, 3) m, focal
-        lengths and principal points (2, 1, 2) px, distortion (n, 2, 1): the shortest of
-        OpenCV's lengths that holds both views' non-zero coefficients (fewer terms to evaluate)."""
+        lengths and principal points (2, 1, 2) px, distortion_terms of the coefficients (each
+        (2, 1)) of the shortest of OpenCV's lengths that holds both views' non-zero ones (fewer
+        terms to evaluate)."""
         views = self.views
         used = max((int(np.flatnonzero(camera.dist)[-1]) + 1 for camera in views if camera.dist.any()), default=0)
         dist = np.zeros((min(n for n in DIST_LENGTHS if n >= used), 2, 1))
@@ -151,17 +152,17 @@ class StereoCameras:
             dist[:len(kept), v, 0] = kept
         constants = (np.array([camera.R.T for camera in views]), np.array([[camera.t] for camera in views]),
                      np.array([[[camera.K[0, 0], camera.K[1, 1]]] for camera in views]),
-                     np.array([[[camera.K[0, 2], camera.K[1, 2]]] for camera in views]), dist)
-        return tuple(_read_only(array) for array in constants)
+                     np.array([[[camera.K[0, 2], camera.K[1, 2]]] for camera in views]))
+        return (*(_read_only(array) for array in constants), distortion_terms(_read_only(dist)))
 
     def project_rigid(self, points: np.ndarray, rotation: np.ndarray, translation) -> np.ndarray:
         """Distorted pixels (2, P, 2) in each view of points (P, 3) of a body placed in the base
         frame by `rotation` (3, 3) and `translation` (3,) m: Camera.project for both views in
         one go, without the Jacobians cv2.projectPoints computes (most of its cost)."""
-        rotations_t, t, focal, principal, dist = self._projection
+        rotations_t, t, focal, principal, terms = self._projection
         in_camera = (points @ rotation.T + translation) @ rotations_t + t  # (2, P, 3)
         ideal = in_camera[..., :2] / in_camera[..., 2:]
-        distorted = distort(ideal.view(complex)[..., 0], dist)
+        distorted = distort(ideal.view(complex)[..., 0], terms)
         return distorted.view(float).reshape(ideal.shape) * focal + principal
 
     @cached_property
@@ -200,22 +201,31 @@ class StereoCameras:
         return {"image_size": list(self.image_size), "cameras": [self.left.to_dict(), self.right.to_dict()]}
 
 
-def distort(z: np.ndarray, dist) -> np.ndarray:
+def distortion_terms(dist) -> tuple:
+    """distort's form of a distortion vector (k1, k2, p1, p2, ...), each coefficient
+    broadcasting against z: k1, k2, the tangential pair as q = p2 + i p1 and 2 conj(q), then the
+    rest; a tuple, built once per cameras rather than per projection (unpacking an array and
+    forming q cost a third of distort)."""
+    k1, k2, p1, p2, *more = dist
+    tangential = p2 + 1j * p1
+    return (k1, k2, tangential, 2.0 * tangential.conjugate(), *more)
+
+
+def distort(z: np.ndarray, terms: tuple) -> np.ndarray:
     """OpenCV's lens distortion of ideal normalised coordinates z = x/z + i y/z (complex):
     radial (k1, k2, k3; k4, k5, k6 dividing), tangential (p1, p2), thin prism (s1..s4), sensor
-    tilt (tau_x, tau_y), for a distortion vector of 4, 5, 8, 12 or 14 coefficients, each
-    broadcasting against z. Returns the distorted normalised coordinates, complex.
+    tilt (tau_x, tau_y), for a distortion vector of 4, 5, 8, 12 or 14 coefficients given as
+    its distortion_terms. Returns the distorted normalised coordinates, complex.
 
     With q = p2 + i p1 the tangential term is q r^2 + 2 z Re(conj(q) z), OpenCV's
     (2 p1 x y + p2 (r^2 + 2 x^2), p1 (r^2 + 2 y^2) + 2 p2 x y)."""
-    k1, k2, p1, p2, *more = dist
+    k1, k2, tangential, twice_conjugate, *more = terms
     r2 = (z * z.conjugate()).real
     quadratic = k2 + r2 * more[0] if more else k2
     radial = 1.0 + r2 * (k1 + r2 * quadratic)
     if len(more) >= 4:
         radial = radial / (1.0 + r2 * (more[1] + r2 * (more[2] + r2 * more[3])))
-    tangential = p2 + 1j * p1
-    distorted = z * (radial + (2.0 * tangential.conjugate() * z).real) + tangential * r2
+    distorted = z * (radial + (twice_conjugate * z).real) + tangential * r2
     if len(more) >= 8:
         s1, s2, s3, s4 = more[4:8]
         distorted = distorted + r2 * ((s1 + 1j * s3) + r2 * (s2 + 1j * s4))
