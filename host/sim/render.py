@@ -137,28 +137,40 @@ class StereoRenderer:
         visible = facing(camera, centres, normals)
         _, outline_px = projected_markers(camera, centres, outlines)
         marker_level = options.marker * options.exposure * gain
+        lows, highs = outline_px.min(axis=1).tolist(), outline_px.max(axis=1).tolist()  # one reduction for all markers
         for index in range(len(centres)):
             if visible[index] and (view, index) not in self._occluded:
-                self._draw_marker(image, outline_px[index], marker_level)
+                self._draw_marker(image, outline_px[index], lows[index], highs[index], marker_level)
         return image
 
-    def _draw_marker(self, image: np.ndarray, outline: np.ndarray, level: float) -> None:
-        """Composite one marker (outline in distorted pixels) into image, in its ROI only."""
+    def _draw_marker(self, image: np.ndarray, outline: np.ndarray, low, high, level: float) -> None:
+        """Composite one marker (outline in distorted pixels, its bounding box from `low` to
+        `high`) into image, in its ROI only. The ROI reaches the blur's margin beyond the
+        outline; only the outline's own box (and a pixel around it) is filled at the fine
+        scale, since the coverage beyond it is zero."""
         height, width = image.shape
         margin = 3.0 * self.options.blur + 2.0
-        (left, top), (right, bottom) = outline.min(axis=0).tolist(), outline.max(axis=0).tolist()
+        (left, top), (right, bottom) = low, high
         x0, y0 = max(math.floor(left - margin), 0), max(math.floor(top - margin), 0)
         x1, y1 = min(math.ceil(right + margin) + 1, width), min(math.ceil(bottom + margin) + 1, height)
         if x1 <= x0 or y1 <= y0:
             return
+        # the box filled at the fine scale, in ROI pixels: [i0, i1) x [j0, j1)
+        j0, i0 = max(math.floor(left) - 1 - x0, 0), max(math.floor(top) - 1 - y0, 0)
+        j1, i1 = min(math.ceil(right) + 2, x1) - x0, min(math.ceil(bottom) + 2, y1) - y0
+        if j1 <= j0 or i1 <= i0:  # the outline is off the image: nothing is covered
+            return
         s = self.options.supersample
-        fine = np.zeros(((y1 - y0) * s, (x1 - x0) * s), np.uint8)
+        fine = np.zeros(((i1 - i0) * s, (j1 - j0) * s), np.uint8)
         # pixel (i, j) of the ROI covers [x0 + j - 1/2, x0 + j + 1/2]; fine pixel centres sit at
-        # (fine index + 1/2) / s - 1/2 in ROI pixels.
+        # (fine index + 1/2) / s - 1/2 in ROI pixels. The fixed-point vertices are moved by whole
+        # pixels into the filled box, which leaves the raster the same.
         vertices = ((outline - (x0, y0)) + 0.5) * s - 0.5
-        cv2.fillPoly(fine, [np.round(vertices * (1 << SHIFT)).astype(np.int32)], 255, cv2.LINE_8, SHIFT)
-        coverage = np.multiply(cv2.resize(fine, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA), np.float32(1.0 / 255.0),
-                               dtype=np.float32)
+        fixed = np.round(vertices * (1 << SHIFT)).astype(np.int32) - np.array([j0, i0], np.int32) * (s << SHIFT)
+        cv2.fillPoly(fine, [fixed], 255, cv2.LINE_8, SHIFT)
+        coverage = np.zeros((y1 - y0, x1 - x0), np.float32)
+        np.multiply(cv2.resize(fine, (j1 - j0, i1 - i0), interpolation=cv2.INTER_AREA), np.float32(1.0 / 255.0),
+                    out=coverage[i0:i1, j0:j1])
         if self.options.blur > 0:
             coverage = cv2.GaussianBlur(coverage, (0, 0), self.options.blur)
         # roi + coverage * (level - roi) + 0.5 within [0, 255], in place (float32 throughout)
