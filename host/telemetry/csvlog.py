@@ -155,9 +155,9 @@ def read_telemetry(path: str | os.PathLike) -> dict[str, np.ndarray]:
     if not rows or rows[0][:1] != ["t_s"]:
         raise InputError(f"{path}: row 1: expected a telemetry header starting with t_s")
     header, body = rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]
+    columns = list(zip(*body)) or [()] * len(header)  # transposed in one pass
     data: dict[str, np.ndarray] = {}
-    for index, name in enumerate(header):
-        cells = [r[index] for r in body]
+    for name, cells in zip(header, columns):
         if name.startswith("state"):
             data[name] = np.array(cells, dtype=object)
             continue
