@@ -24,14 +24,17 @@ class CanLog(can.Listener):
     def __init__(self, path: Path, channel: str):
         self.path = path
         self.channel = channel
-        self._writer = can.Logger(str(path))
+        # the candump writer names frames that have no channel (all of a simulated bus's) by
+        # its own `channel`: they need no renamed copy
+        self._writer_names_unnamed = path.suffix.lower() == ".log"
+        self._writer = can.Logger(str(path), **({"channel": channel} if self._writer_names_unnamed else {}))
         self._lock = threading.RLock()
         self._last_flush: float | None = None
         self._stop_pending = False
         self.frames = 0
 
     def on_message_received(self, msg: can.Message) -> None:
-        if msg.channel != self.channel:
+        if msg.channel != self.channel and (msg.channel is not None or not self._writer_names_unnamed):
             msg = copy.copy(msg)
             msg.channel = self.channel
         with self._lock:

@@ -69,10 +69,11 @@ class TelemetryCsv:
                    reported_extensions, states, true=None) -> list[str]:
         """One row as text, from values that may change after the call (write's arguments)."""
         poses = [desired, measured, commanded, correction] + ([true] if self.has_truth else [])
-        row = [_number(t)]
+        values = [float(t)]
         for pose in poses:
-            row += _numbers(pose, 6)
-        row += _numbers(commanded_extensions, 6) + _numbers(reported_extensions, 6)
+            values += _values(pose, 6)
+        values += _values(commanded_extensions, 6) + _values(reported_extensions, 6)
+        row = [repr(v) if math.isfinite(v) else "nan" for v in values]  # one pass: a call per value costs
         row += [str(s) for s in (list(states) + [""] * 6)[:6]]
         return row
 
@@ -127,18 +128,14 @@ class TelemetryCsv:
         self.close()
 
 
-def _number(value) -> str:
-    value = float(value)
-    return repr(value) if math.isfinite(value) else "nan"
-
-
-def _numbers(values, count: int) -> list[str]:
+def _values(values, count: int) -> list[float]:
+    """`count` plain floats (NaN for None): float() of a numpy scalar costs more."""
     if values is None:
-        return ["nan"] * count
+        return [math.nan] * count
     values = np.asarray(values, dtype=float).reshape(-1)
     if values.shape != (count,):
         raise ValueError(f"telemetry: expected {count} values, got {values.shape[0]}")
-    return [_number(v) for v in values.tolist()]  # plain floats: float() of a numpy scalar costs more
+    return values.tolist()
 
 
 def read_telemetry(path: str | os.PathLike) -> dict[str, np.ndarray]:
