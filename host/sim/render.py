@@ -137,7 +137,10 @@ class StereoRenderer:
         visible = facing(camera, centres, normals)
         _, outline_px = projected_markers(camera, centres, outlines)
         marker_level = options.marker * options.exposure * gain
-        lows, highs = outline_px.min(axis=1).tolist(), outline_px.max(axis=1).tolist()  # one reduction for all markers
+        # every marker's bounding box at once, over a (marker, x/y, vertex) copy: numpy reduces
+        # along the last axis several times faster than along the middle one
+        coordinates = np.ascontiguousarray(outline_px.transpose(0, 2, 1))
+        lows, highs = coordinates.min(axis=2).tolist(), coordinates.max(axis=2).tolist()
         for index in range(len(centres)):
             if visible[index] and (view, index) not in self._occluded:
                 self._draw_marker(image, outline_px[index], lows[index], highs[index], marker_level)
