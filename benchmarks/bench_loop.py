@@ -1,4 +1,6 @@
-"""The closed loop: the paper's Table 1 reproduced by `stewart-host sim --world ideal` (the
+"""The closed loop: `stewart-host sim --world ideal` as a user runs it (both runs, plots) against
+the same command on benchmarks.baseline.BASELINE, wall and CPU time side by side; the paper's
+Table 1 reproduced by `stewart-host sim --world ideal` (the
 control law alone: the host's cameras are the true ones, images instant; benchmarks/bench_world.py
 adds the world's imperfections one at a time), the simulation's real-time factor, the bus load measured from the CAN log against SPEC.md's budget, and the
 SYNC period and vision rate of a real-time bench run (firmware_sim and stewart-host as
@@ -6,12 +8,14 @@ separate processes on a python-can-remote bus on 127.0.0.1).
 
 Goals: closed-loop mean error per axis <= 0.1 mm and <= 0.2 mrad, >= 95% better than
 open loop (the paper: 0.6-2.1 mm, 0.9-5.9 mrad, 36%); vision >= 30 Hz and SYNC at 200 Hz in
-real time; `stewart-host sim` both runs in < 60 s on 2 cores."""
+real time; `stewart-host sim` both runs in < 60 s on 2 cores, and in at most half the
+baseline's wall and CPU time (issue #16)."""
 
 from __future__ import annotations
 
 import json
 import os
+import resource
 import signal
 import socket
 import subprocess
@@ -23,6 +27,7 @@ from pathlib import Path
 import can
 import numpy as np
 
+from benchmarks.baseline import BASELINE, checkout, print_comparison
 from benchmarks.timing import print_table
 from host.geometry import load_geometry, save_geometry
 from host.loop.link import CONTROL_PERIOD
@@ -95,7 +100,54 @@ def real_time_bench(seconds: float, directory: Path) -> dict:
             "report": json.loads(host.stdout)}
 
 
+def _children_cpu() -> float:
+    """CPU seconds (user + system) of this process's waited-for children so far."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def sim_command(tree: Path, world_flag: bool) -> dict:
+    """`stewart-host sim` (both runs, with plots, as a user runs it) on the code of `tree`, as
+    a subprocess: its wall and CPU time (s) and its summary.json. `world_flag`: pass
+    `--world ideal` (commits before the flag existed have no other world than the ideal one)."""
+    with tempfile.TemporaryDirectory() as out:
+        command = [sys.executable, "-m", "host", "sim", *(["--world", "ideal"] if world_flag else []), "--out", out]
+        cpu, started = _children_cpu(), time.perf_counter()
+        subprocess.run(command, cwd=tree, env=dict(os.environ, PYTHONPATH=str(tree)), check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=600)
+        wall, cpu = time.perf_counter() - started, _children_cpu() - cpu
+        summary = json.loads(next(Path(out).glob("*/summary.json")).read_text(encoding="utf-8"))
+    return {"wall": wall, "cpu": cpu, "summary": summary}
+
+
+def sim_side_by_side(rounds: int) -> None:
+    """`stewart-host sim --world ideal` here against the same command on BASELINE, alternately
+    `rounds` times each: best wall and CPU time of each, and how far Table 1 differs between runs."""
+    baseline_tree = checkout(BASELINE)
+    now, then = [], []
+    for _ in range(rounds):
+        now.append(sim_command(ROOT, world_flag=True))
+        then.append(sim_command(baseline_tree, world_flag=False))
+    print_comparison(f"stewart-host sim --world ideal (42 s simulated, plots), subprocess, best of {rounds} "
+                     "alternating (goal now/baseline <= 0.5x)",
+                     [(f"{name} time (s)", min(r[key] for r in then), min(r[key] for r in now), ".1f")
+                      for name, key in (("wall", "wall"), ("CPU", "cpu"))])
+    print(f"  Table 1 errors, largest relative difference from this tree's first run: its other runs "
+          f"{_table1_difference(now[0], now[1:]):.1e}, the baseline's {_table1_difference(now[0], then):.1e} "
+          "(the baseline's firmware_sim and host differ)")
+
+
+def _table1_difference(reference: dict, runs: list[dict]) -> float:
+    """The largest relative difference of any Table 1 error (open and closed loop, per axis)
+    of `runs` from the `reference` run's (sim_command results)."""
+    first = reference["summary"]
+    return max((abs(run["summary"][loop][axis] / first[loop][axis] - 1.0)
+                for run in runs for loop in ("open_loop", "closed_loop") for axis in first[loop]), default=0.0)
+
+
 def run(quick: bool = False) -> None:
+    sim_side_by_side(1 if quick else 2)
+    print()
     nominal, cameras = load_geometry(paper_rig()), load_cameras(paper_cameras())
     duration = 8.0 if quick else 20.0
     with tempfile.TemporaryDirectory() as directory:
