@@ -15,13 +15,15 @@ from __future__ import annotations
 import math
 import re
 import struct
-from dataclasses import dataclass, field
-from functools import lru_cache
+from dataclasses import dataclass
+from functools import lru_cache, partial
 from importlib import resources
-from typing import Any, Callable
+from types import MappingProxyType
+from typing import Any, Callable, Mapping, NamedTuple
 
 import can
 import cantools
+from cantools.database.conversion import LinearConversion
 
 from protocol.crc import e2e_crc
 from protocol.enums import (
@@ -53,14 +55,14 @@ class ProtocolError(Exception):
         self.reason = reason
 
 
-@dataclass(frozen=True)
-class Frame:
+class Frame(NamedTuple):
     """A decoded frame: kind ("status", ...), node id (None for broadcast frames), signals in
-    SI units by snake_case name (enums as IntEnum/IntFlag), receive timestamp in s."""
+    SI units by snake_case name (enums as IntEnum/IntFlag), receive timestamp in s. Immutable;
+    a NamedTuple: a frozen dataclass cost a quarter of a SETPOINT decode to create."""
 
     kind: str
     node: int | None
-    signals: dict[str, Any] = field(default_factory=dict)
+    signals: Mapping[str, Any] = MappingProxyType({})
     timestamp: float = 0.0
 
 
@@ -113,6 +115,11 @@ class _SignalSpec:
     sign: int  # the sign bit of a signed integer signal (1 << (length - 1)), else 0
     to_raw: Callable[[float], Any]  # cantools' conversion: SI -> raw number
     to_scaled: Callable[[Any, bool], Any]  # raw number -> SI (decode_choices False)
+    # how the codec runs that conversion, as cantools computes it: "identity" (raw = SI),
+    # "linear" (SI = raw * scale + offset: cantools' LinearConversion, inlined), else "cantools"
+    conversion: str
+    scale: float
+    offset: float
 
 
 @dataclass(frozen=True)
@@ -154,7 +161,17 @@ def _signal_spec(kind: str, message, sig) -> _SignalSpec:
                        _DECODE_BY_KIND.get((kind, sig.name), _DECODE_BY_SIGNAL.get(sig.name)),
                        _ENCODE_BY_KIND.get((kind, sig.name)), sig.start, (1 << sig.length) - 1,
                        1 << (sig.length - 1) if sig.is_signed and not sig.is_float else 0,
-                       sig.conversion.numeric_scaled_to_raw, sig.conversion.raw_to_scaled)
+                       sig.conversion.numeric_scaled_to_raw, sig.conversion.raw_to_scaled,
+                       _conversion(sig.conversion), sig.conversion.scale, sig.conversion.offset)
+
+
+def _conversion(conversion) -> str:
+    """How a cantools conversion is run per signal: "identity" for scale 1 and offset 0 (what
+    cantools' own factory makes an IdentityConversion of, choices or not), "linear" for its
+    LinearConversion, "cantools" (a call to the conversion object) for anything else."""
+    if conversion.scale == 1 and conversion.offset == 0:
+        return "identity"
+    return "linear" if type(conversion) is LinearConversion else "cantools"
 
 
 def _address(name: str) -> tuple[str, int | None]:
@@ -250,7 +267,15 @@ class Codec:
     def encode(self, kind: str, node: int | None = None, **signals: Any) -> can.Message:
         """A can.Message of (kind, node) from SI signals by snake_case name; the CRC of a
         protected kind is computed here, its `alive` counter is the caller's."""
-        spec = self._spec(kind, node)
+        return self._pack(self._spec(kind, node), signals)
+
+    def encoder(self, kind: str, node: int | None = None) -> Callable[[dict[str, Any]], can.Message]:
+        """`encode` of one (kind, node) taking its signals as one dict, the address looked up
+        once: for a frame sent over and over (STATUS at every SYNC), without a second copy of
+        its keyword arguments."""
+        return partial(self._pack, self._spec(kind, node))
+
+    def _pack(self, spec: _MessageSpec, signals: dict[str, Any]) -> can.Message:
         packed = 0
         for s in spec.fields:
             try:
@@ -262,14 +287,16 @@ class Codec:
             if not ((type(value) is float or (isinstance(value, int) and type(value) is not bool))
                     and s.low <= value <= s.high):
                 value = self._checked(spec, s, value)  # the rest: other types, and every refusal
+            if s.conversion != "identity":
+                value = (value - s.offset) / s.scale if s.conversion == "linear" else s.to_raw(value)
             if s.is_float:
-                packed |= int.from_bytes(_FLOAT32.pack(s.to_raw(value)), "little") << s.start
+                packed |= int.from_bytes(_FLOAT32.pack(value), "little") << s.start
             else:
-                packed |= (s.to_raw(value) & s.mask) << s.start
+                packed |= (round(value) & s.mask) << s.start
         if len(signals) > len(spec.fields):
             extra = set(signals) - {s.name for s in spec.fields}
             raise ProtocolError("unknown_signal", f"{spec.label}: unknown signal(s) {', '.join(sorted(extra))}; "
-                                f"it has {', '.join(self.signal_names(kind))}")
+                                f"it has {', '.join(self.signal_names(spec.kind))}")
         data = bytearray(packed.to_bytes(spec.length, "little"))  # the CRC byte (CRC : 0|8) still 0
         if spec.protected:
             data[0] = e2e_crc(spec.frame_id, data)
@@ -319,8 +346,9 @@ class Codec:
             if not (s.raw_min <= raw <= s.raw_max):  # NaN fails too
                 raise ProtocolError("out_of_range", f"{spec.label}: {s.name}: {s.to_scaled(raw, False)!r} outside "
                                     f"[{s.minimum}, {s.maximum}]")
-            value = s.to_scaled(raw, False)
-            signals[s.name] = s.to_python(value) if s.to_python is not None else value
+            if s.conversion != "identity":
+                raw = raw * s.scale + s.offset if s.conversion == "linear" else s.to_scaled(raw, False)
+            signals[s.name] = s.to_python(raw) if s.to_python is not None else raw
         return Frame(spec.kind, spec.node, signals, float(msg.timestamp))
 
 

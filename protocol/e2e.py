@@ -42,13 +42,13 @@ class E2ESender:
     def encoder(self, kind: str, node: int | None):
         """`encode` of one (kind, node) for a frame sent over and over (STATUS at every SYNC):
         a function of its signals but `alive` by name, on the same counter, looked up once."""
-        encode, alive = self.codec.encode, self.next
+        pack, alive = self.codec.encoder(kind, node), self.next
         if not self.codec.is_protected(kind):
-            return lambda **signals: encode(kind, node, **signals)
+            return lambda **signals: pack(signals)
 
         def stamped(**signals):
             signals["alive"] = alive(kind, node)
-            return encode(kind, node, **signals)
+            return pack(signals)
         return stamped
 
 
