@@ -5,6 +5,8 @@ refused for the same reason."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import can
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -12,7 +14,7 @@ from hypothesis import strategies as st
 
 from harness.signals import ADDRESSES, KINDS, to_wire
 from harness.strategies import frames, signals_of
-from protocol import ProtocolError, default_codec
+from protocol import Codec, ProtocolError, default_codec
 from protocol.crc import e2e_crc
 
 CODEC = default_codec()
@@ -65,3 +67,30 @@ def test_decode_gives_cantools_values_or_the_same_refusal(kind, node, data):
     got = CODEC.decode(msg).signals
     assert got == want
     assert {k: type(v) for k, v in got.items()} == {k: type(v) for k, v in want.items()}
+
+
+def test_a_conversion_the_codec_does_not_inline_is_cantools_own(tmp_path):
+    """An integer scale and offset (cantools' LinearIntegerConversion; the packaged DBC has
+    none) goes through cantools' conversion object, both ways."""
+    text = (Path(__file__).parents[1] / "protocol" / "stewart.dbc").read_text()
+    dbc = tmp_path / "scaled.dbc"
+    dbc.write_text(text.replace(" SG_ BadCrc : 0|8@1+ (1,0) [0|255]", " SG_ BadCrc : 0|8@1+ (2,10) [10|520]"))
+    codec = Codec(str(dbc))
+    spec = codec._spec("diagnostic", 1)
+    assert {s.name: s.conversion for s in spec.fields}["bad_crc"] == "cantools"
+    others = {s.name: 0 for s in spec.fields if s.name != "bad_crc"}
+    for value in (10, 11, 13.0, 251.5, 520):
+        msg = codec.encode("diagnostic", 1, bad_crc=value, **others)
+        wire = {s.dbc: 0 for s in spec.fields} | {"BadCrc": value}
+        assert bytes(msg.data) == spec.message.encode(wire, scaling=True, padding=False, strict=True)
+        want = codec.db.decode_message(spec.frame_id, bytes(msg.data), decode_choices=False)["BadCrc"]
+        got = codec.decode(msg).signals["bad_crc"]
+        assert got == want and type(got) is type(want)
+
+
+@pytest.mark.parametrize("kind, node", [("status", 3), ("setpoint", 1), ("sync", None)])
+@SETTINGS
+@given(data=st.data())
+def test_encoder_of_an_address_is_encode(kind, node, data):
+    signals = data.draw(signals_of(kind, node))
+    assert bytes(CODEC.encoder(kind, node)(signals).data) == bytes(CODEC.encode(kind, node, **signals).data)
