@@ -16,8 +16,6 @@ from __future__ import annotations
 import json
 import os
 import resource
-import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -29,6 +27,7 @@ import numpy as np
 
 from benchmarks.baseline import BASELINE, checkout, print_comparison
 from benchmarks.timing import print_table
+from harness.bench import Bench
 from host.geometry import load_geometry, save_geometry
 from host.loop.link import CONTROL_PERIOD
 from host.packaged import paper_cameras, paper_rig
@@ -54,38 +53,23 @@ def measured_bus_load(log: Path) -> tuple[float, int]:
     return bits / (syncs * CONTROL_PERIOD) / 1_000_000, syncs
 
 
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
 def real_time_bench(seconds: float, directory: Path) -> dict:
-    """The bench as a user runs it, in real time: a python-can-remote server on 127.0.0.1,
-    `firmware_sim` and `stewart-host run --camera sim:T --log`, each its own process (vision
-    in the host's child process). SYNC periods from the CAN log, over the closed-loop
-    motion (first to last setpoint); vision rate from the telemetry."""
+    """The bench as a user runs it, in real time: `stewart-relay` on 127.0.0.1, `firmware_sim`
+    and `stewart-host run --camera sim:T --log`, each its own process (vision in the host's
+    child process), started and stopped by harness.bench (a process that does not end on
+    SIGINT is killed). SYNC periods from the CAN log, over the closed-loop motion (first to
+    last setpoint); vision rate from the telemetry."""
     true_path = directory / "true.yaml"
     save_geometry(perturbed_geometry(load_geometry(paper_rig()), seed=0), true_path)
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    port = _free_port()
-    url = f"ws://127.0.0.1:{port}/"
-    processes = [subprocess.Popen([sys.executable, "-m", "can_remote", "-i", "virtual", "-c", "bench", "-H", "127.0.0.1",
-                                   "-p", str(port)], cwd=ROOT, env=env, stderr=subprocess.DEVNULL)]
-    try:
-        time.sleep(1.5)
-        processes.append(subprocess.Popen([sys.executable, "-m", "firmware_sim", "--interface", "remote", "--can", url,
-                                           "--quiet"], cwd=ROOT, env=env, stderr=subprocess.DEVNULL))
-        time.sleep(2.0)
-        host = subprocess.run([sys.executable, "-m", "host", "run", "--interface", "remote", "--can", url,
+    with Bench(directory / "bench") as bench:
+        bench.start_bus()
+        bench.start_firmware()
+        host = subprocess.run([sys.executable, "-m", "host", "run", "--interface", "remote", "--can", bench.url,
                                "--geometry", str(paper_rig()), "--cameras", str(paper_cameras()),
                                "--camera", f"sim:{true_path}", "--pose", "0.03,0,0.01,0,0,0.02",
                                "--hold", str(seconds), "--log", str(directory / "log"), "--json"],
-                              cwd=ROOT, env=env, capture_output=True, text=True, timeout=120 + seconds)
-    finally:
-        for process in reversed(processes):
-            process.send_signal(signal.SIGINT)
-            process.wait(timeout=20)
+                              check=False, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True,
+                              text=True, timeout=120 + seconds)
     if host.returncode != 0:
         return {"error": host.stderr.strip().splitlines()[-1] if host.stderr.strip() else f"exit {host.returncode}"}
     run_directory = next((directory / "log").iterdir())

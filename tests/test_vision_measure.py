@@ -14,6 +14,7 @@ from host.geometry import load_geometry
 from host.kinematics import platform_points_in_base
 from host.sim.render import RenderOptions, StereoRenderer
 from host.vision.cameras import load_cameras
+from host.vision.markers import _border_level
 from host.vision.meter import Limits, PoseMeter, VisionError
 from host.vision.pose_fit import PoseFitError, fit_lsq, fit_paper
 
@@ -229,3 +230,17 @@ def test_tracking_follows_an_exposure_change():
         assert result.tracked == (i > 0)
         translation, rotation = _errors(result.pose, pose)
         assert translation < 1e-4 and rotation < 4e-4
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 8), st.integers(1, 8), st.integers(0, 2**32 - 1))
+def test_border_level_is_the_median_of_the_four_edges(height, width, seed):
+    """The local background is the (upper) median of the window's first and last rows and of
+    the columns between them, thin windows (one pixel, a margin of 0) and views into a larger
+    image included."""
+    image = np.random.default_rng(seed).integers(0, 256, (height + 2, width + 2), dtype=np.uint8)
+    before = image.copy()
+    window = image[1:1 + height, 1:1 + width]
+    edges = np.concatenate([window[0], window[-1], window[1:-1, 0], window[1:-1, -1]])
+    assert _border_level(window) == float(np.sort(edges)[len(edges) // 2])
+    assert np.array_equal(image, before)  # the median is taken of a copy

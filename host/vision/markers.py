@@ -277,11 +277,13 @@ def measure_window(image: np.ndarray, box: tuple[int, int, int, int], level: flo
 
 
 def _border_level(window: np.ndarray) -> float:
-    """The median grey level of a window's outermost pixels (the upper one of an even count),
-    for windows of at least 2 px each way: the first and last rows beside the columns between
-    them, two slices rather than four."""
+    """The median grey level of a window's outermost pixels (the upper one of an even count):
+    the first and last rows beside the columns between them, two slices rather than four."""
     height, width = window.shape
-    ring = np.concatenate((window[::height - 1], window[1:-1, ::width - 1].T), axis=1).ravel()
+    if height < 2 or width < 2:  # one pixel thin (a margin of 0): the four edges one by one
+        ring = np.concatenate([window[0], window[-1], window[1:-1, 0], window[1:-1, -1]])
+    else:
+        ring = np.concatenate((window[::height - 1], window[1:-1, ::width - 1].T), axis=1).ravel()
     middle = len(ring) // 2
     ring.partition(middle)
     return float(ring[middle])
