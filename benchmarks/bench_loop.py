@@ -92,14 +92,23 @@ def _children_cpu() -> float:
 
 def sim_command(tree: Path, world_flag: bool) -> dict:
     """`stewart-host sim` (both runs, with plots, as a user runs it) on the code of `tree`, as
-    a subprocess: its wall and CPU time (s) and its summary.json. `world_flag`: pass
-    `--world ideal` (commits before the flag existed have no other world than the ideal one)."""
+    a subprocess: its wall and CPU time (s) and its summary.json, or {"error": its last line
+    on stderr} when it fails. `world_flag`: pass `--world ideal` (commits before the flag
+    existed have no other world than the ideal one)."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    found = subprocess.run([sys.executable, "-c", "import host; print(host.__file__)"], cwd=tree, env=env,
+                           check=False, capture_output=True, text=True).stdout.strip()
+    if not found or not Path(found).resolve().is_relative_to(Path(tree).resolve()):
+        return {"error": f"{tree}: its host package is not the one imported ({found or 'none found'})"}
     with tempfile.TemporaryDirectory() as out:
         command = [sys.executable, "-m", "host", "sim", *(["--world", "ideal"] if world_flag else []), "--out", out]
         cpu, started = _children_cpu(), time.perf_counter()
-        subprocess.run(command, cwd=tree, env=dict(os.environ, PYTHONPATH=str(tree)), check=True,
-                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=600)
+        done = subprocess.run(command, cwd=tree, env=env, check=False,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=600)
         wall, cpu = time.perf_counter() - started, _children_cpu() - cpu
+        if done.returncode != 0:
+            lines = done.stderr.strip().splitlines()
+            return {"error": f"{tree}: exit {done.returncode}: {lines[-1] if lines else 'no output'}"}
         summary = json.loads(next(Path(out).glob("*/summary.json")).read_text(encoding="utf-8"))
     return {"wall": wall, "cpu": cpu, "summary": summary}
 
@@ -112,6 +121,10 @@ def sim_side_by_side(rounds: int) -> None:
     for _ in range(rounds):
         now.append(sim_command(ROOT, world_flag=True))
         then.append(sim_command(baseline_tree, world_flag=False))
+    failed = [run["error"] for run in now + then if "error" in run]
+    if failed:
+        print(f"stewart-host sim against the baseline: a run failed: {failed[0]}")
+        return
     print_comparison(f"stewart-host sim --world ideal (42 s simulated, plots), subprocess, best of {rounds} "
                      "alternating (goal now/baseline <= 0.5x)",
                      [(f"{name} time (s)", min(r[key] for r in then), min(r[key] for r in now), ".1f")

@@ -110,12 +110,17 @@ def _tracked(*patterns: str) -> list:
     return [REPO / name for name in listed.stdout.split()]
 
 
+#: Documents outside the repository that no file may cite, spelled in parts so that this file
+#: does not cite them either (the project stands on its own: README.md, docs/, protocol/SPEC.md).
+OUTSIDE_DOCUMENTS = tuple("".join(parts) for parts in (("DESIGN", ".md"), ("contract", ".md"), ("..", "/shared")))
+
+
 def test_no_file_cites_what_the_repository_does_not_contain():
     missing = []
     for path in _tracked("*.md", "*.py", "*.yaml", "*.toml"):
         text = path.read_text(encoding="utf-8")
-        for bad in ("DESIGN.md", "contract.md", "../shared"):
-            if bad in text and path.name != "test_architecture.py":
+        for bad in OUTSIDE_DOCUMENTS:
+            if bad in text:
                 missing.append(f"{path.relative_to(REPO)}: cites {bad}")
         if path.suffix == ".md":
             for cited in re.findall(r"(?<![\w/.-])((?:docs|protocol|examples|host|firmware_sim|calibration|benchmarks|"
