@@ -7,6 +7,7 @@ by hand. A test checks the committed stewart.dbc equals what this module writes.
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -100,7 +101,10 @@ def main(argv: list[str]) -> int:
     """Write the DBC to argv[0] (default: stewart.dbc next to this module); with --spec, print
     the frame and signal tables of SPEC.md instead."""
     if argv[:1] == ["--spec"]:
-        print(frame_table() + "\n\n" + signal_table())
+        try:
+            print(frame_table() + "\n\n" + signal_table(), flush=True)
+        except BrokenPipeError:  # the reader went away (`| head`): no traceback at exit either
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     path = Path(argv[0]) if argv else Path(__file__).with_name("stewart.dbc")
     tmp = path.with_suffix(".tmp")

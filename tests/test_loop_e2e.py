@@ -16,7 +16,7 @@ from host.packaged import paper_cameras, paper_rig
 from host.sim.cameras import SimulatedCameras
 from host.sim.experiment import ExperimentSettings, run_experiment
 from host.sim.rig import SimulatedRig, perturbed_geometry
-from host.sim.world import Truth
+from host.sim.world import CameraBehaviour, Truth
 from host.telemetry.plots import error_series
 from host.trajectory import concatenate, hold, paper_trajectory
 from host.vision.cameras import load_cameras
@@ -132,3 +132,37 @@ def test_node_fault_mid_run_stops_every_leg(rig):
             break
     assert stopped(rig)
     assert rig.firmware.nodes[4].state == NodeState.FAULT
+
+
+class StatusRecorder:
+    """A status line that records the pose error it is shown for each closed-loop update."""
+
+    def __init__(self):
+        self.closed, self.errors = False, []
+        self.stream = self
+
+    def write(self, text: str) -> None:  # run_experiment announces each run on the stream
+        self.closed = self.closed or text.startswith("closed loop")
+
+    def due(self) -> bool:
+        return True
+
+    def update(self, states, translation_error, rotation_error, counts, t) -> None:
+        if self.closed:
+            self.errors.append(translation_error)
+
+    def finish(self) -> None:
+        pass
+
+
+def test_the_status_line_error_is_against_the_pose_desired_at_the_exposure(tmp_path):
+    """With 80 ms of camera latency on a 53 mm/s trajectory, a measurement set against the pose
+    desired now would show about 4 mm of error the platform does not have."""
+    status = StatusRecorder()
+    settings = ExperimentSettings(duration=8.0, preroll=0.5, plots=False)
+    truth = Truth(TRUE, CAMERAS, CameraBehaviour(latency=0.08))
+    result = run_experiment(NOMINAL, truth, CAMERAS, tmp_path, seed=3, settings=settings, status_line=status)
+    shown = np.array([e for e in status.errors if np.isfinite(e)])
+    true_3d = np.linalg.norm(result.true_errors["closed_loop"][:, :3], axis=1)
+    assert len(shown) > 500 and np.median(shown) < 0.5e-3, (np.median(shown), np.median(true_3d))
+    assert np.median(true_3d) < 0.2e-3

@@ -89,6 +89,7 @@ def handle(args) -> int:
         setting = (f"world {world.name}: cameras {behaviour.rate:g} Hz, latency {behaviour.latency * 1e3:g} ms; "
                    f"host cameras {cameras.source}; host geometry {nominal.source}; true cameras {truth.cameras.source}")
         print(format_table1(result.table, setting))
+        written = "telemetry and CAN log" if args.no_plots else "telemetry, CAN log and plots"
         print(f"\n{result.simulated_time:.0f} s simulated in {result.wall_time:.1f} s; "
-              f"vision measurements {result.measurements}; telemetry, CAN log and plots in {run_directory}")
+              f"vision measurements {result.measurements}; {written} in {run_directory}")
     return 0

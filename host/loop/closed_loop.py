@@ -190,7 +190,7 @@ class ClosedLoop:
         begin = clock.now()
         origin = self.origin = begin + manager.lead  # bus time of trajectory time 0
         last_valid = begin
-        last_seen = None  # (desired, measured) poses at the newest measurement
+        last_seen = None  # (desired at its exposure, measured) poses of the newest measurement
         nodes = manager.node_ids
         end_pose = trajectory.sample_many(np.array([trajectory.duration]))[0]
         next_point = origin
@@ -200,7 +200,8 @@ class ClosedLoop:
                 if stop_signals is not None and stop_signals.received:
                     raise StopRequested(f"{stop_signals.received} received: platform stopped")
                 now = clock.now()
-                measured = self._take_measurements(trajectory, origin, result)
+                seen = self._take_measurements(trajectory, origin, result)
+                measured = None if seen is None else seen[1]
                 if measured is not None:
                     last_valid = now
                 elif self.vision is not None and self.settings.closed_loop and now - last_valid > self.settings.vision_timeout:
@@ -212,8 +213,8 @@ class ClosedLoop:
                 tau = now - origin
                 if tau >= -1e-9:
                     self._record(trajectory, tau, measured, record_from, result)
-                    if measured is not None:
-                        last_seen = result.last_desired, measured
+                    if seen is not None:
+                        last_seen = seen
                 if self.status_line is not None and self.status_line.due():
                     last_error = np.full(6, np.nan) if last_seen is None else pose_error(*last_seen)
                     views = manager.nodes
@@ -276,7 +277,9 @@ class ClosedLoop:
 
     def _take_measurements(self, trajectory, origin: float, result: LoopResult):
         """Feed new vision measurements to the corrector, each against the command in effect
-        when its image was exposed; the newest pose, or None."""
+        when its image was exposed; (the desired pose at that exposure, the measured pose) of
+        the newest, or None. The status line's error compares those two: against the desired
+        pose of now it would count the camera latency times the speed as error."""
         if self.vision is None:
             return None
         newest = None
@@ -291,8 +294,11 @@ class ClosedLoop:
                              else apply_correction(effect[3], self.corrector.applied))
                 if not self.corrector.update(commanded, measurement.pose, effect[3]):
                     continue
-            newest = measurement.pose
-        return newest
+            newest = measurement
+        if newest is None:
+            return None
+        exposed = min(max(newest.timestamp - origin, 0.0), trajectory.duration)
+        return trajectory.sample_many(np.array([exposed]))[0], newest.pose
 
 
 def _next_due(due: float, period: float) -> float:
