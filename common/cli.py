@@ -30,6 +30,17 @@ def join_negative_values(argv: list[str]) -> list[str]:
     return joined
 
 
+def seed(text: str) -> int:
+    """argparse type of a --seed: a whole number >= 0 (what numpy's and Python's generators take)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}")
+    return value
+
+
 def build_parser(prog: str, description: str, commands) -> argparse.ArgumentParser:
     """A parser with one sub-command per module of `commands` (NAME, register(sub))."""
     parser = argparse.ArgumentParser(prog=prog, description=description)

@@ -18,6 +18,7 @@ import sys
 import threading
 
 from common.canbus import close_bus, open_bus, prepare_realtime
+from common.cli import seed
 from common.errors import InputError, JobError, StewartError
 from firmware_sim.config import default_config, load_firmware_config
 from firmware_sim.record import StepRecorder
@@ -56,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--lockstep", action="store_true",
                         help="advance simulated time only with the host's SYNC (default: wall clock, 1 kHz)")
     parser.add_argument("--config", metavar="FILE", help="YAML overriding firmware_sim/defaults.yaml")
-    parser.add_argument("--seed", type=int, default=0, help="seed of encoder noise and fault injection")
+    parser.add_argument("--seed", type=seed, default=0, help="seed of encoder noise and fault injection")
     parser.add_argument("--quiet", action="store_true", help="log faults only, not state changes")
     parser.add_argument("--record", metavar="FILE.npz", help="record every node's every control step (clock, bus "
                         "time, state, setpoint, true extension, buffer lead) and write it on exit")

@@ -56,3 +56,12 @@ def test_a_reader_that_went_away_gets_no_traceback():
     finally:
         os.close(write_end)
     assert result.returncode == 1 and result.stderr == ""
+
+
+@pytest.mark.parametrize("argv", [["sim", "--seed", "-1"], ["sim", "--seed=x"], ["sim", "--seed", "1.5"]])
+def test_a_bad_seed_is_a_usage_error_naming_the_option(argv, capsys):
+    from host.cli import main
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2
+    assert "argument --seed: expected a whole number >= 0" in capsys.readouterr().err

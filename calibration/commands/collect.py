@@ -13,7 +13,7 @@ from calibration.poses import (
     plan_calibration_poses,
 )
 from calibration.rig import add_rig_arguments, rig_session, visit_settings
-from common.cli import print_json
+from common.cli import print_json, seed
 
 NAME = "collect"
 DEFAULT_POSES = 40
@@ -37,7 +37,7 @@ def register(sub) -> None:
     parser.add_argument("--out", required=True, metavar="D.csv", help="calibration data file (resumed if it exists)")
     parser.add_argument("--poses", type=int, default=DEFAULT_POSES,
                         help=f"number of calibration poses, >= {MIN_PLANNED_POSES} (default {DEFAULT_POSES})")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the pose plan (default 0)")
+    parser.add_argument("--seed", type=seed, default=0, help="seed of the pose plan (default 0)")
     parser.add_argument("--translation", type=float, metavar="M", help="x, y range ± (m; default 0.35 x platform radius)")
     parser.add_argument("--lift", type=float, metavar="M", help="z range ± (m; default a quarter of the stroke)")
     parser.add_argument("--tilt", type=float, default=0.2, metavar="RAD", help="angle range ± (rad; default 0.2)")

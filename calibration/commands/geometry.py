@@ -12,7 +12,7 @@ from calibration.geometry_fit import (
     fit_geometry,
     parameter_names,
 )
-from common.cli import print_json
+from common.cli import print_json, seed
 from host.geometry import load_geometry, save_geometry
 
 NAME = "geometry"
@@ -47,7 +47,7 @@ def add_fit_arguments(parser, rows: str) -> None:
                         help="soft-L1 loss (scale from the residuals' median absolute deviation) against outliers")
     parser.add_argument("--holdout", type=float, default=DEFAULT_HOLDOUT, metavar="F",
                         help=f"fraction of {rows} held out for validation (default {DEFAULT_HOLDOUT}; 0: none)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the hold-out split (default 0)")
+    parser.add_argument("--seed", type=seed, default=0, help="seed of the hold-out split (default 0)")
 
 
 def handle(args) -> int:

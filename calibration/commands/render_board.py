@@ -6,7 +6,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from calibration.boards import parse_board
-from common.cli import print_json
+from common.cli import print_json, seed
 from common.errors import InputError, JobError
 
 NAME = "render-board"
@@ -31,7 +31,7 @@ def register(sub) -> None:
     parser.add_argument("--views", type=int, default=20, metavar="N", help="image pairs to render (default 20)")
     parser.add_argument("--blur", type=float, default=0.7, metavar="PX", help="optics' Gaussian sigma, px (default 0.7)")
     parser.add_argument("--noise", type=float, default=2.0, metavar="GREY", help="sensor noise sigma (default 2)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the board's places and the noise (default 0)")
+    parser.add_argument("--seed", type=seed, default=0, help="seed of the board's places and the noise (default 0)")
     parser.add_argument("--out", required=True, metavar="DIR", help="folder to write the pairs to (made if missing)")
     parser.add_argument("--json", action="store_true", help='print {"pairs": n, "left": GLOB, "right": GLOB}')
     parser.set_defaults(handler=handle)

@@ -9,6 +9,7 @@ import sys
 from dataclasses import dataclass
 from typing import Callable
 
+from common.cli import seed
 from common.errors import InputError, StewartError
 from host.cliutil import corrector_settings
 from host.commands.run import add_rig_options
@@ -37,7 +38,7 @@ def register(sub) -> None:
                         help="the whole rig simulated in this process (as `stewart-host sim`), in real time")
     parser.add_argument("--world", default=DEFAULT_WORLD, metavar="W",
                         help=f"with --sim: the simulated world, a preset or file (default {DEFAULT_WORLD}; docs/world.md)")
-    parser.add_argument("--seed", type=int, default=0, help="with --sim: seed of the rig's errors and the noise (default 0)")
+    parser.add_argument("--seed", type=seed, default=0, help="with --sim: seed of the rig's errors and the noise (default 0)")
     parser.add_argument("--frames", metavar="F",
                         help="frames file (pivot, work, tool; docs/serve.md): poses in frame 'work' are in these")
     parser.add_argument("--port", type=int, default=0, help="the port on 127.0.0.1 (default: any free one)")

@@ -8,7 +8,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from common.cli import print_json
+from common.cli import print_json, seed
 from common.errors import InputError
 from host.cliutil import corrector_settings
 from host.geometry import load_geometry
@@ -41,7 +41,7 @@ def register(sub) -> None:
     parser.add_argument("--true-cameras", metavar="TC", help="where the cameras really are, a cameras file (default: the world's)")
     parser.add_argument("--cameras", metavar="C",
                         help="the cameras file the host measures with (default: the world's board-calibrated one)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the manufacturing errors, encoder and image noise (default 0)")
+    parser.add_argument("--seed", type=seed, default=0, help="seed of the manufacturing errors, encoder and image noise (default 0)")
     parser.add_argument("--camera-rate", type=float, metavar="HZ", help="the cameras' frame rate (default: the world's)")
     parser.add_argument("--vision-latency", type=float, metavar="S",
                         help="from the middle of an exposure to the pair's delivery (s, default: the world's)")
