@@ -146,6 +146,7 @@ def collect(manager, geometry: Geometry, plan: np.ndarray, vision, out: str | Pa
     finally:
         writer.shutdown(wait=True)
         for write in writes:
-            if write.exception() is not None:
-                raise JobError(f"{out}: cannot write: {write.exception()}")
+            error = write.exception()
+            if error is not None:  # atomic_write_text's InputError names the file and the reason
+                raise JobError(str(error) if isinstance(error, InputError) else f"{out}: cannot write: {error}")
     return result

@@ -100,11 +100,14 @@ def _umask() -> int:
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write text to path so that readers see the old file or the whole new one, never half.
+    """Write text to path so that readers see the old file or the whole new one, never half;
+    InputError naming the path and the reason when it cannot be written.
     The file's mode follows the umask like any other new file (mkstemp's temporary is 0600)."""
     path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise _unwritable(path, exc) from None
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as handle:
             handle.write(text)
@@ -112,9 +115,33 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
             os.fchmod(handle.fileno(), 0o666 & ~_umask())
             os.fsync(handle.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise _unwritable(path, exc) from None
         raise
+
+
+def _unwritable(path: Path, exc: OSError) -> InputError:
+    return InputError(f"{path}: cannot write: {exc.strerror or exc}")
+
+
+def check_output_file(path: str | os.PathLike, option: str) -> None:
+    """InputError '<option>: <path>: ...' unless atomic_write_text can write `path`: called
+    before a long job, so that its result is not lost at the end. Tries a temporary file in
+    the folder (permissions alone do not tell: root, read-only or special file systems)."""
+    path = Path(path)
+    folder = path.parent
+    if path.is_dir():
+        raise InputError(f"{option}: {path}: is a directory, expected a file")
+    if not folder.is_dir():
+        raise InputError(f"{option}: {path}: folder {folder} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    except OSError as exc:
+        raise InputError(f"{option}: {path}: cannot write in folder {folder}: {exc.strerror or exc}") from None
+    os.close(fd)
+    os.unlink(tmp)
 
 
 def write_yaml(path: str | os.PathLike, data: dict, header: str = "") -> None:

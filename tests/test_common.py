@@ -65,3 +65,13 @@ def test_a_bad_seed_is_a_usage_error_naming_the_option(argv, capsys):
         main(argv)
     assert stop.value.code == 2
     assert "argument --seed: expected a whole number >= 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name, reason", [("missing/out.yaml", "No such file or directory"), (".", "Is a directory")])
+def test_an_atomic_write_that_cannot_be_done_is_an_input_error_naming_the_path(tmp_path, name, reason):
+    from common.errors import InputError
+
+    path = tmp_path / name
+    with pytest.raises(InputError, match=f"^{path}: cannot write: {reason}$"):
+        atomic_write_text(path, "x")
+    assert not [p for p in tmp_path.rglob("*.tmp")]

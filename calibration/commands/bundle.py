@@ -23,6 +23,7 @@ from calibration.commands.geometry import add_fit_arguments
 from calibration.dataset import read_bundle_dataset
 from common.cli import print_json
 from common.errors import InputError, JobError
+from common.files import check_output_file
 from host.geometry import load_geometry, save_geometry
 from host.kinematics import POSE_AXES
 from host.vision.cameras import load_cameras, save_cameras
@@ -83,12 +84,8 @@ def _check_outputs(args) -> None:
     """InputError before any work when the two result files cannot both be written."""
     if Path(args.out).resolve() == Path(args.out_cameras).resolve():
         raise InputError(f"--out-cameras: {args.out_cameras}: the same file as --out")
-    for option, path in (("--out", args.out), ("--out-cameras", args.out_cameras)):
-        folder = Path(path).parent
-        if not folder.is_dir():
-            raise InputError(f"{option}: {path}: folder {folder} does not exist")
-        if Path(path).is_dir():
-            raise InputError(f"{option}: {path}: is a directory, expected a file")
+    check_output_file(args.out, "--out")
+    check_output_file(args.out_cameras, "--out-cameras")
 
 
 def handle(args) -> int:
@@ -117,12 +114,12 @@ def _write(fit: BundleFit, args) -> None:
     save_geometry(fit.geometry, args.out, header=header)
     try:
         save_cameras(fit.cameras, args.out_cameras, header=header)
-    except OSError as exc:
+    except InputError as exc:  # atomic_write_text: the path and the reason
         if previous is None:
             geometry_path.unlink(missing_ok=True)
         else:
             geometry_path.write_bytes(previous)
-        raise JobError(f"{args.out_cameras}: cannot write: {exc}") from None
+        raise JobError(str(exc)) from None
 
 
 def summary(fit: BundleFit) -> dict:

@@ -14,6 +14,7 @@ from calibration.poses import (
 )
 from calibration.rig import add_rig_arguments, rig_session, visit_settings
 from common.cli import print_json, seed
+from common.files import check_output_file
 
 NAME = "collect"
 DEFAULT_POSES = 40
@@ -69,6 +70,7 @@ def handle(args) -> int:
 
         sys.stdout.write(format_table(POSE_AXES, plan))
         return 0
+    check_output_file(args.out, "--out")
     existing = read_collection(args.out, len(geometry.markers))
     done = completed_rows(plan, existing, args.out)
     if len(done):

@@ -13,6 +13,7 @@ from calibration.geometry_fit import (
     parameter_names,
 )
 from common.cli import print_json, seed
+from common.files import check_output_file
 from host.geometry import load_geometry, save_geometry
 
 NAME = "geometry"
@@ -51,6 +52,7 @@ def add_fit_arguments(parser, rows: str) -> None:
 
 
 def handle(args) -> int:
+    check_output_file(args.out, "--out")
     nominal = load_geometry(args.nominal)
     data = read_dataset(args.data)
     fit = fit_geometry(nominal, data, robust=args.robust, holdout=args.holdout, seed=args.seed)

@@ -26,7 +26,7 @@ from calibration.rig import (
 )
 from common.cli import print_json
 from common.errors import InputError, JobError
-from common.files import read_csv_table
+from common.files import check_output_file, read_csv_table
 from host.geometry import load_geometry
 from host.kinematics import POSE_AXES
 from host.sim.world import is_world
@@ -118,11 +118,12 @@ def drive(args, geometry, cameras, poses: np.ndarray) -> np.ndarray:
 
 
 def handle(args) -> int:
+    out = args.out or args.cameras
+    check_output_file(out, "--out" if args.out else "--cameras")
     cameras = load_cameras(args.cameras)
     base, measured = correspondences(args, cameras)
     registration = fit_registration(base, measured, source=args.points or args.poses or "register")
     placed = registered_cameras(cameras, registration.R, registration.t)
-    out = args.out or args.cameras
     save_cameras(placed, out, header=_header(registration, args))
     dropped = int(np.count_nonzero(~registration.kept & np.all(np.isfinite(measured), axis=1)))
     summary = {

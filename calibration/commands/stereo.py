@@ -8,6 +8,7 @@ from calibration.boards import Board, detect, parse_board
 from calibration.images import image_pairs, read_grey
 from calibration.stereo import StereoCalibration, calibrate_stereo
 from common.cli import print_json
+from common.files import check_output_file
 from host.vision.cameras import cameras_from_dict, save_cameras
 
 NAME = "stereo"
@@ -58,6 +59,7 @@ def detect_pairs(board: Board, pairs: list[tuple[str, str]]):
 
 def handle(args) -> int:
     board = parse_board(args.board, args.square, args.charuco, args.marker)
+    check_output_file(args.out, "--out")
     pairs = image_pairs(args.left, args.right)
     detections, size = detect_pairs(board, pairs)
     result = calibrate_stereo(board, detections, size, refine=args.refine, log=_log)
