@@ -34,6 +34,10 @@ OUTLIER_FLOOR = 0.002
 #: The points' second principal spread must exceed this (m), or the rotation is undefined.
 MIN_SPREAD = 0.02
 MIN_POINTS = 4
+#: The largest RMS residual (m) accepted: real registrations leave 0.03-0.9 mm (the rig's
+#: open-loop error, python -m benchmarks calibration); far above that the points are not one
+#: rigid motion (swapped points, millimetres for metres, another rig's cameras file).
+MAX_RESIDUAL = 0.01
 
 
 @dataclass(frozen=True)
@@ -48,7 +52,8 @@ class Registration:
 
 
 def fit_registration(base_points: np.ndarray, camera_points: np.ndarray, source: str = "points") -> Registration:
-    """Rigid fit of the cameras' points to the base-frame points, dropping outliers worst first."""
+    """Rigid fit of the cameras' points to the base-frame points, dropping outliers worst first;
+    JobError when the kept points' residual exceeds MAX_RESIDUAL."""
     base = np.asarray(base_points, dtype=float).reshape(-1, 3)
     measured = np.asarray(camera_points, dtype=float).reshape(-1, 3)
     kept = np.all(np.isfinite(base), axis=1) & np.all(np.isfinite(measured), axis=1)
@@ -63,9 +68,15 @@ def fit_registration(base_points: np.ndarray, camera_points: np.ndarray, source:
         candidates = np.where(kept, errors, -np.inf)
         worst = int(np.argmax(candidates))
         median = float(np.median(errors[kept]))
-        if errors[worst] <= max(OUTLIER_FACTOR * median, OUTLIER_FLOOR):
-            return Registration(R, t, float(np.sqrt(np.mean(errors[kept] ** 2))), errors, kept)
-        kept[worst] = False
+        if errors[worst] > max(OUTLIER_FACTOR * median, OUTLIER_FLOOR):
+            kept[worst] = False
+            continue
+        residual = float(np.sqrt(np.mean(errors[kept] ** 2)))
+        if residual > MAX_RESIDUAL:
+            raise JobError(f"{source}: residual {residual * 1e3:.1f} mm RMS over {np.count_nonzero(kept)} points, "
+                           f"more than {MAX_RESIDUAL * 1e3:g} mm: the points are not one rigid motion (wrong or "
+                           "swapped points, wrong units, another rig's cameras)")
+        return Registration(R, t, residual, errors, kept)
 
 
 def marker_correspondences(geometry: Geometry, poses: np.ndarray, measured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

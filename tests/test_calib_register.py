@@ -140,3 +140,15 @@ def test_register_across_processes_on_a_loopback_bus(remote_url, tmp_path):
     for camera, truth in zip(placed.views, TRUTH.views):
         assert np.linalg.norm(camera.centre - truth.centre) < 1e-3
     assert "DISABLED" in log  # the legs were disabled at the end
+
+
+def test_points_that_are_not_one_rigid_motion_are_refused_and_nothing_is_written(tmp_path):
+    """Four points scrambled between the frames: before, exit 0 with 'residual 3153.910 mm RMS'."""
+    table = [[0, 0, 0, 3, -2, 5], [1, 0, 0, -4, 1, 2], [0, 1, 0, 2, 6, -3], [0, 0, 1, -1, -5, 4]]
+    points = tmp_path / "points.csv"
+    points.write_text("x,y,z,cx,cy,cz\n" + "\n".join(",".join(map(str, row)) for row in table) + "\n")
+    result = run_module("calibration", "register", "--cameras", "examples/paper-cameras.yaml", "--points", str(points),
+                        "--out", str(tmp_path / "r.yaml"))
+    assert result.returncode == 1 and result.stderr.count("\n") == 1, result.stderr
+    assert f"{points}: residual" in result.stderr and "more than 10 mm" in result.stderr
+    assert not (tmp_path / "r.yaml").exists()

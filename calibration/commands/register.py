@@ -9,6 +9,7 @@ import numpy as np
 from calibration.images import image_pairs, read_grey
 from calibration.poses import registration_poses
 from calibration.register import (
+    MAX_RESIDUAL,
     Registration,
     fit_registration,
     marker_correspondences,
@@ -45,7 +46,7 @@ def register(sub) -> None:
         "poses, either driven there now (--can or --sim, as `collect`; poses from --poses or a default set) or "
         "recorded before (--poses with --left/--right image pairs, one pair per pose in sorted order), or points "
         "at known places (--points). The residual (RMS distance, m) includes how well the rig reached "
-        "the commanded poses.",
+        f"the commanded poses; above {MAX_RESIDUAL * 1e3:g} mm RMS it is refused and nothing is written.",
     )
     parser.add_argument("--cameras", required=True, metavar="C", help="cameras file from `stewart-calib stereo`")
     parser.add_argument("--geometry", metavar="G", help="geometry file (markers, home height); needed with --poses")
