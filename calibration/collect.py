@@ -80,7 +80,7 @@ def mean_image_points(measurements: list, markers: int) -> np.ndarray:
 
 def read_collection(path: str | Path, markers: int) -> np.ndarray | None:
     """The rows of an existing collection file of a rig with `markers` markers, or None when
-    there is none yet."""
+    there is none yet; InputError when the file is something else (collect would overwrite it)."""
     path = Path(path)
     if not path.exists():
         return None
@@ -92,6 +92,11 @@ def read_collection(path: str | Path, markers: int) -> np.ndarray | None:
         return None
     columns = collect_columns(markers)
     lines = text.splitlines()
+    header = {cell.strip() for cell in lines[0].split(",")}
+    missing = [name for name in columns if name not in header]
+    if missing:
+        raise InputError(f"{path}: exists and is not a collection file of this rig (no column {missing[0]}); "
+                         "give another --out or remove it")
     if len(lines) == 1:
         return np.zeros((0, len(columns)))
     return parse_csv_table(text, str(path), columns, nan_columns=frozenset(image_columns(markers)))

@@ -42,6 +42,9 @@ from host.workspace import WorkspaceLimits, check_pose
 
 #: The fewest poses a plan may have (the issue asks for at least 30; 42 parameters, 7 per leg).
 MIN_PLANNED_POSES = 30
+#: The most (5 times the default; planning 200 poses takes about 8 s, a minute with --design
+#: bundle, and the time grows as the square of the count).
+MAX_PLANNED_POSES = 200
 #: Candidates drawn per planned pose.
 CANDIDATES_PER_POSE = 40
 #: Leg-length margin kept from the end stops, as a fraction of the stroke.
@@ -172,8 +175,8 @@ def plan_calibration_poses(geometry: Geometry, count: int = 40, seed: int = 0, w
     """`count` (>= 30) well-conditioned calibration poses (count, 6), m and rad, relative to home,
     each inside the workspace and in `where` (see the module docstring for the choice);
     design "bundle" needs the cameras (host.vision.cameras.StereoCameras, base frame)."""
-    if count < MIN_PLANNED_POSES:
-        raise InputError(f"--poses: need at least {MIN_PLANNED_POSES} calibration poses, got {count}")
+    if not MIN_PLANNED_POSES <= count <= MAX_PLANNED_POSES:
+        raise InputError(f"--poses: must be {MIN_PLANNED_POSES} to {MAX_PLANNED_POSES}, got {count}")
     if design not in DESIGNS or (design == "bundle" and cameras is None):
         raise ValueError(f"design must be one of {DESIGNS} (bundle with cameras), got {design!r}")
     rng = np.random.default_rng(seed)

@@ -18,6 +18,7 @@ from calibration.collect import (
     row,
     write_collection,
 )
+from calibration.cli import main
 from calibration.dataset import image_columns, read_bundle_dataset
 from calibration.evaluate import open_loop_error
 from common.errors import InputError
@@ -120,3 +121,27 @@ def test_collect_refuses_to_mix_two_plans(collected, tmp_path):
                        "--seed", "1")
     assert result.returncode == 2 and "collected with another plan" in result.stderr
     assert result.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize("text", ["garbage,stuff\n", "garbage,stuff\n1,2\n", "s1,s2,s3,s4,s5,s6,x,y,z,alpha,beta,theta\n"])
+def test_an_existing_file_that_is_not_a_collection_is_refused_and_left_alone(tmp_path, text, capsys):
+    """Before, a one-line file of any header counted as an empty collection and was overwritten."""
+    out = tmp_path / "D.csv"
+    out.write_text(text)
+    with pytest.raises(InputError, match="exists and is not a collection file of this rig"):
+        read_collection(out, 3)
+    assert main(["collect", "--sim", "examples/paper-rig.yaml", "--geometry", "examples/paper-rig.yaml",
+                 "--cameras", "examples/paper-cameras.yaml", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{out}: exists and is not a collection file" in err, err
+    assert out.read_text() == text
+
+
+@pytest.mark.parametrize("option, value", [("--tilt", "nan"), ("--tilt", "0"), ("--tilt", "2"), ("--translation", "-1"),
+                                           ("--translation", "inf"), ("--lift", "-0.1"), ("--lift", "nan"),
+                                           ("--poses", "100000"), ("--poses", "29")])
+def test_plan_options_out_of_range_are_one_line_naming_the_option(option, value, capsys):
+    assert main(["collect", "--sim", "examples/paper-rig.yaml", "--geometry", "examples/paper-rig.yaml",
+                 "--cameras", "examples/paper-cameras.yaml", "--out", "D.csv", "--plan-only", option, value]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"error: {option}: must be" in err, err

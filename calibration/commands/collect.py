@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
 import sys
 
 from calibration.collect import collect, completed_rows, read_collection
 from calibration.poses import (
     DESIGNS,
+    MAX_PLANNED_POSES,
     MIN_PLANNED_POSES,
     PoseRange,
     markers_visible,
@@ -14,6 +16,7 @@ from calibration.poses import (
 )
 from calibration.rig import add_rig_arguments, rig_session, visit_settings
 from common.cli import print_json, seed
+from common.errors import InputError
 from common.files import check_output_file
 
 NAME = "collect"
@@ -37,11 +40,11 @@ def register(sub) -> None:
     parser.add_argument("--cameras", required=True, metavar="C", help="cameras file in the base frame (after register)")
     parser.add_argument("--out", required=True, metavar="D.csv", help="calibration data file (resumed if it exists)")
     parser.add_argument("--poses", type=int, default=DEFAULT_POSES,
-                        help=f"number of calibration poses, >= {MIN_PLANNED_POSES} (default {DEFAULT_POSES})")
+                        help=f"number of calibration poses, {MIN_PLANNED_POSES} to {MAX_PLANNED_POSES} (default {DEFAULT_POSES})")
     parser.add_argument("--seed", type=seed, default=0, help="seed of the pose plan (default 0)")
     parser.add_argument("--translation", type=float, metavar="M", help="x, y range ± (m; default 0.35 x platform radius)")
     parser.add_argument("--lift", type=float, metavar="M", help="z range ± (m; default a quarter of the stroke)")
-    parser.add_argument("--tilt", type=float, default=0.2, metavar="RAD", help="angle range ± (rad; default 0.2)")
+    parser.add_argument("--tilt", type=float, default=0.2, metavar="RAD", help="angle range ± (rad, below pi/2; default 0.2)")
     parser.add_argument("--design", choices=DESIGNS, default="geometry",
                         help="what the poses are chosen to determine: the 42 geometry parameters (default, for "
                         "`geometry`) or cameras and geometry together (for `bundle`; spreads the markers over the images)")
@@ -54,14 +57,28 @@ def _log(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
+def check_ranges(args) -> None:
+    """InputError naming the option when --translation, --lift or --tilt is out of range
+    (--poses: plan_calibration_poses)."""
+    for option, value in (("--translation", args.translation), ("--lift", args.lift)):
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            raise InputError(f"{option}: must be a finite range >= 0 m, got {value}")
+    if not 0 < args.tilt < math.pi / 2:
+        raise InputError(f"--tilt: must be > 0 and < pi/2 rad, got {args.tilt}")
+
+
 def handle(args) -> int:
     from host.geometry import load_geometry
     from host.vision.cameras import load_cameras
     from host.vision.meter import PoseMeter
 
+    check_ranges(args)
     geometry = load_geometry(args.geometry)
     cameras = load_cameras(args.cameras)
     settings = visit_settings(args)
+    if not args.plan_only:
+        check_output_file(args.out, "--out")
+        existing = read_collection(args.out, len(geometry.markers))
     where = PoseRange(args.translation, args.lift, args.tilt, accept=markers_visible(geometry, cameras))
     plan = plan_calibration_poses(geometry, args.poses, args.seed, where, args.design, cameras)
     if args.plan_only:
@@ -70,8 +87,6 @@ def handle(args) -> int:
 
         sys.stdout.write(format_table(POSE_AXES, plan))
         return 0
-    check_output_file(args.out, "--out")
-    existing = read_collection(args.out, len(geometry.markers))
     done = completed_rows(plan, existing, args.out)
     if len(done):
         _log(f"resuming {args.out}: {len(done)} of {len(plan)} poses already recorded")
