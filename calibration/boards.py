@@ -62,11 +62,16 @@ class Board:
         dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
         return cv2.aruco.CharucoBoard(self.squares, self.square, self.marker, dictionary)
 
-    def image(self, pixels_per_square: int, margin_squares: float = 1.0) -> tuple[np.ndarray, int]:
-        """A printable grey image of the board with a white margin, and the margin in pixels."""
+    def page(self, pixels_per_square: int, margin_squares: float = 1.0) -> tuple[int, int, int]:
+        """(width, height, margin) in pixels of the printable image (the squares and a white margin)."""
         margin = int(round(margin_squares * pixels_per_square))
         across, down = self.squares
-        width, height = across * pixels_per_square + 2 * margin, down * pixels_per_square + 2 * margin
+        return across * pixels_per_square + 2 * margin, down * pixels_per_square + 2 * margin, margin
+
+    def image(self, pixels_per_square: int, margin_squares: float = 1.0) -> tuple[np.ndarray, int]:
+        """A printable grey image of the board with a white margin, and the margin in pixels."""
+        width, height, margin = self.page(pixels_per_square, margin_squares)
+        across, down = self.squares
         if self.charuco:
             return self.charuco_board().generateImage((width, height), marginSize=margin), margin
         image = np.full((height, width), 255, np.uint8)

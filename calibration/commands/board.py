@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import math
+
 import cv2
 
 from calibration.boards import parse_board
-from common.errors import InputError, JobError
+from common.errors import InputError
+from common.files import check_output_file
 
 NAME = "board"
 INCH = 0.0254
+#: The largest image side (px): 1.39 m at 300 dpi (the image of a 9x6 board of 0.1 m squares is 1.2 m wide).
+MAX_SIDE = 16384
 
 
 def register(sub) -> None:
@@ -24,18 +29,26 @@ def register(sub) -> None:
     parser.add_argument("--charuco", metavar="DICT", help="ChArUco dictionary, e.g. DICT_5X5_100")
     parser.add_argument("--marker", type=float, metavar="M", help="ChArUco marker side, metres")
     parser.add_argument("--dpi", type=float, default=300.0, help="printer resolution (default 300)")
-    parser.add_argument("--out", required=True, metavar="PNG", help="image file to write")
+    parser.add_argument("--out", required=True, metavar="PNG", help=f"image file to write (at most {MAX_SIDE} px a side)")
     parser.set_defaults(handler=handle)
 
 
 def handle(args) -> int:
+    from host.vision.sources import write_image
+
     board = parse_board(args.board, args.square, args.charuco, args.marker)
-    if not args.dpi > 0:
-        raise InputError(f"--dpi: must be > 0, got {args.dpi}")
+    if not 0 < args.dpi < math.inf:
+        raise InputError(f"--dpi: must be > 0 and finite, got {args.dpi}")
+    check_output_file(args.out, "--out")
+    if not cv2.haveImageWriter(args.out):
+        raise InputError(f"--out: {args.out}: not an image file name OpenCV can write (use .png)")
     pixels = max(int(round(board.square / INCH * args.dpi)), 8)
+    pixels_across, pixels_down, _ = board.page(pixels)
+    if max(pixels_across, pixels_down) > MAX_SIDE:
+        raise InputError(f"--square {args.square:g} m at --dpi {args.dpi:g}: the image would be "
+                         f"{pixels_across}x{pixels_down} px, more than {MAX_SIDE} px a side")
     image, _ = board.image(pixels)
-    if not cv2.imwrite(args.out, image):
-        raise JobError(f"{args.out}: cannot write the image")
+    write_image(args.out, image)
     width, height = board.size
     print(f"wrote {args.out}: {image.shape[1]}x{image.shape[0]} px; print at {args.dpi:g} dpi, no scaling: "
           f"squares {board.square * 1e3:g} mm, pattern {width * 1e3:g} x {height * 1e3:g} mm")
