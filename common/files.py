@@ -136,10 +136,29 @@ def check_output_file(path: str | os.PathLike, option: str) -> None:
         raise InputError(f"{option}: {path}: is a directory, expected a file")
     if not folder.is_dir():
         raise InputError(f"{option}: {path}: folder {folder} does not exist")
+    _try_writing_in(folder, f"{option}: {path}")
+
+
+def check_output_folder(path: str | os.PathLike, option: str) -> Path:
+    """The folder `path`, made if missing, or InputError '<option>: <path>: ...' when it cannot
+    be made or written in (as check_output_file, for a command that writes several files)."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"{option}: {path}: exists and is not a folder")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+        path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise InputError(f"{option}: {path}: cannot write in folder {folder}: {exc.strerror or exc}") from None
+        raise InputError(f"{option}: {path}: cannot make the folder: {exc.strerror or exc}") from None
+    _try_writing_in(path, f"{option}: {path}")
+    return path
+
+
+def _try_writing_in(folder: Path, what: str) -> None:
+    """Make and remove a temporary file in `folder`, or InputError '<what>: cannot write in ...'."""
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".check.", suffix=".tmp", dir=folder)
+    except OSError as exc:
+        raise InputError(f"{what}: cannot write in folder {folder}: {exc.strerror or exc}") from None
     os.close(fd)
     os.unlink(tmp)
 

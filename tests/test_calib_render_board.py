@@ -40,3 +40,16 @@ def test_bad_options_are_one_line(tmp_path, args, message):
     result = run_module("calibration", "render-board", *[x for pair in base.items() for x in pair])
     assert result.returncode == 2 and result.stderr.count("\n") == 1 and message in result.stderr, result.stderr
     assert not (tmp_path / "v").exists()
+
+
+@pytest.mark.parametrize("out, message", [
+    ("t.sh", "--out: {tmp}/t.sh: exists and is not a folder"),
+    ("/proc/x", "--out: /proc/x: cannot make the folder"),
+])
+def test_an_output_folder_that_cannot_be_made_is_one_line(tmp_path, out, message):
+    (tmp_path / "t.sh").write_text("echo\n")
+    out = out if out.startswith("/") else str(tmp_path / out)
+    result = run_module("calibration", "render-board", "--cameras", str(paper_cameras()), "--board", "9x6",
+                        "--square", "0.1", "--views", "1", "--out", out)
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert message.format(tmp=tmp_path) in result.stderr and (tmp_path / "t.sh").read_text() == "echo\n"

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import replace
-from pathlib import Path
-
 from calibration.boards import parse_board
 from common.cli import print_json, seed
 from common.errors import InputError, JobError
+from common.files import check_output_folder
 
 NAME = "render-board"
 
@@ -52,6 +51,7 @@ def handle(args) -> int:
         if not value >= 0:
             raise InputError(f"{option}: must be >= 0, got {value}")
     cameras = load_cameras(args.cameras)
+    out = check_output_folder(args.out, "--out")
     scale = printed / args.square
     drawn = replace(board, square=printed, marker=None if board.marker is None else board.marker * scale)
     try:
@@ -59,8 +59,6 @@ def handle(args) -> int:
                                        RenderNoise(blur=args.blur, noise=args.noise), place=facing_board_poses)
     except ValueError as exc:
         raise JobError(f"{args.cameras}: {exc}") from None
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     width = len(str(len(pairs)))
     for index, (left, right) in enumerate(pairs, start=1):
         write_image(out / f"left_{index:0{width}d}.png", left)
