@@ -176,7 +176,7 @@ def plan_calibration_poses(geometry: Geometry, count: int = 40, seed: int = 0, w
     each inside the workspace and in `where` (see the module docstring for the choice);
     design "bundle" needs the cameras (host.vision.cameras.StereoCameras, base frame)."""
     if not MIN_PLANNED_POSES <= count <= MAX_PLANNED_POSES:
-        raise InputError(f"--poses: must be {MIN_PLANNED_POSES} to {MAX_PLANNED_POSES}, got {count}")
+        raise InputError(f"--poses: need at least {MIN_PLANNED_POSES} and at most {MAX_PLANNED_POSES} calibration poses, got {count}")
     if design not in DESIGNS or (design == "bundle" and cameras is None):
         raise ValueError(f"design must be one of {DESIGNS} (bundle with cameras), got {design!r}")
     rng = np.random.default_rng(seed)

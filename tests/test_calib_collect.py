@@ -144,4 +144,4 @@ def test_plan_options_out_of_range_are_one_line_naming_the_option(option, value,
     assert main(["collect", "--sim", "examples/paper-rig.yaml", "--geometry", "examples/paper-rig.yaml",
                  "--cameras", "examples/paper-cameras.yaml", "--out", "D.csv", "--plan-only", option, value]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and f"error: {option}: must be" in err, err
+    assert err.count("\n") == 1 and f"error: {option}: " in err, err
