@@ -197,6 +197,10 @@ def test_a_second_server_is_refused(server):
     ((), "--geometry: required (or --sim"),
     (("--sim", "--camera", "opencv:0,1"), "--sim: the simulated rig has its own bus and cameras"),
     (("--sim", "--port", "70000"), "--port: expected 0..65535"),
+    (("--sim", "--lead", "-1"), "--lead: must be in [0.02, 0.25] s"),
+    (("--sim", "--lead", "0"), "--lead: must be in [0.02, 0.25] s"),
+    (("--sim", "--lead", "100"), "--lead: must be in [0.02, 0.25] s"),
+    (("--sim", "--lead", "nan"), "--lead: must be in [0.02, 0.25] s"),
 ])
 def test_bad_usage_is_one_line_and_exit_2(tmp_path, args, message):
     from harness.processes import run_module

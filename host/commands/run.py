@@ -72,6 +72,14 @@ def add_rig_options(parser, required: bool = True) -> None:
     parser.add_argument("--log", metavar="DIR", help="write telemetry CSV, CAN log (candump .log), summary and plots in a run directory under DIR")
 
 
+def check_lead(lead: float) -> None:
+    """--lead of every command that drives the rig (run, serve): InputError outside its range."""
+    from common.errors import InputError
+
+    if not MIN_LEAD <= lead <= MAX_LEAD:
+        raise InputError(f"--lead: must be in [{MIN_LEAD:g}, {MAX_LEAD:g}] s, got {lead}")
+
+
 @dataclass(frozen=True)
 class RigOptions:
     """What add_rig_options' options say, checked: the geometry and cameras the host uses (and
@@ -106,8 +114,7 @@ def rig_options(args) -> RigOptions:
     cameras = load_cameras(cameras_path)
     rate = args.camera_rate if args.camera_rate is not None else (world.cameras.rate if world else DEFAULT_CAMERA_RATE)
     latency = world.cameras.latency if world is not None else 0.0
-    if not MIN_LEAD <= args.lead <= MAX_LEAD:
-        raise InputError(f"--lead: must be in [{MIN_LEAD:g}, {MAX_LEAD:g}] s, got {args.lead}")
+    check_lead(args.lead)
     if not 0 < rate <= SYNC_RATE:
         raise InputError(f"--camera-rate: must be in (0, {SYNC_RATE:g}] Hz, got {rate}")
     if args.true_cameras and not camera.simulated:

@@ -12,7 +12,7 @@ from typing import Callable
 from common.cli import seed
 from common.errors import InputError, StewartError
 from host.cliutil import corrector_settings
-from host.commands.run import add_rig_options
+from host.commands.run import add_rig_options, check_lead
 
 NAME = "serve"
 DEFAULT_WORLD = "lab"
@@ -70,6 +70,7 @@ def handle(args) -> int:
 
     if not 0 <= args.port <= 65535:
         raise InputError(f"--port: expected 0..65535, got {args.port}")
+    check_lead(args.lead)  # before the nodes are brought up: a lead out of range trips them all
     if args.frames:
         load_frames(args.frames)  # a bad file is found before anything starts
     rig = _simulated_rig(args) if args.sim else _real_rig(args)
