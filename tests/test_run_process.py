@@ -79,11 +79,14 @@ def test_sigint_stops_the_platform_and_keeps_the_logs(remote_url, tmp_path):
     assert "SIGINT received: platform stopped" in err and "Traceback" not in err
     report = json.loads(out)
     assert any("SIGINT" in fault for fault in report["faults"])
+    # the last desired and measured poses are reported however the run ended
+    assert report["pose_desired"] is not None and report["pose_measured"] is not None
+    assert abs(report["pose_measured"]["x"] - report["pose_desired"]["x"]) < 0.01
     run_directory = next(log_dir.iterdir())
     data = read_telemetry(run_directory / "telemetry.csv")
     assert len(data["t_s"]) > 100 and np.all(np.diff(data["t_s"]) > 0)
     summary = json.loads((run_directory / "summary.json").read_text())
-    assert summary["faults"] == report["faults"]
+    assert summary["faults"] == report["faults"] and summary["pose_desired"] == report["pose_desired"]
     assert "STOPPING" in log or "DISABLED" in log
     # seconds of plotting are left out when the user asked to stop, and can be had afterwards
     assert not (run_directory / "tracking.png").exists() and f"stewart-host plot {run_directory}" in err

@@ -161,6 +161,7 @@ def handle(args) -> int:
     outcome: dict = {"pose_desired": None, "pose_measured": None, "extensions": [], "faults": []}
     status = StatusLine(sys.stderr)
     failure: StewartError | None = None
+    loop = None
     try:
         with session:
             manager = session.manager
@@ -177,11 +178,8 @@ def handle(args) -> int:
             if session.stop.received:
                 raise StopRequested(f"{session.stop.received} received before the legs were enabled: nothing was moved")
             manager.enable()
-            result = loop.run(trajectory, stop_signals=session.stop)
+            loop.run(trajectory, stop_signals=session.stop)
             manager.disable()
-            outcome["pose_desired"] = pose_to_dict(result.last_desired)
-            if result.last_measured is not None:
-                outcome["pose_measured"] = pose_to_dict(result.last_measured)
     except StewartError as exc:
         failure = exc
     finally:
@@ -190,6 +188,11 @@ def handle(args) -> int:
             telemetry.close()
         if can_log is not None:
             can_log.stop()
+        last = loop.result if loop is not None else None  # kept however the run ended: a stop, a fault
+        if last is not None and last.last_desired is not None:
+            outcome["pose_desired"] = pose_to_dict(last.last_desired)
+        if last is not None and last.last_measured is not None:
+            outcome["pose_measured"] = pose_to_dict(last.last_measured)
         manager = session.manager
         if manager is not None:
             outcome["extensions"] = [e if np.isfinite(e) else None for e in manager.extensions()]

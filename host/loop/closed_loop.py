@@ -69,7 +69,7 @@ class LoopResult:
     measurements: int = 0
     rejected: int = 0
     vision_failures: int = 0
-    last_desired: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    last_desired: np.ndarray | None = None  # None until the first observation is recorded
     last_measured: np.ndarray | None = None
     last_extensions: list = field(default_factory=list)
     true_errors: list = field(default_factory=list)  # desired - true pose per step, simulation only
@@ -141,6 +141,7 @@ class ClosedLoop:
         self.corrector = PoseCorrector(settings.corrector)
         self.history = CommandHistory()
         self.recorded = 0  # observations recorded (telemetry rows written), over every run
+        self.result: LoopResult | None = None  # of the latest run, also when it raised
         self.min_extension = geometry.leg_length_min - geometry.leg_length_at_zero
         self.max_extension = geometry.leg_length_max - geometry.leg_length_at_zero
         self._previous_setpoint: np.ndarray | None = None
@@ -183,7 +184,7 @@ class ClosedLoop:
         streamed for a whole lead, so the caller can stop or disable the legs at rest. On any
         failure: controlled stop of all legs, then the error is raised. `on_cycle(result)`, when
         given, is called once a cycle before its SYNC (what it raises stops the legs too)."""
-        result = LoopResult()
+        result = self.result = LoopResult()
         manager, clock = self.manager, self.manager.clock
         period = CONTROL_PERIOD
         start_wall = time.perf_counter()

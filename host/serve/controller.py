@@ -240,7 +240,7 @@ class Controller:
         self._update_rates()
         return {
             "t": manager.clock.now(), "state": self.state, "reason": self.reason,
-            "desired": result.last_desired.tolist() if armed else None,
+            "desired": result.last_desired.tolist() if armed and result.last_desired is not None else None,
             "measured": result.last_measured.tolist() if armed and result.last_measured is not None else None,
             "commanded": commanded, "legs": legs, "rates": dict(self.rates),
             "timing": {"period_ms_p50": float(np.percentile(periods, 50)), "period_ms_p99": float(np.percentile(periods, 99)),
