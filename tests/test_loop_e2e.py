@@ -10,6 +10,7 @@ import pytest
 
 from harness.processes import REPO
 from host.geometry import load_geometry
+from common.errors import JobError
 from host.loop.closed_loop import ClosedLoop, LoopSettings, VisionLost
 from host.loop.link import BusFault
 from host.packaged import paper_cameras, paper_rig
@@ -166,3 +167,28 @@ def test_the_status_line_error_is_against_the_pose_desired_at_the_exposure(tmp_p
     true_3d = np.linalg.norm(result.true_errors["closed_loop"][:, :3], axis=1)
     assert len(shown) > 500 and np.median(shown) < 0.5e-3, (np.median(shown), np.median(true_3d))
     assert np.median(true_3d) < 0.2e-3
+
+
+class FaultingStatus(StatusRecorder):
+    """A status line that raises a fault after `after` closed-loop updates."""
+
+    def __init__(self, after: int):
+        super().__init__()
+        self.after = after
+
+    def update(self, *args, **kwargs) -> None:
+        super().update(*args, **kwargs)
+        if len(self.errors) > self.after:
+            raise JobError("node 3: OVERCURRENT")
+
+
+def test_a_fault_still_writes_the_summary_with_what_was_measured(tmp_path):
+    settings = ExperimentSettings(duration=8.0, preroll=0.5, plots=False)
+    with pytest.raises(JobError, match="OVERCURRENT"):
+        run_experiment(NOMINAL, Truth(TRUE, CAMERAS), CAMERAS, tmp_path, seed=3, settings=settings,
+                       status_line=FaultingStatus(after=200))
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["ended"] == "node 3: OVERCURRENT"
+    assert summary["samples"]["open_loop"] > 1000 and 0 < summary["samples"]["closed_loop"] < 1000
+    assert summary["open_loop"]["x"] > 0 and summary["closed_loop"]["x"] > 0
+    assert summary["vision_measurements"]["closed_loop"] > 0

@@ -107,3 +107,22 @@ def test_a_lead_outside_its_range_is_refused_before_the_bus_opens():
                         str(paper_rig()), "--cameras", str(paper_cameras()), "--camera", "files:.", "--pose",
                         "0,0,0,0,0,0", "--lead", "0.5")
     assert result.returncode == 2 and "--lead: must be in [0.02, 0.25] s" in result.stderr
+
+
+def test_sim_stopped_by_a_signal_writes_its_summary(tmp_path):
+    for stop_signal in (signal.SIGINT, signal.SIGTERM):
+        out = tmp_path / stop_signal.name
+        sim = start_module("host", "sim", "--duration", "20", "--no-plots", "--out", str(out))
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:  # wait until the open loop is under way
+            rows = list(out.glob("*/open_loop.csv"))
+            if rows and rows[0].stat().st_size > 100_000:
+                break
+            time.sleep(0.2)
+        sim.send_signal(stop_signal)
+        _, err = sim.communicate(timeout=30)
+        assert sim.returncode == 1 and "Traceback" not in err, err
+        [run_directory] = out.iterdir()
+        summary = json.loads((run_directory / "summary.json").read_text())
+        assert summary["ended"] == f"{stop_signal.name} received: platform stopped"
+        assert summary["samples"]["open_loop"] > 0 and summary["open_loop"]["x"] > 0

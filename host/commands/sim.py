@@ -79,8 +79,10 @@ def handle(args) -> int:
     run_directory = make_run_directory(Path(args.out), "sim")
     print(f"stewart-host sim: world {world.name}, run directory {run_directory}", file=sys.stderr)
     status = StatusLine(sys.stderr)
-    result = run_experiment(nominal, truth, cameras, run_directory, args.seed, settings, status)
-    status.finish()
+    try:
+        result = run_experiment(nominal, truth, cameras, run_directory, args.seed, settings, status)
+    finally:
+        status.finish()
     if args.json:
         print_json({**result.table.to_json(), "run_directory": str(run_directory), **labels,
                     "host_cameras": cameras.source, "host_geometry": nominal.source, "wall_time_s": result.wall_time})
