@@ -5,6 +5,7 @@ closed-loop and printing the paper's Table 1."""
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -15,6 +16,8 @@ from host.geometry import load_geometry
 from host.packaged import paper_rig
 
 NAME = "sim"
+MAX_DURATION = 3600.0  # s of the paper's trajectory
+MAX_LATENCY = 1.0  # s of simulated camera latency (the loop matches a measurement to the last 2 s of commands)
 DEFAULT_WORLD = "lab"
 WORLD_PRESETS = ("ideal", "lab", "paper")  # host.sim.world.PRESETS, without importing the simulator for --help
 
@@ -44,10 +47,10 @@ def register(sub) -> None:
     parser.add_argument("--seed", type=seed, default=0, help="seed of the manufacturing errors, encoder and image noise (default 0)")
     parser.add_argument("--camera-rate", type=float, metavar="HZ", help="the cameras' frame rate (default: the world's)")
     parser.add_argument("--vision-latency", type=float, metavar="S",
-                        help="from the middle of an exposure to the pair's delivery (s, default: the world's)")
+                        help=f"from the middle of an exposure to the pair's delivery, 0..{MAX_LATENCY:g} s (default: the world's)")
     parser.add_argument("--gain", type=float, metavar="G", help="the weight of each vision measurement in the online correction model, (0, 1] (default 0.02: it remembers about the last 50 measurements)")
     parser.add_argument("--duration", type=float, default=20.0, metavar="S",
-                        help="the paper's trajectory done in S seconds (default 20, the paper's)")
+                        help=f"the paper's trajectory done in S seconds, at most {MAX_DURATION:g} (default 20, the paper's)")
     parser.add_argument("--out", default="runs", metavar="DIR", help="where the run directory is made (default ./runs)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--json", action="store_true",
@@ -55,18 +58,30 @@ def register(sub) -> None:
     parser.set_defaults(handler=handle)
 
 
+def _check_numbers(args) -> None:
+    """The numeric options, finite and in range, before anything is made; InputError naming
+    the option. The world checks --camera-rate's range, corrector_settings --gain's."""
+    for option in ("--duration", "--camera-rate", "--vision-latency", "--gain"):
+        value = getattr(args, option[2:].replace("-", "_"))
+        if value is not None and not math.isfinite(value):
+            raise InputError(f"{option}: must be a finite number, got {value}")
+    if not 0 < args.duration <= MAX_DURATION:
+        raise InputError(f"--duration: must be in (0, {MAX_DURATION:g}] s, got {args.duration:g}")
+    if args.vision_latency is not None and not 0 <= args.vision_latency <= MAX_LATENCY:
+        raise InputError(f"--vision-latency: must be in [0, {MAX_LATENCY:g}] s, got {args.vision_latency:g}")
+
+
 def handle(args) -> int:
     # Imported here: the simulator pulls in OpenCV, firmware_sim and matplotlib, which the
     # other sub-commands do not need.
-    from host.sim.experiment import ExperimentSettings, run_experiment
+    from host.sim.experiment import ExperimentSettings, experiment_trajectory, run_experiment
     from host.sim.table1 import format_table1
     from host.sim.world import load_world, truth_of, with_camera_overrides
     from host.telemetry.rundir import make_run_directory
     from host.telemetry.status import StatusLine
     from host.vision.cameras import load_cameras
 
-    if not args.duration > 0:
-        raise InputError(f"--duration: must be > 0 s, got {args.duration}")
+    _check_numbers(args)
     world = with_camera_overrides(load_world(args.world), args.camera_rate, args.vision_latency)
     nominal = load_geometry(args.geometry or paper_rig())
     true_geometry = load_geometry(args.true_geometry) if args.true_geometry else None
@@ -76,6 +91,10 @@ def handle(args) -> int:
     labels = {"world": world.name, "world_description": world.description}
     settings = ExperimentSettings(duration=args.duration, corrector=corrector_settings(args.gain), plots=not args.no_plots,
                                   labels=labels)
+    try:
+        experiment_trajectory(nominal, settings)  # too short a duration is found before the run directory is made
+    except InputError as exc:
+        raise InputError(f"--duration {args.duration:g}: {exc}") from None
     run_directory = make_run_directory(Path(args.out), "sim")
     print(f"stewart-host sim: world {world.name}, run directory {run_directory}", file=sys.stderr)
     status = StatusLine(sys.stderr)

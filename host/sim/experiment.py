@@ -62,6 +62,14 @@ class ExperimentResult:
     true_errors: dict  # run label -> (samples, 6) desired - true pose every control period (m, rad)
 
 
+def experiment_trajectory(nominal: Geometry, settings: ExperimentSettings):
+    """The settling hold and the paper's trajectory, checked against `nominal`'s limits
+    (InputError: too short a duration breaks the legs' speed limits)."""
+    trajectory = concatenate(hold(np.zeros(6), settings.preroll), paper_trajectory(settings.duration))
+    check_motion(nominal, trajectory)
+    return trajectory
+
+
 def run_experiment(nominal: Geometry, truth: Truth, cameras: StereoCameras, run_directory: Path,
                    seed: int = 0, settings: ExperimentSettings = ExperimentSettings(), status_line=None) -> ExperimentResult:
     """Both runs on one simulated rig of `truth`, planned with `nominal` and measured with
@@ -73,8 +81,7 @@ def run_experiment(nominal: Geometry, truth: Truth, cameras: StereoCameras, run_
                                 truth.since_calibration)
 
     started = time.perf_counter()
-    trajectory = concatenate(hold(np.zeros(6), settings.preroll), paper_trajectory(settings.duration))
-    check_motion(nominal, trajectory)
+    trajectory = experiment_trajectory(nominal, settings)
     errors, measurements, failures, simulated = {}, {}, {}, 0.0
     table, ended = None, "completed"
     can_log = open_can_log(run_directory / "can.log", channel="vcan0")
