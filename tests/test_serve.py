@@ -92,6 +92,21 @@ def test_refused_before_anything_moves(server):
     assert server.client.status()["sequence"] == before
 
 
+@pytest.mark.parametrize("args, message", [
+    (("move", "--pose", "0.01,0,0,0,0,0", "--velocity", "nan"), "--velocity: must be a finite speed > 0 m/s, got nan"),
+    (("move", "--pose", "0.01,0,0,0,0,0", "--velocity", "inf"), "--velocity: must be a finite speed > 0 m/s, got inf"),
+    (("move", "--pose", "0.01,0,0,0,0,0", "--velocity", "-1"), "--velocity: must be a finite speed > 0 m/s, got -1"),
+    (("where", "--wait-for-server", "-1"), "--wait-for-server: must be a finite number of seconds >= 0, got -1"),
+    (("where", "--wait-for-server", "nan"), "--wait-for-server: must be a finite number of seconds >= 0, got nan"),
+])
+def test_client_numbers_are_checked_before_sending(server, args, message):
+    before = server.client.status()["sequence"]
+    result = server.command(*args)
+    assert result.returncode == 2 and message in result.stderr, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert server.client.status()["sequence"] == before
+
+
 def post(server, route: str, data: bytes) -> tuple[int, dict]:
     info = json.loads(server.server_file.read_text())
     request = urllib.request.Request(f"http://127.0.0.1:{info['port']}{route}", data=data, method="POST",

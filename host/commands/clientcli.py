@@ -3,7 +3,10 @@ find the server and the output (--json: one JSON object on stdout; else lines fo
 
 from __future__ import annotations
 
+import math
+
 from common.cli import print_json
+from common.errors import InputError
 from host.cliutil import format_pose, parse_pose
 from host.kinematics import POSE_AXES
 
@@ -15,10 +18,13 @@ def add_client_options(parser) -> None:
 
 
 def connect(args):
-    """The Hexapod of the one server on this machine (JobError naming the server file if none)."""
+    """The Hexapod of the one server on this machine (JobError naming the server file if none;
+    InputError for a --wait-for-server that is not a finite number >= 0)."""
     from host.client import Hexapod
 
-    return Hexapod(wait_for_server=max(0.0, args.wait_for_server))
+    if not (math.isfinite(args.wait_for_server) and args.wait_for_server >= 0):
+        raise InputError(f"--wait-for-server: must be a finite number of seconds >= 0, got {args.wait_for_server}")
+    return Hexapod(wait_for_server=args.wait_for_server)
 
 
 def pose_option(text: str, option: str, frame: str) -> dict:

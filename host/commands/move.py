@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+
+from common.errors import InputError
 from host.commands.clientcli import (
     add_client_options,
     connect,
@@ -30,6 +33,8 @@ def register(sub) -> None:
 
 def handle(args) -> int:
     pose = pose_option(args.pose, "--pose", args.frame)
+    if args.velocity is not None and not (math.isfinite(args.velocity) and args.velocity > 0):
+        raise InputError(f"--velocity: must be a finite speed > 0 m/s, got {args.velocity}")
     rig = connect(args)
     moving = rig.move_relative(pose, velocity=args.velocity) if args.relative else rig.move(pose, velocity=args.velocity)
     accepted = moving.last_move
