@@ -98,7 +98,7 @@ def test_a_world_whose_true_cameras_are_no_cameras_file_names_that_file(tmp_path
     ("--vision-latency", "0.0001", "--vision-latency: must be >= exposure/2 + skew"),
     ("--camera-rate", "0", "--camera-rate: must be in (0, 200] Hz"),
     ("--gain", "1.5", "--gain: must be in (0, 1]"),
-    ("--duration", "0", "--duration: must be > 0 s"),
+    ("--duration", "0", "--duration: must be in (0, 3600] s"),
 ])
 def test_bad_options_of_sim_are_one_line(tmp_path, capsys, option, value, message):
     status = stewart_host(["sim", option, value, "--out", str(tmp_path / "runs")])
