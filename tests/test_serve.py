@@ -138,6 +138,9 @@ def test_reachable_and_limits_name_the_limit(server):
     assert -0.6 < travel["low"] < 0 < travel["high"] < 0.6
     assert travel["positive"]["stop"]["limit"]
     assert server.command("limits", "--axis", "z").returncode == 0
+    unreachable = server.command("limits", "--axis", "x", "--from", "5,0,0,0,0,0")
+    assert unreachable.returncode == 2 and "from_pose: out of reach" in unreachable.stderr
+    assert len(unreachable.stderr.strip().splitlines()) == 1
 
 
 def test_frames_are_defined_and_listed(server):
