@@ -97,3 +97,13 @@ def test_fk_warns_on_lengths_outside_the_leg_range(paper_geometry):
     assert "Traceback" not in result.stderr and result.returncode in (0, 1)
     inside = run_module("host", "fk", "--geometry", str(PAPER_RIG), "--lengths", "1,1,1,1,1,1", "--json")
     assert inside.returncode == 0 and "warning" not in inside.stderr
+
+
+def test_fk_warns_when_it_finds_the_mirror_assembly_below_the_base():
+    lengths = ["--lengths", "1,1,1,1.1,1.1,1.1"]
+    below = run_module("host", "fk", "--geometry", str(PAPER_RIG), *lengths, "--guess", "0,0,-1.8,0,0,0", "--json")
+    assert below.returncode == 0 and json.loads(below.stdout)["pose"]["z"] < -1.7
+    assert below.stderr.strip() == ("stewart-host fk: warning: solved pose outside the workspace: legs 1,2,3,4,5,6 point "
+                                    "below the base (the mirror image of the assembly); give a --guess near the real pose")
+    above = run_module("host", "fk", "--geometry", str(PAPER_RIG), *lengths, "--json")
+    assert above.returncode == 0 and "warning" not in above.stderr
