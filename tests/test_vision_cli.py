@@ -35,6 +35,7 @@ def pair(tmp_path_factory):
     cv2.imwrite(str(directory / "R.png"), right)
     cv2.imwrite(str(directory / "blank.png"), np.full_like(left, 30))
     (directory / "junk.png").write_bytes(b"\x89PNG but not really")
+    (directory / "adir").mkdir()
     return directory
 
 
@@ -66,6 +67,7 @@ def test_readable_output(pair):
     ("L.png", "junk.png", 1, "junk.png: unreadable image"),
     ("R.png", "L.png", 1, "inconsistent stereo pair"),
     ("missing.png", "R.png", 2, "missing.png: image file not found"),
+    ("adir", "R.png", 2, "adir: a directory, not an image file"),
 ])
 def test_failures_are_one_line(pair, left, right, status, message):
     done = _measure(pair, left, right, "--json")

@@ -171,6 +171,8 @@ class FileCameras(ClosingSource):
 def read_image(path: str | os.PathLike) -> np.ndarray:
     """A grey uint8 image from a file: InputError if missing, JobError if unreadable."""
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: a directory, not an image file")
     if not path.is_file():
         raise InputError(f"{path}: image file not found")
     image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
