@@ -157,6 +157,21 @@ def test_summary_is_atomic_json_with_null_for_nan(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
 
 
+def test_plot_warns_of_a_telemetry_csv_cut_mid_row(tmp_path):
+    from harness.processes import run_module
+
+    path = tmp_path / "telemetry.csv"
+    synthetic_run(path, bias=np.full(6, 1e-3), noise=2e-5, has_truth=False)
+    text = path.read_text()
+    lines = text.count("\n")
+    path.write_text(text[:text.rindex("\n", 0, len(text) - 1) + 40])  # the last row cut after 40 characters
+    result = run_module("host", "plot", str(tmp_path))
+    assert result.returncode == 0, result.stderr
+    assert result.stderr.splitlines()[0] == (f"stewart-host plot: warning: {path}: line {lines}: incomplete row left "
+                                             "out (the file was cut off?)")
+    assert (tmp_path / "tracking.png").exists()
+
+
 def test_plots_are_written(tmp_path):
     bias = np.array([3e-3, -1e-3, 1e-3, 1.4e-3, -5e-3, 5e-3])
     synthetic_run(tmp_path / "open.csv", bias=bias, noise=2e-5)

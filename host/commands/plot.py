@@ -26,6 +26,9 @@ def handle(args) -> int:
 
     if not Path(args.directory).is_dir():
         raise InputError(f"{args.directory}: not a directory")
-    for path in plot_run_directory(args.directory):
+    def warn(message: str) -> None:
+        print(f"stewart-host plot: warning: {message}", file=sys.stderr)
+
+    for path in plot_run_directory(args.directory, warn):
         print(path, file=sys.stderr)
     return 0

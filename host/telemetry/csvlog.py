@@ -138,9 +138,19 @@ def _values(values, count: int) -> list[float]:
     return values.tolist()
 
 
+def incomplete_rows(path: str | os.PathLike) -> list[int]:
+    """Line numbers of the rows of a telemetry CSV that read_telemetry leaves out: fields
+    not as many as the header's (a file cut off mid-row)."""
+    with Path(path).open(newline="", encoding="utf-8", errors="replace") as handle:
+        reader = csv.reader(handle)
+        header = next(reader, [])
+        return [reader.line_num for row in reader if len(row) != len(header)]
+
+
 def read_telemetry(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """A telemetry CSV back as {column: array}; pose groups also as (N, 6) under their group
-    name ("desired", ...), extensions as "commanded_s" / "reported_s" (N, 6)."""
+    name ("desired", ...), extensions as "commanded_s" / "reported_s" (N, 6); rows with too
+    few or too many fields are left out (incomplete_rows names them)."""
     path = Path(path)
     try:
         with path.open(newline="", encoding="utf-8") as handle:

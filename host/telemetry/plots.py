@@ -6,12 +6,13 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
 from common.errors import InputError
 from common.files import read_yaml_mapping
-from host.telemetry.csvlog import read_telemetry
+from host.telemetry.csvlog import incomplete_rows, read_telemetry
 
 _AXIS_LABELS = ("x", "y", "z", "α", "β", "θ")
 _COLOURS = ("tab:blue", "tab:orange", "tab:green")
@@ -128,13 +129,17 @@ def plot_error_comparison(open_csv: str | os.PathLike, closed_csv: str | os.Path
     plt.close(fig)
 
 
-def plot_run_directory(directory: str | os.PathLike) -> list[Path]:
+def plot_run_directory(directory: str | os.PathLike, warn: Callable[[str], None] | None = None) -> list[Path]:
     """Draw the plots of a run directory from its telemetry: `tracking.png` for a run's
     `telemetry.csv`; `closed_loop_tracking.png` and `error_open_vs_closed.png` for a
     simulation's `open_loop.csv` and `closed_loop.csv` (its settling hold, `preroll_s` in
     summary.json, left out of the error plot). The paths written; InputError when there is
-    no telemetry to plot."""
+    no telemetry to plot. `warn`, when given, is told of every row left out of a CSV."""
     directory = Path(directory)
+    if warn is not None:
+        for path in sorted(directory.glob("*.csv")):
+            for line in incomplete_rows(path):
+                warn(f"{path}: line {line}: incomplete row left out (the file was cut off?)")
     written = []
     if (directory / "telemetry.csv").is_file():
         plot_pose_tracking(directory / "telemetry.csv", directory / "tracking.png")
