@@ -73,7 +73,8 @@ def experiment_trajectory(nominal: Geometry, settings: ExperimentSettings):
 def run_experiment(nominal: Geometry, truth: Truth, cameras: StereoCameras, run_directory: Path,
                    seed: int = 0, settings: ExperimentSettings = ExperimentSettings(), status_line=None) -> ExperimentResult:
     """Both runs on one simulated rig of `truth`, planned with `nominal` and measured with
-    the host's `cameras`; telemetry, CAN log, summary and plots in `run_directory`."""
+    the host's `cameras`; telemetry, CAN log, summary and plots in `run_directory`. The
+    summary is written however the experiment ends: "ended" says how, with what was measured."""
     behaviour = truth.behaviour
 
     def cameras_of_the_rig(extensions, clock):
