@@ -79,11 +79,14 @@ def test_sigint_stops_the_platform_and_keeps_the_logs(remote_url, tmp_path):
     assert "SIGINT received: platform stopped" in err and "Traceback" not in err
     report = json.loads(out)
     assert any("SIGINT" in fault for fault in report["faults"])
+    # the last desired and measured poses are reported however the run ended
+    assert report["pose_desired"] is not None and report["pose_measured"] is not None
+    assert abs(report["pose_measured"]["x"] - report["pose_desired"]["x"]) < 0.01
     run_directory = next(log_dir.iterdir())
     data = read_telemetry(run_directory / "telemetry.csv")
     assert len(data["t_s"]) > 100 and np.all(np.diff(data["t_s"]) > 0)
     summary = json.loads((run_directory / "summary.json").read_text())
-    assert summary["faults"] == report["faults"]
+    assert summary["faults"] == report["faults"] and summary["pose_desired"] == report["pose_desired"]
     assert "STOPPING" in log or "DISABLED" in log
     # seconds of plotting are left out when the user asked to stop, and can be had afterwards
     assert not (run_directory / "tracking.png").exists() and f"stewart-host plot {run_directory}" in err
@@ -104,3 +107,22 @@ def test_a_lead_outside_its_range_is_refused_before_the_bus_opens():
                         str(paper_rig()), "--cameras", str(paper_cameras()), "--camera", "files:.", "--pose",
                         "0,0,0,0,0,0", "--lead", "0.5")
     assert result.returncode == 2 and "--lead: must be in [0.02, 0.25] s" in result.stderr
+
+
+def test_sim_stopped_by_a_signal_writes_its_summary(tmp_path):
+    for stop_signal in (signal.SIGINT, signal.SIGTERM):
+        out = tmp_path / stop_signal.name
+        sim = start_module("host", "sim", "--duration", "20", "--no-plots", "--out", str(out))
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:  # wait until the open loop is under way
+            rows = list(out.glob("*/open_loop.csv"))
+            if rows and rows[0].stat().st_size > 100_000:
+                break
+            time.sleep(0.2)
+        sim.send_signal(stop_signal)
+        _, err = sim.communicate(timeout=30)
+        assert sim.returncode == 1 and "Traceback" not in err, err
+        [run_directory] = out.iterdir()
+        summary = json.loads((run_directory / "summary.json").read_text())
+        assert summary["ended"] == f"{stop_signal.name} received: platform stopped"
+        assert summary["samples"]["open_loop"] > 0 and summary["open_loop"]["x"] > 0

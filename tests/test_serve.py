@@ -92,6 +92,21 @@ def test_refused_before_anything_moves(server):
     assert server.client.status()["sequence"] == before
 
 
+@pytest.mark.parametrize("args, message", [
+    (("move", "--pose", "0.01,0,0,0,0,0", "--velocity", "nan"), "--velocity: must be a finite speed > 0 m/s, got nan"),
+    (("move", "--pose", "0.01,0,0,0,0,0", "--velocity", "inf"), "--velocity: must be a finite speed > 0 m/s, got inf"),
+    (("move", "--pose", "0.01,0,0,0,0,0", "--velocity", "-1"), "--velocity: must be a finite speed > 0 m/s, got -1"),
+    (("where", "--wait-for-server", "-1"), "--wait-for-server: must be a finite number of seconds >= 0, got -1"),
+    (("where", "--wait-for-server", "nan"), "--wait-for-server: must be a finite number of seconds >= 0, got nan"),
+])
+def test_client_numbers_are_checked_before_sending(server, args, message):
+    before = server.client.status()["sequence"]
+    result = server.command(*args)
+    assert result.returncode == 2 and message in result.stderr, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert server.client.status()["sequence"] == before
+
+
 def post(server, route: str, data: bytes) -> tuple[int, dict]:
     info = json.loads(server.server_file.read_text())
     request = urllib.request.Request(f"http://127.0.0.1:{info['port']}{route}", data=data, method="POST",
@@ -123,6 +138,9 @@ def test_reachable_and_limits_name_the_limit(server):
     assert -0.6 < travel["low"] < 0 < travel["high"] < 0.6
     assert travel["positive"]["stop"]["limit"]
     assert server.command("limits", "--axis", "z").returncode == 0
+    unreachable = server.command("limits", "--axis", "x", "--from", "5,0,0,0,0,0")
+    assert unreachable.returncode == 2 and "from_pose: out of reach" in unreachable.stderr
+    assert len(unreachable.stderr.strip().splitlines()) == 1
 
 
 def test_frames_are_defined_and_listed(server):
@@ -197,6 +215,10 @@ def test_a_second_server_is_refused(server):
     ((), "--geometry: required (or --sim"),
     (("--sim", "--camera", "opencv:0,1"), "--sim: the simulated rig has its own bus and cameras"),
     (("--sim", "--port", "70000"), "--port: expected 0..65535"),
+    (("--sim", "--lead", "-1"), "--lead: must be in [0.02, 0.25] s"),
+    (("--sim", "--lead", "0"), "--lead: must be in [0.02, 0.25] s"),
+    (("--sim", "--lead", "100"), "--lead: must be in [0.02, 0.25] s"),
+    (("--sim", "--lead", "nan"), "--lead: must be in [0.02, 0.25] s"),
 ])
 def test_bad_usage_is_one_line_and_exit_2(tmp_path, args, message):
     from harness.processes import run_module

@@ -72,6 +72,14 @@ def add_rig_options(parser, required: bool = True) -> None:
     parser.add_argument("--log", metavar="DIR", help="write telemetry CSV, CAN log (candump .log), summary and plots in a run directory under DIR")
 
 
+def check_lead(lead: float) -> None:
+    """--lead of every command that drives the rig (run, serve): InputError outside its range."""
+    from common.errors import InputError
+
+    if not MIN_LEAD <= lead <= MAX_LEAD:
+        raise InputError(f"--lead: must be in [{MIN_LEAD:g}, {MAX_LEAD:g}] s, got {lead}")
+
+
 @dataclass(frozen=True)
 class RigOptions:
     """What add_rig_options' options say, checked: the geometry and cameras the host uses (and
@@ -106,8 +114,7 @@ def rig_options(args) -> RigOptions:
     cameras = load_cameras(cameras_path)
     rate = args.camera_rate if args.camera_rate is not None else (world.cameras.rate if world else DEFAULT_CAMERA_RATE)
     latency = world.cameras.latency if world is not None else 0.0
-    if not MIN_LEAD <= args.lead <= MAX_LEAD:
-        raise InputError(f"--lead: must be in [{MIN_LEAD:g}, {MAX_LEAD:g}] s, got {args.lead}")
+    check_lead(args.lead)
     if not 0 < rate <= SYNC_RATE:
         raise InputError(f"--camera-rate: must be in (0, {SYNC_RATE:g}] Hz, got {rate}")
     if args.true_cameras and not camera.simulated:
@@ -154,6 +161,7 @@ def handle(args) -> int:
     outcome: dict = {"pose_desired": None, "pose_measured": None, "extensions": [], "faults": []}
     status = StatusLine(sys.stderr)
     failure: StewartError | None = None
+    loop = None
     try:
         with session:
             manager = session.manager
@@ -170,11 +178,8 @@ def handle(args) -> int:
             if session.stop.received:
                 raise StopRequested(f"{session.stop.received} received before the legs were enabled: nothing was moved")
             manager.enable()
-            result = loop.run(trajectory, stop_signals=session.stop)
+            loop.run(trajectory, stop_signals=session.stop)
             manager.disable()
-            outcome["pose_desired"] = pose_to_dict(result.last_desired)
-            if result.last_measured is not None:
-                outcome["pose_measured"] = pose_to_dict(result.last_measured)
     except StewartError as exc:
         failure = exc
     finally:
@@ -183,6 +188,11 @@ def handle(args) -> int:
             telemetry.close()
         if can_log is not None:
             can_log.stop()
+        last = loop.result if loop is not None else None  # kept however the run ended: a stop, a fault
+        if last is not None and last.last_desired is not None:
+            outcome["pose_desired"] = pose_to_dict(last.last_desired)
+        if last is not None and last.last_measured is not None:
+            outcome["pose_measured"] = pose_to_dict(last.last_measured)
         manager = session.manager
         if manager is not None:
             outcome["extensions"] = [e if np.isfinite(e) else None for e in manager.extensions()]
