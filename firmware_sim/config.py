@@ -3,7 +3,9 @@
 The defaults live in one place, the packaged `firmware_sim/defaults.yaml` (commented, SI
 units). `load_firmware_config(path)` reads a YAML file that overrides any subset of its keys
 and validates everything: unknown keys, wrong types, non-finite or out-of-range numbers and
-inconsistent limits each give one `InputError` naming the file and the field.
+inconsistent limits each give one `InputError` naming the file and the field. The fields a
+host may write over CAN (`PARAMETERS`) are held to the same bounds as such a write
+(`protocol.params.WRITE_BOUNDS`), so a config file cannot switch a protection off either.
 """
 
 from __future__ import annotations
@@ -20,6 +22,8 @@ from common.errors import InputError
 from common.files import as_float, read_yaml_mapping
 from firmware_sim.actuator import BallScrewParams, HydraulicParams, StrokeParams
 from firmware_sim.control import ControlParams
+from protocol.enums import Param
+from protocol.params import WRITE_BOUNDS
 
 ACTUATORS = ("hydraulic", "ballscrew")
 INTERPOLATIONS = ("cubic", "linear")
@@ -106,6 +110,23 @@ SECTIONS = {
     "timing": TimingParams,
 }
 
+# parameter number -> (config section, field)
+PARAMETERS: dict[Param, tuple[str, str]] = {
+    Param.POSITION_GAIN: ("control", "kp"),
+    Param.VELOCITY_FEED_FORWARD: ("control", "kff"),
+    Param.FOLLOWING_ERROR_LIMIT: ("limits", "following_error"),
+    Param.VELOCITY_LIMIT: ("limits", "velocity"),
+    Param.STROKE_MIN: ("limits", "stroke_min"),
+    Param.STROKE_MAX: ("limits", "stroke_max"),
+    Param.DECELERATION: ("limits", "deceleration"),
+    Param.HOMING_SPEED: ("limits", "homing_speed"),
+    Param.HOST_HEARTBEAT_TIMEOUT: ("timing", "host_heartbeat_timeout"),
+    Param.SETPOINT_TIMEOUT: ("timing", "setpoint_timeout"),
+    Param.E2E_ERROR_LIMIT: ("limits", "e2e_error_limit"),
+}
+# "section.field" -> (unit, lowest, highest): the CAN write bounds, applied to the file too
+_BOUNDS = {f"{section}.{field}": WRITE_BOUNDS[param] for param, (section, field) in PARAMETERS.items()}
+
 # fields that may be zero or negative (every other number must be > 0)
 _SIGNED = {"stroke.minimum", "stroke.maximum", "limits.stroke_min", "limits.stroke_max",
            "hydraulic.load_force", "ballscrew.load_force"}
@@ -162,6 +183,11 @@ def _section(name: str, cls, defaults: dict, data, source: str):
         key = f"{name}.{field.name}"
         value = data.get(field.name, defaults[field.name])
         values[field.name] = field_value(key, field.type, value, source)
+        if key in _BOUNDS:
+            unit, low, high = _BOUNDS[key]
+            if not low <= values[field.name] <= high:
+                raise InputError(f"{source}: {key}: must be within {low:g}..{high:g} {unit} (the bounds that "
+                                 f"keep its protection on), got {value!r}")
     return cls(**values)
 
 

@@ -41,7 +41,7 @@ import can
 from common.errors import InputError
 from firmware_sim.actuator import Encoder, make_leg
 from firmware_sim.clock import BusClock, unwrap
-from firmware_sim.config import FirmwareConfig, check_consistency, field_value
+from firmware_sim.config import PARAMETERS, FirmwareConfig, check_consistency, field_value
 from firmware_sim.control import PositionLoop
 from firmware_sim.profile import approach, brake
 from firmware_sim.setpoints import Plausibility, SetpointBuffer
@@ -71,20 +71,6 @@ from protocol.params import write_allowed
 
 log = logging.getLogger("firmware_sim")
 
-# parameter number -> (config section, field)
-PARAMETERS: dict[Param, tuple[str, str]] = {
-    Param.POSITION_GAIN: ("control", "kp"),
-    Param.VELOCITY_FEED_FORWARD: ("control", "kff"),
-    Param.FOLLOWING_ERROR_LIMIT: ("limits", "following_error"),
-    Param.VELOCITY_LIMIT: ("limits", "velocity"),
-    Param.STROKE_MIN: ("limits", "stroke_min"),
-    Param.STROKE_MAX: ("limits", "stroke_max"),
-    Param.DECELERATION: ("limits", "deceleration"),
-    Param.HOMING_SPEED: ("limits", "homing_speed"),
-    Param.HOST_HEARTBEAT_TIMEOUT: ("timing", "host_heartbeat_timeout"),
-    Param.SETPOINT_TIMEOUT: ("timing", "setpoint_timeout"),
-    Param.E2E_ERROR_LIMIT: ("limits", "e2e_error_limit"),
-}
 WRITABLE_STATES = frozenset({DISABLED, FAULT})
 UPTIME_WRAP = (1 << 24) * 0.01  # s, HEARTBEAT.Uptime range
 STANDSTILL_SPEED = 0.001  # m/s, a stop ends once the measured speed is below this ...

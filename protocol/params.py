@@ -1,7 +1,7 @@
 """The parameters a host may read and write over PARAM_REQUEST: unit and the bounds a write
 must respect (protocol/SPEC.md's table). The bounds keep a write over CAN from switching a
-protection off (a 1e6 s heartbeat timeout, a 1 km following-error limit); a node's own
-configuration may go beyond them, CAN may not."""
+protection off (a 1e6 s heartbeat timeout, a 1 km following-error limit); a node's
+configuration file is held to the same bounds (firmware_sim.config)."""
 
 from __future__ import annotations
 

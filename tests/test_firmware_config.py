@@ -1,9 +1,13 @@
 """The firmware configuration: packaged defaults, overrides from YAML, one-line errors."""
 
+import re
+
 import pytest
 
 from common.errors import InputError
-from firmware_sim.config import config_from_dict, default_config, load_firmware_config
+from firmware_sim import cli
+from firmware_sim.config import PARAMETERS, config_from_dict, default_config, load_firmware_config
+from protocol.params import WRITE_BOUNDS
 
 
 def test_defaults_are_the_documented_ones():
@@ -55,3 +59,33 @@ def test_unreadable_files_are_input_errors(tmp_path):
     (tmp_path / "list.yaml").write_text("- 1\n- 2\n")
     with pytest.raises(InputError, match="expected a mapping"):
         load_firmware_config(tmp_path / "list.yaml")
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"limits": {"following_error": 1000}}, "f.yaml: limits.following_error: must be within 0.0005..0.05 m"),
+    ({"limits": {"velocity": 100}}, "f.yaml: limits.velocity: must be within 0.001..0.3 m/s"),
+    ({"timing": {"host_heartbeat_timeout": 1e6}}, "f.yaml: timing.host_heartbeat_timeout: must be within 0.15..1 s"),
+    ({"limits": {"e2e_error_limit": 1000}}, "f.yaml: limits.e2e_error_limit: must be within 1..100 frames"),
+    ({"control": {"kp": 0.5}}, "f.yaml: control.kp: must be within 1..1000 1/s"),
+])
+def test_a_file_cannot_switch_a_protection_off(data, message):
+    """The CAN write bounds (protocol.params.WRITE_BOUNDS) hold for the file's values too."""
+    with pytest.raises(InputError) as caught:
+        config_from_dict(data, "f.yaml")
+    assert str(caught.value).startswith(message) and "\n" not in str(caught.value)
+
+
+def test_every_parameter_is_bounded_in_the_file_as_over_can():
+    for param, (section, field) in PARAMETERS.items():
+        unit, low, high = WRITE_BOUNDS[param]
+        with pytest.raises(InputError, match=re.escape(f"{section}.{field}: must be within {low:g}..{high:g} {unit} ")):
+            config_from_dict({section: {field: high * 2 + 1}}, "f.yaml")
+
+
+def test_cli_refuses_a_config_beyond_the_bounds(tmp_path, capsys):
+    bad = tmp_path / "cfg.yaml"
+    bad.write_text("limits: {following_error: 1000}\n")
+    assert cli.main(["--interface", "virtual", "--can", "x", "--config", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"firmware_sim: error: {bad}: limits.following_error: must be within 0.0005..0.05 m " \
+                  f"(the bounds that keep its protection on), got 1000\n"
