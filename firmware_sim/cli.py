@@ -29,7 +29,8 @@ PROG = "firmware_sim"
 
 
 def parse_nodes(text: str) -> tuple[int, ...]:
-    """`1-6`, `1,3,5`, `2-4,6` -> sorted node ids; InputError naming --nodes otherwise."""
+    """`1-6`, `1,3,5`, `2-4,6` -> sorted node ids; InputError naming --nodes otherwise (an id
+    given twice too: two nodes with one id would answer each other's frames)."""
     ids: set[int] = set()
     for part in text.split(","):
         part = part.strip()
@@ -44,6 +45,8 @@ def parse_nodes(text: str) -> tuple[int, ...]:
         for node in range(first, last + 1):
             if node not in NODE_IDS:
                 raise InputError(f"--nodes: node {node} outside {NODE_IDS[0]}..{NODE_IDS[-1]}")
+            if node in ids:
+                raise InputError(f"--nodes: node {node} given twice")
             ids.add(node)
     return tuple(sorted(ids))
 
