@@ -9,6 +9,7 @@ import csv
 import io
 import math
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -143,8 +144,15 @@ def require(data: dict, key: str, source: str) -> Any:
     return data[key]
 
 
+#: A plain decimal or scientific number: PyYAML (YAML 1.1) leaves 1e9 and 1e308 (no dot) strings.
+_NUMBER_TEXT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
+
+
 def as_float(value: Any, field: str, source: str, *, positive: bool = False) -> float:
-    """A finite float (optionally > 0) or an InputError naming the field."""
+    """A finite float (optionally > 0) or an InputError naming the field; a string that is a
+    plain decimal or scientific number (``1e9``) counts as that number."""
+    if isinstance(value, str) and _NUMBER_TEXT.fullmatch(value):
+        value = float(value)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise InputError(f"{source}: {field}: expected a number, got {value!r}")
     value = float(value)

@@ -187,7 +187,7 @@ def _section(name: str, cls, defaults: dict, data, source: str):
             unit, low, high = _BOUNDS[key]
             if not low <= values[field.name] <= high:
                 raise InputError(f"{source}: {key}: must be within {low:g}..{high:g} {unit} (the bounds that "
-                                 f"keep its protection on), got {value!r}")
+                                 f"keep its protection on), got {values[field.name]:g}")
     return cls(**values)
 
 

@@ -89,3 +89,13 @@ def test_cli_refuses_a_config_beyond_the_bounds(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err == f"firmware_sim: error: {bad}: limits.following_error: must be within 0.0005..0.05 m " \
                   f"(the bounds that keep its protection on), got 1000\n"
+
+
+def test_yaml_numbers_without_a_dot_read_as_written(tmp_path):
+    """PyYAML (YAML 1.1) leaves 1e9 a string; it is the number written, then checked as such."""
+    path = tmp_path / "fw.yaml"
+    path.write_text("timing:\n  max_lead: 2e0\n")
+    assert load_firmware_config(path).timing.max_lead == 2.0
+    path.write_text("timing:\n  host_heartbeat_timeout: 1e9\n")
+    with pytest.raises(InputError, match=r"timing.host_heartbeat_timeout: must be within 0.15..1 s .*got 1e\+09$"):
+        load_firmware_config(path)

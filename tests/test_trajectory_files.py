@@ -85,3 +85,13 @@ def test_bad_files_get_one_line_errors_naming_file_and_field(tmp_path, suffix, t
 def test_missing_file(tmp_path):
     with pytest.raises(InputError, match="file not found"):
         load_trajectory(tmp_path / "nothing.csv")
+
+
+def test_yaml_numbers_without_a_dot_read_as_written(tmp_path):
+    """PyYAML (YAML 1.1) leaves 2e1 and 1e3 strings; they are still the numbers written."""
+    file = tmp_path / "w.yaml"
+    file.write_text("waypoints:\n  - {t: 0, pose: [0, 0, 0, 0, 0, 0]}\n  - {t: 2e1, pose: [0.01, 0, 0, 0, 0, 0]}\n"
+                    "  - {t: 1e3, pose: [0, 0, 0, 0, 0, 0]}\n")
+    path = load_trajectory(file)
+    assert path.duration == 1e3
+    np.testing.assert_allclose(path.sample(20.0), [0.01, 0, 0, 0, 0, 0])
