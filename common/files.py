@@ -6,6 +6,7 @@ Every reader error is an InputError of the form ``<file>: <field>: <what is wron
 from __future__ import annotations
 
 import csv
+import difflib
 import io
 import math
 import os
@@ -146,6 +147,16 @@ def require(data: dict, key: str, source: str) -> Any:
 
 #: A plain decimal or scientific number: PyYAML (YAML 1.1) leaves 1e9 and 1e308 (no dot) strings.
 _NUMBER_TEXT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
+
+
+def check_keys(data: dict, known, source: str, where: str = "") -> None:
+    """InputError naming the first key of `data` not in `known` and the nearest known one: a
+    misspelt optional key would otherwise be ignored and its default silently used."""
+    for key in data:
+        if key not in known:
+            near = difflib.get_close_matches(str(key), list(known), n=1)
+            hint = f"did you mean {near[0]!r}? " if near else ""
+            raise InputError(f"{source}: {where}{key}: unknown key ({hint}expected one of {', '.join(known)})")
 
 
 def as_float(value: Any, field: str, source: str, *, positive: bool = False) -> float:

@@ -19,7 +19,7 @@ from importlib import resources
 import yaml
 
 from common.errors import InputError
-from common.files import as_float, read_yaml_mapping
+from common.files import as_float, check_keys, read_yaml_mapping
 from firmware_sim.actuator import BallScrewParams, HydraulicParams, StrokeParams
 from firmware_sim.control import ControlParams
 from protocol.enums import Param
@@ -158,9 +158,7 @@ def load_firmware_config(path: str | os.PathLike) -> FirmwareConfig:
 def config_from_dict(data: dict, source: str) -> FirmwareConfig:
     """Merge `data` (a mapping shaped like defaults.yaml) over the defaults and validate it."""
     defaults = _defaults_mapping()
-    unknown = sorted(set(data) - set(defaults))
-    if unknown:
-        raise InputError(f"{source}: {unknown[0]}: unknown key (expected one of {', '.join(defaults)})")
+    check_keys(data, defaults, source)
     actuator = data.get("actuator", defaults["actuator"])
     if actuator not in ACTUATORS:
         raise InputError(f"{source}: actuator: expected one of {', '.join(ACTUATORS)}, got {actuator!r}")
@@ -175,9 +173,7 @@ def _section(name: str, cls, defaults: dict, data, source: str):
     """One validated section dataclass from its defaults and overrides."""
     if not isinstance(data, dict):
         raise InputError(f"{source}: {name}: expected a mapping of keys, got {type(data).__name__}")
-    unknown = sorted(set(data) - set(defaults))
-    if unknown:
-        raise InputError(f"{source}: {name}.{unknown[0]}: unknown key (expected one of {', '.join(defaults)})")
+    check_keys(data, defaults, source, f"{name}.")
     values = {}
     for field in dataclasses.fields(cls):
         key = f"{name}.{field.name}"

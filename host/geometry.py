@@ -9,13 +9,13 @@ from __future__ import annotations
 import itertools
 import math
 import os
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
 
 import numpy as np
 
 from common.errors import InputError
-from common.files import as_array, as_float, read_yaml_mapping, require, write_yaml
+from common.files import as_array, as_float, check_keys, read_yaml_mapping, require, write_yaml
 
 #: Markers closer than this to a line through the others define no orientation (m).
 MARKER_MIN_SPREAD = 0.01
@@ -62,6 +62,10 @@ class Geometry:
         }
 
 
+#: The geometry file's keys (Geometry's fields, to_dict's keys).
+KEYS = tuple(f.name for f in fields(Geometry) if f.name != "source")
+
+
 def home_leg_lengths(base_joints: np.ndarray, platform_joints: np.ndarray, home_height: float) -> np.ndarray:
     """Leg lengths at the home pose (all zeros), in metres."""
     return np.linalg.norm(platform_joints + [0.0, 0.0, home_height] - base_joints, axis=1)
@@ -69,6 +73,7 @@ def home_leg_lengths(base_joints: np.ndarray, platform_joints: np.ndarray, home_
 
 def geometry_from_dict(data: dict, source: str = "<geometry>") -> Geometry:
     """Validate a parsed geometry mapping; InputError('<source>: <field>: ...') on any fault."""
+    check_keys(data, KEYS, source)
     base = as_array(require(data, "base_joints", source), "base_joints", source, (6, 3))
     platform = as_array(require(data, "platform_joints", source), "platform_joints", source, (6, 3))
     home_height = as_float(require(data, "home_height", source), "home_height", source, positive=True)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from common.errors import InputError
-from common.files import as_array, as_float, read_csv_table, read_yaml_mapping, require
+from common.files import as_array, as_float, check_keys, read_csv_table, read_yaml_mapping, require
 from host.cliutil import format_pose
 from host.geometry import Geometry
 from host.kinematics import POSE_AXES, leg_lengths_batch
@@ -380,15 +380,18 @@ def _load_yaml(path: Path) -> Trajectory:
     if ("waypoints" in data) == ("moves" in data):
         raise InputError(f"{source}: expected exactly one of 'waypoints' or 'moves'")
     if "waypoints" in data:
+        check_keys(data, ("waypoints",), source)
         rows = _list(data["waypoints"], "waypoints", source)
         times, poses = [], []
         for index, row in enumerate(rows):
             field = f"waypoints[{index}]"
             if not isinstance(row, dict):
                 raise InputError(f"{source}: {field}: expected a mapping with t and pose")
+            check_keys(row, ("t", "pose"), source, f"{field}.")
             times.append(as_float(require(row, "t", f"{source}: {field}"), f"{field}.t", source))
             poses.append(as_array(require(row, "pose", f"{source}: {field}"), f"{field}.pose", source, (6,)))
         return _waypoints(times, poses, source, "waypoints[{}].t")
+    check_keys(data, ("moves", "max_velocity", "max_acceleration", "profile", "start"), source)
     vmax = as_array(require(data, "max_velocity", source), "max_velocity", source, (6,))
     amax = as_array(require(data, "max_acceleration", source), "max_acceleration", source, (6,))
     for name, values in (("max_velocity", vmax), ("max_acceleration", amax)):
@@ -403,6 +406,7 @@ def _load_yaml(path: Path) -> Trajectory:
         field = f"moves[{index}]"
         if not isinstance(move, dict):
             raise InputError(f"{source}: {field}: expected a mapping with pose and optional hold")
+        check_keys(move, ("pose", "hold"), source, f"{field}.")
         goal = as_array(require(move, "pose", f"{source}: {field}"), f"{field}.pose", source, (6,))
         pieces.append(point_to_point(here, goal, vmax, amax, profile))
         if move.get("hold") is not None:

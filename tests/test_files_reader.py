@@ -4,13 +4,27 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import yaml
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from common.errors import InputError
-from common.files import as_float
+from common.files import as_float, check_keys
+from harness.processes import REPO as ROOT
+from host.geometry import load_geometry, save_geometry
+from host.packaged import paper_cameras, paper_rig
+from host.trajectory import load_trajectory
+from host.vision.cameras import load_cameras, save_cameras
+
+#: Every geometry, cameras and trajectory file the project ships -> its loader.
+SAMPLES = {
+    **{path: load_geometry for pattern in ("examples/*rig*.yaml", "host/data/*rig*.yaml") for path in ROOT.glob(pattern)},
+    **{path: load_cameras for pattern in ("examples/*cameras.yaml", "host/data/**/*cameras.yaml")
+       for path in ROOT.glob(pattern)},
+    **{path: load_trajectory for path in ROOT.glob("examples/trajectory-*")},
+}
 
 
 @given(st.floats(allow_nan=False, allow_infinity=False),
@@ -45,3 +59,27 @@ def test_yaml_1_1_strings_that_are_numbers(text, value):
 def test_strings_that_are_not_plain_numbers_stay_refused(text, message):
     with pytest.raises(InputError, match=f"^f.yaml: x: {message}$"):
         as_float(text, "x", "f.yaml")
+
+
+def test_an_unknown_key_is_named_with_the_nearest_known_one():
+    check_keys({"kp": 1, "ki": 2}, ("kp", "ki", "kd"), "f.yaml", "control.")
+    with pytest.raises(InputError, match=r"^f.yaml: control.kpp: unknown key \(did you mean 'kp'\? "
+                                         r"expected one of kp, ki, kd\)$"):
+        check_keys({"kp": 1, "kpp": 2}, ("kp", "ki", "kd"), "f.yaml", "control.")
+    with pytest.raises(InputError, match=r"^f.yaml: 7: unknown key \(expected one of kp\)$"):
+        check_keys({7: 1}, ("kp",), "f.yaml")
+
+
+@pytest.mark.parametrize("path", sorted(SAMPLES), ids=lambda p: str(p.relative_to(ROOT)))
+def test_every_sample_file_loads(path):
+    """The unknown-key checks accept every file the project ships (examples/, host/data/)."""
+    SAMPLES[path](path)
+
+
+def test_what_the_writers_write_loads_back(tmp_path):
+    """calibration's writers go through save_geometry / save_cameras and Stereo.cameras_dict."""
+    geometry, cameras = load_geometry(paper_rig()), load_cameras(paper_cameras())
+    save_geometry(geometry, tmp_path / "g.yaml", header="# fitted\n")
+    save_cameras(cameras, tmp_path / "c.yaml", header="# registered\n")
+    np.testing.assert_equal(load_geometry(tmp_path / "g.yaml").to_dict(), geometry.to_dict())
+    np.testing.assert_equal(load_cameras(tmp_path / "c.yaml").to_dict(), cameras.to_dict())

@@ -116,3 +116,17 @@ def test_cli_reports_bad_geometry_in_one_line_exit_2(tmp_path, rig):
     assert result.returncode == 2
     assert result.stderr.strip().count("\n") == 0
     assert "markers: collinear" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_a_misspelt_key_is_named_with_the_nearest_known_one(tmp_path, rig):
+    """A misspelt optional key used to be ignored and its default used in silence."""
+    rig["leg_length_at_zeros"] = rig.pop("leg_length_at_zero")
+    path = write(tmp_path, rig)
+    with pytest.raises(InputError) as error:
+        load_geometry(path)
+    assert str(error.value).startswith(f"{path}: leg_length_at_zeros: unknown key (did you mean 'leg_length_at_zero'?")
+    assert "\n" not in str(error.value)
+    result = run_module("host", "ik", "--geometry", str(path), "--pose", "0,0,0,0,0,0", "--json")
+    assert result.returncode == 2 and result.stdout == ""
+    assert result.stderr.count("\n") == 1 and "leg_length_at_zeros: unknown key" in result.stderr
+

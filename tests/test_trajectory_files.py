@@ -71,6 +71,15 @@ def test_moves_file_goes_through_each_pose_and_holds(tmp_path):
          r"moves\[0\].hold: must be > 0"),
         (".yaml", "[1, 2]\n", "expected a mapping of keys at the top level"),
         (".txt", "", "unknown trajectory format .txt"),
+        (".yaml", "bogus: 1\nwaypoints:\n  - {t: 0, pose: [0,0,0,0,0,0]}\n", r"bogus: unknown key \(expected one of waypoints\)"),
+        (".yaml", "waypoints:\n  - {t: 0, pose: [0,0,0,0,0,0], speed: 1}\n",
+         r"waypoints\[0\].speed: unknown key \(expected one of t, pose\)"),
+        (".yaml", "max_velocity: [1,1,1,1,1,1]\nmax_acceleration: [1,1,1,1,1,1]\nprofle: scurve\nmoves:\n"
+         "  - pose: [0,0,0,0,0,0]\n", r"profle: unknown key \(did you mean 'profile'\? expected one of moves, "),
+        (".yaml", "max_velocity: [1,1,1,1,1,1]\nmax_acceleration: [1,1,1,1,1,1]\nmoves:\n"
+         "  - {pose: [0,0,0,0,0,0], speeed: 0.1}\n", r"moves\[0\].speeed: unknown key \(expected one of pose, hold\)"),
+        (".yaml", "max_velocity: [1,1,1,1,1,1]\nmax_acceleration: [1,1,1,1,1,1]\nmoves:\n"
+         "  - {pose: [0,0,0,0,0,0], hodl: 1}\n", r"moves\[0\].hodl: unknown key \(did you mean 'hold'\?"),
     ],
 )
 def test_bad_files_get_one_line_errors_naming_file_and_field(tmp_path, suffix, text, message):

@@ -132,6 +132,9 @@ BAD = [
     (_set(["cameras", 0, "name"], 7), "cameras[0].name"),
     (_set(["cameras", 1], "right"), "cameras[1]: expected a mapping"),
     (_set(["cameras", 1, "t"], RAW["cameras"][0]["t"]), None),  # different R: a valid (odd) rig
+    (_set(["bogus"], 1), "bogus: unknown key (expected one of image_size, cameras)"),
+    (_set(["image_sizes"], [768, 576]), "image_sizes: unknown key (did you mean 'image_size'?"),
+    (_set(["cameras", 1, "dists"], [0, 0, 0, 0]), "cameras[1].dists: unknown key (did you mean 'dist'?"),
 ]
 
 
