@@ -145,10 +145,6 @@ def require(data: dict, key: str, source: str) -> Any:
     return data[key]
 
 
-#: A plain decimal or scientific number: PyYAML (YAML 1.1) leaves 1e9 and 1e308 (no dot) strings.
-_NUMBER_TEXT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
-
-
 def check_keys(data: dict, known, source: str, where: str = "") -> None:
     """InputError naming the first key of `data` not in `known` and the nearest known one: a
     misspelt optional key would otherwise be ignored and its default silently used."""
@@ -157,6 +153,10 @@ def check_keys(data: dict, known, source: str, where: str = "") -> None:
             near = difflib.get_close_matches(str(key), list(known), n=1)
             hint = f"did you mean {near[0]!r}? " if near else ""
             raise InputError(f"{source}: {where}{key}: unknown key ({hint}expected one of {', '.join(known)})")
+
+
+#: A plain decimal or scientific number: PyYAML (YAML 1.1) leaves 1e9 and 1e308 (no dot) strings.
+_NUMBER_TEXT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 
 
 def as_float(value: Any, field: str, source: str, *, positive: bool = False) -> float:
