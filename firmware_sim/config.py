@@ -3,7 +3,9 @@
 The defaults live in one place, the packaged `firmware_sim/defaults.yaml` (commented, SI
 units). `load_firmware_config(path)` reads a YAML file that overrides any subset of its keys
 and validates everything: unknown keys, wrong types, non-finite or out-of-range numbers and
-inconsistent limits each give one `InputError` naming the file and the field.
+inconsistent limits each give one `InputError` naming the file and the field. The fields a
+host may write over CAN (`PARAMETERS`) are held to the same bounds as such a write
+(`protocol.params.WRITE_BOUNDS`), so a config file cannot switch a protection off either.
 """
 
 from __future__ import annotations
@@ -17,9 +19,11 @@ from importlib import resources
 import yaml
 
 from common.errors import InputError
-from common.files import as_float, read_yaml_mapping
+from common.files import as_float, check_keys, read_yaml_mapping
 from firmware_sim.actuator import BallScrewParams, HydraulicParams, StrokeParams
 from firmware_sim.control import ControlParams
+from protocol.enums import Param
+from protocol.params import WRITE_BOUNDS
 
 ACTUATORS = ("hydraulic", "ballscrew")
 INTERPOLATIONS = ("cubic", "linear")
@@ -106,6 +110,23 @@ SECTIONS = {
     "timing": TimingParams,
 }
 
+# parameter number -> (config section, field)
+PARAMETERS: dict[Param, tuple[str, str]] = {
+    Param.POSITION_GAIN: ("control", "kp"),
+    Param.VELOCITY_FEED_FORWARD: ("control", "kff"),
+    Param.FOLLOWING_ERROR_LIMIT: ("limits", "following_error"),
+    Param.VELOCITY_LIMIT: ("limits", "velocity"),
+    Param.STROKE_MIN: ("limits", "stroke_min"),
+    Param.STROKE_MAX: ("limits", "stroke_max"),
+    Param.DECELERATION: ("limits", "deceleration"),
+    Param.HOMING_SPEED: ("limits", "homing_speed"),
+    Param.HOST_HEARTBEAT_TIMEOUT: ("timing", "host_heartbeat_timeout"),
+    Param.SETPOINT_TIMEOUT: ("timing", "setpoint_timeout"),
+    Param.E2E_ERROR_LIMIT: ("limits", "e2e_error_limit"),
+}
+# "section.field" -> (unit, lowest, highest): the CAN write bounds, applied to the file too
+_BOUNDS = {f"{section}.{field}": WRITE_BOUNDS[param] for param, (section, field) in PARAMETERS.items()}
+
 # fields that may be zero or negative (every other number must be > 0)
 _SIGNED = {"stroke.minimum", "stroke.maximum", "limits.stroke_min", "limits.stroke_max",
            "hydraulic.load_force", "ballscrew.load_force"}
@@ -137,9 +158,7 @@ def load_firmware_config(path: str | os.PathLike) -> FirmwareConfig:
 def config_from_dict(data: dict, source: str) -> FirmwareConfig:
     """Merge `data` (a mapping shaped like defaults.yaml) over the defaults and validate it."""
     defaults = _defaults_mapping()
-    unknown = sorted(set(data) - set(defaults))
-    if unknown:
-        raise InputError(f"{source}: {unknown[0]}: unknown key (expected one of {', '.join(defaults)})")
+    check_keys(data, defaults, source)
     actuator = data.get("actuator", defaults["actuator"])
     if actuator not in ACTUATORS:
         raise InputError(f"{source}: actuator: expected one of {', '.join(ACTUATORS)}, got {actuator!r}")
@@ -154,14 +173,17 @@ def _section(name: str, cls, defaults: dict, data, source: str):
     """One validated section dataclass from its defaults and overrides."""
     if not isinstance(data, dict):
         raise InputError(f"{source}: {name}: expected a mapping of keys, got {type(data).__name__}")
-    unknown = sorted(set(data) - set(defaults))
-    if unknown:
-        raise InputError(f"{source}: {name}.{unknown[0]}: unknown key (expected one of {', '.join(defaults)})")
+    check_keys(data, defaults, source, f"{name}.")
     values = {}
     for field in dataclasses.fields(cls):
         key = f"{name}.{field.name}"
         value = data.get(field.name, defaults[field.name])
         values[field.name] = field_value(key, field.type, value, source)
+        if key in _BOUNDS:
+            unit, low, high = _BOUNDS[key]
+            if not low <= values[field.name] <= high:
+                raise InputError(f"{source}: {key}: must be within {low:g}..{high:g} {unit} (the bounds that "
+                                 f"keep its protection on), got {values[field.name]:g}")
     return cls(**values)
 
 
