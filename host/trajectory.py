@@ -33,6 +33,8 @@ DEFAULT_MAX_ACCELERATION = (0.2, 0.2, 0.2, math.radians(20), math.radians(20), m
 #: Leg-space limits (m/s, m/s²): below firmware_sim's 0.20 m/s pump-flow saturation.
 DEFAULT_MAX_LEG_VELOCITY = 0.15
 DEFAULT_MAX_LEG_ACCELERATION = 1.0
+#: The longest trajectory check_motion takes (s): two hours is 1.44 M setpoints to check at 200 Hz.
+MAX_DURATION = 7200.0
 #: Relative slack on limit comparisons, so a move planned exactly at a limit passes.
 _TOLERANCE = 1e-9
 #: Axes moving less than this (m or rad) do not limit a move's duration.
@@ -457,9 +459,12 @@ def check_motion(
     reach is, see Trajectory.targets) or breaks a limit: leg speed (m/s) and acceleration
     (m/s²), scalars or (6,), and, when given, pose-space speed and acceleration (6,) per axis.
     Speeds are the change between consecutive setpoints per period and accelerations the
-    change of that, so a move planned exactly at its limits passes. Run before the first frame."""
+    change of that, so a move planned exactly at its limits passes. At most MAX_DURATION s long.
+    Run before the first frame."""
     if not rate > 0:
         raise InputError(f"{trajectory.source}: rate: must be > 0 Hz, got {rate}")
+    if not trajectory.duration <= MAX_DURATION:
+        raise InputError(f"{trajectory.source}: lasts {trajectory.duration:g} s, more than {MAX_DURATION:g} s; split it")
     period = 1.0 / rate
     count = int(math.floor(trajectory.duration * rate + 1e-9)) + 1
     times = np.arange(count) * period

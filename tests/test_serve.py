@@ -139,7 +139,7 @@ def test_reachable_and_limits_name_the_limit(server):
     assert travel["positive"]["stop"]["limit"]
     assert server.command("limits", "--axis", "z").returncode == 0
     unreachable = server.command("limits", "--axis", "x", "--from", "5,0,0,0,0,0")
-    assert unreachable.returncode == 2 and "from_pose: out of reach" in unreachable.stderr
+    assert unreachable.returncode == 2 and "the start pose (from_pose, --from) is out of reach" in unreachable.stderr
     assert len(unreachable.stderr.strip().splitlines()) == 1
 
 

@@ -176,7 +176,10 @@ def test_run_takes_the_cameras_file_from_a_sim_world_and_needs_one_otherwise(tmp
     command gets past every file to the next check); any other camera needs --cameras."""
     status = stewart_host(["run", "--geometry", str(paper_rig()), "--camera", "sim:lab", "--pose", "0,0,0,0,0,0",
                            "--hold", "-1"])
-    assert status == 2 and "--hold: must be >= 0 s" in capsys.readouterr().err
+    assert status == 2 and "--hold: must be a finite number of seconds >= 0" in capsys.readouterr().err
+    status = stewart_host(["run", "--geometry", str(paper_rig()), "--camera", "sim:lab", "--pose", "0,0,0,0,0,0",
+                           "--hold", "inf"])
+    assert status == 2 and "--hold: must be a finite number of seconds >= 0, got inf" in capsys.readouterr().err
     status = stewart_host(["run", "--geometry", str(paper_rig()), "--camera", f"files:{tmp_path}", "--pose", "0,0,0,0,0,0"])
     err = capsys.readouterr().err
     assert status == 2 and err.count("\n") == 1 and "--cameras: required" in err

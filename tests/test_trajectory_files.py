@@ -104,3 +104,11 @@ def test_yaml_numbers_without_a_dot_read_as_written(tmp_path):
     path = load_trajectory(file)
     assert path.duration == 1e3
     np.testing.assert_allclose(path.sample(20.0), [0.01, 0, 0, 0, 0, 0])
+
+
+def test_a_trajectory_longer_than_two_hours_is_refused_before_it_is_sampled(tmp_path):
+    """`t: 1e308` reads as the number written; checking it at 200 Hz would take 2e310 setpoints."""
+    path = tmp_path / "long.yaml"
+    path.write_text("waypoints:\n  - {t: 0, pose: [0, 0, 0, 0, 0, 0]}\n  - {t: 1e308, pose: [0.01, 0, 0, 0, 0, 0]}\n")
+    with pytest.raises(InputError, match=r"long.yaml: lasts 1e\+308 s, more than 7200 s"):
+        check_motion(GEOMETRY, load_trajectory(path))

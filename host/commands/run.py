@@ -3,6 +3,7 @@ vision by default, to a pose or along a trajectory file."""
 
 from __future__ import annotations
 
+import math
 import sys
 from dataclasses import dataclass
 
@@ -144,8 +145,8 @@ def handle(args) -> int:
 
     goal = load_trajectory(args.trajectory) if args.trajectory else None
     target = parse_pose(args.pose) if args.pose else None
-    if not args.hold >= 0:
-        raise InputError(f"--hold: must be >= 0 s, got {args.hold}")
+    if not 0 <= args.hold < math.inf:
+        raise InputError(f"--hold: must be a finite number of seconds >= 0, got {args.hold}")
     rig = rig_options(args)
     geometry = rig.geometry
 

@@ -134,7 +134,7 @@ class Planner:
         cannot be at `from_pose` (no travel to speak of)."""
         found = reachable(self.geometry, self.to_home(from_pose, frame), cameras=self.cameras)
         if not found:
-            raise InputError(f"from_pose: out of reach: {found}")
+            raise InputError(f"the start pose (from_pose, --from) is out of reach: {found}")
         frames = None if frame == HOME else self._named(frame)
         found = limits(self.geometry, axis, from_pose, cameras=self.cameras, frames=frames)
         result = {**found.to_dict(), "frame": frame}
