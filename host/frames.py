@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.errors import InputError
-from common.files import as_array, read_yaml_mapping, to_plain
+from common.files import as_array, check_keys, read_yaml_mapping, to_plain
 from host.kinematics import pose_to_transform, transform_to_pose
 
 FIELDS = ("pivot", "work", "tool")
@@ -66,9 +66,7 @@ def frames_from_dict(data: dict, source: str = "<frames>") -> Frames:
     """Validate a parsed frames mapping (every key optional); InputError '<source>: <field>: ...'."""
     if not isinstance(data, dict):
         raise InputError(f"{source}: expected a mapping with keys {', '.join(FIELDS)}")
-    unknown = sorted(set(data) - set(FIELDS))
-    if unknown:
-        raise InputError(f"{source}: {unknown[0]}: unknown key (expected {', '.join(FIELDS)})")
+    check_keys(data, FIELDS, source)
     values = {}
     for name, length in (("pivot", 3), ("work", 6), ("tool", 6)):
         if data.get(name) is not None:

@@ -102,7 +102,7 @@ def test_frames_file_round_trip_and_json(tmp_path):
         ("pivot: [0, 0]\n", r"frames.yaml: pivot: expected shape 3, got 2"),
         ("tool: [0, 0, 0, 0, 0, .nan]\n", r"frames.yaml: tool: contains NaN"),
         ("work: fast\n", r"frames.yaml: work: expected"),
-        ("pivott: [0, 0, 0]\n", r"frames.yaml: pivott: unknown key \(expected pivot, work, tool\)"),
+        ("pivott: [0, 0, 0]\n", r"frames.yaml: pivott: unknown key \(did you mean 'pivot'\? expected one of pivot, work, tool\)"),
         ("[1, 2]\n", r"frames.yaml: expected a mapping"),
     ],
 )

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.cli import print_json
-from common.errors import StewartError
+from common.errors import InputError, StewartError
 from host.cliutil import corrector_settings, format_pose, parse_pose, pose_to_dict
 from host.loop.link import DEFAULT_LEAD, MAX_LEAD, MIN_LEAD
 from host.vision.sources import camera_kinds_help
@@ -75,8 +75,6 @@ def add_rig_options(parser, required: bool = True) -> None:
 
 def check_lead(lead: float) -> None:
     """--lead of every command that drives the rig (run, serve): InputError outside its range."""
-    from common.errors import InputError
-
     if not MIN_LEAD <= lead <= MAX_LEAD:
         raise InputError(f"--lead: must be in [{MIN_LEAD:g}, {MAX_LEAD:g}] s, got {lead}")
 
@@ -99,7 +97,6 @@ class RigOptions:
 def rig_options(args) -> RigOptions:
     """The options add_rig_options adds, checked before any bus is opened; InputError naming
     the option. `--camera sim:WORLD` brings the world's cameras file, frame rate and latency."""
-    from common.errors import InputError
     from host.geometry import load_geometry
     from host.loop.closed_loop import LoopSettings, vision_timeout
     from host.sim.world import is_world, load_world
@@ -128,7 +125,6 @@ def rig_options(args) -> RigOptions:
 
 def handle(args) -> int:
     from common.canbus import prepare_realtime
-    from common.errors import InputError
     from host.kinematics import forward_kinematics
     from host.loop.closed_loop import ClosedLoop, StopRequested
     from host.loop.session import RigSession, RigTarget

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from common.errors import InputError
-from common.files import as_array, as_float, read_yaml_mapping
+from common.files import as_array, as_float, check_keys, read_yaml_mapping
 from host.geometry import Geometry
 from host.vision.cameras import StereoCameras
 
@@ -167,7 +167,7 @@ def load_world(text: str) -> World:
     path = world_path(text)
     source = str(path)
     data = read_yaml_mapping(path)
-    _only(data, tuple(SECTIONS), "", source)
+    check_keys(data, tuple(SECTIONS), source)
     truth, host = _section(data, "truth", source, required=True), _section(data, "host", source, required=True)
     behaviour_data, legs_data = _section(data, "cameras", source), _section(data, "legs", source)
     description = data.get("description", "")
@@ -246,13 +246,6 @@ def _behaviour(data: dict, source: str) -> CameraBehaviour:
     return behaviour
 
 
-def _only(data: dict, keys: tuple[str, ...], where: str, source: str) -> None:
-    """InputError for a key that is not one of `keys` (a misspelt field is not ignored)."""
-    for key in data:
-        if key not in keys:
-            raise InputError(f"{source}: {where}{key}: unknown field (expected one of {', '.join(keys)})")
-
-
 def _section(data: dict, key: str, source: str, required: bool = False, where: str = "",
              keys: tuple[str, ...] | None = None) -> dict:
     """data[key] as a checked mapping ({} when absent and not required)."""
@@ -263,7 +256,7 @@ def _section(data: dict, key: str, source: str, required: bool = False, where: s
     section = data[key]
     if not isinstance(section, dict):
         raise InputError(f"{source}: {where}{key}: expected a mapping, got {type(section).__name__}")
-    _only(section, keys if keys is not None else SECTIONS[key], f"{where}{key}.", source)
+    check_keys(section, keys if keys is not None else SECTIONS[key], source, f"{where}{key}.")
     return section
 
 
