@@ -11,6 +11,7 @@ import io
 import math
 import os
 import re
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -191,14 +192,30 @@ def require(data: dict, key: str, source: str) -> Any:
     return data[key]
 
 
+def _nearest(key, known) -> str | None:
+    """The known key `key` is most likely a misspelling of, or None."""
+    near = difflib.get_close_matches(str(key), list(known), n=1)
+    return near[0] if near else None
+
+
 def check_keys(data: dict, known, source: str, where: str = "") -> None:
     """InputError naming the first key of `data` not in `known` and the nearest known one: a
     misspelt optional key would otherwise be ignored and its default silently used."""
     for key in data:
         if key not in known:
-            near = difflib.get_close_matches(str(key), list(known), n=1)
-            hint = f"did you mean {near[0]!r}? " if near else ""
+            near = _nearest(key, known)
+            hint = f"did you mean {near!r}? " if near else ""
             raise InputError(f"{source}: {where}{key}: unknown key ({hint}expected one of {', '.join(known)})")
+
+
+def warn_misspelt_keys(data: dict, known, source: str, where: str = "") -> None:
+    """For a format that allows keys of its own to other tools (geometry, cameras): a warning
+    on stderr for each key not in `known` but close to one, which is ignored, so that a
+    misspelt optional key is not silently left at its default. Other extra keys are allowed."""
+    for key in data:
+        near = None if key in known else _nearest(key, known)
+        if near is not None:
+            print(f"warning: {source}: {where}{key}: unknown key, ignored (did you mean {near!r}?)", file=sys.stderr)
 
 
 #: A plain decimal or scientific number: PyYAML (YAML 1.1) leaves 1e9 and 1e308 (no dot) strings.

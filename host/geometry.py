@@ -15,7 +15,7 @@ from functools import cached_property
 import numpy as np
 
 from common.errors import InputError
-from common.files import as_array, as_float, check_keys, read_yaml_mapping, require, write_yaml
+from common.files import as_array, as_float, read_yaml_mapping, require, warn_misspelt_keys, write_yaml
 
 #: Markers closer than this to a line through the others define no orientation (m).
 MARKER_MIN_SPREAD = 0.01
@@ -62,7 +62,7 @@ class Geometry:
         }
 
 
-#: The geometry file's keys (Geometry's fields, to_dict's keys).
+#: The geometry file's own keys (Geometry's fields, to_dict's keys); a file may hold more.
 KEYS = tuple(f.name for f in fields(Geometry) if f.name != "source")
 
 
@@ -73,7 +73,7 @@ def home_leg_lengths(base_joints: np.ndarray, platform_joints: np.ndarray, home_
 
 def geometry_from_dict(data: dict, source: str = "<geometry>") -> Geometry:
     """Validate a parsed geometry mapping; InputError('<source>: <field>: ...') on any fault."""
-    check_keys(data, KEYS, source)
+    warn_misspelt_keys(data, KEYS, source)  # more keys are allowed: other tools may add their own
     base = as_array(require(data, "base_joints", source), "base_joints", source, (6, 3))
     platform = as_array(require(data, "platform_joints", source), "platform_joints", source, (6, 3))
     home_height = as_float(require(data, "home_height", source), "home_height", source, positive=True)

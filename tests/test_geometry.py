@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -119,14 +120,13 @@ def test_cli_reports_bad_geometry_in_one_line_exit_2(tmp_path, rig):
 
 
 def test_a_misspelt_key_is_named_with_the_nearest_known_one(tmp_path, rig):
-    """A misspelt optional key used to be ignored and its default used in silence."""
+    """A misspelt optional key used to be ignored and its default used in silence; a geometry
+    file may hold keys of other tools (the format allows more keys), so it is a warning."""
     rig["leg_length_at_zeros"] = rig.pop("leg_length_at_zero")
+    rig["made_by"] = "another tool"  # allowed, and no warning
     path = write(tmp_path, rig)
-    with pytest.raises(InputError) as error:
-        load_geometry(path)
-    assert str(error.value).startswith(f"{path}: leg_length_at_zeros: unknown key (did you mean 'leg_length_at_zero'?")
-    assert "\n" not in str(error.value)
     result = run_module("host", "ik", "--geometry", str(path), "--pose", "0,0,0,0,0,0", "--json")
-    assert result.returncode == 2 and result.stdout == ""
-    assert result.stderr.count("\n") == 1 and "leg_length_at_zeros: unknown key" in result.stderr
+    assert result.returncode == 0 and json.loads(result.stdout)["extensions"] == [0.0] * 6
+    assert result.stderr == (f"warning: {path}: leg_length_at_zeros: unknown key, ignored "
+                             "(did you mean 'leg_length_at_zero'?)\n")
 

@@ -132,10 +132,15 @@ BAD = [
     (_set(["cameras", 0, "name"], 7), "cameras[0].name"),
     (_set(["cameras", 1], "right"), "cameras[1]: expected a mapping"),
     (_set(["cameras", 1, "t"], RAW["cameras"][0]["t"]), None),  # different R: a valid (odd) rig
-    (_set(["bogus"], 1), "bogus: unknown key (expected one of image_size, cameras)"),
-    (_set(["image_sizes"], [768, 576]), "image_sizes: unknown key (did you mean 'image_size'?"),
-    (_set(["cameras", 1, "dists"], [0, 0, 0, 0]), "cameras[1].dists: unknown key (did you mean 'dist'?"),
 ]
+
+
+def test_extra_keys_are_allowed_and_a_misspelt_one_is_a_warning(capsys):
+    """Other tools may add keys to a cameras file; one close to a known key is named."""
+    cameras_from_dict(_mutated(_set(["made_by"], "another tool")), "cams.yaml")
+    assert capsys.readouterr().err == ""
+    cameras_from_dict(_mutated(_set(["cameras", 1, "dists"], [0, 0, 0, 0])), "cams.yaml")
+    assert capsys.readouterr().err == "warning: cams.yaml: cameras[1].dists: unknown key, ignored (did you mean 'dist'?)\n"
 
 
 @pytest.mark.parametrize("change, message", BAD)

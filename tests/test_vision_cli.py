@@ -83,7 +83,7 @@ def test_bad_files_exit_2(pair, tmp_path):
     done = _measure(pair, cameras=bad)
     assert done.returncode == 2 and "cameras[0].K" in done.stderr
     done = _measure(pair, geometry=CAMERAS_FILE)
-    assert done.returncode == 2 and "paper-cameras.yaml: image_size: unknown key (expected one of base_joints" in done.stderr
+    assert done.returncode == 2 and "base_joints: missing" in done.stderr
 
 
 def test_options_change_the_measurement(pair):

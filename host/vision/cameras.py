@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from common.errors import InputError
-from common.files import as_array, check_keys, read_yaml_mapping, require, to_plain, write_yaml
+from common.files import as_array, read_yaml_mapping, require, to_plain, warn_misspelt_keys, write_yaml
 
 #: Distortion vector lengths OpenCV accepts.
 DIST_LENGTHS = (4, 5, 8, 12, 14)
@@ -272,7 +272,7 @@ def camera_from_dict(data, index: int, image_size: tuple[int, int], source: str)
     where = f"cameras[{index}]"
     if not isinstance(data, dict):
         raise InputError(f"{source}: {where}: expected a mapping with name, K, dist, R, t")
-    check_keys(data, CAMERA_KEYS, source, f"{where}.")
+    warn_misspelt_keys(data, CAMERA_KEYS, source, f"{where}.")
     name = data.get("name", ("left", "right")[index])
     if not isinstance(name, str) or not name:
         raise InputError(f"{source}: {where}.name: expected a non-empty string, got {name!r}")
@@ -296,7 +296,7 @@ def camera_from_dict(data, index: int, image_size: tuple[int, int], source: str)
 
 def cameras_from_dict(data: dict, source: str = "<cameras>") -> StereoCameras:
     """Validate a parsed cameras mapping (docs/files.md); InputError naming file and field."""
-    check_keys(data, ("image_size", "cameras"), source)
+    warn_misspelt_keys(data, ("image_size", "cameras"), source)  # more keys are allowed, as in geometry files
     size = as_array(require(data, "image_size", source), "image_size", source, (2,))
     if np.any(size < 1) or np.any(size != np.round(size)):
         raise InputError(f"{source}: image_size: expected two positive integers [width, height], got {to_plain(size)}")
