@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
+
 from calibration.boards import parse_board
 from common.cli import print_json, seed
 from common.errors import InputError, JobError

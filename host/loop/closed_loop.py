@@ -191,7 +191,7 @@ class ClosedLoop:
         begin = clock.now()
         origin = self.origin = begin + manager.lead  # bus time of trajectory time 0
         last_valid = begin
-        last_seen = None  # (desired at its exposure, measured) poses of the newest measurement
+        last_seen = None  # the newest measurement recorded (the status line's error is of it)
         nodes = manager.node_ids
         end_pose = trajectory.sample_many(np.array([trajectory.duration]))[0]
         next_point = origin
@@ -201,8 +201,8 @@ class ClosedLoop:
                 if stop_signals is not None and stop_signals.received:
                     raise StopRequested(f"{stop_signals.received} received: platform stopped")
                 now = clock.now()
-                seen = self._take_measurements(trajectory, origin, result)
-                measured = None if seen is None else seen[1]
+                newest = self._take_measurements(result)
+                measured = None if newest is None else newest.pose
                 if measured is not None:
                     last_valid = now
                 elif self.vision is not None and self.settings.closed_loop and now - last_valid > self.settings.vision_timeout:
@@ -214,10 +214,13 @@ class ClosedLoop:
                 tau = now - origin
                 if tau >= -1e-9:
                     self._record(trajectory, tau, measured, record_from, result)
-                    if seen is not None:
-                        last_seen = seen
+                    if newest is not None:
+                        last_seen = newest
                 if self.status_line is not None and self.status_line.due():
-                    last_error = np.full(6, np.nan) if last_seen is None else pose_error(*last_seen)
+                    if last_seen is None:
+                        last_error = np.full(6, np.nan)
+                    else:
+                        last_error = pose_error(_desired_at(trajectory, last_seen.timestamp - origin), last_seen.pose)
                     views = manager.nodes
                     self.status_line.update([name_of(views[n].state) for n in nodes],
                                             float(np.linalg.norm(last_error[:3])), float(np.linalg.norm(last_error[3:])),
@@ -276,11 +279,9 @@ class ClosedLoop:
         result.last_extensions = ext.tolist()
         self.recorded += 1
 
-    def _take_measurements(self, trajectory, origin: float, result: LoopResult):
+    def _take_measurements(self, result: LoopResult):
         """Feed new vision measurements to the corrector, each against the command in effect
-        when its image was exposed; (the desired pose at that exposure, the measured pose) of
-        the newest, or None. The status line's error compares those two: against the desired
-        pose of now it would count the camera latency times the speed as error."""
+        when its image was exposed; the newest measurement taken, or None."""
         if self.vision is None:
             return None
         newest = None
@@ -296,10 +297,14 @@ class ClosedLoop:
                 if not self.corrector.update(commanded, measurement.pose, effect[3]):
                     continue
             newest = measurement
-        if newest is None:
-            return None
-        exposed = min(max(newest.timestamp - origin, 0.0), trajectory.duration)
-        return trajectory.sample_many(np.array([exposed]))[0], newest.pose
+        return newest
+
+
+def _desired_at(trajectory, tau: float) -> np.ndarray:
+    """The desired pose at trajectory time tau (s), held at the ends: what a measurement whose
+    images were exposed then is compared with on the status line (against the pose desired
+    now, the camera latency times the speed would count as error)."""
+    return trajectory.sample_many(np.array([min(max(tau, 0.0), trajectory.duration)]))[0]
 
 
 def _next_due(due: float, period: float) -> float:

@@ -132,9 +132,9 @@ class Planner:
     def limits(self, axis, from_pose, frame: str) -> dict:
         """host.reach.limits in `frame`, each stop with its text; InputError if the platform
         cannot be at `from_pose` (no travel to speak of)."""
-        found = reachable(self.geometry, self.to_home(from_pose, frame), cameras=self.cameras)
-        if not found:
-            raise InputError(f"the start pose (from_pose, --from) is out of reach: {found}")
+        start = reachable(self.geometry, self.to_home(from_pose, frame), cameras=self.cameras)
+        if not start:
+            raise InputError(f"the start pose (from_pose, --from) is out of reach: {start}")
         frames = None if frame == HOME else self._named(frame)
         found = limits(self.geometry, axis, from_pose, cameras=self.cameras, frames=frames)
         result = {**found.to_dict(), "frame": frame}

@@ -134,17 +134,20 @@ def plot_run_directory(directory: str | os.PathLike, warn: Callable[[str], None]
     `telemetry.csv`; `closed_loop_tracking.png` and `error_open_vs_closed.png` for a
     simulation's `open_loop.csv` and `closed_loop.csv` (its settling hold, `preroll_s` in
     summary.json, left out of the error plot). The paths written; InputError when there is
-    no telemetry to plot. `warn`, when given, is told of every row left out of a CSV."""
+    no telemetry to plot. `warn`, when given, is told of every row left out of a CSV it draws."""
     directory = Path(directory)
+    run = (directory / "telemetry.csv").is_file()
+    simulation = (directory / "open_loop.csv").is_file() and (directory / "closed_loop.csv").is_file()
+    drawn = (["telemetry.csv"] if run else []) + (["open_loop.csv", "closed_loop.csv"] if simulation else [])
     if warn is not None:
-        for path in sorted(directory.glob("*.csv")):
+        for path in (directory / name for name in drawn):
             for line in incomplete_rows(path):
                 warn(f"{path}: line {line}: incomplete row left out (the file was cut off?)")
     written = []
-    if (directory / "telemetry.csv").is_file():
+    if run:
         plot_pose_tracking(directory / "telemetry.csv", directory / "tracking.png")
         written.append(directory / "tracking.png")
-    if (directory / "open_loop.csv").is_file() and (directory / "closed_loop.csv").is_file():
+    if simulation:
         summary = directory / "summary.json"
         preroll = float(read_yaml_mapping(summary).get("preroll_s", 0.0)) if summary.is_file() else 0.0
         plot_pose_tracking(directory / "closed_loop.csv", directory / "closed_loop_tracking.png")
