@@ -15,7 +15,11 @@ import benchmarks
 
 def available() -> list[str]:
     """Names of the benchmark modules, bench_<name>.py -> <name>."""
-    return sorted(m.name[len("bench_"):] for m in pkgutil.iter_modules(benchmarks.__path__) if m.name.startswith("bench_"))
+    return sorted(
+        m.name[len("bench_") :]
+        for m in pkgutil.iter_modules(benchmarks.__path__)
+        if m.name.startswith("bench_")
+    )
 
 
 def load_average() -> str:
@@ -34,14 +38,20 @@ def machine() -> str:
     except OSError:
         models = []
     cpu = models[0] if models else (platform.processor() or platform.machine())
-    return (f"machine: {cpu} | {os.cpu_count()} cores | {load_average()} | {platform.python_implementation()} "
-            f"{platform.python_version()} | {sys.platform}")
+    return (
+        f"machine: {cpu} | {os.cpu_count()} cores | {load_average()} | {platform.python_implementation()} "
+        f"{platform.python_version()} | {sys.platform}"
+    )
 
 
 def main() -> int:
     names = available()
-    parser = argparse.ArgumentParser(prog="python -m benchmarks", description="Run benchmarks and print tables.")
-    parser.add_argument("names", nargs="*", metavar="NAME", help=f"benchmarks to run (default all: {', '.join(names)})")
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks", description="Run benchmarks and print tables."
+    )
+    parser.add_argument(
+        "names", nargs="*", metavar="NAME", help=f"benchmarks to run (default all: {', '.join(names)})"
+    )
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (a smoke run)")
     args = parser.parse_args()
     unknown = sorted(set(args.names) - set(names))

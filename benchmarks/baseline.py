@@ -17,8 +17,9 @@ import os
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from benchmarks.timing import print_table
 
@@ -50,7 +51,7 @@ print(json.dumps(result))
 
 
 def _git(*args: str, cwd: Path = ROOT) -> str:
-    done = subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True)
+    done = subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, check=False)
     if done.returncode != 0:
         raise RuntimeError(f"git {' '.join(args)}: {done.stderr.strip() or done.returncode}")
     return done.stdout.strip()
@@ -60,8 +61,9 @@ def checkout(commit: str = BASELINE) -> Path:
     """A clean git worktree of `commit` (detached), made once in the temporary directory."""
     path = Path(tempfile.gettempdir()) / f"stewart-baseline-{commit[:12]}"
     if path.is_dir():
-        if _git("rev-parse", "HEAD", cwd=path) == _git("rev-parse", commit) and not _git("status", "--porcelain",
-                                                                                         cwd=path):
+        if _git("rev-parse", "HEAD", cwd=path) == _git("rev-parse", commit) and not _git(
+            "status", "--porcelain", cwd=path
+        ):
             return path
         _git("worktree", "remove", "--force", str(path))
     _git("worktree", "prune")
@@ -73,18 +75,36 @@ def measure(function: Callable[..., Any], *args: Any, commit: str | None = None)
     """`function(*args)` in a fresh Python process on this checkout's code (commit None) or on
     `commit`'s; its JSON result (tuples come back as lists)."""
     tree = ROOT if commit is None else checkout(commit)
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
-    done = subprocess.run([sys.executable, "-c", _RUNNER, str(tree), str(Path(__file__).parent), function.__module__,
-                           function.__qualname__, json.dumps(args)], cwd=tree, env=env, capture_output=True,
-                          text=True, timeout=TIMEOUT)
+    env = dict(
+        os.environ, PYTHONPATH=os.pathsep.join([str(tree)] + [p for p in [os.environ.get("PYTHONPATH")] if p])
+    )
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            _RUNNER,
+            str(tree),
+            str(Path(__file__).parent),
+            function.__module__,
+            function.__qualname__,
+            json.dumps(args),
+        ],
+        cwd=tree,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT,
+        check=False,
+    )
     if done.returncode != 0:
         tail = done.stderr.strip().splitlines()[-1:] or [f"exit status {done.returncode}"]
         raise RuntimeError(f"{function.__qualname__} on {commit or 'this checkout'}: {tail[0]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def side_by_side(function: Callable[..., Any], *args: Any, rounds: int = 1,
-                 commit: str = BASELINE) -> tuple[list[Any], list[Any]]:
+def side_by_side(
+    function: Callable[..., Any], *args: Any, rounds: int = 1, commit: str = BASELINE
+) -> tuple[list[Any], list[Any]]:
     """`measure` on this checkout and on `commit`, alternately `rounds` times each:
     (this checkout's results, the commit's results)."""
     now, then = [], []
@@ -97,6 +117,16 @@ def side_by_side(function: Callable[..., Any], *args: Any, rounds: int = 1,
 def print_comparison(title: str, rows: list[tuple[str, float, float, str]], commit: str = BASELINE) -> None:
     """A table of (figure, baseline value, this checkout's value, format spec) with now/baseline
     (none where a value is missing: NaN)."""
-    print_table(f"{title} (baseline {commit[:10]}, measured in this run)", ("figure", "baseline", "now", "now/baseline"),
-                [(name, format(then, spec), format(now, spec),
-                  f"{now / then:.2f}x" if then and math.isfinite(now / then) else "-") for name, then, now, spec in rows])
+    print_table(
+        f"{title} (baseline {commit[:10]}, measured in this run)",
+        ("figure", "baseline", "now", "now/baseline"),
+        [
+            (
+                name,
+                format(then, spec),
+                format(now, spec),
+                f"{now / then:.2f}x" if then and math.isfinite(now / then) else "-",
+            )
+            for name, then, now, spec in rows
+        ],
+    )

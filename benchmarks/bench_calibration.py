@@ -83,14 +83,33 @@ def geometry_fit(quick: bool) -> None:
                 after.append(fit.rms_after)
                 held.append(fit.holdout_rms_after)
                 conditions.append(fit.condition_number)
-            rows.append((count, planner, _mm(np.median(fitted)), _mm(np.max(fitted)), _mm(np.median(nominal)),
-                         _mm(np.median(after)), _mm(np.median(held)), f"{np.median(conditions):.0f}",
-                         f"{np.median(seconds) * 1e3:.0f}"))
+            rows.append(
+                (
+                    count,
+                    planner,
+                    _mm(np.median(fitted)),
+                    _mm(np.max(fitted)),
+                    _mm(np.median(nominal)),
+                    _mm(np.median(after)),
+                    _mm(np.median(held)),
+                    f"{np.median(conditions):.0f}",
+                    f"{np.median(seconds) * 1e3:.0f}",
+                )
+            )
     print_table(
         f"geometry fit, {len(seeds)} seeded rigs (+-2 mm errors), pose noise 0.05 mm / 0.1 mrad; goal: fresh-pose "
         "prediction <= 0.05 mm RMS at 40 poses",
-        ("poses", "plan", "fresh fit [mm] median", "max", "fresh nominal [mm]", "rms_after [mm]", "held-out [mm]",
-         "condition", "fit [ms]"),
+        (
+            "poses",
+            "plan",
+            "fresh fit [mm] median",
+            "max",
+            "fresh nominal [mm]",
+            "rms_after [mm]",
+            "held-out [mm]",
+            "condition",
+            "fit [ms]",
+        ),
         rows,
     )
 
@@ -115,19 +134,40 @@ def bundle_fit(quick: bool) -> None:
             legs_before, pose_before = vision_errors(NOMINAL, CAMERAS, truth, true_cameras, fresh)
             legs_after, pose_after = vision_errors(fit.geometry, fit.cameras, truth, true_cameras, fresh)
             pose_std = np.median(np.array(fit.std["poses"]), axis=0)
-            rows.append((design, seed, f"{seconds:.1f}", f"{fit.rms_px_before:.3f}", f"{fit.rms_px_after:.4f}",
-                         f"{fit.holdout_rms_px_after:.4f}", f"{fit.identifiability.condition_number:.2g}",
-                         f"{min(image_coverage(NOMINAL, CAMERAS, poses)) * 100:.0f}",
-                         f"{legs_before * 1e3:.3f} -> {legs_after * 1e3:.3f}",
-                         f"{np.max(pose_before[:3]) * 1e3:.2f} -> {np.max(pose_after[:3]) * 1e3:.2f}",
-                         f"{np.max(pose_before[3:]) * 1e3:.2f} -> {np.max(pose_after[3:]) * 1e3:.2f}",
-                         f"{np.max(pose_std[:3]) * 1e3:.2f} / {np.max(pose_std[3:]) * 1e3:.2f}"))
+            rows.append(
+                (
+                    design,
+                    seed,
+                    f"{seconds:.1f}",
+                    f"{fit.rms_px_before:.3f}",
+                    f"{fit.rms_px_after:.4f}",
+                    f"{fit.holdout_rms_px_after:.4f}",
+                    f"{fit.identifiability.condition_number:.2g}",
+                    f"{min(image_coverage(NOMINAL, CAMERAS, poses)) * 100:.0f}",
+                    f"{legs_before * 1e3:.3f} -> {legs_after * 1e3:.3f}",
+                    f"{np.max(pose_before[:3]) * 1e3:.2f} -> {np.max(pose_after[:3]) * 1e3:.2f}",
+                    f"{np.max(pose_before[3:]) * 1e3:.2f} -> {np.max(pose_after[3:]) * 1e3:.2f}",
+                    f"{np.max(pose_std[:3]) * 1e3:.2f} / {np.max(pose_std[3:]) * 1e3:.2f}",
+                )
+            )
     print_table(
         "bundle fit, 40 poses, seeded rigs (+-2 mm joints; cameras: pp 0.5 px, 0.2 mrad, focal 0.1 %, baseline 0.1 mm), "
         "noise 0.05 px / 1 um; loop figures on 100 fresh poses measured from the images alone, board-calibrated "
         "cameras + nominal geometry -> fitted; goal: fit < 60 s",
-        ("design", "seed", "fit [s]", "rms before [px]", "rms after [px]", "held-out [px]", "condition", "coverage [%]",
-         "legs [mm RMS]", "pose xyz [mm RMS, worst axis]", "angles [mrad]", "pose std in frame [mm / mrad]"),
+        (
+            "design",
+            "seed",
+            "fit [s]",
+            "rms before [px]",
+            "rms after [px]",
+            "held-out [px]",
+            "condition",
+            "coverage [%]",
+            "legs [mm RMS]",
+            "pose xyz [mm RMS, worst axis]",
+            "angles [mrad]",
+            "pose std in frame [mm / mrad]",
+        ),
         rows,
     )
 
@@ -137,8 +177,10 @@ def stereo(quick: bool) -> None:
     clean, harsh = RenderNoise(), RenderNoise(blur=2.5, noise=10.0, gradient=0.6)
     boards = [("chessboard 9x6", Board(9, 6, 0.025), clean)]
     if not quick:
-        boards += [("chessboard 9x6, blur 2.5 px, noise 10", Board(9, 6, 0.025), harsh),
-                   ("ChArUco 10x7", parse_board("10x7", 0.025, "DICT_5X5_100", 0.018), clean)]
+        boards += [
+            ("chessboard 9x6, blur 2.5 px, noise 10", Board(9, 6, 0.025), harsh),
+            ("ChArUco 10x7", parse_board("10x7", 0.025, "DICT_5X5_100", 0.018), clean),
+        ]
     rows = []
     for name, board, noise in boards:
         images, _ = render_stereo_views(board, cameras, 8 if quick else 15, seed=11, noise=noise)
@@ -147,17 +189,42 @@ def stereo(quick: bool) -> None:
         detection = (time.perf_counter() - started) / (2 * len(images))
         result = calibrate_stereo(board, pairs, cameras[0].size, refine=True)
         truth_baseline = float(np.linalg.norm(cameras[1].t))
-        focal = max(abs(c.K[0, 0] / t.K[0, 0] - 1) for c, t in ((result.left, cameras[0]), (result.right, cameras[1])))
-        field = max(distortion_field_rms(t.K, t.dist, c.dist, t.size) for c, t in ((result.left, cameras[0]), (result.right, cameras[1])))
-        rows.append((name, len(result.view_errors), f"{result.left.rms:.3f}", f"{result.right.rms:.3f}",
-                     f"{result.rms_stereo:.3f}", f"{(result.baseline - truth_baseline) * 1e3:+.3f}",
-                     f"{focal * 100:.3f}", f"{field:.3f}", f"{rotation_error_deg(result.R, cameras[1].R):.4f}",
-                     f"{detection * 1e3:.0f}"))
+        focal = max(
+            abs(c.K[0, 0] / t.K[0, 0] - 1) for c, t in ((result.left, cameras[0]), (result.right, cameras[1]))
+        )
+        field = max(
+            distortion_field_rms(t.K, t.dist, c.dist, t.size)
+            for c, t in ((result.left, cameras[0]), (result.right, cameras[1]))
+        )
+        rows.append(
+            (
+                name,
+                len(result.view_errors),
+                f"{result.left.rms:.3f}",
+                f"{result.right.rms:.3f}",
+                f"{result.rms_stereo:.3f}",
+                f"{(result.baseline - truth_baseline) * 1e3:+.3f}",
+                f"{focal * 100:.3f}",
+                f"{field:.3f}",
+                f"{rotation_error_deg(result.R, cameras[1].R):.4f}",
+                f"{detection * 1e3:.0f}",
+            )
+        )
     print_table(
         "stereo calibration on rendered views (768x576, f 800 px, 0.15 m baseline, blur 0.7 px, noise 2 grey levels); "
         "goal: stereo RMS <= 0.3 px",
-        ("board", "pairs", "rms L [px]", "rms R [px]", "stereo [px]", "baseline err [mm]", "focal err [%]",
-         "dist field [px]", "R err [deg]", "detect [ms/img]"),
+        (
+            "board",
+            "pairs",
+            "rms L [px]",
+            "rms R [px]",
+            "stereo [px]",
+            "baseline err [mm]",
+            "focal err [%]",
+            "dist field [px]",
+            "R err [deg]",
+            "detect [ms/img]",
+        ),
         rows,
     )
 
@@ -166,7 +233,10 @@ def register(quick: bool) -> None:
     rows = []
     start = in_left_camera_frame(CAMERAS)
     poses = plan_calibration_poses(NOMINAL, 30, 5)[: 10 if quick else 20]
-    for label, truth in (("rig = nominal", NOMINAL), ("rig +-2 mm off nominal", perturbed_geometry(NOMINAL, 2))):
+    for label, truth in (
+        ("rig = nominal", NOMINAL),
+        ("rig +-2 mm off nominal", perturbed_geometry(NOMINAL, 2)),
+    ):
         renderer = StereoRenderer(truth, CAMERAS, seed=3)
         reached = []
         for pose in poses:  # where the rig really goes when commanded `pose` with the nominal geometry
@@ -177,7 +247,16 @@ def register(quick: bool) -> None:
         placed = registered_cameras(start, registration.R, registration.t)
         centre = max(np.linalg.norm(c.centre - t.centre) for c, t in zip(placed.views, CAMERAS.views))
         angle = max(rotation_error_deg(c.R, t.R) for c, t in zip(placed.views, CAMERAS.views))
-        rows.append((label, len(poses), int(registration.kept.sum()), _mm(registration.residual), _mm(centre), f"{angle:.4f}"))
+        rows.append(
+            (
+                label,
+                len(poses),
+                int(registration.kept.sum()),
+                _mm(registration.residual),
+                _mm(centre),
+                f"{angle:.4f}",
+            )
+        )
     print_table(
         "register: paper cameras from marker measurements at commanded poses (rendered, measured by host.vision)",
         ("rig", "poses", "points", "residual [mm]", "centre err [mm]", "rotation err [deg]"),
@@ -187,20 +266,49 @@ def register(quick: bool) -> None:
 
 def end_to_end(quick: bool) -> None:
     if quick:
-        print("end to end (collect 40 poses in simulation -> fit -> open-loop error): not in --quick (about 2 min)")
+        print(
+            "end to end (collect 40 poses in simulation -> fit -> open-loop error): not in --quick (about 2 min)"
+        )
         return
     from calibration.cli import main
 
     truth = perturbed_geometry(NOMINAL, 1)
     with tempfile.TemporaryDirectory() as folder:
-        true_file, data, fitted_file = Path(folder) / "true.yaml", Path(folder) / "D.csv", Path(folder) / "fitted.yaml"
+        true_file, data, fitted_file = (
+            Path(folder) / "true.yaml",
+            Path(folder) / "D.csv",
+            Path(folder) / "fitted.yaml",
+        )
         save_geometry(truth, true_file)
         started = time.perf_counter()
         with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-            main(["collect", "--sim", str(true_file), "--geometry", str(EXAMPLES / "paper-rig.yaml"),
-                  "--cameras", str(EXAMPLES / "paper-cameras.yaml"), "--out", str(data), "--poses", "40"])
+            main(
+                [
+                    "collect",
+                    "--sim",
+                    str(true_file),
+                    "--geometry",
+                    str(EXAMPLES / "paper-rig.yaml"),
+                    "--cameras",
+                    str(EXAMPLES / "paper-cameras.yaml"),
+                    "--out",
+                    str(data),
+                    "--poses",
+                    "40",
+                ]
+            )
             collect_time = time.perf_counter() - started
-            main(["geometry", "--nominal", str(EXAMPLES / "paper-rig.yaml"), "--data", str(data), "--out", str(fitted_file)])
+            main(
+                [
+                    "geometry",
+                    "--nominal",
+                    str(EXAMPLES / "paper-rig.yaml"),
+                    "--data",
+                    str(data),
+                    "--out",
+                    str(fitted_file),
+                ]
+            )
         fitted = load_geometry(fitted_file)
         before, after = open_loop_error(NOMINAL, truth), open_loop_error(fitted, truth)
     rows = []

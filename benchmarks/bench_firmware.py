@@ -17,7 +17,6 @@ import time
 import can
 
 from benchmarks.baseline import BASELINE, measure, print_comparison, side_by_side
-from common.canbus import prepare_realtime
 from firmware_sim.benchhost import BenchHost, in_process
 from firmware_sim.config import default_config
 from firmware_sim.runtime import FirmwareRuntime
@@ -25,6 +24,7 @@ from harness.processes import remote_server, start_module
 from protocol import Command, E2ESender, NodeState, default_codec
 from protocol.busload import STATUS_DEADLINE
 from protocol.frames import wire_time
+from stewart_common.canbus import prepare_realtime
 
 GOAL_FACTOR = 20.0
 PERIOD = 0.005  # s, the SYNC period
@@ -129,8 +129,11 @@ def costs(n: int) -> dict[str, float]:
     setpoint = sender.encode("setpoint", 1, time=0, position=0.0, velocity=0.0)
     sync = sender.encode("sync", None, time=1)
     out = {"node step": stepping / (n // 5 * 5) * 1e6}
-    for name, call in (("STATUS encode", node.send_status), ("SETPOINT decode", lambda: codec.decode(setpoint)),
-                       ("SYNC decode", lambda: codec.decode(sync))):
+    for name, call in (
+        ("STATUS encode", node.send_status),
+        ("SETPOINT decode", lambda: codec.decode(setpoint)),
+        ("SYNC decode", lambda: codec.decode(sync)),
+    ):
         started = time.perf_counter()
         for _ in range(n):
             call()
@@ -254,48 +257,81 @@ def run(quick: bool) -> None:
     now, then = side_by_side(lockstep_firmware_only, cycles, rounds, rounds=rounds)
     bus_now, bus_then = side_by_side(lockstep_virtual_bus, cycles // 4 if quick else 1000, rounds=rounds)
     factor, base_factor = max(f for f, _ in now), max(f for f, _ in then)
-    print("lockstep, six nodes (50 mm sine, up to 31 mm/s, on every leg; heartbeats; SETPOINT+SYNC+STATUS "
-          f"every 5 ms); best of {rounds * rounds} alone, of {rounds} with the bus; goal {GOAL_FACTOR:g}x real time")
-    print_comparison("lockstep", [
-        ("firmware alone (frames fed to the runtime), x real time", base_factor, factor, ".1f"),
-        ("  node steps per wall second", base_factor * 6000, factor * 6000, ".0f"),
-        ("+ bench host on python-can virtual bus, x real time", max(bus_then), max(bus_now), ".1f")])
+    print(
+        "lockstep, six nodes (50 mm sine, up to 31 mm/s, on every leg; heartbeats; SETPOINT+SYNC+STATUS "
+        f"every 5 ms); best of {rounds * rounds} alone, of {rounds} with the bus; goal {GOAL_FACTOR:g}x real time"
+    )
+    print_comparison(
+        "lockstep",
+        [
+            ("firmware alone (frames fed to the runtime), x real time", base_factor, factor, ".1f"),
+            ("  node steps per wall second", base_factor * 6000, factor * 6000, ".0f"),
+            ("+ bench host on python-can virtual bus, x real time", max(bus_then), max(bus_now), ".1f"),
+        ],
+    )
     per_now, per_then = side_by_side(costs, 2000 if quick else 20000, rounds=rounds)
     per = {name: min(r[name] for r in per_now) for name in per_now[0]}
     base = {name: min(r[name] for r in per_then) for name in per_then[0]}
     print()
-    print_comparison("cost per call (us), best of each", [(name, base[name], per[name], ".2f") for name in per]
-                     + [("one 5 ms SYNC period, six nodes (us)", _per_sync(base), _per_sync(per), ".0f")])
-    print(f"  now: {PERIOD * 1e6 / _per_sync(per):.1f}x real time from the costs, "
-          f"{per['STATUS encode'] * 6 / _per_sync(per):.0%} of it STATUS encoding in protocol.codec")
+    print_comparison(
+        "cost per call (us), best of each",
+        [(name, base[name], per[name], ".2f") for name in per]
+        + [("one 5 ms SYNC period, six nodes (us)", _per_sync(base), _per_sync(per), ".0f")],
+    )
+    print(
+        f"  now: {PERIOD * 1e6 / _per_sync(per):.1f}x real time from the costs, "
+        f"{per['STATUS encode'] * 6 / _per_sync(per):.0%} of it STATUS encoding in protocol.codec"
+    )
     node_cost = per["node step"] + (per["STATUS encode"] + per["SETPOINT decode"]) / 5
-    print(f"  real time (1 kHz), one process: a node costs {node_cost:.1f} us per ms with its frames "
-          f"-> about {1000 / node_cost:.0f} nodes per core at 100% load")
+    print(
+        f"  real time (1 kHz), one process: a node costs {node_cost:.1f} us per ms with its frames "
+        f"-> about {1000 / node_cost:.0f} nodes per core at 100% load"
+    )
     seconds, rounds = (2.0, 1) if quick else (10.0, 2)
     cpu_now, cpu_then = side_by_side(realtime_cpu, seconds, rounds=rounds)
     cpu, base_cpu = _least_cpu(cpu_now), _least_cpu(cpu_then)
     print()
-    print_comparison(f"firmware_sim process, six nodes in real time on a python-can-remote bus, % of one core "
-                     f"over {seconds:g} s, least of {rounds} (goals: idle <= 5 %, enabled <= 15 %)", [
-                         ("idle: DISABLED, no host traffic", base_cpu["idle"], cpu["idle"], ".1f"),
-                         ("enabled: following setpoints, 200 Hz SYNC", base_cpu["enabled"], cpu["enabled"], ".1f")])
-    print(f"  runs whose six nodes stayed ENABLED (the others' enabled figure is left out): "
-          f"{sum(r['still_enabled'] == 6 for r in cpu_now)} of {rounds} (baseline "
-          f"{sum(r['still_enabled'] == 6 for r in cpu_then)} of {rounds})")
-    (latency, faulted), (base_latency, base_faulted) = (measure(realtime_reply_latency, 100 if quick else 1000,
-                                                                commit=commit) for commit in (None, BASELINE))
+    print_comparison(
+        f"firmware_sim process, six nodes in real time on a python-can-remote bus, % of one core "
+        f"over {seconds:g} s, least of {rounds} (goals: idle <= 5 %, enabled <= 15 %)",
+        [
+            ("idle: DISABLED, no host traffic", base_cpu["idle"], cpu["idle"], ".1f"),
+            ("enabled: following setpoints, 200 Hz SYNC", base_cpu["enabled"], cpu["enabled"], ".1f"),
+        ],
+    )
+    print(
+        f"  runs whose six nodes stayed ENABLED (the others' enabled figure is left out): "
+        f"{sum(r['still_enabled'] == 6 for r in cpu_now)} of {rounds} (baseline "
+        f"{sum(r['still_enabled'] == 6 for r in cpu_then)} of {rounds})"
+    )
+    (latency, faulted), (base_latency, base_faulted) = (
+        measure(realtime_reply_latency, 100 if quick else 1000, commit=commit) for commit in (None, BASELINE)
+    )
     print()
-    print_comparison("six nodes in real time, 200 Hz SETPOINT+SYNC from an in-process host: SYNC sent .. sixth "
-                     f"STATUS decoded, ms (reply deadline {STATUS_DEADLINE * 1e3:g} ms, SPEC.md)",
-                     [(name, _quantile(base_latency, q) * 1e3, _quantile(latency, q) * 1e3, ".2f")
-                      for name, q in (("median", 0.5), ("99 %", 0.99), ("max", 1.0))])
+    print_comparison(
+        "six nodes in real time, 200 Hz SETPOINT+SYNC from an in-process host: SYNC sent .. sixth "
+        f"STATUS decoded, ms (reply deadline {STATUS_DEADLINE * 1e3:g} ms, SPEC.md)",
+        [
+            (name, _quantile(base_latency, q) * 1e3, _quantile(latency, q) * 1e3, ".2f")
+            for name, q in (("median", 0.5), ("99 %", 0.99), ("max", 1.0))
+        ],
+    )
     print(f"  nodes faulted: {faulted} (baseline {base_faulted})")
     rows = []
-    for count in ((1, 4) if quick else (1, 2, 4, 8)):
-        (rate, overruns), (base_rate, base_overruns) = (measure(realtime_sustained, count, 0.5 if quick else 2.0,
-                                                                commit=commit) for commit in (None, BASELINE))
-        rows += [(f"{count * 6} nodes ({count} runtimes): achieved step rate, %", 100 * base_rate, 100 * rate, ".1f"),
-                 ("  overruns", base_overruns, overruns, ".0f")]
+    for count in (1, 4) if quick else (1, 2, 4, 8):
+        (rate, overruns), (base_rate, base_overruns) = (
+            measure(realtime_sustained, count, 0.5 if quick else 2.0, commit=commit)
+            for commit in (None, BASELINE)
+        )
+        rows += [
+            (
+                f"{count * 6} nodes ({count} runtimes): achieved step rate, %",
+                100 * base_rate,
+                100 * rate,
+                ".1f",
+            ),
+            ("  overruns", base_overruns, overruns, ".0f"),
+        ]
     print()
     print_comparison("real-time runtimes in one process, no bus traffic", rows)
 

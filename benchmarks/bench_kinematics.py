@@ -35,9 +35,11 @@ def naive_leg_lengths(base, platform, home_height, pose):
     """Eq. (7) leg by leg in plain Python lists: the IK baseline. All arguments plain lists."""
     x, y, z, a, b, t = pose
     ca, sa, cb, sb, ct, st = math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(t), math.sin(t)
-    r = [[ct * cb, ct * sb * sa - st * ca, st * sa + ct * sb * ca],
-         [st * cb, ct * ca + st * sb * sa, st * sb * ca - ct * sa],
-         [-sb, cb * sa, cb * ca]]
+    r = [
+        [ct * cb, ct * sb * sa - st * ca, st * sa + ct * sb * ca],
+        [st * cb, ct * ca + st * sb * sa, st * sb * ca - ct * sa],
+        [-sb, cb * sa, cb * ca],
+    ]
     out = []
     for (bx, by, bz), (px, py, pz) in zip(base, platform):
         lx = r[0][0] * px + r[0][1] * py + r[0][2] * pz + x - bx
@@ -89,42 +91,82 @@ def run(quick: bool = False) -> None:
 
     rounds = 3 if quick else 9
     ik_single, ik_naive = paired_per_call_seconds(
-        lambda: leg_lengths(geometry, pose), lambda: naive_leg_lengths(base, platform, h, pose_list), calls, rounds)
+        lambda: leg_lengths(geometry, pose),
+        lambda: naive_leg_lengths(base, platform, h, pose_list),
+        calls,
+        rounds,
+    )
     batch_time, naive_batch = paired_per_call_seconds(
-        lambda: leg_lengths_batch(geometry, poses), lambda: [naive_leg_lengths(base, platform, h, p) for p in naive_poses],
-        1, rounds)
+        lambda: leg_lengths_batch(geometry, poses),
+        lambda: [naive_leg_lengths(base, platform, h, p) for p in naive_poses],
+        1,
+        rounds,
+    )
     batch_time, naive_batch = batch_time / len(poses), naive_batch / naive_count
 
     solves = 50 if quick else 200
     targets = leg_lengths_batch(geometry, poses[:solves])
     neighbours = poses[:solves] + rng.uniform(-1, 1, (solves, 6)) * 0.001  # 1 mm / 1 mrad away
-    warm = [forward_kinematics(geometry, l, g) for l, g in zip(targets, neighbours)]
-    home = [forward_kinematics(geometry, l) for l in targets]
-    fk_home = per_call_seconds(lambda: [forward_kinematics(geometry, l) for l in targets], 1) / solves
+    warm = [forward_kinematics(geometry, lengths, g) for lengths, g in zip(targets, neighbours)]
+    home = [forward_kinematics(geometry, lengths) for lengths in targets]
+    fk_home = (
+        per_call_seconds(lambda: [forward_kinematics(geometry, lengths) for lengths in targets], 1) / solves
+    )
     target_lists, neighbour_lists = targets.tolist(), neighbours.tolist()
-    naive_warm_runs = [naive_fk(base, platform, h, l, g) for l, g in zip(target_lists, neighbour_lists)]
+    naive_warm_runs = [
+        naive_fk(base, platform, h, lengths, g) for lengths, g in zip(target_lists, neighbour_lists)
+    ]
     fk_warm, naive_warm = paired_per_call_seconds(
-        lambda: [forward_kinematics(geometry, l, g) for l, g in zip(targets, neighbours)],
-        lambda: [naive_fk(base, platform, h, l, g) for l, g in zip(target_lists, neighbour_lists)], 1, rounds)
+        lambda: [forward_kinematics(geometry, lengths, g) for lengths, g in zip(targets, neighbours)],
+        lambda: [
+            naive_fk(base, platform, h, lengths, g) for lengths, g in zip(target_lists, neighbour_lists)
+        ],
+        1,
+        rounds,
+    )
     fk_warm, naive_warm = fk_warm / solves, naive_warm / solves
 
     print_table(
         "Inverse kinematics (paper rig, poses uniform in the paper's workspace)",
         ("case", "this code", "naive baseline", "ratio", "goal"),
         [
-            ("IK single call (numpy in/out; baseline on a list)", f"{ik_single * 1e6:.2f} µs",
-             f"{ik_naive * 1e6:.2f} µs", _ratio(ik_naive, ik_single), ">= 1x"),
-            (f"IK batched, N = {len(poses):,} (baseline N = {naive_count:,})", f"{1 / batch_time / 1e6:.2f} M poses/s",
-             f"{1 / naive_batch / 1e6:.3f} M poses/s", _ratio(naive_batch, batch_time), ">= 15x"),
+            (
+                "IK single call (numpy in/out; baseline on a list)",
+                f"{ik_single * 1e6:.2f} µs",
+                f"{ik_naive * 1e6:.2f} µs",
+                _ratio(ik_naive, ik_single),
+                ">= 1x",
+            ),
+            (
+                f"IK batched, N = {len(poses):,} (baseline N = {naive_count:,})",
+                f"{1 / batch_time / 1e6:.2f} M poses/s",
+                f"{1 / naive_batch / 1e6:.3f} M poses/s",
+                _ratio(naive_batch, batch_time),
+                ">= 15x",
+            ),
         ],
     )
     print_table(
         f"Forward kinematics ({solves} solves, tolerance 1e-12 m; baseline: Newton, finite-difference Jacobian)",
-        ("start", "this code", "iterations (count: solves)", "naive baseline", "baseline iterations", "ratio", "goal"),
+        (
+            "start",
+            "this code",
+            "iterations (count: solves)",
+            "naive baseline",
+            "baseline iterations",
+            "ratio",
+            "goal",
+        ),
         [
-            ("warm, 1 mm / 1 mrad away", f"{fk_warm * 1e6:.1f} µs", _histogram(s.iterations for s in warm),
-             f"{naive_warm * 1e6:.1f} µs", _histogram(n for _, n in naive_warm_runs), _ratio(naive_warm, fk_warm),
-             ">= 5x, <= 3 it"),
+            (
+                "warm, 1 mm / 1 mrad away",
+                f"{fk_warm * 1e6:.1f} µs",
+                _histogram(s.iterations for s in warm),
+                f"{naive_warm * 1e6:.1f} µs",
+                _histogram(n for _, n in naive_warm_runs),
+                _ratio(naive_warm, fk_warm),
+                ">= 5x, <= 3 it",
+            ),
             ("from home", f"{fk_home * 1e6:.1f} µs", _histogram(s.iterations for s in home), "", "", "", ""),
         ],
     )

@@ -64,24 +64,58 @@ def real_time_bench(seconds: float, directory: Path) -> dict:
     with Bench(directory / "bench") as bench:
         bench.start_bus()
         bench.start_firmware()
-        host = subprocess.run([sys.executable, "-m", "host", "run", "--interface", "remote", "--can", bench.url,
-                               "--geometry", str(paper_rig()), "--cameras", str(paper_cameras()),
-                               "--camera", f"sim:{true_path}", "--pose", "0.03,0,0.01,0,0,0.02",
-                               "--hold", str(seconds), "--log", str(directory / "log"), "--json"],
-                              check=False, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True,
-                              text=True, timeout=120 + seconds)
+        host = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "host",
+                "run",
+                "--interface",
+                "remote",
+                "--can",
+                bench.url,
+                "--geometry",
+                str(paper_rig()),
+                "--cameras",
+                str(paper_cameras()),
+                "--camera",
+                f"sim:{true_path}",
+                "--pose",
+                "0.03,0,0.01,0,0,0.02",
+                "--hold",
+                str(seconds),
+                "--log",
+                str(directory / "log"),
+                "--json",
+            ],
+            check=False,
+            cwd=ROOT,
+            env=dict(os.environ, PYTHONPATH=str(ROOT)),
+            capture_output=True,
+            text=True,
+            timeout=120 + seconds,
+        )
     if host.returncode != 0:
-        return {"error": host.stderr.strip().splitlines()[-1] if host.stderr.strip() else f"exit {host.returncode}"}
+        return {
+            "error": host.stderr.strip().splitlines()[-1]
+            if host.stderr.strip()
+            else f"exit {host.returncode}"
+        }
     run_directory = next((directory / "log").iterdir())
     codec = default_codec()
     sync_id, setpoint_ids = codec.frame_id("sync"), {codec.frame_id("setpoint", n) for n in range(1, 7)}
     frames = list(can.LogReader(str(run_directory / "can.log")))
     moving = [m.timestamp for m in frames if m.arbitration_id in setpoint_ids]
-    syncs = [m.timestamp for m in frames if m.arbitration_id == sync_id and moving[0] <= m.timestamp <= moving[-1]]
+    syncs = [
+        m.timestamp for m in frames if m.arbitration_id == sync_id and moving[0] <= m.timestamp <= moving[-1]
+    ]
     telemetry = read_telemetry(run_directory / "telemetry.csv")
     measured = int(np.isfinite(telemetry["measured_x_m"]).sum())
-    return {"periods": np.diff(syncs) * 1e3, "vision_hz": measured / telemetry["t_s"][-1],
-            "report": json.loads(host.stdout)}
+    return {
+        "periods": np.diff(syncs) * 1e3,
+        "vision_hz": measured / telemetry["t_s"][-1],
+        "report": json.loads(host.stdout),
+    }
 
 
 def _children_cpu() -> float:
@@ -96,15 +130,37 @@ def sim_command(tree: Path, world_flag: bool) -> dict:
     on stderr} when it fails. `world_flag`: pass `--world ideal` (commits before the flag
     existed have no other world than the ideal one)."""
     env = dict(os.environ, PYTHONPATH=str(tree))
-    found = subprocess.run([sys.executable, "-c", "import host; print(host.__file__)"], cwd=tree, env=env,
-                           check=False, capture_output=True, text=True).stdout.strip()
+    found = subprocess.run(
+        [sys.executable, "-c", "import host; print(host.__file__)"],
+        cwd=tree,
+        env=env,
+        check=False,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
     if not found or not Path(found).resolve().is_relative_to(Path(tree).resolve()):
         return {"error": f"{tree}: its host package is not the one imported ({found or 'none found'})"}
     with tempfile.TemporaryDirectory() as out:
-        command = [sys.executable, "-m", "host", "sim", *(["--world", "ideal"] if world_flag else []), "--out", out]
+        command = [
+            sys.executable,
+            "-m",
+            "host",
+            "sim",
+            *(["--world", "ideal"] if world_flag else []),
+            "--out",
+            out,
+        ]
         cpu, started = _children_cpu(), time.perf_counter()
-        done = subprocess.run(command, cwd=tree, env=env, check=False,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=600)
+        done = subprocess.run(
+            command,
+            cwd=tree,
+            env=env,
+            check=False,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=600,
+        )
         wall, cpu = time.perf_counter() - started, _children_cpu() - cpu
         if done.returncode != 0:
             lines = done.stderr.strip().splitlines()
@@ -125,21 +181,34 @@ def sim_side_by_side(rounds: int) -> None:
     if failed:
         print(f"stewart-host sim against the baseline: a run failed: {failed[0]}")
         return
-    print_comparison(f"stewart-host sim --world ideal (42 s simulated, plots), subprocess, best of {rounds} "
-                     "alternating (goal now/baseline <= 0.5x)",
-                     [(f"{name} time (s)", min(r[key] for r in then), min(r[key] for r in now), ".1f")
-                      for name, key in (("wall", "wall"), ("CPU", "cpu"))])
-    print(f"  Table 1 errors, largest relative difference from this tree's first run: its other runs "
-          f"{_table1_difference(now[0], now[1:]):.1e}, the baseline's {_table1_difference(now[0], then):.1e} "
-          "(the baseline's firmware_sim and host differ)")
+    print_comparison(
+        f"stewart-host sim --world ideal (42 s simulated, plots), subprocess, best of {rounds} "
+        "alternating (goal now/baseline <= 0.5x)",
+        [
+            (f"{name} time (s)", min(r[key] for r in then), min(r[key] for r in now), ".1f")
+            for name, key in (("wall", "wall"), ("CPU", "cpu"))
+        ],
+    )
+    print(
+        f"  Table 1 errors, largest relative difference from this tree's first run: its other runs "
+        f"{_table1_difference(now[0], now[1:]):.1e}, the baseline's {_table1_difference(now[0], then):.1e} "
+        "(the baseline's firmware_sim and host differ)"
+    )
 
 
 def _table1_difference(reference: dict, runs: list[dict]) -> float:
     """The largest relative difference of any Table 1 error (open and closed loop, per axis)
     of `runs` from the `reference` run's (sim_command results)."""
     first = reference["summary"]
-    return max((abs(run["summary"][loop][axis] / first[loop][axis] - 1.0)
-                for run in runs for loop in ("open_loop", "closed_loop") for axis in first[loop]), default=0.0)
+    return max(
+        (
+            abs(run["summary"][loop][axis] / first[loop][axis] - 1.0)
+            for run in runs
+            for loop in ("open_loop", "closed_loop")
+            for axis in first[loop]
+        ),
+        default=0.0,
+    )
 
 
 def run(quick: bool = False) -> None:
@@ -149,32 +218,54 @@ def run(quick: bool = False) -> None:
     duration = 8.0 if quick else 20.0
     with tempfile.TemporaryDirectory() as directory:
         started = time.perf_counter()
-        result = run_experiment(nominal, Truth(perturbed_geometry(nominal, 0), cameras), cameras, Path(directory), seed=0,
-                                settings=ExperimentSettings(duration=duration, plots=False))
+        result = run_experiment(
+            nominal,
+            Truth(perturbed_geometry(nominal, 0), cameras),
+            cameras,
+            Path(directory),
+            seed=0,
+            settings=ExperimentSettings(duration=duration, plots=False),
+        )
         wall = time.perf_counter() - started
         load, syncs = measured_bus_load(Path(directory) / "can.log")
     print(format_table1(result.table))
     print()
-    print_table("Simulation speed (stewart-host sim --world ideal: both runs, lockstep, vision at 50 Hz)",
-                ("figure", "measured", "goal"),
-                [("simulated time", f"{result.simulated_time:.0f} s", ""),
-                 ("wall time", f"{wall:.1f} s", "< 60 s"),
-                 ("real-time factor", f"{result.simulated_time / wall:.2f}x", ""),
-                 ("vision measurements", f"{sum(result.measurements.values())}", "")])
-    print_table("Bus load measured from the run's CAN log (worst-case bit stuffing, 1 Mbit/s)",
-                ("figure", "measured", "SPEC.md budget"),
-                [("SYNC periods logged", syncs, ""), ("bus load", f"{load * 100:.1f} %", f"<= {BUDGET * 100:.0f} %")])
+    print_table(
+        "Simulation speed (stewart-host sim --world ideal: both runs, lockstep, vision at 50 Hz)",
+        ("figure", "measured", "goal"),
+        [
+            ("simulated time", f"{result.simulated_time:.0f} s", ""),
+            ("wall time", f"{wall:.1f} s", "< 60 s"),
+            ("real-time factor", f"{result.simulated_time / wall:.2f}x", ""),
+            ("vision measurements", f"{sum(result.measurements.values())}", ""),
+        ],
+    )
+    print_table(
+        "Bus load measured from the run's CAN log (worst-case bit stuffing, 1 Mbit/s)",
+        ("figure", "measured", "SPEC.md budget"),
+        [("SYNC periods logged", syncs, ""), ("bus load", f"{load * 100:.1f} %", f"<= {BUDGET * 100:.0f} %")],
+    )
     seconds = 3.0 if quick else 10.0
     with tempfile.TemporaryDirectory() as directory:
         rt = real_time_bench(seconds, Path(directory))
-    title = (f"Real time: firmware_sim and stewart-host run as processes on a python-can-remote bus, "
-             f"{seconds:.0f} s closed-loop hold, simulated cameras at 50 Hz")
+    title = (
+        f"Real time: firmware_sim and stewart-host run as processes on a python-can-remote bus, "
+        f"{seconds:.0f} s closed-loop hold, simulated cameras at 50 Hz"
+    )
     if "error" in rt:
         print(f"{title}\n  the run failed: {rt['error']}")
         return
     p = rt["periods"]
-    print_table(title, ("figure", "measured", "goal"),
-                [("SYNC period mean", f"{p.mean():.3f} ms", "5.000 ms (200 Hz)"),
-                 ("SYNC period std / p99 / max", f"{p.std():.3f} / {np.percentile(p, 99):.3f} / {p.max():.3f} ms",
-                  "< 15 ms (node setpoint watchdog)"),
-                 ("vision measurements", f"{rt['vision_hz']:.1f} Hz", ">= 30 Hz")])
+    print_table(
+        title,
+        ("figure", "measured", "goal"),
+        [
+            ("SYNC period mean", f"{p.mean():.3f} ms", "5.000 ms (200 Hz)"),
+            (
+                "SYNC period std / p99 / max",
+                f"{p.std():.3f} / {np.percentile(p, 99):.3f} / {p.max():.3f} ms",
+                "< 15 ms (node setpoint watchdog)",
+            ),
+            ("vision measurements", f"{rt['vision_hz']:.1f} Hz", ">= 30 Hz"),
+        ],
+    )

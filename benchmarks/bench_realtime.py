@@ -38,7 +38,6 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.timing import print_table
-from common.canbus import RELAY_PRIORITY
 from firmware_sim.config import default_config
 from harness.bench import (
     Bench,
@@ -61,6 +60,7 @@ from host.loop.link import DEFAULT_LEAD, STALL
 from host.telemetry.csvlog import read_telemetry
 from protocol import NodeState
 from protocol.busload import BUDGET, PEAK_BUDGET
+from stewart_common.canbus import RELAY_PRIORITY
 
 POSE = "0.05,0,0,0,0,0"  # the README's --pose
 #: A 30 mm/s move along x (trapezoid: 0.15 s to speed, 3.2 s at it), then a short hold.
@@ -92,7 +92,10 @@ class Settings:
     cpu_window: float  # f, s
 
 
-FULL, QUICK = Settings(repeats=20, hold=600.0, cpu_window=30.0), Settings(repeats=2, hold=10.0, cpu_window=5.0)
+FULL, QUICK = (
+    Settings(repeats=20, hold=600.0, cpu_window=30.0),
+    Settings(repeats=2, hold=10.0, cpu_window=5.0),
+)
 
 
 def _um(value: float) -> str:
@@ -121,11 +124,19 @@ def _streaming(run: Run, log: CanLog | None = None) -> dict:
     diagnostics = log.diagnostics(span[0] + DIAGNOSTIC_PERIOD, span[1])
     leads = [d.lead_min for d in diagnostics.values() if d.lead_min is not None]
     gaps = [d.sync_gap for d in diagnostics.values() if d.sync_gap is not None]
-    return {"log": log, "span": span, "seconds": span[1] - span[0], "sync": period_stats(periods),
-            "stalls": int((periods > STALL * 1e3).sum()), "diagnostics": diagnostics,
-            "lead_min": min(leads) if leads else None, "sync_gap": max(gaps) if gaps else None,
-            "status_gap": log.status_gap(*span), "enable": log.enable_to_stream(),
-            "latency": period_stats(log.reply_latency(*span))}
+    return {
+        "log": log,
+        "span": span,
+        "seconds": span[1] - span[0],
+        "sync": period_stats(periods),
+        "stalls": int((periods > STALL * 1e3).sum()),
+        "diagnostics": diagnostics,
+        "lead_min": min(leads) if leads else None,
+        "sync_gap": max(gaps) if gaps else None,
+        "status_gap": log.status_gap(*span),
+        "enable": log.enable_to_stream(),
+        "latency": period_stats(log.reply_latency(*span)),
+    }
 
 
 def _vision_rate(run: Run) -> float:
@@ -134,16 +145,23 @@ def _vision_rate(run: Run) -> float:
     except Exception:  # a run that ended before writing rows
         return math.nan
     t = telemetry["t_s"]
-    return float(np.isfinite(telemetry["measured_x_m"]).sum() / t[-1]) if len(t) > 1 and t[-1] > 0 else math.nan
+    return (
+        float(np.isfinite(telemetry["measured_x_m"]).sum() / t[-1]) if len(t) > 1 and t[-1] > 0 else math.nan
+    )
 
 
 def _outcome(run: Run) -> str:
     if run.status == 0:
         return "ok"
-    return f"exit {run.status}: {run.last_line}" if run.status is not None else f"killed after the timeout: {run.last_line}"
+    return (
+        f"exit {run.status}: {run.last_line}"
+        if run.status is not None
+        else f"killed after the timeout: {run.last_line}"
+    )
 
 
 # -- a. the recipe 20 times ---------------------------------------------------------------------
+
 
 def row_a(settings: Settings, directory: Path) -> None:
     """The README recipe `repeats` times beside one burner, and as often with python-can-remote's
@@ -161,10 +179,13 @@ def row_a(settings: Settings, directory: Path) -> None:
                     try:
                         bench.start_bus(plain=plain)
                         if not plain and not bench.server_realtime:
-                            notes.add("SCHED_FIFO not permitted here: stewart-relay ran at a normal priority too")
+                            notes.add(
+                                "SCHED_FIFO not permitted here: stewart-relay ran at a normal priority too"
+                            )
                         bench.start_firmware()
-                        run = bench.finish_host(bench.start_host("--pose", POSE, "--lead", README_LEAD),
-                                                timeout=120.0)
+                        run = bench.finish_host(
+                            bench.start_host("--pose", POSE, "--lead", README_LEAD), timeout=120.0
+                        )
                     except RuntimeError as exc:  # the bench itself did not come up
                         results[name].append((index, None, f"bench: {exc}", {}))
                         continue
@@ -176,28 +197,53 @@ def row_a(settings: Settings, directory: Path) -> None:
         for index, run, outcome, figures in runs:
             sync, latency = figures.get("sync", {"n": 0}), figures.get("latency", {"n": 0})
             lead, gap = figures.get("lead_min"), figures.get("sync_gap")
-            rows.append((index + 1, f"{run.wall:.1f}" if run else "-", _ms(figures.get("enable"), 0),
-                         _ms(sync.get("max")) if sync["n"] else "-", _ms(figures.get("status_gap")),
-                         f"{latency['p50']:.1f} / {latency['max']:.1f}" if latency["n"] else "-",
-                         "-" if lead is None else lead, "-" if gap is None else gap, outcome[:150]))
-        how = (f"the README's: {RELAY}, firmware_sim and stewart-host at their own SCHED_FIFO 10"
-               if not variants[name] else
-               "NOT the README's: python-can-remote's own server at a normal priority as the relay")
-        print_table(f"a. the README recipe (relay, firmware_sim, stewart-host --pose {POSE} --lead {README_LEAD}, "
-                    "default 2 s hold) beside one "
-                    f"CPU burner, {how}: {ok}/{settings.repeats} succeeded [{before} -> {after}; the two series alternate]",
-                    ("run", "wall s", "ENABLE -> 1st point ms", "SYNC max ms (host)", "STATUS gap max ms",
-                     "SYNC -> STATUS p50 / max ms", "lead_min ms", "sync_gap ms (nodes)",
-                     "outcome (host's last stderr line)"), rows)
+            rows.append(
+                (
+                    index + 1,
+                    f"{run.wall:.1f}" if run else "-",
+                    _ms(figures.get("enable"), 0),
+                    _ms(sync.get("max")) if sync["n"] else "-",
+                    _ms(figures.get("status_gap")),
+                    f"{latency['p50']:.1f} / {latency['max']:.1f}" if latency["n"] else "-",
+                    "-" if lead is None else lead,
+                    "-" if gap is None else gap,
+                    outcome[:150],
+                )
+            )
+        how = (
+            f"the README's: {RELAY}, firmware_sim and stewart-host at their own SCHED_FIFO 10"
+            if not variants[name]
+            else "NOT the README's: python-can-remote's own server at a normal priority as the relay"
+        )
+        print_table(
+            f"a. the README recipe (relay, firmware_sim, stewart-host --pose {POSE} --lead {README_LEAD}, "
+            "default 2 s hold) beside one "
+            f"CPU burner, {how}: {ok}/{settings.repeats} succeeded [{before} -> {after}; the two series alternate]",
+            (
+                "run",
+                "wall s",
+                "ENABLE -> 1st point ms",
+                "SYNC max ms (host)",
+                "STATUS gap max ms",
+                "SYNC -> STATUS p50 / max ms",
+                "lead_min ms",
+                "sync_gap ms (nodes)",
+                "outcome (host's last stderr line)",
+            ),
+            rows,
+        )
         print()
     for note in sorted(notes):
         print(f"  ({note})")
-    print("  SYNC -> STATUS: from the host's SYNC to node 1's reply as the relay put it on its bus; a backlog on the "
-          "way there\n  shows as a growing latency, not as a gap, so the host's silence checks do not see it while "
-          "the nodes' buffers drain.\n")
+    print(
+        "  SYNC -> STATUS: from the host's SYNC to node 1's reply as the relay put it on its bus; a backlog on the "
+        "way there\n  shows as a growing latency, not as a gap, so the host's silence checks do not see it while "
+        "the nodes' buffers drain.\n"
+    )
 
 
 # -- b. the long hold, e. its bus load ------------------------------------------------------------
+
 
 def _hold(directory: Path, burners: int, hold: float) -> tuple[Run, dict, str]:
     before = load_average()
@@ -215,58 +261,114 @@ def row_b_e(settings: Settings, directory: Path, burner_counts: tuple[int, ...] 
     for burners in burner_counts:
         run, figures, load = _hold(directory / f"b{burners}", burners, settings.hold)
         held[burners] = (run, figures, load)
-        title = (f"b. closed-loop hold of {settings.hold:g} s (--pose {POSE} --hold {settings.hold:g}) beside "
-                 f"{burners} CPU burner{'s' if burners > 1 else ''}, {RELAY} [{load}]")
+        title = (
+            f"b. closed-loop hold of {settings.hold:g} s (--pose {POSE} --hold {settings.hold:g}) beside "
+            f"{burners} CPU burner{'s' if burners > 1 else ''}, {RELAY} [{load}]"
+        )
         if not figures.get("span"):
             print(f"{title}\n  no streaming: {_outcome(run)}\n")
             continue
         stopped = run.status != 0
         log = figures["log"]
         emcy = log.first_emcy()
-        when = (f"after {figures['seconds']:.1f} s of streaming (first EMCY {emcy - figures['span'][0]:.1f} s in)"
-                if stopped and emcy else f"after {figures['seconds']:.1f} s of streaming" if stopped else "")
+        when = (
+            f"after {figures['seconds']:.1f} s of streaming (first EMCY {emcy - figures['span'][0]:.1f} s in)"
+            if stopped and emcy
+            else f"after {figures['seconds']:.1f} s of streaming"
+            if stopped
+            else ""
+        )
         d = figures["diagnostics"]
-        rows = [("outcome", "no stop" if not stopped else f"STOPPED {when}: {_outcome(run)}", "no stop"),
-                ("streamed (first to last setpoint)", f"{figures['seconds']:.1f} s", f"{settings.hold:g} s + move"),
-                ("SYNC period mean / std / p99 / max (host CAN log)", f"{_stats(figures['sync'])} ms",
-                 "5 ms; < lead"),
-                ("SYNC -> STATUS latency p50 / p99 / max (node 1, see row a)",
-                 f"{figures['latency']['p50']:.1f} / {figures['latency']['p99']:.1f} / {figures['latency']['max']:.1f} ms"
-                 if figures["latency"]["n"] else "-", "< lead (100 ms)"),
-                ("host stalls (SYNC gaps > 15 ms, the host's STALL rule)",
-                 f"{figures['stalls']} (longest {figures['sync']['max']:.1f} ms)", "0"),
-                ("DIAGNOSTIC lead_min per node, min over the run",
-                 " ".join(f"{n}:{v.lead_min if v.lead_min is not None else '-'}" for n, v in d.items()) + " ms", "> 0"),
-                ("DIAGNOSTIC sync_gap per node, max over the run",
-                 " ".join(f"{n}:{v.sync_gap if v.sync_gap is not None else '-'}" for n, v in d.items()) + " ms", ""),
-                ("vision measurements (telemetry)", f"{_vision_rate(run):.1f} Hz", "50 Hz")]
+        rows = [
+            ("outcome", "no stop" if not stopped else f"STOPPED {when}: {_outcome(run)}", "no stop"),
+            (
+                "streamed (first to last setpoint)",
+                f"{figures['seconds']:.1f} s",
+                f"{settings.hold:g} s + move",
+            ),
+            (
+                "SYNC period mean / std / p99 / max (host CAN log)",
+                f"{_stats(figures['sync'])} ms",
+                "5 ms; < lead",
+            ),
+            (
+                "SYNC -> STATUS latency p50 / p99 / max (node 1, see row a)",
+                f"{figures['latency']['p50']:.1f} / {figures['latency']['p99']:.1f} / {figures['latency']['max']:.1f} ms"
+                if figures["latency"]["n"]
+                else "-",
+                "< lead (100 ms)",
+            ),
+            (
+                "host stalls (SYNC gaps > 15 ms, the host's STALL rule)",
+                f"{figures['stalls']} (longest {figures['sync']['max']:.1f} ms)",
+                "0",
+            ),
+            (
+                "DIAGNOSTIC lead_min per node, min over the run",
+                " ".join(f"{n}:{v.lead_min if v.lead_min is not None else '-'}" for n, v in d.items())
+                + " ms",
+                "> 0",
+            ),
+            (
+                "DIAGNOSTIC sync_gap per node, max over the run",
+                " ".join(f"{n}:{v.sync_gap if v.sync_gap is not None else '-'}" for n, v in d.items())
+                + " ms",
+                "",
+            ),
+            ("vision measurements (telemetry)", f"{_vision_rate(run):.1f} Hz", "50 Hz"),
+        ]
         print_table(title, ("figure", "measured", "goal"), rows)
-        print("  (the host keeps a stall count, LinkManager.counters['stalls'], but neither prints nor records it:"
-              " the figure above applies its rule to the SYNCs in its CAN log)\n")
-    for burners, (run, figures, load) in held.items():
+        print(
+            "  (the host keeps a stall count, LinkManager.counters['stalls'], but neither prints nor records it:"
+            " the figure above applies its rule to the SYNCs in its CAN log)\n"
+        )
+    for burners, (_, figures, load) in held.items():
         if not figures.get("span"):
             continue
         load_figures = figures["log"].bus_load(*figures["span"])
-        rows = [("steady state, all frames over the streaming span", f"{load_figures.bits_per_second:,.0f} bit/s = "
-                 f"{load_figures.load * 100:.2f} %", f"<= {BUDGET * 100:.0f} % (SPEC.md: 35.16 %)"),
-                ("SYNC windows (one host cycle + the replies to the SYNC before)", f"{load_figures.windows}", ""),
-                ("busiest window, all (log order)", f"{load_figures.busiest() * 100:.1f} % of 5 ms",
-                 f"<= {PEAK_BUDGET * 100:.0f} %"),
-                ("windows above 60 %, all", f"{load_figures.above()}", "0"),
-                ("windows holding late replies (> 6 STATUS: delivered in a burst by the remote bench)",
-                 f"{load_figures.bunched}", ""),
-                ("busiest window without such a burst", f"{load_figures.busiest(unbunched=True) * 100:.1f} %",
-                 f"<= {PEAK_BUDGET * 100:.0f} % (SPEC.md steady: 38.5 %)"),
-                ("windows above 60 % without a burst", f"{load_figures.above(unbunched=True)}", "0"),
-                ("window p50 / p99 / p99.9", f"{load_figures.percentile(50) * 100:.1f} / "
-                 f"{load_figures.percentile(99) * 100:.1f} / {load_figures.percentile(99.9) * 100:.1f} %", "")]
-        print_table(f"e. bus load of the b-row hold beside {burners} burner(s) ({RELAY}), from its CAN log (worst-case bit "
-                    f"stuffing, 1 Mbit/s; remote-bench time stamps are host receive times, so windows are taken "
-                    f"between SYNCs in log order) [{load}]", ("figure", "measured", "budget"), rows)
+        rows = [
+            (
+                "steady state, all frames over the streaming span",
+                f"{load_figures.bits_per_second:,.0f} bit/s = {load_figures.load * 100:.2f} %",
+                f"<= {BUDGET * 100:.0f} % (SPEC.md: 35.16 %)",
+            ),
+            ("SYNC windows (one host cycle + the replies to the SYNC before)", f"{load_figures.windows}", ""),
+            (
+                "busiest window, all (log order)",
+                f"{load_figures.busiest() * 100:.1f} % of 5 ms",
+                f"<= {PEAK_BUDGET * 100:.0f} %",
+            ),
+            ("windows above 60 %, all", f"{load_figures.above()}", "0"),
+            (
+                "windows holding late replies (> 6 STATUS: delivered in a burst by the remote bench)",
+                f"{load_figures.bunched}",
+                "",
+            ),
+            (
+                "busiest window without such a burst",
+                f"{load_figures.busiest(unbunched=True) * 100:.1f} %",
+                f"<= {PEAK_BUDGET * 100:.0f} % (SPEC.md steady: 38.5 %)",
+            ),
+            ("windows above 60 % without a burst", f"{load_figures.above(unbunched=True)}", "0"),
+            (
+                "window p50 / p99 / p99.9",
+                f"{load_figures.percentile(50) * 100:.1f} / "
+                f"{load_figures.percentile(99) * 100:.1f} / {load_figures.percentile(99.9) * 100:.1f} %",
+                "",
+            ),
+        ]
+        print_table(
+            f"e. bus load of the b-row hold beside {burners} burner(s) ({RELAY}), from its CAN log (worst-case bit "
+            f"stuffing, 1 Mbit/s; remote-bench time stamps are host receive times, so windows are taken "
+            f"between SYNCs in log order) [{load}]",
+            ("figure", "measured", "budget"),
+            rows,
+        )
         print()
 
 
 # -- c, d. freezes ----------------------------------------------------------------------------
+
 
 def _frozen_run(directory: Path, duration: float, *options: str):
     """A 30 mm/s move with the host SIGSTOPped for `duration` in its middle; (run, freeze,
@@ -299,12 +401,16 @@ def _stopped_before(run: Run, freeze) -> bool:
     if run.run_directory is None or not (run.run_directory / "can.log").exists():
         return True
     span = CanLog(run.run_directory / "can.log").setpoint_span()
-    return span is None or span[1] - (time.time() - time.monotonic()) < freeze.stopped_at - STREAMING_AT_FREEZE
+    return (
+        span is None or span[1] - (time.time() - time.monotonic()) < freeze.stopped_at - STREAMING_AT_FREEZE
+    )
 
 
 def row_c(directory: Path) -> None:
     for label, options in (("open loop", ("--open-loop",)), ("closed loop", ())):
-        run, freeze, record, wraps, load = _frozen_run(directory / f"c-{label.replace(' ', '-')}", 0.050, *options)
+        run, freeze, record, wraps, load = _frozen_run(
+            directory / f"c-{label.replace(' ', '-')}", 0.050, *options
+        )
         title = f"c. host SIGSTOPped for 50 ms in the middle of a 30 mm/s move ({label}, {RELAY}) [{load}]"
         if freeze is None or freeze.stopped_at is None or record is None:
             print(f"{title}\n  not frozen (the run had ended): {_outcome(run)}\n")
@@ -312,25 +418,46 @@ def row_c(directory: Path) -> None:
         if run.status != 0 and _stopped_before(run, freeze):
             print(f"{title}\n  the run had stopped before the freeze: {_outcome(run)}\n")
             continue
-        log = CanLog(run.run_directory / "can.log", points=True, wall_minus_bus=time.time() - time.monotonic())
+        log = CanLog(
+            run.run_directory / "can.log", points=True, wall_minus_bus=time.time() - time.monotonic()
+        )
         s0, s1 = freeze.stopped_at - wraps, freeze.continued_at - wraps
         rows = []
         worst = 0.0
         for node in record.node_ids:
             window = record.window(node, s0, s1 + 0.1)
             lead = record.column("lead", node)[window]
-            speed = np.abs(np.diff(record.column("setpoint", node)[record.window(node, s0 - 0.01, s0)])).mean() / 0.001
+            speed = (
+                np.abs(np.diff(record.column("setpoint", node)[record.window(node, s0 - 0.01, s0)])).mean()
+                / 0.001
+            )
             here = deviation(record, node, s0, s1 + 0.1)
             before = deviation(record, node, s0 - 0.1 - (s1 - s0), s0 - 0.1)
             against, count = path_versus_points(record, log.points, node, s0 - 0.1, s1 + 0.2, wraps)
             worst = max(worst, here)
-            rows.append((node, f"{speed * 1e3:.1f}", _um(here), _um(before), f"{lead.min() * 1e3:.0f}" if len(lead) else "-",
-                         f"{_um(against)} ({count})"))
-        print_table(f"{title}\n  frozen {freeze.frozen_for * 1e3:.1f} ms (time.monotonic); host {_outcome(run)}; "
-                    f"worst deviation {worst * 1e6:.1f} um (goal <= {DEVIATION_GOAL * 1e6:.0f} um)",
-                    ("node", "leg speed mm/s", "|ext - setpoint| max um, freeze + 100 ms",
-                     "same, a window as long just before", "buffer lead min ms (record)",
-                     "path vs host points max um (points)"), rows)
+            rows.append(
+                (
+                    node,
+                    f"{speed * 1e3:.1f}",
+                    _um(here),
+                    _um(before),
+                    f"{lead.min() * 1e3:.0f}" if len(lead) else "-",
+                    f"{_um(against)} ({count})",
+                )
+            )
+        print_table(
+            f"{title}\n  frozen {freeze.frozen_for * 1e3:.1f} ms (time.monotonic); host {_outcome(run)}; "
+            f"worst deviation {worst * 1e6:.1f} um (goal <= {DEVIATION_GOAL * 1e6:.0f} um)",
+            (
+                "node",
+                "leg speed mm/s",
+                "|ext - setpoint| max um, freeze + 100 ms",
+                "same, a window as long just before",
+                "buffer lead min ms (record)",
+                "path vs host points max um (points)",
+            ),
+            rows,
+        )
         print()
 
 
@@ -351,19 +478,36 @@ def row_d(directory: Path) -> None:
             rows.append((node, "stayed ENABLED", "", "", "", ""))
             continue
         worst = max(worst, stop.delay)
-        rows.append((node, f"{(stop.last_point - s0) * 1e3:.1f}", f"{stop.delay * 1e3:.2f}", f"{stop.speed * 1e3:.1f}",
-                     f"{stop.travel * 1e3:.3f} ({stop.speed ** 2 / (2 * DECELERATION) * 1e3:.3f})",
-                     NodeState(stop.final_state).name))
+        rows.append(
+            (
+                node,
+                f"{(stop.last_point - s0) * 1e3:.1f}",
+                f"{stop.delay * 1e3:.2f}",
+                f"{stop.speed * 1e3:.1f}",
+                f"{stop.travel * 1e3:.3f} ({stop.speed**2 / (2 * DECELERATION) * 1e3:.3f})",
+                NodeState(stop.final_state).name,
+            )
+        )
     resumed = (run.ended - freeze.continued_at) if run.ended and freeze.continued_at else math.nan
-    print_table(f"{title}\n  frozen {freeze.frozen_for:.3f} s; host: exit {run.status} {resumed:.2f} s after SIGCONT: "
-                f"\"{run.last_line}\"\n  worst self-stop delay {worst * 1e3:.2f} ms (goal <= "
-                f"{SELF_STOP_GOAL * 1e3:.0f} ms)",
-                ("node", "last point after SIGSTOP ms", "last point -> left ENABLED ms", "leg speed mm/s",
-                 "travel after mm (v^2/2a)", "final state"), rows)
+    print_table(
+        f"{title}\n  frozen {freeze.frozen_for:.3f} s; host: exit {run.status} {resumed:.2f} s after SIGCONT: "
+        f'"{run.last_line}"\n  worst self-stop delay {worst * 1e3:.2f} ms (goal <= '
+        f"{SELF_STOP_GOAL * 1e3:.0f} ms)",
+        (
+            "node",
+            "last point after SIGSTOP ms",
+            "last point -> left ENABLED ms",
+            "leg speed mm/s",
+            "travel after mm (v^2/2a)",
+            "final state",
+        ),
+        rows,
+    )
     print()
 
 
 # -- f. CPU ---------------------------------------------------------------------------------
+
 
 def _cpu_case(directory: Path, rate: str, options: tuple, window: float) -> dict:
     """One hold: the CPU each process used over `window` s of it, and the SYNC periods then."""
@@ -373,39 +517,65 @@ def _cpu_case(directory: Path, rate: str, options: tuple, window: float) -> dict
         hold = window + 8.0
         host = bench.start_host("--pose", POSE, "--hold", f"{hold:g}", "--camera-rate", rate, *options)
         seen = bench.wait_for_text(host, "moving from", 120.0)
-        pids = {"server": bench.server.pid, "firmware_sim": firmware.pid, "host": host.pid,
-                "vision": vision_child(host.pid)}
+        pids = {
+            "server": bench.server.pid,
+            "firmware_sim": firmware.pid,
+            "host": host.pid,
+            "vision": vision_child(host.pid),
+        }
         policies = ", ".join(f"{k} {policy(p) if p else '-'}" for k, p in pids.items())
         if seen is None:
             return {"run": bench.finish_host(host, timeout=60.0), "early": True}
         time.sleep(max(0.0, seen + 3.0 - time.monotonic()))
-        first, start, wall_start = {k: cpu_seconds(p) if p else None for k, p in pids.items()}, time.monotonic(), time.time()
+        first, start, wall_start = (
+            {k: cpu_seconds(p) if p else None for k, p in pids.items()},
+            time.monotonic(),
+            time.time(),
+        )
         time.sleep(window)
         early = not host.alive()
-        last, end, wall_end = {k: cpu_seconds(p) if p else None for k, p in pids.items()}, time.monotonic(), time.time()
+        last, end, wall_end = (
+            {k: cpu_seconds(p) if p else None for k, p in pids.items()},
+            time.monotonic(),
+            time.time(),
+        )
         run = bench.finish_host(host, timeout=hold + 120.0)
-    share = {k: (last[k] - first[k]) / (end - start) if first[k] is not None and last[k] is not None else math.nan
-             for k in pids}
+    share = {
+        k: (last[k] - first[k]) / (end - start) if first[k] is not None and last[k] is not None else math.nan
+        for k in pids
+    }
     figures = _streaming(run)
     sync = period_stats(figures["log"].sync_periods(wall_start, wall_end)) if figures.get("log") else {"n": 0}
-    return {"run": run, "early": early or run.status != 0, "share": share, "policies": policies, "sync": sync,
-            "vision_hz": _vision_rate(run)}
+    return {
+        "run": run,
+        "early": early or run.status != 0,
+        "share": share,
+        "policies": policies,
+        "sync": sync,
+        "vision_hz": _vision_rate(run),
+    }
 
 
 def row_f(settings: Settings, directory: Path) -> None:
     rows, sync_rows, policies = [], [], ""
-    cases = (("50 Hz, closed loop", "50", ()), ("50 Hz, open loop", "50", ("--open-loop",)),
-             ("1 Hz, open loop", "1", ("--open-loop",)))
+    cases = (
+        ("50 Hz, closed loop", "50", ()),
+        ("50 Hz, open loop", "50", ("--open-loop",)),
+        ("1 Hz, open loop", "1", ("--open-loop",)),
+    )
     load = load_average()
     for label, rate, options in cases:
         failed = []
         for attempt in range(ATTEMPTS):
-            case = _cpu_case(directory / f"f-{rate}-{len(options)}-{attempt}", rate, options, settings.cpu_window)
+            case = _cpu_case(
+                directory / f"f-{rate}-{len(options)}-{attempt}", rate, options, settings.cpu_window
+            )
             if not case["early"]:
                 break
             failed.append(_outcome(case["run"]).split("error: ", 1)[-1][:60])
         note = (f"attempt {attempt + 1}" if not case["early"] else "NO RUN LASTED THE WINDOW") + (
-            f" (before: {'; '.join(failed)})" if failed else "")
+            f" (before: {'; '.join(failed)})" if failed else ""
+        )
         if "share" not in case:
             rows.append((label, *["-"] * 6, note))
             continue
@@ -413,19 +583,44 @@ def row_f(settings: Settings, directory: Path) -> None:
         policies = case["policies"]
         total = sum(v for v in share.values() if math.isfinite(v))
         without = total - (share["vision"] if math.isfinite(share["vision"]) else 0.0)
-        rows.append((label, *(f"{share[k] * 100:.1f}" for k in ("server", "firmware_sim", "host", "vision")),
-                     f"{total * 100:.1f}", f"{without * 100:.1f}", note))
-        sync_rows.append((label, _stats(case["sync"]) if case["sync"]["n"] else "-", f"{case['vision_hz']:.1f}"))
-    print_table(f"f. CPU per process over {settings.cpu_window:g} s of a hold, {RELAY} (utime+stime from /proc/PID/stat; % of one "
-                f"core; the machine has 2, so 200 % is all of it) [{load} -> {load_average()}]",
-                ("cameras", "server %", "firmware_sim %", "host %", "vision child %", "all four %",
-                 "without vision %", "run"), rows)
+        rows.append(
+            (
+                label,
+                *(f"{share[k] * 100:.1f}" for k in ("server", "firmware_sim", "host", "vision")),
+                f"{total * 100:.1f}",
+                f"{without * 100:.1f}",
+                note,
+            )
+        )
+        sync_rows.append(
+            (label, _stats(case["sync"]) if case["sync"]["n"] else "-", f"{case['vision_hz']:.1f}")
+        )
+    print_table(
+        f"f. CPU per process over {settings.cpu_window:g} s of a hold, {RELAY} (utime+stime from /proc/PID/stat; % of one "
+        f"core; the machine has 2, so 200 % is all of it) [{load} -> {load_average()}]",
+        (
+            "cameras",
+            "server %",
+            "firmware_sim %",
+            "host %",
+            "vision child %",
+            "all four %",
+            "without vision %",
+            "run",
+        ),
+        rows,
+    )
     print(f"  scheduling: {policies}")
-    print_table("   the SYNC periods over the same windows (host CAN log)",
-                ("cameras", "SYNC mean / std / p99 / max ms", "vision Hz"), sync_rows)
-    print("  (1 Hz runs open loop: the closed loop stops after 0.5 s without a valid measurement, by design; the "
-          "cameras still measure;\n  a run that stops by itself inside the window is run again, "
-          f"{ATTEMPTS} times at most)\n")
+    print_table(
+        "   the SYNC periods over the same windows (host CAN log)",
+        ("cameras", "SYNC mean / std / p99 / max ms", "vision Hz"),
+        sync_rows,
+    )
+    print(
+        "  (1 Hz runs open loop: the closed loop stops after 0.5 s without a valid measurement, by design; the "
+        "cameras still measure;\n  a run that stops by itself inside the window is run again, "
+        f"{ATTEMPTS} times at most)\n"
+    )
 
 
 def bench_directory(prefix: str):
@@ -443,10 +638,13 @@ def run(quick: bool = False) -> None:
     settings = QUICK if quick else FULL
     with sigterm_exits(), bench_directory("bench-realtime-") as tmp:
         directory = Path(tmp)
-        for name, step in (("a", lambda: row_a(settings, directory)),
-                           ("b, e", lambda: row_b_e(settings, directory)),
-                           ("c", lambda: row_c(directory)), ("d", lambda: row_d(directory)),
-                           ("f", lambda: row_f(settings, directory))):
+        for name, step in (
+            ("a", lambda: row_a(settings, directory)),
+            ("b, e", lambda: row_b_e(settings, directory)),
+            ("c", lambda: row_c(directory)),
+            ("d", lambda: row_d(directory)),
+            ("f", lambda: row_f(settings, directory)),
+        ):
             started = time.monotonic()
             step()
             print(f"  (row {name}: {time.monotonic() - started:.0f} s)\n")

@@ -29,8 +29,10 @@ from benchmarks.timing import print_table
 from calibration.selfcal import ChainSettings, run_chain
 
 SEEDS = range(5)
-CASES = (("board calibration, then collect + bundle", ChainSettings()),
-         ("bundle from cameras with board-calibration errors, no board step", ChainSettings(board=False)))
+CASES = (
+    ("board calibration, then collect + bundle", ChainSettings()),
+    ("bundle from cameras with board-calibration errors, no board step", ChainSettings(board=False)),
+)
 AXES = ("x", "y", "z", "alpha", "beta", "theta")
 
 
@@ -45,8 +47,13 @@ def chains(settings: ChainSettings, seeds) -> list:
         _progress(f"seed {seed}: chain starts")
         with tempfile.TemporaryDirectory() as folder:
             started = time.perf_counter()
-            result = run_chain("lab", seed, Path(folder), settings,
-                               log=lambda message, seed=seed: _progress(f"seed {seed}: {message}"))
+            result = run_chain(
+                "lab",
+                seed,
+                Path(folder),
+                settings,
+                log=lambda message, seed=seed: _progress(f"seed {seed}: {message}"),
+            )
             done.append((seed, result, time.perf_counter() - started))
     return done
 
@@ -62,31 +69,60 @@ def report(label: str, done: list) -> None:
     rows = []
     first = done[0][1]
     stages = [(f"model: {name}", lambda r, name=name: r.models[name]) for name in first.models]
-    stages += [(f"closed loop: {name} files", lambda r, name=name: r.closed_loop[name]) for name in first.closed_loop]
+    stages += [
+        (f"closed loop: {name} files", lambda r, name=name: r.closed_loop[name]) for name in first.closed_loop
+    ]
     for name, pick in stages:
         for kind in ("absolute", "relative"):
             values = [getattr(pick(result), kind) for _, result, _ in done]
             if values[0] is not None:
                 rows.append((name, kind, *_figures(values)))
-    print_table(f"lab world, {label}: TRUE pose error, mean absolute per axis over the paper's trajectory "
-                f"(models: {first.models[next(iter(first.models))].samples} poses rendered noise-free, measured as the "
-                "host does; closed loop: "
-                f"stewart-host sim), mean/worst over seeds {', '.join(str(s) for s, _, _ in done)}; mm and mrad; goals "
-                "after the chain, closed loop: relative <= 0.1 mm / 0.2 mrad, absolute <= 0.2 mm / 0.4 mrad",
-                ("step", "error", *AXES), rows)
-    bundle_rows = [(seed, f"{r.bundle['rms_px_before']:.4f}", f"{r.bundle['rms_px_after']:.4f}",
-                    f"{r.bundle['rms_holdout_px_after']:.4f}",
-                    f"{100 * (r.bundle['rms_holdout_px_after'] / r.bundle['rms_px_after'] - 1):+.0f}",
-                    f"{r.bundle['rms_px_after_dof']:.4f}", f"{r.bundle['rms_holdout_px_after_dof']:.4f}",
-                    f"{100 * (r.bundle['rms_holdout_px_after_dof'] / r.bundle['rms_px_after_dof'] - 1):+.0f}",
-                    f"{r.bundle['sigma0']:.2f}", f"{r.bundle['condition_number']:.2g}", f"{r.bundle['seconds']:.1f}",
-                    f"{wall:.0f}") for seed, r, wall in done]
-    print_table(f"bundle in that chain ({done[0][1].bundle['poses']} poses rendered and measured by the host's vision); "
-                "goals: rms after <= 0.05 px, hold-out within 20 % (of the degrees-of-freedom-corrected figures, "
-                "'dof': docs/calibration.md), fit < 60 s",
-                ("seed", "rms before [px]", "rms after [px]", "held-out [px]", "held-out vs after [%]", "after, dof [px]",
-                 "held-out, dof [px]", "held-out vs after, dof [%]", "sigma0", "condition", "fit [s]", "chain wall [s]"),
-                bundle_rows)
+    print_table(
+        f"lab world, {label}: TRUE pose error, mean absolute per axis over the paper's trajectory "
+        f"(models: {first.models[next(iter(first.models))].samples} poses rendered noise-free, measured as the "
+        "host does; closed loop: "
+        f"stewart-host sim), mean/worst over seeds {', '.join(str(s) for s, _, _ in done)}; mm and mrad; goals "
+        "after the chain, closed loop: relative <= 0.1 mm / 0.2 mrad, absolute <= 0.2 mm / 0.4 mrad",
+        ("step", "error", *AXES),
+        rows,
+    )
+    bundle_rows = [
+        (
+            seed,
+            f"{r.bundle['rms_px_before']:.4f}",
+            f"{r.bundle['rms_px_after']:.4f}",
+            f"{r.bundle['rms_holdout_px_after']:.4f}",
+            f"{100 * (r.bundle['rms_holdout_px_after'] / r.bundle['rms_px_after'] - 1):+.0f}",
+            f"{r.bundle['rms_px_after_dof']:.4f}",
+            f"{r.bundle['rms_holdout_px_after_dof']:.4f}",
+            f"{100 * (r.bundle['rms_holdout_px_after_dof'] / r.bundle['rms_px_after_dof'] - 1):+.0f}",
+            f"{r.bundle['sigma0']:.2f}",
+            f"{r.bundle['condition_number']:.2g}",
+            f"{r.bundle['seconds']:.1f}",
+            f"{wall:.0f}",
+        )
+        for seed, r, wall in done
+    ]
+    print_table(
+        f"bundle in that chain ({done[0][1].bundle['poses']} poses rendered and measured by the host's vision); "
+        "goals: rms after <= 0.05 px, hold-out within 20 % (of the degrees-of-freedom-corrected figures, "
+        "'dof': docs/calibration.md), fit < 60 s",
+        (
+            "seed",
+            "rms before [px]",
+            "rms after [px]",
+            "held-out [px]",
+            "held-out vs after [%]",
+            "after, dof [px]",
+            "held-out, dof [px]",
+            "held-out vs after, dof [%]",
+            "sigma0",
+            "condition",
+            "fit [s]",
+            "chain wall [s]",
+        ),
+        bundle_rows,
+    )
 
 
 def run(quick: bool = False) -> None:

@@ -28,7 +28,6 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.timing import per_call_seconds, print_table
-from common.errors import JobError
 from harness.bench import (
     CAMERAS,
     GEOMETRY,
@@ -41,6 +40,7 @@ from harness.serving import served
 from host.client import Hexapod
 from host.loop.link import CONTROL_PERIOD
 from protocol.enums import NodeState
+from stewart_common.errors import JobError
 
 #: The setpoint lead of the bench (s): the README's bench recipe on a loaded laptop.
 LEAD = 0.25
@@ -52,8 +52,16 @@ MATCH_WITHIN = 1.0
 PHASE = 10.0
 #: The dashboard's browser (Debian's chromium), its flags as the tests use them.
 CHROMIUM = "/usr/bin/chromium"
-BROWSER_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+BROWSER_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 
 def server_cpu(pid: int) -> tuple[float, float]:
@@ -71,8 +79,14 @@ def watch(client: Hexapod, pid: int, seconds: float, during=None) -> dict:
     time.sleep(max(0.0, seconds - (time.monotonic() - began)))
     end, wall = server_cpu(pid), time.monotonic() - began
     status = client.status()
-    return {"control_cpu": (end[0] - start[0]) / wall, "children_cpu": (end[1] - start[1]) / wall,
-            **status["timing"], "loop_hz": status["rates"]["loop"], "state": status["state"], "reason": status["reason"]}
+    return {
+        "control_cpu": (end[0] - start[0]) / wall,
+        "children_cpu": (end[1] - start[1]) / wall,
+        **status["timing"],
+        "loop_hz": status["rates"]["loop"],
+        "state": status["state"],
+        "reason": status["reason"],
+    }
 
 
 def latencies(record: Path, calls: list[float]) -> list[float]:
@@ -83,7 +97,10 @@ def latencies(record: Path, calls: list[float]) -> list[float]:
     within MATCH_WITHIN beyond it (no point is planned sooner than a lead ahead, and moves a
     few seconds apart would otherwise alias into each other's wrap)."""
     data = np.load(record)
-    bus, setpoint = np.fmax.reduce(data["bus_time"], axis=1), data["setpoint"]  # NaN before a node's first SYNC
+    bus, setpoint = (
+        np.fmax.reduce(data["bus_time"], axis=1),
+        data["setpoint"],
+    )  # NaN before a node's first SYNC
     enabled = np.all(data["state"] == int(NodeState.ENABLED), axis=1)
     moving = np.concatenate(([False], np.any(np.abs(np.diff(setpoint, axis=0)) > 1e-9, axis=1)))
     onsets = bus[moving & ~np.concatenate(([False], moving[:-1])) & enabled]
@@ -139,8 +156,9 @@ def browser(url: str, directory: Path):
         yield None
         return
     with sync_playwright() as playwright:
-        context = playwright.chromium.launch_persistent_context(str(directory / "profile"), executable_path=CHROMIUM,
-                                                                headless=True, args=BROWSER_ARGS)
+        context = playwright.chromium.launch_persistent_context(
+            str(directory / "profile"), executable_path=CHROMIUM, headless=True, args=BROWSER_ARGS
+        )
         page = context.new_page()
         page.goto(url)
         page.wait_for_function("window.dashboard.updates > 0", timeout=60_000)
@@ -165,7 +183,12 @@ def simulated_dashboard(directory: Path) -> dict | None:
             seen = page.evaluate("[window.dashboard.updates, window.dashboard.pictures]")
             shown = watch(server.client, pid, PHASE)
             now = page.evaluate("[window.dashboard.updates, window.dashboard.pictures]")
-    return {"idle": idle, "shown": shown, "updates": (now[0] - seen[0]) / PHASE, "pictures": (now[1] - seen[1]) / PHASE}
+    return {
+        "idle": idle,
+        "shown": shown,
+        "updates": (now[0] - seen[0]) / PHASE,
+        "pictures": (now[1] - seen[1]) / PHASE,
+    }
 
 
 def planning_seconds() -> tuple[float, float]:
@@ -177,14 +200,18 @@ def planning_seconds() -> tuple[float, float]:
 
     planner = Planner(load_geometry(GEOMETRY), load_cameras(CAMERAS))
     goal = np.array([0.05, 0, 0, 0, 0, 0])
-    return planner.plan(np.zeros(6), goal).duration, per_call_seconds(lambda: planner.plan(np.zeros(6), goal), 20)
+    return planner.plan(np.zeros(6), goal).duration, per_call_seconds(
+        lambda: planner.plan(np.zeros(6), goal), 20
+    )
 
 
 def run(quick: bool = False) -> None:
     import tempfile
 
     duration, planning = planning_seconds()
-    print(f"planning and checking a {duration:.2f} s move (reach, views, check_motion): {planning * 1e3:.2f} ms")
+    print(
+        f"planning and checking a {duration:.2f} s move (reach, views, check_motion): {planning * 1e3:.2f} ms"
+    )
     count = 6 if quick else 20
     with tempfile.TemporaryDirectory(prefix="bench-serve-") as scratch, Bench(Path(scratch)) as bench:
         directory = Path(scratch)
@@ -194,16 +221,39 @@ def run(quick: bool = False) -> None:
             bench.start_bus()
             record = directory / "steps.npz"
             firmware = bench.start_firmware(record=record)
-            host = bench.start("serve", sys.executable, "-m", "host", "serve", "--interface", "remote",
-                               "--can", bench.url, "--geometry", str(GEOMETRY), "--cameras", str(CAMERAS),
-                               "--camera", f"sim:{bench.true_geometry()}", "--open-loop", "--lead", str(LEAD))
+            host = bench.start(
+                "serve",
+                sys.executable,
+                "-m",
+                "host",
+                "serve",
+                "--interface",
+                "remote",
+                "--can",
+                bench.url,
+                "--geometry",
+                str(GEOMETRY),
+                "--cameras",
+                str(CAMERAS),
+                "--camera",
+                f"sim:{bench.true_geometry()}",
+                "--open-loop",
+                "--lead",
+                str(LEAD),
+            )
             client = Hexapod(server_file=server_file, wait_for_server=90)
             faults: list[str] = []
             recover(client)
             rows = [("no client", watch(client, host.pid, PHASE))]
             calls, accepted = [], []
-            rows.append(("a client moving it",
-                         watch(client, host.pid, PHASE, lambda: calls.extend(moves(client, count, faults, accepted)))))
+            rows.append(
+                (
+                    "a client moving it",
+                    watch(
+                        client, host.pid, PHASE, lambda: calls.extend(moves(client, count, faults, accepted))
+                    ),
+                )
+            )
             info = json.loads(server_file.read_text())
             with browser(f"{info['url']}#token={info['token']}", directory) as page:
                 if page is not None:
@@ -219,20 +269,54 @@ def run(quick: bool = False) -> None:
     print(f"serve on the real-time bench, open loop ({load_average()} at the end)")
     if delays.size:
         over = delays - LEAD * 1e3
-        print_table(f"command-to-motion latency (client call -> first changed setpoint a node applies; lead {LEAD * 1e3:.0f} ms)",
-                    ("moves matched", "p50 ms", "p99 ms", "max ms", "beyond the lead p50 ms", "p99 ms", "goal p99 ms"),
-                    [(f"{delays.size} of {len(calls)}", f"{np.percentile(delays, 50):.1f}", f"{np.percentile(delays, 99):.1f}",
-                      f"{delays.max():.1f}", f"{np.percentile(over, 50):.1f}", f"{np.percentile(over, 99):.1f}", "50")])
+        print_table(
+            f"command-to-motion latency (client call -> first changed setpoint a node applies; lead {LEAD * 1e3:.0f} ms)",
+            (
+                "moves matched",
+                "p50 ms",
+                "p99 ms",
+                "max ms",
+                "beyond the lead p50 ms",
+                "p99 ms",
+                "goal p99 ms",
+            ),
+            [
+                (
+                    f"{delays.size} of {len(calls)}",
+                    f"{np.percentile(delays, 50):.1f}",
+                    f"{np.percentile(delays, 99):.1f}",
+                    f"{delays.max():.1f}",
+                    f"{np.percentile(over, 50):.1f}",
+                    f"{np.percentile(over, 99):.1f}",
+                    "50",
+                )
+            ],
+        )
     else:
         print("command-to-motion latency: no move found in the nodes' record")
     if accepted:
         took = np.array(accepted) * 1e3
-        print(f"move call (plan, reach and motion checks, queued in the control process): p50 "
-              f"{np.percentile(took, 50):.1f} ms, p99 {np.percentile(took, 99):.1f} ms over {took.size}")
-    print_table("200 Hz loop and server CPU (share of one core)",
-                ("phase", "state", "loop Hz", "period p50 ms", "p99 ms", "max ms", "control CPU", "web+vision CPU"),
-                [(name, r["state"], f"{r['loop_hz']:.1f}", f"{r['period_ms_p50']:.2f}", f"{r['period_ms_p99']:.2f}",
-                  f"{r['period_ms_max']:.1f}", f"{r['control_cpu']:.0%}", f"{r['children_cpu']:.0%}") for name, r in rows])
+        print(
+            f"move call (plan, reach and motion checks, queued in the control process): p50 "
+            f"{np.percentile(took, 50):.1f} ms, p99 {np.percentile(took, 99):.1f} ms over {took.size}"
+        )
+    print_table(
+        "200 Hz loop and server CPU (share of one core)",
+        ("phase", "state", "loop Hz", "period p50 ms", "p99 ms", "max ms", "control CPU", "web+vision CPU"),
+        [
+            (
+                name,
+                r["state"],
+                f"{r['loop_hz']:.1f}",
+                f"{r['period_ms_p50']:.2f}",
+                f"{r['period_ms_p99']:.2f}",
+                f"{r['period_ms_max']:.1f}",
+                f"{r['control_cpu']:.0%}",
+                f"{r['children_cpu']:.0%}",
+            )
+            for name, r in rows
+        ],
+    )
     for name, r in rows:
         if r["reason"]:
             print(f"{name}: {r['reason']}")
@@ -245,9 +329,25 @@ def run(quick: bool = False) -> None:
     with tempfile.TemporaryDirectory(prefix="bench-serve-sim-") as scratch:
         sim = simulated_dashboard(Path(scratch))
     if sim is not None:
-        print_table("serve --sim with the dashboard (lockstep paced to wall time; CPU: share of one core)",
-                    ("browser", "loop Hz", "control CPU", "web CPU", "status updates/s", "pictures/s"),
-                    [("closed", f"{sim['idle']['loop_hz']:.1f}", f"{sim['idle']['control_cpu']:.0%}",
-                      f"{sim['idle']['children_cpu']:.0%}", "", ""),
-                     ("open", f"{sim['shown']['loop_hz']:.1f}", f"{sim['shown']['control_cpu']:.0%}",
-                      f"{sim['shown']['children_cpu']:.0%}", f"{sim['updates']:.1f}", f"{sim['pictures']:.1f}")])
+        print_table(
+            "serve --sim with the dashboard (lockstep paced to wall time; CPU: share of one core)",
+            ("browser", "loop Hz", "control CPU", "web CPU", "status updates/s", "pictures/s"),
+            [
+                (
+                    "closed",
+                    f"{sim['idle']['loop_hz']:.1f}",
+                    f"{sim['idle']['control_cpu']:.0%}",
+                    f"{sim['idle']['children_cpu']:.0%}",
+                    "",
+                    "",
+                ),
+                (
+                    "open",
+                    f"{sim['shown']['loop_hz']:.1f}",
+                    f"{sim['shown']['control_cpu']:.0%}",
+                    f"{sim['shown']['children_cpu']:.0%}",
+                    f"{sim['updates']:.1f}",
+                    f"{sim['pictures']:.1f}",
+                ),
+            ],
+        )

@@ -32,7 +32,9 @@ def naive_check_trajectory(geometry, poses, limits=WorkspaceLimits()):
     from host.kinematics import leg_lengths_batch
 
     lengths = leg_lengths_batch(geometry, poses)
-    bad = np.flatnonzero(np.any((lengths < geometry.leg_length_min) | (lengths > geometry.leg_length_max), axis=1))
+    bad = np.flatnonzero(
+        np.any((lengths < geometry.leg_length_min) | (lengths > geometry.leg_length_max), axis=1)
+    )
     first_bad = int(bad[0]) if bad.size else len(poses)
     for index in range(first_bad):
         found = check_pose(geometry, poses[index], limits)
@@ -67,14 +69,24 @@ def run(quick: bool) -> None:
         ("waypoints CSV", load_trajectory(ROOT / "examples" / "trajectory-waypoints.csv")),
         ("moves YAML", load_trajectory(ROOT / "examples" / "trajectory-moves.yaml")),
     ]
-    print(f"reference: one SYNC period at 200 Hz = 5000 us; check_motion and before: best of {rounds}, alternating")
-    print(f"{'trajectory':<26} {'duration':>8} {'sample(t) us':>13} {'sample_many 200 Hz':>19} "
-          f"{'check_motion':>13} {'before':>9} {'ratio':>7}")
+    print(
+        f"reference: one SYNC period at 200 Hz = 5000 us; check_motion and before: best of {rounds}, alternating"
+    )
+    print(
+        f"{'trajectory':<26} {'duration':>8} {'sample(t) us':>13} {'sample_many 200 Hz':>19} "
+        f"{'check_motion':>13} {'before':>9} {'ratio':>7}"
+    )
     for name, trajectory in cases:
         one = _per_call(lambda: trajectory.sample(trajectory.duration * 0.37), repeat)
         times = np.arange(int(trajectory.duration * 200) + 1) / 200
         many = _per_call(lambda: trajectory.sample_many(times), max(5, repeat // 100))
-        check, before = paired_per_call_seconds(lambda: check_motion(geometry, trajectory),
-                                                lambda: _check_motion_before(geometry, trajectory), 1, rounds)
-        print(f"{name:<26} {trajectory.duration:>6.2f} s {one * 1e6:>13.1f} {many * 1e3:>16.2f} ms "
-              f"{check * 1e3:>10.1f} ms {before * 1e3:>6.1f} ms {before / check:>6.1f}x")
+        check, before = paired_per_call_seconds(
+            lambda: check_motion(geometry, trajectory),
+            lambda: _check_motion_before(geometry, trajectory),
+            1,
+            rounds,
+        )
+        print(
+            f"{name:<26} {trajectory.duration:>6.2f} s {one * 1e6:>13.1f} {many * 1e3:>16.2f} ms "
+            f"{check * 1e3:>10.1f} ms {before * 1e3:>6.1f} ms {before / check:>6.1f}x"
+        )

@@ -48,23 +48,31 @@ class NaiveMeter:
         self.projections = [camera.K @ np.column_stack([camera.R, camera.t]) for camera in cameras.views]
 
     def measure(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        centres = [np.array([k.pt for k in self.detector.detect(image)]).reshape(-1, 2) for image in (left, right)]
+        centres = [
+            np.array([k.pt for k in self.detector.detect(image)]).reshape(-1, 2) for image in (left, right)
+        ]
         normalised = [camera.undistort(c) for camera, c in zip(self.cameras.views, centres)]
         pairs, points = candidate_pairs(self.cameras, *normalised)
         assignment = identify(self.geometry.markers, pairs, points)
         if assignment is None:
             raise VisionError("baseline: no consistent markers")
         found = np.flatnonzero(assignment.left >= 0)
-        undistorted = [cv2.undistortPoints(c[idx[found]].reshape(-1, 1, 2), camera.K, camera.dist, P=camera.K).reshape(-1, 2).T
-                       for c, idx, camera in zip(centres, (assignment.left, assignment.right), self.cameras.views)]
+        undistorted = [
+            cv2.undistortPoints(c[idx[found]].reshape(-1, 1, 2), camera.K, camera.dist, P=camera.K)
+            .reshape(-1, 2)
+            .T
+            for c, idx, camera in zip(centres, (assignment.left, assignment.right), self.cameras.views)
+        ]
         homogeneous = cv2.triangulatePoints(self.projections[0], self.projections[1], *undistorted)
         return fit_lsq(self.geometry, found, (homogeneous[:3] / homogeneous[3]).T)[0]
 
 
 def _rms(errors: np.ndarray) -> tuple[float, float]:
     """(RMS 3D translation error mm, RMS rotation error mrad, per angle)."""
-    return (float(np.sqrt(np.mean(np.sum(errors[:, :3] ** 2, axis=1)))) * 1e3,
-            float(np.sqrt(np.mean(errors[:, 3:] ** 2))) * 1e3)
+    return (
+        float(np.sqrt(np.mean(np.sum(errors[:, :3] ** 2, axis=1)))) * 1e3,
+        float(np.sqrt(np.mean(errors[:, 3:] ** 2))) * 1e3,
+    )
 
 
 def _per_axis(errors: np.ndarray) -> str:
@@ -76,9 +84,18 @@ def accuracy(geometry: Geometry, cameras: StereoCameras, count: int) -> None:
     rng = np.random.default_rng(2026)
     poses = rng.uniform(-1.0, 1.0, (count, 6)) * LIMITS
     frames = [StereoRenderer(geometry, cameras, seed=i).render(p) for i, p in enumerate(poses)]
-    print(f"\naccuracy over {count} random poses of the paper's workspace, 768x576, blur 0.8 px, noise 2 grey levels")
-    print(f"{'pipeline':44s} {'RMS 3D mm':>9s} {'RMS mrad':>9s}   per axis RMS x y z (mm) alpha beta theta (mrad)")
-    rows = [(est, bias, method) for est in ("ellipse", "centroid") for bias in (True, False) for method in ("lsq", "paper")]
+    print(
+        f"\naccuracy over {count} random poses of the paper's workspace, 768x576, blur 0.8 px, noise 2 grey levels"
+    )
+    print(
+        f"{'pipeline':44s} {'RMS 3D mm':>9s} {'RMS mrad':>9s}   per axis RMS x y z (mm) alpha beta theta (mrad)"
+    )
+    rows = [
+        (est, bias, method)
+        for est in ("ellipse", "centroid")
+        for bias in (True, False)
+        for method in ("lsq", "paper")
+    ]
     for estimator, bias, method in rows:
         meter = PoseMeter(geometry, cameras, method, estimator=estimator, bias_correction=bias)
         errors = []
@@ -90,7 +107,9 @@ def accuracy(geometry: Geometry, cameras: StereoCameras, count: int) -> None:
         print(f"{name:44s} {_rms(errors)[0]:9.4f} {_rms(errors)[1]:9.4f}   {_per_axis(errors)}")
     naive = NaiveMeter(geometry, cameras)
     errors = np.array([naive.measure(left, right) - pose for pose, (left, right) in zip(poses, frames)])
-    print(f"{'naive: SimpleBlobDetector + DLT, no correction':44s} {_rms(errors)[0]:9.4f} {_rms(errors)[1]:9.4f}   {_per_axis(errors)}")
+    print(
+        f"{'naive: SimpleBlobDetector + DLT, no correction':44s} {_rms(errors)[0]:9.4f} {_rms(errors)[1]:9.4f}   {_per_axis(errors)}"
+    )
     print(f"{'goal':44s} {0.1:9.4f} {0.3:9.4f}")
     print(f"{'the paper (closed-loop pose errors, Table 1)':44s} {'0.6-2.1':>9s} {'0.9-5.9':>9s}")
 
@@ -101,9 +120,14 @@ def layouts(cameras: StereoCameras, count: int) -> None:
     rng = np.random.default_rng(11)
     poses = rng.uniform(-1.0, 1.0, (count, 6)) * LIMITS
     print(f"\nmarker layouts over {count} random poses (centroid, bias corrected, lsq; prior: home)")
-    print(f"{'layout':44s} {'RMS 3D mm':>9s} {'RMS mrad':>9s}   per axis RMS x y z (mm) alpha beta theta (mrad)")
-    for name, file in (("scalene triangle (paper-rig)", "paper-rig.yaml"), ("120-degree triangle (symmetric-rig)",
-                       "symmetric-rig.yaml"), ("four markers (four-marker-rig)", "four-marker-rig.yaml")):
+    print(
+        f"{'layout':44s} {'RMS 3D mm':>9s} {'RMS mrad':>9s}   per axis RMS x y z (mm) alpha beta theta (mrad)"
+    )
+    for name, file in (
+        ("scalene triangle (paper-rig)", "paper-rig.yaml"),
+        ("120-degree triangle (symmetric-rig)", "symmetric-rig.yaml"),
+        ("four markers (four-marker-rig)", "four-marker-rig.yaml"),
+    ):
         geometry = load_geometry(ROOT / "examples" / file)
         meter = PoseMeter(geometry, cameras)
         errors = []
@@ -121,13 +145,17 @@ def estimators(geometry: Geometry, cameras: StereoCameras, count: int) -> None:
     poses = rng.uniform(-1.0, 1.0, (count, 6)) * LIMITS
     print(f"\nsub-pixel estimators (bias corrected, lsq) over {count} random poses: RMS 3D mm / RMS mrad")
     print(f"{'images':38s} {'centroid':>17s} {'ellipse':>17s}")
-    cases = [(cameras, RenderOptions(noise=0.0), "768x576, no noise"),
-             (cameras, RenderOptions(), "768x576, noise 2, blur 0.8 (default)"),
-             (cameras, RenderOptions(noise=5.0, blur=1.5), "768x576, noise 5, blur 1.5"),
-             (cameras, RenderOptions(exposure=1.6), "768x576, saturated (exposure 1.6)"),
-             (cameras.scaled(2048 / 768), RenderOptions(supersample=3), "2048x1536, noise 2, blur 0.8")]
+    cases = [
+        (cameras, RenderOptions(noise=0.0), "768x576, no noise"),
+        (cameras, RenderOptions(), "768x576, noise 2, blur 0.8 (default)"),
+        (cameras, RenderOptions(noise=5.0, blur=1.5), "768x576, noise 5, blur 1.5"),
+        (cameras, RenderOptions(exposure=1.6), "768x576, saturated (exposure 1.6)"),
+        (cameras.scaled(2048 / 768), RenderOptions(supersample=3), "2048x1536, noise 2, blur 0.8"),
+    ]
     for scaled, options, name in cases:
-        frames = [StereoRenderer(geometry, scaled, seed=i, options=options).render(p) for i, p in enumerate(poses)]
+        frames = [
+            StereoRenderer(geometry, scaled, seed=i, options=options).render(p) for i, p in enumerate(poses)
+        ]
         cells = []
         for estimator in ("centroid", "ellipse"):
             meter = PoseMeter(geometry, scaled, estimator=estimator)
@@ -143,7 +171,11 @@ def estimators(geometry: Geometry, cameras: StereoCameras, count: int) -> None:
 def _trajectory(count: int) -> np.ndarray:
     """A smooth path through the workspace, about 2 mm and 0.3 mrad per frame at most."""
     t = np.arange(count)[:, None] / 300.0
-    return LIMITS * 0.8 * np.sin(2 * np.pi * (t * [1.0, 1.3, 0.7, 1.1, 0.9, 1.2] + [0.0, 0.2, 0.4, 0.1, 0.3, 0.5]))
+    return (
+        LIMITS
+        * 0.8
+        * np.sin(2 * np.pi * (t * [1.0, 1.3, 0.7, 1.1, 0.9, 1.2] + [0.0, 0.2, 0.4, 0.1, 0.3, 0.5]))
+    )
 
 
 def _time_per_call(function, items, repeat: int) -> float:
@@ -158,11 +190,18 @@ def _time_per_call(function, items, repeat: int) -> float:
 
 
 def speed(geometry: Geometry, cameras: StereoCameras, count: int, repeat: int) -> None:
-    print("\nCPU time per stereo pair, one core (best of %d runs over %d frames of a moving trajectory)" % (repeat, count))
-    print(f"{'resolution':10s} {'pipeline':30s} {'full-frame ms':>14s} {'tracked ms':>11s} {'tracked':>8s} {'render ms':>10s}")
+    print(
+        f"\nCPU time per stereo pair, one core (best of {repeat} runs over {count} frames"
+        " of a moving trajectory)"
+    )
+    print(
+        f"{'resolution':10s} {'pipeline':30s} {'full-frame ms':>14s} {'tracked ms':>11s} {'tracked':>8s} {'render ms':>10s}"
+    )
     for factor in (1.0, 2048 / 768):
         scaled = cameras if factor == 1.0 else cameras.scaled(factor)
-        renderer = StereoRenderer(geometry, scaled, options=RenderOptions(supersample=6 if factor == 1.0 else 3))
+        renderer = StereoRenderer(
+            geometry, scaled, options=RenderOptions(supersample=6 if factor == 1.0 else 3)
+        )
         poses = _trajectory(count)
         started = time.process_time()
         frames = [renderer.render(p) for p in poses]
@@ -182,7 +221,9 @@ def speed(geometry: Geometry, cameras: StereoCameras, count: int, repeat: int) -
             meter.reset()
             meter.measure(*frames[0])
             share = np.mean([meter.measure(*frame).tracked for frame in frames[1:]]) * 100
-            print(f"{size:10s} {'ours, ' + estimator + ', lsq':30s} {full_ms:14.2f} {tracked_ms:11.2f} {share:7.0f}% {render_ms:10.2f}")
+            print(
+                f"{size:10s} {'ours, ' + estimator + ', lsq':30s} {full_ms:14.2f} {tracked_ms:11.2f} {share:7.0f}% {render_ms:10.2f}"
+            )
         naive = NaiveMeter(geometry, scaled)
         naive_ms = _time_per_call(naive.measure, frames, repeat)
         print(f"{size:10s} {'naive SimpleBlobDetector + DLT':30s} {naive_ms:14.2f} {'-':>11s}")

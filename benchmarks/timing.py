@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from typing import Callable
+from collections.abc import Callable
 
 
 def per_call_seconds(function: Callable[[], object], calls: int, repeats: int = 5) -> float:
@@ -17,8 +17,9 @@ def per_call_seconds(function: Callable[[], object], calls: int, repeats: int = 
     return best
 
 
-def paired_per_call_seconds(first: Callable[[], object], second: Callable[[], object], calls: int,
-                            repeats: int = 9) -> tuple[float, float]:
+def paired_per_call_seconds(
+    first: Callable[[], object], second: Callable[[], object], calls: int, repeats: int = 9
+) -> tuple[float, float]:
     """per_call_seconds of two functions in alternating rounds, so that both meet the same
     load from other jobs: best mean seconds per call of each, (first, second)."""
     best = [float("inf"), float("inf")]
@@ -37,6 +38,12 @@ def print_table(title: str, header: tuple[str, ...], rows: list[tuple]) -> None:
     widths = [max(len(row[i]) for row in cells) for i in range(len(header))]
     print(title)
     for n, row in enumerate(cells):
-        print("  " + "  ".join(cell.ljust(w) if i == 0 or n == 0 else cell.rjust(w) for i, (cell, w) in enumerate(zip(row, widths))))
+        print(
+            "  "
+            + "  ".join(
+                cell.ljust(w) if i == 0 or n == 0 else cell.rjust(w)
+                for i, (cell, w) in enumerate(zip(row, widths))
+            )
+        )
         if n == 0:
             print("  " + "  ".join("-" * w for w in widths))

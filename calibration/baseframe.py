@@ -83,8 +83,12 @@ def frame_sensitivity(geometry: Geometry, convention: str = DEFAULT_CONVENTION) 
     return np.column_stack(columns)
 
 
-def express(geometry: Geometry, cameras: StereoCameras | None = None, poses: np.ndarray | None = None,
-            convention: str = DEFAULT_CONVENTION):
+def express(
+    geometry: Geometry,
+    cameras: StereoCameras | None = None,
+    poses: np.ndarray | None = None,
+    convention: str = DEFAULT_CONVENTION,
+):
     """(geometry, cameras, poses) re-expressed in the convention's base frame: base joints and
     cameras moved, poses (K, 6) relative to the new home frame; the physical rig, the
     platform-frame quantities and every image unchanged. cameras/poses None: returned None."""
@@ -95,6 +99,10 @@ def express(geometry: Geometry, cameras: StereoCameras | None = None, poses: np.
         return moved, placed, None
     to_new = np.eye(4)
     to_new[:3, :3], to_new[:3, 3] = rotation.T, -rotation.T @ origin
-    new_poses = np.array([transform_to_pose(to_new @ pose_to_transform(pose, geometry.home_height), geometry.home_height)
-                          for pose in np.asarray(poses, dtype=float).reshape(-1, 6)])
+    new_poses = np.array(
+        [
+            transform_to_pose(to_new @ pose_to_transform(pose, geometry.home_height), geometry.home_height)
+            for pose in np.asarray(poses, dtype=float).reshape(-1, 6)
+        ]
+    )
     return moved, placed, new_poses

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from common.errors import InputError
+from stewart_common.errors import InputError
 
 #: Largest half-window (px) and the criteria of the sub-pixel corner refinement.
 SUBPIX_MAX = 11
@@ -55,7 +55,9 @@ class Board:
         if self.charuco:
             return np.asarray(self.charuco_board().getChessboardCorners(), dtype=float).reshape(-1, 3)
         j, i = np.mgrid[0 : self.rows, 0 : self.columns]
-        return np.column_stack([(i.ravel() + 1) * self.square, (j.ravel() + 1) * self.square, np.zeros(i.size)])
+        return np.column_stack(
+            [(i.ravel() + 1) * self.square, (j.ravel() + 1) * self.square, np.zeros(i.size)]
+        )
 
     def charuco_board(self):
         """The cv2.aruco.CharucoBoard (ChArUco boards only)."""
@@ -149,7 +151,10 @@ def _subpix_window(board: Board, pixels: np.ndarray) -> tuple[int, int]:
     the gradient-based refinement brings it to a few hundredths, as long as the window stays
     inside the corner's own four squares."""
     grid = pixels.reshape(board.rows, board.columns, 2)
-    spacing = min(np.min(np.linalg.norm(np.diff(grid, axis=0), axis=2)), np.min(np.linalg.norm(np.diff(grid, axis=1), axis=2)))
+    spacing = min(
+        np.min(np.linalg.norm(np.diff(grid, axis=0), axis=2)),
+        np.min(np.linalg.norm(np.diff(grid, axis=1), axis=2)),
+    )
     half = int(np.clip(0.4 * spacing, 2, SUBPIX_MAX))
     return half, half
 

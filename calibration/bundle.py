@@ -35,8 +35,8 @@ deviations are in that frame.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import cv2
 import numpy as np
@@ -55,11 +55,11 @@ from calibration.geometry_fit import (
     unpack,
 )
 from calibration.geometry_fit import residuals as leg_residuals
-from common.errors import InputError, JobError
 from host.geometry import Geometry, geometry_from_dict
 from host.kinematics import POSE_AXES, rotations
 from host.vision.cameras import Camera, StereoCameras, cameras_from_dict
 from host.vision.eccentricity import OUTLINE_POINTS, bias_offsets, circle_outlines
+from stewart_common.errors import InputError, JobError
 
 INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
 DEFAULT_FREE_INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2")
@@ -104,10 +104,14 @@ class BundleSettings:
     def check(self) -> None:
         """InputError naming the option that is wrong."""
         if self.frame not in baseframe.CONVENTIONS:
-            raise InputError(f"--frame: unknown convention {self.frame!r} (choose from {', '.join(baseframe.CONVENTIONS)})")
+            raise InputError(
+                f"--frame: unknown convention {self.frame!r} (choose from {', '.join(baseframe.CONVENTIONS)})"
+            )
         unknown = [name for name in self.free_intrinsics if name not in INTRINSICS]
         if unknown:
-            raise InputError(f"--intrinsics: unknown {', '.join(unknown)} (choose from {','.join(INTRINSICS)}, or none)")
+            raise InputError(
+                f"--intrinsics: unknown {', '.join(unknown)} (choose from {','.join(INTRINSICS)}, or none)"
+            )
         for option, value in (("--image-noise", self.image_noise), ("--encoder-noise", self.encoder_noise)):
             if not (np.isfinite(value) and value > 0):
                 raise InputError(f"{option}: must be a finite number > 0, got {value}")
@@ -115,17 +119,22 @@ class BundleSettings:
             raise InputError(f"--holdout: must be in [0, 0.5), got {self.holdout}")
 
 
-def predicted_images(geometry: Geometry, cameras: StereoCameras, poses: np.ndarray,
-                     count: int = OUTLINE_POINTS) -> np.ndarray:
+def predicted_images(
+    geometry: Geometry, cameras: StereoCameras, poses: np.ndarray, count: int = OUTLINE_POINTS
+) -> np.ndarray:
     """(K, 2, N, 2) px: where a centroid detector finds each marker at each pose (K, 6) in each
     camera, the area centroid of the marker's projected outline (`count` vertices)."""
     poses = np.asarray(poses, dtype=float).reshape(-1, 6)
     origins = poses[:, :3] + (0.0, 0.0, geometry.home_height)
-    centres, outlines, _ = circle_outlines(geometry.markers, geometry.marker_radius, rotations(poses[:, 3:]), origins, count)
+    centres, outlines, _ = circle_outlines(
+        geometry.markers, geometry.marker_radius, rotations(poses[:, 3:]), origins, count
+    )
     k, n = centres.shape[:2]
     images = np.empty((k, 2, n, 2))
     for view, camera in enumerate(cameras.views):
-        offsets, centre_px, _, _ = bias_offsets(camera, centres.reshape(-1, 3), outlines.reshape(-1, count, 3))
+        offsets, centre_px, _, _ = bias_offsets(
+            camera, centres.reshape(-1, 3), outlines.reshape(-1, count, 3)
+        )
         images[:, view] = (centre_px + offsets).reshape(k, n, 2)
     return images
 
@@ -160,7 +169,9 @@ def in_plane_motions(markers: np.ndarray) -> np.ndarray:
     as changes of the markers' flattened (x, y) coordinates."""
     xy = markers[:, :2] - markers[:, :2].mean(axis=0)
     n = len(markers)
-    return np.vstack([np.tile([1.0, 0.0], n), np.tile([0.0, 1.0], n), np.column_stack([-xy[:, 1], xy[:, 0]]).ravel()])
+    return np.vstack(
+        [np.tile([1.0, 0.0], n), np.tile([0.0, 1.0], n), np.column_stack([-xy[:, 1], xy[:, 0]]).ravel()]
+    )
 
 
 class BundleProblem:
@@ -169,27 +180,58 @@ class BundleProblem:
     optimisation units. `free` names the blocks that are fitted: cameras, geometry, markers,
     poses."""
 
-    def __init__(self, geometry: Geometry, cameras: StereoCameras, data: BundleData, settings: BundleSettings,
-                 free: tuple[str, ...], log: Log | None = None, stage: str = "", outline: int = OUTLINE_POINTS) -> None:
+    def __init__(
+        self,
+        geometry: Geometry,
+        cameras: StereoCameras,
+        data: BundleData,
+        settings: BundleSettings,
+        free: tuple[str, ...],
+        log: Log | None = None,
+        stage: str = "",
+        outline: int = OUTLINE_POINTS,
+    ) -> None:
         self.geometry, self.cameras, self.data, self.settings = geometry, cameras, data, settings
         self.log, self.stage, self.iterations, self.outline = log, stage, 0, outline
         n_markers = len(geometry.markers)
         k = len(data)
         left_R, left_t = cameras.left.R, cameras.left.t
         self.relative = cameras.relative_pose()
-        self.phi0 = np.r_[_intrinsics(cameras.left), _intrinsics(cameras.right), np.zeros(12), pack(geometry),
-                          geometry.markers[:, :2].ravel(), np.asarray(data.poses, float).ravel()]
+        self.phi0 = np.r_[
+            _intrinsics(cameras.left),
+            _intrinsics(cameras.right),
+            np.zeros(12),
+            pack(geometry),
+            geometry.markers[:, :2].ravel(),
+            np.asarray(data.poses, float).ravel(),
+        ]
         self.left0 = (left_R, left_t)
-        self.slices = {"intrinsics": (0, 18), "extrinsics": (18, 30), "geometry": (30, 72),
-                       "markers": (72, 72 + 2 * n_markers), "poses": (72 + 2 * n_markers, 72 + 2 * n_markers + 6 * k)}
-        self.names = ([f"{view}.{name}" for view in VIEWS for name in INTRINSICS]
-                      + [f"{who}.{kind}.{axis}" for who in ("left", "right_vs_left") for kind in ("rotation", "t")
-                         for axis in "xyz"]
-                      + parameter_names() + [f"markers[{j + 1}].{axis}" for j in range(n_markers) for axis in "xy"]
-                      + [f"pose[{p + 1}].{axis}" for p in range(k) for axis in POSE_AXES])
-        self.units = np.r_[INTRINSIC_UNITS, INTRINSIC_UNITS, np.tile(np.r_[np.full(3, ANGLE_UNIT), np.full(3, LENGTH_UNIT)], 2),
-                           np.full(42 + 2 * n_markers, LENGTH_UNIT),
-                           np.tile(np.r_[np.full(3, LENGTH_UNIT), np.full(3, ANGLE_UNIT)], k)]
+        self.slices = {
+            "intrinsics": (0, 18),
+            "extrinsics": (18, 30),
+            "geometry": (30, 72),
+            "markers": (72, 72 + 2 * n_markers),
+            "poses": (72 + 2 * n_markers, 72 + 2 * n_markers + 6 * k),
+        }
+        self.names = (
+            [f"{view}.{name}" for view in VIEWS for name in INTRINSICS]
+            + [
+                f"{who}.{kind}.{axis}"
+                for who in ("left", "right_vs_left")
+                for kind in ("rotation", "t")
+                for axis in "xyz"
+            ]
+            + parameter_names()
+            + [f"markers[{j + 1}].{axis}" for j in range(n_markers) for axis in "xy"]
+            + [f"pose[{p + 1}].{axis}" for p in range(k) for axis in POSE_AXES]
+        )
+        self.units = np.r_[
+            INTRINSIC_UNITS,
+            INTRINSIC_UNITS,
+            np.tile(np.r_[np.full(3, ANGLE_UNIT), np.full(3, LENGTH_UNIT)], 2),
+            np.full(42 + 2 * n_markers, LENGTH_UNIT),
+            np.tile(np.r_[np.full(3, LENGTH_UNIT), np.full(3, ANGLE_UNIT)], k),
+        ]
         self.E = self._free_map(free)
         self.observed = np.isfinite(data.image_points)
         self.sparsity = self._sparsity()
@@ -202,7 +244,7 @@ class BundleProblem:
 
         def unit(index: int) -> None:
             rows.append(np.array([index]))
-            values.append(self.units[index:index + 1])
+            values.append(self.units[index : index + 1])
 
         def combination(start: int, directions: np.ndarray) -> None:
             for direction in directions.T:
@@ -211,12 +253,16 @@ class BundleProblem:
 
         if "cameras" in free:
             chosen = [INTRINSICS.index(name) for name in self.settings.free_intrinsics]
-            for index in [view * 9 + i for view in range(2) for i in chosen] + list(range(*self.slices["extrinsics"])):
+            for index in [view * 9 + i for view in range(2) for i in chosen] + list(
+                range(*self.slices["extrinsics"])
+            ):
                 unit(index)
         if "geometry" in free:
             start = self.slices["geometry"][0]
             sensitivity = baseframe.frame_sensitivity(self.geometry, self.settings.frame)
-            seen = np.flatnonzero(np.any(sensitivity != 0.0, axis=0))  # the parameters the convention depends on
+            seen = np.flatnonzero(
+                np.any(sensitivity != 0.0, axis=0)
+            )  # the parameters the convention depends on
             directions = np.zeros((42, len(seen) - 6))
             directions[seen] = _null_space(sensitivity[:, seen])
             combination(start, directions)
@@ -228,11 +274,13 @@ class BundleProblem:
             for index in range(*self.slices["poses"]):
                 unit(index)
         columns = np.repeat(np.arange(len(rows)), [len(r) for r in rows])
-        return sparse.csc_matrix((np.concatenate(values), (np.concatenate(rows), columns)), shape=(len(self.phi0), len(rows)))
+        return sparse.csc_matrix(
+            (np.concatenate(values), (np.concatenate(rows), columns)), shape=(len(self.phi0), len(rows))
+        )
 
     def _sparsity(self) -> sparse.csc_matrix:
         """(rows, z) sparse bool: which residuals each free variable can change."""
-        k, _, n, _ = self.data.image_points.shape
+        k, _, _n, _ = self.data.image_points.shape
         image = np.argwhere(self.observed)  # (rows, 4): pose, view, marker, axis
         count = len(image)
         poses, views, markers = image[:, 0], image[:, 1], image[:, 2]
@@ -245,32 +293,36 @@ class BundleProblem:
         pairs += [(np.arange(count), p0 + 6 * poses + a) for a in range(6)]
         leg_pose, leg = np.divmod(np.arange(6 * k), 6)
         legs = count + np.arange(6 * k)
-        pairs += [(legs, g + 3 * leg + a) for a in range(3)] + [(legs, g + 18 + 3 * leg + a) for a in range(3)]
+        pairs += [(legs, g + 3 * leg + a) for a in range(3)] + [
+            (legs, g + 18 + 3 * leg + a) for a in range(3)
+        ]
         pairs += [(legs, g + 36 + leg)] + [(legs, p0 + 6 * leg_pose + a) for a in range(6)]
         row_index = np.concatenate([r for r, _ in pairs])
         column_index = np.concatenate([np.broadcast_to(c, r.shape) for r, c in pairs])
-        depends = sparse.csr_matrix((np.ones(len(row_index)), (row_index, column_index)), shape=(count + 6 * k, len(self.phi0)))
+        depends = sparse.csr_matrix(
+            (np.ones(len(row_index)), (row_index, column_index)), shape=(count + 6 * k, len(self.phi0))
+        )
         pattern = (depends @ (self.E != 0).astype(float)).tocsc()
         pattern.data[:] = 1.0
         return pattern
 
     def _column_rows(self, column: int) -> np.ndarray:
-        return self.sparsity.indices[self.sparsity.indptr[column]:self.sparsity.indptr[column + 1]]
+        return self.sparsity.indices[self.sparsity.indptr[column] : self.sparsity.indptr[column + 1]]
 
     def scene(self, z: np.ndarray) -> tuple[Geometry, StereoCameras, np.ndarray]:
         """(geometry, cameras, poses (K, 6)) at the optimisation point z."""
         phi = self.phi0 + self.E @ z
         g, m, p = self.slices["geometry"][0], self.slices["markers"], self.slices["poses"]
         markers = self.geometry.markers.copy()
-        markers[:, :2] = phi[m[0]:m[1]].reshape(-1, 2)
-        geometry = unpack(self.geometry, phi[g:g + 42]).with_changes(markers=markers)
+        markers[:, :2] = phi[m[0] : m[1]].reshape(-1, 2)
+        geometry = unpack(self.geometry, phi[g : g + 42]).with_changes(markers=markers)
         left_R = _rotated(phi[18:21], self.left0[0])
         left_t = self.left0[1] + phi[21:24]
         rel_R = _rotated(phi[24:27], self.relative[0])
         rel_t = self.relative[1] + phi[27:30]
         left = _camera(self.cameras.left, phi[0:9], left_R, left_t)
         right = _camera(self.cameras.right, phi[9:18], rel_R @ left_R, rel_R @ left_t + rel_t)
-        return geometry, StereoCameras(left, right, self.cameras.source), phi[p[0]:p[1]].reshape(-1, 6)
+        return geometry, StereoCameras(left, right, self.cameras.source), phi[p[0] : p[1]].reshape(-1, 6)
 
     def parts(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(image residuals (rows,) px of the observed points, leg residuals (K, 6) m)."""
@@ -313,11 +365,15 @@ class BundleProblem:
             raise ValueError("pose_blocks needs every marker seen in every pose")
 
         def split(values: np.ndarray) -> np.ndarray:
-            return np.concatenate([values[: k * per].reshape(k, per), values[k * per:].reshape(k, 6)], axis=1)
+            return np.concatenate(
+                [values[: k * per].reshape(k, per), values[k * per :].reshape(k, 6)], axis=1
+            )
 
         base = split(self.residuals(z))
         first_pose = len(z) - 6 * k
-        steps = [np.array([g]) for g in range(first_pose)] + [first_pose + 6 * np.arange(k) + a for a in range(6)]
+        steps = [np.array([g]) for g in range(first_pose)] + [
+            first_pose + 6 * np.arange(k) + a for a in range(6)
+        ]
         blocks = []
         for columns in steps:
             step = np.zeros(len(z))
@@ -332,7 +388,9 @@ class BundleProblem:
         moved = (self.E @ direction) / self.units
         order = np.argsort(-np.abs(moved))
         largest = abs(moved[order[0]]) or 1.0
-        return [(self.names[i], float(moved[i] / largest)) for i in order[:top] if abs(moved[i]) >= 0.3 * largest]
+        return [
+            (self.names[i], float(moved[i] / largest)) for i in order[:top] if abs(moved[i]) >= 0.3 * largest
+        ]
 
 
 def _column_groups(sparsity: sparse.csc_matrix) -> list[np.ndarray]:
@@ -340,7 +398,7 @@ def _column_groups(sparsity: sparse.csc_matrix) -> list[np.ndarray]:
     groups: list[list[int]] = []
     used: list[np.ndarray] = []
     for column in range(sparsity.shape[1]):
-        rows = sparsity.indices[sparsity.indptr[column]:sparsity.indptr[column + 1]]
+        rows = sparsity.indices[sparsity.indptr[column] : sparsity.indptr[column + 1]]
         for members, taken in zip(groups, used):
             if not taken[rows].any():
                 members.append(column)
@@ -399,16 +457,29 @@ def check_images_plausible(geometry: Geometry, cameras: StereoCameras, data: Bun
     far = np.argwhere(np.nan_to_num(distance) > PLAUSIBLE_PIXELS)
     if len(far):
         row, view, marker = (int(i) for i in far[0])
-        raise InputError(f"{data.source}: data row {row + 1}: m{marker + 1}_{VIEWS[view]}_u/v: "
-                         f"{distance[row, view, marker]:.1f} px from where {cameras.source} and the measured pose put "
-                         f"marker {marker + 1} (more than {PLAUSIBLE_PIXELS:g} px: markers swapped, or another rig's files?)")
+        raise InputError(
+            f"{data.source}: data row {row + 1}: m{marker + 1}_{VIEWS[view]}_u/v: "
+            f"{distance[row, view, marker]:.1f} px from where {cameras.source} and the measured pose put "
+            f"marker {marker + 1} (more than {PLAUSIBLE_PIXELS:g} px: markers swapped, or another rig's files?)"
+        )
 
 
 def _solve(problem: BundleProblem, loss: str, scale: float, start: np.ndarray):
     try:
-        result = least_squares(problem.residuals, start, jac=problem.jacobian, method="trf", tr_solver="exact",
-                               loss=loss, f_scale=scale, x_scale="jac", xtol=1e-10, ftol=1e-9, gtol=1e-10,
-                               max_nfev=problem.settings.max_iterations)
+        result = least_squares(
+            problem.residuals,
+            start,
+            jac=problem.jacobian,
+            method="trf",
+            tr_solver="exact",
+            loss=loss,
+            f_scale=scale,
+            x_scale="jac",
+            xtol=1e-10,
+            ftol=1e-9,
+            gtol=1e-10,
+            max_nfev=problem.settings.max_iterations,
+        )
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise JobError(f"{problem.data.source}: bundle fit failed: {exc}") from None
     if result.status < 0 or not np.all(np.isfinite(result.x)):
@@ -419,8 +490,14 @@ def _solve(problem: BundleProblem, loss: str, scale: float, start: np.ndarray):
 FULL = ("cameras", "geometry", "poses")
 
 
-def _fit(geometry: Geometry, cameras: StereoCameras, data: BundleData, settings: BundleSettings, log: Log,
-         stage: str):
+def _fit(
+    geometry: Geometry,
+    cameras: StereoCameras,
+    data: BundleData,
+    settings: BundleSettings,
+    log: Log,
+    stage: str,
+):
     """(problem, plain or robust least_squares result, robust scale or 0) of the whole fit."""
     free = FULL + (("markers",) if settings.fit_markers else ())
     problem = BundleProblem(geometry, cameras, data, settings, free, log, stage)
@@ -431,15 +508,22 @@ def _fit(geometry: Geometry, cameras: StereoCameras, data: BundleData, settings:
     return problem, _solve(problem, "soft_l1", scale, result.x), scale
 
 
-def fit_poses(geometry: Geometry, cameras: StereoCameras, data: BundleData, settings: BundleSettings) -> tuple[np.ndarray, np.ndarray]:
+def fit_poses(
+    geometry: Geometry, cameras: StereoCameras, data: BundleData, settings: BundleSettings
+) -> tuple[np.ndarray, np.ndarray]:
     """(poses (K, 6), image residuals (observed points,) px): each pose fitted to its own images
     and extensions with the cameras and geometry held."""
     poses, images, _ = _located(geometry, cameras, data, settings)
     return poses, images
 
 
-def _located(geometry: Geometry, cameras: StereoCameras, data: BundleData, settings: BundleSettings,
-             redundancy: bool = False) -> tuple[np.ndarray, np.ndarray, float | None]:
+def _located(
+    geometry: Geometry,
+    cameras: StereoCameras,
+    data: BundleData,
+    settings: BundleSettings,
+    redundancy: bool = False,
+) -> tuple[np.ndarray, np.ndarray, float | None]:
     """fit_poses, and with `redundancy` the image rows' degrees of freedom left by the poses'
     6 unknowns each (image_redundancy)."""
     problem = BundleProblem(geometry, cameras, data, settings, ("poses",))
@@ -486,7 +570,9 @@ class BundleFit:
     poses: np.ndarray  # (K, 6) fitted poses, same frame
     rms_px_before: float  # starting model, each pose fitted alone
     rms_px_after: float
-    rms_px_after_dof: float | None  # rms_px_after * sqrt(image points / their redundancy): the image noise estimate
+    rms_px_after_dof: (
+        float | None
+    )  # rms_px_after * sqrt(image points / their redundancy): the image noise estimate
     rms_leg_before: float  # m
     rms_leg_after: float  # m
     parameters: int  # free parameters, poses included
@@ -505,8 +591,13 @@ class BundleFit:
     frame: str  # the base-frame convention of geometry, cameras, poses and std
 
 
-def fit_bundle(nominal: Geometry, cameras: StereoCameras, data: BundleData, settings: BundleSettings = BundleSettings(),
-               log: Log = lambda message: None) -> BundleFit:
+def fit_bundle(
+    nominal: Geometry,
+    cameras: StereoCameras,
+    data: BundleData,
+    settings: BundleSettings = BundleSettings(),
+    log: Log = lambda message: None,
+) -> BundleFit:
     """Fit cameras, geometry (and optionally the marker layout) to `data`, starting from the
     nominal geometry and the cameras (both re-expressed in the base-frame convention first).
     InputError for bad settings or data that cannot determine the parameters, JobError when
@@ -519,25 +610,35 @@ def fit_bundle(nominal: Geometry, cameras: StereoCameras, data: BundleData, sett
     check_images_plausible(nominal, cameras, data)
     geometry, cameras, poses = baseframe.express(nominal, cameras, data.poses, settings.frame)
     data = BundleData(data.extensions, poses, data.image_points, data.source)
-    start_poses, before_images = fit_poses(geometry, cameras, data, settings)  # the starting model, each pose alone
+    start_poses, before_images = fit_poses(
+        geometry, cameras, data, settings
+    )  # the starting model, each pose alone
     data = BundleData(data.extensions, start_poses, data.image_points, data.source)
     free = FULL + (("markers",) if settings.fit_markers else ())
     start_problem = BundleProblem(geometry, cameras, data, settings, free)
     check_identifiable(start_problem, start_problem.jacobian(np.zeros(start_problem.E.shape[1])))
-    log(f"bundle: {len(data)} poses, {int(start_problem.observed.sum())} image points, {start_problem.E.shape[1]} free parameters")
+    log(
+        f"bundle: {len(data)} poses, {int(start_problem.observed.sum())} image points, {start_problem.E.shape[1]} free parameters"
+    )
 
     fit_rows, held_rows = holdout_split(len(data), settings.holdout, settings.seed)
     held_before = held_after = held_after_dof = None
     if len(held_rows):
         if len(fit_rows) < MIN_POSES:
-            raise InputError(f"{data.source}: too few poses: {len(data)} rows leave {len(fit_rows)} to fit once "
-                             f"{len(held_rows)} are held out (--holdout {settings.holdout:g}); need {MIN_POSES}, or --holdout 0")
+            raise InputError(
+                f"{data.source}: too few poses: {len(data)} rows leave {len(fit_rows)} to fit once "
+                f"{len(held_rows)} are held out (--holdout {settings.holdout:g}); need {MIN_POSES}, or --holdout 0"
+            )
         training = data.subset(fit_rows)
-        problem, result, _ = _fit(geometry, cameras, training, settings, log, f"hold-out fit ({len(fit_rows)} poses)")
+        problem, result, _ = _fit(
+            geometry, cameras, training, settings, log, f"hold-out fit ({len(fit_rows)} poses)"
+        )
         trained_geometry, trained_cameras, _ = problem.scene(result.x)
         held = data.subset(held_rows)
         held_before = _rms(fit_poses(geometry, cameras, held, settings)[1])
-        _, held_images, held_redundancy = _located(trained_geometry, trained_cameras, held, settings, redundancy=True)
+        _, held_images, held_redundancy = _located(
+            trained_geometry, trained_cameras, held, settings, redundancy=True
+        )
         held_after = _rms(held_images)
         held_after_dof = _dof_corrected(held_after, len(held_images), held_redundancy)
         log(f"bundle: {len(held_rows)} held-out poses: {held_before:.4f} px -> {held_after:.4f} px")
@@ -552,27 +653,53 @@ def fit_bundle(nominal: Geometry, cameras: StereoCameras, data: BundleData, sett
     sigma0 = float(np.sqrt(whitened @ whitened / dof))
     std = _standard_deviations(problem, jac, sigma0)
     fitted_geometry, fitted_cameras, fitted_poses = problem.scene(result.x)
-    fitted_geometry, fitted_cameras, fitted_poses = baseframe.express(fitted_geometry, fitted_cameras, fitted_poses,
-                                                                      settings.frame)
+    fitted_geometry, fitted_cameras, fitted_poses = baseframe.express(
+        fitted_geometry, fitted_cameras, fitted_poses, settings.frame
+    )
     fitted_geometry, fitted_cameras = _validated(fitted_geometry, fitted_cameras, nominal, data)
     outliers = []
     if settings.robust:
         where = np.argwhere(problem.observed)
         beyond = np.abs(images) > OUTLIER_SCALES * scale * settings.image_noise
         outliers = sorted({(int(k) + 1, VIEWS[int(v)], int(j) + 1) for k, v, j, _ in where[beyond]})
-        outliers = [(k, v, j, float(np.linalg.norm(images[(where[:, 0] == k - 1) & (where[:, 1] == VIEWS.index(v))
-                                                          & (where[:, 2] == j - 1)]))) for k, v, j in outliers]
+        outliers = [
+            (
+                k,
+                v,
+                j,
+                float(
+                    np.linalg.norm(
+                        images[
+                            (where[:, 0] == k - 1) & (where[:, 1] == VIEWS.index(v)) & (where[:, 2] == j - 1)
+                        ]
+                    )
+                ),
+            )
+            for k, v, j in outliers
+        ]
     counts = _parameter_counts(problem)
     return BundleFit(
-        geometry=fitted_geometry, cameras=fitted_cameras, poses=fitted_poses,
-        rms_px_before=_rms(before_images), rms_px_after=_rms(images),
+        geometry=fitted_geometry,
+        cameras=fitted_cameras,
+        poses=fitted_poses,
+        rms_px_before=_rms(before_images),
+        rms_px_after=_rms(images),
         rms_px_after_dof=_dof_corrected(_rms(images), len(images), image_redundancy(jac, len(images))),
-        rms_leg_before=_rms(start_legs), rms_leg_after=_rms(legs),
-        parameters=int(problem.E.shape[1]), parameter_counts=counts, observations=int(problem.observed.sum()),
-        identifiability=found, std=std, sigma0=sigma0,
-        holdout_poses=len(held_rows), holdout_rms_px_before=held_before, holdout_rms_px_after=held_after,
+        rms_leg_before=_rms(start_legs),
+        rms_leg_after=_rms(legs),
+        parameters=int(problem.E.shape[1]),
+        parameter_counts=counts,
+        observations=int(problem.observed.sum()),
+        identifiability=found,
+        std=std,
+        sigma0=sigma0,
+        holdout_poses=len(held_rows),
+        holdout_rms_px_before=held_before,
+        holdout_rms_px_after=held_after,
         holdout_rms_px_after_dof=held_after_dof,
-        outliers=outliers, loss="soft_l1" if settings.robust else "linear", seconds=time.perf_counter() - started,
+        outliers=outliers,
+        loss="soft_l1" if settings.robust else "linear",
+        seconds=time.perf_counter() - started,
         frame=settings.frame,
     )
 
@@ -580,8 +707,13 @@ def fit_bundle(nominal: Geometry, cameras: StereoCameras, data: BundleData, sett
 def _parameter_counts(problem: BundleProblem) -> dict:
     """Free parameters per block (from E's non-zero rows)."""
     counts = {}
-    for block, key in (("intrinsics", "intrinsics"), ("extrinsics", "camera_placement"), ("geometry", "geometry"),
-                       ("markers", "markers"), ("poses", "poses")):
+    for block, key in (
+        ("intrinsics", "intrinsics"),
+        ("extrinsics", "camera_placement"),
+        ("geometry", "geometry"),
+        ("markers", "markers"),
+        ("poses", "poses"),
+    ):
         start, stop = problem.slices[block]
         counts[key] = int(np.count_nonzero(problem.E[start:stop].getnnz(axis=0)))
     counts["gauge_fixed"] = 6
@@ -600,16 +732,18 @@ def _standard_deviations(problem: BundleProblem, jac: np.ndarray, sigma0: float)
     g = problem.slices["geometry"][0]
     m0, m1 = problem.slices["markers"]
     return {
-        "intrinsics": {view: dict(zip(INTRINSICS, phi_std[9 * v:9 * v + 9].tolist())) for v, view in enumerate(VIEWS)},
+        "intrinsics": {
+            view: dict(zip(INTRINSICS, phi_std[9 * v : 9 * v + 9].tolist())) for v, view in enumerate(VIEWS)
+        },
         "left_rotation": phi_std[18:21].tolist(),  # rad, about the left camera's axes
         "left_t": phi_std[21:24].tolist(),  # m, the base origin in the left camera's frame
         "right_vs_left_rotation": phi_std[24:27].tolist(),
         "right_vs_left_t": phi_std[27:30].tolist(),
-        "base_joints": phi_std[g:g + 18].reshape(6, 3).tolist(),
-        "platform_joints": phi_std[g + 18:g + 36].reshape(6, 3).tolist(),
-        "leg_length_at_zero": phi_std[g + 36:g + 42].tolist(),
+        "base_joints": phi_std[g : g + 18].reshape(6, 3).tolist(),
+        "platform_joints": phi_std[g + 18 : g + 36].reshape(6, 3).tolist(),
+        "leg_length_at_zero": phi_std[g + 36 : g + 42].tolist(),
         "markers": phi_std[m0:m1].reshape(-1, 2).tolist(),
-        "poses": phi_std[problem.slices["poses"][0]:].reshape(-1, 6).tolist(),
+        "poses": phi_std[problem.slices["poses"][0] :].reshape(-1, 6).tolist(),
     }
 
 

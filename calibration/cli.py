@@ -9,11 +9,13 @@ from __future__ import annotations
 import sys
 
 from calibration.commands import COMMANDS
-from common.cli import run_cli
+from stewart_common.cli import run_cli
 
-DESCRIPTION = ("Calibration of a Stewart platform: stereo cameras (stereo), cameras to the base frame (register), "
-               "data collection on the rig (collect), the 42 kinematic parameters (geometry), and cameras and geometry in one "
-               "joint fit (bundle); in simulation, the TRUE error a calibration leaves (evaluate).")
+DESCRIPTION = (
+    "Calibration of a Stewart platform: stereo cameras (stereo), cameras to the base frame (register), "
+    "data collection on the rig (collect), the 42 kinematic parameters (geometry), and cameras and geometry in one "
+    "joint fit (bundle); in simulation, the TRUE error a calibration leaves (evaluate)."
+)
 
 
 def main(argv: list[str] | None = None) -> int:

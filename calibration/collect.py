@@ -13,19 +13,19 @@ The bookkeeping (plan, resume, rows) is pure; `collect` drives the rig (calibrat
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
 from calibration.dataset import COLUMNS, format_table, image_columns
 from calibration.rig import VisitSettings, run_tour
-from common.errors import InputError, JobError
-from common.files import atomic_write_text, parse_csv_table
 from host.geometry import Geometry
 from host.kinematics import POSE_AXES
+from stewart_common.errors import InputError, JobError
+from stewart_common.files import atomic_write_text, parse_csv_table
 
 COMMANDED_COLUMNS = tuple(f"cmd_{axis}" for axis in POSE_AXES)
 INTEGER_COLUMNS = ("pose", "measurements")
@@ -53,8 +53,10 @@ def completed_rows(plan: np.ndarray, table: np.ndarray | None, source: str) -> n
     done = []
     for line, (k, pose) in enumerate(zip(index, commanded), start=2):
         if k != int(k) or not 0 <= k < len(plan) or np.max(np.abs(plan[int(k)] - pose)) > PLAN_MATCH:
-            raise InputError(f"{source}: line {line}: pose {k:g} is not pose {k:g} of this plan; the file was "
-                             "collected with another plan (geometry, cameras, --poses, --seed or ranges; use a new --out)")
+            raise InputError(
+                f"{source}: line {line}: pose {k:g} is not pose {k:g} of this plan; the file was "
+                "collected with another plan (geometry, cameras, --poses, --seed or ranges; use a new --out)"
+            )
         if int(k) in done:
             raise InputError(f"{source}: line {line}: pose {int(k)} appears twice")
         done.append(int(k))
@@ -64,8 +66,14 @@ def completed_rows(plan: np.ndarray, table: np.ndarray | None, source: str) -> n
 def row(plan_index: int, commanded, extensions, measured_pose, measurements: int, image_points) -> np.ndarray:
     """One collection row in collect_columns order; image_points (2, N, 2) px, NaN: not seen."""
     images = np.asarray(image_points, float).transpose(1, 0, 2).ravel()  # marker, view, (u, v)
-    return np.r_[np.asarray(extensions, float), np.asarray(measured_pose, float), plan_index,
-                 np.asarray(commanded, float), measurements, images]
+    return np.r_[
+        np.asarray(extensions, float),
+        np.asarray(measured_pose, float),
+        plan_index,
+        np.asarray(commanded, float),
+        measurements,
+        images,
+    ]
 
 
 def mean_image_points(measurements: list, markers: int) -> np.ndarray:
@@ -95,8 +103,10 @@ def read_collection(path: str | Path, markers: int) -> np.ndarray | None:
     header = {cell.strip() for cell in lines[0].split(",")}
     missing = [name for name in columns if name not in header]
     if missing:
-        raise InputError(f"{path}: exists and is not a collection file of this rig (no column {missing[0]}); "
-                         "give another --out or remove it")
+        raise InputError(
+            f"{path}: exists and is not a collection file of this rig (no column {missing[0]}); "
+            "give another --out or remove it"
+        )
     if len(lines) == 1:
         return np.zeros((0, len(columns)))
     return parse_csv_table(text, str(path), columns, nan_columns=frozenset(image_columns(markers)))
@@ -117,9 +127,17 @@ class CollectResult:
     skipped: list  # plan indices without enough valid measurements
 
 
-def collect(manager, geometry: Geometry, plan: np.ndarray, vision, out: str | Path, table: np.ndarray | None,
-            settings: VisitSettings = VisitSettings(), log: Log = lambda message: None,
-            stop_signals=None) -> CollectResult:
+def collect(
+    manager,
+    geometry: Geometry,
+    plan: np.ndarray,
+    vision,
+    out: str | Path,
+    table: np.ndarray | None,
+    settings: VisitSettings = VisitSettings(),
+    log: Log = lambda message: None,
+    stop_signals=None,
+) -> CollectResult:
     """Drive the rig through the plan's poses not yet in `table` (one tour, calibration.rig),
     recording each into `out` as its measuring window closes: the extensions the legs report,
     the mean measured pose and the mean marker images. The file is written by a worker thread so the SYNC loop never
@@ -137,11 +155,15 @@ def collect(manager, geometry: Geometry, plan: np.ndarray, vision, out: str | Pa
         k = todo[index]
         poses = np.array([m.pose for m in measurements]).reshape(-1, 6)
         if len(poses) < settings.min_measurements:
-            log(f"pose {k + 1}: only {len(poses)} vision measurement(s) ({vision.last_failure or 'no frames'}); skipped")
+            log(
+                f"pose {k + 1}: only {len(poses)} vision measurement(s) ({vision.last_failure or 'no frames'}); skipped"
+            )
             result.skipped.append(k)
             return
         images = mean_image_points(measurements, markers)
-        result.table = np.vstack((result.table, row(k, plan[k], manager.extensions(), poses.mean(axis=0), len(poses), images)))
+        result.table = np.vstack(
+            (result.table, row(k, plan[k], manager.extensions(), poses.mean(axis=0), len(poses), images))
+        )
         result.collected += 1
         writes.append(writer.submit(write_collection, out, result.table.copy(), markers))
         log(f"[{len(done) + result.collected}/{len(plan)}] pose {k + 1}: {len(poses)} measurements")
@@ -153,5 +175,7 @@ def collect(manager, geometry: Geometry, plan: np.ndarray, vision, out: str | Pa
         for write in writes:
             error = write.exception()
             if error is not None:  # atomic_write_text's InputError names the file and the reason
-                raise JobError(str(error) if isinstance(error, InputError) else f"{out}: cannot write: {error}")
+                raise JobError(
+                    str(error) if isinstance(error, InputError) else f"{out}: cannot write: {error}"
+                )
     return result

@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.errors import InputError
-from common.files import atomic_write_text, parse_csv_table, read_text
 from host.kinematics import POSE_AXES
+from stewart_common.errors import InputError
+from stewart_common.files import atomic_write_text, parse_csv_table, read_text
 
 EXTENSION_COLUMNS = tuple(f"s{i}" for i in range(1, 7))
 COLUMNS = EXTENSION_COLUMNS + POSE_AXES
@@ -43,7 +43,7 @@ class CalibrationData:
     def __len__(self) -> int:
         return len(self.poses)
 
-    def subset(self, rows) -> "CalibrationData":
+    def subset(self, rows) -> CalibrationData:
         """The rows with the given indices (for hold-out splits)."""
         return CalibrationData(self.extensions[rows], self.poses[rows], self.source)
 
@@ -62,7 +62,7 @@ class BundleData:
     def __len__(self) -> int:
         return len(self.poses)
 
-    def subset(self, rows) -> "BundleData":
+    def subset(self, rows) -> BundleData:
         """The rows with the given indices (for hold-out splits)."""
         return BundleData(self.extensions[rows], self.poses[rows], self.image_points[rows], self.source)
 
@@ -94,15 +94,19 @@ def parse_bundle_dataset(text: str, source: str, markers: int, image_size: tuple
     if len(half):
         row, view, marker = (int(i) for i in half[0])
         given, missing = ("u", "v") if seen[row, view, marker, 0] else ("v", "u")
-        raise InputError(f"{source}: data row {row + 1}: m{marker + 1}_{VIEWS[view]}_{missing}: nan while "
-                         f"m{marker + 1}_{VIEWS[view]}_{given} is a number (an unseen marker is nan in both)")
+        raise InputError(
+            f"{source}: data row {row + 1}: m{marker + 1}_{VIEWS[view]}_{missing}: nan while "
+            f"m{marker + 1}_{VIEWS[view]}_{given} is a number (an unseen marker is nan in both)"
+        )
     width, height = image_size
     outside = seen.all(axis=3) & ((points < -0.5) | (points > np.array([width, height]) - 0.5)).any(axis=3)
     if outside.any():
         row, view, marker = (int(i) for i in np.argwhere(outside)[0])
         u, v = points[row, view, marker]
-        raise InputError(f"{source}: data row {row + 1}: m{marker + 1}_{VIEWS[view]}_u/v: ({u:g}, {v:g}) px is outside "
-                         f"the {width}x{height} image")
+        raise InputError(
+            f"{source}: data row {row + 1}: m{marker + 1}_{VIEWS[view]}_u/v: ({u:g}, {v:g}) px is outside "
+            f"the {width}x{height} image"
+        )
     return BundleData(table[:, :6], table[:, 6:12], points, source)
 
 
@@ -140,5 +144,9 @@ def format_bundle_dataset(data: BundleData) -> str:
 def write_dataset(path: str | os.PathLike, data: CalibrationData | BundleData) -> None:
     """Write D.csv atomically (readers see the old file or the whole new one); with the image
     columns for BundleData."""
-    text = format_bundle_dataset(data) if isinstance(data, BundleData) else format_dataset(data.extensions, data.poses)
+    text = (
+        format_bundle_dataset(data)
+        if isinstance(data, BundleData)
+        else format_dataset(data.extensions, data.poses)
+    )
     atomic_write_text(path, text)

@@ -37,22 +37,35 @@ def open_loop_error(planning: Geometry, truth: Geometry, duration: float = 20.0,
         manager.enable()
         here = forward_kinematics(planning, planning.leg_length_at_zero + np.array(manager.extensions())).pose
         trajectory = lead_in(here, paper_trajectory(duration))
-        loop = ClosedLoop(manager, planning, None, truth=session.rig.true_pose, settings=LoopSettings(closed_loop=False))
+        loop = ClosedLoop(
+            manager, planning, None, truth=session.rig.true_pose, settings=LoopSettings(closed_loop=False)
+        )
         result = loop.run(trajectory, record_from=trajectory.lead_time)
         manager.controlled_stop()
     return np.mean(np.abs(result.true_errors), axis=0)
 
 
-def distortion_field_rms(K_true: np.ndarray, dist_true, dist, size: tuple[int, int], border: int = 20) -> float:
+def distortion_field_rms(
+    K_true: np.ndarray, dist_true, dist, size: tuple[int, int], border: int = 20
+) -> float:
     """RMS (px) over the image (inside `border`) of the difference between the pixel
     displacements two distortion models cause, on the true camera's rays."""
-    u, v = np.meshgrid(np.linspace(border, size[0] - 1 - border, 40), np.linspace(border, size[1] - 1 - border, 30))
+    u, v = np.meshgrid(
+        np.linspace(border, size[0] - 1 - border, 40), np.linspace(border, size[1] - 1 - border, 30)
+    )
     pixels = np.stack([u.ravel(), v.ravel()], axis=1).reshape(-1, 1, 2)
-    rays = cv2.undistortPoints(pixels, K_true, np.asarray(dist_true, float), criteria=(3, 100, 1e-14)).reshape(-1, 2)
+    rays = cv2.undistortPoints(
+        pixels, K_true, np.asarray(dist_true, float), criteria=(3, 100, 1e-14)
+    ).reshape(-1, 2)
 
     def field(coefficients):
-        moved, _ = cv2.projectPoints(np.c_[rays, np.ones(len(rays))], np.zeros(3), np.zeros(3), np.eye(3),
-                                     np.asarray(coefficients, float))
+        moved, _ = cv2.projectPoints(
+            np.c_[rays, np.ones(len(rays))],
+            np.zeros(3),
+            np.zeros(3),
+            np.eye(3),
+            np.asarray(coefficients, float),
+        )
         return (moved.reshape(-1, 2) - rays) * K_true[0, 0]
 
     return float(np.sqrt(np.mean(np.sum((field(dist) - field(dist_true)) ** 2, axis=1))))
@@ -69,8 +82,14 @@ def rotation_error_deg(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.degrees(np.linalg.norm(cv2.Rodrigues(np.asarray(a) @ np.asarray(b).T)[0])))
 
 
-def measured_and_true(geometry: Geometry, cameras: StereoCameras, truth: Geometry, true_cameras: StereoCameras,
-                      poses: np.ndarray, frame: str = "zero-pose") -> tuple[np.ndarray, np.ndarray, Geometry]:
+def measured_and_true(
+    geometry: Geometry,
+    cameras: StereoCameras,
+    truth: Geometry,
+    true_cameras: StereoCameras,
+    poses: np.ndarray,
+    frame: str = "zero-pose",
+) -> tuple[np.ndarray, np.ndarray, Geometry]:
     """The true poses (K, 6) of the rig (truth, true_cameras) measured from their noise-free
     marker images alone with the model (geometry, cameras): (measured, true, the model's
     geometry), all in the base-frame convention `frame` (calibration.baseframe), m and rad."""
@@ -80,13 +99,20 @@ def measured_and_true(geometry: Geometry, cameras: StereoCameras, truth: Geometr
 
     images = synthetic_bundle_dataset(truth, true_cameras, poses, 0, image_noise=1e-9, encoder_noise=1e-12)
     model = express(geometry, cameras, convention=frame)
-    measured, _ = fit_poses(model[0], model[1], images, BundleSettings(encoder_noise=1.0))  # legs carry no weight
+    measured, _ = fit_poses(
+        model[0], model[1], images, BundleSettings(encoder_noise=1.0)
+    )  # legs carry no weight
     _, _, true_poses = express(truth, true_cameras, poses, frame)
     return measured, true_poses, model[0]
 
 
-def vision_errors(geometry: Geometry, cameras: StereoCameras, truth: Geometry, true_cameras: StereoCameras,
-                  poses: np.ndarray) -> tuple[float, np.ndarray]:
+def vision_errors(
+    geometry: Geometry,
+    cameras: StereoCameras,
+    truth: Geometry,
+    true_cameras: StereoCameras,
+    poses: np.ndarray,
+) -> tuple[float, np.ndarray]:
     """What a model (geometry, cameras) does for the loop at true poses (K, 6) of the rig
     (truth, true_cameras): each pose measured from its noise-free marker images alone with the
     model's cameras, then (RMS m of the extensions the model commands there minus those the
@@ -102,7 +128,12 @@ def motions_from(home: np.ndarray, poses: np.ndarray) -> np.ndarray:
     at the pose seen from the platform frame at home, as a pose (m, rad); independent of the
     base frame the poses are in."""
     back = np.linalg.inv(pose_to_transform(home))
-    return np.array([transform_to_pose(back @ pose_to_transform(pose)) for pose in np.asarray(poses, float).reshape(-1, 6)])
+    return np.array(
+        [
+            transform_to_pose(back @ pose_to_transform(pose))
+            for pose in np.asarray(poses, float).reshape(-1, 6)
+        ]
+    )
 
 
 @dataclass(frozen=True)
@@ -131,8 +162,14 @@ def trajectory_poses(duration: float = 20.0, count: int = 41) -> np.ndarray:
     return paper_trajectory(duration).sample_many(np.linspace(0.0, duration, count))
 
 
-def host_measured(geometry: Geometry, cameras: StereoCameras, truth: Geometry, true_cameras: StereoCameras,
-                  poses: np.ndarray, frame: str = "zero-pose") -> tuple[np.ndarray, np.ndarray]:
+def host_measured(
+    geometry: Geometry,
+    cameras: StereoCameras,
+    truth: Geometry,
+    true_cameras: StereoCameras,
+    poses: np.ndarray,
+    frame: str = "zero-pose",
+) -> tuple[np.ndarray, np.ndarray]:
     """(measured, true) poses (K, 6), both in the base-frame convention `frame`: the rig
     (truth, true_cameras) rendered noise-free at `poses` (truth's frame) and measured as the
     host measures it, by host.vision's PoseMeter with the model (geometry, cameras). Not the
@@ -150,8 +187,15 @@ def host_measured(geometry: Geometry, cameras: StereoCameras, truth: Geometry, t
     return measured, express(truth, true_cameras, poses, frame)[2]
 
 
-def model_errors(geometry: Geometry, cameras: StereoCameras, truth: Geometry, true_cameras: StereoCameras,
-                 poses: np.ndarray, frame: str = "zero-pose", registered: bool = True) -> TrueErrors:
+def model_errors(
+    geometry: Geometry,
+    cameras: StereoCameras,
+    truth: Geometry,
+    true_cameras: StereoCameras,
+    poses: np.ndarray,
+    frame: str = "zero-pose",
+    registered: bool = True,
+) -> TrueErrors:
     """The TRUE pose error of measuring the rig (truth, true_cameras) at `poses` (K, 6; the
     first home, truth's frame) with the model (geometry, cameras), as the host measures it
     from noise-free images (host_measured). `registered` False: the cameras are in the left
@@ -172,8 +216,14 @@ def model_errors(geometry: Geometry, cameras: StereoCameras, truth: Geometry, tr
 HOME_WINDOW = 0.25
 
 
-def run_errors(truth: Geometry, times: np.ndarray, desired: np.ndarray, true_poses: np.ndarray, start: float,
-               frame: str = "zero-pose") -> TrueErrors:
+def run_errors(
+    truth: Geometry,
+    times: np.ndarray,
+    desired: np.ndarray,
+    true_poses: np.ndarray,
+    start: float,
+    frame: str = "zero-pose",
+) -> TrueErrors:
     """The TRUE pose error of a simulated run from its telemetry: times (N,) s, desired and
     true poses (N, 6) in the truth's frame, the trajectory from `start` s (home held just
     before it). Absolute: the true pose expressed in the base-frame convention of the truth
@@ -181,12 +231,19 @@ def run_errors(truth: Geometry, times: np.ndarray, desired: np.ndarray, true_pos
     HOME_WINDOW s before `start`) against the desired motion from home."""
     from calibration.baseframe import express
 
-    times, desired, true_poses = np.asarray(times, float), np.asarray(desired, float), np.asarray(true_poses, float)
+    times, desired, true_poses = (
+        np.asarray(times, float),
+        np.asarray(desired, float),
+        np.asarray(true_poses, float),
+    )
     held = (times >= start - HOME_WINDOW - 1e-9) & (times < start - 1e-9)
     moving = times >= start - 1e-9
     if not held.any() or not moving.any():
         raise ValueError(f"the run has no home hold before {start:g} s or no trajectory after it")
     _, _, expressed = express(truth, None, true_poses[moving], frame)
     relative = motions_from(np.mean(true_poses[held], axis=0), true_poses[moving]) - desired[moving]
-    return TrueErrors(np.mean(np.abs(expressed - desired[moving]), axis=0), np.mean(np.abs(relative), axis=0),
-                      int(moving.sum()))
+    return TrueErrors(
+        np.mean(np.abs(expressed - desired[moving]), axis=0),
+        np.mean(np.abs(relative), axis=0),
+        int(moving.sum()),
+    )

@@ -34,9 +34,9 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from calibration.dataset import CalibrationData
-from common.errors import InputError, JobError
 from host.geometry import Geometry, geometry_from_dict
 from host.kinematics import POSE_AXES, leg_lengths_batch, rotations
+from stewart_common.errors import InputError, JobError
 
 PARAMETERS = 42
 #: The fewest data rows accepted (7 parameters per leg, plus redundancy and a hold-out).
@@ -142,8 +142,10 @@ def check_plausible(geometry: Geometry, data: CalibrationData) -> None:
         for axis in range(3, 6):
             angle = data.poses[row, axis]
             if abs(angle) > PLAUSIBLE_ANGLE:
-                raise InputError(f"{data.source}: data row {row + 1}: {POSE_AXES[axis]}: {angle:g} rad is beyond "
-                                 f"\u00b1{PLAUSIBLE_ANGLE:.4g} rad")
+                raise InputError(
+                    f"{data.source}: data row {row + 1}: {POSE_AXES[axis]}: {angle:g} rad is beyond "
+                    f"\u00b1{PLAUSIBLE_ANGLE:.4g} rad"
+                )
     lengths = geometry.leg_length_at_zero + data.extensions
     pose_lengths = leg_lengths_batch(geometry, data.poses)
     for values, what in ((lengths, "extension"), (pose_lengths, "pose")):
@@ -151,8 +153,10 @@ def check_plausible(geometry: Geometry, data: CalibrationData) -> None:
         if outside.any():
             row, leg = (int(i) for i in np.argwhere(outside)[0])
             field = f"s{leg + 1}" if what == "extension" else "pose (x..theta)"
-            raise InputError(f"{data.source}: data row {row + 1}: {field}: puts leg {leg + 1} at "
-                             f"{values[row, leg]:.4g} m, outside {band}")
+            raise InputError(
+                f"{data.source}: data row {row + 1}: {field}: puts leg {leg + 1} at "
+                f"{values[row, leg]:.4g} m, outside {band}"
+            )
 
 
 def check_identifiable(geometry: Geometry, data: CalibrationData) -> float:
@@ -161,8 +165,15 @@ def check_identifiable(geometry: Geometry, data: CalibrationData) -> float:
         raise InputError(f"{data.source}: too few poses: {len(data)} rows, need at least {MIN_POSES}")
     condition, leg, direction = identification_condition(geometry, data.poses)
     if not condition <= MAX_CONDITION:
-        local = ["base_joints", "base_joints", "base_joints", "platform_joints", "platform_joints",
-                 "platform_joints", "leg_length_at_zero"]
+        local = [
+            "base_joints",
+            "base_joints",
+            "base_joints",
+            "platform_joints",
+            "platform_joints",
+            "platform_joints",
+            "leg_length_at_zero",
+        ]
         axes = "xyzxyz "
         top = np.argsort(-np.abs(direction))[:2]
         combination = " vs ".join(f"{local[j]}[{leg + 1}]{('.' + axes[j]) if j < 6 else ''}" for j in top)
@@ -203,8 +214,19 @@ def _solve(nominal: Geometry, data: CalibrationData, loss: str, scale: float, st
         return full_jacobian(unpack(nominal, vector), data.poses)
 
     try:
-        result = least_squares(fun, start, jac=jac, method="trf", loss=loss, f_scale=scale, x_scale="jac",
-                               xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
+        result = least_squares(
+            fun,
+            start,
+            jac=jac,
+            method="trf",
+            loss=loss,
+            f_scale=scale,
+            x_scale="jac",
+            xtol=1e-12,
+            ftol=1e-12,
+            gtol=1e-12,
+            max_nfev=200,
+        )
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise JobError(f"{data.source}: geometry fit failed: {exc}") from None
     if result.status <= 0 or not np.all(np.isfinite(result.x)):
@@ -266,8 +288,10 @@ def fit_geometry(
     condition = check_identifiable(nominal, data)
     fit_rows, held_rows = holdout_split(len(data), holdout, seed)
     if len(held_rows) and len(fit_rows) < MIN_POSES:
-        raise InputError(f"{data.source}: too few poses: {len(data)} rows leave {len(fit_rows)} to fit once "
-                         f"{len(held_rows)} are held out (--holdout {holdout:g}); need {MIN_POSES} to fit, or --holdout 0")
+        raise InputError(
+            f"{data.source}: too few poses: {len(data)} rows leave {len(fit_rows)} to fit once "
+            f"{len(held_rows)} are held out (--holdout {holdout:g}); need {MIN_POSES} to fit, or --holdout 0"
+        )
     holdout_before = holdout_after = None
     if len(held_rows):
         training = data.subset(fit_rows)
@@ -295,4 +319,3 @@ def fit_geometry(
         outliers=outliers,
         loss="soft_l1" if robust else "linear",
     )
-

@@ -7,7 +7,7 @@ import glob
 import cv2
 import numpy as np
 
-from common.errors import InputError
+from stewart_common.errors import InputError
 
 
 def image_pairs(left_glob: str, right_glob: str) -> list[tuple[str, str]]:
@@ -17,7 +17,9 @@ def image_pairs(left_glob: str, right_glob: str) -> list[tuple[str, str]]:
         if not found:
             raise InputError(f"{option}: no files match {pattern!r}")
     if len(left) != len(right):
-        raise InputError(f"--left/--right: {len(left)} left images but {len(right)} right images; they must pair up")
+        raise InputError(
+            f"--left/--right: {len(left)} left images but {len(right)} right images; they must pair up"
+        )
     return list(zip(left, right))
 
 
@@ -27,5 +29,7 @@ def read_grey(path: str, size: tuple[int, int] | None) -> np.ndarray:
     if image is None:
         raise InputError(f"{path}: cannot read as an image")
     if size is not None and (image.shape[1], image.shape[0]) != tuple(size):
-        raise InputError(f"{path}: image is {image.shape[1]}x{image.shape[0]} px, expected {size[0]}x{size[1]}")
+        raise InputError(
+            f"{path}: image is {image.shape[1]}x{image.shape[0]} px, expected {size[0]}x{size[1]}"
+        )
     return image

@@ -29,16 +29,16 @@ each image as the workspace allows; on the paper's rig that is about a fifth of 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
 from calibration.geometry_fit import leg_jacobians
-from common.errors import InputError
 from host.geometry import Geometry
 from host.kinematics import characteristic_length
 from host.workspace import WorkspaceLimits, check_pose
+from stewart_common.errors import InputError
 
 #: The fewest poses a plan may have (the issue asks for at least 30; 42 parameters, 7 per leg).
 MIN_PLANNED_POSES = 30
@@ -64,7 +64,9 @@ class PoseRange:
     accept: Callable[[np.ndarray], bool] | None = None
 
 
-def candidate_poses(geometry: Geometry, count: int, rng: np.random.Generator, where: PoseRange = PoseRange()) -> np.ndarray:
+def candidate_poses(
+    geometry: Geometry, count: int, rng: np.random.Generator, where: PoseRange = PoseRange()
+) -> np.ndarray:
     """Up to `count` random reachable poses (N, 6) in `where`; each passes check_pose with the
     leg limits narrowed by STROKE_MARGIN, and where.accept when given."""
     radius = characteristic_length(geometry)
@@ -120,8 +122,12 @@ def d_optimal_bundle_selection(geometry: Geometry, cameras, candidates: np.ndarr
     from calibration.dataset import BundleData
     from host.kinematics import extensions_batch
 
-    data = BundleData(extensions_batch(geometry, candidates), candidates,
-                      predicted_images(geometry, cameras, candidates, DESIGN_OUTLINE_POINTS), "<pose design>")
+    data = BundleData(
+        extensions_batch(geometry, candidates),
+        candidates,
+        predicted_images(geometry, cameras, candidates, DESIGN_OUTLINE_POINTS),
+        "<pose design>",
+    )
     problem = BundleProblem(geometry, cameras, data, BundleSettings(), FULL, outline=DESIGN_OUTLINE_POINTS)
     shared, own = problem.pose_blocks(np.zeros(problem.E.shape[1]))
     basis, _ = np.linalg.qr(own)
@@ -170,13 +176,21 @@ def nearest_neighbour_order(poses: np.ndarray, scale: float) -> np.ndarray:
     return np.array(order).reshape(-1, 6)
 
 
-def plan_calibration_poses(geometry: Geometry, count: int = 40, seed: int = 0, where: PoseRange = PoseRange(),
-                           design: str = "geometry", cameras=None) -> np.ndarray:
+def plan_calibration_poses(
+    geometry: Geometry,
+    count: int = 40,
+    seed: int = 0,
+    where: PoseRange = PoseRange(),
+    design: str = "geometry",
+    cameras=None,
+) -> np.ndarray:
     """`count` (>= 30) well-conditioned calibration poses (count, 6), m and rad, relative to home,
     each inside the workspace and in `where` (see the module docstring for the choice);
     design "bundle" needs the cameras (host.vision.cameras.StereoCameras, base frame)."""
     if not MIN_PLANNED_POSES <= count <= MAX_PLANNED_POSES:
-        raise InputError(f"--poses: need at least {MIN_PLANNED_POSES} and at most {MAX_PLANNED_POSES} calibration poses, got {count}")
+        raise InputError(
+            f"--poses: need at least {MIN_PLANNED_POSES} and at most {MAX_PLANNED_POSES} calibration poses, got {count}"
+        )
     if design not in DESIGNS or (design == "bundle" and cameras is None):
         raise ValueError(f"design must be one of {DESIGNS} (bundle with cameras), got {design!r}")
     rng = np.random.default_rng(seed)

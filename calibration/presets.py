@@ -19,11 +19,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from calibration.cli import main as calib
-from common.errors import JobError
 from host.geometry import load_geometry, save_geometry
 from host.packaged import paper_rig
 from host.sim.world import load_world, truth_of
 from host.vision.cameras import load_cameras, save_cameras
+from stewart_common.errors import JobError
 
 
 @dataclass(frozen=True)
@@ -47,19 +47,60 @@ SESSIONS = {
 }
 
 
-def board_steps(world, session, true_geometry: Path, planning: Path, folder: Path, seed: int, views: int) -> list[list[str]]:
+def board_steps(
+    world, session, true_geometry: Path, planning: Path, folder: Path, seed: int, views: int
+) -> list[list[str]]:
     """The board calibration of `world`'s true cameras as command lines: render-board (the
     board of `session`, a BoardSession), stereo (-> folder/stereo.yaml),
     register --sim on the rig `true_geometry` planned with `planning` (-> folder/registered.yaml)."""
     return [
-        ["render-board", "--cameras", str(world.true_cameras), "--board", session.board,
-         "--square", f"{session.square!r}", "--printed-square", f"{session.square * (1 + session.ruler_error)!r}",
-         "--views", str(views), "--blur", f"{world.cameras.blur!r}", "--noise", f"{world.cameras.noise!r}",
-         "--seed", str(seed), "--out", str(folder / "views")],
-        ["stereo", "--left", str(folder / "views" / "left_*.png"), "--right", str(folder / "views" / "right_*.png"),
-         "--board", session.board, "--square", f"{session.square!r}", "--out", str(folder / "stereo.yaml")],
-        ["register", "--cameras", str(folder / "stereo.yaml"), "--geometry", str(planning),
-         "--sim", str(true_geometry), "--true-cameras", str(world.true_cameras), "--out", str(folder / "registered.yaml")],
+        [
+            "render-board",
+            "--cameras",
+            str(world.true_cameras),
+            "--board",
+            session.board,
+            "--square",
+            f"{session.square!r}",
+            "--printed-square",
+            f"{session.square * (1 + session.ruler_error)!r}",
+            "--views",
+            str(views),
+            "--blur",
+            f"{world.cameras.blur!r}",
+            "--noise",
+            f"{world.cameras.noise!r}",
+            "--seed",
+            str(seed),
+            "--out",
+            str(folder / "views"),
+        ],
+        [
+            "stereo",
+            "--left",
+            str(folder / "views" / "left_*.png"),
+            "--right",
+            str(folder / "views" / "right_*.png"),
+            "--board",
+            session.board,
+            "--square",
+            f"{session.square!r}",
+            "--out",
+            str(folder / "stereo.yaml"),
+        ],
+        [
+            "register",
+            "--cameras",
+            str(folder / "stereo.yaml"),
+            "--geometry",
+            str(planning),
+            "--sim",
+            str(true_geometry),
+            "--true-cameras",
+            str(world.true_cameras),
+            "--out",
+            str(folder / "registered.yaml"),
+        ],
     ]
 
 
@@ -80,12 +121,17 @@ def make_board_cameras(name: str, log=print) -> Path:
                 raise JobError(f"{name}: stewart-calib {step[0]} failed")
         registered = load_cameras(folder / "registered.yaml")
     out = world.host_cameras
-    save_cameras(registered, out, header=(
-        f"# The {name} world's host cameras (docs/world.md): what a board calibration of {world.true_cameras.name}\n"
-        f"# leaves. Made by `python -m calibration.presets {name}`: {session.views} rendered views of a "
-        f"{session.board} board, squares {session.square * 1e3:g} mm as measured,\n"
-        f"# {session.ruler_error * 100:g} % larger as printed; stewart-calib stereo; stewart-calib register --sim "
-        "on the world's true geometry (seed 0).\n"))
+    save_cameras(
+        registered,
+        out,
+        header=(
+            f"# The {name} world's host cameras (docs/world.md): what a board calibration of {world.true_cameras.name}\n"
+            f"# leaves. Made by `python -m calibration.presets {name}`: {session.views} rendered views of a "
+            f"{session.board} board, squares {session.square * 1e3:g} mm as measured,\n"
+            f"# {session.ruler_error * 100:g} % larger as printed; stewart-calib stereo; stewart-calib register --sim "
+            "on the world's true geometry (seed 0).\n"
+        ),
+    )
     log(f"wrote {out}")
     return out
 
@@ -94,8 +140,10 @@ def main(argv: list[str] | None = None) -> int:
     names = list(sys.argv[1:] if argv is None else argv) or list(SESSIONS)
     unknown = [name for name in names if name not in SESSIONS]
     if unknown:
-        print(f"python -m calibration.presets: unknown world {unknown[0]!r} (worlds: {', '.join(SESSIONS)})",
-              file=sys.stderr)
+        print(
+            f"python -m calibration.presets: unknown world {unknown[0]!r} (worlds: {', '.join(SESSIONS)})",
+            file=sys.stderr,
+        )
         return 2
     for name in names:
         make_board_cameras(name)

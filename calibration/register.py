@@ -21,11 +21,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from calibration.render import meeting_point
-from common.errors import InputError, JobError
 from host.geometry import Geometry
 from host.kinematics import platform_points_in_base
 from host.vision.cameras import Camera, StereoCameras
 from host.vision.pose_fit import rigid_transform
+from stewart_common.errors import InputError, JobError
 
 #: A point is an outlier when its error exceeds this many times the median error ...
 OUTLIER_FACTOR = 4.0
@@ -51,7 +51,9 @@ class Registration:
     kept: np.ndarray  # (N,) bool
 
 
-def fit_registration(base_points: np.ndarray, camera_points: np.ndarray, source: str = "points") -> Registration:
+def fit_registration(
+    base_points: np.ndarray, camera_points: np.ndarray, source: str = "points"
+) -> Registration:
     """Rigid fit of the cameras' points to the base-frame points, dropping outliers worst first;
     JobError when the kept points' residual exceeds MAX_RESIDUAL."""
     base = np.asarray(base_points, dtype=float).reshape(-1, 3)
@@ -59,10 +61,14 @@ def fit_registration(base_points: np.ndarray, camera_points: np.ndarray, source:
     kept = np.all(np.isfinite(base), axis=1) & np.all(np.isfinite(measured), axis=1)
     while True:
         if np.count_nonzero(kept) < MIN_POINTS:
-            raise InputError(f"{source}: only {np.count_nonzero(kept)} usable points, need at least {MIN_POINTS}")
+            raise InputError(
+                f"{source}: only {np.count_nonzero(kept)} usable points, need at least {MIN_POINTS}"
+            )
         spread = np.linalg.svd(base[kept] - base[kept].mean(axis=0), compute_uv=False)
         if spread[1] / np.sqrt(np.count_nonzero(kept)) < MIN_SPREAD:
-            raise InputError(f"{source}: the points are (nearly) collinear, so the cameras' rotation is undefined")
+            raise InputError(
+                f"{source}: the points are (nearly) collinear, so the cameras' rotation is undefined"
+            )
         R, t = rigid_transform(base[kept], measured[kept])
         errors = np.linalg.norm(base @ R.T + t - measured, axis=1)
         candidates = np.where(kept, errors, -np.inf)
@@ -73,13 +79,17 @@ def fit_registration(base_points: np.ndarray, camera_points: np.ndarray, source:
             continue
         residual = float(np.sqrt(np.mean(errors[kept] ** 2)))
         if residual > MAX_RESIDUAL:
-            raise JobError(f"{source}: residual {residual * 1e3:.1f} mm RMS over {np.count_nonzero(kept)} points, "
-                           f"more than {MAX_RESIDUAL * 1e3:g} mm: the points are not one rigid motion (wrong or "
-                           "swapped points, wrong units, another rig's cameras)")
+            raise JobError(
+                f"{source}: residual {residual * 1e3:.1f} mm RMS over {np.count_nonzero(kept)} points, "
+                f"more than {MAX_RESIDUAL * 1e3:g} mm: the points are not one rigid motion (wrong or "
+                "swapped points, wrong units, another rig's cameras)"
+            )
         return Registration(R, t, residual, errors, kept)
 
 
-def marker_correspondences(geometry: Geometry, poses: np.ndarray, measured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def marker_correspondences(
+    geometry: Geometry, poses: np.ndarray, measured: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Base-frame marker positions at the commanded poses (K, 6) and the measured ones (K, N, 3)
     (NaN rows: not seen), flattened to matching (K*N, 3) arrays."""
     poses = np.asarray(poses, dtype=float).reshape(-1, 6)
@@ -87,13 +97,17 @@ def marker_correspondences(geometry: Geometry, poses: np.ndarray, measured: np.n
     return base.reshape(-1, 3), np.asarray(measured, dtype=float).reshape(-1, 3)
 
 
-def registered_cameras(cameras: StereoCameras, rotation: np.ndarray, translation: np.ndarray) -> StereoCameras:
+def registered_cameras(
+    cameras: StereoCameras, rotation: np.ndarray, translation: np.ndarray
+) -> StereoCameras:
     """The cameras re-expressed in a new frame, given X_ref = rotation X_new + translation:
     x_cam = R_c (rotation X_new + translation) + t_c."""
 
     def moved(camera: Camera) -> Camera:
         R = _orthonormal(camera.R @ rotation)
-        return Camera(camera.name, camera.K, camera.dist, R, camera.R @ translation + camera.t, camera.image_size)
+        return Camera(
+            camera.name, camera.K, camera.dist, R, camera.R @ translation + camera.t, camera.image_size
+        )
 
     return StereoCameras(moved(cameras.left), moved(cameras.right), cameras.source)
 
@@ -133,7 +147,9 @@ def mean_markers(measurements, rotation: np.ndarray, translation: np.ndarray, co
     return mean @ rotation.T + translation
 
 
-def measure_markers(geometry: Geometry, cameras: StereoCameras, pairs, log=lambda message: None) -> np.ndarray:
+def measure_markers(
+    geometry: Geometry, cameras: StereoCameras, pairs, log=lambda message: None
+) -> np.ndarray:
     """(K, N, 3) triangulated marker centres (cameras' frame, m; NaN: not measured) in each
     (left, right) image pair, with the vision pipeline on a provisional_meter."""
     from host.vision.meter import VisionError
@@ -143,7 +159,9 @@ def measure_markers(geometry: Geometry, cameras: StereoCameras, pairs, log=lambd
     for index, (left, right) in enumerate(pairs):
         meter.reset()
         try:
-            measured[index] = mean_markers([meter.measure(left, right)], rotation, translation, len(geometry.markers))
+            measured[index] = mean_markers(
+                [meter.measure(left, right)], rotation, translation, len(geometry.markers)
+            )
         except VisionError as exc:
             log(f"pair {index + 1}: no measurement: {exc}")
     if not np.any(np.isfinite(measured)):
@@ -160,7 +178,9 @@ def provisional_frame(cameras: StereoCameras, home_height: float) -> tuple[np.nd
     axes = [camera.R.T @ np.array([0.0, 0.0, 1.0]) for camera in cameras.views]
     home = meeting_point(centres, axes)
     if home is None:
-        raise InputError(f"{cameras.source}: the cameras' optical axes are parallel; cannot guess where the platform is")
+        raise InputError(
+            f"{cameras.source}: the cameras' optical axes are parallel; cannot guess where the platform is"
+        )
     z = -(axes[0] + axes[1])
     z /= np.linalg.norm(z)
     x = centres[1] - centres[0]

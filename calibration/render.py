@@ -39,8 +39,13 @@ class SimCamera:
     def project(self, points: np.ndarray) -> np.ndarray:
         """(N, 3) points in the rig frame -> distorted pixels (N, 2)."""
         rvec = cv2.Rodrigues(np.asarray(self.R, dtype=float))[0]
-        pixels, _ = cv2.projectPoints(np.asarray(points, dtype=float).reshape(-1, 1, 3), rvec,
-                                      np.asarray(self.t, dtype=float), self.K, self.dist)
+        pixels, _ = cv2.projectPoints(
+            np.asarray(points, dtype=float).reshape(-1, 1, 3),
+            rvec,
+            np.asarray(self.t, dtype=float),
+            self.K,
+            self.dist,
+        )
         return pixels.reshape(-1, 2)
 
 
@@ -71,7 +76,9 @@ def pixel_rays(camera: SimCamera, supersample: int) -> np.ndarray:
     vs = (np.arange(height)[:, None] + offsets[None, :]).ravel()
     map_u, map_v = np.meshgrid((us - knots_u[0]) / RAY_GRID, (vs - knots_v[0]) / RAY_GRID)
     where = np.stack([map_v.ravel(), map_u.ravel()])
-    normal = [map_coordinates(exact[..., k], where, order=3, mode="nearest").reshape(map_u.shape) for k in (0, 1)]
+    normal = [
+        map_coordinates(exact[..., k], where, order=3, mode="nearest").reshape(map_u.shape) for k in (0, 1)
+    ]
     return np.stack([normal[0], normal[1], np.ones(map_u.shape)], axis=2)
 
 
@@ -86,7 +93,10 @@ def render_board(
     """A grey uint8 image of `board` placed by the 4x4 transform board -> rig frame."""
     rays = pixel_rays(camera, noise.supersample) if rays is None else rays
     texture, margin = board.image(TEXTURE_PIXELS_PER_SQUARE)
-    to_camera = np.asarray(camera.R) @ board_to_rig[:3, :3], np.asarray(camera.R) @ board_to_rig[:3, 3] + camera.t
+    to_camera = (
+        np.asarray(camera.R) @ board_to_rig[:3, :3],
+        np.asarray(camera.R) @ board_to_rig[:3, 3] + camera.t,
+    )
     rotation, translation = to_camera
     homography = np.column_stack([rotation[:, 0], rotation[:, 1], translation])  # board (x, y, 1) -> ray
     board_points = rays @ np.linalg.inv(homography).T
@@ -96,8 +106,14 @@ def render_board(
     with np.errstate(divide="ignore", invalid="ignore"):
         map_x = np.where(facing, board_points[..., 0] / w * scale + margin - 0.5, -1e6).astype(np.float32)
         map_y = np.where(facing, board_points[..., 1] / w * scale + margin - 0.5, -1e6).astype(np.float32)
-    sampled = cv2.remap(texture.astype(np.float32), map_x, map_y, cv2.INTER_LINEAR,
-                        borderMode=cv2.BORDER_CONSTANT, borderValue=BACKGROUND)
+    sampled = cv2.remap(
+        texture.astype(np.float32),
+        map_x,
+        map_y,
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=BACKGROUND,
+    )
     width, height = camera.size
     image = cv2.resize(sampled, (width, height), interpolation=cv2.INTER_AREA)
     ramp = 1.0 - noise.gradient * (np.arange(width)[None, :] / width - 0.5)
@@ -162,12 +178,22 @@ def _inside(camera: SimCamera, transform: np.ndarray, outline: np.ndarray, borde
 def default_stereo_pair(size: tuple[int, int] = (768, 576)) -> tuple[SimCamera, SimCamera]:
     """Two cameras 0.15 m apart, toed in 4 degrees, with different intrinsics and real-looking
     barrel distortion; the left camera is the rig frame."""
-    left = SimCamera(np.array([[800.0, 0, 390.5], [0, 801.5, 284.0], [0, 0, 1]]),
-                     np.array([-0.25, 0.11, 0.0008, -0.0005, -0.02]), np.eye(3), np.zeros(3), size)
+    left = SimCamera(
+        np.array([[800.0, 0, 390.5], [0, 801.5, 284.0], [0, 0, 1]]),
+        np.array([-0.25, 0.11, 0.0008, -0.0005, -0.02]),
+        np.eye(3),
+        np.zeros(3),
+        size,
+    )
     rotation = cv2.Rodrigues(np.array([0.01, -0.07, 0.005]))[0]
     centre = np.array([0.15, 0.004, -0.003])
-    right = SimCamera(np.array([[812.0, 0, 378.0], [0, 812.8, 291.5], [0, 0, 1]]),
-                      np.array([-0.22, 0.09, -0.0006, 0.0004, -0.01]), rotation, -rotation @ centre, size)
+    right = SimCamera(
+        np.array([[812.0, 0, 378.0], [0, 812.8, 291.5], [0, 0, 1]]),
+        np.array([-0.22, 0.09, -0.0006, 0.0004, -0.01]),
+        rotation,
+        -rotation @ centre,
+        size,
+    )
     return left, right
 
 
@@ -185,7 +211,9 @@ def render_stereo_views(
     rng = np.random.default_rng(seed)
     poses = place(list(cameras), board, count, rng)
     rays = [pixel_rays(camera, noise.supersample) for camera in cameras]
-    images = [tuple(render_board(c, board, pose, rng, noise, r) for c, r in zip(cameras, rays)) for pose in poses]
+    images = [
+        tuple(render_board(c, board, pose, rng, noise, r) for c, r in zip(cameras, rays)) for pose in poses
+    ]
     return images, poses
 
 

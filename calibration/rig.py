@@ -10,15 +10,15 @@ Lengths m, angles rad, times s.
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
-from common.errors import InputError, JobError
 from host.geometry import Geometry
 from host.kinematics import forward_kinematics
 from protocol.frames import SYNC_PERIOD, SYNC_RATE
+from stewart_common.errors import InputError, JobError
 
 Log = Callable[[str], None]
 
@@ -94,8 +94,16 @@ def plan_tour(geometry: Geometry, start: np.ndarray, targets: np.ndarray, settin
     return concatenate(*pieces), windows
 
 
-def run_tour(manager, geometry: Geometry, targets: np.ndarray, vision, on_pose: Callable,
-             settings: VisitSettings = VisitSettings(), stop_signals=None, log: Log = lambda message: None) -> None:
+def run_tour(
+    manager,
+    geometry: Geometry,
+    targets: np.ndarray,
+    vision,
+    on_pose: Callable,
+    settings: VisitSettings = VisitSettings(),
+    stop_signals=None,
+    log: Log = lambda message: None,
+) -> None:
     """Drive the rig through every target in one open-loop run and call on_pose(index,
     measurements) after each measuring window. The whole tour is planned and checked
     (workspace, leg speeds) before the legs are enabled, and the SYNC cycle never pauses
@@ -112,7 +120,9 @@ def run_tour(manager, geometry: Geometry, targets: np.ndarray, vision, on_pose: 
     started = manager.clock.now()
     manager.idle_until(lambda: manager.clock.now() - started >= REVIVE_TIME, timeout=2 * REVIVE_TIME)
     manager.enable()
-    ClosedLoop(manager, geometry, watched, settings=LoopSettings(closed_loop=False)).run(trajectory, stop_signals=stop_signals)
+    ClosedLoop(manager, geometry, watched, settings=LoopSettings(closed_loop=False)).run(
+        trajectory, stop_signals=stop_signals
+    )
     watched.finish()
     manager.disable()
 
@@ -129,14 +139,22 @@ def checked_move(geometry: Geometry, here: np.ndarray, then, settings: VisitSett
         lead_in,
     )
 
-    velocity, acceleration = np.asarray(settings.max_velocity, float), np.asarray(settings.max_acceleration, float)
+    velocity, acceleration = (
+        np.asarray(settings.max_velocity, float),
+        np.asarray(settings.max_acceleration, float),
+    )
     move = lead_in(here, then, velocity, acceleration)
     period = SYNC_PERIOD
-    lengths = leg_lengths_batch(geometry, move.sample_many(np.arange(-1, move.duration / period + 2) * period))
+    lengths = leg_lengths_batch(
+        geometry, move.sample_many(np.arange(-1, move.duration / period + 2) * period)
+    )
     speed = np.max(np.abs(np.diff(lengths, axis=0))) / period
     accel = np.max(np.abs(np.diff(lengths, n=2, axis=0))) / period**2
-    scale = min(1.0, LEG_SPEED_MARGIN * DEFAULT_MAX_LEG_VELOCITY / max(speed, 1e-12),
-                np.sqrt(LEG_SPEED_MARGIN * DEFAULT_MAX_LEG_ACCELERATION / max(accel, 1e-12)))
+    scale = min(
+        1.0,
+        LEG_SPEED_MARGIN * DEFAULT_MAX_LEG_VELOCITY / max(speed, 1e-12),
+        np.sqrt(LEG_SPEED_MARGIN * DEFAULT_MAX_LEG_ACCELERATION / max(accel, 1e-12)),
+    )
     if scale < 1.0:
         move = lead_in(here, then, velocity * scale, acceleration * scale**2)
     check_motion(geometry, move)
@@ -154,20 +172,51 @@ def current_pose(geometry: Geometry, manager) -> np.ndarray:
 def add_rig_arguments(parser, required: bool = True) -> None:
     """The options that say which rig and cameras to drive (shared by collect and register)."""
     bus = parser.add_mutually_exclusive_group(required=required)
-    bus.add_argument("--can", metavar="CH", help="python-can channel: can0, vcan0, ws://127.0.0.1:PORT/ (remote), ...")
-    bus.add_argument("--sim", metavar="T", help="instead of a bus: six firmware_sim nodes in this process, in lockstep, "
-                     "on a simulated rig of true geometry T, watched by simulated cameras")
-    parser.add_argument("--interface", metavar="I", help="python-can interface: socketcan, pcan, kvaser, remote, ...")
-    parser.add_argument("--camera", metavar="SRC", help="opencv:I,J, files:DIR, sim:T or sim:WORLD (default with --sim: sim:T)")
-    parser.add_argument("--true-cameras", "--render-cameras", dest="true_cameras", metavar="TC",
-                        help="with simulated cameras (sim:...): where they really are in the base frame, a cameras "
-                        "file to render with (default: a world's own, else --cameras)")
-    parser.add_argument("--settle", type=float, default=VisitSettings.settle, metavar="S",
-                        help=f"hold before measuring at each pose (s, default {VisitSettings.settle:g})")
-    parser.add_argument("--measure", type=float, default=VisitSettings.measure, metavar="S",
-                        help=f"measure for this long at each pose (s, default {VisitSettings.measure:g})")
-    parser.add_argument("--camera-rate", type=float, default=50.0, metavar="HZ", help="vision rate in lockstep (default 50)")
-    parser.add_argument("--lockstep", action="store_true", help="SYNC drives simulated time (firmware_sim --lockstep)")
+    bus.add_argument(
+        "--can", metavar="CH", help="python-can channel: can0, vcan0, ws://127.0.0.1:PORT/ (remote), ..."
+    )
+    bus.add_argument(
+        "--sim",
+        metavar="T",
+        help="instead of a bus: six firmware_sim nodes in this process, in lockstep, "
+        "on a simulated rig of true geometry T, watched by simulated cameras",
+    )
+    parser.add_argument(
+        "--interface", metavar="I", help="python-can interface: socketcan, pcan, kvaser, remote, ..."
+    )
+    parser.add_argument(
+        "--camera",
+        metavar="SRC",
+        help="opencv:I,J, files:DIR, sim:T or sim:WORLD (default with --sim: sim:T)",
+    )
+    parser.add_argument(
+        "--true-cameras",
+        "--render-cameras",
+        dest="true_cameras",
+        metavar="TC",
+        help="with simulated cameras (sim:...): where they really are in the base frame, a cameras "
+        "file to render with (default: a world's own, else --cameras)",
+    )
+    parser.add_argument(
+        "--settle",
+        type=float,
+        default=VisitSettings.settle,
+        metavar="S",
+        help=f"hold before measuring at each pose (s, default {VisitSettings.settle:g})",
+    )
+    parser.add_argument(
+        "--measure",
+        type=float,
+        default=VisitSettings.measure,
+        metavar="S",
+        help=f"measure for this long at each pose (s, default {VisitSettings.measure:g})",
+    )
+    parser.add_argument(
+        "--camera-rate", type=float, default=50.0, metavar="HZ", help="vision rate in lockstep (default 50)"
+    )
+    parser.add_argument(
+        "--lockstep", action="store_true", help="SYNC drives simulated time (firmware_sim --lockstep)"
+    )
     parser.add_argument("--clear-faults", action="store_true", help="clear latched node faults at bring-up")
 
 
@@ -219,9 +268,20 @@ def rig_session(args, meter, seed: int = 0, files: tuple[str, str] | None = None
 
     camera = camera_spec(args)
     placed = true_cameras(args)
-    target = RigTarget(args.can, args.interface, lockstep=args.lockstep,
-                       simulated=load_geometry(args.sim) if args.sim else None, seed=seed)
+    target = RigTarget(
+        args.can,
+        args.interface,
+        lockstep=args.lockstep,
+        simulated=load_geometry(args.sim) if args.sim else None,
+        seed=seed,
+    )
     with RigSession(target, clear_faults=args.clear_faults) as session:
-        vision = session.open_vision(camera, meter, args.camera_rate, files=files, true_cameras=placed,
-                                     true_cameras_path=args.true_cameras)
+        vision = session.open_vision(
+            camera,
+            meter,
+            args.camera_rate,
+            files=files,
+            true_cameras=placed,
+            true_cameras_path=args.true_cameras,
+        )
         yield session.manager, vision, session.stop

@@ -18,16 +18,16 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from calibration.cli import main as calib
 from calibration.evaluate import TrueErrors, model_errors, trajectory_poses
-from common.errors import JobError
 from host.geometry import load_geometry, save_geometry
 from host.packaged import paper_rig
 from host.vision.cameras import load_cameras, save_cameras
+from stewart_common.errors import JobError
 
 Log = Callable[[str], None]
 
@@ -70,21 +70,53 @@ def step(argv: list[str], log: Log, program=calib) -> str:
     return out.getvalue()
 
 
-def closed_loop(world_name: str, true_geometry: Path, cameras: Path, geometry: Path, folder: Path, seed: int,
-                duration: float, log: Log) -> TrueErrors:
+def closed_loop(
+    world_name: str,
+    true_geometry: Path,
+    cameras: Path,
+    geometry: Path,
+    folder: Path,
+    seed: int,
+    duration: float,
+    log: Log,
+) -> TrueErrors:
     """`stewart-host sim` on the world with the host's (cameras, geometry) and the rig
     `true_geometry`, run into `folder`; the closed loop's TRUE errors."""
     from calibration.commands.evaluate import run_directory_errors
     from host.cli import main as host
 
-    step(["sim", "--world", world_name, "--true-geometry", str(true_geometry), "--cameras", str(cameras),
-          "--geometry", str(geometry), "--seed", str(seed), "--duration", f"{duration!r}", "--no-plots",
-          "--out", str(folder)], log, program=host)
+    step(
+        [
+            "sim",
+            "--world",
+            world_name,
+            "--true-geometry",
+            str(true_geometry),
+            "--cameras",
+            str(cameras),
+            "--geometry",
+            str(geometry),
+            "--seed",
+            str(seed),
+            "--duration",
+            f"{duration!r}",
+            "--no-plots",
+            "--out",
+            str(folder),
+        ],
+        log,
+        program=host,
+    )
     return run_directory_errors(load_geometry(true_geometry), folder, "zero-pose")
 
 
-def run_chain(world_name: str, seed: int, folder: Path, settings: ChainSettings = ChainSettings(),
-              log: Log = lambda message: None) -> ChainResult:
+def run_chain(
+    world_name: str,
+    seed: int,
+    folder: Path,
+    settings: ChainSettings = ChainSettings(),
+    log: Log = lambda message: None,
+) -> ChainResult:
     """The chain on world `world_name`'s rig for `seed` (its manufacturing errors; the seed of
     the board views, the starting cameras' errors, the pose plan and the noise), in `folder`."""
     from calibration.presets import SESSIONS, board_steps
@@ -101,13 +133,21 @@ def run_chain(world_name: str, seed: int, folder: Path, settings: ChainSettings 
     result = ChainResult(files={"true_geometry": true_path})
 
     def evaluate(label: str, geometry_path: Path, cameras_path: Path, registered: bool = True) -> None:
-        errors = model_errors(load_geometry(geometry_path), load_cameras(cameras_path), truth.geometry, truth.cameras,
-                              poses, registered=registered)
+        errors = model_errors(
+            load_geometry(geometry_path),
+            load_cameras(cameras_path),
+            truth.geometry,
+            truth.cameras,
+            poses,
+            registered=registered,
+        )
         result.models[label] = errors
         log(f"{label}: {describe(errors)}")
 
     if settings.board:
-        for argv in board_steps(world, SESSIONS[world_name], true_path, nominal_path, folder, seed, settings.views):
+        for argv in board_steps(
+            world, SESSIONS[world_name], true_path, nominal_path, folder, seed, settings.views
+        ):
             step(argv, log)
             if argv[0] == "stereo":
                 evaluate("stereo", nominal_path, folder / "stereo.yaml", registered=False)
@@ -118,17 +158,62 @@ def run_chain(world_name: str, seed: int, folder: Path, settings: ChainSettings 
         save_cameras(perturbed_cameras(truth.cameras, seed), start)
         evaluate("start", nominal_path, start)
     data, fitted, fitted_cameras = folder / "D.csv", folder / "fitted.yaml", folder / "fitted-cameras.yaml"
-    step(["collect", "--sim", str(true_path), "--true-cameras", str(world.true_cameras), "--geometry", str(nominal_path),
-          "--cameras", str(start), "--design", "bundle", "--poses", str(settings.poses), "--seed", str(seed),
-          "--settle", f"{settings.settle!r}", "--measure", f"{settings.measure!r}", "--out", str(data)], log)
-    result.bundle = json.loads(step(["bundle", "--nominal", str(nominal_path), "--cameras", str(start), "--data", str(data),
-                                     "--out", str(fitted), "--out-cameras", str(fitted_cameras), "--seed", str(seed),
-                                     "--json"], log))
-    log(f"bundle: {result.bundle['rms_px_before']:.4f} px -> {result.bundle['rms_px_after']:.4f} px, "
-        f"held out {result.bundle['rms_holdout_px_after']:.4f} px, {result.bundle['seconds']:.0f} s")
+    step(
+        [
+            "collect",
+            "--sim",
+            str(true_path),
+            "--true-cameras",
+            str(world.true_cameras),
+            "--geometry",
+            str(nominal_path),
+            "--cameras",
+            str(start),
+            "--design",
+            "bundle",
+            "--poses",
+            str(settings.poses),
+            "--seed",
+            str(seed),
+            "--settle",
+            f"{settings.settle!r}",
+            "--measure",
+            f"{settings.measure!r}",
+            "--out",
+            str(data),
+        ],
+        log,
+    )
+    result.bundle = json.loads(
+        step(
+            [
+                "bundle",
+                "--nominal",
+                str(nominal_path),
+                "--cameras",
+                str(start),
+                "--data",
+                str(data),
+                "--out",
+                str(fitted),
+                "--out-cameras",
+                str(fitted_cameras),
+                "--seed",
+                str(seed),
+                "--json",
+            ],
+            log,
+        )
+    )
+    log(
+        f"bundle: {result.bundle['rms_px_before']:.4f} px -> {result.bundle['rms_px_after']:.4f} px, "
+        f"held out {result.bundle['rms_holdout_px_after']:.4f} px, {result.bundle['seconds']:.0f} s"
+    )
     evaluate("bundle", fitted, fitted_cameras)
     for label, cameras, geometry in (("start", start, nominal_path), ("bundle", fitted_cameras, fitted)):
-        errors = closed_loop(world_name, true_path, cameras, geometry, folder / f"runs-{label}", seed, settings.duration, log)
+        errors = closed_loop(
+            world_name, true_path, cameras, geometry, folder / f"runs-{label}", seed, settings.duration, log
+        )
         result.closed_loop[label] = errors
         log(f"closed loop with the {label} files: {describe(errors)}")
     result.files.update(cameras=start, fitted_geometry=fitted, fitted_cameras=fitted_cameras, data=data)
@@ -137,9 +222,9 @@ def run_chain(world_name: str, seed: int, folder: Path, settings: ChainSettings 
 
 def describe(errors: TrueErrors) -> str:
     """'worst axis absolute .. mm, .. mrad; relative .. mm, .. mrad' (the worst translation and angle)."""
+
     def worst(values) -> str:
         return f"{max(values[:3]) * 1e3:.3f} mm, {max(values[3:]) * 1e3:.3f} mrad"
 
     absolute = "-" if errors.absolute is None else worst(errors.absolute)
     return f"worst axis absolute {absolute}; relative {worst(errors.relative)}"
-

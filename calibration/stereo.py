@@ -11,14 +11,14 @@ in the platform's base frame. Pixels, metres.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import cv2
 import numpy as np
 
 from calibration.boards import Board, Detection
-from common.errors import JobError
+from stewart_common.errors import JobError
 
 #: A view is an outlier when its RMS error exceeds this many times the median view's ...
 OUTLIER_FACTOR = 3.0
@@ -105,13 +105,17 @@ def calibrate_camera(
                 [p[0] for p in points], [p[1] for p in points], image_size, None, None, criteria=CRITERIA
             )
         except cv2.error as exc:
-            raise JobError(f"{name} camera: calibrateCamera failed: {str(exc).strip().splitlines()[-1]}") from None
+            raise JobError(
+                f"{name} camera: calibrateCamera failed: {str(exc).strip().splitlines()[-1]}"
+            ) from None
         errors = {v: float(e) for v, e in zip(views, np.ravel(per_view))}
         worst = _outlier(errors)
         if worst is None:
             return CameraCalibration(K, np.ravel(dist)[:5], float(rms), errors, dropped)
-        log(f"{name} camera: dropping view {worst + 1}: {errors[worst]:.3f} px "
-            f"(median {np.median(list(errors.values())):.3f} px)")
+        log(
+            f"{name} camera: dropping view {worst + 1}: {errors[worst]:.3f} px "
+            f"(median {np.median(list(errors.values())):.3f} px)"
+        )
         dropped[worst] = errors[worst]
         del kept[worst]
 
@@ -121,8 +125,11 @@ def common_corners(board: Board, left: Detection, right: Detection):
     ids, in_left, in_right = np.intersect1d(left.ids, right.ids, return_indices=True)
     if len(ids) < MIN_COMMON_CORNERS:
         return None
-    return (board.corners()[ids].astype(np.float32), left.pixels[in_left].astype(np.float32),
-            right.pixels[in_right].astype(np.float32))
+    return (
+        board.corners()[ids].astype(np.float32),
+        left.pixels[in_left].astype(np.float32),
+        right.pixels[in_right].astype(np.float32),
+    )
 
 
 def calibrate_stereo(
@@ -133,8 +140,12 @@ def calibrate_stereo(
     log: Log = lambda message: None,
 ) -> StereoCalibration:
     """Calibrate both cameras and the pair from detections in view pairs (None: not found)."""
-    left = calibrate_camera(board, {v: p[0] for v, p in enumerate(pairs) if p[0] is not None}, image_size, "left", log)
-    right = calibrate_camera(board, {v: p[1] for v, p in enumerate(pairs) if p[1] is not None}, image_size, "right", log)
+    left = calibrate_camera(
+        board, {v: p[0] for v, p in enumerate(pairs) if p[0] is not None}, image_size, "left", log
+    )
+    right = calibrate_camera(
+        board, {v: p[1] for v, p in enumerate(pairs) if p[1] is not None}, image_size, "right", log
+    )
     usable = {}
     for view, (dl, dr) in enumerate(pairs):
         if dl is None or dr is None or view in left.dropped or view in right.dropped:
@@ -149,15 +160,25 @@ def calibrate_stereo(
     median = float(np.median(list(screening.values()))) if screening else 0.0
     for view, error in sorted(screening.items()):
         if error > max(OUTLIER_FACTOR * median, OUTLIER_FLOOR):
-            log(f"stereo: dropping view {view + 1}: {error:.3f} px from the pair's median relative pose "
-                f"(median {median:.3f} px)")
+            log(
+                f"stereo: dropping view {view + 1}: {error:.3f} px from the pair's median relative pose "
+                f"(median {median:.3f} px)"
+            )
             dropped[view] = (error, error)
             del usable[view]
     while True:
         _enough_pairs(usable)
         views = sorted(usable)
-        rms, R, T, per_view = _stereo(usable, views, left, right, image_size,
-                                      cv2.CALIB_FIX_INTRINSIC | cv2.CALIB_USE_EXTRINSIC_GUESS, R=R, T=T)
+        rms, R, T, per_view = _stereo(
+            usable,
+            views,
+            left,
+            right,
+            image_size,
+            cv2.CALIB_FIX_INTRINSIC | cv2.CALIB_USE_EXTRINSIC_GUESS,
+            R=R,
+            T=T,
+        )
         errors = {v: (float(e[0]), float(e[1])) for v, e in zip(views, per_view)}
         worst = _outlier({v: max(e) for v, e in errors.items()})
         if worst is None:
@@ -173,7 +194,9 @@ def calibrate_stereo(
 
 def _enough_pairs(usable: dict) -> None:
     if len(usable) < MIN_VIEWS:
-        raise JobError(f"stereo: only {len(usable)} view pairs with the board in both cameras, need {MIN_VIEWS}")
+        raise JobError(
+            f"stereo: only {len(usable)} view pairs with the board in both cameras, need {MIN_VIEWS}"
+        )
 
 
 def _board_pose(points, camera: CameraCalibration) -> tuple[np.ndarray, np.ndarray]:
@@ -195,7 +218,9 @@ def _view_relative_poses(usable, left: CameraCalibration, right: CameraCalibrati
     return poses
 
 
-def robust_relative_pose(usable, left: CameraCalibration, right: CameraCalibration) -> tuple[np.ndarray, np.ndarray]:
+def robust_relative_pose(
+    usable, left: CameraCalibration, right: CameraCalibration
+) -> tuple[np.ndarray, np.ndarray]:
     """The pair's relative pose as the element-wise median over views of each view's own estimate
     (rotation vectors and translations): a mismatched or misdetected pair cannot drag it."""
     poses = _view_relative_poses(usable, left, right)
@@ -216,15 +241,24 @@ def consistency_errors(usable, left: CameraCalibration, right: CameraCalibration
     return errors
 
 
-def _stereo(usable, views, left, right, image_size, flags, K1=None, d1=None, K2=None, d2=None, R=None, T=None):
+def _stereo(
+    usable, views, left, right, image_size, flags, K1=None, d1=None, K2=None, d2=None, R=None, T=None
+):
     objects = [usable[v][0] for v in views]
     try:
         result = cv2.stereoCalibrateExtended(
-            objects, [usable[v][1] for v in views], [usable[v][2] for v in views],
-            left.K if K1 is None else K1, left.dist if d1 is None else d1,
-            right.K if K2 is None else K2, right.dist if d2 is None else d2,
-            image_size, np.eye(3) if R is None else R.copy(), np.zeros((3, 1)) if T is None else T.reshape(3, 1).copy(),
-            flags=flags, criteria=CRITERIA,
+            objects,
+            [usable[v][1] for v in views],
+            [usable[v][2] for v in views],
+            left.K if K1 is None else K1,
+            left.dist if d1 is None else d1,
+            right.K if K2 is None else K2,
+            right.dist if d2 is None else d2,
+            image_size,
+            np.eye(3) if R is None else R.copy(),
+            np.zeros((3, 1)) if T is None else T.reshape(3, 1).copy(),
+            flags=flags,
+            criteria=CRITERIA,
         )
     except cv2.error as exc:
         raise JobError(f"stereo: stereoCalibrate failed: {str(exc).strip().splitlines()[-1]}") from None
@@ -237,8 +271,16 @@ def _stereo(usable, views, left, right, image_size, flags, K1=None, d1=None, K2=
 
 def _refine(usable, views, left, right, image_size, R, T):
     """All intrinsics, distortion and the relative pose refined together from the fixed-intrinsics result."""
-    rms, R, T, per_view, (K1, d1, K2, d2) = _stereo(usable, views, left, right, image_size,
-                                                    cv2.CALIB_USE_INTRINSIC_GUESS | cv2.CALIB_USE_EXTRINSIC_GUESS, R=R, T=T)
+    rms, R, T, per_view, (K1, d1, K2, d2) = _stereo(
+        usable,
+        views,
+        left,
+        right,
+        image_size,
+        cv2.CALIB_USE_INTRINSIC_GUESS | cv2.CALIB_USE_EXTRINSIC_GUESS,
+        R=R,
+        T=T,
+    )
     left = CameraCalibration(K1, np.ravel(d1)[:5], left.rms, left.view_errors, left.dropped)
     right = CameraCalibration(K2, np.ravel(d2)[:5], right.rms, right.view_errors, right.dropped)
     return rms, R, T, per_view, left, right

@@ -84,7 +84,9 @@ def synthetic_bundle_dataset(
     centres = centres + poses[:, None, :3] + (0.0, 0.0, true_geometry.home_height)
     width, height = true_cameras.image_size
     for view, camera in enumerate(true_cameras.views):
-        seen = np.array([facing(camera, c, np.repeat(n[None], len(c), axis=0)) for c, n in zip(centres, normals)])
+        seen = np.array(
+            [facing(camera, c, np.repeat(n[None], len(c), axis=0)) for c, n in zip(centres, normals)]
+        )
         inside = np.all((images[:, view] >= 0) & (images[:, view] <= [width - 1, height - 1]), axis=2)
         images[:, view][~(seen & inside)] = np.nan
     return BundleData(ext, measure_poses(poses, seed), images, f"<synthetic bundle seed {seed}>")

@@ -82,7 +82,7 @@ def _lag_factor(time_constant: float, dt: float) -> float:
 class _Leg:
     """What both legs share: `position` (m) within the end stops, `velocity` (m/s), step dt (s)."""
 
-    __slots__ = ("position", "velocity", "_dt", "_smin", "_smax")
+    __slots__ = ("_dt", "_smax", "_smin", "position", "velocity")
 
     def __init__(self, stroke: StrokeParams, dt: float, position: float):
         self._dt = dt
@@ -95,7 +95,7 @@ class _Leg:
 class HydraulicLeg(_Leg):
     """Servo valve + cylinder; `step(u)` advances dt seconds, `position` in m, `velocity` m/s."""
 
-    __slots__ = ("spool", "_av", "_am", "_vr", "_vsat", "_load", "_coulomb", "_viscous", "_inv_force")
+    __slots__ = ("_am", "_av", "_coulomb", "_inv_force", "_load", "_viscous", "_vr", "_vsat", "spool")
 
     def __init__(self, params: HydraulicParams, stroke: StrokeParams, dt: float, position: float = 0.0):
         super().__init__(stroke, dt, position)
@@ -143,7 +143,7 @@ class HydraulicLeg(_Leg):
 class BallScrewLeg(_Leg):
     """Servo motor + ball screw; `step(u)` with u = speed demand / rated speed, brake when held."""
 
-    __slots__ = ("_av", "_vr", "_amax", "_coulomb", "_viscous", "_inv_mass", "_load")
+    __slots__ = ("_amax", "_av", "_coulomb", "_inv_mass", "_load", "_viscous", "_vr")
 
     def __init__(self, params: BallScrewParams, stroke: StrokeParams, dt: float, position: float = 0.0):
         super().__init__(stroke, dt, position)
@@ -161,8 +161,11 @@ class BallScrewLeg(_Leg):
         v = self.velocity
         # the amplifier asks for this acceleration; the motor's thrust, minus load and friction, caps it
         wanted = (u * self._vr - v) * self._av / self._dt
-        resist = (self._load + self._viscous * v
-                  + (self._coulomb if v > 0.0 else -self._coulomb if v < 0.0 else 0.0)) * self._inv_mass
+        resist = (
+            self._load
+            + self._viscous * v
+            + (self._coulomb if v > 0.0 else -self._coulomb if v < 0.0 else 0.0)
+        ) * self._inv_mass
         ceiling = self._amax - resist
         floor = -self._amax - resist
         if wanted > ceiling:
@@ -185,7 +188,7 @@ class Encoder:
     call instead of random.gauss's Python code on the 1 kHz path).
     """
 
-    __slots__ = ("resolution", "noise", "ok", "_inv_res", "_bits", "_table", "_last")
+    __slots__ = ("_bits", "_inv_res", "_last", "_table", "noise", "ok", "resolution")
 
     def __init__(self, resolution: float, noise: float, rng: random.Random):
         self.resolution = resolution
@@ -207,8 +210,14 @@ class Encoder:
         return value
 
 
-def make_leg(kind: str, hydraulic: HydraulicParams, ballscrew: BallScrewParams, stroke: StrokeParams,
-             dt: float, position: float):
+def make_leg(
+    kind: str,
+    hydraulic: HydraulicParams,
+    ballscrew: BallScrewParams,
+    stroke: StrokeParams,
+    dt: float,
+    position: float,
+):
     """The actuator model named by kind ("hydraulic" or "ballscrew") at the given extension (m)."""
     if kind == "hydraulic":
         return HydraulicLeg(hydraulic, stroke, dt, position)

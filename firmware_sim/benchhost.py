@@ -38,8 +38,16 @@ class BenchHostError(RuntimeError):
 class BenchHost:
     """Host side of the protocol on `bus`: `cycle()`, `command()`, `param()`, received frames."""
 
-    def __init__(self, bus: can.BusABC, node_ids=NODE_IDS, timeout: float = 2.0,
-                 heartbeat_every: int = 20, lead: int = 4, realtime: bool = False, codec=None):
+    def __init__(
+        self,
+        bus: can.BusABC,
+        node_ids=NODE_IDS,
+        timeout: float = 2.0,
+        heartbeat_every: int = 20,
+        lead: int = 4,
+        realtime: bool = False,
+        codec=None,
+    ):
         self.bus = bus
         self.node_ids = tuple(node_ids)
         self.timeout = timeout
@@ -86,7 +94,9 @@ class BenchHost:
             slope = (position - p0) / (at - t0) if len(recent) == 3 else (position - p1) / (at - t1)
             self.setpoint(node, t1, p1, self.codec.saturate("setpoint", velocity=slope)["velocity"])
 
-    def cycle(self, positions=None, velocities=None, wait_for=None, heartbeat: bool = True) -> dict[int, Frame]:
+    def cycle(
+        self, positions=None, velocities=None, wait_for=None, heartbeat: bool = True
+    ) -> dict[int, Frame]:
         """One control period: heartbeat when due, setpoints (m, m/s per node; None = none) for
         `lead` SYNC periods ahead (without velocities: one period later, see `_through`), SYNC,
         then wait for STATUS from `wait_for` (default: every node). Returns node -> STATUS."""
@@ -126,7 +136,9 @@ class BenchHost:
                     return self.cycle()
                 except BenchHostError:
                     if time.monotonic() > deadline:
-                        raise BenchHostError(f"nodes {self.node_ids} did not answer SYNC within {total} s") from None
+                        raise BenchHostError(
+                            f"nodes {self.node_ids} did not answer SYNC within {total} s"
+                        ) from None
         finally:
             self.timeout = saved
 
@@ -151,15 +163,24 @@ class BenchHost:
         self._sequence = (self._sequence + 1) & 0xFF
         sequence = self._sequence
         self.send("command", node, command=command, sequence=sequence)
-        return self._collect(lambda f: f.kind == "command_ack" and f.node == node
-                             and f.signals["sequence"] == sequence, f"command_ack from node {node}")
+        return self._collect(
+            lambda f: f.kind == "command_ack" and f.node == node and f.signals["sequence"] == sequence,
+            f"command_ack from node {node}",
+        )
 
     def param(self, node: int, param, value: float | None = None) -> Frame:
         """Read (value None) or write a parameter, return the PARAM_REPLY."""
-        self.send("param_request", node, param=param, write=int(value is not None),
-                  value=0.0 if value is None else value)
-        return self._collect(lambda f: f.kind == "param_reply" and f.node == node and f.signals["param"] == param,
-                             f"param_reply from node {node}")
+        self.send(
+            "param_request",
+            node,
+            param=param,
+            write=int(value is not None),
+            value=0.0 if value is None else value,
+        )
+        return self._collect(
+            lambda f: f.kind == "param_reply" and f.node == node and f.signals["param"] == param,
+            f"param_reply from node {node}",
+        )
 
     def drain(self, seconds: float = 0.0) -> None:
         """Read whatever arrives for `seconds` (0: what is queued now)."""

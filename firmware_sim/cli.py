@@ -17,13 +17,13 @@ import signal
 import sys
 import threading
 
-from common.canbus import close_bus, open_bus, prepare_realtime
-from common.cli import seed
-from common.errors import InputError, JobError, StewartError
 from firmware_sim.config import default_config, load_firmware_config
 from firmware_sim.record import StepRecorder
 from firmware_sim.runtime import FirmwareRuntime
 from protocol.frames import NODE_IDS
+from stewart_common.canbus import close_bus, open_bus, prepare_realtime
+from stewart_common.cli import seed
+from stewart_common.errors import InputError, JobError, StewartError
 
 PROG = "firmware_sim"
 
@@ -52,18 +52,32 @@ def parse_nodes(text: str) -> tuple[int, ...]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description="Simulated link microcontrollers of the Stewart "
-                                     "platform on a CAN bus (python-can), until SIGINT or SIGTERM.")
-    parser.add_argument("--can", metavar="CHANNEL", help="python-can channel, e.g. vcan0 or ws://127.0.0.1:PORT/")
-    parser.add_argument("--interface", metavar="NAME", help="python-can interface, e.g. socketcan, remote, virtual")
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description="Simulated link microcontrollers of the Stewart "
+        "platform on a CAN bus (python-can), until SIGINT or SIGTERM.",
+    )
+    parser.add_argument(
+        "--can", metavar="CHANNEL", help="python-can channel, e.g. vcan0 or ws://127.0.0.1:PORT/"
+    )
+    parser.add_argument(
+        "--interface", metavar="NAME", help="python-can interface, e.g. socketcan, remote, virtual"
+    )
     parser.add_argument("--nodes", default="1-6", help="node ids to host, e.g. 1-6 or 1,3,5 (default 1-6)")
-    parser.add_argument("--lockstep", action="store_true",
-                        help="advance simulated time only with the host's SYNC (default: wall clock, 1 kHz)")
+    parser.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="advance simulated time only with the host's SYNC (default: wall clock, 1 kHz)",
+    )
     parser.add_argument("--config", metavar="FILE", help="YAML overriding firmware_sim/defaults.yaml")
     parser.add_argument("--seed", type=seed, default=0, help="seed of encoder noise and fault injection")
     parser.add_argument("--quiet", action="store_true", help="log faults only, not state changes")
-    parser.add_argument("--record", metavar="FILE.npz", help="record every node's every control step (clock, bus "
-                        "time, state, setpoint, true extension, buffer lead) and write it on exit")
+    parser.add_argument(
+        "--record",
+        metavar="FILE.npz",
+        help="record every node's every control step (clock, bus "
+        "time, state, setpoint, true extension, buffer lead) and write it on exit",
+    )
     return parser
 
 
@@ -71,19 +85,29 @@ def run(args: argparse.Namespace) -> int:
     """Open the bus, host the nodes until a signal, shut down cleanly."""
     nodes = parse_nodes(args.nodes)
     config = load_firmware_config(args.config) if args.config else default_config()
-    logging.basicConfig(format="%(asctime)s %(message)s", level=logging.WARNING if args.quiet else logging.INFO,
-                        stream=sys.stderr)
+    logging.basicConfig(
+        format="%(asctime)s %(message)s",
+        level=logging.WARNING if args.quiet else logging.INFO,
+        stream=sys.stderr,
+    )
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     bus = open_bus(args.can, args.interface)
     if not args.lockstep and not prepare_realtime():
-        logging.getLogger("firmware_sim").info("firmware_sim: no real-time scheduling (not permitted); "
-                                               "a loaded machine may delay the 1 kHz loop")
+        logging.getLogger("firmware_sim").info(
+            "firmware_sim: no real-time scheduling (not permitted); a loaded machine may delay the 1 kHz loop"
+        )
     try:
         recorder = StepRecorder(nodes) if args.record else None
-        runtime = FirmwareRuntime(bus, node_ids=nodes, clock="lockstep" if args.lockstep else "realtime",
-                                  config=config, seed=args.seed, recorder=recorder)
+        runtime = FirmwareRuntime(
+            bus,
+            node_ids=nodes,
+            clock="lockstep" if args.lockstep else "realtime",
+            config=config,
+            seed=args.seed,
+            recorder=recorder,
+        )
         try:
             with runtime:
                 while not stop.wait(0.2):

@@ -18,12 +18,12 @@ from importlib import resources
 
 import yaml
 
-from common.errors import InputError
-from common.files import as_float, check_keys, read_yaml_mapping
 from firmware_sim.actuator import BallScrewParams, HydraulicParams, StrokeParams
 from firmware_sim.control import ControlParams
 from protocol.enums import Param
 from protocol.params import WRITE_BOUNDS
+from stewart_common.errors import InputError
+from stewart_common.files import as_float, check_keys, read_yaml_mapping
 
 ACTUATORS = ("hydraulic", "ballscrew")
 INTERPOLATIONS = ("cubic", "linear")
@@ -86,7 +86,7 @@ class FirmwareConfig:
     limits: LimitsParams
     timing: TimingParams
 
-    def with_changes(self, **sections) -> "FirmwareConfig":
+    def with_changes(self, **sections) -> FirmwareConfig:
         """A copy with some sections or fields replaced: ``with_changes(limits={"velocity": 0.1})``."""
         updates = {}
         for name, value in sections.items():
@@ -128,12 +128,28 @@ PARAMETERS: dict[Param, tuple[str, str]] = {
 _BOUNDS = {f"{section}.{field}": WRITE_BOUNDS[param] for param, (section, field) in PARAMETERS.items()}
 
 # fields that may be zero or negative (every other number must be > 0)
-_SIGNED = {"stroke.minimum", "stroke.maximum", "limits.stroke_min", "limits.stroke_max",
-           "hydraulic.load_force", "ballscrew.load_force"}
-_NON_NEGATIVE = {"encoder.noise", "control.ki", "control.kd", "control.kff", "limits.overtravel", "limits.setpoint_jump",
-                 "timing.heartbeat_stagger",
-                 "hydraulic.coulomb_friction", "hydraulic.viscous_friction",
-                 "ballscrew.coulomb_friction", "ballscrew.viscous_friction", "timing.stop_settle"}
+_SIGNED = {
+    "stroke.minimum",
+    "stroke.maximum",
+    "limits.stroke_min",
+    "limits.stroke_max",
+    "hydraulic.load_force",
+    "ballscrew.load_force",
+}
+_NON_NEGATIVE = {
+    "encoder.noise",
+    "control.ki",
+    "control.kd",
+    "control.kff",
+    "limits.overtravel",
+    "limits.setpoint_jump",
+    "timing.heartbeat_stagger",
+    "hydraulic.coulomb_friction",
+    "hydraulic.viscous_friction",
+    "ballscrew.coulomb_friction",
+    "ballscrew.viscous_friction",
+    "timing.stop_settle",
+}
 
 
 def _defaults_text() -> str:
@@ -162,8 +178,10 @@ def config_from_dict(data: dict, source: str) -> FirmwareConfig:
     actuator = data.get("actuator", defaults["actuator"])
     if actuator not in ACTUATORS:
         raise InputError(f"{source}: actuator: expected one of {', '.join(ACTUATORS)}, got {actuator!r}")
-    sections = {name: _section(name, cls, defaults[name], data.get(name, {}), source)
-                for name, cls in SECTIONS.items()}
+    sections = {
+        name: _section(name, cls, defaults[name], data.get(name, {}), source)
+        for name, cls in SECTIONS.items()
+    }
     config = FirmwareConfig(actuator=actuator, **sections)
     check_consistency(config, source)
     return config
@@ -182,8 +200,10 @@ def _section(name: str, cls, defaults: dict, data, source: str):
         if key in _BOUNDS:
             unit, low, high = _BOUNDS[key]
             if not low <= values[field.name] <= high:
-                raise InputError(f"{source}: {key}: must be within {low:g}..{high:g} {unit} (the bounds that "
-                                 f"keep its protection on), got {values[field.name]:g}")
+                raise InputError(
+                    f"{source}: {key}: must be within {low:g}..{high:g} {unit} (the bounds that "
+                    f"keep its protection on), got {values[field.name]:g}"
+                )
     return cls(**values)
 
 
@@ -209,16 +229,26 @@ def check_consistency(config: FirmwareConfig, source: str) -> None:
     if not stroke.minimum < stroke.maximum:
         raise InputError(f"{source}: stroke.minimum: must be below stroke.maximum")
     if not stroke.minimum <= lim.stroke_min < lim.stroke_max <= stroke.maximum:
-        raise InputError(f"{source}: limits.stroke_min: soft limits must satisfy "
-                         f"stroke.minimum <= stroke_min < stroke_max <= stroke.maximum")
+        raise InputError(
+            f"{source}: limits.stroke_min: soft limits must satisfy "
+            f"stroke.minimum <= stroke_min < stroke_max <= stroke.maximum"
+        )
     steps = t.sync_period / t.control_period
     if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
         raise InputError(f"{source}: timing.sync_period: must be a whole number of control periods")
-    for name in ("heartbeat_period", "diagnostic_period", "boot_time", "host_heartbeat_timeout", "setpoint_timeout",
-                 "max_lead"):
+    for name in (
+        "heartbeat_period",
+        "diagnostic_period",
+        "boot_time",
+        "host_heartbeat_timeout",
+        "setpoint_timeout",
+        "max_lead",
+    ):
         if getattr(t, name) < t.control_period:
             raise InputError(f"{source}: timing.{name}: must be at least one control period")
     if t.heartbeat_stagger * 5 >= t.heartbeat_period:
-        raise InputError(f"{source}: timing.heartbeat_stagger: six nodes' heartbeats must fit in one heartbeat period")
+        raise InputError(
+            f"{source}: timing.heartbeat_stagger: six nodes' heartbeats must fit in one heartbeat period"
+        )
     if config.control.u_max > 1.0:
         raise InputError(f"{source}: control.u_max: must be <= 1 (the drive command is normalised)")

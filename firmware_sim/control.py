@@ -26,8 +26,26 @@ class ControlParams:
 class PositionLoop:
     """`update(setpoint m, setpoint velocity m/s, measured m) -> u`; `velocity` = estimate, m/s."""
 
-    __slots__ = ("velocity", "integral", "error", "saturated", "_dt", "_kp", "_ki_dt", "_kd", "_kff", "_kaff",
-                 "_vmax", "_umax", "_ilim", "_iband", "_inv_vr", "_alpha", "_inv_dt", "_last")
+    __slots__ = (
+        "_alpha",
+        "_dt",
+        "_iband",
+        "_ilim",
+        "_inv_dt",
+        "_inv_vr",
+        "_kaff",
+        "_kd",
+        "_kff",
+        "_ki_dt",
+        "_kp",
+        "_last",
+        "_umax",
+        "_vmax",
+        "error",
+        "integral",
+        "saturated",
+        "velocity",
+    )
 
     def __init__(self, params: ControlParams, rated_velocity: float, dt: float, measured: float = 0.0):
         self._dt = dt
@@ -66,8 +84,9 @@ class PositionLoop:
         self.velocity += ((measured - self._last) * self._inv_dt - self.velocity) * self._alpha
         self._last = measured
 
-    def update(self, setpoint: float, setpoint_velocity: float, measured: float,
-               setpoint_acceleration: float = 0.0) -> float:
+    def update(
+        self, setpoint: float, setpoint_velocity: float, measured: float, setpoint_acceleration: float = 0.0
+    ) -> float:
         """One control step (m, m/s, m, m/s^2): the drive command u in [-u_max, u_max]."""
         vel = self.velocity
         vel += ((measured - self._last) * self._inv_dt - vel) * self._alpha
@@ -76,8 +95,13 @@ class PositionLoop:
         e = setpoint - measured
         self.error = e
         integral = self.integral
-        v_cmd = (self._kp * e + integral + self._kd * (setpoint_velocity - vel) + self._kff * setpoint_velocity
-                 + self._kaff * setpoint_acceleration)
+        v_cmd = (
+            self._kp * e
+            + integral
+            + self._kd * (setpoint_velocity - vel)
+            + self._kff * setpoint_velocity
+            + self._kaff * setpoint_acceleration
+        )
         vmax = self._vmax
         if v_cmd > vmax:
             v_cmd = vmax

@@ -38,7 +38,6 @@ from collections import Counter, deque
 
 import can
 
-from common.errors import InputError
 from firmware_sim.actuator import Encoder, make_leg
 from firmware_sim.clock import BusClock, unwrap
 from firmware_sim.config import PARAMETERS, FirmwareConfig, check_consistency, field_value
@@ -68,6 +67,7 @@ from protocol import (
 )
 from protocol.enums import describe_faults, name_of
 from protocol.params import write_allowed
+from stewart_common.errors import InputError
 
 log = logging.getLogger("firmware_sim")
 
@@ -75,8 +75,9 @@ WRITABLE_STATES = frozenset({DISABLED, FAULT})
 UPTIME_WRAP = (1 << 24) * 0.01  # s, HEARTBEAT.Uptime range
 STANDSTILL_SPEED = 0.001  # m/s, a stop ends once the measured speed is below this ...
 STOP_SETTLE_MAX = 0.1  # s, ... or this long after the settle time, whatever the speed
-FOLLOWING_ERROR, VELOCITY_LIMIT, STROKE_LIMIT, ENCODER = (int(f) for f in (
-    Fault.FOLLOWING_ERROR, Fault.VELOCITY_LIMIT, Fault.STROKE_LIMIT, Fault.ENCODER))
+FOLLOWING_ERROR, VELOCITY_LIMIT, STROKE_LIMIT, ENCODER = (
+    int(f) for f in (Fault.FOLLOWING_ERROR, Fault.VELOCITY_LIMIT, Fault.STROKE_LIMIT, Fault.ENCODER)
+)
 #: Codec refusal reasons -> the DIAGNOSTIC field that counts them (the rest: malformed).
 DIAGNOSTIC_REASONS = {"bad_crc": "bad_crc", "alive": "bad_counter", "implausible": "implausible"}
 
@@ -85,18 +86,83 @@ class LinkNode:
     """A link controller. Read `state`, `faults`, `true_extension` (m), `measured` (m), `counters`."""
 
     __slots__ = (  # the step reads some 60 of them per ms: slots are quicker than a large instance dict
-        "node_id", "codec", "_send", "_lock", "counters", "sm", "_rng", "_encoder_rng", "_drop_share", "_corrupt_share",
-        "frozen", "_position_range", "_velocity_range", "_error_range", "_handlers", "config", "_boot_config", "dt",
-        "leg", "encoder", "measured", "loop", "tick", "e2e", "_sender", "_status_frame", "clock", "u", "setpoint",
-        "setpoint_velocity", "setpoint_acceleration", "_enabled_tick", "_stream_tick", "_host_tick", "_sync_tick",
-        "_next_heartbeat", "_next_diagnostic", "_bad_setpoint_ticks", "_good_setpoint_ticks", "_diag", "_lead_min",
-        "_stop_controlled", "_settle_left", "_boot_ticks", "_heartbeat_ticks", "_diagnostic_ticks",
-        "_diagnostic_delay_ticks", "_host_timeout_ticks", "_setpoint_timeout_ticks", "_settle_ticks",
-        "_settle_max_ticks", "_window_ticks", "_e2e_limit", "_setpoints_per_tick", "_fe_limit", "_v_limit", "_soft_min",
-        "_soft_max", "_hard_min", "_hard_max", "_jump", "_decel", "_homing_speed", "buffer")
+        "_bad_setpoint_ticks",
+        "_boot_config",
+        "_boot_ticks",
+        "_corrupt_share",
+        "_decel",
+        "_diag",
+        "_diagnostic_delay_ticks",
+        "_diagnostic_ticks",
+        "_drop_share",
+        "_e2e_limit",
+        "_enabled_tick",
+        "_encoder_rng",
+        "_error_range",
+        "_fe_limit",
+        "_good_setpoint_ticks",
+        "_handlers",
+        "_hard_max",
+        "_hard_min",
+        "_heartbeat_ticks",
+        "_homing_speed",
+        "_host_tick",
+        "_host_timeout_ticks",
+        "_jump",
+        "_lead_min",
+        "_lock",
+        "_next_diagnostic",
+        "_next_heartbeat",
+        "_position_range",
+        "_rng",
+        "_send",
+        "_sender",
+        "_setpoint_timeout_ticks",
+        "_setpoints_per_tick",
+        "_settle_left",
+        "_settle_max_ticks",
+        "_settle_ticks",
+        "_soft_max",
+        "_soft_min",
+        "_status_frame",
+        "_stop_controlled",
+        "_stream_tick",
+        "_sync_tick",
+        "_v_limit",
+        "_velocity_range",
+        "_window_ticks",
+        "buffer",
+        "clock",
+        "codec",
+        "config",
+        "counters",
+        "dt",
+        "e2e",
+        "encoder",
+        "frozen",
+        "leg",
+        "loop",
+        "measured",
+        "node_id",
+        "setpoint",
+        "setpoint_acceleration",
+        "setpoint_velocity",
+        "sm",
+        "tick",
+        "u",
+    )
 
-    def __init__(self, node_id: int, config: FirmwareConfig, *, codec, send, lock=None, seed: int = 0,
-                 initial_extension: float = 0.0):
+    def __init__(
+        self,
+        node_id: int,
+        config: FirmwareConfig,
+        *,
+        codec,
+        send,
+        lock=None,
+        seed: int = 0,
+        initial_extension: float = 0.0,
+    ):
         self.node_id = node_id
         self.codec = codec
         self._send = send
@@ -109,10 +175,16 @@ class LinkNode:
         self._corrupt_share = 0.0
         self.frozen = False
         self._position_range, self._velocity_range, self._error_range = (
-            codec.limits("status", name) for name in ("position", "velocity", "following_error"))
-        self._handlers = {"sync": self._on_sync, "setpoint": self._on_setpoint, "command": self._on_command,
-                          "param_request": self._on_param, "host_heartbeat": self._on_host_heartbeat,
-                          "estop": self._on_estop}
+            codec.limits("status", name) for name in ("position", "velocity", "following_error")
+        )
+        self._handlers = {
+            "sync": self._on_sync,
+            "setpoint": self._on_setpoint,
+            "command": self._on_command,
+            "param_request": self._on_param,
+            "host_heartbeat": self._on_host_heartbeat,
+            "estop": self._on_estop,
+        }
         self.config = self._boot_config = config
         self._power_on(initial_extension)
 
@@ -163,7 +235,9 @@ class LinkNode:
         self._boot_ticks = max(1, round((t.boot_time + (self.node_id - 1) * t.heartbeat_stagger) / dt))
         self._heartbeat_ticks = max(1, round(t.heartbeat_period / dt))
         self._diagnostic_ticks = max(1, round(t.diagnostic_period / dt))
-        self._diagnostic_delay_ticks = max(1, round(t.heartbeat_stagger / 2 / dt))  # between two nodes' heartbeats
+        self._diagnostic_delay_ticks = max(
+            1, round(t.heartbeat_stagger / 2 / dt)
+        )  # between two nodes' heartbeats
         self._host_timeout_ticks = max(1, round(t.host_heartbeat_timeout / dt))
         self._setpoint_timeout_ticks = max(1, round(t.setpoint_timeout / dt))
         self._settle_ticks = round(t.stop_settle / dt)
@@ -294,8 +368,13 @@ class LinkNode:
             data[bit // 8] ^= 1 << (bit % 8)
         else:
             data = data[:-1] if data else bytearray(b"\0")
-        return can.Message(arbitration_id=msg.arbitration_id, is_extended_id=msg.is_extended_id, data=data,
-                           dlc=len(data), timestamp=msg.timestamp)
+        return can.Message(
+            arbitration_id=msg.arbitration_id,
+            is_extended_id=msg.is_extended_id,
+            data=data,
+            dlc=len(data),
+            timestamp=msg.timestamp,
+        )
 
     def _refused(self, reason: str, kind: str) -> None:
         """Count a frame that failed its checks: it changes nothing else, but refused frames on
@@ -357,10 +436,25 @@ class LinkNode:
         blocking = self.sm.blocking
         if result is not AckResult.ACCEPTED:
             self.counters["rejected_commands"] += 1
-            log.info("node %d: %s rejected in %s: %s%s", self.node_id, name_of(command), self.sm.state.name,
-                     result.name, f" ({describe_faults(blocking)})" if blocking else "")
-        self._send(self._sender.encode("command_ack", self.node_id, command=int(command), sequence=sequence,
-                                     result=result, state=self.sm.state, causes=blocking))
+            log.info(
+                "node %d: %s rejected in %s: %s%s",
+                self.node_id,
+                name_of(command),
+                self.sm.state.name,
+                result.name,
+                f" ({describe_faults(blocking)})" if blocking else "",
+            )
+        self._send(
+            self._sender.encode(
+                "command_ack",
+                self.node_id,
+                command=int(command),
+                sequence=sequence,
+                result=result,
+                state=self.sm.state,
+                causes=blocking,
+            )
+        )
 
     def _on_param(self, frame, arrival: float) -> None:
         param, write, value = frame.signals["param"], frame.signals["write"], frame.signals["value"]
@@ -373,8 +467,16 @@ class LinkNode:
             else:
                 result = ParamResult.OK
             value = float(getattr(getattr(self.config, where[0]), where[1]))
-        self._send(self._sender.encode("param_reply", self.node_id, param=int(param), write=int(bool(write)),
-                                     result=result, value=value))
+        self._send(
+            self._sender.encode(
+                "param_reply",
+                self.node_id,
+                param=int(param),
+                write=int(bool(write)),
+                result=result,
+                value=value,
+            )
+        )
 
     def _write_param(self, param: Param, where: tuple[str, str], value: float) -> ParamResult:
         if self.sm.state not in WRITABLE_STATES:
@@ -407,8 +509,13 @@ class LinkNode:
         lost, the leg beyond its stroke. Refused frames are never a cause."""
         causes = NO_FAULT
         tick, timeout = self.tick, self._host_timeout_ticks
-        if (self._host_tick is None or tick - self._host_tick >= timeout or self._sync_tick is None
-                or tick - self._sync_tick >= timeout or not self.clock.known):
+        if (
+            self._host_tick is None
+            or tick - self._host_tick >= timeout
+            or self._sync_tick is None
+            or tick - self._sync_tick >= timeout
+            or not self.clock.known
+        ):
             causes |= Fault.HOST_HEARTBEAT_TIMEOUT
         if not self.encoder.ok:
             causes |= Fault.ENCODER
@@ -445,10 +552,23 @@ class LinkNode:
     def _emcy(self, new: Fault) -> None:
         if not new:
             return
-        log.warning("node %d: fault %s at %.6f m (t = %.3f s)", self.node_id, describe_faults(new), self.measured,
-                    self.time)
-        self._send(self._sender.encode("emcy", self.node_id, fault=new, faults=self.sm.faults, state=self.sm.state,
-                                       position=_clamp(self.measured, self._position_range)))
+        log.warning(
+            "node %d: fault %s at %.6f m (t = %.3f s)",
+            self.node_id,
+            describe_faults(new),
+            self.measured,
+            self.time,
+        )
+        self._send(
+            self._sender.encode(
+                "emcy",
+                self.node_id,
+                fault=new,
+                faults=self.sm.faults,
+                state=self.sm.state,
+                position=_clamp(self.measured, self._position_range),
+            )
+        )
 
     def _on_state_change(self, old, new) -> None:
         log.info("node %d: %s -> %s", self.node_id, old.name, new.name)
@@ -470,7 +590,11 @@ class LinkNode:
             self.setpoint_velocity = 0.0
         elif new is STOPPING:
             self._stop_controlled = old in MOVING and self.encoder.ok
-            self.setpoint, self.setpoint_velocity, self.setpoint_acceleration = self.measured, self.loop.velocity, 0.0
+            self.setpoint, self.setpoint_velocity, self.setpoint_acceleration = (
+                self.measured,
+                self.loop.velocity,
+                0.0,
+            )
             self._settle_left = self._settle_ticks if old in MOVING else 0
         elif new is ENABLED and old is HOMING:
             self.setpoint_acceleration = 0.0
@@ -495,7 +619,8 @@ class LinkNode:
             else:
                 before = self.setpoint_velocity
                 self.setpoint, self.setpoint_velocity, arrived = approach(
-                    self.setpoint, before, 0.0, self._homing_speed, self._decel, self.dt)
+                    self.setpoint, before, 0.0, self._homing_speed, self._decel, self.dt
+                )
                 self.setpoint_acceleration = (self.setpoint_velocity - before) / self.dt
                 if arrived:
                     self.sm.homing_done()
@@ -517,7 +642,9 @@ class LinkNode:
             if state is BOOT and self.tick >= self._boot_ticks:
                 self.sm.boot_done()  # the state change starts the heartbeat
         tick = self.tick
-        if self._next_heartbeat is not None and (tick >= self._next_heartbeat or tick >= self._next_diagnostic):
+        if self._next_heartbeat is not None and (
+            tick >= self._next_heartbeat or tick >= self._next_diagnostic
+        ):
             self._periodic()
 
     def deferrable_steps(self) -> int:
@@ -551,7 +678,9 @@ class LinkNode:
             self._trip(Fault.E2E_ERRORS)
             return
         self.setpoint, self.setpoint_velocity, self.setpoint_acceleration = sample
-        reach = buffer.last_time - now  # buffer.lead(now), >= 0 while the path lasts (the least, rounded, is sent)
+        reach = (
+            buffer.last_time - now
+        )  # buffer.lead(now), >= 0 while the path lasts (the least, rounded, is sent)
         if self._lead_min is None or reach < self._lead_min:
             self._lead_min = reach
 
@@ -580,13 +709,15 @@ class LinkNode:
             if self.setpoint_velocity != 0.0:
                 before = self.setpoint_velocity
                 self.setpoint, self.setpoint_velocity = brake(self.setpoint, before, self._decel, self.dt)
-                self.u = self.loop.update(self.setpoint, self.setpoint_velocity, m,
-                                          (self.setpoint_velocity - before) / self.dt)
+                self.u = self.loop.update(
+                    self.setpoint, self.setpoint_velocity, m, (self.setpoint_velocity - before) / self.dt
+                )
                 self.leg.step(self.u)
                 return
             self._settle_left -= 1
-            if self._settle_left >= 0 or (abs(self.loop.velocity) > STANDSTILL_SPEED
-                                          and self._settle_left > -self._settle_max_ticks):
+            if self._settle_left >= 0 or (
+                abs(self.loop.velocity) > STANDSTILL_SPEED and self._settle_left > -self._settle_max_ticks
+            ):
                 self.u = self.loop.update(self.setpoint, 0.0, m)
                 self.leg.step(self.u)
                 return
@@ -612,33 +743,54 @@ class LinkNode:
 
     # -- frames the node sends --------------------------------------------------------------
 
-
     def send_status(self) -> None:
         """STATUS: state, measured extension and speed, following error, lowest fault bit."""
         state = self.sm.state
-        error = self.setpoint - self.measured if state is ENABLED or state is HOMING or state is STOPPING else 0.0
-        self._send(self._status_frame(
-            state=state, position=_clamp(self.measured, self._position_range),
-            velocity=_clamp(self.loop.velocity, self._velocity_range),
-            following_error=_clamp(error, self._error_range), fault=self.sm.faults))
+        error = (
+            self.setpoint - self.measured if state is ENABLED or state is HOMING or state is STOPPING else 0.0
+        )
+        self._send(
+            self._status_frame(
+                state=state,
+                position=_clamp(self.measured, self._position_range),
+                velocity=_clamp(self.loop.velocity, self._velocity_range),
+                following_error=_clamp(error, self._error_range),
+                fault=self.sm.faults,
+            )
+        )
 
     def send_heartbeat(self) -> None:
         """HEARTBEAT: state, firmware protocol version, faults, uptime."""
-        self._send(self._sender.encode(
-            "heartbeat", self.node_id, state=self.sm.state, version=self.codec.version, faults=self.sm.faults,
-            uptime=round(self.time % UPTIME_WRAP, 2)))
+        self._send(
+            self._sender.encode(
+                "heartbeat",
+                self.node_id,
+                state=self.sm.state,
+                version=self.codec.version,
+                faults=self.sm.faults,
+                uptime=round(self.time % UPTIME_WRAP, 2),
+            )
+        )
 
     def send_diagnostic(self) -> None:
         """DIAGNOSTIC: refused frames by reason over the last period, the buffer's reach, the
         longest gap between SYNCs; the period's counts start again."""
         diag, now = self._diag, self.bus_time()
         lead = round(self.buffer.lead(now) * 1000) if now is not None and self.sm.state is ENABLED else 0
-        self._send(self.codec.encode(
-            "diagnostic", self.node_id, bad_crc=min(255, diag["bad_crc"]), bad_counter=min(255, diag["bad_counter"]),
-            implausible=min(255, diag["implausible"]), malformed=min(255, diag["malformed"]),
-            foreign=min(255, diag["foreign"]), lead=min(255, lead),
-            lead_min=min(255, lead if self._lead_min is None else round(self._lead_min * 1000)),
-            sync_gap=min(255, diag["sync_gap"])))
+        self._send(
+            self.codec.encode(
+                "diagnostic",
+                self.node_id,
+                bad_crc=min(255, diag["bad_crc"]),
+                bad_counter=min(255, diag["bad_counter"]),
+                implausible=min(255, diag["implausible"]),
+                malformed=min(255, diag["malformed"]),
+                foreign=min(255, diag["foreign"]),
+                lead=min(255, lead),
+                lead_min=min(255, lead if self._lead_min is None else round(self._lead_min * 1000)),
+                sync_gap=min(255, diag["sync_gap"]),
+            )
+        )
         self._diag.clear()
         self._lead_min = None
 

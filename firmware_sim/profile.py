@@ -8,8 +8,9 @@ from __future__ import annotations
 import math
 
 
-def approach(position: float, velocity: float, target: float, speed: float, accel: float,
-             dt: float) -> tuple[float, float, bool]:
+def approach(
+    position: float, velocity: float, target: float, speed: float, accel: float, dt: float
+) -> tuple[float, float, bool]:
     """One step of a trapezoidal move toward target: speed <= `speed`, |dv/dt| <= `accel`.
 
     Returns (position, velocity, arrived); on arrival position == target and velocity == 0.

@@ -31,15 +31,21 @@ class StepRecorder:
         row = self._blocks[-1][self._used]
         for i, node in enumerate(nodes):
             bus = node.bus_time()
-            row[i] = (node.time, np.nan if bus is None else bus, int(node.sm.state), node.setpoint,
-                      node.leg.position, np.nan if bus is None else node.buffer.lead(bus))
+            row[i] = (
+                node.time,
+                np.nan if bus is None else bus,
+                int(node.sm.state),
+                node.setpoint,
+                node.leg.position,
+                np.nan if bus is None else node.buffer.lead(bus),
+            )
         self._used += 1
 
     def arrays(self) -> dict[str, np.ndarray]:
         """Each field as (steps, nodes)."""
         if not self._blocks:
             return {name: np.zeros((0, len(self.node_ids))) for name in FIELDS}
-        data = np.concatenate(self._blocks[:-1] + [self._blocks[-1][:self._used]])
+        data = np.concatenate(self._blocks[:-1] + [self._blocks[-1][: self._used]])
         return {name: data[:, :, k] for k, name in enumerate(FIELDS)}
 
     def save(self, path: str | os.PathLike) -> None:

@@ -43,7 +43,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from typing import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 import can
 
@@ -58,16 +58,25 @@ CLOCKS = ("lockstep", "realtime")
 BUS_ERRORS_FATAL = 10  # receive errors in a row that mean the bus is gone
 BUS_ERROR_PAUSE = 0.05  # s, no receiving after a receive error
 MAX_CATCH_UP = 20  # realtime: steps run at once after a stall before giving up on the lost time
-IDLE_WAKE_STEPS = 20  # realtime: the most steps left to run late while every leg is held (a frame waits for them)
+IDLE_WAKE_STEPS = (
+    20  # realtime: the most steps left to run late while every leg is held (a frame waits for them)
+)
 
 
 class FirmwareRuntime:
     """Hosts link nodes on a bus; `.nodes` id -> LinkNode; `.start()`, `.stop()`, context manager."""
 
-    def __init__(self, bus: can.BusABC, node_ids: Iterable[int] = NODE_IDS, clock: str = "lockstep",
-                 config: FirmwareConfig | None = None, seed: int = 0,
-                 initial_extensions: Sequence[float] | Mapping[int, float] | None = None, codec=None,
-                 recorder=None):
+    def __init__(
+        self,
+        bus: can.BusABC,
+        node_ids: Iterable[int] = NODE_IDS,
+        clock: str = "lockstep",
+        config: FirmwareConfig | None = None,
+        seed: int = 0,
+        initial_extensions: Sequence[float] | Mapping[int, float] | None = None,
+        codec=None,
+        recorder=None,
+    ):
         if clock not in CLOCKS:
             raise ValueError(f"clock must be one of {', '.join(CLOCKS)}, got {clock!r}")
         node_ids = tuple(node_ids)
@@ -84,8 +93,17 @@ class FirmwareRuntime:
         self._bus_errors = 0
         starts = _initial(initial_extensions, node_ids)
         self.nodes: dict[int, LinkNode] = {
-            n: LinkNode(n, self.config, codec=self.codec, send=self._send, lock=self.lock, seed=seed,
-                        initial_extension=starts[n]) for n in node_ids}
+            n: LinkNode(
+                n,
+                self.config,
+                codec=self.codec,
+                send=self._send,
+                lock=self.lock,
+                seed=seed,
+                initial_extension=starts[n],
+            )
+            for n in node_ids
+        }
         self._node_list = tuple(self.nodes.values())
         self.recorder = recorder  # a firmware_sim.record.StepRecorder, sampled after every step
         self._routes: dict[int, tuple[str, LinkNode | None]] = {}
@@ -107,7 +125,7 @@ class FirmwareRuntime:
 
     # -- life cycle -------------------------------------------------------------------------
 
-    def start(self) -> "FirmwareRuntime":
+    def start(self) -> FirmwareRuntime:
         """Listen on the bus: a Notifier in lockstep, the 1 kHz thread in real time."""
         if self._running.is_set():
             return self
@@ -118,8 +136,12 @@ class FirmwareRuntime:
             self._thread.start()
         else:
             self._notifier = can.Notifier(self.bus, [_Receiver(self)], timeout=0.02)
-        log.info("firmware_sim: nodes %s on %s, %s clock", ",".join(map(str, self.nodes)),
-                 getattr(self.bus, "channel_info", "bus"), self.clock)
+        log.info(
+            "firmware_sim: nodes %s on %s, %s clock",
+            ",".join(map(str, self.nodes)),
+            getattr(self.bus, "channel_info", "bus"),
+            self.clock,
+        )
         return self
 
     def stop(self) -> None:
@@ -132,7 +154,7 @@ class FirmwareRuntime:
             self._notifier.stop(1.0)
             self._notifier = None
 
-    def __enter__(self) -> "FirmwareRuntime":
+    def __enter__(self) -> FirmwareRuntime:
         return self.start()
 
     def __exit__(self, *exc) -> None:
@@ -164,8 +186,12 @@ class FirmwareRuntime:
                 if self.counters["internal_errors"] == 1:
                     log.exception("firmware_sim: internal error handling frame 0x%03X", msg.arbitration_id)
                 else:
-                    log.error("firmware_sim: internal error #%d handling frame 0x%03X: %r",
-                              self.counters["internal_errors"], msg.arbitration_id, exc)
+                    log.error(
+                        "firmware_sim: internal error #%d handling frame 0x%03X: %r",
+                        self.counters["internal_errors"],
+                        msg.arbitration_id,
+                        exc,
+                    )
                 for each in self._node_list:
                     each.internal_error()
 
@@ -188,7 +214,12 @@ class FirmwareRuntime:
             node.handle(msg, kind, frame, None if since is None else node.time + since)
         # in lockstep a SYNC that passes its checks moves time on (a corrupt one is a lost SYNC,
         # a repeated one no new tick); each node still checks it for itself
-        if kind == "sync" and self.clock == "lockstep" and frame is not None and self._sync_check.check(frame):
+        if (
+            kind == "sync"
+            and self.clock == "lockstep"
+            and frame is not None
+            and self._sync_check.check(frame)
+        ):
             self.advance(self._sync_steps)
 
     def on_error(self, exc: Exception) -> None:
@@ -287,7 +318,7 @@ class _Receiver(can.Listener):
 def _initial(values, node_ids: tuple[int, ...]) -> dict[int, float]:
     """Per-node start extension (m) from None, a sequence in node_ids order or a mapping."""
     if values is None:
-        return {n: 0.0 for n in node_ids}
+        return dict.fromkeys(node_ids, 0.0)
     if isinstance(values, Mapping):
         return {n: float(values.get(n, 0.0)) for n in node_ids}
     values = [float(v) for v in values]

@@ -72,7 +72,10 @@ class SetpointBuffer:
         dt = t - before[0]
         if dt <= 0.0:
             return LATE
-        if abs(p - before[1]) > limits.velocity * dt + limits.jump or abs(v - before[2]) > limits.acceleration * dt:
+        if (
+            abs(p - before[1]) > limits.velocity * dt + limits.jump
+            or abs(v - before[2]) > limits.acceleration * dt
+        ):
             return JUMP
         if kept == len(points) and len(points) >= self.capacity:
             return FULL

@@ -30,12 +30,18 @@ The machine holds no physics; the node calls the event methods and acts on `stat
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from protocol import AckResult, Command, Fault, NodeState
 
-BOOT, DISABLED, HOMING, ENABLED, STOPPING, FAULT = (NodeState.BOOT, NodeState.DISABLED, NodeState.HOMING,
-                                                    NodeState.ENABLED, NodeState.STOPPING, NodeState.FAULT)
+BOOT, DISABLED, HOMING, ENABLED, STOPPING, FAULT = (
+    NodeState.BOOT,
+    NodeState.DISABLED,
+    NodeState.HOMING,
+    NodeState.ENABLED,
+    NodeState.STOPPING,
+    NodeState.FAULT,
+)
 NO_FAULT = Fault(0)
 
 # the states in which each command is valid

@@ -36,7 +36,7 @@ CAMERAS = REPO / "examples" / "paper-cameras.yaml"
 BURNER = "while True: pass"
 CLOCK_TICK = os.sysconf("SC_CLK_TCK")
 #: SCHED_FIFO priority of the thread that sends SIGSTOP/SIGCONT, where allowed: above the
-#: host's own (common.canbus.REALTIME_PRIORITY), so the freeze lasts what it should.
+#: host's own (stewart_common.canbus.REALTIME_PRIORITY), so the freeze lasts what it should.
 FREEZER_PRIORITY = 20
 
 
@@ -90,14 +90,17 @@ def cpu_seconds(pid: int) -> float | None:
         text = Path(f"/proc/{pid}/stat").read_text()
     except OSError:
         return None
-    fields = text[text.rfind(")") + 2:].split()
+    fields = text[text.rfind(")") + 2 :].split()
     return (int(fields[11]) + int(fields[12])) / CLOCK_TICK
 
 
 def policy(pid: int) -> str:
     """The scheduling class of a process: 'FIFO 10', 'OTHER', ... ('?' when it is gone)."""
-    names = {getattr(os, name): name[6:] for name in ("SCHED_OTHER", "SCHED_FIFO", "SCHED_RR", "SCHED_BATCH",
-                                                       "SCHED_IDLE") if hasattr(os, name)}
+    names = {
+        getattr(os, name): name[6:]
+        for name in ("SCHED_OTHER", "SCHED_FIFO", "SCHED_RR", "SCHED_BATCH", "SCHED_IDLE")
+        if hasattr(os, name)
+    }
     try:
         kind = os.sched_getscheduler(pid) & ~getattr(os, "SCHED_RESET_ON_FORK", 0)
         priority = os.sched_getparam(pid).sched_priority
@@ -114,8 +117,10 @@ def children(pid: int) -> dict[int, str]:
             continue
         try:
             stat = (entry / "stat").read_text()
-            if int(stat[stat.rfind(")") + 2:].split()[1]) == pid:
-                found[int(entry.name)] = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            if int(stat[stat.rfind(")") + 2 :].split()[1]) == pid:
+                found[int(entry.name)] = (
+                    (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+                )
         except (OSError, ValueError, IndexError):
             continue
     return found
@@ -262,7 +267,7 @@ class Bench:
         self._count = 0
         self._true = true_geometry
 
-    def __enter__(self) -> "Bench":
+    def __enter__(self) -> Bench:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -281,15 +286,22 @@ class Bench:
         stem = self._stem(name) if stem is None else stem
         stdout, stderr = stem.with_suffix(".out"), stem.with_suffix(".err")
         with open(stdout, "wb") as out, open(stderr, "wb") as err:
-            popen = subprocess.Popen(list(argv), cwd=REPO, env=_env(), stdin=subprocess.DEVNULL, stdout=out,
-                                     stderr=err, start_new_session=True)
+            popen = subprocess.Popen(
+                list(argv),
+                cwd=REPO,
+                env=_env(),
+                stdin=subprocess.DEVNULL,
+                stdout=out,
+                stderr=err,
+                start_new_session=True,
+            )
         process = Process(name, popen, stdout, stderr, time.monotonic())
         self.processes.append(process)
         return process
 
     def start_bus(self, timeout: float = 30.0, plain: bool = False) -> str:
         """`stewart-relay --port PORT` (the README's command: python-can-remote's server on
-        127.0.0.1 at SCHED_FIFO common.canbus.RELAY_PRIORITY where allowed; `server_realtime`
+        127.0.0.1 at SCHED_FIFO stewart_common.canbus.RELAY_PRIORITY where allowed; `server_realtime`
         says whether it got it); or, `plain`, python-can-remote's own `python -m can_remote -i
         virtual -c 0 -H 127.0.0.1 -p PORT` at a normal priority, to measure what the priority
         is worth. Waits until it accepts connections; returns its ws:// URL."""
@@ -297,7 +309,7 @@ class Bench:
         if plain:
             argv = ("-m", "can_remote", "-i", "virtual", "-c", "0", "-H", "127.0.0.1", "-p", str(port))
         else:
-            argv = ("-m", "common.relay", "--port", str(port))
+            argv = ("-m", "stewart_common.relay", "--port", str(port))
         server = self.start("server", sys.executable, *argv)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
@@ -314,8 +326,9 @@ class Bench:
         self.url = f"ws://127.0.0.1:{port}/"
         return self.url
 
-    def start_firmware(self, *args: str, record: Path | None = None, lockstep: bool = False,
-                       timeout: float = 30.0) -> Process:
+    def start_firmware(
+        self, *args: str, record: Path | None = None, lockstep: bool = False, timeout: float = 30.0
+    ) -> Process:
         """`firmware_sim --interface remote --can URL` (+ --lockstep, --record FILE, args);
         waits until its nodes listen on the bus (its log line)."""
         argv = [sys.executable, "-m", "firmware_sim", "--interface", "remote", "--can", self._url(), *args]
@@ -325,8 +338,10 @@ class Bench:
             argv += ["--record", str(record)]
         firmware = self.start("firmware", *argv)
         if self.wait_for_text(firmware, "firmware_sim: nodes", timeout) is None:
-            raise RuntimeError(f"firmware_sim did not come up within {timeout:.0f} s: "
-                               f"{last_line(firmware.stderr_text()) or 'no output'}")
+            raise RuntimeError(
+                f"firmware_sim did not come up within {timeout:.0f} s: "
+                f"{last_line(firmware.stderr_text()) or 'no output'}"
+            )
         return firmware
 
     def true_geometry(self) -> Path:
@@ -340,14 +355,30 @@ class Bench:
             save_geometry(perturbed_geometry(load_geometry(paper_rig()), 1), self._true)
         return self._true
 
-    def start_host(self, *args: str, lockstep: bool = False, log: bool = True, camera: str | None = None) -> Process:
+    def start_host(
+        self, *args: str, lockstep: bool = False, log: bool = True, camera: str | None = None
+    ) -> Process:
         """`stewart-host run --interface remote --can URL --geometry examples/paper-rig.yaml
         --cameras examples/paper-cameras.yaml --camera sim:true.yaml` + args (the README's
         recipe), `--log` to a directory of its own, `--lockstep` on request."""
         stem = self._stem("host")
-        argv = [sys.executable, "-m", "host", "run", "--interface", "remote", "--can", self._url(),
-                "--geometry", str(GEOMETRY), "--cameras", str(CAMERAS),
-                "--camera", camera or f"sim:{self.true_geometry()}", *args]
+        argv = [
+            sys.executable,
+            "-m",
+            "host",
+            "run",
+            "--interface",
+            "remote",
+            "--can",
+            self._url(),
+            "--geometry",
+            str(GEOMETRY),
+            "--cameras",
+            str(CAMERAS),
+            "--camera",
+            camera or f"sim:{self.true_geometry()}",
+            *args,
+        ]
         if lockstep:
             argv.append("--lockstep")
         log_dir = stem.with_suffix(".log.d") if log else None
@@ -367,9 +398,22 @@ class Bench:
         files>.json when stopped (SIGINT)."""
         stem = self._stem("stray")
         summary = stem.with_suffix(".json")
-        stray = self.start("stray", sys.executable, "-m", "harness.stray", "--can", self._url(), "--rate", str(rate),
-                           "--seed", str(seed), "--summary", str(summary), *(["--refusable"] if refusable else []),
-                           stem=stem)
+        stray = self.start(
+            "stray",
+            sys.executable,
+            "-m",
+            "harness.stray",
+            "--can",
+            self._url(),
+            "--rate",
+            str(rate),
+            "--seed",
+            str(seed),
+            "--summary",
+            str(summary),
+            *(["--refusable"] if refusable else []),
+            stem=stem,
+        )
         stray.summary = summary
         if self.wait_for_text(stray, "sending", 30.0) is None:
             raise RuntimeError(f"stray device did not start: {last_line(stray.stderr_text()) or 'no output'}")
@@ -403,7 +447,9 @@ class Bench:
         freeze = Freeze(process.name, after, duration)
 
         def work() -> None:
-            with contextlib.suppress(AttributeError, PermissionError, OSError):  # where allowed (root): on time
+            with contextlib.suppress(
+                AttributeError, PermissionError, OSError
+            ):  # where allowed (root): on time
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(FREEZER_PRIORITY))
             try:
                 _sleep_until(start + after)
@@ -429,8 +475,15 @@ class Bench:
         log_dir = host.log_dir
         runs = sorted(log_dir.iterdir()) if log_dir is not None and log_dir.is_dir() else []
         stderr = host.stderr_text()
-        return Run(status, last_line(stderr), runs[-1] if runs else None,
-                   (host.ended or time.monotonic()) - host.started, stderr, host.stdout_text(), host.ended)
+        return Run(
+            status,
+            last_line(stderr),
+            runs[-1] if runs else None,
+            (host.ended or time.monotonic()) - host.started,
+            stderr,
+            host.stdout_text(),
+            host.ended,
+        )
 
     def close(self) -> None:
         """Stop everything still running: hosts and strays first (SIGINT: their logs are

@@ -1,4 +1,4 @@
-"""Rigs on the synchronous in-process CAN bus (common.directbus): six lockstep firmware nodes
+"""Rigs on the synchronous in-process CAN bus (stewart_common.directbus): six lockstep firmware nodes
 and the host's LinkManager, every frame handed over inside `send` (no receive thread), so no
 thread timing can change a result; and one node alone, driven frame by frame."""
 
@@ -26,7 +26,10 @@ class DirectRig(SimulatedRig):
 
     def dropped(self) -> int:
         """Frames refused so far: by the nodes (codec, alive counter) and by the host."""
-        return sum(node.counters["dropped"] for node in self.firmware.nodes.values()) + self.manager.receiver.dropped
+        return (
+            sum(node.counters["dropped"] for node in self.firmware.nodes.values())
+            + self.manager.receiver.dropped
+        )
 
     def close(self) -> None:
         super().close()  # shut every end first: the manager's receive thread then ends at once

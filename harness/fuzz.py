@@ -24,8 +24,10 @@ from protocol import Command, NodeState, ProtocolError, default_codec
 from protocol.frames import BROADCAST, HOST_TO_NODE, NODE_IDS, NODE_TO_HOST
 
 CODEC = default_codec()
-KNOWN_IDS = sorted({CODEC.frame_id(k, n) for k in HOST_TO_NODE + NODE_TO_HOST for n in NODE_IDS}
-                   | {CODEC.frame_id(k) for k in BROADCAST})
+KNOWN_IDS = sorted(
+    {CODEC.frame_id(k, n) for k in HOST_TO_NODE + NODE_TO_HOST for n in NODE_IDS}
+    | {CODEC.frame_id(k) for k in BROADCAST}
+)
 
 
 def _valid(kind: str, node, draw) -> can.Message:
@@ -33,8 +35,11 @@ def _valid(kind: str, node, draw) -> can.Message:
     signals = {}
     for name in CODEC.signal_names(kind):
         low, high = CODEC.limits(kind, name)
-        signals[name] = draw(st.floats(low, high, allow_nan=False)) if not float(low).is_integer() or not \
-            float(high).is_integer() else draw(st.integers(int(low), int(high)))
+        signals[name] = (
+            draw(st.floats(low, high, allow_nan=False))
+            if not float(low).is_integer() or not float(high).is_integer()
+            else draw(st.integers(int(low), int(high)))
+        )
     try:
         return CODEC.encode(kind, node, **signals)
     except ProtocolError:  # an enum signal given a value outside its members
@@ -52,8 +57,12 @@ def raw_frames(draw) -> can.Message:
     extended = draw(st.booleans()) and draw(st.booleans())
     frame_id = draw(st.sampled_from(KNOWN_IDS) | st.integers(0, 0x1FFFFFFF if extended else 0x7FF))
     data = draw(st.binary(min_size=0, max_size=8))
-    msg = can.Message(arbitration_id=frame_id, is_extended_id=extended, data=data,
-                      is_remote_frame=draw(st.booleans()) and draw(st.booleans()) and draw(st.booleans()))
+    msg = can.Message(
+        arbitration_id=frame_id,
+        is_extended_id=extended,
+        data=data,
+        is_remote_frame=draw(st.booleans()) and draw(st.booleans()) and draw(st.booleans()),
+    )
     if draw(st.booleans()) and draw(st.booleans()):
         msg.dlc = draw(st.integers(0, 15))
     return msg
@@ -73,7 +82,7 @@ def mutated_frames(draw, kinds=HOST_TO_NODE + BROADCAST + NODE_TO_HOST) -> can.M
     elif how == "byte":
         data[draw(st.integers(0, len(data) - 1))] = draw(st.integers(0, 255))
     elif how == "truncate":
-        data = data[:draw(st.integers(0, len(data) - 1))]
+        data = data[: draw(st.integers(0, len(data) - 1))]
     elif len(data) < 8:
         data += bytes(draw(st.binary(min_size=1, max_size=8 - len(data))))
     return can.Message(arbitration_id=msg.arbitration_id, is_extended_id=False, data=bytes(data))
@@ -83,6 +92,7 @@ ANY_FRAME = raw_frames() | mutated_frames()
 
 
 # ------------------------------------------------------------------ a node to fuzz
+
 
 def _fresh(cache: dict, enabled: bool) -> LoneNode:
     """The cached node if it is still in the state the property needs, else a new one."""
@@ -95,10 +105,16 @@ def _fresh(cache: dict, enabled: bool) -> LoneNode:
 
 # ------------------------------------------------------------------ the properties
 
+
 def fuzzers(examples: int, derandomize: bool = True) -> dict:
     """name -> a hypothesis test running `examples` examples."""
-    config = settings(max_examples=examples, deadline=None, derandomize=derandomize, database=None,
-                      suppress_health_check=list(HealthCheck))
+    config = settings(
+        max_examples=examples,
+        deadline=None,
+        derandomize=derandomize,
+        database=None,
+        suppress_health_check=list(HealthCheck),
+    )
     nodes: dict = {}
 
     @config
@@ -143,5 +159,8 @@ def fuzzers(examples: int, derandomize: bool = True) -> dict:
                 assert msg.arbitration_id == setpoint_id and crc_ok(msg), f"setpoint accepted: {msg}"
         assert fuzz.runtime.counters["internal_errors"] == 0
 
-    return {"decoder": decoder_raises_only_protocol_error, "disabled node": disabled_node_never_moves,
-            "enabled node": enabled_node_accepts_no_bad_crc_setpoint}
+    return {
+        "decoder": decoder_raises_only_protocol_error,
+        "disabled node": disabled_node_never_moves,
+        "enabled node": enabled_node_accepts_no_bad_crc_setpoint,
+    }

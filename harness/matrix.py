@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from common.errors import InputError, JobError
 from harness.direct import DirectRig
 from harness.faults import (
     Corrupt,
@@ -44,13 +43,18 @@ from host.vision.cameras import load_cameras
 from host.vision.feed import LockstepVision
 from host.vision.meter import PoseMeter
 from protocol import NodeState
+from stewart_common.errors import InputError, JobError
 
 NOMINAL = load_geometry(paper_rig())
 CAMERAS = load_cameras(paper_cameras())
 TRUE = perturbed_geometry(NOMINAL, seed=3)
 MOVING = (NodeState.ENABLED, NodeState.HOMING)
-STOP_BOUND = 3 * CONTROL_PERIOD  # s: every leg the host can reach stopping within 3 control periods of the detection
-SELF_STOP_BOUND = 0.015  # s: a leg the host cannot reach begins its stop within this of its last buffered point
+STOP_BOUND = (
+    3 * CONTROL_PERIOD
+)  # s: every leg the host can reach stopping within 3 control periods of the detection
+SELF_STOP_BOUND = (
+    0.015  # s: a leg the host cannot reach begins its stop within this of its last buffered point
+)
 INJECT_AT = 200  # control cycle of the injection: 1 s into the trajectory, at speed
 STANDSTILL = 1e-6  # m per period
 
@@ -74,8 +78,13 @@ class Bench:
     """A DirectRig enabled and ready, optional vision, and a recorder of every control period:
     (time s, node states, true extensions m) after each SYNC or firmware advance."""
 
-    def __init__(self, seed: int = 1, vision: bool = False, render_options: RenderOptions = RenderOptions(),
-                 stray: StrayDevice | None = None) -> None:
+    def __init__(
+        self,
+        seed: int = 1,
+        vision: bool = False,
+        render_options: RenderOptions = RenderOptions(),
+        stray: StrayDevice | None = None,
+    ) -> None:
         self.rig = DirectRig(seed)
         self.stray = stray  # frames of a third device, delivered before every host cycle
         self.manager = self.rig.manager
@@ -84,9 +93,19 @@ class Bench:
         self.raised_at: float | None = None
         self.vision = None
         if vision:
-            self.camera = FaultyCamera(SimulatedCameras(TRUE, CAMERAS, self.rig.true_extensions, self.manager.clock.now,
-                                                        seed, options=render_options))
-            self.vision = LockstepVision(self.camera, PoseMeter(NOMINAL, CAMERAS), every=4, clock=self.manager.clock.now)
+            self.camera = FaultyCamera(
+                SimulatedCameras(
+                    TRUE,
+                    CAMERAS,
+                    self.rig.true_extensions,
+                    self.manager.clock.now,
+                    seed,
+                    options=render_options,
+                )
+            )
+            self.vision = LockstepVision(
+                self.camera, PoseMeter(NOMINAL, CAMERAS), every=4, clock=self.manager.clock.now
+            )
         self._cycle = self.manager.cycle
         self.manager.cycle = self._recorded_cycle
         self.manager.bring_up()
@@ -140,11 +159,17 @@ class Bench:
             self.manager.idle_cycle()
 
     def loop(self, closed: bool = False, **settings) -> ClosedLoop:
-        return ClosedLoop(self.manager, NOMINAL, self.vision, truth=None,
-                          settings=LoopSettings(closed_loop=closed and self.vision is not None, **settings))
+        return ClosedLoop(
+            self.manager,
+            NOMINAL,
+            self.vision,
+            truth=None,
+            settings=LoopSettings(closed_loop=closed and self.vision is not None, **settings),
+        )
 
-    def run(self, trajectory, inject, at: int = INJECT_AT, closed: bool = False, stop_signals=None,
-            **settings) -> JobError | None:
+    def run(
+        self, trajectory, inject, at: int = INJECT_AT, closed: bool = False, stop_signals=None, **settings
+    ) -> JobError | None:
         """Run `trajectory`, calling `inject()` before setpoint cycle `at`; the error the loop
         raised (after its controlled stop), or None if it ran to the end."""
         self.hooks[at] = inject
@@ -158,8 +183,12 @@ class Bench:
     def row(self, name: str, error: Exception | None, ignore: tuple[int, ...] = ()) -> Row:
         """The figures from the recorded samples; `ignore` = node ids left out (a hung MCU)."""
         keep = [i for i in range(6) if i + 1 not in ignore]
-        row = Row(name, outcome=str(error) if error is not None else "kept running", kept_running=error is None,
-                  rejected=self.rig.dropped() - self.dropped_before)
+        row = Row(
+            name,
+            outcome=str(error) if error is not None else "kept running",
+            kept_running=error is None,
+            rejected=self.rig.dropped() - self.dropped_before,
+        )
         if error is None:
             return row
         after = [s for s in self.samples if s[0] > self.injected_at - 1e-9]
@@ -170,8 +199,14 @@ class Bench:
         detected = min(candidates)
         row.detection_ms = (detected - self.injected_at) * 1e3
         start = next(e for t, _, e in self.samples if t >= detected - 1e-9)
-        stopped = next((t for t, states, _ in self.samples if t >= detected - 1e-9
-                        and all(states[i] not in MOVING for i in keep)), None)
+        stopped = next(
+            (
+                t
+                for t, states, _ in self.samples
+                if t >= detected - 1e-9 and all(states[i] not in MOVING for i in keep)
+            ),
+            None,
+        )
         if stopped is not None:
             row.stop_ms = (stopped - detected) * 1e3
         still = None
@@ -181,8 +216,10 @@ class Bench:
                 break
         if still is not None:
             row.standstill_ms = (still[0] - detected) * 1e3
-            travelled = [max(abs(e[i] - start[i]) for t, _, e in self.samples if detected <= t <= still[0] + 1e-9)
-                         for i in keep]
+            travelled = [
+                max(abs(e[i] - start[i]) for t, _, e in self.samples if detected <= t <= still[0] + 1e-9)
+                for i in keep
+            ]
             row.stop_distance_mm = max(travelled) * 1e3
         return row
 
@@ -191,8 +228,14 @@ class Bench:
         began its stop (ms), worst of them."""
         left = {}
         for index, node in ((n - 1, self.rig.firmware.nodes[n]) for n in nodes):
-            when = next((t for t, states, _ in self.samples if t > self.injected_at - 1e-9
-                         and states[index] not in MOVING), None)
+            when = next(
+                (
+                    t
+                    for t, states, _ in self.samples
+                    if t > self.injected_at - 1e-9 and states[index] not in MOVING
+                ),
+                None,
+            )
             if when is not None:
                 left[node.node_id] = (when - node.buffer.last_time) * 1e3
         return {"self-stop after the last buffered point, ms (worst)": max(left.values())} if left else {}
@@ -265,6 +308,7 @@ def host_silent() -> Row:
     """The host process stalls: no SYNC, no setpoint, no heartbeat; the nodes' time goes on."""
     bench = Bench()
     try:
+
         def stall():
             bench.nodes_run_on(60)
             raise HostStalled
@@ -286,6 +330,7 @@ def host_heartbeat_lost() -> Row:
     """The host's heartbeat stops (its task died) while SYNC and setpoints go on."""
     bench = Bench()
     try:
+
         def cut():
             bench.rig.host_bus.filter = DropKind("host_heartbeat")
 
@@ -301,6 +346,7 @@ def corrupted(share: float) -> Row:
     frames (firmware injection), the host sees flipped bits on what the nodes send."""
     bench = Bench(seed=7)
     try:
+
         def corrupt():
             for node in bench.rig.firmware.nodes.values():
                 node.inject_corruption(share)
@@ -327,6 +373,7 @@ def filtered(name: str, make_filter) -> Row:
     """A bus filter on both directions from INJECT_AT on (duplicates, delays, reordering)."""
     bench = Bench(seed=5)
     try:
+
         def start():
             bench.rig.host_bus.filter = make_filter(1)
             bench.rig.node_bus.filter = make_filter(2)
@@ -344,6 +391,7 @@ def adapter_gone() -> Row:
     The nodes' time goes on without the host."""
     bench = Bench()
     try:
+
         def unplug():
             bench.rig.host_bus.shutdown()
 
@@ -384,8 +432,10 @@ def leaves_workspace() -> Row:
     and, if it got past that check, refused by the loop at the first setpoint beyond a limit."""
     bench = Bench()
     try:
-        far = concatenate(hold(np.zeros(6), 0.2),
-                          point_to_point(np.zeros(6), np.array([0, 0, 0.5, 0, 0, 0]), np.full(6, 0.1), np.full(6, 0.5)))
+        far = concatenate(
+            hold(np.zeros(6), 0.2),
+            point_to_point(np.zeros(6), np.array([0, 0, 0.5, 0, 0, 0]), np.full(6, 0.1), np.full(6, 0.5)),
+        )
         sent_before = bench.manager.cycles
         try:
             check_motion(NOMINAL, far)
@@ -404,7 +454,9 @@ def leaves_workspace() -> Row:
         row.detection_ms = None  # refused before the first frame; the bypass at the first bad setpoint
         row.extra["check_motion"] = refused
         row.extra["SYNC periods before the refusal"] = frames_before_refusal
-        row.extra["largest leg extension reached, mm"] = max(abs(e) for _, _, ex in bench.samples for e in ex) * 1e3
+        row.extra["largest leg extension reached, mm"] = (
+            max(abs(e) for _, _, ex in bench.samples for e in ex) * 1e3
+        )
         return row
     finally:
         bench.close()
@@ -415,8 +467,12 @@ def stop_signal(signame: str, at: int) -> Row:
     bench = Bench()
     try:
         with StopSignals() as stop:
-            error = bench.run(moving_trajectory(), lambda: os.kill(os.getpid(), getattr(signal, signame)), at=at,
-                              stop_signals=stop)
+            error = bench.run(
+                moving_trajectory(),
+                lambda: os.kill(os.getpid(), getattr(signal, signame)),
+                at=at,
+                stop_signals=stop,
+            )
         bench.idle(0.3)
         row = bench.row(f"{signame} at cycle {at}", error)
         row.extra["signal"] = stop.received
@@ -445,7 +501,9 @@ def vision_options(name: str, options: RenderOptions) -> Row:
     (a marker hidden, reflection blobs)."""
     bench = Bench(vision=True)
     try:
-        other = SimulatedCameras(TRUE, CAMERAS, bench.rig.true_extensions, bench.manager.clock.now, 2, options=options)
+        other = SimulatedCameras(
+            TRUE, CAMERAS, bench.rig.true_extensions, bench.manager.clock.now, 2, options=options
+        )
         errors = []
         original = bench.vision.meter.measure
 
@@ -462,7 +520,9 @@ def vision_options(name: str, options: RenderOptions) -> Row:
         row.extra["outliers rejected"] = bench.last_loop.corrector.rejected
         if errors:
             worst = np.max(errors, axis=0)
-            row.extra["worst measurement error, mm / mrad"] = f"{worst[:3].max() * 1e3:.3f} / {worst[3:].max() * 1e3:.3f}"
+            row.extra["worst measurement error, mm / mrad"] = (
+                f"{worst[:3].max() * 1e3:.3f} / {worst[3:].max() * 1e3:.3f}"
+            )
         return row
     finally:
         bench.close()
@@ -474,6 +534,7 @@ def process_killed() -> Row:
     (benchmarks/bench_reliability.py measures it across processes)."""
     bench = Bench()
     try:
+
         def kill():
             bench.rig.node_bus.deliver = None
             bench.rig.firmware.stop()
@@ -517,35 +578,60 @@ def scenarios(quick: bool = False):
     rng = random.Random(20261213)
     moments = {sig: sorted(rng.sample(range(1, 500), 2 if quick else 4)) for sig in ("SIGINT", "SIGTERM")}
     rows = [
-        ("node_silent", node_silent), ("node_hang", node_hang), ("host_silent", host_silent),
+        ("node_silent", node_silent),
+        ("node_hang", node_hang),
+        ("host_silent", host_silent),
         ("host_heartbeat_lost", host_heartbeat_lost),
-        ("corrupt_1", lambda: corrupted(0.01)), ("corrupt_10", lambda: corrupted(0.10)),
+        ("corrupt_1", lambda: corrupted(0.01)),
+        ("corrupt_10", lambda: corrupted(0.10)),
         ("duplicated", lambda: filtered("10% of frames duplicated", lambda s: Duplicate(0.1, seed=s))),
         ("delayed", lambda: filtered("10% of frames delayed by 3 frames", lambda s: Delay(0.1, 3, seed=s))),
         ("reordered", lambda: filtered("frames reordered (pairs swapped)", lambda s: Reorder())),
         ("adapter_gone", adapter_gone),
-        ("camera_drops", lambda: camera_fault("drop")), ("camera_freezes", lambda: camera_fault("freeze")),
-        ("marker_hidden", lambda: vision_options("marker hidden (left view)", RenderOptions(occluded=((0, 1),)))),
+        ("camera_drops", lambda: camera_fault("drop")),
+        ("camera_freezes", lambda: camera_fault("freeze")),
+        (
+            "marker_hidden",
+            lambda: vision_options("marker hidden (left view)", RenderOptions(occluded=((0, 1),))),
+        ),
         ("reflection", lambda: vision_options("reflection blob (2 per image)", RenderOptions(spurious=2))),
-        ("leg_jam", leg_jam), ("node_reboot", node_reboot), ("leaves_workspace", leaves_workspace),
+        ("leg_jam", leg_jam),
+        ("node_reboot", node_reboot),
+        ("leaves_workspace", leaves_workspace),
         ("process_killed", process_killed),
-        ("stray_100", lambda: stray_device(100.0)), ("stray_1000", lambda: stray_device(1000.0)),
+        ("stray_100", lambda: stray_device(100.0)),
+        ("stray_1000", lambda: stray_device(1000.0)),
     ]
     for sig, cycles in moments.items():
         rows += [(f"{sig}_{at}", lambda sig=sig, at=at: stop_signal(sig, at)) for at in cycles]
     return rows
 
 
-KEEP_RUNNING = {"corrupt_1", "duplicated", "delayed", "reordered", "camera_drops", "reflection", "stray_100",
-                "stray_1000"}
+KEEP_RUNNING = {
+    "corrupt_1",
+    "duplicated",
+    "delayed",
+    "reordered",
+    "camera_drops",
+    "reflection",
+    "stray_100",
+    "stray_1000",
+}
 #: Rows where nodes the host cannot reach stop by themselves at the end of their buffers.
 SELF_STOPPING = {"node_silent", "host_silent", "adapter_gone"}
 #: What the one-line reason of each stopping row says.
 REASONS = {
-    "node_silent": "SETPOINT_TIMEOUT|no status", "node_hang": "no status for 3 SYNC periods",
-    "host_silent": "SETPOINT_TIMEOUT", "host_heartbeat_lost": "HOST_HEARTBEAT_TIMEOUT",
-    "corrupt_10": "no status|E2E_ERRORS|SETPOINT_TIMEOUT", "process_killed": "no status",
-    "adapter_gone": "CAN send failed", "camera_freezes": "camera frozen", "marker_hidden": "no valid vision",
-    "leg_jam": "FOLLOWING_ERROR", "node_reboot": "node 5: in BOOT", "leaves_workspace": "setpoint refused",
+    "node_silent": "SETPOINT_TIMEOUT|no status",
+    "node_hang": "no status for 3 SYNC periods",
+    "host_silent": "SETPOINT_TIMEOUT",
+    "host_heartbeat_lost": "HOST_HEARTBEAT_TIMEOUT",
+    "corrupt_10": "no status|E2E_ERRORS|SETPOINT_TIMEOUT",
+    "process_killed": "no status",
+    "adapter_gone": "CAN send failed",
+    "camera_freezes": "camera frozen",
+    "marker_hidden": "no valid vision",
+    "leg_jam": "FOLLOWING_ERROR",
+    "node_reboot": "node 5: in BOOT",
+    "leaves_workspace": "setpoint refused",
     "SIG": "received: platform stopped",
 }

@@ -20,28 +20,47 @@ def _env() -> dict:
     return dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 
 
-def run_module(module: str, *args: str, timeout: float = 120.0, cwd: Path = REPO) -> subprocess.CompletedProcess:
+def run_module(
+    module: str, *args: str, timeout: float = 120.0, cwd: Path = REPO
+) -> subprocess.CompletedProcess:
     """`python -m <module> args...` to completion, from the repository root (or `cwd`)."""
-    return subprocess.run([sys.executable, "-m", module, *args], cwd=cwd, env=_env(), capture_output=True,
-                          text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", module, *args],
+        cwd=cwd,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
 
 
 def start_module(module: str, *args: str, cwd: Path = REPO) -> subprocess.Popen:
     """`python -m <module> args...` in the background, stdout and stderr piped."""
-    return subprocess.Popen([sys.executable, "-m", module, *args], cwd=cwd, env=_env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", module, *args],
+        cwd=cwd,
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 @contextlib.contextmanager
 def remote_server(channel: str | None = None):
     """A python-can-remote server on 127.0.0.1 (a free port) over a python-can virtual
     channel, in a thread of this process; yields its ws:// URL and stops it on leaving.
-    python-can-remote's own server, not common.relay's: the benchmarks also measure older
-    commits (benchmarks/baseline.py), whose trees have no common.relay."""
+    python-can-remote's own server, not stewart_common.relay's: the benchmarks also measure older
+    commits (benchmarks/baseline.py), whose trees have no stewart_common.relay."""
     from can_remote.server import RemoteServer
 
-    server = RemoteServer("127.0.0.1", 0, interface="virtual",
-                          channel=channel or f"remote-{os.getpid()}-{threading.get_ident()}-{id(object())}")
+    server = RemoteServer(
+        "127.0.0.1",
+        0,
+        interface="virtual",
+        channel=channel or f"remote-{os.getpid()}-{threading.get_ident()}-{id(object())}",
+    )
     threading.Thread(target=server.serve_forever, daemon=True).start()
     try:
         yield f"ws://127.0.0.1:{server.server_port}/"

@@ -70,7 +70,9 @@ class CanLog:
     (`wall_minus_bus` = time.time() - time.monotonic() on this machine: the log is stamped
     with the one, bus time is the other; a point lies about `lead` after it is sent)."""
 
-    def __init__(self, path: Path, points: bool = False, wall_minus_bus: float = 0.0, lead: float = 0.1) -> None:
+    def __init__(
+        self, path: Path, points: bool = False, wall_minus_bus: float = 0.0, lead: float = 0.1
+    ) -> None:
         codec = default_codec()
         self.path = Path(path)
         times, ids, lengths, decoded = [], [], [], []
@@ -78,7 +80,11 @@ class CanLog:
         self.host_refusals: Counter = Counter()
         self.points: list[Point] = []
         self.emcy: list[tuple[float, int, int]] = []  # (log time, node, fault bits)
-        setpoint_ids, diagnostic_ids, emcy_ids = kind_ids("setpoint"), kind_ids("diagnostic"), kind_ids("emcy")
+        setpoint_ids, diagnostic_ids, emcy_ids = (
+            kind_ids("setpoint"),
+            kind_ids("diagnostic"),
+            kind_ids("emcy"),
+        )
         for msg in can.LogReader(str(path)):
             times.append(msg.timestamp)
             ids.append(msg.arbitration_id)
@@ -99,8 +105,9 @@ class CanLog:
                 near = msg.timestamp - wall_minus_bus + lead
                 base = frame.signals["time"] / 1000.0
                 t = base + round((near - base) / TIME_WRAP) * TIME_WRAP
-                self.points.append(Point(msg.timestamp, frame.node, t, frame.signals["position"],
-                                         frame.signals["velocity"]))
+                self.points.append(
+                    Point(msg.timestamp, frame.node, t, frame.signals["position"], frame.signals["velocity"])
+                )
         self.t = np.array(times, dtype=float)
         self.id = np.array(ids, dtype=np.int32)
         self.dlc = np.array(lengths, dtype=np.int8)
@@ -181,7 +188,7 @@ class CanLog:
                 view.sync_gap = gap if view.sync_gap is None else max(view.sync_gap, gap)
         return found
 
-    def bus_load(self, start: float, end: float) -> "BusLoad":
+    def bus_load(self, start: float, end: float) -> BusLoad:
         """Steady state: every frame logged in [start, end], worst-case bits / seconds.
         Windows: the frames after one host SYNC up to and including the next (one host cycle
         and the replies to the SYNC before it), in log order."""
@@ -204,9 +211,14 @@ def period_stats(periods_ms: np.ndarray) -> dict:
     """mean, std, p50, p99, max (ms) and the count of a series of periods."""
     if len(periods_ms) == 0:
         return {"n": 0, "mean": math.nan, "std": math.nan, "p50": math.nan, "p99": math.nan, "max": math.nan}
-    return {"n": len(periods_ms), "mean": float(periods_ms.mean()), "std": float(periods_ms.std()),
-            "p50": float(np.median(periods_ms)), "p99": float(np.percentile(periods_ms, 99)),
-            "max": float(periods_ms.max())}
+    return {
+        "n": len(periods_ms),
+        "mean": float(periods_ms.mean()),
+        "std": float(periods_ms.std()),
+        "p50": float(np.median(periods_ms)),
+        "p99": float(np.percentile(periods_ms, 99)),
+        "max": float(periods_ms.max()),
+    }
 
 
 @dataclass
@@ -287,11 +299,14 @@ def deviation(record: Record, node: int, start: float, end: float) -> float:
     mask = record.window(node, start, end)
     if not mask.any():
         return math.nan
-    return float(np.max(np.abs(record.column("extension", node)[mask] - record.column("setpoint", node)[mask])))
+    return float(
+        np.max(np.abs(record.column("extension", node)[mask] - record.column("setpoint", node)[mask]))
+    )
 
 
-def path_versus_points(record: Record, points: list[Point], node: int, start: float, end: float,
-                       wraps: float = 0.0) -> tuple[float, int]:
+def path_versus_points(
+    record: Record, points: list[Point], node: int, start: float, end: float, wraps: float = 0.0
+) -> tuple[float, int]:
     """How far the node's setpoint path lies from the host's points that apply in [start, end]
     (node bus time; a point's time less `wraps`, Record.wraps): the largest |path(t) - p| (m),
     the path linearly interpolated between its 1 ms steps at each point's time t, and the
@@ -330,10 +345,20 @@ def self_stop(record: Record, node: int, after: float) -> SelfStop | None:
     k = record.left_enabled(node, after)
     if k is None:
         return None
-    bus, lead, ext = record.column("bus_time", node), record.column("lead", node), record.column("extension", node)
+    bus, lead, ext = (
+        record.column("bus_time", node),
+        record.column("lead", node),
+        record.column("extension", node),
+    )
     fed = np.flatnonzero(np.isfinite(lead[:k]) & (lead[:k] > 0))
     last_point = float(bus[fed[-1]] + lead[fed[-1]]) if len(fed) else math.nan
     step = float(bus[k] - bus[k - 1]) if k > 0 else 0.001
     speed = float(abs(ext[k] - ext[max(k - 5, 0)]) / (5 * step)) if k >= 5 else math.nan
-    return SelfStop(node, last_point, float(bus[k]), speed, float(np.max(np.abs(ext[k:] - ext[k]))),
-                    int(record.column("state", node)[-1]))
+    return SelfStop(
+        node,
+        last_point,
+        float(bus[k]),
+        speed,
+        float(np.max(np.abs(ext[k:] - ext[k]))),
+        int(record.column("state", node)[-1]),
+    )

@@ -27,8 +27,15 @@ class Served:
 
     def command(self, *args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
         """`stewart-host ARGS` against this server."""
-        return subprocess.run([sys.executable, "-m", "host", *args], cwd=REPO, env=self.env, capture_output=True,
-                              text=True, timeout=timeout)
+        return subprocess.run(
+            [sys.executable, "-m", "host", *args],
+            cwd=REPO,
+            env=self.env,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            check=False,
+        )
 
 
 @contextlib.contextmanager
@@ -38,17 +45,28 @@ def served(directory: Path, *args: str):
     from host.client import Hexapod
 
     server_file = Path(directory) / "server.json"
-    env = dict(os.environ, STEWART_HOST_SERVER_FILE=str(server_file),
-               PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env = dict(
+        os.environ,
+        STEWART_HOST_SERVER_FILE=str(server_file),
+        PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+    )
     stderr = open(Path(directory) / "serve.stderr", "w")
-    process = subprocess.Popen([sys.executable, "-m", "host", "serve", "--sim", *args], cwd=directory, env=env,
-                               stdout=subprocess.DEVNULL, stderr=stderr, text=True)
+    process = subprocess.Popen(
+        [sys.executable, "-m", "host", "serve", "--sim", *args],
+        cwd=directory,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=stderr,
+        text=True,
+    )
     result = Served(process, server_file, env)
     try:
         deadline = time.monotonic() + START_TIMEOUT
         while not server_file.exists():
             if process.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError(f"serve did not start: {(Path(directory) / 'serve.stderr').read_text()[-2000:]}")
+                raise RuntimeError(
+                    f"serve did not start: {(Path(directory) / 'serve.stderr').read_text()[-2000:]}"
+                )
             time.sleep(0.2)
         result.client = Hexapod(server_file=server_file)
         yield result

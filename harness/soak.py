@@ -19,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 
-from common.errors import JobError
 from harness.direct import DirectRig
 from harness.faults import CrcOracle, JammedLeg, Reorder
 from host.geometry import load_geometry
@@ -30,11 +29,23 @@ from host.packaged import paper_rig
 from host.telemetry.csvlog import TelemetryCsv
 from host.trajectory import concatenate, hold, lead_in, point_to_point
 from protocol import NodeState
+from stewart_common.errors import JobError
 
 GEOMETRY = load_geometry(paper_rig())
 SEGMENT = 4.0  # s of motion per loop run (800 cycles)
-FAULTS = ("corruption", "frame_loss", "silent", "encoder", "reboot", "jam", "host_silent", "duplicates",
-          "reorder", "adapter_gone", "estop")
+FAULTS = (
+    "corruption",
+    "frame_loss",
+    "silent",
+    "encoder",
+    "reboot",
+    "jam",
+    "host_silent",
+    "duplicates",
+    "reorder",
+    "adapter_gone",
+    "estop",
+)
 
 
 @dataclass
@@ -73,7 +84,9 @@ def _current_pose(manager: LinkManager) -> np.ndarray:
 
 def _segment_trajectory(rng: random.Random, start: np.ndarray):
     """From where the platform is to a random pose within ±20 mm / ±20 mrad, held a little."""
-    goal = np.array([rng.uniform(-0.02, 0.02) for _ in range(3)] + [rng.uniform(-0.02, 0.02) for _ in range(3)])
+    goal = np.array(
+        [rng.uniform(-0.02, 0.02) for _ in range(3)] + [rng.uniform(-0.02, 0.02) for _ in range(3)]
+    )
     vmax, amax = np.full(6, 0.03), np.full(6, 0.2)
     move = point_to_point(goal, -goal, vmax, amax)
     return lead_in(start, concatenate(move, hold(-goal, max(0.1, SEGMENT - move.duration))))
@@ -147,8 +160,12 @@ def _recover(rig: DirectRig, attempts: int = 3) -> None:
     the node refuse, so wait 0.2 s and try again."""
     manager = rig.manager
     for attempt in range(attempts):
-        manager.idle_until(lambda: all(node.state in (NodeState.DISABLED, NodeState.FAULT)
-                                       for node in rig.firmware.nodes.values()), timeout=1.0)
+        manager.idle_until(
+            lambda: all(
+                node.state in (NodeState.DISABLED, NodeState.FAULT) for node in rig.firmware.nodes.values()
+            ),
+            timeout=1.0,
+        )
         try:
             manager.bring_up(timeout=2.0, clear_faults=True)
             manager.enable()
@@ -159,8 +176,14 @@ def _recover(rig: DirectRig, attempts: int = 3) -> None:
             manager.idle_until(lambda: False, timeout=0.2)
 
 
-def soak(cycles: int, seed: int = 0, directory: Path | None = None, fault_every: int = 1,
-         trace_memory: bool = True, on_stop=None) -> SoakReport:
+def soak(
+    cycles: int,
+    seed: int = 0,
+    directory: Path | None = None,
+    fault_every: int = 1,
+    trace_memory: bool = True,
+    on_stop=None,
+) -> SoakReport:
     """Run at least `cycles` control cycles (SYNC periods) of loop runs, a random fault in every
     `fault_every`-th segment; telemetry of each segment to a CSV in `directory` (then deleted)."""
     import tempfile
@@ -199,8 +222,9 @@ def soak(cycles: int, seed: int = 0, directory: Path | None = None, fault_every:
             stopped = False
             try:
                 with TelemetryCsv(path, has_truth=False) as telemetry:
-                    loop = ClosedLoop(rig.manager, GEOMETRY, telemetry=telemetry,
-                                      settings=LoopSettings(closed_loop=False))
+                    loop = ClosedLoop(
+                        rig.manager, GEOMETRY, telemetry=telemetry, settings=LoopSettings(closed_loop=False)
+                    )
                     try:
                         loop.run(trajectory)
                     except JobError as exc:
@@ -221,7 +245,7 @@ def soak(cycles: int, seed: int = 0, directory: Path | None = None, fault_every:
                 rig.manager.cycle = original_cycle
                 injector.clear()
                 report.unhandled.append(f"recovery: {exc}")
-            except Exception as exc:  # noqa: BLE001 - the soak counts anything unhandled
+            except Exception as exc:
                 rig.manager.cycle = original_cycle
                 injector.clear()
                 report.unhandled.append(f"{type(exc).__name__}: {exc}")
@@ -250,8 +274,17 @@ def soak(cycles: int, seed: int = 0, directory: Path | None = None, fault_every:
 def _reason(exc: Exception) -> str:
     """A short class of stop reason: the fault bit names, or the first known phrase of the message."""
     text = str(exc)
-    for key in ("fault ", "no status", "no heartbeat", "CAN send failed", "rejected", "setpoint refused",
-                "no acknowledgement", "while enabled", "did not reach"):
+    for key in (
+        "fault ",
+        "no status",
+        "no heartbeat",
+        "CAN send failed",
+        "rejected",
+        "setpoint refused",
+        "no acknowledgement",
+        "while enabled",
+        "did not reach",
+    ):
         if key in text:
-            return key.strip() if key != "fault " else text.split("fault ", 1)[1].split(" ")[0]
+            return key.strip() if key != "fault " else text.split("fault ", 1)[1].split(" ", maxsplit=1)[0]
     return text[:40]

@@ -13,13 +13,15 @@ def _value(spec) -> st.SearchStrategy:
     if spec.is_float:
         return st.floats(spec.minimum, spec.maximum, width=32)
     return st.integers(int(spec.raw_min), int(spec.raw_max)).map(
-        lambda raw: spec.to_raw_scale.raw_to_scaled(raw, decode_choices=False))
+        lambda raw: spec.to_raw_scale.raw_to_scaled(raw, decode_choices=False)
+    )
 
 
 def signals_of(kind: str, node: int | None) -> st.SearchStrategy:
     """The signals of a valid frame of (kind, node), by snake_case name, as the codec takes them."""
-    return st.fixed_dictionaries({s.name: _value(s).map(lambda v, n=s.name: to_codec(kind, n, v))
-                                  for s in specs(kind, node)})
+    return st.fixed_dictionaries(
+        {s.name: _value(s).map(lambda v, n=s.name: to_codec(kind, n, v)) for s in specs(kind, node)}
+    )
 
 
 @st.composite

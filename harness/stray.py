@@ -24,10 +24,10 @@ from collections import Counter
 
 import can
 
-from common.canbus import close_bus, open_bus
-from common.errors import StewartError
 from harness.faults import StrayDevice
 from protocol import ProtocolError, default_codec
+from stewart_common.canbus import close_bus, open_bus
+from stewart_common.errors import StewartError
 
 TICK = 0.01  # s, one burst
 MAX_CATCH_UP = 50  # ticks sent at once after a stall, at most
@@ -43,8 +43,17 @@ def decodable(frames, codec=None) -> list[dict]:
             frame = codec.decode(msg)
         except ProtocolError:
             continue
-        found.append({"index": index, "id": msg.arbitration_id, "kind": frame.kind, "node": frame.node,
-                      "signals": {k: float(v) if isinstance(v, float) else int(v) for k, v in frame.signals.items()}})
+        found.append(
+            {
+                "index": index,
+                "id": msg.arbitration_id,
+                "kind": frame.kind,
+                "node": frame.node,
+                "signals": {
+                    k: float(v) if isinstance(v, float) else int(v) for k, v in frame.signals.items()
+                },
+            }
+        )
     return found
 
 
@@ -91,8 +100,12 @@ def main(argv: list[str] | None = None) -> int:
 
     reader = threading.Thread(target=drain, name="drain", daemon=True)
     reader.start()
-    print(f"harness.stray: sending {args.rate:g} frames/s (seed {args.seed}{', refusable only' if args.refusable else ''}) "
-          f"on {args.can}", file=sys.stderr, flush=True)
+    print(
+        f"harness.stray: sending {args.rate:g} frames/s (seed {args.seed}{', refusable only' if args.refusable else ''}) "
+        f"on {args.can}",
+        file=sys.stderr,
+        flush=True,
+    )
     index = 0
     due = time.monotonic()
     try:
@@ -121,9 +134,16 @@ def main(argv: list[str] | None = None) -> int:
         close_bus(bus)
         if args.summary:
             passed = decodable(sent_frames, codec)
-            summary = {"rate": args.rate, "seed": args.seed, "sent": counts["sent"], "send_errors": errors,
-                       "left_out": counts["left_out"], "refusable": args.refusable,
-                       "decodable": passed, "decodable_by_kind": dict(Counter(p["kind"] for p in passed))}
+            summary = {
+                "rate": args.rate,
+                "seed": args.seed,
+                "sent": counts["sent"],
+                "send_errors": errors,
+                "left_out": counts["left_out"],
+                "refusable": args.refusable,
+                "decodable": passed,
+                "decodable_by_kind": dict(Counter(p["kind"] for p in passed)),
+            }
             with open(args.summary, "w", encoding="utf-8") as handle:
                 json.dump(summary, handle, indent=1)
     print(f"harness.stray: sent {counts['sent']} frames ({errors} send errors)", file=sys.stderr, flush=True)

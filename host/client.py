@@ -7,7 +7,7 @@
 
 Poses are dicts {"x", "y", "z", "alpha", "beta", "theta"} (m, rad; missing axes 0) or six
 numbers, with an optional "frame" (default "home": the platform relative to its home pose).
-Errors raise common.errors.InputError (bad input, refused before anything moved) or JobError
+Errors raise stewart_common.errors.InputError (bad input, refused before anything moved) or JobError
 (the job failed: the platform is stopped or faulted, no server), each one line.
 Only the standard library is used, so any Python on this machine can be a client."""
 
@@ -18,9 +18,9 @@ import time
 import urllib.error
 import urllib.request
 
-from common.errors import InputError, JobError
 from host.kinematics import POSE_AXES
 from host.serve.serverfile import NoServer, read_server_file
+from stewart_common.errors import InputError, JobError
 
 #: Seconds a request may take (a stop waits for the legs to come to rest; limits compute).
 TIMEOUT = 60.0
@@ -30,8 +30,13 @@ class Hexapod:
     """A connection to the running server (read from the server file, or `server_file`), or
     to `port` with `token`. `wait_for_server` (s): wait that long for a server to appear."""
 
-    def __init__(self, port: int | None = None, token: str | None = None, wait_for_server: float = 0.0,
-                 server_file=None) -> None:
+    def __init__(
+        self,
+        port: int | None = None,
+        token: str | None = None,
+        wait_for_server: float = 0.0,
+        server_file=None,
+    ) -> None:
         if port is None or token is None:
             deadline = time.monotonic() + wait_for_server
             while True:
@@ -48,9 +53,12 @@ class Hexapod:
 
     def _call(self, method: str, route: str, body: dict | None = None, timeout: float = TIMEOUT):
         data = None if body is None else json.dumps(body, allow_nan=False).encode()
-        request = urllib.request.Request(self.url + route, data=data, method=method,
-                                         headers={"Authorization": f"Bearer {self._token}",
-                                                  "Content-Type": "application/json"})
+        request = urllib.request.Request(
+            self.url + route,
+            data=data,
+            method=method,
+            headers={"Authorization": f"Bearer {self._token}", "Content-Type": "application/json"},
+        )
         try:
             with urllib.request.urlopen(request, timeout=timeout) as response:
                 return json.loads(response.read())
@@ -59,25 +67,30 @@ class Hexapod:
                 answer = json.loads(exc.read())
             except ValueError:
                 answer = {"error": f"HTTP {exc.code}", "status": 1}
-            raise (InputError if answer.get("status") == 2 else JobError)(answer.get("error", f"HTTP {exc.code}")) from None
+            raise (InputError if answer.get("status") == 2 else JobError)(
+                answer.get("error", f"HTTP {exc.code}")
+            ) from None
         except (urllib.error.URLError, OSError) as exc:
-            raise JobError(f"cannot reach stewart-host serve at {self.url}: {getattr(exc, 'reason', exc)}") from None
+            raise JobError(
+                f"cannot reach stewart-host serve at {self.url}: {getattr(exc, 'reason', exc)}"
+            ) from None
 
     # -- motion
-    def move(self, pose, frame: str | None = None, velocity: float | None = None) -> "Hexapod":
+    def move(self, pose, frame: str | None = None, velocity: float | None = None) -> Hexapod:
         """Move to `pose` (in `frame`, or the pose's own "frame", default home), at most
         `velocity` m/s per translation axis (rotations scaled alike; default and most 0.05),
         after the moves already asked for. Returns at once; `wait()` for the end."""
         return self._move(pose, frame, velocity, relative=False)
 
-    def move_relative(self, delta, frame: str | None = None, velocity: float | None = None) -> "Hexapod":
+    def move_relative(self, delta, frame: str | None = None, velocity: float | None = None) -> Hexapod:
         """Move by `delta`, added to the coordinates (in `frame`) of the pose the platform
         comes to rest at after the moves already asked for."""
         return self._move(delta, frame, velocity, relative=True)
 
-    def _move(self, pose, frame, velocity, relative: bool) -> "Hexapod":
-        self.last_move = self._call("POST", "/api/move", {"pose": _pose(pose, frame), "velocity": velocity,
-                                                          "relative": relative})
+    def _move(self, pose, frame, velocity, relative: bool) -> Hexapod:
+        self.last_move = self._call(
+            "POST", "/api/move", {"pose": _pose(pose, frame), "velocity": velocity, "relative": relative}
+        )
         return self
 
     def wait(self, timeout: float = 600.0) -> dict:
@@ -113,8 +126,14 @@ class Hexapod:
     def define_frame(self, name: str, pivot=None, work=None, tool=None) -> dict:
         """Define the named frames: pivot (3,) in the platform frame, work (6,) pose in the
         base frame (default: the home frame), tool (6,) pose in the platform frame."""
-        body = {"name": name, **{key: list(value) for key, value in (("pivot", pivot), ("work", work), ("tool", tool))
-                                 if value is not None}}
+        body = {
+            "name": name,
+            **{
+                key: list(value)
+                for key, value in (("pivot", pivot), ("work", work), ("tool", tool))
+                if value is not None
+            },
+        }
         return self._call("POST", "/api/frames", body)
 
     def frames(self) -> dict:

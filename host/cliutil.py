@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 
-from common.errors import InputError
 from host.kinematics import POSE_AXES
+from stewart_common.errors import InputError
 
 
 def parse_vector(text: str, count: int, option: str) -> np.ndarray:

@@ -25,9 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.errors import InputError
-from common.files import as_array, check_keys, read_yaml_mapping, to_plain
 from host.kinematics import pose_to_transform, transform_to_pose
+from stewart_common.errors import InputError
+from stewart_common.files import as_array, check_keys, read_yaml_mapping, to_plain
 
 FIELDS = ("pivot", "work", "tool")
 
@@ -96,7 +96,9 @@ def _pivot_in_tool(frames: Frames) -> np.ndarray:
 def home_to_frames(pose, frames: Frames, home_height: float) -> np.ndarray:
     """A home-convention pose (6,) -> the same platform pose in `frames` (6,)."""
     platform_in_base = pose_to_transform(np.asarray(pose, dtype=float), home_height)
-    tool_in_work = np.linalg.solve(_work_in_base(frames, home_height), platform_in_base @ pose_to_transform(frames.tool))
+    tool_in_work = np.linalg.solve(
+        _work_in_base(frames, home_height), platform_in_base @ pose_to_transform(frames.tool)
+    )
     pivot = _pivot_in_tool(frames)
     rotation = tool_in_work[:3, :3]
     tool_in_work[:3, 3] += rotation @ pivot - pivot
@@ -108,7 +110,9 @@ def frames_to_home(pose, frames: Frames, home_height: float) -> np.ndarray:
     tool_in_work = pose_to_transform(np.asarray(pose, dtype=float))
     pivot = _pivot_in_tool(frames)
     tool_in_work[:3, 3] += pivot - tool_in_work[:3, :3] @ pivot
-    platform_in_base = _work_in_base(frames, home_height) @ tool_in_work @ np.linalg.inv(pose_to_transform(frames.tool))
+    platform_in_base = (
+        _work_in_base(frames, home_height) @ tool_in_work @ np.linalg.inv(pose_to_transform(frames.tool))
+    )
     return transform_to_pose(platform_in_base, home_height)
 
 

@@ -14,8 +14,15 @@ from functools import cached_property
 
 import numpy as np
 
-from common.errors import InputError
-from common.files import as_array, as_float, read_yaml_mapping, require, warn_misspelt_keys, write_yaml
+from stewart_common.errors import InputError
+from stewart_common.files import (
+    as_array,
+    as_float,
+    read_yaml_mapping,
+    require,
+    warn_misspelt_keys,
+    write_yaml,
+)
 
 #: Markers closer than this to a line through the others define no orientation (m).
 MARKER_MIN_SPREAD = 0.01
@@ -44,7 +51,7 @@ class Geometry:
         base = self.base_joints - (0.0, 0.0, self.home_height)
         return tuple(tuple(p) + tuple(b) for p, b in zip(self.platform_joints.tolist(), base.tolist()))
 
-    def with_changes(self, **changes) -> "Geometry":
+    def with_changes(self, **changes) -> Geometry:
         """A copy with some fields replaced (for calibration and simulated errors)."""
         return replace(self, **changes)
 
@@ -107,7 +114,9 @@ def check_marker_layout(markers: np.ndarray, radius: float, source: str) -> None
     if len(markers) < 3:
         raise InputError(f"{source}: markers: need at least 3 markers, got {len(markers)}")
     if np.ptp(markers[:, 2]) > 1e-9:
-        raise InputError(f"{source}: markers: all markers must lie in one plane parallel to the platform's XY plane")
+        raise InputError(
+            f"{source}: markers: all markers must lie in one plane parallel to the platform's XY plane"
+        )
     centred = markers - markers.mean(axis=0)
     spread = np.linalg.svd(centred, compute_uv=False)
     if spread[1] / math.sqrt(len(markers)) < MARKER_MIN_SPREAD:
@@ -115,7 +124,9 @@ def check_marker_layout(markers: np.ndarray, radius: float, source: str) -> None
     distances = np.linalg.norm(markers[:, None, :] - markers[None, :, :], axis=2)
     for i, j in itertools.combinations(range(len(markers)), 2):
         if distances[i, j] < 2 * radius:
-            raise InputError(f"{source}: markers: markers {i + 1} and {j + 1} overlap (centres {distances[i, j]:.3f} m apart, radius {radius} m)")
+            raise InputError(
+                f"{source}: markers: markers {i + 1} and {j + 1} overlap (centres {distances[i, j]:.3f} m apart, radius {radius} m)"
+            )
 
 
 def load_geometry(path: str | os.PathLike) -> Geometry:

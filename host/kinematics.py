@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg.lapack import dgesv
 
-from common.errors import JobError
 from host.geometry import Geometry
+from stewart_common.errors import JobError
 
 POSE_AXES = ("x", "y", "z", "alpha", "beta", "theta")
 #: Below this |cos(beta)| the Euler angles are at gimbal lock and theta is set to 0.
@@ -33,9 +33,15 @@ def _rotation_floats(alpha: float, beta: float, theta: float) -> tuple[float, ..
     ct, st = math.cos(theta), math.sin(theta)
     ctsb, stsb = ct * sb, st * sb  # the products ct * sb * sa etc. start with, as Python groups them
     return (
-        ct * cb, ctsb * sa - st * ca, st * sa + ctsb * ca,
-        st * cb, ct * ca + stsb * sa, stsb * ca - ct * sa,
-        -sb, cb * sa, cb * ca,
+        ct * cb,
+        ctsb * sa - st * ca,
+        st * sa + ctsb * ca,
+        st * cb,
+        ct * ca + stsb * sa,
+        stsb * ca - ct * sa,
+        -sb,
+        cb * sa,
+        cb * ca,
     )
 
 
@@ -146,14 +152,14 @@ def leg_lengths_batch(geometry: Geometry, poses: np.ndarray) -> np.ndarray:
     base = (geometry.base_joints - (0.0, 0.0, geometry.home_height)).T[:, :, None]  # (3, 6, 1), home frame
     out = np.empty((len(poses), 6))
     for start in range(0, len(poses), _BATCH_BLOCK):
-        block = poses[start:start + _BATCH_BLOCK].T  # (6, n)
+        block = poses[start : start + _BATCH_BLOCK].T  # (6, n)
         count = block.shape[1]
         matrices = _fill_rotations(block[3:], np.empty((9, count))).reshape(3, 3, count)
         legs = np.matmul(platform, matrices)  # (3, 6, n): legs[i, k] = (R p_k)_i
         legs += block[:3, None, :]
         legs -= base
         legs *= legs
-        out[start:start + count] = np.sqrt(legs[0] + legs[1] + legs[2]).T
+        out[start : start + count] = np.sqrt(legs[0] + legs[1] + legs[2]).T
     return out
 
 
@@ -167,7 +173,9 @@ def extensions_batch(geometry: Geometry, poses: np.ndarray) -> np.ndarray:
     return leg_lengths_batch(geometry, poses) - geometry.leg_length_at_zero
 
 
-def _newton_system(rows, m: tuple[float, ...], x: float, y: float, z: float, goal: list) -> tuple[list, list, list]:
+def _newton_system(
+    rows, m: tuple[float, ...], x: float, y: float, z: float, goal: list
+) -> tuple[list, list, list]:
     """FK's Newton system at one pose, plain floats (this is FK's inner loop): the leg-length
     errors L_i - goal_i (m), and J s = e with each row scaled by L_i, as a flat row-major
     list of 36 and a right-hand side of 6. J is d(lengths)/d(translation, small rotation
@@ -201,7 +209,7 @@ def jacobian(geometry: Geometry, pose) -> np.ndarray:
     ct, st = math.cos(theta), math.sin(theta)
     rows = []
     for leg in range(6):
-        lx, ly, lz, cx, cy, cz = scaled[6 * leg:6 * leg + 6]
+        lx, ly, lz, cx, cy, cz = scaled[6 * leg : 6 * leg + 6]
         rows += (lx, ly, lz, cx * m00 + cy * m10 + cz * m20, cy * ct - cx * st, cz)
     return np.array(rows).reshape(6, 6) / np.array(lengths)[:, None]
 
@@ -227,7 +235,9 @@ def twist_jacobian(geometry: Geometry, pose) -> np.ndarray:
     """twist_jacobians for one pose, (6, 6), in float maths (FK's Newton system against
     zero lengths: its errors are the lengths themselves)."""
     x, y, z, alpha, beta, theta = np.asarray(pose, dtype=float).tolist()
-    lengths, scaled, _ = _newton_system(geometry.joint_rows, _rotation_floats(alpha, beta, theta), x, y, z, (0.0,) * 6)
+    lengths, scaled, _ = _newton_system(
+        geometry.joint_rows, _rotation_floats(alpha, beta, theta), x, y, z, (0.0,) * 6
+    )
     return np.array(scaled).reshape(6, 6) / np.array(lengths)[:, None]
 
 
@@ -272,9 +282,15 @@ def _rotated(m: tuple[float, ...], wx: float, wy: float, wz: float) -> tuple[flo
     d20, d21, d22 = kz * kx * v - ky * s, kz * ky * v + kx * s, c + kz * kz * v
     m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
     return (
-        d00 * m00 + d01 * m10 + d02 * m20, d00 * m01 + d01 * m11 + d02 * m21, d00 * m02 + d01 * m12 + d02 * m22,
-        d10 * m00 + d11 * m10 + d12 * m20, d10 * m01 + d11 * m11 + d12 * m21, d10 * m02 + d11 * m12 + d12 * m22,
-        d20 * m00 + d21 * m10 + d22 * m20, d20 * m01 + d21 * m11 + d22 * m21, d20 * m02 + d21 * m12 + d22 * m22,
+        d00 * m00 + d01 * m10 + d02 * m20,
+        d00 * m01 + d01 * m11 + d02 * m21,
+        d00 * m02 + d01 * m12 + d02 * m22,
+        d10 * m00 + d11 * m10 + d12 * m20,
+        d10 * m01 + d11 * m11 + d12 * m21,
+        d10 * m02 + d11 * m12 + d12 * m22,
+        d20 * m00 + d21 * m10 + d22 * m20,
+        d20 * m01 + d21 * m11 + d22 * m21,
+        d20 * m02 + d21 * m12 + d22 * m22,
     )
 
 
@@ -305,7 +321,9 @@ def forward_kinematics(
         raise KinematicsError(f"forward kinematics needs six positive, finite leg lengths, got {target}")
     start = (0.0,) * 6 if guess is None else np.asarray(guess, dtype=float).tolist()
     if len(start) != 6 or not math.isfinite(sum(start)):
-        raise KinematicsError(f"forward kinematics needs a guess of six finite numbers {','.join(POSE_AXES)}, got {guess}")
+        raise KinematicsError(
+            f"forward kinematics needs a guess of six finite numbers {','.join(POSE_AXES)}, got {guess}"
+        )
     x, y, z, alpha, beta, theta = start
     m = _rotation_floats(alpha, beta, theta)
     rows = geometry.joint_rows

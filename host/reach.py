@@ -10,12 +10,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.errors import InputError
 from host.frames import Frames, frames_to_home
 from host.geometry import Geometry
 from host.kinematics import POSE_AXES, rotations
 from host.vision.eccentricity import unit_circle
 from host.workspace import Violation, WorkspaceLimits, check_pose, first_violation
+from stewart_common.errors import InputError
 
 #: Points on each marker's rim projected for the view check.
 RIM_POINTS = 16
@@ -75,14 +75,22 @@ def view_violations(geometry: Geometry, pose, cameras, margin: float = 0.0) -> l
     """Markers that leave a camera's view at `pose` (home convention): facing away from the
     camera (marker_facing) or closer than `margin` px to the image edge (image_margin, value:
     the rim's smallest distance inside, px); see view_margins."""
-    seen, inside = (values[0] for values in view_margins(geometry, np.asarray(pose, dtype=float)[None, :], cameras))
+    seen, inside = (
+        values[0] for values in view_margins(geometry, np.asarray(pose, dtype=float)[None, :], cameras)
+    )
     found = []
     for c, camera in enumerate(cameras.views):
         for m in range(len(geometry.markers)):
             if not seen[c, m]:
-                found.append(Violation("marker_facing", None, math.nan, margin, marker=m + 1, camera=camera.name))
+                found.append(
+                    Violation("marker_facing", None, math.nan, margin, marker=m + 1, camera=camera.name)
+                )
             elif inside[c, m] < margin:
-                found.append(Violation("image_margin", None, float(inside[c, m]), margin, marker=m + 1, camera=camera.name))
+                found.append(
+                    Violation(
+                        "image_margin", None, float(inside[c, m]), margin, marker=m + 1, camera=camera.name
+                    )
+                )
     return found
 
 
@@ -130,8 +138,14 @@ class AxisLimits:
 
     def to_dict(self) -> dict:
         """Plain values for strict JSON."""
-        return {"axis": self.axis, "start": self.start, "low": self.low, "high": self.high,
-                "negative": self.negative.to_dict(), "positive": self.positive.to_dict()}
+        return {
+            "axis": self.axis,
+            "start": self.start,
+            "low": self.low,
+            "high": self.high,
+            "negative": self.negative.to_dict(),
+            "positive": self.positive.to_dict(),
+        }
 
 
 def limits(
@@ -170,9 +184,16 @@ def limits(
     if not here:
         stopped = Travel(0.0, here.violations[0])
         return AxisLimits(POSE_AXES[index], float(start[index]), stopped, stopped)
-    scan = np.minimum(np.arange(1, math.ceil(reach_limit / SCAN_STEP[index]) + 1) * SCAN_STEP[index], reach_limit)
+    scan = np.minimum(
+        np.arange(1, math.ceil(reach_limit / SCAN_STEP[index]) + 1) * SCAN_STEP[index], reach_limit
+    )
     negative, positive = (
-        _travel(check, sign * scan, _first_unreachable(geometry, poses_at(sign * scan), workspace, cameras), RESOLUTION[index])
+        _travel(
+            check,
+            sign * scan,
+            _first_unreachable(geometry, poses_at(sign * scan), workspace, cameras),
+            RESOLUTION[index],
+        )
         for sign in (-1.0, 1.0)
     )
     return AxisLimits(POSE_AXES[index], float(start[index]), negative, positive)

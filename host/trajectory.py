@@ -17,13 +17,13 @@ from pathlib import Path
 
 import numpy as np
 
-from common.errors import InputError
-from common.files import as_array, as_float, check_keys, read_csv_table, read_yaml_mapping, require
 from host.cliutil import format_pose
 from host.geometry import Geometry
 from host.kinematics import POSE_AXES, leg_lengths_batch
 from host.workspace import WorkspaceLimits, check_pose, check_trajectory
 from protocol.frames import SYNC_RATE
+from stewart_common.errors import InputError
+from stewart_common.files import as_array, as_float, check_keys, read_csv_table, read_yaml_mapping, require
 
 #: The paper's motion limits (§4): x, y 150 mm; z 50 mm; alpha, beta 5 deg; theta 10 deg.
 PAPER_LIMITS = (0.150, 0.150, 0.050, math.radians(5), math.radians(5), math.radians(10))
@@ -100,8 +100,8 @@ class Profile:
         self.accelerations = np.array([a for _, a, _ in segments])
         self.jerks = np.array([j for _, _, j in segments])
         positions, velocities = [0.0], [0.0]
-        for (d, a, j) in segments:
-            positions.append(positions[-1] + velocities[-1] * d + a * d * d / 2 + j * d ** 3 / 6)
+        for d, a, j in segments:
+            positions.append(positions[-1] + velocities[-1] * d + a * d * d / 2 + j * d**3 / 6)
             velocities.append(velocities[-1] + a * d + j * d * d / 2)
         self.positions = np.array(positions[:-1])
         self.velocities = np.array(velocities[:-1])
@@ -118,9 +118,9 @@ class Profile:
         start, position, velocity, a, j = self._table[:, self.starts.searchsorted(times, side="right") - 1]
         tau = times - start
         if derivative == 0:
-            return position + velocity * tau + a * tau ** 2 / 2 + j * tau ** 3 / 6
+            return position + velocity * tau + a * tau**2 / 2 + j * tau**3 / 6
         if derivative == 1:
-            return velocity + a * tau + j * tau ** 2 / 2
+            return velocity + a * tau + j * tau**2 / 2
         return a + j * tau
 
 
@@ -233,7 +233,9 @@ def paper_trajectory(duration: float = 20.0, limits=PAPER_LIMITS, blend: float =
     duration = float(duration)
     blend = float(blend)
     if not (blend > 0 and duration > 1.5 * blend):
-        raise InputError(f"paper trajectory: need blend > 0 and duration > 1.5 * blend, got {duration} s, {blend} s")
+        raise InputError(
+            f"paper trajectory: need blend > 0 and duration > 1.5 * blend, got {duration} s, {blend} s"
+        )
     speed = 4.0 / (duration - 1.5 * blend)  # of the unit profile (limits per second)
     accel = 2.0 * speed / blend
     half = blend / 2
@@ -282,7 +284,7 @@ def point_to_point(
     if profile == "trapezoid":
         segments = _trapezoid(v, a)
     elif profile == "scurve":
-        jerk = 4 * amax ** 2 / vmax if max_jerk is None else _positive(max_jerk, "max_jerk")
+        jerk = 4 * amax**2 / vmax if max_jerk is None else _positive(max_jerk, "max_jerk")
         segments = _double_s(v, a, float(np.min(jerk[moving] / np.abs(delta[moving]))))
     else:
         raise InputError(f"move: profile: expected 'trapezoid' or 'scurve', got {profile!r}")
@@ -309,16 +311,20 @@ def _double_s(v: float, a: float, j: float) -> list[tuple[float, float, float]]:
     if cruise < 0:  # v is not reached
         cruise = 0.0
         tj = a / j
-        ta = (a * a / j + math.sqrt(a ** 4 / j ** 2 + 4 * a)) / (2 * a)
+        ta = (a * a / j + math.sqrt(a**4 / j**2 + 4 * a)) / (2 * a)
         if ta < 2 * tj:  # nor is a
             tj = (1.0 / (2 * j)) ** (1 / 3)
             ta = 2 * tj
     peak = j * tj  # the acceleration actually reached
     flat = ta - 2 * tj
     return [
-        (tj, 0.0, j), (flat, peak, 0.0), (tj, peak, -j),
+        (tj, 0.0, j),
+        (flat, peak, 0.0),
+        (tj, peak, -j),
         (cruise, 0.0, 0.0),
-        (tj, 0.0, -j), (flat, -peak, 0.0), (tj, -peak, j),
+        (tj, 0.0, -j),
+        (flat, -peak, 0.0),
+        (tj, -peak, j),
     ]
 
 
@@ -343,8 +349,13 @@ def concatenate(*trajectories: Trajectory) -> Trajectory:
     return Sequence(list(trajectories), source=trajectories[0].source)
 
 
-def lead_in(start, trajectory: Trajectory, max_velocity=DEFAULT_MAX_VELOCITY,
-            max_acceleration=DEFAULT_MAX_ACCELERATION, profile: str = "trapezoid") -> Trajectory:
+def lead_in(
+    start,
+    trajectory: Trajectory,
+    max_velocity=DEFAULT_MAX_VELOCITY,
+    max_acceleration=DEFAULT_MAX_ACCELERATION,
+    profile: str = "trapezoid",
+) -> Trajectory:
     """A point-to-point move from `start` (where the platform is now) to the trajectory's first
     pose, then the trajectory. Its `lead_time` attribute (s) says when the trajectory proper begins."""
     approach = point_to_point(start, trajectory.start, max_velocity, max_acceleration, profile)
@@ -355,6 +366,7 @@ def lead_in(start, trajectory: Trajectory, max_velocity=DEFAULT_MAX_VELOCITY,
 
 
 # ---------------------------------------------------------------- files
+
 
 def load_trajectory(path: str | os.PathLike) -> Trajectory:
     """A trajectory file (SI units):
@@ -373,7 +385,9 @@ def load_trajectory(path: str | os.PathLike) -> Trajectory:
         return _load_csv(path)
     if path.suffix.lower() in (".yaml", ".yml"):
         return _load_yaml(path)
-    raise InputError(f"{path}: unknown trajectory format {path.suffix or '(no suffix)'}; expected .csv, .yaml or .yml")
+    raise InputError(
+        f"{path}: unknown trajectory format {path.suffix or '(no suffix)'}; expected .csv, .yaml or .yml"
+    )
 
 
 def _load_yaml(path: Path) -> Trajectory:
@@ -443,6 +457,7 @@ def _list(value, field: str, source: str) -> list:
 
 # ---------------------------------------------------------------- checks
 
+
 def check_motion(
     geometry: Geometry,
     trajectory: Trajectory,
@@ -464,7 +479,9 @@ def check_motion(
     if not rate > 0:
         raise InputError(f"{trajectory.source}: rate: must be > 0 Hz, got {rate}")
     if not trajectory.duration <= MAX_DURATION:
-        raise InputError(f"{trajectory.source}: lasts {trajectory.duration:g} s, more than {MAX_DURATION:g} s; split it")
+        raise InputError(
+            f"{trajectory.source}: lasts {trajectory.duration:g} s, more than {MAX_DURATION:g} s; split it"
+        )
     period = 1.0 / rate
     count = int(math.floor(trajectory.duration * rate + 1e-9)) + 1
     times = np.arange(count) * period
@@ -497,8 +514,10 @@ def _target_out_of_reach(geometry: Geometry, trajectory: Trajectory, limits: Wor
         if found:
             worst = max(found, key=lambda v: v.excess if math.isfinite(v.excess) else 0.0)
             more = f" (and {len(found) - 1} more)" if len(found) > 1 else ""
-            return (f"the target at t={time:.3f} s ({format_pose(pose)}) is out of reach: {worst}{more}; "
-                    f"the motion leaves the workspace first at ")
+            return (
+                f"the target at t={time:.3f} s ({format_pose(pose)}) is out of reach: {worst}{more}; "
+                f"the motion leaves the workspace first at "
+            )
     return ""
 
 
@@ -515,9 +534,13 @@ def _check_rate(source: str, kind: str, what: str, values: np.ndarray, bound, ti
         unit = "m/s" if what == "velocity" else "m/s²"
         who, shown, limit = f"leg {column + 1}", f"{value:.4g} {unit}", f"{bound[column]:.4g} {unit}"
     else:
-        unit = ("m/s" if column < 3 else "rad/s") if what == "velocity" else ("m/s²" if column < 3 else "rad/s²")
+        unit = (
+            ("m/s" if column < 3 else "rad/s") if what == "velocity" else ("m/s²" if column < 3 else "rad/s²")
+        )
         who, shown, limit = POSE_AXES[column], f"{value:.4g} {unit}", f"{bound[column]:.4g} {unit}"
-    raise InputError(f"{source}: t={max(times[row], 0.0):.3f} s: {who} {what} {shown} beyond max_{'leg_' if kind == 'leg' else ''}{what} {limit}")
+    raise InputError(
+        f"{source}: t={max(times[row], 0.0):.3f} s: {who} {what} {shown} beyond max_{'leg_' if kind == 'leg' else ''}{what} {limit}"
+    )
 
 
 def _clamped(times: np.ndarray, duration: float) -> np.ndarray:

@@ -58,11 +58,19 @@ class Violation:
 
     def to_dict(self) -> dict:
         """Plain values for strict JSON (a number that is not finite becomes None)."""
+
         def number(value: float) -> float | None:
             return float(value) if math.isfinite(value) else None
 
-        return {"limit": self.limit, "leg": self.leg, "marker": self.marker, "camera": self.camera,
-                "value": number(self.value), "bound": number(self.bound), "excess": number(self.excess)}
+        return {
+            "limit": self.limit,
+            "leg": self.leg,
+            "marker": self.marker,
+            "camera": self.camera,
+            "value": number(self.value),
+            "bound": number(self.bound),
+            "excess": number(self.excess),
+        }
 
     def __str__(self) -> str:
         who = f"leg {self.leg} " if self.leg is not None else ""
@@ -73,12 +81,16 @@ class Violation:
         if self.limit == "marker_facing":
             return f"marker {self.marker} faces away from camera {self.camera}"
         if self.limit == "image_margin":
-            return (f"marker {self.marker} in camera {self.camera}: {self.value:.1f} px inside the image, "
-                    f"{self.excess:.3g} px short of image_margin {self.bound:g} px")
+            return (
+                f"marker {self.marker} in camera {self.camera}: {self.value:.1f} px inside the image, "
+                f"{self.excess:.3g} px short of image_margin {self.bound:g} px"
+            )
         if math.isnan(self.value):
             return f"{who}{self.limit}"
-        return (f"{who}{self.limit}: {self.value:.6f} m is {abs(self.value - self.bound) * 1e3:.3f} mm beyond "
-                f"{self.bound:.6f} m")
+        return (
+            f"{who}{self.limit}: {self.value:.6f} m is {abs(self.value - self.bound) * 1e3:.3f} mm beyond "
+            f"{self.bound:.6f} m"
+        )
 
 
 def check_pose(geometry: Geometry, pose, limits: WorkspaceLimits = WorkspaceLimits()) -> list[Violation]:
@@ -89,10 +101,15 @@ def check_pose(geometry: Geometry, pose, limits: WorkspaceLimits = WorkspaceLimi
         return [Violation("pose must be six finite numbers " + ",".join(POSE_AXES), None, math.nan, math.nan)]
     found = length_violations(geometry, leg_lengths_batch(geometry, pose[None, :])[0])
     if limits.base_cone is not None or limits.platform_cone is not None:
-        for name, angles, bound in zip(("base_cone", "platform_cone"), cone_angles(geometry, pose[None, :]),
-                                       (limits.base_cone, limits.platform_cone)):
+        for name, angles, bound in zip(
+            ("base_cone", "platform_cone"),
+            cone_angles(geometry, pose[None, :]),
+            (limits.base_cone, limits.platform_cone),
+        ):
             if bound is not None:
-                found += [Violation(name, i + 1, float(a), bound) for i, a in enumerate(angles[0]) if a > bound]
+                found += [
+                    Violation(name, i + 1, float(a), bound) for i, a in enumerate(angles[0]) if a > bound
+                ]
     if not found:
         cond = condition_number(geometry, pose)
         if not cond <= limits.max_condition:
@@ -121,12 +138,16 @@ def cone_angles(geometry: Geometry, poses: np.ndarray) -> tuple[np.ndarray, np.n
     return base, platform
 
 
-def first_violation(geometry: Geometry, poses: np.ndarray, limits: WorkspaceLimits = WorkspaceLimits()) -> int:
+def first_violation(
+    geometry: Geometry, poses: np.ndarray, limits: WorkspaceLimits = WorkspaceLimits()
+) -> int:
     """Index of the first of (N, 6) finite poses that breaks a limit (N if none), vectorised
     and cheapest first: leg lengths for every pose, joint cones only up to the first pose
     already found, condition numbers (an SVD each) only up to the first after that."""
     lengths = leg_lengths_batch(geometry, poses)
-    end = _first_true(np.any((lengths < geometry.leg_length_min) | (lengths > geometry.leg_length_max), axis=1), len(poses))
+    end = _first_true(
+        np.any((lengths < geometry.leg_length_min) | (lengths > geometry.leg_length_max), axis=1), len(poses)
+    )
     if limits.base_cone is not None or limits.platform_cone is not None:
         base, platform = cone_angles(geometry, poses[:end])
         broken = np.zeros(end, dtype=bool)

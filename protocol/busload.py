@@ -11,12 +11,12 @@ from dataclasses import dataclass
 
 from protocol.frames import KINDS, NODE_IDS, SYNC_PERIOD, kind
 
-BITRATE = 1_000_000    # bit/s
-BUDGET = 0.40          # the protocol's steady-state bus-load budget
-PEAK_BUDGET = 0.60     # the most any one window (a SYNC period) may carry
-WINDOW = SYNC_PERIOD   # s, the window the peak budget applies to
-STATUS_DEADLINE = 0.0025   # s, SYNC to the last STATUS, as the frame table states it
-NODE_PROCESSING = 0.0003   # s, a node's time from a received SYNC to its STATUS queued for sending
+BITRATE = 1_000_000  # bit/s
+BUDGET = 0.40  # the protocol's steady-state bus-load budget
+PEAK_BUDGET = 0.60  # the most any one window (a SYNC period) may carry
+WINDOW = SYNC_PERIOD  # s, the window the peak budget applies to
+STATUS_DEADLINE = 0.0025  # s, SYNC to the last STATUS, as the frame table states it
+NODE_PROCESSING = 0.0003  # s, a node's time from a received SYNC to its STATUS queued for sending
 NODES = len(NODE_IDS)
 
 
@@ -37,6 +37,7 @@ def kind_bits(name: str) -> int:
 
 # -- the steady state -------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class LoadRow:
     """One cyclic message: name, DLC, period (s), worst-case bits, bit/s."""
@@ -53,8 +54,11 @@ class LoadRow:
 
 def cyclic_rows(db) -> list[LoadRow]:
     """A LoadRow for every message of a cantools database with a cycle time (GenMsgCycleTime)."""
-    return [LoadRow(m.name, m.length, m.cycle_time / 1000.0, frame_bits_worst(m.length))
-            for m in db.messages if m.cycle_time]
+    return [
+        LoadRow(m.name, m.length, m.cycle_time / 1000.0, frame_bits_worst(m.length))
+        for m in db.messages
+        if m.cycle_time
+    ]
 
 
 def bus_load(db, bitrate: float = BITRATE) -> float:
@@ -71,12 +75,17 @@ def load_table(db, bitrate: float = BITRATE) -> str:
     for (dlc, period, bits), names in sorted(groups.items(), key=lambda g: (g[0][1], -g[0][0])):
         rate = len(names) * bits / period
         label = names[0] if len(names) == 1 else f"{names[0]} .. {names[-1]} ({len(names)})"
-        lines.append(f"| {label} | {dlc} | {period * 1000:g} ms | {bits} | {rate:,.0f} | {rate / bitrate:.2%} |")
-    lines.append(f"| **total** | | | | {bus_load(db, bitrate) * bitrate:,.0f} | **{bus_load(db, bitrate):.2%}** |")
+        lines.append(
+            f"| {label} | {dlc} | {period * 1000:g} ms | {bits} | {rate:,.0f} | {rate / bitrate:.2%} |"
+        )
+    lines.append(
+        f"| **total** | | | | {bus_load(db, bitrate) * bitrate:,.0f} | **{bus_load(db, bitrate):.2%}** |"
+    )
     return "\n".join(lines)
 
 
 # -- the busiest window -------------------------------------------------------------------------
+
 
 def most_in_window(series: list[tuple[float, float]], window: float = WINDOW) -> int:
     """The most events of periodic series, each (first time s, period s), that any window of
@@ -88,15 +97,20 @@ def most_in_window(series: list[tuple[float, float]], window: float = WINDOW) ->
     return max(bisect_left(wrapped, t + round(window * 1e6)) - i for i, t in enumerate(times))
 
 
-def node_periodic_frames(stagger: float, diagnostic_delay: float | None = None, window: float = WINDOW) -> int:
+def node_periodic_frames(
+    stagger: float, diagnostic_delay: float | None = None, window: float = WINDOW
+) -> int:
     """The most node HEARTBEAT and DIAGNOSTIC frames in any window, when node n sends its
     heartbeats (n - 1) * `stagger` s after node 1's and its diagnostics `diagnostic_delay` s
     after one of its heartbeats (default half a stagger, the protocol's schedule), at the frame
     table's periods."""
     heartbeat, diagnostic = (kind(name).cycle_ms / 1000.0 for name in ("HEARTBEAT", "DIAGNOSTIC"))
     delay = stagger / 2 if diagnostic_delay is None else diagnostic_delay
-    return most_in_window([(n * stagger, heartbeat) for n in range(NODES)]
-                          + [(n * stagger + delay, diagnostic) for n in range(NODES)], window)
+    return most_in_window(
+        [(n * stagger, heartbeat) for n in range(NODES)]
+        + [(n * stagger + delay, diagnostic) for n in range(NODES)],
+        window,
+    )
 
 
 def node_bits(periodic: int) -> int:
@@ -118,7 +132,12 @@ class Pacing:
 
     def setpoints(self, heartbeat: bool) -> int:
         """Setpoints sent in one cycle when every node has points due (with the heartbeat due or not)."""
-        budget = self.window_bits - self.node_bits - kind_bits("SYNC") - (kind_bits("HOST_HEARTBEAT") if heartbeat else 0)
+        budget = (
+            self.window_bits
+            - self.node_bits
+            - kind_bits("SYNC")
+            - (kind_bits("HOST_HEARTBEAT") if heartbeat else 0)
+        )
         return min(self.points_per_cycle * NODES, max(0, int(budget // kind_bits("SETPOINT"))))
 
 
@@ -173,25 +192,35 @@ def busiest_windows(pacing: Pacing, periodic: int) -> list[Window]:
         "quick stop after six EMCY": (commands, acks + emcy + status),
         "emergency stop": (estop, emcy + status),
     }
-    return [max((Window(name, host(hb), nodes) for hb in (False, True)), key=lambda w: w.bits)
-            for name, (host, nodes) in situations.items()]
+    return [
+        max((Window(name, host(hb), nodes) for hb in (False, True)), key=lambda w: w.bits)
+        for name, (host, nodes) in situations.items()
+    ]
 
 
 def _listed(frames: Frames) -> str:
-    return ", ".join(name.replace("|", " or ") if count == 1 else f"{count} {name.replace('|', ' or ')}"
-                     for name, count in frames if count)
+    return ", ".join(
+        name.replace("|", " or ") if count == 1 else f"{count} {name.replace('|', ' or ')}"
+        for name, count in frames
+        if count
+    )
 
 
 def window_table(windows: list[Window], bitrate: float = BITRATE) -> str:
     """Markdown table of the busiest windows: what the host and the nodes send, bits, load."""
-    lines = [f"| situation | host sends | nodes send | worst-case bits | load of {WINDOW * 1000:g} ms |",
-             "|---|---|---|---|---|"]
-    lines += [f"| {w.situation} | {_listed(w.host)} | {_listed(w.nodes)} | {w.bits:,} | {w.load(bitrate):.1%} |"
-              for w in windows]
+    lines = [
+        f"| situation | host sends | nodes send | worst-case bits | load of {WINDOW * 1000:g} ms |",
+        "|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {w.situation} | {_listed(w.host)} | {_listed(w.nodes)} | {w.bits:,} | {w.load(bitrate):.1%} |"
+        for w in windows
+    ]
     return "\n".join(lines)
 
 
 # -- the STATUS reply -----------------------------------------------------------------------------
+
 
 def lower_priority_than_status_bits() -> int:
     """The longest frame of the kinds with ids above STATUS's (bits): one of them already on
@@ -205,11 +234,17 @@ def status_reply_frames(emcy: int = NODES) -> list[tuple[str, int]]:
     already sending when the replies are ready, up to `emcy` EMCY (lower ids win) and the six
     STATUS. The host's frames of the cycle leave before its SYNC (it sends them first, in
     order), so none of them competes."""
-    return [("SYNC", kind_bits("SYNC")), ("a lower-priority frame already sending", lower_priority_than_status_bits()),
-            (f"{emcy} EMCY", emcy * kind_bits("EMCY")), (f"{NODES} STATUS", NODES * kind_bits("STATUS"))]
+    return [
+        ("SYNC", kind_bits("SYNC")),
+        ("a lower-priority frame already sending", lower_priority_than_status_bits()),
+        (f"{emcy} EMCY", emcy * kind_bits("EMCY")),
+        (f"{NODES} STATUS", NODES * kind_bits("STATUS")),
+    ]
 
 
-def status_reply_worst(emcy: int = NODES, processing: float = NODE_PROCESSING, bitrate: float = BITRATE) -> float:
+def status_reply_worst(
+    emcy: int = NODES, processing: float = NODE_PROCESSING, bitrate: float = BITRATE
+) -> float:
     """Worst-case time (s) from the start of a SYNC until the last STATUS has been sent: the
     frames of status_reply_frames at `bitrate` bit/s plus the nodes' `processing` (s)."""
     return sum(bits for _, bits in status_reply_frames(emcy)) / bitrate + processing

@@ -15,11 +15,12 @@ from __future__ import annotations
 import math
 import re
 import struct
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import lru_cache, partial
 from importlib import resources
 from types import MappingProxyType
-from typing import Any, Callable, Mapping, NamedTuple
+from typing import Any, NamedTuple
 
 import can
 import cantools
@@ -80,8 +81,13 @@ def _member(enum: type) -> Callable[[int], Any]:
 #: Fault words as Fault flags; an enum's constructor costs more than the rest of a decode.
 _fault_word = lru_cache(maxsize=4096)(Fault)
 _DECODE_BY_SIGNAL: dict[str, Callable[[int], Any]] = {
-    "State": _member(NodeState), "Command": _member(Command), "Param": _member(Param),
-    "Reason": _member(EStopReason), "Fault": _fault_word, "Faults": _fault_word, "Causes": _fault_word,
+    "State": _member(NodeState),
+    "Command": _member(Command),
+    "Param": _member(Param),
+    "Reason": _member(EStopReason),
+    "Fault": _fault_word,
+    "Faults": _fault_word,
+    "Causes": _fault_word,
 }
 _DECODE_BY_KIND: dict[tuple[str, str], Callable[[int], Any]] = {
     ("status", "Fault"): tuple(fault_from_code(code) for code in range(16)).__getitem__,  # a 4-bit code
@@ -142,10 +148,17 @@ class _MessageSpec:
 
 def _signal_spec(kind: str, message, sig) -> _SignalSpec:
     """Pre-computed limits (scaled and raw), converters and bit position of a signal."""
-    if sig.byte_order != "little_endian" or sig.multiplexer_ids or sig.is_multiplexer or (sig.is_float
-                                                                                          and sig.length != 32):
-        raise ProtocolError("bad_dbc", f"frame 0x{message.frame_id:03X} {message.name}: {sig.name}: the codec "
-                            "packs plain little-endian signals only (floats of 32 bits)")
+    if (
+        sig.byte_order != "little_endian"
+        or sig.multiplexer_ids
+        or sig.is_multiplexer
+        or (sig.is_float and sig.length != 32)
+    ):
+        raise ProtocolError(
+            "bad_dbc",
+            f"frame 0x{message.frame_id:03X} {message.name}: {sig.name}: the codec "
+            "packs plain little-endian signals only (floats of 32 bits)",
+        )
     lo, hi = sig.minimum, sig.maximum
     if sig.is_float:
         raw_lo, raw_hi = lo, hi
@@ -157,12 +170,27 @@ def _signal_spec(kind: str, message, sig) -> _SignalSpec:
         # the encoder takes back whatever the decoder returns.
         scaled = [sig.conversion.raw_to_scaled(raw, decode_choices=False) for raw in (raw_lo, raw_hi)]
         accepted = (min(lo, scaled[0]), max(hi, scaled[1]))
-    return _SignalSpec(sig.name, snake(sig.name), lo, hi, raw_lo, raw_hi, *accepted, sig.is_float, sig.conversion,
-                       _DECODE_BY_KIND.get((kind, sig.name), _DECODE_BY_SIGNAL.get(sig.name)),
-                       _ENCODE_BY_KIND.get((kind, sig.name)), sig.start, (1 << sig.length) - 1,
-                       1 << (sig.length - 1) if sig.is_signed and not sig.is_float else 0,
-                       sig.conversion.numeric_scaled_to_raw, sig.conversion.raw_to_scaled,
-                       _conversion(sig.conversion), sig.conversion.scale, sig.conversion.offset)
+    return _SignalSpec(
+        sig.name,
+        snake(sig.name),
+        lo,
+        hi,
+        raw_lo,
+        raw_hi,
+        *accepted,
+        sig.is_float,
+        sig.conversion,
+        _DECODE_BY_KIND.get((kind, sig.name), _DECODE_BY_SIGNAL.get(sig.name)),
+        _ENCODE_BY_KIND.get((kind, sig.name)),
+        sig.start,
+        (1 << sig.length) - 1,
+        1 << (sig.length - 1) if sig.is_signed and not sig.is_float else 0,
+        sig.conversion.numeric_scaled_to_raw,
+        sig.conversion.raw_to_scaled,
+        _conversion(sig.conversion),
+        sig.conversion.scale,
+        sig.conversion.offset,
+    )
 
 
 def _conversion(conversion) -> str:
@@ -187,7 +215,9 @@ def _load(path: str):
     try:
         return cantools.database.load_file(path, database_format="dbc", strict=True)
     except (OSError, ValueError, cantools.database.UnsupportedDatabaseFormatError) as err:
-        raise ProtocolError("bad_dbc", f"{path}: {str(err).splitlines()[0] if str(err) else type(err).__name__}") from None
+        raise ProtocolError(
+            "bad_dbc", f"{path}: {str(err).splitlines()[0] if str(err) else type(err).__name__}"
+        ) from None
 
 
 class Codec:
@@ -204,13 +234,23 @@ class Codec:
         for message in self.db.messages:
             kind, node = _address(message.name)
             signals = tuple(_signal_spec(kind, message, s) for s in message.signals)
-            spec = _MessageSpec(kind, node, message, signals, any(s.dbc == CRC_SIGNAL for s in signals),
-                                message.frame_id, message.length, tuple(s for s in signals if s.dbc != CRC_SIGNAL))
+            spec = _MessageSpec(
+                kind,
+                node,
+                message,
+                signals,
+                any(s.dbc == CRC_SIGNAL for s in signals),
+                message.frame_id,
+                message.length,
+                tuple(s for s in signals if s.dbc != CRC_SIGNAL),
+            )
             if spec.protected:
                 crc = message.get_signal_by_name(CRC_SIGNAL)
                 if (crc.start, crc.length) != (0, 8):
-                    raise ProtocolError("bad_dbc", f"{spec.label}: the E2E CRC must be byte 0 (CRC : 0|8), "
-                                        f"got {crc.start}|{crc.length}")
+                    raise ProtocolError(
+                        "bad_dbc",
+                        f"{spec.label}: the E2E CRC must be byte 0 (CRC : 0|8), got {crc.start}|{crc.length}",
+                    )
             self._by_address[(kind, node)] = spec
             self._by_id[message.frame_id] = spec
         self.kinds = tuple(sorted({k for k, _ in self._by_address}))
@@ -224,7 +264,9 @@ class Codec:
         if spec is not None:
             return spec
         if kind not in self.kinds:
-            raise ProtocolError("unknown_kind", f"unknown frame kind {kind!r}; known: {', '.join(self.kinds)}")
+            raise ProtocolError(
+                "unknown_kind", f"unknown frame kind {kind!r}; known: {', '.join(self.kinds)}"
+            )
         broadcast = (kind, None) in self._by_address
         want = "None (broadcast frame)" if broadcast else f"a node id {NODE_IDS[0]}..{NODE_IDS[-1]}"
         raise ProtocolError("bad_node", f"{kind}: node {node!r}: must be {want}")
@@ -284,8 +326,10 @@ class Codec:
                 raise ProtocolError("missing_signal", f"{spec.label}: signal {s.name!r} missing") from None
             if s.from_python is not None:
                 value = s.from_python(value)
-            if not ((type(value) is float or (isinstance(value, int) and type(value) is not bool))
-                    and s.low <= value <= s.high):
+            if not (
+                (type(value) is float or (isinstance(value, int) and type(value) is not bool))
+                and s.low <= value <= s.high
+            ):
                 value = self._checked(spec, s, value)  # the rest: other types, and every refusal
             if s.conversion != "identity":
                 value = (value - s.offset) / s.scale if s.conversion == "linear" else s.to_raw(value)
@@ -295,8 +339,11 @@ class Codec:
                 packed |= (round(value) & s.mask) << s.start
         if len(signals) > len(spec.fields):
             extra = set(signals) - {s.name for s in spec.fields}
-            raise ProtocolError("unknown_signal", f"{spec.label}: unknown signal(s) {', '.join(sorted(extra))}; "
-                                f"it has {', '.join(self.signal_names(spec.kind))}")
+            raise ProtocolError(
+                "unknown_signal",
+                f"{spec.label}: unknown signal(s) {', '.join(sorted(extra))}; "
+                f"it has {', '.join(self.signal_names(spec.kind))}",
+            )
         data = bytearray(packed.to_bytes(spec.length, "little"))  # the CRC byte (CRC : 0|8) still 0
         if spec.protected:
             data[0] = e2e_crc(spec.frame_id, data)
@@ -309,10 +356,13 @@ class Codec:
             try:
                 value = float(value)
             except (TypeError, ValueError):
-                raise ProtocolError("out_of_range", f"{spec.label}: {s.name}: not a number: {value!r}") from None
+                raise ProtocolError(
+                    "out_of_range", f"{spec.label}: {s.name}: not a number: {value!r}"
+                ) from None
         if not (math.isfinite(value) and s.low <= value <= s.high):
-            raise ProtocolError("out_of_range",
-                                f"{spec.label}: {s.name}: {value!r} outside [{s.minimum}, {s.maximum}]")
+            raise ProtocolError(
+                "out_of_range", f"{spec.label}: {s.name}: {value!r} outside [{s.minimum}, {s.maximum}]"
+            )
         return value
 
     # -- decode -----------------------------------------------------------------------------
@@ -329,12 +379,16 @@ class Codec:
             raise ProtocolError("unknown_id", f"frame 0x{fid:X}: unknown {kind} id")
         data = bytes(msg.data)
         if len(data) != spec.length or msg.dlc != len(data):
-            raise ProtocolError("wrong_dlc", f"{spec.label}: DLC {msg.dlc} with {len(data)} data bytes, "
-                                f"expected {spec.length}")
+            raise ProtocolError(
+                "wrong_dlc",
+                f"{spec.label}: DLC {msg.dlc} with {len(data)} data bytes, expected {spec.length}",
+            )
         if spec.protected:
             expected = e2e_crc(fid, data)
             if data[0] != expected:
-                raise ProtocolError("bad_crc", f"{spec.label}: bad CRC 0x{data[0]:02X}, expected 0x{expected:02X}")
+                raise ProtocolError(
+                    "bad_crc", f"{spec.label}: bad CRC 0x{data[0]:02X}, expected 0x{expected:02X}"
+                )
         packed = int.from_bytes(data, "little")
         signals: dict[str, Any] = {}
         for s in spec.fields:
@@ -344,8 +398,10 @@ class Codec:
             elif raw & s.sign:
                 raw -= s.mask + 1
             if not (s.raw_min <= raw <= s.raw_max):  # NaN fails too
-                raise ProtocolError("out_of_range", f"{spec.label}: {s.name}: {s.to_scaled(raw, False)!r} outside "
-                                    f"[{s.minimum}, {s.maximum}]")
+                raise ProtocolError(
+                    "out_of_range",
+                    f"{spec.label}: {s.name}: {s.to_scaled(raw, False)!r} outside [{s.minimum}, {s.maximum}]",
+                )
             if s.conversion != "identity":
                 raw = raw * s.scale + s.offset if s.conversion == "linear" else s.to_scaled(raw, False)
             signals[s.name] = s.to_python(raw) if s.to_python is not None else raw

@@ -14,8 +14,10 @@ from pathlib import Path
 from protocol.codec import snake
 from protocol.frames import HOST, KINDS, LINKS, NODE_IDS, PROTOCOL_VERSION, TABLES, Kind
 
-NODE_COMMENTS = {HOST: "Host computer: kinematics, vision, SYNC master", **{
-    link: f"Link microcontroller of leg {n}, node id {n}" for n, link in zip(NODE_IDS, LINKS)}}
+NODE_COMMENTS = {
+    HOST: "Host computer: kinematics, vision, SYNC master",
+    **{link: f"Link microcontroller of leg {n}, node id {n}" for n, link in zip(NODE_IDS, LINKS)},
+}
 
 
 def _num(x: float) -> str:
@@ -28,7 +30,7 @@ def frames() -> list[tuple[int, str, Kind, str, list[str]]]:
     """(frame id, message name, kind, sender, receivers) of every frame, by id."""
     out = []
     for kind in KINDS:
-        for node in (NODE_IDS if kind.per_node else (0,)):
+        for node in NODE_IDS if kind.per_node else (0,):
             fid = kind.base_id + node
             name = f"{kind.name}_{node}" if kind.per_node else kind.name
             link = [f"LINK{node}"] if kind.per_node else list(LINKS)
@@ -40,60 +42,93 @@ def frames() -> list[tuple[int, str, Kind, str, list[str]]]:
 def render() -> str:
     """The whole DBC text."""
     rows = frames()
-    lines = [f'VERSION "stewart-{PROTOCOL_VERSION}"', "", "NS_ :", "\tCM_", "\tBA_DEF_", "\tBA_",
-             "\tVAL_", "\tBA_DEF_DEF_", "\tSIG_VALTYPE_", "", "BS_:", "",
-             f"BU_: {HOST} {' '.join(LINKS)}", ""]
+    lines = [
+        f'VERSION "stewart-{PROTOCOL_VERSION}"',
+        "",
+        "NS_ :",
+        "\tCM_",
+        "\tBA_DEF_",
+        "\tBA_",
+        "\tVAL_",
+        "\tBA_DEF_DEF_",
+        "\tSIG_VALTYPE_",
+        "",
+        "BS_:",
+        "",
+        f"BU_: {HOST} {' '.join(LINKS)}",
+        "",
+    ]
     for fid, name, kind, sender, receivers in rows:
         lines.append(f"BO_ {fid} {name}: {kind.dlc} {sender}")
         for s in kind.signals:
             lo, hi = s.limits()
             sign = "-" if s.signed or s.is_float else "+"
-            lines.append(f" SG_ {s.name} : {s.start}|{s.length}@1{sign} ({_num(s.scale)},0) "
-                         f"[{_num(lo)}|{_num(hi)}] \"{s.unit}\" {','.join(receivers)}")
+            lines.append(
+                f" SG_ {s.name} : {s.start}|{s.length}@1{sign} ({_num(s.scale)},0) "
+                f'[{_num(lo)}|{_num(hi)}] "{s.unit}" {",".join(receivers)}'
+            )
         lines.append("")
     lines.append(f'CM_ "Stewart platform CAN protocol version {PROTOCOL_VERSION}, see protocol/SPEC.md";')
     lines += [f'CM_ BU_ {node} "{text}";' for node, text in NODE_COMMENTS.items()]
-    for fid, name, kind, sender, receivers in rows:
+    for fid, _, kind, _, _ in rows:
         lines.append(f'CM_ BO_ {fid} "{kind.comment}";')
         lines += [f'CM_ SG_ {fid} {s.name} "{s.comment}";' for s in kind.signals]
-    lines += ['BA_DEF_ BO_ "GenMsgCycleTime" INT 0 65535;', 'BA_DEF_ "ProtocolVersion" INT 0 255;',
-              'BA_DEF_DEF_ "GenMsgCycleTime" 0;', 'BA_DEF_DEF_ "ProtocolVersion" 0;',
-              f'BA_ "ProtocolVersion" {PROTOCOL_VERSION};']
-    lines += [f'BA_ "GenMsgCycleTime" BO_ {fid} {kind.cycle_ms};' for fid, _, kind, _, _ in rows if kind.cycle_ms]
+    lines += [
+        'BA_DEF_ BO_ "GenMsgCycleTime" INT 0 65535;',
+        'BA_DEF_ "ProtocolVersion" INT 0 255;',
+        'BA_DEF_DEF_ "GenMsgCycleTime" 0;',
+        'BA_DEF_DEF_ "ProtocolVersion" 0;',
+        f'BA_ "ProtocolVersion" {PROTOCOL_VERSION};',
+    ]
+    lines += [
+        f'BA_ "GenMsgCycleTime" BO_ {fid} {kind.cycle_ms};' for fid, _, kind, _, _ in rows if kind.cycle_ms
+    ]
     for fid, _, kind, _, _ in rows:
         for s in kind.signals:
             if s.table:
                 pairs = " ".join(f'{v} "{t}"' for v, t in sorted(TABLES[s.table].items()))
                 lines.append(f"VAL_ {fid} {s.name} {pairs} ;")
-    lines += [f"SIG_VALTYPE_ {fid} {s.name} : 1;" for fid, _, kind, _, _ in rows
-              for s in kind.signals if s.is_float]
+    lines += [
+        f"SIG_VALTYPE_ {fid} {s.name} : 1;" for fid, _, kind, _, _ in rows for s in kind.signals if s.is_float
+    ]
     return "\n".join(lines) + "\n"
 
 
 def frame_table() -> str:
     """Markdown table of the frame kinds, for SPEC.md: id, DLC, sender, period, protection."""
-    lines = ["| kind (`codec.encode`) | id | DLC | sender | period | E2E | purpose |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| kind (`codec.encode`) | id | DLC | sender | period | E2E | purpose |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for k in sorted(KINDS, key=lambda k: k.base_id + (1 if k.per_node else 0)):
         ident = f"0x{k.base_id:03X}" + ("+n" if k.per_node else "")
-        sender = ("HOST" if k.from_host else "LINKn") + (" -> LINKn" if k.from_host and k.per_node else
-                                                          " -> all" if k.from_host else " -> HOST")
+        sender = ("HOST" if k.from_host else "LINKn") + (
+            " -> LINKn" if k.from_host and k.per_node else " -> all" if k.from_host else " -> HOST"
+        )
         period = f"{k.cycle_ms} ms" if k.cycle_ms else "event"
         protected = "CRC + alive" if any(s.name == "CRC" for s in k.signals) else "none"
-        lines.append(f"| `{k.name.lower()}` | {ident} | {k.dlc} | {sender} | {period} | {protected} | {k.comment} |")
+        lines.append(
+            f"| `{k.name.lower()}` | {ident} | {k.dlc} | {sender} | {period} | {protected} | {k.comment} |"
+        )
     return "\n".join(lines)
 
 
 def signal_table() -> str:
     """Markdown table of every signal, for SPEC.md: bits, scale, range, unit, meaning."""
-    lines = ["| frame | signal (`python`) | bits | scale | range | unit | meaning |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| frame | signal (`python`) | bits | scale | range | unit | meaning |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for k in sorted(KINDS, key=lambda k: k.base_id + (1 if k.per_node else 0)):
         for s in k.signals:
             lo, hi = s.limits()
             bits = f"{s.start}\\|{s.length}" + (" s" if s.signed else "") + (" float" if s.is_float else "")
             scale = "" if s.is_float else _num(s.scale)
             meaning = s.comment + (f" (`{s.table}`)" if s.table else "")
-            lines.append(f"| {k.name} | {s.name} (`{snake(s.name)}`) | {bits} | {scale} | {_num(lo)}..{_num(hi)} "
-                         f"| {s.unit} | {meaning} |")
+            lines.append(
+                f"| {k.name} | {s.name} (`{snake(s.name)}`) | {bits} | {scale} | {_num(lo)}..{_num(hi)} "
+                f"| {s.unit} | {meaning} |"
+            )
     return "\n".join(lines)
 
 

@@ -6,8 +6,8 @@ from collections import Counter
 
 from protocol.codec import default_codec
 
-ALIVE_MODULO = 15          # counter runs 0..14 then 0 (profile 1: 15 is never sent)
-MAX_DELTA = 3              # a jump of up to this many counts is accepted (frames were lost)
+ALIVE_MODULO = 15  # counter runs 0..14 then 0 (profile 1: 15 is never sent)
+MAX_DELTA = 3  # a jump of up to this many counts is accepted (frames were lost)
 
 
 def next_alive(counter: int) -> int:
@@ -49,6 +49,7 @@ class E2ESender:
         def stamped(**signals):
             signals["alive"] = alive(kind, node)
             return pack(signals)
+
         return stamped
 
 

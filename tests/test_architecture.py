@@ -12,15 +12,24 @@ import pytest
 
 from harness.processes import REPO
 
-PACKAGES = ("common", "protocol", "firmware_sim", "host", "calibration", "harness", "benchmarks", "tests")
+PACKAGES = (
+    "stewart_common",
+    "protocol",
+    "firmware_sim",
+    "host",
+    "calibration",
+    "harness",
+    "benchmarks",
+    "tests",
+)
 #: package -> the project packages it may import (itself always).
 ALLOWED = {
-    "common": set(),
+    "stewart_common": set(),
     "protocol": set(),
-    "firmware_sim": {"protocol", "common"},
-    "host": {"protocol", "common", "firmware_sim"},
-    "calibration": {"host", "protocol", "common", "firmware_sim"},
-    "harness": {"host", "protocol", "common", "firmware_sim", "calibration"},
+    "firmware_sim": {"protocol", "stewart_common"},
+    "host": {"protocol", "stewart_common", "firmware_sim"},
+    "calibration": {"host", "protocol", "stewart_common", "firmware_sim"},
+    "harness": {"host", "protocol", "stewart_common", "firmware_sim", "calibration"},
 }
 
 
@@ -51,16 +60,24 @@ def graph() -> dict[str, set[str]]:
 
 
 def test_packages_import_only_in_the_documented_direction(graph):
-    wrong = [f"{module} imports {target}" for module, targets in graph.items() for target in targets
-             if module.split(".")[0] in ALLOWED
-             and target.split(".")[0] not in ALLOWED[module.split(".")[0]] | {module.split(".")[0]}]
+    wrong = [
+        f"{module} imports {target}"
+        for module, targets in graph.items()
+        for target in targets
+        if module.split(".")[0] in ALLOWED
+        and target.split(".")[0] not in ALLOWED[module.split(".")[0]] | {module.split(".")[0]}
+    ]
     assert wrong == []
 
 
 def test_only_the_simulated_world_of_the_host_imports_firmware_sim(graph):
-    wrong = [module for module, targets in graph.items()
-             if module.startswith("host.") and not module.startswith("host.sim")
-             and any(t.startswith("firmware_sim") for t in targets)]
+    wrong = [
+        module
+        for module, targets in graph.items()
+        if module.startswith("host.")
+        and not module.startswith("host.sim")
+        and any(t.startswith("firmware_sim") for t in targets)
+    ]
     assert wrong == []
 
 
@@ -69,8 +86,11 @@ def test_only_the_simulation_its_commands_and_calibration_read_worlds(graph):
     outside tests and benchmarks (which use everything), only host.sim, host.commands and
     calibration import it."""
     allowed = ("host.sim", "host.commands", "calibration", "tests", "benchmarks")
-    wrong = [module for module, targets in graph.items()
-             if "host.sim.world" in targets and not any(module == a or module.startswith(a + ".") for a in allowed)]
+    wrong = [
+        module
+        for module, targets in graph.items()
+        if "host.sim.world" in targets and not any(module == a or module.startswith(a + ".") for a in allowed)
+    ]
     assert wrong == []
 
 
@@ -106,13 +126,17 @@ def test_no_import_cycles(graph):
 
 
 def _tracked(*patterns: str) -> list:
-    listed = subprocess.run(["git", "ls-files", *patterns], cwd=REPO, capture_output=True, text=True, check=True)
+    listed = subprocess.run(
+        ["git", "ls-files", *patterns], cwd=REPO, capture_output=True, text=True, check=True
+    )
     return [REPO / name for name in listed.stdout.split()]
 
 
 #: Documents outside the repository that no file may cite, spelled in parts so that this file
 #: does not cite them either (the project stands on its own: README.md, docs/, protocol/SPEC.md).
-OUTSIDE_DOCUMENTS = tuple("".join(parts) for parts in (("DESIGN", ".md"), ("contract", ".md"), ("..", "/shared")))
+OUTSIDE_DOCUMENTS = tuple(
+    "".join(parts) for parts in (("DESIGN", ".md"), ("contract", ".md"), ("..", "/shared"))
+)
 
 
 def test_no_file_cites_what_the_repository_does_not_contain():
@@ -123,8 +147,11 @@ def test_no_file_cites_what_the_repository_does_not_contain():
             if bad in text:
                 missing.append(f"{path.relative_to(REPO)}: cites {bad}")
         if path.suffix == ".md":
-            for cited in re.findall(r"(?<![\w/.-])((?:docs|protocol|examples|host|firmware_sim|calibration|benchmarks|"
-                                    r"tests|harness|common)/[\w./-]*\w)", text):
+            for cited in re.findall(
+                r"(?<![\w/.-])((?:docs|protocol|examples|host|firmware_sim|calibration|benchmarks|"
+                r"tests|harness|stewart_common)/[\w./-]*\w)",
+                text,
+            ):
                 if not (REPO / cited).exists() and not any(ch in cited for ch in "*<"):
                     missing.append(f"{path.relative_to(REPO)}: cites {cited}")
     assert missing == []
@@ -147,5 +174,12 @@ for m in pkgutil.iter_modules(benchmarks.__path__):
 def test_the_benchmarks_load_without_the_test_extras():
     """`python -m benchmarks` runs in the main job's venv: no benchmark takes pytest or
     hypothesis in at import (the rows that need them import them inside and say so)."""
-    done = subprocess.run([sys.executable, "-c", _WITHOUT_TEST_EXTRAS], cwd=REPO, capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-c", _WITHOUT_TEST_EXTRAS],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     assert done.returncode == 0, done.stderr.strip().splitlines()[-1:]

@@ -31,8 +31,13 @@ RUN_TIMEOUT = 90.0  # s of wall time for a short run, however loaded the machine
 
 
 #: How a real-time run ends when the machine, not the code under test, held it up.
-LOAD_SYMPTOMS = ("SETPOINT_TIMEOUT", "no status for", "no STATUS from any node", "no valid vision measurement",
-                 "no heartbeat for")
+LOAD_SYMPTOMS = (
+    "SETPOINT_TIMEOUT",
+    "no status for",
+    "no STATUS from any node",
+    "no valid vision measurement",
+    "no heartbeat for",
+)
 ATTEMPTS = 3
 
 
@@ -104,7 +109,9 @@ def test_a_stray_device_at_1000_frames_per_second_does_not_keep_the_rig_from_run
     node then obeys 1 time in 5: the reliability benchmark's row h measures those)."""
     bench.start_firmware(lockstep=True)
     stray = bench.start_stray(1000, seed=1, refusable=True)
-    run = bench.finish_host(bench.start_host("--pose", POSE, "--hold", "1", lockstep=True), timeout=RUN_TIMEOUT)
+    run = bench.finish_host(
+        bench.start_host("--pose", POSE, "--hold", "1", lockstep=True), timeout=RUN_TIMEOUT
+    )
     stray.stop()
     assert run.status == 0, run.stderr
     logs_complete(run)

@@ -16,14 +16,17 @@ def test_the_board_image_is_written_at_the_printer_resolution(tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name != "board.png"]
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--out", "{tmp}"], "--out: {tmp}: is a directory"),
-    (["--out", "{tmp}/b.txt"], "--out: {tmp}/b.txt: not an image file name OpenCV can write"),
-    (["--out", "/proc/x/b.png"], "--out: /proc/x/b.png: folder /proc/x does not exist"),
-    (["--dpi", "1e9"], "--square 0.03 m at --dpi 1e+09: the image would be"),
-    (["--dpi", "inf"], "--dpi: must be > 0 and finite"),
-    (["--square", "100"], "--square 100 m at --dpi 300: the image would be"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--out", "{tmp}"], "--out: {tmp}: is a directory"),
+        (["--out", "{tmp}/b.txt"], "--out: {tmp}/b.txt: not an image file name OpenCV can write"),
+        (["--out", "/proc/x/b.png"], "--out: /proc/x/b.png: folder /proc/x does not exist"),
+        (["--dpi", "1e9"], "--square 0.03 m at --dpi 1e+09: the image would be"),
+        (["--dpi", "inf"], "--dpi: must be > 0 and finite"),
+        (["--square", "100"], "--square 100 m at --dpi 300: the image would be"),
+    ],
+)
 def test_an_image_that_cannot_be_written_is_one_line(tmp_path, capsys, args, message):
     options = {"--board": "9x6", "--square": "0.03", "--out": str(tmp_path / "b.png")}
     options.update({key: value.format(tmp=tmp_path) for key, value in zip(args[::2], args[1::2])})

@@ -25,12 +25,12 @@ from calibration.poses import (
     plan_calibration_poses,
 )
 from calibration.synthetic import IMAGE_NOISE, synthetic_bundle_dataset
-from common.errors import InputError
 from harness.processes import run_module
 from host.geometry import load_geometry
 from host.kinematics import pose_to_transform, transform_to_pose
 from host.sim.rig import perturbed_cameras, perturbed_geometry
 from host.vision.cameras import Camera, StereoCameras, load_cameras
+from stewart_common.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
 NOMINAL = load_geometry(ROOT / "examples" / "paper-rig.yaml")
@@ -63,7 +63,9 @@ def test_fit_reaches_the_noise_and_the_held_out_poses_too(seeded_fit):
     *_, fit = seeded_fit
     assert fit.rms_px_before > 10 * IMAGE_NOISE  # board-calibration errors: about 1 px
     assert 0.85 * IMAGE_NOISE < fit.rms_px_after < 1.02 * IMAGE_NOISE
-    assert abs(fit.holdout_rms_px_after / IMAGE_NOISE - 1) < 0.2 and fit.holdout_rms_px_before > 10 * IMAGE_NOISE
+    assert (
+        abs(fit.holdout_rms_px_after / IMAGE_NOISE - 1) < 0.2 and fit.holdout_rms_px_before > 10 * IMAGE_NOISE
+    )
     assert 0.85 < fit.sigma0 < 1.15 and fit.rms_leg_after < 2e-6
     # corrected for the degrees of freedom the fitted parameters take from the images: the noise
     assert fit.rms_px_after < fit.rms_px_after_dof and abs(fit.rms_px_after_dof / IMAGE_NOISE - 1) < 0.1
@@ -74,7 +76,9 @@ def test_fit_reaches_the_noise_and_the_held_out_poses_too(seeded_fit):
 def test_fit_recovers_the_true_cameras_and_geometry_in_the_convention(seeded_fit):
     truth, true_cameras, poses, fit = seeded_fit
     geometry, cameras, true_poses = baseframe.express(truth, true_cameras, poses)
-    std = np.r_[np.ravel(fit.std["base_joints"]), np.ravel(fit.std["platform_joints"]), fit.std["leg_length_at_zero"]]
+    std = np.r_[
+        np.ravel(fit.std["base_joints"]), np.ravel(fit.std["platform_joints"]), fit.std["leg_length_at_zero"]
+    ]
     assert np.all(np.abs(pack(fit.geometry) - pack(geometry)) < 4 * std + 1e-6)
     assert np.all(np.abs(fit.poses - true_poses) < 4 * np.array(fit.std["poses"]) + 1e-6)
     for view, fitted, true in zip(("left", "right"), fit.cameras.views, cameras.views):
@@ -85,13 +89,19 @@ def test_fit_recovers_the_true_cameras_and_geometry_in_the_convention(seeded_fit
     left, true_left = fit.cameras.left, cameras.left
     assert np.all(np.abs(_rotation_error(left.R, true_left.R)) < 4 * np.array(fit.std["left_rotation"]))
     assert np.all(np.abs(left.t - true_left.t) < 4 * np.array(fit.std["left_t"]))
-    assert _loop_error(fit.geometry, fit.cameras, truth, true_cameras) < 0.1e-3 < 1e-3 < _loop_error(
-        NOMINAL, CAMERAS, truth, true_cameras)
+    assert (
+        _loop_error(fit.geometry, fit.cameras, truth, true_cameras)
+        < 0.1e-3
+        < 1e-3
+        < _loop_error(NOMINAL, CAMERAS, truth, true_cameras)
+    )
 
 
 def _loop_error(geometry, cameras, truth, true_cameras) -> float:
     """Extension RMS (m) a model commands for the poses its cameras measure, over fresh poses."""
-    return vision_errors(geometry, cameras, truth, true_cameras, candidate_poses(NOMINAL, 60, np.random.default_rng(8), WHERE))[0]
+    return vision_errors(
+        geometry, cameras, truth, true_cameras, candidate_poses(NOMINAL, 60, np.random.default_rng(8), WHERE)
+    )[0]
 
 
 def test_degenerate_data_is_refused_naming_the_parameters():
@@ -119,7 +129,10 @@ def test_robust_loss_survives_outliers():
     robust = fit_bundle(NOMINAL, CAMERAS, spoiled_data, BundleSettings(holdout=0.0, robust=True))
     assert {(k + 1, ("left", "right")[v], j + 1) for k, v, j in bad} <= {o[:3] for o in robust.outliers}
     assert len(robust.outliers) <= len(bad) + 2
-    error = {name: _loop_error(fit.geometry, fit.cameras, truth, true_cameras) for name, fit in (("plain", plain), ("robust", robust))}
+    error = {
+        name: _loop_error(fit.geometry, fit.cameras, truth, true_cameras)
+        for name, fit in (("plain", plain), ("robust", robust))
+    }
     assert error["robust"] < 0.1e-3 < 0.2e-3 < error["plain"]
 
 
@@ -137,12 +150,20 @@ def _moved_scene(geometry, cameras, poses, motion: np.ndarray):
     rotation = cv2.Rodrigues(motion[:3])[0]
     shift = motion[3:]
     moved = geometry.with_changes(base_joints=geometry.base_joints @ rotation.T + shift)
-    placed = StereoCameras(*[Camera(c.name, c.K, c.dist, c.R @ rotation.T, c.t - c.R @ rotation.T @ shift, c.image_size)
-                             for c in cameras.views])
+    placed = StereoCameras(
+        *[
+            Camera(c.name, c.K, c.dist, c.R @ rotation.T, c.t - c.R @ rotation.T @ shift, c.image_size)
+            for c in cameras.views
+        ]
+    )
     g = np.eye(4)
     g[:3, :3], g[:3, 3] = rotation, shift
-    new_poses = np.array([transform_to_pose(g @ pose_to_transform(p, geometry.home_height), geometry.home_height)
-                          for p in poses])
+    new_poses = np.array(
+        [
+            transform_to_pose(g @ pose_to_transform(p, geometry.home_height), geometry.home_height)
+            for p in poses
+        ]
+    )
     return moved, placed, new_poses
 
 
@@ -160,7 +181,9 @@ def test_a_rigid_motion_of_the_scene_changes_no_residual_and_the_convention_undo
 
     def parts(geometry, cams, poses):
         data = BundleData(_GAUGE_DATA.extensions, poses, _GAUGE_DATA.image_points, "gauge")
-        return BundleProblem(geometry, cams, data, BundleSettings(), FULL).parts(np.zeros(6 * len(poses) + 60))
+        return BundleProblem(geometry, cams, data, BundleSettings(), FULL).parts(
+            np.zeros(6 * len(poses) + 60)
+        )
 
     (images, legs), (moved_images, moved_legs) = parts(truth, cameras, _GAUGE_POSES), parts(*moved)
     assert np.allclose(images, moved_images, atol=1e-6) and np.allclose(legs, moved_legs, atol=1e-12)
@@ -182,7 +205,9 @@ def test_the_bundle_design_tells_the_cameras_apart_better_than_random_poses():
     for name, poses in (("designed", designed), ("random", random)):
         data = synthetic_bundle_dataset(NOMINAL, CAMERAS, poses, 2)
         problem = BundleProblem(NOMINAL, CAMERAS, data, BundleSettings(), FULL)
-        conditions[name] = identifiability(problem, problem.jacobian(np.zeros(problem.E.shape[1]))).condition_number
+        conditions[name] = identifiability(
+            problem, problem.jacobian(np.zeros(problem.E.shape[1]))
+        ).condition_number
     assert conditions["designed"] < conditions["random"]
     assert min(image_coverage(NOMINAL, CAMERAS, designed)) > min(image_coverage(NOMINAL, CAMERAS, random))
 
@@ -201,10 +226,30 @@ def files(tmp_path_factory) -> Path:
     return folder
 
 
-def _bundle(files: Path, data: Path, out: Path, *extra: str, cameras: str = "examples/paper-cameras.yaml",
-            nominal: str = "examples/paper-rig.yaml"):
-    return run_module("calibration", "bundle", "--nominal", nominal, "--cameras", cameras, "--data", str(data),
-                      "--out", str(out / "rig.yaml"), "--out-cameras", str(out / "cams.yaml"), *extra, timeout=300)
+def _bundle(
+    files: Path,
+    data: Path,
+    out: Path,
+    *extra: str,
+    cameras: str = "examples/paper-cameras.yaml",
+    nominal: str = "examples/paper-rig.yaml",
+):
+    return run_module(
+        "calibration",
+        "bundle",
+        "--nominal",
+        nominal,
+        "--cameras",
+        cameras,
+        "--data",
+        str(data),
+        "--out",
+        str(out / "rig.yaml"),
+        "--out-cameras",
+        str(out / "cams.yaml"),
+        *extra,
+        timeout=300,
+    )
 
 
 def test_cli_writes_both_files_and_one_json_object(files, tmp_path):
@@ -230,6 +275,7 @@ def _edit_cell(column: str, line: int, value: str):
         cells = lines[line - 1].split(",")
         cells[header.index(column)] = value
         return lines[: line - 1] + [",".join(cells)] + lines[line:]
+
     return edit
 
 
@@ -243,7 +289,12 @@ def _swap_markers(lines):
 
 
 BAD = [
-    ("missing image column", lambda lines: [",".join(line.split(",")[:-1]) for line in lines], (), "header: missing column(s) m3_right_v"),
+    (
+        "missing image column",
+        lambda lines: [",".join(line.split(",")[:-1]) for line in lines],
+        (),
+        "header: missing column(s) m3_right_v",
+    ),
     ("text in an image cell", _edit_cell("m1_left_u", 3, "abc"), (), "line 3: m1_left_u: not a number"),
     ("nan extension", _edit_cell("s2", 4, "nan"), (), "line 4: s2: must be finite"),
     ("half-seen marker", _edit_cell("m2_left_u", 3, "nan"), (), "data row 2: m2_left_u: nan while m2_left_v"),
@@ -284,11 +335,19 @@ def test_cli_refuses_bad_options(files, tmp_path, name, extra, message):
 
 def test_cli_refuses_bad_cameras_and_nominal_files(files, tmp_path):
     cameras = tmp_path / "bad-cams.yaml"
-    cameras.write_text((ROOT / "examples" / "paper-cameras.yaml").read_text().replace("[1100.0, 0.0, 386.7]", "[-1100.0, 0.0, 386.7]"))
+    cameras.write_text(
+        (ROOT / "examples" / "paper-cameras.yaml")
+        .read_text()
+        .replace("[1100.0, 0.0, 386.7]", "[-1100.0, 0.0, 386.7]")
+    )
     nominal = tmp_path / "bad-rig.yaml"
-    nominal.write_text((ROOT / "examples" / "paper-rig.yaml").read_text().replace("home_height: 0.9", "home_height: -1"))
-    for result, path, field in ((_bundle(files, files / "D.csv", tmp_path, cameras=str(cameras)), cameras, "cameras[0].K"),
-                                (_bundle(files, files / "D.csv", tmp_path, nominal=str(nominal)), nominal, "home_height")):
+    nominal.write_text(
+        (ROOT / "examples" / "paper-rig.yaml").read_text().replace("home_height: 0.9", "home_height: -1")
+    )
+    for result, path, field in (
+        (_bundle(files, files / "D.csv", tmp_path, cameras=str(cameras)), cameras, "cameras[0].K"),
+        (_bundle(files, files / "D.csv", tmp_path, nominal=str(nominal)), nominal, "home_height"),
+    ):
         assert result.returncode == 2 and str(path) in result.stderr and field in result.stderr
         assert result.stderr.count("\n") == 1 and not (tmp_path / "rig.yaml").exists()
 
@@ -296,7 +355,9 @@ def test_cli_refuses_bad_cameras_and_nominal_files(files, tmp_path):
 def test_fit_markers_recovers_the_layout_shape():
     truth, true_cameras = _rig(10)
     markers = truth.markers.copy()
-    markers[:, :2] += np.array([[1.0, -0.6], [-0.8, 0.9], [0.5, 0.7]]) * 1e-3  # the layout as built, 2.3 mm off
+    markers[:, :2] += (
+        np.array([[1.0, -0.6], [-0.8, 0.9], [0.5, 0.7]]) * 1e-3
+    )  # the layout as built, 2.3 mm off
     truth = truth.with_changes(markers=markers)
     data = synthetic_bundle_dataset(truth, true_cameras, _poses(10), 10)
 
@@ -307,8 +368,12 @@ def test_fit_markers_recovers_the_layout_shape():
     fitted = fit_bundle(NOMINAL, CAMERAS, data, BundleSettings(holdout=0.0, fit_markers=True))
     assert fitted.parameter_counts["markers"] == 3 and fixed.parameter_counts["markers"] == 0
     assert fitted.rms_px_after < 1.02 * IMAGE_NOISE < 1.3 * IMAGE_NOISE < fixed.rms_px_after
-    assert np.max(np.abs(sides(fitted.geometry.markers) - sides(markers))) < 0.2e-3 < 1e-3 < np.max(
-        np.abs(sides(NOMINAL.markers) - sides(markers)))
+    assert (
+        np.max(np.abs(sides(fitted.geometry.markers) - sides(markers)))
+        < 0.2e-3
+        < 1e-3
+        < np.max(np.abs(sides(NOMINAL.markers) - sides(markers)))
+    )
 
 
 def test_image_redundancy_is_what_a_linear_fit_leaves_in_the_image_rows():
@@ -327,4 +392,6 @@ def test_image_redundancy_is_what_a_linear_fit_leaves_in_the_image_rows():
     jac[30:] *= 30.0  # ten precise rows (legs) take most of the parameters' degrees of freedom
     hat = jac @ np.linalg.pinv(jac)
     trials = [(np.eye(40) - hat) @ rng.normal(size=40) for _ in range(4000)]
-    assert np.mean([np.sum(r[:30] ** 2) for r in trials]) == pytest.approx(image_redundancy(jac, 30), rel=0.03)
+    assert np.mean([np.sum(r[:30] ** 2) for r in trials]) == pytest.approx(
+        image_redundancy(jac, 30), rel=0.03
+    )

@@ -10,6 +10,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from calibration.cli import main
 from calibration.collect import (
     collect_columns,
     completed_rows,
@@ -18,13 +19,12 @@ from calibration.collect import (
     row,
     write_collection,
 )
-from calibration.cli import main
 from calibration.dataset import image_columns, read_bundle_dataset
 from calibration.evaluate import open_loop_error
-from common.errors import InputError
 from harness.processes import run_module
 from host.geometry import load_geometry, save_geometry
 from host.sim.rig import perturbed_geometry
+from stewart_common.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
 NOMINAL = load_geometry(ROOT / "examples" / "paper-rig.yaml")
@@ -79,8 +79,20 @@ def collected(tmp_path_factory):
     folder = tmp_path_factory.mktemp("collect")
     truth = perturbed_geometry(NOMINAL, 3)
     save_geometry(truth, folder / "true.yaml")
-    result = run_module("calibration", "collect", "--sim", str(folder / "true.yaml"), "--geometry", "examples/paper-rig.yaml",
-                       "--cameras", "examples/paper-cameras.yaml", "--out", str(folder / "D.csv"), *FAST, "--json")
+    result = run_module(
+        "calibration",
+        "collect",
+        "--sim",
+        str(folder / "true.yaml"),
+        "--geometry",
+        "examples/paper-rig.yaml",
+        "--cameras",
+        "examples/paper-cameras.yaml",
+        "--out",
+        str(folder / "D.csv"),
+        *FAST,
+        "--json",
+    )
     assert result.returncode == 0, result.stderr
     return folder, truth, json.loads(result.stdout)
 
@@ -91,8 +103,17 @@ def test_collect_then_fit_cuts_the_open_loop_error_by_90_percent(collected, tmp_
     images = read_bundle_dataset(folder / "D.csv", 3, (768, 576)).image_points
     assert np.isfinite(images).all()  # every marker seen in both images at every pose
     fitted_file = tmp_path / "fitted.yaml"
-    fit = run_module("calibration", "geometry", "--nominal", "examples/paper-rig.yaml", "--data", str(folder / "D.csv"),
-                    "--out", str(fitted_file), "--json")
+    fit = run_module(
+        "calibration",
+        "geometry",
+        "--nominal",
+        "examples/paper-rig.yaml",
+        "--data",
+        str(folder / "D.csv"),
+        "--out",
+        str(fitted_file),
+        "--json",
+    )
     assert fit.returncode == 0, fit.stderr
     report = json.loads(fit.stdout)
     assert report["rms_after"] < 0.1e-3 < 1e-3 < report["rms_before"]
@@ -106,8 +127,20 @@ def test_collect_resumes_with_the_missing_poses_only(collected, tmp_path):
     lines = (folder / "D.csv").read_text().splitlines()
     partial = tmp_path / "D.csv"
     partial.write_text("\n".join(lines[:5] + lines[7:]) + "\n")  # poses 5 and 6 lost
-    result = run_module("calibration", "collect", "--sim", str(folder / "true.yaml"), "--geometry", "examples/paper-rig.yaml",
-                       "--cameras", "examples/paper-cameras.yaml", "--out", str(partial), *FAST, "--json")
+    result = run_module(
+        "calibration",
+        "collect",
+        "--sim",
+        str(folder / "true.yaml"),
+        "--geometry",
+        "examples/paper-rig.yaml",
+        "--cameras",
+        "examples/paper-cameras.yaml",
+        "--out",
+        str(partial),
+        *FAST,
+        "--json",
+    )
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout)["collected"] == 2 and "resuming" in result.stderr
     resumed = partial.read_text().splitlines()
@@ -116,32 +149,88 @@ def test_collect_resumes_with_the_missing_poses_only(collected, tmp_path):
 
 def test_collect_refuses_to_mix_two_plans(collected, tmp_path):
     folder, _, _ = collected
-    result = run_module("calibration", "collect", "--sim", str(folder / "true.yaml"), "--geometry", "examples/paper-rig.yaml",
-                       "--cameras", "examples/paper-cameras.yaml", "--out", str(folder / "D.csv"), *FAST,
-                       "--seed", "1")
+    result = run_module(
+        "calibration",
+        "collect",
+        "--sim",
+        str(folder / "true.yaml"),
+        "--geometry",
+        "examples/paper-rig.yaml",
+        "--cameras",
+        "examples/paper-cameras.yaml",
+        "--out",
+        str(folder / "D.csv"),
+        *FAST,
+        "--seed",
+        "1",
+    )
     assert result.returncode == 2 and "collected with another plan" in result.stderr
     assert result.stderr.count("\n") == 1
 
 
-@pytest.mark.parametrize("text", ["garbage,stuff\n", "garbage,stuff\n1,2\n", "s1,s2,s3,s4,s5,s6,x,y,z,alpha,beta,theta\n"])
+@pytest.mark.parametrize(
+    "text", ["garbage,stuff\n", "garbage,stuff\n1,2\n", "s1,s2,s3,s4,s5,s6,x,y,z,alpha,beta,theta\n"]
+)
 def test_an_existing_file_that_is_not_a_collection_is_refused_and_left_alone(tmp_path, text, capsys):
     """Before, a one-line file of any header counted as an empty collection and was overwritten."""
     out = tmp_path / "D.csv"
     out.write_text(text)
     with pytest.raises(InputError, match="exists and is not a collection file of this rig"):
         read_collection(out, 3)
-    assert main(["collect", "--sim", "examples/paper-rig.yaml", "--geometry", "examples/paper-rig.yaml",
-                 "--cameras", "examples/paper-cameras.yaml", "--out", str(out)]) == 2
+    assert (
+        main(
+            [
+                "collect",
+                "--sim",
+                "examples/paper-rig.yaml",
+                "--geometry",
+                "examples/paper-rig.yaml",
+                "--cameras",
+                "examples/paper-cameras.yaml",
+                "--out",
+                str(out),
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"{out}: exists and is not a collection file" in err, err
     assert out.read_text() == text
 
 
-@pytest.mark.parametrize("option, value", [("--tilt", "nan"), ("--tilt", "0"), ("--tilt", "2"), ("--translation", "-1"),
-                                           ("--translation", "inf"), ("--lift", "-0.1"), ("--lift", "nan"),
-                                           ("--poses", "100000"), ("--poses", "29")])
+@pytest.mark.parametrize(
+    "option, value",
+    [
+        ("--tilt", "nan"),
+        ("--tilt", "0"),
+        ("--tilt", "2"),
+        ("--translation", "-1"),
+        ("--translation", "inf"),
+        ("--lift", "-0.1"),
+        ("--lift", "nan"),
+        ("--poses", "100000"),
+        ("--poses", "29"),
+    ],
+)
 def test_plan_options_out_of_range_are_one_line_naming_the_option(option, value, capsys):
-    assert main(["collect", "--sim", "examples/paper-rig.yaml", "--geometry", "examples/paper-rig.yaml",
-                 "--cameras", "examples/paper-cameras.yaml", "--out", "D.csv", "--plan-only", option, value]) == 2
+    assert (
+        main(
+            [
+                "collect",
+                "--sim",
+                "examples/paper-rig.yaml",
+                "--geometry",
+                "examples/paper-rig.yaml",
+                "--cameras",
+                "examples/paper-cameras.yaml",
+                "--out",
+                "D.csv",
+                "--plan-only",
+                option,
+                value,
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"error: {option}: " in err, err

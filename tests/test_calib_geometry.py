@@ -70,7 +70,9 @@ def test_robust_loss_resists_outliers():
     fresh = candidate_poses(NOMINAL, 300, np.random.default_rng(1))
     plain, robust = fit_geometry(NOMINAL, bad), fit_geometry(NOMINAL, bad, robust=True)
     assert robust.outliers >= 2
-    assert prediction_rms(robust.geometry, truth, fresh) < 0.05e-3 < prediction_rms(plain.geometry, truth, fresh)
+    assert (
+        prediction_rms(robust.geometry, truth, fresh) < 0.05e-3 < prediction_rms(plain.geometry, truth, fresh)
+    )
 
 
 def test_planned_poses_are_reachable_spread_and_better_than_random():
@@ -83,7 +85,8 @@ def test_planned_poses_are_reachable_spread_and_better_than_random():
     assert len(np.unique(np.round(poses, 9), axis=0)) == 30
     random = candidate_poses(NOMINAL, 30, np.random.default_rng(2))
     assert identification_condition(NOMINAL, poses)[0] < identification_condition(NOMINAL, random)[0]
-    from common.errors import InputError
+    from stewart_common.errors import InputError
+
     with pytest.raises(InputError, match="at least 30"):
         plan_calibration_poses(NOMINAL, 29, 2)
 
@@ -91,14 +94,25 @@ def test_planned_poses_are_reachable_spread_and_better_than_random():
 @pytest.fixture(scope="module")
 def good_csv(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("calib") / "D.csv"
-    write_dataset(path, synthetic_dataset(perturbed_geometry(NOMINAL, 8), plan_calibration_poses(NOMINAL, 40, 8), 8))
+    write_dataset(
+        path, synthetic_dataset(perturbed_geometry(NOMINAL, 8), plan_calibration_poses(NOMINAL, 40, 8), 8)
+    )
     return path
 
 
 def test_cli_writes_a_fitted_geometry_with_the_same_schema(good_csv, tmp_path):
     out = tmp_path / "fitted.yaml"
-    result = run_module("calibration", "geometry", "--nominal", "examples/paper-rig.yaml", "--data", str(good_csv),
-                       "--out", str(out), "--json")
+    result = run_module(
+        "calibration",
+        "geometry",
+        "--nominal",
+        "examples/paper-rig.yaml",
+        "--data",
+        str(good_csv),
+        "--out",
+        str(out),
+        "--json",
+    )
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary["parameters"] == 42
@@ -106,6 +120,7 @@ def test_cli_writes_a_fitted_geometry_with_the_same_schema(good_csv, tmp_path):
     assert summary["rms_holdout_after"] < 0.15e-3
     fitted = load_geometry(out)
     import yaml
+
     assert set(yaml.safe_load(out.read_text())) >= set(NOMINAL.to_dict())
     assert np.allclose(fitted.markers, NOMINAL.markers) and fitted.home_height == NOMINAL.home_height
     assert np.all(np.isfinite(np.array(summary["std"]["base_joints"])))
@@ -143,13 +158,26 @@ def _translations_only(lines):
         (_translations_only, "degenerate pose set"),
         (lambda lines: lines[:1], "no data rows"),
         (lambda lines: lines[:3] + ["1,2,3"] + lines[4:], "line 4: expected 12 fields"),
-        (lambda lines: lines[:3] + [lines[3].replace(lines[3].split(",")[0], "abc", 1)] + lines[4:], "line 4: s1: not a number"),
+        (
+            lambda lines: lines[:3] + [lines[3].replace(lines[3].split(",")[0], "abc", 1)] + lines[4:],
+            "line 4: s1: not a number",
+        ),
     ],
 )
 def test_cli_rejects_bad_data_with_one_line_and_writes_nothing(good_csv, tmp_path, edit, message):
     bad = _csv_variant(good_csv, tmp_path, edit)
     out = tmp_path / "fitted.yaml"
-    result = run_module("calibration", "geometry", "--nominal", "examples/paper-rig.yaml", "--data", str(bad), "--out", str(out), "--json")
+    result = run_module(
+        "calibration",
+        "geometry",
+        "--nominal",
+        "examples/paper-rig.yaml",
+        "--data",
+        str(bad),
+        "--out",
+        str(out),
+        "--json",
+    )
     assert result.returncode == 2
     assert message in result.stderr and str(bad) in result.stderr
     assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
@@ -158,9 +186,13 @@ def test_cli_rejects_bad_data_with_one_line_and_writes_nothing(good_csv, tmp_pat
 
 def test_cli_rejects_a_bad_nominal_file(good_csv, tmp_path):
     nominal = tmp_path / "nominal.yaml"
-    nominal.write_text((ROOT / "examples" / "paper-rig.yaml").read_text().replace("home_height: 0.9", "home_height: -1"))
+    nominal.write_text(
+        (ROOT / "examples" / "paper-rig.yaml").read_text().replace("home_height: 0.9", "home_height: -1")
+    )
     out = tmp_path / "fitted.yaml"
-    result = run_module("calibration", "geometry", "--nominal", str(nominal), "--data", str(good_csv), "--out", str(out))
+    result = run_module(
+        "calibration", "geometry", "--nominal", str(nominal), "--data", str(good_csv), "--out", str(out)
+    )
     assert result.returncode == 2 and "home_height" in result.stderr and not out.exists()
 
 
@@ -169,4 +201,3 @@ def test_dataset_round_trip(tmp_path):
     write_dataset(tmp_path / "D.csv", data)
     again = read_dataset(tmp_path / "D.csv")
     assert np.array_equal(again.extensions, data.extensions) and np.array_equal(again.poses, data.poses)
-

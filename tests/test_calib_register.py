@@ -13,12 +13,12 @@ from calibration.dataset import format_dataset
 from calibration.evaluate import in_left_camera_frame, rotation_error_deg
 from calibration.poses import plan_calibration_poses
 from calibration.register import fit_registration
-from common.errors import InputError
 from harness.processes import run_module
 from host.geometry import load_geometry
 from host.kinematics import POSE_AXES
 from host.sim.render import StereoRenderer
 from host.vision.cameras import load_cameras, save_cameras
+from stewart_common.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
 GEOMETRY = load_geometry(ROOT / "examples" / "paper-rig.yaml")
@@ -35,16 +35,34 @@ def rig_views(tmp_path_factory) -> Path:
         cv2.imwrite(str(folder / f"left_{k:02d}.png"), left)
         cv2.imwrite(str(folder / f"right_{k:02d}.png"), right)
     (folder / "poses.csv").write_text(
-        ",".join(POSE_AXES) + "\n" + "\n".join(",".join(repr(float(v)) for v in pose) for pose in poses) + "\n")
+        ",".join(POSE_AXES)
+        + "\n"
+        + "\n".join(",".join(repr(float(v)) for v in pose) for pose in poses)
+        + "\n"
+    )
     save_cameras(in_left_camera_frame(TRUTH), folder / "cameras.yaml")
     return folder
 
 
 def test_cli_recovers_the_camera_placement_from_commanded_poses(rig_views, tmp_path):
     out = tmp_path / "registered.yaml"
-    result = run_module("calibration", "register", "--cameras", str(rig_views / "cameras.yaml"), "--geometry", "examples/paper-rig.yaml",
-                       "--poses", str(rig_views / "poses.csv"), "--left", str(rig_views / "left_*.png"),
-                       "--right", str(rig_views / "right_*.png"), "--out", str(out), "--json")
+    result = run_module(
+        "calibration",
+        "register",
+        "--cameras",
+        str(rig_views / "cameras.yaml"),
+        "--geometry",
+        "examples/paper-rig.yaml",
+        "--poses",
+        str(rig_views / "poses.csv"),
+        "--left",
+        str(rig_views / "left_*.png"),
+        "--right",
+        str(rig_views / "right_*.png"),
+        "--out",
+        str(out),
+        "--json",
+    )
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary["residual"] < 0.2e-3 and summary["points"] >= 24
@@ -66,9 +84,19 @@ def test_known_base_points_with_an_outlier(tmp_path):
     seen[4] += [0.02, 0, 0]  # one point mistaken
     table = np.column_stack([base, seen])
     points = tmp_path / "points.csv"
-    points.write_text("x,y,z,cx,cy,cz\n" + "\n".join(",".join(map(repr, row.tolist())) for row in table) + "\n")
+    points.write_text(
+        "x,y,z,cx,cy,cz\n" + "\n".join(",".join(map(repr, row.tolist())) for row in table) + "\n"
+    )
     save_cameras(start, tmp_path / "cameras.yaml")
-    result = run_module("calibration", "register", "--cameras", str(tmp_path / "cameras.yaml"), "--points", str(points), "--json")
+    result = run_module(
+        "calibration",
+        "register",
+        "--cameras",
+        str(tmp_path / "cameras.yaml"),
+        "--points",
+        str(points),
+        "--json",
+    )
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary["dropped"] == 1 and summary["points"] == 9 and summary["residual"] < 0.3e-3
@@ -86,18 +114,45 @@ def test_collinear_points_are_rejected():
 def test_cli_rejects_a_pose_count_that_does_not_match_the_images(rig_views, tmp_path):
     poses = tmp_path / "poses.csv"
     poses.write_text(format_dataset(np.zeros((3, 6)), np.zeros((3, 6))))
-    result = run_module("calibration", "register", "--cameras", str(rig_views / "cameras.yaml"), "--geometry", "examples/paper-rig.yaml",
-                       "--poses", str(poses), "--left", str(rig_views / "left_*.png"),
-                       "--right", str(rig_views / "right_*.png"), "--out", str(tmp_path / "c.yaml"))
+    result = run_module(
+        "calibration",
+        "register",
+        "--cameras",
+        str(rig_views / "cameras.yaml"),
+        "--geometry",
+        "examples/paper-rig.yaml",
+        "--poses",
+        str(poses),
+        "--left",
+        str(rig_views / "left_*.png"),
+        "--right",
+        str(rig_views / "right_*.png"),
+        "--out",
+        str(tmp_path / "c.yaml"),
+    )
     assert result.returncode == 2 and "3 poses but 12 image pairs" in result.stderr
     assert not (tmp_path / "c.yaml").exists()
 
 
 def test_cli_drives_the_simulated_rig_and_recovers_the_placement(tmp_path):
     save_cameras(in_left_camera_frame(TRUTH), tmp_path / "cameras.yaml")
-    result = run_module("calibration", "register", "--cameras", str(tmp_path / "cameras.yaml"), "--geometry",
-                        "examples/paper-rig.yaml", "--sim", "examples/paper-rig.yaml", "--render-cameras",
-                        "examples/paper-cameras.yaml", "--settle", "0.3", "--measure", "0.1", "--json")
+    result = run_module(
+        "calibration",
+        "register",
+        "--cameras",
+        str(tmp_path / "cameras.yaml"),
+        "--geometry",
+        "examples/paper-rig.yaml",
+        "--sim",
+        "examples/paper-rig.yaml",
+        "--render-cameras",
+        "examples/paper-cameras.yaml",
+        "--settle",
+        "0.3",
+        "--measure",
+        "0.1",
+        "--json",
+    )
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary["points"] == 39 and summary["residual"] < 0.1e-3
@@ -109,7 +164,14 @@ def test_cli_drives_the_simulated_rig_and_recovers_the_placement(tmp_path):
 
 
 def test_cli_needs_a_source_of_points(tmp_path):
-    result = run_module("calibration", "register", "--cameras", "examples/paper-cameras.yaml", "--out", str(tmp_path / "c.yaml"))
+    result = run_module(
+        "calibration",
+        "register",
+        "--cameras",
+        "examples/paper-cameras.yaml",
+        "--out",
+        str(tmp_path / "c.yaml"),
+    )
     assert result.returncode == 2 and "give --points" in result.stderr and not (tmp_path / "c.yaml").exists()
 
 
@@ -122,15 +184,37 @@ def test_register_across_processes_on_a_loopback_bus(remote_url, tmp_path):
 
     save_cameras(in_left_camera_frame(TRUTH), tmp_path / "cameras.yaml")
     poses = tmp_path / "poses.csv"
-    poses.write_text("x,y,z,alpha,beta,theta\n0,0,0,0,0,0\n0.05,0,0,0,0,0\n0,0.05,0,0,0.05,0\n0,0,0.04,0.05,0,0\n"
-                     "-0.05,-0.03,0,0,0,0.05\n")
+    poses.write_text(
+        "x,y,z,alpha,beta,theta\n0,0,0,0,0,0\n0.05,0,0,0,0,0\n0,0.05,0,0,0.05,0\n0,0,0.04,0.05,0,0\n"
+        "-0.05,-0.03,0,0,0,0.05\n"
+    )
     firmware = start_module("firmware_sim", "--interface", "remote", "--can", remote_url, "--lockstep")
     try:
         time.sleep(1.0)  # let it connect
-        result = run_module("calibration", "register", "--interface", "remote", "--can", remote_url, "--lockstep",
-                            "--camera", "sim:examples/paper-rig.yaml", "--render-cameras", "examples/paper-cameras.yaml",
-                            "--cameras", str(tmp_path / "cameras.yaml"), "--geometry", "examples/paper-rig.yaml",
-                            "--poses", str(poses), "--settle", "0.3", "--measure", "0.1", "--json")
+        result = run_module(
+            "calibration",
+            "register",
+            "--interface",
+            "remote",
+            "--can",
+            remote_url,
+            "--lockstep",
+            "--camera",
+            "sim:examples/paper-rig.yaml",
+            "--render-cameras",
+            "examples/paper-cameras.yaml",
+            "--cameras",
+            str(tmp_path / "cameras.yaml"),
+            "--geometry",
+            "examples/paper-rig.yaml",
+            "--poses",
+            str(poses),
+            "--settle",
+            "0.3",
+            "--measure",
+            "0.1",
+            "--json",
+        )
     finally:
         firmware.send_signal(signal.SIGINT)
         log = firmware.communicate(timeout=20)[1]
@@ -147,8 +231,16 @@ def test_points_that_are_not_one_rigid_motion_are_refused_and_nothing_is_written
     table = [[0, 0, 0, 3, -2, 5], [1, 0, 0, -4, 1, 2], [0, 1, 0, 2, 6, -3], [0, 0, 1, -1, -5, 4]]
     points = tmp_path / "points.csv"
     points.write_text("x,y,z,cx,cy,cz\n" + "\n".join(",".join(map(str, row)) for row in table) + "\n")
-    result = run_module("calibration", "register", "--cameras", "examples/paper-cameras.yaml", "--points", str(points),
-                        "--out", str(tmp_path / "r.yaml"))
+    result = run_module(
+        "calibration",
+        "register",
+        "--cameras",
+        "examples/paper-cameras.yaml",
+        "--points",
+        str(points),
+        "--out",
+        str(tmp_path / "r.yaml"),
+    )
     assert result.returncode == 1 and result.stderr.count("\n") == 1, result.stderr
     assert f"{points}: residual" in result.stderr and "more than 10 mm" in result.stderr
     assert not (tmp_path / "r.yaml").exists()

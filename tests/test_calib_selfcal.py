@@ -28,13 +28,17 @@ BOARD = load_cameras(WORLD.host_cameras)
 
 def test_motions_from_home_do_not_depend_on_the_base_frame():
     home, poses = np.array([0.001, -0.002, 0.0005, 0.001, -0.0005, 0.002]), trajectory_poses(count=5)
-    moved = np.array([0.01, 0.02, -0.01, 0.003, 0.002, -0.001])  # the same rigid motion of every pose's base frame
+    moved = np.array(
+        [0.01, 0.02, -0.01, 0.003, 0.002, -0.001]
+    )  # the same rigid motion of every pose's base frame
     from host.kinematics import pose_to_transform, transform_to_pose
 
     shift = pose_to_transform(moved)
     motions = motions_from(home, poses)
-    shifted = motions_from(transform_to_pose(shift @ pose_to_transform(home)),
-                           [transform_to_pose(shift @ pose_to_transform(p)) for p in poses])
+    shifted = motions_from(
+        transform_to_pose(shift @ pose_to_transform(home)),
+        [transform_to_pose(shift @ pose_to_transform(p)) for p in poses],
+    )
     assert np.allclose(motions, shifted, atol=1e-12)
     assert np.allclose(motions_from(np.zeros(6), poses), poses, atol=1e-12)
 
@@ -47,14 +51,28 @@ def chain(tmp_path_factory):
     truth = truth_of(WORLD, NOMINAL, seed=0)
     save_geometry(truth.geometry, folder / "true.yaml")
     save_cameras(truth.cameras, folder / "true-cameras.yaml")
-    plan = plan_calibration_poses(NOMINAL, 30, 0, PoseRange(accept=markers_visible(NOMINAL, BOARD)), "bundle", BOARD)
+    plan = plan_calibration_poses(
+        NOMINAL, 30, 0, PoseRange(accept=markers_visible(NOMINAL, BOARD)), "bundle", BOARD
+    )
     poses = plan[:16]  # the greedy design's first 16 (30 is its least)
-    fit = fit_bundle(NOMINAL, BOARD, synthetic_bundle_dataset(truth.geometry, truth.cameras, poses, 0),
-                     BundleSettings(holdout=0.0))
+    fit = fit_bundle(
+        NOMINAL,
+        BOARD,
+        synthetic_bundle_dataset(truth.geometry, truth.cameras, poses, 0),
+        BundleSettings(holdout=0.0),
+    )
     save_geometry(fit.geometry, folder / "fitted.yaml")
     save_cameras(fit.cameras, folder / "fitted-cameras.yaml")
-    run = closed_loop("lab", folder / "true.yaml", folder / "fitted-cameras.yaml", folder / "fitted.yaml",
-                      folder / "runs", 0, 7.0, lambda message: None)
+    run = closed_loop(
+        "lab",
+        folder / "true.yaml",
+        folder / "fitted-cameras.yaml",
+        folder / "fitted.yaml",
+        folder / "runs",
+        0,
+        7.0,
+        lambda message: None,
+    )
     return folder, truth, fit, run
 
 
@@ -78,12 +96,38 @@ def test_the_closed_loop_with_the_self_calibrated_files_meets_the_goals(chain):
 
 def test_evaluate_prints_the_same_figures_as_json(chain, capsys):
     folder, _, _, run = chain
-    assert calib(["evaluate", "--true-geometry", str(folder / "true.yaml"), "--run", str(folder / "runs"), "--json"]) == 0
+    assert (
+        calib(
+            [
+                "evaluate",
+                "--true-geometry",
+                str(folder / "true.yaml"),
+                "--run",
+                str(folder / "runs"),
+                "--json",
+            ]
+        )
+        == 0
+    )
     printed = json.loads(capsys.readouterr().out)
     assert np.allclose(list(printed["relative"].values()), run.relative)
-    assert calib(["evaluate", "--true-geometry", str(folder / "true.yaml"), "--true-cameras",
-                  str(folder / "true-cameras.yaml"), "--cameras", str(folder / "fitted-cameras.yaml"),
-                  "--geometry", str(folder / "fitted.yaml"), "--json"]) == 0
+    assert (
+        calib(
+            [
+                "evaluate",
+                "--true-geometry",
+                str(folder / "true.yaml"),
+                "--true-cameras",
+                str(folder / "true-cameras.yaml"),
+                "--cameras",
+                str(folder / "fitted-cameras.yaml"),
+                "--geometry",
+                str(folder / "fitted.yaml"),
+                "--json",
+            ]
+        )
+        == 0
+    )
     assert set(json.loads(capsys.readouterr().out)) == {"absolute", "relative", "samples"}
 
 

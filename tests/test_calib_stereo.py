@@ -20,10 +20,10 @@ from calibration.boards import Board, detect, parse_board
 from calibration.evaluate import distortion_field_rms, rotation_error_deg
 from calibration.render import RenderNoise, default_stereo_pair, render_stereo_views
 from calibration.stereo import calibrate_stereo
-from common.errors import InputError
-from common.files import to_plain
 from harness.processes import run_module
 from host.vision.cameras import load_cameras
+from stewart_common.errors import InputError
+from stewart_common.files import to_plain
 
 ROOT = Path(__file__).resolve().parents[1]
 CAMERAS = default_stereo_pair()
@@ -55,9 +55,21 @@ def chessboard_views(tmp_path_factory) -> Path:
 
 def test_cli_recovers_the_rendered_cameras(chessboard_views, tmp_path):
     out = tmp_path / "cameras.yaml"
-    result = run_module("calibration", "stereo", "--left", str(chessboard_views / "left_*.png"), "--right",
-                       str(chessboard_views / "right_*.png"), "--board", "9x6", "--square", "0.025",
-                       "--out", str(out), "--json")
+    result = run_module(
+        "calibration",
+        "stereo",
+        "--left",
+        str(chessboard_views / "left_*.png"),
+        "--right",
+        str(chessboard_views / "right_*.png"),
+        "--board",
+        "9x6",
+        "--square",
+        "0.025",
+        "--out",
+        str(out),
+        "--json",
+    )
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
     assert set(summary) >= {"rms_left", "rms_right", "rms_stereo", "baseline"}
@@ -76,9 +88,13 @@ def test_cli_recovers_the_rendered_cameras(chessboard_views, tmp_path):
 def test_mismatched_pairs_are_reported_and_dropped(chessboard_views):
     """Two right images swapped: those views disagree with the others and are dropped."""
     board = Board(9, 6, 0.025)
-    pairs = [(detect(board, cv2.imread(str(chessboard_views / f"left_{k:02d}.png"), cv2.IMREAD_GRAYSCALE)),
-              detect(board, cv2.imread(str(chessboard_views / f"right_{k:02d}.png"), cv2.IMREAD_GRAYSCALE)))
-             for k in range(12)]
+    pairs = [
+        (
+            detect(board, cv2.imread(str(chessboard_views / f"left_{k:02d}.png"), cv2.IMREAD_GRAYSCALE)),
+            detect(board, cv2.imread(str(chessboard_views / f"right_{k:02d}.png"), cv2.IMREAD_GRAYSCALE)),
+        )
+        for k in range(12)
+    ]
     pairs[0], pairs[1] = (pairs[0][0], pairs[1][1]), (pairs[1][0], pairs[0][1])
     messages = []
     result = calibrate_stereo(board, pairs, CAMERAS[0].size, log=messages.append)
@@ -104,6 +120,7 @@ def test_chessboard_corners_keep_their_order_when_the_board_is_turned_over():
     turn[:3, :3] = cv2.Rodrigues(np.array([0.0, 0.0, np.pi]))[0]
     turn[:3, 3] = [board.size[0], board.size[1], 0.0]  # half a turn about the board's centre
     from calibration.render import render_board
+
     turned = render_board(CAMERAS[0], board, poses[0] @ turn, np.random.default_rng(1), FAST)
     for image, pose in ((images[0][0], poses[0]), (turned, poses[0] @ turn)):
         found = detect(board, image)
@@ -122,8 +139,13 @@ def test_chessboard_corners_keep_their_order_when_the_board_is_turned_over():
     ],
 )
 def test_cli_bad_input_is_one_line_exit_2(chessboard_views, tmp_path, args, message):
-    base = {"--left": str(chessboard_views / "left_*.png"), "--right": str(chessboard_views / "right_*.png"),
-            "--board": "9x6", "--square": "0.025", "--out": str(tmp_path / "c.yaml")}
+    base = {
+        "--left": str(chessboard_views / "left_*.png"),
+        "--right": str(chessboard_views / "right_*.png"),
+        "--board": "9x6",
+        "--square": "0.025",
+        "--out": str(tmp_path / "c.yaml"),
+    }
     for key, value in zip(args[::2], args[1::2]):
         base[key] = value
     result = run_module("calibration", "stereo", *[item for pair in base.items() for item in pair])
@@ -136,8 +158,20 @@ def test_cli_fails_cleanly_when_the_board_is_never_seen(tmp_path):
         blank = np.full((240, 320), 128, np.uint8)
         cv2.imwrite(str(tmp_path / f"l{k}.png"), blank)
         cv2.imwrite(str(tmp_path / f"r{k}.png"), blank)
-    result = run_module("calibration", "stereo", "--left", str(tmp_path / "l*.png"), "--right", str(tmp_path / "r*.png"),
-                       "--board", "9x6", "--square", "0.025", "--out", str(tmp_path / "c.yaml"))
+    result = run_module(
+        "calibration",
+        "stereo",
+        "--left",
+        str(tmp_path / "l*.png"),
+        "--right",
+        str(tmp_path / "r*.png"),
+        "--board",
+        "9x6",
+        "--square",
+        "0.025",
+        "--out",
+        str(tmp_path / "c.yaml"),
+    )
     assert result.returncode == 1 and "usable board views" in result.stderr
     assert not (tmp_path / "c.yaml").exists()
 

@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from common.cli import join_negative_values
 from harness.processes import PAPER_RIG, run_module
 from host.kinematics import POSE_AXES, extensions, leg_lengths
+from stewart_common.cli import join_negative_values
 
 POSE = [-0.1, 0.02, -0.03, 0.01, -0.05, 0.1]
 POSE_TEXT = ",".join(str(v) for v in POSE)
@@ -39,7 +39,9 @@ def test_fk_json_contract_inverts_ik(paper_geometry):
 
 def test_fk_with_guess_in_separate_form(paper_geometry):
     lengths = ",".join(repr(float(v)) for v in leg_lengths(paper_geometry, POSE))
-    result = run_module("host", "fk", "--geometry", str(PAPER_RIG), "--lengths", lengths, "--guess", POSE_TEXT, "--json")
+    result = run_module(
+        "host", "fk", "--geometry", str(PAPER_RIG), "--lengths", lengths, "--guess", POSE_TEXT, "--json"
+    )
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout)["iterations"] == 0
 
@@ -51,7 +53,9 @@ def test_human_table_in_mm_and_degrees():
 
 
 def test_fk_no_convergence_exit_1():
-    result = run_module("host", "fk", "--geometry", str(PAPER_RIG), "--lengths", "0.1,5,0.1,5,0.1,5", "--json")
+    result = run_module(
+        "host", "fk", "--geometry", str(PAPER_RIG), "--lengths", "0.1,5,0.1,5,0.1,5", "--json"
+    )
     assert result.returncode == 1
     assert result.stdout == "" and "did not converge" in result.stderr and "Traceback" not in result.stderr
 
@@ -59,10 +63,16 @@ def test_fk_no_convergence_exit_1():
 @pytest.mark.parametrize(
     "args,message",
     [
-        (["ik", "--geometry", str(PAPER_RIG), "--pose", "1,2,3"], "--pose: expected 6 comma-separated numbers, got 3"),
+        (
+            ["ik", "--geometry", str(PAPER_RIG), "--pose", "1,2,3"],
+            "--pose: expected 6 comma-separated numbers, got 3",
+        ),
         (["ik", "--geometry", str(PAPER_RIG), "--pose", "a,b,c,d,e,f"], "--pose: expected 6"),
         (["ik", "--geometry", "missing.yaml", "--pose", "0,0,0,0,0,0"], "missing.yaml: file not found"),
-        (["fk", "--geometry", str(PAPER_RIG), "--lengths", "1,1,1,1,1,nan"], "--lengths: values must be finite"),
+        (
+            ["fk", "--geometry", str(PAPER_RIG), "--lengths", "1,1,1,1,1,nan"],
+            "--lengths: values must be finite",
+        ),
         (["ik", "--pose", "0,0,0,0,0,0"], "--geometry"),
     ],
 )
@@ -88,7 +98,9 @@ def test_join_negative_values_only_touches_option_values():
 def test_fk_warns_on_lengths_outside_the_leg_range(paper_geometry):
     # 3 m legs on a rig whose legs reach 1.35 m: solved if it can be, but never silently
     lengths = [1.0, 1.0, 1.0, 1.0, 1.0, 3.0]
-    result = run_module("host", "fk", "--geometry", str(PAPER_RIG), "--lengths", ",".join(map(str, lengths)), "--json")
+    result = run_module(
+        "host", "fk", "--geometry", str(PAPER_RIG), "--lengths", ",".join(map(str, lengths)), "--json"
+    )
     warnings = [line for line in result.stderr.splitlines() if "warning" in line]
     assert warnings == [
         "stewart-host fk: warning: leg length outside the workspace: leg 6 leg_length_max: "
@@ -101,9 +113,13 @@ def test_fk_warns_on_lengths_outside_the_leg_range(paper_geometry):
 
 def test_fk_warns_when_it_finds_the_mirror_assembly_below_the_base():
     lengths = ["--lengths", "1,1,1,1.1,1.1,1.1"]
-    below = run_module("host", "fk", "--geometry", str(PAPER_RIG), *lengths, "--guess", "0,0,-1.8,0,0,0", "--json")
+    below = run_module(
+        "host", "fk", "--geometry", str(PAPER_RIG), *lengths, "--guess", "0,0,-1.8,0,0,0", "--json"
+    )
     assert below.returncode == 0 and json.loads(below.stdout)["pose"]["z"] < -1.7
-    assert below.stderr.strip() == ("stewart-host fk: warning: solved pose outside the workspace: legs 1,2,3,4,5,6 point "
-                                    "below the base (the mirror image of the assembly); give a --guess near the real pose")
+    assert below.stderr.strip() == (
+        "stewart-host fk: warning: solved pose outside the workspace: legs 1,2,3,4,5,6 point "
+        "below the base (the mirror image of the assembly); give a --guess near the real pose"
+    )
     above = run_module("host", "fk", "--geometry", str(PAPER_RIG), *lengths, "--json")
     assert above.returncode == 0 and "warning" not in above.stderr

@@ -8,8 +8,8 @@ import stat
 
 import pytest
 
-from common.files import atomic_write_text, write_yaml
 from harness.processes import run_module
+from stewart_common.files import atomic_write_text, write_yaml
 
 
 @pytest.mark.parametrize("mask, mode", [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
@@ -51,8 +51,15 @@ def test_a_reader_that_went_away_gets_no_traceback():
     read_end, write_end = os.pipe()
     os.close(read_end)
     try:
-        result = subprocess.run([sys.executable, "-m", "host", "ik", "--geometry", str(PAPER_RIG), "--pose", "0,0,0,0,0,0"],
-                                stdout=write_end, stderr=subprocess.PIPE, text=True, cwd=REPO, timeout=60)
+        result = subprocess.run(
+            [sys.executable, "-m", "host", "ik", "--geometry", str(PAPER_RIG), "--pose", "0,0,0,0,0,0"],
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=REPO,
+            timeout=60,
+            check=False,
+        )
     finally:
         os.close(write_end)
     assert result.returncode == 1 and result.stderr == ""
@@ -61,17 +68,20 @@ def test_a_reader_that_went_away_gets_no_traceback():
 @pytest.mark.parametrize("argv", [["sim", "--seed", "-1"], ["sim", "--seed=x"], ["sim", "--seed", "1.5"]])
 def test_a_bad_seed_is_a_usage_error_naming_the_option(argv, capsys):
     from host.cli import main
+
     with pytest.raises(SystemExit) as stop:
         main(argv)
     assert stop.value.code == 2
     assert "argument --seed: expected a whole number >= 0" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("name, reason", [("missing/out.yaml", "No such file or directory"), (".", "Is a directory")])
+@pytest.mark.parametrize(
+    "name, reason", [("missing/out.yaml", "No such file or directory"), (".", "Is a directory")]
+)
 def test_an_atomic_write_that_cannot_be_done_is_an_input_error_naming_the_path(tmp_path, name, reason):
-    from common.errors import InputError
+    from stewart_common.errors import InputError
 
     path = tmp_path / name
     with pytest.raises(InputError, match=f"^{path}: cannot write: {reason}$"):
         atomic_write_text(path, "x")
-    assert not [p for p in tmp_path.rglob("*.tmp")]
+    assert not list(tmp_path.rglob("*.tmp"))

@@ -3,6 +3,7 @@ margins, limits."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -20,13 +21,18 @@ from host.loop.margin import gain_margin
 
 small = st.floats(-1.0, 1.0, allow_nan=False)
 poses = st.lists(small, min_size=6, max_size=6).map(
-    lambda u: np.array(u) * [0.15, 0.15, 0.05, math.radians(5), math.radians(5), math.radians(10)])
-corrections = st.lists(small, min_size=6, max_size=6).map(lambda u: np.array(u) * [0.01, 0.01, 0.01, 0.01, 0.01, 0.01])
+    lambda u: np.array(u) * [0.15, 0.15, 0.05, math.radians(5), math.radians(5), math.radians(10)]
+)
+corrections = st.lists(small, min_size=6, max_size=6).map(
+    lambda u: np.array(u) * [0.01, 0.01, 0.01, 0.01, 0.01, 0.01]
+)
 
 
 @given(poses, corrections)
 def test_error_of_a_correction_is_the_correction(measured, correction):
-    np.testing.assert_allclose(pose_error(apply_correction(measured, correction), measured), correction, atol=1e-12)
+    np.testing.assert_allclose(
+        pose_error(apply_correction(measured, correction), measured), correction, atol=1e-12
+    )
 
 
 @given(poses)
@@ -38,6 +44,7 @@ def test_rotation_error_is_on_so3_not_euler_differences():
     # Same orientation written two ways near gimbal lock: Euler angles differ by pi, error is 0.
     a = np.array([0, 0, 0, math.pi / 4, math.pi / 2 - 1e-9, 0.0])
     from host.kinematics import euler_from_rotation, rotation
+
     b = np.array([0, 0, 0, *euler_from_rotation(rotation(*a[3:]))])
     np.testing.assert_allclose(pose_error(a, b), 0.0, atol=1e-6)
 
@@ -57,9 +64,11 @@ def test_correction_cancels_a_static_rig_error_whatever_the_delay(desired, rig_e
         history.append((command, apply_correction(command, -rig_error), desired))
         if len(history) > delay:
             corrector.update(*history[-1 - delay])
-        remaining.append(np.linalg.norm(pose_error(desired, apply_correction(corrector.command(desired, 0.0), -rig_error))))
+        remaining.append(
+            np.linalg.norm(pose_error(desired, apply_correction(corrector.command(desired, 0.0), -rig_error)))
+        )
     assert remaining[-1] < 1e-6
-    assert all(b <= a + 1e-12 for a, b in zip(remaining, remaining[1:]))  # no overshoot, no ringing
+    assert all(b <= a + 1e-12 for a, b in itertools.pairwise(remaining))  # no overshoot, no ringing
 
 
 def _final_error(gain: float, delay: int, delay_aware: bool, steps: int = 300) -> float:
@@ -73,8 +82,12 @@ def _final_error(gain: float, delay: int, delay_aware: bool, steps: int = 300) -
         history.append((command, apply_correction(command, -rig_error), desired))
         if len(history) > delay:
             then, measured, wanted = history[-1 - delay]
-            corrector.update(then if delay_aware else apply_correction(wanted, corrector.applied), measured, wanted)
-    return float(np.linalg.norm(pose_error(desired, apply_correction(corrector.command(desired, 0.0), -rig_error))))
+            corrector.update(
+                then if delay_aware else apply_correction(wanted, corrector.applied), measured, wanted
+            )
+    return float(
+        np.linalg.norm(pose_error(desired, apply_correction(corrector.command(desired, 0.0), -rig_error)))
+    )
 
 
 @pytest.mark.parametrize("delay", [2, 3, 6])
@@ -113,7 +126,9 @@ def test_an_affine_map_follows_an_error_that_changes_along_the_path_a_constant_o
 
 def test_outliers_are_rejected():
     corrector = PoseCorrector(CorrectorSettings(gain=1.0, outlier_translation=0.015))
-    assert not corrector.update(np.zeros(6), [0.05, 0, 0, 0, 0, 0])  # 50 mm off the command: a bad measurement
+    assert not corrector.update(
+        np.zeros(6), [0.05, 0, 0, 0, 0, 0]
+    )  # 50 mm off the command: a bad measurement
     assert corrector.rejected == 1 and np.all(corrector.correction == 0)
     assert corrector.update(np.zeros(6), [-0.005, 0, 0, 0, 0, 0])
     assert corrector.correction[0] == pytest.approx(0.005)

@@ -35,7 +35,7 @@ def test_hydraulic_spool_is_first_order():
     leg = _hydraulic()
     steps = round(CFG.hydraulic.valve_time_constant / DT)
     _run(leg, 0.5, steps)
-    assert abs(leg.spool - 0.5 * (1 - 2.718281828 ** -1)) < 1e-6
+    assert abs(leg.spool - 0.5 * (1 - 2.718281828**-1)) < 1e-6
 
 
 def test_load_slows_extension_and_speeds_retraction():
@@ -80,8 +80,12 @@ def test_encoder_quantises_to_one_micrometre_and_freezes_when_lost():
 
 
 @settings(max_examples=60, deadline=None, derandomize=True)
-@given(start=st.floats(-0.3, 0.3), target=st.floats(-0.3, 0.3), speed=st.floats(0.01, 0.2),
-       accel=st.floats(0.1, 10.0))
+@given(
+    start=st.floats(-0.3, 0.3),
+    target=st.floats(-0.3, 0.3),
+    speed=st.floats(0.01, 0.2),
+    accel=st.floats(0.1, 10.0),
+)
 def test_approach_arrives_within_speed_and_acceleration(start, target, speed, accel):
     position, velocity, arrived = start, 0.0, start == target
     for _ in range(100000):

@@ -2,8 +2,8 @@
 
 import pytest
 
-from common.errors import InputError
 from firmware_sim import cli
+from stewart_common.errors import InputError
 
 
 def test_nodes_lists_and_ranges():

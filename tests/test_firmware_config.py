@@ -4,10 +4,10 @@ import re
 
 import pytest
 
-from common.errors import InputError
 from firmware_sim import cli
 from firmware_sim.config import PARAMETERS, config_from_dict, default_config, load_firmware_config
 from protocol.params import WRITE_BOUNDS
+from stewart_common.errors import InputError
 
 
 def test_defaults_are_the_documented_ones():
@@ -18,7 +18,9 @@ def test_defaults_are_the_documented_ones():
     assert config.timing.host_heartbeat_timeout == 0.3 and config.timing.setpoint_timeout == 0.2
     assert config.timing.buffer_points * config.timing.sync_period >= 0.1  # at least 100 ms of points
     assert config.timing.heartbeat_period == 0.1
-    assert config.stroke.minimum <= config.limits.stroke_min < config.limits.stroke_max <= config.stroke.maximum
+    assert (
+        config.stroke.minimum <= config.limits.stroke_min < config.limits.stroke_max <= config.stroke.maximum
+    )
 
 
 def test_a_file_overrides_a_subset(tmp_path):
@@ -31,21 +33,24 @@ def test_a_file_overrides_a_subset(tmp_path):
     assert config.leg_rated_velocity == config.ballscrew.rated_velocity
 
 
-@pytest.mark.parametrize("data, message", [
-    ({"valve": 1}, "f.yaml: valve: unknown key"),
-    ({"actuator": "linear motor"}, "f.yaml: actuator: expected one of hydraulic, ballscrew"),
-    ({"control": {"kp": "fast"}}, "f.yaml: control.kp: expected a number"),
-    ({"control": {"kq": 1.0}}, "f.yaml: control.kq: unknown key"),
-    ({"limits": {"velocity": 0}}, "f.yaml: limits.velocity: must be > 0"),
-    ({"encoder": {"noise": -1e-6}}, "f.yaml: encoder.noise: must be >= 0"),
-    ({"hydraulic": {"piston_area": float("nan")}}, "f.yaml: hydraulic.piston_area: must be finite"),
-    ({"limits": {"stroke_max": 0.5}}, "f.yaml: limits.stroke_min: soft limits must satisfy"),
-    ({"timing": {"sync_period": 0.0055}}, "f.yaml: timing.sync_period: must be a whole number"),
-    ({"timing": {"interpolation": "spline"}}, "f.yaml: timing.interpolation: expected one of"),
-    ({"limits": {"e2e_error_limit": True}}, "f.yaml: limits.e2e_error_limit: expected a whole number"),
-    ({"control": {"u_max": 1.5}}, "f.yaml: control.u_max: must be <= 1"),
-    ({"timing": 5}, "f.yaml: timing: expected a mapping"),
-])
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        ({"valve": 1}, "f.yaml: valve: unknown key"),
+        ({"actuator": "linear motor"}, "f.yaml: actuator: expected one of hydraulic, ballscrew"),
+        ({"control": {"kp": "fast"}}, "f.yaml: control.kp: expected a number"),
+        ({"control": {"kq": 1.0}}, "f.yaml: control.kq: unknown key"),
+        ({"limits": {"velocity": 0}}, "f.yaml: limits.velocity: must be > 0"),
+        ({"encoder": {"noise": -1e-6}}, "f.yaml: encoder.noise: must be >= 0"),
+        ({"hydraulic": {"piston_area": float("nan")}}, "f.yaml: hydraulic.piston_area: must be finite"),
+        ({"limits": {"stroke_max": 0.5}}, "f.yaml: limits.stroke_min: soft limits must satisfy"),
+        ({"timing": {"sync_period": 0.0055}}, "f.yaml: timing.sync_period: must be a whole number"),
+        ({"timing": {"interpolation": "spline"}}, "f.yaml: timing.interpolation: expected one of"),
+        ({"limits": {"e2e_error_limit": True}}, "f.yaml: limits.e2e_error_limit: expected a whole number"),
+        ({"control": {"u_max": 1.5}}, "f.yaml: control.u_max: must be <= 1"),
+        ({"timing": 5}, "f.yaml: timing: expected a mapping"),
+    ],
+)
 def test_bad_fields_name_file_and_field(data, message):
     with pytest.raises(InputError) as caught:
         config_from_dict(data, "f.yaml")
@@ -61,13 +66,25 @@ def test_unreadable_files_are_input_errors(tmp_path):
         load_firmware_config(tmp_path / "list.yaml")
 
 
-@pytest.mark.parametrize("data, message", [
-    ({"limits": {"following_error": 1000}}, "f.yaml: limits.following_error: must be within 0.0005..0.05 m"),
-    ({"limits": {"velocity": 100}}, "f.yaml: limits.velocity: must be within 0.001..0.3 m/s"),
-    ({"timing": {"host_heartbeat_timeout": 1e6}}, "f.yaml: timing.host_heartbeat_timeout: must be within 0.15..1 s"),
-    ({"limits": {"e2e_error_limit": 1000}}, "f.yaml: limits.e2e_error_limit: must be within 1..100 frames"),
-    ({"control": {"kp": 0.5}}, "f.yaml: control.kp: must be within 1..1000 1/s"),
-])
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        (
+            {"limits": {"following_error": 1000}},
+            "f.yaml: limits.following_error: must be within 0.0005..0.05 m",
+        ),
+        ({"limits": {"velocity": 100}}, "f.yaml: limits.velocity: must be within 0.001..0.3 m/s"),
+        (
+            {"timing": {"host_heartbeat_timeout": 1e6}},
+            "f.yaml: timing.host_heartbeat_timeout: must be within 0.15..1 s",
+        ),
+        (
+            {"limits": {"e2e_error_limit": 1000}},
+            "f.yaml: limits.e2e_error_limit: must be within 1..100 frames",
+        ),
+        ({"control": {"kp": 0.5}}, "f.yaml: control.kp: must be within 1..1000 1/s"),
+    ],
+)
 def test_a_file_cannot_switch_a_protection_off(data, message):
     """The CAN write bounds (protocol.params.WRITE_BOUNDS) hold for the file's values too."""
     with pytest.raises(InputError) as caught:
@@ -78,7 +95,9 @@ def test_a_file_cannot_switch_a_protection_off(data, message):
 def test_every_parameter_is_bounded_in_the_file_as_over_can():
     for param, (section, field) in PARAMETERS.items():
         unit, low, high = WRITE_BOUNDS[param]
-        with pytest.raises(InputError, match=re.escape(f"{section}.{field}: must be within {low:g}..{high:g} {unit} ")):
+        with pytest.raises(
+            InputError, match=re.escape(f"{section}.{field}: must be within {low:g}..{high:g} {unit} ")
+        ):
             config_from_dict({section: {field: high * 2 + 1}}, "f.yaml")
 
 
@@ -87,8 +106,10 @@ def test_cli_refuses_a_config_beyond_the_bounds(tmp_path, capsys):
     bad.write_text("limits: {following_error: 1000}\n")
     assert cli.main(["--interface", "virtual", "--can", "x", "--config", str(bad)]) == 2
     err = capsys.readouterr().err
-    assert err == f"firmware_sim: error: {bad}: limits.following_error: must be within 0.0005..0.05 m " \
-                  f"(the bounds that keep its protection on), got 1000\n"
+    assert (
+        err == f"firmware_sim: error: {bad}: limits.following_error: must be within 0.0005..0.05 m "
+        f"(the bounds that keep its protection on), got 1000\n"
+    )
 
 
 def test_yaml_numbers_without_a_dot_read_as_written(tmp_path):
@@ -97,5 +118,7 @@ def test_yaml_numbers_without_a_dot_read_as_written(tmp_path):
     path.write_text("timing:\n  max_lead: 2e0\n")
     assert load_firmware_config(path).timing.max_lead == 2.0
     path.write_text("timing:\n  host_heartbeat_timeout: 1e9\n")
-    with pytest.raises(InputError, match=r"timing.host_heartbeat_timeout: must be within 0.15..1 s .*got 1e\+09$"):
+    with pytest.raises(
+        InputError, match=r"timing.host_heartbeat_timeout: must be within 0.15..1 s .*got 1e\+09$"
+    ):
         load_firmware_config(path)

@@ -1,6 +1,7 @@
 """The frame side: six nodes on python-can's virtual bus, drops counted by reason, parameters
 with acknowledgements, heartbeats, determinism."""
 
+import itertools
 import time
 
 import can
@@ -26,7 +27,7 @@ def test_six_nodes_in_process_each_follow_their_own_setpoint():
             assert runtime.nodes[n].true_extension == pytest.approx(targets[n], abs=5e-6)
             assert statuses[n].signals["position"] == pytest.approx(targets[n], abs=5e-6)
         alive = [f.signals["alive"] for f in host.frames["status"] if f.node == 3]
-        assert all(b == (a + 1) % 15 for a, b in zip(alive, alive[1:]))   # one status per SYNC each
+        assert all(b == (a + 1) % 15 for a, b in itertools.pairwise(alive))  # one status per SYNC each
         host.drain(0.05)
         beats = [f for f in host.frames["heartbeat"] if f.node == 6]
         assert len(beats) >= 5 and beats[-1].signals["state"] is NodeState.ENABLED
@@ -37,8 +38,10 @@ def test_same_seed_same_run_other_seed_other_noise():
     def run(seed):
         with in_process((1,), seed=seed) as (runtime, host):
             host.bring_up()
-            return [host.cycle(positions=0.00031 * k)[1].signals["position"] for k in range(40)], \
-                runtime.nodes[1].true_extension
+            return [
+                host.cycle(positions=0.00031 * k)[1].signals["position"] for k in range(40)
+            ], runtime.nodes[1].true_extension
+
     assert run(3) == run(3)
     assert run(3) != run(4)
 
@@ -50,12 +53,13 @@ def test_repeated_and_corrupt_frames_are_dropped_and_counted():
         at = wire_time(host.now() + 0.02)
         message = host.sender.encode("setpoint", 1, time=at, position=0.0, velocity=0.0)
         host.bus.send(message)
-        host.bus.send(message)                                            # repeated
+        host.bus.send(message)  # repeated
         damaged = host.sender.encode("setpoint", 1, time=at, position=0.0, velocity=0.0)
-        damaged.data[5] ^= 0x40                                           # bad CRC
+        damaged.data[5] ^= 0x40  # bad CRC
         host.bus.send(damaged)
-        short = can.Message(arbitration_id=message.arbitration_id, is_extended_id=False,
-                            data=bytes(message.data[:7]))                 # wrong DLC
+        short = can.Message(
+            arbitration_id=message.arbitration_id, is_extended_id=False, data=bytes(message.data[:7])
+        )  # wrong DLC
         host.bus.send(short)
         host.bus.send(can.Message(arbitration_id=0x7FF, is_extended_id=False, data=b"\x01"))  # not ours
         host.cycle()
@@ -63,7 +67,7 @@ def test_repeated_and_corrupt_frames_are_dropped_and_counted():
         assert node.counters["dropped_bad_crc"] == 1 and node.counters["dropped_wrong_dlc"] == 1
         assert node.counters["dropped"] == 3 and node.counters["rx_setpoint"] == 1
         assert runtime.counters["foreign"] >= 1
-        assert node.state is NodeState.ENABLED                            # 3 drops: under the E2E limit
+        assert node.state is NodeState.ENABLED  # 3 drops: under the E2E limit
         for _ in range(120):
             host.cycle(positions=0.0)
         host.drain(0.05)
@@ -115,7 +119,7 @@ def test_parameters_read_write_with_acknowledgement():
             (Param.E2E_ERROR_LIMIT, 5.0, ParamResult.OK),
             (Param.E2E_ERROR_LIMIT, 2.5, ParamResult.OUT_OF_RANGE),
             (Param.VELOCITY_LIMIT, -0.1, ParamResult.OUT_OF_RANGE),
-            (Param.STROKE_MIN, 0.4, ParamResult.OUT_OF_RANGE),        # above stroke_max
+            (Param.STROKE_MIN, 0.4, ParamResult.OUT_OF_RANGE),  # above stroke_max
             (Param.SETPOINT_TIMEOUT, 0.0001, ParamResult.OUT_OF_RANGE),  # below one control period
         ]:
             reply = host.param(1, param, value)
@@ -134,7 +138,9 @@ def test_parameters_read_write_with_acknowledgement():
         host.command(1, Command.DISABLE)
         for _ in range(10):
             host.cycle()
-        assert host.command(1, Command.REBOOT).signals["result"] is AckResult.ACCEPTED  # parameters live in RAM
+        assert (
+            host.command(1, Command.REBOOT).signals["result"] is AckResult.ACCEPTED
+        )  # parameters live in RAM
         assert node.config.control.kp == default_config().control.kp
 
 

@@ -1,6 +1,7 @@
 """`firmware_sim` as its own process: on a python-can-remote server bound to 127.0.0.1 that the
 test starts and stops, driven by a test host through the codec; and its usage errors."""
 
+import itertools
 import os
 import signal
 import socket
@@ -20,13 +21,20 @@ ENV = dict(os.environ, PYTHONPATH=str(ROOT))
 
 
 def firmware(*args, **options):
-    return subprocess.Popen([sys.executable, "-m", "firmware_sim", *args], cwd=ROOT, env=ENV,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **options)
+    return subprocess.Popen(
+        [sys.executable, "-m", "firmware_sim", *args],
+        cwd=ROOT,
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **options,
+    )
 
 
 def finish(process, sig=signal.SIGINT):
     process.send_signal(sig)
-    out, err = process.communicate(timeout=20)
+    _out, err = process.communicate(timeout=20)
     return process.returncode, err
 
 
@@ -58,7 +66,7 @@ def test_lockstep_process_bring_up_enable_move_fault_clear(remote_url, host_on):
             assert status.signals["state"] is NodeState.ENABLED
             assert status.signals["position"] == pytest.approx(0.006, abs=5e-6)
         for _ in range(8):  # a fault: node 4 gets no more setpoints
-            statuses = host.cycle(positions={n: 0.006 for n in (1, 2, 3, 5, 6)})
+            statuses = host.cycle(positions=dict.fromkeys((1, 2, 3, 5, 6), 0.006))
         assert statuses[4].signals["state"] is NodeState.FAULT
         assert statuses[4].signals["fault"] == Fault.SETPOINT_TIMEOUT
         host.drain(0.1)
@@ -77,32 +85,39 @@ def test_lockstep_process_bring_up_enable_move_fault_clear(remote_url, host_on):
 def test_realtime_process_follows_the_wall_clock(remote_url, host_on, tmp_path):
     config = tmp_path / "fw.yaml"  # generous watchdogs: this test host is not a real-time one
     config.write_text("timing:\n  setpoint_timeout: 0.5\n  host_heartbeat_timeout: 1.0\n")
-    process = firmware("--interface", "remote", "--can", remote_url, "--nodes", "2,5", "--config", str(config))
+    process = firmware(
+        "--interface", "remote", "--can", remote_url, "--nodes", "2,5", "--config", str(config)
+    )
     try:
         host = host_on((2, 5), realtime=True)
         host.wait_ready()
         host.bring_up()
-        for k in range(1, 61):  # paced at about the SYNC period: the nodes run on the wall clock
+        for _ in range(1, 61):  # paced at about the SYNC period: the nodes run on the wall clock
             statuses = host.cycle(positions=0.002)
             time.sleep(0.005)
         assert all(s.signals["position"] == pytest.approx(0.002, abs=5e-6) for s in statuses.values())
         host.drain(0.35)
         beats = [f for f in host.frames["heartbeat"] if f.node == 5]
         uptimes = [f.signals["uptime"] for f in beats]
-        assert len(beats) >= 3 and all(abs(b - a - 0.1) < 1e-9 for a, b in zip(uptimes, uptimes[1:])), uptimes
+        assert len(beats) >= 3 and all(abs(b - a - 0.1) < 1e-9 for a, b in itertools.pairwise(uptimes)), (
+            uptimes
+        )
     finally:
         code, err = finish(process, signal.SIGTERM)
     assert code == 0 and "Traceback" not in err, err
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--nodes", "0-3"], "firmware_sim: error: --nodes: node 0 outside 1..6"),
-    (["--nodes", "1,x"], "firmware_sim: error: --nodes: '1,x': expected ids like 1-6 or 1,3,5"),
-    (["--nodes", "5-2"], "firmware_sim: error: --nodes: '5-2': range runs backwards"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--nodes", "0-3"], "firmware_sim: error: --nodes: node 0 outside 1..6"),
+        (["--nodes", "1,x"], "firmware_sim: error: --nodes: '1,x': expected ids like 1-6 or 1,3,5"),
+        (["--nodes", "5-2"], "firmware_sim: error: --nodes: '5-2': range runs backwards"),
+    ],
+)
 def test_bad_nodes_are_one_line_exit_2(args, message):
     process = firmware("--interface", "virtual", "--can", "x", *args)
-    out, err = process.communicate(timeout=30)
+    _out, err = process.communicate(timeout=30)
     assert process.returncode == 2 and err.strip() == message
 
 
@@ -110,14 +125,14 @@ def test_bad_config_is_one_line_exit_2(tmp_path):
     bad = tmp_path / "fw.yaml"
     bad.write_text("limits:\n  velocity: fast\n")
     process = firmware("--interface", "virtual", "--can", "x", "--config", str(bad))
-    out, err = process.communicate(timeout=30)
+    _out, err = process.communicate(timeout=30)
     assert process.returncode == 2
     assert err.strip() == f"firmware_sim: error: {bad}: limits.velocity: expected a number, got 'fast'"
 
 
 def test_a_bus_that_cannot_be_opened_is_one_line_exit_1():
     process = firmware("--interface", "remote", "--can", "ws://127.0.0.1:9/")
-    out, err = process.communicate(timeout=30)
+    _out, err = process.communicate(timeout=30)
     assert process.returncode == 1
     assert err.startswith("firmware_sim: error: cannot open CAN bus") and err.count("\n") == 1
 
@@ -130,8 +145,24 @@ def _free_port():
 
 def test_losing_the_bus_is_one_line_exit_1():
     port = _free_port()
-    server = subprocess.Popen([sys.executable, "-m", "can_remote", "-i", "virtual", "-c", "lost", "-H", "127.0.0.1",
-                               "-p", str(port)], cwd=ROOT, env=ENV, stderr=subprocess.DEVNULL)
+    server = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "can_remote",
+            "-i",
+            "virtual",
+            "-c",
+            "lost",
+            "-H",
+            "127.0.0.1",
+            "-p",
+            str(port),
+        ],
+        cwd=ROOT,
+        env=ENV,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         url = f"ws://127.0.0.1:{port}/"
         deadline = time.monotonic() + 20
@@ -149,6 +180,6 @@ def test_losing_the_bus_is_one_line_exit_1():
     finally:
         server.kill()
         server.wait()
-    out, err = process.communicate(timeout=30)
+    _out, err = process.communicate(timeout=30)
     assert process.returncode == 1 and "Traceback" not in err
     assert err.splitlines()[-1] == f"firmware_sim: error: CAN bus lost: {url}"

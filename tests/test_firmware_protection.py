@@ -1,6 +1,8 @@
 """Protections and watchdogs: each trips within its documented time, latches its fault, sends
 EMCY and stops the leg in a controlled way; nothing moves again before clear + enable."""
 
+import itertools
+
 import pytest
 
 from firmware_sim.benchhost import BenchHostError, in_process
@@ -51,8 +53,13 @@ def test_running_dry_stops_the_leg_from_the_last_buffered_point(corrupt):
         node = runtime.nodes[1]
         last_time = node.buffer.last_time  # the last point's bus time
         if corrupt:  # one more setpoint, damaged on the way: not a valid one
-            message = host.sender.encode("setpoint", 1, time=wire_time(last_time + PERIOD),
-                                         position=last + SPEED * PERIOD, velocity=SPEED)
+            message = host.sender.encode(
+                "setpoint",
+                1,
+                time=wire_time(last_time + PERIOD),
+                position=last + SPEED * PERIOD,
+                velocity=SPEED,
+            )
             message.data[4] ^= 0x08
             host.bus.send(message)
         states = {}
@@ -89,14 +96,14 @@ def test_a_dry_buffer_stops_at_the_set_deceleration_with_no_extrapolation():
         # at 2 m/s^2 the 30 mm/s leg stops in 15 ms, then settles at standstill (10 ms at least)
         assert (rest - trip) * PERIOD <= SPEED / decel + 0.010 + 0.020
         speeds = [s["velocity"] for s in statuses[trip:rest]]
-        falling = speeds[:next(i for i, v in enumerate(speeds) if v <= 0.005)]
-        assert all(b < a for a, b in zip(falling, falling[1:]))          # braking, not a slam
-        assert all(abs(v) <= 0.005 for v in speeds[len(falling):])       # then at rest
+        falling = speeds[: next(i for i, v in enumerate(speeds) if v <= 0.005)]
+        assert all(b < a for a, b in itertools.pairwise(falling))  # braking, not a slam
+        assert all(abs(v) <= 0.005 for v in speeds[len(falling) :])  # then at rest
         final = node.true_extension
         furthest = max(s["position"] for s in statuses)
-        assert furthest - final <= 50e-6                                  # a small settle only
+        assert furthest - final <= 50e-6  # a small settle only
         # the last point, then v^2 / 2a (plus the settle): nothing is extrapolated
-        assert final - last <= SPEED ** 2 / (2 * decel) + 50e-6
+        assert final - last <= SPEED**2 / (2 * decel) + 50e-6
 
 
 def test_host_heartbeat_timeout_after_300_ms():
@@ -175,7 +182,9 @@ def test_encoder_loss_trips_closes_the_valve_and_blocks_clear_until_restored():
         position = node.true_extension
         assert host.command(1, Command.ENABLE).signals["result"] is AckResult.ACCEPTED
         settle(host, 20, positions=position + 0.001, velocities=0.0)
-        assert node.state is NodeState.ENABLED and node.true_extension == pytest.approx(position + 0.001, abs=5e-6)
+        assert node.state is NodeState.ENABLED and node.true_extension == pytest.approx(
+            position + 0.001, abs=5e-6
+        )
 
 
 def test_a_degraded_setpoint_stream_trips_e2e_errors():
@@ -188,8 +197,10 @@ def test_a_degraded_setpoint_stream_trips_e2e_errors():
         moving(host, 40)
         limit = default_config().limits.e2e_error_limit
         states = []
-        for k in range(2 * limit):  # each SYNC: two damaged setpoints, no valid one, for 100 ms
-            message = host.sender.encode("setpoint", 1, time=wire_time(host.now() + 0.1), position=0.0, velocity=0.0)
+        for _ in range(2 * limit):  # each SYNC: two damaged setpoints, no valid one, for 100 ms
+            message = host.sender.encode(
+                "setpoint", 1, time=wire_time(host.now() + 0.1), position=0.0, velocity=0.0
+            )
             message.data[0] ^= 0x01
             host.bus.send(message)
             host.bus.send(message)
@@ -205,7 +216,9 @@ def test_junk_beside_a_valid_stream_is_counted_and_changes_nothing():
         host.bring_up()
         node = runtime.nodes[1]
         for k in range(100):
-            junk = host.sender.encode("setpoint", 1, time=wire_time(host.now() + 0.05), position=0.1, velocity=0.0)
+            junk = host.sender.encode(
+                "setpoint", 1, time=wire_time(host.now() + 0.05), position=0.1, velocity=0.0
+            )
             junk.data[3] ^= 0x10
             for _ in range(3):
                 host.bus.send(junk)

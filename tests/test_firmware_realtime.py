@@ -38,12 +38,19 @@ def clock(monkeypatch):
 
 
 def _runtime() -> FirmwareRuntime:
-    return FirmwareRuntime(_Sink(), clock="realtime", seed=7, initial_extensions=[0.0, 0.01, 0.0, -0.02, 0.0, 0.03])
+    return FirmwareRuntime(
+        _Sink(), clock="realtime", seed=7, initial_extensions=[0.0, 0.01, 0.0, -0.02, 0.0, 0.03]
+    )
 
 
 def _state(runtime: FirmwareRuntime):
-    return (runtime.bus.sent, [(n.tick, n.sm.state, n.measured, n.loop.velocity, n.leg.position, n.leg.velocity)
-                               for n in runtime.nodes.values()])
+    return (
+        runtime.bus.sent,
+        [
+            (n.tick, n.sm.state, n.measured, n.loop.velocity, n.leg.position, n.leg.velocity)
+            for n in runtime.nodes.values()
+        ],
+    )
 
 
 def _run(runtime: FirmwareRuntime, clock, steps: int, deferring: bool, frames=()) -> int:
@@ -66,7 +73,9 @@ def _run(runtime: FirmwareRuntime, clock, steps: int, deferring: bool, frames=()
 
 def test_held_legs_step_late_exactly_as_on_time(clock):
     sender = E2ESender(CODEC)
-    frames = [(0.2003 + 0.1 * k, sender.encode("host_heartbeat", None, version=CODEC.version)) for k in range(5)]
+    frames = [
+        (0.2003 + 0.1 * k, sender.encode("host_heartbeat", None, version=CODEC.version)) for k in range(5)
+    ]
     frames += [(0.4507, sender.encode("sync", None, time=wire_time(0.45)))]
     frames += [(0.6002, sender.encode("command", 4, command=Command.REBOOT, sequence=1))]
     each, lazy = _runtime(), _runtime()

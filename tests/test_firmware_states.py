@@ -25,8 +25,13 @@ REFUSED = {"-": AckResult.WRONG_STATE, "!": AckResult.CAUSE_ACTIVE}
 
 def _expected():
     rows = [line.split() for line in TABLE.strip().splitlines()[1:]]
-    return {S[row[0]]: {command: (REFUSED[cell], S[row[0]]) if cell in REFUSED else (ACC, S[cell])
-                        for command, cell in zip(Command, row[1:])} for row in rows}
+    return {
+        S[row[0]]: {
+            command: (REFUSED[cell], S[row[0]]) if cell in REFUSED else (ACC, S[cell])
+            for command, cell in zip(Command, row[1:])
+        }
+        for row in rows
+    }
 
 
 EXPECTED = _expected()
@@ -61,8 +66,8 @@ def test_every_command_in_every_state(state):
 
 
 def test_boot_ends_with_first_heartbeat_after_boot_time():
-    with in_process((1,)) as (runtime, host):
-        for k in range(12):
+    with in_process((1,)) as (_runtime, host):
+        for k in range(12):  # noqa: B007 (k is the SYNC count at the break)
             status = host.cycle()[1]
             if status.signals["state"] is S.DISABLED:
                 break

@@ -32,10 +32,10 @@ def test_unwrap_finds_the_time_nearest_the_clock(t, offset):
 
 def test_a_late_sync_never_pulls_the_clock_and_the_earliest_wins():
     clock = BusClock()
-    clock.sync(wire_time(10.0), arrival=3.0)          # sets the time base: bus = local + 7
+    clock.sync(wire_time(10.0), arrival=3.0)  # sets the time base: bus = local + 7
     assert clock.now(3.0) == pytest.approx(10.0 % TIME_WRAP, abs=1e-9)
     base = clock.offset
-    for k in range(1, 20):                            # a stuttering host: every SYNC 2 ms late
+    for k in range(1, 20):  # a stuttering host: every SYNC 2 ms late
         clock.sync(wire_time(10.0 + 0.005 * k), arrival=3.0 + 0.005 * k + 0.002)
     assert clock.offset == pytest.approx(base - 19 * DRIFT)
     clock.sync(wire_time(10.1), arrival=3.1 - 0.0001)  # one that came early: the clock was behind
@@ -46,7 +46,7 @@ def test_without_sync_the_clock_runs_on_and_a_new_host_is_a_new_time_base():
     clock = BusClock()
     clock.sync(wire_time(1.0), arrival=0.5)
     assert clock.now(0.5 + 10.0) == pytest.approx(clock.offset + 10.5)
-    far = wire_time(1.0 + 2 * RESYNC)                 # a host restarted with another clock
+    far = wire_time(1.0 + 2 * RESYNC)  # a host restarted with another clock
     clock.sync(far, arrival=0.6, allow_resync=False)  # while a leg moves: ignored
     assert clock.offset == pytest.approx(0.5, abs=1e-3)
     clock.sync(far, arrival=0.6)
@@ -80,9 +80,11 @@ def test_the_cubic_path_is_continuous_in_position_and_velocity(changes):
         t, p = t + 0.005, p + v * 0.005
         points.append((t, p, v))
         assert buffer.offer(t, p, v, now=0.0) is None
-    for t, p, v in points[:-1]:
+    for t, _, _ in points[:-1]:
         before, after = buffer.sample(t - 1e-9), buffer.sample(t + 1e-9)
-        assert before[0] == pytest.approx(after[0], abs=1e-9) and before[1] == pytest.approx(after[1], abs=1e-5)
+        assert before[0] == pytest.approx(after[0], abs=1e-9) and before[1] == pytest.approx(
+            after[1], abs=1e-5
+        )
 
 
 def test_a_point_not_later_than_the_last_replaces_it_and_all_after_it():
@@ -94,13 +96,16 @@ def test_a_point_not_later_than_the_last_replaces_it_and_all_after_it():
     assert buffer.last_time == pytest.approx(0.025)
 
 
-@pytest.mark.parametrize("point, reason", [
-    ((-0.001, 0.01, 0.0), LATE),            # its time has passed
-    ((1.5, 0.01, 0.0), AHEAD),              # further ahead than max_lead
-    ((0.005, 0.01, 0.2), FAST),             # faster than the velocity limit
-    ((0.005, 0.02, 0.0), JUMP),             # 10 mm in 5 ms
-    ((0.005, 0.01, 0.1), JUMP),             # 0 -> 0.1 m/s in 5 ms: 20 m/s^2
-])
+@pytest.mark.parametrize(
+    "point, reason",
+    [
+        ((-0.001, 0.01, 0.0), LATE),  # its time has passed
+        ((1.5, 0.01, 0.0), AHEAD),  # further ahead than max_lead
+        ((0.005, 0.01, 0.2), FAST),  # faster than the velocity limit
+        ((0.005, 0.02, 0.0), JUMP),  # 10 mm in 5 ms
+        ((0.005, 0.01, 0.1), JUMP),  # 0 -> 0.1 m/s in 5 ms: 20 m/s^2
+    ],
+)
 def test_points_no_real_path_could_have_are_refused(point, reason):
     buffer = _buffer()
     assert buffer.offer(*point, now=0.0) == reason
@@ -119,5 +124,5 @@ def test_a_random_point_is_almost_never_plausible(t, position, velocity):
     where a real path from the present setpoint could go."""
     buffer = _buffer()
     if buffer.offer(t, position, velocity, now=0.0) is None:
-        t0, p0, _ = buffer.knot
+        _t0, p0, _ = buffer.knot
         assert 0 < t <= 1.0 and abs(position - p0) <= 0.18 * t + 0.0002 and abs(velocity) <= 10.0 * t

@@ -10,7 +10,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.errors import InputError
 from host.frames import (
     Frames,
     convert,
@@ -20,6 +19,7 @@ from host.frames import (
     load_frames,
     pivot_in_base,
 )
+from stewart_common.errors import InputError
 
 HOME_HEIGHT = 0.9
 unit = st.floats(-1.0, 1.0, allow_nan=False)
@@ -71,17 +71,23 @@ def test_pivot_above_the_platform_makes_a_tilt_move_the_origin():
     beta = math.radians(10)
     home = frames_to_home([0, 0, 0, 0, beta, 0], frames, HOME_HEIGHT)
     # origin = pivot - R c: x = -0.1 sin(beta), z = 0.1 (1 - cos(beta))
-    np.testing.assert_allclose(home, [-0.1 * math.sin(beta), 0, 0.1 * (1 - math.cos(beta)), 0, beta, 0], atol=1e-15)
+    np.testing.assert_allclose(
+        home, [-0.1 * math.sin(beta), 0, 0.1 * (1 - math.cos(beta)), 0, beta, 0], atol=1e-15
+    )
 
 
 def test_tool_and_work_frames_by_hand():
     # tool 0.2 m above the platform origin; work frame = base frame: a zero pose in the frames
     # puts the tool frame on the base frame, so the platform origin is 0.2 m below the base
     frames = Frames(work=(0, 0, 0, 0, 0, 0), tool=(0, 0, 0.2, 0, 0, 0))
-    np.testing.assert_allclose(frames_to_home(np.zeros(6), frames, HOME_HEIGHT), [0, 0, -0.2 - HOME_HEIGHT, 0, 0, 0], atol=1e-15)
+    np.testing.assert_allclose(
+        frames_to_home(np.zeros(6), frames, HOME_HEIGHT), [0, 0, -0.2 - HOME_HEIGHT, 0, 0, 0], atol=1e-15
+    )
     # work frame turned by 90 deg about Z: +x in the work frame is +y in the base frame
     turned = Frames(work=(0, 0, HOME_HEIGHT, 0, 0, math.pi / 2))
-    np.testing.assert_allclose(frames_to_home([0.1, 0, 0, 0, 0, 0], turned, HOME_HEIGHT), [0, 0.1, 0, 0, 0, math.pi / 2], atol=1e-15)
+    np.testing.assert_allclose(
+        frames_to_home([0.1, 0, 0, 0, 0, 0], turned, HOME_HEIGHT), [0, 0.1, 0, 0, 0, math.pi / 2], atol=1e-15
+    )
 
 
 def test_frames_file_round_trip_and_json(tmp_path):
@@ -102,7 +108,10 @@ def test_frames_file_round_trip_and_json(tmp_path):
         ("pivot: [0, 0]\n", r"frames.yaml: pivot: expected shape 3, got 2"),
         ("tool: [0, 0, 0, 0, 0, .nan]\n", r"frames.yaml: tool: contains NaN"),
         ("work: fast\n", r"frames.yaml: work: expected"),
-        ("pivott: [0, 0, 0]\n", r"frames.yaml: pivott: unknown key \(did you mean 'pivot'\? expected one of pivot, work, tool\)"),
+        (
+            "pivott: [0, 0, 0]\n",
+            r"frames.yaml: pivott: unknown key \(did you mean 'pivot'\? expected one of pivot, work, tool\)",
+        ),
         ("[1, 2]\n", r"frames.yaml: expected a mapping"),
     ],
 )

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import yaml
 
-from common.errors import InputError
 from harness.processes import PAPER_RIG, run_module
 from host.geometry import load_geometry, save_geometry, six_six_layout
+from stewart_common.errors import InputError
 
 
 def write(tmp_path, data, name="rig.yaml"):
@@ -42,7 +42,9 @@ def test_save_and_load_round_trip(tmp_path, paper_geometry):
 
 def test_leg_length_at_zero_defaults_to_home_lengths(tmp_path, rig, paper_geometry):
     del rig["leg_length_at_zero"]
-    np.testing.assert_allclose(load_geometry(write(tmp_path, rig)).leg_length_at_zero, paper_geometry.leg_length_at_zero)
+    np.testing.assert_allclose(
+        load_geometry(write(tmp_path, rig)).leg_length_at_zero, paper_geometry.leg_length_at_zero
+    )
 
 
 def broken(rig, key, value):
@@ -91,7 +93,11 @@ def test_each_fault_names_file_and_field(tmp_path, rig, key, value, message):
 
 @pytest.mark.parametrize(
     "text,message",
-    [("base_joints: [1, 2\n", "not valid YAML at line"), ("- 1\n- 2\n", "expected a mapping"), ("", "expected a mapping")],
+    [
+        ("base_joints: [1, 2\n", "not valid YAML at line"),
+        ("- 1\n- 2\n", "expected a mapping"),
+        ("", "expected a mapping"),
+    ],
 )
 def test_not_a_geometry_file(tmp_path, text, message):
     with pytest.raises(InputError, match=message):
@@ -104,10 +110,22 @@ def test_missing_file(tmp_path):
 
 
 def test_layout_generator_pairs_joints():
-    geometry = six_six_layout(1.0, 0.5, math.radians(30), math.radians(10), 1.0, 0.5, 2.0, [[0.3, 0, 0], [-0.1, 0.25, 0], [-0.2, -0.2, 0]], 0.05)
+    geometry = six_six_layout(
+        1.0,
+        0.5,
+        math.radians(30),
+        math.radians(10),
+        1.0,
+        0.5,
+        2.0,
+        [[0.3, 0, 0], [-0.1, 0.25, 0], [-0.2, -0.2, 0]],
+        0.05,
+    )
     base_angles = np.degrees(np.arctan2(geometry.base_joints[:, 1], geometry.base_joints[:, 0])) % 360
     np.testing.assert_allclose(base_angles, [345, 15, 105, 135, 225, 255])
-    platform_angles = np.degrees(np.arctan2(geometry.platform_joints[:, 1], geometry.platform_joints[:, 0])) % 360
+    platform_angles = (
+        np.degrees(np.arctan2(geometry.platform_joints[:, 1], geometry.platform_joints[:, 0])) % 360
+    )
     np.testing.assert_allclose(platform_angles, [305, 55, 65, 175, 185, 295])
 
 
@@ -127,6 +145,6 @@ def test_a_misspelt_key_is_named_with_the_nearest_known_one(tmp_path, rig):
     path = write(tmp_path, rig)
     result = run_module("host", "ik", "--geometry", str(path), "--pose", "0,0,0,0,0,0", "--json")
     assert result.returncode == 0 and json.loads(result.stdout)["extensions"] == [0.0] * 6
-    assert result.stderr == (f"warning: {path}: leg_length_at_zeros: unknown key, ignored "
-                             "(did you mean 'leg_length_at_zero'?)\n")
-
+    assert result.stderr == (
+        f"warning: {path}: leg_length_at_zeros: unknown key, ignored (did you mean 'leg_length_at_zero'?)\n"
+    )

@@ -88,16 +88,22 @@ def test_euler_at_gimbal_lock_gives_an_equivalent_rotation(alpha, beta, theta):
 @given(st.lists(angles, min_size=3, max_size=3), st.integers(1, 5))
 def test_batched_rotations_equal_single(angle_list, count):
     batch = np.tile(angle_list, (count, 1))
-    np.testing.assert_allclose(rotations(batch), np.broadcast_to(rotation(*angle_list), (count, 3, 3)), atol=1e-15)
+    np.testing.assert_allclose(
+        rotations(batch), np.broadcast_to(rotation(*angle_list), (count, 3, 3)), atol=1e-15
+    )
 
 
 @given(poses, st.floats(0.5, 1.5))
 def test_pose_transform_round_trip(pose, home_height):
-    np.testing.assert_allclose(transform_to_pose(pose_to_transform(pose, home_height), home_height), pose, atol=1e-12)
+    np.testing.assert_allclose(
+        transform_to_pose(pose_to_transform(pose, home_height), home_height), pose, atol=1e-12
+    )
 
 
 def test_home_pose_gives_leg_length_at_zero(paper_geometry):
-    np.testing.assert_allclose(leg_lengths(paper_geometry, np.zeros(6)), paper_geometry.leg_length_at_zero, atol=1e-15)
+    np.testing.assert_allclose(
+        leg_lengths(paper_geometry, np.zeros(6)), paper_geometry.leg_length_at_zero, atol=1e-15
+    )
     np.testing.assert_allclose(extensions(paper_geometry, np.zeros(6)), 0.0, atol=1e-15)
 
 
@@ -105,7 +111,12 @@ def test_leg_length_matches_eq7_by_hand(paper_geometry):
     pose = np.array([0.05, -0.02, 0.03, 0.02, -0.03, 0.1])
     r = reference_rotation(*pose[3:])
     for i in range(6):
-        vector = r @ paper_geometry.platform_joints[i] + pose[:3] + [0, 0, paper_geometry.home_height] - paper_geometry.base_joints[i]
+        vector = (
+            r @ paper_geometry.platform_joints[i]
+            + pose[:3]
+            + [0, 0, paper_geometry.home_height]
+            - paper_geometry.base_joints[i]
+        )
         assert leg_lengths(paper_geometry, pose)[i] == pytest.approx(np.linalg.norm(vector), abs=1e-14)
 
 
@@ -114,9 +125,13 @@ def test_leg_length_matches_eq7_by_hand(paper_geometry):
 def test_ik_equals_eq7_on_random_poses(geometry, position, alpha, beta, theta):
     # any orientation and up to 0.3 m off home, reachable or not: the formula holds everywhere
     pose = np.array([*(np.array(position) * 0.3), alpha, beta, theta])
-    vectors = (geometry.platform_joints @ reference_rotation(alpha, beta, theta).T + pose[:3]
-               + [0, 0, geometry.home_height] - geometry.base_joints)
-    expected = np.sqrt(np.sum(vectors ** 2, axis=1))
+    vectors = (
+        geometry.platform_joints @ reference_rotation(alpha, beta, theta).T
+        + pose[:3]
+        + [0, 0, geometry.home_height]
+        - geometry.base_joints
+    )
+    expected = np.sqrt(np.sum(vectors**2, axis=1))
     np.testing.assert_allclose(leg_lengths(geometry, pose), expected, rtol=0, atol=1e-14)
     np.testing.assert_allclose(leg_lengths(geometry, list(pose)), expected, rtol=0, atol=1e-14)
     np.testing.assert_allclose(leg_lengths_batch(geometry, pose[None, :])[0], expected, rtol=0, atol=1e-14)
@@ -126,7 +141,9 @@ def test_ik_follows_a_changed_geometry(paper_geometry):
     # the per-geometry float rows are computed once per Geometry: a changed copy gets its own
     leg_lengths(paper_geometry, np.zeros(6))
     higher = paper_geometry.with_changes(home_height=paper_geometry.home_height + 0.1)
-    expected = np.linalg.norm(higher.platform_joints + [0, 0, higher.home_height] - higher.base_joints, axis=1)
+    expected = np.linalg.norm(
+        higher.platform_joints + [0, 0, higher.home_height] - higher.base_joints, axis=1
+    )
     np.testing.assert_allclose(leg_lengths(higher, np.zeros(6)), expected, atol=1e-15)
     assert not np.allclose(leg_lengths(higher, np.zeros(6)), leg_lengths(paper_geometry, np.zeros(6)))
 
@@ -147,7 +164,9 @@ def test_jacobian_equals_finite_differences(geometry, pose):
     for k in range(6):
         delta = np.zeros(6)
         delta[k] = step
-        numeric[:, k] = (leg_lengths(geometry, pose + delta) - leg_lengths(geometry, pose - delta)) / (2 * step)
+        numeric[:, k] = (leg_lengths(geometry, pose + delta) - leg_lengths(geometry, pose - delta)) / (
+            2 * step
+        )
     np.testing.assert_allclose(jacobian(geometry, pose), numeric, atol=1e-8)
 
 
@@ -180,7 +199,7 @@ def _spin(w):
     k = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
     if angle == 0:
         return np.eye(3)
-    return np.eye(3) + k * (np.sin(angle) / angle) + k @ k * ((1 - np.cos(angle)) / angle ** 2)
+    return np.eye(3) + k * (np.sin(angle) / angle) + k @ k * ((1 - np.cos(angle)) / angle**2)
 
 
 @settings(max_examples=60, deadline=None)
@@ -200,11 +219,13 @@ def test_twist_jacobian_is_the_derivative_along_a_rigid_motion(geometry, pose_li
 
 def test_fk_refuses_a_non_finite_guess(paper_geometry):
     with pytest.raises(KinematicsError, match="guess of six finite numbers"):
-        forward_kinematics(paper_geometry, leg_lengths(paper_geometry, np.zeros(6)), [0, 0, math.nan, 0, 0, 0])
+        forward_kinematics(
+            paper_geometry, leg_lengths(paper_geometry, np.zeros(6)), [0, 0, math.nan, 0, 0, 0]
+        )
 
 
 def test_fk_fails_clearly_on_unreachable_lengths(paper_geometry):
-    with pytest.raises(KinematicsError, match="did not converge|singular"):
+    with pytest.raises(KinematicsError, match=r"did not converge|singular"):
         forward_kinematics(paper_geometry, [0.1, 5.0, 0.1, 5.0, 0.1, 5.0])
 
 

@@ -14,16 +14,30 @@ import yaml
 from host.geometry import Geometry
 from host.kinematics import forward_kinematics, leg_lengths
 
-BASE = np.array([
-    [0.0, 0.0, 0.0], [1.107915, 0.0, 0.0], [0.549094, 0.756063, 0.0],
-    [0.735077, -0.223935, 0.525991], [0.514188, -0.526063, -0.368418], [0.590473, 0.094733, -0.205018],
-])
-PLATFORM = np.array([
-    [0.0, 0.0, 0.0], [0.542805, 0.0, 0.0], [0.956919, -0.528915, 0.0],
-    [0.665885, -0.353482, 1.402538], [0.478359, 1.158742, 0.107672], [-0.137087, -0.235121, 0.353913],
-])
+BASE = np.array(
+    [
+        [0.0, 0.0, 0.0],
+        [1.107915, 0.0, 0.0],
+        [0.549094, 0.756063, 0.0],
+        [0.735077, -0.223935, 0.525991],
+        [0.514188, -0.526063, -0.368418],
+        [0.590473, 0.094733, -0.205018],
+    ]
+)
+PLATFORM = np.array(
+    [
+        [0.0, 0.0, 0.0],
+        [0.542805, 0.0, 0.0],
+        [0.956919, -0.528915, 0.0],
+        [0.665885, -0.353482, 1.402538],
+        [0.478359, 1.158742, 0.107672],
+        [-0.137087, -0.235121, 0.353913],
+    ]
+)
 LENGTHS = np.array([1.0, 0.645275, 1.086284, 1.503439, 1.281933, 0.771071])
-POSTURES = np.array(yaml.safe_load((Path(__file__).parent / "data" / "dietmaier_postures.yaml").read_text())["postures"])
+POSTURES = np.array(
+    yaml.safe_load((Path(__file__).parent / "data" / "dietmaier_postures.yaml").read_text())["postures"]
+)
 
 # Frames coincide (home_height 0) and markers do not matter for FK.
 DIETMAIER = Geometry(BASE, PLATFORM, 0.0, 0.01, 10.0, np.eye(3), 0.1, LENGTHS.copy(), "dietmaier")

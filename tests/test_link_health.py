@@ -25,8 +25,9 @@ def manager():
 
 
 def _status(sender: E2ESender, node: int) -> can.Message:
-    return sender.encode("status", node, state=NodeState.DISABLED, position=0.0, velocity=0.0,
-                         following_error=0.0, fault=0)
+    return sender.encode(
+        "status", node, state=NodeState.DISABLED, position=0.0, velocity=0.0, following_error=0.0, fault=0
+    )
 
 
 def test_a_burst_of_late_replies_in_node_order_is_not_a_lost_node(manager):

@@ -10,7 +10,6 @@ import pytest
 
 from harness.processes import REPO
 from host.geometry import load_geometry
-from common.errors import JobError
 from host.loop.closed_loop import ClosedLoop, LoopSettings, VisionLost
 from host.loop.link import BusFault
 from host.packaged import paper_cameras, paper_rig
@@ -24,6 +23,7 @@ from host.vision.cameras import load_cameras
 from host.vision.feed import LockstepVision
 from host.vision.meter import PoseMeter
 from protocol import NodeState
+from stewart_common.errors import JobError
 
 NOMINAL = load_geometry(paper_rig())
 CAMERAS = load_cameras(paper_cameras())
@@ -50,8 +50,14 @@ def test_a_symmetric_marker_layout_closes_the_loop_as_well(tmp_path):
     """Three markers 120 degrees apart, named from the prior pose all along the trajectory."""
     symmetric = load_geometry(REPO / "examples" / "symmetric-rig.yaml")
     settings = ExperimentSettings(duration=8.0, preroll=0.5, plots=False)
-    result = run_experiment(symmetric, Truth(perturbed_geometry(symmetric, seed=3), CAMERAS), CAMERAS, tmp_path, seed=3,
-                            settings=settings)
+    result = run_experiment(
+        symmetric,
+        Truth(perturbed_geometry(symmetric, seed=3), CAMERAS),
+        CAMERAS,
+        tmp_path,
+        seed=3,
+        settings=settings,
+    )
     assert result.vision_failures["closed_loop"] == 0 and result.table.closed_translation_3d < 0.1e-3
 
 
@@ -64,7 +70,10 @@ class Blinded:
     def poll(self, now):
         frames = self.source.poll(now)
         if self.dark:
-            return [type(frame)(frame.timestamp, np.zeros_like(frame.left), np.zeros_like(frame.right)) for frame in frames]
+            return [
+                type(frame)(frame.timestamp, np.zeros_like(frame.left), np.zeros_like(frame.right))
+                for frame in frames
+            ]
         return frames
 
     def close(self):
@@ -102,7 +111,9 @@ def test_vision_dropout_holds_the_correction_then_stops(rig):
     loop.run(hold(np.zeros(6), 0.5))
     learned = loop.corrector.correction.copy()
     rig.source.dark = True
-    loop.run(hold(np.zeros(6), 0.15))  # with the lead, 0.25 s: shorter than the timeout, keeps going on the last correction
+    loop.run(
+        hold(np.zeros(6), 0.15)
+    )  # with the lead, 0.25 s: shorter than the timeout, keeps going on the last correction
     np.testing.assert_array_equal(loop.corrector.correction, learned)
     with pytest.raises(VisionLost, match="no valid vision measurement"):
         loop.run(hold(np.zeros(6), 1.0))
@@ -185,8 +196,15 @@ class FaultingStatus(StatusRecorder):
 def test_a_fault_still_writes_the_summary_with_what_was_measured(tmp_path):
     settings = ExperimentSettings(duration=8.0, preroll=0.5, plots=False)
     with pytest.raises(JobError, match="OVERCURRENT"):
-        run_experiment(NOMINAL, Truth(TRUE, CAMERAS), CAMERAS, tmp_path, seed=3, settings=settings,
-                       status_line=FaultingStatus(after=200))
+        run_experiment(
+            NOMINAL,
+            Truth(TRUE, CAMERAS),
+            CAMERAS,
+            tmp_path,
+            seed=3,
+            settings=settings,
+            status_line=FaultingStatus(after=200),
+        )
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["ended"] == "node 3: OVERCURRENT"
     assert summary["samples"]["open_loop"] > 1000 and 0 < summary["samples"]["closed_loop"] < 1000

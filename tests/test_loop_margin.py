@@ -10,7 +10,9 @@ from host.loop.margin import characteristic_polynomial, delay_samples, gain_marg
 
 @pytest.mark.parametrize("delay", range(0, 13))
 def test_the_plain_integral_with_delay_has_the_classic_margin(delay):
-    assert gain_margin(delay, delay_aware=False) == pytest.approx(2 * math.sin(math.pi / (2 * (2 * delay + 1))), abs=1e-6)
+    assert gain_margin(delay, delay_aware=False) == pytest.approx(
+        2 * math.sin(math.pi / (2 * (2 * delay + 1))), abs=1e-6
+    )
 
 
 @pytest.mark.parametrize("delay", [0, 1, 5, 20])
@@ -25,8 +27,10 @@ def test_the_polynomials():
     assert np.array_equal(characteristic_polynomial(0.5, 2, delay_aware=True), [1.0, -0.5])
 
 
-@pytest.mark.parametrize("rate, delay, samples", [(50, 0.0, 0), (50, 0.02, 0), (50, 0.021, 1), (50, 0.105, 5),
-                                                  (12.5, 0.185, 2), (1, 0.25, 0)])
+@pytest.mark.parametrize(
+    "rate, delay, samples",
+    [(50, 0.0, 0), (50, 0.02, 0), (50, 0.021, 1), (50, 0.105, 5), (12.5, 0.185, 2), (1, 0.25, 0)],
+)
 def test_delay_in_frames(rate, delay, samples):
     assert delay_samples(rate, delay) == samples
 

@@ -35,6 +35,8 @@ PACING = Pacing(link.WINDOW_BITS, link.NODE_BITS, link.POINTS_PER_CYCLE, link.CO
 STAGGER = default_config().timing.heartbeat_stagger
 PERIODIC = node_periodic_frames(STAGGER)
 WINDOWS = {w.situation: w for w in busiest_windows(PACING, PERIODIC)}
+
+
 def test_the_host_paces_by_the_analysed_rule():
     assert link.WINDOW_BITS == pytest.approx(PEAK_BUDGET * BITRATE * WINDOW)
     assert link.NODE_BITS == node_bits(1)  # six STATUS, six EMCY, one heartbeat or diagnostic
@@ -84,8 +86,11 @@ def test_status_replies_meet_their_deadline():
     assert status_reply_worst() <= STATUS_DEADLINE
 
 
-@pytest.mark.xfail(f"version {PROTOCOL_VERSION}\n" not in SPEC.splitlines(keepends=True)[0], strict=True,
-                   reason="SPEC.md does not describe this protocol version yet")
+@pytest.mark.xfail(
+    f"version {PROTOCOL_VERSION}\n" not in SPEC.splitlines(keepends=True)[0],
+    strict=True,
+    reason="SPEC.md does not describe this protocol version yet",
+)
 def test_tables_stated_in_spec():
     assert load_table(default_codec().db) in SPEC
     assert window_table(list(WINDOWS.values())) in SPEC

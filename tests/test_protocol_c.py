@@ -23,7 +23,9 @@ ROOT = Path(__file__).resolve().parents[1]
 C_DIR = ROOT / "protocol" / "c"
 CC = shutil.which("gcc") or shutil.which("cc")
 CODEC = default_codec()
-needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler (gcc or cc) on PATH, the firmware C cannot be built")
+needs_cc = pytest.mark.skipif(
+    CC is None, reason="no C compiler (gcc or cc) on PATH, the firmware C cannot be built"
+)
 
 
 def _without_stamp(text: str) -> str:
@@ -31,10 +33,24 @@ def _without_stamp(text: str) -> str:
 
 
 def test_generated_c_is_current(tmp_path):
-    subprocess.run([sys.executable, "-m", "cantools", "generate_c_source", "--use-round",
-                    str(ROOT / "protocol" / "stewart.dbc"), "-o", str(tmp_path)], check=True, capture_output=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cantools",
+            "generate_c_source",
+            "--use-round",
+            str(ROOT / "protocol" / "stewart.dbc"),
+            "-o",
+            str(tmp_path),
+        ],
+        check=True,
+        capture_output=True,
+    )
     for name in ("stewart.c", "stewart.h"):
-        assert _without_stamp((tmp_path / name).read_text()) == _without_stamp((C_DIR / name).read_text()), name
+        assert _without_stamp((tmp_path / name).read_text()) == _without_stamp((C_DIR / name).read_text()), (
+            name
+        )
 
 
 @pytest.fixture(scope="module")
@@ -43,8 +59,12 @@ def program(tmp_path_factory):
         pytest.skip("no C compiler (gcc or cc) on PATH, the firmware C cannot be built")
     exe = tmp_path_factory.mktemp("c") / "stewart_test"
     sources = [str(C_DIR / n) for n in ("stewart.c", "stewart_e2e.c", "stewart_test.c")]
-    done = subprocess.run([CC, "-std=c99", "-Wall", "-Wextra", "-Werror", "-O1", "-o", str(exe), *sources, "-lm"],
-                          capture_output=True, text=True)
+    done = subprocess.run(
+        [CC, "-std=c99", "-Wall", "-Wextra", "-Werror", "-O1", "-o", str(exe), *sources, "-lm"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert done.returncode == 0, done.stderr
     return exe
 
@@ -55,7 +75,7 @@ def _run(exe, *args: str, stdin: str = "") -> list[str]:
 
 
 def _fields(fields: list[str]) -> dict[str, float]:
-    """"Name=value" fields printed by the C program, by the codec's snake_case names."""
+    """ "Name=value" fields printed by the C program, by the codec's snake_case names."""
     return {snake(k): float(v) for k, v in (f.split("=") for f in fields)}
 
 
@@ -67,7 +87,10 @@ def _assert_same_values(frame: Frame, printed: dict[str, float], context: str) -
     """The C program's numbers are the codec's values, signal for signal (CRC aside)."""
     assert set(printed) == set(frame.signals), context
     for name, value in printed.items():
-        assert math.isclose(to_wire(frame.kind, name, frame.signals[name]), value, abs_tol=1e-12), (context, name)
+        assert math.isclose(to_wire(frame.kind, name, frame.signals[name]), value, abs_tol=1e-12), (
+            context,
+            name,
+        )
 
 
 #: One frame of every (kind, node) of the DBC per example; two more with every signal at an end of its range.
@@ -87,17 +110,30 @@ def _with_examples(test):
 @_with_examples
 @given(EVERY_FRAME)
 def test_every_frame_packed_in_c_is_the_codecs_bytes(program, batch):
-    lines = [f"{CODEC.frame_id(kind, node):03x} " + " ".join(
-        f"{spec.dbc}={to_wire(kind, spec.name, signals[spec.name])!r}" for spec in CODEC._spec(kind, node).signals
-        if spec.name in signals) for (kind, node), signals in zip(ADDRESSES, batch)]
+    lines = [
+        f"{CODEC.frame_id(kind, node):03x} "
+        + " ".join(
+            f"{spec.dbc}={to_wire(kind, spec.name, signals[spec.name])!r}"
+            for spec in CODEC._spec(kind, node).signals
+            if spec.name in signals
+        )
+        for (kind, node), signals in zip(ADDRESSES, batch)
+    ]
     packed = _run(program, "pack", stdin="".join(line + "\n" for line in lines))
     assert len(packed) == len(ADDRESSES)
     for (kind, node), signals, line, out in zip(ADDRESSES, batch, lines, packed):
         fid, hexdata = out.split()
         msg = CODEC.encode(kind, node, **signals)
         assert int(fid, 16) == msg.arbitration_id and bytes.fromhex(hexdata) == bytes(msg.data), (line, out)
-        _assert_same_values(CODEC.decode(can.Message(arbitration_id=msg.arbitration_id, is_extended_id=False,
-                                                     data=bytes.fromhex(hexdata))), _fields(line.split()[1:]), line)
+        _assert_same_values(
+            CODEC.decode(
+                can.Message(
+                    arbitration_id=msg.arbitration_id, is_extended_id=False, data=bytes.fromhex(hexdata)
+                )
+            ),
+            _fields(line.split()[1:]),
+            line,
+        )
 
 
 @needs_cc
@@ -131,7 +167,9 @@ def test_c_refuses_every_protected_frame_with_a_flipped_bit(program, data):
             bad = bytearray(good.data)
             bit = data.draw(st.integers(0, 8 * len(bad) - 1))
             bad[bit // 8] ^= 1 << (bit % 8)
-            msgs.append(can.Message(arbitration_id=good.arbitration_id, is_extended_id=False, data=bytes(bad)))
+            msgs.append(
+                can.Message(arbitration_id=good.arbitration_id, is_extended_id=False, data=bytes(bad))
+            )
     lines = _run(program, "unpack", stdin="".join(_frame_line(m) for m in msgs))
     assert len(lines) == len(msgs) and all(line.split()[1] == "crc=bad" for line in lines), lines
 
@@ -139,9 +177,12 @@ def test_c_refuses_every_protected_frame_with_a_flipped_bit(program, data):
 @needs_cc
 def test_c_refuses_a_frame_of_the_wrong_length_or_an_incomplete_one(program):
     short = CODEC.encode("sync", None, alive=0, time=1)
-    for args, stdin in ((("unpack",), f"{short.arbitration_id:03x} {bytes(short.data[:2]).hex()}\n"),
-                        (("pack",), "080 Alive=0\n"), (("pack",), "080 Alive=0 Time=1 CRC=0\n")):
-        done = subprocess.run([str(program), *args], input=stdin, capture_output=True, text=True)
+    for args, stdin in (
+        (("unpack",), f"{short.arbitration_id:03x} {bytes(short.data[:2]).hex()}\n"),
+        (("pack",), "080 Alive=0\n"),
+        (("pack",), "080 Alive=0 Time=1 CRC=0\n"),
+    ):
+        done = subprocess.run([str(program), *args], input=stdin, capture_output=True, text=True, check=False)
         assert done.returncode == 2 and "bad input line" in done.stderr, (args, stdin)
 
 

@@ -29,8 +29,9 @@ from protocol.enums import fault_code, fault_from_code
 from protocol.frames import BROADCAST, HOST_TO_NODE, NODE_TO_HOST, TIME_WRAP, wire_time
 
 CODEC = default_codec()
-SETTINGS = settings(max_examples=40, deadline=None, derandomize=True,
-                    suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(
+    max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
 
 
 def test_crc8_check_value():
@@ -39,8 +40,20 @@ def test_crc8_check_value():
 
 
 def test_every_frame_kind_and_node_is_addressable():
-    assert {k for k, _ in ADDRESSES} == {"estop", "sync", "emcy", "setpoint", "status", "command", "command_ack",
-                                        "diagnostic", "param_request", "param_reply", "heartbeat", "host_heartbeat"}
+    assert {k for k, _ in ADDRESSES} == {
+        "estop",
+        "sync",
+        "emcy",
+        "setpoint",
+        "status",
+        "command",
+        "command_ack",
+        "diagnostic",
+        "param_request",
+        "param_reply",
+        "heartbeat",
+        "host_heartbeat",
+    }
     assert {n for k, n in ADDRESSES if k == "status"} == set(range(1, 7))
     assert CODEC.frame_id("setpoint", 3) == 0x103 and CODEC.frame_id("estop") == 0
     assert CODEC.frame_id("diagnostic", 6) == 0x486
@@ -83,8 +96,9 @@ def test_a_decoded_frame_encodes_to_the_same_bytes(kind, data):
 def test_both_ends_of_every_range_round_trip(kind, node, high):
     signals = extreme_signals(kind, node, high)
     decoded = CODEC.decode(CODEC.encode(kind, node, **signals)).signals
-    assert {k: float(v) for k, v in decoded.items()} == pytest.approx({k: float(v) for k, v in signals.items()},
-                                                                    rel=1e-7, abs=1e-12)
+    assert {k: float(v) for k, v in decoded.items()} == pytest.approx(
+        {k: float(v) for k, v in signals.items()}, rel=1e-7, abs=1e-12
+    )
     assert CODEC.encode(kind, node, **decoded).data == CODEC.encode(kind, node, **signals).data
 
 
@@ -93,13 +107,21 @@ RESOLUTIONS = {"setpoint": (1e-7, 1e-5, 0.32), "status": (1e-6, 5e-5, 0.4)}
 
 
 @SETTINGS
-@given(kind=st.sampled_from(sorted(RESOLUTIONS)), node=st.integers(1, 6), position=st.floats(-0.5, 0.5),
-       speed=st.floats(-1.0, 1.0), t=st.floats(0.0, 1e6))
+@given(
+    kind=st.sampled_from(sorted(RESOLUTIONS)),
+    node=st.integers(1, 6),
+    position=st.floats(-0.5, 0.5),
+    speed=st.floats(-1.0, 1.0),
+    t=st.floats(0.0, 1e6),
+)
 def test_round_trip_si_values_within_resolution(kind, node, position, speed, t):
     pos_res, vel_res, vel_range = RESOLUTIONS[kind]
     velocity = speed * vel_range
-    extra = (dict(state=NodeState.ENABLED, following_error=0.0, fault=Fault(0)) if kind == "status"
-             else dict(time=wire_time(t)))
+    extra = (
+        {"state": NodeState.ENABLED, "following_error": 0.0, "fault": Fault(0)}
+        if kind == "status"
+        else {"time": wire_time(t)}
+    )
     msg = CODEC.encode(kind, node, alive=3, position=position, velocity=velocity, **extra)
     got = CODEC.decode(msg).signals
     assert abs(got["position"] - position) <= pos_res / 2 + 1e-12
@@ -116,12 +138,30 @@ def test_wire_time_is_the_bus_time_in_ms_modulo_4096(t):
 
 
 def test_enums_come_back_as_enums():
-    msg = CODEC.encode("status", 2, alive=0, state=NodeState.FAULT, position=0.0, velocity=0.0,
-                       following_error=0.0, fault=Fault.ESTOP | Fault.ENCODER)
+    msg = CODEC.encode(
+        "status",
+        2,
+        alive=0,
+        state=NodeState.FAULT,
+        position=0.0,
+        velocity=0.0,
+        following_error=0.0,
+        fault=Fault.ESTOP | Fault.ENCODER,
+    )
     f = CODEC.decode(msg)
     assert f.signals["state"] is NodeState.FAULT and f.signals["fault"] == Fault.ENCODER
-    ack = CODEC.decode(CODEC.encode("command_ack", 1, alive=0, command=99, sequence=1, result=2, state=1,
-                                    causes=Fault.HOST_HEARTBEAT_TIMEOUT | Fault.ENCODER))
+    ack = CODEC.decode(
+        CODEC.encode(
+            "command_ack",
+            1,
+            alive=0,
+            command=99,
+            sequence=1,
+            result=2,
+            state=1,
+            causes=Fault.HOST_HEARTBEAT_TIMEOUT | Fault.ENCODER,
+        )
+    )
     assert ack.signals["command"] == 99 and ack.signals["state"] is NodeState.DISABLED
     assert ack.signals["causes"] == Fault.HOST_HEARTBEAT_TIMEOUT | Fault.ENCODER
     assert isinstance(ack.signals["causes"], Fault)
@@ -136,28 +176,50 @@ def test_fault_code_names_each_defined_bit(bit):
 
 
 def _setpoint(**over):
-    signals = dict(alive=1, time=100, position=0.01, velocity=0.0) | over
+    signals = {"alive": 1, "time": 100, "position": 0.01, "velocity": 0.0} | over
     return CODEC.encode("setpoint", 1, **signals)
 
 
 def _with_crc(frame_id: int, data: bytes) -> can.Message:
     """A frame of `data` with a correct E2E CRC in byte 0."""
-    return can.Message(arbitration_id=frame_id, is_extended_id=False, data=bytes([e2e_crc(frame_id, data)]) + data[1:])
+    return can.Message(
+        arbitration_id=frame_id, is_extended_id=False, data=bytes([e2e_crc(frame_id, data)]) + data[1:]
+    )
 
 
-@pytest.mark.parametrize("make, reason", [
-    (lambda: can.Message(arbitration_id=0x7FF, is_extended_id=False, data=b"\0" * 8), "unknown_id"),
-    (lambda: can.Message(arbitration_id=0x101, is_extended_id=True, data=b"\0" * 8), "unknown_id"),
-    (lambda: can.Message(arbitration_id=0x101, is_extended_id=False, data=bytes(_setpoint().data[:7])),
-     "wrong_dlc"),
-    (lambda: can.Message(arbitration_id=0x101, is_extended_id=False, is_remote_frame=True, dlc=8), "bad_frame"),
-    (lambda: can.Message(arbitration_id=0x101, is_extended_id=False,
-                         data=bytes([_setpoint().data[0] ^ 1]) + bytes(_setpoint().data[1:])), "bad_crc"),
-    (lambda: can.Message(arbitration_id=0x102, is_extended_id=False, data=bytes(_setpoint().data)), "bad_crc"),
-    (lambda: can.Message(arbitration_id=0x080, is_extended_id=False, data=bytes(_setpoint().data[:3])), "bad_crc"),
-    (lambda: _with_crc(0x000, b"\x00\x50"), "out_of_range"),  # reason 5
-    (lambda: can.Message(arbitration_id=0x000, is_extended_id=False, data=b"\x00"), "wrong_dlc"),
-])
+@pytest.mark.parametrize(
+    "make, reason",
+    [
+        (lambda: can.Message(arbitration_id=0x7FF, is_extended_id=False, data=b"\0" * 8), "unknown_id"),
+        (lambda: can.Message(arbitration_id=0x101, is_extended_id=True, data=b"\0" * 8), "unknown_id"),
+        (
+            lambda: can.Message(arbitration_id=0x101, is_extended_id=False, data=bytes(_setpoint().data[:7])),
+            "wrong_dlc",
+        ),
+        (
+            lambda: can.Message(arbitration_id=0x101, is_extended_id=False, is_remote_frame=True, dlc=8),
+            "bad_frame",
+        ),
+        (
+            lambda: can.Message(
+                arbitration_id=0x101,
+                is_extended_id=False,
+                data=bytes([_setpoint().data[0] ^ 1]) + bytes(_setpoint().data[1:]),
+            ),
+            "bad_crc",
+        ),
+        (
+            lambda: can.Message(arbitration_id=0x102, is_extended_id=False, data=bytes(_setpoint().data)),
+            "bad_crc",
+        ),
+        (
+            lambda: can.Message(arbitration_id=0x080, is_extended_id=False, data=bytes(_setpoint().data[:3])),
+            "bad_crc",
+        ),
+        (lambda: _with_crc(0x000, b"\x00\x50"), "out_of_range"),  # reason 5
+        (lambda: can.Message(arbitration_id=0x000, is_extended_id=False, data=b"\x00"), "wrong_dlc"),
+    ],
+)
 def test_decode_errors(make, reason):
     with pytest.raises(ProtocolError) as err:
         CODEC.decode(make())
@@ -174,24 +236,30 @@ def test_out_of_range_alive_is_refused_even_with_a_good_crc():
     assert err.value.reason == "out_of_range" and "alive" in str(err.value)
 
 
-@pytest.mark.parametrize("call, reason", [
-    (lambda: CODEC.encode("nope", 1), "unknown_kind"),
-    (lambda: CODEC.encode("setpoint", 7, alive=0, time=0, position=0, velocity=0), "bad_node"),
-    (lambda: CODEC.encode("setpoint", None, alive=0, time=0, position=0, velocity=0), "bad_node"),
-    (lambda: CODEC.encode("sync", 1, alive=0, time=0), "bad_node"),
-    (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position=0), "missing_signal"),
-    (lambda: CODEC.encode("sync", None, time=0), "missing_signal"),
-    (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position=0, velocity=0, crc=3), "unknown_signal"),
-    (lambda: CODEC.encode("sync", None, alive=0, time=0, tick=1), "unknown_signal"),
-    (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position=0.9, velocity=0), "out_of_range"),
-    (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position=0, velocity=0.33), "out_of_range"),
-    (lambda: CODEC.encode("setpoint", 1, alive=0, time=4096, position=0, velocity=0), "out_of_range"),
-    (lambda: CODEC.encode("setpoint", 1, alive=15, time=0, position=0, velocity=0), "out_of_range"),
-    (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position=math.nan, velocity=0), "out_of_range"),
-    (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position="x", velocity=0), "out_of_range"),
-    (lambda: CODEC.encode("command", 1, alive=0, command=16, sequence=0), "out_of_range"),
-    (lambda: CODEC.encode("param_request", 1, alive=0, param=1, write=1, value=math.inf), "out_of_range"),
-])
+@pytest.mark.parametrize(
+    "call, reason",
+    [
+        (lambda: CODEC.encode("nope", 1), "unknown_kind"),
+        (lambda: CODEC.encode("setpoint", 7, alive=0, time=0, position=0, velocity=0), "bad_node"),
+        (lambda: CODEC.encode("setpoint", None, alive=0, time=0, position=0, velocity=0), "bad_node"),
+        (lambda: CODEC.encode("sync", 1, alive=0, time=0), "bad_node"),
+        (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position=0), "missing_signal"),
+        (lambda: CODEC.encode("sync", None, time=0), "missing_signal"),
+        (
+            lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position=0, velocity=0, crc=3),
+            "unknown_signal",
+        ),
+        (lambda: CODEC.encode("sync", None, alive=0, time=0, tick=1), "unknown_signal"),
+        (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position=0.9, velocity=0), "out_of_range"),
+        (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position=0, velocity=0.33), "out_of_range"),
+        (lambda: CODEC.encode("setpoint", 1, alive=0, time=4096, position=0, velocity=0), "out_of_range"),
+        (lambda: CODEC.encode("setpoint", 1, alive=15, time=0, position=0, velocity=0), "out_of_range"),
+        (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position=math.nan, velocity=0), "out_of_range"),
+        (lambda: CODEC.encode("setpoint", 1, alive=0, time=0, position="x", velocity=0), "out_of_range"),
+        (lambda: CODEC.encode("command", 1, alive=0, command=16, sequence=0), "out_of_range"),
+        (lambda: CODEC.encode("param_request", 1, alive=0, param=1, write=1, value=math.inf), "out_of_range"),
+    ],
+)
 def test_encode_errors(call, reason):
     with pytest.raises(ProtocolError) as err:
         call()
@@ -199,8 +267,11 @@ def test_encode_errors(call, reason):
 
 
 @settings(max_examples=1000, deadline=None, derandomize=True)
-@given(fid=st.one_of(st.sampled_from(sorted(CODEC._by_id)), st.integers(0, 0x7FF), st.integers(0, 0x1FFFFFFF)),
-       extended=st.booleans(), data=st.binary(min_size=0, max_size=8))
+@given(
+    fid=st.one_of(st.sampled_from(sorted(CODEC._by_id)), st.integers(0, 0x7FF), st.integers(0, 0x1FFFFFFF)),
+    extended=st.booleans(),
+    data=st.binary(min_size=0, max_size=8),
+)
 def test_fuzz_decoder_raises_only_protocol_error(fid, extended, data):
     if not extended and fid > 0x7FF:
         fid &= 0x7FF
@@ -222,8 +293,9 @@ def test_any_single_bit_flip_of_a_protected_frame_is_caught(kind, data):
     bit = data.draw(st.integers(0, 8 * len(payload) - 1))
     payload[bit // 8] ^= 1 << (bit % 8)
     with pytest.raises(ProtocolError) as err:
-        CODEC.decode(can.Message(arbitration_id=CODEC.frame_id(kind, node), is_extended_id=False,
-                                 data=bytes(payload)))
+        CODEC.decode(
+            can.Message(arbitration_id=CODEC.frame_id(kind, node), is_extended_id=False, data=bytes(payload))
+        )
     assert err.value.reason == "bad_crc"
 
 
@@ -264,11 +336,17 @@ def test_sender_counts_0_to_14_per_kind_and_node():
         assert rx.check(f)
         seen.append(f.signals["alive"])
     assert seen == list(range(15)) + [0]
-    assert CODEC.decode(sender.encode("setpoint", 3, time=0, position=0.0, velocity=0.0)).signals["alive"] == 0
+    assert (
+        CODEC.decode(sender.encode("setpoint", 3, time=0, position=0.0, velocity=0.0)).signals["alive"] == 0
+    )
     assert CODEC.decode(sender.encode("sync", None, time=1)).signals == {"alive": 0, "time": 1}
-    assert CODEC.decode(sender.encode("host_heartbeat", None, version=2)).signals == {"alive": 0, "version": 2}
-    assert CODEC.decode(sender.encode("diagnostic", 1, **dict.fromkeys(CODEC.signal_names("diagnostic"), 0))
-                        ).signals == dict.fromkeys(CODEC.signal_names("diagnostic"), 0)
+    assert CODEC.decode(sender.encode("host_heartbeat", None, version=2)).signals == {
+        "alive": 0,
+        "version": 2,
+    }
+    assert CODEC.decode(
+        sender.encode("diagnostic", 1, **dict.fromkeys(CODEC.signal_names("diagnostic"), 0))
+    ).signals == dict.fromkeys(CODEC.signal_names("diagnostic"), 0)
 
 
 def test_codec_loads_a_dbc_from_a_path(tmp_path):

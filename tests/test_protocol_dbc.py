@@ -32,7 +32,7 @@ def test_nodes_declared_and_every_frame_has_sender_and_receivers(db):
     assert all(n.comment for n in db.nodes)
     for m in db.messages:
         assert len(m.senders) == 1 and m.senders[0] in {"HOST"} | LINKS, m.name
-        receivers = set.union(*(s.receivers and set(s.receivers) or set() for s in m.signals))
+        receivers = set.union(*((s.receivers and set(s.receivers)) or set() for s in m.signals))
         assert receivers and receivers <= {"HOST"} | LINKS and m.senders[0] not in receivers, m.name
 
 
@@ -41,7 +41,7 @@ def test_ids_unique_standard_and_node_id_in_low_bits(db):
     assert len(ids) == len(set(ids)) and all(0 <= i < 0x800 for i in ids)
     assert not any(m.is_extended_frame for m in db.messages)
     for m in db.messages:
-        head, _, tail = m.name.rpartition("_")
+        _head, _, tail = m.name.rpartition("_")
         if tail.isdigit():
             assert 1 <= int(tail) <= 6 and m.frame_id & 0x7F == int(tail), m.name
 
@@ -97,8 +97,14 @@ def test_position_resolution_is_1_um_or_better(db):
 
 def test_cycle_times(db):
     cyclic = {re.sub(r"_\d$", "", m.name): m.cycle_time for m in db.messages if m.cycle_time}
-    assert cyclic == {"SYNC": 5, "SETPOINT": 5, "STATUS": 5, "HEARTBEAT": 100, "HOST_HEARTBEAT": 100,
-                      "DIAGNOSTIC": 500}
+    assert cyclic == {
+        "SYNC": 5,
+        "SETPOINT": 5,
+        "STATUS": 5,
+        "HEARTBEAT": 100,
+        "HOST_HEARTBEAT": 100,
+        "DIAGNOSTIC": 500,
+    }
     assert "GenMsgCycleTime" in db.dbc.attribute_definitions
     assert sum(1 for m in db.messages if m.cycle_time == 5) == 13
 
@@ -115,8 +121,9 @@ def test_bus_load_within_budget(db):
 
 
 def test_cantools_dump_reads_the_dbc():
-    out = subprocess.run([sys.executable, "-m", "cantools", "dump", str(DBC)], capture_output=True,
-                         text=True, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-m", "cantools", "dump", str(DBC)], capture_output=True, text=True, check=True
+    ).stdout
     assert "SETPOINT_1" in out and "0x101" in out
 
 

@@ -18,7 +18,9 @@ from protocol import Codec, ProtocolError, default_codec
 from protocol.crc import e2e_crc
 
 CODEC = default_codec()
-SETTINGS = settings(max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(
+    max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
 
 
 def _with_crc(spec, data: bytes) -> bytes:

@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from common.errors import InputError
 from harness.processes import REPO
 from host.frames import Frames, frames_to_home, home_to_frames, pivot_in_base
 from host.reach import limits, reachable, view_violations
 from host.vision.cameras import load_cameras
 from host.vision.eccentricity import marker_outlines
 from host.workspace import WorkspaceLimits
+from stewart_common.errors import InputError
 
 CAMERAS = load_cameras(REPO / "examples" / "paper-cameras.yaml")
 
@@ -23,10 +23,16 @@ def test_home_is_reachable_and_too_high_says_by_how_much(paper_geometry):
     assert reachable(paper_geometry, np.zeros(6), WorkspaceLimits(image_margin=24), CAMERAS)
     high = reachable(paper_geometry, [0, 0, 0.35, 0, 0, 0])
     assert not high and {v.limit for v in high.violations} == {"leg_length_max"}
-    lengths = np.linalg.norm(paper_geometry.platform_joints + [0, 0, paper_geometry.home_height + 0.35]
-                             - paper_geometry.base_joints, axis=1)
+    lengths = np.linalg.norm(
+        paper_geometry.platform_joints
+        + [0, 0, paper_geometry.home_height + 0.35]
+        - paper_geometry.base_joints,
+        axis=1,
+    )
     for violation in high.violations:
-        assert violation.excess == pytest.approx(lengths[violation.leg - 1] - paper_geometry.leg_length_max, abs=1e-12)
+        assert violation.excess == pytest.approx(
+            lengths[violation.leg - 1] - paper_geometry.leg_length_max, abs=1e-12
+        )
     low = reachable(paper_geometry, [0, 0, -0.4, 0, 0, 0]).violations[0]
     assert low.limit == "leg_length_min" and low.excess > 0
 
@@ -72,8 +78,8 @@ def test_z_travel_matches_the_leg_lengths_by_hand(paper_geometry):
     g = paper_geometry
     found = limits(g, "z", np.zeros(6))
     horizontal = np.linalg.norm((g.platform_joints - g.base_joints)[:, :2], axis=1)
-    high = np.min(np.sqrt(g.leg_length_max ** 2 - horizontal ** 2)) - g.home_height
-    low = np.max(np.sqrt(g.leg_length_min ** 2 - horizontal ** 2)) - g.home_height
+    high = np.min(np.sqrt(g.leg_length_max**2 - horizontal**2)) - g.home_height
+    low = np.max(np.sqrt(g.leg_length_min**2 - horizontal**2)) - g.home_height
     assert found.high == pytest.approx(high, abs=1e-6) and found.low == pytest.approx(low, abs=1e-6)
     assert found.positive.stop.limit == "leg_length_max" and found.negative.stop.limit == "leg_length_min"
 
@@ -94,11 +100,16 @@ def test_travel_about_a_pivot_keeps_the_pivot_in_place(paper_geometry):
     axis_limits = limits(paper_geometry, "beta", np.zeros(6), frames=frames)
     assert axis_limits.positive.stop is not None
     at_limit = frames_to_home([0, 0, 0, 0, axis_limits.high, 0], frames, paper_geometry.home_height)
-    np.testing.assert_allclose(pivot_in_base(at_limit, frames, paper_geometry.home_height),
-                               pivot_in_base(np.zeros(6), frames, paper_geometry.home_height), atol=1e-12)
+    np.testing.assert_allclose(
+        pivot_in_base(at_limit, frames, paper_geometry.home_height),
+        pivot_in_base(np.zeros(6), frames, paper_geometry.home_height),
+        atol=1e-12,
+    )
     # the pivot matters: tilting about the platform origin, the legs stop it elsewhere
     assert axis_limits.high != pytest.approx(limits(paper_geometry, "beta", np.zeros(6)).high, abs=1e-4)
-    np.testing.assert_allclose(home_to_frames(at_limit, frames, paper_geometry.home_height)[4], axis_limits.high)
+    np.testing.assert_allclose(
+        home_to_frames(at_limit, frames, paper_geometry.home_height)[4], axis_limits.high
+    )
 
 
 def test_unreachable_start_has_no_travel(paper_geometry):
@@ -112,7 +123,9 @@ def test_max_travel_without_a_limit(paper_geometry):
     assert found.positive.distance == 0.01 and found.positive.stop is None
 
 
-@pytest.mark.parametrize("axis, message", [("w", "axis: expected one of x, y, z"), (6, "axis"), (True, "axis")])
+@pytest.mark.parametrize(
+    "axis, message", [("w", "axis: expected one of x, y, z"), (6, "axis"), (True, "axis")]
+)
 def test_bad_axis_is_one_line(paper_geometry, axis, message):
     with pytest.raises(InputError, match=message):
         limits(paper_geometry, axis, np.zeros(6))

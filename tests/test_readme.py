@@ -23,25 +23,31 @@ from pathlib import Path
 import pytest
 
 from calibration import cli as calib_cli
-from common import relay
-from common.cli import parse_cli
 from firmware_sim import cli as firmware_cli
 from harness.processes import REPO
 from host import cli as host_cli
+from stewart_common import relay
+from stewart_common.cli import parse_cli
 
 DOCUMENTS = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 FENCE = re.compile(r"(?:<!-- not run: (?P<skip>[^>]*) -->\n)?```(?P<lang>\w*)\n(?P<body>.*?)```", re.S)
 PARSERS = {
-    "stewart-host": lambda argv: parse_cli("stewart-host", host_cli.DESCRIPTION, host_cli.COMMANDS, argv,
-                                           default=host_cli.DEFAULT_COMMAND),
+    "stewart-host": lambda argv: parse_cli(
+        "stewart-host", host_cli.DESCRIPTION, host_cli.COMMANDS, argv, default=host_cli.DEFAULT_COMMAND
+    ),
     "stewart-calib": lambda argv: parse_cli("stewart-calib", calib_cli.DESCRIPTION, calib_cli.COMMANDS, argv),
     "firmware_sim": lambda argv: (None, firmware_cli.build_parser().parse_args(argv)),
     "stewart-relay": lambda argv: (None, relay.build_parser().parse_args(argv)),
 }
 #: How a step runs a program of the documents without relying on PATH or a shell.
-PROGRAMS = {"python": [sys.executable], "python3": [sys.executable], "stewart-host": [sys.executable, "-m", "host"],
-            "stewart-calib": [sys.executable, "-m", "calibration"], "firmware_sim": [sys.executable, "-m", "firmware_sim"],
-            "stewart-relay": [sys.executable, "-m", "common.relay"]}
+PROGRAMS = {
+    "python": [sys.executable],
+    "python3": [sys.executable],
+    "stewart-host": [sys.executable, "-m", "host"],
+    "stewart-calib": [sys.executable, "-m", "calibration"],
+    "firmware_sim": [sys.executable, "-m", "firmware_sim"],
+    "stewart-relay": [sys.executable, "-m", "stewart_common.relay"],
+}
 #: The bench's python-can-remote port in the documents, replaced by a free one when run.
 DOCUMENTED_PORT = "54701"
 #: Repository paths a command may name.
@@ -52,7 +58,13 @@ def all_blocks(document: Path):
     """(document name, line number, body, skip reason or None, language) of its fenced blocks."""
     text = document.read_text(encoding="utf-8")
     for match in FENCE.finditer(text):
-        yield document.name, text.count("\n", 0, match.start("body")) + 1, match["body"], match["skip"], match["lang"]
+        yield (
+            document.name,
+            text.count("\n", 0, match.start("body")) + 1,
+            match["body"],
+            match["skip"],
+            match["lang"],
+        )
 
 
 def blocks(lang: str):
@@ -118,19 +130,33 @@ def run_block(document: str, line: int, body: str, lang: str, directory: Path) -
         commands = [([sys.executable, "-c", body], False)]
     else:
         port = free_port()
-        commands = [([*PROGRAMS[words[0]], *words[1:]] if words[0] in PROGRAMS else words, background)
-                    for words, background in command_lines(body.replace(DOCUMENTED_PORT, port), with_background=True)]
+        commands = [
+            ([*PROGRAMS[words[0]], *words[1:]] if words[0] in PROGRAMS else words, background)
+            for words, background in command_lines(body.replace(DOCUMENTED_PORT, port), with_background=True)
+        ]
     started = []
     try:
         for argv, background in commands:
             where = f"{document}:{line}: {' '.join(argv)[:200]}"
-            assert argv[0] == sys.executable, f"{where}: not a project command; mark the block <!-- not run: why -->"
+            assert argv[0] == sys.executable, (
+                f"{where}: not a project command; mark the block <!-- not run: why -->"
+            )
             if background:
-                started.append(subprocess.Popen(argv, cwd=directory, env=ENV, stdout=subprocess.DEVNULL,
-                                                stderr=subprocess.PIPE, text=True))
+                started.append(
+                    subprocess.Popen(
+                        argv,
+                        cwd=directory,
+                        env=ENV,
+                        stdout=subprocess.DEVNULL,
+                        stderr=subprocess.PIPE,
+                        text=True,
+                    )
+                )
                 time.sleep(1.0)  # as a reader waits for a server to listen
                 continue
-            result = subprocess.run(argv, cwd=directory, env=ENV, capture_output=True, text=True, timeout=300)
+            result = subprocess.run(
+                argv, cwd=directory, env=ENV, capture_output=True, text=True, timeout=300, check=False
+            )
             assert result.returncode == 0, f"{where}\n{result.stderr[-2000:]}"
     finally:
         for process in started:
@@ -157,7 +183,9 @@ def test_walk_through_the_document(document, tmp_path):
 def test_command_line_is_accepted(document, line, words, capsys):
     program, argv = words[0], words[1:]
     if program == "python" and argv[:1] == ["-m"]:
-        assert importlib.util.find_spec(argv[1].split(".")[0]) is not None, f"{document}:{line}: no module {argv[1]}"
+        assert importlib.util.find_spec(argv[1].split(".")[0]) is not None, (
+            f"{document}:{line}: no module {argv[1]}"
+        )
     elif program in PARSERS:
         try:
             _, args = PARSERS[program](argv)
@@ -173,8 +201,14 @@ def test_command_line_is_accepted(document, line, words, capsys):
 
 def test_benchmark_names_in_the_documents_exist():
     from benchmarks.__main__ import available
-    named = {w for _, _, words in COMMANDS if words[:3] == ["python", "-m", "benchmarks"] for w in words[3:]
-             if not w.startswith("-")}
+
+    named = {
+        w
+        for _, _, words in COMMANDS
+        if words[:3] == ["python", "-m", "benchmarks"]
+        for w in words[3:]
+        if not w.startswith("-")
+    }
     text = "\n".join(d.read_text(encoding="utf-8") for d in DOCUMENTS)
     named |= set(re.findall(r"python -m benchmarks ([a-z_]+)", text))
     assert named <= set(available()), named - set(available())
@@ -191,11 +225,17 @@ def test_readme_quick_start_is_the_test_command():
 
 def test_paths_exist_in_a_fresh_checkout():
     """Files the documents cite exist, and are tracked by git (not just present here)."""
-    tracked = set(subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True).stdout.split())
+    tracked = set(
+        subprocess.run(
+            ["git", "ls-files"], cwd=REPO, capture_output=True, text=True, check=False
+        ).stdout.split()
+    )
     if not tracked:
         pytest.skip("not a git checkout")
     cited = set()
     for document in DOCUMENTS:
-        cited |= set(re.findall(r"`((?:examples|protocol|docs|benchmarks)/[\w./-]+\.\w+)`", document.read_text()))
+        cited |= set(
+            re.findall(r"`((?:examples|protocol|docs|benchmarks)/[\w./-]+\.\w+)`", document.read_text())
+        )
     missing = sorted(path for path in cited if path not in tracked and not Path(REPO, path).is_dir())
     assert not missing, missing

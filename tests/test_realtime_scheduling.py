@@ -1,4 +1,4 @@
-"""Real-time scheduling of the command-line runs (common.canbus): every thread of a real-time
+"""Real-time scheduling of the command-line runs (stewart_common.canbus): every thread of a real-time
 process is in the real-time class, those started before and after prepare_realtime (python-can's
 receive thread holds the GIL the SYNC loop needs), child processes are not, and the vision
 child's extensions are shared without a lock (host.vision.feed.SharedExtensions)."""
@@ -18,7 +18,7 @@ from host.vision.feed import SharedExtensions
 
 PROBE = """
 import json, os, subprocess, sys, threading
-from common.canbus import VISION_PRIORITY, ordinary_scheduling, prepare_realtime
+from stewart_common.canbus import VISION_PRIORITY, ordinary_scheduling, prepare_realtime
 release = threading.Event()
 early = threading.Thread(target=release.wait)
 early.start()
@@ -41,13 +41,18 @@ release.set()
 @pytest.mark.skipif(not hasattr(os, "SCHED_FIFO"), reason="no SCHED_FIFO on this system")
 def test_every_thread_is_real_time_and_children_are_not():
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.getcwd(), os.environ.get("PYTHONPATH", "")]))
-    out = subprocess.run([sys.executable, "-c", PROBE], capture_output=True, text=True, check=True, timeout=60,
-                         env=env).stdout
+    out = subprocess.run(
+        [sys.executable, "-c", PROBE], capture_output=True, text=True, check=True, timeout=60, env=env
+    ).stdout
     policies = json.loads(out)
     if policies is None:
         pytest.skip("real-time scheduling not permitted here")
-    assert policies == {"early": os.SCHED_FIFO, "late": os.SCHED_FIFO, "child": os.SCHED_OTHER,
-                        "main_after": os.SCHED_FIFO}
+    assert policies == {
+        "early": os.SCHED_FIFO,
+        "late": os.SCHED_FIFO,
+        "child": os.SCHED_OTHER,
+        "main_after": os.SCHED_FIFO,
+    }
 
 
 def _count_torn(shared, reads, done, result) -> None:

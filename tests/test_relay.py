@@ -25,7 +25,7 @@ def _started(process) -> str:
 
 @pytest.fixture
 def relay():
-    process = start_module("common.relay", "--port", "0")
+    process = start_module("stewart_common.relay", "--port", "0")
     try:
         yield process, _started(process)
     finally:
@@ -39,12 +39,15 @@ def test_frames_go_from_one_client_to_the_others(relay):
     _, url = relay
     sender, receiver = (can.Bus(interface="remote", channel=url) for _ in range(2))
     try:
-        sent = [can.Message(arbitration_id=0x80 + n, data=bytes([n] * 8), is_extended_id=False) for n in range(5)]
+        sent = [
+            can.Message(arbitration_id=0x80 + n, data=bytes([n] * 8), is_extended_id=False) for n in range(5)
+        ]
         for message in sent:
             sender.send(message)
         received = [receiver.recv(5.0) for _ in sent]
-        assert [(m.arbitration_id, bytes(m.data)) for m in received] == [(m.arbitration_id, bytes(m.data))
-                                                                         for m in sent]
+        assert [(m.arbitration_id, bytes(m.data)) for m in received] == [
+            (m.arbitration_id, bytes(m.data)) for m in sent
+        ]
         assert sender.recv(0.2) is None  # not echoed to its sender, as on a CAN bus
     finally:
         sender.shutdown()
@@ -76,12 +79,13 @@ def test_ctrl_c_stops_it_cleanly(relay):
 def test_a_taken_port_is_one_line_and_exit_1(relay):
     _, url = relay
     port = url.rsplit(":", 1)[1].rstrip("/")
-    result = run_module("common.relay", "--port", port, timeout=30)
+    result = run_module("stewart_common.relay", "--port", port, timeout=30)
     assert result.returncode == 1
-    assert result.stderr.strip().splitlines() == [f"stewart-relay: error: cannot listen on 127.0.0.1:{port}: "
-                                                  "Address already in use"]
+    assert result.stderr.strip().splitlines() == [
+        f"stewart-relay: error: cannot listen on 127.0.0.1:{port}: Address already in use"
+    ]
 
 
 def test_a_bad_port_is_bad_usage():
-    result = run_module("common.relay", "--port", "70000", timeout=30)
+    result = run_module("stewart_common.relay", "--port", "70000", timeout=30)
     assert result.returncode == 2 and "--port: 70000 outside 0..65535" in result.stderr

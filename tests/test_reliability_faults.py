@@ -73,11 +73,11 @@ def test_workspace_violation_is_refused_before_the_first_frame():
 def test_signal_before_the_legs_are_enabled_moves_nothing(monkeypatch):
     """SIGINT between bring-up and enable (e.g. while waiting for the cameras): the run ends
     without enabling a leg."""
-    from common.cli import build_parser
     from host.cli import DESCRIPTION
     from host.commands import COMMANDS
     from host.loop.closed_loop import StopRequested
     from host.loop.link import LinkManager as Manager
+    from stewart_common.cli import build_parser
 
     channel = f"reliability-signal-{os.getpid()}"
     node_bus = can.Bus(interface="virtual", channel=channel)
@@ -88,9 +88,26 @@ def test_signal_before_the_legs_are_enabled_moves_nothing(monkeypatch):
         os.kill(os.getpid(), signal.SIGINT)
 
     monkeypatch.setattr(Manager, "bring_up", bring_up_then_signal)
-    args = build_parser("stewart-host", DESCRIPTION, COMMANDS).parse_args(["run", "--interface", "virtual", "--can", channel, "--lockstep",
-                                      "--geometry", str(paper_rig()), "--cameras", str(paper_cameras()),
-                                      "--camera", f"sim:{paper_rig()}", "--pose", "0.01,0,0,0,0,0", "--hold", "0.1"])
+    args = build_parser("stewart-host", DESCRIPTION, COMMANDS).parse_args(
+        [
+            "run",
+            "--interface",
+            "virtual",
+            "--can",
+            channel,
+            "--lockstep",
+            "--geometry",
+            str(paper_rig()),
+            "--cameras",
+            str(paper_cameras()),
+            "--camera",
+            f"sim:{paper_rig()}",
+            "--pose",
+            "0.01,0,0,0,0,0",
+            "--hold",
+            "0.1",
+        ]
+    )
     try:
         with FirmwareRuntime(node_bus, clock="lockstep") as firmware:
             with pytest.raises(StopRequested, match="SIGINT received before the legs were enabled"):
@@ -108,7 +125,9 @@ def test_a_node_stopped_while_booting_still_sends_heartbeats():
     from protocol import Command, E2ESender
 
     sent = []
-    sink = type("Sink", (), {"send": lambda self, msg, timeout=None: sent.append(msg), "channel_info": "sink"})()
+    sink = type(
+        "Sink", (), {"send": lambda self, msg, timeout=None: sent.append(msg), "channel_info": "sink"}
+    )()
     codec = default_codec()
     host = E2ESender(codec)
     firmware = FirmwareRuntime(sink, node_ids=(2,), clock="lockstep")  # not started: frames handed in below

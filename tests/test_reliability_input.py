@@ -17,12 +17,12 @@ import yaml
 from calibration.dataset import COLUMNS, format_dataset, read_dataset
 from calibration.geometry_fit import check_identifiable, check_plausible
 from calibration.synthetic import synthetic_dataset
-from common.errors import InputError
 from harness.processes import REPO, run_module
 from host.geometry import load_geometry
 from host.packaged import paper_cameras, paper_rig
 from host.trajectory import load_trajectory
 from host.vision.cameras import load_cameras
+from stewart_common.errors import InputError
 
 RIG = yaml.safe_load(paper_rig().read_text())
 CAMS = yaml.safe_load(paper_cameras().read_text())
@@ -65,7 +65,11 @@ GEOMETRY = not_yaml_variants(paper_rig().read_text()) + [
     ("no home_height", changed(RIG, "-home_height", None), "home_height"),
     ("no markers", changed(RIG, "-markers", None), "markers"),
     ("five base joints", changed(RIG, "base_joints", RIG["base_joints"][:5]), "base_joints"),
-    ("2-d joints", changed(RIG, "platform_joints", [row[:2] for row in RIG["platform_joints"]]), "platform_joints"),
+    (
+        "2-d joints",
+        changed(RIG, "platform_joints", [row[:2] for row in RIG["platform_joints"]]),
+        "platform_joints",
+    ),
     ("joint as text", changed(RIG, "base_joints.0.0", "left"), "base_joints"),
     ("NaN joint", changed(RIG, "base_joints.2.1", NAN), "base_joints"),
     ("infinite joint", changed(RIG, "platform_joints.0.2", INF), "platform_joints"),
@@ -179,20 +183,37 @@ DATASET = [
     ("short row", "\n".join(_LINES[:3] + [_LINES[3].rsplit(",", 1)[0]] + _LINES[4:]), "line 4"),
     ("long row", "\n".join(_LINES[:2] + [_LINES[2] + ",1.0"] + _LINES[3:]), "line 3"),
     ("text cell", "\n".join(_LINES[:5] + ["abc," + _LINES[5].split(",", 1)[1]] + _LINES[6:]), "line 6: s1"),
-    ("NaN cell", "\n".join(_LINES[:2] + [_LINES[2].rsplit(",", 1)[0] + ",nan"] + _LINES[3:]), "line 3: theta"),
-    ("infinite cell", "\n".join(_LINES[:4] + [_LINES[4].rsplit(",", 1)[0] + ",-inf"] + _LINES[5:]), "line 5: theta"),
+    (
+        "NaN cell",
+        "\n".join(_LINES[:2] + [_LINES[2].rsplit(",", 1)[0] + ",nan"] + _LINES[3:]),
+        "line 3: theta",
+    ),
+    (
+        "infinite cell",
+        "\n".join(_LINES[:4] + [_LINES[4].rsplit(",", 1)[0] + ",-inf"] + _LINES[5:]),
+        "line 5: theta",
+    ),
     ("empty cell", "\n".join(_LINES[:2] + ["," + _LINES[2].split(",", 1)[1]] + _LINES[3:]), "line 3: s1"),
     ("semicolons", D_CSV.replace(",", ";"), "header"),
     ("yaml instead", paper_rig().read_text(), "header"),
     ("binary", bytes(range(256)) * 3, None),
     ("latin-1", D_CSV.replace("theta", "th\xe9ta", 1).encode("latin-1"), None),
     ("truncated", "\n".join(_LINES[:20] + [",".join(_LINES[20].split(",")[:4])]), "line 21"),
-    ("extension beyond the stroke", "\n".join(_LINES[:2] + ["5.0," + _LINES[2].split(",", 1)[1]] + _LINES[3:]),
-     "data row 2: s1"),
-    ("pose far outside", "\n".join(_LINES[:3] + [_LINES[3].rsplit(",", 6)[0] + ",3.0,0,0,0,0,0"] + _LINES[4:]),
-     "data row 3: pose"),
-    ("angle beyond a turn", "\n".join(_LINES[:2] + [_LINES[2].rsplit(",", 1)[0] + ",7.0"] + _LINES[3:]),
-     "data row 2: theta"),
+    (
+        "extension beyond the stroke",
+        "\n".join(_LINES[:2] + ["5.0," + _LINES[2].split(",", 1)[1]] + _LINES[3:]),
+        "data row 2: s1",
+    ),
+    (
+        "pose far outside",
+        "\n".join(_LINES[:3] + [_LINES[3].rsplit(",", 6)[0] + ",3.0,0,0,0,0,0"] + _LINES[4:]),
+        "data row 3: pose",
+    ),
+    (
+        "angle beyond a turn",
+        "\n".join(_LINES[:2] + [_LINES[2].rsplit(",", 1)[0] + ",7.0"] + _LINES[3:]),
+        "data row 2: theta",
+    ),
     ("too few rows", "\n".join(_LINES[:4]), "rows"),
 ]
 
@@ -233,8 +254,11 @@ def test_bad_cameras_file(tmp_path, name, content, field):
     assert_one_line(error.value, path, field)
 
 
-@pytest.mark.parametrize("name, content, field", TRAJECTORY_YAML + TRAJECTORY_CSV,
-                         ids=[f"yaml-{n}" for n in _ids(TRAJECTORY_YAML)] + [f"csv-{n}" for n in _ids(TRAJECTORY_CSV)])
+@pytest.mark.parametrize(
+    "name, content, field",
+    TRAJECTORY_YAML + TRAJECTORY_CSV,
+    ids=[f"yaml-{n}" for n in _ids(TRAJECTORY_YAML)] + [f"csv-{n}" for n in _ids(TRAJECTORY_CSV)],
+)
 def test_bad_trajectory_file(tmp_path, name, content, field):
     suffix = "csv" if (name, content, field) in TRAJECTORY_CSV else "yaml"
     path = write(tmp_path, f"path.{suffix}", content)
@@ -259,11 +283,22 @@ def test_bad_calibration_data(tmp_path, name, content, field):
     assert_one_line(error.value, path, field)
 
 
-@pytest.mark.parametrize("kind, missing", [("geometry", "nowhere.yaml"), ("cameras", "nowhere.yaml"),
-                                           ("trajectory", "nowhere.csv"), ("dataset", "nowhere.csv")])
+@pytest.mark.parametrize(
+    "kind, missing",
+    [
+        ("geometry", "nowhere.yaml"),
+        ("cameras", "nowhere.yaml"),
+        ("trajectory", "nowhere.csv"),
+        ("dataset", "nowhere.csv"),
+    ],
+)
 def test_missing_file_and_directory(tmp_path, kind, missing):
-    load = {"geometry": load_geometry, "cameras": load_cameras, "trajectory": load_trajectory,
-            "dataset": read_dataset}[kind]
+    load = {
+        "geometry": load_geometry,
+        "cameras": load_cameras,
+        "trajectory": load_trajectory,
+        "dataset": read_dataset,
+    }[kind]
     for path in (tmp_path / missing, tmp_path):
         target = path if path != tmp_path else tmp_path / ("dir." + missing.rsplit(".", 1)[1])
         target.mkdir(exist_ok=True) if path == tmp_path else None
@@ -273,6 +308,7 @@ def test_missing_file_and_directory(tmp_path, kind, missing):
 
 
 # ------------------------------------------------------------------ through the CLIs
+
 
 def assert_refused(result, path: str) -> None:
     assert result.returncode == 2, (result.returncode, result.stderr)
@@ -291,17 +327,47 @@ def test_cli_ik_refuses_a_bad_geometry(tmp_path, case):
 def test_cli_measure_refuses_bad_cameras(tmp_path, case):
     path = write(tmp_path, "cams.yaml", CAMERAS[case][1])
     image = str(tmp_path / "missing.png")
-    assert_refused(run_module("host", "measure", "--geometry", str(paper_rig()), "--cameras", path,
-                              "--left", image, "--right", image, "--json"), path)
+    assert_refused(
+        run_module(
+            "host",
+            "measure",
+            "--geometry",
+            str(paper_rig()),
+            "--cameras",
+            path,
+            "--left",
+            image,
+            "--right",
+            image,
+            "--json",
+        ),
+        path,
+    )
 
 
 @pytest.mark.parametrize("case", [0, 8, 16], ids=lambda i: TRAJECTORY_CSV[i][0])
 def test_cli_run_refuses_a_bad_trajectory_and_writes_no_log(tmp_path, case):
     path = write(tmp_path, "path.csv", TRAJECTORY_CSV[case][1])
     log = tmp_path / "log"
-    result = run_module("host", "run", "--interface", "virtual", "--can", "reliability-input", "--lockstep",
-                        "--geometry", str(paper_rig()), "--cameras", str(paper_cameras()),
-                        "--camera", f"sim:{paper_rig()}", "--trajectory", path, "--log", str(log))
+    result = run_module(
+        "host",
+        "run",
+        "--interface",
+        "virtual",
+        "--can",
+        "reliability-input",
+        "--lockstep",
+        "--geometry",
+        str(paper_rig()),
+        "--cameras",
+        str(paper_cameras()),
+        "--camera",
+        f"sim:{paper_rig()}",
+        "--trajectory",
+        path,
+        "--log",
+        str(log),
+    )
     assert_refused(result, path)
     assert not log.exists()
 
@@ -312,8 +378,17 @@ def test_cli_calib_geometry_refuses_bad_data_and_leaves_out_alone(tmp_path, case
     out, kept = tmp_path / "fitted.yaml", tmp_path / "kept.yaml"
     kept.write_text("previous: result\n")
     for target in (out, kept):
-        result = run_module("calibration", "geometry", "--nominal", str(paper_rig()), "--data", path,
-                            "--out", str(target), "--json")
+        result = run_module(
+            "calibration",
+            "geometry",
+            "--nominal",
+            str(paper_rig()),
+            "--data",
+            path,
+            "--out",
+            str(target),
+            "--json",
+        )
         assert_refused(result, path)
     assert not out.exists() and kept.read_text() == "previous: result\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["D.csv", "kept.yaml"]  # no temporary left behind
@@ -323,6 +398,8 @@ def test_cli_calib_geometry_refuses_a_bad_nominal(tmp_path):
     data = write(tmp_path, "D.csv", D_CSV)
     nominal = write(tmp_path, "rig.yaml", GEOMETRY[14][1])
     out = tmp_path / "fitted.yaml"
-    assert_refused(run_module("calibration", "geometry", "--nominal", nominal, "--data", data, "--out", str(out)),
-                   nominal)
+    assert_refused(
+        run_module("calibration", "geometry", "--nominal", nominal, "--data", data, "--out", str(out)),
+        nominal,
+    )
     assert not out.exists()

@@ -13,21 +13,41 @@ from pathlib import Path
 import can
 import pytest
 
-from common.canbus import open_bus
-from common.errors import InputError
 from firmware_sim.node import PARAMETERS
 from harness.direct import NODE, LoneNode
 from harness.processes import REPO
 from protocol import NodeState, Param, ParamResult, default_codec
 from protocol.crc import e2e_crc
 from protocol.params import WRITE_BOUNDS
+from stewart_common.canbus import open_bus
+from stewart_common.errors import InputError
 
-SOURCES = sorted(p for top in ("common", "harness", "host", "firmware_sim", "protocol", "calibration", "benchmarks", "tests")
-                 for p in (REPO / top).rglob("*.py"))
+SOURCES = sorted(
+    p
+    for top in (
+        "stewart_common",
+        "harness",
+        "host",
+        "firmware_sim",
+        "protocol",
+        "calibration",
+        "benchmarks",
+        "tests",
+    )
+    for p in (REPO / top).rglob("*.py")
+)
 LOOPBACK = {"127.0.0.1", "localhost", "::1"}
 #: Calls that open a listening socket, and the argument position of the host to bind.
-BINDERS = {"RemoteServer": 0, "bind": 0, "create_server": 0, "HTTPServer": 0, "TCPServer": 0,
-           "ThreadingHTTPServer": 0, "serve": 1, "start_server": 1}
+BINDERS = {
+    "RemoteServer": 0,
+    "bind": 0,
+    "create_server": 0,
+    "HTTPServer": 0,
+    "TCPServer": 0,
+    "ThreadingHTTPServer": 0,
+    "serve": 1,
+    "start_server": 1,
+}
 
 
 def _calls(tree):
@@ -57,8 +77,11 @@ def test_every_bind_is_loopback():
                 continue
             where = f"{path.relative_to(REPO)}:{call.lineno}"
             position = BINDERS[name]
-            host = call.args[position] if len(call.args) > position else next(
-                (k.value for k in call.keywords if k.arg in ("host", "address", "hostname")), None)
+            host = (
+                call.args[position]
+                if len(call.args) > position
+                else next((k.value for k in call.keywords if k.arg in ("host", "address", "hostname")), None)
+            )
             if name == "bind" and isinstance(host, ast.Tuple) and host.elts:
                 host = host.elts[0]  # (host, port): the port may be any expression
             value = _literal(host) if host is not None else None
@@ -78,10 +101,11 @@ def test_no_wildcard_address_and_remote_server_cli_on_loopback():
                 assert "127.0.0.1" in code, f"{path}:{number}: can_remote server not on loopback"
 
 
-@pytest.mark.parametrize("url", ["ws://10.0.0.5:54701/", "ws://example.org:54701/", "ws://[2001:db8::1]:1/",
-                                 "ws://0.0.0.0:54701/"])
+@pytest.mark.parametrize(
+    "url", ["ws://10.0.0.5:54701/", "ws://example.org:54701/", "ws://[2001:db8::1]:1/", "ws://0.0.0.0:54701/"]
+)
 def test_remote_bus_off_this_machine_is_refused(url):
-    with pytest.raises(InputError, match="127.0.0.1/localhost only"):
+    with pytest.raises(InputError, match=r"127\.0\.0\.1/localhost only"):
         open_bus(url, "remote")
 
 
@@ -95,14 +119,25 @@ def test_no_pickle_eval_or_unsafe_yaml():
         where = path.relative_to(REPO)
         for node in ast.walk(tree):
             if isinstance(node, ast.Import):
-                assert not {a.name.split(".")[0] for a in node.names} & UNSAFE_MODULES, f"{where}:{node.lineno}"
+                assert not {a.name.split(".")[0] for a in node.names} & UNSAFE_MODULES, (
+                    f"{where}:{node.lineno}"
+                )
             elif isinstance(node, ast.ImportFrom):
                 assert (node.module or "").split(".")[0] not in UNSAFE_MODULES, f"{where}:{node.lineno}"
         for name, call in _calls(tree):
             assert name not in UNSAFE_CALLS, f"{where}:{call.lineno}: {name}()"
-            if name == "load" and isinstance(call.func, ast.Attribute) and getattr(call.func.value, "id", "") == "yaml":
-                loader = next((k.value for k in call.keywords if k.arg == "Loader"), call.args[1] if len(call.args) > 1 else None)
-                assert loader is not None and "Safe" in ast.unparse(loader), f"{where}:{call.lineno}: yaml.load"
+            if (
+                name == "load"
+                and isinstance(call.func, ast.Attribute)
+                and getattr(call.func.value, "id", "") == "yaml"
+            ):
+                loader = next(
+                    (k.value for k in call.keywords if k.arg == "Loader"),
+                    call.args[1] if len(call.args) > 1 else None,
+                )
+                assert loader is not None and "Safe" in ast.unparse(loader), (
+                    f"{where}:{call.lineno}: yaml.load"
+                )
             if name == "load" and any(k.arg == "allow_pickle" and _literal(k.value) for k in call.keywords):
                 raise AssertionError(f"{where}:{call.lineno}: np.load(allow_pickle=True)")
 
@@ -116,7 +151,9 @@ def _write(fuzz: LoneNode, param: Param, value: float, raw_value: bytes | None =
     """Send a parameter write (value as float32, or raw 4 bytes) and return the reply or None."""
     replies = []
     fuzz.runtime.bus.send = replies.append
-    msg = fuzz.frame("param_request", NODE, param=int(param), write=1, value=0.0 if raw_value is not None else value)
+    msg = fuzz.frame(
+        "param_request", NODE, param=int(param), write=1, value=0.0 if raw_value is not None else value
+    )
     if raw_value is not None:  # a value the encoder would refuse: packed by hand, with a good CRC
         data = bytearray(msg.data)
         data[4:8] = raw_value
@@ -130,8 +167,15 @@ def _write(fuzz: LoneNode, param: Param, value: float, raw_value: bytes | None =
 def _outside(param: Param) -> list[float]:
     _, low, high = WRITE_BOUNDS[param]
     span = high - low
-    return [low - max(1e-6, abs(low) * 1e-3), high + max(1e-6, abs(high) * 1e-3), low - span, high * 10 + 1,
-            -1e6, 1e6, 0.0 if low > 0 else -0.6]
+    return [
+        low - max(1e-6, abs(low) * 1e-3),
+        high + max(1e-6, abs(high) * 1e-3),
+        low - span,
+        high * 10 + 1,
+        -1e6,
+        1e6,
+        0.0 if low > 0 else -0.6,
+    ]
 
 
 @pytest.mark.parametrize("param", list(Param), ids=lambda p: p.name)

@@ -26,9 +26,23 @@ def bench(remote_url, tmp_path, *run_args):
     firmware = start_module("firmware_sim", "--interface", "remote", "--can", remote_url, "--lockstep")
     try:
         time.sleep(1.0)  # let it connect
-        host = ["--interface", "remote", "--can", remote_url, "--lockstep", "--geometry", str(paper_rig()),
-                "--cameras", str(paper_cameras()), "--camera", f"sim:{true_path}", "--log", str(tmp_path / "log"),
-                "--json", *run_args]
+        host = [
+            "--interface",
+            "remote",
+            "--can",
+            remote_url,
+            "--lockstep",
+            "--geometry",
+            str(paper_rig()),
+            "--cameras",
+            str(paper_cameras()),
+            "--camera",
+            f"sim:{true_path}",
+            "--log",
+            str(tmp_path / "log"),
+            "--json",
+            *run_args,
+        ]
         return host, firmware
     except BaseException:
         firmware.kill()
@@ -55,7 +69,9 @@ def test_run_reaches_the_pose_closed_loop(remote_url, tmp_path):
     np.testing.assert_allclose(desired, [0.02, -0.01, 0.01, 0.01, 0, -0.02], atol=1e-12)
     assert np.abs(measured - desired)[:3].max() < 1e-4 and np.abs(measured - desired)[3:].max() < 2e-4
     run_directory = next((tmp_path / "log").iterdir())
-    assert {"telemetry.csv", "can.log", "summary.json", "tracking.png"} <= {p.name for p in run_directory.iterdir()}
+    assert {"telemetry.csv", "can.log", "summary.json", "tracking.png"} <= {
+        p.name for p in run_directory.iterdir()
+    }
     assert sum(1 for _ in can.LogReader(str(run_directory / "can.log"))) > 1000
     assert "DISABLED" in log  # the legs were disabled at the end
 
@@ -103,9 +119,24 @@ def test_plot_names_what_is_missing(tmp_path):
 
 
 def test_a_lead_outside_its_range_is_refused_before_the_bus_opens():
-    result = run_module("host", "run", "--can", "ws://127.0.0.1:9/", "--interface", "remote", "--geometry",
-                        str(paper_rig()), "--cameras", str(paper_cameras()), "--camera", "files:.", "--pose",
-                        "0,0,0,0,0,0", "--lead", "0.5")
+    result = run_module(
+        "host",
+        "run",
+        "--can",
+        "ws://127.0.0.1:9/",
+        "--interface",
+        "remote",
+        "--geometry",
+        str(paper_rig()),
+        "--cameras",
+        str(paper_cameras()),
+        "--camera",
+        "files:.",
+        "--pose",
+        "0,0,0,0,0,0",
+        "--lead",
+        "0.5",
+    )
     assert result.returncode == 2 and "--lead: must be in [0.02, 0.25] s" in result.stderr
 
 

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.errors import InputError, JobError
 from harness.serving import served
 from host.kinematics import POSE_AXES
+from stewart_common.errors import InputError, JobError
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +81,9 @@ def test_move_reaches_the_pose_measured(server):
 def test_refused_before_anything_moves(server):
     before = server.client.status()["sequence"]
     unreachable = server.command("move", "--pose", "0.6,0,0,0,0,0")
-    assert unreachable.returncode == 2 and "out of reach" in unreachable.stderr and "leg" in unreachable.stderr
+    assert (
+        unreachable.returncode == 2 and "out of reach" in unreachable.stderr and "leg" in unreachable.stderr
+    )
     assert len(unreachable.stderr.strip().splitlines()) == 1
     with pytest.raises(InputError, match="velocity"):
         server.client.move({"x": 0.0}, velocity=1.0)
@@ -92,13 +94,31 @@ def test_refused_before_anything_moves(server):
     assert server.client.status()["sequence"] == before
 
 
-@pytest.mark.parametrize("args, message", [
-    (("move", "--pose", "0.01,0,0,0,0,0", "--velocity", "nan"), "--velocity: must be a finite speed > 0 m/s, got nan"),
-    (("move", "--pose", "0.01,0,0,0,0,0", "--velocity", "inf"), "--velocity: must be a finite speed > 0 m/s, got inf"),
-    (("move", "--pose", "0.01,0,0,0,0,0", "--velocity", "-1"), "--velocity: must be a finite speed > 0 m/s, got -1"),
-    (("where", "--wait-for-server", "-1"), "--wait-for-server: must be a finite number of seconds >= 0, got -1"),
-    (("where", "--wait-for-server", "nan"), "--wait-for-server: must be a finite number of seconds >= 0, got nan"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (
+            ("move", "--pose", "0.01,0,0,0,0,0", "--velocity", "nan"),
+            "--velocity: must be a finite speed > 0 m/s, got nan",
+        ),
+        (
+            ("move", "--pose", "0.01,0,0,0,0,0", "--velocity", "inf"),
+            "--velocity: must be a finite speed > 0 m/s, got inf",
+        ),
+        (
+            ("move", "--pose", "0.01,0,0,0,0,0", "--velocity", "-1"),
+            "--velocity: must be a finite speed > 0 m/s, got -1",
+        ),
+        (
+            ("where", "--wait-for-server", "-1"),
+            "--wait-for-server: must be a finite number of seconds >= 0, got -1",
+        ),
+        (
+            ("where", "--wait-for-server", "nan"),
+            "--wait-for-server: must be a finite number of seconds >= 0, got nan",
+        ),
+    ],
+)
 def test_client_numbers_are_checked_before_sending(server, args, message):
     before = server.client.status()["sequence"]
     result = server.command(*args)
@@ -109,9 +129,12 @@ def test_client_numbers_are_checked_before_sending(server, args, message):
 
 def post(server, route: str, data: bytes) -> tuple[int, dict]:
     info = json.loads(server.server_file.read_text())
-    request = urllib.request.Request(f"http://127.0.0.1:{info['port']}{route}", data=data, method="POST",
-                                     headers={"Authorization": f"Bearer {info['token']}",
-                                              "Content-Type": "application/json"})
+    request = urllib.request.Request(
+        f"http://127.0.0.1:{info['port']}{route}",
+        data=data,
+        method="POST",
+        headers={"Authorization": f"Bearer {info['token']}", "Content-Type": "application/json"},
+    )
     try:
         with urllib.request.urlopen(request, timeout=30) as response:
             return response.status, json.loads(response.read())
@@ -119,10 +142,16 @@ def post(server, route: str, data: bytes) -> tuple[int, dict]:
         return exc.code, json.loads(exc.read())
 
 
-@pytest.mark.parametrize("data, field", [
-    (b"{not json", "body"), (b"[1, 2]", "body"), (b'{"pose": {"x": 0}, "relative": "yes"}', "relative"),
-    (b'{"pose": {"x": 0, "roll": 1}}', "pose.roll"), (b'{"timeout": -1}', "timeout"),
-])
+@pytest.mark.parametrize(
+    "data, field",
+    [
+        (b"{not json", "body"),
+        (b"[1, 2]", "body"),
+        (b'{"pose": {"x": 0}, "relative": "yes"}', "relative"),
+        (b'{"pose": {"x": 0, "roll": 1}}', "pose.roll"),
+        (b'{"timeout": -1}', "timeout"),
+    ],
+)
 def test_bad_requests_are_one_line_naming_the_field(server, data, field):
     route = "/api/wait" if b"timeout" in data else "/api/move"
     status, answer = post(server, route, data)
@@ -139,7 +168,10 @@ def test_reachable_and_limits_name_the_limit(server):
     assert travel["positive"]["stop"]["limit"]
     assert server.command("limits", "--axis", "z").returncode == 0
     unreachable = server.command("limits", "--axis", "x", "--from", "5,0,0,0,0,0")
-    assert unreachable.returncode == 2 and "the start pose (from_pose, --from) is out of reach" in unreachable.stderr
+    assert (
+        unreachable.returncode == 2
+        and "the start pose (from_pose, --from) is out of reach" in unreachable.stderr
+    )
     assert len(unreachable.stderr.strip().splitlines()) == 1
 
 
@@ -198,11 +230,18 @@ def test_stop_ends_the_server_and_then_no_server_is_found(tmp_path):
         assert running.process.wait(timeout=30) == 0
         assert not running.server_file.exists()
         [run_directory] = (tmp_path / "logs").iterdir()
-        assert {"telemetry-0001.csv", "can-0001.log", "summary.json"} <= {p.name for p in run_directory.iterdir()}
-        assert json.loads((run_directory / "summary.json").read_text())["ended"].startswith("stopped by a client")
+        assert {"telemetry-0001.csv", "can-0001.log", "summary.json"} <= {
+            p.name for p in run_directory.iterdir()
+        }
+        assert json.loads((run_directory / "summary.json").read_text())["ended"].startswith(
+            "stopped by a client"
+        )
         gone = running.command("where", "--json")
         assert gone.returncode == 1
-        assert gone.stderr.strip() == f"stewart-host where: error: no stewart-host serve running (looked in {running.server_file})"
+        assert (
+            gone.stderr.strip()
+            == f"stewart-host where: error: no stewart-host serve running (looked in {running.server_file})"
+        )
 
 
 def test_a_second_server_is_refused(server):
@@ -211,15 +250,18 @@ def test_a_second_server_is_refused(server):
     assert "already running" in second.stderr and len(second.stderr.strip().splitlines()) == 1
 
 
-@pytest.mark.parametrize("args, message", [
-    ((), "--geometry: required (or --sim"),
-    (("--sim", "--camera", "opencv:0,1"), "--sim: the simulated rig has its own bus and cameras"),
-    (("--sim", "--port", "70000"), "--port: expected 0..65535"),
-    (("--sim", "--lead", "-1"), "--lead: must be in [0.02, 0.25] s"),
-    (("--sim", "--lead", "0"), "--lead: must be in [0.02, 0.25] s"),
-    (("--sim", "--lead", "100"), "--lead: must be in [0.02, 0.25] s"),
-    (("--sim", "--lead", "nan"), "--lead: must be in [0.02, 0.25] s"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        ((), "--geometry: required (or --sim"),
+        (("--sim", "--camera", "opencv:0,1"), "--sim: the simulated rig has its own bus and cameras"),
+        (("--sim", "--port", "70000"), "--port: expected 0..65535"),
+        (("--sim", "--lead", "-1"), "--lead: must be in [0.02, 0.25] s"),
+        (("--sim", "--lead", "0"), "--lead: must be in [0.02, 0.25] s"),
+        (("--sim", "--lead", "100"), "--lead: must be in [0.02, 0.25] s"),
+        (("--sim", "--lead", "nan"), "--lead: must be in [0.02, 0.25] s"),
+    ],
+)
 def test_bad_usage_is_one_line_and_exit_2(tmp_path, args, message):
     from harness.processes import run_module
 
@@ -240,8 +282,9 @@ def test_a_lost_web_process_stops_the_platform_and_ends_the_server(tmp_path):
         assert running.process.wait(timeout=30) == 1
         assert not running.server_file.exists()
     last = (tmp_path / "serve.stderr").read_text().strip().splitlines()[-1]
-    assert last == ("stewart-host serve: error: the web process ended (no client can reach the server): "
-                    "platform stopped")
+    assert last == (
+        "stewart-host serve: error: the web process ended (no client can reach the server): platform stopped"
+    )
 
 
 def test_a_real_time_rig_sends_its_camera_pictures(tmp_path, monkeypatch):
@@ -258,18 +301,37 @@ def test_a_real_time_rig_sends_its_camera_pictures(tmp_path, monkeypatch):
     with Bench(tmp_path / "bench") as bench:
         bench.start_bus()
         bench.start_firmware()
-        host = bench.start("serve", sys.executable, "-m", "host", "serve", "--interface", "remote", "--can", bench.url,
-                           "--geometry", str(REPO / "examples" / "paper-rig.yaml"), "--cameras",
-                           str(REPO / "examples" / "paper-cameras.yaml"), "--camera", f"sim:{bench.true_geometry()}",
-                           "--lead", "0.25")
+        host = bench.start(
+            "serve",
+            sys.executable,
+            "-m",
+            "host",
+            "serve",
+            "--interface",
+            "remote",
+            "--can",
+            bench.url,
+            "--geometry",
+            str(REPO / "examples" / "paper-rig.yaml"),
+            "--cameras",
+            str(REPO / "examples" / "paper-cameras.yaml"),
+            "--camera",
+            f"sim:{bench.true_geometry()}",
+            "--lead",
+            "0.25",
+        )
         client = Hexapod(server_file=server_file, wait_for_server=90)
         info = json.loads(server_file.read_text())
         pictures = None
-        with connect(f"ws://127.0.0.1:{info['port']}/api/stream?token={info['token']}", open_timeout=30) as stream:
+        with connect(
+            f"ws://127.0.0.1:{info['port']}/api/stream?token={info['token']}", open_timeout=30
+        ) as stream:
             deadline = time.monotonic() + 60
             while pictures is None and time.monotonic() < deadline:
                 pictures = json.loads(stream.recv(timeout=30)).get("pictures")
         client.stop(shutdown=True)
         host.wait(30)
     assert pictures is not None, host.stderr_text()[-2000:]
-    assert len(pictures) == 2 and all(p.startswith("data:image/jpeg;base64,") and len(p) > 2000 for p in pictures)
+    assert len(pictures) == 2 and all(
+        p.startswith("data:image/jpeg;base64,") and len(p) > 2000 for p in pictures
+    )

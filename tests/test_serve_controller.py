@@ -11,7 +11,6 @@ import time
 import numpy as np
 import pytest
 
-from common.errors import InputError
 from host.geometry import load_geometry
 from host.loop.closed_loop import ClosedLoop, LoopSettings
 from host.loop.session import RigSession, RigTarget
@@ -19,6 +18,7 @@ from host.serve.channel import Channel
 from host.serve.controller import Controller
 from host.serve.timeline import Timeline
 from host.trajectory import check_motion, point_to_point
+from stewart_common.errors import InputError
 
 GEOMETRY = load_geometry("examples/paper-rig.yaml")
 

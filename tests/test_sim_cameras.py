@@ -51,8 +51,15 @@ def moving_pose(t: float, speed: float) -> np.ndarray:
 
 def cameras(speed: float = 0.05, **behaviour) -> tuple[SimulatedCameras, Clock]:
     clock = Clock()
-    source = SimulatedCameras(GEOMETRY, CAMERAS, lambda: extensions_batch(GEOMETRY, moving_pose(clock.t, speed)[None])[0],
-                              clock, seed=1, behaviour=CameraBehaviour(**behaviour), sleep=clock.sleep)
+    source = SimulatedCameras(
+        GEOMETRY,
+        CAMERAS,
+        lambda: extensions_batch(GEOMETRY, moving_pose(clock.t, speed)[None])[0],
+        clock,
+        seed=1,
+        behaviour=CameraBehaviour(**behaviour),
+        sleep=clock.sleep,
+    )
     return source, clock
 
 
@@ -69,7 +76,9 @@ def test_pairs_arrive_latency_after_their_exposure_stamped_with_its_middle():
     source, clock = cameras(rate=50.0, exposure=0.002, latency=0.013)
     found = polled(source, clock, 1.0)
     stamps = np.array([frame.timestamp for _, frame in found])
-    np.testing.assert_allclose(stamps, np.arange(1, len(stamps) + 1) / 50.0, atol=1e-12)  # k / rate from the first
+    np.testing.assert_allclose(
+        stamps, np.arange(1, len(stamps) + 1) / 50.0, atol=1e-12
+    )  # k / rate from the first
     lateness = np.array([when - (frame.timestamp + 0.013) for when, frame in found])
     assert np.all(lateness >= -1e-9) and np.all(lateness < TICK)  # the first poll at or after the delivery
     assert len(found) == 49  # exposures at 20 .. 980 ms are delivered by 1 s; the one at 1 s is not yet
@@ -84,7 +93,9 @@ def test_rates_that_do_not_divide_the_sync_rate(rate):
     np.testing.assert_allclose(np.diff(stamps), 1.0 / rate, atol=1e-12)
     np.testing.assert_allclose(stamps * rate, np.round(stamps * rate), atol=1e-9)
     lateness = np.array([when - (frame.timestamp + 0.004) for when, frame in found])
-    assert np.all(lateness >= -1e-9) and np.all(lateness < TICK) and np.ptp(lateness) > 0.002  # not on the SYNC grid
+    assert (
+        np.all(lateness >= -1e-9) and np.all(lateness < TICK) and np.ptp(lateness) > 0.002
+    )  # not on the SYNC grid
 
 
 def test_timestamps_carry_the_jitter_and_lost_pairs_never_arrive():
@@ -109,7 +120,7 @@ def test_the_right_camera_exposes_skew_after_the_left():
     speed, skew = 0.2, 0.005
     source, clock = cameras(speed, rate=50.0, skew=skew, latency=skew)
     _noiseless(source)
-    t, frame = polled(source, clock, 0.1)[2]
+    _t, frame = polled(source, clock, 0.1)[2]
     left_now = source.renderer.render_view(0, [moving_pose(frame.timestamp, speed)])
     right_now = source.renderer.render_view(1, [moving_pose(frame.timestamp, speed)])
     right_later = source.renderer.render_view(1, [moving_pose(frame.timestamp + skew, speed)])
@@ -182,14 +193,15 @@ def test_mounts_drift_about_their_optical_centres_and_the_light_changes_slowly()
 
 
 def test_the_legs_thermal_growth_lifts_the_true_pose():
-    truth = Truth(GEOMETRY, CAMERAS, legs=LegWarming(expansion=1.2e-5, warming=1e-3), since_calibration=1000.0)
+    truth = Truth(
+        GEOMETRY, CAMERAS, legs=LegWarming(expansion=1.2e-5, warming=1e-3), since_calibration=1000.0
+    )
     growth = truth.leg_growth(500.0)
     np.testing.assert_allclose(growth, GEOMETRY.leg_length_at_zero * 1.2e-5 * 1.5)  # 1500 s at 1 mK/s
     warm = PoseFromExtensions(GEOMETRY, truth.leg_growth)(np.zeros(6), 500.0)
     cold = PoseFromExtensions(GEOMETRY)(np.zeros(6))
     assert warm[2] - cold[2] > growth[0]  # legs at about 50 deg: the platform rises more than they grow
     np.testing.assert_allclose(warm[[0, 1, 3, 4, 5]], cold[[0, 1, 3, 4, 5]], atol=1e-7)
-
 
 
 def test_the_sim_kind_takes_a_world_and_the_hosts_frame_rate():
@@ -201,13 +213,21 @@ def test_the_sim_kind_takes_a_world_and_the_hosts_frame_rate():
     truth = truth_of(world, GEOMETRY, seed=4)
     pose = np.array([0.03, -0.02, 0.01, 0.02, -0.01, 0.03])
     clock = Clock()
-    context = CameraContext(cameras=host, geometry=GEOMETRY, extensions=lambda: extensions_batch(truth.geometry, pose[None])[0],
-                            clock=clock, seed=4, camera_rate=40.0)
+    context = CameraContext(
+        cameras=host,
+        geometry=GEOMETRY,
+        extensions=lambda: extensions_batch(truth.geometry, pose[None])[0],
+        clock=clock,
+        seed=4,
+        camera_rate=40.0,
+    )
     source = open_camera_source("sim:lab", context)
     assert isinstance(source, SimulatedCameras) and source.behaviour.rate == 40.0
     assert source.behaviour.latency == world.cameras.latency
     frames = [frame for _, frame in polled(source, clock, 0.2)]
-    np.testing.assert_allclose(np.diff([f.timestamp for f in frames]), 1 / 40.0, atol=6 * world.cameras.jitter + 1e-12)
+    np.testing.assert_allclose(
+        np.diff([f.timestamp for f in frames]), 1 / 40.0, atol=6 * world.cameras.jitter + 1e-12
+    )
     assert frames[0].left.shape == (1024, 1280)
     measured = PoseMeter(GEOMETRY, host).measure(frames[-1].left, frames[-1].right).pose
     assert np.max(np.abs(measured - pose)[:3]) < 5e-4

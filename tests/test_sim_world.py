@@ -42,9 +42,14 @@ BAD_WORLDS = [
     (_yaml(truth={"cameras": "nowhere.yaml"}), "truth.cameras: file not found: nowhere.yaml"),
     (_yaml(host={"cameras": 5}), "host.cameras: expected a file name"),
     (_yaml(truth={"cameras": CAMERAS, "geometry": "missing-rig.yaml"}), "truth.geometry: file not found"),
-    (_yaml(truth={"cameras": CAMERAS, "geometry": CAMERAS, "manufacturing_error": 0.001}),
-     "truth.manufacturing_error: give either"),
-    (_yaml(truth={"cameras": CAMERAS, "manufacturing_error": -0.001}), "truth.manufacturing_error: must be in"),
+    (
+        _yaml(truth={"cameras": CAMERAS, "geometry": CAMERAS, "manufacturing_error": 0.001}),
+        "truth.manufacturing_error: give either",
+    ),
+    (
+        _yaml(truth={"cameras": CAMERAS, "manufacturing_error": -0.001}),
+        "truth.manufacturing_error: must be in",
+    ),
     (_yaml(truth={"cameras": CAMERAS, "manufcturing_error": 0.001}), "truth.manufcturing_error: unknown key"),
     (_yaml(cameras={"rate": 0}), "cameras.rate: must be > 0 Hz"),
     (_yaml(cameras={"rate": 500}), "cameras.rate: must be in (0, 200] Hz"),
@@ -58,7 +63,10 @@ BAD_WORLDS = [
     (_yaml(cameras={"jitter": 0.01}), "cameras.jitter: must be <= a frame period / 8"),
     (_yaml(cameras={"stamp_each_view": "yes"}), "cameras.stamp_each_view: expected true or false"),
     (_yaml(cameras={"mount_drift": [1e-8]}), "cameras.mount_drift: expected shape 2"),
-    (_yaml(cameras={"mount_drift": [-1e-8, 0.0]}), "cameras.mount_drift: expected two rates in [0, 1e-3] rad/s"),
+    (
+        _yaml(cameras={"mount_drift": [-1e-8, 0.0]}),
+        "cameras.mount_drift: expected two rates in [0, 1e-3] rad/s",
+    ),
     (_yaml(cameras={"lighting": {"amplitude": 1.5}}), "cameras.lighting.amplitude: must be in [0, 1)"),
     (_yaml(cameras={"lighting": {"period": 0}}), "cameras.lighting.period: must be > 0 s"),
     (_yaml(cameras={"lighting": {"phase": 1}}), "cameras.lighting.phase: unknown key"),
@@ -68,8 +76,10 @@ BAD_WORLDS = [
     (_yaml(legs={"expansion": "steel"}), "legs.expansion: expected a number"),
     (_yaml(since_calibration=-1), "since_calibration: must be in [0"),
     (_yaml(description=5), "description: expected a string"),
-    ("truth: {cameras: " + CAMERAS + "}\nhost: {cameras: " + CAMERAS + "}\ncameras: {skew: .nan}\n",
-     "cameras.skew: must be finite"),
+    (
+        "truth: {cameras: " + CAMERAS + "}\nhost: {cameras: " + CAMERAS + "}\ncameras: {skew: .nan}\n",
+        "cameras.skew: must be finite",
+    ),
 ]
 
 
@@ -93,13 +103,16 @@ def test_a_world_whose_true_cameras_are_no_cameras_file_names_that_file(tmp_path
     assert result.stderr.strip() == f"stewart-host sim: error: {not_cameras}: cameras: missing"
 
 
-@pytest.mark.parametrize("option, value, message", [
-    ("--world", "nowhere", "nowhere: file not found"),
-    ("--vision-latency", "0.0001", "--vision-latency: must be >= exposure/2 + skew"),
-    ("--camera-rate", "0", "--camera-rate: must be in (0, 200] Hz"),
-    ("--gain", "1.5", "--gain: must be in (0, 1]"),
-    ("--duration", "0", "--duration: must be in (0, 3600] s"),
-])
+@pytest.mark.parametrize(
+    "option, value, message",
+    [
+        ("--world", "nowhere", "nowhere: file not found"),
+        ("--vision-latency", "0.0001", "--vision-latency: must be >= exposure/2 + skew"),
+        ("--camera-rate", "0", "--camera-rate: must be in (0, 200] Hz"),
+        ("--gain", "1.5", "--gain: must be in (0, 1]"),
+        ("--duration", "0", "--duration: must be in (0, 3600] s"),
+    ],
+)
 def test_bad_options_of_sim_are_one_line(tmp_path, capsys, option, value, message):
     status = stewart_host(["sim", option, value, "--out", str(tmp_path / "runs")])
     err = capsys.readouterr().err
@@ -130,7 +143,9 @@ def test_each_preset_runs_a_short_sim_and_says_so(tmp_path, capsys, preset):
     world = load_world(preset)
     summary = json.loads((Path(result["run_directory"]) / "summary.json").read_text())
     assert summary["world"] == preset and result["world"] == preset
-    assert summary["host_cameras"] == str(world.host_cameras) and summary["true_cameras"] == str(world.true_cameras)
+    assert summary["host_cameras"] == str(world.host_cameras) and summary["true_cameras"] == str(
+        world.true_cameras
+    )
     assert summary["camera_rate_hz"] == world.cameras.rate
     closed = np.array(list(result["closed_loop"].values()))
     opened = np.array(list(result["open_loop"].values()))
@@ -154,8 +169,13 @@ def test_true_cameras_are_honoured(tmp_path, capsys):
     """Cameras really 3 mm further along x than the host believes: the closed loop follows
     the cameras, so the TRUE pose ends about 3 mm off in x; with the true cameras it does not."""
     cameras = load_cameras(CAMERAS)
-    moved = StereoCameras(*(Camera(c.name, c.K, c.dist, c.R, c.t - c.R @ np.array([0.003, 0.0, 0.0]), c.image_size)
-                            for c in cameras.views), "moved")
+    moved = StereoCameras(
+        *(
+            Camera(c.name, c.K, c.dist, c.R, c.t - c.R @ np.array([0.003, 0.0, 0.0]), c.image_size)
+            for c in cameras.views
+        ),
+        "moved",
+    )
     save_cameras(moved, tmp_path / "moved.yaml")
     honest = _sim(tmp_path / "a", capsys, "--world", "ideal")
     fooled = _sim(tmp_path / "b", capsys, "--world", "ideal", "--true-cameras", str(tmp_path / "moved.yaml"))
@@ -164,8 +184,21 @@ def test_true_cameras_are_honoured(tmp_path, capsys):
 
 
 def test_true_cameras_are_refused_for_real_cameras(tmp_path, capsys):
-    status = stewart_host(["run", "--geometry", str(paper_rig()), "--cameras", CAMERAS, "--camera", f"files:{tmp_path}",
-                           "--true-cameras", CAMERAS, "--pose", "0,0,0,0,0,0"])
+    status = stewart_host(
+        [
+            "run",
+            "--geometry",
+            str(paper_rig()),
+            "--cameras",
+            CAMERAS,
+            "--camera",
+            f"files:{tmp_path}",
+            "--true-cameras",
+            CAMERAS,
+            "--pose",
+            "0,0,0,0,0,0",
+        ]
+    )
     err = capsys.readouterr().err
     assert status == 2 and err.count("\n") == 1
     assert "--true-cameras: only for simulated cameras (sim:...)" in err
@@ -174,12 +207,38 @@ def test_true_cameras_are_refused_for_real_cameras(tmp_path, capsys):
 def test_run_takes_the_cameras_file_from_a_sim_world_and_needs_one_otherwise(tmp_path, capsys):
     """`run --camera sim:lab` measures with the lab's board-calibrated cameras by default (the
     command gets past every file to the next check); any other camera needs --cameras."""
-    status = stewart_host(["run", "--geometry", str(paper_rig()), "--camera", "sim:lab", "--pose", "0,0,0,0,0,0",
-                           "--hold", "-1"])
+    status = stewart_host(
+        [
+            "run",
+            "--geometry",
+            str(paper_rig()),
+            "--camera",
+            "sim:lab",
+            "--pose",
+            "0,0,0,0,0,0",
+            "--hold",
+            "-1",
+        ]
+    )
     assert status == 2 and "--hold: must be a finite number of seconds >= 0" in capsys.readouterr().err
-    status = stewart_host(["run", "--geometry", str(paper_rig()), "--camera", "sim:lab", "--pose", "0,0,0,0,0,0",
-                           "--hold", "inf"])
-    assert status == 2 and "--hold: must be a finite number of seconds >= 0, got inf" in capsys.readouterr().err
-    status = stewart_host(["run", "--geometry", str(paper_rig()), "--camera", f"files:{tmp_path}", "--pose", "0,0,0,0,0,0"])
+    status = stewart_host(
+        [
+            "run",
+            "--geometry",
+            str(paper_rig()),
+            "--camera",
+            "sim:lab",
+            "--pose",
+            "0,0,0,0,0,0",
+            "--hold",
+            "inf",
+        ]
+    )
+    assert (
+        status == 2 and "--hold: must be a finite number of seconds >= 0, got inf" in capsys.readouterr().err
+    )
+    status = stewart_host(
+        ["run", "--geometry", str(paper_rig()), "--camera", f"files:{tmp_path}", "--pose", "0,0,0,0,0,0"]
+    )
     err = capsys.readouterr().err
     assert status == 2 and err.count("\n") == 1 and "--cameras: required" in err

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.errors import InputError
 from host.kinematics import POSE_AXES
 from host.sim.table1 import PAPER_TABLE1, aggregates, format_table1, table1
+from stewart_common.errors import InputError
 
 #: the paper prints mm for translation, rad for rotation; SI here
 TO_SI = np.r_[1e-3, 1e-3, 1e-3, 1.0, 1.0, 1.0]
@@ -68,7 +68,12 @@ def test_json_is_the_design_sim_schema():
         assert list(data[key]) == list(POSE_AXES)
     assert data["open_loop"]["x"] == pytest.approx(3.00444e-3)
     assert data["improvement"]["x"] == pytest.approx(0.99)
-    for key in ("improvement_translation", "improvement_rotation", "improvement_translation_3d", "improvement_overall"):
+    for key in (
+        "improvement_translation",
+        "improvement_rotation",
+        "improvement_translation_3d",
+        "improvement_overall",
+    ):
         assert data[key] == pytest.approx(0.99)
     assert data["samples"] == {"open_loop": 4, "closed_loop": 4}
 

@@ -11,7 +11,6 @@ import cantools.logreader
 import numpy as np
 import pytest
 
-from common.errors import InputError
 from host.telemetry.canlog import open_can_log
 from host.telemetry.csvlog import TelemetryCsv, read_telemetry, telemetry_columns
 from host.telemetry.plots import plot_error_comparison, plot_pose_tracking
@@ -19,6 +18,7 @@ from host.telemetry.rundir import make_run_directory
 from host.telemetry.status import StatusLine, format_status
 from host.telemetry.summary import write_summary
 from host.trajectory import paper_trajectory
+from stewart_common.errors import InputError
 
 STATES = ["OP"] * 6
 
@@ -33,8 +33,17 @@ def synthetic_run(path, bias, noise, has_truth=True, duration=4.0, rate=200.0, v
         for k, t in enumerate(times):
             true = desired[k] + bias * (1 + 0.3 * math.sin(t))
             measured = true + rng.normal(size=6) * noise if k % vision_every == 0 else None
-            log.write(t, desired[k], measured, desired[k] - bias, -bias, np.full(6, 0.01), np.full(6, 0.0099),
-                      STATES, true=true if has_truth else None)
+            log.write(
+                t,
+                desired[k],
+                measured,
+                desired[k] - bias,
+                -bias,
+                np.full(6, 0.01),
+                np.full(6, 0.0099),
+                STATES,
+                true=true if has_truth else None,
+            )
     return desired
 
 
@@ -96,9 +105,11 @@ def test_csv_from_several_threads(tmp_path):
     path = tmp_path / "t.csv"
     pose = np.zeros(6)
     with TelemetryCsv(path, has_truth=False) as log:
+
         def writer(offset):
             for k in range(200):
                 log.write(offset + k / 1000, pose, pose, pose, pose, pose, pose, STATES)
+
         threads = [threading.Thread(target=writer, args=(i,)) for i in range(4)]
         for thread in threads:
             thread.start()
@@ -115,9 +126,18 @@ def test_csv_rejects_wrong_lengths(tmp_path):
 
 @pytest.mark.parametrize("name", ["can.log", "can", "can.blf"])
 def test_can_log_through_a_notifier_reads_back(tmp_path, name):
-    frames = [can.Message(arbitration_id=0x080, data=[1, 0], is_extended_id=False, timestamp=100.0 + i * 0.005)
-              for i in range(3)] + [can.Message(arbitration_id=0x181, data=bytes(range(8)), is_extended_id=False,
-                                                timestamp=100.02, channel="ws://127.0.0.1:5/")]
+    frames = [
+        can.Message(arbitration_id=0x080, data=[1, 0], is_extended_id=False, timestamp=100.0 + i * 0.005)
+        for i in range(3)
+    ] + [
+        can.Message(
+            arbitration_id=0x181,
+            data=bytes(range(8)),
+            is_extended_id=False,
+            timestamp=100.02,
+            channel="ws://127.0.0.1:5/",
+        )
+    ]
     log = open_can_log(tmp_path / name)
     with can.Bus(interface="virtual", channel="telemetry-test", receive_own_messages=True) as bus:
         notifier = can.Notifier(bus, [log], timeout=0.02)
@@ -144,7 +164,7 @@ def test_can_log_through_a_notifier_reads_back(tmp_path, name):
 
 
 def test_can_log_rejects_unknown_format_and_channel(tmp_path):
-    with pytest.raises(InputError, match="bad.xyz"):
+    with pytest.raises(InputError, match=r"bad\.xyz"):
         open_can_log(tmp_path / "bad.xyz")
     with pytest.raises(InputError, match="channel"):
         open_can_log(tmp_path / "ok.log", channel="vcan 0")
@@ -164,11 +184,12 @@ def test_plot_warns_of_a_telemetry_csv_cut_mid_row(tmp_path):
     synthetic_run(path, bias=np.full(6, 1e-3), noise=2e-5, has_truth=False)
     text = path.read_text()
     lines = text.count("\n")
-    path.write_text(text[:text.rindex("\n", 0, len(text) - 1) + 40])  # the last row cut after 40 characters
+    path.write_text(text[: text.rindex("\n", 0, len(text) - 1) + 40])  # the last row cut after 40 characters
     result = run_module("host", "plot", str(tmp_path))
     assert result.returncode == 0, result.stderr
-    assert result.stderr.splitlines()[0] == (f"stewart-host plot: warning: {path}: line {lines}: incomplete row left "
-                                             "out (the file was cut off?)")
+    assert result.stderr.splitlines()[0] == (
+        f"stewart-host plot: warning: {path}: line {lines}: incomplete row left out (the file was cut off?)"
+    )
     assert (tmp_path / "tracking.png").exists()
 
 
@@ -193,8 +214,10 @@ def test_status_line_rewrites_in_place_at_most_five_times_a_second():
     clock = iter(np.arange(0, 2, 0.05))  # 20 updates a second for 2 s
     stream = FakeTty()
     status = StatusLine(stream, clock=lambda: next(clock))
-    shown = sum(status.update(STATES, 84e-6, 1.2e-4, {"sync": 10 * k, "vision": round(1.5 * k)}, t=0.05 * k)
-                for k in range(40))
+    shown = sum(
+        status.update(STATES, 84e-6, 1.2e-4, {"sync": 10 * k, "vision": round(1.5 * k)}, t=0.05 * k)
+        for k in range(40)
+    )
     status.finish()
     status.finish()
     assert shown == 10
@@ -223,7 +246,10 @@ def test_status_line_prints_plain_lines_when_not_a_terminal():
     lines = stream.getvalue().splitlines()
     assert len(lines) == 3 and "\r" not in stream.getvalue()  # at 0, 5 and 10 s
     assert lines[0] == "t    0.0 s | nodes OP OP OP OP OP OP | error — mm — mrad"
-    assert format_status([1, 2], 1e-3, 2e-3, {"sync": 199.6}, t=3.25) == "t    3.2 s | nodes 1 2 | error 1.000 mm 2.000 mrad | sync 200 Hz"
+    assert (
+        format_status([1, 2], 1e-3, 2e-3, {"sync": 199.6}, t=3.25)
+        == "t    3.2 s | nodes 1 2 | error 1.000 mm 2.000 mrad | sync 200 Hz"
+    )
 
 
 def test_can_log_stop_from_a_signal_handler_keeps_what_was_logged(tmp_path):
@@ -231,7 +257,9 @@ def test_can_log_stop_from_a_signal_handler_keeps_what_was_logged(tmp_path):
     previous = signal.signal(signal.SIGUSR1, lambda *_: log.stop())
     try:
         for k in range(100):
-            log.on_message_received(can.Message(arbitration_id=0x100 + k, data=[k], is_extended_id=False, timestamp=k * 0.01))
+            log.on_message_received(
+                can.Message(arbitration_id=0x100 + k, data=[k], is_extended_id=False, timestamp=k * 0.01)
+            )
             if k == 60:
                 signal.raise_signal(signal.SIGUSR1)
     finally:
@@ -261,7 +289,9 @@ def test_logs_off_the_loop_thread_keep_everything_and_a_stalled_disk_does_not_ho
     pose = np.arange(6.0)
     for k in range(200):
         telemetry.write(k / 200, pose, None, pose, pose, pose, None, STATES)
-        can_log.on_message_received(can.Message(arbitration_id=0x100 + k % 16, data=[k % 256], is_extended_id=False))
+        can_log.on_message_received(
+            can.Message(arbitration_id=0x100 + k % 16, data=[k % 256], is_extended_id=False)
+        )
         pose[0] += 1.0  # the caller's array changes after each write, as the loop's do
     assert (tmp_path / "t.csv").read_text().count("\n") == 1  # the header only: every row is still queued
     stalled.set()

@@ -16,7 +16,10 @@ def test_telemetry_parts_rotate_and_the_oldest_go(tmp_path):
     log.close()
     assert log.rows == 45
     assert sorted(p.name for p in tmp_path.glob("telemetry-*.csv")) == [
-        "telemetry-0003.csv", "telemetry-0004.csv", "telemetry-0005.csv"]
+        "telemetry-0003.csv",
+        "telemetry-0004.csv",
+        "telemetry-0005.csv",
+    ]
     assert len(read_telemetry(tmp_path / "telemetry-0004.csv")["t_s"]) == 10
     assert len(read_telemetry(tmp_path / "telemetry-0005.csv")["t_s"]) == 5
 

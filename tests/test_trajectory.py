@@ -9,7 +9,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.errors import InputError
 from host.geometry import load_geometry
 from host.trajectory import (
     PAPER_LIMITS,
@@ -21,6 +20,7 @@ from host.trajectory import (
     paper_trajectory,
     point_to_point,
 )
+from stewart_common.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
 GEOMETRY = load_geometry(ROOT / "examples" / "paper-rig.yaml")
@@ -52,7 +52,9 @@ def test_paper_trajectory_reaches_every_limit_together_at_uniform_speed():
     velocity = path.velocity_many(fine_times(path))
     cruising = np.isclose(np.abs(velocity[:, 0]), speed * LIMITS[0], rtol=1e-9)
     assert cruising.mean() > 0.9
-    np.testing.assert_allclose(np.abs(velocity[cruising]), speed * LIMITS * np.ones((cruising.sum(), 1)), rtol=1e-9)
+    np.testing.assert_allclose(
+        np.abs(velocity[cruising]), speed * LIMITS * np.ones((cruising.sum(), 1)), rtol=1e-9
+    )
     # x moves at 31 mm/s, and the velocity is the derivative of the position
     assert speed * LIMITS[0] == pytest.approx(0.0311688, rel=1e-5)
     inner = fine_times(path, 997)[1:-1]
@@ -98,7 +100,9 @@ def test_point_to_point_is_synchronised_and_within_limits(profile, start, goal, 
     delta = np.asarray(goal) - np.asarray(start)
     if np.any(np.abs(delta) > 1e-9):
         # synchronised: every axis is the same fraction of the way at every instant
-        progress = (move.sample_many(times) - start)[:, np.argmax(np.abs(delta))] / delta[np.argmax(np.abs(delta))]
+        progress = (move.sample_many(times) - start)[:, np.argmax(np.abs(delta))] / delta[
+            np.argmax(np.abs(delta))
+        ]
         np.testing.assert_allclose(move.sample_many(times), start + progress[:, None] * delta, atol=1e-12)
     if profile == "trapezoid" and np.any(np.abs(delta) > 1e-9):
         # time-optimal for the limiting axis: some axis hits its velocity or acceleration limit
@@ -138,22 +142,31 @@ def test_concatenate_and_lead_in():
     whole = concatenate(out, hold(out.end, 1.5), back)
     assert whole.duration == pytest.approx(out.duration + 1.5 + back.duration)
     np.testing.assert_allclose(whole.sample(out.duration + 0.7), out.end)
-    np.testing.assert_allclose(whole.sample_many([out.duration + 1.5 + back.duration / 2]), back.sample_many([back.duration / 2]))
+    np.testing.assert_allclose(
+        whole.sample_many([out.duration + 1.5 + back.duration / 2]), back.sample_many([back.duration / 2])
+    )
     with pytest.raises(InputError, match="piece 2 starts 50 mm away on x"):
         concatenate(out, out)
     here = np.array([0.02, -0.01, 0.005, 0.01, 0, 0])
     started = lead_in(here, paper_trajectory())
     np.testing.assert_allclose(started.sample(0.0), here)
-    np.testing.assert_allclose(started.sample(started.lead_time + 3.0), paper_trajectory().sample(3.0), atol=1e-12)
+    np.testing.assert_allclose(
+        started.sample(started.lead_time + 3.0), paper_trajectory().sample(3.0), atol=1e-12
+    )
 
 
 def test_check_motion_names_time_leg_and_limit():
     path = paper_trajectory()
-    with pytest.raises(InputError, match=r"paper trajectory: t=\d+\.\d{3} s: leg \d velocity .* m/s beyond max_leg_velocity 0.02 m/s"):
+    with pytest.raises(
+        InputError,
+        match=r"paper trajectory: t=\d+\.\d{3} s: leg \d velocity .* m/s beyond max_leg_velocity 0.02 m/s",
+    ):
         check_motion(GEOMETRY, path, max_leg_velocity=0.02)
     with pytest.raises(InputError, match=r"t=0.000 s: leg \d acceleration .* beyond max_leg_acceleration"):
         check_motion(GEOMETRY, path, max_leg_acceleration=0.01)
-    with pytest.raises(InputError, match=r"t=\d+\.\d{3} s: x velocity 0.03\d* m/s beyond max_velocity 0.03 m/s"):
+    with pytest.raises(
+        InputError, match=r"t=\d+\.\d{3} s: x velocity 0.03\d* m/s beyond max_velocity 0.03 m/s"
+    ):
         check_motion(GEOMETRY, path, max_velocity=[0.03, 1, 1, 1, 1, 1])
     with pytest.raises(InputError, match=r"theta acceleration .* rad/s²"):
         check_motion(GEOMETRY, path, max_acceleration=[1, 1, 1, 1, 1, 0.1])
@@ -197,12 +210,20 @@ def test_a_refused_move_says_first_how_far_its_target_is_out():
 def test_a_refused_sequence_names_the_first_target_out_of_reach():
     reachable_goal = np.array([0.02, 0, 0, 0, 0, 0])
     far = np.array([0, 0, _height_over_reach(0.010), 0, 0, 0])
-    path = concatenate(point_to_point(np.zeros(6), reachable_goal), hold(reachable_goal, 0.5),
-                       point_to_point(reachable_goal, far), hold(far, 0.5))
-    with pytest.raises(InputError, match=r"the target at t=(\d+\.\d{3}) s .* is 10\.000 mm beyond") as refused:
+    path = concatenate(
+        point_to_point(np.zeros(6), reachable_goal),
+        hold(reachable_goal, 0.5),
+        point_to_point(reachable_goal, far),
+        hold(far, 0.5),
+    )
+    with pytest.raises(
+        InputError, match=r"the target at t=(\d+\.\d{3}) s .* is 10\.000 mm beyond"
+    ) as refused:
         check_motion(GEOMETRY, path)
     target_time = float(re.search(r"target at t=(\d+\.\d{3}) s", str(refused.value)).group(1))
-    assert target_time == pytest.approx(path.duration - 0.5, abs=1e-3)  # the third piece's end, not the last hold's
+    assert target_time == pytest.approx(
+        path.duration - 0.5, abs=1e-3
+    )  # the third piece's end, not the last hold's
 
 
 def test_a_path_that_leaves_between_reachable_targets_names_only_the_sample():
@@ -210,7 +231,9 @@ def test_a_path_that_leaves_between_reachable_targets_names_only_the_sample():
     too_far = paper_trajectory(limits=(0, 0, 0.5, 0, 0, 0))  # ends at home: reachable
     with pytest.raises(InputError) as refused:
         check_motion(GEOMETRY, too_far)
-    assert "target" not in str(refused.value) and re.match(r"paper trajectory: t=\d+\.\d{3} s: leg \d", str(refused.value))
+    assert "target" not in str(refused.value) and re.match(
+        r"paper trajectory: t=\d+\.\d{3} s: leg \d", str(refused.value)
+    )
 
 
 def test_waypoint_targets_are_the_waypoints():

@@ -10,7 +10,6 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.errors import InputError
 from host.kinematics import rotation
 from host.vision.cameras import (
     Camera,
@@ -20,6 +19,7 @@ from host.vision.cameras import (
     look_at,
     save_cameras,
 )
+from stewart_common.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
 CAMERAS_FILE = ROOT / "examples" / "paper-cameras.yaml"
@@ -140,7 +140,10 @@ def test_extra_keys_are_allowed_and_a_misspelt_one_is_a_warning(capsys):
     cameras_from_dict(_mutated(_set(["made_by"], "another tool")), "cams.yaml")
     assert capsys.readouterr().err == ""
     cameras_from_dict(_mutated(_set(["cameras", 1, "dists"], [0, 0, 0, 0])), "cams.yaml")
-    assert capsys.readouterr().err == "warning: cams.yaml: cameras[1].dists: unknown key, ignored (did you mean 'dist'?)\n"
+    assert (
+        capsys.readouterr().err
+        == "warning: cams.yaml: cameras[1].dists: unknown key, ignored (did you mean 'dist'?)\n"
+    )
 
 
 @pytest.mark.parametrize("change, message", BAD)
@@ -164,15 +167,18 @@ def test_two_cameras_at_one_place_are_rejected():
 def test_file_errors_name_the_file(tmp_path):
     path = tmp_path / "broken.yaml"
     path.write_text("image_size: [768, 576]\ncameras: [\n")
-    with pytest.raises(InputError, match="broken.yaml: not valid YAML"):
+    with pytest.raises(InputError, match=r"broken\.yaml: not valid YAML"):
         load_cameras(path)
     with pytest.raises(InputError, match="file not found"):
         load_cameras(tmp_path / "missing.yaml")
 
 
 @settings(max_examples=20, deadline=None, derandomize=True)
-@given(st.lists(st.sampled_from([4, 5, 8, 12, 14]), min_size=2, max_size=2), st.integers(0, 2**32 - 1),
-       st.booleans())
+@given(
+    st.lists(st.sampled_from([4, 5, 8, 12, 14]), min_size=2, max_size=2),
+    st.integers(0, 2**32 - 1),
+    st.booleans(),
+)
 def test_projecting_a_rigid_body_into_both_views_is_opencvs_projection(lengths, seed, trailing_zeros):
     """project_rigid (the distortion model in numpy, both views at once) is Camera.project
     (cv2.projectPoints) for every length of distortion vector, either view's, to 1e-9 px
@@ -188,6 +194,9 @@ def test_projecting_a_rigid_body_into_both_views_is_opencvs_projection(lengths, 
         views.append(Camera(camera.name, camera.K, dist, camera.R, camera.t, camera.image_size))
     stereo = StereoCameras(*views)
     points = rng.normal(0.0, 0.2, (20, 3))
-    rot, translation = rotation(*rng.normal(0.0, 0.2, 3)), np.array([0.0, 0.0, 0.9]) + rng.normal(0.0, 0.05, 3)
+    rot, translation = (
+        rotation(*rng.normal(0.0, 0.2, 3)),
+        np.array([0.0, 0.0, 0.9]) + rng.normal(0.0, 0.05, 3),
+    )
     expected = [camera.project(points @ rot.T + translation) for camera in stereo.views]
     np.testing.assert_allclose(stereo.project_rigid(points, rot, translation), expected, atol=1e-9)

@@ -23,8 +23,15 @@ POSE = np.array([-0.08, 0.11, 0.02, -0.03, 0.06, -0.12])
 
 def _run(*args):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.run([sys.executable, "-m", "host", "measure", *map(str, args)], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=60)
+    return subprocess.run(
+        [sys.executable, "-m", "host", "measure", *map(str, args)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +47,9 @@ def pair(tmp_path_factory):
 
 
 def _measure(pair, left="L.png", right="R.png", *extra, geometry=GEOMETRY_FILE, cameras=CAMERAS_FILE):
-    return _run("--geometry", geometry, "--cameras", cameras, "--left", pair / left, "--right", pair / right, *extra)
+    return _run(
+        "--geometry", geometry, "--cameras", cameras, "--left", pair / left, "--right", pair / right, *extra
+    )
 
 
 @pytest.mark.parametrize("method", ["lsq", "paper"])
@@ -51,7 +60,9 @@ def test_json_contract(pair, method):
     assert set(data) >= {"pose", "markers", "residual"}
     pose = np.array([data["pose"][axis] for axis in ("x", "y", "z", "alpha", "beta", "theta")])
     assert np.max(np.abs(pose - POSE)[:3]) < 1e-4 and np.max(np.abs(pose - POSE)[3:]) < 4e-4
-    true_markers = platform_points_in_base(load_geometry(GEOMETRY_FILE), POSE, load_geometry(GEOMETRY_FILE).markers)
+    true_markers = platform_points_in_base(
+        load_geometry(GEOMETRY_FILE), POSE, load_geometry(GEOMETRY_FILE).markers
+    )
     assert np.max(np.abs(np.array(data["markers"]) - true_markers)) < 2e-4  # base frame, metres
     assert 0 <= data["residual"] < 1e-4
 
@@ -62,13 +73,16 @@ def test_readable_output(pair):
     assert "pose  x  -80.0" in done.stdout and "marker 3" in done.stdout and "residual" in done.stdout
 
 
-@pytest.mark.parametrize("left, right, status, message", [
-    ("blank.png", "R.png", 1, "left image: blank"),
-    ("L.png", "junk.png", 1, "junk.png: unreadable image"),
-    ("R.png", "L.png", 1, "inconsistent stereo pair"),
-    ("missing.png", "R.png", 2, "missing.png: image file not found"),
-    ("adir", "R.png", 2, "adir: a directory, not an image file"),
-])
+@pytest.mark.parametrize(
+    "left, right, status, message",
+    [
+        ("blank.png", "R.png", 1, "left image: blank"),
+        ("L.png", "junk.png", 1, "junk.png: unreadable image"),
+        ("R.png", "L.png", 1, "inconsistent stereo pair"),
+        ("missing.png", "R.png", 2, "missing.png: image file not found"),
+        ("adir", "R.png", 2, "adir: a directory, not an image file"),
+    ],
+)
 def test_failures_are_one_line(pair, left, right, status, message):
     done = _measure(pair, left, right, "--json")
     assert done.returncode == status

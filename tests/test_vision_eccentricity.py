@@ -33,12 +33,20 @@ def _polygon_centroid(polygon: np.ndarray) -> np.ndarray:
     return np.array([((x + xn) * cross).sum(), ((y + yn) * cross).sum()]) / (3.0 * cross.sum())
 
 
-@given(st.floats(1.0, 50.0), st.floats(0.1, 1.0), st.floats(-3.0, 3.0), st.floats(-3.0, 3.0), st.floats(-3.0, 3.0),
-       st.sampled_from([4, 5, 8, 16]))
+@given(
+    st.floats(1.0, 50.0),
+    st.floats(0.1, 1.0),
+    st.floats(-3.0, 3.0),
+    st.floats(-3.0, 3.0),
+    st.floats(-3.0, 3.0),
+    st.sampled_from([4, 5, 8, 16]),
+)
 def test_an_ellipse_has_its_exact_centroid_and_area_from_few_samples(a, ratio, turn, cx, cy, count):
     """An ellipse (semi-axes a and ratio * a, centre (cx, cy) * a) is the affine image of a
     circle: its trigonometric interpolant is exact, whatever the number of samples."""
-    matrix = np.array([[math.cos(turn), -math.sin(turn)], [math.sin(turn), math.cos(turn)]]) @ np.diag([a, a * ratio])
+    matrix = np.array([[math.cos(turn), -math.sin(turn)], [math.sin(turn), math.cos(turn)]]) @ np.diag(
+        [a, a * ratio]
+    )
     ellipse = unit_circle(count) @ matrix.T + (cx * a, cy * a)
     centroid, area = outline_centroids(ellipse)
     np.testing.assert_allclose(centroid, (cx * a, cy * a), atol=1e-12 * a)

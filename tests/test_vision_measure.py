@@ -9,7 +9,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.errors import JobError
 from host.geometry import load_geometry
 from host.kinematics import platform_points_in_base
 from host.sim.render import RenderOptions, StereoRenderer
@@ -17,6 +16,7 @@ from host.vision.cameras import load_cameras
 from host.vision.markers import _border_level
 from host.vision.meter import Limits, PoseMeter, VisionError
 from host.vision.pose_fit import PoseFitError, fit_lsq, fit_paper
+from stewart_common.errors import JobError
 
 ROOT = Path(__file__).resolve().parents[1]
 GEOMETRY = load_geometry(ROOT / "examples" / "paper-rig.yaml")
@@ -175,7 +175,9 @@ def test_reflection_blobs_are_rejected(radius):
 
 def test_saturated_and_blurred_markers():
     options = RenderOptions(exposure=1.6, blur=1.5, noise=3.0)
-    result = PoseMeter(GEOMETRY, CAMERAS).measure(*StereoRenderer(GEOMETRY, CAMERAS, options=options).render(POSE))
+    result = PoseMeter(GEOMETRY, CAMERAS).measure(
+        *StereoRenderer(GEOMETRY, CAMERAS, options=options).render(POSE)
+    )
     translation, rotation = _errors(result.pose, POSE)
     assert translation < 1e-4 and rotation < 4e-4
 
@@ -240,7 +242,7 @@ def test_border_level_is_the_median_of_the_four_edges(height, width, seed):
     image included."""
     image = np.random.default_rng(seed).integers(0, 256, (height + 2, width + 2), dtype=np.uint8)
     before = image.copy()
-    window = image[1:1 + height, 1:1 + width]
+    window = image[1 : 1 + height, 1 : 1 + width]
     edges = np.concatenate([window[0], window[-1], window[1:-1, 0], window[1:-1, -1]])
     assert _border_level(window) == float(np.sort(edges)[len(edges) // 2])
     assert np.array_equal(image, before)  # the median is taken of a copy

@@ -68,7 +68,7 @@ def test_same_seed_same_images_and_noise_is_there():
 def test_occluded_marker_is_not_drawn_in_that_view_only():
     options = RenderOptions(noise=0.0, occluded=((0, 1),))
     left, right = StereoRenderer(GEOMETRY, CAMERAS, options=options).render(POSE)
-    centres, outlines, _ = marker_outlines(GEOMETRY, POSE)
+    _centres, outlines, _ = marker_outlines(GEOMETRY, POSE)
     for camera, image, hidden in zip(CAMERAS.views, (left, right), (True, False)):
         (x0, y0), (x1, y1) = _window(camera.project(outlines[1]), margin=0)
         assert (image[y0:y1, x0:x1].max() < 100) == hidden

@@ -7,7 +7,6 @@ import cv2
 import numpy as np
 import pytest
 
-from common.errors import InputError, JobError
 from host.geometry import load_geometry
 from host.kinematics import extensions_batch
 from host.sim.cameras import SimulatedCameras
@@ -24,6 +23,7 @@ from host.vision.sources import (
     open_camera_source,
     read_image,
 )
+from stewart_common.errors import InputError, JobError
 
 ROOT = Path(__file__).resolve().parents[1]
 GEOMETRY_FILE = ROOT / "examples" / "paper-rig.yaml"
@@ -95,16 +95,19 @@ def test_simulated_cameras_render_the_rig_at_its_extensions():
     assert np.max(np.abs(measured - POSE)[:3]) < 1e-4
 
 
-@pytest.mark.parametrize("spec, message", [
-    ("webcam:0", "expected opencv:I,J or files:DIR or sim:T"),
-    ("opencv:0", "expected opencv:I,J with two device numbers"),
-    ("opencv:a,b", "expected opencv:I,J"),
-    ("files:", "expected files:DIR"),
-    ("files:/nonexistent/dir", "not a directory"),
-    ("sim:", "expected sim:T"),
-    ("sim:examples/paper-rig.yaml", "need a cameras file"),
-    ("sim:/nonexistent.yaml", "file not found"),
-])
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ("webcam:0", "expected opencv:I,J or files:DIR or sim:T"),
+        ("opencv:0", "expected opencv:I,J with two device numbers"),
+        ("opencv:a,b", "expected opencv:I,J"),
+        ("files:", "expected files:DIR"),
+        ("files:/nonexistent/dir", "not a directory"),
+        ("sim:", "expected sim:T"),
+        ("sim:examples/paper-rig.yaml", "need a cameras file"),
+        ("sim:/nonexistent.yaml", "file not found"),
+    ],
+)
 def test_bad_specs_are_input_errors(spec, message):
     with pytest.raises(InputError, match=message):
         open_camera_source(spec)
@@ -114,7 +117,7 @@ def test_empty_session_and_bad_listing(tmp_path):
     with pytest.raises(InputError, match="no stereo pairs"):
         FileCameras(tmp_path)
     (tmp_path / "frames.csv").write_text("index,timestamp\n0,zero\n")
-    with pytest.raises(InputError, match="frames.csv: line 2: expected columns index,timestamp"):
+    with pytest.raises(InputError, match=r"frames\.csv: line 2: expected columns index,timestamp"):
         FileCameras(tmp_path)
 
 
@@ -150,7 +153,7 @@ def test_a_listed_frame_that_is_gone_is_a_job_error(tmp_path):
     recorder.write(_frames(1)[0])
     recorder.close()
     (tmp_path / "000000_right.png").unlink()
-    with pytest.raises(JobError, match="frame 0: 000000_right.png is missing"):
+    with pytest.raises(JobError, match=r"frame 0: 000000_right\.png is missing"):
         FileCameras(tmp_path).read()
 
 
@@ -158,7 +161,7 @@ class _FakeCapture:
     def __init__(self, index, log):
         self.index, self.log = index, log
 
-    def isOpened(self):
+    def isOpened(self):  # noqa: N802 (cv2.VideoCapture's name)
         return True
 
     def grab(self):
@@ -176,7 +179,9 @@ class _FakeCapture:
 def test_opencv_pair_grabs_both_before_retrieving():
     log = []
     times = iter([1.0, 1.004])
-    with OpenCVCameras(2, 5, clock=lambda: next(times), open_capture=lambda i: _FakeCapture(i, log)) as cameras:
+    with OpenCVCameras(
+        2, 5, clock=lambda: next(times), open_capture=lambda i: _FakeCapture(i, log)
+    ) as cameras:
         frame = cameras.read()
     assert log == [("grab", 2), ("grab", 5), ("retrieve", 2), ("retrieve", 5), ("release", 2), ("release", 5)]
     assert frame.timestamp == pytest.approx(1.002)

@@ -27,7 +27,9 @@ def _views(points):
 
 @settings(max_examples=30, deadline=None, derandomize=True)
 @given(st.permutations(range(4)), st.permutations(range(4)), st.integers(-1, 3), st.integers(0, 3))
-def test_identity_survives_shuffling_a_missing_marker_and_extra_points(order_left, order_right, missing, extra):
+def test_identity_survives_shuffling_a_missing_marker_and_extra_points(
+    order_left, order_right, missing, extra
+):
     markers = platform_points_in_base(FOUR, POSE, FOUR.markers)
     rng = np.random.default_rng(extra)
     clutter = markers.mean(axis=0) + rng.uniform(-0.5, 0.5, (extra, 3)) * [1, 1, 0.1]
@@ -52,12 +54,16 @@ def test_no_identity_for_points_off_the_layout():
     assert identify(FOUR.markers, *candidate_pairs(CAMERAS, *_views(stretched))) is None
 
 
-POSES = st.tuples(*[st.floats(-0.1, 0.1)] * 3, *[st.floats(-0.08, 0.08)] * 2, st.floats(-0.5, 0.5)).map(np.array)
+POSES = st.tuples(*[st.floats(-0.1, 0.1)] * 3, *[st.floats(-0.08, 0.08)] * 2, st.floats(-0.5, 0.5)).map(
+    np.array
+)
 
 
 @settings(max_examples=60, deadline=None, derandomize=True)
 @given(POSES, st.permutations(range(3)), st.permutations(range(3)), st.floats(-0.4, 0.4), st.integers(0, 2))
-def test_a_symmetric_layout_is_named_from_a_prior_within_its_reach(pose, order_left, order_right, prior_turn, extra):
+def test_a_symmetric_layout_is_named_from_a_prior_within_its_reach(
+    pose, order_left, order_right, prior_turn, extra
+):
     """Three markers 120 degrees apart: any naming fits the distances; a prior up to 0.4 rad
     (23 degrees) off about the platform's normal, and 20 mm off in place, names them right,
     whatever order the blobs come in and with clutter about."""
@@ -70,7 +76,9 @@ def test_a_symmetric_layout_is_named_from_a_prior_within_its_reach(pose, order_l
     assignment = identify(SYMMETRIC.markers, *candidate_pairs(CAMERAS, left, right), prior)
     assert assignment is not None
     for k in range(3):
-        assert assignment.left[k] == list(order_left).index(k) and assignment.right[k] == list(order_right).index(k)
+        assert assignment.left[k] == list(order_left).index(k) and assignment.right[k] == list(
+            order_right
+        ).index(k)
         np.testing.assert_allclose(assignment.points[k], markers[k], atol=1e-9)
 
 
@@ -91,8 +99,9 @@ def test_a_scalene_layout_ignores_even_a_wrong_prior():
     np.testing.assert_allclose(assignment.points, markers, atol=1e-9)
 
 
-BLOBS = st.lists(st.tuples(st.integers(0, 767), st.integers(0, 575), st.integers(1, 60), st.integers(60, 255)),
-                 max_size=8)
+BLOBS = st.lists(
+    st.tuples(st.integers(0, 767), st.integers(0, 575), st.integers(1, 60), st.integers(60, 255)), max_size=8
+)
 
 
 @settings(max_examples=40, deadline=None, derandomize=True)

@@ -58,19 +58,38 @@ def test_trajectory_reports_first_bad_sample(paper_geometry):
 @st.composite
 def wandering(draw):
     """A random walk of poses that may leave the workspace (legs, cones, near-singular twists)."""
-    start = np.array(draw(st.lists(st.floats(-1, 1), min_size=6, max_size=6))) * [0.2, 0.2, 0.2, 0.3, 0.3, 1.2]
-    steps = np.array(draw(st.lists(st.lists(st.floats(-1, 1), min_size=6, max_size=6), min_size=1, max_size=40)))
+    start = np.array(draw(st.lists(st.floats(-1, 1), min_size=6, max_size=6))) * [
+        0.2,
+        0.2,
+        0.2,
+        0.3,
+        0.3,
+        1.2,
+    ]
+    steps = np.array(
+        draw(st.lists(st.lists(st.floats(-1, 1), min_size=6, max_size=6), min_size=1, max_size=40))
+    )
     return start + np.cumsum(steps * [0.03, 0.03, 0.03, 0.05, 0.05, 0.15], axis=0)
 
 
 @settings(max_examples=150, deadline=None)
-@given(wandering(), st.one_of(st.none(), st.floats(0.3, 0.9)), st.one_of(st.none(), st.floats(0.3, 0.9)),
-       st.floats(2.6, 12.0))
-def test_vectorised_trajectory_check_finds_the_sample_a_pose_by_pose_check_finds(poses, base_cone, platform_cone, max_condition):
+@given(
+    wandering(),
+    st.one_of(st.none(), st.floats(0.3, 0.9)),
+    st.one_of(st.none(), st.floats(0.3, 0.9)),
+    st.floats(2.6, 12.0),
+)
+def test_vectorised_trajectory_check_finds_the_sample_a_pose_by_pose_check_finds(
+    poses, base_cone, platform_cone, max_condition
+):
     from harness.processes import PAPER_RIG
     from host.geometry import load_geometry
 
-    geometry = load_geometry(PAPER_RIG).with_changes(leg_length_max=1.6)  # let the cones and the margin bite too
+    geometry = load_geometry(PAPER_RIG).with_changes(
+        leg_length_max=1.6
+    )  # let the cones and the margin bite too
     limits = WorkspaceLimits(base_cone=base_cone, platform_cone=platform_cone, max_condition=max_condition)
-    expected = next(((i, found) for i, pose in enumerate(poses) if (found := check_pose(geometry, pose, limits))), None)
+    expected = next(
+        ((i, found) for i, pose in enumerate(poses) if (found := check_pose(geometry, pose, limits))), None
+    )
     assert check_trajectory(geometry, poses, limits) == expected

@@ -7,8 +7,8 @@ import math
 import cv2
 
 from calibration.boards import parse_board
-from common.errors import InputError
-from common.files import check_output_file
+from stewart_common.errors import InputError
+from stewart_common.files import check_output_file
 
 NAME = "board"
 INCH = 0.0254
@@ -24,12 +24,16 @@ def register(sub) -> None:
         "Chessboards have a white top-left square, which `stereo` relies on to order the corners. "
         "Measure the printed square with a ruler and pass that to `stereo --square`.",
     )
-    parser.add_argument("--board", required=True, metavar="CxR", help="chessboard inner corners (9x6) or ChArUco squares")
+    parser.add_argument(
+        "--board", required=True, metavar="CxR", help="chessboard inner corners (9x6) or ChArUco squares"
+    )
     parser.add_argument("--square", required=True, type=float, metavar="M", help="square side, metres")
     parser.add_argument("--charuco", metavar="DICT", help="ChArUco dictionary, e.g. DICT_5X5_100")
     parser.add_argument("--marker", type=float, metavar="M", help="ChArUco marker side, metres")
     parser.add_argument("--dpi", type=float, default=300.0, help="printer resolution (default 300)")
-    parser.add_argument("--out", required=True, metavar="PNG", help=f"image file to write (at most {MAX_SIDE} px a side)")
+    parser.add_argument(
+        "--out", required=True, metavar="PNG", help=f"image file to write (at most {MAX_SIDE} px a side)"
+    )
     parser.set_defaults(handler=handle)
 
 
@@ -45,11 +49,15 @@ def handle(args) -> int:
     pixels = max(int(round(board.square / INCH * args.dpi)), 8)
     pixels_across, pixels_down, _ = board.page(pixels)
     if max(pixels_across, pixels_down) > MAX_SIDE:
-        raise InputError(f"--square {args.square:g} m at --dpi {args.dpi:g}: the image would be "
-                         f"{pixels_across}x{pixels_down} px, more than {MAX_SIDE} px a side")
+        raise InputError(
+            f"--square {args.square:g} m at --dpi {args.dpi:g}: the image would be "
+            f"{pixels_across}x{pixels_down} px, more than {MAX_SIDE} px a side"
+        )
     image, _ = board.image(pixels)
     write_image(args.out, image)
     width, height = board.size
-    print(f"wrote {args.out}: {image.shape[1]}x{image.shape[0]} px; print at {args.dpi:g} dpi, no scaling: "
-          f"squares {board.square * 1e3:g} mm, pattern {width * 1e3:g} x {height * 1e3:g} mm")
+    print(
+        f"wrote {args.out}: {image.shape[1]}x{image.shape[0]} px; print at {args.dpi:g} dpi, no scaling: "
+        f"squares {board.square * 1e3:g} mm, pattern {width * 1e3:g} x {height * 1e3:g} mm"
+    )
     return 0

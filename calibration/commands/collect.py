@@ -15,9 +15,9 @@ from calibration.poses import (
     plan_calibration_poses,
 )
 from calibration.rig import add_rig_arguments, rig_session, visit_settings
-from common.cli import print_json, seed
-from common.errors import InputError
-from common.files import check_output_file
+from stewart_common.cli import print_json, seed
+from stewart_common.errors import InputError
+from stewart_common.files import check_output_file
 
 NAME = "collect"
 DEFAULT_POSES = 40
@@ -36,20 +36,46 @@ def register(sub) -> None:
         "SIGINT/SIGTERM stops the legs in a controlled way.",
     )
     add_rig_arguments(parser)
-    parser.add_argument("--geometry", required=True, metavar="G", help="geometry the moves are planned with (nominal)")
-    parser.add_argument("--cameras", required=True, metavar="C", help="cameras file in the base frame (after register)")
-    parser.add_argument("--out", required=True, metavar="D.csv", help="calibration data file (resumed if it exists)")
-    parser.add_argument("--poses", type=int, default=DEFAULT_POSES,
-                        help=f"number of calibration poses, {MIN_PLANNED_POSES} to {MAX_PLANNED_POSES} (default {DEFAULT_POSES})")
+    parser.add_argument(
+        "--geometry", required=True, metavar="G", help="geometry the moves are planned with (nominal)"
+    )
+    parser.add_argument(
+        "--cameras", required=True, metavar="C", help="cameras file in the base frame (after register)"
+    )
+    parser.add_argument(
+        "--out", required=True, metavar="D.csv", help="calibration data file (resumed if it exists)"
+    )
+    parser.add_argument(
+        "--poses",
+        type=int,
+        default=DEFAULT_POSES,
+        help=f"number of calibration poses, {MIN_PLANNED_POSES} to {MAX_PLANNED_POSES} (default {DEFAULT_POSES})",
+    )
     parser.add_argument("--seed", type=seed, default=0, help="seed of the pose plan (default 0)")
-    parser.add_argument("--translation", type=float, metavar="M", help="x, y range ± (m; default 0.35 x platform radius)")
-    parser.add_argument("--lift", type=float, metavar="M", help="z range ± (m; default a quarter of the stroke)")
-    parser.add_argument("--tilt", type=float, default=0.2, metavar="RAD", help="angle range ± (rad, below pi/2; default 0.2)")
-    parser.add_argument("--design", choices=DESIGNS, default="geometry",
-                        help="what the poses are chosen to determine: the 42 geometry parameters (default, for "
-                        "`geometry`) or cameras and geometry together (for `bundle`; spreads the markers over the images)")
-    parser.add_argument("--plan-only", action="store_true", help="print the planned poses (CSV) and move nothing")
-    parser.add_argument("--json", action="store_true", help='print {"rows": n, "collected": n, "skipped": [...], "out": D.csv}')
+    parser.add_argument(
+        "--translation", type=float, metavar="M", help="x, y range ± (m; default 0.35 x platform radius)"
+    )
+    parser.add_argument(
+        "--lift", type=float, metavar="M", help="z range ± (m; default a quarter of the stroke)"
+    )
+    parser.add_argument(
+        "--tilt", type=float, default=0.2, metavar="RAD", help="angle range ± (rad, below pi/2; default 0.2)"
+    )
+    parser.add_argument(
+        "--design",
+        choices=DESIGNS,
+        default="geometry",
+        help="what the poses are chosen to determine: the 42 geometry parameters (default, for "
+        "`geometry`) or cameras and geometry together (for `bundle`; spreads the markers over the images)",
+    )
+    parser.add_argument(
+        "--plan-only", action="store_true", help="print the planned poses (CSV) and move nothing"
+    )
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help='print {"rows": n, "collected": n, "skipped": [...], "out": D.csv}',
+    )
     parser.set_defaults(handler=handle)
 
 
@@ -90,14 +116,25 @@ def handle(args) -> int:
     done = completed_rows(plan, existing, args.out)
     if len(done):
         _log(f"resuming {args.out}: {len(done)} of {len(plan)} poses already recorded")
-    session = rig_session(args, PoseMeter(geometry, cameras), seed=args.seed, files=(args.geometry, args.cameras))
+    session = rig_session(
+        args, PoseMeter(geometry, cameras), seed=args.seed, files=(args.geometry, args.cameras)
+    )
     with session as (manager, vision, stop):
-        result = collect(manager, geometry, plan, vision, args.out, existing, settings, log=_log, stop_signals=stop)
-    summary = {"rows": int(len(result.table)), "collected": result.collected,
-               "skipped": [k + 1 for k in result.skipped], "out": args.out}
+        result = collect(
+            manager, geometry, plan, vision, args.out, existing, settings, log=_log, stop_signals=stop
+        )
+    summary = {
+        "rows": int(len(result.table)),
+        "collected": result.collected,
+        "skipped": [k + 1 for k in result.skipped],
+        "out": args.out,
+    }
     if args.json:
         print_json(summary)
     else:
-        print(f"{args.out}: {summary['rows']} of {len(plan)} poses recorded ({result.collected} now"
-              + (f"; skipped {summary['skipped']}, run again to retry them" if result.skipped else "") + ")")
+        print(
+            f"{args.out}: {summary['rows']} of {len(plan)} poses recorded ({result.collected} now"
+            + (f"; skipped {summary['skipped']}, run again to retry them" if result.skipped else "")
+            + ")"
+        )
     return 0

@@ -8,9 +8,9 @@ import json
 from pathlib import Path
 
 from calibration.baseframe import CONVENTIONS, DEFAULT_CONVENTION
-from common.cli import print_json
-from common.errors import InputError
 from host.kinematics import POSE_AXES
+from stewart_common.cli import print_json
+from stewart_common.errors import InputError
 
 NAME = "evaluate"
 #: Poses along the paper's trajectory a model is evaluated at (the first is home).
@@ -28,20 +28,38 @@ def register(sub) -> None:
         "Absolute: against the truth expressed in the base-frame convention (--frame, docs/calibration.md); "
         "relative: the motion from home against the true motion (no frame needed).",
     )
-    parser.add_argument("--true-geometry", required=True, metavar="T", help="the simulated rig's true geometry")
+    parser.add_argument(
+        "--true-geometry", required=True, metavar="T", help="the simulated rig's true geometry"
+    )
     parser.add_argument("--true-cameras", metavar="TC", help="where the cameras really are (with --cameras)")
     what = parser.add_mutually_exclusive_group(required=True)
     what.add_argument("--cameras", metavar="C", help="the model's cameras file")
-    what.add_argument("--run", metavar="DIR", help="a run directory of stewart-host sim, or the folder of them "
-                      "(its --out: the newest run is taken)")
-    parser.add_argument("--geometry", metavar="G", help="the model's geometry (with --cameras; default: the paper's rig)")
-    parser.add_argument("--unregistered", action="store_true",
-                        help="the cameras are in the left camera's frame (stereo's result, before register): "
-                        "relative error only")
-    parser.add_argument("--frame", choices=CONVENTIONS, default=DEFAULT_CONVENTION,
-                        help=f"base-frame convention of the absolute error (default {DEFAULT_CONVENTION})")
-    parser.add_argument("--json", action="store_true",
-                        help='print {"absolute": {x..theta} or null, "relative": {x..theta}, "samples": n} (m, rad)')
+    what.add_argument(
+        "--run",
+        metavar="DIR",
+        help="a run directory of stewart-host sim, or the folder of them "
+        "(its --out: the newest run is taken)",
+    )
+    parser.add_argument(
+        "--geometry", metavar="G", help="the model's geometry (with --cameras; default: the paper's rig)"
+    )
+    parser.add_argument(
+        "--unregistered",
+        action="store_true",
+        help="the cameras are in the left camera's frame (stereo's result, before register): "
+        "relative error only",
+    )
+    parser.add_argument(
+        "--frame",
+        choices=CONVENTIONS,
+        default=DEFAULT_CONVENTION,
+        help=f"base-frame convention of the absolute error (default {DEFAULT_CONVENTION})",
+    )
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help='print {"absolute": {x..theta} or null, "relative": {x..theta}, "samples": n} (m, rad)',
+    )
     parser.set_defaults(handler=handle)
 
 
@@ -57,9 +75,15 @@ def handle(args) -> int:
     else:
         if not args.true_cameras:
             raise InputError("--true-cameras: needed with --cameras (where the simulated cameras really are)")
-        errors = model_errors(load_geometry(args.geometry or paper_rig()), load_cameras(args.cameras), truth,
-                              load_cameras(args.true_cameras), trajectory_poses(count=TRAJECTORY_POSES), args.frame,
-                              registered=not args.unregistered)
+        errors = model_errors(
+            load_geometry(args.geometry or paper_rig()),
+            load_cameras(args.cameras),
+            truth,
+            load_cameras(args.true_cameras),
+            trajectory_poses(count=TRAJECTORY_POSES),
+            args.frame,
+            registered=not args.unregistered,
+        )
     if args.json:
         print_json(errors.to_json())
     else:
@@ -94,10 +118,15 @@ def run_directory_errors(truth, run: Path, frame: str):
 
 def report(errors, frame: str) -> str:
     """Two lines for people, mm and mrad."""
-    def line(values) -> str:
-        return "  ".join(f"{axis} {value * 1e3:.4f} {'mm' if i < 3 else 'mrad'}"
-                         for i, (axis, value) in enumerate(zip(POSE_AXES, values)))
 
-    absolute = ("not in the base frame (stereo's result)" if errors.absolute is None else line(errors.absolute))
-    return (f"TRUE pose error, mean absolute over {errors.samples} poses\n"
-            f"  absolute ({frame} frame): {absolute}\n  relative (motion from home): {line(errors.relative)}")
+    def line(values) -> str:
+        return "  ".join(
+            f"{axis} {value * 1e3:.4f} {'mm' if i < 3 else 'mrad'}"
+            for i, (axis, value) in enumerate(zip(POSE_AXES, values))
+        )
+
+    absolute = "not in the base frame (stereo's result)" if errors.absolute is None else line(errors.absolute)
+    return (
+        f"TRUE pose error, mean absolute over {errors.samples} poses\n"
+        f"  absolute ({frame} frame): {absolute}\n  relative (motion from home): {line(errors.relative)}"
+    )

@@ -12,9 +12,9 @@ from calibration.geometry_fit import (
     fit_geometry,
     parameter_names,
 )
-from common.cli import print_json, seed
-from common.files import check_output_file
 from host.geometry import load_geometry, save_geometry
+from stewart_common.cli import print_json, seed
+from stewart_common.files import check_output_file
 
 NAME = "geometry"
 #: Parameters listed in the human report, largest standard deviation first.
@@ -31,23 +31,42 @@ def register(sub) -> None:
         "part of the rows validates a fit made without them; the written geometry is fitted on all rows. "
         "Nothing is written when the data or the fit is bad.",
     )
-    parser.add_argument("--nominal", required=True, metavar="G", help="nominal geometry YAML file (docs/files.md)")
-    parser.add_argument("--data", required=True, metavar="D.csv",
-                        help="calibration data: header s1..s6,x,y,z,alpha,beta,theta (m, rad)")
-    parser.add_argument("--out", required=True, metavar="G2", help="fitted geometry file to write (same schema)")
+    parser.add_argument(
+        "--nominal", required=True, metavar="G", help="nominal geometry YAML file (docs/files.md)"
+    )
+    parser.add_argument(
+        "--data",
+        required=True,
+        metavar="D.csv",
+        help="calibration data: header s1..s6,x,y,z,alpha,beta,theta (m, rad)",
+    )
+    parser.add_argument(
+        "--out", required=True, metavar="G2", help="fitted geometry file to write (same schema)"
+    )
     add_fit_arguments(parser, "rows")
-    parser.add_argument("--json", action="store_true",
-                        help='print {"rms_before": m, "rms_after": m, "parameters": 42, ...} '
-                        "(leg-extension residual RMS in metres; also hold-out RMS, condition number, std)")
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help='print {"rms_before": m, "rms_after": m, "parameters": 42, ...} '
+        "(leg-extension residual RMS in metres; also hold-out RMS, condition number, std)",
+    )
     parser.set_defaults(handler=handle)
 
 
 def add_fit_arguments(parser, rows: str) -> None:
     """--robust, --holdout and --seed, shared by the fitting commands (`rows`: what is held out)."""
-    parser.add_argument("--robust", action="store_true",
-                        help="soft-L1 loss (scale from the residuals' median absolute deviation) against outliers")
-    parser.add_argument("--holdout", type=float, default=DEFAULT_HOLDOUT, metavar="F",
-                        help=f"fraction of {rows} held out for validation (default {DEFAULT_HOLDOUT}; 0: none)")
+    parser.add_argument(
+        "--robust",
+        action="store_true",
+        help="soft-L1 loss (scale from the residuals' median absolute deviation) against outliers",
+    )
+    parser.add_argument(
+        "--holdout",
+        type=float,
+        default=DEFAULT_HOLDOUT,
+        metavar="F",
+        help=f"fraction of {rows} held out for validation (default {DEFAULT_HOLDOUT}; 0: none)",
+    )
     parser.add_argument("--seed", type=seed, default=0, help="seed of the hold-out split (default 0)")
 
 
@@ -102,16 +121,21 @@ def report(fit: GeometryFit) -> str:
     lines.append("largest parameter standard deviations:")
     for index in np.argsort(-fit.std)[:SHOWN_STD]:
         lines.append(f"  {names[index]:<24} {fit.std[index] * 1e3:8.4f} mm")
-    for name, std in (("base_joints", fit.std[:18]), ("platform_joints", fit.std[18:36]),
-                      ("leg_length_at_zero", fit.std[36:])):
+    for name, std in (
+        ("base_joints", fit.std[:18]),
+        ("platform_joints", fit.std[18:36]),
+        ("leg_length_at_zero", fit.std[36:]),
+    ):
         lines.append(f"  {name:<24} median std {np.median(std) * 1e3:8.4f} mm")
     return "\n".join(lines)
 
 
 def _header(fit: GeometryFit, args) -> str:
     if fit.holdout_rows:
-        held = (f"# held out {fit.holdout_rows} poses: {fit.holdout_rms_before * 1e3:.4f} mm nominal, "
-                f"{fit.holdout_rms_after * 1e3:.4f} mm fitted\n")
+        held = (
+            f"# held out {fit.holdout_rows} poses: {fit.holdout_rms_before * 1e3:.4f} mm nominal, "
+            f"{fit.holdout_rms_after * 1e3:.4f} mm fitted\n"
+        )
     else:
         held = ""
     return (
@@ -119,4 +143,3 @@ def _header(fit: GeometryFit, args) -> str:
         f"# Leg-extension residual RMS: {fit.rms_before * 1e3:.4f} mm nominal, {fit.rms_after * 1e3:.4f} mm fitted.\n"
         f"{held}# Condition number {fit.condition_number:.1f}; largest parameter std {fit.std.max() * 1e3:.4f} mm.\n"
     )
-

@@ -25,13 +25,13 @@ from calibration.rig import (
     run_tour,
     visit_settings,
 )
-from common.cli import print_json
-from common.errors import InputError, JobError
-from common.files import check_output_file, read_csv_table
 from host.geometry import load_geometry
 from host.kinematics import POSE_AXES
 from host.sim.world import is_world
 from host.vision.cameras import load_cameras, save_cameras
+from stewart_common.cli import print_json
+from stewart_common.errors import InputError, JobError
+from stewart_common.files import check_output_file, read_csv_table
 
 NAME = "register"
 POINT_COLUMNS = ("x", "y", "z", "cx", "cy", "cz")
@@ -48,18 +48,32 @@ def register(sub) -> None:
         "at known places (--points). The residual (RMS distance, m) includes how well the rig reached "
         f"the commanded poses; above {MAX_RESIDUAL * 1e3:g} mm RMS it is refused and nothing is written.",
     )
-    parser.add_argument("--cameras", required=True, metavar="C", help="cameras file from `stewart-calib stereo`")
-    parser.add_argument("--geometry", metavar="G", help="geometry file (markers, home height); needed with --poses")
-    parser.add_argument("--poses", metavar="P.csv", help="commanded poses, header x,y,z,alpha,beta,theta (m, rad); "
-                        "when driving, default: home and a small step along each axis")
-    parser.add_argument("--points", metavar="P.csv",
-                        help="header x,y,z,cx,cy,cz: base-frame points and their positions in the cameras' frame (m)")
+    parser.add_argument(
+        "--cameras", required=True, metavar="C", help="cameras file from `stewart-calib stereo`"
+    )
+    parser.add_argument(
+        "--geometry", metavar="G", help="geometry file (markers, home height); needed with --poses"
+    )
+    parser.add_argument(
+        "--poses",
+        metavar="P.csv",
+        help="commanded poses, header x,y,z,alpha,beta,theta (m, rad); "
+        "when driving, default: home and a small step along each axis",
+    )
+    parser.add_argument(
+        "--points",
+        metavar="P.csv",
+        help="header x,y,z,cx,cy,cz: base-frame points and their positions in the cameras' frame (m)",
+    )
     parser.add_argument("--left", metavar="GLOB", help="left images, one per commanded pose (with --poses)")
     parser.add_argument("--right", metavar="GLOB", help="right images, paired with --left in sorted order")
     parser.add_argument("--out", metavar="C2", help="cameras file to write (default: rewrite --cameras)")
     add_rig_arguments(parser, required=False)
-    parser.add_argument("--json", action="store_true",
-                        help='print {"residual": m, "points": n, "dropped": n, "centres": [[x, y, z], [x, y, z]]}')
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help='print {"residual": m, "points": n, "dropped": n, "centres": [[x, y, z], [x, y, z]]}',
+    )
     parser.set_defaults(handler=handle)
 
 
@@ -74,8 +88,10 @@ def correspondences(args, cameras) -> tuple[np.ndarray, np.ndarray]:
         return table[:, :3], table[:, 3:]
     driving = bool(args.can or args.sim)
     if not args.geometry or not (driving or (args.poses and args.left and args.right)):
-        raise InputError("register: give --points P.csv, or --geometry with --can/--sim (drive the rig), "
-                         "or --geometry with --poses, --left and --right (recorded pairs)")
+        raise InputError(
+            "register: give --points P.csv, or --geometry with --can/--sim (drive the rig), "
+            "or --geometry with --poses, --left and --right (recorded pairs)"
+        )
     geometry = load_geometry(args.geometry)
     if driving:
         poses = read_csv_table(args.poses, POSE_AXES) if args.poses else registration_poses(geometry)
@@ -83,7 +99,9 @@ def correspondences(args, cameras) -> tuple[np.ndarray, np.ndarray]:
     else:
         poses = read_csv_table(args.poses, POSE_AXES)
         measured = measure_markers(geometry, cameras, recorded_pairs(args, cameras, len(poses)), log=_log)
-    _log(f"markers measured at {int(np.sum(np.any(np.isfinite(measured[..., 0]), axis=1)))} of {len(poses)} poses")
+    _log(
+        f"markers measured at {int(np.sum(np.any(np.isfinite(measured[..., 0]), axis=1)))} of {len(poses)} poses"
+    )
     return marker_correspondences(geometry, poses, measured)
 
 
@@ -91,7 +109,9 @@ def recorded_pairs(args, cameras, count: int) -> list:
     pairs = image_pairs(args.left, args.right)
     if len(pairs) != count:
         raise InputError(f"{args.poses}: {count} poses but {len(pairs)} image pairs; need one pair per pose")
-    return [(read_grey(left, cameras.image_size), read_grey(right, cameras.image_size)) for left, right in pairs]
+    return [
+        (read_grey(left, cameras.image_size), read_grey(right, cameras.image_size)) for left, right in pairs
+    ]
 
 
 def drive(args, geometry, cameras, poses: np.ndarray) -> np.ndarray:
@@ -99,7 +119,9 @@ def drive(args, geometry, cameras, poses: np.ndarray) -> np.ndarray:
     settings = visit_settings(args)
     camera = camera_spec(args)
     if camera.simulated and not args.true_cameras and not is_world(camera.argument):
-        raise InputError("--true-cameras: simulated cameras (sim:T) need their true placement in the base frame")
+        raise InputError(
+            "--true-cameras: simulated cameras (sim:T) need their true placement in the base frame"
+        )
     meter, rotation, translation = provisional_meter(geometry, cameras)
     count = len(geometry.markers)
     measured = np.full((len(poses), count, 3), np.nan)
@@ -136,17 +158,24 @@ def handle(args) -> int:
     if args.json:
         print_json(summary)
     else:
-        print(f"registered {summary['points']} points ({dropped} outliers dropped): residual "
-              f"{registration.residual * 1e3:.3f} mm RMS")
+        print(
+            f"registered {summary['points']} points ({dropped} outliers dropped): residual "
+            f"{registration.residual * 1e3:.3f} mm RMS"
+        )
         for camera in placed.views:
-            print(f"{camera.name:>5} camera centre in the base frame: {np.round(camera.centre, 4).tolist()} m")
+            print(
+                f"{camera.name:>5} camera centre in the base frame: {np.round(camera.centre, 4).tolist()} m"
+            )
         print(f"wrote {out}")
     return 0
 
 
 def _header(registration: Registration, args) -> str:
-    data = args.points or (f"{args.poses or 'default poses'} driven on {args.can or args.sim}" if args.can or args.sim
-                           else f"{args.poses} with {args.left} / {args.right}")
+    data = args.points or (
+        f"{args.poses or 'default poses'} driven on {args.can or args.sim}"
+        if args.can or args.sim
+        else f"{args.poses} with {args.left} / {args.right}"
+    )
     return (
         f"# Cameras from {args.cameras}, placed in the base frame by stewart-calib register from {data}:\n"
         f"# {int(np.count_nonzero(registration.kept))} points, residual {registration.residual * 1e3:.3f} mm RMS.\n"

@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import replace
 
 from calibration.boards import parse_board
-from common.cli import print_json, seed
-from common.errors import InputError, JobError
-from common.files import check_output_folder
+from stewart_common.cli import print_json, seed
+from stewart_common.errors import InputError, JobError
+from stewart_common.files import check_output_folder
 
 NAME = "render-board"
 
@@ -21,18 +21,38 @@ def register(sub) -> None:
         "within ±0.3 m of that point, tilted and turned, wholly inside both images; with the optics' blur and "
         "the sensor's noise. Writes DIR/left_NN.png and DIR/right_NN.png for `stewart-calib stereo`.",
     )
-    parser.add_argument("--cameras", required=True, metavar="TC", help="the cameras that see the board (cameras file)")
-    parser.add_argument("--board", required=True, metavar="CxR", help="chessboard inner corners (9x6) or ChArUco squares")
-    parser.add_argument("--square", required=True, type=float, metavar="M", help="square side, metres (as measured)")
-    parser.add_argument("--printed-square", type=float, metavar="M",
-                        help="the square side really printed, metres (default --square): a ruler's error")
+    parser.add_argument(
+        "--cameras", required=True, metavar="TC", help="the cameras that see the board (cameras file)"
+    )
+    parser.add_argument(
+        "--board", required=True, metavar="CxR", help="chessboard inner corners (9x6) or ChArUco squares"
+    )
+    parser.add_argument(
+        "--square", required=True, type=float, metavar="M", help="square side, metres (as measured)"
+    )
+    parser.add_argument(
+        "--printed-square",
+        type=float,
+        metavar="M",
+        help="the square side really printed, metres (default --square): a ruler's error",
+    )
     parser.add_argument("--charuco", metavar="DICT", help="ChArUco dictionary, e.g. DICT_5X5_100")
     parser.add_argument("--marker", type=float, metavar="M", help="ChArUco marker side, metres")
-    parser.add_argument("--views", type=int, default=20, metavar="N", help="image pairs to render (default 20)")
-    parser.add_argument("--blur", type=float, default=0.7, metavar="PX", help="optics' Gaussian sigma, px (default 0.7)")
-    parser.add_argument("--noise", type=float, default=2.0, metavar="GREY", help="sensor noise sigma (default 2)")
-    parser.add_argument("--seed", type=seed, default=0, help="seed of the board's places and the noise (default 0)")
-    parser.add_argument("--out", required=True, metavar="DIR", help="folder to write the pairs to (made if missing)")
+    parser.add_argument(
+        "--views", type=int, default=20, metavar="N", help="image pairs to render (default 20)"
+    )
+    parser.add_argument(
+        "--blur", type=float, default=0.7, metavar="PX", help="optics' Gaussian sigma, px (default 0.7)"
+    )
+    parser.add_argument(
+        "--noise", type=float, default=2.0, metavar="GREY", help="sensor noise sigma (default 2)"
+    )
+    parser.add_argument(
+        "--seed", type=seed, default=0, help="seed of the board's places and the noise (default 0)"
+    )
+    parser.add_argument(
+        "--out", required=True, metavar="DIR", help="folder to write the pairs to (made if missing)"
+    )
     parser.add_argument("--json", action="store_true", help='print {"pairs": n, "left": GLOB, "right": GLOB}')
     parser.set_defaults(handler=handle)
 
@@ -56,8 +76,14 @@ def handle(args) -> int:
     scale = printed / args.square
     drawn = replace(board, square=printed, marker=None if board.marker is None else board.marker * scale)
     try:
-        pairs, _ = render_stereo_views(drawn, sim_cameras(cameras), args.views, args.seed,
-                                       RenderNoise(blur=args.blur, noise=args.noise), place=facing_board_poses)
+        pairs, _ = render_stereo_views(
+            drawn,
+            sim_cameras(cameras),
+            args.views,
+            args.seed,
+            RenderNoise(blur=args.blur, noise=args.noise),
+            place=facing_board_poses,
+        )
     except ValueError as exc:
         raise JobError(f"{args.cameras}: {exc}") from None
     width = len(str(len(pairs)))
@@ -68,6 +94,8 @@ def handle(args) -> int:
     if args.json:
         print_json(summary)
     else:
-        print(f"wrote {len(pairs)} pairs to {out}; calibrate with: stewart-calib stereo --left '{summary['left']}' "
-              f"--right '{summary['right']}' --board {args.board} --square {args.square:g} --out C.yaml")
+        print(
+            f"wrote {len(pairs)} pairs to {out}; calibrate with: stewart-calib stereo --left '{summary['left']}' "
+            f"--right '{summary['right']}' --board {args.board} --square {args.square:g} --out C.yaml"
+        )
     return 0

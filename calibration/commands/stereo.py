@@ -7,9 +7,9 @@ import sys
 from calibration.boards import Board, detect, parse_board
 from calibration.images import image_pairs, read_grey
 from calibration.stereo import StereoCalibration, calibrate_stereo
-from common.cli import print_json
-from common.files import check_output_file
 from host.vision.cameras import cameras_from_dict, save_cameras
+from stewart_common.cli import print_json
+from stewart_common.files import check_output_file
 
 NAME = "stereo"
 
@@ -24,16 +24,31 @@ def register(sub) -> None:
         "Views with outlier errors are reported and dropped. Progress and per-view errors go to stderr.",
     )
     parser.add_argument("--left", required=True, metavar="GLOB", help="left images, e.g. 'pairs/left_*.png'")
-    parser.add_argument("--right", required=True, metavar="GLOB", help="right images (paired with --left in sorted order)")
-    parser.add_argument("--board", required=True, metavar="CxR",
-                        help="chessboard: inner corners, e.g. 9x6; with --charuco: squares, e.g. 10x7")
+    parser.add_argument(
+        "--right", required=True, metavar="GLOB", help="right images (paired with --left in sorted order)"
+    )
+    parser.add_argument(
+        "--board",
+        required=True,
+        metavar="CxR",
+        help="chessboard: inner corners, e.g. 9x6; with --charuco: squares, e.g. 10x7",
+    )
     parser.add_argument("--square", required=True, type=float, metavar="M", help="square side, metres")
-    parser.add_argument("--charuco", metavar="DICT", help="a ChArUco board with this ArUco dictionary, e.g. DICT_5X5_100")
-    parser.add_argument("--marker", type=float, metavar="M", help="ChArUco marker side, metres (default 0.75 x --square)")
-    parser.add_argument("--refine", action="store_true", help="finally refine intrinsics and the pair's pose jointly")
+    parser.add_argument(
+        "--charuco", metavar="DICT", help="a ChArUco board with this ArUco dictionary, e.g. DICT_5X5_100"
+    )
+    parser.add_argument(
+        "--marker", type=float, metavar="M", help="ChArUco marker side, metres (default 0.75 x --square)"
+    )
+    parser.add_argument(
+        "--refine", action="store_true", help="finally refine intrinsics and the pair's pose jointly"
+    )
     parser.add_argument("--out", required=True, metavar="C", help="cameras file to write (YAML)")
-    parser.add_argument("--json", action="store_true",
-                        help='print {"rms_left": px, "rms_right": px, "rms_stereo": px, "baseline": m, ...}')
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help='print {"rms_left": px, "rms_right": px, "rms_stereo": px, "baseline": m, ...}',
+    )
     parser.set_defaults(handler=handle)
 
 
@@ -78,8 +93,10 @@ def handle(args) -> int:
     if args.json:
         print_json(summary)
     else:
-        print(f"RMS reprojection error: left {result.left.rms:.3f} px, right {result.right.rms:.3f} px, "
-              f"stereo {result.rms_stereo:.3f} px over {summary['views']} pairs; baseline {result.baseline * 1e3:.2f} mm")
+        print(
+            f"RMS reprojection error: left {result.left.rms:.3f} px, right {result.right.rms:.3f} px, "
+            f"stereo {result.rms_stereo:.3f} px over {summary['views']} pairs; baseline {result.baseline * 1e3:.2f} mm"
+        )
         print(f"wrote {args.out}")
     return 0
 
@@ -92,7 +109,11 @@ def _log_view_errors(result: StereoCalibration, pairs) -> None:
         stereo = result.view_errors.get(view, result.dropped.get(view))
         cells = [f"{e:9.3f}" if e is not None else "        -" for e in (left, right)]
         pair = f"{stereo[0]:7.3f}/{stereo[1]:.3f}" if stereo is not None else "              -"
-        note = "  dropped" if view in result.left.dropped or view in result.right.dropped or view in result.dropped else ""
+        note = (
+            "  dropped"
+            if view in result.left.dropped or view in result.right.dropped or view in result.dropped
+            else ""
+        )
         _log(f"{view + 1:4d}  {cells[0]}  {cells[1]}   {pair}  {left_path}{note}")
 
 

@@ -5,15 +5,20 @@ from __future__ import annotations
 
 import math
 
-from common.cli import print_json
-from common.errors import InputError
 from host.cliutil import format_pose, parse_pose
 from host.kinematics import POSE_AXES
+from stewart_common.cli import print_json
+from stewart_common.errors import InputError
 
 
 def add_client_options(parser) -> None:
-    parser.add_argument("--wait-for-server", type=float, default=0.0, metavar="S",
-                        help="wait up to S seconds for a server to appear (default: none)")
+    parser.add_argument(
+        "--wait-for-server",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="wait up to S seconds for a server to appear (default: none)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -23,7 +28,9 @@ def connect(args):
     from host.client import Hexapod
 
     if not (math.isfinite(args.wait_for_server) and args.wait_for_server >= 0):
-        raise InputError(f"--wait-for-server: must be a finite number of seconds >= 0, got {args.wait_for_server}")
+        raise InputError(
+            f"--wait-for-server: must be a finite number of seconds >= 0, got {args.wait_for_server}"
+        )
     return Hexapod(wait_for_server=args.wait_for_server)
 
 

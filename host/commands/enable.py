@@ -8,9 +8,12 @@ NAME = "enable"
 
 
 def register(sub) -> None:
-    parser = sub.add_parser(NAME, help="re-enable the legs after a stop or fault (a running stewart-host serve)",
-                            description="Clear the nodes' latched faults (refused while a cause is still there), enable "
-                            "the legs and hold the platform where it is. Nothing moves until a new move.")
+    parser = sub.add_parser(
+        NAME,
+        help="re-enable the legs after a stop or fault (a running stewart-host serve)",
+        description="Clear the nodes' latched faults (refused while a cause is still there), enable "
+        "the legs and hold the platform where it is. Nothing moves until a new move.",
+    )
     add_client_options(parser)
     parser.set_defaults(handler=handle)
 

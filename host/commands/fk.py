@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import sys
 
-from common.cli import print_json
 from host.cliutil import format_pose, parse_pose, parse_vector, pose_to_dict
 from host.geometry import load_geometry
 from host.kinematics import forward_kinematics, leg_vectors
 from host.workspace import length_violations
+from stewart_common.cli import print_json
 
 NAME = "fk"
 
@@ -24,8 +24,12 @@ def register(sub) -> None:
     )
     parser.add_argument("--geometry", required=True, metavar="G", help="geometry YAML file (docs/files.md)")
     parser.add_argument("--lengths", required=True, metavar="l1,..,l6", help="six leg lengths, metres")
-    parser.add_argument("--guess", metavar="x,y,z,alpha,beta,theta", help="start pose (default: home, all zeros)")
-    parser.add_argument("--json", action="store_true", help='print {"pose": {...}, "iterations": n, "residual": r}')
+    parser.add_argument(
+        "--guess", metavar="x,y,z,alpha,beta,theta", help="start pose (default: home, all zeros)"
+    )
+    parser.add_argument(
+        "--json", action="store_true", help='print {"pose": {...}, "iterations": n, "residual": r}'
+    )
     parser.set_defaults(handler=handle)
 
 
@@ -38,10 +42,19 @@ def handle(args) -> int:
     solution = forward_kinematics(geometry, lengths, guess)
     down = [leg + 1 for leg, vector in enumerate(leg_vectors(geometry, solution.pose)) if vector[2] <= 0]
     if down:
-        print(f"stewart-host fk: warning: solved pose outside the workspace: legs {','.join(map(str, down))} point "
-              "below the base (the mirror image of the assembly); give a --guess near the real pose", file=sys.stderr)
+        print(
+            f"stewart-host fk: warning: solved pose outside the workspace: legs {','.join(map(str, down))} point "
+            "below the base (the mirror image of the assembly); give a --guess near the real pose",
+            file=sys.stderr,
+        )
     if args.json:
-        print_json({"pose": pose_to_dict(solution.pose), "iterations": solution.iterations, "residual": solution.residual})
+        print_json(
+            {
+                "pose": pose_to_dict(solution.pose),
+                "iterations": solution.iterations,
+                "residual": solution.residual,
+            }
+        )
         return 0
     print(f"pose  {format_pose(solution.pose)}")
     print(f"      {solution.iterations} Newton iterations, leg length residual {solution.residual:.3g} m")

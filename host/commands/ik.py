@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import sys
 
-from common.cli import print_json
 from host.cliutil import format_pose, parse_pose
 from host.geometry import load_geometry
 from host.kinematics import extensions, leg_lengths
 from host.workspace import check_pose
+from stewart_common.cli import print_json
 
 NAME = "ik"
 
@@ -22,7 +22,9 @@ def register(sub) -> None:
     )
     parser.add_argument("--geometry", required=True, metavar="G", help="geometry YAML file (docs/files.md)")
     parser.add_argument(
-        "--pose", required=True, metavar="x,y,z,alpha,beta,theta",
+        "--pose",
+        required=True,
+        metavar="x,y,z,alpha,beta,theta",
         help="pose relative to home, metres and radians (negative values: --pose=-0.1,... or --pose -0.1,...)",
     )
     parser.add_argument("--json", action="store_true", help='print {"leg_lengths": [6], "extensions": [6]}')

@@ -9,12 +9,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.cli import print_json
-from common.errors import InputError, StewartError
 from host.cliutil import corrector_settings, format_pose, parse_pose, pose_to_dict
 from host.loop.link import DEFAULT_LEAD, MAX_LEAD, MIN_LEAD
 from host.vision.sources import camera_kinds_help
 from protocol.frames import SYNC_RATE
+from stewart_common.cli import print_json
+from stewart_common.errors import InputError, StewartError
 
 NAME = "run"
 DEFAULT_HOLD = 2.0  # s at the target pose
@@ -34,12 +34,24 @@ def register(sub) -> None:
     )
     add_rig_options(parser)
     target = parser.add_mutually_exclusive_group(required=True)
-    target.add_argument("--pose", metavar="x,y,z,alpha,beta,theta", help="target pose relative to home (m, rad)")
-    target.add_argument("--trajectory", metavar="F", help="trajectory file (YAML moves/waypoints or CSV t,x,..,theta)")
-    parser.add_argument("--hold", type=float, default=DEFAULT_HOLD, metavar="S",
-                        help=f"with --pose: seconds to hold it, correcting (default {DEFAULT_HOLD:g})")
-    parser.add_argument("--json", action="store_true",
-                        help='print {"pose_desired": {...}, "pose_measured": {...}, "extensions": [6], "faults": [...]} at the end')
+    target.add_argument(
+        "--pose", metavar="x,y,z,alpha,beta,theta", help="target pose relative to home (m, rad)"
+    )
+    target.add_argument(
+        "--trajectory", metavar="F", help="trajectory file (YAML moves/waypoints or CSV t,x,..,theta)"
+    )
+    parser.add_argument(
+        "--hold",
+        type=float,
+        default=DEFAULT_HOLD,
+        metavar="S",
+        help=f"with --pose: seconds to hold it, correcting (default {DEFAULT_HOLD:g})",
+    )
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help='print {"pose_desired": {...}, "pose_measured": {...}, "extensions": [6], "faults": [...]} at the end',
+    )
     parser.set_defaults(handler=handle)
 
 
@@ -47,30 +59,77 @@ def add_rig_options(parser, required: bool = True) -> None:
     """The bus, geometry, camera and loop options of every command that drives the rig
     (run, serve); `required` False when another option (serve --sim) can stand in for
     --geometry, --cameras and --camera."""
-    parser.add_argument("--can", metavar="CH", help="python-can channel: can0, vcan0, ws://127.0.0.1:PORT/ (remote), ... "
-                        "(default: python-can's config / CAN_CHANNEL)")
-    parser.add_argument("--interface", metavar="I", help="python-can interface: socketcan (default on Linux), pcan, "
-                        "kvaser, vector, slcan, gs_usb, remote, virtual, ... (default: python-can's config / CAN_INTERFACE)")
-    parser.add_argument("--geometry", required=required, metavar="G", help="geometry the host plans with (nominal or calibrated)")
-    parser.add_argument("--cameras", metavar="C", help="stereo cameras file (stewart-calib stereo/register); required "
-                        "but with --camera sim:WORLD, where it defaults to the world's board-calibrated one")
+    parser.add_argument(
+        "--can",
+        metavar="CH",
+        help="python-can channel: can0, vcan0, ws://127.0.0.1:PORT/ (remote), ... "
+        "(default: python-can's config / CAN_CHANNEL)",
+    )
+    parser.add_argument(
+        "--interface",
+        metavar="I",
+        help="python-can interface: socketcan (default on Linux), pcan, "
+        "kvaser, vector, slcan, gs_usb, remote, virtual, ... (default: python-can's config / CAN_INTERFACE)",
+    )
+    parser.add_argument(
+        "--geometry",
+        required=required,
+        metavar="G",
+        help="geometry the host plans with (nominal or calibrated)",
+    )
+    parser.add_argument(
+        "--cameras",
+        metavar="C",
+        help="stereo cameras file (stewart-calib stereo/register); required "
+        "but with --camera sim:WORLD, where it defaults to the world's board-calibrated one",
+    )
     parser.add_argument("--camera", required=required, metavar="SRC", help=camera_kinds_help())
-    parser.add_argument("--open-loop", action="store_true", help="no vision correction (the cameras still measure)")
-    parser.add_argument("--camera-rate", type=float, metavar="HZ",
-                        help=f"rate of simulated cameras (sim:...) and of lockstep vision (default: a sim:WORLD's own, "
-                        f"else {DEFAULT_CAMERA_RATE:g}); the vision timeout is three frame periods plus the latency, at least 0.5 s")
-    parser.add_argument("--true-cameras", metavar="TC",
-                        help="with simulated cameras (sim:...): where they really are, a cameras file (default: "
-                        "a world's own, else --cameras)")
-    parser.add_argument("--gain", type=float, metavar="G", help="the weight of each vision measurement in the online correction model, (0, 1] (default 0.02: it remembers about the last 50 measurements)")
-    parser.add_argument("--lockstep", action="store_true",
-                        help="SYNC drives simulated time (only with firmware_sim --lockstep): deterministic, as fast as it computes")
-    parser.add_argument("--lead", type=float, default=DEFAULT_LEAD, metavar="S",
-                        help=f"how far ahead of the legs the host keeps their setpoint buffers, {MIN_LEAD:g}..{MAX_LEAD:g} s "
-                        f"(default {DEFAULT_LEAD:g}): a host pause shorter than this does not disturb the legs; longer "
-                        "makes vision corrections act later and a lost host's legs finish more of their path")
-    parser.add_argument("--clear-faults", action="store_true", help="clear latched node faults at bring-up (otherwise they stop the run)")
-    parser.add_argument("--log", metavar="DIR", help="write telemetry CSV, CAN log (candump .log), summary and plots in a run directory under DIR")
+    parser.add_argument(
+        "--open-loop", action="store_true", help="no vision correction (the cameras still measure)"
+    )
+    parser.add_argument(
+        "--camera-rate",
+        type=float,
+        metavar="HZ",
+        help=f"rate of simulated cameras (sim:...) and of lockstep vision (default: a sim:WORLD's own, "
+        f"else {DEFAULT_CAMERA_RATE:g}); the vision timeout is three frame periods plus the latency, at least 0.5 s",
+    )
+    parser.add_argument(
+        "--true-cameras",
+        metavar="TC",
+        help="with simulated cameras (sim:...): where they really are, a cameras file (default: "
+        "a world's own, else --cameras)",
+    )
+    parser.add_argument(
+        "--gain",
+        type=float,
+        metavar="G",
+        help="the weight of each vision measurement in the online correction model, (0, 1] (default 0.02: it remembers about the last 50 measurements)",
+    )
+    parser.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="SYNC drives simulated time (only with firmware_sim --lockstep): deterministic, as fast as it computes",
+    )
+    parser.add_argument(
+        "--lead",
+        type=float,
+        default=DEFAULT_LEAD,
+        metavar="S",
+        help=f"how far ahead of the legs the host keeps their setpoint buffers, {MIN_LEAD:g}..{MAX_LEAD:g} s "
+        f"(default {DEFAULT_LEAD:g}): a host pause shorter than this does not disturb the legs; longer "
+        "makes vision corrections act later and a lost host's legs finish more of their path",
+    )
+    parser.add_argument(
+        "--clear-faults",
+        action="store_true",
+        help="clear latched node faults at bring-up (otherwise they stop the run)",
+    )
+    parser.add_argument(
+        "--log",
+        metavar="DIR",
+        help="write telemetry CSV, CAN log (candump .log), summary and plots in a run directory under DIR",
+    )
 
 
 def check_lead(lead: float) -> None:
@@ -108,9 +167,15 @@ def rig_options(args) -> RigOptions:
     world = load_world(camera.argument) if camera.kind == "sim" and is_world(camera.argument) else None
     cameras_path = args.cameras or (str(world.host_cameras) if world is not None else None)
     if cameras_path is None:
-        raise InputError("--cameras: required (only --camera sim:WORLD has a default, the world's cameras file)")
+        raise InputError(
+            "--cameras: required (only --camera sim:WORLD has a default, the world's cameras file)"
+        )
     cameras = load_cameras(cameras_path)
-    rate = args.camera_rate if args.camera_rate is not None else (world.cameras.rate if world else DEFAULT_CAMERA_RATE)
+    rate = (
+        args.camera_rate
+        if args.camera_rate is not None
+        else (world.cameras.rate if world else DEFAULT_CAMERA_RATE)
+    )
     latency = world.cameras.latency if world is not None else 0.0
     check_lead(args.lead)
     if not 0 < rate <= SYNC_RATE:
@@ -118,13 +183,15 @@ def rig_options(args) -> RigOptions:
     if args.true_cameras and not camera.simulated:
         raise InputError(f"--true-cameras: only for simulated cameras (sim:...), not {args.camera}")
     true_cameras = load_cameras(args.true_cameras) if args.true_cameras else None
-    loop_settings = LoopSettings(closed_loop=not args.open_loop, vision_timeout=vision_timeout(rate, latency),
-                                 corrector=corrector_settings(args.gain))
+    loop_settings = LoopSettings(
+        closed_loop=not args.open_loop,
+        vision_timeout=vision_timeout(rate, latency),
+        corrector=corrector_settings(args.gain),
+    )
     return RigOptions(geometry, cameras, cameras_path, camera, true_cameras, rate, loop_settings)
 
 
 def handle(args) -> int:
-    from common.canbus import prepare_realtime
     from host.kinematics import forward_kinematics
     from host.loop.closed_loop import ClosedLoop, StopRequested
     from host.loop.session import RigSession, RigTarget
@@ -138,6 +205,7 @@ def handle(args) -> int:
     from host.trajectory import check_motion, hold, lead_in, load_trajectory
     from host.vision.meter import PoseMeter
     from protocol.enums import describe_faults
+    from stewart_common.canbus import prepare_realtime
 
     goal = load_trajectory(args.trajectory) if args.trajectory else None
     target = parse_pose(args.pose) if args.pose else None
@@ -148,12 +216,20 @@ def handle(args) -> int:
 
     run_directory = make_run_directory(args.log, "run") if args.log else None
     writer = LogWriter() if run_directory else None  # the files are written off the SYNC loop's thread
-    can_log = OffThreadCanLog(open_can_log(run_directory / "can.log", channel="can0"), writer) if writer else None
+    can_log = (
+        OffThreadCanLog(open_can_log(run_directory / "can.log", channel="can0"), writer) if writer else None
+    )
     if not args.lockstep and not prepare_realtime():
-        print("stewart-host run: note: no real-time scheduling (not permitted); a loaded machine may delay SYNC",
-              file=sys.stderr)
-    session = RigSession(RigTarget(args.can, args.interface, lockstep=args.lockstep),
-                         listeners=[can_log] if can_log else [], clear_faults=args.clear_faults, lead=args.lead)
+        print(
+            "stewart-host run: note: no real-time scheduling (not permitted); a loaded machine may delay SYNC",
+            file=sys.stderr,
+        )
+    session = RigSession(
+        RigTarget(args.can, args.interface, lockstep=args.lockstep),
+        listeners=[can_log] if can_log else [],
+        clear_faults=args.clear_faults,
+        lead=args.lead,
+    )
     telemetry = None
     outcome: dict = {"pose_desired": None, "pose_measured": None, "extensions": [], "faults": []}
     status = StatusLine(sys.stderr)
@@ -162,18 +238,34 @@ def handle(args) -> int:
     try:
         with session:
             manager = session.manager
-            here = forward_kinematics(geometry, geometry.leg_length_at_zero + np.array(manager.extensions())).pose
+            here = forward_kinematics(
+                geometry, geometry.leg_length_at_zero + np.array(manager.extensions())
+            ).pose
             trajectory = lead_in(here, goal if goal is not None else hold(target, args.hold))
             check_motion(geometry, trajectory)
-            vision = session.open_vision(rig.camera, PoseMeter(geometry, rig.cameras), rig.rate,
-                                         files=(args.geometry, rig.cameras_path), true_cameras=rig.true_cameras,
-                                         true_cameras_path=args.true_cameras)
+            vision = session.open_vision(
+                rig.camera,
+                PoseMeter(geometry, rig.cameras),
+                rig.rate,
+                files=(args.geometry, rig.cameras_path),
+                true_cameras=rig.true_cameras,
+                true_cameras_path=args.true_cameras,
+            )
             if run_directory:
-                telemetry = OffThreadTelemetry(TelemetryCsv(run_directory / "telemetry.csv", has_truth=False), writer)
-            loop = ClosedLoop(manager, geometry, vision, telemetry, settings=rig.loop_settings, status_line=status)
-            print(f"stewart-host run: moving from {format_pose(here)} ({trajectory.duration:.1f} s)", file=sys.stderr)
+                telemetry = OffThreadTelemetry(
+                    TelemetryCsv(run_directory / "telemetry.csv", has_truth=False), writer
+                )
+            loop = ClosedLoop(
+                manager, geometry, vision, telemetry, settings=rig.loop_settings, status_line=status
+            )
+            print(
+                f"stewart-host run: moving from {format_pose(here)} ({trajectory.duration:.1f} s)",
+                file=sys.stderr,
+            )
             if session.stop.received:
-                raise StopRequested(f"{session.stop.received} received before the legs were enabled: nothing was moved")
+                raise StopRequested(
+                    f"{session.stop.received} received before the legs were enabled: nothing was moved"
+                )
             manager.enable()
             loop.run(trajectory, stop_signals=session.stop)
             manager.disable()
@@ -193,15 +285,22 @@ def handle(args) -> int:
         manager = session.manager
         if manager is not None:
             outcome["extensions"] = [e if np.isfinite(e) else None for e in manager.extensions()]
-            outcome["faults"] = [f"node {v.node}: {describe_faults(v.faults)}" for v in manager.nodes.values() if v.faults]
+            outcome["faults"] = [
+                f"node {v.node}: {describe_faults(v.faults)}" for v in manager.nodes.values() if v.faults
+            ]
         if failure is not None:
             outcome["faults"].append(str(failure))
         if run_directory:
             write_summary(run_directory / "summary.json", outcome)
             if telemetry is not None and telemetry.rows:
-                if failure is not None:  # a stop or a fault: exit at once (bounded), not after seconds of plotting
-                    print(f"stewart-host run: plots left out to exit at once; draw them with: stewart-host plot "
-                          f"{run_directory}", file=sys.stderr)
+                if (
+                    failure is not None
+                ):  # a stop or a fault: exit at once (bounded), not after seconds of plotting
+                    print(
+                        f"stewart-host run: plots left out to exit at once; draw them with: stewart-host plot "
+                        f"{run_directory}",
+                        file=sys.stderr,
+                    )
                 else:
                     plot_run_directory(run_directory)
     if args.json:

@@ -6,13 +6,13 @@ from __future__ import annotations
 
 import multiprocessing
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
-from common.cli import seed
-from common.errors import InputError, StewartError
 from host.cliutil import corrector_settings
 from host.commands.run import add_rig_options, check_lead
+from stewart_common.cli import seed
+from stewart_common.errors import InputError, StewartError
 
 NAME = "serve"
 DEFAULT_WORLD = "lab"
@@ -34,19 +34,30 @@ def register(sub) -> None:
         "SIGINT/SIGTERM. Example: stewart-host serve --sim",
     )
     add_rig_options(parser, required=False)
-    parser.add_argument("--sim", action="store_true",
-                        help="the whole rig simulated in this process (as `stewart-host sim`), in real time")
-    parser.add_argument("--world", default=DEFAULT_WORLD, metavar="W",
-                        help=f"with --sim: the simulated world, a preset or file (default {DEFAULT_WORLD}; docs/world.md)")
-    parser.add_argument("--seed", type=seed, default=0, help="with --sim: seed of the rig's errors and the noise (default 0)")
-    parser.add_argument("--frames", metavar="F",
-                        help="frames file (pivot, work, tool; docs/serve.md): poses in frame 'work' are in these")
+    parser.add_argument(
+        "--sim",
+        action="store_true",
+        help="the whole rig simulated in this process (as `stewart-host sim`), in real time",
+    )
+    parser.add_argument(
+        "--world",
+        default=DEFAULT_WORLD,
+        metavar="W",
+        help=f"with --sim: the simulated world, a preset or file (default {DEFAULT_WORLD}; docs/world.md)",
+    )
+    parser.add_argument(
+        "--seed", type=seed, default=0, help="with --sim: seed of the rig's errors and the noise (default 0)"
+    )
+    parser.add_argument(
+        "--frames",
+        metavar="F",
+        help="frames file (pivot, work, tool; docs/serve.md): poses in frame 'work' are in these",
+    )
     parser.add_argument("--port", type=int, default=0, help="the port on 127.0.0.1 (default: any free one)")
     parser.set_defaults(handler=handle)
 
 
 def handle(args) -> int:
-    from common.canbus import ordinary_scheduling, prepare_realtime
     from host.frames import load_frames
     from host.loop.closed_loop import ClosedLoop
     from host.loop.session import RigSession
@@ -67,6 +78,7 @@ def handle(args) -> int:
     from host.telemetry.summary import write_summary
     from host.vision.feed import ProcessVision
     from host.vision.meter import PoseMeter
+    from stewart_common.canbus import ordinary_scheduling, prepare_realtime
 
     if not 0 <= args.port <= 65535:
         raise InputError(f"--port: expected 0..65535, got {args.port}")
@@ -81,21 +93,30 @@ def handle(args) -> int:
     can_log = RotatingCanLog(run_directory, channel="can0") if run_directory else None
     telemetry = RotatingTelemetry(run_directory) if run_directory else None
     if not (args.sim or args.lockstep) and not prepare_realtime():
-        print("stewart-host serve: note: no real-time scheduling (not permitted); a loaded machine may delay SYNC",
-              file=sys.stderr)
+        print(
+            "stewart-host serve: note: no real-time scheduling (not permitted); a loaded machine may delay SYNC",
+            file=sys.stderr,
+        )
 
     channel = Channel()
     web = multiprocessing.get_context("spawn").Process(
-        target=web_main, name="stewart-host-web", daemon=True,
-        args=(channel, WebSettings(args.port, token, rig.geometry_path, rig.cameras_path, args.frames)))
+        target=web_main,
+        name="stewart-host-web",
+        daemon=True,
+        args=(channel, WebSettings(args.port, token, rig.geometry_path, rig.cameras_path, args.frames)),
+    )
 
     def listening(port: int) -> None:
         write_server_file(path, port, token)
-        print(f"stewart-host serve: dashboard http://127.0.0.1:{port}/#token={token} (server file {path})",
-              file=sys.stderr, flush=True)
+        print(
+            f"stewart-host serve: dashboard http://127.0.0.1:{port}/#token={token} (server file {path})",
+            file=sys.stderr,
+            flush=True,
+        )
 
-    session = RigSession(rig.target, listeners=[can_log] if can_log else [], clear_faults=args.clear_faults,
-                         lead=args.lead)
+    session = RigSession(
+        rig.target, listeners=[can_log] if can_log else [], clear_faults=args.clear_faults, lead=args.lead
+    )
     outcome: dict = {"ended": None, "faults": []}
     failure: StewartError | None = None
     try:
@@ -105,18 +126,34 @@ def handle(args) -> int:
             frames_tap = FrameTap(None)
             meter = PoseMeter(rig.geometry, rig.cameras)
             if args.sim:
+
                 def tapped_cameras(extensions, clock):
                     frames_tap.source = rig.simulated_cameras(extensions, clock)
                     return frames_tap
+
                 feed = session.open_vision(None, meter, rig.rate, simulated_cameras=tapped_cameras)
             else:
-                feed = session.open_vision(rig.camera, meter, rig.rate, files=(rig.geometry_path, rig.cameras_path),
-                                           true_cameras=rig.true_cameras, true_cameras_path=args.true_cameras,
-                                           picture_scale=PICTURE_SCALE)
-            loop = ClosedLoop(session.manager, rig.geometry, MeasurementTap(feed), telemetry, settings=rig.loop_settings)
+                feed = session.open_vision(
+                    rig.camera,
+                    meter,
+                    rig.rate,
+                    files=(rig.geometry_path, rig.cameras_path),
+                    true_cameras=rig.true_cameras,
+                    true_cameras_path=args.true_cameras,
+                    picture_scale=PICTURE_SCALE,
+                )
+            loop = ClosedLoop(
+                session.manager, rig.geometry, MeasurementTap(feed), telemetry, settings=rig.loop_settings
+            )
             pictures = frames_tap if args.sim else (feed if isinstance(feed, ProcessVision) else None)
-            controller = Controller(loop, channel, pace=session.lockstep, frames=pictures,
-                                    on_listening=listening, web_alive=web.is_alive)
+            controller = Controller(
+                loop,
+                channel,
+                pace=session.lockstep,
+                frames=pictures,
+                on_listening=listening,
+                web_alive=web.is_alive,
+            )
             outcome["ended"] = controller.run(session.stop)
             print(f"stewart-host serve: {outcome['ended']}", file=sys.stderr)
             if session.manager.legs_may_move:
@@ -171,8 +208,17 @@ def _real_rig(args) -> Rig:
     if missing:
         raise InputError(f"--{missing[0]}: required (or --sim for the simulated rig)")
     rig = rig_options(args)
-    return Rig(RigTarget(args.can, args.interface, lockstep=args.lockstep), rig.geometry, rig.cameras, args.geometry,
-               rig.cameras_path, rig.loop_settings, rig.rate, rig.camera, rig.true_cameras)
+    return Rig(
+        RigTarget(args.can, args.interface, lockstep=args.lockstep),
+        rig.geometry,
+        rig.cameras,
+        args.geometry,
+        rig.cameras_path,
+        rig.loop_settings,
+        rig.rate,
+        rig.camera,
+        rig.true_cameras,
+    )
 
 
 def _simulated_rig(args) -> Rig:
@@ -188,7 +234,9 @@ def _simulated_rig(args) -> Rig:
     from host.vision.cameras import load_cameras
 
     if args.camera or args.can or args.interface:
-        raise InputError("--sim: the simulated rig has its own bus and cameras (no --can, --interface, --camera)")
+        raise InputError(
+            "--sim: the simulated rig has its own bus and cameras (no --can, --interface, --camera)"
+        )
     world = load_world(args.world)
     geometry_path = str(args.geometry or paper_rig())
     cameras_path = str(args.cameras or world.host_cameras)
@@ -197,11 +245,29 @@ def _simulated_rig(args) -> Rig:
     behaviour = truth.behaviour
 
     def cameras_of_the_rig(extensions, clock):
-        return SimulatedCameras(truth.geometry, truth.cameras, extensions, clock, args.seed, behaviour,
-                                truth.leg_growth, truth.since_calibration)
+        return SimulatedCameras(
+            truth.geometry,
+            truth.cameras,
+            extensions,
+            clock,
+            args.seed,
+            behaviour,
+            truth.leg_growth,
+            truth.since_calibration,
+        )
 
-    settings = LoopSettings(closed_loop=not args.open_loop, corrector=corrector_settings(args.gain),
-                            vision_timeout=vision_timeout(behaviour.rate, behaviour.latency))
-    return Rig(RigTarget(simulated=truth.geometry, seed=args.seed, leg_growth=truth.leg_growth), geometry,
-               load_cameras(cameras_path), geometry_path, cameras_path, settings, behaviour.rate,
-               simulated_cameras=cameras_of_the_rig)
+    settings = LoopSettings(
+        closed_loop=not args.open_loop,
+        corrector=corrector_settings(args.gain),
+        vision_timeout=vision_timeout(behaviour.rate, behaviour.latency),
+    )
+    return Rig(
+        RigTarget(simulated=truth.geometry, seed=args.seed, leg_growth=truth.leg_growth),
+        geometry,
+        load_cameras(cameras_path),
+        geometry_path,
+        cameras_path,
+        settings,
+        behaviour.rate,
+        simulated_cameras=cameras_of_the_rig,
+    )

@@ -9,17 +9,23 @@ import math
 import sys
 from pathlib import Path
 
-from common.cli import print_json, seed
-from common.errors import InputError
 from host.cliutil import corrector_settings
 from host.geometry import load_geometry
 from host.packaged import paper_rig
+from stewart_common.cli import print_json, seed
+from stewart_common.errors import InputError
 
 NAME = "sim"
 MAX_DURATION = 3600.0  # s of the paper's trajectory
-MAX_LATENCY = 1.0  # s of simulated camera latency (the loop matches a measurement to the last 2 s of commands)
+MAX_LATENCY = (
+    1.0  # s of simulated camera latency (the loop matches a measurement to the last 2 s of commands)
+)
 DEFAULT_WORLD = "lab"
-WORLD_PRESETS = ("ideal", "lab", "paper")  # host.sim.world.PRESETS, without importing the simulator for --help
+WORLD_PRESETS = (
+    "ideal",
+    "lab",
+    "paper",
+)  # host.sim.world.PRESETS, without importing the simulator for --help
 
 
 def register(sub) -> None:
@@ -34,27 +40,69 @@ def register(sub) -> None:
         "writes telemetry, the CAN log, a summary and plots to a run directory. Errors are the TRUE pose "
         "minus the desired pose (mean absolute, m and rad in JSON).",
     )
-    parser.add_argument("--world", default=DEFAULT_WORLD, metavar="W",
-                        help=f"the simulated world: {', '.join(WORLD_PRESETS)} or a world file (default {DEFAULT_WORLD}): "
-                        "ideal = the host's cameras are the true ones and images are instant; lab = industrial "
-                        "cameras, board-calibrated; paper = the paper's 768x576 CCD cameras at 12.5 Hz")
-    parser.add_argument("--geometry", metavar="G", help="nominal geometry the host plans with (default: the paper's rig)")
-    parser.add_argument("--true-geometry", metavar="T",
-                        help="the rig's real geometry (default: the world's: G plus its seeded manufacturing errors)")
-    parser.add_argument("--true-cameras", metavar="TC", help="where the cameras really are, a cameras file (default: the world's)")
-    parser.add_argument("--cameras", metavar="C",
-                        help="the cameras file the host measures with (default: the world's board-calibrated one)")
-    parser.add_argument("--seed", type=seed, default=0, help="seed of the manufacturing errors, encoder and image noise (default 0)")
-    parser.add_argument("--camera-rate", type=float, metavar="HZ", help="the cameras' frame rate (default: the world's)")
-    parser.add_argument("--vision-latency", type=float, metavar="S",
-                        help=f"from the middle of an exposure to the pair's delivery, 0..{MAX_LATENCY:g} s (default: the world's)")
-    parser.add_argument("--gain", type=float, metavar="G", help="the weight of each vision measurement in the online correction model, (0, 1] (default 0.02: it remembers about the last 50 measurements)")
-    parser.add_argument("--duration", type=float, default=20.0, metavar="S",
-                        help=f"the paper's trajectory done in S seconds, at most {MAX_DURATION:g} (default 20, the paper's)")
-    parser.add_argument("--out", default="runs", metavar="DIR", help="where the run directory is made (default ./runs)")
+    parser.add_argument(
+        "--world",
+        default=DEFAULT_WORLD,
+        metavar="W",
+        help=f"the simulated world: {', '.join(WORLD_PRESETS)} or a world file (default {DEFAULT_WORLD}): "
+        "ideal = the host's cameras are the true ones and images are instant; lab = industrial "
+        "cameras, board-calibrated; paper = the paper's 768x576 CCD cameras at 12.5 Hz",
+    )
+    parser.add_argument(
+        "--geometry", metavar="G", help="nominal geometry the host plans with (default: the paper's rig)"
+    )
+    parser.add_argument(
+        "--true-geometry",
+        metavar="T",
+        help="the rig's real geometry (default: the world's: G plus its seeded manufacturing errors)",
+    )
+    parser.add_argument(
+        "--true-cameras",
+        metavar="TC",
+        help="where the cameras really are, a cameras file (default: the world's)",
+    )
+    parser.add_argument(
+        "--cameras",
+        metavar="C",
+        help="the cameras file the host measures with (default: the world's board-calibrated one)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=seed,
+        default=0,
+        help="seed of the manufacturing errors, encoder and image noise (default 0)",
+    )
+    parser.add_argument(
+        "--camera-rate", type=float, metavar="HZ", help="the cameras' frame rate (default: the world's)"
+    )
+    parser.add_argument(
+        "--vision-latency",
+        type=float,
+        metavar="S",
+        help=f"from the middle of an exposure to the pair's delivery, 0..{MAX_LATENCY:g} s (default: the world's)",
+    )
+    parser.add_argument(
+        "--gain",
+        type=float,
+        metavar="G",
+        help="the weight of each vision measurement in the online correction model, (0, 1] (default 0.02: it remembers about the last 50 measurements)",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=20.0,
+        metavar="S",
+        help=f"the paper's trajectory done in S seconds, at most {MAX_DURATION:g} (default 20, the paper's)",
+    )
+    parser.add_argument(
+        "--out", default="runs", metavar="DIR", help="where the run directory is made (default ./runs)"
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    parser.add_argument("--json", action="store_true",
-                        help='print {"open_loop": {...}, "closed_loop": {...}, "improvement": {...}, ...} (m, rad, fractions)')
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help='print {"open_loop": {...}, "closed_loop": {...}, "improvement": {...}, ...} (m, rad, fractions)',
+    )
     parser.set_defaults(handler=handle)
 
 
@@ -89,10 +137,16 @@ def handle(args) -> int:
     truth = truth_of(world, nominal, args.seed, true_geometry, true_cameras)
     cameras = load_cameras(args.cameras or world.host_cameras)
     labels = {"world": world.name, "world_description": world.description}
-    settings = ExperimentSettings(duration=args.duration, corrector=corrector_settings(args.gain), plots=not args.no_plots,
-                                  labels=labels)
+    settings = ExperimentSettings(
+        duration=args.duration,
+        corrector=corrector_settings(args.gain),
+        plots=not args.no_plots,
+        labels=labels,
+    )
     try:
-        experiment_trajectory(nominal, settings)  # too short a duration is found before the run directory is made
+        experiment_trajectory(
+            nominal, settings
+        )  # too short a duration is found before the run directory is made
     except InputError as exc:
         raise InputError(f"--duration {args.duration:g}: {exc}") from None
     run_directory = make_run_directory(Path(args.out), "sim")
@@ -103,14 +157,26 @@ def handle(args) -> int:
     finally:
         status.finish()
     if args.json:
-        print_json({**result.table.to_json(), "run_directory": str(run_directory), **labels,
-                    "host_cameras": cameras.source, "host_geometry": nominal.source, "wall_time_s": result.wall_time})
+        print_json(
+            {
+                **result.table.to_json(),
+                "run_directory": str(run_directory),
+                **labels,
+                "host_cameras": cameras.source,
+                "host_geometry": nominal.source,
+                "wall_time_s": result.wall_time,
+            }
+        )
     else:
         behaviour = truth.behaviour
-        setting = (f"world {world.name}: cameras {behaviour.rate:g} Hz, latency {behaviour.latency * 1e3:g} ms; "
-                   f"host cameras {cameras.source}; host geometry {nominal.source}; true cameras {truth.cameras.source}")
+        setting = (
+            f"world {world.name}: cameras {behaviour.rate:g} Hz, latency {behaviour.latency * 1e3:g} ms; "
+            f"host cameras {cameras.source}; host geometry {nominal.source}; true cameras {truth.cameras.source}"
+        )
         print(format_table1(result.table, setting))
         written = "telemetry and CAN log" if args.no_plots else "telemetry, CAN log and plots"
-        print(f"\n{result.simulated_time:.0f} s simulated in {result.wall_time:.1f} s; "
-              f"vision measurements {result.measurements}; {written} in {run_directory}")
+        print(
+            f"\n{result.simulated_time:.0f} s simulated in {result.wall_time:.1f} s; "
+            f"vision measurements {result.measurements}; {written} in {run_directory}"
+        )
     return 0

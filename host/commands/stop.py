@@ -8,10 +8,13 @@ NAME = "stop"
 
 
 def register(sub) -> None:
-    parser = sub.add_parser(NAME, help="stop the platform and end stewart-host serve",
-                            description="Stop the platform in a controlled way (legs decelerate and are disabled) and "
-                            "end the server; with --keep-serving the server stays up, refusing moves until "
-                            "`stewart-host enable`.")
+    parser = sub.add_parser(
+        NAME,
+        help="stop the platform and end stewart-host serve",
+        description="Stop the platform in a controlled way (legs decelerate and are disabled) and "
+        "end the server; with --keep-serving the server stays up, refusing moves until "
+        "`stewart-host enable`.",
+    )
     parser.add_argument("--keep-serving", action="store_true", help="stop the platform only")
     add_client_options(parser)
     parser.set_defaults(handler=handle)

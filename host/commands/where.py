@@ -15,9 +15,12 @@ NAME = "where"
 
 
 def register(sub) -> None:
-    parser = sub.add_parser(NAME, help="where the platform is (a running stewart-host serve)",
-                            description="The state of `stewart-host serve` (holding, moving, stopped or fault, and why) "
-                            "and the desired, measured and commanded poses (m, rad in JSON; mm and degrees otherwise).")
+    parser = sub.add_parser(
+        NAME,
+        help="where the platform is (a running stewart-host serve)",
+        description="The state of `stewart-host serve` (holding, moving, stopped or fault, and why) "
+        "and the desired, measured and commanded poses (m, rad in JSON; mm and degrees otherwise).",
+    )
     parser.add_argument("--frame", default="home", help="the frame of the poses (default home)")
     add_client_options(parser)
     parser.set_defaults(handler=handle)
@@ -25,5 +28,9 @@ def register(sub) -> None:
 
 def handle(args) -> int:
     status = connect(args).status(args.frame)
-    report(args, status, [state_line(status), *(show_pose(key, status[key]) for key in ("desired", "measured", "commanded"))])
+    report(
+        args,
+        status,
+        [state_line(status), *(show_pose(key, status[key]) for key in ("desired", "measured", "commanded"))],
+    )
     return 0

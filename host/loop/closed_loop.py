@@ -19,17 +19,17 @@ import signal
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
-from common.errors import JobError, StewartError
 from host.geometry import Geometry
 from host.kinematics import extensions, jacobian
 from host.loop.correction import CorrectorSettings, PoseCorrector, apply_correction, pose_error
 from host.loop.link import CONTROL_PERIOD, LinkManager
 from protocol.enums import name_of
+from stewart_common.errors import JobError, StewartError
 
 #: Largest extension change per control period the loop will command (m): 0.25 m/s.
 MAX_SETPOINT_STEP = 0.25 * CONTROL_PERIOD
@@ -83,7 +83,7 @@ class StopSignals:
         self.received: str | None = None
         self._previous = {}
 
-    def __enter__(self) -> "StopSignals":
+    def __enter__(self) -> StopSignals:
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 self._previous[sig] = signal.signal(sig, self._handle)
@@ -106,8 +106,14 @@ class CommandHistory:
         self._times: deque[float] = deque()
         self._entries: deque[tuple[np.ndarray, ...]] = deque()
 
-    def add(self, t: float, commanded: np.ndarray, correction: np.ndarray, extensions: np.ndarray,
-            desired: np.ndarray) -> None:
+    def add(
+        self,
+        t: float,
+        commanded: np.ndarray,
+        correction: np.ndarray,
+        extensions: np.ndarray,
+        desired: np.ndarray,
+    ) -> None:
         self._times.append(t)
         self._entries.append((commanded, correction, extensions, desired))
         while self._times and self._times[0] < t - self.span:
@@ -133,8 +139,16 @@ class CommandHistory:
 class ClosedLoop:
     """Run trajectories on the legs through `manager`, planning with `geometry`."""
 
-    def __init__(self, manager: LinkManager, geometry: Geometry, vision=None, telemetry=None,
-                 truth=None, settings: LoopSettings = LoopSettings(), status_line=None) -> None:
+    def __init__(
+        self,
+        manager: LinkManager,
+        geometry: Geometry,
+        vision=None,
+        telemetry=None,
+        truth=None,
+        settings: LoopSettings = LoopSettings(),
+        status_line=None,
+    ) -> None:
         self.manager, self.geometry, self.vision = manager, geometry, vision
         self.telemetry, self.truth, self.settings = telemetry, truth, settings
         self.status_line = status_line
@@ -157,24 +171,36 @@ class ClosedLoop:
         """(commanded pose, extensions m, extension rates m/s) for a desired pose and its
         rate, one control period after the last; raises JobError before anything is sent if a
         leg limit would be broken."""
-        commanded = (self.corrector.command(desired, CONTROL_PERIOD) if self.settings.closed_loop
-                     else np.asarray(desired, float))
+        commanded = (
+            self.corrector.command(desired, CONTROL_PERIOD)
+            if self.settings.closed_loop
+            else np.asarray(desired, float)
+        )
         ext = extensions(self.geometry, commanded)
         rates = jacobian(self.geometry, commanded) @ velocity
         low, high = ext < self.min_extension, ext > self.max_extension
         if low.any() or high.any():
             leg = int(np.flatnonzero(low | high)[0])
-            raise JobError(f"setpoint refused: leg {leg + 1} extension {ext[leg] * 1e3:+.3f} mm outside "
-                           f"[{self.min_extension[leg] * 1e3:+.1f}, {self.max_extension[leg] * 1e3:+.1f}] mm")
+            raise JobError(
+                f"setpoint refused: leg {leg + 1} extension {ext[leg] * 1e3:+.3f} mm outside "
+                f"[{self.min_extension[leg] * 1e3:+.1f}, {self.max_extension[leg] * 1e3:+.1f}] mm"
+            )
         if self._previous_setpoint is not None:
             jump = np.abs(ext - self._previous_setpoint)
             if jump.max() > MAX_SETPOINT_STEP:
                 leg = int(np.argmax(jump))
-                raise JobError(f"setpoint refused: leg {leg + 1} would jump {jump[leg] * 1e3:.3f} mm in one period")
+                raise JobError(
+                    f"setpoint refused: leg {leg + 1} would jump {jump[leg] * 1e3:.3f} mm in one period"
+                )
         return commanded, ext, rates
 
-    def run(self, trajectory, record_from: float = 0.0, stop_signals: StopSignals | None = None,
-            on_cycle: Callable[[LoopResult], None] | None = None) -> LoopResult:
+    def run(
+        self,
+        trajectory,
+        record_from: float = 0.0,
+        stop_signals: StopSignals | None = None,
+        on_cycle: Callable[[LoopResult], None] | None = None,
+    ) -> LoopResult:
         """Drive `trajectory` to its end. Its time 0 is `lead` after the start, so the nodes'
         buffers are full from the first point; every cycle plans the points that have come
         within the lead (desired pose, correction, IK, limits checked before they are queued),
@@ -205,9 +231,15 @@ class ClosedLoop:
                 measured = None if newest is None else newest.pose
                 if measured is not None:
                     last_valid = now
-                elif self.vision is not None and self.settings.closed_loop and now - last_valid > self.settings.vision_timeout:
-                    raise VisionLost(f"no valid vision measurement for {now - last_valid:.2f} s "
-                                     f"({self.vision.last_failure or 'camera silent'}): platform stopped")
+                elif (
+                    self.vision is not None
+                    and self.settings.closed_loop
+                    and now - last_valid > self.settings.vision_timeout
+                ):
+                    raise VisionLost(
+                        f"no valid vision measurement for {now - last_valid:.2f} s "
+                        f"({self.vision.last_failure or 'camera silent'}): platform stopped"
+                    )
                 while next_point <= now + manager.lead + 1e-9:
                     self._plan(trajectory, next_point - origin, next_point, end_pose)
                     next_point += period
@@ -220,11 +252,17 @@ class ClosedLoop:
                     if last_seen is None:
                         last_error = np.full(6, np.nan)
                     else:
-                        last_error = pose_error(_desired_at(trajectory, last_seen.timestamp - origin), last_seen.pose)
+                        last_error = pose_error(
+                            _desired_at(trajectory, last_seen.timestamp - origin), last_seen.pose
+                        )
                     views = manager.nodes
-                    self.status_line.update([name_of(views[n].state) for n in nodes],
-                                            float(np.linalg.norm(last_error[:3])), float(np.linalg.norm(last_error[3:])),
-                                            {"sync": manager.cycles, "vision": result.measurements}, t=now - begin)
+                    self.status_line.update(
+                        [name_of(views[n].state) for n in nodes],
+                        float(np.linalg.norm(last_error[:3])),
+                        float(np.linalg.norm(last_error[3:])),
+                        {"sync": manager.cycles, "vision": result.measurements},
+                        t=now - begin,
+                    )
                 if tau >= trajectory.duration - 1e-9:
                     break
                 if on_cycle is not None:
@@ -268,13 +306,23 @@ class ClosedLoop:
         if true_pose is not None and tau >= record_from - 1e-12:
             result.true_errors.append(desired - true_pose)
         effect = self.history.at(self.manager.clock.now())
-        commanded, correction, ext, _ = effect if effect is not None else (desired, np.zeros(6), np.full(6, np.nan), desired)
+        commanded, correction, ext, _ = (
+            effect if effect is not None else (desired, np.zeros(6), np.full(6, np.nan), desired)
+        )
         views = self.manager.nodes
         if self.telemetry is not None:
             nodes = self.manager.node_ids
-            self.telemetry.write(tau, desired, measured, commanded, correction, ext,
-                                 [views[n].position for n in nodes], [name_of(views[n].state) for n in nodes],
-                                 true=true_pose)
+            self.telemetry.write(
+                tau,
+                desired,
+                measured,
+                commanded,
+                correction,
+                ext,
+                [views[n].position for n in nodes],
+                [name_of(views[n].state) for n in nodes],
+                true=true_pose,
+            )
         result.last_desired = desired
         result.last_extensions = ext.tolist()
         self.recorded += 1
@@ -292,8 +340,11 @@ class ClosedLoop:
                 effect = self.history.at(measurement.timestamp)
                 if effect is None:
                     continue
-                commanded = (effect[0] if self.settings.corrector.delay_aware
-                             else apply_correction(effect[3], self.corrector.applied))
+                commanded = (
+                    effect[0]
+                    if self.settings.corrector.delay_aware
+                    else apply_correction(effect[3], self.corrector.applied)
+                )
                 if not self.corrector.update(commanded, measurement.pose, effect[3]):
                     continue
             newest = measurement

@@ -143,7 +143,10 @@ class PoseCorrector:
         where = commanded_at_image if desired_at_image is None else desired_at_image
         target = pose_error(commanded_at_image, measured)
         innovation = target - self.map.predict(where) if self.accepted else target - self.correction
-        if np.linalg.norm(innovation[:3]) > s.outlier_translation or np.linalg.norm(innovation[3:]) > s.outlier_rotation:
+        if (
+            np.linalg.norm(innovation[:3]) > s.outlier_translation
+            or np.linalg.norm(innovation[3:]) > s.outlier_rotation
+        ):
             self.rejected += 1
             return False
         self.map.add(where, target)

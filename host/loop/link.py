@@ -23,12 +23,11 @@ import math
 import threading
 import time
 from collections import deque
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Iterable, Sequence
 
 import can
 
-from common.errors import JobError
 from protocol import (
     AckResult,
     Command,
@@ -49,6 +48,7 @@ from protocol.frames import (
     SYNC_PERIOD,
     wire_time,
 )
+from stewart_common.errors import JobError
 
 CONTROL_PERIOD = SYNC_PERIOD  # s, the host's SYNC (200 Hz)
 #: How far ahead of the nodes' clocks the host keeps their setpoint buffers (s).
@@ -83,9 +83,14 @@ POINTS_PER_CYCLE = 2
 #: how many go out per 5 ms window (with their acks, six EMCY and the cycle they stay under 60 %).
 COMMAND_ACK_TIMEOUT, COMMAND_ATTEMPTS, COMMANDS_PER_WINDOW = 0.1, 3, 3
 #: The states a command leaves a node in (a repeated command that finds it there is done).
-GOALS = {Command.ENABLE: {NodeState.ENABLED}, Command.DISABLE: {NodeState.STOPPING, NodeState.DISABLED},
-         Command.QUICK_STOP: {NodeState.STOPPING, NodeState.DISABLED, NodeState.FAULT},
-         Command.CLEAR_FAULT: {NodeState.DISABLED}, Command.HOME: {NodeState.HOMING}, Command.REBOOT: {NodeState.BOOT}}
+GOALS = {
+    Command.ENABLE: {NodeState.ENABLED},
+    Command.DISABLE: {NodeState.STOPPING, NodeState.DISABLED},
+    Command.QUICK_STOP: {NodeState.STOPPING, NodeState.DISABLED, NodeState.FAULT},
+    Command.CLEAR_FAULT: {NodeState.DISABLED},
+    Command.HOME: {NodeState.HOMING},
+    Command.REBOOT: {NodeState.BOOT},
+}
 WINDOW_BITS = 0.6 * 1_000_000 * CONTROL_PERIOD
 NODE_BITS = (6 + 6 + 1) * frame_bits_worst(8)
 
@@ -139,7 +144,9 @@ class NodeView:
     answered: bool = False  # a STATUS came since the last health check
     behind: int = 0  # health checks in a row without its STATUS while others' came (real time)
     diagnostics: dict = field(default_factory=dict)  # totals of its DIAGNOSTIC counts; lead_min, ms
-    pending: deque = field(default_factory=deque)  # planned points (t s, position m, velocity m/s) not yet sent
+    pending: deque = field(
+        default_factory=deque
+    )  # planned points (t s, position m, velocity m/s) not yet sent
     last_sent: float = -math.inf  # bus time of the last point sent (s)
 
 
@@ -278,7 +285,11 @@ class LinkManager:
                     self._lock.wait(max(0.0, deadline - time.monotonic()))
                 for node in [n for n in pending if n in self.acks]:
                     ack = self.acks[node]
-                    repeat_done = attempt > 0 and ack["result"] == AckResult.WRONG_STATE and ack["state"] in GOALS[command]
+                    repeat_done = (
+                        attempt > 0
+                        and ack["result"] == AckResult.WRONG_STATE
+                        and ack["state"] in GOALS[command]
+                    )
                     acks[node] = {**ack, "result": AckResult.ACCEPTED} if repeat_done else ack
                 pending = [n for n in pending if n not in acks]
             if not pending:
@@ -289,8 +300,10 @@ class LinkManager:
             ack = acks[node]
             if ack["result"] != AckResult.ACCEPTED:
                 causes = f", cause {describe_faults(ack['causes'])}" if ack["causes"] else ""
-                raise BusFault(f"node {node}: {command.name} rejected ({name_of(ack['result'])}{causes}, "
-                               f"node in {name_of(ack['state'])})")
+                raise BusFault(
+                    f"node {node}: {command.name} rejected ({name_of(ack['result'])}{causes}, "
+                    f"node in {name_of(ack['state'])})"
+                )
 
     # -- setpoints ----------------------------------------------------------------------------
 
@@ -326,8 +339,11 @@ class LinkManager:
                 if not view.pending or view.pending[0][0] > horizon or budget < self._setpoint_bits:
                     continue
                 t, position, velocity = view.pending.popleft()
-                self._send(self.sender.encode("setpoint", view.node, time=wire_time(t), position=position,
-                                              velocity=velocity))
+                self._send(
+                    self.sender.encode(
+                        "setpoint", view.node, time=wire_time(t), position=position, velocity=velocity
+                    )
+                )
                 view.last_sent = t
                 budget -= self._setpoint_bits
 
@@ -393,11 +409,15 @@ class LinkManager:
         views = self.nodes.values()
         for view in views:
             if view.state == NodeState.FAULT or view.faults:
-                raise BusFault(f"node {view.node}: fault {describe_faults(view.faults)} (state {name_of(view.state)})"
-                               + self._stall_note(view))
+                raise BusFault(
+                    f"node {view.node}: fault {describe_faults(view.faults)} (state {name_of(view.state)})"
+                    + self._stall_note(view)
+                )
             if self._expect_enabled and view.state not in (None, NodeState.ENABLED, NodeState.HOMING):
-                raise BusFault(f"node {view.node}: in {name_of(view.state)} while enabled (rebooted, or stopped "
-                               "on its own)")
+                raise BusFault(
+                    f"node {view.node}: in {name_of(view.state)} while enabled (rebooted, or stopped "
+                    "on its own)"
+                )
         with self._lock:
             answered = {view.node: view.answered for view in views}
             for view in views:
@@ -419,13 +439,17 @@ class LinkManager:
             raise BusFault(f"no STATUS from any node for {silent:.2f} s (bus or nodes lost)")
         for view in views:
             if view.last_heartbeat > -math.inf and now - view.last_heartbeat > NODE_HEARTBEAT_TIMEOUT:
-                raise BusFault(f"node {view.node}: no heartbeat for {now - view.last_heartbeat:.3f} s (node lost)")
+                raise BusFault(
+                    f"node {view.node}: no heartbeat for {now - view.last_heartbeat:.3f} s (node lost)"
+                )
 
     def _stall_note(self, view: NodeView) -> str:
         """Why a SETPOINT_TIMEOUT happened, when the host knows: it paused longer than the lead."""
         if Fault.SETPOINT_TIMEOUT in view.faults and self.longest_stall > self.lead:
-            return (f": its setpoint buffer ran dry while the host paused for {self.longest_stall:.2f} s "
-                    f"(longer than the {self.lead:.2f} s lead)")
+            return (
+                f": its setpoint buffer ran dry while the host paused for {self.longest_stall:.2f} s "
+                f"(longer than the {self.lead:.2f} s lead)"
+            )
         return ""
 
     # -- bring-up and stop ------------------------------------------------------------------
@@ -439,27 +463,49 @@ class LinkManager:
         start, wall = self.clock.now(), time.monotonic() + max(timeout, STOP_WALL_TIME)
         while True:
             views = self.nodes.values()
-            ready = all(v.protocol_version is not None and v.state not in (None, NodeState.BOOT)
-                        and math.isfinite(v.position) for v in views)
+            ready = all(
+                v.protocol_version is not None
+                and v.state not in (None, NodeState.BOOT)
+                and math.isfinite(v.position)
+                for v in views
+            )
             if ready:
                 break
             if self.clock.now() - start > timeout or time.monotonic() > wall:
                 silent = [v.node for v in views if v.protocol_version is None]
-                booting = [v.node for v in views if v.protocol_version is not None and v.state in (None, NodeState.BOOT)]
-                mute = [v.node for v in views if v.node not in silent + booting and not math.isfinite(v.position)]
-                why = "; ".join(text for text in (
-                    f"no heartbeat from node(s) {silent} (powered? right bus and bitrate? node ids 1..6?)" if silent else "",
-                    f"node(s) {booting} still in BOOT" if booting else "",
-                    f"no STATUS from node(s) {mute} (do they see the SYNC?)" if mute else "") if text)
+                booting = [
+                    v.node
+                    for v in views
+                    if v.protocol_version is not None and v.state in (None, NodeState.BOOT)
+                ]
+                mute = [
+                    v.node for v in views if v.node not in silent + booting and not math.isfinite(v.position)
+                ]
+                why = "; ".join(
+                    text
+                    for text in (
+                        f"no heartbeat from node(s) {silent} (powered? right bus and bitrate? node ids 1..6?)"
+                        if silent
+                        else "",
+                        f"node(s) {booting} still in BOOT" if booting else "",
+                        f"no STATUS from node(s) {mute} (do they see the SYNC?)" if mute else "",
+                    )
+                    if text
+                )
                 raise BusFault(f"bring-up: {why} within {timeout:.1f} s")
             self.idle_cycle()
         for view in self.nodes.values():
             if view.protocol_version != self.codec.version:
-                raise BusFault(f"node {view.node}: protocol version {view.protocol_version}, host speaks {self.codec.version}")
+                raise BusFault(
+                    f"node {view.node}: protocol version {view.protocol_version}, host speaks {self.codec.version}"
+                )
         faulted = [v for v in self.nodes.values() if v.state == NodeState.FAULT or v.faults]
         if faulted and not clear_faults:
-            raise BusFault("bring-up: latched fault(s): " + "; ".join(
-                f"node {v.node} {describe_faults(v.faults)}" for v in faulted) + " (clear them with --clear-faults)")
+            raise BusFault(
+                "bring-up: latched fault(s): "
+                + "; ".join(f"node {v.node} {describe_faults(v.faults)}" for v in faulted)
+                + " (clear them with --clear-faults)"
+            )
         if faulted:
             self.clear_faults()
 
@@ -527,8 +573,11 @@ class LinkManager:
         self._end_stream()
         self.command(Command.DISABLE)
         if not self._idle_until_at_rest((NodeState.DISABLED,), timeout):
-            raise BusFault("disable: node(s) " + ", ".join(
-                str(v.node) for v in self.nodes.values() if v.state != NodeState.DISABLED) + " did not reach DISABLED")
+            raise BusFault(
+                "disable: node(s) "
+                + ", ".join(str(v.node) for v in self.nodes.values() if v.state != NodeState.DISABLED)
+                + " did not reach DISABLED"
+            )
 
     def controlled_stop(self, timeout: float = 1.0) -> None:
         """Quick-stop every node (controlled deceleration, no fault latched), keep the SYNC
@@ -550,8 +599,10 @@ class LinkManager:
         ENABLED or HOMING. A node gone silent keeps the last state it reported, but no stop
         can reach it (its own watchdog stops its leg): it is not waited for a second time."""
         limit = MISSED_REPLIES_LIMIT if self.clock.lockstep else MISSED_REPLIES_LIMIT_REALTIME
-        return self._expect_enabled or any(v.state in (NodeState.ENABLED, NodeState.HOMING) and v.unanswered <= limit
-                                           for v in self.nodes.values())
+        return self._expect_enabled or any(
+            v.state in (NodeState.ENABLED, NodeState.HOMING) and v.unanswered <= limit
+            for v in self.nodes.values()
+        )
 
     def extensions(self) -> list[float]:
         """The extensions (m) the nodes last reported, in node order."""

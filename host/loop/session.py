@@ -12,19 +12,19 @@ a bug), stops the legs in a controlled way, then closes the cameras, the link an
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Iterable, Sequence
 
 import can
 
-from common.canbus import close_bus, open_bus
-from common.errors import StewartError
 from host.geometry import Geometry
 from host.loop.closed_loop import StopSignals
 from host.loop.link import DEFAULT_LEAD, LinkManager, LockstepClock, WallClock
 from host.vision.feed import LockstepVision, ProcessVision, ThreadedVision
 from host.vision.sources import CameraContext, CameraSpec
 from protocol.frames import SYNC_RATE
+from stewart_common.canbus import close_bus, open_bus
+from stewart_common.errors import StewartError
 
 #: Seconds a vision child process may take to deliver its first pose before anything moves.
 VISION_START_TIMEOUT = 30.0
@@ -42,15 +42,24 @@ class RigTarget:
     simulated: Geometry | None = None
     seed: int = 0
     firmware_config: object = None
-    leg_growth: Callable[[float], object] | None = None  # simulated: each leg's thermal growth (m) at time t (s)
+    leg_growth: Callable[[float], object] | None = (
+        None  # simulated: each leg's thermal growth (m) at time t (s)
+    )
 
 
 class RigSession:
     """`manager` (the LinkManager, nodes up), `stop` (SIGINT/SIGTERM flags), `rig` (the
     in-process SimulatedRig, or None), `open_vision(...)`; a context manager."""
 
-    def __init__(self, target: RigTarget, *, listeners: Iterable[can.Listener] = (), clear_faults: bool = False,
-                 bring_up: bool = True, lead: float = DEFAULT_LEAD) -> None:
+    def __init__(
+        self,
+        target: RigTarget,
+        *,
+        listeners: Iterable[can.Listener] = (),
+        clear_faults: bool = False,
+        bring_up: bool = True,
+        lead: float = DEFAULT_LEAD,
+    ) -> None:
         self.target = target
         self.lead = lead
         self._listeners = list(listeners)
@@ -65,19 +74,29 @@ class RigSession:
     def lockstep(self) -> bool:
         return self.target.lockstep or self.target.simulated is not None
 
-    def __enter__(self) -> "RigSession":
+    def __enter__(self) -> RigSession:
         try:
             if self.target.simulated is not None:
                 from host.sim.rig import SimulatedRig
 
-                self.rig = self._stack.enter_context(SimulatedRig(self.target.simulated, self.target.seed,
-                                                                  self.target.firmware_config, self.target.leg_growth))
+                self.rig = self._stack.enter_context(
+                    SimulatedRig(
+                        self.target.simulated,
+                        self.target.seed,
+                        self.target.firmware_config,
+                        self.target.leg_growth,
+                    )
+                )
                 self.manager = self.rig.link(self._listeners, self.lead)
             else:
                 bus = open_bus(self.target.can, self.target.interface)
                 self._stack.callback(close_bus, bus)
-                self.manager = LinkManager(bus, clock=LockstepClock() if self.lockstep else WallClock(),
-                                           listeners=self._listeners, lead=self.lead)
+                self.manager = LinkManager(
+                    bus,
+                    clock=LockstepClock() if self.lockstep else WallClock(),
+                    listeners=self._listeners,
+                    lead=self.lead,
+                )
             self._stack.callback(self.manager.close)
             self.stop = self._stack.enter_context(StopSignals())
             if self._bring_up:
@@ -103,9 +122,19 @@ class RigSession:
         in-process rig, else the extensions the legs report on the bus."""
         return self.rig.true_extensions if self.rig is not None else self.manager.extensions
 
-    def open_vision(self, camera: CameraSpec | None, meter, rate: float, *, files: tuple[str, str] | None = None,
-                    true_cameras=None, true_cameras_path: str | None = None, simulated_cameras=None,
-                    start_timeout: float = VISION_START_TIMEOUT, picture_scale: float | None = None):
+    def open_vision(
+        self,
+        camera: CameraSpec | None,
+        meter,
+        rate: float,
+        *,
+        files: tuple[str, str] | None = None,
+        true_cameras=None,
+        true_cameras_path: str | None = None,
+        simulated_cameras=None,
+        start_timeout: float = VISION_START_TIMEOUT,
+        picture_scale: float | None = None,
+    ):
         """Start the cameras beside the SYNC loop and return the feed (host.vision.feed).
         In lockstep: measured in step with SYNC by `meter` (simulated cameras: each pair when
         it is delivered; others every 1/rate s). In real time: in a child process from `files`
@@ -118,8 +147,15 @@ class RigSession:
         (default: `meter`'s). `picture_scale`: the child process also keeps reduced pairs for a
         dashboard (ProcessVision)."""
         if files is not None and not self.lockstep:
-            vision = ProcessVision(camera.text, files[0], files[1], camera_rate=rate, true_cameras_path=true_cameras_path,
-                                   seed=self.target.seed, picture_scale=picture_scale)
+            vision = ProcessVision(
+                camera.text,
+                files[0],
+                files[1],
+                camera_rate=rate,
+                true_cameras_path=true_cameras_path,
+                seed=self.target.seed,
+                picture_scale=picture_scale,
+            )
             self._stack.callback(vision.close)
             vision.wait_for_first_pose(self.manager, camera.text, start_timeout, self.stop)
             return vision
@@ -127,9 +163,17 @@ class RigSession:
         if camera is None:
             source = simulated_cameras(self.rig.true_extensions, clock)
         else:
-            source = camera.open(CameraContext(cameras=meter.cameras, true_cameras=true_cameras, geometry=meter.geometry,
-                                               extensions=self.extensions(), clock=clock, seed=self.target.seed,
-                                               camera_rate=rate))
+            source = camera.open(
+                CameraContext(
+                    cameras=meter.cameras,
+                    true_cameras=true_cameras,
+                    geometry=meter.geometry,
+                    extensions=self.extensions(),
+                    clock=clock,
+                    seed=self.target.seed,
+                    camera_rate=rate,
+                )
+            )
         if self.lockstep:
             vision = LockstepVision(source, meter, max(1, round(SYNC_RATE / rate)), clock=clock)
         else:

@@ -28,8 +28,8 @@ from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
-from common.errors import InputError, JobError, StewartError
 from host.serve.planner import HOME, Planner, parse_pose, pose_dict
+from stewart_common.errors import InputError, JobError, StewartError
 
 STATIC = Path(__file__).with_name("static")
 ALLOWED_HOSTS = ["127.0.0.1", "localhost"]
@@ -71,7 +71,9 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
 
     @app.exception_handler(StewartError)
     def stewart_error(_request, exc: StewartError):
-        return JSONResponse({"error": str(exc), "status": exc.exit_status}, status_code=400 if exc.exit_status == 2 else 409)
+        return JSONResponse(
+            {"error": str(exc), "status": exc.exit_status}, status_code=400 if exc.exit_status == 2 else 409
+        )
 
     @app.exception_handler(HTTPException)
     def http_error(_request, exc: HTTPException):
@@ -80,8 +82,12 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
     @app.exception_handler(RequestValidationError)
     def bad_request(_request, exc: RequestValidationError):
         first = exc.errors()[0] if exc.errors() else {}
-        where = ".".join(str(part) for part in first.get("loc", ()) if part != "body" and not isinstance(part, int))
-        return JSONResponse({"error": f"{where or 'body'}: {first.get('msg', 'invalid')}", "status": 2}, status_code=400)
+        where = ".".join(
+            str(part) for part in first.get("loc", ()) if part != "body" and not isinstance(part, int)
+        )
+        return JSONResponse(
+            {"error": f"{where or 'body'}: {first.get('msg', 'invalid')}", "status": 2}, status_code=400
+        )
 
     @app.get("/", include_in_schema=False)
     def dashboard():

@@ -37,8 +37,14 @@ class Channel:
         if error is None:
             self.events.put({"reply": request["id"], "ok": True, "result": result})
         else:
-            self.events.put({"reply": request["id"], "ok": False, "error": str(error),
-                             "exit_status": getattr(error, "exit_status", 1)})
+            self.events.put(
+                {
+                    "reply": request["id"],
+                    "ok": False,
+                    "error": str(error),
+                    "exit_status": getattr(error, "exit_status", 1),
+                }
+            )
 
     def publish(self, kind: str, data) -> None:
         """A status snapshot ("status") or camera pictures ("images") for every client."""

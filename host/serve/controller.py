@@ -16,7 +16,6 @@ from collections import deque
 
 import numpy as np
 
-from common.errors import InputError, JobError, StewartError
 from host.kinematics import forward_kinematics
 from host.loop.closed_loop import ClosedLoop, LoopResult, StopRequested
 from host.loop.correction import apply_correction
@@ -25,6 +24,7 @@ from host.serve.channel import Channel
 from host.serve.pictures import MeasurementTap, picture_message
 from host.serve.timeline import Timeline
 from protocol.enums import describe_faults, name_of
+from stewart_common.errors import InputError, JobError, StewartError
 
 #: Seconds between status snapshots and between camera pictures.
 STATUS_PERIOD = 0.1
@@ -49,8 +49,16 @@ class Controller:
     `pace`: slow a lockstep clock to wall time, so a simulated rig moves in real time;
     `frames`: where the newest camera pair is (`.last`: a FrameTap, a ProcessVision), or None."""
 
-    def __init__(self, loop: ClosedLoop, channel: Channel, *, pace: bool,
-                 frames=None, on_listening=None, web_alive=None) -> None:
+    def __init__(
+        self,
+        loop: ClosedLoop,
+        channel: Channel,
+        *,
+        pace: bool,
+        frames=None,
+        on_listening=None,
+        web_alive=None,
+    ) -> None:
         self.loop, self.manager, self.geometry = loop, loop.manager, loop.geometry
         self.channel = channel
         self.vision = loop.vision
@@ -90,8 +98,9 @@ class Controller:
         requests, self._arm_requests = self._arm_requests, []
         try:
             self.manager.clear_faults()
-            here = forward_kinematics(self.geometry, self.geometry.leg_length_at_zero
-                                      + np.array(self.manager.extensions())).pose
+            here = forward_kinematics(
+                self.geometry, self.geometry.leg_length_at_zero + np.array(self.manager.extensions())
+            ).pose
             # hold the desired pose that the correction in force commands to where the legs are
             self.timeline = Timeline(apply_correction(here, -self.loop.corrector.applied))
             self.loop.forget_setpoints()
@@ -147,11 +156,15 @@ class Controller:
         if wall >= self._next_status:
             self._next_status = wall + STATUS_PERIOD
             if self.web_alive is not None and not self.web_alive():
-                raise WebProcessLost("the web process ended (no client can reach the server): platform stopped")
+                raise WebProcessLost(
+                    "the web process ended (no client can reach the server): platform stopped"
+                )
             self._publish_status()
         if wall >= self._next_picture:
             self._next_picture = wall + PICTURE_PERIOD
-            message = picture_message(self.frames, self.vision) if isinstance(self.vision, MeasurementTap) else None
+            message = (
+                picture_message(self.frames, self.vision) if isinstance(self.vision, MeasurementTap) else None
+            )
             if message is not None:
                 self.channel.publish("pictures", message)
         if wall >= self._next_prune and self.timeline is not None:
@@ -182,7 +195,9 @@ class Controller:
                     self.on_listening(request["port"])
             elif op == "base":
                 self._require_armed()
-                self.channel.reply(request, {"pose": self.timeline.end.tolist(), "sequence": self.timeline.sequence})
+                self.channel.reply(
+                    request, {"pose": self.timeline.end.tolist(), "sequence": self.timeline.sequence}
+                )
             elif op == "append":
                 self.channel.reply(request, self._append(request))
             elif op == "stop":
@@ -203,8 +218,11 @@ class Controller:
 
     def _require_armed(self) -> None:
         if self.timeline is None or self._stop_requests:
-            raise JobError(f"platform {self.state}" + (f" ({self.reason})" if self.reason else "")
-                           + ": moves are refused until `stewart-host enable`")
+            raise JobError(
+                f"platform {self.state}"
+                + (f" ({self.reason})" if self.reason else "")
+                + ": moves are refused until `stewart-host enable`"
+            )
 
     def _append(self, request: dict) -> dict:
         self._require_armed()
@@ -214,8 +232,11 @@ class Controller:
         earliest = self._tau() + self.manager.lead + 2 * CONTROL_PERIOD
         start = self.timeline.append(request["move"], earliest)
         self.state = "moving"
-        return {"start_in": start - self._tau(), "duration": float(request["move"].duration),
-                "sequence": self.timeline.sequence}
+        return {
+            "start_in": start - self._tau(),
+            "duration": float(request["move"].duration),
+            "sequence": self.timeline.sequence,
+        }
 
     # -- status -----------------------------------------------------------------------------
 
@@ -232,19 +253,33 @@ class Controller:
         legs = []
         for node, command in zip(manager.node_ids, commanded_extensions):
             view = manager.nodes[node]
-            legs.append({"node": node, "state": name_of(view.state) if view.state is not None else "UNKNOWN",
-                         "extension": _number(view.position), "commanded": command,
-                         "following_error": _number(view.following_error),
-                         "faults": describe_faults(view.faults) if view.faults else ""})
+            legs.append(
+                {
+                    "node": node,
+                    "state": name_of(view.state) if view.state is not None else "UNKNOWN",
+                    "extension": _number(view.position),
+                    "commanded": command,
+                    "following_error": _number(view.following_error),
+                    "faults": describe_faults(view.faults) if view.faults else "",
+                }
+            )
         periods = np.array(self._periods) * 1e3 if self._periods else np.zeros(1)
         self._update_rates()
         return {
-            "t": manager.clock.now(), "state": self.state, "reason": self.reason,
+            "t": manager.clock.now(),
+            "state": self.state,
+            "reason": self.reason,
             "desired": result.last_desired.tolist() if armed and result.last_desired is not None else None,
             "measured": result.last_measured.tolist() if armed and result.last_measured is not None else None,
-            "commanded": commanded, "legs": legs, "rates": dict(self.rates),
-            "timing": {"period_ms_p50": float(np.percentile(periods, 50)), "period_ms_p99": float(np.percentile(periods, 99)),
-                       "period_ms_max": float(periods.max()), "cycles": manager.cycles},
+            "commanded": commanded,
+            "legs": legs,
+            "rates": dict(self.rates),
+            "timing": {
+                "period_ms_p50": float(np.percentile(periods, 50)),
+                "period_ms_p99": float(np.percentile(periods, 99)),
+                "period_ms_max": float(periods.max()),
+                "cycles": manager.cycles,
+            },
             "moving_for": max(0.0, self.timeline.end_time - self._tau()) if armed else 0.0,
             "sequence": self.timeline.sequence if armed else None,
             "vision_failure": getattr(self.vision, "last_failure", "") or "",
@@ -254,8 +289,10 @@ class Controller:
         wall, cycles, measurements = time.monotonic(), self.manager.cycles, self._result.measurements
         then, cycles_then, measurements_then = self._rate_mark
         if wall - then >= 1.0:
-            self.rates = {"loop": (cycles - cycles_then) / (wall - then),
-                          "vision": max(0, measurements - measurements_then) / (wall - then)}
+            self.rates = {
+                "loop": (cycles - cycles_then) / (wall - then),
+                "vision": max(0, measurements - measurements_then) / (wall - then),
+            }
             self._rate_mark = (wall, cycles, measurements)
 
     def _publish_status(self) -> None:

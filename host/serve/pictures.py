@@ -65,8 +65,12 @@ def picture_message(frames: FrameTap | None, measurements: MeasurementTap) -> di
         return None
     last = measurements.last
     factor = SCALE / getattr(frame, "scale", 1.0)  # a vision child process sends pairs already reduced
-    half = [image if factor == 1.0 else cv2.resize(image, None, fx=factor, fy=factor, interpolation=cv2.INTER_AREA)
-            for image in (frame.left, frame.right)]
+    half = [
+        image
+        if factor == 1.0
+        else cv2.resize(image, None, fx=factor, fy=factor, interpolation=cv2.INTER_AREA)
+        for image in (frame.left, frame.right)
+    ]
     points = None if last is None or last.image_points is None else np.asarray(last.image_points, float)
     return {"images": half, "points": points, "pose": None if last is None else np.asarray(last.pose, float)}
 
@@ -83,7 +87,11 @@ def draw_jpegs(message: dict, geometry, cameras) -> list[str]:
         if message["points"] is not None:
             for u, v in message["points"][view] * SCALE:
                 if np.isfinite(u) and np.isfinite(v):
-                    cv2.drawMarker(picture, (int(round(u)), int(round(v))), (0, 220, 0), cv2.MARKER_CROSS, 12, 1)
+                    cv2.drawMarker(
+                        picture, (int(round(u)), int(round(v))), (0, 220, 0), cv2.MARKER_CROSS, 12, 1
+                    )
         ok, data = cv2.imencode(".jpg", picture, [cv2.IMWRITE_JPEG_QUALITY, QUALITY])
-        urls.append("data:image/jpeg;base64," + base64.b64encode(data.tobytes()).decode("ascii") if ok else "")
+        urls.append(
+            "data:image/jpeg;base64," + base64.b64encode(data.tobytes()).decode("ascii") if ok else ""
+        )
     return urls

@@ -13,7 +13,6 @@ import threading
 
 import numpy as np
 
-from common.errors import InputError
 from host.frames import Frames, frames_from_dict, frames_to_home, home_to_frames
 from host.kinematics import POSE_AXES
 from host.reach import limits, reachable
@@ -23,6 +22,7 @@ from host.trajectory import (
     check_motion,
     point_to_point,
 )
+from stewart_common.errors import InputError
 
 HOME = "home"
 #: The fastest translation a client may ask for (m/s); rotations scale with it.
@@ -97,7 +97,11 @@ class Planner:
         return self.define_frame(name, {**known, "pivot": pivot})
 
     def to_home(self, pose, frame: str) -> np.ndarray:
-        return np.asarray(pose, float) if frame == HOME else frames_to_home(pose, self._named(frame), self.geometry.home_height)
+        return (
+            np.asarray(pose, float)
+            if frame == HOME
+            else frames_to_home(pose, self._named(frame), self.geometry.home_height)
+        )
 
     def from_home(self, pose, frame: str):
         if pose is None:
@@ -112,14 +116,19 @@ class Planner:
         the cameras' views and the legs' speed and acceleration; InputError naming the limit."""
         scale = 1.0
         if velocity is not None:
-            if isinstance(velocity, bool) or not isinstance(velocity, (int, float)) or not 0 < velocity <= MAX_SPEED:
+            if (
+                isinstance(velocity, bool)
+                or not isinstance(velocity, (int, float))
+                or not 0 < velocity <= MAX_SPEED
+            ):
                 raise InputError(f"velocity: expected a speed in (0, {MAX_SPEED:g}] m/s, got {velocity!r}")
             scale = velocity / MAX_SPEED
         found = reachable(self.geometry, goal, cameras=self.cameras)
         if not found:
             raise InputError(f"pose: out of reach: {found}")
-        move = point_to_point(start, goal, np.array(DEFAULT_MAX_VELOCITY) * scale,
-                              np.array(DEFAULT_MAX_ACCELERATION) * scale)
+        move = point_to_point(
+            start, goal, np.array(DEFAULT_MAX_VELOCITY) * scale, np.array(DEFAULT_MAX_ACCELERATION) * scale
+        )
         check_motion(self.geometry, move)
         return move
 

@@ -10,7 +10,7 @@ import os
 import secrets
 from pathlib import Path
 
-from common.errors import InputError, JobError
+from stewart_common.errors import InputError, JobError
 
 
 class NoServer(JobError):
@@ -59,7 +59,9 @@ def write_server_file(path: Path, port: int, token: str) -> None:
         temporary = path.with_name(f".{path.name}.{os.getpid()}")
         descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
         with os.fdopen(descriptor, "w", encoding="utf-8") as handle:
-            json.dump({"port": port, "token": token, "pid": os.getpid(), "url": f"http://127.0.0.1:{port}/"}, handle)
+            json.dump(
+                {"port": port, "token": token, "pid": os.getpid(), "url": f"http://127.0.0.1:{port}/"}, handle
+            )
         os.replace(temporary, path)
     except OSError as exc:
         raise InputError(f"{path}: cannot write the server file: {exc.strerror or exc}") from None

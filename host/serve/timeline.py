@@ -9,8 +9,8 @@ import math
 
 import numpy as np
 
-from common.errors import InputError
 from host.trajectory import Trajectory, hold
+from stewart_common.errors import InputError
 
 #: Largest distance (m or rad) between the end of the timeline and a move's start.
 JOIN_TOLERANCE = 1e-9
@@ -44,7 +44,9 @@ class Timeline(Trajectory):
         move; returns its start time (s). InputError if it does not start at `end`."""
         jump = float(np.max(np.abs(move.start - self.end)))
         if jump > JOIN_TOLERANCE:
-            raise InputError(f"move: starts {jump:.3g} away from where the platform comes to rest; plan it again")
+            raise InputError(
+                f"move: starts {jump:.3g} away from where the platform comes to rest; plan it again"
+            )
         start = max(earliest, self._end_time)
         self._starts.append(start)
         self._pieces.append(move)

@@ -12,8 +12,8 @@ import threading
 import time
 from dataclasses import dataclass
 
-from common.errors import InputError, JobError
 from host.serve.channel import Channel
+from stewart_common.errors import InputError, JobError
 
 #: Seconds a request waits for the control process's answer.
 REPLY_TIMEOUT = 30.0
@@ -119,8 +119,13 @@ def web_main(channel: Channel, settings: WebSettings) -> None:
     listener.bind(("127.0.0.1", settings.port))
     listener.listen(64)
     channel.requests.put({"op": "listening", "port": listener.getsockname()[1]})
-    config = uvicorn.Config(make_app(bridge, planner, settings.token), log_level="warning", lifespan="off",
-                            ws="websockets-sansio", access_log=False)
+    config = uvicorn.Config(
+        make_app(bridge, planner, settings.token),
+        log_level="warning",
+        lifespan="off",
+        ws="websockets-sansio",
+        access_log=False,
+    )
     server = uvicorn.Server(config)
 
     def finish() -> None:  # answers in flight are still sent (uvicorn's graceful shutdown)

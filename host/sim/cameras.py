@@ -22,11 +22,10 @@ import math
 import time
 from bisect import bisect_left
 from collections import deque
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from common.errors import InputError
 from host.geometry import Geometry, load_geometry
 from host.kinematics import platform_points_in_base
 from host.sim.render import RenderOptions, StereoRenderer
@@ -40,6 +39,7 @@ from host.sim.world import (
 )
 from host.vision.cameras import StereoCameras
 from host.vision.sources import CameraContext, ClosingSource, StereoFrame
+from stewart_common.errors import InputError
 
 #: Largest image motion (px) of a marker between two sub-renders of one exposure.
 BLUR_STEP = 0.1
@@ -92,10 +92,19 @@ class SimulatedCameras(ClosingSource):
     legs' thermal growth (m, (6,)) at clock time t; `since_calibration` (s): the mounts'
     drift time at clock zero."""
 
-    def __init__(self, true_geometry: Geometry, cameras: StereoCameras, extensions: Callable[[], Sequence[float]],
-                 clock: Callable[[], float], seed: int = 0, behaviour: CameraBehaviour = CameraBehaviour(),
-                 leg_growth: Callable[[float], np.ndarray] | None = None, since_calibration: float = 0.0,
-                 options: RenderOptions | None = None, sleep: Callable[[float], None] = time.sleep):
+    def __init__(
+        self,
+        true_geometry: Geometry,
+        cameras: StereoCameras,
+        extensions: Callable[[], Sequence[float]],
+        clock: Callable[[], float],
+        seed: int = 0,
+        behaviour: CameraBehaviour = CameraBehaviour(),
+        leg_growth: Callable[[float], np.ndarray] | None = None,
+        since_calibration: float = 0.0,
+        options: RenderOptions | None = None,
+        sleep: Callable[[float], None] = time.sleep,
+    ):
         self.behaviour = behaviour
         options = options or RenderOptions(blur=behaviour.blur, noise=behaviour.noise)
         self.renderer = StereoRenderer(true_geometry, cameras, seed, options)
@@ -168,13 +177,19 @@ class SimulatedCameras(ClosingSource):
         k, b = self._next, self.behaviour
         self._next += 1
         lost = b.drop > 0 and self._rng.random() < b.drop
-        jitter = float(np.clip(self._rng.normal(0.0, b.jitter), -3 * b.jitter, 3 * b.jitter)) if b.jitter > 0 else 0.0
+        jitter = (
+            float(np.clip(self._rng.normal(0.0, b.jitter), -3 * b.jitter, 3 * b.jitter))
+            if b.jitter > 0
+            else 0.0
+        )
         if lost:
             return None
         middle = self.exposure_middle(k)
         gain = b.lighting.gain(self.since_calibration + middle, self._light_phase)
-        images = [self.renderer.render_view(view, self._exposure_poses(k, view, camera), camera, gain)
-                  for view, camera in enumerate(self.cameras_at(middle))]
+        images = [
+            self.renderer.render_view(view, self._exposure_poses(k, view, camera), camera, gain)
+            for view, camera in enumerate(self.cameras_at(middle))
+        ]
         self._history.forget_before(self.exposure_middle(k + 1) - b.exposure / 2)
         right = self.exposure_middle(k, 1) + jitter if b.stamp_each_view else None
         return StereoFrame(middle + jitter, images[0], images[1], right)
@@ -184,8 +199,12 @@ class SimulatedCameras(ClosingSource):
         mount's drift since calibration about its own axis."""
         drift = self.behaviour.mount_drift
         elapsed = self.since_calibration + t
-        return [camera if drift[view] == 0 else turned_camera(camera, self._drift_axes[view] * drift[view] * elapsed)
-                for view, camera in enumerate(self.cameras.views)]
+        return [
+            camera
+            if drift[view] == 0
+            else turned_camera(camera, self._drift_axes[view] * drift[view] * elapsed)
+            for view, camera in enumerate(self.cameras.views)
+        ]
 
     def _exposure_poses(self, k: int, view: int, camera) -> list[np.ndarray]:
         """The true poses across one camera's exposure k: one for an instantaneous exposure or
@@ -196,8 +215,11 @@ class SimulatedCameras(ClosingSource):
         start, end = self._history.at(middle - half), self._history.at(middle + half)
         geometry = self.renderer.geometry
         moved = camera.project(platform_points_in_base(geometry, end, geometry.markers)) - camera.project(
-            platform_points_in_base(geometry, start, geometry.markers))
-        count = min(MAX_SUBRENDERS, max(1, math.ceil(float(np.max(np.linalg.norm(moved, axis=1))) / BLUR_STEP)))
+            platform_points_in_base(geometry, start, geometry.markers)
+        )
+        count = min(
+            MAX_SUBRENDERS, max(1, math.ceil(float(np.max(np.linalg.norm(moved, axis=1))) / BLUR_STEP))
+        )
         if count == 1:
             return [self._history.at(middle)]
         return [self._history.at(middle - half + (i + 0.5) * 2 * half / count) for i in range(count)]
@@ -205,11 +227,14 @@ class SimulatedCameras(ClosingSource):
 
 # ---------------------------------------------------------------- the `sim:` camera kind
 
+
 def check(argument: str, text: str) -> None:
     """`sim:T` (a true-geometry file) or `sim:WORLD` (a preset name or world file)."""
     if not argument:
-        raise InputError(f"--camera {text}: expected sim:T with T a true-geometry file, or sim:WORLD "
-                         "(ideal, lab, paper or a world file)")
+        raise InputError(
+            f"--camera {text}: expected sim:T with T a true-geometry file, or sim:WORLD "
+            "(ideal, lab, paper or a world file)"
+        )
     if is_world(argument):
         load_world(argument)
     else:
@@ -222,12 +247,26 @@ def open_simulated(argument: str, context: CameraContext) -> SimulatedCameras:
     behaviour (the frame rate from `context.camera_rate` if given); with a geometry file T,
     cameras at `context.true_cameras` (default: the host's) that expose instantly."""
     if context.cameras is None or context.extensions is None:
-        raise InputError(f"--camera sim:{argument}: simulated cameras need a cameras file and the rig's extensions")
+        raise InputError(
+            f"--camera sim:{argument}: simulated cameras need a cameras file and the rig's extensions"
+        )
     if is_world(argument):
         world = with_camera_overrides(load_world(argument), rate=context.camera_rate)
         truth = truth_of(world, context.geometry, context.seed, true_cameras=context.true_cameras)
-        return SimulatedCameras(truth.geometry, truth.cameras, context.extensions, context.clock, context.seed,
-                                truth.behaviour, truth.leg_growth, truth.since_calibration)
-    behaviour = CameraBehaviour() if context.camera_rate is None else CameraBehaviour(rate=context.camera_rate)
+        return SimulatedCameras(
+            truth.geometry,
+            truth.cameras,
+            context.extensions,
+            context.clock,
+            context.seed,
+            truth.behaviour,
+            truth.leg_growth,
+            truth.since_calibration,
+        )
+    behaviour = (
+        CameraBehaviour() if context.camera_rate is None else CameraBehaviour(rate=context.camera_rate)
+    )
     cameras = context.true_cameras or context.cameras
-    return SimulatedCameras(load_geometry(argument), cameras, context.extensions, context.clock, context.seed, behaviour)
+    return SimulatedCameras(
+        load_geometry(argument), cameras, context.extensions, context.clock, context.seed, behaviour
+    )

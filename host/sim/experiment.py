@@ -70,16 +70,31 @@ def experiment_trajectory(nominal: Geometry, settings: ExperimentSettings):
     return trajectory
 
 
-def run_experiment(nominal: Geometry, truth: Truth, cameras: StereoCameras, run_directory: Path,
-                   seed: int = 0, settings: ExperimentSettings = ExperimentSettings(), status_line=None) -> ExperimentResult:
+def run_experiment(
+    nominal: Geometry,
+    truth: Truth,
+    cameras: StereoCameras,
+    run_directory: Path,
+    seed: int = 0,
+    settings: ExperimentSettings = ExperimentSettings(),
+    status_line=None,
+) -> ExperimentResult:
     """Both runs on one simulated rig of `truth`, planned with `nominal` and measured with
     the host's `cameras`; telemetry, CAN log, summary and plots in `run_directory`. The
     summary is written however the experiment ends: "ended" says how, with what was measured."""
     behaviour = truth.behaviour
 
     def cameras_of_the_rig(extensions, clock):
-        return SimulatedCameras(truth.geometry, truth.cameras, extensions, clock, seed, behaviour, truth.leg_growth,
-                                truth.since_calibration)
+        return SimulatedCameras(
+            truth.geometry,
+            truth.cameras,
+            extensions,
+            clock,
+            seed,
+            behaviour,
+            truth.leg_growth,
+            truth.since_calibration,
+        )
 
     started = time.perf_counter()
     trajectory = experiment_trajectory(nominal, settings)
@@ -88,8 +103,13 @@ def run_experiment(nominal: Geometry, truth: Truth, cameras: StereoCameras, run_
     can_log = open_can_log(run_directory / "can.log", channel="vcan0")
     try:
         try:
-            with one_opencv_thread(), RigSession(RigTarget(simulated=truth.geometry, seed=seed,
-                                                           leg_growth=truth.leg_growth), listeners=[can_log]) as session:
+            with (
+                one_opencv_thread(),
+                RigSession(
+                    RigTarget(simulated=truth.geometry, seed=seed, leg_growth=truth.leg_growth),
+                    listeners=[can_log],
+                ) as session,
+            ):
                 manager = session.manager
                 manager.enable()
 
@@ -97,15 +117,31 @@ def run_experiment(nominal: Geometry, truth: Truth, cameras: StereoCameras, run_
                     return session.rig.true_pose(manager.clock.now())
 
                 for label, closed in RUNS:
-                    vision = session.open_vision(None, PoseMeter(nominal, cameras), behaviour.rate,
-                                                 simulated_cameras=cameras_of_the_rig)
-                    loop_settings = LoopSettings(closed_loop=closed, corrector=settings.corrector,
-                                                 vision_timeout=vision_timeout(behaviour.rate, behaviour.latency))
+                    vision = session.open_vision(
+                        None,
+                        PoseMeter(nominal, cameras),
+                        behaviour.rate,
+                        simulated_cameras=cameras_of_the_rig,
+                    )
+                    loop_settings = LoopSettings(
+                        closed_loop=closed,
+                        corrector=settings.corrector,
+                        vision_timeout=vision_timeout(behaviour.rate, behaviour.latency),
+                    )
                     with TelemetryCsv(run_directory / f"{label}.csv", has_truth=True) as telemetry:
                         if status_line is not None:
-                            status_line.stream.write(f"{label.replace('_', ' ')}: {trajectory.duration:.0f} s of the paper's trajectory\n")
-                        loop = ClosedLoop(manager, nominal, vision, telemetry, truth=true_pose,
-                                          settings=loop_settings, status_line=status_line)
+                            status_line.stream.write(
+                                f"{label.replace('_', ' ')}: {trajectory.duration:.0f} s of the paper's trajectory\n"
+                            )
+                        loop = ClosedLoop(
+                            manager,
+                            nominal,
+                            vision,
+                            telemetry,
+                            truth=true_pose,
+                            settings=loop_settings,
+                            status_line=status_line,
+                        )
                         try:
                             loop.run(trajectory, record_from=settings.preroll, stop_signals=session.stop)
                         finally:  # what was measured so far, also when the run was stopped
@@ -121,25 +157,45 @@ def run_experiment(nominal: Geometry, truth: Truth, cameras: StereoCameras, run_
         table = table1(errors["open_loop"], errors["closed_loop"])
         if settings.plots:
             plot_pose_tracking(run_directory / "closed_loop.csv", run_directory / "closed_loop_tracking.png")
-            plot_error_comparison(run_directory / "open_loop.csv", run_directory / "closed_loop.csv",
-                                  run_directory / "error_open_vs_closed.png", since=settings.preroll)
+            plot_error_comparison(
+                run_directory / "open_loop.csv",
+                run_directory / "closed_loop.csv",
+                run_directory / "error_open_vs_closed.png",
+                since=settings.preroll,
+            )
     except BaseException as exc:  # a stop, a fault: the summary says so and what was measured
         ended = str(exc) or type(exc).__name__
         raise
     finally:
         wall = time.perf_counter() - started
         measured = table.to_json() if table is not None else _so_far(errors)
-        write_summary(run_directory / "summary.json", {
-            "ended": ended, **measured, "seed": seed, "wall_time_s": wall, "simulated_time_s": simulated,
-            "preroll_s": settings.preroll, "vision_measurements": measurements, "vision_failures": failures,
-            "nominal_geometry": nominal.source, "true_geometry": truth.geometry.source,
-            "true_cameras": truth.cameras.source, "host_cameras": cameras.source, "camera_rate_hz": behaviour.rate,
-            "vision_latency_s": behaviour.latency, "corrector_gain": settings.corrector.gain, **settings.labels,
-        })
+        write_summary(
+            run_directory / "summary.json",
+            {
+                "ended": ended,
+                **measured,
+                "seed": seed,
+                "wall_time_s": wall,
+                "simulated_time_s": simulated,
+                "preroll_s": settings.preroll,
+                "vision_measurements": measurements,
+                "vision_failures": failures,
+                "nominal_geometry": nominal.source,
+                "true_geometry": truth.geometry.source,
+                "true_cameras": truth.cameras.source,
+                "host_cameras": cameras.source,
+                "camera_rate_hz": behaviour.rate,
+                "vision_latency_s": behaviour.latency,
+                "corrector_gain": settings.corrector.gain,
+                **settings.labels,
+            },
+        )
     return ExperimentResult(table, run_directory, wall, simulated, measurements, failures, errors)
 
 
 def _so_far(errors: dict) -> dict:
     """An unfinished experiment's mean absolute errors (m, rad) of each run begun, and samples."""
-    return {**{label: dict(zip(POSE_AXES, np.abs(e).mean(axis=0))) for label, e in errors.items() if len(e)},
-            "samples": {label: len(e) for label, e in errors.items()}}
+    return {
+        **{label: dict(zip(POSE_AXES, np.abs(e).mean(axis=0))) for label, e in errors.items() if len(e)},
+        "samples": {label: len(e) for label, e in errors.items()},
+    }

@@ -71,7 +71,13 @@ class RenderOptions:
 class StereoRenderer:
     """Renders the stereo pair seen by `cameras` with the platform of `geometry` at a pose."""
 
-    def __init__(self, geometry: Geometry, cameras: StereoCameras, seed: int = 0, options: RenderOptions = RenderOptions()):
+    def __init__(
+        self,
+        geometry: Geometry,
+        cameras: StereoCameras,
+        seed: int = 0,
+        options: RenderOptions = RenderOptions(),
+    ):
         self.geometry = geometry
         self.cameras = cameras
         self.options = options
@@ -95,7 +101,9 @@ class StereoRenderer:
         """(positive, negative) uint8 parts of pre-drawn Gaussian noise fields."""
         bank = []
         for _ in range(NOISE_BANK if self.options.noise > 0 else 0):
-            field = np.round(self._rng.normal(0.0, self.options.noise, (height + NOISE_PAD, width + NOISE_PAD)))
+            field = np.round(
+                self._rng.normal(0.0, self.options.noise, (height + NOISE_PAD, width + NOISE_PAD))
+            )
             field = np.clip(field, -255, 255)
             bank.append((np.maximum(field, 0).astype(np.uint8), np.maximum(-field, 0).astype(np.uint8)))
         return bank
@@ -110,7 +118,11 @@ class StereoRenderer:
         blur), then the sensor noise. `camera`: where the camera is now (default its place in
         `cameras`); `gain`: the scene's brightness relative to the options' exposure."""
         camera = self.cameras.views[view] if camera is None else camera
-        background = self._backgrounds[view] if gain == 1.0 else cv2.convertScaleAbs(self._backgrounds[view], alpha=gain)
+        background = (
+            self._backgrounds[view]
+            if gain == 1.0
+            else cv2.convertScaleAbs(self._backgrounds[view], alpha=gain)
+        )
         if len(poses) == 1:
             image = self._render_still(view, camera, poses[0], background, gain)
         else:
@@ -119,7 +131,9 @@ class StereoRenderer:
                 total += self._render_still(view, camera, pose, background, gain)
             image = np.clip(total * (1.0 / len(poses)) + 0.5, 0, 255).astype(np.uint8)
         if self.options.spurious:
-            self._draw_reflections(image, camera, pose_to_transform(poses[len(poses) // 2], self.geometry.home_height))
+            self._draw_reflections(
+                image, camera, pose_to_transform(poses[len(poses) // 2], self.geometry.home_height)
+            )
         if self._noise[view]:
             self._add_noise(image, self._noise[view])
         return image
@@ -133,7 +147,9 @@ class StereoRenderer:
         image = background.copy()
         body_px = camera.project(body)
         body_level = min(255.0, options.body * options.exposure * gain)
-        cv2.fillPoly(image, [np.round(body_px * (1 << SHIFT)).astype(np.int32)], body_level, cv2.LINE_AA, SHIFT)
+        cv2.fillPoly(
+            image, [np.round(body_px * (1 << SHIFT)).astype(np.int32)], body_level, cv2.LINE_AA, SHIFT
+        )
         visible = facing(camera, centres, normals)
         _, outline_px = projected_markers(camera, centres, outlines)
         marker_level = options.marker * options.exposure * gain
@@ -169,11 +185,16 @@ class StereoRenderer:
         # (fine index + 1/2) / s - 1/2 in ROI pixels. The fixed-point vertices are moved by whole
         # pixels into the filled box, which leaves the raster the same.
         vertices = ((outline - (x0, y0)) + 0.5) * s - 0.5
-        fixed = np.round(vertices * (1 << SHIFT)).astype(np.int32) - np.array([j0, i0], np.int32) * (s << SHIFT)
+        fixed = np.round(vertices * (1 << SHIFT)).astype(np.int32) - np.array([j0, i0], np.int32) * (
+            s << SHIFT
+        )
         cv2.fillPoly(fine, [fixed], 255, cv2.LINE_8, SHIFT)
         coverage = np.zeros((y1 - y0, x1 - x0), np.float32)
-        np.multiply(cv2.resize(fine, (j1 - j0, i1 - i0), interpolation=cv2.INTER_AREA), np.float32(1.0 / 255.0),
-                    out=coverage[i0:i1, j0:j1])
+        np.multiply(
+            cv2.resize(fine, (j1 - j0, i1 - i0), interpolation=cv2.INTER_AREA),
+            np.float32(1.0 / 255.0),
+            out=coverage[i0:i1, j0:j1],
+        )
         if self.options.blur > 0:
             coverage = cv2.GaussianBlur(coverage, (0, 0), self.options.blur)
         # roi + coverage * (level - roi) + 0.5 within [0, 255], in place (float32 throughout)
@@ -195,16 +216,27 @@ class StereoRenderer:
             if drawn == self.options.spurious:
                 break
             point = self._rng.uniform(-reach, reach, 2)
-            if np.linalg.norm(point) > reach or np.min(np.linalg.norm(markers - point, axis=1)) < 1.5 * self.geometry.marker_radius:
+            if (
+                np.linalg.norm(point) > reach
+                or np.min(np.linalg.norm(markers - point, axis=1)) < 1.5 * self.geometry.marker_radius
+            ):
                 continue
             centre = camera.project((transform[:3, :2] @ point + transform[:3, 3])[None])[0]
             radius = self._rng.uniform(*self.options.spurious_radius)
-            cv2.circle(image, tuple(int(v) for v in np.round(centre * (1 << SHIFT))), int(radius * (1 << SHIFT)), 255, -1, cv2.LINE_AA, SHIFT)
+            cv2.circle(
+                image,
+                tuple(int(v) for v in np.round(centre * (1 << SHIFT))),
+                int(radius * (1 << SHIFT)),
+                255,
+                -1,
+                cv2.LINE_AA,
+                SHIFT,
+            )
             drawn += 1
 
     def _add_noise(self, image: np.ndarray, bank) -> None:
         height, width = image.shape
         positive, negative = bank[int(self._rng.integers(len(bank)))]
         dy, dx = (int(v) for v in self._rng.integers(0, NOISE_PAD, 2))
-        cv2.add(image, positive[dy:dy + height, dx:dx + width], dst=image)
-        cv2.subtract(image, negative[dy:dy + height, dx:dx + width], dst=image)
+        cv2.add(image, positive[dy : dy + height, dx : dx + width], dst=image)
+        cv2.subtract(image, negative[dy : dy + height, dx : dx + width], dst=image)

@@ -8,16 +8,16 @@ every joint coordinate and every leg zero off by a seeded amount up to ±2 mm.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
-from common.directbus import DirectBus
 from firmware_sim import FirmwareRuntime
 from host.geometry import Geometry
 from host.kinematics import forward_kinematics
 from host.loop.link import DEFAULT_LEAD, LinkManager, LockstepClock
 from host.vision.cameras import Camera, StereoCameras
+from stewart_common.directbus import DirectBus
 
 MANUFACTURING_ERROR = 0.002  # m, largest error per joint coordinate and per leg zero
 #: What a board calibration good by the usual standard leaves, largest error of each kind:
@@ -40,9 +40,14 @@ def perturbed_geometry(nominal: Geometry, seed: int, error: float = MANUFACTURIN
     )
 
 
-def perturbed_cameras(cameras: StereoCameras, seed: int, principal: float = BOARD_PRINCIPAL_ERROR,
-                      rotation: float = BOARD_ROTATION_ERROR, focal: float = BOARD_FOCAL_ERROR,
-                      baseline: float = BOARD_BASELINE_ERROR) -> StereoCameras:
+def perturbed_cameras(
+    cameras: StereoCameras,
+    seed: int,
+    principal: float = BOARD_PRINCIPAL_ERROR,
+    rotation: float = BOARD_ROTATION_ERROR,
+    focal: float = BOARD_FOCAL_ERROR,
+    baseline: float = BOARD_BASELINE_ERROR,
+) -> StereoCameras:
     """`cameras` with seeded errors of a good board calibration, each a uniform draw within ±
     its bound: cx, cy (px), fx, fy (relative), each camera turned about its optical centre by
     an angle (rad) about a random axis, the right camera moved along the baseline (m).
@@ -58,7 +63,11 @@ def perturbed_cameras(cameras: StereoCameras, seed: int, principal: float = BOAR
         axis = rng.normal(size=3)
         turn = axis / np.linalg.norm(axis) * rng.uniform(-rotation, rotation)
         centre = camera.centre + (along * rng.uniform(-baseline, baseline) if index == 1 else 0.0)
-        moved.append(turned_camera(Camera(camera.name, K, camera.dist, camera.R, camera.t, camera.image_size), turn, centre))
+        moved.append(
+            turned_camera(
+                Camera(camera.name, K, camera.dist, camera.R, camera.t, camera.image_size), turn, centre
+            )
+        )
     return StereoCameras(*moved, source=f"{cameras.source} + board-calibration errors (seed {seed})")
 
 
@@ -92,13 +101,18 @@ class PoseFromExtensions:
 
 class SimulatedRig:
     """The nodes' side of the simulation: six firmware_sim nodes in lockstep on a synchronous
-    in-process bus (common.directbus: each frame reaches the others inside `send`, so a
+    in-process bus (stewart_common.directbus: each frame reaches the others inside `send`, so a
     lockstep cycle runs in one thread), and the true geometry (None: no truth is asked for).
     `link()` is the host's end: a LinkManager on `host_bus`; `node_bus` and `host_bus` carry
     the DirectBus fault hooks (filter, gone) for tests."""
 
-    def __init__(self, true_geometry: Geometry | None, seed: int = 0, firmware_config=None,
-                 leg_growth: Callable[[float], np.ndarray] | None = None) -> None:
+    def __init__(
+        self,
+        true_geometry: Geometry | None,
+        seed: int = 0,
+        firmware_config=None,
+        leg_growth: Callable[[float], np.ndarray] | None = None,
+    ) -> None:
         self.true_geometry = true_geometry
         self._hub: list = []
         self.node_bus = DirectBus(self._hub)
@@ -130,7 +144,7 @@ class SimulatedRig:
         for end in self._hub:  # the nodes', the host's and any monitors'
             end.shutdown()
 
-    def __enter__(self) -> "SimulatedRig":
+    def __enter__(self) -> SimulatedRig:
         return self
 
     def __exit__(self, *exc) -> None:

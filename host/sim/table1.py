@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.errors import InputError
 from host.kinematics import POSE_AXES
+from stewart_common.errors import InputError
 
 #: The paper's Table 1 as printed: e in mm (x, y, z) and rad (alpha, beta, theta).
 PAPER_TABLE1 = {
@@ -52,7 +52,9 @@ class Table1:
     @property
     def translation_3d(self) -> float:
         """delta^{3t} from the mean 3D translation error norms."""
-        return float(_improvement(np.array([self.closed_translation_3d]), np.array([self.open_translation_3d]))[0])
+        return float(
+            _improvement(np.array([self.closed_translation_3d]), np.array([self.open_translation_3d]))[0]
+        )
 
     @property
     def overall(self) -> float:
@@ -113,10 +115,15 @@ def format_table1(table: Table1, setting: str = "") -> str:
     for index, axis in enumerate(POSE_AXES):
         unit = "mm" if index < 3 else "mrad"
         paper_scale = 1.0 if index < 3 else 1e3  # the paper prints mm and rad
-        cells = [_value(table.open_errors[index] * 1e3, unit), _value(table.closed_errors[index] * 1e3, unit),
-                 f"{_percent(ours[index]):>7}", "|",
-                 _value(paper["open_loop"][axis] * paper_scale, unit),
-                 _value(paper["closed_loop"][axis] * paper_scale, unit), f"{_percent(paper['improvement'][axis]):>7}"]
+        cells = [
+            _value(table.open_errors[index] * 1e3, unit),
+            _value(table.closed_errors[index] * 1e3, unit),
+            f"{_percent(ours[index]):>7}",
+            "|",
+            _value(paper["open_loop"][axis] * paper_scale, unit),
+            _value(paper["closed_loop"][axis] * paper_scale, unit),
+            f"{_percent(paper['improvement'][axis]):>7}",
+        ]
         lines.append(f"{axis:<6} " + " ".join(cells))
     for label, value, key in (
         ("δ^t  translation (mean of x, y, z)", table.translation, "translation"),
@@ -130,7 +137,9 @@ def format_table1(table: Table1, setting: str = "") -> str:
         f"closed {table.closed_translation_3d * 1e3:.4g} mm "
         f"({table.open_samples} and {table.closed_samples} samples)"
     )
-    lines.append("note: the paper's β and θ rows do not follow from its own e columns (θ: e_c > e_o, yet δ = 43%).")
+    lines.append(
+        "note: the paper's β and θ rows do not follow from its own e columns (θ: e_c > e_o, yet δ = 43%)."
+    )
     return "\n".join(lines)
 
 

@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from common.errors import InputError
-from common.files import as_array, as_float, check_keys, read_yaml_mapping
 from host.geometry import Geometry
 from host.vision.cameras import StereoCameras
+from stewart_common.errors import InputError
+from stewart_common.files import as_array, as_float, check_keys, read_yaml_mapping
 
 PRESETS = ("ideal", "lab", "paper")
 #: The keys of a world file, of its sections, and of cameras.lighting.
@@ -32,8 +32,19 @@ SECTIONS = {
     "description": None,
     "truth": ("geometry", "manufacturing_error", "cameras"),
     "host": ("cameras",),
-    "cameras": ("rate", "exposure", "latency", "skew", "stamp_each_view", "jitter", "drop", "mount_drift", "noise", "blur",
-                "lighting"),
+    "cameras": (
+        "rate",
+        "exposure",
+        "latency",
+        "skew",
+        "stamp_each_view",
+        "jitter",
+        "drop",
+        "mount_drift",
+        "noise",
+        "blur",
+        "lighting",
+    ),
     "legs": ("expansion", "warming"),
     "since_calibration": None,
 }
@@ -87,11 +98,15 @@ class CameraBehaviour:
         if not 0 < self.rate <= MAX_RATE:
             return "rate", f"must be in (0, {MAX_RATE:g}] Hz, got {self.rate:g}"
         if self.exposure + self.skew >= self.period:
-            return "exposure", (f"exposure {self.exposure:g} s plus skew {self.skew:g} s must be shorter than the "
-                                f"frame period {self.period:g} s")
+            return "exposure", (
+                f"exposure {self.exposure:g} s plus skew {self.skew:g} s must be shorter than the "
+                f"frame period {self.period:g} s"
+            )
         if self.latency < self.exposure / 2 + self.skew - 1e-12:
-            return "latency", (f"must be >= exposure/2 + skew = {self.exposure / 2 + self.skew:g} s (a pair is "
-                               f"delivered after both exposures end), got {self.latency:g}")
+            return "latency", (
+                f"must be >= exposure/2 + skew = {self.exposure / 2 + self.skew:g} s (a pair is "
+                f"delivered after both exposures end), got {self.latency:g}"
+            )
         if self.jitter > self.period / 8:
             return "jitter", f"must be <= a frame period / 8 = {self.period / 8:g} s, got {self.jitter:g}"
         return None
@@ -168,7 +183,10 @@ def load_world(text: str) -> World:
     source = str(path)
     data = read_yaml_mapping(path)
     check_keys(data, tuple(SECTIONS), source)
-    truth, host = _section(data, "truth", source, required=True), _section(data, "host", source, required=True)
+    truth, host = (
+        _section(data, "truth", source, required=True),
+        _section(data, "host", source, required=True),
+    )
     behaviour_data, legs_data = _section(data, "cameras", source), _section(data, "legs", source)
     description = data.get("description", "")
     if not isinstance(description, str):
@@ -176,15 +194,27 @@ def load_world(text: str) -> World:
     true_geometry = _file(truth, "geometry", "truth", path) if truth.get("geometry") is not None else None
     error = _number(truth, "manufacturing_error", "truth", source, 0.0, low=0.0, high=MAX_MANUFACTURING_ERROR)
     if true_geometry is not None and "manufacturing_error" in truth:
-        raise InputError(f"{source}: truth.manufacturing_error: give either truth.geometry (a file) or "
-                         "truth.manufacturing_error (errors added to the nominal geometry), not both")
+        raise InputError(
+            f"{source}: truth.manufacturing_error: give either truth.geometry (a file) or "
+            "truth.manufacturing_error (errors added to the nominal geometry), not both"
+        )
     behaviour = _behaviour(behaviour_data, source)
-    legs = LegWarming(_number(legs_data, "expansion", "legs", source, LegWarming.expansion, low=0.0, high=1e-3),
-                      _number(legs_data, "warming", "legs", source, 0.0, low=-0.1, high=0.1))
+    legs = LegWarming(
+        _number(legs_data, "expansion", "legs", source, LegWarming.expansion, low=0.0, high=1e-3),
+        _number(legs_data, "warming", "legs", source, 0.0, low=-0.1, high=0.1),
+    )
     since = _number(data, "since_calibration", "", source, 0.0, low=0.0)
-    return World(text if text in PRESETS else source, description, true_geometry, error,
-                  _file(truth, "cameras", "truth", path, required=True), _file(host, "cameras", "host", path, required=True),
-                  behaviour, legs, since)
+    return World(
+        text if text in PRESETS else source,
+        description,
+        true_geometry,
+        error,
+        _file(truth, "cameras", "truth", path, required=True),
+        _file(host, "cameras", "host", path, required=True),
+        behaviour,
+        legs,
+        since,
+    )
 
 
 def with_camera_overrides(world: World, rate: float | None = None, latency: float | None = None) -> World:
@@ -201,8 +231,13 @@ def with_camera_overrides(world: World, rate: float | None = None, latency: floa
     return replace(world, cameras=behaviour)
 
 
-def truth_of(world: World, nominal: Geometry, seed: int, true_geometry: Geometry | None = None,
-             true_cameras: StereoCameras | None = None) -> Truth:
+def truth_of(
+    world: World,
+    nominal: Geometry,
+    seed: int,
+    true_geometry: Geometry | None = None,
+    true_cameras: StereoCameras | None = None,
+) -> Truth:
     """The rig a world describes: its true geometry (`true_geometry` if given, else the
     world's file, else `nominal` plus seeded manufacturing errors) and true cameras
     (`true_cameras` if given, else the world's)."""
@@ -211,16 +246,21 @@ def truth_of(world: World, nominal: Geometry, seed: int, true_geometry: Geometry
     from host.vision.cameras import load_cameras
 
     if true_geometry is None:
-        true_geometry = (load_geometry(world.true_geometry) if world.true_geometry is not None
-                         else perturbed_geometry(nominal, seed, world.manufacturing_error))
+        true_geometry = (
+            load_geometry(world.true_geometry)
+            if world.true_geometry is not None
+            else perturbed_geometry(nominal, seed, world.manufacturing_error)
+        )
     cameras = true_cameras if true_cameras is not None else load_cameras(world.true_cameras)
     return Truth(true_geometry, cameras, world.cameras, world.legs, world.since_calibration)
 
 
 def _behaviour(data: dict, source: str) -> CameraBehaviour:
     default = CameraBehaviour()
-    values = {key: _number(data, key, "cameras", source, getattr(default, key), low=0.0)
-              for key in ("rate", "exposure", "latency", "skew", "jitter", "drop", "noise", "blur")}
+    values = {
+        key: _number(data, key, "cameras", source, getattr(default, key), low=0.0)
+        for key in ("rate", "exposure", "latency", "skew", "jitter", "drop", "noise", "blur")
+    }
     if not values["rate"] > 0:
         raise InputError(f"{source}: cameras.rate: must be > 0 Hz, got {values['rate']:g}")
     if values["drop"] >= 1.0:
@@ -228,10 +268,14 @@ def _behaviour(data: dict, source: str) -> CameraBehaviour:
     drift = data.get("mount_drift", [0.0, 0.0])
     drift = as_array(drift, "cameras.mount_drift", source, (2,))
     if np.any(drift < 0) or np.any(drift > 1e-3):
-        raise InputError(f"{source}: cameras.mount_drift: expected two rates in [0, 1e-3] rad/s, got {drift.tolist()}")
+        raise InputError(
+            f"{source}: cameras.mount_drift: expected two rates in [0, 1e-3] rad/s, got {drift.tolist()}"
+        )
     lighting = _section(data, "lighting", source, where="cameras.", keys=LIGHTING_KEYS)
-    light = Lighting(_number(lighting, "amplitude", "cameras.lighting", source, 0.0, low=0.0),
-                     _number(lighting, "period", "cameras.lighting", source, Lighting.period, low=0.0))
+    light = Lighting(
+        _number(lighting, "amplitude", "cameras.lighting", source, 0.0, low=0.0),
+        _number(lighting, "period", "cameras.lighting", source, Lighting.period, low=0.0),
+    )
     if light.amplitude >= 1.0:
         raise InputError(f"{source}: cameras.lighting.amplitude: must be in [0, 1), got {light.amplitude:g}")
     if not light.period > 0:
@@ -239,15 +283,23 @@ def _behaviour(data: dict, source: str) -> CameraBehaviour:
     stamp = data.get("stamp_each_view", default.stamp_each_view)
     if not isinstance(stamp, bool):
         raise InputError(f"{source}: cameras.stamp_each_view: expected true or false, got {stamp!r}")
-    behaviour = CameraBehaviour(**values, stamp_each_view=stamp, mount_drift=(float(drift[0]), float(drift[1])), lighting=light)
+    behaviour = CameraBehaviour(
+        **values, stamp_each_view=stamp, mount_drift=(float(drift[0]), float(drift[1])), lighting=light
+    )
     problem = behaviour.problem()
     if problem is not None:
         raise InputError(f"{source}: cameras.{problem[0]}: {problem[1]}")
     return behaviour
 
 
-def _section(data: dict, key: str, source: str, required: bool = False, where: str = "",
-             keys: tuple[str, ...] | None = None) -> dict:
+def _section(
+    data: dict,
+    key: str,
+    source: str,
+    required: bool = False,
+    where: str = "",
+    keys: tuple[str, ...] | None = None,
+) -> dict:
     """data[key] as a checked mapping ({} when absent and not required)."""
     if data.get(key) is None:
         if required:
@@ -260,8 +312,15 @@ def _section(data: dict, key: str, source: str, required: bool = False, where: s
     return section
 
 
-def _number(data: dict, key: str, where: str, source: str, default: float, low: float = -math.inf,
-            high: float = math.inf) -> float:
+def _number(
+    data: dict,
+    key: str,
+    where: str,
+    source: str,
+    default: float,
+    low: float = -math.inf,
+    high: float = math.inf,
+) -> float:
     """data[key] as a finite float in [low, high], or `default` when absent."""
     name = f"{where}.{key}" if where else key
     if data.get(key) is None:

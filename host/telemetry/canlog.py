@@ -10,8 +10,8 @@ from pathlib import Path
 
 import can
 
-from common.errors import InputError
 from host.telemetry.csvlog import FLUSH_EVERY
+from stewart_common.errors import InputError
 
 
 class CanLog(can.Listener):

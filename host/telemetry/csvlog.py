@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from common.errors import InputError
 from host.kinematics import POSE_AXES
+from stewart_common.errors import InputError
 
 #: Units of the six pose axes in files (SI).
 AXIS_UNITS = ("m", "m", "m", "rad", "rad", "rad")
@@ -58,15 +58,46 @@ class TelemetryCsv:
         self.rows = 0
         self.dropped = 0
 
-    def write(self, t: float, desired, measured, commanded, correction, commanded_extensions,
-              reported_extensions, states, true=None) -> None:
+    def write(
+        self,
+        t: float,
+        desired,
+        measured,
+        commanded,
+        correction,
+        commanded_extensions,
+        reported_extensions,
+        states,
+        true=None,
+    ) -> None:
         """Append one row. measured / true / reported_extensions may be None (written as NaN);
         states are six names or numbers."""
-        self.write_row(self.format_row(t, desired, measured, commanded, correction, commanded_extensions,
-                                       reported_extensions, states, true))
+        self.write_row(
+            self.format_row(
+                t,
+                desired,
+                measured,
+                commanded,
+                correction,
+                commanded_extensions,
+                reported_extensions,
+                states,
+                true,
+            )
+        )
 
-    def format_row(self, t: float, desired, measured, commanded, correction, commanded_extensions,
-                   reported_extensions, states, true=None) -> list[str]:
+    def format_row(
+        self,
+        t: float,
+        desired,
+        measured,
+        commanded,
+        correction,
+        commanded_extensions,
+        reported_extensions,
+        states,
+        true=None,
+    ) -> list[str]:
         """One row as text, from values that may change after the call (write's arguments)."""
         poses = [desired, measured, commanded, correction] + ([true] if self.has_truth else [])
         values = [float(t)]
@@ -121,7 +152,7 @@ class TelemetryCsv:
     def closed(self) -> bool:
         return self._file is None or self._close_pending
 
-    def __enter__(self) -> "TelemetryCsv":
+    def __enter__(self) -> TelemetryCsv:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -5,14 +5,14 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from common.errors import InputError
-from common.files import read_yaml_mapping
 from host.telemetry.csvlog import incomplete_rows, read_telemetry
+from stewart_common.errors import InputError
+from stewart_common.files import read_yaml_mapping
 
 _AXIS_LABELS = ("x", "y", "z", "α", "β", "θ")
 _COLOURS = ("tab:blue", "tab:orange", "tab:green")
@@ -32,7 +32,9 @@ def _scaled(poses: np.ndarray, rotation_scale: float) -> tuple[np.ndarray, np.nd
     return poses[:, :3] * 1e3, poses[:, 3:] * rotation_scale
 
 
-def plot_pose_tracking(csv_path: str | os.PathLike, png_path: str | os.PathLike, title: str | None = None) -> None:
+def plot_pose_tracking(
+    csv_path: str | os.PathLike, png_path: str | os.PathLike, title: str | None = None
+) -> None:
     """The paper's Fig. 9 for one run: desired (line) vs measured (dots) and, in simulation,
     true pose (dotted) over time, translation in mm and rotation in degrees, with the
     measured - desired (and true - desired) error below in mm and mrad."""
@@ -45,9 +47,12 @@ def plot_pose_tracking(csv_path: str | os.PathLike, png_path: str | os.PathLike,
     desired, measured = data["desired"], data["measured"]
     true = data.get("true")
     seen = np.all(np.isfinite(measured), axis=1)
-    styles = [("desired", dict(color="0.2", lw=1.6)), ("measured", dict(color="0.2", ls="", marker=".", ms=5))]
+    styles = [
+        ("desired", {"color": "0.2", "lw": 1.6}),
+        ("measured", {"color": "0.2", "ls": "", "marker": ".", "ms": 5}),
+    ]
     if true is not None:
-        styles.insert(1, ("true", dict(color="0.2", lw=1.0, ls=":")))
+        styles.insert(1, ("true", {"color": "0.2", "lw": 1.0, "ls": ":"}))
     for column, (scale, unit) in enumerate(((1e3, "mm"), (math.degrees(1), "deg"))):
         top, bottom = axes[0, column], axes[1, column]
         for k in range(3):
@@ -63,9 +68,16 @@ def plot_pose_tracking(csv_path: str | os.PathLike, png_path: str | os.PathLike,
                 bottom.plot(t, (true[:, axis] - desired[:, axis]) * 1e3, color=colour, lw=1.0)
         handles = [Line2D([], [], color=_COLOURS[k], lw=3) for k in range(3)]
         handles += [Line2D([], [], **style) for _, style in styles]
-        labels = list(_AXIS_LABELS[column * 3:column * 3 + 3]) + [name for name, _ in styles]
-        top.legend(handles, labels, fontsize=8, ncol=len(labels), loc="lower center", bbox_to_anchor=(0.5, 1.0),
-                   frameon=False)
+        labels = list(_AXIS_LABELS[column * 3 : column * 3 + 3]) + [name for name, _ in styles]
+        top.legend(
+            handles,
+            labels,
+            fontsize=8,
+            ncol=len(labels),
+            loc="lower center",
+            bbox_to_anchor=(0.5, 1.0),
+            frameon=False,
+        )
         top.set_ylabel(f"{'(a) translation' if column == 0 else '(b) rotation'} ({unit})")
         what = "dots: measured − desired" + (", lines: true − desired" if true is not None else "")
         bottom.set_ylabel(f"error ({'mm' if column == 0 else 'mrad'})")
@@ -95,8 +107,12 @@ def error_series(csv_path: str | os.PathLike, since: float = 0.0) -> tuple[np.nd
     return t[kept], errors[kept], reference
 
 
-def plot_error_comparison(open_csv: str | os.PathLike, closed_csv: str | os.PathLike,
-                          png_path: str | os.PathLike, since: float = 0.0) -> None:
+def plot_error_comparison(
+    open_csv: str | os.PathLike,
+    closed_csv: str | os.PathLike,
+    png_path: str | os.PathLike,
+    since: float = 0.0,
+) -> None:
     """Per-axis |true - desired| (or |measured - desired| without ground truth) over time for
     the open- and the closed-loop run, in mm and mrad, from `since` (s: a settling hold before
     the trajectory is left out, as the accuracy table leaves it out), mean of each in the legend."""
@@ -109,7 +125,7 @@ def plot_error_comparison(open_csv: str | os.PathLike, closed_csv: str | os.Path
         ax = axes.flat[axis]
         unit = "mm" if axis < 3 else "mrad"
         means = []
-        for (name, t, errors, reference), colour in zip(runs, ("tab:red", "tab:blue")):
+        for (name, t, errors, _), colour in zip(runs, ("tab:red", "tab:blue")):
             values = errors[:, axis] * 1e3
             means.append(float(np.mean(values)) if len(values) else math.nan)
             ax.plot(t, values, color=colour, lw=0.9, label=f"{name}: mean {means[-1]:.3g} {unit}")
@@ -151,8 +167,12 @@ def plot_run_directory(directory: str | os.PathLike, warn: Callable[[str], None]
         summary = directory / "summary.json"
         preroll = float(read_yaml_mapping(summary).get("preroll_s", 0.0)) if summary.is_file() else 0.0
         plot_pose_tracking(directory / "closed_loop.csv", directory / "closed_loop_tracking.png")
-        plot_error_comparison(directory / "open_loop.csv", directory / "closed_loop.csv",
-                              directory / "error_open_vs_closed.png", since=preroll)
+        plot_error_comparison(
+            directory / "open_loop.csv",
+            directory / "closed_loop.csv",
+            directory / "error_open_vs_closed.png",
+            since=preroll,
+        )
         written += [directory / "closed_loop_tracking.png", directory / "error_open_vs_closed.png"]
     if not written:
         raise InputError(f"{directory}: no telemetry.csv, or open_loop.csv and closed_loop.csv, to plot")

@@ -5,8 +5,8 @@ of rows or frames, only the newest parts kept."""
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import can
 
@@ -25,8 +25,15 @@ class Parts:
     """Numbered files directory/stem-NNNN.suffix opened by `open_part(path)`; `next()` closes
     the current one with `close_part`, opens the next and deletes all but the newest `keep`."""
 
-    def __init__(self, directory: Path, stem: str, suffix: str, open_part: Callable[[Path], object],
-                 close_part: Callable[[object], None], keep: int = PARTS_KEPT) -> None:
+    def __init__(
+        self,
+        directory: Path,
+        stem: str,
+        suffix: str,
+        open_part: Callable[[Path], object],
+        close_part: Callable[[object], None],
+        keep: int = PARTS_KEPT,
+    ) -> None:
         self.directory, self.stem, self.suffix, self.keep = Path(directory), stem, suffix, keep
         self._open, self._close = open_part, close_part
         self.number = 0
@@ -54,12 +61,23 @@ class Parts:
 class RotatingTelemetry:
     """TelemetryCsv's `write` over parts of `part_rows` rows; `rows` counts them all."""
 
-    def __init__(self, directory: Path, has_truth: bool = False, part_rows: int = TELEMETRY_PART_ROWS,
-                 keep: int = PARTS_KEPT) -> None:
+    def __init__(
+        self,
+        directory: Path,
+        has_truth: bool = False,
+        part_rows: int = TELEMETRY_PART_ROWS,
+        keep: int = PARTS_KEPT,
+    ) -> None:
         self.part_rows = part_rows
         self.rows = 0
-        self._parts = Parts(directory, "telemetry", ".csv", lambda path: TelemetryCsv(path, has_truth),
-                            TelemetryCsv.close, keep)
+        self._parts = Parts(
+            directory,
+            "telemetry",
+            ".csv",
+            lambda path: TelemetryCsv(path, has_truth),
+            TelemetryCsv.close,
+            keep,
+        )
 
     def write(self, *row, **columns) -> None:
         part = self._parts.current
@@ -77,12 +95,18 @@ class RotatingTelemetry:
 class RotatingCanLog(can.Listener):
     """A can.Listener writing the CAN log (candump .log) in parts of `part_frames` frames."""
 
-    def __init__(self, directory: Path, channel: str = "can0", part_frames: int = CAN_PART_FRAMES,
-                 keep: int = PARTS_KEPT) -> None:
+    def __init__(
+        self,
+        directory: Path,
+        channel: str = "can0",
+        part_frames: int = CAN_PART_FRAMES,
+        keep: int = PARTS_KEPT,
+    ) -> None:
         self.part_frames = part_frames
         self._lock = threading.Lock()
-        self._parts = Parts(directory, "can", ".log", lambda path: open_can_log(path, channel),
-                            lambda log: log.stop(), keep)
+        self._parts = Parts(
+            directory, "can", ".log", lambda path: open_can_log(path, channel), lambda log: log.stop(), keep
+        )
 
     def on_message_received(self, msg: can.Message) -> None:
         with self._lock:

@@ -7,7 +7,7 @@ import re
 from datetime import datetime, timezone
 from pathlib import Path
 
-from common.errors import InputError
+from stewart_common.errors import InputError
 
 
 def make_run_directory(root: str | os.PathLike, label: str) -> Path:

@@ -25,8 +25,15 @@ class StatusLine:
         self._drawn = False
         self._width = 0
 
-    def update(self, states, translation_error: float, rotation_error: float, counts: dict[str, int],
-               t: float, force: bool = False) -> bool:
+    def update(
+        self,
+        states,
+        translation_error: float,
+        rotation_error: float,
+        counts: dict[str, int],
+        t: float,
+        force: bool = False,
+    ) -> bool:
         """Show the status if it is time (or `force`); errors in m and rad, `counts` of events
         so far by name (SYNC periods, vision measurements), t the run time in s (the clock the
         counts run on). Returns whether anything was written."""
@@ -66,8 +73,9 @@ class StatusLine:
             self._drawn = False
 
 
-def format_status(states, translation_error: float, rotation_error: float, rates: dict[str, float],
-                  t: float | None = None) -> str:
+def format_status(
+    states, translation_error: float, rotation_error: float, rates: dict[str, float], t: float | None = None
+) -> str:
     """'t 12.3 s | nodes OP OP OP OP OP OP | error 0.084 mm 0.12 mrad | sync 200 Hz vision 30 Hz'."""
     parts = [] if t is None else [f"t {t:6.1f} s"]
     parts.append("nodes " + " ".join(str(s) for s in states))

@@ -6,7 +6,7 @@ import json
 import math
 import os
 
-from common.files import atomic_write_text, to_plain
+from stewart_common.files import atomic_write_text, to_plain
 
 
 def write_summary(path: str | os.PathLike, data: dict) -> None:

@@ -15,8 +15,15 @@ from functools import cached_property
 import cv2
 import numpy as np
 
-from common.errors import InputError
-from common.files import as_array, read_yaml_mapping, require, to_plain, warn_misspelt_keys, write_yaml
+from stewart_common.errors import InputError
+from stewart_common.files import (
+    as_array,
+    read_yaml_mapping,
+    require,
+    to_plain,
+    warn_misspelt_keys,
+    write_yaml,
+)
 
 #: Distortion vector lengths OpenCV accepts.
 DIST_LENGTHS = (4, 5, 8, 12, 14)
@@ -74,7 +81,7 @@ class Camera:
         directions = np.column_stack([normalised, np.ones(len(normalised))]) @ self.R
         return directions / np.linalg.norm(directions, axis=1, keepdims=True)
 
-    def scaled(self, factor: float) -> "Camera":
+    def scaled(self, factor: float) -> Camera:
         """The same camera with an image `factor` times larger each way (same lens and pose)."""
         K = self.K.copy()
         K[:2, :2] *= factor
@@ -131,7 +138,9 @@ class StereoCameras:
         """(NL, NR) symmetric epipolar distances in pixels between every left and every right
         point, given in undistorted normalised coordinates (N, 2)."""
         essential = self._essential  # applied to (x, y, 1) without building the homogeneous points
-        lines_right = left_normalised @ essential[:, :2].T + essential[:, 2]  # epipolar lines, right view (NL, 3)
+        lines_right = (
+            left_normalised @ essential[:, :2].T + essential[:, 2]
+        )  # epipolar lines, right view (NL, 3)
         lines_left = right_normalised @ essential[:2] + essential[2]  # epipolar lines, left view (NR, 3)
         algebraic = lines_right[:, :2] @ right_normalised.T + lines_right[:, 2:]  # (NL, NR)
         to_right = np.abs(algebraic) / np.hypot(lines_right[:, 0], lines_right[:, 1])[:, None]
@@ -145,14 +154,19 @@ class StereoCameras:
         (2, 1)) of the shortest of OpenCV's lengths that holds both views' non-zero ones (fewer
         terms to evaluate)."""
         views = self.views
-        used = max((int(np.flatnonzero(camera.dist)[-1]) + 1 for camera in views if camera.dist.any()), default=0)
+        used = max(
+            (int(np.flatnonzero(camera.dist)[-1]) + 1 for camera in views if camera.dist.any()), default=0
+        )
         dist = np.zeros((min(n for n in DIST_LENGTHS if n >= used), 2, 1))
         for v, camera in enumerate(views):
-            kept = camera.dist[:len(dist)]
-            dist[:len(kept), v, 0] = kept
-        constants = (np.array([camera.R.T for camera in views]), np.array([[camera.t] for camera in views]),
-                     np.array([[[camera.K[0, 0], camera.K[1, 1]]] for camera in views]),
-                     np.array([[[camera.K[0, 2], camera.K[1, 2]]] for camera in views]))
+            kept = camera.dist[: len(dist)]
+            dist[: len(kept), v, 0] = kept
+        constants = (
+            np.array([camera.R.T for camera in views]),
+            np.array([[camera.t] for camera in views]),
+            np.array([[[camera.K[0, 0], camera.K[1, 1]]] for camera in views]),
+            np.array([[[camera.K[0, 2], camera.K[1, 2]]] for camera in views]),
+        )
         return (*(_read_only(array) for array in constants), distortion_terms(_read_only(dist)))
 
     def project_rigid(self, points: np.ndarray, rotation: np.ndarray, translation) -> np.ndarray:
@@ -170,16 +184,24 @@ class StereoCameras:
         """Constants of triangulate, as floats: each view's R row by row, the left centre minus
         the right one, half their sum (m)."""
         left, right = self.left, self.right
-        return (tuple(left.R.ravel().tolist()), tuple(right.R.ravel().tolist()),
-                tuple((left.centre - right.centre).tolist()), tuple((0.5 * (left.centre + right.centre)).tolist()))
+        return (
+            tuple(left.R.ravel().tolist()),
+            tuple(right.R.ravel().tolist()),
+            tuple((left.centre - right.centre).tolist()),
+            tuple((0.5 * (left.centre + right.centre)).tolist()),
+        )
 
     def triangulate(self, left_normalised: np.ndarray, right_normalised: np.ndarray) -> np.ndarray:
         """Matched normalised points (N, 2) in each view -> base-frame points (N, 3), by the
         midpoint of the common perpendicular of the two rays (unbiased for small noise). On
         floats, point by point: for the few points of a stereo pair five times quicker than
         numpy, whose per-call overhead is most of the work at that size."""
-        (l00, l01, l02, l10, l11, l12, l20, l21, l22), (r00, r01, r02, r10, r11, r12, r20, r21, r22), \
-            (w0, w1, w2), (m0, m1, m2) = self._rays
+        (
+            (l00, l01, l02, l10, l11, l12, l20, l21, l22),
+            (r00, r01, r02, r10, r11, r12, r20, r21, r22),
+            (w0, w1, w2),
+            (m0, m1, m2),
+        ) = self._rays
         points = []
         for (x, y), (u, v) in zip(left_normalised.tolist(), right_normalised.tolist()):
             # the rays' directions (x, y, 1) @ R in the base frame
@@ -192,7 +214,7 @@ class StereoCameras:
             points.append((s * p0 + t * q0 + m0, s * p1 + t * q1 + m1, s * p2 + t * q2 + m2))
         return np.array(points).reshape(-1, 3)
 
-    def scaled(self, factor: float) -> "StereoCameras":
+    def scaled(self, factor: float) -> StereoCameras:
         """Both cameras with images `factor` times larger each way."""
         return StereoCameras(self.left.scaled(factor), self.right.scaled(factor), self.source)
 
@@ -299,7 +321,9 @@ def cameras_from_dict(data: dict, source: str = "<cameras>") -> StereoCameras:
     warn_misspelt_keys(data, ("image_size", "cameras"), source)  # more keys are allowed, as in geometry files
     size = as_array(require(data, "image_size", source), "image_size", source, (2,))
     if np.any(size < 1) or np.any(size != np.round(size)):
-        raise InputError(f"{source}: image_size: expected two positive integers [width, height], got {to_plain(size)}")
+        raise InputError(
+            f"{source}: image_size: expected two positive integers [width, height], got {to_plain(size)}"
+        )
     image_size = (int(size[0]), int(size[1]))
     entries = require(data, "cameras", source)
     if not isinstance(entries, list) or len(entries) != 2:
@@ -322,7 +346,9 @@ def save_cameras(cameras: StereoCameras, path: str | os.PathLike, header: str = 
     write_yaml(path, cameras.to_dict(), header=header)
 
 
-def look_at(name: str, K: np.ndarray, dist, position, target, image_size: tuple[int, int], up=(0.0, 0.0, 1.0)) -> Camera:
+def look_at(
+    name: str, K: np.ndarray, dist, position, target, image_size: tuple[int, int], up=(0.0, 0.0, 1.0)
+) -> Camera:
     """A camera at `position` (m, base frame) looking at `target`, image rows going down
     towards `up`'s opposite. For examples, simulations and tests."""
     position, target = np.asarray(position, dtype=float), np.asarray(target, dtype=float)
@@ -332,4 +358,6 @@ def look_at(name: str, K: np.ndarray, dist, position, target, image_size: tuple[
     right /= np.linalg.norm(right)
     down = np.cross(forward, right)
     R = np.vstack([right, down, forward])
-    return Camera(name, np.asarray(K, dtype=float), np.asarray(dist, dtype=float), R, -R @ position, image_size)
+    return Camera(
+        name, np.asarray(K, dtype=float), np.asarray(dist, dtype=float), R, -R @ position, image_size
+    )

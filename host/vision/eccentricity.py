@@ -38,12 +38,15 @@ def unit_circle(count: int) -> np.ndarray:
     return circle
 
 
-def marker_outlines(geometry: Geometry, pose, count: int = OUTLINE_POINTS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def marker_outlines(
+    geometry: Geometry, pose, count: int = OUTLINE_POINTS
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(centres (N, 3), outlines (N, count, 3), normals (N, 3)) of the markers in the base frame
     at `pose` (relative to home)."""
     transform = pose_to_transform(pose, geometry.home_height)
-    centres, outlines, normals = circle_outlines(geometry.markers, geometry.marker_radius, transform[None, :3, :3],
-                                                 transform[None, :3, 3], count)
+    centres, outlines, normals = circle_outlines(
+        geometry.markers, geometry.marker_radius, transform[None, :3, :3], transform[None, :3, 3], count
+    )
     return centres[0], outlines[0], normals[0]
 
 
@@ -54,14 +57,21 @@ def platform_outlines(geometry: Geometry, count: int = OUTLINE_POINTS) -> np.nda
     return np.concatenate([centres, centres + ring], axis=1)
 
 
-def circle_outlines(markers: np.ndarray, radius: float, rotations: np.ndarray, origins: np.ndarray,
-                    count: int = OUTLINE_POINTS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def circle_outlines(
+    markers: np.ndarray,
+    radius: float,
+    rotations: np.ndarray,
+    origins: np.ndarray,
+    count: int = OUTLINE_POINTS,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Batched marker_outlines for K platform placements: markers (N, 3) in the platform frame
     (m), rotations (K, 3, 3) and origins (K, 3) platform -> base; returns centres (K, N, 3),
     outlines (K, N, count, 3) and normals (K, N, 3) in the base frame (m)."""
     centres = np.einsum("kij,nj->kni", rotations, markers) + origins[:, None, :]
     ring = unit_circle(count) * radius
-    ring_base = np.einsum("kij,vj->kvi", rotations[:, :, :2], ring)  # (K, count, 3) in the platform's XY plane
+    ring_base = np.einsum(
+        "kij,vj->kvi", rotations[:, :, :2], ring
+    )  # (K, count, 3) in the platform's XY plane
     outlines = centres[:, :, None, :] + ring_base[:, None, :, :]
     normals = np.repeat(rotations[:, None, :, 2], len(markers), axis=1)
     return centres, outlines, normals
@@ -101,14 +111,18 @@ def outline_centroids(outlines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return moments * (_HALF_SIGNS / area[..., None]), area
 
 
-def projected_markers(camera: Camera, centres: np.ndarray, outlines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def projected_markers(
+    camera: Camera, centres: np.ndarray, outlines: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """(centre images (N, 2), outline images (N, V, 2)) in distorted pixels, one OpenCV call."""
     n, v, _ = outlines.shape
     pixels = camera.project(np.vstack([centres, outlines.reshape(-1, 3)]))
     return pixels[:n], pixels[n:].reshape(n, v, 2)
 
 
-def bias_offsets(camera: Camera, centres: np.ndarray, outlines: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def bias_offsets(
+    camera: Camera, centres: np.ndarray, outlines: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(offsets (N, 2) px = outline centroid - centre image, centre images (N, 2), outline
     images (N, V, 2), image areas (N,) px) for one camera."""
     centre_px, outline_px = projected_markers(camera, centres, outlines)

@@ -21,14 +21,14 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from common.canbus import (
+from host.vision.sources import CameraContext, EndOfFrames, parse_camera_spec
+from stewart_common.canbus import (
     VISION_PRIORITY,
     is_realtime,
     ordinary_scheduling,
     prepare_realtime,
 )
-from common.errors import JobError, StewartError
-from host.vision.sources import CameraContext, EndOfFrames, parse_camera_spec
+from stewart_common.errors import JobError, StewartError
 
 
 class FrozenCamera(JobError):
@@ -98,7 +98,9 @@ class LockstepVision:
         for frame in frames:
             try:
                 frame = self.source.check(frame)
-                found.append(self.meter.measure(frame.left, frame.right, frame.timestamp, frame.right_timestamp))
+                found.append(
+                    self.meter.measure(frame.left, frame.right, frame.timestamp, frame.right_timestamp)
+                )
             except JobError as exc:
                 self._failed(exc)
         return found
@@ -132,7 +134,9 @@ class ThreadedVision:
         while not self._stop.is_set():
             try:
                 frame = self.source.read()
-                self._results.put(self.meter.measure(frame.left, frame.right, frame.timestamp, frame.right_timestamp))
+                self._results.put(
+                    self.meter.measure(frame.left, frame.right, frame.timestamp, frame.right_timestamp)
+                )
             except EndOfFrames as exc:
                 self.failures += 1
                 self.last_failure = str(exc)
@@ -202,30 +206,59 @@ class ProcessVision:
     `last` (timestamp, left, right, scale) for a dashboard. A real-time parent's child runs at
     the real-time VISION_PRIORITY once it has started (below the parent's)."""
 
-    def __init__(self, camera: str, geometry_path: str, cameras_path: str, camera_rate: float | None = None,
-                 true_cameras_path: str | None = None, seed: int = 0, picture_scale: float | None = None) -> None:
+    def __init__(
+        self,
+        camera: str,
+        geometry_path: str,
+        cameras_path: str,
+        camera_rate: float | None = None,
+        true_cameras_path: str | None = None,
+        seed: int = 0,
+        picture_scale: float | None = None,
+    ) -> None:
         context = multiprocessing.get_context("spawn")
         self.failures = 0
         self.last_failure = ""
         self._pending: list = []
         self.last = None  # the newest reduced pair (picture_scale), or None
         realtime = is_realtime()
-        with ordinary_scheduling():  # the child, and multiprocessing's resource tracker, start at a normal priority
+        with (
+            ordinary_scheduling()
+        ):  # the child, and multiprocessing's resource tracker, start at a normal priority
             self._extensions = SharedExtensions(context)
             self._results = context.Queue()
             self._stop = context.Event()
             self._process = context.Process(
-                target=_vision_process, name="vision", daemon=True,
-                args=(camera, geometry_path, cameras_path, camera_rate, true_cameras_path, seed, self._extensions,
-                      self._results, self._stop, picture_scale, realtime))
+                target=_vision_process,
+                name="vision",
+                daemon=True,
+                args=(
+                    camera,
+                    geometry_path,
+                    cameras_path,
+                    camera_rate,
+                    true_cameras_path,
+                    seed,
+                    self._extensions,
+                    self._results,
+                    self._stop,
+                    picture_scale,
+                    realtime,
+                ),
+            )
             self._process.start()
 
     def wait_for_first_pose(self, manager, camera: str, timeout: float, stop=None) -> None:
         """Keep the bus alive (`manager.idle_until`) until the child has measured a pose;
         JobError naming the camera's problem when it cannot (at once if the child died, e.g.
         a capture device that does not open), returns early on a stop signal."""
+
         def settled() -> bool:
-            return self.ready() or not self._process.is_alive() or (stop is not None and stop.received is not None)
+            return (
+                self.ready()
+                or not self._process.is_alive()
+                or (stop is not None and stop.received is not None)
+            )
 
         manager.idle_until(settled, timeout=timeout)
         if (stop is not None and stop.received is not None) or self.ready():
@@ -233,7 +266,9 @@ class ProcessVision:
         why = self.last_failure or "no frames"
         if not self._process.is_alive():
             raise JobError(f"--camera {camera}: the vision process ended ({why}); nothing was moved")
-        raise JobError(f"--camera {camera}: no pose measured within {timeout:.0f} s ({why}); nothing was moved")
+        raise JobError(
+            f"--camera {camera}: no pose measured within {timeout:.0f} s ({why}); nothing was moved"
+        )
 
     def publish_extensions(self, extensions) -> None:
         self._extensions.publish(extensions)
@@ -252,7 +287,11 @@ class ProcessVision:
                 return found
             if kind == "pose":
                 timestamp, pose, image_points = payload
-                found.append(SimpleNamespace(timestamp=timestamp, pose=np.array(pose), image_points=np.array(image_points)))
+                found.append(
+                    SimpleNamespace(
+                        timestamp=timestamp, pose=np.array(pose), image_points=np.array(image_points)
+                    )
+                )
             elif kind == "picture":
                 timestamp, left, right, scale = payload
                 self.last = SimpleNamespace(timestamp=timestamp, left=left, right=right, scale=scale)
@@ -267,8 +306,19 @@ class ProcessVision:
             self._process.terminate()
 
 
-def _vision_process(camera, geometry_path, cameras_path, camera_rate, true_cameras_path, seed, extensions, results,
-                    stop, picture_scale, realtime) -> None:
+def _vision_process(
+    camera,
+    geometry_path,
+    cameras_path,
+    camera_rate,
+    true_cameras_path,
+    seed,
+    extensions,
+    results,
+    stop,
+    picture_scale,
+    realtime,
+) -> None:
     """The child: open the source, measure until told to stop; results as plain tuples."""
     import signal
 
@@ -283,8 +333,15 @@ def _vision_process(camera, geometry_path, cameras_path, camera_rate, true_camer
     try:
         geometry, cameras = load_geometry(geometry_path), load_cameras(cameras_path)
         true_cameras = load_cameras(true_cameras_path) if true_cameras_path else None
-        context = CameraContext(cameras=cameras, true_cameras=true_cameras, geometry=geometry, extensions=extensions.read,
-                                clock=time.monotonic, seed=seed, camera_rate=camera_rate)
+        context = CameraContext(
+            cameras=cameras,
+            true_cameras=true_cameras,
+            geometry=geometry,
+            extensions=extensions.read,
+            clock=time.monotonic,
+            seed=seed,
+            camera_rate=camera_rate,
+        )
         source = FreshFrames(parse_camera_spec(camera).open(context))
         meter = PoseMeter(geometry, cameras)
     except StewartError as exc:  # bad files or a camera that does not open: one line to the parent
@@ -299,11 +356,20 @@ def _vision_process(camera, geometry_path, cameras_path, camera_rate, true_camer
                 frame = source.read()
                 if picture_scale is not None and time.monotonic() >= next_picture:
                     next_picture = time.monotonic() + PICTURE_PERIOD
-                    left, right = (cv2.resize(image, None, fx=picture_scale, fy=picture_scale,
-                                              interpolation=cv2.INTER_AREA) for image in (frame.left, frame.right))
+                    left, right = (
+                        cv2.resize(
+                            image, None, fx=picture_scale, fy=picture_scale, interpolation=cv2.INTER_AREA
+                        )
+                        for image in (frame.left, frame.right)
+                    )
                     results.put(("picture", (frame.timestamp, left, right, picture_scale)))
                 measurement = meter.measure(frame.left, frame.right, frame.timestamp, frame.right_timestamp)
-                results.put(("pose", (measurement.timestamp, measurement.pose.tolist(), measurement.image_points.tolist())))
+                results.put(
+                    (
+                        "pose",
+                        (measurement.timestamp, measurement.pose.tolist(), measurement.image_points.tolist()),
+                    )
+                )
             except EndOfFrames as exc:
                 results.put(("failure", str(exc)))
                 return

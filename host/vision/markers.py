@@ -78,7 +78,9 @@ def reduce(image: np.ndarray, scale: int) -> np.ndarray:
     return np.ascontiguousarray(image[::scale, ::scale])
 
 
-def detect(image: np.ndarray, level: float, settings: DetectorSettings, small: np.ndarray | None = None) -> list[Blob]:
+def detect(
+    image: np.ndarray, level: float, settings: DetectorSettings, small: np.ndarray | None = None
+) -> list[Blob]:
     """Every marker-like blob above `level` in the whole image, refined to sub-pixel centres
     (`small`: the image already reduced by settings.scale, if at hand)."""
     scale = max(1, settings.scale)
@@ -95,8 +97,10 @@ def detect(image: np.ndarray, level: float, settings: DetectorSettings, small: n
             continue
         box = (x * scale - grow, y * scale - grow, (x + w) * scale + grow, (y + h) * scale + grow)
         # alone in its box on the reduced image: no labelling of the blobs at full resolution
-        neighbours = sum(u < x + w + reach and u + p > x - reach and v < y + h + reach and v + q > y - reach
-                         for u, v, p, q in rects)
+        neighbours = sum(
+            u < x + w + reach and u + p > x - reach and v < y + h + reach and v + q > y - reach
+            for u, v, p, q in rects
+        )
         if neighbours > 1 or settings.estimator != "centroid":
             blob = measure_window(image, box, level, settings, label=neighbours > 1)
         else:
@@ -117,8 +121,14 @@ def _lone_blob(image: np.ndarray, box: tuple[int, int, int, int], level: float, 
     return None if found is None else Blob(np.array(found[:2]), float(found[2]), found[3])
 
 
-def track(image: np.ndarray, predicted: tuple[float, float], box: tuple[int, int, int, int], expected_area: float,
-          contrast: float, settings: DetectorSettings) -> tuple[float, float] | None:
+def track(
+    image: np.ndarray,
+    predicted: tuple[float, float],
+    box: tuple[int, int, int, int],
+    expected_area: float,
+    contrast: float,
+    settings: DetectorSettings,
+) -> tuple[float, float] | None:
     """The sub-pixel centre (x, y) px of the blob at `predicted` (px) inside `box` grown by the
     track margin, or None when no blob of about `expected_area` (px) and at least 30 % of the
     expected `contrast` (grey levels above its surroundings) is there (hidden marker, lost
@@ -140,7 +150,9 @@ def track(image: np.ndarray, predicted: tuple[float, float], box: tuple[int, int
     return None if blob is None else (float(blob.centre[0]), float(blob.centre[1]))
 
 
-def _search_window(image: np.ndarray, box: tuple[int, int, int, int], grow: int) -> tuple[int, int, int, int] | None:
+def _search_window(
+    image: np.ndarray, box: tuple[int, int, int, int], grow: int
+) -> tuple[int, int, int, int] | None:
     """`box` grown by `grow` px and clipped to the image (x0, y0, x1, y1), or None when less
     than 3 px remain either way."""
     height, width = image.shape
@@ -154,15 +166,23 @@ def _search_window(image: np.ndarray, box: tuple[int, int, int, int], grow: int)
 def _local_levels(window: np.ndarray, contrast: float) -> tuple[float, float] | None:
     """(background, threshold) grey levels of a search window: its border's median and
     halfway from there to its brightest pixel; None below 30 % of the marker `contrast`."""
-    peak = cv2.minMaxLoc(window)[1]  # first: it reads the window row by row, which the border median then finds cached
+    peak = cv2.minMaxLoc(window)[
+        1
+    ]  # first: it reads the window row by row, which the border median then finds cached
     border = _border_level(window)
     if peak - border < 0.3 * contrast:
         return None
     return border, 0.5 * (border + peak)
 
 
-def _centroid_near(image: np.ndarray, box: tuple[int, int, int, int], grow: int, expected_area: float,
-                   contrast: float, margin: int) -> tuple[float, float] | None:
+def _centroid_near(
+    image: np.ndarray,
+    box: tuple[int, int, int, int],
+    grow: int,
+    expected_area: float,
+    contrast: float,
+    margin: int,
+) -> tuple[float, float] | None:
     """_track_within without labelling, for the centroid estimator, flat and without a Blob
     (the same centre to the last bit: the per-call overhead of its layers was a sixth of a
     marker's time): every pixel above the local level in `box` grown by `grow` px is the blob."""
@@ -174,12 +194,20 @@ def _centroid_near(image: np.ndarray, box: tuple[int, int, int, int], grow: int,
     levels = _local_levels(window, contrast)
     if levels is None:
         return None
-    found = _lone_centroid(window, (x0, y0), levels[1], margin, levels[0], (0.4 * expected_area, 2.5 * expected_area))
+    found = _lone_centroid(
+        window, (x0, y0), levels[1], margin, levels[0], (0.4 * expected_area, 2.5 * expected_area)
+    )
     return None if found is None else found[:2]
 
 
-def _lone_centroid(window: np.ndarray, origin: tuple[int, int], level: float, margin: int, background: float | None,
-                   area_range: tuple[float, float]) -> tuple[float, float, int, tuple[int, int, int, int]] | None:
+def _lone_centroid(
+    window: np.ndarray,
+    origin: tuple[int, int],
+    level: float,
+    margin: int,
+    background: float | None,
+    area_range: tuple[float, float],
+) -> tuple[float, float, int, tuple[int, int, int, int]] | None:
     """measure_window's centroid of every pixel above `level` in `window` (whose first pixel
     is at `origin` (x, y) px in the image) taken as one blob: (x, y px, area px, bounding box
     (x0, y0, x1, y1) px), or None (as measure_window)."""
@@ -197,11 +225,24 @@ def _lone_centroid(window: np.ndarray, origin: tuple[int, int], level: float, ma
     if centre is None:
         return None
     x0, y0 = origin
-    return centre[0] + (x0 + wx0), centre[1] + (y0 + wy0), area, (x0 + bx, y0 + by, x0 + bx + bw, y0 + by + bh)
+    return (
+        centre[0] + (x0 + wx0),
+        centre[1] + (y0 + wy0),
+        area,
+        (x0 + bx, y0 + by, x0 + bx + bw, y0 + by + bh),
+    )
 
 
-def _track_within(image: np.ndarray, predicted: tuple[float, float], box: tuple[int, int, int, int], grow: int,
-                  expected_area: float, contrast: float, settings: DetectorSettings, label: bool = True) -> Blob | None:
+def _track_within(
+    image: np.ndarray,
+    predicted: tuple[float, float],
+    box: tuple[int, int, int, int],
+    grow: int,
+    expected_area: float,
+    contrast: float,
+    settings: DetectorSettings,
+    label: bool = True,
+) -> Blob | None:
     """track's search in `box` grown by `grow` px (`label`: as for measure_window)."""
     bounds = _search_window(image, box, grow)
     if bounds is None:
@@ -211,13 +252,28 @@ def _track_within(image: np.ndarray, predicted: tuple[float, float], box: tuple[
     if levels is None:
         return None
     border, level = levels
-    return measure_window(image, bounds, level, settings, predicted=predicted,
-                          area_range=(0.4 * expected_area, 2.5 * expected_area), label=label, background=border)
+    return measure_window(
+        image,
+        bounds,
+        level,
+        settings,
+        predicted=predicted,
+        area_range=(0.4 * expected_area, 2.5 * expected_area),
+        label=label,
+        background=border,
+    )
 
 
-def measure_window(image: np.ndarray, box: tuple[int, int, int, int], level: float, settings: DetectorSettings,
-                   predicted: tuple[float, float] | None = None, area_range: tuple[float, float] | None = None,
-                   label: bool = True, background: float | None = None) -> Blob | None:
+def measure_window(
+    image: np.ndarray,
+    box: tuple[int, int, int, int],
+    level: float,
+    settings: DetectorSettings,
+    predicted: tuple[float, float] | None = None,
+    area_range: tuple[float, float] | None = None,
+    label: bool = True,
+    background: float | None = None,
+) -> Blob | None:
     """The sub-pixel centre of one blob inside `box` (x0, y0, x1, y1): the one under
     `predicted` if given, else the largest (within `area_range` px if given). Other bright
     blobs nearby are masked out; with `label` False, every pixel above `level` is taken as the
@@ -235,7 +291,7 @@ def measure_window(image: np.ndarray, box: tuple[int, int, int, int], level: flo
         return None
     if count == 2:  # the usual case: one blob, no bookkeeping
         area, mask = cv2.countNonZero(binary), binary
-        if area == 0 or area_range is not None and not area_range[0] <= area <= area_range[1]:
+        if area == 0 or (area_range is not None and not area_range[0] <= area <= area_range[1]):
             return None
     else:
         areas = np.bincount(labels.ravel(), minlength=count)
@@ -256,7 +312,7 @@ def measure_window(image: np.ndarray, box: tuple[int, int, int, int], level: flo
     wx0, wy0, wx1, wy1 = bx - m, by - m, bx + bw + m, by + bh + m
     if wx0 < 0 or wy0 < 0 or wx1 > x1 - x0 or wy1 > y1 - y0:
         return None
-    window = image[y0 + wy0:y0 + wy1, x0 + wx0:x0 + wx1]
+    window = image[y0 + wy0 : y0 + wy1, x0 + wx0 : x0 + wx1]
     if background is None:
         background = _border_level(window)
     if count > 2:
@@ -272,8 +328,11 @@ def measure_window(image: np.ndarray, box: tuple[int, int, int, int], level: flo
         centre = _centroid(window, background)
     if centre is None:
         return None
-    return Blob(np.array((centre[0] + (x0 + wx0), centre[1] + (y0 + wy0))), float(area),
-                (x0 + bx, y0 + by, x0 + bx + bw, y0 + by + bh))
+    return Blob(
+        np.array((centre[0] + (x0 + wx0), centre[1] + (y0 + wy0))),
+        float(area),
+        (x0 + bx, y0 + by, x0 + bx + bw, y0 + by + bh),
+    )
 
 
 def _border_level(window: np.ndarray) -> float:
@@ -283,7 +342,7 @@ def _border_level(window: np.ndarray) -> float:
     if height < 2 or width < 2:  # one pixel thin (a margin of 0): the four edges one by one
         ring = np.concatenate([window[0], window[-1], window[1:-1, 0], window[1:-1, -1]])
     else:
-        ring = np.concatenate((window[::height - 1], window[1:-1, ::width - 1].T), axis=1).ravel()
+        ring = np.concatenate((window[:: height - 1], window[1:-1, :: width - 1].T), axis=1).ravel()
     middle = len(ring) // 2
     ring.partition(middle)
     return float(ring[middle])
@@ -298,7 +357,9 @@ def _centroid(window: np.ndarray, background: float) -> tuple[float, float] | No
     mass = moments["m00"] - count
     if mass <= 0:
         return None
-    return (moments["m10"] - count * 0.5 * (width - 1)) / mass, (moments["m01"] - count * 0.5 * (height - 1)) / mass
+    return (moments["m10"] - count * 0.5 * (width - 1)) / mass, (
+        moments["m01"] - count * 0.5 * (height - 1)
+    ) / mass
 
 
 #: The four neighbours of a pixel, (dx, dy).
@@ -319,7 +380,9 @@ def _ellipse_centre(window: np.ndarray, level: float) -> tuple[float, float] | N
     grey = cv2.copyMakeBorder(window, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=255).ravel()
     index = (boundary[:, 1] + 1) * (width + 2) + (boundary[:, 0] + 1)
     inner = grey.take(index) - level
-    outer = grey.take(index + np.array([[1], [-1], [width + 2], [-width - 2]])) - level  # (4, n) per neighbour
+    outer = (
+        grey.take(index + np.array([[1], [-1], [width + 2], [-width - 2]])) - level
+    )  # (4, n) per neighbour
     crossing = np.flatnonzero(outer <= 0)
     direction, pixel = np.divmod(crossing, len(boundary))
     crossed_inner = inner.take(pixel)

@@ -8,7 +8,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from common.errors import JobError
 from host.geometry import Geometry
 from host.kinematics import pose_to_transform, rotation
 from host.vision.cameras import StereoCameras
@@ -25,6 +24,7 @@ from host.vision.markers import (
 )
 from host.vision.pose_fit import METHODS, PoseFitError, fit
 from host.vision.stereo import MarkerAmbiguity, candidate_pairs, identify
+from stewart_common.errors import JobError
 
 VIEW_NAMES = ("left", "right")
 #: The bias correction has settled when it changes by less than this between rounds (px).
@@ -57,7 +57,9 @@ class Measurement:
     timestamp: float | None
     visible: np.ndarray = field(repr=False)  # (N,) bool: measured in both views
     tracked: bool = False  # True: found by ROI tracking; False: full-frame detection
-    image_points: np.ndarray = field(default=None, repr=False)  # (2, N, 2) measured centroids px (the right's moved to the left's instant), NaN if not found
+    image_points: np.ndarray = field(
+        default=None, repr=False
+    )  # (2, N, 2) measured centroids px (the right's moved to the left's instant), NaN if not found
 
 
 @dataclass(frozen=True)
@@ -76,7 +78,9 @@ class _Images:
 @dataclass(frozen=True)
 class _Track:
     images: _Images  # the markers' images at the last measured pose
-    velocity: np.ndarray  # (2, 2, N, 2) change of (centres, offsets) per frame (timestamp None) or per second, px
+    velocity: (
+        np.ndarray
+    )  # (2, 2, N, 2) change of (centres, offsets) per frame (timestamp None) or per second, px
     timestamp: float | None
     levels: list  # per view (threshold, marker contrast) grey levels
 
@@ -88,14 +92,24 @@ class _Track:
         the eccentricity offsets), where either is 0.04 px from where the markers then are."""
         dt = 1.0 if timestamp is None or self.timestamp is None else timestamp - self.timestamp
         (centres, offsets), images = self.velocity * dt, self.images
-        return _Images(images.centres + centres, images.low, images.high, images.offsets + offsets, images.areas)
+        return _Images(
+            images.centres + centres, images.low, images.high, images.offsets + offsets, images.areas
+        )
 
 
 class PoseMeter:
     """Measures poses from stereo pairs, keeping the tracking state between calls."""
 
-    def __init__(self, geometry: Geometry, cameras: StereoCameras, method: str = "lsq", *,
-                 estimator: str = "centroid", bias_correction: bool = True, limits: Limits = Limits()):
+    def __init__(
+        self,
+        geometry: Geometry,
+        cameras: StereoCameras,
+        method: str = "lsq",
+        *,
+        estimator: str = "centroid",
+        bias_correction: bool = True,
+        limits: Limits = Limits(),
+    ):
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
         if estimator not in ESTIMATORS:
@@ -120,15 +134,24 @@ class PoseMeter:
         images at home."""
         areas = home.areas[view]
         extent = np.min(home.high[view] - home.low[view])  # smallest marker image's shortest side, px
-        return DetectorSettings(min_area=0.3 * float(np.min(areas)), max_area=3.0 * float(np.max(areas)),
-                                scale=max(1, int(extent // 16)), estimator=estimator)
+        return DetectorSettings(
+            min_area=0.3 * float(np.min(areas)),
+            max_area=3.0 * float(np.max(areas)),
+            scale=max(1, int(extent // 16)),
+            estimator=estimator,
+        )
 
     def reset(self) -> None:
         """Forget the track: the next measurement searches the whole frames."""
         self._track = None
 
-    def measure(self, left: np.ndarray, right: np.ndarray, timestamp: float | None = None,
-                right_timestamp: float | None = None) -> Measurement:
+    def measure(
+        self,
+        left: np.ndarray,
+        right: np.ndarray,
+        timestamp: float | None = None,
+        right_timestamp: float | None = None,
+    ) -> Measurement:
         """The pose seen in this stereo pair at `timestamp` (s, the left exposure) (raises
         VisionError when there is none to trust). When the right image carries its own
         exposure instant, its markers are moved back to the left's at the tracked velocity."""
@@ -139,8 +162,12 @@ class PoseMeter:
             predicted = track_state.predict(timestamp)
             observed = self._tracked_points(images, predicted, track_state.levels)
             try:
-                return self._solve(observed if motion is None else observed - motion, track_state.levels, timestamp,
-                                   predicted.offsets)
+                return self._solve(
+                    observed if motion is None else observed - motion,
+                    track_state.levels,
+                    timestamp,
+                    predicted.offsets,
+                )
             except VisionError:
                 pass
         try:
@@ -154,7 +181,12 @@ class PoseMeter:
         one's trigger skew at the tracked velocity); None (no motion) without both timestamps
         or a track with a velocity per second."""
         track_state = self._track
-        if timestamp is None or right_timestamp is None or track_state is None or track_state.timestamp is None:
+        if (
+            timestamp is None
+            or right_timestamp is None
+            or track_state is None
+            or track_state.timestamp is None
+        ):
             return None
         motion = np.zeros((2, len(self.geometry.markers), 2))
         motion[1] = track_state.velocity[0, 1] * (right_timestamp - timestamp)  # right view's centres, px/s
@@ -166,7 +198,9 @@ class PoseMeter:
         for v, small in enumerate(reduced):
             low, high, level = grey_levels(small)
             if high - low < MIN_CONTRAST:
-                raise VisionError(f"{VIEW_NAMES[v]} image: blank (no contrast: grey levels {low:.0f} to {high:.0f})")
+                raise VisionError(
+                    f"{VIEW_NAMES[v]} image: blank (no contrast: grey levels {low:.0f} to {high:.0f})"
+                )
             levels.append((level, high - low))
         observed = self._detected_points(images, levels, reduced)
         return self._solve(observed if motion is None else observed - motion, levels, timestamp, None)
@@ -180,7 +214,9 @@ class PoseMeter:
         image = to_grey(image)
         width, height = self.cameras.image_size
         if image.shape != (height, width):
-            raise VisionError(f"{name} image: {image.shape[1]}x{image.shape[0]} px, but the cameras are {width}x{height}")
+            raise VisionError(
+                f"{name} image: {image.shape[1]}x{image.shape[0]} px, but the cameras are {width}x{height}"
+            )
         return image
 
     def _detected_points(self, images: list, levels: list, reduced: list) -> np.ndarray:
@@ -189,7 +225,9 @@ class PoseMeter:
         blobs = [detect(image, levels[v][0], self._settings[v], reduced[v]) for v, image in enumerate(images)]
         for v, found in enumerate(blobs):
             if len(found) < 3:
-                raise VisionError(f"{VIEW_NAMES[v]} image: found {len(found)} marker-like blob(s), need at least 3 of the {n} markers")
+                raise VisionError(
+                    f"{VIEW_NAMES[v]} image: found {len(found)} marker-like blob(s), need at least 3 of the {n} markers"
+                )
         centres = [np.array([b.centre for b in found]) for found in blobs]
         normalised = [camera.undistort(c) for camera, c in zip(self.cameras.views, centres)]
         pairs, points = candidate_pairs(self.cameras, *normalised)
@@ -219,16 +257,26 @@ class PoseMeter:
         areas = predicted.areas.tolist()
         lost = (math.nan, math.nan)
         observed = []
-        for image, level, settings, *view in zip(images, levels, self._settings, centroids, lows, highs, areas):
-            observed.append([track(image, centroid, (*low, *high), area, level[1], settings) or lost
-                             for centroid, low, high, area in zip(*view)])
+        for image, level, settings, *view in zip(
+            images, levels, self._settings, centroids, lows, highs, areas
+        ):
+            observed.append(
+                [
+                    track(image, centroid, (*low, *high), area, level[1], settings) or lost
+                    for centroid, low, high, area in zip(*view)
+                ]
+            )
         return np.array(observed)
 
-    def _solve(self, observed: np.ndarray, levels: list, timestamp, offsets: np.ndarray | None) -> Measurement:
+    def _solve(
+        self, observed: np.ndarray, levels: list, timestamp, offsets: np.ndarray | None
+    ) -> Measurement:
         """Pose from the (2, N, 2) observed centroids, with the eccentricity correction
         starting from `offsets` (the predicted ones when tracking; None: those at home)."""
         tracked = offsets is not None
-        found = np.isfinite(observed[..., 0] + observed[..., 1])  # (2, N); numpy's all() and flatnonzero() cost more
+        found = np.isfinite(
+            observed[..., 0] + observed[..., 1]
+        )  # (2, N); numpy's all() and flatnonzero() cost more
         visible = found[0] & found[1]
         ids = visible.nonzero()[0]
         if len(ids) < 3:
@@ -242,7 +290,9 @@ class PoseMeter:
         seen = observed[:, chosen]
         for _ in range(BIAS_ROUNDS):
             corrected = seen - offsets[:, chosen]
-            points = self.cameras.triangulate(*(camera.undistort(c) for camera, c in zip(self.cameras.views, corrected)))
+            points = self.cameras.triangulate(
+                *(camera.undistort(c) for camera, c in zip(self.cameras.views, corrected))
+            )
             try:
                 pose, residual = fit(self.method, self.geometry, ids, points)
             except PoseFitError as exc:
@@ -283,23 +333,37 @@ class PoseMeter:
 
     def _images_at(self, pose) -> _Images:
         """The markers' images (centres, outline extents, eccentricity offsets, areas) at a pose."""
-        x, y, z, alpha, beta, theta = pose.tolist()  # floats: quicker to unpack and to use than numpy's scalars
-        pixels = self.cameras.project_rigid(self._outline_points, rotation(alpha, beta, theta),
-                                            (x, y, z + self.geometry.home_height)).reshape(self._outline_shape)
+        x, y, z, alpha, beta, theta = (
+            pose.tolist()
+        )  # floats: quicker to unpack and to use than numpy's scalars
+        pixels = self.cameras.project_rigid(
+            self._outline_points, rotation(alpha, beta, theta), (x, y, z + self.geometry.home_height)
+        ).reshape(self._outline_shape)
         centres = pixels[:, :, 0]
         outlines = pixels[:, :, 1:] - centres[:, :, None]
         offsets, areas = outline_centroids(outlines)
-        return _Images(centres, np.minimum.reduce(outlines, axis=2), np.maximum.reduce(outlines, axis=2), offsets,
-                       np.abs(areas))
+        return _Images(
+            centres,
+            np.minimum.reduce(outlines, axis=2),
+            np.maximum.reduce(outlines, axis=2),
+            offsets,
+            np.abs(areas),
+        )
 
     def _check(self, pose: np.ndarray, residual: float, reprojection: float) -> None:
         limits, values = self.limits, pose.tolist()
         if not math.isfinite(sum(values)):
             raise VisionError("implausible measurement: the pose is not finite")
         if residual > limits.max_residual:
-            raise VisionError(f"implausible measurement: rigid-fit residual {residual * 1e3:.2f} mm > {limits.max_residual * 1e3:.2f} mm")
+            raise VisionError(
+                f"implausible measurement: rigid-fit residual {residual * 1e3:.2f} mm > {limits.max_residual * 1e3:.2f} mm"
+            )
         if reprojection > limits.max_reprojection:
-            raise VisionError(f"implausible measurement: reprojection error {reprojection:.2f} px > {limits.max_reprojection:.2f} px")
+            raise VisionError(
+                f"implausible measurement: reprojection error {reprojection:.2f} px > {limits.max_reprojection:.2f} px"
+            )
         if max(map(abs, values[:3])) > limits.max_translation or max(map(abs, values[3:])) > limits.max_angle:
-            raise VisionError("implausible measurement: the pose is far outside the workspace "
-                              f"(|x|, |y|, |z| <= {limits.max_translation} m, angles <= {limits.max_angle} rad)")
+            raise VisionError(
+                "implausible measurement: the pose is far outside the workspace "
+                f"(|x|, |y|, |z| <= {limits.max_translation} m, angles <= {limits.max_angle} rad)"
+            )

@@ -13,9 +13,9 @@ import math
 import numpy as np
 from scipy.linalg.lapack import dgesdd
 
-from common.errors import JobError
 from host.geometry import Geometry
 from host.kinematics import euler_from_rotation, rotation
+from stewart_common.errors import JobError
 
 METHODS = ("lsq", "paper")
 
@@ -39,11 +39,18 @@ def rigid_transform(model: np.ndarray, measured: np.ndarray) -> tuple[np.ndarray
     if _determinant(rot) < 0.0:
         rot = (u * (1.0, 1.0, -1.0)) @ vt
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot.ravel().tolist()
-    return rot, np.array([b0 - (r00 * a0 + r01 * a1 + r02 * a2), b1 - (r10 * a0 + r11 * a1 + r12 * a2),
-                          b2 - (r20 * a0 + r21 * a1 + r22 * a2)])
+    return rot, np.array(
+        [
+            b0 - (r00 * a0 + r01 * a1 + r02 * a2),
+            b1 - (r10 * a0 + r11 * a1 + r12 * a2),
+            b2 - (r20 * a0 + r21 * a1 + r22 * a2),
+        ]
+    )
 
 
-def _means_and_covariance(model: list, measured: list) -> tuple[tuple[float, ...], tuple[float, ...], list[float]]:
+def _means_and_covariance(
+    model: list, measured: list
+) -> tuple[tuple[float, ...], tuple[float, ...], list[float]]:
     """(mean of model, mean of measured, the 3x3 sum of (measured_i - its mean)(model_i - its
     mean)^T row by row) of points given as lists of (x, y, z)."""
     n = len(model)
@@ -86,7 +93,9 @@ def fit_lsq(geometry: Geometry, ids: np.ndarray, measured: np.ndarray) -> tuple[
     _check_count(ids)
     model = geometry.markers[ids]
     rot, translation = rigid_transform(model, measured)
-    return pose_from_transform(rot, translation, geometry.home_height), fit_residual(rot, translation, model, measured)
+    return pose_from_transform(rot, translation, geometry.home_height), fit_residual(
+        rot, translation, model, measured
+    )
 
 
 def fit_paper(geometry: Geometry, ids: np.ndarray, measured: np.ndarray) -> tuple[np.ndarray, float]:
@@ -120,7 +129,9 @@ def fit_paper(geometry: Geometry, ids: np.ndarray, measured: np.ndarray) -> tupl
     alpha = np.arcsin(np.clip(v6[2] / (np.cos(beta) * y6), -1.0, 1.0))
     rot = rotation(alpha, beta, theta)
     translation = points[0] - rot @ design[0]  # eq. (26)
-    pose = np.array([translation[0], translation[1], translation[2] - geometry.home_height, alpha, beta, theta])
+    pose = np.array(
+        [translation[0], translation[1], translation[2] - geometry.home_height, alpha, beta, theta]
+    )
     return pose, fit_residual(rot, translation, geometry.markers[ids], measured)
 
 
@@ -157,8 +168,12 @@ def _axis_crossings(design: np.ndarray, points: np.ndarray, axis: int) -> list[t
         fraction = a / (a - b)  # |P_i P_k| / |P_i P_j| with lambda = fraction / (1 - fraction)
         if not -2.0 <= fraction <= 3.0:
             continue
-        crossings.append((design[i, other] + fraction * (design[j, other] - design[i, other]),
-                          points[i] + fraction * (points[j] - points[i])))
+        crossings.append(
+            (
+                design[i, other] + fraction * (design[j, other] - design[i, other]),
+                points[i] + fraction * (points[j] - points[i]),
+            )
+        )
     return crossings
 
 

@@ -23,15 +23,16 @@ import importlib
 import io
 import os
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Protocol, Sequence
+from typing import Protocol
 
 import cv2
 import numpy as np
 
-from common.errors import InputError, JobError
 from host.vision.markers import to_grey
+from stewart_common.errors import InputError, JobError
 
 
 @dataclass(frozen=True)
@@ -85,8 +86,13 @@ class OpenCVCameras(ClosingSource):
     """Two cv2.VideoCapture devices read as a pair (grab both, then retrieve both).
     `open_capture(index)` makes a capture (tests pass a fake)."""
 
-    def __init__(self, left: int, right: int, clock: Callable[[], float] = time.monotonic,
-                 open_capture: Callable[[int], object] | None = None):
+    def __init__(
+        self,
+        left: int,
+        right: int,
+        clock: Callable[[], float] = time.monotonic,
+        open_capture: Callable[[int], object] | None = None,
+    ):
         self._clock = clock
         self._captures = []
         for index in (left, right):
@@ -149,9 +155,17 @@ class FileCameras(ClosingSource):
                 index, timestamp = int(row["index"]), float(row["timestamp"])
                 right_timestamp = float(row["right_timestamp"]) if row.get("right_timestamp") else None
             except (KeyError, TypeError, ValueError):
-                raise InputError(f"{listing}: line {line}: expected columns index,timestamp[,right_timestamp]") from None
-            entries.append((timestamp, right_timestamp, self.directory / frame_name(index, "left"),
-                            self.directory / frame_name(index, "right")))
+                raise InputError(
+                    f"{listing}: line {line}: expected columns index,timestamp[,right_timestamp]"
+                ) from None
+            entries.append(
+                (
+                    timestamp,
+                    right_timestamp,
+                    self.directory / frame_name(index, "left"),
+                    self.directory / frame_name(index, "right"),
+                )
+            )
         return entries
 
     def __len__(self) -> int:
@@ -221,6 +235,7 @@ class FrameRecorder(ClosingSource):
 
 # ---------------------------------------------------------------- the kinds
 
+
 @dataclass(frozen=True)
 class CameraContext:
     """What opening a source may need besides its spec: the cameras the host believes
@@ -253,13 +268,26 @@ class CameraKind:
 
 
 CAMERA_KINDS: dict[str, CameraKind] = {
-    "opencv": CameraKind("opencv:I,J", "two capture devices", "host.vision.sources:check_opencv",
-                         "host.vision.sources:open_opencv"),
-    "files": CameraKind("files:DIR", "recorded stereo pairs", "host.vision.sources:check_files",
-                        "host.vision.sources:open_files"),
-    "sim": CameraKind("sim:T", "cameras simulated from the extensions the legs report, on a rig of true geometry T, "
-                      "or sim:WORLD, a simulated world (ideal, lab, paper or a world file)",
-                      "host.sim.cameras:check", "host.sim.cameras:open_simulated", simulated=True),
+    "opencv": CameraKind(
+        "opencv:I,J",
+        "two capture devices",
+        "host.vision.sources:check_opencv",
+        "host.vision.sources:open_opencv",
+    ),
+    "files": CameraKind(
+        "files:DIR",
+        "recorded stereo pairs",
+        "host.vision.sources:check_files",
+        "host.vision.sources:open_files",
+    ),
+    "sim": CameraKind(
+        "sim:T",
+        "cameras simulated from the extensions the legs report, on a rig of true geometry T, "
+        "or sim:WORLD, a simulated world (ideal, lab, paper or a world file)",
+        "host.sim.cameras:check",
+        "host.sim.cameras:open_simulated",
+        simulated=True,
+    ),
 }
 
 

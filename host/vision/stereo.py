@@ -38,8 +38,12 @@ class Assignment:
     distance_error: float  # worst |measured - layout| distance, m
 
 
-def candidate_pairs(cameras: StereoCameras, left_norm: np.ndarray, right_norm: np.ndarray,
-                    tolerance: float = EPIPOLAR_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
+def candidate_pairs(
+    cameras: StereoCameras,
+    left_norm: np.ndarray,
+    right_norm: np.ndarray,
+    tolerance: float = EPIPOLAR_TOLERANCE,
+) -> tuple[np.ndarray, np.ndarray]:
     """(pairs (C, 2) of (left index, right index), points (C, 3)) satisfying the epipolar
     constraint and in front of both cameras."""
     if len(left_norm) == 0 or len(right_norm) == 0:
@@ -59,8 +63,13 @@ class MarkerAmbiguity(ValueError):
     which (a symmetric layout, e.g. three markers 120 degrees apart)."""
 
 
-def identify(layout: np.ndarray, pairs: np.ndarray, points: np.ndarray, prior: np.ndarray | None = None,
-             tolerance: float = DISTANCE_TOLERANCE) -> Assignment | None:
+def identify(
+    layout: np.ndarray,
+    pairs: np.ndarray,
+    points: np.ndarray,
+    prior: np.ndarray | None = None,
+    tolerance: float = DISTANCE_TOLERANCE,
+) -> Assignment | None:
     """The assignment of the layout's N markers to candidate points: the most markers found
     (at least 3, at most N - 3 missing), then the set of points whose distances best match the
     layout's; when several namings of those points match within `tolerance` (a symmetric
@@ -82,7 +91,9 @@ def identify(layout: np.ndarray, pairs: np.ndarray, points: np.ndarray, prior: n
         for c in range(len(points)):
             if any(c == d or lefts[c] == lefts[d] or rights[c] == rights[d] for d in chosen if d >= 0):
                 continue
-            errors = [abs(point_distances[c][d] - layout_distances[k][j]) for j, d in enumerate(chosen) if d >= 0]
+            errors = [
+                abs(point_distances[c][d] - layout_distances[k][j]) for j, d in enumerate(chosen) if d >= 0
+            ]
             if errors and max(errors) > tolerance:
                 continue
             chosen.append(c)
@@ -123,15 +134,22 @@ def _by_prior(namings: list, points: np.ndarray, prior: np.ndarray | None) -> li
     """The namings sorted by their RMS distance from the prior marker positions; refuses
     (MarkerAmbiguity) when there is no prior or it does not decide."""
     if prior is None:
-        raise MarkerAmbiguity(f"the markers' layout is symmetric: {len(namings)} namings of the blobs fit its "
-                              "distances, and no prior pose was given to choose")
+        raise MarkerAmbiguity(
+            f"the markers' layout is symmetric: {len(namings)} namings of the blobs fit its "
+            "distances, and no prior pose was given to choose"
+        )
+
     def rms(naming) -> float:
         ids = [k for k, c in enumerate(naming[3]) if c >= 0]
-        return float(np.sqrt(np.mean(np.sum((points[[naming[3][k] for k in ids]] - prior[ids]) ** 2, axis=1))))
+        return float(
+            np.sqrt(np.mean(np.sum((points[[naming[3][k] for k in ids]] - prior[ids]) ** 2, axis=1)))
+        )
 
     ranked = sorted(namings, key=rms)
     nearest, next_nearest = rms(ranked[0]), rms(ranked[1])
     if not nearest * PRIOR_DECISION < next_nearest:
-        raise MarkerAmbiguity(f"the markers' layout is symmetric and the prior pose cannot tell which marker is which "
-                              f"(the two nearest namings are {nearest * 1e3:.0f} and {next_nearest * 1e3:.0f} mm from it)")
+        raise MarkerAmbiguity(
+            f"the markers' layout is symmetric and the prior pose cannot tell which marker is which "
+            f"(the two nearest namings are {nearest * 1e3:.0f} and {next_nearest * 1e3:.0f} mm from it)"
+        )
     return ranked

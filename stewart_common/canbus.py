@@ -12,7 +12,7 @@ from urllib.parse import urlparse
 
 import can
 
-from common.errors import InputError, JobError
+from stewart_common.errors import InputError, JobError
 
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 REALTIME_SWITCH_INTERVAL = 0.001  # s, sys.setswitchinterval for real-time runs
@@ -37,9 +37,16 @@ def open_bus(channel: str | None, interface: str | None, **options) -> can.BusAB
         host = urlparse(channel).hostname
         if host not in LOOPBACK_HOSTS:
             raise InputError(f"--can: {channel}: remote buses are allowed on 127.0.0.1/localhost only")
-    if interface is None and channel is not None and sys.platform.startswith("linux") and not _interface_configured():
+    if (
+        interface is None
+        and channel is not None
+        and sys.platform.startswith("linux")
+        and not _interface_configured()
+    ):
         interface = "socketcan"
-    kwargs = {key: value for key, value in (("channel", channel), ("interface", interface)) if value is not None}
+    kwargs = {
+        key: value for key, value in (("channel", channel), ("interface", interface)) if value is not None
+    }
     try:
         return can.Bus(**kwargs, **options)
     except Exception as exc:  # python-can raises many types (CanError, OSError, ValueError, ImportError)

@@ -10,7 +10,7 @@ import os
 import re
 import sys
 
-from common.errors import StewartError
+from stewart_common.errors import StewartError
 
 _NEGATIVE_VALUE = re.compile(r"^-\.?\d")
 
@@ -21,7 +21,12 @@ def join_negative_values(argv: list[str]) -> list[str]:
     i = 0
     while i < len(argv):
         token = argv[i]
-        if token.startswith("--") and "=" not in token and i + 1 < len(argv) and _NEGATIVE_VALUE.match(argv[i + 1]):
+        if (
+            token.startswith("--")
+            and "=" not in token
+            and i + 1 < len(argv)
+            and _NEGATIVE_VALUE.match(argv[i + 1])
+        ):
             joined.append(f"{token}={argv[i + 1]}")
             i += 2
             continue
@@ -58,8 +63,10 @@ def parse_cli(prog: str, description: str, commands, argv: list[str], default: s
     argv = join_negative_values(argv)
     names = [module.NAME for module in commands]
     if argv and not argv[0].startswith("-") and argv[0] not in names:
-        print(f"{prog}: error: unknown command {argv[0]!r} (commands: {', '.join(names)}; {prog} --help)",
-              file=sys.stderr)
+        print(
+            f"{prog}: error: unknown command {argv[0]!r} (commands: {', '.join(names)}; {prog} --help)",
+            file=sys.stderr,
+        )
         return parser, None
     if default and argv and argv[0] not in names and argv[0] not in ("-h", "--help"):
         argv.insert(0, default)

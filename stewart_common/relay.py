@@ -24,7 +24,7 @@ import threading
 from can_remote import DEFAULT_PORT
 from can_remote.server import RemoteServer
 
-from common.canbus import RELAY_PRIORITY, prepare_realtime
+from stewart_common.canbus import RELAY_PRIORITY, prepare_realtime
 
 PROG = "stewart-relay"
 
@@ -47,12 +47,20 @@ def start_relay(port: int) -> RemoteServer:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog=PROG, description="A CAN bus for a bench without vcan: a python-can-remote server on 127.0.0.1 only, "
+        prog=PROG,
+        description="A CAN bus for a bench without vcan: a python-can-remote server on 127.0.0.1 only, "
         f"at real-time priority (SCHED_FIFO {RELAY_PRIORITY}) where the system allows it. Clients use "
-        "--interface remote --can ws://127.0.0.1:PORT/. Runs until Ctrl-C.")
-    parser.add_argument("--port", type=int, default=DEFAULT_PORT,
-                        help=f"TCP port on 127.0.0.1 (default {DEFAULT_PORT}; 0 picks a free one)")
-    parser.add_argument("--quiet", action="store_true", help="log errors only, not clients joining and leaving")
+        "--interface remote --can ws://127.0.0.1:PORT/. Runs until Ctrl-C.",
+    )
+    parser.add_argument(
+        "--port",
+        type=int,
+        default=DEFAULT_PORT,
+        help=f"TCP port on 127.0.0.1 (default {DEFAULT_PORT}; 0 picks a free one)",
+    )
+    parser.add_argument(
+        "--quiet", action="store_true", help="log errors only, not clients joining and leaving"
+    )
     return parser
 
 
@@ -61,8 +69,11 @@ def main(argv: list[str] | None = None) -> int:
     if not 0 <= args.port <= 65535:
         print(f"{PROG}: error: --port: {args.port} outside 0..65535", file=sys.stderr)
         return 2
-    logging.basicConfig(format="%(asctime)s %(message)s", stream=sys.stderr,
-                        level=logging.WARNING if args.quiet else logging.INFO)
+    logging.basicConfig(
+        format="%(asctime)s %(message)s",
+        stream=sys.stderr,
+        level=logging.WARNING if args.quiet else logging.INFO,
+    )
     logging.getLogger("can").setLevel(logging.WARNING)  # python-can's per-bus chatter
     realtime = prepare_realtime(RELAY_PRIORITY)  # before any thread starts: they inherit it
     stop = threading.Event()
@@ -71,11 +82,16 @@ def main(argv: list[str] | None = None) -> int:
     try:
         server = start_relay(args.port)
     except OSError as exc:
-        print(f"{PROG}: error: cannot listen on 127.0.0.1:{args.port}: {exc.strerror or exc}", file=sys.stderr)
+        print(
+            f"{PROG}: error: cannot listen on 127.0.0.1:{args.port}: {exc.strerror or exc}", file=sys.stderr
+        )
         return 1
     scheduling = f"SCHED_FIFO {RELAY_PRIORITY}" if realtime else "normal priority: real time not permitted"
-    print(f"{PROG}: serving ws://127.0.0.1:{server.server_port}/ ({scheduling}); Ctrl-C stops it",
-          file=sys.stderr, flush=True)
+    print(
+        f"{PROG}: serving ws://127.0.0.1:{server.server_port}/ ({scheduling}); Ctrl-C stops it",
+        file=sys.stderr,
+        flush=True,
+    )
     stop.wait()
     server.shutdown()
     server.server_close()

@@ -30,7 +30,7 @@ class DirectBus(can.BusABC):
         self.channel_info = "direct"
 
     @classmethod
-    def monitor(cls, hub: list, listener: can.Listener) -> "DirectBus":
+    def monitor(cls, hub: list, listener: can.Listener) -> DirectBus:
         """An end first in `hub` that hands every frame, in bus order, to `listener`."""
         end = cls(hub, listener.on_message_received)
         hub.insert(0, hub.pop())

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from common.errors import InputError
+from stewart_common.errors import InputError
 
 
 def read_text(path: str | os.PathLike) -> str:
@@ -35,7 +35,9 @@ def read_text(path: str | os.PathLike) -> str:
         raise InputError(f"{path}: cannot read: {exc}") from None
 
 
-def parse_csv_table(text: str, source: str, columns: tuple[str, ...], nan_columns: frozenset = frozenset()) -> np.ndarray:
+def parse_csv_table(
+    text: str, source: str, columns: tuple[str, ...], nan_columns: frozenset = frozenset()
+) -> np.ndarray:
     """A CSV with a header naming at least `columns` -> (N, len(columns)) finite floats (`nan`
     allowed, and only, in the columns named in `nan_columns`); InputError '<source>: line N:
     <column>: ...' on any fault. Extra columns are ignored."""
@@ -50,7 +52,9 @@ def parse_csv_table(text: str, source: str, columns: tuple[str, ...], nan_column
             raise InputError(f"{source}: header: column {name!r} appears twice")
     missing = [name for name in columns if name not in header]
     if missing:
-        raise InputError(f"{source}: header: missing column(s) {', '.join(missing)} (need {','.join(columns)})")
+        raise InputError(
+            f"{source}: header: missing column(s) {', '.join(missing)} (need {','.join(columns)})"
+        )
     index = [header.index(name) for name in columns]
     values = []
     for line, row in enumerate(rows[1:], start=2):
@@ -58,7 +62,9 @@ def parse_csv_table(text: str, source: str, columns: tuple[str, ...], nan_column
             continue
         if len(row) != len(header):
             raise InputError(f"{source}: line {line}: expected {len(header)} fields, got {len(row)}")
-        values.append([_number(row[i], line, name, source, name in nan_columns) for i, name in zip(index, columns)])
+        values.append(
+            [_number(row[i], line, name, source, name in nan_columns) for i, name in zip(index, columns)]
+        )
     if not values:
         raise InputError(f"{source}: no data rows after the header")
     return np.array(values, dtype=float)
@@ -205,7 +211,9 @@ def check_keys(data: dict, known, source: str, where: str = "") -> None:
         if key not in known:
             near = _nearest(key, known)
             hint = f"did you mean {near!r}? " if near else ""
-            raise InputError(f"{source}: {where}{key}: unknown key ({hint}expected one of {', '.join(known)})")
+            raise InputError(
+                f"{source}: {where}{key}: unknown key ({hint}expected one of {', '.join(known)})"
+            )
 
 
 def warn_misspelt_keys(data: dict, known, source: str, where: str = "") -> None:
@@ -215,7 +223,10 @@ def warn_misspelt_keys(data: dict, known, source: str, where: str = "") -> None:
     for key in data:
         near = None if key in known else _nearest(key, known)
         if near is not None:
-            print(f"warning: {source}: {where}{key}: unknown key, ignored (did you mean {near!r}?)", file=sys.stderr)
+            print(
+                f"warning: {source}: {where}{key}: unknown key, ignored (did you mean {near!r}?)",
+                file=sys.stderr,
+            )
 
 
 #: A plain decimal or scientific number: PyYAML (YAML 1.1) leaves 1e9 and 1e308 (no dot) strings.
