@@ -51,6 +51,12 @@ class Geometry:
         base = self.base_joints - (0.0, 0.0, self.home_height)
         return tuple(tuple(p) + tuple(b) for p, b in zip(self.platform_joints.tolist(), base.tolist()))
 
+    @cached_property
+    def platform_radius(self) -> float:
+        """Mean platform-joint radius (m), computed once: the length host.kinematics scales
+        rotations by (condition numbers are computed at every point the loop sends)."""
+        return float(np.mean(np.linalg.norm(self.platform_joints[:, :2], axis=1)))
+
     def with_changes(self, **changes) -> Geometry:
         """A copy with some fields replaced (for calibration and simulated errors)."""
         return replace(self, **changes)

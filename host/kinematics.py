@@ -243,17 +243,19 @@ def twist_jacobian(geometry: Geometry, pose) -> np.ndarray:
 
 def characteristic_length(geometry: Geometry) -> float:
     """Mean platform-joint radius (m): the scale that makes rotation columns comparable."""
-    return float(np.mean(np.linalg.norm(geometry.platform_joints[:, :2], axis=1)))
+    return geometry.platform_radius
 
 
 def _rotation_scale(geometry: Geometry) -> np.ndarray:
-    return np.r_[np.ones(3), np.full(3, 1.0 / characteristic_length(geometry))]
+    scale = 1.0 / geometry.platform_radius
+    return np.array((1.0, 1.0, 1.0, scale, scale, scale))
 
 
 def condition_number(geometry: Geometry, pose) -> float:
     """Condition number of the twist Jacobian with rotation columns scaled by
     characteristic_length, so it depends neither on metres vs radians nor on Euler angles."""
-    return float(np.linalg.cond(twist_jacobian(geometry, pose) * _rotation_scale(geometry)))
+    singular = np.linalg.svd(twist_jacobian(geometry, pose) * _rotation_scale(geometry), compute_uv=False)
+    return float(singular[0] / singular[-1]) if singular[-1] > 0 else math.inf
 
 
 def condition_numbers(geometry: Geometry, poses: np.ndarray) -> np.ndarray:
