@@ -42,6 +42,9 @@ class Geometry:
     marker_radius: float  # m
     leg_length_at_zero: np.ndarray  # (6,) m
     source: str = field(default="<geometry>", compare=False)
+    #: m: each joint coordinate and leg zero is within ±this of the rig's; None when the file
+    #: does not say (host.loop.correction_limits has a default); sets the correction's limits
+    tolerance: float | None = None
 
     @cached_property
     def joint_rows(self) -> tuple[tuple[float, ...], ...]:
@@ -62,8 +65,9 @@ class Geometry:
         return replace(self, **changes)
 
     def to_dict(self) -> dict:
-        """The file schema (docs/files.md): all seven keys plus leg_length_at_zero."""
-        return {
+        """The file schema (docs/files.md): all seven keys plus leg_length_at_zero, and
+        tolerance when it is known."""
+        keys = {
             "base_joints": self.base_joints,
             "platform_joints": self.platform_joints,
             "home_height": self.home_height,
@@ -73,6 +77,7 @@ class Geometry:
             "marker_radius": self.marker_radius,
             "leg_length_at_zero": self.leg_length_at_zero,
         }
+        return keys if self.tolerance is None else {**keys, "tolerance": self.tolerance}
 
 
 #: The geometry file's own keys (Geometry's fields, to_dict's keys); a file may hold more.
@@ -103,6 +108,9 @@ def geometry_from_dict(data: dict, source: str = "<geometry>") -> Geometry:
         at_zero = as_array(data["leg_length_at_zero"], "leg_length_at_zero", source, (6,))
         if np.any(at_zero <= 0):
             raise InputError(f"{source}: leg_length_at_zero: must be > 0")
+    tolerance = None
+    if data.get("tolerance") is not None:
+        tolerance = as_float(data["tolerance"], "tolerance", source, positive=True)
     home = home_leg_lengths(base, platform, home_height)
     outside = np.flatnonzero((home < lmin) | (home > lmax))
     if outside.size:
@@ -111,7 +119,7 @@ def geometry_from_dict(data: dict, source: str = "<geometry>") -> Geometry:
             f"{source}: home_height: leg {i + 1} is {home[i]:.4f} m long at home, "
             f"outside [leg_length_min, leg_length_max] = [{lmin}, {lmax}]"
         )
-    return Geometry(base, platform, home_height, lmin, lmax, markers, radius, at_zero, source)
+    return Geometry(base, platform, home_height, lmin, lmax, markers, radius, at_zero, source, tolerance)
 
 
 def check_marker_layout(markers: np.ndarray, radius: float, source: str) -> None:
