@@ -1,5 +1,6 @@
 """Small helpers shared by the command-line tools: vectors from the command line, poses
-as JSON objects and as human tables (mm, degrees), the correction's settings from --gain."""
+as JSON objects and as human tables (mm, degrees), the correction's settings from --gain and
+--max-correction."""
 
 from __future__ import annotations
 
@@ -61,3 +62,14 @@ def corrector_settings(gain: float | None):
     if not 0 < gain <= 1:
         raise InputError(f"--gain: must be in (0, 1], got {gain}")
     return CorrectorSettings(gain=gain)
+
+
+def max_correction(text: str | None) -> tuple[float, float] | None:
+    """--max-correction 'M,RAD' -> (m, rad), both > 0; None when not given (the limits then
+    come from the rig's tolerance)."""
+    if text is None:
+        return None
+    limits = parse_vector(text, 2, "--max-correction")
+    if not np.all(limits > 0):
+        raise InputError(f"--max-correction: translation (m) and rotation (rad) must be > 0, got {text!r}")
+    return float(limits[0]), float(limits[1])

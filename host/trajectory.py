@@ -20,6 +20,7 @@ import numpy as np
 from host.cliutil import format_pose
 from host.geometry import Geometry
 from host.kinematics import POSE_AXES, leg_lengths_batch
+from host.reach import view_margins, view_violations
 from host.workspace import WorkspaceLimits, check_pose, check_trajectory
 from protocol.frames import SYNC_RATE
 from stewart_common.errors import InputError
@@ -467,15 +468,18 @@ def check_motion(
     limits: WorkspaceLimits = WorkspaceLimits(),
     max_velocity=None,
     max_acceleration=None,
+    cameras=None,
 ) -> None:
     """Raise InputError naming the time (s), the leg or axis and the limit when the trajectory,
     sampled at `rate` (Hz, the SYNC rate) as the legs will receive it, leaves the workspace
     (host.workspace.check_trajectory; the message says first how far the first target out of
-    reach is, see Trajectory.targets) or breaks a limit: leg speed (m/s) and acceleration
-    (m/s²), scalars or (6,), and, when given, pose-space speed and acceleration (6,) per axis.
-    Speeds are the change between consecutive setpoints per period and accelerations the
-    change of that, so a move planned exactly at its limits passes. At most MAX_DURATION s long.
-    Run before the first frame."""
+    reach is, see Trajectory.targets), leaves the view of `cameras` when given (every marker's
+    rim in both images by limits.image_margin, host.reach.view_margins) or breaks a limit: leg
+    speed (m/s) and acceleration (m/s²), scalars or (6,), and, when given, pose-space speed and
+    acceleration (6,) per axis. Speeds are the change between consecutive setpoints per period
+    and accelerations the change of that, so a move planned exactly at its limits passes. At
+    most MAX_DURATION s long. Run before the first frame; the closed loop checks every point
+    it sends, corrected, against the same limits (host.loop.closed_loop)."""
     if not rate > 0:
         raise InputError(f"{trajectory.source}: rate: must be > 0 Hz, got {rate}")
     if not trajectory.duration <= MAX_DURATION:
@@ -495,6 +499,8 @@ def check_motion(
         index, violations = found
         leaves = f"t={times[index + 1]:.3f} s: {'; '.join(map(str, violations))}"
         raise InputError(f"{trajectory.source}: {_target_out_of_reach(geometry, trajectory, limits)}{leaves}")
+    if cameras is not None:
+        _check_views(geometry, trajectory.source, poses[1:-1], times[1:-1], cameras, limits.image_margin)
     lengths = leg_lengths_batch(geometry, poses)
     checks = [("leg", lengths, max_leg_velocity, max_leg_acceleration)]
     if max_velocity is not None or max_acceleration is not None:
@@ -504,6 +510,22 @@ def check_motion(
         acceleration = np.diff(velocity, axis=0) / period  # at setpoint k+1
         _check_rate(trajectory.source, kind, "velocity", velocity, vmax, times[:-1])
         _check_rate(trajectory.source, kind, "acceleration", acceleration, amax, times[1:-1])
+
+
+def _check_views(geometry: Geometry, source: str, poses, times, cameras, margin: float) -> None:
+    """InputError at the first of the poses where a marker leaves a camera's view."""
+    seen, inside = view_margins(geometry, poses, cameras)
+    hidden = np.flatnonzero(~np.all(seen & (inside >= margin), axis=(1, 2)))
+    if hidden.size:
+        index = int(hidden[0])
+        found = view_violations(geometry, poses[index], cameras, margin)
+        raise InputError(f"{source}: t={times[index]:.3f} s: {'; '.join(map(str, found))}")
+
+
+def within(value, bound):
+    """value <= bound with check_motion's relative slack, so a motion planned exactly at a
+    limit passes (elementwise on arrays)."""
+    return value <= bound * (1 + _TOLERANCE)
 
 
 def _target_out_of_reach(geometry: Geometry, trajectory: Trajectory, limits: WorkspaceLimits) -> str:
@@ -525,7 +547,7 @@ def _check_rate(source: str, kind: str, what: str, values: np.ndarray, bound, ti
     if bound is None:
         return
     bound = np.broadcast_to(np.asarray(bound, dtype=float), (6,))
-    excess = np.abs(values) > bound * (1 + _TOLERANCE)
+    excess = ~within(np.abs(values), bound)
     if not np.any(excess):
         return
     row, column = (int(i) for i in np.argwhere(excess)[0])

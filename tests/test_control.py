@@ -17,6 +17,7 @@ from host.loop.correction import (
     apply_correction,
     pose_error,
 )
+from host.loop.correction_limits import FixedLimits
 from host.loop.margin import gain_margin
 
 small = st.floats(-1.0, 1.0, allow_nan=False)
@@ -55,7 +56,7 @@ def test_correction_cancels_a_static_rig_error_whatever_the_delay(desired, rig_e
     """A rig that lands `rig_error` short of every command, seen by a camera `delay` frames
     late (each measurement pairs the pose reached then with the command in effect then): the
     loop learns to add the error, monotonically, for any delay (errors up to 5 mm / 5 mrad
-    per axis, inside the correction's 10 mm / 10 mrad cap)."""
+    per axis)."""
     rig_error = rig_error / 2
     corrector = PoseCorrector(CorrectorSettings(gain=0.5, model=model))
     history, remaining = [], []
@@ -75,7 +76,7 @@ def _final_error(gain: float, delay: int, delay_aware: bool, steps: int = 300) -
     """|error| (m, rad together) left after `steps` frames on a static rig seen `delay` frames
     late; the plain integral pairs each measurement with the correction applied now."""
     desired, rig_error = np.zeros(6), np.array([0.002, -0.001, 0.001, 0.001, -0.002, 0.001])
-    corrector = PoseCorrector(CorrectorSettings(gain=gain, model="constant"))
+    corrector = PoseCorrector(CorrectorSettings(gain=gain, model="constant"), FixedLimits(0.01, 0.01))
     history = []
     for _ in range(steps + delay):
         command = corrector.command(desired, period=1.0)
@@ -124,28 +125,63 @@ def test_an_affine_map_follows_an_error_that_changes_along_the_path_a_constant_o
     assert left["affine"] < 5e-6 < 0.3 * left["constant"]
 
 
-def test_outliers_are_rejected():
-    corrector = PoseCorrector(CorrectorSettings(gain=1.0, outlier_translation=0.015))
-    assert not corrector.update(
-        np.zeros(6), [0.05, 0, 0, 0, 0, 0]
-    )  # 50 mm off the command: a bad measurement
+def test_outliers_are_rejected_against_the_model_and_at_first_against_the_size_limit():
+    corrector = PoseCorrector(CorrectorSettings(gain=1.0, outlier_translation=0.015), FixedLimits(0.01, 0.01))
+    # before any sample: 10 mm of limit + 15 mm of gate; 50 mm off the command is a bad measurement
+    assert not corrector.update(np.zeros(6), [0.05, 0, 0, 0, 0, 0])
     assert corrector.rejected == 1 and np.all(corrector.correction == 0)
+    assert "50 mm / 0 mrad from no correction" in corrector.last_rejection
     assert corrector.update(np.zeros(6), [-0.005, 0, 0, 0, 0, 0])
     assert corrector.correction[0] == pytest.approx(0.005)
+    assert not corrector.update(np.zeros(6), [-0.025, 0, 0, 0, 0, 0])  # 20 mm from the model
+    assert "20 mm / 0 mrad from the model's prediction, gate 15 mm" in corrector.last_rejection
 
 
-def test_applied_correction_moves_at_the_rate_limit():
-    corrector = PoseCorrector(CorrectorSettings(gain=1.0, max_rate_translation=0.02))
-    corrector.update(np.zeros(6), [-0.002, 0, 0, 0, 0, 0])
-    corrector.command(np.zeros(6), 0.005)
-    assert corrector.applied[0] == pytest.approx(0.0001)  # 20 mm/s for 5 ms
-    for _ in range(30):
+def test_a_rig_that_needs_more_than_the_outlier_gate_is_corrected_from_its_first_measurement():
+    """Issue 25: the gate once compared the first measurement with no correction at all, so a
+    rig needing more than 15 mm / 20 mrad rejected every measurement."""
+    corrector = PoseCorrector(CorrectorSettings(gain=1.0), FixedLimits(0.05, 0.05))
+    assert corrector.update(np.zeros(6), [-0.03, 0, 0, -0.04, 0, 0])
+    assert corrector.update(np.zeros(6), [-0.03, 0, 0, -0.04, 0, 0])
+    assert corrector.rejected == 0 and corrector.correction[[0, 3]] == pytest.approx([0.03, 0.04])
+
+
+def test_applied_correction_moves_within_the_rate_and_acceleration_limits_without_overshoot():
+    settings = CorrectorSettings(gain=1.0, max_rate_translation=0.02, max_acceleration_translation=0.1)
+    corrector = PoseCorrector(settings)
+    corrector.update(np.zeros(6), [-0.006, 0, 0, 0, 0, 0])
+    path, speeds = [], []
+    for _ in range(200):
         corrector.command(np.zeros(6), 0.005)
-    assert corrector.applied[0] == pytest.approx(0.002)
+        path.append(corrector.applied[0])
+        speeds.append(corrector.velocity[0])
+    speeds = np.array(speeds)
+    assert corrector.applied[0] == pytest.approx(0.006, abs=1e-12)
+    assert max(path) <= 0.006 + 1e-6  # no overshoot beyond a micrometre
+    assert speeds.max() == pytest.approx(0.02)  # 6 mm is far enough to cruise at the rate limit
+    assert np.abs(np.diff(np.concatenate(([0.0], speeds)))).max() <= 0.1 * 0.005 + 1e-15
+    # the minimum time: ramp up 0.2 s, cruise 0.1 s, ramp down 0.2 s
+    assert 0.49 <= (np.argmax(np.abs(np.array(path) - 0.006) < 1e-6) + 1) * 0.005 <= 0.55
+    assert not corrector.state().converging
 
 
-def test_correction_size_is_capped():
-    corrector = PoseCorrector(CorrectorSettings(gain=1.0, max_translation=0.004))
+def test_a_correction_cut_to_its_size_limit_says_so_and_what_it_leaves():
+    corrector = PoseCorrector(CorrectorSettings(gain=1.0), FixedLimits(0.004, 0.05))
     for _ in range(10):
-        corrector.update(np.zeros(6), [-0.009, 0, 0, 0, 0, 0])
+        corrector.update(np.zeros(6), [-0.009, 0, 0, 0, -0.002, 0])
+    for _ in range(400):
+        corrector.command(np.zeros(6), 0.005)
     assert corrector.magnitude()[0] == pytest.approx(0.004)
+    state = corrector.state()
+    assert state.limited_translation and not state.limited_rotation and not state.converging
+    np.testing.assert_allclose(state.residual, [0.005, 0, 0, 0, 0, 0], atol=1e-9)
+    assert state.to_dict()["residual"]["x"] == pytest.approx(0.005)
+    assert state.limited_parts() == "translation"
+
+
+def test_a_correction_held_back_by_its_rate_limit_is_converging():
+    corrector = PoseCorrector(CorrectorSettings(gain=1.0))
+    corrector.update(np.zeros(6), [0, 0, 0, -0.03, 0, 0])
+    corrector.command(np.zeros(6), 0.005)
+    state = corrector.state()
+    assert state.converging and not state.limited and state.residual[3] > 0.029

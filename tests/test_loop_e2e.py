@@ -10,15 +10,17 @@ import pytest
 
 from harness.processes import REPO
 from host.geometry import load_geometry
-from host.loop.closed_loop import ClosedLoop, LoopSettings, VisionLost
+from host.loop.closed_loop import ClosedLoop, LoopSettings, VisionLost, correction_warning
+from host.loop.correction import pose_error
 from host.loop.link import BusFault
 from host.packaged import paper_cameras, paper_rig
 from host.sim.cameras import SimulatedCameras
 from host.sim.experiment import ExperimentSettings, run_experiment
 from host.sim.rig import SimulatedRig, perturbed_geometry
 from host.sim.world import CameraBehaviour, Truth
-from host.telemetry.plots import error_series
-from host.trajectory import concatenate, hold, paper_trajectory
+from host.telemetry.csvlog import read_telemetry
+from host.telemetry.plots import error_series, measured_errors
+from host.trajectory import concatenate, hold, lead_in, paper_trajectory
 from host.vision.cameras import load_cameras
 from host.vision.feed import LockstepVision
 from host.vision.meter import PoseMeter
@@ -159,7 +161,7 @@ class StatusRecorder:
     def due(self) -> bool:
         return True
 
-    def update(self, states, translation_error, rotation_error, counts, t) -> None:
+    def update(self, states, translation_error, rotation_error, counts, t, note="") -> None:
         if self.closed:
             self.errors.append(translation_error)
 
@@ -178,6 +180,10 @@ def test_the_status_line_error_is_against_the_pose_desired_at_the_exposure(tmp_p
     true_3d = np.linalg.norm(result.true_errors["closed_loop"][:, :3], axis=1)
     assert len(shown) > 500 and np.median(shown) < 0.5e-3, (np.median(shown), np.median(true_3d))
     assert np.median(true_3d) < 0.2e-3
+    # the tracking plot's measured - desired too (issue 25): at the exposure, not at the row
+    when, _, errors = measured_errors(read_telemetry(tmp_path / "closed_loop.csv"))
+    plotted = np.linalg.norm(errors[when > settings.preroll, :3], axis=1)
+    assert len(plotted) > 350 and np.median(plotted) < 0.5e-3, np.median(plotted)  # 8 s at 50 Hz
 
 
 class FaultingStatus(StatusRecorder):
@@ -210,3 +216,56 @@ def test_a_fault_still_writes_the_summary_with_what_was_measured(tmp_path):
     assert summary["samples"]["open_loop"] > 1000 and 0 < summary["samples"]["closed_loop"] < 1000
     assert summary["open_loop"]["x"] > 0 and summary["closed_loop"]["x"] > 0
     assert summary["vision_measurements"]["closed_loop"] > 0
+
+
+#: Issue 25's pose and its rig with 5 mm errors: it needs 17.6 mm / 29.9 mrad there.
+ISSUE_POSE = np.array([0.06, -0.04, 0.02, *np.radians([2.0, -3.0, 4.0])])
+FIVE_MM = perturbed_geometry(NOMINAL, seed=4, error=0.005, normal=True)
+
+
+def to_the_issue_pose(planning=NOMINAL, **settings):
+    """From home to ISSUE_POSE and a 4 s hold on the 5 mm rig, planned with `planning`:
+    (loop, result, the last TRUE error target ⊖ true pose (6,)); the loop's error is raised."""
+    with SimulatedRig(FIVE_MM, seed=1) as rig:
+        manager = rig.link()
+        manager.bring_up()
+        manager.enable()
+        source = SimulatedCameras(FIVE_MM, CAMERAS, rig.true_extensions, manager.clock.now, seed=1)
+        vision = LockstepVision(source, PoseMeter(planning, CAMERAS), every=4, clock=manager.clock.now)
+        loop = ClosedLoop(manager, planning, vision, truth=rig.true_pose, settings=LoopSettings(**settings))
+        try:
+            result = loop.run(lead_in(np.zeros(6), hold(ISSUE_POSE, 4.0)))
+        finally:
+            manager.close()
+    return loop, result, pose_error(ISSUE_POSE, ISSUE_POSE - result.true_errors[-1])
+
+
+def test_a_rig_with_5_mm_errors_gets_there_within_the_default_limits():
+    loop, result, error = to_the_issue_pose()
+    assert np.linalg.norm(error[:3]) < 0.3e-3 and np.linalg.norm(error[3:]) < 0.5e-3, error
+    assert not result.correction.limited and correction_warning(loop, result) == ""
+
+
+def test_a_rig_further_off_than_its_file_says_ends_short_and_says_why():
+    """The geometry claims ±1 mm: the correction stops at what that allows, 16 mm / 20 mrad."""
+    loop, result, error = to_the_issue_pose(NOMINAL.with_changes(tolerance=0.001))
+    state = result.correction
+    assert state.limited_translation and state.limited_rotation
+    np.testing.assert_allclose(state.residual, error, atol=0.2e-3)  # what it says is left is left
+    warning = correction_warning(loop, result)
+    assert (
+        "the correction ended LIMITED, translation to 16" in warning
+        and "the rig's tolerance ±1 mm" in warning
+    )
+    assert "calibrate the rig (stewart-calib geometry or bundle), or set --max-correction" in warning
+    assert result.limited_time[1] > 4.0
+
+
+def test_a_rig_beyond_every_limit_rejects_its_measurements_and_the_stop_says_so():
+    """2 mm / 2 mrad of limit plus the outlier gate (15 mm, 20 mrad): the rig's 29 mrad at home is
+    refused from the first measurement on, and the vision timeout says why, not 'camera silent'."""
+    with pytest.raises(
+        VisionLost,
+        match=r"measurement\(s\) rejected as outliers, the last 17.\d mm / 29.\d mrad from no correction",
+    ):
+        to_the_issue_pose(max_correction=(0.002, 0.002))

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.cliutil import corrector_settings, format_pose, parse_pose, pose_to_dict
+from host.cliutil import corrector_settings, format_pose, max_correction, parse_pose, pose_to_dict
 from host.loop.link import DEFAULT_LEAD, MAX_LEAD, MIN_LEAD
 from host.vision.sources import camera_kinds_help
 from protocol.frames import SYNC_RATE
@@ -50,7 +50,8 @@ def register(sub) -> None:
     parser.add_argument(
         "--json",
         action="store_true",
-        help='print {"pose_desired": {...}, "pose_measured": {...}, "extensions": [6], "faults": [...]} at the end',
+        help='print {"pose_desired": {...}, "pose_measured": {...}, "extensions": [6], "faults": [...], '
+        '"correction": {"limited": {...}, "residual": {...}, ...}} at the end',
     )
     parser.set_defaults(handler=handle)
 
@@ -100,12 +101,7 @@ def add_rig_options(parser, required: bool = True) -> None:
         help="with simulated cameras (sim:...): where they really are, a cameras file (default: "
         "a world's own, else --cameras)",
     )
-    parser.add_argument(
-        "--gain",
-        type=float,
-        metavar="G",
-        help="the weight of each vision measurement in the online correction model, (0, 1] (default 0.02: it remembers about the last 50 measurements)",
-    )
+    add_correction_options(parser)
     parser.add_argument(
         "--lockstep",
         action="store_true",
@@ -129,6 +125,22 @@ def add_rig_options(parser, required: bool = True) -> None:
         "--log",
         metavar="DIR",
         help="write telemetry CSV, CAN log (candump .log), summary and plots in a run directory under DIR",
+    )
+
+
+def add_correction_options(parser) -> None:
+    """The vision correction's options, of every command that closes the loop (run, serve, sim)."""
+    parser.add_argument(
+        "--gain",
+        type=float,
+        metavar="G",
+        help="the weight of each vision measurement in the online correction model, (0, 1] (default 0.02: it remembers about the last 50 measurements)",
+    )
+    parser.add_argument(
+        "--max-correction",
+        metavar="M,RAD",
+        help="the largest correction vision may apply, translation m and rotation rad (default: what a rig "
+        "within the geometry file's tolerance can need at each pose, times 1.5; docs/correction.md)",
     )
 
 
@@ -187,13 +199,14 @@ def rig_options(args) -> RigOptions:
         closed_loop=not args.open_loop,
         vision_timeout=vision_timeout(rate, latency),
         corrector=corrector_settings(args.gain),
+        max_correction=max_correction(args.max_correction),
     )
     return RigOptions(geometry, cameras, cameras_path, camera, true_cameras, rate, loop_settings)
 
 
 def handle(args) -> int:
     from host.kinematics import forward_kinematics
-    from host.loop.closed_loop import ClosedLoop, StopRequested
+    from host.loop.closed_loop import ClosedLoop, StopRequested, correction_report, correction_warning
     from host.loop.session import RigSession, RigTarget
     from host.telemetry.canlog import open_can_log
     from host.telemetry.csvlog import TelemetryCsv
@@ -231,7 +244,13 @@ def handle(args) -> int:
         lead=args.lead,
     )
     telemetry = None
-    outcome: dict = {"pose_desired": None, "pose_measured": None, "extensions": [], "faults": []}
+    outcome: dict = {
+        "pose_desired": None,
+        "pose_measured": None,
+        "extensions": [],
+        "faults": [],
+        "correction": None,
+    }
     status = StatusLine(sys.stderr)
     failure: StewartError | None = None
     loop = None
@@ -242,7 +261,7 @@ def handle(args) -> int:
                 geometry, geometry.leg_length_at_zero + np.array(manager.extensions())
             ).pose
             trajectory = lead_in(here, goal if goal is not None else hold(target, args.hold))
-            check_motion(geometry, trajectory)
+            check_motion(geometry, trajectory, cameras=rig.cameras)
             vision = session.open_vision(
                 rig.camera,
                 PoseMeter(geometry, rig.cameras),
@@ -256,7 +275,13 @@ def handle(args) -> int:
                     TelemetryCsv(run_directory / "telemetry.csv", has_truth=False), writer
                 )
             loop = ClosedLoop(
-                manager, geometry, vision, telemetry, settings=rig.loop_settings, status_line=status
+                manager,
+                geometry,
+                vision,
+                telemetry,
+                settings=rig.loop_settings,
+                status_line=status,
+                cameras=rig.cameras,
             )
             print(
                 f"stewart-host run: moving from {format_pose(here)} ({trajectory.duration:.1f} s)",
@@ -290,6 +315,11 @@ def handle(args) -> int:
             ]
         if failure is not None:
             outcome["faults"].append(str(failure))
+        if loop is not None:
+            outcome["correction"] = correction_report(loop, last)
+            warning = correction_warning(loop, last)
+            if warning:
+                print(f"stewart-host run: warning: {warning}", file=sys.stderr)
         if run_directory:
             write_summary(run_directory / "summary.json", outcome)
             if telemetry is not None and telemetry.rows:

@@ -9,7 +9,7 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from host.cliutil import corrector_settings
+from host.cliutil import corrector_settings, max_correction
 from host.commands.run import add_rig_options, check_lead
 from stewart_common.cli import seed
 from stewart_common.errors import InputError, StewartError
@@ -143,7 +143,12 @@ def handle(args) -> int:
                     picture_scale=PICTURE_SCALE,
                 )
             loop = ClosedLoop(
-                session.manager, rig.geometry, MeasurementTap(feed), telemetry, settings=rig.loop_settings
+                session.manager,
+                rig.geometry,
+                MeasurementTap(feed),
+                telemetry,
+                settings=rig.loop_settings,
+                cameras=rig.cameras,
             )
             pictures = frames_tap if args.sim else (feed if isinstance(feed, ProcessVision) else None)
             controller = Controller(
@@ -259,6 +264,7 @@ def _simulated_rig(args) -> Rig:
     settings = LoopSettings(
         closed_loop=not args.open_loop,
         corrector=corrector_settings(args.gain),
+        max_correction=max_correction(args.max_correction),
         vision_timeout=vision_timeout(behaviour.rate, behaviour.latency),
     )
     return Rig(

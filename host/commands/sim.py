@@ -9,7 +9,8 @@ import math
 import sys
 from pathlib import Path
 
-from host.cliutil import corrector_settings
+from host.cliutil import corrector_settings, max_correction
+from host.commands.run import add_correction_options
 from host.geometry import load_geometry
 from host.packaged import paper_rig
 from stewart_common.cli import print_json, seed
@@ -81,12 +82,7 @@ def register(sub) -> None:
         metavar="S",
         help=f"from the middle of an exposure to the pair's delivery, 0..{MAX_LATENCY:g} s (default: the world's)",
     )
-    parser.add_argument(
-        "--gain",
-        type=float,
-        metavar="G",
-        help="the weight of each vision measurement in the online correction model, (0, 1] (default 0.02: it remembers about the last 50 measurements)",
-    )
+    add_correction_options(parser)
     parser.add_argument(
         "--duration",
         type=float,
@@ -140,13 +136,13 @@ def handle(args) -> int:
     settings = ExperimentSettings(
         duration=args.duration,
         corrector=corrector_settings(args.gain),
+        max_correction=max_correction(args.max_correction),
         plots=not args.no_plots,
         labels=labels,
     )
     try:
-        experiment_trajectory(
-            nominal, settings
-        )  # too short a duration is found before the run directory is made
+        # too short a duration is found before the run directory is made
+        experiment_trajectory(nominal, settings, cameras)
     except InputError as exc:
         raise InputError(f"--duration {args.duration:g}: {exc}") from None
     run_directory = make_run_directory(Path(args.out), "sim")
@@ -156,6 +152,8 @@ def handle(args) -> int:
         result = run_experiment(nominal, truth, cameras, run_directory, args.seed, settings, status)
     finally:
         status.finish()
+    if result.correction_warning:
+        print(f"stewart-host sim: warning: {result.correction_warning}", file=sys.stderr)
     if args.json:
         print_json(
             {
@@ -165,6 +163,7 @@ def handle(args) -> int:
                 "host_cameras": cameras.source,
                 "host_geometry": nominal.source,
                 "wall_time_s": result.wall_time,
+                "correction": result.correction,
             }
         )
     else:

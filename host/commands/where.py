@@ -31,6 +31,24 @@ def handle(args) -> int:
     report(
         args,
         status,
-        [state_line(status), *(show_pose(key, status[key]) for key in ("desired", "measured", "commanded"))],
+        [
+            state_line(status),
+            *(show_pose(key, status[key]) for key in ("desired", "measured", "commanded")),
+            *correction_lines(status.get("correction")),
+        ],
     )
     return 0
+
+
+def correction_lines(correction: dict | None) -> list[str]:
+    """A line when the vision correction is cut to its size limit or held back by its rate
+    limits, with what it leaves uncorrected (mm, mrad); none otherwise."""
+    if not correction or not correction.get("residual"):
+        return []
+    limited = [part for part, cut in correction["limited"].items() if cut]
+    if not limited and not correction["converging"]:
+        return []
+    left = list(correction["residual"].values())
+    size = (sum(v * v for v in left[:3]) ** 0.5 * 1e3, sum(v * v for v in left[3:]) ** 0.5 * 1e3)
+    what = f"LIMITED ({' and '.join(limited)})" if limited else "converging"
+    return [f"correction {what}: {size[0]:.3g} mm / {size[1]:.3g} mrad left uncorrected"]

@@ -25,14 +25,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from host.geometry import Geometry
-from host.kinematics import extensions, jacobian
+from host.kinematics import condition_number, extensions, jacobian
 from host.loop.correction import CorrectorSettings, PoseCorrector, apply_correction, pose_error
+from host.loop.correction_limits import FixedLimits, ToleranceLimits
 from host.loop.link import CONTROL_PERIOD, LinkManager
+from host.reach import view_violations
+from host.trajectory import DEFAULT_MAX_LEG_ACCELERATION, DEFAULT_MAX_LEG_VELOCITY, within
+from host.workspace import Violation, WorkspaceLimits, check_pose
 from protocol.enums import name_of
 from stewart_common.errors import JobError, StewartError
-
-#: Largest extension change per control period the loop will command (m): 0.25 m/s.
-MAX_SETPOINT_STEP = 0.25 * CONTROL_PERIOD
 
 
 class StopRequested(JobError):
@@ -47,11 +48,19 @@ class VisionLost(JobError):
 class LoopSettings:
     """closed_loop False = open loop (the comparison run; the cameras still measure);
     vision_timeout: s without a valid measurement before the loop stops; the corrector's
-    gains and limits."""
+    gains and rate limits; `max_correction` (m, rad): the correction's size limits, None for
+    what the rig's tolerance can need at each pose (host.loop.correction_limits); the limits
+    every point sent must meet, as the planned motion did (host.trajectory.check_motion):
+    `workspace` (joint cones, condition number, image margin), leg speed (m/s) and
+    acceleration (m/s²)."""
 
     closed_loop: bool = True
     vision_timeout: float = 0.5
     corrector: CorrectorSettings = field(default_factory=CorrectorSettings)
+    max_correction: tuple[float, float] | None = None
+    workspace: WorkspaceLimits = field(default_factory=WorkspaceLimits)
+    max_leg_velocity: float = DEFAULT_MAX_LEG_VELOCITY
+    max_leg_acceleration: float = DEFAULT_MAX_LEG_ACCELERATION
 
 
 def vision_timeout(rate: float, latency: float = 0.0) -> float:
@@ -63,7 +72,10 @@ def vision_timeout(rate: float, latency: float = 0.0) -> float:
 
 @dataclass
 class LoopResult:
-    """What a run did: the per-cycle truth errors (simulation), the last poses, counters."""
+    """What a run did: the per-cycle truth errors (simulation), the last poses, counters, and
+    the correction: its state at the last point recorded (host.loop.correction.CorrectionState,
+    None before one) and for how long (s, points recorded from `record_from` on) its size
+    limit cut its translation and its rotation."""
 
     cycles: int = 0
     measurements: int = 0
@@ -74,6 +86,8 @@ class LoopResult:
     last_extensions: list = field(default_factory=list)
     true_errors: list = field(default_factory=list)  # desired - true pose per step, simulation only
     wall_time: float = 0.0
+    correction: object = None
+    limited_time: list = field(default_factory=lambda: [0.0, 0.0])  # s: translation, rotation
 
 
 class StopSignals:
@@ -105,6 +119,7 @@ class CommandHistory:
         self.span = span
         self._times: deque[float] = deque()
         self._entries: deque[tuple[np.ndarray, ...]] = deque()
+        self._states: deque = deque()
 
     def add(
         self,
@@ -113,12 +128,16 @@ class CommandHistory:
         correction: np.ndarray,
         extensions: np.ndarray,
         desired: np.ndarray,
+        state=None,
     ) -> None:
+        """One point sent; `state`: the correction's (CorrectionState) for it, or None."""
         self._times.append(t)
         self._entries.append((commanded, correction, extensions, desired))
+        self._states.append(state)
         while self._times and self._times[0] < t - self.span:
             self._times.popleft()
             self._entries.popleft()
+            self._states.popleft()
 
     def at(self, t: float) -> tuple[np.ndarray, ...] | None:
         """(commanded pose, correction applied, extensions, desired pose) in effect at bus time
@@ -135,6 +154,12 @@ class CommandHistory:
         a, b = self._entries[index], self._entries[index + 1]
         return tuple(x + share * (y - x) for x, y in zip(a, b))
 
+    def state_at(self, t: float):
+        """The correction's state of the last point sent at or before bus time t (None when t
+        is before the history, or the point had none)."""
+        index = bisect.bisect_right(self._times, t) - 1
+        return self._states[index] if index >= 0 else None
+
 
 class ClosedLoop:
     """Run trajectories on the legs through `manager`, planning with `geometry`."""
@@ -148,34 +173,43 @@ class ClosedLoop:
         truth=None,
         settings: LoopSettings = LoopSettings(),
         status_line=None,
+        cameras=None,
     ) -> None:
+        """`cameras` (host.vision.cameras.StereoCameras), when given: every point sent keeps
+        every marker in both views by the workspace's image margin, as check_motion's."""
         self.manager, self.geometry, self.vision = manager, geometry, vision
         self.telemetry, self.truth, self.settings = telemetry, truth, settings
         self.status_line = status_line
-        self.corrector = PoseCorrector(settings.corrector)
+        self.cameras = cameras
+        self.limits = (
+            ToleranceLimits(geometry)
+            if settings.max_correction is None
+            else FixedLimits(*settings.max_correction)
+        )
+        self.corrector = PoseCorrector(settings.corrector, self.limits)
         self.history = CommandHistory()
         self.recorded = 0  # observations recorded (telemetry rows written), over every run
         self.result: LoopResult | None = None  # of the latest run, also when it raised
         self.min_extension = geometry.leg_length_min - geometry.leg_length_at_zero
         self.max_extension = geometry.leg_length_max - geometry.leg_length_at_zero
         self._previous_setpoint: np.ndarray | None = None
+        self._previous_speed: np.ndarray | None = None  # m/s of each leg, between the last two points
         self.origin = 0.0  # bus time of the running trajectory's time 0 (s)
 
     def forget_setpoints(self) -> None:
         """The legs were stopped and are enabled again where they are now: the next setpoint
         is checked against the leg limits only, not as a step from the last one sent before
         the stop (a lost leg may have followed its buffer on for millimetres meanwhile)."""
-        self._previous_setpoint = None
+        self._previous_setpoint = self._previous_speed = None
 
     def setpoints_for(self, desired, velocity) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(commanded pose, extensions m, extension rates m/s) for a desired pose and its
-        rate, one control period after the last; raises JobError before anything is sent if a
-        leg limit would be broken."""
-        commanded = (
-            self.corrector.command(desired, CONTROL_PERIOD)
-            if self.settings.closed_loop
-            else np.asarray(desired, float)
-        )
+        rate, one control period after the last, which it then becomes; raises JobError before
+        anything is sent if the point breaks a limit the planned motion was checked against
+        (check_motion): leg stroke, speed and acceleration, joint cones, condition number, the
+        cameras' views."""
+        closed = self.settings.closed_loop
+        commanded = self.corrector.command(desired, CONTROL_PERIOD) if closed else np.asarray(desired, float)
         ext = extensions(self.geometry, commanded)
         rates = jacobian(self.geometry, commanded) @ velocity
         low, high = ext < self.min_extension, ext > self.max_extension
@@ -184,15 +218,69 @@ class ClosedLoop:
             raise JobError(
                 f"setpoint refused: leg {leg + 1} extension {ext[leg] * 1e3:+.3f} mm outside "
                 f"[{self.min_extension[leg] * 1e3:+.1f}, {self.max_extension[leg] * 1e3:+.1f}] mm"
+                f"{self._blame(commanded, desired)}"
             )
-        if self._previous_setpoint is not None:
-            jump = np.abs(ext - self._previous_setpoint)
-            if jump.max() > MAX_SETPOINT_STEP:
-                leg = int(np.argmax(jump))
-                raise JobError(
-                    f"setpoint refused: leg {leg + 1} would jump {jump[leg] * 1e3:.3f} mm in one period"
-                )
+        speed = self._check_leg_motion(ext, commanded, desired)
+        found = self._workspace_violations(commanded)
+        if found:
+            raise JobError(f"setpoint refused: {found[0]}{self._blame(commanded, desired)}")
+        self._previous_setpoint, self._previous_speed = ext, speed
         return commanded, ext, rates
+
+    def _workspace_violations(self, pose) -> list[Violation]:
+        """The limits beyond the legs' stroke a point sent must meet, as check_motion's: joint
+        cones (when set), condition number, and, with cameras, every marker in both views.
+        Leg lengths are not checked again here (setpoints_for has the extensions)."""
+        limits = self.settings.workspace
+        if limits.base_cone is not None or limits.platform_cone is not None:
+            found = check_pose(self.geometry, pose, limits)
+        else:
+            condition = condition_number(self.geometry, pose)
+            found = (
+                []
+                if condition <= limits.max_condition
+                else [Violation("condition", None, condition, limits.max_condition)]
+            )
+        if self.cameras is not None and not found:
+            found = view_violations(self.geometry, pose, self.cameras, limits.image_margin)
+        return found
+
+    def _check_leg_motion(self, ext: np.ndarray, commanded, desired) -> np.ndarray | None:
+        """Leg speed and acceleration between this point and the last two, against the limits
+        (as check_motion computes them on the planned motion); the legs' speeds (m/s), None
+        for a first point."""
+        if self._previous_setpoint is None:
+            return None
+        speed = (ext - self._previous_setpoint) / CONTROL_PERIOD
+        s = self.settings
+        checks = [("speed", speed, s.max_leg_velocity, "m/s")]
+        if self._previous_speed is not None:
+            checks.append(
+                (
+                    "acceleration",
+                    (speed - self._previous_speed) / CONTROL_PERIOD,
+                    s.max_leg_acceleration,
+                    "m/s²",
+                )
+            )
+        for what, values, bound, unit in checks:
+            if not within(np.abs(values).max(), bound):
+                leg = int(np.argmax(np.abs(values)))
+                raise JobError(
+                    f"setpoint refused: leg {leg + 1} {what} {abs(values[leg]):.4g} {unit} beyond "
+                    f"{bound:.4g} {unit}{self._blame(commanded, desired)}"
+                )
+        return speed
+
+    def _blame(self, commanded, desired) -> str:
+        """' (the vision correction: x mm / y mrad)' when the point is the desired one corrected."""
+        if not self.settings.closed_loop:
+            return ""
+        change = pose_error(commanded, desired)
+        return (
+            f" (the desired pose corrected by vision by {np.linalg.norm(change[:3]) * 1e3:.3f} mm / "
+            f"{np.linalg.norm(change[3:]) * 1e3:.3f} mrad)"
+        )
 
     def run(
         self,
@@ -238,14 +326,14 @@ class ClosedLoop:
                 ):
                     raise VisionLost(
                         f"no valid vision measurement for {now - last_valid:.2f} s "
-                        f"({self.vision.last_failure or 'camera silent'}): platform stopped"
+                        f"({self._why_no_measurement()}): platform stopped"
                     )
                 while next_point <= now + manager.lead + 1e-9:
                     self._plan(trajectory, next_point - origin, next_point, end_pose)
                     next_point += period
                 tau = now - origin
                 if tau >= -1e-9:
-                    self._record(trajectory, tau, measured, record_from, result)
+                    self._record(trajectory, tau, newest, record_from, result)
                     if newest is not None:
                         last_seen = newest
                 if self.status_line is not None and self.status_line.due():
@@ -262,6 +350,7 @@ class ClosedLoop:
                         float(np.linalg.norm(last_error[3:])),
                         {"sync": manager.cycles, "vision": result.measurements},
                         t=now - begin,
+                        note=correction_note(result.correction),
                     )
                 if tau >= trajectory.duration - 1e-9:
                     break
@@ -296,36 +385,53 @@ class ClosedLoop:
             desired, velocity = end_pose, np.zeros(6)
         commanded, ext, rates = self.setpoints_for(desired, velocity)
         self.manager.queue(t, list(zip(ext.tolist(), rates.tolist())))
-        self.history.add(t, commanded, self.corrector.applied.copy(), ext, np.asarray(desired, float))
-        self._previous_setpoint = ext
+        state = self.corrector.state() if self.settings.closed_loop else None
+        self.history.add(t, commanded, self.corrector.applied.copy(), ext, np.asarray(desired, float), state)
 
-    def _record(self, trajectory, tau: float, measured, record_from: float, result: LoopResult) -> None:
-        """The observation at trajectory time tau: truth error (simulation) and a telemetry row."""
+    def _record(self, trajectory, tau: float, newest, record_from: float, result: LoopResult) -> None:
+        """The observation at trajectory time tau: truth error (simulation), the correction in
+        effect (its state, how long it was limited) and a telemetry row."""
         desired = trajectory.sample_many(np.array([tau]))[0]
         true_pose = self.truth() if self.truth is not None else None
         if true_pose is not None and tau >= record_from - 1e-12:
             result.true_errors.append(desired - true_pose)
-        effect = self.history.at(self.manager.clock.now())
+        now = self.manager.clock.now()
+        effect = self.history.at(now)
         commanded, correction, ext, _ = (
             effect if effect is not None else (desired, np.zeros(6), np.full(6, np.nan), desired)
         )
+        state = self.history.state_at(now)
+        if state is not None:
+            result.correction = state
+            if tau >= record_from - 1e-12:
+                result.limited_time[0] += CONTROL_PERIOD * state.limited_translation
+                result.limited_time[1] += CONTROL_PERIOD * state.limited_rotation
         views = self.manager.nodes
         if self.telemetry is not None:
             nodes = self.manager.node_ids
             self.telemetry.write(
                 tau,
                 desired,
-                measured,
+                None if newest is None else newest.pose,
                 commanded,
                 correction,
                 ext,
                 [views[n].position for n in nodes],
                 [name_of(views[n].state) for n in nodes],
                 true=true_pose,
+                exposed=None if newest is None else newest.timestamp - self.origin,
+                correction_state=state,
             )
         result.last_desired = desired
         result.last_extensions = ext.tolist()
         self.recorded += 1
+
+    def _why_no_measurement(self) -> str:
+        """What the vision timeout's message says: the camera's last failure, else the
+        measurements the corrector rejected, else that the camera is silent."""
+        if self.vision.last_failure:
+            return self.vision.last_failure
+        return self.corrector.last_rejection or "camera silent"
 
     def _take_measurements(self, result: LoopResult):
         """Feed new vision measurements to the corrector, each against the command in effect
@@ -349,6 +455,71 @@ class ClosedLoop:
                     continue
             newest = measurement
         return newest
+
+
+def correction_report(loop: ClosedLoop, result: LoopResult | None) -> dict | None:
+    """The correction at the end of a closed-loop run, for JSON and summaries (SI): its
+    limits and where they come from, whether its size limit cut the translation or the
+    rotation at the last point, whether the rate limits held it back, the residual it left per
+    pose axis, and for how long (s) each part was limited. None in open loop."""
+    if not loop.settings.closed_loop:
+        return None
+    state = result.correction if result is not None else None
+    report = {"limits": loop.limits.to_dict()}
+    report.update(
+        state.to_dict() if state is not None else {"limited": None, "converging": None, "residual": None}
+    )
+    limited = result.limited_time if result is not None else [0.0, 0.0]
+    report["limited_s"] = {"translation": limited[0], "rotation": limited[1]}
+    return report
+
+
+def correction_warning(loop: ClosedLoop, result: LoopResult | None) -> str:
+    """One line when a closed-loop run ends with the correction short of what the vision
+    model asks for, saying by how much and what to do; '' otherwise."""
+    state = result.correction if result is not None and loop.settings.closed_loop else None
+    if state is None or not (state.limited or state.converging):
+        return ""
+    residual = state.residual
+    left = (
+        f"{np.linalg.norm(residual[:3]) * 1e3:.3g} mm / {np.linalg.norm(residual[3:]) * 1e3:.3g} mrad left "
+        f"uncorrected (x {residual[0] * 1e3:+.3g} y {residual[1] * 1e3:+.3g} z {residual[2] * 1e3:+.3g} mm, "
+        f"rotation {residual[3] * 1e3:+.3g} {residual[4] * 1e3:+.3g} {residual[5] * 1e3:+.3g} mrad)"
+    )
+    if not state.limited:
+        return (
+            f"the correction was still converging at the end: {left}; hold longer (--hold) to let it finish"
+        )
+    translation, rotation = loop.limits.at(result.last_desired)
+    cut = [
+        text
+        for limited, text in (
+            (state.limited_translation, f"translation to {translation * 1e3:.3g} mm"),
+            (state.limited_rotation, f"rotation to {rotation * 1e3:.3g} mrad"),
+        )
+        if limited
+    ]
+    if isinstance(loop.limits, FixedLimits):
+        fix = "raise --max-correction, or calibrate the rig (stewart-calib geometry or bundle)"
+    else:
+        fix = "calibrate the rig (stewart-calib geometry or bundle), or set --max-correction"
+    return (
+        f"the correction ended LIMITED, {' and '.join(cut)} by {loop.limits.describe()}: {left}; "
+        f"the rig is further off than that allows: {fix}"
+    )
+
+
+def correction_note(state) -> str:
+    """The status line's word on the correction: '' when it is not limited, else e.g.
+    'correction LIMITED (rotation): 3.1 mrad left' (what it leaves uncorrected, mm and mrad)."""
+    if state is None or not state.limited:
+        return ""
+    left = []
+    if state.limited_translation:
+        left.append(f"{np.linalg.norm(state.residual[:3]) * 1e3:.3g} mm")
+    if state.limited_rotation:
+        left.append(f"{np.linalg.norm(state.residual[3:]) * 1e3:.3g} mrad")
+    return f"correction LIMITED ({state.limited_parts()}): {' '.join(left)} left"
 
 
 def _desired_at(trajectory, tau: float) -> np.ndarray:

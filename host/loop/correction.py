@@ -16,16 +16,23 @@ depends on the pose (`model="affine"`: an offset plus a linear term in the six p
 coordinates, ridge-regularised towards no slope), the correction moves with the platform
 instead of chasing the error as it drifts along a trajectory; `model="constant"` fits one
 correction for every pose. Translations in m, rotations in rad (rotation vectors, base frame).
+
+Nothing here shortens a correction without saying so: the map's value is limited in size
+(host.loop.correction_limits: what the rig's tolerance can need at the pose, or the user's
+limits) and the applied correction follows it at a limited rate and acceleration, and
+`state()` says at every point whether either limit is in force and what is left uncorrected.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from host.kinematics import euler_from_rotation, rotation
+from host.kinematics import POSE_AXES, euler_from_rotation, rotation
+from host.loop.correction_limits import UNLIMITED
 
 
 def pose_error(desired, measured) -> np.ndarray:
@@ -40,8 +47,26 @@ def apply_correction(desired, correction) -> np.ndarray:
     """The commanded pose: `desired` displaced by `correction` (translation m, rotation
     vector rad applied on the left, base frame)."""
     desired, correction = np.asarray(desired, float), np.asarray(correction, float)
-    turned = Rotation.from_rotvec(correction[3:]).as_matrix() @ rotation(*desired[3:])
+    turned = _rotation_matrix(*correction[3:].tolist()) @ rotation(*desired[3:])
     return np.array([*(desired[:3] + correction[:3]), *euler_from_rotation(turned)])
+
+
+def _rotation_matrix(x: float, y: float, z: float) -> np.ndarray:
+    """The rotation of rotation vector (x, y, z) rad (Rodrigues' formula; scipy's Rotation
+    costs ten times as much, and this runs for every point the loop sends)."""
+    angle = math.sqrt(x * x + y * y + z * z)
+    if angle < 1e-12:
+        return np.array([[1.0, -z, y], [z, 1.0, -x], [-y, x, 1.0]])
+    kx, ky, kz = x / angle, y / angle, z / angle
+    c, s = math.cos(angle), math.sin(angle)
+    t = 1.0 - c
+    return np.array(
+        [
+            [c + t * kx * kx, t * kx * ky - s * kz, t * kx * kz + s * ky],
+            [t * kx * ky + s * kz, c + t * ky * ky, t * ky * kz - s * kx],
+            [t * kx * kz - s * ky, t * ky * kz + s * kx, c + t * kz * kz],
+        ]
+    )
 
 
 @dataclass(frozen=True)
@@ -50,35 +75,66 @@ class CorrectorSettings:
     measurement, so 1 / gain measurements are remembered. `model`: "affine" (the correction
     depends on the pose) or "constant". `slope_prior`: how many samples' worth of evidence a
     slope needs before it departs from zero (ridge regularisation, in the model's scaled
-    units). The largest correction the loop may apply (m, rad); outliers: estimates further
-    than `outlier_translation`/`outlier_rotation` from the model's prediction are rejected. The
-    correction actually applied follows the model at `max_rate_*` (m/s, rad/s), so a vision
-    update never makes a leg jump between two setpoints. `delay_aware` False sets each
-    measurement against the correction applied now instead of the one in effect at its
+    units). Outliers: estimates further than `outlier_translation`/`outlier_rotation` from the
+    model's prediction are rejected (before the first accepted one, further than that beyond
+    the correction's size limit). The correction actually applied follows the model at
+    `max_rate_*` (m/s, rad/s) and `max_acceleration_*` (m/s², rad/s²), so a vision update
+    never makes a leg jump between two setpoints nor its speed jump (the legs' share of those
+    is reserved when a motion is planned: correction_leg_share). `delay_aware` False sets
+    each measurement against the correction applied now instead of the one in effect at its
     exposure: the plain integral of the error, which a delay destabilises (kept to measure
     that: benchmarks/bench_world.py, docs/world.md)."""
 
     gain: float = 0.02
     model: str = "affine"
     slope_prior: float = 0.01
-    max_translation: float = 0.010
-    max_rotation: float = 0.010
     outlier_translation: float = 0.015
     outlier_rotation: float = 0.02
     max_rate_translation: float = 0.020  # m/s: how fast the applied correction may change
     max_rate_rotation: float = 0.020  # rad/s
+    max_acceleration_translation: float = 0.1  # m/s²: how fast that rate may change
+    max_acceleration_rotation: float = 0.1  # rad/s²
     delay_aware: bool = True
+
+
+@dataclass(frozen=True)
+class CorrectionState:
+    """What the correction did at the last point commanded: whether its size limit cut the
+    translation and the rotation the map asks for; whether the rate limits hold the applied
+    correction back from it (`converging`: more than a period's step at the full rate short);
+    and `residual` (6,), the map's value less the correction applied (m, and rad as
+    rotation-vector components, base frame): what is left uncorrected there."""
+
+    limited_translation: bool
+    limited_rotation: bool
+    converging: bool
+    residual: np.ndarray
+
+    @property
+    def limited(self) -> bool:
+        return self.limited_translation or self.limited_rotation
+
+    def limited_parts(self) -> str:
+        """'translation', 'rotation', 'translation and rotation' or ''."""
+        return " and ".join(
+            name
+            for name, cut in (("translation", self.limited_translation), ("rotation", self.limited_rotation))
+            if cut
+        )
+
+    def to_dict(self) -> dict:
+        """Plain values for JSON (SI; the residual by pose axis)."""
+        return {
+            "limited": {"translation": self.limited_translation, "rotation": self.limited_rotation},
+            "converging": self.converging,
+            "residual": dict(zip(POSE_AXES, self.residual.tolist())),
+        }
 
 
 MODELS = ("affine", "constant")
 #: The pose coordinates are divided by this (m, rad) in the affine model's features, so its
 #: slopes are the correction's change over a 0.1 m / 0.1 rad move (well conditioned).
 FEATURE_SCALE = 0.1
-
-
-def _clamp_norm(vector: np.ndarray, limit: float) -> np.ndarray:
-    norm = float(np.linalg.norm(vector))
-    return vector if norm <= limit else vector * (limit / norm)
 
 
 class CorrectionMap:
@@ -114,57 +170,122 @@ class CorrectionMap:
 
 @dataclass
 class PoseCorrector:
-    """The delay-aware correction of the commanded pose from vision measurements."""
+    """The delay-aware correction of the commanded pose from vision measurements; `limits`
+    (host.loop.correction_limits: `.at(pose) -> (m, rad)`) bound its size."""
 
     settings: CorrectorSettings = field(default_factory=CorrectorSettings)
-    correction: np.ndarray = field(default_factory=lambda: np.zeros(6))  # the map at the last desired pose
+    limits: object = UNLIMITED
+    #: the map at the last desired pose, cut to the size limit
+    correction: np.ndarray = field(default_factory=lambda: np.zeros(6))
     applied: np.ndarray = field(default_factory=lambda: np.zeros(6))  # what the last command used
     rejected: int = 0
     accepted: int = 0
+    last_rejection: str = ""  # why the last rejected measurement was, for the loop's message
 
     def __post_init__(self) -> None:
         s = self.settings
         if not 0.0 < s.gain <= 1.0:
             raise ValueError(f"gain must be in (0, 1], got {s.gain}")
         self.map = CorrectionMap(s.model, 1.0 - s.gain, s.slope_prior)
+        self.wanted = np.zeros(6)  # the map at the last desired pose, unlimited
+        self.velocity = np.zeros(6)  # of the applied correction, m/s and rad/s
+        self._cut = (False, False)  # the size limit cut the translation, the rotation
+        self._behind = False  # the applied correction more than a full-rate step from the target
 
-    def _limited(self, correction: np.ndarray) -> np.ndarray:
-        s = self.settings
-        out = correction.copy()
-        out[:3] = _clamp_norm(out[:3], s.max_translation)
-        out[3:] = _clamp_norm(out[3:], s.max_rotation)
-        return out
+    def _limited(self, wanted: np.ndarray, pose) -> np.ndarray:
+        """`wanted` with its translation and rotation each cut to the limit at `pose`."""
+        limits = self.limits.at(pose)
+        values = wanted.tolist()
+        sizes = (math.hypot(*values[:3]), math.hypot(*values[3:]))
+        self._cut = (sizes[0] > limits[0], sizes[1] > limits[1])
+        if not any(self._cut):
+            return wanted
+        scales = [limit / size if cut else 1.0 for limit, size, cut in zip(limits, sizes, self._cut)]
+        return wanted * np.repeat(scales, 3)
 
     def update(self, commanded_at_image, measured, desired_at_image=None) -> bool:
         """Take one measurement with the command that was in effect when its image was exposed
         (and the desired pose it was commanded for; default: the command itself); False (and
-        nothing changes) when it is an outlier."""
+        nothing changes but `rejected` and `last_rejection`) when it is an outlier: further
+        than the outlier gate from the model's prediction, or, before the model has a sample,
+        further than the gate beyond the size limit at that pose."""
         s = self.settings
         where = commanded_at_image if desired_at_image is None else desired_at_image
         target = pose_error(commanded_at_image, measured)
-        innovation = target - self.map.predict(where) if self.accepted else target - self.correction
-        if (
-            np.linalg.norm(innovation[:3]) > s.outlier_translation
-            or np.linalg.norm(innovation[3:]) > s.outlier_rotation
-        ):
+        if self.accepted:
+            innovation = target - self.map.predict(where)
+            gate = (s.outlier_translation, s.outlier_rotation)
+            against = "the model's prediction"
+        else:
+            innovation = target
+            translation, rotation = self.limits.at(where)
+            gate = (translation + s.outlier_translation, rotation + s.outlier_rotation)
+            against = "no correction (the first measurement)"
+        off = (float(np.linalg.norm(innovation[:3])), float(np.linalg.norm(innovation[3:])))
+        if off[0] > gate[0] or off[1] > gate[1]:
             self.rejected += 1
+            self.last_rejection = (
+                f"{self.rejected} measurement(s) rejected as outliers, the last "
+                f"{off[0] * 1e3:.3g} mm / {off[1] * 1e3:.3g} mrad from {against}, "
+                f"gate {gate[0] * 1e3:.3g} mm / {gate[1] * 1e3:.3g} mrad"
+            )
             return False
         self.map.add(where, target)
-        self.correction = self._limited(self.map.predict(where))
+        self.wanted = self.map.predict(where)
+        self.correction = self._limited(self.wanted, where)
         self.accepted += 1
         return True
 
     def command(self, desired, period: float) -> np.ndarray:
-        """The pose to send through IK for this desired pose: the map's correction there, the
-        applied correction moving towards it by at most the rate limits over `period` (s)."""
+        """The pose to send through IK for this desired pose: the map's correction there (cut
+        to the size limit), the applied correction moving towards it within the rate and
+        acceleration limits over `period` (s)."""
         s = self.settings
-        self.correction = self._limited(self.map.predict(desired)) if self.accepted else self.correction
-        change = self.correction - self.applied
-        change[:3] = _clamp_norm(change[:3], s.max_rate_translation * period)
-        change[3:] = _clamp_norm(change[3:], s.max_rate_rotation * period)
-        self.applied = self.applied + change
+        if self.accepted:
+            self.wanted = self.map.predict(desired)
+            self.correction = self._limited(self.wanted, desired)
+        gap, velocity = (self.correction - self.applied).tolist(), self.velocity.tolist()
+        moved, behind = [], False
+        for part, rate, acceleration in (
+            (slice(0, 3), s.max_rate_translation, s.max_acceleration_translation),
+            (slice(3, 6), s.max_rate_rotation, s.max_acceleration_rotation),
+        ):
+            step, left = _follow(gap[part], velocity[part], rate, acceleration, period)
+            moved += step
+            behind = behind or left > rate * period
+        self.velocity = np.array(moved)
+        self.applied = self.applied + self.velocity * period
+        self._behind = behind
         return apply_correction(desired, self.applied)
+
+    def state(self) -> CorrectionState:
+        """Whether the last point's correction was limited, and what it left uncorrected."""
+        return CorrectionState(*self._cut, self._behind, self.wanted - self.applied)
 
     def magnitude(self) -> tuple[float, float]:
         """(|translation| m, |rotation| rad) of the current correction."""
         return float(np.linalg.norm(self.correction[:3])), float(np.linalg.norm(self.correction[3:]))
+
+
+def _follow(gap: list, velocity: list, rate: float, acceleration: float, period: float) -> tuple[list, float]:
+    """One period of the applied correction's motion towards its target, `gap` (3 floats, m or
+    rad) away, moving at `velocity` (3 floats, per s): the new velocity and how far from the
+    target it leaves the correction. The velocity wanted closes the gap soonest: at most
+    `rate`, no further than the gap in one period, and slow enough to stop at the target
+    slowing by step = acceleration·period a period (the largest v whose stopping distance at
+    that, v·period·(v/step + 1)/2, is the gap: no overshoot); the velocity changes towards it
+    by at most one step. Float maths: it runs for every point the loop sends."""
+    distance = math.hypot(*gap)
+    if period <= 0.0:
+        return list(velocity), distance
+    step = acceleration * period
+    speed = 0.0
+    if distance > 0.0:
+        braking = step * (math.sqrt(2.0 * distance / (step * period) + 0.25) - 0.5)
+        speed = min(rate, braking, distance / period) / distance
+    change = [g * speed - v for g, v in zip(gap, velocity)]
+    size = math.hypot(*change)
+    if size > step:
+        change = [c * (step / size) for c in change]
+    moved = [v + c for v, c in zip(velocity, change)]
+    return moved, math.hypot(*(g - m * period for g, m in zip(gap, moved)))

@@ -17,7 +17,7 @@ from collections import deque
 import numpy as np
 
 from host.kinematics import forward_kinematics
-from host.loop.closed_loop import ClosedLoop, LoopResult, StopRequested
+from host.loop.closed_loop import ClosedLoop, LoopResult, StopRequested, correction_report
 from host.loop.correction import apply_correction
 from host.loop.link import CONTROL_PERIOD
 from host.serve.channel import Channel
@@ -283,6 +283,7 @@ class Controller:
             "moving_for": max(0.0, self.timeline.end_time - self._tau()) if armed else 0.0,
             "sequence": self.timeline.sequence if armed else None,
             "vision_failure": getattr(self.vision, "last_failure", "") or "",
+            "correction": correction_report(self.loop, result) if armed else None,
         }
 
     def _update_rates(self) -> None:

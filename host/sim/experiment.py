@@ -21,7 +21,13 @@ import numpy as np
 
 from host.geometry import Geometry
 from host.kinematics import POSE_AXES
-from host.loop.closed_loop import ClosedLoop, LoopSettings, vision_timeout
+from host.loop.closed_loop import (
+    ClosedLoop,
+    LoopSettings,
+    correction_report,
+    correction_warning,
+    vision_timeout,
+)
 from host.loop.correction import CorrectorSettings
 from host.loop.session import RigSession, RigTarget
 from host.sim.cameras import SimulatedCameras
@@ -42,11 +48,13 @@ RUNS = (("open_loop", False), ("closed_loop", True))
 @dataclass(frozen=True)
 class ExperimentSettings:
     """duration: the paper's trajectory (s); preroll: settling hold at home before it (s);
-    the corrector's settings; `labels`: what the summary says the run used (world, files)."""
+    the corrector's settings and size limits (m, rad; None: from the nominal geometry's
+    tolerance); `labels`: what the summary says the run used (world, files)."""
 
     duration: float = 20.0
     preroll: float = 1.0
     corrector: CorrectorSettings = CorrectorSettings()
+    max_correction: tuple[float, float] | None = None
     plots: bool = True
     labels: dict = field(default_factory=dict)
 
@@ -60,13 +68,18 @@ class ExperimentResult:
     measurements: dict  # run label -> vision measurements taken
     vision_failures: dict
     true_errors: dict  # run label -> (samples, 6) desired - true pose every control period (m, rad)
+    correction: dict | None  # the closed loop's correction at its end (closed_loop.correction_report)
+    correction_warning: str  # one line when it ended limited or still converging, else ''
 
 
-def experiment_trajectory(nominal: Geometry, settings: ExperimentSettings):
-    """The settling hold and the paper's trajectory, checked against `nominal`'s limits
-    (InputError: too short a duration breaks the legs' speed limits)."""
+def experiment_trajectory(
+    nominal: Geometry, settings: ExperimentSettings, cameras: StereoCameras | None = None
+):
+    """The settling hold and the paper's trajectory, checked against `nominal`'s limits and,
+    when given, the host's `cameras`' views (InputError: too short a duration breaks the legs'
+    speed limits)."""
     trajectory = concatenate(hold(np.zeros(6), settings.preroll), paper_trajectory(settings.duration))
-    check_motion(nominal, trajectory)
+    check_motion(nominal, trajectory, cameras=cameras)
     return trajectory
 
 
@@ -97,8 +110,9 @@ def run_experiment(
         )
 
     started = time.perf_counter()
-    trajectory = experiment_trajectory(nominal, settings)
+    trajectory = experiment_trajectory(nominal, settings, cameras)
     errors, measurements, failures, simulated = {}, {}, {}, 0.0
+    correction, warning = None, ""
     table, ended = None, "completed"
     can_log = open_can_log(run_directory / "can.log", channel="vcan0")
     try:
@@ -126,6 +140,7 @@ def run_experiment(
                     loop_settings = LoopSettings(
                         closed_loop=closed,
                         corrector=settings.corrector,
+                        max_correction=settings.max_correction,
                         vision_timeout=vision_timeout(behaviour.rate, behaviour.latency),
                     )
                     with TelemetryCsv(run_directory / f"{label}.csv", has_truth=True) as telemetry:
@@ -141,6 +156,7 @@ def run_experiment(
                             truth=true_pose,
                             settings=loop_settings,
                             status_line=status_line,
+                            cameras=cameras,
                         )
                         try:
                             loop.run(trajectory, record_from=settings.preroll, stop_signals=session.stop)
@@ -148,6 +164,9 @@ def run_experiment(
                             result = loop.result
                             errors[label] = np.array(result.true_errors).reshape(-1, 6)
                             measurements[label], failures[label] = result.measurements, result.vision_failures
+                            if closed:
+                                correction = correction_report(loop, result)
+                                warning = correction_warning(loop, result)
                     if status_line is not None:
                         status_line.finish()
                     simulated += trajectory.duration
@@ -180,6 +199,8 @@ def run_experiment(
                 "preroll_s": settings.preroll,
                 "vision_measurements": measurements,
                 "vision_failures": failures,
+                "correction": correction,
+                "correction_warning": warning,
                 "nominal_geometry": nominal.source,
                 "true_geometry": truth.geometry.source,
                 "true_cameras": truth.cameras.source,
@@ -190,7 +211,9 @@ def run_experiment(
                 **settings.labels,
             },
         )
-    return ExperimentResult(table, run_directory, wall, simulated, measurements, failures, errors)
+    return ExperimentResult(
+        table, run_directory, wall, simulated, measurements, failures, errors, correction, warning
+    )
 
 
 def _so_far(errors: dict) -> dict:

@@ -27,16 +27,24 @@ BOARD_FOCAL_ERROR = 1e-3  # relative, on fx and fy
 BOARD_BASELINE_ERROR = 1e-4  # m, the right camera along the baseline
 
 
-def perturbed_geometry(nominal: Geometry, seed: int, error: float = MANUFACTURING_ERROR) -> Geometry:
+def perturbed_geometry(
+    nominal: Geometry, seed: int, error: float = MANUFACTURING_ERROR, normal: bool = False
+) -> Geometry:
     """`nominal` with each base/platform joint coordinate and each leg_length_at_zero moved
-    by an independent uniform draw in [-error, +error] (m). Markers stay where they are: they
-    are the measurement's reference and are surveyed on the real platform."""
+    by an independent uniform draw in [-error, +error] (m), or, `normal`, a normal draw of
+    standard deviation `error` (issue 25's rigs). Markers stay where they are: they are the
+    measurement's reference and are surveyed on the real platform."""
     rng = np.random.default_rng(seed)
+
+    def draw(shape) -> np.ndarray:
+        return rng.normal(0.0, error, shape) if normal else rng.uniform(-error, error, shape)
+
+    kind = "normal sigma " if normal else ""
     return nominal.with_changes(
-        base_joints=nominal.base_joints + rng.uniform(-error, error, (6, 3)),
-        platform_joints=nominal.platform_joints + rng.uniform(-error, error, (6, 3)),
-        leg_length_at_zero=nominal.leg_length_at_zero + rng.uniform(-error, error, 6),
-        source=f"{nominal.source} + {error * 1e3:g} mm errors (seed {seed})",
+        base_joints=nominal.base_joints + draw((6, 3)),
+        platform_joints=nominal.platform_joints + draw((6, 3)),
+        leg_length_at_zero=nominal.leg_length_at_zero + draw(6),
+        source=f"{nominal.source} + {kind}{error * 1e3:g} mm errors (seed {seed})",
     )
 
 

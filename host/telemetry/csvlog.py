@@ -17,8 +17,11 @@ from stewart_common.errors import InputError
 
 #: Units of the six pose axes in files (SI).
 AXIS_UNITS = ("m", "m", "m", "rad", "rad", "rad")
-#: Pose groups in the CSV, in column order; "true" only in simulation.
-POSE_GROUPS = ("desired", "measured", "commanded", "correction", "true")
+#: Pose groups in the CSV, in column order; "true" only in simulation. "residual": what the
+#: correction left uncorrected (host.loop.correction.CorrectionState; NaN in open loop).
+POSE_GROUPS = ("desired", "measured", "commanded", "correction", "residual", "true")
+#: The column of the measured pose's exposure time (s, the rows' clock).
+EXPOSURE_COLUMN = "measured_t_s"
 #: Seconds of data between forced flushes of the CSV.
 FLUSH_EVERY = 1.0
 
@@ -29,6 +32,7 @@ def telemetry_columns(has_truth: bool) -> list[str]:
     columns = ["t_s"]
     for group in groups:
         columns += [f"{group}_{axis}_{unit}" for axis, unit in zip(POSE_AXES, AXIS_UNITS)]
+    columns += [EXPOSURE_COLUMN, "limited_translation", "limited_rotation"]
     columns += [f"commanded_s{i}_m" for i in range(1, 7)]
     columns += [f"reported_s{i}_m" for i in range(1, 7)]
     columns += [f"state{i}" for i in range(1, 7)]
@@ -37,9 +41,12 @@ def telemetry_columns(has_truth: bool) -> list[str]:
 
 class TelemetryCsv:
     """One row per control cycle: time (s), desired, measured (NaN when no measurement this
-    row), commanded pose, correction, true pose (simulation only), six commanded and six
-    reported extensions (m), six node states. Usable as a context manager; `write` may be
-    called from several threads; after `close` further rows are counted in `dropped`."""
+    row), commanded pose, correction, the residual it left, true pose (simulation only), the
+    measured pose's exposure time (s, the rows' clock: what it is to be compared with), whether
+    the correction's size limit cut its translation and its rotation (1/0; NaN in open loop),
+    six commanded and six reported extensions (m), six node states. Usable as a context
+    manager; `write` may be called from several threads; after `close` further rows are
+    counted in `dropped`."""
 
     def __init__(self, path: str | os.PathLike, has_truth: bool):
         self.path = Path(path)
@@ -69,8 +76,11 @@ class TelemetryCsv:
         reported_extensions,
         states,
         true=None,
+        exposed: float | None = None,
+        correction_state=None,
     ) -> None:
-        """Append one row. measured / true / reported_extensions may be None (written as NaN);
+        """Append one row. measured / true / reported_extensions / exposed (the measurement's
+        exposure, s) / correction_state (a CorrectionState) may be None (written as NaN);
         states are six names or numbers."""
         self.write_row(
             self.format_row(
@@ -83,6 +93,8 @@ class TelemetryCsv:
                 reported_extensions,
                 states,
                 true,
+                exposed,
+                correction_state,
             )
         )
 
@@ -97,12 +109,22 @@ class TelemetryCsv:
         reported_extensions,
         states,
         true=None,
+        exposed: float | None = None,
+        correction_state=None,
     ) -> list[str]:
         """One row as text, from values that may change after the call (write's arguments)."""
-        poses = [desired, measured, commanded, correction] + ([true] if self.has_truth else [])
+        state = correction_state
+        residual = None if state is None else state.residual
+        poses = [desired, measured, commanded, correction, residual] + ([true] if self.has_truth else [])
         values = [float(t)]
         for pose in poses:
             values += _values(pose, 6)
+        values.append(math.nan if exposed is None else float(exposed))
+        values += (
+            [math.nan] * 2
+            if state is None
+            else [float(state.limited_translation), float(state.limited_rotation)]
+        )
         values += _values(commanded_extensions, 6) + _values(reported_extensions, 6)
         row = [repr(v) if math.isfinite(v) else "nan" for v in values]  # one pass: a call per value costs
         row += [str(s) for s in (list(states) + [""] * 6)[:6]]
@@ -167,6 +189,12 @@ def _values(values, count: int) -> list[float]:
     if values.shape != (count,):
         raise ValueError(f"telemetry: expected {count} values, got {values.shape[0]}")
     return values.tolist()
+
+
+def telemetry_header(path: str | os.PathLike) -> list[str]:
+    """The column names of a telemetry CSV (its first row), read alone."""
+    with Path(path).open(newline="", encoding="utf-8", errors="replace") as handle:
+        return next(csv.reader(handle), [])
 
 
 def incomplete_rows(path: str | os.PathLike) -> list[int]:

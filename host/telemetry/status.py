@@ -8,8 +8,8 @@ import time
 
 
 class StatusLine:
-    """A live one-line status: node states, pose error (mm, mrad), loop rates (Hz). On a
-    terminal it is rewritten in place at most `max_rate` times a second; otherwise a plain
+    """A live one-line status: node states, pose error (mm, mrad), loop rates (Hz) and a note
+    when there is something to say (the correction is limited). On a terminal it is rewritten in place at most `max_rate` times a second; otherwise a plain
     line is printed every `plain_every` seconds. Rates are counted between two lines shown
     (none on the first line: there is no period yet to measure them over). `finish()` ends
     the line."""
@@ -33,10 +33,11 @@ class StatusLine:
         counts: dict[str, int],
         t: float,
         force: bool = False,
+        note: str = "",
     ) -> bool:
         """Show the status if it is time (or `force`); errors in m and rad, `counts` of events
         so far by name (SYNC periods, vision measurements), t the run time in s (the clock the
-        counts run on). Returns whether anything was written."""
+        counts run on), `note` the last part ('' for none). Returns whether anything was written."""
         now = self.clock()
         if not (force or self._due(now)):
             return False
@@ -46,7 +47,7 @@ class StatusLine:
             span = t - self._counted[0]
             rates = {name: (count - self._counted[1].get(name, 0)) / span for name, count in counts.items()}
         self._counted = (t, dict(counts))
-        text = format_status(states, translation_error, rotation_error, rates, t)
+        text = format_status(states, translation_error, rotation_error, rates, t, note)
         if self.tty:
             pad = max(0, self._width - len(text))
             self.stream.write("\r" + text + " " * pad)
@@ -74,14 +75,22 @@ class StatusLine:
 
 
 def format_status(
-    states, translation_error: float, rotation_error: float, rates: dict[str, float], t: float | None = None
+    states,
+    translation_error: float,
+    rotation_error: float,
+    rates: dict[str, float],
+    t: float | None = None,
+    note: str = "",
 ) -> str:
-    """'t 12.3 s | nodes OP OP OP OP OP OP | error 0.084 mm 0.12 mrad | sync 200 Hz vision 30 Hz'."""
+    """'t 12.3 s | nodes OP OP OP OP OP OP | error 0.084 mm 0.12 mrad | sync 200 Hz vision 30 Hz'
+    and ' | ' + note when there is one."""
     parts = [] if t is None else [f"t {t:6.1f} s"]
     parts.append("nodes " + " ".join(str(s) for s in states))
     parts.append(f"error {_shown(translation_error * 1e3)} mm {_shown(rotation_error * 1e3)} mrad")
     if rates:
         parts.append(" ".join(f"{name} {value:.0f} Hz" for name, value in rates.items()))
+    if note:
+        parts.append(note)
     return " | ".join(parts)
 
 
