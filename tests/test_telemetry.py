@@ -13,7 +13,7 @@ import pytest
 
 from host.telemetry.canlog import open_can_log
 from host.telemetry.csvlog import TelemetryCsv, read_telemetry, telemetry_columns
-from host.telemetry.plots import plot_error_comparison, plot_pose_tracking
+from host.telemetry.plots import measured_errors, plot_error_comparison, plot_pose_tracking
 from host.telemetry.rundir import make_run_directory
 from host.telemetry.status import StatusLine, format_status
 from host.telemetry.summary import write_summary
@@ -191,6 +191,25 @@ def test_plot_warns_of_a_telemetry_csv_cut_mid_row(tmp_path):
         f"stewart-host plot: warning: {path}: line {lines}: incomplete row left out (the file was cut off?)"
     )
     assert (tmp_path / "tracking.png").exists()
+
+
+def test_measured_poses_are_set_against_the_pose_desired_at_their_exposure(tmp_path):
+    """Issue 25: 80 ms of latency at the paper trajectory's speed is 2.5 mm of apparent error
+    against the pose desired at the measurement's row; against the pose desired when its
+    images were exposed, a platform exactly on its path shows none."""
+    trajectory, latency, path = paper_trajectory(duration=4.0, blend=0.4), 0.08, tmp_path / "t.csv"
+    times = np.arange(801) / 200.0
+    with TelemetryCsv(path, has_truth=False) as log:
+        for k, t in enumerate(times):
+            exposed = t - latency if k % 4 == 0 and t >= latency else None
+            measured = trajectory.sample(exposed) if exposed is not None else None
+            desired = trajectory.sample(t)
+            log.write(t, desired, measured, desired, np.zeros(6), np.zeros(6), None, STATES, exposed=exposed)
+    data = read_telemetry(path)
+    when, measured, errors = measured_errors(data)
+    assert len(when) == 197 and np.abs(errors).max() < 1e-6  # every 4th row from 0.08 s on
+    seen = np.all(np.isfinite(data["measured"]), axis=1)
+    assert np.abs(data["measured"][seen] - data["desired"][seen]).max() > 1e-3  # the row's time: latency
 
 
 def test_plots_are_written(tmp_path):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from host.telemetry.csvlog import incomplete_rows, read_telemetry
+from host.telemetry.csvlog import EXPOSURE_COLUMN, incomplete_rows, read_telemetry, telemetry_header
 from stewart_common.errors import InputError
 from stewart_common.files import read_yaml_mapping
 
@@ -32,21 +32,39 @@ def _scaled(poses: np.ndarray, rotation_scale: float) -> tuple[np.ndarray, np.nd
     return poses[:, :3] * 1e3, poses[:, 3:] * rotation_scale
 
 
+def measured_errors(data: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(when (N,) s, measured (N, 6), measured - desired (N, 6)) for the rows with a
+    measurement: each measured pose at its images' exposure and set against the pose desired
+    then (interpolated between rows), not at its row, which is the cameras' latency later: at
+    speed that latency would show as error the platform does not have. A telemetry file
+    without the exposure column (measured_t_s, files before it) is set against its rows
+    (plot_run_directory warns of it)."""
+    t, measured = data["t_s"], data["measured"]
+    seen = np.all(np.isfinite(measured), axis=1)
+    when = t[seen]
+    if EXPOSURE_COLUMN in data:  # a row whose writer gave no exposure keeps its own time
+        exposed = data[EXPOSURE_COLUMN][seen]
+        when = np.where(np.isfinite(exposed), exposed, when)
+    desired = np.column_stack([np.interp(when, t, data["desired"][:, axis]) for axis in range(6)])
+    return when, measured[seen], measured[seen] - desired
+
+
 def plot_pose_tracking(
     csv_path: str | os.PathLike, png_path: str | os.PathLike, title: str | None = None
 ) -> None:
-    """The paper's Fig. 9 for one run: desired (line) vs measured (dots) and, in simulation,
-    true pose (dotted) over time, translation in mm and rotation in degrees, with the
-    measured - desired (and true - desired) error below in mm and mrad."""
+    """The paper's Fig. 9 for one run: desired (line) vs measured (dots, at their images'
+    exposure) and, in simulation, true pose (dotted) over time, translation in mm and rotation
+    in degrees, with the measured - desired (desired at the exposure: measured_errors) and
+    true - desired error below in mm and mrad."""
     data = read_telemetry(csv_path)
     plt = _pyplot()
     from matplotlib.lines import Line2D
 
     t = data["t_s"]
     fig, axes = plt.subplots(2, 2, figsize=(13, 8), sharex=True, gridspec_kw={"height_ratios": [3, 2]})
-    desired, measured = data["desired"], data["measured"]
+    desired = data["desired"]
     true = data.get("true")
-    seen = np.all(np.isfinite(measured), axis=1)
+    when, measured, measured_error = measured_errors(data)
     styles = [
         ("desired", {"color": "0.2", "lw": 1.6}),
         ("measured", {"color": "0.2", "ls": "", "marker": ".", "ms": 5}),
@@ -62,8 +80,8 @@ def plot_pose_tracking(
             top.plot(t, desired[:, axis] * scale, color=colour, lw=(3.2, 2.0, 1.2)[k])
             if true is not None:
                 top.plot(t, true[:, axis] * scale, color="k", lw=0.8, ls=":")
-            top.plot(t[seen], measured[seen, axis] * scale, ".", color=colour, ms=2.5)
-            bottom.plot(t[seen], (measured[seen, axis] - desired[seen, axis]) * 1e3, ".", color=colour, ms=2)
+            top.plot(when, measured[:, axis] * scale, ".", color=colour, ms=2.5)
+            bottom.plot(when, measured_error[:, axis] * 1e3, ".", color=colour, ms=2)
             if true is not None:
                 bottom.plot(t, (true[:, axis] - desired[:, axis]) * 1e3, color=colour, lw=1.0)
         handles = [Line2D([], [], color=_COLOURS[k], lw=3) for k in range(3)]
@@ -79,7 +97,9 @@ def plot_pose_tracking(
             frameon=False,
         )
         top.set_ylabel(f"{'(a) translation' if column == 0 else '(b) rotation'} ({unit})")
-        what = "dots: measured − desired" + (", lines: true − desired" if true is not None else "")
+        what = "dots: measured − desired at the exposure" + (
+            ", lines: true − desired" if true is not None else ""
+        )
         bottom.set_ylabel(f"error ({'mm' if column == 0 else 'mrad'})")
         bottom.set_title(what, fontsize=8, loc="left")
         bottom.set_xlabel("time (s)")
@@ -93,11 +113,11 @@ def plot_pose_tracking(
 
 def pose_errors(data: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, str]:
     """(times, |reference - desired| (N, 6), what the reference is): the true pose in simulation,
-    else the measured pose on rows with a measurement."""
+    else the measured pose, at its exposure (measured_errors)."""
     if "true" in data:
         return data["t_s"], np.abs(data["true"] - data["desired"]), "true"
-    seen = np.all(np.isfinite(data["measured"]), axis=1)
-    return data["t_s"][seen], np.abs(data["measured"][seen] - data["desired"][seen]), "measured"
+    when, _, errors = measured_errors(data)
+    return when, np.abs(errors), "measured"
 
 
 def error_series(csv_path: str | os.PathLike, since: float = 0.0) -> tuple[np.ndarray, np.ndarray, str]:
@@ -159,6 +179,11 @@ def plot_run_directory(directory: str | os.PathLike, warn: Callable[[str], None]
         for path in (directory / name for name in drawn):
             for line in incomplete_rows(path):
                 warn(f"{path}: line {line}: incomplete row left out (the file was cut off?)")
+            if EXPOSURE_COLUMN not in telemetry_header(path):
+                warn(
+                    f"{path}: no measured_t_s column (an older file): measured poses are set against the "
+                    "pose desired at their row, so the cameras' latency shows as error"
+                )
     written = []
     if run:
         plot_pose_tracking(directory / "telemetry.csv", directory / "tracking.png")
