@@ -79,8 +79,9 @@ class CorrectorSettings:
     model's prediction are rejected (before the first accepted one, further than that beyond
     the correction's size limit). The correction actually applied follows the model at
     `max_rate_*` (m/s, rad/s) and `max_acceleration_*` (m/s², rad/s²), so a vision update
-    never makes a leg jump between two setpoints nor its speed jump (the legs' share of those
-    is reserved when a motion is planned: correction_leg_share). `delay_aware` False sets
+    never makes a leg jump between two setpoints nor its speed jump: on the paper's rig they
+    add at most 0.032 m/s and 0.32 m/s² to a leg (the loop checks every point it sends against
+    the legs' limits all the same). `delay_aware` False sets
     each measurement against the correction applied now instead of the one in effect at its
     exposure: the plain integral of the error, which a delay destabilises (kept to measure
     that: benchmarks/bench_world.py, docs/world.md)."""
@@ -92,8 +93,8 @@ class CorrectorSettings:
     outlier_rotation: float = 0.02
     max_rate_translation: float = 0.020  # m/s: how fast the applied correction may change
     max_rate_rotation: float = 0.020  # rad/s
-    max_acceleration_translation: float = 0.1  # m/s²: how fast that rate may change
-    max_acceleration_rotation: float = 0.1  # rad/s²
+    max_acceleration_translation: float = 0.2  # m/s²: how fast that rate may change
+    max_acceleration_rotation: float = 0.2  # rad/s²
     delay_aware: bool = True
 
 
