@@ -48,6 +48,7 @@ from calibration.dataset import VIEWS, BundleData, CalibrationData
 from calibration.geometry_fit import (
     DEFAULT_HOLDOUT,
     check_plausible,
+    fitted_tolerance,
     holdout_split,
     pack,
     parameter_names,
@@ -651,10 +652,13 @@ def fit_bundle(
     dof = max(len(result.fun) - len(result.x), 1)
     whitened = problem.residuals(result.x)
     sigma0 = float(np.sqrt(whitened @ whitened / dof))
-    std = _standard_deviations(problem, jac, sigma0)
+    root = _covariance_root(problem, jac, sigma0)
+    std = _standard_deviations(problem, root)
     fitted_geometry, fitted_cameras, fitted_poses = problem.scene(result.x)
+    g = problem.slices["geometry"][0]
+    tolerance = fitted_tolerance(fitted_geometry, fitted_poses, root[g : g + 42], _rms(legs))
     fitted_geometry, fitted_cameras, fitted_poses = baseframe.express(
-        fitted_geometry, fitted_cameras, fitted_poses, settings.frame
+        fitted_geometry.with_changes(tolerance=tolerance), fitted_cameras, fitted_poses, settings.frame
     )
     fitted_geometry, fitted_cameras = _validated(fitted_geometry, fitted_cameras, nominal, data)
     outliers = []
@@ -720,14 +724,17 @@ def _parameter_counts(problem: BundleProblem) -> dict:
     return counts
 
 
-def _standard_deviations(problem: BundleProblem, jac: np.ndarray, sigma0: float) -> dict:
-    """Named standard deviations (SI) from sigma0^2 (J^T J)^-1, mapped to the physical
-    parameters (by the SVD of the column-normalised J, which keeps the precision that
-    forming J^T J would lose)."""
+def _covariance_root(problem: BundleProblem, jac: np.ndarray, sigma0: float) -> np.ndarray:
+    """R with R Rᵀ = E sigma0² (JᵀJ)⁻¹ Eᵀ, the physical parameters' covariance (SI), by the
+    SVD of the column-normalised J, which keeps the precision that forming JᵀJ would lose."""
     norms = np.linalg.norm(jac, axis=0)
     norms[norms == 0] = 1.0
     _, values, vt = np.linalg.svd(jac / norms, full_matrices=False)
-    root = problem.E @ (vt.T / norms[:, None] / values) * sigma0  # E Cov E^T = root root^T
+    return problem.E @ (vt.T / norms[:, None] / values) * sigma0
+
+
+def _standard_deviations(problem: BundleProblem, root: np.ndarray) -> dict:
+    """Named standard deviations (SI) of the physical parameters, from their covariance root."""
     phi_std = np.sqrt(np.einsum("ij,ij->i", root, root))
     g = problem.slices["geometry"][0]
     m0, m1 = problem.slices["markers"]

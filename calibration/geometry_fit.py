@@ -193,6 +193,7 @@ class GeometryFit:
     rms_before: float  # nominal geometry, all rows
     rms_after: float  # fitted geometry, all rows
     std: np.ndarray  # (42,) standard deviation of each parameter (m), from the Jacobian
+    tolerance: float  # m, the geometry file's: see fitted_tolerance
     condition_number: float  # of the column-normalised identification Jacobian
     rows: int  # rows used in the final fit
     holdout_rows: int  # rows held out in the validation fit (0: no validation)
@@ -251,14 +252,35 @@ def _fit_vector(nominal: Geometry, data: CalibrationData, robust: bool) -> tuple
     return result.x, scale, int(np.sum(np.abs(result.fun) > 3 * scale))
 
 
-def parameter_std(geometry: Geometry, data: CalibrationData) -> np.ndarray:
-    """(42,) standard deviations (m): sqrt(diag(s^2 (J^T J)^-1)), s^2 = SSR / (rows*6 - 42)."""
+def covariance_root(geometry: Geometry, data: CalibrationData) -> np.ndarray:
+    """(42, r) R with R Rᵀ = s² (JᵀJ)⁺, the parameters' covariance (m²), s² = SSR / (rows*6 -
+    42); from J's singular value decomposition."""
     jac = full_jacobian(geometry, data.poses)
     res = residuals(geometry, data).ravel()
-    dof = max(res.size - PARAMETERS, 1)
-    variance = float(res @ res) / dof
-    covariance = np.linalg.pinv(jac.T @ jac) * variance
-    return np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+    variance = float(res @ res) / max(res.size - PARAMETERS, 1)
+    _, values, vt = np.linalg.svd(jac, full_matrices=False)
+    kept = values > values[0] * 1e-15
+    return vt[kept].T / values[kept] * np.sqrt(variance)
+
+
+def parameter_std(root: np.ndarray) -> np.ndarray:
+    """Standard deviations (m) of the parameters of covariance root `root` (covariance_root)."""
+    return np.sqrt(np.einsum("ij,ij->i", root, root))
+
+
+def fitted_tolerance(geometry: Geometry, poses: np.ndarray, root: np.ndarray, residual: float) -> float:
+    """The tolerance (m) a fitted geometry file states (docs/calibration.md): sqrt(σ² + ρ²),
+    σ the largest standard deviation of a leg length the fitted geometry predicts at the fit's
+    poses (from the 42 parameters' covariance root `root`, correlations and all) and ρ the
+    fit's leg residual RMS (m: what its model leaves). A box of ±t on every parameter moves
+    leg i at pose k by up to t times the l1 norm of its Jacobian row, [-u, Rᵀu, -1], which is
+    at least 3: so the box holds every leg length's error at three of those deviations, and
+    the correction's limits (host.loop.correction_limits) what it can need. The parameters
+    themselves are less well known than that (a base joint along its leg trades with its leg
+    zero), but their combinations the legs see are what the loop corrects."""
+    legs = full_jacobian(geometry, poses) @ root
+    sigma = float(np.sqrt(np.einsum("ij,ij->i", legs, legs).max()))
+    return float(np.hypot(sigma, residual))
 
 
 def holdout_split(rows: int, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -302,6 +324,9 @@ def fit_geometry(
         holdout_after = _rms(residuals(unpack(nominal, vector), held))
     vector, _, outliers = _fit_vector(nominal, data, robust)
     fitted = unpack(nominal, vector)
+    root = covariance_root(fitted, data)
+    rms_after = _rms(residuals(fitted, data))
+    fitted = fitted.with_changes(tolerance=fitted_tolerance(fitted, data.poses, root, rms_after))
     try:
         fitted = geometry_from_dict(fitted.to_dict(), f"{nominal.source} fitted to {data.source}")
     except InputError as exc:
@@ -309,8 +334,9 @@ def fit_geometry(
     return GeometryFit(
         geometry=fitted,
         rms_before=_rms(residuals(nominal, data)),
-        rms_after=_rms(residuals(fitted, data)),
-        std=parameter_std(fitted, data),
+        rms_after=rms_after,
+        std=parameter_std(root),
+        tolerance=fitted.tolerance,
         condition_number=condition,
         rows=len(data),
         holdout_rows=len(held_rows),

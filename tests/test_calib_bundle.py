@@ -27,7 +27,7 @@ from calibration.poses import (
 from calibration.synthetic import IMAGE_NOISE, synthetic_bundle_dataset
 from harness.processes import run_module
 from host.geometry import load_geometry
-from host.kinematics import pose_to_transform, transform_to_pose
+from host.kinematics import extensions_batch, pose_to_transform, transform_to_pose
 from host.sim.rig import perturbed_cameras, perturbed_geometry
 from host.vision.cameras import Camera, StereoCameras, load_cameras
 from stewart_common.errors import InputError
@@ -95,6 +95,16 @@ def test_fit_recovers_the_true_cameras_and_geometry_in_the_convention(seeded_fit
         < 1e-3
         < _loop_error(NOMINAL, CAMERAS, truth, true_cameras)
     )
+
+
+def test_the_fitted_tolerance_holds_the_leg_lengths_the_fit_predicts(seeded_fit):
+    """Every leg length the fitted geometry predicts on fresh poses is within three tolerances
+    of the truth's (in the convention): what the tolerance's limits rest on."""
+    truth, true_cameras, poses, fit = seeded_fit
+    geometry, _, _ = baseframe.express(truth, true_cameras, poses)
+    fresh = candidate_poses(NOMINAL, 300, np.random.default_rng(11))
+    error = extensions_batch(fit.geometry, fresh) - extensions_batch(geometry, fresh)
+    assert 0.0 < fit.geometry.tolerance < 0.3e-3 and np.abs(error).max() < 3 * fit.geometry.tolerance
 
 
 def _loop_error(geometry, cameras, truth, true_cameras) -> float:

@@ -24,6 +24,9 @@ from calibration.poses import candidate_poses, plan_calibration_poses
 from calibration.synthetic import synthetic_dataset
 from harness.processes import run_module
 from host.geometry import load_geometry
+from host.kinematics import extensions, forward_kinematics
+from host.loop.correction import pose_error
+from host.loop.correction_limits import ToleranceLimits
 from host.sim.rig import perturbed_geometry
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,6 +47,25 @@ def test_fit_recovers_perturbed_rig_and_beats_nominal_on_fresh_poses(seed):
     assert fit.holdout_rms_after < 0.15e-3 and fit.holdout_rms_before > 1e-3
     # the parameters themselves: within 4 standard deviations of the truth
     assert np.all(np.abs(pack(fit.geometry) - pack(truth)) < 4 * fit.std + 1e-5)
+
+
+@settings(max_examples=3, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 10_000))
+def test_the_fitted_tolerance_holds_the_correction_the_fitted_rig_still_needs(seed):
+    """The file states what the fit knows, not the nominal's tolerance: the rig planned with
+    the fitted file needs, anywhere on fresh poses, less than the limits that tolerance sets."""
+    truth = perturbed_geometry(NOMINAL, seed)
+    data = synthetic_dataset(truth, plan_calibration_poses(NOMINAL, 40, seed), seed)
+    fit = fit_geometry(NOMINAL.with_changes(tolerance=0.002), data)
+    assert fit.geometry.tolerance == fit.tolerance and 0.02e-3 < fit.tolerance < 0.2e-3
+    limits = ToleranceLimits(fit.geometry)
+    for pose in candidate_poses(NOMINAL, 60, np.random.default_rng([seed, 8])):
+        reached = forward_kinematics(
+            truth, truth.leg_length_at_zero + extensions(fit.geometry, pose), guess=pose
+        ).pose
+        need = pose_error(pose, reached)
+        translation, rotation = limits.at(pose)
+        assert np.linalg.norm(need[:3]) < translation and np.linalg.norm(need[3:]) < rotation
 
 
 def test_jacobian_matches_finite_differences():

@@ -176,6 +176,7 @@ def summary(fit: BundleFit) -> dict:
         "rms_holdout_px_after_dof": fit.holdout_rms_px_after_dof,
         "condition_number": found.condition_number,
         "sigma0": fit.sigma0,
+        "tolerance": fit.geometry.tolerance,
         "loss": fit.loss,
         "outliers": [
             {"pose": k, "camera": view, "marker": j, "residual_px": r} for k, view, j, r in fit.outliers
@@ -217,6 +218,9 @@ def report(fit: BundleFit) -> str:
     lines.append(
         f"{fit.parameters} free parameters {fit.parameter_counts}; a-posteriori sigma0 {fit.sigma0:.3f}; "
         f"condition number {found.condition_number:.3g}; {fit.seconds:.1f} s"
+    )
+    lines.append(
+        f"tolerance written (the vision correction's limits follow it): {fit.geometry.tolerance * 1e3:.4f} mm"
     )
     lines.append("least determined combinations (singular value / largest):")
     lines += [f"  {ratio:.2e}  {describe(combination)}" for ratio, combination in found.weakest]

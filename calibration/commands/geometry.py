@@ -95,6 +95,7 @@ def summary(fit: GeometryFit) -> dict:
         "rms_holdout_before": fit.holdout_rms_before,
         "rms_holdout_after": fit.holdout_rms_after,
         "condition_number": fit.condition_number,
+        "tolerance": fit.tolerance,
         "loss": fit.loss,
         "outliers": fit.outliers,
         "std": {
@@ -117,6 +118,9 @@ def report(fit: GeometryFit) -> str:
             f"{fit.holdout_rms_before * 1e3:.4f} mm -> fitted {fit.holdout_rms_after * 1e3:.4f} mm"
         )
     lines.append(f"condition number (column-normalised identification Jacobian): {fit.condition_number:.1f}")
+    lines.append(
+        f"tolerance written (the vision correction's limits follow it): {fit.tolerance * 1e3:.4f} mm"
+    )
     names = parameter_names()
     lines.append("largest parameter standard deviations:")
     for index in np.argsort(-fit.std)[:SHOWN_STD]:
@@ -142,4 +146,5 @@ def _header(fit: GeometryFit, args) -> str:
         f"# Fitted by stewart-calib geometry from {args.nominal} and {args.data} ({fit.rows} poses, {fit.loss} loss).\n"
         f"# Leg-extension residual RMS: {fit.rms_before * 1e3:.4f} mm nominal, {fit.rms_after * 1e3:.4f} mm fitted.\n"
         f"{held}# Condition number {fit.condition_number:.1f}; largest parameter std {fit.std.max() * 1e3:.4f} mm.\n"
+        f"# tolerance: the fit's leg-length uncertainty and residual (docs/calibration.md).\n"
     )
