@@ -388,12 +388,12 @@ class LinkNode:
     # -- frame kinds ------------------------------------------------------------------------
 
     def _on_sync(self, frame, arrival: float) -> None:
-        """Discipline the clock and reply with STATUS."""
+        """Set the clock, or only discipline it while the leg follows setpoints; reply with STATUS."""
         if self._sync_tick is not None:
             gap = (self.tick - self._sync_tick) * self.dt
             self._diag["sync_gap"] = max(self._diag["sync_gap"], round(gap * 1000))
         self._sync_tick = self.tick
-        self.clock.sync(frame.signals["time"], arrival, allow_resync=self.sm.state not in MOVING)
+        self.clock.sync(frame.signals["time"], arrival, following=self.sm.state in MOVING)
         self.send_status()
 
     def _on_setpoint(self, frame, arrival: float) -> None:

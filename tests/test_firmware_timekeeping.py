@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from firmware_sim.benchhost import in_process
 from firmware_sim.clock import DRIFT, RESYNC, BusClock, unwrap
 from firmware_sim.setpoints import (
     AHEAD,
@@ -18,6 +19,7 @@ from firmware_sim.setpoints import (
     Plausibility,
     SetpointBuffer,
 )
+from protocol import AckResult, Command, Fault, NodeState
 from protocol.frames import TIME_WRAP, wire_time
 
 LIMITS = Plausibility(velocity=0.18, acceleration=10.0, jump=0.0002, max_lead=1.0)
@@ -30,27 +32,56 @@ def test_unwrap_finds_the_time_nearest_the_clock(t, offset):
     assert abs(unwrap(wire_time(t), near) - near) <= TIME_WRAP / 2 + 1e-9
 
 
-def test_a_late_sync_never_pulls_the_clock_and_the_earliest_wins():
+def test_a_late_sync_never_pulls_the_clock_of_a_leg_that_follows_setpoints():
     clock = BusClock()
-    clock.sync(wire_time(10.0), arrival=3.0)  # sets the time base: bus = local + 7
+    clock.sync(wire_time(10.0), arrival=3.0, following=False)  # sets the time base: bus = local + 7
     assert clock.now(3.0) == pytest.approx(10.0 % TIME_WRAP, abs=1e-9)
     base = clock.offset
     for k in range(1, 20):  # a stuttering host: every SYNC 2 ms late
-        clock.sync(wire_time(10.0 + 0.005 * k), arrival=3.0 + 0.005 * k + 0.002)
+        clock.sync(wire_time(10.0 + 0.005 * k), arrival=3.0 + 0.005 * k + 0.002, following=True)
     assert clock.offset == pytest.approx(base - 19 * DRIFT)
-    clock.sync(wire_time(10.1), arrival=3.1 - 0.0001)  # one that came early: the clock was behind
+    clock.sync(wire_time(10.1), arrival=3.1 - 0.0001, following=True)  # came early: the clock was behind
+    assert clock.offset == pytest.approx(base + 0.0001, abs=1e-6)
+    far = wire_time(10.1 + 2 * RESYNC)  # not this host's time: ignored while the leg follows it
+    clock.sync(far, arrival=3.105, following=True)
     assert clock.offset == pytest.approx(base + 0.0001, abs=1e-6)
 
 
-def test_without_sync_the_clock_runs_on_and_a_new_host_is_a_new_time_base():
+def test_without_sync_the_clock_runs_on_and_a_held_leg_takes_each_sync_as_it_comes():
     clock = BusClock()
-    clock.sync(wire_time(1.0), arrival=0.5)
+    assert clock.now(0.5) is None and not clock.known
+    clock.sync(wire_time(1.0), arrival=0.5, following=False)
     assert clock.now(0.5 + 10.0) == pytest.approx(clock.offset + 10.5)
-    far = wire_time(1.0 + 2 * RESYNC)  # a host restarted with another clock
-    clock.sync(far, arrival=0.6, allow_resync=False)  # while a leg moves: ignored
-    assert clock.offset == pytest.approx(0.5, abs=1e-3)
-    clock.sync(far, arrival=0.6)
-    assert clock.resyncs == 2 and clock.offset == pytest.approx(1.0 + 2 * RESYNC - 0.6, abs=1e-3)
+    clock.sync(wire_time(1.005), arrival=0.505 + 0.03, following=False)  # 30 ms late: taken as it is
+    assert clock.now(0.535) == pytest.approx(1.005, abs=1e-9)
+    clock.sync(wire_time(1.010), arrival=0.540, following=False)  # and the next on time again
+    assert clock.now(0.540) == pytest.approx(1.010, abs=1e-9)
+
+
+@settings(max_examples=300)
+@given(
+    st.floats(0.0, 1e4),  # the old host's bus time at its last SYNC (s)
+    st.floats(0.0, 1e4),  # the new host's at its first (s): any time base at all
+    st.floats(0.0, 1e4),  # the node's local time at the old host's last SYNC (s)
+    st.floats(0.0, 100.0),  # local time between the two hosts (s; none in lockstep)
+    st.integers(1, 400),  # SYNCs the old host sent
+)
+def test_a_held_leg_follows_a_new_host_from_its_first_sync(old, new, local, gap, syncs):
+    """The old host's SYNCs, then (the leg held, as it is between two hosts) the new host's:
+    the node's bus time is the new host's from its first SYNC, and the new host's setpoints
+    lie ahead of it by the lead they were sent with, whatever the two hosts' times were."""
+    clock = BusClock()
+    for k in range(syncs):
+        clock.sync(wire_time(old + 0.005 * (k - syncs)), arrival=local + 0.005 * (k - syncs), following=True)
+    arrival = local + gap
+    clock.sync(wire_time(new), arrival=arrival, following=False)
+    now = clock.now(arrival)
+    assert unwrap(wire_time(new), now) == pytest.approx(now, abs=1e-9)
+    for k in range(1, 40):  # the new host streams with a 0.1 s lead, its SYNCs 1 ms late
+        arrival += 0.005
+        clock.sync(wire_time(new + 0.005 * k), arrival=arrival + 0.001, following=True)
+        now = clock.now(arrival + 0.001)
+        assert unwrap(wire_time(new + 0.005 * k + 0.1), now) - now == pytest.approx(0.099, abs=1.5e-3)
 
 
 def _buffer(capacity=64, cubic=True):
@@ -126,3 +157,24 @@ def test_a_random_point_is_almost_never_plausible(t, position, velocity):
     if buffer.offer(t, position, velocity, now=0.0) is None:
         _t0, p0, _ = buffer.knot
         assert 0 < t <= 1.0 and abs(position - p0) <= 0.18 * t + 0.0002 and abs(velocity) <= 10.0 * t
+
+
+@pytest.mark.parametrize("jump", [-0.13, -0.499, -0.01, 0.3, -1.6, 2.0])
+def test_a_node_follows_a_new_host_after_a_run_whatever_its_time_base(jump):
+    """A run (enable, a 30 mm/s ramp, disable), then a new host whose bus time lies `jump` s
+    from the old one's (a lockstep host starts again at 0): its points are taken, not refused
+    as late or ahead, and the second ramp runs without a fault."""
+    with in_process((1,)) as (runtime, host):
+        node = runtime.nodes[1]
+        for run in range(2):
+            host.bring_up()
+            for k in range(60):  # up, then back down
+                host.cycle(positions=0.03 * 0.005 * (k if run == 0 else 59 - k))
+            assert node.state is NodeState.ENABLED and node.faults == Fault(0), (run, node.counters)
+            assert host.command(1, Command.DISABLE).signals["result"] is AckResult.ACCEPTED
+            for _ in range(40):
+                host.cycle()
+            assert node.state is NodeState.DISABLED
+            host.tick += round(jump / 0.005)  # the next host's clock
+        assert node.counters["dropped_implausible"] == 0
+        assert node.true_extension == pytest.approx(0.0, abs=1e-3)  # 8.9 mm up, then back down
