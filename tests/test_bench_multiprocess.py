@@ -7,8 +7,9 @@ freeze) is measured by `python -m benchmarks realtime` and `reliability`, never 
 Robust on a loaded 2-core machine: generous timeouts; the relay server runs with real-time
 scheduling where the system allows it, below the host's and firmware_sim's own, so that other
 jobs cannot hold up the stand-in for the CAN bus, which a real bus never is;
-what a plain server does under load is the realtime benchmark's row a. The stray device and
-the killed firmware run in lockstep, where nothing depends on the machine's load. A real-time
+what a plain server does under load is the realtime benchmark's row a. The stray device, the
+killed firmware and the runs back to back run in lockstep, where nothing depends on the
+machine's load. A real-time
 run can still lose its setpoint lead to the host's own stalls on a loaded machine (the
 realtime benchmark's row b measures them): a real-time run that stops with such a reason is
 run again on a fresh bench, twice at most, and every attempt's reason is in the failure.
@@ -17,6 +18,7 @@ run again on a fresh bench, twice at most, and every attempt's reason is in the 
 from __future__ import annotations
 
 import json
+import math
 import signal
 import time
 
@@ -24,6 +26,7 @@ import pytest
 
 from harness.bench import Bench
 from harness.runlog import CanLog
+from host.kinematics import POSE_AXES
 from host.telemetry.csvlog import read_telemetry
 
 POSE = "0.05,0,0,0,0,0"
@@ -101,6 +104,33 @@ def test_a_killed_lockstep_firmware_ends_the_run_with_a_reason_and_complete_logs
     assert run.last_line.startswith("stewart-host run: error: ") and "node" in run.last_line
     summary = logs_complete(run)
     assert any(run.last_line.split("error: ", 1)[1] in fault for fault in summary["faults"])
+
+
+#: Issue 25's poses (m, rad): open and closed loop alternating, each move from where the run
+#: before left the platform (rotated, and corrected after a closed-loop run).
+POSE_A = f"0.06,-0.04,0.02,{math.radians(2)},{math.radians(-3)},{math.radians(4)}"
+POSE_B = f"-0.05,0.03,-0.01,{math.radians(-3)},{math.radians(2)},{math.radians(-5)}"
+BACK_TO_BACK = [(POSE_A, "open"), (POSE_A, "closed"), (POSE_B, "open"), (POSE_B, "closed")] * 2
+
+
+def test_lockstep_runs_back_to_back_on_one_firmware_process_never_fault(bench):
+    """Every run's lockstep clock starts again at 0 while the nodes' clocks run on: each new
+    host is a new time base, which a node must follow from its first SYNC (the third run used
+    to end in SETPOINT_TIMEOUT, every setpoint refused as late). Nothing a run leaves behind
+    may trip the next."""
+    bench.start_firmware(lockstep=True)
+    for k, (pose, loop) in enumerate(BACK_TO_BACK):
+        extra = ("--open-loop",) if loop == "open" else ()
+        run = bench.finish_host(
+            bench.start_host("--pose", pose, "--hold", "4", "--json", *extra, lockstep=True),
+            timeout=RUN_TIMEOUT,
+        )
+        assert run.status == 0, f"run {k} ({loop} loop): {run.last_line}"
+        result = json.loads(run.stdout)
+        assert result["faults"] == [] and logs_complete(run)["faults"] == []
+        error = [result["pose_measured"][axis] - result["pose_desired"][axis] for axis in POSE_AXES]
+        if loop == "closed":  # the correction, learnt afresh each run, still brings it there
+            assert math.hypot(*error[:3]) < 1e-3 and math.hypot(*error[3:]) < 2e-3, (k, error)
 
 
 def test_a_stray_device_at_1000_frames_per_second_does_not_keep_the_rig_from_running(bench):
