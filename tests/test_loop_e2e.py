@@ -125,6 +125,23 @@ def test_vision_dropout_holds_the_correction_then_stops(rig):
     assert stopped(rig)
 
 
+class OtherClock(Blinded):
+    """A camera source whose timestamps are on another clock, 100 s ahead."""
+
+    def poll(self, now):
+        return [
+            type(frame)(frame.timestamp + 100.0, frame.left, frame.right) for frame in self.source.poll(now)
+        ]
+
+
+def test_measurements_the_loop_cannot_use_are_named_when_vision_times_out(rig):
+    rig.source = OtherClock(rig.source)
+    with pytest.raises(
+        VisionLost, match=r"measurement\(s\) not used: exposed at bus time 10\d\.\d+ s, outside"
+    ):
+        make_loop(rig, vision_timeout=0.3).run(hold(np.zeros(6), 1.0))
+
+
 def test_node_fault_mid_run_stops_every_leg(rig):
     loop = make_loop(rig)
     trajectory = concatenate(hold(np.zeros(6), 0.2), paper_trajectory(8.0))

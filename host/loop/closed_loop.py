@@ -195,6 +195,8 @@ class ClosedLoop:
         self._previous_setpoint: np.ndarray | None = None
         self._previous_speed: np.ndarray | None = None  # m/s of each leg, between the last two points
         self.origin = 0.0  # bus time of the running trajectory's time 0 (s)
+        self.unmatched = 0  # measurements exposed when no command in the history was in effect
+        self.last_unmatched = ""
 
     def forget_setpoints(self) -> None:
         """The legs were stopped and are enabled again where they are now: the next setpoint
@@ -431,7 +433,7 @@ class ClosedLoop:
         measurements the corrector rejected, else that the camera is silent."""
         if self.vision.last_failure:
             return self.vision.last_failure
-        return self.corrector.last_rejection or "camera silent"
+        return self.corrector.last_rejection or self.last_unmatched or "camera silent"
 
     def _take_measurements(self, result: LoopResult):
         """Feed new vision measurements to the corrector, each against the command in effect
@@ -445,6 +447,12 @@ class ClosedLoop:
             if self.settings.closed_loop:
                 effect = self.history.at(measurement.timestamp)
                 if effect is None:
+                    self.unmatched += 1
+                    self.last_unmatched = (
+                        f"{self.unmatched} measurement(s) not used: exposed at bus time "
+                        f"{measurement.timestamp:.3f} s, outside the {self.history.span:g} s of commands kept "
+                        "(a latency that long, or timestamps on another clock)"
+                    )
                     continue
                 commanded = (
                     effect[0]
@@ -461,7 +469,8 @@ def correction_report(loop: ClosedLoop, result: LoopResult | None) -> dict | Non
     """The correction at the end of a closed-loop run, for JSON and summaries (SI): its
     limits and where they come from, whether its size limit cut the translation or the
     rotation at the last point, whether the rate limits held it back, the residual it left per
-    pose axis, and for how long (s) each part was limited. None in open loop."""
+    pose axis, for how long (s) each part was limited, and how many measurements it rejected
+    as outliers or could not use (exposed outside the command history). None in open loop."""
     if not loop.settings.closed_loop:
         return None
     state = result.correction if result is not None else None
@@ -471,6 +480,8 @@ def correction_report(loop: ClosedLoop, result: LoopResult | None) -> dict | Non
     )
     limited = result.limited_time if result is not None else [0.0, 0.0]
     report["limited_s"] = {"translation": limited[0], "rotation": limited[1]}
+    report["measurements_rejected"] = loop.corrector.rejected
+    report["measurements_unmatched"] = loop.unmatched
     return report
 
 
