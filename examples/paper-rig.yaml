@@ -10,10 +10,12 @@
 #   alpha, beta 5 deg, theta 10 deg, all at once) needs 0.804-1.319 m, plus margin;
 # - markers: a scalene triangle (sides 652, 708, 638 mm) so each marker is told apart by
 #   its distances to the others, all in the platform's plane (z = 0);
-# - leg_length_at_zero: the home-pose leg lengths (extension 0 at home, the paper's eq. 8).
+# - leg_length_at_zero: the home-pose leg lengths (extension 0 at home, the paper's eq. 8);
+# - tolerance: every joint and leg zero built within +-2 mm (ordinary machining and assembly;
+#   it sets how far the vision correction may go, docs/correction.md).
 #
 # Regenerate with host.geometry.six_six_layout(0.8, 0.6, radians(20), radians(20), 0.9, 0.75,
-# 1.35, markers, 0.1).
+# 1.35, markers, 0.1).with_changes(tolerance=0.002).
 base_joints:
 - [0.7878462024097664, -0.13891854213354426, 0.0]
 - [0.7878462024097664, 0.13891854213354426, 0.0]
@@ -38,3 +40,4 @@ markers:
 marker_radius: 0.1
 leg_length_at_zero: [1.0366278669830273, 1.0366278669830273, 1.0366278669830273, 1.0366278669830273, 1.0366278669830273,
   1.0366278669830276]
+tolerance: 0.002

@@ -64,7 +64,7 @@ def test_the_closed_loop_ends_at_the_target_and_says_its_correction_was_not_limi
     assert np.linalg.norm(error[:3]) < 0.3e-3 and np.linalg.norm(error[3:]) < 0.5e-3, error
     correction = outcome["correction"]
     assert correction["limited"] == {"translation": False, "rotation": False}
-    assert correction["limits"]["from"] == "default tolerance" and correction["limits"]["rotation"] > 0.02
+    assert correction["limits"]["from"] == "tolerance" and correction["limits"]["rotation"] > 0.02
     assert "warning" not in run.stderr and "LIMITED" not in run.stderr
     assert json.loads((run.run_directory / "summary.json").read_text())["correction"] == correction
     telemetry = read_telemetry(run.run_directory / "telemetry.csv")

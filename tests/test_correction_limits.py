@@ -109,8 +109,8 @@ def test_the_limits_follow_the_pose_in_steps():
 
 
 def test_a_file_without_a_tolerance_gets_the_default_and_says_so():
-    limits = ToleranceLimits(NOMINAL)
-    assert NOMINAL.tolerance is None and limits.tolerance == DEFAULT_TOLERANCE
+    limits = ToleranceLimits(NOMINAL.with_changes(tolerance=None))
+    assert NOMINAL.tolerance == 0.002 and limits.tolerance == DEFAULT_TOLERANCE
     assert "the default: the file states none" in limits.describe()
     limits.at(np.zeros(6))
     assert limits.to_dict()["from"] == "default tolerance"
@@ -126,18 +126,19 @@ def test_the_tolerance_key_is_read_written_and_checked(tmp_path):
     path = tmp_path / "rig.yaml"
     save_geometry(NOMINAL.with_changes(tolerance=0.0005), path)
     assert load_geometry(path).tolerance == 0.0005
-    save_geometry(NOMINAL, path)
+    untold = NOMINAL.with_changes(tolerance=None)
+    save_geometry(untold, path)
     assert "tolerance" not in path.read_text() and load_geometry(path).tolerance is None
     for bad in ("-0.001", "0", "nan", "a lot"):
-        path.write_text(path.read_text().split("tolerance")[0] + f"tolerance: {bad}\n")
+        path.write_text(path.read_text() + f"tolerance: {bad}\n")
         with pytest.raises(InputError, match=r"rig.yaml: tolerance: "):
             load_geometry(path)
-        save_geometry(NOMINAL, path)
+        save_geometry(untold, path)
 
 
 def test_a_misspelt_tolerance_key_is_named(tmp_path, capsys):
     path = tmp_path / "rig.yaml"
-    save_geometry(NOMINAL, path)
+    save_geometry(NOMINAL.with_changes(tolerance=None), path)
     path.write_text(path.read_text() + "tolerence: 0.001\n")
     assert load_geometry(path).tolerance is None
     assert "tolerence: unknown key, ignored (did you mean 'tolerance'?" in capsys.readouterr().err

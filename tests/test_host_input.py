@@ -25,6 +25,11 @@ from harness.processes import run_module
         (("--camera-rate", "0"), "--camera-rate: must be in (0, 200] Hz"),
         (("--gain", "nan"), "--gain: must be a finite number, got nan"),
         (("--gain", "2"), "--gain: must be in (0, 1]"),
+        (("--max-correction", "0.01"), "--max-correction: expected 2 comma-separated numbers, got 1"),
+        (("--max-correction", "a,b"), "--max-correction: expected 2 comma-separated numbers, got 'a,b'"),
+        (("--max-correction", "inf,0.01"), "--max-correction: values must be finite"),
+        (("--max-correction", "0,0.01"), "--max-correction: translation (m) and rotation (rad) must be > 0"),
+        (("--max-correction", "0.01,-1"), "--max-correction: translation (m) and rotation (rad) must be > 0"),
     ],
 )
 def test_sim_numbers_are_checked_before_the_run_directory_is_made(tmp_path, args, message):

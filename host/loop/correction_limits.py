@@ -10,10 +10,10 @@ only, so over the tolerance box δl_i fills [-t h_i, +t h_i], h_i = 1 + |u_i|₁
 independently of the other legs: the box of leg errors is exact. The norms of dq's translation
 and rotation parts are convex in δl, so their largest values over that box are at its 64
 corners: `largest_correction` is exact to first order, at the pose. The need grows towards the
-workspace's singular edges (the paper's rig, ±2 mm: 21 mm / 27 mrad at home, 24 mm / 30 mrad at
-the paper trajectory's corners, over 300 mm / 800 mrad near the legs' limits), so one figure
-for the whole workspace would not limit anything where it matters: the limit is taken at the
-pose commanded, MARGIN times the need there.
+workspace's singular edges (the paper's rig, ±2 mm: 21 mm / 27 mrad at home, 23 mm / 29 mrad
+at most over the paper trajectory, 333 mm / 852 mrad near the legs' limits: python -m
+benchmarks correction), so one figure for the whole workspace would not limit anything where
+it matters: the limit is taken at the pose commanded, MARGIN times the need there.
 """
 
 from __future__ import annotations
