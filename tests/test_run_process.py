@@ -62,9 +62,10 @@ def test_run_reaches_the_pose_closed_loop(remote_url, tmp_path):
         log = stop(firmware)
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
-    assert set(report) == {"pose_desired", "pose_measured", "extensions", "faults", "correction"}
+    assert set(report) == {"pose_desired", "pose_measured", "extensions", "faults", "correction", "vision"}
     assert report["faults"] == []
     assert report["correction"]["limited"] == {"translation": False, "rotation": False}
+    assert report["vision"]["measurements"] > 50 and report["vision"]["failures"] == 0
     desired = np.array(list(report["pose_desired"].values()))
     measured = np.array(list(report["pose_measured"].values()))
     np.testing.assert_allclose(desired, [0.02, -0.01, 0.01, 0.01, 0, -0.02], atol=1e-12)

@@ -51,7 +51,8 @@ def register(sub) -> None:
         "--json",
         action="store_true",
         help='print {"pose_desired": {...}, "pose_measured": {...}, "extensions": [6], "faults": [...], '
-        '"correction": {"limited": {...}, "residual": {...}, ...}} at the end',
+        '"correction": {"limited": {...}, "residual": {...}, ...}, "vision": {"measurements", "failures", '
+        '"last_failure"}} at the end',
     )
     parser.set_defaults(handler=handle)
 
@@ -250,6 +251,7 @@ def handle(args) -> int:
         "extensions": [],
         "faults": [],
         "correction": None,
+        "vision": None,
     }
     status = StatusLine(sys.stderr)
     failure: StewartError | None = None
@@ -317,6 +319,12 @@ def handle(args) -> int:
             outcome["faults"].append(str(failure))
         if loop is not None:
             outcome["correction"] = correction_report(loop, last)
+            if last is not None:  # measurements that failed are not silent either
+                outcome["vision"] = {
+                    "measurements": last.measurements,
+                    "failures": last.vision_failures,
+                    "last_failure": loop.vision.last_failure or None,
+                }
             warning = correction_warning(loop, last)
             if warning:
                 print(f"stewart-host run: warning: {warning}", file=sys.stderr)
