@@ -142,6 +142,15 @@ def test_measurements_the_loop_cannot_use_are_named_when_vision_times_out(rig):
         make_loop(rig, vision_timeout=0.3).run(hold(np.zeros(6), 1.0))
 
 
+def test_a_run_that_ends_before_the_correction_has_caught_up_says_so(rig):
+    loop = make_loop(rig)
+    result = loop.run(hold(np.zeros(6), 0.3))
+    assert result.correction.converging and not result.correction.limited
+    warning = correction_warning(loop, result)
+    assert warning.startswith("the correction was still converging at the end: ") and "run --hold" in warning
+    assert correction_warning(loop, loop.run(hold(np.zeros(6), 2.0))) == ""  # caught up
+
+
 def test_node_fault_mid_run_stops_every_leg(rig):
     loop = make_loop(rig)
     trajectory = concatenate(hold(np.zeros(6), 0.2), paper_trajectory(8.0))

@@ -26,7 +26,13 @@ import numpy as np
 
 from host.geometry import Geometry
 from host.kinematics import condition_number, extensions, jacobian
-from host.loop.correction import CorrectorSettings, PoseCorrector, apply_correction, pose_error
+from host.loop.correction import (
+    CorrectionState,
+    CorrectorSettings,
+    PoseCorrector,
+    apply_correction,
+    pose_error,
+)
 from host.loop.correction_limits import FixedLimits, ToleranceLimits
 from host.loop.link import CONTROL_PERIOD, LinkManager
 from host.reach import view_violations
@@ -86,7 +92,7 @@ class LoopResult:
     last_extensions: list = field(default_factory=list)
     true_errors: list = field(default_factory=list)  # desired - true pose per step, simulation only
     wall_time: float = 0.0
-    correction: object = None
+    correction: CorrectionState | None = None
     limited_time: list = field(default_factory=lambda: [0.0, 0.0])  # s: translation, rotation
 
 
@@ -275,7 +281,8 @@ class ClosedLoop:
         return speed
 
     def _blame(self, commanded, desired) -> str:
-        """' (the vision correction: x mm / y mrad)' when the point is the desired one corrected."""
+        """' (the desired pose corrected by vision by x mm / y mrad)': the correction's share of a
+        refused point, in closed loop; '' in open loop."""
         if not self.settings.closed_loop:
             return ""
         change = pose_error(commanded, desired)
@@ -499,7 +506,7 @@ def correction_warning(loop: ClosedLoop, result: LoopResult | None) -> str:
     )
     if not state.limited:
         return (
-            f"the correction was still converging at the end: {left}; hold longer (--hold) to let it finish"
+            f"the correction was still converging at the end: {left}; give it longer at the end (run --hold)"
         )
     translation, rotation = loop.limits.at(result.last_desired)
     cut = [
