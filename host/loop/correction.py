@@ -81,10 +81,10 @@ class CorrectorSettings:
     `max_rate_*` (m/s, rad/s) and `max_acceleration_*` (m/s², rad/s²), so a vision update
     never makes a leg jump between two setpoints nor its speed jump: on the paper's rig they
     add at most 0.032 m/s and 0.32 m/s² to a leg (the loop checks every point it sends against
-    the legs' limits all the same). `delay_aware` False sets
-    each measurement against the correction applied now instead of the one in effect at its
-    exposure: the plain integral of the error, which a delay destabilises (kept to measure
-    that: benchmarks/bench_world.py, docs/world.md)."""
+    the legs' limits all the same). `delay_aware` False sets each measurement against the
+    correction applied now instead of the one in effect at its exposure: the plain integral of
+    the error, which a delay destabilises (kept to measure that: benchmarks/bench_world.py,
+    docs/world.md)."""
 
     gain: float = 0.02
     model: str = "affine"
