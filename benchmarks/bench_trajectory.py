@@ -15,6 +15,7 @@ import numpy as np
 
 from benchmarks.timing import paired_per_call_seconds
 from host.geometry import load_geometry
+from host.reach import Reach, Reachability
 from host.trajectory import (
     check_motion,
     load_trajectory,
@@ -45,9 +46,14 @@ def naive_check_trajectory(geometry, poses, limits=WorkspaceLimits()):
     return None
 
 
+def _naive_check_path(model: Reachability, poses):
+    found = naive_check_trajectory(model.geometry, poses, model.workspace)
+    return None if found is None else (found[0], Reach(tuple(found[1])))
+
+
 def _check_motion_before(geometry, trajectory) -> None:
     """check_motion with the frozen per-sample workspace check in place of today's."""
-    with mock.patch("host.trajectory.check_trajectory", naive_check_trajectory):
+    with mock.patch.object(Reachability, "check_path", _naive_check_path):
         check_motion(geometry, trajectory)
 
 

@@ -129,7 +129,7 @@ def provisional_meter(geometry: Geometry, cameras: StereoCameras):
 
     rotation, translation = provisional_frame(cameras, geometry.home_height)
     provisional = registered_cameras(cameras, rotation, translation)
-    meter = PoseMeter(geometry, provisional, limits=Limits(max_translation=np.inf, max_angle=np.inf))
+    meter = PoseMeter(geometry, provisional, limits=Limits(max_stroke_excess=np.inf))
     return meter, rotation, translation
 
 

@@ -1,7 +1,7 @@
 """Reachability queries for a controller: can the platform be at a pose (legs, joint cones,
 singularity margin and, with cameras, every marker inside both images), and how far it can
-travel along one pose axis before the first limit stops it. Pure maths; SI units (m, rad),
-image distances in pixels."""
+travel along one pose axis before the first limit stops it. `Reachability` is the one model
+of it that every check uses. Pure maths; SI units (m, rad), image distances in pixels."""
 
 from __future__ import annotations
 
@@ -104,6 +104,46 @@ def reachable(geometry: Geometry, pose, limits: WorkspaceLimits = WorkspaceLimit
     if cameras is not None and pose.shape == (6,) and np.all(np.isfinite(pose)):
         found += view_violations(geometry, pose, cameras, limits.image_margin)
     return Reach(tuple(found))
+
+
+@dataclass(frozen=True)
+class Reachability:
+    """Where the platform may be sent, the one model every check uses: `limits` and `reachable`
+    (the command line, the client, the API), the serve planner and the dashboard's jog, the
+    control process's re-check of every move and check_motion's (host.trajectory.check_move).
+
+    A pose is reachable when its legs are within their stroke, the joint cones and the
+    singularity margin hold (`workspace`) and, with `cameras`, every marker is inside both
+    images by `workspace.image_margin` px. Vision accepts every such pose: its plausibility
+    check (host.vision.meter.implausibility) refuses only a pose that puts a leg more than
+    `Limits.max_stroke_excess` beyond the same stroke, so closed loop holds wherever this
+    model lets the platform go."""
+
+    geometry: Geometry
+    workspace: WorkspaceLimits = WorkspaceLimits()
+    cameras: object = None  # host.vision.cameras.StereoCameras, or None: no view check
+
+    def check(self, pose) -> Reach:
+        """Whether the platform can be at `pose` (home convention, (6,)); see `reachable`."""
+        return reachable(self.geometry, pose, self.workspace, self.cameras)
+
+    def check_path(self, poses: np.ndarray) -> tuple[int, Reach] | None:
+        """The first of (N, 6) poses that is not reachable, with why, or None when all are."""
+        poses = np.asarray(poses, dtype=float)
+        first_from = _first_unreachable(self.geometry, poses, self.workspace, self.cameras)
+        index = first_from(0)
+        while index < len(poses):
+            found = self.check(poses[index])
+            if not found:
+                return index, found
+            index = first_from(index + 1)  # at a bound, rounded differently one pose at a time: go on
+        return None
+
+    def travel(
+        self, axis, from_pose, frames: Frames | None = None, max_travel: float | None = None
+    ) -> AxisLimits:
+        """The travel along one axis from `from_pose` to the first limit each way; see `limits`."""
+        return limits(self.geometry, axis, from_pose, self.workspace, self.cameras, frames, max_travel)
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,8 @@ import numpy as np
 from host.cliutil import format_pose
 from host.geometry import Geometry
 from host.kinematics import POSE_AXES, leg_lengths_batch
-from host.workspace import WorkspaceLimits, check_pose, check_trajectory
+from host.reach import Reachability
+from host.workspace import WorkspaceLimits
 from protocol.frames import SYNC_RATE
 from stewart_common.errors import InputError
 from stewart_common.files import as_array, as_float, check_keys, read_csv_table, read_yaml_mapping, require
@@ -467,11 +468,13 @@ def check_motion(
     limits: WorkspaceLimits = WorkspaceLimits(),
     max_velocity=None,
     max_acceleration=None,
+    cameras=None,
 ) -> None:
     """Raise InputError naming the time (s), the leg or axis and the limit when the trajectory,
-    sampled at `rate` (Hz, the SYNC rate) as the legs will receive it, leaves the workspace
-    (host.workspace.check_trajectory; the message says first how far the first target out of
-    reach is, see Trajectory.targets) or breaks a limit: leg speed (m/s) and acceleration
+    sampled at `rate` (Hz, the SYNC rate) as the legs will receive it, leaves what is reachable
+    (host.reach.Reachability of the geometry, `limits` and, when given, the `cameras`' views;
+    the message says first how far the first target out of reach is, see
+    Trajectory.targets) or breaks a limit: leg speed (m/s) and acceleration
     (m/s²), scalars or (6,), and, when given, pose-space speed and acceleration (6,) per axis.
     Speeds are the change between consecutive setpoints per period and accelerations the
     change of that, so a move planned exactly at its limits passes. At most MAX_DURATION s long.
@@ -490,11 +493,12 @@ def check_motion(
     poses = trajectory.sample_many(times)
     if not np.all(np.isfinite(poses)):
         raise InputError(f"{trajectory.source}: trajectory has NaN or infinite poses")
-    found = check_trajectory(geometry, poses[1:-1], limits)
+    model = Reachability(geometry, limits, cameras)
+    found = model.check_path(poses[1:-1])
     if found is not None:
-        index, violations = found
-        leaves = f"t={times[index + 1]:.3f} s: {'; '.join(map(str, violations))}"
-        raise InputError(f"{trajectory.source}: {_target_out_of_reach(geometry, trajectory, limits)}{leaves}")
+        index, reach = found
+        leaves = f"t={times[index + 1]:.3f} s: {reach}"
+        raise InputError(f"{trajectory.source}: {_target_out_of_reach(model, trajectory)}{leaves}")
     lengths = leg_lengths_batch(geometry, poses)
     checks = [("leg", lengths, max_leg_velocity, max_leg_acceleration)]
     if max_velocity is not None or max_acceleration is not None:
@@ -506,11 +510,18 @@ def check_motion(
         _check_rate(trajectory.source, kind, "acceleration", acceleration, amax, times[1:-1])
 
 
-def _target_out_of_reach(geometry: Geometry, trajectory: Trajectory, limits: WorkspaceLimits) -> str:
-    """For the first of the trajectory's targets out of the workspace: how far, its worst
-    limit first, as the head of check_motion's message; '' when every target is reachable."""
+def check_move(model: Reachability, trajectory: Trajectory, **rates) -> None:
+    """check_motion against one reachability model: its geometry, workspace limits and
+    cameras' views, at the SYNC rate and the default leg limits unless `rates` (check_motion's
+    keywords) say otherwise. What serve runs on every move, in both of its processes."""
+    check_motion(model.geometry, trajectory, limits=model.workspace, cameras=model.cameras, **rates)
+
+
+def _target_out_of_reach(model: Reachability, trajectory: Trajectory) -> str:
+    """For the first of the trajectory's targets out of reach: how far, its worst limit
+    first, as the head of check_motion's message; '' when every target is reachable."""
     for time, pose in zip(*trajectory.targets()):
-        found = check_pose(geometry, pose, limits)
+        found = model.check(pose).violations
         if found:
             worst = max(found, key=lambda v: v.excess if math.isfinite(v.excess) else 0.0)
             more = f" (and {len(found) - 1} more)" if len(found) > 1 else ""

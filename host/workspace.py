@@ -161,22 +161,3 @@ def first_violation(
 def _first_true(mask: np.ndarray, default: int) -> int:
     hits = np.flatnonzero(mask)
     return int(hits[0]) if hits.size else default
-
-
-def check_trajectory(
-    geometry: Geometry, poses: np.ndarray, limits: WorkspaceLimits = WorkspaceLimits()
-) -> tuple[int, list[Violation]] | None:
-    """The first sample of an (N, 6) trajectory that leaves the workspace, with its
-    violations (check_pose's), or None when every sample is reachable."""
-    poses = np.asarray(poses, dtype=float)
-    if poses.ndim != 2 or poses.shape[1] != 6 or not np.all(np.isfinite(poses)):
-        return 0, [Violation("trajectory must be N x 6 finite poses", None, math.nan, math.nan)]
-    index = 0
-    while True:
-        index += first_violation(geometry, poses[index:], limits)
-        if index == len(poses):
-            return None
-        found = check_pose(geometry, poses[index], limits)
-        if found:
-            return index, found
-        index += 1  # a sample exactly at a bound, rounded differently one pose at a time: go on

@@ -6,15 +6,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from host.geometry import load_geometry
-from host.kinematics import platform_points_in_base
+from host.kinematics import leg_lengths, platform_points_in_base
+from host.reach import Reachability
 from host.sim.render import RenderOptions, StereoRenderer
 from host.vision.cameras import load_cameras
 from host.vision.markers import _border_level
-from host.vision.meter import Limits, PoseMeter, VisionError
+from host.vision.meter import Limits, PoseMeter, VisionError, implausibility
 from host.vision.pose_fit import PoseFitError, fit_lsq, fit_paper
 from stewart_common.errors import JobError
 
@@ -209,8 +210,9 @@ def test_an_inconsistent_pair_is_refused():
 
 
 def test_an_implausible_result_is_refused():
-    meter = PoseMeter(GEOMETRY, CAMERAS, limits=Limits(max_translation=0.05))
-    assert "implausible measurement" in _message(*RENDERER.render(POSE), meter=meter)
+    shorter = GEOMETRY.with_changes(leg_length_max=float(leg_lengths(GEOMETRY, POSE).max()) - 0.03)
+    message = _message(*RENDERER.render(POSE), meter=PoseMeter(shorter, CAMERAS))
+    assert "implausible measurement" in message and "mm beyond its stroke" in message
     meter = PoseMeter(FOUR, CAMERAS, limits=Limits(max_residual=1e-7))
     assert "rigid-fit residual" in _message(*StereoRenderer(FOUR, CAMERAS).render(POSE), meter=meter)
 
@@ -246,3 +248,20 @@ def test_border_level_is_the_median_of_the_four_edges(height, width, seed):
     edges = np.concatenate([window[0], window[-1], window[1:-1, 0], window[1:-1, -1]])
     assert _border_level(window) == float(np.sort(edges)[len(edges) // 2])
     assert np.array_equal(image, before)  # the median is taken of a copy
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-1, 1), min_size=6, max_size=6))
+def test_vision_accepts_every_pose_the_platform_may_be_sent_to(unit):
+    """The reachability model and vision's plausibility check agree: a pose the planner may
+    send the platform to is never one vision refuses (the 0.62 rad tilt of issue 25 was)."""
+    pose = np.array(unit) * [0.3, 0.3, 0.2, 0.4, 0.4, 0.6]
+    assume(Reachability(GEOMETRY, cameras=CAMERAS).check(pose).reachable)
+    assert implausibility(GEOMETRY, Limits(), pose, 0.0, 0.0) == ""
+
+
+def test_the_tilt_of_issue_25_is_reachable_and_believed():
+    tilted = np.array([0, 0, 0, 0, 0.62, 0])
+    assert Reachability(GEOMETRY, cameras=CAMERAS).check(tilted)
+    assert implausibility(GEOMETRY, Limits(), tilted, 0.0, 0.0) == ""
+    assert "beyond its stroke" in implausibility(GEOMETRY, Limits(), [0, 0, 0, 0, 0, 2.1], 0.0, 0.0)

@@ -8,8 +8,11 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from host.workspace import WorkspaceLimits, check_pose, check_trajectory
+from harness.processes import REPO
+from host.reach import Reach, Reachability
+from host.workspace import WorkspaceLimits, check_pose
 
+CAMERAS = REPO / "examples" / "paper-cameras.yaml"
 PAPER_CORNER = np.array([0.15, 0.15, 0.05, math.radians(5), math.radians(5), math.radians(10)])
 
 
@@ -49,10 +52,11 @@ def test_trajectory_reports_first_bad_sample(paper_geometry):
     heights = np.linspace(0, 0.4, 41)
     poses = np.zeros((41, 6))
     poses[:, 2] = heights
-    index, found = check_trajectory(paper_geometry, poses)
+    model = Reachability(paper_geometry)
+    index, found = model.check_path(poses)
     assert 0 < index < 41 and heights[index - 1] <= 0.4
-    assert check_pose(paper_geometry, poses[index - 1]) == [] and found
-    assert check_trajectory(paper_geometry, poses[:index]) is None
+    assert check_pose(paper_geometry, poses[index - 1]) == [] and not found
+    assert model.check_path(poses[:index]) is None
 
 
 @st.composite
@@ -78,18 +82,25 @@ def wandering(draw):
     st.one_of(st.none(), st.floats(0.3, 0.9)),
     st.one_of(st.none(), st.floats(0.3, 0.9)),
     st.floats(2.6, 12.0),
+    st.booleans(),
 )
 def test_vectorised_trajectory_check_finds_the_sample_a_pose_by_pose_check_finds(
-    poses, base_cone, platform_cone, max_condition
+    poses, base_cone, platform_cone, max_condition, with_cameras
 ):
     from harness.processes import PAPER_RIG
     from host.geometry import load_geometry
+    from host.vision.cameras import load_cameras
 
     geometry = load_geometry(PAPER_RIG).with_changes(
         leg_length_max=1.6
     )  # let the cones and the margin bite too
-    limits = WorkspaceLimits(base_cone=base_cone, platform_cone=platform_cone, max_condition=max_condition)
-    expected = next(
-        ((i, found) for i, pose in enumerate(poses) if (found := check_pose(geometry, pose, limits))), None
+    limits = WorkspaceLimits(
+        base_cone=base_cone, platform_cone=platform_cone, max_condition=max_condition, image_margin=10
     )
-    assert check_trajectory(geometry, poses, limits) == expected
+    model = Reachability(geometry, limits, load_cameras(CAMERAS) if with_cameras else None)
+    expected = next(((i, found) for i, pose in enumerate(poses) if not (found := model.check(pose))), None)
+    assert model.check_path(poses) == expected
+    if not with_cameras:  # without cameras the model is the workspace's check_pose
+        assert expected is None or expected[1] == Reach(
+            tuple(check_pose(geometry, poses[expected[0]], limits))
+        )

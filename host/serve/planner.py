@@ -15,11 +15,11 @@ import numpy as np
 
 from host.frames import Frames, frames_from_dict, frames_to_home, home_to_frames
 from host.kinematics import POSE_AXES
-from host.reach import limits, reachable
+from host.reach import Reachability
 from host.trajectory import (
     DEFAULT_MAX_ACCELERATION,
     DEFAULT_MAX_VELOCITY,
-    check_motion,
+    check_move,
     point_to_point,
 )
 from stewart_common.errors import InputError
@@ -62,7 +62,8 @@ class Planner:
     """Frames, planning and checks for one server's geometry and cameras (thread-safe)."""
 
     def __init__(self, geometry, cameras=None, frames: Frames | None = None) -> None:
-        self.geometry, self.cameras = geometry, cameras
+        self.geometry = geometry
+        self.model = Reachability(geometry, cameras=cameras)
         self._frames: dict[str, Frames] = {HOME: Frames()}
         if frames is not None:
             self._frames["work"] = frames
@@ -112,8 +113,9 @@ class Planner:
     # -- moves
     def plan(self, start, goal, velocity=None):
         """A rest-to-rest move (home convention) from `start` to `goal`, at most `velocity`
-        m/s per translation axis (rotations scaled alike), checked against the workspace,
-        the cameras' views and the legs' speed and acceleration; InputError naming the limit."""
+        m/s per translation axis (rotations scaled alike), checked whole against the
+        reachability model (workspace, the cameras' views) and the legs' speed and
+        acceleration; InputError naming the limit."""
         scale = 1.0
         if velocity is not None:
             if (
@@ -123,29 +125,29 @@ class Planner:
             ):
                 raise InputError(f"velocity: expected a speed in (0, {MAX_SPEED:g}] m/s, got {velocity!r}")
             scale = velocity / MAX_SPEED
-        found = reachable(self.geometry, goal, cameras=self.cameras)
+        found = self.model.check(goal)
         if not found:
             raise InputError(f"pose: out of reach: {found}")
         move = point_to_point(
             start, goal, np.array(DEFAULT_MAX_VELOCITY) * scale, np.array(DEFAULT_MAX_ACCELERATION) * scale
         )
-        check_motion(self.geometry, move)
+        check_move(self.model, move)
         return move
 
     # -- questions
     def reachable(self, pose, frame: str) -> dict:
         """{"reachable", "violations": [{limit, leg, marker, camera, value, bound, excess, text}]}."""
-        found = reachable(self.geometry, self.to_home(pose, frame), cameras=self.cameras)
+        found = self.model.check(self.to_home(pose, frame))
         return {"reachable": found.reachable, "violations": [_violation(v) for v in found.violations]}
 
     def limits(self, axis, from_pose, frame: str) -> dict:
         """host.reach.limits in `frame`, each stop with its text; InputError if the platform
         cannot be at `from_pose` (no travel to speak of)."""
-        start = reachable(self.geometry, self.to_home(from_pose, frame), cameras=self.cameras)
+        start = self.model.check(self.to_home(from_pose, frame))
         if not start:
             raise InputError(f"the start pose (from_pose, --from) is out of reach: {start}")
         frames = None if frame == HOME else self._named(frame)
-        found = limits(self.geometry, axis, from_pose, cameras=self.cameras, frames=frames)
+        found = self.model.travel(axis, from_pose, frames)
         result = {**found.to_dict(), "frame": frame}
         for side, travel in (("negative", found.negative), ("positive", found.positive)):
             result[side]["stop"] = None if travel.stop is None else _violation(travel.stop)

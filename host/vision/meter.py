@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from host.geometry import Geometry
-from host.kinematics import pose_to_transform, rotation
+from host.kinematics import leg_lengths, pose_to_transform, rotation
 from host.vision.cameras import StereoCameras
 from host.vision.eccentricity import outline_centroids, platform_outlines
 from host.vision.markers import (
@@ -42,8 +42,12 @@ class Limits:
 
     max_residual: float = 0.003  # rigid-fit RMS, m
     max_reprojection: float = 2.0  # RMS reprojection error, px
-    max_translation: float = 0.5  # |x|, |y|, |z| from home, m
-    max_angle: float = 0.6  # |alpha|, |beta|, |theta|, rad
+    #: How far (m) beyond the geometry's leg-length range a measured pose may put a leg. A
+    #: pose further out is one the platform cannot be at: a fit gone wrong (markers named
+    #: wrongly under the layout's symmetry turn the pose by the symmetry's angle). Within it,
+    #: every pose the legs reach is accepted, so vision never refuses a pose the planner sends
+    #: the platform to (host.reach); 20 mm covers a geometry that is millimetres off the rig.
+    max_stroke_excess: float = 0.02
 
 
 @dataclass(frozen=True)
@@ -351,19 +355,27 @@ class PoseMeter:
         )
 
     def _check(self, pose: np.ndarray, residual: float, reprojection: float) -> None:
-        limits, values = self.limits, pose.tolist()
-        if not math.isfinite(sum(values)):
-            raise VisionError("implausible measurement: the pose is not finite")
-        if residual > limits.max_residual:
-            raise VisionError(
-                f"implausible measurement: rigid-fit residual {residual * 1e3:.2f} mm > {limits.max_residual * 1e3:.2f} mm"
-            )
-        if reprojection > limits.max_reprojection:
-            raise VisionError(
-                f"implausible measurement: reprojection error {reprojection:.2f} px > {limits.max_reprojection:.2f} px"
-            )
-        if max(map(abs, values[:3])) > limits.max_translation or max(map(abs, values[3:])) > limits.max_angle:
-            raise VisionError(
-                "implausible measurement: the pose is far outside the workspace "
-                f"(|x|, |y|, |z| <= {limits.max_translation} m, angles <= {limits.max_angle} rad)"
-            )
+        failure = implausibility(self.geometry, self.limits, pose, residual, reprojection)
+        if failure:
+            raise VisionError(f"implausible measurement: {failure}")
+
+
+def implausibility(geometry: Geometry, limits: Limits, pose, residual: float, reprojection: float) -> str:
+    """Why a measured pose (home convention, m and rad) with its rigid-fit residual (m) and
+    reprojection error (px) is not to be believed; '' when it is."""
+    values = np.asarray(pose, dtype=float).tolist()
+    if not math.isfinite(sum(values)):
+        return "the pose is not finite"
+    if residual > limits.max_residual:
+        return f"rigid-fit residual {residual * 1e3:.2f} mm > {limits.max_residual * 1e3:.2f} mm"
+    if reprojection > limits.max_reprojection:
+        return f"reprojection error {reprojection:.2f} px > {limits.max_reprojection:.2f} px"
+    lengths = leg_lengths(geometry, values)
+    beyond = np.maximum(geometry.leg_length_min - lengths, lengths - geometry.leg_length_max)
+    leg = int(np.argmax(beyond))
+    if beyond[leg] > limits.max_stroke_excess:
+        return (
+            f"the pose puts leg {leg + 1} {beyond[leg] * 1e3:.0f} mm beyond its stroke "
+            f"(more than {limits.max_stroke_excess * 1e3:.0f} mm: the platform cannot be there)"
+        )
+    return ""
