@@ -94,8 +94,9 @@ class Hexapod:
         return self
 
     def wait(self, timeout: float = 600.0) -> dict:
-        """Block until every move asked for is done and the platform holds; the status then.
-        JobError if it stops or faults meanwhile."""
+        """Block until every move asked for is done, the platform holds and vision has
+        measured it at rest (or the vision timeout passed: `measured_age` then exceeds
+        `at_rest_for`, s); the status then. JobError if it stops or faults meanwhile."""
         return self._call("POST", "/api/wait", {"timeout": timeout}, timeout=timeout + TIMEOUT)
 
     def stop(self, shutdown: bool = False) -> dict:
@@ -103,10 +104,12 @@ class Hexapod:
         server ends too. Moves are refused until `enable()`."""
         return self._call("POST", "/api/stop", {"shutdown": shutdown})
 
-    def enable(self) -> dict:
+    def enable(self, open_loop: bool = False) -> dict:
         """After a stop or a fault: clear the nodes' faults, enable the legs and hold where
-        the platform is."""
-        return self._call("POST", "/api/enable", {})
+        the platform is; {"state", "reason"} once the loop holds. `open_loop`: without the
+        vision correction until the next enable (the way back after a vision fault; the status
+        says "loop": "open")."""
+        return self._call("POST", "/api/enable", {"open_loop": open_loop})
 
     # -- state
     def status(self, frame: str = "home") -> dict:

@@ -52,7 +52,7 @@ class Reach:
 def view_margins(geometry: Geometry, poses: np.ndarray, cameras) -> tuple[np.ndarray, np.ndarray]:
     """For (N, 6) poses (home convention), per camera and marker: whether the camera sees the
     marker's front with its whole rim in front of the lens, and the rim's smallest distance
-    inside the image (px; 16 rim points projected with the camera's lens model). Both
+    inside the image (px; 16 rim points projected with the cameras' lens model). Both
     (N, cameras, markers)."""
     poses = np.asarray(poses, dtype=float)
     matrices = rotations(poses[:, 3:])
@@ -62,11 +62,12 @@ def view_margins(geometry: Geometry, poses: np.ndarray, cameras) -> tuple[np.nda
     rims = (centres[:, :, None, :] + ring[:, None, :, :]).reshape(-1, 3)
     shape = (len(poses), len(geometry.markers), RIM_POINTS)
     far_corner = np.array(cameras.image_size) - 1.0
+    projected = cameras.project_rigid(rims, np.eye(3), np.zeros(3))  # (2, points, 2): no Jacobians
     seen, inside = [], []
-    for camera in cameras.views:
+    for camera, pixels in zip(cameras.views, projected):
         front = np.einsum("nmi,ni->nm", camera.centre - centres, matrices[:, :, 2]) > 0
         seen.append(front & np.all((camera.to_camera(rims)[:, 2] > 0).reshape(shape), axis=2))
-        pixels = camera.project(rims).reshape(*shape, 2)
+        pixels = pixels.reshape(*shape, 2)
         inside.append(np.min(np.minimum(pixels, far_corner - pixels), axis=(2, 3)))
     return np.stack(seen, axis=1), np.stack(inside, axis=1)
 

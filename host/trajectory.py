@@ -474,11 +474,41 @@ def check_motion(
     sampled at `rate` (Hz, the SYNC rate) as the legs will receive it, leaves what is reachable
     (host.reach.Reachability of the geometry, `limits` and, when given, the `cameras`' views;
     the message says first how far the first target out of reach is, see
-    Trajectory.targets) or breaks a limit: leg speed (m/s) and acceleration
-    (m/s²), scalars or (6,), and, when given, pose-space speed and acceleration (6,) per axis.
-    Speeds are the change between consecutive setpoints per period and accelerations the
-    change of that, so a move planned exactly at its limits passes. At most MAX_DURATION s long.
-    Run before the first frame."""
+    Trajectory.targets) or breaks a limit: leg speed (m/s) and acceleration (m/s²), scalars or
+    (6,), and, when given, pose-space speed and acceleration (6,) per axis. Speeds are the
+    change between consecutive setpoints per period and accelerations the change of that, so a
+    move planned exactly at its limits passes. At most MAX_DURATION s long. Run before the
+    first frame; the limit broken first in time is the one named."""
+    for _ in motion_checks(
+        Reachability(geometry, limits, cameras),
+        trajectory,
+        rate,
+        max_leg_velocity,
+        max_leg_acceleration,
+        max_velocity,
+        max_acceleration,
+    ):
+        pass
+
+
+#: Setpoints check_motion checks at once (a block's arrays stay small).
+CHECK_BLOCK = 4096
+
+
+def motion_checks(
+    model: Reachability,
+    trajectory: Trajectory,
+    rate: float = SYNC_RATE,
+    max_leg_velocity=DEFAULT_MAX_LEG_VELOCITY,
+    max_leg_acceleration=DEFAULT_MAX_LEG_ACCELERATION,
+    max_velocity=None,
+    max_acceleration=None,
+    chunk: int = CHECK_BLOCK,
+):
+    """check_motion against a reachability model, in steps for a caller that must not stop
+    for long (the serving control loop): a generator that checks `chunk` setpoints each time
+    it is advanced, in time order, and raises check_motion's InputError at the first limit
+    broken (whatever `chunk`, the same one)."""
     if not rate > 0:
         raise InputError(f"{trajectory.source}: rate: must be > 0 Hz, got {rate}")
     if not trajectory.duration <= MAX_DURATION:
@@ -487,34 +517,55 @@ def check_motion(
         )
     period = 1.0 / rate
     count = int(math.floor(trajectory.duration * rate + 1e-9)) + 1
-    times = np.arange(count) * period
-    # one setpoint before the start and after the end: the platform rests there
-    times = np.concatenate(([-period], times, [times[-1] + period]))
-    poses = trajectory.sample_many(times)
-    if not np.all(np.isfinite(poses)):
-        raise InputError(f"{trajectory.source}: trajectory has NaN or infinite poses")
-    model = Reachability(geometry, limits, cameras)
-    found = model.check_path(poses[1:-1])
-    if found is not None:
-        index, reach = found
-        leaves = f"t={times[index + 1]:.3f} s: {reach}"
-        raise InputError(f"{trajectory.source}: {_target_out_of_reach(model, trajectory)}{leaves}")
-    lengths = leg_lengths_batch(geometry, poses)
-    checks = [("leg", lengths, max_leg_velocity, max_leg_acceleration)]
+    # setpoint k is at t = (k - 1) period, k = 0 .. count + 1: one before the start and one
+    # after the end, where the platform rests, are checked for speed and acceleration only
+    geometry = model.geometry
+    checks = [("leg", max_leg_velocity, max_leg_acceleration)]
     if max_velocity is not None or max_acceleration is not None:
-        checks.append(("axis", poses, max_velocity, max_acceleration))
-    for kind, values, vmax, amax in checks:
-        velocity = np.diff(values, axis=0) / period  # between setpoints k and k+1
-        acceleration = np.diff(velocity, axis=0) / period  # at setpoint k+1
-        _check_rate(trajectory.source, kind, "velocity", velocity, vmax, times[:-1])
-        _check_rate(trajectory.source, kind, "acceleration", acceleration, amax, times[1:-1])
+        checks.append(("axis", max_velocity, max_acceleration))
+    for first in range(0, count + 2, chunk):
+        low, high = max(first - 2, 0), min(first + chunk, count + 2)  # two before: the rates across
+        times = (np.arange(low, high) - 1) * period
+        poses = trajectory.sample_many(times)
+        if not np.all(np.isfinite(poses)):
+            raise InputError(f"{trajectory.source}: trajectory has NaN or infinite poses")
+        inner = slice(max(first, 1) - low, min(high, count + 1) - low)
+        broken = []  # (time s, message) of the first limit each check finds in this block
+        found = model.check_path(poses[inner])
+        if found is not None:
+            index, reach = found
+            leaves = f"t={times[inner][index]:.3f} s: {reach}"
+            broken.append((times[inner][index], f"{_target_out_of_reach(model, trajectory)}{leaves}"))
+        new_speeds, new_accelerations = max(first - low - 1, 0), max(first - low - 2, 0)
+        for kind, vmax, amax in checks:
+            values = leg_lengths_batch(geometry, poses) if kind == "leg" else poses
+            velocity = np.diff(values, axis=0) / period  # between setpoints k and k+1
+            acceleration = np.diff(velocity, axis=0) / period  # at setpoint k+1
+            broken.append(
+                _rate_broken(kind, "velocity", velocity[new_speeds:], vmax, times[:-1][new_speeds:])
+            )
+            broken.append(
+                _rate_broken(
+                    kind,
+                    "acceleration",
+                    acceleration[new_accelerations:],
+                    amax,
+                    times[1:-1][new_accelerations:],
+                )
+            )
+        broken = [found for found in broken if found is not None]
+        if broken:
+            raise InputError(f"{trajectory.source}: {min(broken, key=lambda found: found[0])[1]}")
+        yield
 
 
-def check_move(model: Reachability, trajectory: Trajectory, **rates) -> None:
-    """check_motion against one reachability model: its geometry, workspace limits and
-    cameras' views, at the SYNC rate and the default leg limits unless `rates` (check_motion's
-    keywords) say otherwise. What serve runs on every move, in both of its processes."""
-    check_motion(model.geometry, trajectory, limits=model.workspace, cameras=model.cameras, **rates)
+def check_move(model: Reachability, trajectory: Trajectory) -> None:
+    """check_motion against one reachability model (its geometry, workspace limits and
+    cameras' views) at the SYNC rate and the default leg limits: a move is a trajectory
+    checked whole. What serve's web process runs on every move before it is sent on; the
+    control process runs the same in steps (motion_checks)."""
+    for _ in motion_checks(model, trajectory):
+        pass
 
 
 def _target_out_of_reach(model: Reachability, trajectory: Trajectory) -> str:
@@ -532,13 +583,14 @@ def _target_out_of_reach(model: Reachability, trajectory: Trajectory) -> str:
     return ""
 
 
-def _check_rate(source: str, kind: str, what: str, values: np.ndarray, bound, times: np.ndarray) -> None:
+def _rate_broken(kind: str, what: str, values: np.ndarray, bound, times: np.ndarray):
+    """(time s, message) of the first of `values` (rows at `times`) beyond `bound`, or None."""
     if bound is None:
-        return
+        return None
     bound = np.broadcast_to(np.asarray(bound, dtype=float), (6,))
     excess = np.abs(values) > bound * (1 + _TOLERANCE)
     if not np.any(excess):
-        return
+        return None
     row, column = (int(i) for i in np.argwhere(excess)[0])
     value = abs(values[row, column])
     if kind == "leg":
@@ -549,9 +601,10 @@ def _check_rate(source: str, kind: str, what: str, values: np.ndarray, bound, ti
             ("m/s" if column < 3 else "rad/s") if what == "velocity" else ("m/s²" if column < 3 else "rad/s²")
         )
         who, shown, limit = POSE_AXES[column], f"{value:.4g} {unit}", f"{bound[column]:.4g} {unit}"
-    raise InputError(
-        f"{source}: t={max(times[row], 0.0):.3f} s: {who} {what} {shown} beyond max_{'leg_' if kind == 'leg' else ''}{what} {limit}"
-    )
+    prefix = "leg_" if kind == "leg" else ""
+    return times[
+        row
+    ], f"t={max(times[row], 0.0):.3f} s: {who} {what} {shown} beyond max_{prefix}{what} {limit}"
 
 
 def _clamped(times: np.ndarray, duration: float) -> np.ndarray:

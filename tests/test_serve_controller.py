@@ -4,6 +4,7 @@ that clears the fault; a stop with shutdown ends serving. And the Timeline it ru
 
 from __future__ import annotations
 
+import math
 import queue
 import threading
 import time
@@ -14,13 +15,17 @@ import pytest
 from host.geometry import load_geometry
 from host.loop.closed_loop import ClosedLoop, LoopSettings
 from host.loop.session import RigSession, RigTarget
+from host.reach import Reachability
 from host.serve.channel import Channel
 from host.serve.controller import Controller
 from host.serve.timeline import Timeline
 from host.trajectory import check_motion, point_to_point
+from host.vision.cameras import load_cameras
+from host.workspace import WorkspaceLimits
 from stewart_common.errors import InputError
 
 GEOMETRY = load_geometry("examples/paper-rig.yaml")
+CAMERAS = load_cameras("examples/paper-cameras.yaml")
 
 
 class Client(threading.Thread):
@@ -63,11 +68,11 @@ class Client(threading.Thread):
             self.channel.requests.put({"op": "stop", "shutdown": True})
 
 
-def serve_with(script) -> tuple[str, Client]:
+def serve_with(script, model: Reachability | None = None) -> tuple[str, Client]:
     channel = Channel()
     with RigSession(RigTarget(simulated=GEOMETRY)) as session:
         loop = ClosedLoop(session.manager, GEOMETRY, None, settings=LoopSettings(closed_loop=False))
-        controller = Controller(loop, channel, pace=True)
+        controller = Controller(loop, channel, model or Reachability(GEOMETRY), pace=True)
         client = Client(channel, lambda c: script(c, session))
         client.start()
         ended = controller.run(session.stop)
@@ -118,6 +123,36 @@ def test_a_stale_plan_is_refused():
         assert not again["ok"] and "plan it again" in again["error"]
 
     serve_with(script)
+
+
+def test_the_control_process_re_checks_every_move_it_is_handed():
+    """Moves that did not come through the web process's planner: each refused by the control
+    process's own check (speed, the cameras' views, legs, cones), naming the limit, and
+    nothing appended; a good one then runs."""
+    cones = WorkspaceLimits(base_cone=math.radians(33))  # home has 29.7 deg, x 0.1 m 34.1 deg
+
+    def script(client, _session):
+        client.until(lambda: client.status and client.status["state"] == "holding")
+        start = client.call("base")["result"]
+        here = np.array(start["pose"])
+        for move, limit in (
+            (point_to_point(here, here + [0.05, 0, 0, 0, 0, 0], [100.0] * 6, [1e5] * 6), "velocity"),
+            (point_to_point(here, [-0.5, 0, 0, 0, 0, 0]), "in camera"),  # the legs reach it, not the views
+            (point_to_point(here, [0, 0, 0.4, 0, 0, 0]), "leg_length_max"),
+            (point_to_point(here, [0.1, 0, 0, 0, 0, 0]), "base_cone"),
+        ):
+            refused = client.call("append", move=move, sequence=start["sequence"])
+            assert not refused["ok"] and refused["exit_status"] == 2, refused
+            assert (
+                refused["error"].startswith("refused by the control process: move: ")
+                and limit in refused["error"]
+            )
+            assert client.call("base")["result"]["sequence"] == start["sequence"]
+        assert "expected a trajectory" in client.call("append", move="x", sequence=start["sequence"])["error"]
+        fine = point_to_point(here, [0.0, 0.0, 0.005, 0, 0, 0])
+        assert client.call("append", move=fine, sequence=start["sequence"])["ok"]
+
+    serve_with(script, Reachability(GEOMETRY, cones, CAMERAS))
 
 
 def test_timeline_holds_then_runs_moves_one_after_another():

@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from host.geometry import load_geometry
+from host.reach import Reachability
 from host.trajectory import (
     PAPER_LIMITS,
     Waypoints,
@@ -17,6 +18,7 @@ from host.trajectory import (
     concatenate,
     hold,
     lead_in,
+    motion_checks,
     paper_trajectory,
     point_to_point,
 )
@@ -185,6 +187,38 @@ def test_check_motion_catches_a_jump_between_setpoints():
 def test_check_motion_passes_a_move_planned_at_the_leg_limits():
     move = point_to_point(np.zeros(6), [0.05, 0, 0, 0, 0, 0], [0.03] * 6, [0.1] * 6)
     check_motion(GEOMETRY, move, max_leg_velocity=0.05, max_leg_acceleration=0.2)
+
+
+def _refusal(check) -> str | None:
+    try:
+        check()
+    except InputError as exc:
+        return str(exc)
+    return None
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.floats(-1, 1), min_size=6, max_size=6),
+    st.floats(0.01, 0.2),
+    st.floats(0.05, 2.0),
+    st.integers(1, 300),
+)
+def test_the_check_in_steps_refuses_what_the_whole_check_refuses(goal, leg_speed, leg_acceleration, chunk):
+    """motion_checks in steps of any size (the control process re-checks a move a few
+    setpoints a cycle) names the same first limit as check_motion at once."""
+    there = np.array(goal) * [0.3, 0.3, 0.3, 0.3, 0.3, 0.5]
+    move = concatenate(
+        point_to_point(np.zeros(6), there, [0.1] * 6, [0.5] * 6), point_to_point(there, np.zeros(6))
+    )
+    limits = {"max_leg_velocity": leg_speed, "max_leg_acceleration": leg_acceleration}
+    whole = _refusal(lambda: check_motion(GEOMETRY, move, **limits))
+
+    def in_steps():
+        for _ in motion_checks(Reachability(GEOMETRY), move, chunk=chunk, **limits):
+            pass
+
+    assert _refusal(in_steps) == whole
 
 
 def _height_over_reach(excess: float) -> float:

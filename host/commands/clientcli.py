@@ -1,5 +1,6 @@
 """What the client sub-commands (where, move, stop, enable, limits) share: the options that
-find the server and the output (--json: one JSON object on stdout; else lines for people)."""
+find the server and the output (--json: one JSON object on stdout; else lines for people),
+the state and the measured pose as people read them."""
 
 from __future__ import annotations
 
@@ -47,8 +48,28 @@ def show_pose(label: str, pose: dict | None) -> str:
 
 
 def state_line(status: dict) -> str:
-    """'state     holding', or with the reason: 'state     fault: node 3: ...'."""
-    return f"state     {status['state']}" + (f": {status['reason']}" if status["reason"] else "")
+    """'state     holding', or with the reason: 'state     fault: node 3: ...'; an open loop
+    is said: 'state     holding (open loop: no vision correction)'."""
+    loop = " (open loop: no vision correction)" if status.get("loop") == "open" else ""
+    return f"state     {status['state']}{loop}" + (f": {status['reason']}" if status["reason"] else "")
+
+
+def measured_line(status: dict) -> str:
+    """The measured pose with how old it is ('measured  ...  (home)  0.04 s old'), and why
+    when vision has measured nothing since the platform came to rest."""
+    line = show_pose("measured", status["measured"])
+    age = status.get("measured_age")
+    if age is not None:
+        line += f"  {age:.2f} s old"
+    if status["state"] == "holding" and not measured_fresh(status):
+        line += f" (none since the platform came to rest; vision: {status['vision_failure'] or 'no pair'})"
+    return line
+
+
+def measured_fresh(status: dict) -> bool:
+    """Whether the measurement of a holding status was exposed after the platform came to rest."""
+    age = status.get("measured_age")
+    return age is not None and age < status["at_rest_for"]
 
 
 def report(args, data: dict, lines: list[str]) -> None:

@@ -12,13 +12,20 @@ def register(sub) -> None:
         NAME,
         help="re-enable the legs after a stop or fault (a running stewart-host serve)",
         description="Clear the nodes' latched faults (refused while a cause is still there), enable "
-        "the legs and hold the platform where it is. Nothing moves until a new move.",
+        "the legs and hold the platform where it is; prints the state once the loop holds. Nothing moves "
+        "until a new move. After a vision fault (no valid measurement), --open-loop holds and moves without "
+        "the vision correction, so the platform can be driven back where vision sees it.",
+    )
+    parser.add_argument(
+        "--open-loop",
+        action="store_true",
+        help="hold and move without the vision correction until the next enable (where says 'open loop')",
     )
     add_client_options(parser)
     parser.set_defaults(handler=handle)
 
 
 def handle(args) -> int:
-    result = connect(args).enable()
+    result = connect(args).enable(open_loop=args.open_loop)
     report(args, result, [state_line(result)])
     return 0

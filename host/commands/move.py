@@ -7,11 +7,13 @@ import math
 from host.commands.clientcli import (
     add_client_options,
     connect,
+    measured_fresh,
+    measured_line,
     pose_option,
     report,
     show_pose,
 )
-from stewart_common.errors import InputError
+from stewart_common.errors import InputError, JobError
 
 NAME = "move"
 
@@ -22,7 +24,9 @@ def register(sub) -> None:
         help="move the platform (a running stewart-host serve)",
         description="Plan a smooth move from where the platform comes to rest to --pose, checked "
         "against the workspace, the cameras' views and the leg limits before anything moves, after "
-        "the moves already asked for; wait until it is done (unless --no-wait).",
+        "the moves already asked for; wait until it is done and vision has measured the platform at rest "
+        "(unless --no-wait). In closed loop a measurement older than the rest is an error (exit 1); in open "
+        "loop it is printed as stale.",
     )
     parser.add_argument(
         "--pose", required=True, metavar="x,y,z,alpha,beta,theta", help="target pose (m, rad)"
@@ -61,16 +65,28 @@ def handle(args) -> int:
         )
         return 0
     done = rig.wait()
-    status = rig.status(args.frame)
+    status = {
+        **rig.status(args.frame),
+        **{key: done[key] for key in ("measured_age", "at_rest_for", "vision_failure")},
+    }
+    fresh = measured_fresh(status)
+    if not fresh and status["loop"] == "closed":
+        raise JobError(
+            f"the move ended, but vision has not measured the platform since it came to rest "
+            f"(newest measurement {status['measured_age']:.2f} s old; vision: {status['vision_failure'] or 'no pair'})"
+        )
     report(
         args,
         {
             **accepted,
             "desired": status["desired"],
             "measured": status["measured"],
+            "measured_age": status["measured_age"],
+            "measured_fresh": fresh,
             "commanded": status["commanded"],
             "state": done["state"],
+            "loop": status["loop"],
         },
-        [show_pose("desired", status["desired"]), show_pose("measured", status["measured"])],
+        [show_pose("desired", status["desired"]), measured_line(status)],
     )
     return 0

@@ -61,6 +61,7 @@ def handle(args) -> int:
     from host.frames import load_frames
     from host.loop.closed_loop import ClosedLoop
     from host.loop.session import RigSession
+    from host.reach import Reachability
     from host.serve.channel import Channel
     from host.serve.controller import Controller
     from host.serve.pictures import SCALE as PICTURE_SCALE
@@ -149,6 +150,7 @@ def handle(args) -> int:
             controller = Controller(
                 loop,
                 channel,
+                Reachability(rig.geometry, cameras=rig.cameras),
                 pace=session.lockstep,
                 frames=pictures,
                 on_listening=listening,

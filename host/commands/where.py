@@ -1,11 +1,12 @@
-"""`stewart-host where`: the state of the running server and the desired, measured and
-commanded poses."""
+"""`stewart-host where`: the state of the running server (and whether in open loop) and the
+desired, measured (with its age) and commanded poses."""
 
 from __future__ import annotations
 
 from host.commands.clientcli import (
     add_client_options,
     connect,
+    measured_line,
     report,
     show_pose,
     state_line,
@@ -31,6 +32,11 @@ def handle(args) -> int:
     report(
         args,
         status,
-        [state_line(status), *(show_pose(key, status[key]) for key in ("desired", "measured", "commanded"))],
+        [
+            state_line(status),
+            show_pose("desired", status["desired"]),
+            measured_line(status),
+            show_pose("commanded", status["commanded"]),
+        ],
     )
     return 0

@@ -71,6 +71,7 @@ class LoopResult:
     vision_failures: int = 0
     last_desired: np.ndarray | None = None  # None until the first observation is recorded
     last_measured: np.ndarray | None = None
+    last_measured_at: float | None = None  # bus time (s) of last_measured's exposure
     last_extensions: list = field(default_factory=list)
     true_errors: list = field(default_factory=list)  # desired - true pose per step, simulation only
     wall_time: float = 0.0
@@ -335,7 +336,7 @@ class ClosedLoop:
         newest = None
         for measurement in self.vision.poll():
             result.measurements += 1
-            result.last_measured = measurement.pose
+            result.last_measured, result.last_measured_at = measurement.pose, measurement.timestamp
             if self.settings.closed_loop:
                 effect = self.history.at(measurement.timestamp)
                 if effect is None:

@@ -47,6 +47,16 @@ def status_in(status: dict | None, planner: Planner, frame: str) -> dict:
     return view
 
 
+def measured_at_rest(status: dict) -> bool:
+    """Whether the newest measurement in a holding status was exposed after the platform came
+    to rest, or the wait for one is over (the loop's vision timeout: beyond it closed loop
+    faults, open loop reports a measurement older than the rest, `measured_age`)."""
+    age = status["measured_age"]
+    return (age is not None and age < status["at_rest_for"]) or status["at_rest_for"] > status[
+        "vision_timeout"
+    ]
+
+
 def _field(body: dict, name: str, kind, default=None):
     """body[name] (or `default`) if it is a `kind` (bool, str, or (int, float) for a number);
     InputError naming the field otherwise."""
@@ -136,7 +146,7 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
                 raise JobError("the control process has not reported yet")
             if now["state"] in ("stopped", "fault"):
                 raise JobError(f"platform {now['state']}: {now['reason']}")
-            if now["state"] == "holding" and now["moving_for"] == 0:
+            if now["state"] == "holding" and now["moving_for"] == 0 and measured_at_rest(now):
                 return status_in(now, planner, HOME)
             if time.monotonic() > deadline:
                 raise JobError(f"wait: still moving after {timeout:g} s")
@@ -147,8 +157,8 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
         return bridge.call("stop", shutdown=_field(body, "shutdown", bool, False))
 
     @app.post("/api/enable", dependencies=api)
-    def enable():
-        return bridge.call("enable")
+    def enable(body: dict = Body(default={})):
+        return bridge.call("enable", open_loop=_field(body, "open_loop", bool, False))
 
     @app.get("/api/frames", dependencies=api)
     def frames():

@@ -2,27 +2,34 @@
 clients ask for, one after another, until told to stop.
 
 Every cycle of the closed loop (host.loop.closed_loop) calls `Controller._on_cycle`, which
-takes the waiting requests off the channel without blocking, appends checked moves to the
-Timeline, publishes a status snapshot ten times a second and camera pictures three times a
-second. A stop request, a fault, a lost camera or a signal ends the loop the way it ends a
-`run`: the legs stop in a controlled way. The controller then keeps the bus alive and
-reports why; nothing moves again before an `enable` request (a fault) and a new move.
+takes the waiting requests off the channel without blocking, re-checks the move it was handed
+a few setpoints a cycle (the web process checked it too, but nothing the control process
+sends is taken on trust) and appends it to the Timeline once checked whole, publishes a
+status snapshot ten times a second and camera pictures three times a second. A stop request,
+a fault, a lost camera or a signal ends the loop the way it ends a `run`: the legs stop in a
+controlled way. The controller then keeps the bus alive and reports why; nothing moves again
+before an `enable` request (a fault) and a new move. `enable` with `open_loop` holds and
+moves without the vision correction: the way back after a vision fault.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections import deque
+from collections.abc import Iterator
 
 import numpy as np
 
 from host.kinematics import forward_kinematics
-from host.loop.closed_loop import ClosedLoop, LoopResult, StopRequested
+from host.loop.closed_loop import ClosedLoop, LoopResult, StopRequested, VisionLost
 from host.loop.correction import apply_correction
 from host.loop.link import CONTROL_PERIOD
+from host.reach import Reachability
 from host.serve.channel import Channel
 from host.serve.pictures import MeasurementTap, picture_message
 from host.serve.timeline import Timeline
+from host.trajectory import Trajectory, motion_checks
 from protocol.enums import describe_faults, name_of
 from stewart_common.errors import InputError, JobError, StewartError
 
@@ -33,6 +40,22 @@ PICTURE_PERIOD = 0.33
 TIMING_WINDOW = 2000
 #: Seconds between prunings of the finished moves.
 PRUNE_PERIOD = 10.0
+#: Setpoints a move's re-check takes per step, and the time (s) a cycle spends on it at most
+#: beyond one step: a 1.25 s move with the cameras' views is re-checked in about 7 cycles
+#: (0.3-0.5 ms a step on the development machine), well within the lead.
+RECHECK_CHUNK = 20
+RECHECK_BUDGET = 0.001
+
+
+@dataclasses.dataclass
+class _Recheck:
+    """A move being re-checked: the request it came in, the move, the earliest timeline time
+    (s) it may start, and the check's remaining steps."""
+
+    request: dict
+    move: Trajectory
+    earliest: float
+    steps: Iterator
 
 
 class StopCommand(JobError):
@@ -46,6 +69,7 @@ class WebProcessLost(JobError):
 
 class Controller:
     """Serve one rig: `run(stop_signals)` returns the line that says why it ended.
+    `model`: what every move is re-checked against (the web process's planner uses the same);
     `pace`: slow a lockstep clock to wall time, so a simulated rig moves in real time;
     `frames`: where the newest camera pair is (`.last`: a FrameTap, a ProcessVision), or None."""
 
@@ -53,6 +77,7 @@ class Controller:
         self,
         loop: ClosedLoop,
         channel: Channel,
+        model: Reachability,
         *,
         pace: bool,
         frames=None,
@@ -60,6 +85,8 @@ class Controller:
         web_alive=None,
     ) -> None:
         self.loop, self.manager, self.geometry = loop, loop.manager, loop.geometry
+        self.model = model
+        self.closed_loop = loop.settings.closed_loop  # the server's own mode, what `enable` restores
         self.channel = channel
         self.vision = loop.vision
         self.pace = pace
@@ -70,6 +97,8 @@ class Controller:
         self.timeline: Timeline | None = None
         self._result = LoopResult()
         self._arm_requests: list[dict] = [{}]  # arm once at the start
+        self._enabled: list[dict] = []  # enable requests answered once the loop holds
+        self._recheck: _Recheck | None = None
         self._stop_requests: list[dict] = []
         self._shutdown = False
         self._periods: deque[float] = deque(maxlen=TIMING_WINDOW)
@@ -96,13 +125,18 @@ class Controller:
 
     def _arm_and_run(self, stop_signals) -> None:
         requests, self._arm_requests = self._arm_requests, []
+        closed_loop = self.closed_loop and not requests[-1].get("open_loop")
         try:
             self.manager.clear_faults()
             here = forward_kinematics(
                 self.geometry, self.geometry.leg_length_at_zero + np.array(self.manager.extensions())
             ).pose
-            # hold the desired pose that the correction in force commands to where the legs are
-            self.timeline = Timeline(apply_correction(here, -self.loop.corrector.applied))
+            self.loop.settings = dataclasses.replace(self.loop.settings, closed_loop=closed_loop)
+            # hold the desired pose that commands where the legs are: with the correction in
+            # force in closed loop, as it is in open loop
+            self.timeline = Timeline(
+                apply_correction(here, -self.loop.corrector.applied) if closed_loop else here
+            )
             self.loop.forget_setpoints()
             self.manager.enable()
         except StewartError as exc:
@@ -111,8 +145,7 @@ class Controller:
                 self.channel.reply(request, error=exc)
             return
         self.state, self.reason = "holding", ""
-        for request in requests:
-            self.channel.reply(request, self._summary())
+        self._enabled = requests  # answered by the first cycle of the loop: the state reached
         try:
             self._result = LoopResult()
             self.loop.run(self.timeline, stop_signals=stop_signals, on_cycle=self._on_cycle)
@@ -122,6 +155,8 @@ class Controller:
             self._stopped("stopped", str(exc))
         except StopRequested as exc:
             self._stopped("stopped", str(exc))
+        except VisionLost as exc:
+            self._stopped("fault", f"{exc}; `stewart-host enable --open-loop` holds and moves without vision")
         except StewartError as exc:
             self._stopped("fault", str(exc))
         for request in self._stop_requests:
@@ -131,6 +166,13 @@ class Controller:
     def _stopped(self, state: str, reason: str) -> None:
         self.state, self.reason = state, reason
         self.timeline = None
+        refused = JobError(f"platform {state}: {reason}")
+        for request in self._enabled:
+            self.channel.reply(request, error=refused)
+        self._enabled = []
+        if self._recheck is not None:
+            self.channel.reply(self._recheck.request, error=refused)
+            self._recheck = None
         self._publish_status()
 
     # -- every cycle -------------------------------------------------------------------------
@@ -139,7 +181,14 @@ class Controller:
         self._result = result
         if self.timeline is not None:
             self.state = "moving" if self.timeline.moving_at(self._tau()) else "holding"
+        if self._enabled:
+            self._publish_status()
+            for request in self._enabled:
+                self.channel.reply(request, self._summary())
+            self._enabled = []
         self._between_cycles()
+        if self._recheck is not None:
+            self._advance_recheck()
         if self._stop_requests:
             raise StopCommand("stopped by a client: platform stopped")
 
@@ -199,7 +248,7 @@ class Controller:
                     request, {"pose": self.timeline.end.tolist(), "sequence": self.timeline.sequence}
                 )
             elif op == "append":
-                self.channel.reply(request, self._append(request))
+                self._append(request)
             elif op == "stop":
                 self._shutdown = self._shutdown or bool(request.get("shutdown"))
                 if self.timeline is None:
@@ -209,6 +258,11 @@ class Controller:
             elif op == "enable":
                 if self.timeline is None:
                     self._arm_requests.append(request)
+                elif bool(request.get("open_loop")) and self.loop.settings.closed_loop:
+                    raise JobError(
+                        "enable --open-loop: the platform is held in closed loop; stop it first "
+                        "(stewart-host stop --keep-serving)"
+                    )
                 else:
                     self.channel.reply(request, self._summary())
             else:
@@ -224,24 +278,59 @@ class Controller:
                 + ": moves are refused until `stewart-host enable`"
             )
 
-    def _append(self, request: dict) -> dict:
+    def _append(self, request: dict) -> None:
+        """Take a move to re-check; it is appended (and the request answered) once checked."""
         self._require_armed()
-        if request.get("sequence") != self.timeline.sequence:
+        if request.get("sequence") != self.timeline.sequence or self._recheck is not None:
             raise JobError("move: another move was planned meanwhile; plan it again")
+        move = request.get("move")
+        if not isinstance(move, Trajectory):
+            raise InputError("move: expected a trajectory")
         # the first point not yet planned: the move starts there, from rest
         earliest = self._tau() + self.manager.lead + 2 * CONTROL_PERIOD
-        start = self.timeline.append(request["move"], earliest)
+        steps = motion_checks(self.model, move, chunk=RECHECK_CHUNK)
+        self._recheck = _Recheck(request, move, earliest, steps)
+
+    def _advance_recheck(self) -> None:
+        """Run the re-check for up to RECHECK_BUDGET s; append the move once it passed whole."""
+        pending = self._recheck
+        deadline = time.perf_counter() + RECHECK_BUDGET
+        try:
+            while True:
+                next(pending.steps)
+                if time.perf_counter() >= deadline:
+                    return
+        except StopIteration:
+            pass
+        except InputError as exc:
+            self._recheck = None
+            self.channel.reply(pending.request, error=InputError(f"refused by the control process: {exc}"))
+            return
+        self._recheck = None
+        try:
+            earliest = max(pending.earliest, self._tau() + self.manager.lead + 2 * CONTROL_PERIOD)
+            start = self.timeline.append(pending.move, earliest)
+        except StewartError as exc:
+            self.channel.reply(pending.request, error=exc)
+            return
         self.state = "moving"
-        return {
-            "start_in": start - self._tau(),
-            "duration": float(request["move"].duration),
-            "sequence": self.timeline.sequence,
-        }
+        self.channel.reply(
+            pending.request,
+            {
+                "start_in": start - self._tau(),
+                "duration": float(pending.move.duration),
+                "sequence": self.timeline.sequence,
+            },
+        )
 
     # -- status -----------------------------------------------------------------------------
 
     def _summary(self) -> dict:
-        return {"state": self.state, "reason": self.reason}
+        return {
+            "state": self.state,
+            "reason": self.reason,
+            "loop": "closed" if self.loop.settings.closed_loop else "open",
+        }
 
     def snapshot(self) -> dict:
         """The status clients see (home convention poses, m and rad; extensions m)."""
@@ -265,12 +354,15 @@ class Controller:
             )
         periods = np.array(self._periods) * 1e3 if self._periods else np.zeros(1)
         self._update_rates()
+        now, exposed = manager.clock.now(), result.last_measured_at
         return {
-            "t": manager.clock.now(),
-            "state": self.state,
-            "reason": self.reason,
+            "t": now,
+            **self._summary(),
             "desired": result.last_desired.tolist() if armed and result.last_desired is not None else None,
             "measured": result.last_measured.tolist() if armed and result.last_measured is not None else None,
+            "measured_age": now - exposed if armed and exposed is not None else None,
+            "at_rest_for": max(0.0, self._tau() - self.timeline.end_time) if armed else 0.0,
+            "vision_timeout": self.loop.settings.vision_timeout,
             "commanded": commanded,
             "legs": legs,
             "rates": dict(self.rates),

@@ -1,5 +1,5 @@
 """The serving controller's desired pose over time: a hold at one pose, then moves appended
-one after another as clients ask, each a checked rest-to-rest trajectory. Times are the
+one after another as clients ask, each a rest-to-rest trajectory the controller checked whole. Times are the
 closed loop's trajectory time (s); poses home convention (m, rad)."""
 
 from __future__ import annotations
@@ -40,8 +40,9 @@ class Timeline(Trajectory):
         return self._end_time
 
     def append(self, move: Trajectory, earliest: float) -> float:
-        """Run `move` (already checked) from the later of `earliest` and the end of the last
-        move; returns its start time (s). InputError if it does not start at `end`."""
+        """Run `move` (checked whole by the caller: host.serve.controller re-checks every move
+        it is handed) from the later of `earliest` and the end of the last move; returns its
+        start time (s). InputError if it does not start at `end`."""
         jump = float(np.max(np.abs(move.start - self.end)))
         if jump > JOIN_TOLERANCE:
             raise InputError(
@@ -55,8 +56,9 @@ class Timeline(Trajectory):
         return start
 
     def moving_at(self, t: float) -> bool:
-        """Whether a move is in progress or still to come at time t (s)."""
-        return t < self._end_time
+        """Whether a move is in progress or still to come at time t (s); a timeline without
+        moves holds (also before its time 0, during the lead after an enable)."""
+        return self.sequence > 0 and t < self._end_time
 
     def forget_before(self, t: float) -> None:
         """Drop the moves that ended before time t (s), so a day of moves does not pile up."""

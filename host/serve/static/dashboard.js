@@ -1,5 +1,5 @@
 // The dashboard of stewart-host serve: a WebSocket stream of status snapshots (10 Hz) and
-// camera pictures, drawn with plain canvas; STOP, Enable and jog go to the same API as
+// camera pictures, drawn with plain canvas; STOP, Enable (closed or open loop) and jog go to the same API as
 // every client. The token comes in the address's fragment (#token=...), never sent to a log.
 "use strict";
 const token = new URLSearchParams(location.hash.slice(1)).get("token") || sessionStorage.getItem("token") || "";
@@ -70,7 +70,9 @@ function show(status) {
   window.dashboard.updates += 1;
   window.dashboard.status = status;
   const state = document.getElementById("state");
-  state.textContent = status.state; state.className = "state " + status.state;
+  const open = status.loop === "open";
+  state.textContent = status.state + (open ? " (open loop: no vision correction)" : "");
+  state.className = "state " + status.state + (open ? " open" : "");
   document.getElementById("reason").textContent = status.reason || "";
   history.push({ t: status.t, desired: status.desired, measured: status.measured, commanded: status.commanded });
   while (history.length && history[0].t < status.t - WINDOW) history.shift();
@@ -81,6 +83,7 @@ function show(status) {
   document.getElementById("rates").textContent =
     `loop ${status.rates.loop.toFixed(1)} Hz (period p50 ${timing.period_ms_p50.toFixed(2)} ms, p99 ${timing.period_ms_p99.toFixed(2)} ms, ` +
     `max ${timing.period_ms_max.toFixed(1)} ms), vision ${status.rates.vision.toFixed(1)} Hz` +
+    (status.measured_age == null ? "" : `, newest measurement ${status.measured_age.toFixed(2)} s old`) +
     (status.vision_failure ? `; last vision failure: ${status.vision_failure}` : "");
 }
 
@@ -121,6 +124,7 @@ function jog(sign) {
 makePlots();
 document.getElementById("stop").onclick = () => call("/api/stop", { shutdown: false });
 document.getElementById("enable").onclick = () => call("/api/enable");
+document.getElementById("enable-open").onclick = () => call("/api/enable", { open_loop: true });
 document.getElementById("jog-minus").onclick = () => jog(-1);
 document.getElementById("jog-plus").onclick = () => jog(1);
 setInterval(redraw, 200);
