@@ -5,12 +5,15 @@ from __future__ import annotations
 
 import json
 import signal
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import can
 import numpy as np
 
-from harness.processes import run_module, start_module
+from harness.processes import REPO, run_module, start_module
 from host.geometry import save_geometry
 from host.packaged import paper_cameras, paper_rig
 from host.sim.rig import perturbed_geometry
@@ -157,3 +160,38 @@ def test_sim_stopped_by_a_signal_writes_its_summary(tmp_path):
         summary = json.loads((run_directory / "summary.json").read_text())
         assert summary["ended"] == f"{stop_signal.name} received: platform stopped"
         assert summary["samples"]["open_loop"] > 0 and summary["open_loop"]["x"] > 0
+
+
+def _ended(pid: int) -> bool:
+    """The process is gone or a zombie (it ended; nobody has reaped it yet)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except FileNotFoundError:
+        return True
+
+
+def test_the_vision_child_ends_when_its_parent_is_killed():
+    """A host killed with SIGKILL cannot tell its vision child anything: the child sees its
+    parent gone and ends, instead of holding the cameras at real-time priority."""
+    script = (
+        "import time\n"
+        "from host.packaged import paper_cameras, paper_rig\n"
+        "from host.vision.feed import ProcessVision\n"
+        "vision = ProcessVision(f'sim:{paper_rig()}', str(paper_rig()), str(paper_cameras()))\n"
+        "while not vision.ready():\n"
+        "    time.sleep(0.05)\n"
+        "print(vision._process.pid, flush=True)\n"
+        "time.sleep(120)\n"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", script], cwd=REPO, stdout=subprocess.PIPE, text=True)
+    try:
+        child = int(parent.stdout.readline())
+        assert not _ended(child)
+        parent.kill()
+        parent.wait(10)
+        deadline = time.monotonic() + 10
+        while not _ended(child) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert _ended(child), "the vision child outlived its parent"
+    finally:
+        parent.kill()

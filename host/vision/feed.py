@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import multiprocessing
+import os
 import queue
 import threading
 import time
@@ -204,7 +205,8 @@ class ProcessVision:
     cameras file `true_cameras_path` says (None: as the host's). With `picture_scale` set the
     child also sends a copy of a pair reduced by that factor every PICTURE_PERIOD s, kept as
     `last` (timestamp, left, right, scale) for a dashboard. A real-time parent's child runs at
-    the real-time VISION_PRIORITY once it has started (below the parent's)."""
+    the real-time VISION_PRIORITY once it has started (below the parent's). The child ends when
+    the parent does, however it ended (checked at every pair)."""
 
     def __init__(
         self,
@@ -244,6 +246,7 @@ class ProcessVision:
                     self._stop,
                     picture_scale,
                     realtime,
+                    os.getpid(),
                 ),
             )
             self._process.start()
@@ -318,8 +321,11 @@ def _vision_process(
     stop,
     picture_scale,
     realtime,
+    parent,
 ) -> None:
-    """The child: open the source, measure until told to stop; results as plain tuples."""
+    """The child: open the source, measure until told to stop or until its parent (pid
+    `parent`) is gone (a SIGKILLed host must not leave it holding the cameras at real-time
+    priority); results as plain tuples."""
     import signal
 
     import cv2
@@ -351,7 +357,7 @@ def _vision_process(
         prepare_realtime(VISION_PRIORITY)
     next_picture = 0.0
     try:
-        while not stop.is_set():
+        while not stop.is_set() and os.getppid() == parent:
             try:
                 frame = source.read()
                 if picture_scale is not None and time.monotonic() >= next_picture:
