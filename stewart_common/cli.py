@@ -1,6 +1,8 @@
 """The command-line dispatcher shared by stewart-host, stewart-calib and firmware_sim: one
 sub-command per module (NAME, register(subparsers)), every StewartError one line on stderr
-with its exit status (0 success, 1 the job failed, 2 bad usage or input)."""
+with its exit status (0 success, 1 the job failed, 2 bad usage or input). With `--traceback`
+(any sub-command) or STEWART_DEBUG=1 the traceback behind the line comes first, the cause a
+`raise ... from None` hid from the line included."""
 
 from __future__ import annotations
 
@@ -9,6 +11,7 @@ import json
 import os
 import re
 import sys
+import traceback
 
 from stewart_common.errors import StewartError
 
@@ -52,6 +55,12 @@ def build_parser(prog: str, description: str, commands) -> argparse.ArgumentPars
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for module in commands:
         module.register(sub)
+    for command in sub.choices.values():
+        command.add_argument(
+            "--traceback",
+            action="store_true",
+            help="on an error, print the traceback and its cause before the one line (also STEWART_DEBUG=1)",
+        )
     return parser
 
 
@@ -87,6 +96,8 @@ def run_cli(prog: str, description: str, commands, argv: list[str], default: str
         sys.stdout.flush()  # a closed pipe is found here, not in the interpreter's shutdown
         return status
     except StewartError as exc:
+        if args.traceback or os.environ.get("STEWART_DEBUG") == "1":
+            print_cause(exc)
         print(f"{parser.prog} {args.command}: error: {exc}", file=sys.stderr)
         return exc.exit_status
     except KeyboardInterrupt:
@@ -95,6 +106,16 @@ def run_cli(prog: str, description: str, commands, argv: list[str], default: str
     except BrokenPipeError:  # the reader went away (`| head`): nothing more to say to it
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
+
+
+def print_cause(exc: BaseException) -> None:
+    """The traceback of `exc` on stderr with every exception behind it, also those that
+    `raise ... from None` keeps out of the one-line error (still in __context__)."""
+    link = exc
+    while link is not None:
+        link.__suppress_context__ = False
+        link = link.__cause__ or link.__context__
+    traceback.print_exception(exc, file=sys.stderr)
 
 
 def print_json(data: dict) -> None:

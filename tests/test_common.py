@@ -8,7 +8,7 @@ import stat
 
 import pytest
 
-from harness.processes import run_module
+from harness.processes import PAPER_RIG, run_module
 from stewart_common.files import atomic_write_text, write_yaml
 
 
@@ -85,3 +85,45 @@ def test_an_atomic_write_that_cannot_be_done_is_an_input_error_naming_the_path(t
     with pytest.raises(InputError, match=f"^{path}: cannot write: {reason}$"):
         atomic_write_text(path, "x")
     assert not list(tmp_path.rglob("*.tmp"))
+
+
+@pytest.mark.parametrize("debug", ["--traceback", "STEWART_DEBUG=1", None])
+def test_the_cause_behind_a_one_line_error_is_shown_on_request(debug, monkeypatch):
+    """`raise InputError(...) from None` keeps the cause out of the line; --traceback or
+    STEWART_DEBUG=1 shows it (here the FileNotFoundError) before the same last line."""
+    monkeypatch.delenv("STEWART_DEBUG", raising=False)
+    if debug == "STEWART_DEBUG=1":
+        monkeypatch.setenv("STEWART_DEBUG", "1")
+    args = ["ik", "--geometry", "missing.yaml", "--pose", "0,0,0,0,0,0"]
+    result = run_module("host", *args, *([debug] if debug == "--traceback" else []))
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2 and lines[-1] == "stewart-host ik: error: missing.yaml: file not found"
+    if debug is None:
+        assert len(lines) == 1
+    else:
+        assert lines[0] == "Traceback (most recent call last):" and "FileNotFoundError" in result.stderr
+
+
+def test_a_controlled_stop_that_fails_is_logged(caplog):
+    """The stop on the way out of a failure fails too (the bus gone): an error is logged (one
+    line on stderr where logging is not set up), and the first failure is the one raised."""
+    from host.geometry import load_geometry
+    from host.loop.link import BusFault
+    from host.loop.session import RigSession, RigTarget
+
+    geometry = load_geometry(PAPER_RIG)
+    with pytest.raises(RuntimeError, match="the first failure"):
+        with RigSession(RigTarget(simulated=geometry)) as session:
+            session.manager.enable()
+
+            def bus_gone(*_args, **_kwargs):
+                raise BusFault("the bus is gone")
+
+            session.manager.controlled_stop = bus_gone
+            raise RuntimeError("the first failure")
+    assert [(r.levelname, r.getMessage()) for r in caplog.records] == [
+        (
+            "ERROR",
+            "stewart-host: the controlled stop failed (the bus is gone); the nodes' own watchdogs stop the legs",
+        )
+    ]

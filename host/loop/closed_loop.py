@@ -29,7 +29,7 @@ from host.kinematics import extensions, jacobian
 from host.loop.correction import CorrectorSettings, PoseCorrector, apply_correction, pose_error
 from host.loop.link import CONTROL_PERIOD, LinkManager
 from protocol.enums import name_of
-from stewart_common.errors import JobError, StewartError
+from stewart_common.errors import JobError
 
 #: Largest extension change per control period the loop will command (m): 0.25 m/s.
 MAX_SETPOINT_STEP = 0.25 * CONTROL_PERIOD
@@ -276,11 +276,7 @@ class ClosedLoop:
                     self.vision.publish_extensions(manager.extensions())
                 result.cycles += 1
         except BaseException:
-            # Whatever ended the loop (a fault, a signal, a bug), the legs stop first.
-            try:
-                manager.controlled_stop()
-            except StewartError:
-                pass  # the bus itself is gone: the nodes' watchdogs stop the legs
+            manager.stop_after_failure()  # whatever ended the loop (a fault, a signal, a bug)
             raise
         finally:
             result.wall_time = time.perf_counter() - start_wall

@@ -19,6 +19,7 @@ the log holds both directions.
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 import time
@@ -48,7 +49,9 @@ from protocol.frames import (
     SYNC_PERIOD,
     wire_time,
 )
-from stewart_common.errors import JobError
+from stewart_common.errors import JobError, StewartError
+
+log = logging.getLogger(__name__)
 
 CONTROL_PERIOD = SYNC_PERIOD  # s, the host's SYNC (200 Hz)
 #: How far ahead of the nodes' clocks the host keeps their setpoint buffers (s).
@@ -592,6 +595,17 @@ class LinkManager:
             return
         if not self._idle_until_at_rest((NodeState.DISABLED, NodeState.FAULT), timeout):
             self.emergency_stop(EStopReason.NODE_LOST)
+
+    def stop_after_failure(self) -> None:
+        """controlled_stop on the way out of a failure, whose error is the one raised: a stop
+        that fails too (the bus itself gone) is logged (one line on stderr), and the nodes' own
+        watchdogs stop the legs."""
+        try:
+            self.controlled_stop()
+        except StewartError as exc:
+            log.error(
+                "stewart-host: the controlled stop failed (%s); the nodes' own watchdogs stop the legs", exc
+            )
 
     @property
     def legs_may_move(self) -> bool:

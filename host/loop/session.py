@@ -24,7 +24,6 @@ from host.vision.feed import LockstepVision, ProcessVision, ThreadedVision
 from host.vision.sources import CameraContext, CameraSpec
 from protocol.frames import SYNC_RATE
 from stewart_common.canbus import close_bus, open_bus
-from stewart_common.errors import StewartError
 
 #: Seconds a vision child process may take to deliver its first pose before anything moves.
 VISION_START_TIMEOUT = 30.0
@@ -109,10 +108,7 @@ class RigSession:
     def __exit__(self, exc_type, exc, tb) -> bool:
         try:
             if exc_type is not None and self.manager is not None and self.manager.legs_may_move:
-                try:
-                    self.manager.controlled_stop()
-                except StewartError:
-                    pass  # the bus itself is gone: the nodes' own watchdogs stop the legs
+                self.manager.stop_after_failure()
         finally:
             self._stack.close()
         return False
