@@ -19,6 +19,8 @@ from host.reach import Reachability
 from host.serve.channel import Channel
 from host.serve.controller import Controller
 from host.serve.timeline import Timeline
+from host.telemetry.offthread import LogWriter, OffThreadTelemetry
+from host.telemetry.rotation import RotatingTelemetry
 from host.trajectory import check_motion, point_to_point
 from host.vision.cameras import load_cameras
 from host.workspace import WorkspaceLimits
@@ -68,10 +70,12 @@ class Client(threading.Thread):
             self.channel.requests.put({"op": "stop", "shutdown": True})
 
 
-def serve_with(script, model: Reachability | None = None) -> tuple[str, Client]:
+def serve_with(script, model: Reachability | None = None, telemetry=None) -> tuple[str, Client]:
     channel = Channel()
     with RigSession(RigTarget(simulated=GEOMETRY)) as session:
-        loop = ClosedLoop(session.manager, GEOMETRY, None, settings=LoopSettings(closed_loop=False))
+        loop = ClosedLoop(
+            session.manager, GEOMETRY, None, telemetry, settings=LoopSettings(closed_loop=False)
+        )
         controller = Controller(loop, channel, model or Reachability(GEOMETRY), pace=True)
         client = Client(channel, lambda c: script(c, session))
         client.start()
@@ -153,6 +157,31 @@ def test_the_control_process_re_checks_every_move_it_is_handed():
         assert client.call("append", move=fine, sequence=start["sequence"])["ok"]
 
     serve_with(script, Reachability(GEOMETRY, cones, CAMERAS))
+
+
+def test_a_full_disk_stops_the_platform_with_the_reason_and_serving_goes_on_without_logs(tmp_path):
+    """The telemetry's second part cannot be written (/dev/full: ENOSPC, as a full disk): the
+    loop is told, stops the platform, and the status says why; enable holds again unlogged."""
+    (tmp_path / "telemetry-0002.csv").symlink_to("/dev/full")
+    writer = LogWriter()
+    telemetry = OffThreadTelemetry(RotatingTelemetry(tmp_path, part_rows=100), writer)
+
+    def script(client, _session):
+        client.until(lambda: client.status and client.status["state"] == "fault")
+        assert "No space left on device: logging stopped" in client.status["reason"]
+        assert client.status["log_failure"] and all(
+            leg["state"] != "ENABLED" for leg in client.status["legs"]
+        )
+        assert client.call("enable")["ok"]
+        client.until(lambda: client.status["state"] == "holding")
+        time.sleep(1.0)
+        assert client.status["state"] == "holding"
+
+    try:
+        serve_with(script, telemetry=telemetry)
+    finally:
+        telemetry.close()
+    assert "No space left on device" in writer.failure
 
 
 def test_timeline_holds_then_runs_moves_one_after_another():

@@ -5,6 +5,7 @@ import json
 import math
 import signal
 import threading
+import time
 
 import can
 import cantools.logreader
@@ -301,3 +302,52 @@ def test_logs_off_the_loop_thread_keep_everything_and_a_stalled_disk_does_not_ho
     assert np.array_equal(rows["desired_x_m"], np.arange(200.0))
     frames = list(can.LogReader(str(tmp_path / "can.log")))
     assert [f.data[0] for f in frames] == [k % 256 for k in range(200)]
+
+
+def test_a_full_disk_stops_the_logs_with_one_line_and_tells_the_loop(tmp_path, capfd):
+    """/dev/full fails every write with ENOSPC, as a full disk does: the writer thread says
+    why once (no traceback), drops the rest, and the loop's next row raises LogFailed."""
+    from host.telemetry.offthread import LogFailed, LogWriter, OffThreadCanLog, OffThreadTelemetry
+    from host.telemetry.rotation import RotatingCanLog, RotatingTelemetry
+
+    (tmp_path / "telemetry-0002.csv").symlink_to("/dev/full")  # the disk is full after part 1
+    writer = LogWriter()
+    telemetry = OffThreadTelemetry(RotatingTelemetry(tmp_path, part_rows=20), writer)
+    can_log = OffThreadCanLog(RotatingCanLog(tmp_path), writer)
+    pose = np.zeros(6)
+    with pytest.raises(LogFailed, match="No space left on device: logging stopped"):
+        for k in range(100_000):
+            telemetry.write(k / 200, pose, None, pose, pose, pose, None, STATES)
+            can_log.on_message_received(
+                can.Message(arbitration_id=0x100, data=[k % 256], is_extended_id=False)
+            )
+            if k % 50 == 49:
+                time.sleep(0.06)  # a cycle's worth of time for the writer's turn
+    assert k < 2000
+    telemetry.close()
+    can_log.stop()
+    assert "No space left on device" in writer.failure
+    assert capfd.readouterr().err == ""
+    assert len(read_telemetry(tmp_path / "telemetry-0001.csv")["t_s"]) == 20  # what was written stays
+    assert (
+        len(list(can.LogReader(str(tmp_path / "can-0001.log")))) == 19
+    )  # those queued before the failed row
+
+
+def test_a_writer_too_far_behind_stops_logging_instead_of_growing(tmp_path):
+    """A disk that stalls for good: the queue stops at max_queued writes and the loop is told."""
+    from host.telemetry.offthread import LogFailed, LogWriter, OffThreadTelemetry
+
+    writer = LogWriter(max_queued=500)
+    csv_file = TelemetryCsv(tmp_path / "t.csv", has_truth=False)
+    telemetry = OffThreadTelemetry(csv_file, writer)
+    released = threading.Event()
+    write_row = csv_file.write_row
+    csv_file.write_row = lambda row: (released.wait(10.0), write_row(row))
+    pose = np.zeros(6)
+    with pytest.raises(LogFailed, match="fell 500 writes behind"):
+        for k in range(1000):
+            telemetry.write(k / 200, pose, None, pose, pose, pose, None, STATES)
+    assert 500 <= k <= 502 and writer._queue.qsize() <= 500
+    released.set()
+    telemetry.close()

@@ -74,6 +74,7 @@ def handle(args) -> int:
         write_server_file,
     )
     from host.serve.web import WebSettings, web_main
+    from host.telemetry.offthread import LogWriter, OffThreadCanLog, OffThreadTelemetry
     from host.telemetry.rotation import RotatingCanLog, RotatingTelemetry
     from host.telemetry.rundir import make_run_directory
     from host.telemetry.summary import write_summary
@@ -91,8 +92,9 @@ def handle(args) -> int:
     claim(path)
     token = new_token()
     run_directory = make_run_directory(args.log, "serve") if args.log else None
-    can_log = RotatingCanLog(run_directory, channel="can0") if run_directory else None
-    telemetry = RotatingTelemetry(run_directory) if run_directory else None
+    writer = LogWriter() if run_directory else None  # the files are written off the SYNC loop's thread
+    can_log = OffThreadCanLog(RotatingCanLog(run_directory, channel="can0"), writer) if writer else None
+    telemetry = OffThreadTelemetry(RotatingTelemetry(run_directory), writer) if writer else None
     if not (args.sim or args.lockstep) and not prepare_realtime():
         print(
             "stewart-host serve: note: no real-time scheduling (not permitted); a loaded machine may delay SYNC",
@@ -177,6 +179,8 @@ def handle(args) -> int:
             can_log.stop()
         if failure is not None:
             outcome["faults"].append(str(failure))
+        if writer is not None and writer.failure:
+            outcome["faults"].append(writer.failure)
         if run_directory:
             write_summary(run_directory / "summary.json", outcome)
     if failure is not None:

@@ -29,6 +29,7 @@ from host.reach import Reachability
 from host.serve.channel import Channel
 from host.serve.pictures import MeasurementTap, picture_message
 from host.serve.timeline import Timeline
+from host.telemetry.offthread import LogFailed
 from host.trajectory import Trajectory, motion_checks
 from protocol.enums import describe_faults, name_of
 from stewart_common.errors import InputError, JobError, StewartError
@@ -94,6 +95,7 @@ class Controller:
         self.on_listening = on_listening
         self.web_alive = web_alive  # () -> bool, checked with every status; None: not watched
         self.state, self.reason = "starting", ""
+        self.log_failure = ""  # why the telemetry stopped, once it has
         self.timeline: Timeline | None = None
         self._result = LoopResult()
         self._arm_requests: list[dict] = [{}]  # arm once at the start
@@ -155,6 +157,11 @@ class Controller:
             self._stopped("stopped", str(exc))
         except StopRequested as exc:
             self._stopped("stopped", str(exc))
+        except LogFailed as exc:
+            self.loop.telemetry, self.log_failure = None, str(exc)
+            self._stopped(
+                "fault", f"{exc}; the platform was stopped and serves on without logs after an enable"
+            )
         except VisionLost as exc:
             self._stopped("fault", f"{exc}; `stewart-host enable --open-loop` holds and moves without vision")
         except StewartError as exc:
@@ -375,6 +382,7 @@ class Controller:
             "moving_for": max(0.0, self.timeline.end_time - self._tau()) if armed else 0.0,
             "sequence": self.timeline.sequence if armed else None,
             "vision_failure": getattr(self.vision, "last_failure", "") or "",
+            "log_failure": self.log_failure,
         }
 
     def _update_rates(self) -> None:

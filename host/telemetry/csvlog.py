@@ -47,11 +47,16 @@ class TelemetryCsv:
         self.columns = telemetry_columns(has_truth)
         try:
             self._file = self.path.open("w", newline="", encoding="utf-8")
+            self._writer = csv.writer(self._file)
+            self._writer.writerow(self.columns)
+            self._file.flush()
         except OSError as exc:
+            if getattr(self, "_file", None) is not None:
+                try:
+                    self._file.close()  # its descriptor is closed even when the last flush fails
+                except OSError:
+                    pass
             raise InputError(f"{self.path}: cannot write telemetry: {exc.strerror or exc}") from None
-        self._writer = csv.writer(self._file)
-        self._writer.writerow(self.columns)
-        self._file.flush()
         self._lock = threading.RLock()
         self._last_flush: float | None = None
         self._close_pending = False

@@ -80,10 +80,19 @@ class RotatingTelemetry:
         )
 
     def write(self, *row, **columns) -> None:
+        self.write_row(self.format_row(*row, **columns))
+
+    def format_row(self, *row, **columns) -> list[str] | None:
+        """TelemetryCsv.format_row (None once closed), for host.telemetry.offthread."""
         part = self._parts.current
-        if part is None:
+        return None if part is None else part.format_row(*row, **columns)
+
+    def write_row(self, row: list[str] | None) -> None:
+        """Append a row made by format_row; the next part after `part_rows` rows."""
+        part = self._parts.current
+        if part is None or row is None:
             return
-        part.write(*row, **columns)
+        part.write_row(row)
         self.rows += 1
         if part.rows >= self.part_rows:
             self._parts.next()
