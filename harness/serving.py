@@ -38,6 +38,15 @@ class Served:
         )
 
 
+def serving_env(server_file: Path) -> dict:
+    """The environment of a serve (and its clients) with the server file `server_file`."""
+    return dict(
+        os.environ,
+        STEWART_HOST_SERVER_FILE=str(server_file),
+        PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+    )
+
+
 @contextlib.contextmanager
 def served(directory: Path, *args: str):
     """Start `stewart-host serve --sim ARGS` with its server file in `directory`; yields a
@@ -45,11 +54,7 @@ def served(directory: Path, *args: str):
     from host.client import Hexapod
 
     server_file = Path(directory) / "server.json"
-    env = dict(
-        os.environ,
-        STEWART_HOST_SERVER_FILE=str(server_file),
-        PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""),
-    )
+    env = serving_env(server_file)
     stderr = open(Path(directory) / "serve.stderr", "w")
     process = subprocess.Popen(
         [sys.executable, "-m", "host", "serve", "--sim", *args],

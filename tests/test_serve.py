@@ -9,6 +9,7 @@ import math
 import os
 import signal
 import stat
+import subprocess
 import sys
 import time
 import urllib.error
@@ -18,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.serving import served
+from harness.serving import served, serving_env
 from host.kinematics import POSE_AXES
 from stewart_common.errors import InputError, JobError
 
@@ -222,6 +223,112 @@ def test_stop_refuses_moves_until_enable(server):
     assert server.command("enable").returncode == 0
     server.client.move([0.0] * 6).wait()
     assert server.client.status()["state"] == "holding"
+
+
+def test_the_tilt_of_issue_25_is_reached_and_held_in_closed_loop(server):
+    """limits said a 0.62 rad tilt is reachable, move reported 34.26 deg measured against
+    35.52 deg and vision then refused every pair (angles <= 0.6 rad): the loop faulted. Now
+    the planner and vision share one model: the tilt is reached, measured and held."""
+    found = server.command("limits", "--pose", "0,0,0,0,0.62,0", "--json")
+    assert found.returncode == 0 and json.loads(found.stdout)["reachable"], found.stderr
+    moved = server.command("move", "--pose", "0,0,0,0,0.62,0", "--json", timeout=120)
+    assert moved.returncode == 0, moved.stderr
+    data = json.loads(moved.stdout)
+    assert data["loop"] == "closed" and data["measured_fresh"] and data["measured_age"] < 0.1
+    assert abs(data["measured"]["beta"] - 0.62) < 3e-3  # the correction still settling (1 mrad)
+    time.sleep(1.0)  # twice the vision timeout: where the loop faulted before
+    held = server.client.status()
+    assert held["state"] == "holding" and held["vision_failure"] == "", held["vision_failure"]
+    assert abs(held["measured"]["beta"] - 0.62) < 1e-3
+    server.client.move([0.0] * 6).wait()
+
+
+def test_enable_answers_the_state_it_reached(server):
+    assert server.command("stop", "--keep-serving").returncode == 0
+    enabled = server.command("enable", "--json")
+    assert enabled.returncode == 0, enabled.stderr
+    assert json.loads(enabled.stdout) == {"state": "holding", "reason": "", "loop": "closed"}
+    assert server.client.status()["state"] == "holding"  # where agrees at once
+    again = server.command("enable", "--json")  # during the first lead it answered 'moving'
+    assert json.loads(again.stdout)["state"] == "holding"
+
+
+BLIND = """description: the lab world with cameras that deliver one pair in a thousand
+truth: {{manufacturing_error: 0.002, cameras: {worlds}/lab-true-cameras.yaml}}
+host: {{cameras: {worlds}/lab-board-cameras.yaml}}
+cameras: {{rate: 50.0, latency: 0.010, drop: 0.999}}
+"""
+
+
+def test_a_vision_fault_has_a_way_back_in_open_loop(tmp_path):
+    """Vision gone: closed loop faults, and faults again after enable; enable --open-loop
+    holds without it, says so everywhere, and moves the platform home on command."""
+    from harness.processes import REPO
+
+    world = tmp_path / "blind.yaml"
+    world.write_text(BLIND.format(worlds=REPO / "host" / "data" / "worlds"))
+    with served(tmp_path, "--world", str(world)) as running:
+        client = running.client
+        deadline = time.monotonic() + 30
+        while client.status()["state"] != "fault" and time.monotonic() < deadline:
+            time.sleep(0.2)
+        fault = running.command("where")
+        assert "fault: no valid vision measurement" in fault.stdout and "enable --open-loop" in fault.stdout
+        assert running.command("enable").returncode == 0
+        time.sleep(1.0)
+        assert client.status()["state"] == "fault"  # closed loop again: faulted again
+        refused = running.command("move", "--pose", "0,0,0,0,0,0")
+        assert refused.returncode == 1 and "enable" in refused.stderr
+        opened = running.command("enable", "--open-loop")
+        assert opened.returncode == 0, opened.stderr
+        assert opened.stdout.strip() == "state     holding (open loop: no vision correction)"
+        moved = running.command("move", "--pose", "0,0,0.005,0,0,0", "--json")
+        assert moved.returncode == 0, moved.stderr
+        data = json.loads(moved.stdout)
+        assert data["loop"] == "open" and not data["measured_fresh"] and data["state"] == "holding"
+        assert np.allclose(as_array(data["commanded"]), [0, 0, 0.005, 0, 0, 0], atol=1e-9)
+        where = running.command("where")
+        assert "(open loop: no vision correction)" in where.stdout
+        assert "none since the platform came to rest" in where.stdout
+        assert client.status()["loop"] == "open"
+        assert json.loads(running.command("enable", "--json").stdout)["loop"] == "open"  # stays until stopped
+        closing = running.command("enable", "--open-loop")
+        assert closing.returncode == 0
+
+
+def test_two_servers_started_at_once_one_wins(tmp_path):
+    """Both start within the bring-up window: the server file's lock lets exactly one drive
+    the bus; the other exits 1 with one line naming the first."""
+    env = serving_env(tmp_path / "server.json")
+    starts = [
+        subprocess.Popen(
+            [sys.executable, "-m", "host", "serve", "--sim"],
+            cwd=tmp_path,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(2)
+    ]
+    try:
+        deadline = time.monotonic() + 60
+        while all(p.poll() is None for p in starts) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        [loser] = [p for p in starts if p.poll() is not None]
+        [winner] = [p for p in starts if p is not loser]
+        lines = loser.stderr.read().strip().splitlines()
+        assert loser.returncode == 1 and len(lines) == 1
+        assert f"already running (pid {winner.pid}" in lines[0]
+        from host.client import Hexapod
+
+        Hexapod(server_file=tmp_path / "server.json", wait_for_server=60).stop(shutdown=True)
+        assert winner.wait(30) == 0
+    finally:
+        for process in starts:
+            if process.poll() is None:
+                process.kill()
+                process.wait()
 
 
 def test_stop_ends_the_server_and_then_no_server_is_found(tmp_path):

@@ -89,7 +89,7 @@ def handle(args) -> int:
         load_frames(args.frames)  # a bad file is found before anything starts
     rig = _simulated_rig(args) if args.sim else _real_rig(args)
     path = server_file()
-    claim(path)
+    lock = claim(path)
     token = new_token()
     run_directory = make_run_directory(args.log, "serve") if args.log else None
     writer = LogWriter() if run_directory else None  # the files are written off the SYNC loop's thread
@@ -166,6 +166,7 @@ def handle(args) -> int:
         failure = exc
     finally:
         remove_server_file(path)
+        lock.close()  # the next server may start from here on
         if web.is_alive():
             channel.publish("exit", True)  # the web process sends the answers in flight, then ends
             web.join(WEB_EXIT_TIMEOUT)

@@ -1,10 +1,13 @@
 """The server file: how a client on this machine finds the one `stewart-host serve` and
 proves it may command it. JSON {"port", "token", "pid", "url"}, readable by its user only
 (mode 0600), at $STEWART_HOST_SERVER_FILE, else $XDG_RUNTIME_DIR/stewart-host/server.json,
-else ~/.cache/stewart-host/server.json; removed when the server ends."""
+else ~/.cache/stewart-host/server.json; removed when the server ends. Beside it, the lock file
+(server.json.lock) that a server holds locked (flock) for its whole life, from before the
+bring-up: one server per machine, whatever the timing, and a killed one's lock goes with it."""
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import secrets
@@ -41,21 +44,36 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def claim(path: Path) -> None:
-    """Refuse to start a second server (JobError naming its pid); a stale file is removed."""
+def claim(path: Path):
+    """Lock the server file's lock file for this process's life (the returned open file: keep
+    it, close it at the end) and remove a stale server file; JobError naming the pid of the
+    server that holds it. Children started with spawn do not inherit the lock."""
+    lock_path = path.with_name(path.name + ".lock")
     try:
-        pid = int(json.loads(path.read_text(encoding="utf-8"))["pid"])
-    except (OSError, ValueError, KeyError, TypeError):
-        pid = None
-    if pid is not None and pid != os.getpid() and _alive(pid):
-        raise JobError(f"a stewart-host serve is already running (pid {pid}, {path}); stop it first")
-    path.unlink(missing_ok=True)
+        path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+        descriptor = os.open(lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
+    except OSError as exc:
+        raise InputError(f"{lock_path}: cannot open the server's lock file: {exc.strerror or exc}") from None
+    lock = os.fdopen(descriptor, "r+", encoding="utf-8")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = lock.read().strip() or "unknown"
+        lock.close()
+        raise JobError(
+            f"a stewart-host serve is already running (pid {holder}, {path}); stop it first"
+        ) from None
+    lock.seek(0)
+    lock.truncate()
+    lock.write(f"{os.getpid()}\n")
+    lock.flush()
+    path.unlink(missing_ok=True)  # a server that held the lock would still hold it: stale
+    return lock
 
 
 def write_server_file(path: Path, port: int, token: str) -> None:
     """Write the file with mode 0600 from its creation (its directory 0700 when made here)."""
     try:
-        path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
         temporary = path.with_name(f".{path.name}.{os.getpid()}")
         descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
         with os.fdopen(descriptor, "w", encoding="utf-8") as handle:
