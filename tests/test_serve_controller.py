@@ -159,6 +159,23 @@ def test_the_control_process_re_checks_every_move_it_is_handed():
     serve_with(script, Reachability(GEOMETRY, cones, CAMERAS))
 
 
+def test_a_move_too_long_to_re_check_in_time_is_refused_not_started_late(monkeypatch):
+    """The web process gives up waiting after 30 s: a re-check that cannot end before that
+    refuses the move, so none starts after its caller was told it failed."""
+    import host.serve.controller
+
+    monkeypatch.setattr(host.serve.controller, "RECHECK_TIMEOUT", 0.0)
+
+    def script(client, _session):
+        start = client.call("base")["result"]
+        move = point_to_point(np.array(start["pose"]), [0.0, 0.0, 0.01, 0, 0, 0])
+        refused = client.call("append", move=move, sequence=start["sequence"])
+        assert not refused["ok"] and "more than the control process can check in 0 s" in refused["error"]
+        assert client.call("base")["result"]["sequence"] == start["sequence"]
+
+    serve_with(script)
+
+
 def test_a_full_disk_stops_the_platform_with_the_reason_and_serving_goes_on_without_logs(tmp_path):
     """The telemetry's second part cannot be written (/dev/full: ENOSPC, as a full disk): the
     loop is told, stops the platform, and the status says why; enable holds again unlogged."""

@@ -46,17 +46,21 @@ PRUNE_PERIOD = 10.0
 #: (0.3-0.5 ms a step on the development machine), well within the lead.
 RECHECK_CHUNK = 20
 RECHECK_BUDGET = 0.001
+#: Seconds a re-check may take before the move is refused: less than the web process waits
+#: for the answer (host.serve.web.REPLY_TIMEOUT), so no move starts after its caller gave up.
+RECHECK_TIMEOUT = 20.0
 
 
 @dataclasses.dataclass
 class _Recheck:
     """A move being re-checked: the request it came in, the move, the earliest timeline time
-    (s) it may start, and the check's remaining steps."""
+    (s) it may start, the check's remaining steps, and the wall time (s) it must end by."""
 
     request: dict
     move: Trajectory
     earliest: float
     steps: Iterator
+    deadline: float
 
 
 class StopCommand(JobError):
@@ -87,7 +91,7 @@ class Controller:
     ) -> None:
         self.loop, self.manager, self.geometry = loop, loop.manager, loop.geometry
         self.model = model
-        self.closed_loop = loop.settings.closed_loop  # the server's own mode, what `enable` restores
+        self.closed_loop_by_default = loop.settings.closed_loop  # the server's mode: what `enable` holds in
         self.channel = channel
         self.vision = loop.vision
         self.pace = pace
@@ -123,11 +127,20 @@ class Controller:
                 self._arm_and_run(stop_signals)
             else:
                 self.manager.idle_cycle()
+                self._drain_vision()
                 self._between_cycles()
+
+    def _drain_vision(self) -> None:
+        """While stopped, take what vision delivers and drop it, as the loop would take it: the
+        camera stays current (else an enable waits while a simulated camera renders every pair
+        missed meanwhile, and a vision process's results pile up)."""
+        if self.vision is not None:
+            self.vision.publish_extensions(self.manager.extensions())
+            self.vision.poll()
 
     def _arm_and_run(self, stop_signals) -> None:
         requests, self._arm_requests = self._arm_requests, []
-        closed_loop = self.closed_loop and not requests[-1].get("open_loop")
+        closed_loop = self.closed_loop_by_default and not requests[-1].get("open_loop")
         try:
             self.manager.clear_faults()
             here = forward_kinematics(
@@ -296,7 +309,7 @@ class Controller:
         # the first point not yet planned: the move starts there, from rest
         earliest = self._tau() + self.manager.lead + 2 * CONTROL_PERIOD
         steps = motion_checks(self.model, move, chunk=RECHECK_CHUNK)
-        self._recheck = _Recheck(request, move, earliest, steps)
+        self._recheck = _Recheck(request, move, earliest, steps, time.monotonic() + RECHECK_TIMEOUT)
 
     def _advance_recheck(self) -> None:
         """Run the re-check for up to RECHECK_BUDGET s; append the move once it passed whole."""
@@ -305,6 +318,11 @@ class Controller:
         try:
             while True:
                 next(pending.steps)
+                if time.monotonic() > pending.deadline:
+                    raise InputError(
+                        f"move: lasts {pending.move.duration:g} s, more than the control process can check "
+                        f"in {RECHECK_TIMEOUT:g} s; split it"
+                    )
                 if time.perf_counter() >= deadline:
                     return
         except StopIteration:
