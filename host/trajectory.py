@@ -36,6 +36,8 @@ DEFAULT_MAX_LEG_VELOCITY = 0.15
 DEFAULT_MAX_LEG_ACCELERATION = 1.0
 #: The longest trajectory check_motion takes (s): two hours is 1.44 M setpoints to check at 200 Hz.
 MAX_DURATION = 7200.0
+#: Setpoints check_motion checks at once (a block's arrays stay small).
+CHECK_BLOCK = 4096
 #: Relative slack on limit comparisons, so a move planned exactly at a limit passes.
 _TOLERANCE = 1e-9
 #: Axes moving less than this (m or rad) do not limit a move's duration.
@@ -489,10 +491,6 @@ def check_motion(
         max_acceleration,
     ):
         pass
-
-
-#: Setpoints check_motion checks at once (a block's arrays stay small).
-CHECK_BLOCK = 4096
 
 
 def motion_checks(

@@ -242,7 +242,8 @@ def handle(args) -> int:
                 geometry, geometry.leg_length_at_zero + np.array(manager.extensions())
             ).pose
             trajectory = lead_in(here, goal if goal is not None else hold(target, args.hold))
-            check_motion(geometry, trajectory)
+            # closed loop needs every marker in view all the way (host.reach.Reachability)
+            check_motion(geometry, trajectory, cameras=rig.cameras if rig.loop_settings.closed_loop else None)
             vision = session.open_vision(
                 rig.camera,
                 PoseMeter(geometry, rig.cameras),
