@@ -205,12 +205,52 @@ def planning_seconds() -> tuple[float, float]:
     )
 
 
+def recheck_steps() -> tuple[np.ndarray, int]:
+    """The control process's re-check of the same move (host.serve.controller): the time of
+    each step of RECHECK_CHUNK setpoints (s, over 20 re-checks) and the cycles one re-check
+    takes at RECHECK_BUDGET s a cycle (the longest of the 20)."""
+    from host.geometry import load_geometry
+    from host.reach import Reachability
+    from host.serve.controller import RECHECK_BUDGET, RECHECK_CHUNK
+    from host.trajectory import motion_checks, point_to_point
+    from host.vision.cameras import load_cameras
+
+    model = Reachability(load_geometry(GEOMETRY), cameras=load_cameras(CAMERAS))
+    move = point_to_point(np.zeros(6), [0.05, 0, 0, 0, 0, 0])
+    steps, cycles = [], 0
+    for _ in range(20):
+        spent, used = 0.0, 1
+        for _ in _timed(motion_checks(model, move, chunk=RECHECK_CHUNK), steps):
+            spent += steps[-1]
+            if spent >= RECHECK_BUDGET:  # the controller's budget is spent: the next cycle goes on
+                spent, used = 0.0, used + 1
+        cycles = max(cycles, used)
+    return np.array(steps), cycles
+
+
+def _timed(steps, times: list):
+    """Advance a generator, appending the time each step took (s) to `times`."""
+    while True:
+        started = time.perf_counter()
+        try:
+            next(steps)
+        except StopIteration:
+            return
+        times.append(time.perf_counter() - started)
+        yield
+
+
 def run(quick: bool = False) -> None:
     import tempfile
 
     duration, planning = planning_seconds()
     print(
         f"planning and checking a {duration:.2f} s move (reach, views, check_motion): {planning * 1e3:.2f} ms"
+    )
+    steps, cycles = recheck_steps()
+    print(
+        f"its re-check in the control process: a step p50 {np.percentile(steps, 50) * 1e3:.2f} ms, "
+        f"p99 {np.percentile(steps, 99) * 1e3:.2f} ms, max {steps.max() * 1e3:.2f} ms; {cycles} cycles at most"
     )
     count = 6 if quick else 20
     with tempfile.TemporaryDirectory(prefix="bench-serve-") as scratch, Bench(Path(scratch)) as bench:
