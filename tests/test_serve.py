@@ -34,6 +34,22 @@ def as_array(pose: dict) -> np.ndarray:
     return np.array([pose[axis] for axis in POSE_AXES])
 
 
+def status_after(client, seconds: float, until=lambda status: False) -> dict:
+    """The status once the server's clock has run `seconds` on (a loaded machine runs the
+    simulated rig slower than wall time), or as soon as `until(status)`."""
+    start = client.status()["t"]
+    deadline = time.monotonic() + 60
+    while True:
+        status = client.status()
+        if until(status) or status["t"] >= start + seconds or time.monotonic() > deadline:
+            return status
+        time.sleep(0.1)
+
+
+def faulted(status: dict) -> bool:
+    return status["state"] == "fault"
+
+
 def raw(server, route: str, headers: dict) -> int:
     port = json.loads(server.server_file.read_text())["port"]
     request = urllib.request.Request(f"http://127.0.0.1:{port}{route}", headers=headers)
@@ -236,8 +252,7 @@ def test_the_tilt_of_issue_25_is_reached_and_held_in_closed_loop(server):
     data = json.loads(moved.stdout)
     assert data["loop"] == "closed" and data["measured_fresh"] and data["measured_age"] < 0.1
     assert abs(data["measured"]["beta"] - 0.62) < 3e-3  # the correction still settling (1 mrad)
-    time.sleep(1.0)  # twice the vision timeout: where the loop faulted before
-    held = server.client.status()
+    held = status_after(server.client, 1.0)  # twice the vision timeout: where the loop faulted before
     assert held["state"] == "holding" and held["vision_failure"] == "", held["vision_failure"]
     assert abs(held["measured"]["beta"] - 0.62) < 1e-3
     server.client.move([0.0] * 6).wait()
@@ -253,30 +268,24 @@ def test_enable_answers_the_state_it_reached(server):
     assert json.loads(again.stdout)["state"] == "holding"
 
 
-BLIND = """description: the lab world with cameras that deliver one pair in a thousand
-truth: {{manufacturing_error: 0.002, cameras: {worlds}/lab-true-cameras.yaml}}
-host: {{cameras: {worlds}/lab-board-cameras.yaml}}
-cameras: {{rate: 50.0, latency: 0.010, drop: 0.999}}
-"""
-
-
 def test_a_vision_fault_has_a_way_back_in_open_loop(tmp_path):
-    """Vision gone: closed loop faults, and faults again after enable; enable --open-loop
-    holds without it, says so everywhere, and moves the platform home on command."""
+    """Vision gone (a cameras file for other cameras: every pair refused): closed loop faults,
+    and faults again after enable; enable --open-loop holds without it, says so everywhere,
+    and moves the platform on command."""
     from harness.processes import REPO
 
-    world = tmp_path / "blind.yaml"
-    world.write_text(BLIND.format(worlds=REPO / "host" / "data" / "worlds"))
-    with served(tmp_path, "--world", str(world)) as running:
+    lab = (REPO / "host" / "data" / "worlds" / "lab-board-cameras.yaml").read_text()
+    assert "image_size: [1280, 1024]" in lab
+    wrong = tmp_path / "wider-cameras.yaml"
+    wrong.write_text(lab.replace("image_size: [1280, 1024]", "image_size: [1288, 1024]"))
+    with served(tmp_path, "--cameras", str(wrong)) as running:
         client = running.client
-        deadline = time.monotonic() + 30
-        while client.status()["state"] != "fault" and time.monotonic() < deadline:
-            time.sleep(0.2)
+        status_after(client, 5.0, until=faulted)
         fault = running.command("where")
         assert "fault: no valid vision measurement" in fault.stdout and "enable --open-loop" in fault.stdout
+        assert "1280x1024 px, but the cameras are 1288x1024" in fault.stdout
         assert running.command("enable").returncode == 0
-        time.sleep(1.0)
-        assert client.status()["state"] == "fault"  # closed loop again: faulted again
+        assert status_after(client, 5.0, until=faulted)["state"] == "fault"  # closed loop: faulted again
         refused = running.command("move", "--pose", "0,0,0,0,0,0")
         assert refused.returncode == 1 and "enable" in refused.stderr
         opened = running.command("enable", "--open-loop")
