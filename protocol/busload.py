@@ -9,6 +9,8 @@ import math
 from bisect import bisect_left
 from dataclasses import dataclass
 
+from cantools.database import Database
+
 from protocol.frames import KINDS, NODE_IDS, SYNC_PERIOD, kind
 
 BITRATE = 1_000_000  # bit/s
@@ -52,7 +54,7 @@ class LoadRow:
         return self.bits / self.period
 
 
-def cyclic_rows(db) -> list[LoadRow]:
+def cyclic_rows(db: Database) -> list[LoadRow]:
     """A LoadRow for every message of a cantools database with a cycle time (GenMsgCycleTime)."""
     return [
         LoadRow(m.name, m.length, m.cycle_time / 1000.0, frame_bits_worst(m.length))
@@ -61,12 +63,12 @@ def cyclic_rows(db) -> list[LoadRow]:
     ]
 
 
-def bus_load(db, bitrate: float = BITRATE) -> float:
+def bus_load(db: Database, bitrate: float = BITRATE) -> float:
     """Worst-case load (0..1) of all cyclic frames of `db` at `bitrate` bit/s."""
     return sum(r.bit_rate for r in cyclic_rows(db)) / bitrate
 
 
-def load_table(db, bitrate: float = BITRATE) -> str:
+def load_table(db: Database, bitrate: float = BITRATE) -> str:
     """Markdown table of the cyclic frames grouped by (DLC, period), and the total load."""
     groups: dict[tuple[int, float, int], list[str]] = {}
     for r in cyclic_rows(db):

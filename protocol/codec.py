@@ -17,14 +17,16 @@ import re
 import struct
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from enum import IntEnum
 from functools import lru_cache, partial
 from importlib import resources
 from types import MappingProxyType
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import can
 import cantools
-from cantools.database.conversion import LinearConversion
+from cantools.database import Database, Message, Signal
+from cantools.database.conversion import BaseConversion, LinearConversion
 
 from protocol.crc import e2e_crc
 from protocol.enums import (
@@ -72,7 +74,7 @@ def snake(name: str) -> str:
     return re.sub(r"(?<=[a-z0-9])(?=[A-Z])", "_", name).lower()
 
 
-def _member(enum: type) -> Callable[[int], Any]:
+def _member(enum: type[IntEnum]) -> Callable[[int], Any]:
     """Converter raw int -> enum member, leaving values the enum does not define as int."""
     members = {m.value: m for m in enum}
     return lambda v: members.get(v, v)
@@ -134,7 +136,7 @@ class _MessageSpec:
 
     kind: str
     node: int | None
-    message: Any
+    message: Message
     signals: tuple[_SignalSpec, ...]
     protected: bool
     frame_id: int
@@ -146,7 +148,7 @@ class _MessageSpec:
         return f"frame 0x{self.message.frame_id:03X} {self.message.name}"
 
 
-def _signal_spec(kind: str, message, sig) -> _SignalSpec:
+def _signal_spec(kind: str, message: Message, sig: Signal) -> _SignalSpec:
     """Pre-computed limits (scaled and raw), converters and bit position of a signal."""
     if (
         sig.byte_order != "little_endian"
@@ -160,6 +162,13 @@ def _signal_spec(kind: str, message, sig) -> _SignalSpec:
             "packs plain little-endian signals only (floats of 32 bits)",
         )
     lo, hi = sig.minimum, sig.maximum
+    if lo is None or hi is None:
+        raise ProtocolError(
+            "bad_dbc",
+            f"frame 0x{message.frame_id:03X} {message.name}: {sig.name}: no declared range "
+            "(the codec checks every value against it)",
+        )
+    accepted: tuple[float, float]
     if sig.is_float:
         raw_lo, raw_hi = lo, hi
         accepted = (lo, hi)
@@ -168,7 +177,8 @@ def _signal_spec(kind: str, message, sig) -> _SignalSpec:
         raw_hi = sig.conversion.numeric_scaled_to_raw(hi)
         # raw * scale may land a rounding error past the declared bound (511 * 1e-5 > 0.00511):
         # the encoder takes back whatever the decoder returns.
-        scaled = [sig.conversion.raw_to_scaled(raw, decode_choices=False) for raw in (raw_lo, raw_hi)]
+        # (a number: without decode_choices cantools returns no choice names)
+        scaled = [cast(float, sig.conversion.raw_to_scaled(raw, False)) for raw in (raw_lo, raw_hi)]
         accepted = (min(lo, scaled[0]), max(hi, scaled[1]))
     return _SignalSpec(
         sig.name,
@@ -193,7 +203,7 @@ def _signal_spec(kind: str, message, sig) -> _SignalSpec:
     )
 
 
-def _conversion(conversion) -> str:
+def _conversion(conversion: BaseConversion) -> str:
     """How a cantools conversion is run per signal: "identity" for scale 1 and offset 0 (what
     cantools' own factory makes an IdentityConversion of, choices or not), "linear" for its
     LinearConversion, "cantools" (a call to the conversion object) for anything else."""
@@ -210,14 +220,18 @@ def _address(name: str) -> tuple[str, int | None]:
     return name.lower(), None
 
 
-def _load(path: str):
-    """The cantools database of a DBC file, loaded strictly; ProtocolError("bad_dbc") if unreadable."""
+def _load(path: str) -> tuple[Database, int]:
+    """The cantools database of a DBC file, loaded strictly, and its ProtocolVersion;
+    ProtocolError("bad_dbc") if unreadable."""
     try:
-        return cantools.database.load_file(path, database_format="dbc", strict=True)
+        db = cantools.database.load_file(path, database_format="dbc", strict=True)
     except (OSError, ValueError, cantools.database.UnsupportedDatabaseFormatError) as err:
         raise ProtocolError(
             "bad_dbc", f"{path}: {str(err).splitlines()[0] if str(err) else type(err).__name__}"
         ) from None
+    if not isinstance(db, Database) or db.dbc is None or "ProtocolVersion" not in db.dbc.attributes:
+        raise ProtocolError("bad_dbc", f"{path}: no ProtocolVersion attribute")
+    return db, int(db.dbc.attributes["ProtocolVersion"].value)
 
 
 class Codec:
@@ -226,9 +240,9 @@ class Codec:
     def __init__(self, dbc_path: str | None = None) -> None:
         if dbc_path is None:
             with resources.as_file(resources.files("protocol") / "stewart.dbc") as path:
-                self.db = _load(str(path))
+                self.db, version = _load(str(path))
         else:
-            self.db = _load(dbc_path)
+            self.db, version = _load(dbc_path)
         self._by_address: dict[tuple[str, int | None], _MessageSpec] = {}
         self._by_id: dict[int, _MessageSpec] = {}
         for message in self.db.messages:
@@ -255,7 +269,7 @@ class Codec:
             self._by_id[message.frame_id] = spec
         self.kinds = tuple(sorted({k for k, _ in self._by_address}))
         self._protected = {spec.kind: spec.protected for spec in self._by_address.values()}
-        self.version = int(self.db.dbc.attributes["ProtocolVersion"].value)
+        self.version = version
 
     # -- addressing -------------------------------------------------------------------------
 
@@ -273,10 +287,9 @@ class Codec:
 
     def is_protected(self, kind: str) -> bool:
         """True if frames of `kind` carry an alive counter and a CRC."""
-        protected = self._protected.get(kind)
-        if protected is None:
+        if kind not in self._protected:
             self._spec(kind, None)  # raises unknown_kind
-        return protected
+        return self._protected[kind]
 
     def frame_id(self, kind: str, node: int | None = None) -> int:
         """The 11-bit arbitration id of (kind, node)."""
@@ -363,7 +376,7 @@ class Codec:
             raise ProtocolError(
                 "out_of_range", f"{spec.label}: {s.name}: {value!r} outside [{s.minimum}, {s.maximum}]"
             )
-        return value
+        return float(value)
 
     # -- decode -----------------------------------------------------------------------------
 
@@ -392,11 +405,12 @@ class Codec:
         packed = int.from_bytes(data, "little")
         signals: dict[str, Any] = {}
         for s in spec.fields:
-            raw = (packed >> s.start) & s.mask
+            bits = (packed >> s.start) & s.mask
+            raw: float
             if s.is_float:
-                raw = _FLOAT32.unpack(raw.to_bytes(4, "little"))[0]
-            elif raw & s.sign:
-                raw -= s.mask + 1
+                raw = _FLOAT32.unpack(bits.to_bytes(4, "little"))[0]
+            else:
+                raw = bits - s.mask - 1 if bits & s.sign else bits
             if not (s.raw_min <= raw <= s.raw_max):  # NaN fails too
                 raise ProtocolError(
                     "out_of_range",

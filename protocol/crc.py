@@ -3,6 +3,8 @@ so the codec (which checks CRCs) and the E2E counters (which use the codec) impo
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 
 def _table() -> tuple[int, ...]:
     """CRC-8 lookup table for the polynomial 0x1D (MSB first)."""
@@ -18,7 +20,7 @@ def _table() -> tuple[int, ...]:
 _TABLE = _table()
 
 
-def _update(crc: int, data) -> int:
+def _update(crc: int, data: Iterable[int]) -> int:
     """The CRC register after feeding it `data` (bytes, or any iterable of byte values)."""
     table = _TABLE
     for byte in data:
@@ -31,7 +33,7 @@ def crc8_sae_j1850(data: bytes) -> int:
     return _update(0xFF, data) ^ 0xFF
 
 
-def e2e_crc(data_id: int, payload: bytes) -> int:
+def e2e_crc(data_id: int, payload: bytes | bytearray) -> int:
     """CRC of a protected frame: over the data id (2 bytes little-endian) then the payload
     without its CRC byte (byte 0)."""
     crc = _TABLE[_TABLE[0xFF ^ (data_id & 0xFF)] ^ ((data_id >> 8) & 0xFF)]

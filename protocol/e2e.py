@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Callable
+from typing import Any
 
-from protocol.codec import default_codec
+import can
+
+from protocol.codec import Codec, Frame, ProtocolError, default_codec
 
 ALIVE_MODULO = 15  # counter runs 0..14 then 0 (profile 1: 15 is never sent)
 MAX_DELTA = 3  # a jump of up to this many counts is accepted (frames were lost)
@@ -21,7 +25,7 @@ class E2ESender:
     `sender.encode(kind, node, **signals)` is `codec.encode` with `alive` filled in.
     """
 
-    def __init__(self, codec=None) -> None:
+    def __init__(self, codec: Codec | None = None) -> None:
         self.codec = codec or default_codec()
         self._alive: dict[tuple[str, int | None], int] = {}
 
@@ -33,20 +37,20 @@ class E2ESender:
         self._alive[key] = value
         return value
 
-    def encode(self, kind: str, node: int | None, **signals):
+    def encode(self, kind: str, node: int | None, **signals: Any) -> can.Message:
         """Encode a frame of `kind`, adding the alive counter when the kind is protected."""
         if self.codec.is_protected(kind):
             signals["alive"] = self.next(kind, node)
         return self.codec.encode(kind, node, **signals)
 
-    def encoder(self, kind: str, node: int | None):
+    def encoder(self, kind: str, node: int | None) -> Callable[..., can.Message]:
         """`encode` of one (kind, node) for a frame sent over and over (STATUS at every SYNC):
         a function of its signals but `alive` by name, on the same counter, looked up once."""
         pack, alive = self.codec.encoder(kind, node), self.next
         if not self.codec.is_protected(kind):
             return lambda **signals: pack(signals)
 
-        def stamped(**signals):
+        def stamped(**signals: Any) -> can.Message:
             signals["alive"] = alive(kind, node)
             return pack(signals)
 
@@ -71,7 +75,7 @@ class E2EReceiver:
         self.counts: Counter[str] = Counter()
         self._last: dict[tuple[str, int | None], int] = {}
 
-    def check(self, frame) -> bool:
+    def check(self, frame: Frame) -> bool:
         """True if the decoded frame is fresh; frames without an alive counter always are."""
         alive = frame.signals.get("alive")
         if alive is None:
@@ -95,7 +99,7 @@ class E2EReceiver:
             self.counts["lost"] += delta - 1
         return True
 
-    def reject(self, error) -> None:
+    def reject(self, error: ProtocolError) -> None:
         """Count a frame the codec refused (a ProtocolError), by its reason."""
         self.counts[error.reason] += 1
 

@@ -102,15 +102,21 @@ def fault_from_code(code: int) -> Fault:
     return Fault(0x8000 if code == 15 else 1 << (code - 1))
 
 
-def name_of(value) -> str:
+def name_of(value: object) -> str:
     """An enum member's name, the value itself as text for a number the table does not know,
     or "?" for None (not known yet)."""
     if value is None:
         return "?"
-    return value.name if getattr(value, "name", None) else str(value)
+    name = getattr(value, "name", None)
+    return name if isinstance(name, str) and name else str(value)
 
 
-def describe_faults(faults) -> str:
+def flag_name(flag: Fault) -> str:
+    """A Fault's name, or its value for a combination of bits that has none."""
+    return flag.name or str(flag.value)
+
+
+def describe_faults(faults: int) -> str:
     """Fault bits as names, 'FOLLOWING_ERROR|SETPOINT_TIMEOUT', or 'none'."""
-    names = [flag.name for flag in Fault if flag & Fault(int(faults))]
+    names = [flag_name(flag) for flag in Fault if flag & Fault(int(faults))]
     return "|".join(names) if names else "none"

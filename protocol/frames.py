@@ -7,6 +7,7 @@ reads the DBC; everything else imports its facts from here.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TypedDict
 
 from protocol.enums import (
     AckResult,
@@ -16,6 +17,7 @@ from protocol.enums import (
     NodeState,
     Param,
     ParamResult,
+    flag_name,
 )
 
 PROTOCOL_VERSION = 2
@@ -75,10 +77,29 @@ CRC = Sig(
 ALIVE = Sig(
     "Alive", 8, 4, minimum=0, maximum=14, comment="E2E alive counter, 0..14 then 0 again, +1 per frame sent"
 )
-STATE = {"minimum": 0, "maximum": 5, "comment": "Node state", "table": "NodeState"}
+
+
+class StateSignal(TypedDict):
+    """What every node-state signal is: Sig("State", start, 4, **STATE)."""
+
+    minimum: float
+    maximum: float
+    comment: str
+    table: str
+
+
+class TimeSignal(TypedDict):
+    """What every bus-time signal shares: Sig(name, start, 12, **TIME, comment=...)."""
+
+    minimum: float
+    maximum: float
+    unit: str
+
+
+STATE: StateSignal = {"minimum": 0, "maximum": 5, "comment": "Node state", "table": "NodeState"}
 #: Bus time on the wire: milliseconds modulo 4096 (a receiver takes the value nearest its own clock).
 TIME_WRAP = 4.096  # s
-TIME = {"minimum": 0, "maximum": 4095, "unit": "ms"}
+TIME: TimeSignal = {"minimum": 0, "maximum": 4095, "unit": "ms"}
 
 
 def wire_time(t: float) -> int:
@@ -375,8 +396,8 @@ KINDS: tuple[Kind, ...] = (
 TABLES: dict[str, dict[int, str]] = {
     "NodeState": {m.value: m.name for m in NodeState},
     "Command": {m.value: m.name for m in Command},
-    "Fault": {m.value: m.name for m in Fault},
-    "FaultCode": {0: "NONE", **{i + 1: Fault(1 << i).name for i in range(8)}, 15: "INTERNAL"},
+    "Fault": {m.value: flag_name(m) for m in Fault},
+    "FaultCode": {0: "NONE", **{i + 1: flag_name(Fault(1 << i)) for i in range(8)}, 15: "INTERNAL"},
     "AckResult": {m.value: m.name for m in AckResult},
     "Param": {m.value: m.name for m in Param},
     "ParamResult": {m.value: m.name for m in ParamResult},

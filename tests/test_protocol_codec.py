@@ -359,3 +359,27 @@ def test_codec_refuses_a_missing_dbc_in_one_line(tmp_path):
     with pytest.raises(ProtocolError) as err:
         Codec(str(tmp_path / "none.dbc"))
     assert err.value.reason == "bad_dbc" and "none.dbc" in str(err.value)
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (
+            lambda dbc: "\n".join(line for line in dbc.splitlines() if "ProtocolVersion" not in line),
+            "no ProtocolVersion attribute",
+        ),
+        (
+            lambda dbc: dbc.replace(
+                "SG_ Version : 16|8@1+ (1,0) [0|255]", "SG_ Version : 16|8@1+ (1,0) [0|0]", 1
+            ),
+            "HOST_HEARTBEAT: Version: no declared range",
+        ),
+    ],
+    ids=["no version", "no range"],
+)
+def test_codec_refuses_a_dbc_it_cannot_check_frames_with_in_one_line(tmp_path, edit, message):
+    path = tmp_path / "edited.dbc"
+    path.write_text(edit(dbcgen.render()), encoding="ascii")
+    with pytest.raises(ProtocolError, match=message) as err:
+        Codec(str(path))
+    assert err.value.reason == "bad_dbc"
