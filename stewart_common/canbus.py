@@ -8,6 +8,7 @@ import contextlib
 import logging
 import os
 import sys
+from typing import Any
 from urllib.parse import urlparse
 
 import can
@@ -28,7 +29,7 @@ VISION_PRIORITY = 4
 RELAY_PRIORITY = 5
 
 
-def open_bus(channel: str | None, interface: str | None, **options) -> can.BusABC:
+def open_bus(channel: str | None, interface: str | None, **options: Any) -> can.BusABC:
     """A python-can bus for the host and for firmware_sim. None for channel/interface defers
     to python-can's config file and CAN_INTERFACE/CAN_CHANNEL; with a channel but no interface
     configured anywhere, SocketCAN on Linux (`--can can0` just works). A remote bus must be on
@@ -44,11 +45,8 @@ def open_bus(channel: str | None, interface: str | None, **options) -> can.BusAB
         and not _interface_configured()
     ):
         interface = "socketcan"
-    kwargs = {
-        key: value for key, value in (("channel", channel), ("interface", interface)) if value is not None
-    }
     try:
-        return can.Bus(**kwargs, **options)
+        return can.Bus(channel=channel, interface=interface, **options)  # None: python-can's config
     except Exception as exc:  # python-can raises many types (CanError, OSError, ValueError, ImportError)
         where = f"{interface or 'default interface'}:{channel or 'default channel'}"
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
@@ -57,7 +55,7 @@ def open_bus(channel: str | None, interface: str | None, **options) -> can.BusAB
             hint = f" (a bench without hardware: sudo ip link add dev {channel} type vcan && sudo ip link set up {channel})"
         elif interface == "socketcan" and "Address family not supported" in reason:
             hint = " (this kernel has no SocketCAN: use the python-can-remote bench, --interface remote --can ws://127.0.0.1:PORT/)"
-        elif not kwargs:
+        elif channel is None and interface is None:
             hint = " (give --interface and --can, or set CAN_INTERFACE and CAN_CHANNEL)"
         raise JobError(f"cannot open CAN bus {where}: {reason}{hint}") from None
 
