@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import time
 import urllib.error
+import urllib.parse
 import urllib.request
 
 from host.kinematics import POSE_AXES
@@ -111,7 +112,7 @@ class Hexapod:
     # -- state
     def status(self, frame: str = "home") -> dict:
         """Everything the server reports: state and why, poses, legs, rates, loop timing, frames."""
-        return self._call("GET", f"/api/status?frame={urllib.request.quote(frame)}")
+        return self._call("GET", f"/api/status?frame={urllib.parse.quote(frame)}")
 
     def pose(self, frame: str = "home") -> dict:
         """{"desired", "measured", "commanded"} pose dicts in `frame` (None when unknown)."""
@@ -146,7 +147,7 @@ class Hexapod:
     def limits(self, axis: str, from_pose=None, frame: str = "home") -> dict:
         """Travel along `axis` both ways to the first limit, from `from_pose` (default: the
         desired pose now), in `frame`: {"low", "high", "negative", "positive", ...}."""
-        body = {"axis": axis, "frame": frame}
+        body: dict[str, object] = {"axis": axis, "frame": frame}
         if from_pose is not None:
             body["from_pose"] = _pose(from_pose, frame)
         return self._call("POST", "/api/limits", body)

@@ -21,7 +21,7 @@ the frames is the home-convention pose itself.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -44,9 +44,9 @@ class Frames:
     None for the home frame; tool frame (6,) pose in the platform frame. Any sequences of
     numbers are accepted and kept as read-only arrays."""
 
-    pivot: np.ndarray = (0.0, 0.0, 0.0)
+    pivot: np.ndarray = field(default_factory=lambda: np.zeros(3))
     work: np.ndarray | None = None
-    tool: np.ndarray = (0.0,) * 6
+    tool: np.ndarray = field(default_factory=lambda: np.zeros(6))
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "pivot", _vector(self.pivot, 3))

@@ -9,6 +9,7 @@ eq. (8) with `leg_length_at_zero` as the reference length.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -174,8 +175,8 @@ def extensions_batch(geometry: Geometry, poses: np.ndarray) -> np.ndarray:
 
 
 def _newton_system(
-    rows, m: tuple[float, ...], x: float, y: float, z: float, goal: list
-) -> tuple[list, list, list]:
+    rows, m: tuple[float, ...], x: float, y: float, z: float, goal: Sequence[float]
+) -> tuple[list[float], list[float], list[float]]:
     """FK's Newton system at one pose, plain floats (this is FK's inner loop): the leg-length
     errors L_i - goal_i (m), and J s = e with each row scaled by L_i, as a flat row-major
     list of 36 and a right-hand side of 6. J is d(lengths)/d(translation, small rotation
@@ -183,7 +184,9 @@ def _newton_system(
     w moves q_i by w x q_i, so L_i J_i = (l_i, q_i x l_i), free of Euler-angle singularities.
     Arguments as for _lengths."""
     m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
-    errors, scaled, rhs = [], [], []
+    errors: list[float] = []
+    scaled: list[float] = []
+    rhs: list[float] = []
     for (px, py, pz, bx, by, bz), wanted in zip(rows, goal):
         qx = m00 * px + m01 * py + m02 * pz
         qy = m10 * px + m11 * py + m12 * pz
@@ -207,7 +210,7 @@ def jacobian(geometry: Geometry, pose) -> np.ndarray:
     lengths, scaled, _ = _newton_system(geometry.joint_rows, m, x, y, z, (0.0,) * 6)
     m00, m10, m20 = m[0], m[3], m[6]
     ct, st = math.cos(theta), math.sin(theta)
-    rows = []
+    rows: list[float] = []
     for leg in range(6):
         lx, ly, lz, cx, cy, cz = scaled[6 * leg : 6 * leg + 6]
         rows += (lx, ly, lz, cx * m00 + cy * m10 + cz * m20, cy * ct - cx * st, cz)

@@ -49,6 +49,7 @@ class Trajectory(ABC):
 
     duration: float = 0.0  # s
     source: str = "trajectory"  # named in error messages (a file name for loaded ones)
+    lead_time: float = 0.0  # s of lead_in's move before the trajectory proper begins
 
     def sample(self, t: float) -> np.ndarray:
         """Pose (6,) at time t (s)."""

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,6 +16,12 @@ from host.vision.sources import camera_kinds_help
 from protocol.frames import SYNC_RATE
 from stewart_common.cli import print_json
 from stewart_common.errors import InputError, StewartError
+
+if TYPE_CHECKING:  # imported when run runs: --help stays light
+    from host.geometry import Geometry
+    from host.loop.closed_loop import LoopSettings
+    from host.vision.cameras import StereoCameras
+    from host.vision.sources import CameraSpec
 
 NAME = "run"
 DEFAULT_HOLD = 2.0  # s at the target pose
@@ -144,13 +151,13 @@ class RigOptions:
     their files), the camera source, simulated cameras' true placement (or None), the camera
     rate (Hz) and the loop's settings."""
 
-    geometry: object
-    cameras: object
+    geometry: Geometry
+    cameras: StereoCameras
     cameras_path: str
-    camera: object
-    true_cameras: object
+    camera: CameraSpec
+    true_cameras: StereoCameras | None
     rate: float
-    loop_settings: object
+    loop_settings: LoopSettings
 
 
 def rig_options(args) -> RigOptions:
@@ -217,7 +224,9 @@ def handle(args) -> int:
     run_directory = make_run_directory(args.log, "run") if args.log else None
     writer = LogWriter() if run_directory else None  # the files are written off the SYNC loop's thread
     can_log = (
-        OffThreadCanLog(open_can_log(run_directory / "can.log", channel="can0"), writer) if writer else None
+        OffThreadCanLog(open_can_log(run_directory / "can.log", channel="can0"), writer)
+        if run_directory and writer
+        else None
     )
     if not args.lockstep and not prepare_realtime():
         print(
@@ -251,7 +260,7 @@ def handle(args) -> int:
                 true_cameras=rig.true_cameras,
                 true_cameras_path=args.true_cameras,
             )
-            if run_directory:
+            if run_directory and writer:
                 telemetry = OffThreadTelemetry(
                     TelemetryCsv(run_directory / "telemetry.csv", has_truth=False), writer
                 )
@@ -282,8 +291,8 @@ def handle(args) -> int:
             outcome["pose_desired"] = pose_to_dict(last.last_desired)
         if last is not None and last.last_measured is not None:
             outcome["pose_measured"] = pose_to_dict(last.last_measured)
-        manager = session.manager
-        if manager is not None:
+        if session.linked:
+            manager = session.manager
             outcome["extensions"] = [e if np.isfinite(e) else None for e in manager.extensions()]
             outcome["faults"] = [
                 f"node {v.node}: {describe_faults(v.faults)}" for v in manager.nodes.values() if v.faults

@@ -8,11 +8,19 @@ import multiprocessing
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from host.cliutil import corrector_settings
 from host.commands.run import add_rig_options, check_lead
 from stewart_common.cli import seed
 from stewart_common.errors import InputError, StewartError
+
+if TYPE_CHECKING:  # imported when serve runs: --help stays light
+    from host.geometry import Geometry
+    from host.loop.closed_loop import LoopSettings
+    from host.loop.session import RigTarget
+    from host.vision.cameras import StereoCameras
+    from host.vision.sources import CameraSpec
 
 NAME = "serve"
 DEFAULT_WORLD = "lab"
@@ -125,10 +133,11 @@ def handle(args) -> int:
         with session:
             frames_tap = FrameTap(None)
             meter = PoseMeter(rig.geometry, rig.cameras)
-            if args.sim:
+            simulated_cameras = rig.simulated_cameras
+            if simulated_cameras is not None:  # --sim
 
                 def tapped_cameras(extensions, clock):
-                    frames_tap.source = rig.simulated_cameras(extensions, clock)
+                    frames_tap.source = simulated_cameras(extensions, clock)
                     return frames_tap
 
                 feed = session.open_vision(None, meter, rig.rate, simulated_cameras=tapped_cameras)
@@ -188,15 +197,15 @@ class Rig:
     measures with (and their files, for the web process), the loop's settings, the camera
     (or, simulated, a maker of the simulated rig's cameras) and its rate (Hz)."""
 
-    target: object
-    geometry: object
-    cameras: object
+    target: RigTarget
+    geometry: Geometry
+    cameras: StereoCameras
     geometry_path: str
     cameras_path: str
-    loop_settings: object
+    loop_settings: LoopSettings
     rate: float
-    camera: object = None
-    true_cameras: object = None
+    camera: CameraSpec | None = None
+    true_cameras: StereoCameras | None = None
     simulated_cameras: Callable | None = None
 
 

@@ -23,8 +23,9 @@ import math
 import threading
 import time
 from collections import deque
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import can
 
@@ -177,7 +178,7 @@ class LinkManager:
         self.reply_timeout = LOCKSTEP_REPLY_TIMEOUT if reply_timeout is None else reply_timeout
         self.lead = lead
         self.cycles = 0
-        self.acks: dict[int, object] = {}
+        self.acks: dict[int, Mapping[str, Any]] = {}
         self.counters = {"late_points": 0, "stalls": 0}
         self.longest_stall = 0.0  # s, the longest gap between two cycles while streaming
         self._sequence = 0
@@ -268,7 +269,7 @@ class LinkManager:
         targets = tuple(self.node_ids if nodes is None else nodes)
         self._sequence = (self._sequence + 1) % 256
         pending = list(targets)
-        acks: dict[int, dict] = {}
+        acks: dict[int, Mapping[str, Any]] = {}
         for attempt in range(COMMAND_ATTEMPTS if wait else 1):
             with self._lock:
                 for node in pending:

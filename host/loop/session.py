@@ -14,8 +14,10 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
 
 import can
+import numpy as np
 
 from host.geometry import Geometry
 from host.loop.closed_loop import StopSignals
@@ -25,6 +27,9 @@ from host.vision.sources import CameraContext, CameraSpec
 from protocol.frames import SYNC_RATE
 from stewart_common.canbus import close_bus, open_bus
 from stewart_common.errors import StewartError
+
+if TYPE_CHECKING:  # imported when a simulated rig is made: it brings firmware_sim and OpenCV
+    from host.sim.rig import SimulatedRig
 
 #: Seconds a vision child process may take to deliver its first pose before anything moves.
 VISION_START_TIMEOUT = 30.0
@@ -42,7 +47,7 @@ class RigTarget:
     simulated: Geometry | None = None
     seed: int = 0
     firmware_config: object = None
-    leg_growth: Callable[[float], object] | None = (
+    leg_growth: Callable[[float], np.ndarray] | None = (
         None  # simulated: each leg's thermal growth (m) at time t (s)
     )
 
@@ -66,9 +71,35 @@ class RigSession:
         self._clear_faults = clear_faults
         self._bring_up = bring_up
         self._stack = contextlib.ExitStack()
-        self.rig = None
-        self.manager: LinkManager | None = None
-        self.stop: StopSignals | None = None
+        self.rig: SimulatedRig | None = None
+        self._manager: LinkManager | None = None
+        self._stop: StopSignals | None = None
+
+    @property
+    def linked(self) -> bool:
+        """Was the link to the nodes made (the session entered, however it ended since)?"""
+        return self._manager is not None
+
+    @property
+    def manager(self) -> LinkManager:
+        """The link to the nodes (from entering the session on)."""
+        if self._manager is None:
+            raise RuntimeError("RigSession.manager: the session has not been entered")
+        return self._manager
+
+    @property
+    def simulated_rig(self) -> SimulatedRig:
+        """The in-process simulated rig of a session on RigTarget(simulated=...)."""
+        if self.rig is None:
+            raise RuntimeError("RigSession.simulated_rig: not a session on a simulated rig")
+        return self.rig
+
+    @property
+    def stop(self) -> StopSignals:
+        """The SIGINT/SIGTERM flags (from entering the session on)."""
+        if self._stop is None:
+            raise RuntimeError("RigSession.stop: the session has not been entered")
+        return self._stop
 
     @property
     def lockstep(self) -> bool:
@@ -79,7 +110,7 @@ class RigSession:
             if self.target.simulated is not None:
                 from host.sim.rig import SimulatedRig
 
-                self.rig = self._stack.enter_context(
+                rig = self._stack.enter_context(
                     SimulatedRig(
                         self.target.simulated,
                         self.target.seed,
@@ -87,18 +118,19 @@ class RigSession:
                         self.target.leg_growth,
                     )
                 )
-                self.manager = self.rig.link(self._listeners, self.lead)
+                self.rig = rig
+                self._manager = rig.link(self._listeners, self.lead)
             else:
                 bus = open_bus(self.target.can, self.target.interface)
                 self._stack.callback(close_bus, bus)
-                self.manager = LinkManager(
+                self._manager = LinkManager(
                     bus,
                     clock=LockstepClock() if self.lockstep else WallClock(),
                     listeners=self._listeners,
                     lead=self.lead,
                 )
             self._stack.callback(self.manager.close)
-            self.stop = self._stack.enter_context(StopSignals())
+            self._stop = self._stack.enter_context(StopSignals())
             if self._bring_up:
                 self.manager.bring_up(clear_faults=self._clear_faults)
         except BaseException:
@@ -106,11 +138,11 @@ class RigSession:
             raise
         return self
 
-    def __exit__(self, exc_type, exc, tb) -> bool:
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> Literal[False]:
         try:
-            if exc_type is not None and self.manager is not None and self.manager.legs_may_move:
+            if exc_type is not None and self._manager is not None and self._manager.legs_may_move:
                 try:
-                    self.manager.controlled_stop()
+                    self._manager.controlled_stop()
                 except StewartError:
                     pass  # the bus itself is gone: the nodes' own watchdogs stop the legs
         finally:
@@ -146,8 +178,8 @@ class RigSession:
         (`true_cameras_path` for the child process): where simulated cameras really are
         (default: `meter`'s). `picture_scale`: the child process also keeps reduced pairs for a
         dashboard (ProcessVision)."""
-        if files is not None and not self.lockstep:
-            vision = ProcessVision(
+        if files is not None and camera is not None and not self.lockstep:
+            child = ProcessVision(
                 camera.text,
                 files[0],
                 files[1],
@@ -156,12 +188,12 @@ class RigSession:
                 seed=self.target.seed,
                 picture_scale=picture_scale,
             )
-            self._stack.callback(vision.close)
-            vision.wait_for_first_pose(self.manager, camera.text, start_timeout, self.stop)
-            return vision
+            self._stack.callback(child.close)
+            child.wait_for_first_pose(self.manager, camera.text, start_timeout, self.stop)
+            return child
         clock = self.manager.clock.now
         if camera is None:
-            source = simulated_cameras(self.rig.true_extensions, clock)
+            source = simulated_cameras(self.simulated_rig.true_extensions, clock)
         else:
             source = camera.open(
                 CameraContext(
@@ -174,6 +206,7 @@ class RigSession:
                     camera_rate=rate,
                 )
             )
+        vision: LockstepVision | ThreadedVision
         if self.lockstep:
             vision = LockstepVision(source, meter, max(1, round(SYNC_RATE / rate)), clock=clock)
         else:

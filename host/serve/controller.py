@@ -77,7 +77,8 @@ class Controller:
         self._next_status = self._next_picture = self._next_prune = 0.0
         self._rate_mark = (time.monotonic(), 0, 0)
         self.rates = {"loop": 0.0, "vision": 0.0}
-        self._wall_zero = self._clock_zero = None
+        self._wall_zero: float | None = None  # s, monotonic and the manager's clock when pacing began
+        self._clock_zero = 0.0
 
     # -- the outer loop ----------------------------------------------------------------------
 
@@ -194,10 +195,8 @@ class Controller:
                 if self.on_listening is not None:
                     self.on_listening(request["port"])
             elif op == "base":
-                self._require_armed()
-                self.channel.reply(
-                    request, {"pose": self.timeline.end.tolist(), "sequence": self.timeline.sequence}
-                )
+                timeline = self._require_armed()
+                self.channel.reply(request, {"pose": timeline.end.tolist(), "sequence": timeline.sequence})
             elif op == "append":
                 self.channel.reply(request, self._append(request))
             elif op == "stop":
@@ -216,26 +215,28 @@ class Controller:
         except StewartError as exc:
             self.channel.reply(request, error=exc)
 
-    def _require_armed(self) -> None:
+    def _require_armed(self) -> Timeline:
+        """The timeline moves are added to; JobError while the platform is stopped or stopping."""
         if self.timeline is None or self._stop_requests:
             raise JobError(
                 f"platform {self.state}"
                 + (f" ({self.reason})" if self.reason else "")
                 + ": moves are refused until `stewart-host enable`"
             )
+        return self.timeline
 
     def _append(self, request: dict) -> dict:
-        self._require_armed()
-        if request.get("sequence") != self.timeline.sequence:
+        timeline = self._require_armed()
+        if request.get("sequence") != timeline.sequence:
             raise JobError("move: another move was planned meanwhile; plan it again")
         # the first point not yet planned: the move starts there, from rest
         earliest = self._tau() + self.manager.lead + 2 * CONTROL_PERIOD
-        start = self.timeline.append(request["move"], earliest)
+        start = timeline.append(request["move"], earliest)
         self.state = "moving"
         return {
             "start_in": start - self._tau(),
             "duration": float(request["move"].duration),
-            "sequence": self.timeline.sequence,
+            "sequence": timeline.sequence,
         }
 
     # -- status -----------------------------------------------------------------------------
@@ -246,7 +247,8 @@ class Controller:
     def snapshot(self) -> dict:
         """The status clients see (home convention poses, m and rad; extensions m)."""
         manager, result = self.manager, self._result
-        armed = self.timeline is not None
+        timeline = self.timeline
+        armed = timeline is not None
         effect = self.loop.history.at(manager.clock.now()) if armed else None
         commanded = effect[0].tolist() if effect is not None else None
         commanded_extensions = effect[2].tolist() if effect is not None else [None] * 6
@@ -280,8 +282,8 @@ class Controller:
                 "period_ms_max": float(periods.max()),
                 "cycles": manager.cycles,
             },
-            "moving_for": max(0.0, self.timeline.end_time - self._tau()) if armed else 0.0,
-            "sequence": self.timeline.sequence if armed else None,
+            "moving_for": max(0.0, timeline.end_time - self._tau()) if timeline is not None else 0.0,
+            "sequence": timeline.sequence if timeline is not None else None,
             "vision_failure": getattr(self.vision, "last_failure", "") or "",
         }
 

@@ -10,6 +10,7 @@ import queue
 import socket
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from host.serve.channel import Channel
@@ -40,7 +41,7 @@ class Bridge:
     def __init__(self, channel: Channel, draw=None) -> None:
         self.channel = channel
         self.draw = draw
-        self.on_exit = None
+        self.on_exit: Callable[[], None] | None = None
         self.status: dict | None = None
         self.pictures: list[str] | None = None
         self.updates = 0  # status snapshots received

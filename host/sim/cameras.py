@@ -141,11 +141,17 @@ class SimulatedCameras(ClosingSource):
             b = self.behaviour
             self._next = math.ceil((now + b.exposure / 2) * b.rate - EPSILON)
 
+    def _pending(self) -> int:
+        """The index of the next pair (the first sample sets the first one)."""
+        if self._next is None:
+            raise RuntimeError("SimulatedCameras: no pair before the first sample")
+        return self._next
+
     def poll(self, now: float) -> list[StereoFrame]:
         """The pairs delivered by clock time `now` (s), oldest first (lost ones left out)."""
         self.sample(now)
         frames = []
-        while self.delivery(self._next) <= now + EPSILON:
+        while self.delivery(self._pending()) <= now + EPSILON:
             frame = self._take()
             if frame is not None:
                 frames.append(frame)
@@ -156,7 +162,7 @@ class SimulatedCameras(ClosingSource):
         true pose meanwhile); lost pairs are waited through."""
         while True:
             self.sample(self._clock())
-            k = self._next
+            k = self._pending()
             exposed = self.exposure_middle(k, 1) + self.behaviour.exposure / 2
             self._wait_until(exposed)
             frame = self._take()
@@ -174,8 +180,8 @@ class SimulatedCameras(ClosingSource):
 
     def _take(self) -> StereoFrame | None:
         """Render pair `_next` (None when it is lost) and move on to the next."""
-        k, b = self._next, self.behaviour
-        self._next += 1
+        k, b = self._pending(), self.behaviour
+        self._next = k + 1
         lost = b.drop > 0 and self._rng.random() < b.drop
         jitter = (
             float(np.clip(self._rng.normal(0.0, b.jitter), -3 * b.jitter, 3 * b.jitter))
@@ -251,6 +257,10 @@ def open_simulated(argument: str, context: CameraContext) -> SimulatedCameras:
             f"--camera sim:{argument}: simulated cameras need a cameras file and the rig's extensions"
         )
     if is_world(argument):
+        if context.geometry is None:
+            raise InputError(
+                f"--camera sim:{argument}: a simulated world needs the geometry the host plans with"
+            )
         world = with_camera_overrides(load_world(argument), rate=context.camera_rate)
         truth = truth_of(world, context.geometry, context.seed, true_cameras=context.true_cameras)
         return SimulatedCameras(

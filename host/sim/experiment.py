@@ -114,7 +114,7 @@ def run_experiment(
                 manager.enable()
 
                 def true_pose():
-                    return session.rig.true_pose(manager.clock.now())
+                    return session.simulated_rig.true_pose(manager.clock.now())
 
                 for label, closed in RUNS:
                     vision = session.open_vision(
@@ -146,8 +146,10 @@ def run_experiment(
                             loop.run(trajectory, record_from=settings.preroll, stop_signals=session.stop)
                         finally:  # what was measured so far, also when the run was stopped
                             result = loop.result
-                            errors[label] = np.array(result.true_errors).reshape(-1, 6)
-                            measurements[label], failures[label] = result.measurements, result.vision_failures
+                            if result is not None:
+                                errors[label] = np.array(result.true_errors).reshape(-1, 6)
+                                measurements[label] = result.measurements
+                                failures[label] = result.vision_failures
                     if status_line is not None:
                         status_line.finish()
                     simulated += trajectory.duration

@@ -110,7 +110,7 @@ class StereoRenderer:
 
     def render(self, pose) -> tuple[np.ndarray, np.ndarray]:
         """(left, right) uint8 images of the platform at `pose` (relative to home, m and rad)."""
-        return tuple(self.render_view(view, [pose]) for view in range(len(self.cameras.views)))
+        return self.render_view(0, [pose]), self.render_view(1, [pose])
 
     def render_view(self, view: int, poses, camera: Camera | None = None, gain: float = 1.0) -> np.ndarray:
         """One camera's uint8 image of an exposure during which the platform passed through

@@ -68,7 +68,9 @@ def perturbed_cameras(
                 Camera(camera.name, K, camera.dist, camera.R, camera.t, camera.image_size), turn, centre
             )
         )
-    return StereoCameras(*moved, source=f"{cameras.source} + board-calibration errors (seed {seed})")
+    return StereoCameras(
+        moved[0], moved[1], source=f"{cameras.source} + board-calibration errors (seed {seed})"
+    )
 
 
 def turned_camera(camera: Camera, rotation_vector, centre=None) -> Camera:
@@ -119,7 +121,7 @@ class SimulatedRig:
         self.host_bus = DirectBus(self._hub)
         self.firmware = FirmwareRuntime(self.node_bus, clock="lockstep", config=firmware_config, seed=seed)
         self.node_bus.deliver = self.firmware.on_message_received
-        self._truth = PoseFromExtensions(true_geometry, leg_growth)
+        self._truth = PoseFromExtensions(true_geometry, leg_growth) if true_geometry is not None else None
 
     def link(self, listeners=(), lead: float = DEFAULT_LEAD) -> LinkManager:
         """The host's LinkManager on this rig, in lockstep; `listeners` (a CAN log) see every
@@ -138,6 +140,8 @@ class SimulatedRig:
     def true_pose(self, t: float = 0.0) -> np.ndarray:
         """The platform's real pose now (relative to home): FK of the true geometry, its legs
         grown as they are at clock time t (s)."""
+        if self._truth is None:
+            raise RuntimeError("SimulatedRig.true_pose: the rig was made without its true geometry")
         return self._truth(self.true_extensions(), t)
 
     def close(self) -> None:

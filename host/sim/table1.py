@@ -4,6 +4,7 @@ definitions and the paper's own inconsistencies are in docs/accuracy.md)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -11,7 +12,7 @@ from host.kinematics import POSE_AXES
 from stewart_common.errors import InputError
 
 #: The paper's Table 1 as printed: e in mm (x, y, z) and rad (alpha, beta, theta).
-PAPER_TABLE1 = {
+PAPER_TABLE1: dict[str, Any] = {
     "open_loop": dict(zip(POSE_AXES, (3.00444, 0.88202, 1.09267, 0.00138, 0.00552, 0.00503))),
     "closed_loop": dict(zip(POSE_AXES, (2.09588, 0.61825, 0.78637, 8.99412e-4, 0.00261, 0.00586))),
     "improvement": dict(zip(POSE_AXES, (0.30241, 0.29905, 0.28032, 0.34825, 0.48111, 0.43217))),

@@ -222,13 +222,19 @@ def with_camera_overrides(world: World, rate: float | None = None, latency: floa
     --vision-latency) replaced where given; InputError naming the option if the result is
     inconsistent (e.g. a latency shorter than the exposure needs)."""
     behaviour = world.cameras
-    for option, key, value in (("--camera-rate", "rate", rate), ("--vision-latency", "latency", latency)):
-        if value is not None:
-            behaviour = replace(behaviour, **{key: value})
-            problem = behaviour.problem()
-            if problem is not None:
-                raise InputError(f"{option}: {problem[1]} (world {world.name}: {problem[0]})")
+    if rate is not None:
+        behaviour = _consistent(replace(behaviour, rate=rate), "--camera-rate", world.name)
+    if latency is not None:
+        behaviour = _consistent(replace(behaviour, latency=latency), "--vision-latency", world.name)
     return replace(world, cameras=behaviour)
+
+
+def _consistent(behaviour: CameraBehaviour, option: str, world: str) -> CameraBehaviour:
+    """`behaviour` if it is consistent; InputError naming the option that made it otherwise."""
+    problem = behaviour.problem()
+    if problem is not None:
+        raise InputError(f"{option}: {problem[1]} (world {world}: {problem[0]})")
+    return behaviour
 
 
 def truth_of(

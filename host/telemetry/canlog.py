@@ -9,6 +9,7 @@ import threading
 from pathlib import Path
 
 import can
+from can.io.generic import MessageWriter
 
 from host.telemetry.csvlog import FLUSH_EVERY
 from stewart_common.errors import InputError
@@ -27,7 +28,9 @@ class CanLog(can.Listener):
         # the candump writer names frames that have no channel (all of a simulated bus's) by
         # its own `channel`: they need no renamed copy
         self._writer_names_unnamed = path.suffix.lower() == ".log"
-        self._writer = can.Logger(str(path), **({"channel": channel} if self._writer_names_unnamed else {}))
+        self._writer: MessageWriter | None = can.Logger(
+            str(path), **({"channel": channel} if self._writer_names_unnamed else {})
+        )
         self._lock = threading.RLock()
         self._last_flush: float | None = None
         self._stop_pending = False

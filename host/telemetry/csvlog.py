@@ -9,6 +9,7 @@ import math
 import os
 import threading
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 
@@ -46,7 +47,7 @@ class TelemetryCsv:
         self.has_truth = has_truth
         self.columns = telemetry_columns(has_truth)
         try:
-            self._file = self.path.open("w", newline="", encoding="utf-8")
+            self._file: TextIO | None = self.path.open("w", newline="", encoding="utf-8")
         except OSError as exc:
             raise InputError(f"{self.path}: cannot write telemetry: {exc.strerror or exc}") from None
         self._writer = csv.writer(self._file)

@@ -7,6 +7,7 @@ import math
 import os
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -47,7 +48,7 @@ def plot_pose_tracking(
     desired, measured = data["desired"], data["measured"]
     true = data.get("true")
     seen = np.all(np.isfinite(measured), axis=1)
-    styles = [
+    styles: list[tuple[str, dict[str, Any]]] = [
         ("desired", {"color": "0.2", "lw": 1.6}),
         ("measured", {"color": "0.2", "ls": "", "marker": ".", "ms": 5}),
     ]

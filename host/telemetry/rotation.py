@@ -7,6 +7,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 from pathlib import Path
+from typing import Generic, TypeVar
 
 import can
 
@@ -20,8 +21,10 @@ CAN_PART_FRAMES = 1_000_000
 #: Parts kept of each log: the last hour.
 PARTS_KEPT = 12
 
+Part = TypeVar("Part")
 
-class Parts:
+
+class Parts(Generic[Part]):
     """Numbered files directory/stem-NNNN.suffix opened by `open_part(path)`; `next()` closes
     the current one with `close_part`, opens the next and deletes all but the newest `keep`."""
 
@@ -30,14 +33,14 @@ class Parts:
         directory: Path,
         stem: str,
         suffix: str,
-        open_part: Callable[[Path], object],
-        close_part: Callable[[object], None],
+        open_part: Callable[[Path], Part],
+        close_part: Callable[[Part], None],
         keep: int = PARTS_KEPT,
     ) -> None:
         self.directory, self.stem, self.suffix, self.keep = Path(directory), stem, suffix, keep
         self._open, self._close = open_part, close_part
         self.number = 0
-        self.current = None
+        self.current: Part | None = None
         self.next()
 
     def path(self, number: int) -> Path:

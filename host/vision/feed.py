@@ -51,10 +51,10 @@ class FreshFrames:
 
     def check(self, frame):
         """`frame`, or FrozenCamera when it repeats the previous one."""
-        digest = hashlib.blake2b(digest_size=16)
+        hasher = hashlib.blake2b(digest_size=16)
         for image in (frame.left, frame.right):
-            digest.update(np.ascontiguousarray(image[::4, ::4]).data)
-        digest = digest.digest()
+            hasher.update(np.ascontiguousarray(image[::4, ::4]).data)
+        digest = hasher.digest()
         repeated, stale = digest == self._digest, not frame.timestamp > self._timestamp
         self._digest, self._timestamp = digest, max(self._timestamp, frame.timestamp)
         if repeated:
@@ -87,7 +87,7 @@ class LockstepVision:
 
     def poll(self) -> list:
         self.polls += 1
-        found = []
+        found: list = []
         try:
             frames = self._due()
         except EndOfFrames:
@@ -220,7 +220,7 @@ class ProcessVision:
         self.failures = 0
         self.last_failure = ""
         self._pending: list = []
-        self.last = None  # the newest reduced pair (picture_scale), or None
+        self.last: SimpleNamespace | None = None  # the newest reduced pair (picture_scale)
         realtime = is_realtime()
         with (
             ordinary_scheduling()

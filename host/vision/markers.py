@@ -286,7 +286,8 @@ def measure_window(
     if x1 - x0 < 3 or y1 - y0 < 3:
         return None
     _, binary = cv2.threshold(image[y0:y1, x0:x1], level, 1, cv2.THRESH_BINARY)
-    count, labels = cv2.connectedComponents(binary, connectivity=8) if label else (2, None)
+    # unlabelled, the window is taken as one blob: the binary image is its labels (1 the blob)
+    count, labels = cv2.connectedComponents(binary, connectivity=8) if label else (2, binary)
     if count < 2:
         return None
     if count == 2:  # the usual case: one blob, no bookkeeping

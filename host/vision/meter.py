@@ -56,9 +56,9 @@ class Measurement:
     reprojection_error: float  # RMS over all marker images found, px
     timestamp: float | None
     visible: np.ndarray = field(repr=False)  # (N,) bool: measured in both views
-    tracked: bool = False  # True: found by ROI tracking; False: full-frame detection
+    tracked: bool  # True: found by ROI tracking; False: full-frame detection
     image_points: np.ndarray = field(
-        default=None, repr=False
+        repr=False
     )  # (2, N, 2) measured centroids px (the right's moved to the left's instant), NaN if not found
 
 
@@ -230,7 +230,7 @@ class PoseMeter:
                 )
         centres = [np.array([b.centre for b in found]) for found in blobs]
         normalised = [camera.undistort(c) for camera, c in zip(self.cameras.views, centres)]
-        pairs, points = candidate_pairs(self.cameras, *normalised)
+        pairs, points = candidate_pairs(self.cameras, normalised[0], normalised[1])
         transform = pose_to_transform(self.prior, self.geometry.home_height)
         prior = self.geometry.markers @ transform[:3, :3].T + transform[:3, 3]
         try:
@@ -244,8 +244,8 @@ class PoseMeter:
             )
         observed = np.full((2, n, 2), np.nan)
         for v, indices in enumerate((assignment.left, assignment.right)):
-            found = indices >= 0
-            observed[v, found] = centres[v][indices[found]]
+            assigned = indices >= 0
+            observed[v, assigned] = centres[v][indices[assigned]]
         return observed
 
     def _tracked_points(self, images: list, predicted: _Images, levels: list) -> np.ndarray:

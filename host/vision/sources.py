@@ -26,13 +26,17 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import cv2
 import numpy as np
 
 from host.vision.markers import to_grey
 from stewart_common.errors import InputError, JobError
+
+if TYPE_CHECKING:
+    from host.geometry import Geometry
+    from host.vision.cameras import StereoCameras
 
 
 @dataclass(frozen=True)
@@ -91,10 +95,10 @@ class OpenCVCameras(ClosingSource):
         left: int,
         right: int,
         clock: Callable[[], float] = time.monotonic,
-        open_capture: Callable[[int], object] | None = None,
+        open_capture: Callable[[int], cv2.VideoCapture] | None = None,
     ):
         self._clock = clock
-        self._captures = []
+        self._captures: list[cv2.VideoCapture] = []
         for index in (left, right):
             capture = (open_capture or _quiet_capture)(index)
             if not capture.isOpened():
@@ -246,9 +250,9 @@ class CameraContext:
     simulated frames, a seed and the frame rate simulated cameras run at (`camera_rate`, Hz;
     None: their own)."""
 
-    cameras: object = None
-    true_cameras: object = None
-    geometry: object = None
+    cameras: StereoCameras | None = None
+    true_cameras: StereoCameras | None = None
+    geometry: Geometry | None = None
     extensions: Callable[[], Sequence[float]] | None = None
     clock: Callable[[], float] = time.monotonic
     seed: int = 0
