@@ -22,7 +22,7 @@ from firmware_sim.record import StepRecorder
 from firmware_sim.runtime import FirmwareRuntime
 from protocol.frames import NODE_IDS
 from stewart_common.canbus import close_bus, open_bus, prepare_realtime
-from stewart_common.cli import seed
+from stewart_common.cli import add_version_option, seed
 from stewart_common.errors import InputError, JobError, StewartError
 
 PROG = "firmware_sim"
@@ -57,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Simulated link microcontrollers of the Stewart "
         "platform on a CAN bus (python-can), until SIGINT or SIGTERM.",
     )
+    add_version_option(parser)
     parser.add_argument(
         "--can", metavar="CHANNEL", help="python-can channel, e.g. vcan0 or ws://127.0.0.1:PORT/"
     )

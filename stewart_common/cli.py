@@ -5,6 +5,7 @@ with its exit status (0 success, 1 the job failed, 2 bad usage or input)."""
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import json
 import os
 import re
@@ -13,6 +14,20 @@ import sys
 from stewart_common.errors import StewartError
 
 _NEGATIVE_VALUE = re.compile(r"^-\.?\d")
+DISTRIBUTION = "stewart-vision-can"
+
+
+def project_version() -> str:
+    """The installed version (setuptools_scm derives it from the git tags when installing)."""
+    try:
+        return importlib.metadata.version(DISTRIBUTION)
+    except importlib.metadata.PackageNotFoundError:  # a source tree run without installing
+        return "unknown (not installed)"
+
+
+def add_version_option(parser: argparse.ArgumentParser) -> None:
+    """`--version`: the program's name and the installed version, then exit 0."""
+    parser.add_argument("--version", action="version", version=f"%(prog)s {project_version()}")
 
 
 def join_negative_values(argv: list[str]) -> list[str]:
@@ -49,6 +64,7 @@ def seed(text: str) -> int:
 def build_parser(prog: str, description: str, commands) -> argparse.ArgumentParser:
     """A parser with one sub-command per module of `commands` (NAME, register(sub))."""
     parser = argparse.ArgumentParser(prog=prog, description=description)
+    add_version_option(parser)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for module in commands:
         module.register(sub)
@@ -68,7 +84,7 @@ def parse_cli(prog: str, description: str, commands, argv: list[str], default: s
             file=sys.stderr,
         )
         return parser, None
-    if default and argv and argv[0] not in names and argv[0] not in ("-h", "--help"):
+    if default and argv and argv[0] not in names and argv[0] not in ("-h", "--help", "--version"):
         argv.insert(0, default)
     return parser, parser.parse_args(argv)
 

@@ -25,6 +25,7 @@ from can_remote import DEFAULT_PORT
 from can_remote.server import RemoteServer
 
 from stewart_common.canbus import RELAY_PRIORITY, prepare_realtime
+from stewart_common.cli import add_version_option
 
 PROG = "stewart-relay"
 
@@ -52,6 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
         f"at real-time priority (SCHED_FIFO {RELAY_PRIORITY}) where the system allows it. Clients use "
         "--interface remote --can ws://127.0.0.1:PORT/. Runs until Ctrl-C.",
     )
+    add_version_option(parser)
     parser.add_argument(
         "--port",
         type=int,

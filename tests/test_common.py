@@ -3,6 +3,8 @@ refusal of an unknown sub-command."""
 
 from __future__ import annotations
 
+import importlib
+import importlib.metadata
 import os
 import stat
 
@@ -38,6 +40,23 @@ def test_an_unknown_subcommand_is_named_as_such(module, word):
 def test_the_default_subcommand_still_takes_options_first():
     result = run_module("host", "--geometry", "x.yaml")
     assert result.returncode == 2 and "stewart-host run: error" in result.stderr
+
+
+@pytest.mark.parametrize(
+    "main, prog",
+    [
+        ("host.cli", "stewart-host"),
+        ("calibration.cli", "stewart-calib"),
+        ("firmware_sim.cli", "firmware_sim"),
+        ("stewart_common.relay", "stewart-relay"),
+    ],
+)
+def test_every_program_says_its_version(main, prog, capsys):
+    """The installed distribution's version (from the git tags, setuptools_scm), for bug reports."""
+    with pytest.raises(SystemExit) as stop:
+        importlib.import_module(main).main(["--version"])
+    assert stop.value.code == 0
+    assert capsys.readouterr().out == f"{prog} {importlib.metadata.version('stewart-vision-can')}\n"
 
 
 def test_a_reader_that_went_away_gets_no_traceback():
