@@ -61,6 +61,8 @@ class Board:
 
     def charuco_board(self):
         """The cv2.aruco.CharucoBoard (ChArUco boards only)."""
+        if self.dictionary is None or self.marker is None:
+            raise ValueError("Board.charuco_board: not a ChArUco board (no dictionary and marker size)")
         dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
         return cv2.aruco.CharucoBoard(self.squares, self.square, self.marker, dictionary)
 
@@ -138,9 +140,9 @@ def detect(board: Board, image: np.ndarray) -> Detection | None:
         )
         if not found:
             return None
-    pixels = np.asarray(corners, dtype=np.float32).reshape(-1, 1, 2)
-    pixels = cv2.cornerSubPix(grey, pixels, _subpix_window(board, pixels), (-1, -1), SUBPIX_CRITERIA)
-    pixels = pixels.reshape(-1, 2).astype(float)
+    found_at = np.asarray(corners, dtype=np.float32).reshape(-1, 1, 2)
+    refined = cv2.cornerSubPix(grey, found_at, _subpix_window(board, found_at), (-1, -1), SUBPIX_CRITERIA)
+    pixels = np.asarray(refined).reshape(-1, 2).astype(float)
     return Detection(np.arange(len(pixels)), _canonical_order(board, grey, pixels))
 
 

@@ -47,6 +47,7 @@ from calibration import baseframe
 from calibration.dataset import VIEWS, BundleData, CalibrationData
 from calibration.geometry_fit import (
     DEFAULT_HOLDOUT,
+    Loss,
     check_plausible,
     holdout_split,
     pack,
@@ -285,7 +286,8 @@ class BundleProblem:
         count = len(image)
         poses, views, markers = image[:, 0], image[:, 1], image[:, 2]
         g, m0, p0 = self.slices["geometry"][0], self.slices["markers"][0], self.slices["poses"][0]
-        pairs = [(np.arange(count), 18 + a) for a in range(6)]  # the left camera moves every image
+        pairs: list[tuple[np.ndarray, int | np.ndarray]] = [(np.arange(count), 18 + a) for a in range(6)]
+        # (the left camera moves every image)
         pairs += [(np.arange(count), views * 9 + a) for a in range(9)]
         right = np.flatnonzero(views == 1)
         pairs += [(right, 24 + a) for a in range(6)]
@@ -302,7 +304,8 @@ class BundleProblem:
         depends = sparse.csr_matrix(
             (np.ones(len(row_index)), (row_index, column_index)), shape=(count + 6 * k, len(self.phi0))
         )
-        pattern = (depends @ (self.E != 0).astype(float)).tocsc()
+        nonzero = (self.E != 0).astype(float)  # type: ignore[comparison-overlap, attr-defined]  # scipy-stubs: != on a sparse matrix is elementwise
+        pattern = (depends @ nonzero).tocsc()
         pattern.data[:] = 1.0
         return pattern
 
@@ -464,7 +467,7 @@ def check_images_plausible(geometry: Geometry, cameras: StereoCameras, data: Bun
         )
 
 
-def _solve(problem: BundleProblem, loss: str, scale: float, start: np.ndarray):
+def _solve(problem: BundleProblem, loss: Loss, scale: float, start: np.ndarray):
     try:
         result = least_squares(
             problem.residuals,
@@ -657,11 +660,11 @@ def fit_bundle(
         fitted_geometry, fitted_cameras, fitted_poses, settings.frame
     )
     fitted_geometry, fitted_cameras = _validated(fitted_geometry, fitted_cameras, nominal, data)
-    outliers = []
+    outliers: list[tuple[int, str, int, float]] = []
     if settings.robust:
         where = np.argwhere(problem.observed)
         beyond = np.abs(images) > OUTLIER_SCALES * scale * settings.image_noise
-        outliers = sorted({(int(k) + 1, VIEWS[int(v)], int(j) + 1) for k, v, j, _ in where[beyond]})
+        marked = sorted({(int(k) + 1, VIEWS[int(v)], int(j) + 1) for k, v, j, _ in where[beyond]})
         outliers = [
             (
                 k,
@@ -675,7 +678,7 @@ def fit_bundle(
                     )
                 ),
             )
-            for k, v, j in outliers
+            for k, v, j in marked
         ]
     counts = _parameter_counts(problem)
     return BundleFit(

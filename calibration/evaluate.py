@@ -38,7 +38,11 @@ def open_loop_error(planning: Geometry, truth: Geometry, duration: float = 20.0,
         here = forward_kinematics(planning, planning.leg_length_at_zero + np.array(manager.extensions())).pose
         trajectory = lead_in(here, paper_trajectory(duration))
         loop = ClosedLoop(
-            manager, planning, None, truth=session.simulated_rig.true_pose, settings=LoopSettings(closed_loop=False)
+            manager,
+            planning,
+            None,
+            truth=session.simulated_rig.true_pose,
+            settings=LoopSettings(closed_loop=False),
         )
         result = loop.run(trajectory, record_from=trajectory.lead_time)
         manager.controlled_stop()

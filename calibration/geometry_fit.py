@@ -29,6 +29,7 @@ degenerate and the error names the least determined combination.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -185,6 +186,10 @@ def check_identifiable(geometry: Geometry, data: CalibrationData) -> float:
     return condition
 
 
+#: The least-squares losses the fits use: plain, then soft L1 to down-weight outliers.
+Loss = Literal["linear", "soft_l1"]
+
+
 @dataclass(frozen=True)
 class GeometryFit:
     """Result of fit_geometry. RMS values are of leg-extension residuals (m)."""
@@ -206,7 +211,7 @@ def _rms(values: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(values))))
 
 
-def _solve(nominal: Geometry, data: CalibrationData, loss: str, scale: float, start: np.ndarray):
+def _solve(nominal: Geometry, data: CalibrationData, loss: Loss, scale: float, start: np.ndarray):
     def fun(vector):
         return residuals(unpack(nominal, vector), data).ravel()
 

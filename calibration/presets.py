@@ -110,8 +110,8 @@ def make_board_cameras(name: str, log=print) -> Path:
     world = load_world(name)
     session = SESSIONS[name]
     truth = truth_of(world, load_geometry(paper_rig()), seed=0)
-    with tempfile.TemporaryDirectory() as folder:
-        folder = Path(folder)
+    with tempfile.TemporaryDirectory() as temporary:
+        folder = Path(temporary)
         true_path = folder / "true-geometry.yaml"
         save_geometry(truth.geometry, true_path)
         steps = board_steps(world, session, true_path, true_path, folder, session.seed, session.views)

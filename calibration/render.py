@@ -199,13 +199,13 @@ def default_stereo_pair(size: tuple[int, int] = (768, 576)) -> tuple[SimCamera, 
 
 def render_stereo_views(
     board: Board,
-    cameras: tuple[SimCamera, SimCamera],
+    cameras: tuple[SimCamera, ...],
     count: int,
     seed: int,
     noise: RenderNoise = RenderNoise(),
     place=random_board_poses,
-) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[np.ndarray]]:
-    """`count` rendered (left, right) image pairs of the board at random poses seen by both
+) -> tuple[list[tuple[np.ndarray, ...]], list[np.ndarray]]:
+    """`count` rendered image tuples (left, right: one per camera) of the board at random poses seen by all
     cameras, and those poses (4x4 board -> rig); `place(cameras, board, count, rng)` draws
     them (default: in front of the first camera, random_board_poses)."""
     rng = np.random.default_rng(seed)
@@ -219,7 +219,8 @@ def render_stereo_views(
 
 def sim_cameras(cameras) -> tuple[SimCamera, SimCamera]:
     """The pair of a cameras file (host.vision.cameras.StereoCameras) as SimCameras."""
-    return tuple(SimCamera(c.K, c.dist, c.R, c.t, c.image_size) for c in cameras.views)
+    left, right = (SimCamera(c.K, c.dist, c.R, c.t, c.image_size) for c in cameras.views)
+    return left, right
 
 
 def meeting_point(centres, axes) -> np.ndarray | None:

@@ -83,7 +83,7 @@ def board_points(board: Board, detection: Detection) -> tuple[np.ndarray, np.nda
 def _outlier(errors: dict[int, float]) -> int | None:
     """The worst view if it is an outlier, else None."""
     median = float(np.median(list(errors.values())))
-    worst = max(errors, key=errors.get)
+    worst = max(errors, key=lambda view: errors[view])
     if errors[worst] > max(OUTLIER_FACTOR * median, OUTLIER_FLOOR):
         return worst
     return None
@@ -101,9 +101,9 @@ def calibrate_camera(
         views = sorted(kept)
         points = [board_points(board, kept[v]) for v in views]
         try:
-            rms, K, dist, _, _, _, _, per_view = cv2.calibrateCameraExtended(
+            rms, K, dist, _, _, _, _, per_view = cv2.calibrateCameraExtended(  # type: ignore[call-overload]
                 [p[0] for p in points], [p[1] for p in points], image_size, None, None, criteria=CRITERIA
-            )
+            )  # (OpenCV's stubs lack the None camera matrix and distortion that start from scratch)
         except cv2.error as exc:
             raise JobError(
                 f"{name} camera: calibrateCamera failed: {str(exc).strip().splitlines()[-1]}"

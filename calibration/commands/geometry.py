@@ -111,7 +111,7 @@ def report(fit: GeometryFit) -> str:
         f"leg-extension residual RMS over {fit.rows} poses: nominal {fit.rms_before * 1e3:.4f} mm -> "
         f"fitted {fit.rms_after * 1e3:.4f} mm ({fit.loss} loss, {fit.outliers} outliers)",
     ]
-    if fit.holdout_rows:
+    if fit.holdout_rms_before is not None and fit.holdout_rms_after is not None:
         lines.append(
             f"held-out validation on {fit.holdout_rows} poses not used in the fit: nominal "
             f"{fit.holdout_rms_before * 1e3:.4f} mm -> fitted {fit.holdout_rms_after * 1e3:.4f} mm"
@@ -131,7 +131,7 @@ def report(fit: GeometryFit) -> str:
 
 
 def _header(fit: GeometryFit, args) -> str:
-    if fit.holdout_rows:
+    if fit.holdout_rms_before is not None and fit.holdout_rms_after is not None:
         held = (
             f"# held out {fit.holdout_rows} poses: {fit.holdout_rms_before * 1e3:.4f} mm nominal, "
             f"{fit.holdout_rms_after * 1e3:.4f} mm fitted\n"

@@ -81,15 +81,15 @@ def handle(args) -> int:
     _log_view_errors(result, pairs)
     cameras = cameras_from_dict(result.cameras_dict(), source=args.out)
     save_cameras(cameras, args.out, header=_header(result, args))
+    dropped = sorted(set(result.left.dropped) | set(result.right.dropped) | set(result.dropped))
     summary = {
         "rms_left": result.left.rms,
         "rms_right": result.right.rms,
         "rms_stereo": result.rms_stereo,
         "baseline": result.baseline,
         "views": len(result.view_errors),
-        "dropped": sorted(set(result.left.dropped) | set(result.right.dropped) | set(result.dropped)),
+        "dropped": [pairs[v][0] for v in dropped],
     }
-    summary["dropped"] = [pairs[v][0] for v in summary["dropped"]]
     if args.json:
         print_json(summary)
     else:
