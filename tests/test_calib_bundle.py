@@ -59,6 +59,7 @@ def seeded_fit():
     return truth, true_cameras, poses, fit_bundle(NOMINAL, CAMERAS, data)
 
 
+@pytest.mark.slow
 def test_fit_reaches_the_noise_and_the_held_out_poses_too(seeded_fit):
     *_, fit = seeded_fit
     assert fit.rms_px_before > 10 * IMAGE_NOISE  # board-calibration errors: about 1 px
@@ -117,6 +118,7 @@ def test_degenerate_data_is_refused_naming_the_parameters():
         fit_bundle(NOMINAL, CAMERAS, few, BundleSettings(free_intrinsics=("fx", "zoom")))
 
 
+@pytest.mark.slow
 def test_robust_loss_survives_outliers():
     truth, true_cameras = _rig(6)
     data = synthetic_bundle_dataset(truth, true_cameras, _poses(6), 6)
@@ -252,6 +254,7 @@ def _bundle(
     )
 
 
+@pytest.mark.slow
 def test_cli_writes_both_files_and_one_json_object(files, tmp_path):
     result = _bundle(files, files / "D.csv", tmp_path, "--json", "--holdout", "0.15")
     assert result.returncode == 0, result.stderr
@@ -352,6 +355,7 @@ def test_cli_refuses_bad_cameras_and_nominal_files(files, tmp_path):
         assert result.stderr.count("\n") == 1 and not (tmp_path / "rig.yaml").exists()
 
 
+@pytest.mark.slow
 def test_fit_markers_recovers_the_layout_shape():
     truth, true_cameras = _rig(10)
     markers = truth.markers.copy()

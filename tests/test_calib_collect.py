@@ -97,6 +97,7 @@ def collected(tmp_path_factory):
     return folder, truth, json.loads(result.stdout)
 
 
+@pytest.mark.slow
 def test_collect_then_fit_cuts_the_open_loop_error_by_90_percent(collected, tmp_path):
     folder, truth, summary = collected
     assert summary == {"rows": 30, "collected": 30, "skipped": [], "out": str(folder / "D.csv")}

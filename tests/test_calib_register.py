@@ -134,6 +134,7 @@ def test_cli_rejects_a_pose_count_that_does_not_match_the_images(rig_views, tmp_
     assert not (tmp_path / "c.yaml").exists()
 
 
+@pytest.mark.slow
 def test_cli_drives_the_simulated_rig_and_recovers_the_placement(tmp_path):
     save_cameras(in_left_camera_frame(TRUTH), tmp_path / "cameras.yaml")
     result = run_module(
@@ -175,6 +176,7 @@ def test_cli_needs_a_source_of_points(tmp_path):
     assert result.returncode == 2 and "give --points" in result.stderr and not (tmp_path / "c.yaml").exists()
 
 
+@pytest.mark.slow
 def test_register_across_processes_on_a_loopback_bus(remote_url, tmp_path):
     """firmware_sim in its own process on a python-can-remote bus (127.0.0.1), register driving it."""
     import signal

@@ -12,6 +12,7 @@ from host.packaged import paper_cameras
 from host.vision.cameras import load_cameras
 
 
+@pytest.mark.slow
 def test_rendered_views_calibrate_back_to_the_cameras_up_to_the_printed_square(tmp_path):
     """A square printed 1 % larger than measured makes the calibrated baseline 1 % short."""
     made = run_module(

@@ -76,6 +76,7 @@ def chain(tmp_path_factory):
     return folder, truth, fit, run
 
 
+@pytest.mark.slow
 def test_the_self_calibrated_model_measures_the_truth_better_than_the_board_calibration(chain):
     _, truth, fit, _ = chain
     poses = trajectory_poses(count=11)

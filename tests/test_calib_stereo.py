@@ -53,6 +53,7 @@ def chessboard_views(tmp_path_factory) -> Path:
     return folder
 
 
+@pytest.mark.slow
 def test_cli_recovers_the_rendered_cameras(chessboard_views, tmp_path):
     out = tmp_path / "cameras.yaml"
     result = run_module(

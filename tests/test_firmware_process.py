@@ -82,6 +82,7 @@ def test_lockstep_process_bring_up_enable_move_fault_clear(remote_url, host_on):
     assert "node 4: ENABLED -> STOPPING" in err and "node 4: fault SETPOINT_TIMEOUT" in err
 
 
+@pytest.mark.realtime
 def test_realtime_process_follows_the_wall_clock(remote_url, host_on, tmp_path):
     config = tmp_path / "fw.yaml"  # generous watchdogs: this test host is not a real-time one
     config.write_text("timing:\n  setpoint_timeout: 0.5\n  host_heartbeat_timeout: 1.0\n")

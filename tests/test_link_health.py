@@ -12,6 +12,8 @@ from host.loop.link import MISSED_REPLIES_LIMIT_REALTIME, BusFault, LinkManager,
 from protocol import E2ESender, NodeState, default_codec
 from protocol.frames import NODE_IDS
 
+pytestmark = pytest.mark.realtime
+
 _channels = itertools.count()
 
 

@@ -30,6 +30,7 @@ CAMERAS = load_cameras(paper_cameras())
 TRUE = perturbed_geometry(NOMINAL, seed=3)
 
 
+@pytest.mark.slow
 def test_closed_loop_error_below_a_tenth_of_open_loop(tmp_path):
     settings = ExperimentSettings(duration=8.0, preroll=0.5, plots=False)
     result = run_experiment(NOMINAL, Truth(TRUE, CAMERAS), CAMERAS, tmp_path, seed=3, settings=settings)
@@ -46,6 +47,7 @@ def test_closed_loop_error_below_a_tenth_of_open_loop(tmp_path):
     assert summary["wall_time_s"] == result.wall_time  # what `stewart-host sim` prints
 
 
+@pytest.mark.slow
 def test_a_symmetric_marker_layout_closes_the_loop_as_well(tmp_path):
     """Three markers 120 degrees apart, named from the prior pose all along the trajectory."""
     symmetric = load_geometry(REPO / "examples" / "symmetric-rig.yaml")
@@ -167,6 +169,7 @@ class StatusRecorder:
         pass
 
 
+@pytest.mark.slow
 def test_the_status_line_error_is_against_the_pose_desired_at_the_exposure(tmp_path):
     """With 80 ms of camera latency on a 53 mm/s trajectory, a measurement set against the pose
     desired now would show about 4 mm of error the platform does not have."""

@@ -169,6 +169,7 @@ def run_block(document: str, line: int, body: str, lang: str, directory: Path) -
                 process.wait()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("document", DOCUMENTS, ids=[d.name for d in DOCUMENTS])
 def test_walk_through_the_document(document, tmp_path):
     """Every block not marked `not run` runs, in order, in one working directory (a block may

@@ -345,6 +345,7 @@ def test_cli_measure_refuses_bad_cameras(tmp_path, case):
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", [0, 8, 16], ids=lambda i: TRAJECTORY_CSV[i][0])
 def test_cli_run_refuses_a_bad_trajectory_and_writes_no_log(tmp_path, case):
     path = write(tmp_path, "path.csv", TRAJECTORY_CSV[case][1])
@@ -372,6 +373,7 @@ def test_cli_run_refuses_a_bad_trajectory_and_writes_no_log(tmp_path, case):
     assert not log.exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", [3, 10, 18], ids=lambda i: DATASET[i][0])
 def test_cli_calib_geometry_refuses_bad_data_and_leaves_out_alone(tmp_path, case):
     path = write(tmp_path, "D.csv", DATASET[case][1])
@@ -394,6 +396,7 @@ def test_cli_calib_geometry_refuses_bad_data_and_leaves_out_alone(tmp_path, case
     assert sorted(p.name for p in tmp_path.iterdir()) == ["D.csv", "kept.yaml"]  # no temporary left behind
 
 
+@pytest.mark.slow
 def test_cli_calib_geometry_refuses_a_bad_nominal(tmp_path):
     data = write(tmp_path, "D.csv", D_CSV)
     nominal = write(tmp_path, "rig.yaml", GEOMETRY[14][1])

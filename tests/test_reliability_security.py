@@ -113,6 +113,7 @@ UNSAFE_MODULES = {"pickle", "cPickle", "dill", "shelve", "marshal", "jsonpickle"
 UNSAFE_CALLS = {"eval", "exec", "unsafe_load", "full_load", "load_all"}
 
 
+@pytest.mark.slow
 def test_no_pickle_eval_or_unsafe_yaml():
     for path in SOURCES:
         tree = ast.parse(path.read_text(encoding="utf-8"))

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import pytest
+
 from harness.soak import soak
 
 
+@pytest.mark.slow
 def test_soak_short_has_no_unhandled_exception_and_no_lost_row(tmp_path):
     report = soak(6000, seed=11, directory=tmp_path, trace_memory=False)
     assert report.cycles >= 6000

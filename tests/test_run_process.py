@@ -9,6 +9,7 @@ import time
 
 import can
 import numpy as np
+import pytest
 
 from harness.processes import run_module, start_module
 from host.geometry import save_geometry
@@ -54,6 +55,7 @@ def stop(firmware) -> str:
     return firmware.communicate(timeout=20)[1]
 
 
+@pytest.mark.slow
 def test_run_reaches_the_pose_closed_loop(remote_url, tmp_path):
     host, firmware = bench(remote_url, tmp_path)
     try:
@@ -76,6 +78,7 @@ def test_run_reaches_the_pose_closed_loop(remote_url, tmp_path):
     assert "DISABLED" in log  # the legs were disabled at the end
 
 
+@pytest.mark.slow
 def test_sigint_stops_the_platform_and_keeps_the_logs(remote_url, tmp_path):
     host, firmware = bench(remote_url, tmp_path)
     try:
@@ -111,6 +114,7 @@ def test_sigint_stops_the_platform_and_keeps_the_logs(remote_url, tmp_path):
     assert (run_directory / "tracking.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_plot_names_what_is_missing(tmp_path):
     result = run_module("host", "plot", str(tmp_path))
     assert result.returncode == 2 and "no telemetry.csv" in result.stderr and "Traceback" not in result.stderr
@@ -118,6 +122,7 @@ def test_plot_names_what_is_missing(tmp_path):
     assert result.returncode == 2 and "not a directory" in result.stderr
 
 
+@pytest.mark.slow
 def test_a_lead_outside_its_range_is_refused_before_the_bus_opens():
     result = run_module(
         "host",
@@ -140,6 +145,7 @@ def test_a_lead_outside_its_range_is_refused_before_the_bus_opens():
     assert result.returncode == 2 and "--lead: must be in [0.02, 0.25] s" in result.stderr
 
 
+@pytest.mark.slow
 def test_sim_stopped_by_a_signal_writes_its_summary(tmp_path):
     for stop_signal in (signal.SIGINT, signal.SIGTERM):
         out = tmp_path / stop_signal.name

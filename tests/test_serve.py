@@ -22,6 +22,8 @@ from harness.serving import served
 from host.kinematics import POSE_AXES
 from stewart_common.errors import InputError, JobError
 
+pytestmark = pytest.mark.realtime  # serve --sim runs in real time
+
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
@@ -43,6 +45,7 @@ def raw(server, route: str, headers: dict) -> int:
         return exc.code
 
 
+@pytest.mark.slow
 def test_server_file_is_private_and_the_address_is_printed(server):
     mode = stat.S_IMODE(server.server_file.stat().st_mode)
     assert mode == 0o600
@@ -69,6 +72,7 @@ def test_where_json_names_three_poses_and_their_frame(server):
     assert data["state"] in ("holding", "moving")
 
 
+@pytest.mark.slow
 def test_move_reaches_the_pose_measured(server):
     result = server.command("move", "--pose", "0.01,-0.005,0.004,0,0,0.01", "--velocity", "0.04", "--json")
     assert result.returncode == 0, result.stderr
@@ -159,6 +163,7 @@ def test_bad_requests_are_one_line_naming_the_field(server, data, field):
     assert answer["error"].startswith(field) and "\n" not in answer["error"]
 
 
+@pytest.mark.slow
 def test_reachable_and_limits_name_the_limit(server):
     found = server.client.reachable({"z": 0.5})
     assert not found["reachable"] and found["violations"][0]["excess"] > 0
@@ -188,6 +193,7 @@ def test_frames_are_defined_and_listed(server):
         client.set_pivot([0, 0, 0.1], frame="home")
 
 
+@pytest.mark.slow
 def test_a_rotation_about_a_pivot_keeps_the_pivot_in_place(server):
     server.client.define_frame("tcp", pivot=[0.0, 0.0, 0.3])
     client = server.client
@@ -201,6 +207,7 @@ def test_a_rotation_about_a_pivot_keeps_the_pivot_in_place(server):
     client.move([0.0] * 6).wait()
 
 
+@pytest.mark.slow
 def test_a_client_that_goes_away_neither_moves_nor_stops_the_platform(server):
     result = server.command("move", "--pose", "0,0.01,0,0,0,0", "--no-wait")
     assert result.returncode == 0, result.stderr
@@ -209,6 +216,7 @@ def test_a_client_that_goes_away_neither_moves_nor_stops_the_platform(server):
     assert np.allclose(as_array(done["desired"]), [0, 0.01, 0, 0, 0, 0], atol=1e-9)
 
 
+@pytest.mark.slow
 def test_stop_refuses_moves_until_enable(server):
     stopped = server.command("stop", "--keep-serving", "--json")
     assert stopped.returncode == 0, stopped.stderr
@@ -224,6 +232,7 @@ def test_stop_refuses_moves_until_enable(server):
     assert server.client.status()["state"] == "holding"
 
 
+@pytest.mark.slow
 def test_stop_ends_the_server_and_then_no_server_is_found(tmp_path):
     with served(tmp_path, "--log", str(tmp_path / "logs")) as running:
         assert running.command("stop").returncode == 0
@@ -244,12 +253,14 @@ def test_stop_ends_the_server_and_then_no_server_is_found(tmp_path):
         )
 
 
+@pytest.mark.slow
 def test_a_second_server_is_refused(server):
     second = server.command("serve", "--sim")
     assert second.returncode == 1
     assert "already running" in second.stderr and len(second.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "args, message",
     [
@@ -270,6 +281,7 @@ def test_bad_usage_is_one_line_and_exit_2(tmp_path, args, message):
     assert len(result.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_a_lost_web_process_stops_the_platform_and_ends_the_server(tmp_path):
     """With its web process gone no client can reach the server: it stops the platform and
     ends with exit 1 and the reason, instead of holding with no way to be told anything."""
@@ -287,6 +299,7 @@ def test_a_lost_web_process_stops_the_platform_and_ends_the_server(tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_a_real_time_rig_sends_its_camera_pictures(tmp_path, monkeypatch):
     """On a bus (python-can-remote, firmware_sim in its own process) the vision child process
     measures; it also sends reduced pairs, which reach a dashboard's stream as two JPEGs."""

@@ -12,6 +12,8 @@ import pytest
 
 from harness.serving import served
 
+pytestmark = pytest.mark.browser
+
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 playwright_api = pytest.importorskip(
     "playwright.sync_api", reason="playwright is not installed (pip install -e '.[test]')"
@@ -49,6 +51,7 @@ def dashboard(tmp_path_factory):
         context.close()
 
 
+@pytest.mark.slow
 def test_the_page_loads_and_streams_status(dashboard):
     _, page, _ = dashboard
     page.wait_for_function("window.dashboard.updates > 5", timeout=30_000)
@@ -58,6 +61,7 @@ def test_the_page_loads_and_streams_status(dashboard):
     assert page.locator("#camera-0").get_attribute("src").startswith("data:image/jpeg;base64,")
 
 
+@pytest.mark.slow
 def test_the_plots_follow_a_move(dashboard):
     server, page, directory = dashboard
     server.client.move({"x": 0.02, "theta": 0.03}, velocity=0.04)
@@ -77,6 +81,7 @@ def test_the_plots_follow_a_move(dashboard):
     assert (directory / "dashboard.png").stat().st_size > 20_000
 
 
+@pytest.mark.slow
 def test_jog_moves_and_stop_stops(dashboard):
     server, page, _ = dashboard
     status = server.client.status()

@@ -98,6 +98,7 @@ def test_rates_that_do_not_divide_the_sync_rate(rate):
     )  # not on the SYNC grid
 
 
+@pytest.mark.slow
 def test_timestamps_carry_the_jitter_and_lost_pairs_never_arrive():
     source, clock = cameras(rate=50.0, latency=0.001, jitter=2e-4, drop=0.3)
     found = polled(source, clock, 8.0)

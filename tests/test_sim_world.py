@@ -94,6 +94,7 @@ def test_a_bad_world_is_one_line_naming_file_and_field(tmp_path, capsys, text, m
     assert not (tmp_path / "runs").exists()  # refused before anything ran
 
 
+@pytest.mark.slow
 def test_a_world_whose_true_cameras_are_no_cameras_file_names_that_file(tmp_path):
     not_cameras = tmp_path / "rig.yaml"
     not_cameras.write_text("image_size: [10, 10]\n", encoding="utf-8")
@@ -136,6 +137,7 @@ def _sim(tmp_path, capsys, *args) -> dict:
     return json.loads(captured.out)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("preset", PRESETS)
 def test_each_preset_runs_a_short_sim_and_says_so(tmp_path, capsys, preset):
     """`lab` is run as the default world (no --world)."""
@@ -165,6 +167,7 @@ def test_the_lab_hosts_cameras_are_not_the_true_ones():
     assert 1e-3 < abs(true.baseline - host.baseline) < 5e-3  # m: the ruler's 0.1 % of the 2.54 m baseline
 
 
+@pytest.mark.slow
 def test_true_cameras_are_honoured(tmp_path, capsys):
     """Cameras really 3 mm further along x than the host believes: the closed loop follows
     the cameras, so the TRUE pose ends about 3 mm off in x; with the true cameras it does not."""

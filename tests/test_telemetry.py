@@ -177,6 +177,7 @@ def test_summary_is_atomic_json_with_null_for_nan(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
 
 
+@pytest.mark.slow
 def test_plot_warns_of_a_telemetry_csv_cut_mid_row(tmp_path):
     from harness.processes import run_module
 
@@ -193,6 +194,7 @@ def test_plot_warns_of_a_telemetry_csv_cut_mid_row(tmp_path):
     assert (tmp_path / "tracking.png").exists()
 
 
+@pytest.mark.slow
 def test_plots_are_written(tmp_path):
     bias = np.array([3e-3, -1e-3, 1e-3, 1.4e-3, -5e-3, 5e-3])
     synthetic_run(tmp_path / "open.csv", bias=bias, noise=2e-5)

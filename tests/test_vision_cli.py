@@ -52,6 +52,7 @@ def _measure(pair, left="L.png", right="R.png", *extra, geometry=GEOMETRY_FILE, 
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["lsq", "paper"])
 def test_json_contract(pair, method):
     done = _measure(pair, "L.png", "R.png", "--method", method, "--json")
@@ -67,12 +68,14 @@ def test_json_contract(pair, method):
     assert 0 <= data["residual"] < 1e-4
 
 
+@pytest.mark.slow
 def test_readable_output(pair):
     done = _measure(pair)
     assert done.returncode == 0, done.stderr
     assert "pose  x  -80.0" in done.stdout and "marker 3" in done.stdout and "residual" in done.stdout
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "left, right, status, message",
     [
@@ -91,6 +94,7 @@ def test_failures_are_one_line(pair, left, right, status, message):
     assert len(lines) == 1 and message in lines[0] and lines[0].startswith("stewart-host measure: error:")
 
 
+@pytest.mark.slow
 def test_bad_files_exit_2(pair, tmp_path):
     bad = tmp_path / "cams.yaml"
     bad.write_text(CAMERAS_FILE.read_text().replace("[0.0, 0.0, 1.0]", "[0.0, 0.0, 2.0]", 1))
@@ -100,6 +104,7 @@ def test_bad_files_exit_2(pair, tmp_path):
     assert done.returncode == 2 and "base_joints: missing" in done.stderr
 
 
+@pytest.mark.slow
 def test_options_change_the_measurement(pair):
     uncorrected = json.loads(_measure(pair, "L.png", "R.png", "--no-bias-correction", "--json").stdout)
     assert abs(uncorrected["pose"]["z"] - POSE[2]) > 1e-3  # the eccentricity bias: millimetres
@@ -107,6 +112,7 @@ def test_options_change_the_measurement(pair):
     assert abs(ellipse["pose"]["z"] - POSE[2]) < 1e-4
 
 
+@pytest.mark.slow
 def test_a_symmetric_layout_is_measured_from_the_guess(tmp_path):
     """Three markers 120 degrees apart, the platform turned 0.4 rad: home (the default guess)
     and a near guess name them; a guess 1 rad off cannot, and says so."""

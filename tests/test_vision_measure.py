@@ -223,6 +223,7 @@ def test_colour_images_are_accepted():
     assert _errors(PoseMeter(GEOMETRY, CAMERAS).measure(*colour).pose, POSE)[0] < 1e-4
 
 
+@pytest.mark.slow
 def test_tracking_follows_an_exposure_change():
     meter = PoseMeter(GEOMETRY, CAMERAS)
     for i, exposure in enumerate(np.linspace(1.0, 0.5, 8)):

@@ -25,6 +25,7 @@ def _views(points):
     return [camera.undistort(camera.project(points)) for camera in CAMERAS.views]
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None, derandomize=True)
 @given(st.permutations(range(4)), st.permutations(range(4)), st.integers(-1, 3), st.integers(0, 3))
 def test_identity_survives_shuffling_a_missing_marker_and_extra_points(

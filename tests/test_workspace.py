@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -72,6 +73,7 @@ def wandering(draw):
     return start + np.cumsum(steps * [0.03, 0.03, 0.03, 0.05, 0.05, 0.15], axis=0)
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(
     wandering(),
