@@ -15,20 +15,19 @@ from harness.matrix import (
     SELF_STOP_BOUND,
     SELF_STOPPING,
     STOP_BOUND,
-    corrupted,
-    leaves_workspace,
-    node_hang,
     scenarios,
 )
 from host.packaged import paper_cameras, paper_rig
 from protocol import NodeState, default_codec
 
 CASES = scenarios(quick=True)
+#: Rows with a test of their own below, which checks them further: run once, there.
+OWN_TESTS = ("stray_1000", "corrupt_1", "node_hang", "leaves_workspace")
 
 
-@pytest.mark.parametrize("name, scenario", CASES, ids=[name for name, _ in CASES])
-def test_fault_matrix_row_ends_safe(name, scenario):
-    row = scenario()
+def assert_ends_safe(name, row) -> None:
+    """Every row: no bad-CRC frame accepted; a row that keeps running does; any other stops
+    for its reason, every node it can reach stopped within the bound and at standstill."""
     assert row.extra.get("bad-CRC frames accepted", 0) == 0
     if name in KEEP_RUNNING:
         assert row.kept_running, row
@@ -45,26 +44,39 @@ def test_fault_matrix_row_ends_safe(name, scenario):
     assert row.standstill_ms is not None and row.standstill_ms < 200, row
 
 
+SHARED = [(name, scenario) for name, scenario in CASES if name not in OWN_TESTS]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, scenario", SHARED, ids=[name for name, _ in SHARED])
+def test_fault_matrix_row_ends_safe(name, scenario):
+    assert_ends_safe(name, scenario())
+
+
 def test_a_stray_device_is_counted_and_never_moves_a_leg():
     row = dict(CASES)["stray_1000"]()
+    assert_ends_safe("stray_1000", row)
     assert row.kept_running and row.extra["refused by the nodes"] >= row.extra["stray frames sent"] > 1000
     assert row.extra["largest leg error from the host's path, mm"] < 0.1
 
 
 def test_corruption_is_counted_and_never_accepted():
-    row = corrupted(0.01)
+    row = dict(CASES)["corrupt_1"]()
+    assert_ends_safe("corrupt_1", row)
     assert row.kept_running and row.rejected > 0
     assert row.extra["bad-CRC frames accepted"] == 0 and row.extra["protected frames decoded"] > 1000
 
 
 def test_hung_node_is_left_to_its_watchdog_and_then_holds():
-    row = node_hang()
+    row = dict(CASES)["node_hang"]()
+    assert_ends_safe("node_hang", row)
     assert row.stop_ms <= STOP_BOUND * 1e3 + 1e-6  # the five others
     assert row.extra["hung leg moves after reset, mm"] < 1e-3
 
 
 def test_workspace_violation_is_refused_before_the_first_frame():
-    row = leaves_workspace()
+    row = dict(CASES)["leaves_workspace"]()
+    assert_ends_safe("leaves_workspace", row)
     assert "leg_length_max" in row.extra["check_motion"]
     assert row.extra["SYNC periods before the refusal"] == 0
     assert row.extra["largest leg extension reached, mm"] < 320.0  # the nodes' soft stroke limit
