@@ -11,14 +11,19 @@ what a plain server does under load is the realtime benchmark's row a. The stray
 the killed firmware run in lockstep, where nothing depends on the machine's load. A real-time
 run can still lose its setpoint lead to the host's own stalls on a loaded machine (the
 realtime benchmark's row b measures them): a real-time run that stops with such a reason is
-run again on a fresh bench, twice at most, and every attempt's reason is in the failure.
+run again on a fresh bench, twice at most; every attempt's reason is in the failure, and each
+retry is a RealTimeRetry warning in pytest's summary even when a later attempt passes, so a
+shrinking margin shows before all three attempts fail.
 """
 
 from __future__ import annotations
 
 import json
 import signal
+import sys
 import time
+import warnings
+from types import SimpleNamespace
 
 import pytest
 
@@ -41,6 +46,10 @@ LOAD_SYMPTOMS = (
 ATTEMPTS = 3
 
 
+class RealTimeRetry(UserWarning):
+    """A real-time run stopped for a load symptom and was run again."""
+
+
 @pytest.fixture
 def bench(tmp_path):
     with Bench(tmp_path / "bench") as bench:
@@ -60,7 +69,30 @@ def real_time(tmp_path, body):
         if run.status == 0 or not any(symptom in run.last_line for symptom in LOAD_SYMPTOMS):
             return run, extra, reasons
         reasons.append(run.last_line)
+        warnings.warn(f"attempt {attempt + 1} of {ATTEMPTS}: {run.last_line}", RealTimeRetry, stacklevel=2)
     return run, extra, reasons
+
+
+def test_a_real_time_retry_warns_with_the_reason_even_when_a_later_attempt_passes(tmp_path, monkeypatch):
+    class NoBench:  # the retry rule alone: no processes
+        def __init__(self, directory):
+            pass
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def start_bus(self):
+            pass
+
+    stopped = SimpleNamespace(status=1, last_line="stewart-host run: error: node 3: SETPOINT_TIMEOUT")
+    outcomes = iter([(stopped, None), (SimpleNamespace(status=0, last_line=""), None)])
+    monkeypatch.setattr(sys.modules[__name__], "Bench", NoBench)
+    with pytest.warns(RealTimeRetry, match="attempt 1 of 3: .*node 3: SETPOINT_TIMEOUT"):
+        run, _, reasons = real_time(tmp_path, lambda bench: next(outcomes))
+    assert run.status == 0 and reasons == [stopped.last_line]
 
 
 def logs_complete(run) -> dict:
@@ -74,6 +106,8 @@ def logs_complete(run) -> dict:
     return summary
 
 
+@pytest.mark.slow
+@pytest.mark.realtime
 def test_the_readme_recipe_succeeds(tmp_path):
     def recipe(bench):
         bench.start_firmware()
@@ -88,6 +122,7 @@ def test_the_readme_recipe_succeeds(tmp_path):
     assert abs(summary["pose_measured"]["x"] - 0.05) < 1e-3
 
 
+@pytest.mark.slow
 def test_a_killed_lockstep_firmware_ends_the_run_with_a_reason_and_complete_logs(bench):
     firmware = bench.start_firmware(lockstep=True)
     host = bench.start_host("--pose", POSE, "--hold", "20", lockstep=True)
@@ -103,6 +138,7 @@ def test_a_killed_lockstep_firmware_ends_the_run_with_a_reason_and_complete_logs
     assert any(run.last_line.split("error: ", 1)[1] in fault for fault in summary["faults"])
 
 
+@pytest.mark.slow
 def test_a_stray_device_at_1000_frames_per_second_does_not_keep_the_rig_from_running(bench):
     """Frames that fail their checks only ever count. The stray sends only such frames
     (harness.stray --refusable leaves out the 1 in ~4000 whose CRC matches by chance, which a
@@ -120,6 +156,8 @@ def test_a_stray_device_at_1000_frames_per_second_does_not_keep_the_rig_from_run
     assert json.loads(stray.summary.read_text())["sent"] > 1000
 
 
+@pytest.mark.slow
+@pytest.mark.realtime
 def test_the_host_frozen_for_50_ms_mid_run_does_not_stop_it(tmp_path):
     def frozen(bench):
         bench.start_firmware()
