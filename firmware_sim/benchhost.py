@@ -116,7 +116,7 @@ class BenchHost:
         got: dict[int, Frame] = {}
 
         def done(frame: Frame) -> bool:
-            if frame.kind == "status" and frame.node in waiting:
+            if frame.kind == "status" and frame.node is not None and frame.node in waiting:
                 got[frame.node] = frame
                 waiting.discard(frame.node)
             return not waiting
@@ -209,7 +209,7 @@ class BenchHost:
             self.errors += 1
             return None
         self.frames[frame.kind].append(frame)
-        if frame.kind == "status":
+        if frame.kind == "status" and frame.node is not None:
             self.latest[frame.node] = frame
         return frame
 

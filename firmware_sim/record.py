@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -51,5 +52,6 @@ class StepRecorder:
     def save(self, path: str | os.PathLike) -> None:
         path = Path(path)
         tmp = path.with_name(f".{path.name}.tmp.npz")
-        np.savez(tmp, node_ids=np.array(self.node_ids), **self.arrays())
+        fields: dict[str, Any] = {"node_ids": np.array(self.node_ids), **self.arrays()}
+        np.savez(tmp, **fields)
         os.replace(tmp, path)
