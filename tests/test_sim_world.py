@@ -10,10 +10,13 @@ import numpy as np
 import pytest
 
 from harness.processes import run_module
+from host.cli import DESCRIPTION
 from host.cli import main as stewart_host
+from host.commands import COMMANDS
 from host.packaged import paper_cameras, paper_rig
 from host.sim.world import PRESETS, CameraBehaviour, load_world
 from host.vision.cameras import Camera, StereoCameras, load_cameras, save_cameras
+from stewart_common.cli import build_parser
 
 CAMERAS = str(paper_cameras())
 VALID = {"truth": {"cameras": CAMERAS}, "host": {"cameras": CAMERAS}}
@@ -86,7 +89,7 @@ BAD_WORLDS = [
 @pytest.mark.parametrize("text, message", BAD_WORLDS)
 def test_a_bad_world_is_one_line_naming_file_and_field(tmp_path, capsys, text, message):
     path = _world(tmp_path, text)
-    status = stewart_host(["sim", "--world", str(path), "--out", str(tmp_path / "runs")])
+    status = stewart_host(["sim", "--world", str(path), "--log", str(tmp_path / "runs")])
     err = capsys.readouterr().err
     assert status == 2
     assert err.count("\n") == 1 and err.startswith(f"stewart-host sim: error: {path}: "), err
@@ -99,7 +102,7 @@ def test_a_world_whose_true_cameras_are_no_cameras_file_names_that_file(tmp_path
     not_cameras = tmp_path / "rig.yaml"
     not_cameras.write_text("image_size: [10, 10]\n", encoding="utf-8")
     path = _world(tmp_path, _yaml(truth={"cameras": str(not_cameras)}))
-    result = run_module("host", "sim", "--world", str(path), "--out", str(tmp_path / "runs"))
+    result = run_module("host", "sim", "--world", str(path), "--log", str(tmp_path / "runs"))
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert result.stderr.strip() == f"stewart-host sim: error: {not_cameras}: cameras: missing"
 
@@ -107,7 +110,7 @@ def test_a_world_whose_true_cameras_are_no_cameras_file_names_that_file(tmp_path
 @pytest.mark.parametrize(
     "option, value, message",
     [
-        ("--world", "nowhere", "nowhere: file not found"),
+        ("--world", "nowhere", "nowhere: neither a world preset (ideal, lab, paper) nor a world file"),
         ("--vision-latency", "0.0001", "--vision-latency: must be >= exposure/2 + skew"),
         ("--camera-rate", "0", "--camera-rate: must be in (0, 200] Hz"),
         ("--gain", "1.5", "--gain: must be in (0, 1]"),
@@ -115,7 +118,7 @@ def test_a_world_whose_true_cameras_are_no_cameras_file_names_that_file(tmp_path
     ],
 )
 def test_bad_options_of_sim_are_one_line(tmp_path, capsys, option, value, message):
-    status = stewart_host(["sim", option, value, "--out", str(tmp_path / "runs")])
+    status = stewart_host(["sim", option, value, "--log", str(tmp_path / "runs")])
     err = capsys.readouterr().err
     assert status == 2 and err.count("\n") == 1 and message in err, err
 
@@ -131,7 +134,7 @@ def test_paths_in_a_world_file_are_relative_to_it(tmp_path):
 
 
 def _sim(tmp_path, capsys, *args) -> dict:
-    status = stewart_host(["sim", "--duration", "7", "--no-plots", "--json", "--out", str(tmp_path), *args])
+    status = stewart_host(["sim", "--duration", "7", "--no-plots", "--json", "--log", str(tmp_path), *args])
     captured = capsys.readouterr()
     assert status == 0, captured.err
     return json.loads(captured.out)
@@ -145,6 +148,7 @@ def test_each_preset_runs_a_short_sim_and_says_so(tmp_path, capsys, preset):
     world = load_world(preset)
     summary = json.loads((Path(result["run_directory"]) / "summary.json").read_text())
     assert summary["world"] == preset and result["world"] == preset
+    assert result["ended"] == summary["ended"] == "completed"
     assert summary["host_cameras"] == str(world.host_cameras) and summary["true_cameras"] == str(
         world.true_cameras
     )
@@ -245,3 +249,14 @@ def test_run_takes_the_cameras_file_from_a_sim_world_and_needs_one_otherwise(tmp
     )
     err = capsys.readouterr().err
     assert status == 2 and err.count("\n") == 1 and "--cameras: required" in err
+
+
+@pytest.mark.parametrize(
+    "argv, log", [(["sim"], "runs"), (["sim", "--log", "d"], "d"), (["sim", "--out", "d"], "d")]
+)
+def test_sim_logs_under_log_and_takes_out_as_its_old_name(argv, log):
+    """--log DIR as for run and serve; --out, its name before, still works and is not shown."""
+    parser = build_parser("stewart-host", DESCRIPTION, COMMANDS)
+    assert parser.parse_args(argv).log == log
+    sub = next(a for a in parser._actions if a.dest == "command").choices["sim"]
+    assert "--log DIR" in sub.format_help() and "--out" not in sub.format_help()

@@ -5,6 +5,7 @@ closed-loop and printing the paper's Table 1."""
 
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 from pathlib import Path
@@ -95,8 +96,14 @@ def register(sub) -> None:
         help=f"the paper's trajectory done in S seconds, at most {MAX_DURATION:g} (default 20, the paper's)",
     )
     parser.add_argument(
-        "--out", default="runs", metavar="DIR", help="where the run directory is made (default ./runs)"
+        "--log",
+        default="runs",
+        metavar="DIR",
+        help="write telemetry CSVs, CAN log, summary and plots in a run directory under DIR (default ./runs)",
     )
+    parser.add_argument(
+        "--out", dest="log", default=argparse.SUPPRESS, help=argparse.SUPPRESS
+    )  # the old --log
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument(
         "--json",
@@ -149,7 +156,7 @@ def handle(args) -> int:
         )  # too short a duration is found before the run directory is made
     except InputError as exc:
         raise InputError(f"--duration {args.duration:g}: {exc}") from None
-    run_directory = make_run_directory(Path(args.out), "sim")
+    run_directory = make_run_directory(Path(args.log), "sim")
     print(f"stewart-host sim: world {world.name}, run directory {run_directory}", file=sys.stderr)
     status = StatusLine(sys.stderr)
     try:
@@ -159,6 +166,7 @@ def handle(args) -> int:
     if args.json:
         print_json(
             {
+                "ended": result.ended,
                 **result.table.to_json(),
                 "run_directory": str(run_directory),
                 **labels,

@@ -60,6 +60,7 @@ class ExperimentResult:
     measurements: dict  # run label -> vision measurements taken
     vision_failures: dict
     true_errors: dict  # run label -> (samples, 6) desired - true pose every control period (m, rad)
+    ended: str  # how it ended, as summary.json says ("completed": a stop or a fault raises)
 
 
 def experiment_trajectory(nominal: Geometry, settings: ExperimentSettings):
@@ -192,7 +193,7 @@ def run_experiment(
                 **settings.labels,
             },
         )
-    return ExperimentResult(table, run_directory, wall, simulated, measurements, failures, errors)
+    return ExperimentResult(table, run_directory, wall, simulated, measurements, failures, errors, ended)
 
 
 def _so_far(errors: dict) -> dict:

@@ -180,6 +180,8 @@ def is_world(text: str) -> bool:
 def load_world(text: str) -> World:
     """The world of a preset name or file; InputError '<file>: <field>: ...' on any fault."""
     path = world_path(text)
+    if not path.exists():
+        raise InputError(f"{text}: neither a world preset ({', '.join(PRESETS)}) nor a world file")
     source = str(path)
     data = read_yaml_mapping(path)
     check_keys(data, tuple(SECTIONS), source)
