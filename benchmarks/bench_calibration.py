@@ -286,6 +286,7 @@ def end_to_end(quick: bool) -> None:
                 [
                     "collect",
                     "--sim",
+                    "--true-geometry",
                     str(true_file),
                     "--geometry",
                     str(EXAMPLES / "paper-rig.yaml"),

@@ -95,6 +95,7 @@ def board_steps(
             "--geometry",
             str(planning),
             "--sim",
+            "--true-geometry",
             str(true_geometry),
             "--true-cameras",
             str(world.true_cameras),

@@ -9,6 +9,7 @@ Lengths m, angles rad, times s.
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -17,7 +18,7 @@ import numpy as np
 
 from host.geometry import Geometry
 from host.kinematics import forward_kinematics
-from protocol.frames import SYNC_PERIOD, SYNC_RATE
+from protocol.frames import SYNC_PERIOD
 from stewart_common.errors import InputError, JobError
 
 Log = Callable[[str], None]
@@ -170,33 +171,30 @@ def current_pose(geometry: Geometry, manager) -> np.ndarray:
 
 
 def add_rig_arguments(parser, required: bool = True) -> None:
-    """The options that say which rig and cameras to drive (shared by collect and register)."""
+    """The options that say which rig and cameras to drive (shared by collect and register):
+    the host's bus and camera options (host.commands.run) and the in-process simulated rig."""
+    from host.commands.run import add_bus_options, add_camera_options
+
     bus = parser.add_mutually_exclusive_group(required=required)
-    bus.add_argument(
-        "--can", metavar="CH", help="python-can channel: can0, vcan0, ws://127.0.0.1:PORT/ (remote), ..."
-    )
+    add_bus_options(parser, can_group=bus)
     bus.add_argument(
         "--sim",
+        nargs="?",
+        const=True,
         metavar="T",
-        help="instead of a bus: six firmware_sim nodes in this process, in lockstep, "
-        "on a simulated rig of true geometry T, watched by simulated cameras",
+        help="instead of a bus: six firmware_sim nodes in this process, in lockstep, on a simulated "
+        "rig of true geometry --true-geometry, watched by simulated cameras (`--sim T` is the "
+        "older spelling of `--sim --true-geometry T`)",
     )
     parser.add_argument(
-        "--interface", metavar="I", help="python-can interface: socketcan, pcan, kvaser, remote, ..."
+        "--true-geometry", metavar="T", help="with --sim: the simulated rig's real geometry (a geometry file)"
+    )
+    add_camera_options(
+        parser, required=False, default_note=" (default with --sim: sim:T, T the true geometry)"
     )
     parser.add_argument(
-        "--camera",
-        metavar="SRC",
-        help="opencv:I,J, files:DIR, sim:T or sim:WORLD (default with --sim: sim:T)",
-    )
-    parser.add_argument(
-        "--true-cameras",
-        "--render-cameras",
-        dest="true_cameras",
-        metavar="TC",
-        help="with simulated cameras (sim:...): where they really are in the base frame, a cameras "
-        "file to render with (default: a world's own, else --cameras)",
-    )
+        "--render-cameras", dest="true_cameras", help=argparse.SUPPRESS
+    )  # --true-cameras before
     parser.add_argument(
         "--settle",
         type=float,
@@ -211,23 +209,38 @@ def add_rig_arguments(parser, required: bool = True) -> None:
         metavar="S",
         help=f"measure for this long at each pose (s, default {VisitSettings.measure:g})",
     )
-    parser.add_argument(
-        "--camera-rate", type=float, default=50.0, metavar="HZ", help="vision rate in lockstep (default 50)"
-    )
-    parser.add_argument(
-        "--lockstep", action="store_true", help="SYNC drives simulated time (firmware_sim --lockstep)"
-    )
-    parser.add_argument("--clear-faults", action="store_true", help="clear latched node faults at bring-up")
+
+
+def true_geometry(args) -> str | None:
+    """The simulated rig's true geometry file with --sim (`--sim T` or `--sim --true-geometry
+    T`), None on a bus; InputError when --sim and --true-geometry disagree or one is missing."""
+    old = args.sim if isinstance(args.sim, str) else None
+    if old is not None and args.true_geometry is not None:
+        raise InputError("--sim T and --true-geometry T: give the true geometry once")
+    if args.sim is None:
+        if args.true_geometry is not None:
+            raise InputError("--true-geometry: only with --sim (the simulated rig)")
+        return None
+    path = old or args.true_geometry
+    if path is None:
+        raise InputError("--sim: needs --true-geometry T, the simulated rig's real geometry")
+    return path
 
 
 def visit_settings(args) -> VisitSettings:
-    """VisitSettings from the parsed options, checked."""
+    """VisitSettings from the parsed options, checked (and the camera rate: vision_rate)."""
     for option, value in (("--settle", args.settle), ("--measure", args.measure)):
         if not value > 0:
             raise InputError(f"{option}: must be > 0 s, got {value}")
-    if not 0 < args.camera_rate <= SYNC_RATE:
-        raise InputError(f"--camera-rate: must be in (0, {SYNC_RATE:g}] Hz, got {args.camera_rate}")
+    vision_rate(args)
     return VisitSettings(settle=args.settle, measure=args.measure)
+
+
+def vision_rate(args) -> float:
+    """The cameras' rate as `stewart-host run` takes it (host.commands.run.camera_rate), Hz."""
+    from host.commands.run import camera_rate, simulated_world
+
+    return camera_rate(args.camera_rate, simulated_world(camera_spec(args)))
 
 
 #: Seconds of idle SYNC and heartbeats between planning a tour and enabling the legs.
@@ -240,8 +253,9 @@ def camera_spec(args):
 
     if args.camera:
         return parse_camera_spec(args.camera)
-    if args.sim:
-        return parse_camera_spec(f"sim:{args.sim}")
+    simulated = true_geometry(args)
+    if simulated is not None:
+        return parse_camera_spec(f"sim:{simulated}")
     raise InputError("--camera: needed with --can (opencv:I,J, files:DIR or sim:T)")
 
 
@@ -268,18 +282,19 @@ def rig_session(args, meter, seed: int = 0, files: tuple[str, str] | None = None
 
     camera = camera_spec(args)
     placed = true_cameras(args)
+    simulated = true_geometry(args)
     target = RigTarget(
         args.can,
         args.interface,
         lockstep=args.lockstep,
-        simulated=load_geometry(args.sim) if args.sim else None,
+        simulated=load_geometry(simulated) if simulated is not None else None,
         seed=seed,
     )
     with RigSession(target, clear_faults=args.clear_faults) as session:
         vision = session.open_vision(
             camera,
             meter,
-            args.camera_rate,
+            vision_rate(args),
             files=files,
             true_cameras=placed,
             true_cameras_path=args.true_cameras,

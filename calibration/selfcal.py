@@ -162,6 +162,7 @@ def run_chain(
         [
             "collect",
             "--sim",
+            "--true-geometry",
             str(true_path),
             "--true-cameras",
             str(world.true_cameras),

@@ -10,6 +10,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from calibration.cli import DESCRIPTION as CALIB_DESCRIPTION
 from calibration.cli import main
 from calibration.collect import (
     collect_columns,
@@ -19,11 +20,15 @@ from calibration.collect import (
     row,
     write_collection,
 )
+from calibration.commands import COMMANDS as CALIB_COMMANDS
 from calibration.dataset import image_columns, read_bundle_dataset
 from calibration.evaluate import open_loop_error
+from calibration.rig import true_geometry, vision_rate
 from harness.processes import run_module
 from host.geometry import load_geometry, save_geometry
 from host.sim.rig import perturbed_geometry
+from host.sim.world import load_world
+from stewart_common.cli import build_parser
 from stewart_common.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -235,3 +240,41 @@ def test_plan_options_out_of_range_are_one_line_naming_the_option(option, value,
     )
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"error: {option}: " in err, err
+
+
+def _rig_args(*argv):
+    return build_parser("stewart-calib", CALIB_DESCRIPTION, CALIB_COMMANDS).parse_args(
+        ["collect", "--geometry", "G", "--cameras", "C", "--out", "D.csv", *argv]
+    )
+
+
+@pytest.mark.parametrize(
+    "argv, geometry",
+    [
+        (("--sim", "--true-geometry", "T.yaml"), "T.yaml"),  # the one spelling, as `stewart-host sim`'s
+        (("--sim", "T.yaml"), "T.yaml"),  # the older spelling still works
+        (("--can", "vcan0"), None),
+    ],
+)
+def test_the_simulated_rig_is_named_by_its_true_geometry(argv, geometry):
+    assert true_geometry(_rig_args(*argv)) == geometry
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (("--sim",), "--sim: needs --true-geometry T"),
+        (("--can", "vcan0", "--true-geometry", "T.yaml"), "--true-geometry: only with --sim"),
+        (("--sim", "T.yaml", "--true-geometry", "T.yaml"), "give the true geometry once"),
+    ],
+)
+def test_a_simulated_rig_without_one_true_geometry_is_refused(argv, message):
+    with pytest.raises(InputError, match=message):
+        true_geometry(_rig_args(*argv))
+
+
+def test_collect_takes_the_camera_rate_of_a_world_as_run_does():
+    """The rig options are the host's (host.commands.run): a sim:WORLD camera's rate, not 50 Hz."""
+    args = _rig_args("--sim", "--true-geometry", "examples/paper-rig.yaml", "--camera", "sim:paper")
+    assert vision_rate(args) == load_world("paper").cameras.rate != 50.0
+    assert vision_rate(_rig_args("--can", "vcan0", "--camera", "opencv:0,1")) == 50.0

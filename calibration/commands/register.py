@@ -23,6 +23,7 @@ from calibration.rig import (
     camera_spec,
     rig_session,
     run_tour,
+    true_geometry,
     visit_settings,
 )
 from host.geometry import load_geometry
@@ -172,7 +173,7 @@ def handle(args) -> int:
 
 def _header(registration: Registration, args) -> str:
     data = args.points or (
-        f"{args.poses or 'default poses'} driven on {args.can or args.sim}"
+        f"{args.poses or 'default poses'} driven on {args.can or true_geometry(args)}"
         if args.can or args.sim
         else f"{args.poses} with {args.left} / {args.right}"
     )

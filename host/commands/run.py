@@ -62,11 +62,11 @@ def register(sub) -> None:
     parser.set_defaults(handler=handle)
 
 
-def add_rig_options(parser, required: bool = True) -> None:
-    """The bus, geometry, camera and loop options of every command that drives the rig
-    (run, serve); `required` False when another option (serve --sim) can stand in for
-    --geometry, --cameras and --camera."""
-    parser.add_argument(
+def add_bus_options(parser, can_group=None) -> None:
+    """--can, --interface, --lockstep and --clear-faults: the bus and the nodes on it, for every
+    command that drives the rig (run, serve, stewart-calib collect and register). `can_group`:
+    the mutually exclusive group --can belongs to (calibration's --can or --sim)."""
+    (can_group or parser).add_argument(
         "--can",
         metavar="CH",
         help="python-can channel: can0, vcan0, ws://127.0.0.1:PORT/ (remote), ... "
@@ -79,21 +79,21 @@ def add_rig_options(parser, required: bool = True) -> None:
         "kvaser, vector, slcan, gs_usb, remote, virtual, ... (default: python-can's config / CAN_INTERFACE)",
     )
     parser.add_argument(
-        "--geometry",
-        required=required,
-        metavar="G",
-        help="geometry the host plans with (nominal or calibrated)",
+        "--lockstep",
+        action="store_true",
+        help="SYNC drives simulated time (only with firmware_sim --lockstep): deterministic, as fast as it computes",
     )
     parser.add_argument(
-        "--cameras",
-        metavar="C",
-        help="stereo cameras file (stewart-calib stereo/register); required "
-        "but with --camera sim:WORLD, where it defaults to the world's board-calibrated one",
+        "--clear-faults",
+        action="store_true",
+        help="clear latched node faults at bring-up (otherwise they stop the run)",
     )
-    parser.add_argument("--camera", required=required, metavar="SRC", help=camera_kinds_help())
-    parser.add_argument(
-        "--open-loop", action="store_true", help="no vision correction (the cameras still measure)"
-    )
+
+
+def add_camera_options(parser, required: bool = True, default_note: str = "") -> None:
+    """--camera, --camera-rate and --true-cameras, for every command that measures on the rig;
+    `default_note` says what stands in for --camera when it is not required."""
+    parser.add_argument("--camera", required=required, metavar="SRC", help=camera_kinds_help() + default_note)
     parser.add_argument(
         "--camera-rate",
         type=float,
@@ -107,16 +107,50 @@ def add_rig_options(parser, required: bool = True) -> None:
         help="with simulated cameras (sim:...): where they really are, a cameras file (default: "
         "a world's own, else --cameras)",
     )
+
+
+def simulated_world(camera: CameraSpec):
+    """The world of a `sim:WORLD` camera (host.sim.world.World), else None."""
+    from host.sim.world import is_world, load_world
+
+    return load_world(camera.argument) if camera.kind == "sim" and is_world(camera.argument) else None
+
+
+def camera_rate(requested: float | None, world) -> float:
+    """--camera-rate, else the world's own rate with a sim:WORLD camera, else
+    DEFAULT_CAMERA_RATE (Hz); InputError outside (0, SYNC_RATE]."""
+    rate = requested if requested is not None else (world.cameras.rate if world else DEFAULT_CAMERA_RATE)
+    if not 0 < rate <= SYNC_RATE:
+        raise InputError(f"--camera-rate: must be in (0, {SYNC_RATE:g}] Hz, got {rate}")
+    return rate
+
+
+def add_rig_options(parser, required: bool = True) -> None:
+    """The bus, geometry, camera and loop options of every command that drives the rig
+    (run, serve); `required` False when another option (serve --sim) can stand in for
+    --geometry, --cameras and --camera."""
+    add_bus_options(parser)
+    parser.add_argument(
+        "--geometry",
+        required=required,
+        metavar="G",
+        help="geometry the host plans with (nominal or calibrated)",
+    )
+    parser.add_argument(
+        "--cameras",
+        metavar="C",
+        help="stereo cameras file (stewart-calib stereo/register); required "
+        "but with --camera sim:WORLD, where it defaults to the world's board-calibrated one",
+    )
+    add_camera_options(parser, required)
+    parser.add_argument(
+        "--open-loop", action="store_true", help="no vision correction (the cameras still measure)"
+    )
     parser.add_argument(
         "--gain",
         type=float,
         metavar="G",
         help="the weight of each vision measurement in the online correction model, (0, 1] (default 0.02: it remembers about the last 50 measurements)",
-    )
-    parser.add_argument(
-        "--lockstep",
-        action="store_true",
-        help="SYNC drives simulated time (only with firmware_sim --lockstep): deterministic, as fast as it computes",
     )
     parser.add_argument(
         "--lead",
@@ -126,11 +160,6 @@ def add_rig_options(parser, required: bool = True) -> None:
         help=f"how far ahead of the legs the host keeps their setpoint buffers, {MIN_LEAD:g}..{MAX_LEAD:g} s "
         f"(default {DEFAULT_LEAD:g}): a host pause shorter than this does not disturb the legs; longer "
         "makes vision corrections act later and a lost host's legs finish more of their path",
-    )
-    parser.add_argument(
-        "--clear-faults",
-        action="store_true",
-        help="clear latched node faults at bring-up (otherwise they stop the run)",
     )
     parser.add_argument(
         "--log",
@@ -165,28 +194,21 @@ def rig_options(args) -> RigOptions:
     the option. `--camera sim:WORLD` brings the world's cameras file, frame rate and latency."""
     from host.geometry import load_geometry
     from host.loop.closed_loop import LoopSettings, vision_timeout
-    from host.sim.world import is_world, load_world
     from host.vision.cameras import load_cameras
     from host.vision.sources import parse_camera_spec
 
     geometry = load_geometry(args.geometry)
     camera = parse_camera_spec(args.camera)  # a bad spec or true-geometry file is found before the bus opens
-    world = load_world(camera.argument) if camera.kind == "sim" and is_world(camera.argument) else None
+    world = simulated_world(camera)
     cameras_path = args.cameras or (str(world.host_cameras) if world is not None else None)
     if cameras_path is None:
         raise InputError(
             "--cameras: required (only --camera sim:WORLD has a default, the world's cameras file)"
         )
     cameras = load_cameras(cameras_path)
-    rate = (
-        args.camera_rate
-        if args.camera_rate is not None
-        else (world.cameras.rate if world else DEFAULT_CAMERA_RATE)
-    )
-    latency = world.cameras.latency if world is not None else 0.0
     check_lead(args.lead)
-    if not 0 < rate <= SYNC_RATE:
-        raise InputError(f"--camera-rate: must be in (0, {SYNC_RATE:g}] Hz, got {rate}")
+    rate = camera_rate(args.camera_rate, world)
+    latency = world.cameras.latency if world is not None else 0.0
     if args.true_cameras and not camera.simulated:
         raise InputError(f"--true-cameras: only for simulated cameras (sim:...), not {args.camera}")
     true_cameras = load_cameras(args.true_cameras) if args.true_cameras else None
