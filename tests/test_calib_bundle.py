@@ -74,6 +74,7 @@ def test_fit_reaches_the_noise_and_the_held_out_poses_too(seeded_fit):
     assert fit.parameters == 12 + 12 + 36 + 6 * 40 and fit.identifiability.condition_number < 1e5
 
 
+@pytest.mark.slow  # the module fixture it shares is a whole simulated run
 def test_fit_recovers_the_true_cameras_and_geometry_in_the_convention(seeded_fit):
     truth, true_cameras, poses, fit = seeded_fit
     geometry, cameras, true_poses = baseframe.express(truth, true_cameras, poses)

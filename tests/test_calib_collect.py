@@ -128,6 +128,7 @@ def test_collect_then_fit_cuts_the_open_loop_error_by_90_percent(collected, tmp_
     assert np.all(after <= 0.1 * before), (before, after)
 
 
+@pytest.mark.slow  # the module fixture it shares is a whole simulated run
 def test_collect_resumes_with_the_missing_poses_only(collected, tmp_path):
     folder, _, _ = collected
     lines = (folder / "D.csv").read_text().splitlines()
@@ -153,6 +154,7 @@ def test_collect_resumes_with_the_missing_poses_only(collected, tmp_path):
     assert len(resumed) == 31 and resumed[:5] == lines[:5] and resumed[7:] == lines[7:]
 
 
+@pytest.mark.slow  # the module fixture it shares is a whole simulated run
 def test_collect_refuses_to_mix_two_plans(collected, tmp_path):
     folder, _, _ = collected
     result = run_module(

@@ -89,12 +89,14 @@ def test_the_self_calibrated_model_measures_the_truth_better_than_the_board_cali
     assert np.max(fitted.absolute[:3]) < np.max(board.absolute[:3]) / 2
 
 
+@pytest.mark.slow  # the module fixture it shares is a whole simulated run
 def test_the_closed_loop_with_the_self_calibrated_files_meets_the_goals(chain):
     _, _, _, run = chain
     assert np.all(run.absolute[:3] < 0.2e-3) and np.all(run.absolute[3:] < 0.4e-3), run
     assert np.all(run.relative[:3] < 0.1e-3) and np.all(run.relative[3:] < 0.2e-3), run
 
 
+@pytest.mark.slow  # the module fixture it shares is a whole simulated run
 def test_evaluate_prints_the_same_figures_as_json(chain, capsys):
     folder, _, _, run = chain
     assert (
