@@ -60,6 +60,7 @@ class ExperimentResult:
     measurements: dict  # run label -> vision measurements taken
     vision_failures: dict
     true_errors: dict  # run label -> (samples, 6) desired - true pose every control period (m, rad)
+    ended: str  # how it ended, as summary.json says ("completed": a stop or a fault raises)
 
 
 def experiment_trajectory(nominal: Geometry, settings: ExperimentSettings):
@@ -114,7 +115,7 @@ def run_experiment(
                 manager.enable()
 
                 def true_pose():
-                    return session.rig.true_pose(manager.clock.now())
+                    return session.simulated_rig.true_pose(manager.clock.now())
 
                 for label, closed in RUNS:
                     vision = session.open_vision(
@@ -146,8 +147,10 @@ def run_experiment(
                             loop.run(trajectory, record_from=settings.preroll, stop_signals=session.stop)
                         finally:  # what was measured so far, also when the run was stopped
                             result = loop.result
-                            errors[label] = np.array(result.true_errors).reshape(-1, 6)
-                            measurements[label], failures[label] = result.measurements, result.vision_failures
+                            if result is not None:
+                                errors[label] = np.array(result.true_errors).reshape(-1, 6)
+                                measurements[label] = result.measurements
+                                failures[label] = result.vision_failures
                     if status_line is not None:
                         status_line.finish()
                     simulated += trajectory.duration
@@ -190,7 +193,7 @@ def run_experiment(
                 **settings.labels,
             },
         )
-    return ExperimentResult(table, run_directory, wall, simulated, measurements, failures, errors)
+    return ExperimentResult(table, run_directory, wall, simulated, measurements, failures, errors, ended)
 
 
 def _so_far(errors: dict) -> dict:
