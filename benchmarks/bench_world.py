@@ -27,7 +27,6 @@ mrad).
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -111,16 +110,15 @@ def simulate(
     seed: int = 0,
     corrector: CorrectorSettings = CorrectorSettings(),
 ) -> ExperimentResult:
-    """One `stewart-host sim` experiment (open and closed loop), its files thrown away."""
-    with tempfile.TemporaryDirectory() as folder:
-        return run_experiment(
-            nominal,
-            truth,
-            host_cameras,
-            Path(folder),
-            seed=seed,
-            settings=ExperimentSettings(duration=duration, corrector=corrector, plots=False),
-        )
+    """One `stewart-host sim` experiment (open and closed loop), no files written."""
+    return run_experiment(
+        nominal,
+        truth,
+        host_cameras,
+        None,
+        seed=seed,
+        settings=ExperimentSettings(duration=duration, corrector=corrector, plots=False),
+    )
 
 
 def ripple(errors: np.ndarray, window: int = RIPPLE_WINDOW) -> tuple[float, float]:

@@ -210,3 +210,16 @@ def test_a_fault_still_writes_the_summary_with_what_was_measured(tmp_path):
     assert summary["samples"]["open_loop"] > 1000 and 0 < summary["samples"]["closed_loop"] < 1000
     assert summary["open_loop"]["x"] > 0 and summary["closed_loop"]["x"] > 0
     assert summary["vision_measurements"]["closed_loop"] > 0
+
+
+def test_without_a_run_directory_nothing_is_written_and_the_result_is_the_same(tmp_path, monkeypatch):
+    """A study's sample (run_directory None) measures what a run into a directory measures."""
+    settings = ExperimentSettings(duration=8.0, preroll=0.5, plots=False)
+    written = run_experiment(NOMINAL, Truth(TRUE, CAMERAS), CAMERAS, tmp_path, seed=5, settings=settings)
+    elsewhere = tmp_path / "cwd"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    silent = run_experiment(NOMINAL, Truth(TRUE, CAMERAS), CAMERAS, None, seed=5, settings=settings)
+    assert silent.run_directory is None and list(elsewhere.iterdir()) == []
+    assert silent.table.to_json() == written.table.to_json()
+    assert silent.measurements == written.measurements

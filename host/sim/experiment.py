@@ -13,6 +13,7 @@ would on a real rig; the open loop holds just the same so both are measured over
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,7 +55,7 @@ class ExperimentSettings:
 @dataclass
 class ExperimentResult:
     table: Table1
-    run_directory: Path
+    run_directory: Path | None  # None: nothing was written
     wall_time: float  # s, both runs
     simulated_time: float  # s, both runs
     measurements: dict  # run label -> vision measurements taken
@@ -74,13 +75,14 @@ def run_experiment(
     nominal: Geometry,
     truth: Truth,
     cameras: StereoCameras,
-    run_directory: Path,
+    run_directory: Path | None,
     seed: int = 0,
     settings: ExperimentSettings = ExperimentSettings(),
     status_line=None,
 ) -> ExperimentResult:
     """Both runs on one simulated rig of `truth`, planned with `nominal` and measured with
-    the host's `cameras`; telemetry, CAN log, summary and plots in `run_directory`. The
+    the host's `cameras`; telemetry, CAN log, summary and plots in `run_directory`, or
+    nothing written when it is None (a study's sample: only the result is wanted). The
     summary is written however the experiment ends: "ended" says how, with what was measured."""
     behaviour = truth.behaviour
 
@@ -100,14 +102,14 @@ def run_experiment(
     trajectory = experiment_trajectory(nominal, settings)
     errors, measurements, failures, simulated = {}, {}, {}, 0.0
     table, ended = None, "completed"
-    can_log = open_can_log(run_directory / "can.log", channel="vcan0")
+    can_log = open_can_log(run_directory / "can.log", channel="vcan0") if run_directory else None
     try:
         try:
             with (
                 one_opencv_thread(),
                 RigSession(
                     RigTarget(simulated=truth.geometry, seed=seed, leg_growth=truth.leg_growth),
-                    listeners=[can_log],
+                    listeners=[can_log] if can_log else [],
                 ) as session,
             ):
                 manager = session.manager
@@ -128,7 +130,11 @@ def run_experiment(
                         corrector=settings.corrector,
                         vision_timeout=vision_timeout(behaviour.rate, behaviour.latency),
                     )
-                    with TelemetryCsv(run_directory / f"{label}.csv", has_truth=True) as telemetry:
+                    with (
+                        TelemetryCsv(run_directory / f"{label}.csv", has_truth=True)
+                        if run_directory
+                        else contextlib.nullcontext()
+                    ) as telemetry:
                         if status_line is not None:
                             status_line.stream.write(
                                 f"{label.replace('_', ' ')}: {trajectory.duration:.0f} s of the paper's trajectory\n"
@@ -153,9 +159,10 @@ def run_experiment(
                     simulated += trajectory.duration
                 manager.controlled_stop()
         finally:
-            can_log.stop()
+            if can_log:
+                can_log.stop()
         table = table1(errors["open_loop"], errors["closed_loop"])
-        if settings.plots:
+        if settings.plots and run_directory:
             plot_pose_tracking(run_directory / "closed_loop.csv", run_directory / "closed_loop_tracking.png")
             plot_error_comparison(
                 run_directory / "open_loop.csv",
@@ -168,28 +175,29 @@ def run_experiment(
         raise
     finally:
         wall = time.perf_counter() - started
-        measured = table.to_json() if table is not None else _so_far(errors)
-        write_summary(
-            run_directory / "summary.json",
-            {
-                "ended": ended,
-                **measured,
-                "seed": seed,
-                "wall_time_s": wall,
-                "simulated_time_s": simulated,
-                "preroll_s": settings.preroll,
-                "vision_measurements": measurements,
-                "vision_failures": failures,
-                "nominal_geometry": nominal.source,
-                "true_geometry": truth.geometry.source,
-                "true_cameras": truth.cameras.source,
-                "host_cameras": cameras.source,
-                "camera_rate_hz": behaviour.rate,
-                "vision_latency_s": behaviour.latency,
-                "corrector_gain": settings.corrector.gain,
-                **settings.labels,
-            },
-        )
+        if run_directory:
+            measured = table.to_json() if table is not None else _so_far(errors)
+            write_summary(
+                run_directory / "summary.json",
+                {
+                    "ended": ended,
+                    **measured,
+                    "seed": seed,
+                    "wall_time_s": wall,
+                    "simulated_time_s": simulated,
+                    "preroll_s": settings.preroll,
+                    "vision_measurements": measurements,
+                    "vision_failures": failures,
+                    "nominal_geometry": nominal.source,
+                    "true_geometry": truth.geometry.source,
+                    "true_cameras": truth.cameras.source,
+                    "host_cameras": cameras.source,
+                    "camera_rate_hz": behaviour.rate,
+                    "vision_latency_s": behaviour.latency,
+                    "corrector_gain": settings.corrector.gain,
+                    **settings.labels,
+                },
+            )
     return ExperimentResult(table, run_directory, wall, simulated, measurements, failures, errors)
 
 

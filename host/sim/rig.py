@@ -27,16 +27,21 @@ BOARD_FOCAL_ERROR = 1e-3  # relative, on fx and fy
 BOARD_BASELINE_ERROR = 1e-4  # m, the right camera along the baseline
 
 
-def perturbed_geometry(nominal: Geometry, seed: int, error: float = MANUFACTURING_ERROR) -> Geometry:
-    """`nominal` with each base/platform joint coordinate and each leg_length_at_zero moved
-    by an independent uniform draw in [-error, +error] (m). Markers stay where they are: they
-    are the measurement's reference and are surveyed on the real platform."""
+def perturbed_geometry(
+    nominal: Geometry, seed: int, error: float = MANUFACTURING_ERROR, leg_zero_error: float | None = None
+) -> Geometry:
+    """`nominal` with each base/platform joint coordinate moved by an independent uniform draw
+    in [-error, +error] (m) and each leg_length_at_zero by one in ±leg_zero_error (m; None:
+    ±error). Markers stay where they are: they are the measurement's reference and are
+    surveyed on the real platform."""
     rng = np.random.default_rng(seed)
+    legs = error if leg_zero_error is None else leg_zero_error
+    errors = f"{error * 1e3:g} mm errors" + ("" if legs == error else f", leg zeros {legs * 1e3:g} mm")
     return nominal.with_changes(
         base_joints=nominal.base_joints + rng.uniform(-error, error, (6, 3)),
         platform_joints=nominal.platform_joints + rng.uniform(-error, error, (6, 3)),
-        leg_length_at_zero=nominal.leg_length_at_zero + rng.uniform(-error, error, 6),
-        source=f"{nominal.source} + {error * 1e3:g} mm errors (seed {seed})",
+        leg_length_at_zero=nominal.leg_length_at_zero + rng.uniform(-legs, legs, 6),
+        source=f"{nominal.source} + {errors} (seed {seed})",
     )
 
 
