@@ -140,11 +140,13 @@ def motions_from(home: np.ndarray, poses: np.ndarray) -> np.ndarray:
 class TrueErrors:
     """Mean absolute TRUE pose errors per axis (6,) (m, rad): `absolute`, the pose against
     the truth in the base-frame convention (None when the model is not in the base frame);
-    `relative`, the motion from home against the true motion; over `samples` poses."""
+    `relative`, the motion from home against the true motion; over `samples` poses;
+    `translation_3d`, the mean norm (m) of the absolute translation error, where known."""
 
     absolute: np.ndarray | None
     relative: np.ndarray
     samples: int
+    translation_3d: float | None = None
 
     def to_json(self) -> dict:
         """{"absolute": {x..theta} or None, "relative": {x..theta}, "samples": n} (m, rad)."""
@@ -242,8 +244,10 @@ def run_errors(
         raise ValueError(f"the run has no home hold before {start:g} s or no trajectory after it")
     _, _, expressed = express(truth, None, true_poses[moving], frame)
     relative = motions_from(np.mean(true_poses[held], axis=0), true_poses[moving]) - desired[moving]
+    absolute = expressed - desired[moving]
     return TrueErrors(
-        np.mean(np.abs(expressed - desired[moving]), axis=0),
+        np.mean(np.abs(absolute), axis=0),
         np.mean(np.abs(relative), axis=0),
         int(moving.sum()),
+        float(np.mean(np.linalg.norm(absolute[:, :3], axis=1))),
     )

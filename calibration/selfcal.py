@@ -110,6 +110,74 @@ def closed_loop(
     return run_directory_errors(load_geometry(true_geometry), folder, "zero-pose")
 
 
+def collect_and_bundle(
+    true_geometry: Path,
+    true_cameras: Path,
+    nominal: Path,
+    cameras: Path,
+    folder: Path,
+    seed: int,
+    settings: ChainSettings,
+    log: Log,
+) -> tuple[dict, Path, Path]:
+    """`collect --sim` on the rig (true_geometry, true_cameras) planned with `nominal` and
+    measured with `cameras`, then `bundle`, in `folder` (D.csv, fitted.yaml,
+    fitted-cameras.yaml): (bundle's JSON summary, the fitted geometry, the fitted cameras)."""
+    data, fitted, fitted_cameras = folder / "D.csv", folder / "fitted.yaml", folder / "fitted-cameras.yaml"
+    step(
+        [
+            "collect",
+            "--sim",
+            str(true_geometry),
+            "--true-cameras",
+            str(true_cameras),
+            "--geometry",
+            str(nominal),
+            "--cameras",
+            str(cameras),
+            "--design",
+            "bundle",
+            "--poses",
+            str(settings.poses),
+            "--seed",
+            str(seed),
+            "--settle",
+            f"{settings.settle!r}",
+            "--measure",
+            f"{settings.measure!r}",
+            "--out",
+            str(data),
+        ],
+        log,
+    )
+    summary = json.loads(
+        step(
+            [
+                "bundle",
+                "--nominal",
+                str(nominal),
+                "--cameras",
+                str(cameras),
+                "--data",
+                str(data),
+                "--out",
+                str(fitted),
+                "--out-cameras",
+                str(fitted_cameras),
+                "--seed",
+                str(seed),
+                "--json",
+            ],
+            log,
+        )
+    )
+    log(
+        f"bundle: {summary['rms_px_before']:.4f} px -> {summary['rms_px_after']:.4f} px, "
+        f"held out {summary['rms_holdout_px_after']:.4f} px, {summary['seconds']:.0f} s"
+    )
+    return summary, fitted, fitted_cameras
+
+
 def run_chain(
     world_name: str,
     seed: int,
@@ -157,58 +225,10 @@ def run_chain(
         start = folder / "start-cameras.yaml"
         save_cameras(perturbed_cameras(truth.cameras, seed), start)
         evaluate("start", nominal_path, start)
-    data, fitted, fitted_cameras = folder / "D.csv", folder / "fitted.yaml", folder / "fitted-cameras.yaml"
-    step(
-        [
-            "collect",
-            "--sim",
-            str(true_path),
-            "--true-cameras",
-            str(world.true_cameras),
-            "--geometry",
-            str(nominal_path),
-            "--cameras",
-            str(start),
-            "--design",
-            "bundle",
-            "--poses",
-            str(settings.poses),
-            "--seed",
-            str(seed),
-            "--settle",
-            f"{settings.settle!r}",
-            "--measure",
-            f"{settings.measure!r}",
-            "--out",
-            str(data),
-        ],
-        log,
+    result.bundle, fitted, fitted_cameras = collect_and_bundle(
+        true_path, world.true_cameras, nominal_path, start, folder, seed, settings, log
     )
-    result.bundle = json.loads(
-        step(
-            [
-                "bundle",
-                "--nominal",
-                str(nominal_path),
-                "--cameras",
-                str(start),
-                "--data",
-                str(data),
-                "--out",
-                str(fitted),
-                "--out-cameras",
-                str(fitted_cameras),
-                "--seed",
-                str(seed),
-                "--json",
-            ],
-            log,
-        )
-    )
-    log(
-        f"bundle: {result.bundle['rms_px_before']:.4f} px -> {result.bundle['rms_px_after']:.4f} px, "
-        f"held out {result.bundle['rms_holdout_px_after']:.4f} px, {result.bundle['seconds']:.0f} s"
-    )
+    data = folder / "D.csv"
     evaluate("bundle", fitted, fitted_cameras)
     for label, cameras, geometry in (("start", start, nominal_path), ("bundle", fitted_cameras, fitted)):
         errors = closed_loop(

@@ -109,7 +109,13 @@ def _umask() -> int:
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write text to path so that readers see the old file or the whole new one, never half;
+    """Write text (UTF-8) to path so that readers see the old file or the whole new one, never
+    half (atomic_write_bytes)."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write data to path so that readers see the old file or the whole new one, never half;
     InputError naming the path and the reason when it cannot be written.
     The file's mode follows the umask like any other new file (mkstemp's temporary is 0600)."""
     path = Path(path)
@@ -118,8 +124,8 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     except OSError as exc:
         raise _unwritable(path, exc) from None
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
             handle.flush()
             os.fchmod(handle.fileno(), 0o666 & ~_umask())
             os.fsync(handle.fileno())

@@ -18,6 +18,7 @@ PACKAGES = (
     "firmware_sim",
     "host",
     "calibration",
+    "stewart_study",
     "harness",
     "benchmarks",
     "tests",
@@ -29,6 +30,7 @@ ALLOWED = {
     "firmware_sim": {"protocol", "stewart_common"},
     "host": {"protocol", "stewart_common", "firmware_sim"},
     "calibration": {"host", "protocol", "stewart_common", "firmware_sim"},
+    "stewart_study": {"calibration", "host", "protocol", "stewart_common", "firmware_sim"},
     "harness": {"host", "protocol", "stewart_common", "firmware_sim", "calibration"},
 }
 
@@ -83,9 +85,9 @@ def test_only_the_simulated_world_of_the_host_imports_firmware_sim(graph):
 
 def test_only_the_simulation_its_commands_and_calibration_read_worlds(graph):
     """The host is given cameras files, never the simulated world's truth (host.sim.world):
-    outside tests and benchmarks (which use everything), only host.sim, host.commands and
-    calibration import it."""
-    allowed = ("host.sim", "host.commands", "calibration", "tests", "benchmarks")
+    outside tests and benchmarks (which use everything), only host.sim, host.commands,
+    calibration and stewart_study (which sits above both) import it."""
+    allowed = ("host.sim", "host.commands", "calibration", "stewart_study", "tests", "benchmarks")
     wrong = [
         module
         for module, targets in graph.items()
@@ -149,7 +151,7 @@ def test_no_file_cites_what_the_repository_does_not_contain():
         if path.suffix == ".md":
             for cited in re.findall(
                 r"(?<![\w/.-])((?:docs|protocol|examples|host|firmware_sim|calibration|benchmarks|"
-                r"tests|harness|stewart_common)/[\w./-]*\w)",
+                r"tests|harness|stewart_common|stewart_study)/[\w./-]*\w)",
                 text,
             ):
                 if not (REPO / cited).exists() and not any(ch in cited for ch in "*<"):

@@ -91,9 +91,9 @@ def handle(args) -> int:
     return 0
 
 
-def run_directory_errors(truth, run: Path, frame: str):
-    """TrueErrors of the closed loop of run directory `run` (closed_loop.csv, summary.json), or
-    of the newest run directory in the folder `run`."""
+def run_directory_errors(truth, run: Path, frame: str, label: str = "closed_loop"):
+    """TrueErrors of the closed loop (or of the run `label`: open_loop) of run directory `run`
+    (LABEL.csv, summary.json), or of the newest run directory in the folder `run`."""
     from calibration.evaluate import run_errors
     from host.telemetry.csvlog import read_telemetry
 
@@ -107,13 +107,14 @@ def run_directory_errors(truth, run: Path, frame: str):
         raise InputError(f"{summary_path}: file not found (a run directory of stewart-host sim?)") from None
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise InputError(f"{summary_path}: preroll_s: cannot read ({exc})") from None
-    data = read_telemetry(run / "closed_loop.csv")
+    telemetry = run / f"{label}.csv"
+    data = read_telemetry(telemetry)
     if "true" not in data:
-        raise InputError(f"{run / 'closed_loop.csv'}: no true_* columns (not a simulated run)")
+        raise InputError(f"{telemetry}: no true_* columns (not a simulated run)")
     try:
         return run_errors(truth, data["t_s"], data["desired"], data["true"], float(preroll), frame)
     except ValueError as exc:
-        raise InputError(f"{run / 'closed_loop.csv'}: {exc}") from None
+        raise InputError(f"{telemetry}: {exc}") from None
 
 
 def report(errors, frame: str) -> str:

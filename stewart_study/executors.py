@@ -1,0 +1,126 @@
+"""Where a study's samples run, behind one small interface: `results(function, setup,
+samples)` yields function(setup, k) for each k as the samples finish, in any order; leaving
+the `with` block early (Ctrl-C, an error) cancels what has not finished.
+
+- LocalWorkers: concurrent.futures.ProcessPoolExecutor, worker processes started with
+  "spawn" and one thread for the numeric libraries (OMP_NUM_THREADS and its kin set before
+  numpy loads in the worker), SIGINT ignored in them: the program that owns them stops them.
+- DaskCluster: a dask.distributed Client on an existing scheduler (tcp://HOST:PORT). Its
+  workers' nannies set the same one-thread variables before the worker starts (distributed's
+  `distributed.nanny.pre-spawn-environ`); start them with `--nthreads 1` (docs/study.md). A
+  worker lost mid-study has its samples run again on another by the scheduler.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from contextlib import contextmanager
+
+from stewart_common.errors import InputError
+
+#: One thread per worker for OpenMP, OpenBLAS, MKL, numexpr and Apple's Accelerate.
+ONE_THREAD = dict.fromkeys(
+    (
+        "OMP_NUM_THREADS",
+        "OPENBLAS_NUM_THREADS",
+        "MKL_NUM_THREADS",
+        "NUMEXPR_NUM_THREADS",
+        "VECLIB_MAXIMUM_THREADS",
+    ),
+    "1",
+)
+
+
+@contextmanager
+def environment(variables: dict[str, str]):
+    """os.environ with `variables` set inside the block (what a spawned child inherits)."""
+    before = {name: os.environ.get(name) for name in variables}
+    os.environ.update(variables)
+    try:
+        yield
+    finally:
+        for name, value in before.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def _ignore_sigint() -> None:
+    """A local worker's start: Ctrl-C reaches the whole process group; the parent decides."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class LocalWorkers:
+    """`workers` local processes (default: the machine's cores)."""
+
+    def __init__(self, workers: int | None = None) -> None:
+        self.workers = workers or os.cpu_count() or 1
+        self.name = f"{self.workers} local worker{'s' if self.workers > 1 else ''}"
+
+    def __enter__(self) -> LocalWorkers:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        return None
+
+    def results(self, function: Callable, setup, samples: list[int]) -> Iterator[dict]:
+        pool = ProcessPoolExecutor(
+            self.workers, mp_context=multiprocessing.get_context("spawn"), initializer=_ignore_sigint
+        )
+        finished = False
+        try:
+            with environment(ONE_THREAD):  # workers start as samples are submitted
+                pending = {pool.submit(function, setup, k) for k in samples}
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for future in done:
+                    yield future.result()
+            finished = True
+        finally:
+            # Samples in flight when the study stops are abandoned: ProcessPoolExecutor has no
+            # public way to end them before Python 3.14's terminate_workers, so its worker
+            # processes are ended one by one.
+            processes = [] if finished else list((pool._processes or {}).values())
+            pool.shutdown(wait=finished, cancel_futures=True)
+            for process in processes:
+                process.terminate()
+
+
+class DaskCluster:
+    """The Dask cluster whose scheduler is at `address` (tcp://HOST:PORT)."""
+
+    def __init__(self, address: str) -> None:
+        self.address = address
+        self.name = f"the Dask cluster at {address}"
+        self.client = None
+
+    def __enter__(self) -> DaskCluster:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise InputError(
+                "--scheduler: needs the Dask extra: pip install 'stewart-vision-can[study]'"
+            ) from None
+        try:
+            self.client = Client(self.address, timeout=10, set_as_default=False)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise InputError(f"--scheduler {self.address}: cannot reach the scheduler: {exc}") from None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.client.close()
+
+    def results(self, function: Callable, setup, samples: list[int]) -> Iterator[dict]:
+        from distributed import as_completed
+
+        futures = [self.client.submit(function, setup, k, pure=False) for k in samples]
+        try:
+            for future in as_completed(futures, loop=self.client.loop):
+                yield future.result()
+        finally:
+            self.client.cancel(futures)
