@@ -1,13 +1,14 @@
 """`stewart-study SPEC.yaml --out DIR`: a tolerance or design study (docs/study.md). Every
 sample of SPEC runs on local worker processes or an existing Dask cluster; one row per
 sample in DIR/results.csv as it finishes; the summary (percentiles, sensitivity) in
-DIR/summary.json and plots beside it. Ctrl-C stops, keeping every finished sample; --resume
+DIR/summary.json and plots beside it. Ctrl-C (or SIGTERM) stops, keeping every finished sample; --resume
 runs only the samples not yet in the file. Exit 0 done, 1 the job failed, 2 bad input, 130
 interrupted."""
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 
 from stewart_common.cli import print_json
@@ -68,14 +69,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    previous = signal.signal(signal.SIGTERM, _interrupt)  # `kill` stops the study as Ctrl-C does
     try:
         return run(args)
     except StewartError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return exc.exit_status
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def run(args) -> int:
