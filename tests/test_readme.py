@@ -1,6 +1,7 @@
 """The README and docs/ as a new user follows them: every Python block runs as written, every
-command line of stewart-host, stewart-calib and firmware_sim is accepted by the real parser,
-every `python -m` module exists, and every file of the repository a command names is there.
+command line of stewart-host, stewart-calib, firmware_sim, stewart-relay and stewart-study is
+accepted by the real parser, every `python -m` module exists, and every file of the repository
+a command names is there.
 
 Every block runs as written, in order, in a scratch working directory, unless it is preceded
 by `<!-- not run: reason -->` (it needs a rig, a camera, root, or many minutes); the command
@@ -28,6 +29,7 @@ from harness.processes import REPO
 from host import cli as host_cli
 from stewart_common import relay
 from stewart_common.cli import parse_cli
+from stewart_study import cli as study_cli
 
 DOCUMENTS = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 FENCE = re.compile(r"(?:<!-- not run: (?P<skip>[^>]*) -->\n)?```(?P<lang>\w*)\n(?P<body>.*?)```", re.S)
@@ -38,6 +40,7 @@ PARSERS = {
     "stewart-calib": lambda argv: parse_cli("stewart-calib", calib_cli.DESCRIPTION, calib_cli.COMMANDS, argv),
     "firmware_sim": lambda argv: (None, firmware_cli.build_parser().parse_args(argv)),
     "stewart-relay": lambda argv: (None, relay.build_parser().parse_args(argv)),
+    "stewart-study": lambda argv: (None, study_cli.build_parser().parse_args(argv)),
 }
 #: How a step runs a program of the documents without relying on PATH or a shell.
 PROGRAMS = {
@@ -47,6 +50,7 @@ PROGRAMS = {
     "stewart-calib": [sys.executable, "-m", "calibration"],
     "firmware_sim": [sys.executable, "-m", "firmware_sim"],
     "stewart-relay": [sys.executable, "-m", "stewart_common.relay"],
+    "stewart-study": [sys.executable, "-m", "stewart_study"],
 }
 #: The bench's python-can-remote port in the documents, replaced by a free one when run.
 DOCUMENTED_PORT = "54701"
