@@ -8,6 +8,7 @@ interrupted."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import signal
 import sys
 
@@ -109,9 +110,10 @@ def run(args) -> int:
         )
         progress = Progress(sys.stderr, spec.samples, len(results.done))
         try:
-            for row in executor.results(run_sample, setup, todo):
-                results.append(row)
-                progress.update(len(results.done))
+            with contextlib.closing(executor.results(run_sample, setup, todo)) as rows:
+                for row in rows:  # closed on Ctrl-C wherever it strikes: the samples in flight end
+                    results.append(row)
+                    progress.update(len(results.done))
         except KeyboardInterrupt:
             interrupted = True
         finally:

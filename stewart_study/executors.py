@@ -1,6 +1,7 @@
 """Where a study's samples run, behind one small interface: `results(function, setup,
 samples)` yields function(setup, k) for each k as the samples finish, in any order; leaving
-the `with` block early (Ctrl-C, an error) cancels what has not finished.
+the `with` block early (Ctrl-C, an error) or closing the generator cancels what has not
+finished.
 
 - LocalWorkers: concurrent.futures.ProcessPoolExecutor, worker processes started with
   "spawn" and one thread for the numeric libraries (OMP_NUM_THREADS and its kin set before
@@ -84,11 +85,12 @@ class LocalWorkers:
         finally:
             # Samples in flight when the study stops are abandoned: ProcessPoolExecutor has no
             # public way to end them before Python 3.14's terminate_workers, so its worker
-            # processes are ended one by one.
+            # processes are killed one by one (SIGKILL: a sample stopped by SIGTERM would end
+            # cleanly, and its worker would then take the next call already queued to it).
             processes = [] if finished else list((pool._processes or {}).values())
             pool.shutdown(wait=finished, cancel_futures=True)
             for process in processes:
-                process.terminate()
+                process.kill()
 
 
 class DaskCluster:
