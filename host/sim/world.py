@@ -181,6 +181,8 @@ def load_world(text: str) -> World:
     """The world of a preset name or file; InputError '<file>: <field>: ...' on any fault."""
     path = world_path(text)
     if not path.exists():
+        if path.suffix or len(path.parts) > 1:  # meant as a file
+            raise InputError(f"{text}: file not found (nor is it a world preset: {', '.join(PRESETS)})")
         raise InputError(f"{text}: neither a world preset ({', '.join(PRESETS)}) nor a world file")
     source = str(path)
     data = read_yaml_mapping(path)
