@@ -20,13 +20,12 @@ from __future__ import annotations
 
 import itertools
 import json
-import subprocess
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.baseline import ROOT, measure, print_comparison, side_by_side
+from benchmarks.baseline import measure, print_comparison, side_by_side
 from benchmarks.timing import per_call_seconds, print_table
 from harness.bench import GEOMETRY, Bench, load_average
 
@@ -34,6 +33,8 @@ from harness.bench import GEOMETRY, Bench, load_average
 POSE = (0.06, -0.04, 0.02, *np.radians([2.0, -3.0, 4.0]).tolist())
 RIGS = ((0.002, 4), (0.005, 4), (0.005, 26))  # (sigma m, seed)
 TOLERANCE = 0.002
+#: The commit issue 25's correction work started from: the loop before every point was checked.
+BEFORE = "82b596982bd4c1bc3d0f17736b82e73eb943d345"
 
 
 def limits_table() -> None:
@@ -150,9 +151,7 @@ def point_cost(closed: bool, calls: int, views: bool = False) -> float:
 
 
 def cost_table(quick: bool) -> None:
-    base = subprocess.run(
-        ["git", "merge-base", "HEAD", "main"], cwd=ROOT, capture_output=True, text=True, check=True
-    ).stdout.strip()
+    base = BEFORE
     calls = 300 if quick else 3000
     rows = []
     for closed in (True, False):

@@ -29,6 +29,7 @@ degenerate and the error names the least determined combination.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -185,6 +186,10 @@ def check_identifiable(geometry: Geometry, data: CalibrationData) -> float:
     return condition
 
 
+#: The least-squares losses the fits use: plain, then soft L1 to down-weight outliers.
+Loss = Literal["linear", "soft_l1"]
+
+
 @dataclass(frozen=True)
 class GeometryFit:
     """Result of fit_geometry. RMS values are of leg-extension residuals (m)."""
@@ -207,7 +212,7 @@ def _rms(values: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(values))))
 
 
-def _solve(nominal: Geometry, data: CalibrationData, loss: str, scale: float, start: np.ndarray):
+def _solve(nominal: Geometry, data: CalibrationData, loss: Loss, scale: float, start: np.ndarray):
     def fun(vector):
         return residuals(unpack(nominal, vector), data).ravel()
 
@@ -326,7 +331,8 @@ def fit_geometry(
     fitted = unpack(nominal, vector)
     root = covariance_root(fitted, data)
     rms_after = _rms(residuals(fitted, data))
-    fitted = fitted.with_changes(tolerance=fitted_tolerance(fitted, data.poses, root, rms_after))
+    tolerance = fitted_tolerance(fitted, data.poses, root, rms_after)
+    fitted = fitted.with_changes(tolerance=tolerance)
     try:
         fitted = geometry_from_dict(fitted.to_dict(), f"{nominal.source} fitted to {data.source}")
     except InputError as exc:
@@ -336,7 +342,7 @@ def fit_geometry(
         rms_before=_rms(residuals(nominal, data)),
         rms_after=rms_after,
         std=parameter_std(root),
-        tolerance=fitted.tolerance,
+        tolerance=tolerance,
         condition_number=condition,
         rows=len(data),
         holdout_rows=len(held_rows),

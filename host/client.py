@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import time
 import urllib.error
+import urllib.parse
 import urllib.request
 
 from host.kinematics import POSE_AXES
@@ -94,8 +95,9 @@ class Hexapod:
         return self
 
     def wait(self, timeout: float = 600.0) -> dict:
-        """Block until every move asked for is done and the platform holds; the status then.
-        JobError if it stops or faults meanwhile."""
+        """Block until every move asked for is done, the platform holds and vision has
+        measured it at rest (or the vision timeout passed: `measured_age` then exceeds
+        `at_rest_for`, s); the status then. JobError if it stops or faults meanwhile."""
         return self._call("POST", "/api/wait", {"timeout": timeout}, timeout=timeout + TIMEOUT)
 
     def stop(self, shutdown: bool = False) -> dict:
@@ -103,15 +105,17 @@ class Hexapod:
         server ends too. Moves are refused until `enable()`."""
         return self._call("POST", "/api/stop", {"shutdown": shutdown})
 
-    def enable(self) -> dict:
+    def enable(self, open_loop: bool = False) -> dict:
         """After a stop or a fault: clear the nodes' faults, enable the legs and hold where
-        the platform is."""
-        return self._call("POST", "/api/enable", {})
+        the platform is; {"state", "reason"} once the loop holds. `open_loop`: without the
+        vision correction until the next enable (the way back after a vision fault; the status
+        says "loop": "open")."""
+        return self._call("POST", "/api/enable", {"open_loop": open_loop})
 
     # -- state
     def status(self, frame: str = "home") -> dict:
         """Everything the server reports: state and why, poses, legs, rates, loop timing, frames."""
-        return self._call("GET", f"/api/status?frame={urllib.request.quote(frame)}")
+        return self._call("GET", f"/api/status?frame={urllib.parse.quote(frame)}")
 
     def pose(self, frame: str = "home") -> dict:
         """{"desired", "measured", "commanded"} pose dicts in `frame` (None when unknown)."""
@@ -146,7 +150,7 @@ class Hexapod:
     def limits(self, axis: str, from_pose=None, frame: str = "home") -> dict:
         """Travel along `axis` both ways to the first limit, from `from_pose` (default: the
         desired pose now), in `frame`: {"low", "high", "negative", "positive", ...}."""
-        body = {"axis": axis, "frame": frame}
+        body: dict[str, object] = {"axis": axis, "frame": frame}
         if from_pose is not None:
             body["from_pose"] = _pose(from_pose, frame)
         return self._call("POST", "/api/limits", body)

@@ -32,6 +32,7 @@ CAMERAS = load_cameras(paper_cameras())
 TRUE = perturbed_geometry(NOMINAL, seed=3)
 
 
+@pytest.mark.slow
 def test_closed_loop_error_below_a_tenth_of_open_loop(tmp_path):
     settings = ExperimentSettings(duration=8.0, preroll=0.5, plots=False)
     result = run_experiment(NOMINAL, Truth(TRUE, CAMERAS), CAMERAS, tmp_path, seed=3, settings=settings)
@@ -48,6 +49,7 @@ def test_closed_loop_error_below_a_tenth_of_open_loop(tmp_path):
     assert summary["wall_time_s"] == result.wall_time  # what `stewart-host sim` prints
 
 
+@pytest.mark.slow
 def test_a_symmetric_marker_layout_closes_the_loop_as_well(tmp_path):
     """Three markers 120 degrees apart, named from the prior pose all along the trajectory."""
     symmetric = load_geometry(REPO / "examples" / "symmetric-rig.yaml")
@@ -195,6 +197,7 @@ class StatusRecorder:
         pass
 
 
+@pytest.mark.slow
 def test_the_status_line_error_is_against_the_pose_desired_at_the_exposure(tmp_path):
     """With 80 ms of camera latency on a 53 mm/s trajectory, a measurement set against the pose
     desired now would show about 4 mm of error the platform does not have."""
@@ -295,3 +298,16 @@ def test_a_rig_beyond_every_limit_rejects_its_measurements_and_the_stop_says_so(
         match=r"measurement\(s\) rejected as outliers, the last 17.\d mm / 29.\d mrad from no correction",
     ):
         to_the_issue_pose(max_correction=(0.002, 0.002))
+
+
+def test_without_a_run_directory_nothing_is_written_and_the_result_is_the_same(tmp_path, monkeypatch):
+    """A study's sample (run_directory None) measures what a run into a directory measures."""
+    settings = ExperimentSettings(duration=8.0, preroll=0.5, plots=False)
+    written = run_experiment(NOMINAL, Truth(TRUE, CAMERAS), CAMERAS, tmp_path, seed=5, settings=settings)
+    elsewhere = tmp_path / "cwd"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    silent = run_experiment(NOMINAL, Truth(TRUE, CAMERAS), CAMERAS, None, seed=5, settings=settings)
+    assert silent.run_directory is None and list(elsewhere.iterdir()) == []
+    assert silent.table.to_json() == written.table.to_json()
+    assert silent.measurements == written.measurements

@@ -80,7 +80,10 @@ def test_a_correction_that_takes_a_marker_out_of_view_is_refused_and_so_is_a_pla
         loop.setpoints_for(desired, np.zeros(6))
     check_motion(NOMINAL, hold(desired, 0.1), cameras=CAMERAS)  # the plan itself is in view
     beyond = point_to_point(np.zeros(6), [edge - 0.002, 0, 0, 0, 0, 0])
-    with pytest.raises(InputError, match=r"move: t=\d+\.\d+ s: marker \d in camera \w+: "):
+    with pytest.raises(
+        InputError,
+        match=r"move: .* out of reach: .*leaves the workspace first at t=\d+\.\d+ s: marker \d in camera \w+: ",
+    ):
         check_motion(NOMINAL, beyond, cameras=CAMERAS)
 
 

@@ -8,11 +8,19 @@ import multiprocessing
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from host.cliutil import corrector_settings, max_correction
 from host.commands.run import add_rig_options, check_lead
 from stewart_common.cli import seed
 from stewart_common.errors import InputError, StewartError
+
+if TYPE_CHECKING:  # imported when serve runs: --help stays light
+    from host.geometry import Geometry
+    from host.loop.closed_loop import LoopSettings
+    from host.loop.session import RigTarget
+    from host.vision.cameras import StereoCameras
+    from host.vision.sources import CameraSpec
 
 NAME = "serve"
 DEFAULT_WORLD = "lab"
@@ -61,6 +69,7 @@ def handle(args) -> int:
     from host.frames import load_frames
     from host.loop.closed_loop import ClosedLoop
     from host.loop.session import RigSession
+    from host.reach import Reachability
     from host.serve.channel import Channel
     from host.serve.controller import Controller
     from host.serve.pictures import SCALE as PICTURE_SCALE
@@ -73,6 +82,7 @@ def handle(args) -> int:
         write_server_file,
     )
     from host.serve.web import WebSettings, web_main
+    from host.telemetry.offthread import LogWriter, OffThreadCanLog, OffThreadTelemetry
     from host.telemetry.rotation import RotatingCanLog, RotatingTelemetry
     from host.telemetry.rundir import make_run_directory
     from host.telemetry.summary import write_summary
@@ -87,11 +97,14 @@ def handle(args) -> int:
         load_frames(args.frames)  # a bad file is found before anything starts
     rig = _simulated_rig(args) if args.sim else _real_rig(args)
     path = server_file()
-    claim(path)
+    lock = claim(path)
     token = new_token()
     run_directory = make_run_directory(args.log, "serve") if args.log else None
-    can_log = RotatingCanLog(run_directory, channel="can0") if run_directory else None
-    telemetry = RotatingTelemetry(run_directory) if run_directory else None
+    writer = can_log = telemetry = None
+    if run_directory is not None:  # the files are written off the SYNC loop's thread
+        writer = LogWriter()
+        can_log = OffThreadCanLog(RotatingCanLog(run_directory, channel="can0"), writer)
+        telemetry = OffThreadTelemetry(RotatingTelemetry(run_directory), writer)
     if not (args.sim or args.lockstep) and not prepare_realtime():
         print(
             "stewart-host serve: note: no real-time scheduling (not permitted); a loaded machine may delay SYNC",
@@ -125,10 +138,11 @@ def handle(args) -> int:
         with session:
             frames_tap = FrameTap(None)
             meter = PoseMeter(rig.geometry, rig.cameras)
-            if args.sim:
+            simulated_cameras = rig.simulated_cameras
+            if simulated_cameras is not None:  # --sim
 
                 def tapped_cameras(extensions, clock):
-                    frames_tap.source = rig.simulated_cameras(extensions, clock)
+                    frames_tap.source = simulated_cameras(extensions, clock)
                     return frames_tap
 
                 feed = session.open_vision(None, meter, rig.rate, simulated_cameras=tapped_cameras)
@@ -154,6 +168,7 @@ def handle(args) -> int:
             controller = Controller(
                 loop,
                 channel,
+                Reachability(rig.geometry, cameras=rig.cameras),
                 pace=session.lockstep,
                 frames=pictures,
                 on_listening=listening,
@@ -167,6 +182,7 @@ def handle(args) -> int:
         failure = exc
     finally:
         remove_server_file(path)
+        lock.close()  # the next server may start from here on
         if web.is_alive():
             channel.publish("exit", True)  # the web process sends the answers in flight, then ends
             web.join(WEB_EXIT_TIMEOUT)
@@ -180,6 +196,8 @@ def handle(args) -> int:
             can_log.stop()
         if failure is not None:
             outcome["faults"].append(str(failure))
+        if writer is not None and writer.failure:
+            outcome["faults"].append(writer.failure)
         if run_directory:
             write_summary(run_directory / "summary.json", outcome)
     if failure is not None:
@@ -193,15 +211,15 @@ class Rig:
     measures with (and their files, for the web process), the loop's settings, the camera
     (or, simulated, a maker of the simulated rig's cameras) and its rate (Hz)."""
 
-    target: object
-    geometry: object
-    cameras: object
+    target: RigTarget
+    geometry: Geometry
+    cameras: StereoCameras
     geometry_path: str
     cameras_path: str
-    loop_settings: object
+    loop_settings: LoopSettings
     rate: float
-    camera: object = None
-    true_cameras: object = None
+    camera: CameraSpec | None = None
+    true_cameras: StereoCameras | None = None
     simulated_cameras: Callable | None = None
 
 

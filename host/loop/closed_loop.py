@@ -21,6 +21,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -39,7 +40,7 @@ from host.reach import view_violations
 from host.trajectory import DEFAULT_MAX_LEG_ACCELERATION, DEFAULT_MAX_LEG_VELOCITY, within
 from host.workspace import Violation, WorkspaceLimits, check_pose
 from protocol.enums import name_of
-from stewart_common.errors import JobError, StewartError
+from stewart_common.errors import JobError
 
 
 class StopRequested(JobError):
@@ -89,6 +90,7 @@ class LoopResult:
     vision_failures: int = 0
     last_desired: np.ndarray | None = None  # None until the first observation is recorded
     last_measured: np.ndarray | None = None
+    last_measured_at: float | None = None  # bus time (s) of last_measured's exposure
     last_extensions: list = field(default_factory=list)
     true_errors: list = field(default_factory=list)  # desired - true pose per step, simulation only
     wall_time: float = 0.0
@@ -101,7 +103,7 @@ class StopSignals:
 
     def __init__(self) -> None:
         self.received: str | None = None
-        self._previous = {}
+        self._previous: dict[signal.Signals, Any] = {}
 
     def __enter__(self) -> StopSignals:
         if threading.current_thread() is threading.main_thread():
@@ -373,11 +375,7 @@ class ClosedLoop:
                     self.vision.publish_extensions(manager.extensions())
                 result.cycles += 1
         except BaseException:
-            # Whatever ended the loop (a fault, a signal, a bug), the legs stop first.
-            try:
-                manager.controlled_stop()
-            except StewartError:
-                pass  # the bus itself is gone: the nodes' watchdogs stop the legs
+            manager.stop_after_failure()  # whatever ended the loop (a fault, a signal, a bug)
             raise
         finally:
             result.wall_time = time.perf_counter() - start_wall
@@ -450,7 +448,7 @@ class ClosedLoop:
         newest = None
         for measurement in self.vision.poll():
             result.measurements += 1
-            result.last_measured = measurement.pose
+            result.last_measured, result.last_measured_at = measurement.pose, measurement.timestamp
             if self.settings.closed_loop:
                 effect = self.history.at(measurement.timestamp)
                 if effect is None:
@@ -481,7 +479,7 @@ def correction_report(loop: ClosedLoop, result: LoopResult | None) -> dict | Non
     if not loop.settings.closed_loop:
         return None
     state = result.correction if result is not None else None
-    report = {"limits": loop.limits.to_dict()}
+    report: dict[str, Any] = {"limits": loop.limits.to_dict()}
     report.update(
         state.to_dict() if state is not None else {"limited": None, "converging": None, "residual": None}
     )
@@ -495,8 +493,10 @@ def correction_report(loop: ClosedLoop, result: LoopResult | None) -> dict | Non
 def correction_warning(loop: ClosedLoop, result: LoopResult | None) -> str:
     """One line when a closed-loop run ends with the correction short of what the vision
     model asks for, saying by how much and what to do; '' otherwise."""
-    state = result.correction if result is not None and loop.settings.closed_loop else None
-    if state is None or not (state.limited or state.converging):
+    if result is None or result.correction is None or not loop.settings.closed_loop:
+        return ""
+    state = result.correction
+    if not (state.limited or state.converging):
         return ""
     residual = state.residual
     left = (

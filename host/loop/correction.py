@@ -32,7 +32,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from host.kinematics import POSE_AXES, euler_from_rotation, rotation
-from host.loop.correction_limits import UNLIMITED
+from host.loop.correction_limits import UNLIMITED, CorrectionLimits
 
 
 def pose_error(desired, measured) -> np.ndarray:
@@ -175,7 +175,7 @@ class PoseCorrector:
     (host.loop.correction_limits: `.at(pose) -> (m, rad)`) bound its size."""
 
     settings: CorrectorSettings = field(default_factory=CorrectorSettings)
-    limits: object = UNLIMITED
+    limits: CorrectionLimits = UNLIMITED
     #: the map at the last desired pose, cut to the size limit
     correction: np.ndarray = field(default_factory=lambda: np.zeros(6))
     applied: np.ndarray = field(default_factory=lambda: np.zeros(6))  # what the last command used

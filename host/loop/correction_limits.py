@@ -21,6 +21,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -59,6 +60,22 @@ def largest_correction(geometry: Geometry, poses) -> np.ndarray:
     )
 
 
+class CorrectionLimits(Protocol):
+    """What bounds the correction's size: FixedLimits or ToleranceLimits."""
+
+    def at(self, pose) -> tuple[float, float]:
+        """(translation m, rotation rad) the correction may reach at this desired pose."""
+        ...
+
+    def describe(self) -> str:
+        """Where the limits come from, for a person."""
+        ...
+
+    def to_dict(self) -> dict:
+        """The limits (SI) and where they come from, for JSON."""
+        ...
+
+
 @dataclass(frozen=True)
 class FixedLimits:
     """Limits the user set (`--max-correction M,RAD`): translation m, rotation rad, at every pose."""
@@ -88,7 +105,7 @@ class ToleranceLimits:
     def __init__(self, geometry: Geometry) -> None:
         self.geometry = geometry
         self.stated = geometry.tolerance is not None
-        self.tolerance = geometry.tolerance if self.stated else DEFAULT_TOLERANCE
+        self.tolerance: float = DEFAULT_TOLERANCE if geometry.tolerance is None else geometry.tolerance
         self._pose: np.ndarray | None = None
         self._limits = (0.0, 0.0)
 

@@ -19,12 +19,14 @@ the log holds both directions.
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 import time
 from collections import deque
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import can
 
@@ -48,7 +50,9 @@ from protocol.frames import (
     SYNC_PERIOD,
     wire_time,
 )
-from stewart_common.errors import JobError
+from stewart_common.errors import JobError, StewartError
+
+log = logging.getLogger(__name__)
 
 CONTROL_PERIOD = SYNC_PERIOD  # s, the host's SYNC (200 Hz)
 #: How far ahead of the nodes' clocks the host keeps their setpoint buffers (s).
@@ -177,7 +181,7 @@ class LinkManager:
         self.reply_timeout = LOCKSTEP_REPLY_TIMEOUT if reply_timeout is None else reply_timeout
         self.lead = lead
         self.cycles = 0
-        self.acks: dict[int, object] = {}
+        self.acks: dict[int, Mapping[str, Any]] = {}
         self.counters = {"late_points": 0, "stalls": 0}
         self.longest_stall = 0.0  # s, the longest gap between two cycles while streaming
         self._sequence = 0
@@ -268,7 +272,7 @@ class LinkManager:
         targets = tuple(self.node_ids if nodes is None else nodes)
         self._sequence = (self._sequence + 1) % 256
         pending = list(targets)
-        acks: dict[int, dict] = {}
+        acks: dict[int, Mapping[str, Any]] = {}
         for attempt in range(COMMAND_ATTEMPTS if wait else 1):
             with self._lock:
                 for node in pending:
@@ -592,6 +596,17 @@ class LinkManager:
             return
         if not self._idle_until_at_rest((NodeState.DISABLED, NodeState.FAULT), timeout):
             self.emergency_stop(EStopReason.NODE_LOST)
+
+    def stop_after_failure(self) -> None:
+        """controlled_stop on the way out of a failure, whose error is the one raised: a stop
+        that fails too (the bus itself gone) is logged (one line on stderr), and the nodes' own
+        watchdogs stop the legs."""
+        try:
+            self.controlled_stop()
+        except StewartError as exc:
+            log.error(
+                "stewart-host: the controlled stop failed (%s); the nodes' own watchdogs stop the legs", exc
+            )
 
     @property
     def legs_may_move(self) -> bool:

@@ -28,23 +28,30 @@ BOARD_BASELINE_ERROR = 1e-4  # m, the right camera along the baseline
 
 
 def perturbed_geometry(
-    nominal: Geometry, seed: int, error: float = MANUFACTURING_ERROR, normal: bool = False
+    nominal: Geometry,
+    seed: int,
+    error: float = MANUFACTURING_ERROR,
+    leg_zero_error: float | None = None,
+    normal: bool = False,
 ) -> Geometry:
-    """`nominal` with each base/platform joint coordinate and each leg_length_at_zero moved
-    by an independent uniform draw in [-error, +error] (m), or, `normal`, a normal draw of
-    standard deviation `error` (issue 25's rigs). Markers stay where they are: they are the
-    measurement's reference and are surveyed on the real platform."""
+    """`nominal` with each base/platform joint coordinate moved by an independent uniform draw
+    in [-error, +error] (m) and each leg_length_at_zero by one in ±leg_zero_error (m; None:
+    ±error), or, `normal`, by normal draws of those standard deviations (issue 25's rigs).
+    Markers stay where they are: they are the measurement's reference and are surveyed on the
+    real platform."""
     rng = np.random.default_rng(seed)
+    legs = error if leg_zero_error is None else leg_zero_error
 
-    def draw(shape) -> np.ndarray:
-        return rng.normal(0.0, error, shape) if normal else rng.uniform(-error, error, shape)
+    def draw(size: float, shape) -> np.ndarray:
+        return rng.normal(0.0, size, shape) if normal else rng.uniform(-size, size, shape)
 
     kind = "normal sigma " if normal else ""
+    errors = f"{kind}{error * 1e3:g} mm errors" + ("" if legs == error else f", leg zeros {legs * 1e3:g} mm")
     return nominal.with_changes(
-        base_joints=nominal.base_joints + draw((6, 3)),
-        platform_joints=nominal.platform_joints + draw((6, 3)),
-        leg_length_at_zero=nominal.leg_length_at_zero + draw(6),
-        source=f"{nominal.source} + {kind}{error * 1e3:g} mm errors (seed {seed})",
+        base_joints=nominal.base_joints + draw(error, (6, 3)),
+        platform_joints=nominal.platform_joints + draw(error, (6, 3)),
+        leg_length_at_zero=nominal.leg_length_at_zero + draw(legs, 6),
+        source=f"{nominal.source} + {errors} (seed {seed})",
     )
 
 
@@ -76,7 +83,9 @@ def perturbed_cameras(
                 Camera(camera.name, K, camera.dist, camera.R, camera.t, camera.image_size), turn, centre
             )
         )
-    return StereoCameras(*moved, source=f"{cameras.source} + board-calibration errors (seed {seed})")
+    return StereoCameras(
+        moved[0], moved[1], source=f"{cameras.source} + board-calibration errors (seed {seed})"
+    )
 
 
 def turned_camera(camera: Camera, rotation_vector, centre=None) -> Camera:
@@ -127,7 +136,7 @@ class SimulatedRig:
         self.host_bus = DirectBus(self._hub)
         self.firmware = FirmwareRuntime(self.node_bus, clock="lockstep", config=firmware_config, seed=seed)
         self.node_bus.deliver = self.firmware.on_message_received
-        self._truth = PoseFromExtensions(true_geometry, leg_growth)
+        self._truth = PoseFromExtensions(true_geometry, leg_growth) if true_geometry is not None else None
 
     def link(self, listeners=(), lead: float = DEFAULT_LEAD) -> LinkManager:
         """The host's LinkManager on this rig, in lockstep; `listeners` (a CAN log) see every
@@ -146,6 +155,8 @@ class SimulatedRig:
     def true_pose(self, t: float = 0.0) -> np.ndarray:
         """The platform's real pose now (relative to home): FK of the true geometry, its legs
         grown as they are at clock time t (s)."""
+        if self._truth is None:
+            raise RuntimeError("SimulatedRig.true_pose: the rig was made without its true geometry")
         return self._truth(self.true_extensions(), t)
 
     def close(self) -> None:

@@ -180,6 +180,10 @@ def is_world(text: str) -> bool:
 def load_world(text: str) -> World:
     """The world of a preset name or file; InputError '<file>: <field>: ...' on any fault."""
     path = world_path(text)
+    if not path.exists():
+        if path.suffix or len(path.parts) > 1:  # meant as a file
+            raise InputError(f"{text}: file not found (nor is it a world preset: {', '.join(PRESETS)})")
+        raise InputError(f"{text}: neither a world preset ({', '.join(PRESETS)}) nor a world file")
     source = str(path)
     data = read_yaml_mapping(path)
     check_keys(data, tuple(SECTIONS), source)
@@ -222,13 +226,19 @@ def with_camera_overrides(world: World, rate: float | None = None, latency: floa
     --vision-latency) replaced where given; InputError naming the option if the result is
     inconsistent (e.g. a latency shorter than the exposure needs)."""
     behaviour = world.cameras
-    for option, key, value in (("--camera-rate", "rate", rate), ("--vision-latency", "latency", latency)):
-        if value is not None:
-            behaviour = replace(behaviour, **{key: value})
-            problem = behaviour.problem()
-            if problem is not None:
-                raise InputError(f"{option}: {problem[1]} (world {world.name}: {problem[0]})")
+    if rate is not None:
+        behaviour = _consistent(replace(behaviour, rate=rate), "--camera-rate", world.name)
+    if latency is not None:
+        behaviour = _consistent(replace(behaviour, latency=latency), "--vision-latency", world.name)
     return replace(world, cameras=behaviour)
+
+
+def _consistent(behaviour: CameraBehaviour, option: str, world: str) -> CameraBehaviour:
+    """`behaviour` if it is consistent; InputError naming the option that made it otherwise."""
+    problem = behaviour.problem()
+    if problem is not None:
+        raise InputError(f"{option}: {problem[1]} (world {world}: {problem[0]})")
+    return behaviour
 
 
 def truth_of(

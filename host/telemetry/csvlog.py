@@ -9,6 +9,7 @@ import math
 import os
 import threading
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 
@@ -53,12 +54,18 @@ class TelemetryCsv:
         self.has_truth = has_truth
         self.columns = telemetry_columns(has_truth)
         try:
-            self._file = self.path.open("w", newline="", encoding="utf-8")
+            self._file: TextIO | None = self.path.open("w", newline="", encoding="utf-8")
+            self._writer = csv.writer(self._file)
+            self._writer.writerow(self.columns)
+            self._file.flush()
         except OSError as exc:
+            opened = getattr(self, "_file", None)
+            if opened is not None:
+                try:
+                    opened.close()  # its descriptor is closed even when the last flush fails
+                except OSError:
+                    pass
             raise InputError(f"{self.path}: cannot write telemetry: {exc.strerror or exc}") from None
-        self._writer = csv.writer(self._file)
-        self._writer.writerow(self.columns)
-        self._file.flush()
         self._lock = threading.RLock()
         self._last_flush: float | None = None
         self._close_pending = False

@@ -7,6 +7,7 @@ import math
 import os
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -65,7 +66,7 @@ def plot_pose_tracking(
     desired = data["desired"]
     true = data.get("true")
     when, measured, measured_error = measured_errors(data)
-    styles = [
+    styles: list[tuple[str, dict[str, Any]]] = [
         ("desired", {"color": "0.2", "lw": 1.6}),
         ("measured", {"color": "0.2", "ls": "", "marker": ".", "ms": 5}),
     ]
