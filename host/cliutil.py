@@ -52,6 +52,18 @@ def format_pose(pose) -> str:
     )
 
 
+def describe_residual(residual) -> tuple[str, str]:
+    """What a correction leaves uncorrected, for people, by part: ('0.012 mm (x +0.010 y -0.006
+    z +0.002)', '1.92 mrad (x +0.21 y -1.9 z +0.12)'), from (6,) translation m and rotation
+    vector rad (base frame), as the correction's JSON "residual" gives it by pose axis."""
+    values = [float(v) for v in residual]
+    parts = []
+    for size, unit, (x, y, z) in ((1e3, "mm", values[:3]), (1e3, "mrad", values[3:])):
+        each = f"x {x * size:+.3g} y {y * size:+.3g} z {z * size:+.3g}"
+        parts.append(f"{math.hypot(x, y, z) * size:.3g} {unit} ({each})")
+    return parts[0], parts[1]
+
+
 def corrector_settings(gain: float | None):
     """host.loop.correction.CorrectorSettings with --gain (None: the default gain);
     InputError outside (0, 1]."""

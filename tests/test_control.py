@@ -11,6 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from host.commands.where import correction_lines
+from host.loop.closed_loop import correction_note
 from host.loop.correction import (
     CorrectorSettings,
     PoseCorrector,
@@ -177,6 +179,11 @@ def test_a_correction_cut_to_its_size_limit_says_so_and_what_it_leaves():
     np.testing.assert_allclose(state.residual, [0.005, 0, 0, 0, 0, 0], atol=1e-9)
     assert state.to_dict()["residual"]["x"] == pytest.approx(0.005)
     assert state.limited_parts() == "translation"
+    # the status line and `where` say it per axis, the part limited only on the status line
+    assert correction_note(state) == "correction LIMITED (translation): 5 mm (x +5 y +0 z +0) left"
+    assert correction_lines({**state.to_dict(), "limits": {}}) == [
+        "correction LIMITED (translation): 5 mm (x +5 y +0 z +0) / 0 mrad (x +0 y +0 z +0) left uncorrected"
+    ]
 
 
 def test_a_correction_held_back_by_its_rate_limit_is_converging():

@@ -3,6 +3,7 @@ desired, measured (with its age) and commanded poses."""
 
 from __future__ import annotations
 
+from host.cliutil import describe_residual
 from host.commands.clientcli import (
     add_client_options,
     connect,
@@ -51,7 +52,6 @@ def correction_lines(correction: dict | None) -> list[str]:
     limited = [part for part, cut in correction["limited"].items() if cut]
     if not limited and not correction["converging"]:
         return []
-    left = list(correction["residual"].values())
-    size = (sum(v * v for v in left[:3]) ** 0.5 * 1e3, sum(v * v for v in left[3:]) ** 0.5 * 1e3)
+    left = " / ".join(describe_residual(correction["residual"].values()))
     what = f"LIMITED ({' and '.join(limited)})" if limited else "converging"
-    return [f"correction {what}: {size[0]:.3g} mm / {size[1]:.3g} mrad left uncorrected"]
+    return [f"correction {what}: {left} left uncorrected"]

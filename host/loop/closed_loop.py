@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from host.cliutil import describe_residual
 from host.geometry import Geometry
 from host.kinematics import condition_number, extensions, jacobian
 from host.loop.correction import (
@@ -498,12 +499,7 @@ def correction_warning(loop: ClosedLoop, result: LoopResult | None) -> str:
     state = result.correction
     if not (state.limited or state.converging):
         return ""
-    residual = state.residual
-    left = (
-        f"{np.linalg.norm(residual[:3]) * 1e3:.3g} mm / {np.linalg.norm(residual[3:]) * 1e3:.3g} mrad left "
-        f"uncorrected (x {residual[0] * 1e3:+.3g} y {residual[1] * 1e3:+.3g} z {residual[2] * 1e3:+.3g} mm, "
-        f"rotation {residual[3] * 1e3:+.3g} {residual[4] * 1e3:+.3g} {residual[5] * 1e3:+.3g} mrad)"
-    )
+    left = " / ".join(describe_residual(state.residual)) + " left uncorrected"
     if not state.limited:
         return (
             f"the correction was still converging at the end: {left}; give it longer at the end (run --hold)"
@@ -529,15 +525,13 @@ def correction_warning(loop: ClosedLoop, result: LoopResult | None) -> str:
 
 def correction_note(state) -> str:
     """The status line's word on the correction: '' when it is not limited, else e.g.
-    'correction LIMITED (rotation): 3.1 mrad left' (what it leaves uncorrected, mm and mrad)."""
+    'correction LIMITED (rotation): 1.92 mrad (x +0.21 y -1.9 z +0.12) left' (what the limited
+    part leaves uncorrected: its size and per axis, mm or mrad)."""
     if state is None or not state.limited:
         return ""
-    left = []
-    if state.limited_translation:
-        left.append(f"{np.linalg.norm(state.residual[:3]) * 1e3:.3g} mm")
-    if state.limited_rotation:
-        left.append(f"{np.linalg.norm(state.residual[3:]) * 1e3:.3g} mrad")
-    return f"correction LIMITED ({state.limited_parts()}): {' '.join(left)} left"
+    parts = zip((state.limited_translation, state.limited_rotation), describe_residual(state.residual))
+    left = " / ".join(text for cut, text in parts if cut)
+    return f"correction LIMITED ({state.limited_parts()}): {left} left"
 
 
 def _desired_at(trajectory, tau: float) -> np.ndarray:

@@ -9,8 +9,9 @@ import time
 
 class StatusLine:
     """A live one-line status: node states, pose error (mm, mrad), loop rates (Hz) and a note
-    when there is something to say (the correction is limited). On a terminal it is rewritten in place at most `max_rate` times a second; otherwise a plain
-    line is printed every `plain_every` seconds. Rates are counted between two lines shown
+    when there is something to say (the correction is limited). On a terminal it is rewritten
+    in place at most `max_rate` times a second; otherwise a plain line is printed every
+    `plain_every` seconds. Rates are counted between two lines shown
     (none on the first line: there is no period yet to measure them over). `finish()` ends
     the line."""
 
