@@ -58,6 +58,7 @@ def test_the_rig_needs_more_than_the_old_cap():
     assert np.linalg.norm(pose_error(POSE, reached)[3:]) > 0.011  # open loop: 11.96 mrad
 
 
+@pytest.mark.slow
 def test_the_closed_loop_ends_at_the_target_and_says_its_correction_was_not_limited(tmp_path, true_file):
     run, outcome = bench_run(tmp_path, true_file)
     error = true_error(outcome)
@@ -66,11 +67,13 @@ def test_the_closed_loop_ends_at_the_target_and_says_its_correction_was_not_limi
     assert correction["limited"] == {"translation": False, "rotation": False}
     assert correction["limits"]["from"] == "tolerance" and correction["limits"]["rotation"] > 0.02
     assert "warning" not in run.stderr and "LIMITED" not in run.stderr
+    assert outcome["link"] == {"late_points": 0, "stalls": 0, "longest_stall_s": 0.0}  # lockstep: none
     assert json.loads((run.run_directory / "summary.json").read_text())["correction"] == correction
     telemetry = read_telemetry(run.run_directory / "telemetry.csv")
     assert np.nansum(telemetry["limited_rotation"]) == 0 and np.all(np.isfinite(telemetry["residual"][-10:]))
 
 
+@pytest.mark.slow
 def test_a_correction_cut_short_says_so_everywhere(tmp_path, true_file):
     """--max-correction 0.01,0.01 is the old cap: the platform stops 2 mrad short, as the issue
     saw, but now the run says so, and by how much, per axis."""

@@ -269,12 +269,14 @@ def to_the_issue_pose(planning=NOMINAL, **settings):
     return loop, result, pose_error(ISSUE_POSE, ISSUE_POSE - result.true_errors[-1])
 
 
+@pytest.mark.slow
 def test_a_rig_with_5_mm_errors_gets_there_within_the_default_limits():
     loop, result, error = to_the_issue_pose()
     assert np.linalg.norm(error[:3]) < 0.3e-3 and np.linalg.norm(error[3:]) < 0.5e-3, error
     assert not result.correction.limited and correction_warning(loop, result) == ""
 
 
+@pytest.mark.slow
 def test_a_rig_further_off_than_its_file_says_ends_short_and_says_why():
     """The geometry claims ±1 mm: the correction stops at what that allows, 16 mm / 20 mrad."""
     loop, result, error = to_the_issue_pose(NOMINAL.with_changes(tolerance=0.001))
@@ -290,6 +292,7 @@ def test_a_rig_further_off_than_its_file_says_ends_short_and_says_why():
     assert result.limited_time[1] > 4.0
 
 
+@pytest.mark.slow
 def test_a_rig_beyond_every_limit_rejects_its_measurements_and_the_stop_says_so():
     """2 mm / 2 mrad of limit plus the outlier gate (15 mm, 20 mrad): the rig's 29 mrad at home is
     refused from the first measurement on, and the vision timeout says why, not 'camera silent'."""

@@ -59,7 +59,7 @@ def register(sub) -> None:
         action="store_true",
         help='print {"pose_desired": {...}, "pose_measured": {...}, "extensions": [6], "faults": [...], '
         '"correction": {"limited": {...}, "residual": {...}, ...}, "vision": {"measurements", "failures", '
-        '"last_failure"}} at the end',
+        '"last_failure"}, "link": {"late_points", "stalls", "longest_stall_s"}} at the end',
     )
     parser.set_defaults(handler=handle)
 
@@ -283,6 +283,7 @@ def handle(args) -> int:
         "faults": [],
         "correction": None,
         "vision": None,
+        "link": None,
     }
     status = StatusLine(sys.stderr)
     failure: StewartError | None = None
@@ -348,6 +349,14 @@ def handle(args) -> int:
             outcome["faults"] = [
                 f"node {v.node}: {describe_faults(v.faults)}" for v in manager.nodes.values() if v.faults
             ]
+            outcome["link"] = {**manager.counters, "longest_stall_s": manager.longest_stall}
+            if manager.counters["late_points"]:  # points the legs never got: not silent either
+                print(
+                    f"stewart-host run: warning: {manager.counters['late_points']} setpoint(s) not sent, "
+                    f"already past their time: the host fell more than --lead {manager.lead:g} s behind "
+                    f"(longest stall {manager.longest_stall:.3f} s)",
+                    file=sys.stderr,
+                )
         if failure is not None:
             outcome["faults"].append(str(failure))
         if loop is not None:
