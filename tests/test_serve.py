@@ -466,3 +466,24 @@ def test_a_real_time_rig_sends_its_camera_pictures(tmp_path, monkeypatch):
     assert len(pictures) == 2 and all(
         p.startswith("data:image/jpeg;base64,") and len(p) > 2000 for p in pictures
     )
+
+
+@pytest.mark.slow
+def test_where_says_a_limited_correction_and_what_it_leaves_per_axis(tmp_path):
+    """Issue 25: the lab world's rig needs more than 2 mm / 2 mrad at home; with that as
+    --max-correction, where says the correction is limited, and its --json the residual by axis."""
+    with served(tmp_path, "--max-correction", "0.002,0.002") as server:
+        status = status_after(
+            server.client,
+            2.0,
+            until=lambda s: bool(s["correction"] and s["correction"]["limited"]["translation"]),
+        )
+        correction = status["correction"]
+        assert correction["limits"] == {"translation": 0.002, "rotation": 0.002, "from": "--max-correction"}
+        assert correction["limited"]["translation"], correction
+        assert set(correction["residual"]) == set(POSE_AXES)
+        where = server.command("where")
+        assert where.returncode == 0, where.stderr
+        line = [text for text in where.stdout.splitlines() if text.startswith("correction LIMITED")]
+        assert len(line) == 1 and line[0].endswith("left uncorrected"), where.stdout
+        assert "mm (x " in line[0] and "mrad (x " in line[0]
