@@ -99,6 +99,7 @@ def test_fit_recovers_the_true_cameras_and_geometry_in_the_convention(seeded_fit
     )
 
 
+@pytest.mark.slow  # the module fixture it shares is a whole simulated run
 def test_the_fitted_tolerance_holds_the_leg_lengths_the_fit_predicts(seeded_fit):
     """Every leg length the fitted geometry predicts on fresh poses is within three tolerances
     of the truth's (in the convention): what the tolerance's limits rest on."""

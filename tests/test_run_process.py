@@ -67,7 +67,16 @@ def test_run_reaches_the_pose_closed_loop(remote_url, tmp_path):
         log = stop(firmware)
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
-    assert set(report) == {"pose_desired", "pose_measured", "extensions", "faults", "correction", "vision"}
+    assert set(report) == {
+        "pose_desired",
+        "pose_measured",
+        "extensions",
+        "faults",
+        "correction",
+        "vision",
+        "link",
+    }
+    assert set(report["link"]) == {"late_points", "stalls", "longest_stall_s"}
     assert report["faults"] == []
     assert report["correction"]["limited"] == {"translation": False, "rotation": False}
     assert report["vision"]["measurements"] > 50 and report["vision"]["failures"] == 0
