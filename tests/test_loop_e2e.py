@@ -189,7 +189,7 @@ class StatusRecorder:
     def due(self) -> bool:
         return True
 
-    def update(self, states, translation_error, rotation_error, counts, t, note="") -> None:
+    def update(self, states, translation_error, rotation_error, counts, t, force=False, note="") -> None:
         if self.closed:
             self.errors.append(translation_error)
 

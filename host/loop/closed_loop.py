@@ -348,7 +348,8 @@ class ClosedLoop:
                     self._record(trajectory, tau, newest, record_from, result)
                     if newest is not None:
                         last_seen = newest
-                if self.status_line is not None and self.status_line.due():
+                ended = tau >= trajectory.duration - 1e-9  # the last line is always shown
+                if self.status_line is not None and (ended or self.status_line.due()):
                     if last_seen is None:
                         last_error = np.full(6, np.nan)
                     else:
@@ -362,9 +363,10 @@ class ClosedLoop:
                         float(np.linalg.norm(last_error[3:])),
                         {"sync": manager.cycles, "vision": result.measurements},
                         t=now - begin,
+                        force=ended,
                         note=correction_note(result.correction),
                     )
-                if tau >= trajectory.duration - 1e-9:
+                if ended:
                     break
                 if on_cycle is not None:
                     on_cycle(result)
