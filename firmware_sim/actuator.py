@@ -181,7 +181,8 @@ class BallScrewLeg(_Leg):
 
 
 class Encoder:
-    """Linear encoder: `read(x)` -> counts x resolution (m); `ok` False after signal loss.
+    """Linear encoder: `count(x)` -> counts, `read(x)` -> counts x resolution (m); `ok` False
+    after signal loss.
 
     The noise ahead of the quantiser is Gaussian, drawn from a table of 2**NOISE_BITS samples
     made from the seeded generator at power-on and indexed by random bits each read (one C
@@ -197,17 +198,22 @@ class Encoder:
         self._inv_res = 1.0 / resolution
         self._bits = rng.getrandbits
         self._table = [rng.gauss(0.0, noise) for _ in range(1 << NOISE_BITS)] if noise > 0.0 else None
-        self._last = 0.0
+        self._last = 0
 
-    def read(self, position: float) -> float:
-        """Quantised, noisy reading of the true position (m); frozen at the last value when lost."""
+    def count(self, position: float) -> int:
+        """Quantised, noisy reading of the true position (m) in counts; frozen at the last
+        value when lost."""
         if not self.ok:
             return self._last
         if self._table is not None:
             position += self._table[self._bits(NOISE_BITS)]
-        value = math.floor(position * self._inv_res + 0.5) * self.resolution
+        value = math.floor(position * self._inv_res + 0.5)
         self._last = value
         return value
+
+    def read(self, position: float) -> float:
+        """`count(position)` in metres."""
+        return self.count(position) * self.resolution
 
 
 def make_leg(

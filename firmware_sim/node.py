@@ -1,155 +1,47 @@
-"""One simulated link controller: a frame handler ("ISR"), a fixed-rate 1 kHz `step()` and the
-protections, around an explicit state machine (firmware_sim/statemachine.py). The node keeps
-the time: setpoints are time-stamped points buffered on its own clock (firmware_sim/setpoints.py),
-which SYNC only disciplines (firmware_sim/clock.py), so a host that stutters does not stop the
-leg while the buffer lasts, and a buffer that runs dry is a controlled stop by the node itself.
+"""One simulated link controller board: the leg's actuator and encoder models, the faults a
+test injects (frames lost or corrupted on the way in, a hung MCU, a lost encoder signal, a
+watchdog reset), around the node's firmware (`firmware`: firmware_sim/logic.py's NodeLogic,
+or another engine's node with its interface).
 
-The runtime calls, always under its one lock:
-
-- `handle(msg, kind, frame=None, arrival=None)` for every frame addressed to this node (or
-  broadcast): validated with the codec (DLC, CRC, ranges) and the E2E alive counter, each
-  refusal counted by reason (`counters`, and DIAGNOSTIC every `diagnostic_period`); then the
-  kind's handler. `arrival` is the local time the frame arrived (s; default: now).
-- `step()` once per control period: encoder read, state action (the buffered path, homing,
-  controlled stop, or valve closed), protections, heartbeat and diagnostics, boot timer.
-
-Protections (ENABLED and HOMING): following error, measured speed, stroke (a setpoint beyond
-the soft limits, or the measured position beyond them by `overtravel`), encoder lost or
-jumping, host heartbeat missing for `host_heartbeat_timeout`; in ENABLED the setpoint stream:
-no first point within `setpoint_timeout` of ENABLE, or the buffer run dry (SETPOINT_TIMEOUT,
-the stop begins at the last point), or the valid stream degraded (E2E_ERRORS: more than
-`e2e_error_limit` refused frames on the node's setpoint id within `e2e_window` while fewer
-than half the expected setpoints pass). A trip latches the bit, sends EMCY and stops the leg
-at `deceleration` from its present setpoint and speed, holds `stop_settle` and until
-standstill, then closes the valve (FAULT). Frames that fail their checks only ever count:
-they never change what the node does.
-
-Parameters over PARAM_REQUEST: readable in every state, writable in DISABLED and FAULT only
-(else WRONG_STATE); a value outside its bounds (`protocol.params.WRITE_BOUNDS`) or one that
-breaks the config rules is OUT_OF_RANGE.
+The board is the firmware's hardware: it is the `hal` the firmware is given (`send` a frame,
+`read_encoder()` in counts, `encoder_ok`), and it drives the actuator with what each
+`firmware.step()` returns (u, or None: hold). The firmware's own state (`sm`, `buffer`,
+`loop`, `setpoint`, `counters`, `tick`, ...) reads through the board, so a test may ask either.
 """
 
 from __future__ import annotations
 
-import logging
 import random
 import threading
-from collections import Counter, deque
+from collections import Counter
 
 import can
 
 from firmware_sim.actuator import Encoder, make_leg
-from firmware_sim.clock import BusClock, unwrap
-from firmware_sim.config import PARAMETERS, FirmwareConfig, check_consistency, field_value
-from firmware_sim.control import PositionLoop
-from firmware_sim.profile import approach, brake
-from firmware_sim.setpoints import Plausibility, SetpointBuffer
-from firmware_sim.statemachine import (
-    BOOT,
-    DISABLED,
-    ENABLED,
-    FAULT,
-    HOMING,
-    MOVING,
-    NO_FAULT,
-    STOPPING,
-    NodeStateMachine,
-)
-from protocol import (
-    AckResult,
-    Command,
-    E2EReceiver,
-    E2ESender,
-    Fault,
-    Param,
-    ParamResult,
-    ProtocolError,
-)
-from protocol.enums import describe_faults, name_of
-from protocol.params import write_allowed
-from stewart_common.errors import InputError
+from firmware_sim.config import PARAMETERS, FirmwareConfig
+from firmware_sim.logic import NodeLogic
 
-log = logging.getLogger("firmware_sim")
-
-WRITABLE_STATES = frozenset({DISABLED, FAULT})
-UPTIME_WRAP = (1 << 24) * 0.01  # s, HEARTBEAT.Uptime range
-STANDSTILL_SPEED = 0.001  # m/s, a stop ends once the measured speed is below this ...
-STOP_SETTLE_MAX = 0.1  # s, ... or this long after the settle time, whatever the speed
-FOLLOWING_ERROR, VELOCITY_LIMIT, STROKE_LIMIT, ENCODER = (
-    int(f) for f in (Fault.FOLLOWING_ERROR, Fault.VELOCITY_LIMIT, Fault.STROKE_LIMIT, Fault.ENCODER)
-)
-#: Codec refusal reasons -> the DIAGNOSTIC field that counts them (the rest: malformed).
-DIAGNOSTIC_REASONS = {"bad_crc": "bad_crc", "alive": "bad_counter", "implausible": "implausible"}
+__all__ = ["PARAMETERS", "LinkNode"]  # PARAMETERS: where the tests have always found it
 
 
 class LinkNode:
-    """A link controller. Read `state`, `faults`, `true_extension` (m), `measured` (m), `counters`."""
+    """A link controller board. Read `state`, `faults`, `true_extension` (m), `measured` (m),
+    `counters`; inject faults with the `inject_*`, `freeze`, `reboot` methods."""
 
-    __slots__ = (  # the step reads some 60 of them per ms: slots are quicker than a large instance dict
-        "_bad_setpoint_ticks",
-        "_boot_config",
-        "_boot_ticks",
+    __slots__ = (
+        "_codec",
         "_corrupt_share",
-        "_decel",
-        "_diag",
-        "_diagnostic_delay_ticks",
-        "_diagnostic_ticks",
         "_drop_share",
-        "_e2e_limit",
-        "_enabled_tick",
-        "_encoder_rng",
-        "_error_range",
-        "_fe_limit",
-        "_good_setpoint_ticks",
-        "_handlers",
-        "_hard_max",
-        "_hard_min",
-        "_heartbeat_ticks",
-        "_homing_speed",
-        "_host_tick",
-        "_host_timeout_ticks",
-        "_jump",
-        "_lead_min",
         "_lock",
-        "_next_diagnostic",
-        "_next_heartbeat",
-        "_position_range",
         "_rng",
         "_send",
-        "_sender",
-        "_setpoint_timeout_ticks",
-        "_setpoints_per_tick",
-        "_settle_left",
-        "_settle_max_ticks",
-        "_settle_ticks",
-        "_soft_max",
-        "_soft_min",
-        "_status_frame",
-        "_stop_controlled",
-        "_stream_tick",
-        "_sync_tick",
-        "_v_limit",
-        "_velocity_range",
-        "_window_ticks",
-        "buffer",
-        "clock",
-        "codec",
-        "config",
-        "counters",
-        "dt",
-        "e2e",
+        "_u",
         "encoder",
+        "firmware",
         "frozen",
         "leg",
-        "loop",
-        "measured",
         "node_id",
-        "setpoint",
-        "setpoint_acceleration",
-        "setpoint_velocity",
-        "sm",
-        "tick",
-        "u",
+        "received",
     )
 
     def __init__(
@@ -162,116 +54,63 @@ class LinkNode:
         lock=None,
         seed: int = 0,
         initial_extension: float = 0.0,
+        engine=NodeLogic,
     ):
+        """The board powered on with its leg at `initial_extension` (m); `engine(node_id,
+        config, codec=, hal=)` makes the firmware (the board is its hal)."""
         self.node_id = node_id
-        self.codec = codec
+        self._codec = codec
         self._send = send
         self._lock = lock if lock is not None else threading.RLock()
-        self.counters: Counter[str] = Counter()
-        self.sm = NodeStateMachine(self._on_state_change)
         self._rng = random.Random(f"{seed}:{node_id}:faults")
-        self._encoder_rng = random.Random(f"{seed}:{node_id}:encoder")
         self._drop_share = 0.0
         self._corrupt_share = 0.0
         self.frozen = False
-        self._position_range, self._velocity_range, self._error_range = (
-            codec.limits("status", name) for name in ("position", "velocity", "following_error")
+        self.received: Counter[str] = Counter()
+        self._u = 0.0  # the last drive command: a hung MCU's valve keeps it
+        dt = config.timing.control_period
+        self.leg = make_leg(
+            config.actuator, config.hydraulic, config.ballscrew, config.stroke, dt, initial_extension
         )
-        self._handlers = {
-            "sync": self._on_sync,
-            "setpoint": self._on_setpoint,
-            "command": self._on_command,
-            "param_request": self._on_param,
-            "host_heartbeat": self._on_host_heartbeat,
-            "estop": self._on_estop,
-        }
-        self.config = self._boot_config = config
-        self._power_on(initial_extension)
+        self.encoder = Encoder(
+            config.encoder.resolution, config.encoder.noise, random.Random(f"{seed}:{node_id}:encoder")
+        )
+        self.firmware = engine(node_id, config, codec=codec, hal=self)
 
-    # -- configuration ----------------------------------------------------------------------
+    def __getattr__(self, name: str):
+        """The firmware's own state (sm, buffer, loop, setpoint, tick, config, ...)."""
+        if name == "firmware":  # not set yet: no recursion during __init__
+            raise AttributeError(name)
+        return getattr(self.firmware, name)
 
-    def _power_on(self, extension: float) -> None:
-        """Fresh firmware on the given leg position: BOOT, all timers and receivers reset."""
-        cfg = self.config
-        self.dt = cfg.timing.control_period
-        self.leg = make_leg(cfg.actuator, cfg.hydraulic, cfg.ballscrew, cfg.stroke, self.dt, extension)
-        self.encoder = Encoder(cfg.encoder.resolution, cfg.encoder.noise, self._encoder_rng)
-        self.measured = self.encoder.read(self.leg.position)
-        self.loop = PositionLoop(cfg.control, cfg.leg_rated_velocity, self.dt, self.measured)
-        self._power_on_firmware()
+    # -- the firmware's hardware (its hal) ----------------------------------------------------
 
-    def _power_on_firmware(self) -> None:
-        """The MCU's own state after reset (the leg and its encoder stay where they are); parameters
-        written over CAN live in RAM, so a reset restores the configured ones."""
-        self.config = self._boot_config
-        self.tick = 0
-        self.e2e = E2EReceiver()
-        self._sender = E2ESender(self.codec)
-        self._status_frame = self._sender.encoder("status", self.node_id)
-        self.clock = BusClock()
-        self.u = 0.0
-        self.setpoint = self.measured
-        self.setpoint_velocity = 0.0
-        self.setpoint_acceleration = 0.0
-        self._enabled_tick = 0
-        self._stream_tick = None  # when the first valid setpoint after ENABLE arrived
-        self._host_tick = None
-        self._sync_tick = None
-        self._next_heartbeat = None
-        self._next_diagnostic = None
-        self._bad_setpoint_ticks: deque[int] = deque()
-        self._good_setpoint_ticks: deque[int] = deque()
-        self._diag: Counter[str] = Counter()
-        self._lead_min = None  # the buffer's least reach since the last DIAGNOSTIC (s)
-        self._stop_controlled = False
-        self._settle_left = 0
-        self._configure()
+    def send(self, msg: can.Message) -> None:
+        """The CAN controller: put a frame on the bus."""
+        self._send(msg)
 
-    def _configure(self) -> None:
-        """Precompute the step's constants from the config (after power-on or a parameter write)."""
-        cfg, dt = self.config, self.dt
-        lim, t = cfg.limits, cfg.timing
-        self.loop.configure(cfg.control, cfg.leg_rated_velocity)
-        self._boot_ticks = max(1, round((t.boot_time + (self.node_id - 1) * t.heartbeat_stagger) / dt))
-        self._heartbeat_ticks = max(1, round(t.heartbeat_period / dt))
-        self._diagnostic_ticks = max(1, round(t.diagnostic_period / dt))
-        self._diagnostic_delay_ticks = max(
-            1, round(t.heartbeat_stagger / 2 / dt)
-        )  # between two nodes' heartbeats
-        self._host_timeout_ticks = max(1, round(t.host_heartbeat_timeout / dt))
-        self._setpoint_timeout_ticks = max(1, round(t.setpoint_timeout / dt))
-        self._settle_ticks = round(t.stop_settle / dt)
-        self._settle_max_ticks = round(STOP_SETTLE_MAX / dt)
-        self._window_ticks = max(1, round(lim.e2e_window / dt))
-        self._e2e_limit = lim.e2e_error_limit
-        self._setpoints_per_tick = dt / t.sync_period  # the host sends one point per node per SYNC
-        self._fe_limit = lim.following_error
-        self._v_limit = lim.velocity
-        self._soft_min, self._soft_max = lim.stroke_min, lim.stroke_max
-        self._hard_min, self._hard_max = lim.stroke_min - lim.overtravel, lim.stroke_max + lim.overtravel
-        self._jump = lim.encoder_jump
-        self._decel = lim.deceleration
-        self._homing_speed = lim.homing_speed
-        plausible = Plausibility(lim.velocity, lim.setpoint_acceleration, lim.setpoint_jump, t.max_lead)
-        buffered = getattr(self, "buffer", None)  # unset at power-on
-        self.buffer = SetpointBuffer(t.buffer_points, plausible, cubic=t.interpolation == "cubic")
-        if buffered is not None:  # a parameter write keeps what is buffered
-            for name in ("points", "knot", "last_time", "received"):
-                setattr(self.buffer, name, getattr(buffered, name))
+    def read_encoder(self) -> int:
+        """The encoder's reading of the leg now, in counts."""
+        return self.encoder.count(self.leg.position)
 
-    # -- what the host and tests read -------------------------------------------------------
+    @property
+    def encoder_ok(self) -> bool:
+        """False while the encoder's signal is lost."""
+        return self.encoder.ok
+
+    # -- what the host and tests read ---------------------------------------------------------
 
     @property
     def state(self):
         """protocol.NodeState."""
         with self._lock:
-            return self.sm.state
+            return self.firmware.state
 
     @property
-    def faults(self) -> Fault:
-        """Latched fault bits."""
+    def faults(self):
+        """Latched fault bits (protocol.Fault)."""
         with self._lock:
-            return self.sm.faults
+            return self.firmware.faults
 
     @property
     def true_extension(self) -> float:
@@ -280,15 +119,59 @@ class LinkNode:
             return self.leg.position
 
     @property
-    def time(self) -> float:
-        """Time since power-on (s), counted in control steps: the node's own clock."""
-        return self.tick * self.dt
+    def counters(self):
+        """The firmware's counts (frames by kind and refusal, ...) and the board's: frames
+        `received`, `injected_loss`, `injected_corruption`."""
+        with self._lock:
+            return self.firmware.counters + self.received
 
-    def bus_time(self) -> float | None:
-        """The node's idea of bus time now (s), None before the first SYNC."""
-        return self.clock.now(self.time)
+    # -- the runtime's calls ------------------------------------------------------------------
 
-    # -- fault injection --------------------------------------------------------------------
+    def step(self) -> None:
+        """One control period of the board alone: the firmware's step drives or holds the leg (a
+        hung MCU's valve keeps its last opening; its clock runs on). The runtime steps all its
+        boards through its engine."""
+        if self.frozen:
+            self.leg.step(self._u)
+            self.firmware.stall()
+            return
+        u = self.firmware.step()
+        if u is None:
+            self._u = 0.0
+            self.leg.hold()
+        else:
+            self._u = u
+            self.leg.step(u)
+
+    def deferrable_steps(self) -> int:
+        """Steps that may run late (firmware_sim/logic.py); none while frozen (the valve as it was)."""
+        return 0 if self.frozen else self.firmware.deferrable_steps()
+
+    def handle(self, msg: can.Message, kind: str, frame=None, since: float | None = None) -> None:
+        """A frame of `kind` reaching the node: lost or corrupted here when injected, else the
+        firmware's (`frame` = the runtime's decode of a broadcast frame; `since` = s after the
+        last step began, None = at it)."""
+        if self.frozen:
+            return
+        self.received["received"] += 1
+        if self._drop_share and self._rng.random() < self._drop_share:
+            self.received["injected_loss"] += 1
+            return
+        if self._corrupt_share and self._rng.random() < self._corrupt_share:
+            msg, frame = self._corrupted(msg, kind), None
+            self.received["injected_corruption"] += 1
+        self.firmware.handle(msg, kind, frame, since)
+
+    def foreign(self) -> None:
+        """A frame on an identifier the protocol does not use went by."""
+        if not self.frozen:
+            self.firmware.foreign()
+
+    def internal_error(self) -> None:
+        """The firmware failed handling a frame: it latches INTERNAL and stops."""
+        self.firmware.internal_error()
+
+    # -- fault injection ----------------------------------------------------------------------
 
     def inject_frame_loss(self, share: float) -> None:
         """Lose this share (0..1) of the frames addressed to the node before the handler sees them."""
@@ -325,45 +208,11 @@ class LinkNode:
         """Power-cycle the MCU (watchdog reset): BOOT, faults cleared, leg where it is."""
         with self._lock:
             self.frozen = False
-            self.sm.reboot()
-
-    # -- frame handler ("ISR") --------------------------------------------------------------
-
-    def handle(self, msg: can.Message, kind: str, frame=None, arrival: float | None = None) -> None:
-        """Validate and act on one received frame of `kind` (the runtime routes by id);
-        `frame` = the runtime's decode of a broadcast frame, None = decode here; `arrival` =
-        the node's local time when it arrived (s; None = now)."""
-        if self.frozen:
-            return
-        self.counters["received"] += 1
-        if self._drop_share and self._rng.random() < self._drop_share:
-            self.counters["injected_loss"] += 1
-            return
-        if self._corrupt_share and self._rng.random() < self._corrupt_share:
-            msg, frame = self._corrupted(msg, kind), None
-            self.counters["injected_corruption"] += 1
-        if frame is None:
-            try:
-                frame = self.codec.decode(msg)
-            except ProtocolError as exc:
-                self.e2e.reject(exc)
-                self._refused(exc.reason, kind)
-                return
-        # an emergency stop is obeyed whatever its alive counter (stopping is always safe)
-        if kind != "estop" and not self.e2e.check(frame):
-            self._refused("alive", kind)
-            return
-        self.counters["rx_" + kind] += 1
-        self._handlers[kind](frame, self.tick * self.dt if arrival is None else arrival)  # default: now
-
-    def foreign(self) -> None:
-        """A frame on an identifier the protocol does not use went by (counted, nothing else)."""
-        if not self.frozen:
-            self._diag["foreign"] += 1
+            self.firmware.reboot()
 
     def _corrupted(self, msg: can.Message, kind: str) -> can.Message:
         data = bytearray(msg.data)
-        if len(data) > 1 and self.codec.is_protected(kind):
+        if len(data) > 1 and self._codec.is_protected(kind):
             bit = self._rng.randrange(8, 8 * len(data))  # a payload bit (byte 0 is the CRC)
             data[bit // 8] ^= 1 << (bit % 8)
         else:
@@ -375,430 +224,6 @@ class LinkNode:
             dlc=len(data),
             timestamp=msg.timestamp,
         )
-
-    def _refused(self, reason: str, kind: str) -> None:
-        """Count a frame that failed its checks: it changes nothing else, but refused frames on
-        the setpoint id feed the degraded-stream window (E2E_ERRORS)."""
-        self.counters["dropped"] += 1
-        self.counters["dropped_" + reason] += 1
-        self._diag[DIAGNOSTIC_REASONS.get(reason, "malformed")] += 1
-        if kind == "setpoint":
-            self._bad_setpoint_ticks.append(self.tick)
-
-    # -- frame kinds ------------------------------------------------------------------------
-
-    def _on_sync(self, frame, arrival: float) -> None:
-        """Discipline the clock and reply with STATUS."""
-        if self._sync_tick is not None:
-            gap = (self.tick - self._sync_tick) * self.dt
-            self._diag["sync_gap"] = max(self._diag["sync_gap"], round(gap * 1000))
-        self._sync_tick = self.tick
-        self.clock.sync(frame.signals["time"], arrival, allow_resync=self.sm.state not in MOVING)
-        self.send_status()
-
-    def _on_setpoint(self, frame, arrival: float) -> None:
-        if self.sm.state is not ENABLED:
-            self.counters["setpoints_ignored"] += 1  # only a node that follows setpoints buffers them
-            return
-        now = self.clock.now(arrival)
-        if now is None:
-            self._refused("implausible", "setpoint")  # no time base: no SYNC seen yet
-            return
-        signals = frame.signals
-        t = unwrap(signals["time"], now)
-        position = signals["position"]
-        if not self._soft_min <= position <= self._soft_max:
-            self._trip(Fault.STROKE_LIMIT)
-            return
-        refused = self.buffer.offer(t, position, signals["velocity"], now)
-        if refused is not None:
-            self.counters["refused_" + refused] += 1
-            self._refused("implausible", "setpoint")
-            return
-        if not self._good_setpoint_ticks and self._stream_tick is None:
-            self._stream_tick = self.tick
-        self._good_setpoint_ticks.append(self.tick)
-        self._expire(self._good_setpoint_ticks)  # kept to the window here, so the step need not
-
-    def _on_host_heartbeat(self, frame, arrival: float) -> None:
-        if frame.signals["version"] != self.codec.version:
-            self.counters["host_version_mismatch"] += 1
-            return
-        self._host_tick = self.tick
-
-    def _on_estop(self, frame, arrival: float) -> None:
-        self._emcy(self.sm.estop())
-
-    def _on_command(self, frame, arrival: float) -> None:
-        command, sequence = frame.signals["command"], frame.signals["sequence"]
-        causes = self.active_causes() if command in (Command.ENABLE, Command.CLEAR_FAULT) else NO_FAULT
-        result = self.sm.command(command, causes)
-        blocking = self.sm.blocking
-        if result is not AckResult.ACCEPTED:
-            self.counters["rejected_commands"] += 1
-            log.info(
-                "node %d: %s rejected in %s: %s%s",
-                self.node_id,
-                name_of(command),
-                self.sm.state.name,
-                result.name,
-                f" ({describe_faults(blocking)})" if blocking else "",
-            )
-        self._send(
-            self._sender.encode(
-                "command_ack",
-                self.node_id,
-                command=int(command),
-                sequence=sequence,
-                result=result,
-                state=self.sm.state,
-                causes=blocking,
-            )
-        )
-
-    def _on_param(self, frame, arrival: float) -> None:
-        param, write, value = frame.signals["param"], frame.signals["write"], frame.signals["value"]
-        where = PARAMETERS.get(param)
-        if where is None:
-            result, value = ParamResult.UNKNOWN_PARAM, 0.0
-        else:
-            if write:
-                result = self._write_param(param, where, value)
-            else:
-                result = ParamResult.OK
-            value = float(getattr(getattr(self.config, where[0]), where[1]))
-        self._send(
-            self._sender.encode(
-                "param_reply",
-                self.node_id,
-                param=int(param),
-                write=int(bool(write)),
-                result=result,
-                value=value,
-            )
-        )
-
-    def _write_param(self, param: Param, where: tuple[str, str], value: float) -> ParamResult:
-        if self.sm.state not in WRITABLE_STATES:
-            return ParamResult.WRONG_STATE
-        if not write_allowed(param, value):
-            return ParamResult.OUT_OF_RANGE
-        section, field = where
-        kind = type(getattr(getattr(self.config, section), field))
-        if kind is int:
-            if value != int(value):
-                return ParamResult.OUT_OF_RANGE
-            value = int(value)
-        source = f"node {self.node_id} parameter"
-        try:
-            field_value(f"{section}.{field}", kind.__name__, value, source)
-            config = self.config.with_changes(**{section: {field: value}})
-            check_consistency(config, source)
-        except InputError:
-            return ParamResult.OUT_OF_RANGE
-        self.config = config
-        self._configure()
-        log.info("node %d: %s.%s = %g", self.node_id, section, field, value)
-        return ParamResult.OK
-
-    # -- protections ------------------------------------------------------------------------
-
-    def active_causes(self) -> Fault:
-        """Fault causes present now (they block ENABLE, and CLEAR_FAULT of the same bit): no
-        host heartbeat or no SYNC (no time base) within the heartbeat timeout, the encoder
-        lost, the leg beyond its stroke. Refused frames are never a cause."""
-        causes = NO_FAULT
-        tick, timeout = self.tick, self._host_timeout_ticks
-        if (
-            self._host_tick is None
-            or tick - self._host_tick >= timeout
-            or self._sync_tick is None
-            or tick - self._sync_tick >= timeout
-            or not self.clock.known
-        ):
-            causes |= Fault.HOST_HEARTBEAT_TIMEOUT
-        if not self.encoder.ok:
-            causes |= Fault.ENCODER
-        if not self._hard_min <= self.measured <= self._hard_max:
-            causes |= Fault.STROKE_LIMIT
-        return causes
-
-    def _expire(self, ticks: deque) -> None:
-        """Drop the ticks that have left the e2e window."""
-        oldest = self.tick - self._window_ticks
-        while ticks and ticks[0] <= oldest:
-            ticks.popleft()
-
-    def _stream_degraded(self) -> bool:
-        """More refused frames on the setpoint id than e2e_error_limit within the window, while
-        fewer than half the setpoints expected in it (since the stream began) passed: a valid
-        stream that keeps coming beside a stray sender is not degraded, nor one that pauses
-        (that is the buffer's business). The step asks only with more refused frames than the
-        limit on record (fewer still once the old ones expire)."""
-        self._expire(self._bad_setpoint_ticks)
-        self._expire(self._good_setpoint_ticks)
-        if len(self._bad_setpoint_ticks) <= self._e2e_limit or self._stream_tick is None:
-            return False
-        span = min(self._window_ticks, self.tick - self._stream_tick)
-        return len(self._good_setpoint_ticks) < 0.5 * span * self._setpoints_per_tick
-
-    def internal_error(self) -> None:
-        """A firmware error (an exception in the handler): latch INTERNAL and stop, from any state."""
-        self._emcy(self.sm.internal_error())
-
-    def _trip(self, bits: Fault) -> None:
-        self._emcy(self.sm.trip(bits))
-
-    def _emcy(self, new: Fault) -> None:
-        if not new:
-            return
-        log.warning(
-            "node %d: fault %s at %.6f m (t = %.3f s)",
-            self.node_id,
-            describe_faults(new),
-            self.measured,
-            self.time,
-        )
-        self._send(
-            self._sender.encode(
-                "emcy",
-                self.node_id,
-                fault=new,
-                faults=self.sm.faults,
-                state=self.sm.state,
-                position=_clamp(self.measured, self._position_range),
-            )
-        )
-
-    def _on_state_change(self, old, new) -> None:
-        log.info("node %d: %s -> %s", self.node_id, old.name, new.name)
-        if old is BOOT and new is not BOOT and self._next_heartbeat is None:
-            self._next_heartbeat = self.tick  # booted, or stopped by an ESTOP / internal error while booting
-            self._next_diagnostic = self.tick + self._diagnostic_delay_ticks
-        if new is BOOT:
-            self._power_on_firmware()
-        elif new is ENABLED and old is DISABLED:
-            self.measured = self.encoder.read(self.leg.position)  # a fresh reading to hold
-            self.loop.reset(self.measured)
-            self.setpoint, self.setpoint_velocity, self.setpoint_acceleration = self.measured, 0.0, 0.0
-            self.buffer.start(self.bus_time(), self.measured)
-            self._enabled_tick = self.tick
-            self._stream_tick = None
-            self._bad_setpoint_ticks.clear()
-            self._good_setpoint_ticks.clear()
-        elif new is HOMING:
-            self.setpoint_velocity = 0.0
-        elif new is STOPPING:
-            self._stop_controlled = old in MOVING and self.encoder.ok
-            self.setpoint, self.setpoint_velocity, self.setpoint_acceleration = (
-                self.measured,
-                self.loop.velocity,
-                0.0,
-            )
-            self._settle_left = self._settle_ticks if old in MOVING else 0
-        elif new is ENABLED and old is HOMING:
-            self.setpoint_acceleration = 0.0
-            self.buffer.start(self.bus_time(), self.setpoint)
-            self._enabled_tick = self.tick
-
-    # -- the 1 kHz step ---------------------------------------------------------------------
-
-    def step(self) -> None:
-        """One control period: read, control or hold, protect, heartbeat."""
-        leg = self.leg
-        if self.frozen:
-            leg.step(self.u)
-            self.tick += 1
-            return
-        m = self.encoder.read(leg.position)
-        last, self.measured = self.measured, m
-        state = self.sm.state
-        if state is ENABLED or state is HOMING:
-            if state is ENABLED:
-                self._follow_path()
-            else:
-                before = self.setpoint_velocity
-                self.setpoint, self.setpoint_velocity, arrived = approach(
-                    self.setpoint, before, 0.0, self._homing_speed, self._decel, self.dt
-                )
-                self.setpoint_acceleration = (self.setpoint_velocity - before) / self.dt
-                if arrived:
-                    self.sm.homing_done()
-            if self.sm.state is STOPPING:  # the path ran dry: the stop has begun
-                self._stop_step(m)
-            else:
-                self._drive(m, last, state)
-            self.tick += 1
-            if self._host_tick is None or self.tick - self._host_tick >= self._host_timeout_ticks:
-                self._trip(Fault.HOST_HEARTBEAT_TIMEOUT)
-        else:
-            if state is STOPPING:
-                self._stop_step(m)
-            else:
-                self.loop.observe(m)
-                self.u = 0.0
-                leg.hold()
-            self.tick += 1
-            if state is BOOT and self.tick >= self._boot_ticks:
-                self.sm.boot_done()  # the state change starts the heartbeat
-        tick = self.tick
-        if self._next_heartbeat is not None and (
-            tick >= self._next_heartbeat or tick >= self._next_diagnostic
-        ):
-            self._periodic()
-
-    def deferrable_steps(self) -> int:
-        """How many of the coming steps may run late, caught up just before the next frame is
-        handled or the next one runs on time, without changing anything the node does: none
-        while the leg may move (ENABLED, HOMING, STOPPING, or a frozen MCU's valve as it was);
-        otherwise (BOOT, DISABLED, FAULT: the leg held) the steps before the one that ends
-        BOOT or sends a heartbeat or a diagnostic, which only count and track the encoder."""
-        state = self.sm.state
-        if self.frozen or state in MOVING or state is STOPPING:
-            return 0
-        due = self._boot_ticks if state is BOOT else min(self._next_heartbeat, self._next_diagnostic)
-        return max(0, due - self.tick - 1)
-
-    def _follow_path(self) -> None:
-        """ENABLED: the setpoint is the buffered path at the node's bus time; no first point
-        within setpoint_timeout, a buffer run dry or a degraded stream trips SETPOINT_TIMEOUT /
-        E2E_ERRORS (the stop then starts from the present setpoint and its speed)."""
-        buffer = self.buffer
-        now = self.clock.now(self.tick * self.dt + self.dt)  # the end of this step
-        if not buffer.received:
-            if self.tick - self._enabled_tick >= self._setpoint_timeout_ticks:
-                self._trip(Fault.SETPOINT_TIMEOUT)
-            return
-        sample = buffer.sample(now)
-        if sample is None:
-            self.counters["buffer_dry"] += 1
-            self._trip(Fault.SETPOINT_TIMEOUT)
-            return
-        if len(self._bad_setpoint_ticks) > self._e2e_limit and self._stream_degraded():
-            self._trip(Fault.E2E_ERRORS)
-            return
-        self.setpoint, self.setpoint_velocity, self.setpoint_acceleration = sample
-        reach = (
-            buffer.last_time - now
-        )  # buffer.lead(now), >= 0 while the path lasts (the least, rounded, is sent)
-        if self._lead_min is None or reach < self._lead_min:
-            self._lead_min = reach
-
-    def _drive(self, m: float, last: float, state) -> None:
-        """The position loop on the present setpoint, and the protections that watch it."""
-        sp = self.setpoint
-        u = self.loop.update(sp, self.setpoint_velocity, m, self.setpoint_acceleration)
-        self.u = u
-        self.leg.step(u)
-        bits = 0  # plain int: Fault arithmetic costs more than the checks
-        if abs(sp - m) > self._fe_limit:
-            bits |= FOLLOWING_ERROR
-        if abs(self.loop.velocity) > self._v_limit:
-            bits |= VELOCITY_LIMIT
-        if m > self._hard_max or m < self._hard_min:
-            bits |= STROKE_LIMIT
-        if not self.encoder.ok or abs(m - last) > self._jump:
-            bits |= ENCODER
-        if bits:
-            self._trip(Fault(bits))
-
-    def _stop_step(self, m: float) -> None:
-        """STOPPING: brake the setpoint at `deceleration`, hold it `stop_settle` and until the
-        leg is at standstill (at most STOP_SETTLE_MAX longer), then close the valve."""
-        if self._stop_controlled:
-            if self.setpoint_velocity != 0.0:
-                before = self.setpoint_velocity
-                self.setpoint, self.setpoint_velocity = brake(self.setpoint, before, self._decel, self.dt)
-                self.u = self.loop.update(
-                    self.setpoint, self.setpoint_velocity, m, (self.setpoint_velocity - before) / self.dt
-                )
-                self.leg.step(self.u)
-                return
-            self._settle_left -= 1
-            if self._settle_left >= 0 or (
-                abs(self.loop.velocity) > STANDSTILL_SPEED and self._settle_left > -self._settle_max_ticks
-            ):
-                self.u = self.loop.update(self.setpoint, 0.0, m)
-                self.leg.step(self.u)
-                return
-        elif self._settle_left > 0:
-            self._settle_left -= 1
-            self.loop.observe(m)
-            self.u = 0.0
-            self.leg.hold()
-            return
-        self.loop.observe(m)
-        self.u = 0.0
-        self.leg.hold()
-        self.sm.stopped()
-
-    def _periodic(self) -> None:
-        """Heartbeat and diagnostics when due (staggered by node id from the end of BOOT)."""
-        if self._next_heartbeat is not None and self.tick >= self._next_heartbeat:
-            self._next_heartbeat += self._heartbeat_ticks
-            self.send_heartbeat()
-        if self._next_diagnostic is not None and self.tick >= self._next_diagnostic:
-            self._next_diagnostic += self._diagnostic_ticks
-            self.send_diagnostic()
-
-    # -- frames the node sends --------------------------------------------------------------
-
-    def send_status(self) -> None:
-        """STATUS: state, measured extension and speed, following error, lowest fault bit."""
-        state = self.sm.state
-        error = (
-            self.setpoint - self.measured if state is ENABLED or state is HOMING or state is STOPPING else 0.0
-        )
-        self._send(
-            self._status_frame(
-                state=state,
-                position=_clamp(self.measured, self._position_range),
-                velocity=_clamp(self.loop.velocity, self._velocity_range),
-                following_error=_clamp(error, self._error_range),
-                fault=self.sm.faults,
-            )
-        )
-
-    def send_heartbeat(self) -> None:
-        """HEARTBEAT: state, firmware protocol version, faults, uptime."""
-        self._send(
-            self._sender.encode(
-                "heartbeat",
-                self.node_id,
-                state=self.sm.state,
-                version=self.codec.version,
-                faults=self.sm.faults,
-                uptime=round(self.time % UPTIME_WRAP, 2),
-            )
-        )
-
-    def send_diagnostic(self) -> None:
-        """DIAGNOSTIC: refused frames by reason over the last period, the buffer's reach, the
-        longest gap between SYNCs; the period's counts start again."""
-        diag, now = self._diag, self.bus_time()
-        lead = round(self.buffer.lead(now) * 1000) if now is not None and self.sm.state is ENABLED else 0
-        self._send(
-            self.codec.encode(
-                "diagnostic",
-                self.node_id,
-                bad_crc=min(255, diag["bad_crc"]),
-                bad_counter=min(255, diag["bad_counter"]),
-                implausible=min(255, diag["implausible"]),
-                malformed=min(255, diag["malformed"]),
-                foreign=min(255, diag["foreign"]),
-                lead=min(255, lead),
-                lead_min=min(255, lead if self._lead_min is None else round(self._lead_min * 1000)),
-                sync_gap=min(255, diag["sync_gap"]),
-            )
-        )
-        self._diag.clear()
-        self._lead_min = None
-
-
-def _clamp(value: float, limits: tuple[float, float]) -> float:
-    """`value` within (lo, hi)."""
-    lo, hi = limits
-    return lo if value < lo else hi if value > hi else value
 
 
 def _share(share: float) -> float:

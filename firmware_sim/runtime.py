@@ -4,7 +4,7 @@ API (what the host's simulator and the CLI call)::
 
     from firmware_sim import FirmwareRuntime, load_firmware_config
     runtime = FirmwareRuntime(bus, node_ids=(1, 2, 3, 4, 5, 6), clock="lockstep",
-                              config=None, seed=0, initial_extensions=None)
+                              config=None, seed=0, initial_extensions=None, engine="python")
     with runtime:                      # start() ... stop()
         runtime.nodes[3].state         # protocol.NodeState
         runtime.nodes[3].faults        # protocol.Fault (latched bits)
@@ -20,6 +20,9 @@ API (what the host's simulator and the CLI call)::
 - `initial_extensions`: per node extension at power-on (m): a sequence in node_ids order or
   a dict id -> m; None = 0 (home).
 - `seed`: encoder noise and fault-injection draws; lockstep runs are repeatable for a seed.
+- `engine`: what runs the nodes' logic (`ENGINES`): "python", firmware_sim/logic.py. Each
+  node is a board (firmware_sim/node.py: the actuator and encoder models, injected faults)
+  around its engine's firmware; the engine steps all the boards at once (`step`).
 
 Clocks. ``lockstep``: simulated time advances only with the host's SYNC; at each SYNC every
 node latches its setpoint and sends STATUS at once, then every node runs the control steps
@@ -48,6 +51,7 @@ from collections.abc import Iterable, Mapping, Sequence
 import can
 
 from firmware_sim.config import FirmwareConfig, default_config
+from firmware_sim.logic import PythonEngine
 from firmware_sim.node import LinkNode
 from protocol import E2EReceiver, ProtocolError, default_codec
 from protocol.frames import BROADCAST, HOST_TO_NODE, NODE_IDS
@@ -55,6 +59,8 @@ from protocol.frames import BROADCAST, HOST_TO_NODE, NODE_IDS
 log = logging.getLogger("firmware_sim")
 
 CLOCKS = ("lockstep", "realtime")
+#: engine name -> what makes it
+ENGINES = {"python": PythonEngine}
 BUS_ERRORS_FATAL = 10  # receive errors in a row that mean the bus is gone
 BUS_ERROR_PAUSE = 0.05  # s, no receiving after a receive error
 MAX_CATCH_UP = 20  # realtime: steps run at once after a stall before giving up on the lost time
@@ -76,9 +82,12 @@ class FirmwareRuntime:
         initial_extensions: Sequence[float] | Mapping[int, float] | None = None,
         codec=None,
         recorder=None,
+        engine: str = "python",
     ):
         if clock not in CLOCKS:
             raise ValueError(f"clock must be one of {', '.join(CLOCKS)}, got {clock!r}")
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
         node_ids = tuple(node_ids)
         if not node_ids or len(set(node_ids)) != len(node_ids) or any(n not in NODE_IDS for n in node_ids):
             raise ValueError(f"node_ids must be distinct ids within 1..6, got {node_ids}")
@@ -92,6 +101,7 @@ class FirmwareRuntime:
         self.bus_failed = threading.Event()  # set after BUS_ERRORS_FATAL receive errors in a row
         self._bus_errors = 0
         starts = _initial(initial_extensions, node_ids)
+        self.engine = ENGINES[engine]()
         self.nodes: dict[int, LinkNode] = {
             n: LinkNode(
                 n,
@@ -101,6 +111,7 @@ class FirmwareRuntime:
                 lock=self.lock,
                 seed=seed,
                 initial_extension=starts[n],
+                engine=self.engine.firmware,
             )
             for n in node_ids
         }
@@ -178,7 +189,7 @@ class FirmwareRuntime:
             try:
                 since = self._since_step()
                 if node is not None:
-                    node.handle(msg, kind, arrival=None if since is None else node.time + since)
+                    node.handle(msg, kind, since=since)
                 else:
                     self._broadcast(kind, msg, since)
             except Exception as exc:  # a firmware bug must not kill the receive thread: latch INTERNAL
@@ -211,7 +222,7 @@ class FirmwareRuntime:
         except ProtocolError:
             frame = None  # each node decodes it again and counts the drop itself
         for node in self._node_list:
-            node.handle(msg, kind, frame, None if since is None else node.time + since)
+            node.handle(msg, kind, frame, since)
         # in lockstep a SYNC that passes its checks moves time on (a corrupt one is a lost SYNC,
         # a repeated one no new tick); each node still checks it for itself
         if (
@@ -246,10 +257,9 @@ class FirmwareRuntime:
     def advance(self, steps: int) -> None:
         """Run `steps` control periods on every node (lockstep does this on each SYNC)."""
         with self.lock:
-            nodes = self._node_list
+            nodes, step = self._node_list, self.engine.step
             for _ in range(steps):
-                for node in nodes:
-                    node.step()
+                step(nodes)
                 if self.recorder is not None:
                     self.recorder.sample(nodes)
 
@@ -269,12 +279,7 @@ class FirmwareRuntime:
 
     def _next_on_time(self) -> int:
         """Real time: the next step that must run on time (the steps before it may run late)."""
-        defer = IDLE_WAKE_STEPS
-        for node in self._node_list:
-            defer = min(defer, node.deferrable_steps())
-            if not defer:
-                break  # a leg may move: every step on time
-        return self._steps + defer
+        return self._steps + self.engine.deferrable_steps(self._node_list, IDLE_WAKE_STEPS)
 
     def _realtime_loop(self) -> None:
         """Receive until the next step due on time, serve what arrives, run the steps due."""
