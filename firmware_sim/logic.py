@@ -14,10 +14,10 @@ The actuator model, the encoder model and any injected fault stay on the board.
 
 The runtime calls, always under its one lock:
 
-- `handle(msg, kind, frame=None, since=None)` for every frame addressed to this node (or
+- `handle(msg, kind, frame=None, since=0)` for every frame addressed to this node (or
   broadcast): validated with the codec (DLC, CRC, ranges) and the E2E alive counter, each
   refusal counted by reason (`counters`, and DIAGNOSTIC every `diagnostic_period`); then the
-  kind's handler. `since` is when the frame arrived, s after the last step began.
+  kind's handler. `since` is when the frame arrived, us after the last step began.
 - `step()` once per control period: encoder read, state action (the buffered path, homing,
   controlled stop, or valve closed), protections, heartbeat and diagnostics, boot timer;
   `stall()` for a period the MCU lost (hung): its clock runs on, nothing else happens.
@@ -78,7 +78,7 @@ from stewart_common.errors import InputError
 log = logging.getLogger("firmware_sim")
 
 WRITABLE_STATES = frozenset({DISABLED, FAULT})
-UPTIME_WRAP = (1 << 24) * 0.01  # s, HEARTBEAT.Uptime range
+UPTIME_WRAP = 1 << 24  # HEARTBEAT.Uptime's range, in its 10 ms counts
 STANDSTILL_SPEED = 0.001  # m/s, a stop ends once the measured speed is below this ...
 STOP_SETTLE_MAX = 0.1  # s, ... or this long after the settle time, whatever the speed
 FOLLOWING_ERROR, VELOCITY_LIMIT, STROKE_LIMIT, ENCODER = (
@@ -119,7 +119,6 @@ class NodeLogic:
         "_resolution",
         "_sender",
         "_setpoint_timeout_ticks",
-        "_setpoints_per_tick",
         "_settle_left",
         "_settle_max_ticks",
         "_settle_ticks",
@@ -128,6 +127,7 @@ class NodeLogic:
         "_status_frame",
         "_stop_controlled",
         "_stream_tick",
+        "_sync_steps",
         "_sync_tick",
         "_v_limit",
         "_velocity_range",
@@ -138,6 +138,7 @@ class NodeLogic:
         "config",
         "counters",
         "dt",
+        "dt_us",
         "e2e",
         "hal",
         "loop",
@@ -170,6 +171,7 @@ class NodeLogic:
         }
         self.config = self._boot_config = config
         self.dt = config.timing.control_period
+        self.dt_us = round(self.dt * 1e6)  # the node's clock counts whole microseconds
         self._resolution = config.encoder.resolution
         self.measured = self._read_encoder()
         self.loop = PositionLoop(config.control, config.leg_rated_velocity, self.dt, self.measured)
@@ -198,7 +200,7 @@ class NodeLogic:
         self._bad_setpoint_ticks: deque[int] = deque()
         self._good_setpoint_ticks: deque[int] = deque()
         self._diag: Counter[str] = Counter()
-        self._lead_min = None  # the buffer's least reach since the last DIAGNOSTIC (s)
+        self._lead_min = None  # the buffer's least reach since the last DIAGNOSTIC (us)
         self._stop_controlled = False
         self._settle_left = 0
         self._configure()
@@ -220,7 +222,7 @@ class NodeLogic:
         self._settle_max_ticks = round(STOP_SETTLE_MAX / dt)
         self._window_ticks = max(1, round(lim.e2e_window / dt))
         self._e2e_limit = lim.e2e_error_limit
-        self._setpoints_per_tick = dt / t.sync_period  # the host sends one point per node per SYNC
+        self._sync_steps = round(t.sync_period / dt)  # the host sends one point per node per SYNC
         self._fe_limit = lim.following_error
         self._v_limit = lim.velocity
         self._soft_min, self._soft_max = lim.stroke_min, lim.stroke_max
@@ -228,7 +230,9 @@ class NodeLogic:
         self._jump = lim.encoder_jump
         self._decel = lim.deceleration
         self._homing_speed = lim.homing_speed
-        plausible = Plausibility(lim.velocity, lim.setpoint_acceleration, lim.setpoint_jump, t.max_lead)
+        plausible = Plausibility(
+            lim.velocity, lim.setpoint_acceleration, lim.setpoint_jump, round(t.max_lead * 1e6)
+        )
         buffered = getattr(self, "buffer", None)  # unset at power-on
         self.buffer = SetpointBuffer(t.buffer_points, plausible, cubic=t.interpolation == "cubic")
         if buffered is not None:  # a parameter write keeps what is buffered
@@ -254,7 +258,18 @@ class NodeLogic:
 
     def bus_time(self) -> float | None:
         """The node's idea of bus time now (s), None before the first SYNC."""
-        return self.clock.now(self.time)
+        now = self.clock.now(self.tick * self.dt_us)
+        return None if now is None else now * 1e-6
+
+    @property
+    def path_end(self) -> float:
+        """Bus time of the last point of the path the node follows (s)."""
+        return self.buffer.last_time * 1e-6
+
+    def lead(self) -> float | None:
+        """How far the setpoint buffer reaches beyond now (s), None before the first SYNC."""
+        now = self.clock.now(self.tick * self.dt_us)
+        return None if now is None else self.buffer.lead(now) * 1e-6
 
     def reboot(self) -> None:
         """A reset of the MCU (watchdog): BOOT, faults cleared, the leg where it is."""
@@ -266,10 +281,10 @@ class NodeLogic:
 
     # -- frame handler ("ISR") --------------------------------------------------------------
 
-    def handle(self, msg: can.Message, kind: str, frame=None, since: float | None = None) -> None:
+    def handle(self, msg: can.Message, kind: str, frame=None, since: int = 0) -> None:
         """Validate and act on one received frame of `kind` (the runtime routes by id);
         `frame` = the runtime's decode of a broadcast frame, None = decode here; `since` =
-        when it arrived, s after the last step (None: at it)."""
+        when it arrived, us after the last step began."""
         if frame is None:
             try:
                 frame = self.codec.decode(msg)
@@ -282,8 +297,7 @@ class NodeLogic:
             self._refused("alive", kind)
             return
         self.counters["rx_" + kind] += 1
-        arrival = self.tick * self.dt if since is None else self.tick * self.dt + since  # local time, s
-        self._handlers[kind](frame, arrival)
+        self._handlers[kind](frame, self.tick * self.dt_us + since)  # the local arrival time, us
 
     def foreign(self) -> None:
         """A frame on an identifier the protocol does not use went by (counted, nothing else)."""
@@ -300,16 +314,16 @@ class NodeLogic:
 
     # -- frame kinds ------------------------------------------------------------------------
 
-    def _on_sync(self, frame, arrival: float) -> None:
+    def _on_sync(self, frame, arrival: int) -> None:
         """Discipline the clock and reply with STATUS."""
         if self._sync_tick is not None:
-            gap = (self.tick - self._sync_tick) * self.dt
-            self._diag["sync_gap"] = max(self._diag["sync_gap"], round(gap * 1000))
+            gap = (self.tick - self._sync_tick) * self.dt_us
+            self._diag["sync_gap"] = max(self._diag["sync_gap"], _ms(gap))
         self._sync_tick = self.tick
         self.clock.sync(frame.signals["time"], arrival, allow_resync=self.sm.state not in MOVING)
         self.send_status()
 
-    def _on_setpoint(self, frame, arrival: float) -> None:
+    def _on_setpoint(self, frame, arrival: int) -> None:
         if self.sm.state is not ENABLED:
             self.counters["setpoints_ignored"] += 1  # only a node that follows setpoints buffers them
             return
@@ -333,16 +347,16 @@ class NodeLogic:
         self._good_setpoint_ticks.append(self.tick)
         self._expire(self._good_setpoint_ticks)  # kept to the window here, so the step need not
 
-    def _on_host_heartbeat(self, frame, arrival: float) -> None:
+    def _on_host_heartbeat(self, frame, arrival: int) -> None:
         if frame.signals["version"] != self.codec.version:
             self.counters["host_version_mismatch"] += 1
             return
         self._host_tick = self.tick
 
-    def _on_estop(self, frame, arrival: float) -> None:
+    def _on_estop(self, frame, arrival: int) -> None:
         self._emcy(self.sm.estop())
 
-    def _on_command(self, frame, arrival: float) -> None:
+    def _on_command(self, frame, arrival: int) -> None:
         command, sequence = frame.signals["command"], frame.signals["sequence"]
         causes = self.active_causes() if command in (Command.ENABLE, Command.CLEAR_FAULT) else NO_FAULT
         result = self.sm.command(command, causes)
@@ -369,7 +383,7 @@ class NodeLogic:
             )
         )
 
-    def _on_param(self, frame, arrival: float) -> None:
+    def _on_param(self, frame, arrival: int) -> None:
         param, write, value = frame.signals["param"], frame.signals["write"], frame.signals["value"]
         where = PARAMETERS.get(param)
         if where is None:
@@ -453,7 +467,7 @@ class NodeLogic:
         if len(self._bad_setpoint_ticks) <= self._e2e_limit or self._stream_tick is None:
             return False
         span = min(self._window_ticks, self.tick - self._stream_tick)
-        return len(self._good_setpoint_ticks) < 0.5 * span * self._setpoints_per_tick
+        return 2 * len(self._good_setpoint_ticks) * self._sync_steps < span
 
     def internal_error(self) -> None:
         """A firmware error (an exception in the handler): latch INTERNAL and stop, from any state."""
@@ -494,7 +508,7 @@ class NodeLogic:
             self.measured = self._read_encoder()  # a fresh reading to hold
             self.loop.reset(self.measured)
             self.setpoint, self.setpoint_velocity, self.setpoint_acceleration = self.measured, 0.0, 0.0
-            self.buffer.start(self.bus_time(), self.measured)
+            self.buffer.start(self.clock.now(self.tick * self.dt_us), self.measured)
             self._enabled_tick = self.tick
             self._stream_tick = None
             self._bad_setpoint_ticks.clear()
@@ -511,7 +525,7 @@ class NodeLogic:
             self._settle_left = self._settle_ticks if old in MOVING else 0
         elif new is ENABLED and old is HOMING:
             self.setpoint_acceleration = 0.0
-            self.buffer.start(self.bus_time(), self.setpoint)
+            self.buffer.start(self.clock.now(self.tick * self.dt_us), self.setpoint)
             self._enabled_tick = self.tick
 
     # -- the 1 kHz step ---------------------------------------------------------------------
@@ -577,7 +591,7 @@ class NodeLogic:
         within setpoint_timeout, a buffer run dry or a degraded stream trips SETPOINT_TIMEOUT /
         E2E_ERRORS (the stop then starts from the present setpoint and its speed)."""
         buffer = self.buffer
-        now = self.clock.now(self.tick * self.dt + self.dt)  # the end of this step
+        now = self.clock.now((self.tick + 1) * self.dt_us)  # the end of this step
         if not buffer.received:
             if self.tick - self._enabled_tick >= self._setpoint_timeout_ticks:
                 self._trip(Fault.SETPOINT_TIMEOUT)
@@ -591,9 +605,7 @@ class NodeLogic:
             self._trip(Fault.E2E_ERRORS)
             return
         self.setpoint, self.setpoint_velocity, self.setpoint_acceleration = sample
-        reach = (
-            buffer.last_time - now
-        )  # buffer.lead(now), >= 0 while the path lasts (the least, rounded, is sent)
+        reach = buffer.last_time - now  # buffer.lead(now), >= 0 while the path lasts (the least is sent)
         if self._lead_min is None or reach < self._lead_min:
             self._lead_min = reach
 
@@ -675,15 +687,15 @@ class NodeLogic:
                 state=self.sm.state,
                 version=self.codec.version,
                 faults=self.sm.faults,
-                uptime=round(self.time % UPTIME_WRAP, 2),
+                uptime=(self.tick * self.dt_us + 5000) // 10_000 % UPTIME_WRAP * 0.01,
             )
         )
 
     def send_diagnostic(self) -> None:
         """DIAGNOSTIC: refused frames by reason over the last period, the buffer's reach, the
         longest gap between SYNCs; the period's counts start again."""
-        diag, now = self._diag, self.bus_time()
-        lead = round(self.buffer.lead(now) * 1000) if now is not None and self.sm.state is ENABLED else 0
+        diag, now = self._diag, self.clock.now(self.tick * self.dt_us)
+        lead = _ms(self.buffer.lead(now)) if now is not None and self.sm.state is ENABLED else 0
         self.hal.send(
             self.codec.encode(
                 "diagnostic",
@@ -694,12 +706,17 @@ class NodeLogic:
                 malformed=min(255, diag["malformed"]),
                 foreign=min(255, diag["foreign"]),
                 lead=min(255, lead),
-                lead_min=min(255, lead if self._lead_min is None else round(self._lead_min * 1000)),
+                lead_min=min(255, lead if self._lead_min is None else _ms(self._lead_min)),
                 sync_gap=min(255, diag["sync_gap"]),
             )
         )
         self._diag.clear()
         self._lead_min = None
+
+
+def _ms(us: int) -> int:
+    """A time of >= 0 us in whole milliseconds, halves rounded up."""
+    return (us + 500) // 1000
 
 
 def _clamp(value: float, limits: tuple[float, float]) -> float:
@@ -721,6 +738,12 @@ class PythonEngine:
         """One control period of every board."""
         for board in boards:
             board.step()
+
+    @staticmethod
+    def broadcast(boards, msg: can.Message, kind: str, frame, since: int) -> None:
+        """A broadcast frame (`frame`: the runtime's decode of it) to every board in turn."""
+        for board in boards:
+            board.handle(msg, kind, frame, since)
 
     @staticmethod
     def deferrable_steps(boards, most: int) -> int:

@@ -29,6 +29,7 @@ class LinkNode:
     `counters`; inject faults with the `inject_*`, `freeze`, `reboot` methods."""
 
     __slots__ = (
+        "__weakref__",
         "_codec",
         "_corrupt_share",
         "_drop_share",
@@ -132,10 +133,13 @@ class LinkNode:
         hung MCU's valve keeps its last opening; its clock runs on). The runtime steps all its
         boards through its engine."""
         if self.frozen:
-            self.leg.step(self._u)
+            self.coast()
             self.firmware.stall()
-            return
-        u = self.firmware.step()
+        else:
+            self.actuate(self.firmware.step())
+
+    def actuate(self, u: float | None) -> None:
+        """Drive the actuator with the firmware's command u, or hold the leg (None)."""
         if u is None:
             self._u = 0.0
             self.leg.hold()
@@ -143,24 +147,35 @@ class LinkNode:
             self._u = u
             self.leg.step(u)
 
+    def coast(self) -> None:
+        """A period of a hung MCU: the valve keeps its last opening."""
+        self.leg.step(self._u)
+
     def deferrable_steps(self) -> int:
         """Steps that may run late (firmware_sim/logic.py); none while frozen (the valve as it was)."""
         return 0 if self.frozen else self.firmware.deferrable_steps()
 
-    def handle(self, msg: can.Message, kind: str, frame=None, since: float | None = None) -> None:
+    def handle(self, msg: can.Message, kind: str, frame=None, since: int = 0) -> None:
         """A frame of `kind` reaching the node: lost or corrupted here when injected, else the
-        firmware's (`frame` = the runtime's decode of a broadcast frame; `since` = s after the
-        last step began, None = at it)."""
+        firmware's (`frame` = the runtime's decode of a broadcast frame; `since` = us after the
+        last step began)."""
+        admitted = self.admit(msg, kind)
+        if admitted is not None:
+            self.firmware.handle(admitted, kind, frame if admitted is msg else None, since)
+
+    def admit(self, msg: can.Message, kind: str) -> can.Message | None:
+        """The frame as it reaches the firmware: None when the MCU is hung or the frame is
+        lost, a corrupted copy when it is corrupted (injected faults), else `msg` itself."""
         if self.frozen:
-            return
+            return None
         self.received["received"] += 1
         if self._drop_share and self._rng.random() < self._drop_share:
             self.received["injected_loss"] += 1
-            return
+            return None
         if self._corrupt_share and self._rng.random() < self._corrupt_share:
-            msg, frame = self._corrupted(msg, kind), None
             self.received["injected_corruption"] += 1
-        self.firmware.handle(msg, kind, frame, since)
+            return self._corrupted(msg, kind)
+        return msg
 
     def foreign(self) -> None:
         """A frame on an identifier the protocol does not use went by."""

@@ -30,14 +30,14 @@ class StepRecorder:
             self._used = 0
         row = self._blocks[-1][self._used]
         for i, node in enumerate(nodes):
-            bus = node.bus_time()
+            bus, lead = node.bus_time(), node.lead()
             row[i] = (
                 node.time,
                 np.nan if bus is None else bus,
-                int(node.sm.state),
+                int(node.state),
                 node.setpoint,
                 node.leg.position,
-                np.nan if bus is None else node.buffer.lead(bus),
+                np.nan if lead is None else lead,
             )
         self._used += 1
 

@@ -206,23 +206,22 @@ class FirmwareRuntime:
                 for each in self._node_list:
                     each.internal_error()
 
-    def _since_step(self) -> float | None:
-        """Real time: run the steps due by now, then the time since the last one was due (s,
+    def _since_step(self) -> int:
+        """Real time: run the steps due by now, then the time since the last one was due (us,
         0..dt: frames arrive between steps; a node's local time is its own step count plus
-        this); lockstep: None (the node's own step count)."""
+        this); lockstep: 0 (the node's own step count)."""
         if self.clock != "realtime":
-            return None
+            return 0
         now = time.monotonic()
         self._run_due(now)
-        return min(max(now - (self._epoch + (self._steps - 1) * self._dt), 0.0), self._dt)
+        return round(min(max(now - (self._epoch + (self._steps - 1) * self._dt), 0.0), self._dt) * 1e6)
 
-    def _broadcast(self, kind: str, msg: can.Message, since: float | None) -> None:
+    def _broadcast(self, kind: str, msg: can.Message, since: int) -> None:
         try:
             frame = self.codec.decode(msg)
         except ProtocolError:
             frame = None  # each node decodes it again and counts the drop itself
-        for node in self._node_list:
-            node.handle(msg, kind, frame, since)
+        self.engine.broadcast(self._node_list, msg, kind, frame, since)
         # in lockstep a SYNC that passes its checks moves time on (a corrupt one is a lost SYNC,
         # a repeated one no new tick); each node still checks it for itself
         if (

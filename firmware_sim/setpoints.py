@@ -2,7 +2,8 @@
 as they arrive and interpolated on the node's own clock (CiA 402's interpolated position
 mode, with a time on each point).
 
-A point is (bus time s, position m, velocity m/s). The path runs from the present knot (where
+A point is (bus time us, position m, velocity m/s): times are whole microseconds, as the node's
+clock keeps them (firmware_sim/clock.py). The path runs from the present knot (where
 the leg's setpoint is, and when) through the buffered points; a point that is not later than
 the last one buffered replaces it and everything after it (a new move, a stop). Between two
 knots the setpoint is the cubic Hermite through their positions and velocities (or a straight
@@ -27,36 +28,37 @@ LATE, AHEAD, FAST, JUMP, FULL = "late", "ahead", "fast", "jump", "full"
 @dataclass(frozen=True)
 class Plausibility:
     """What a real path allows: speed (m/s), acceleration (m/s^2), a slack on positions (m),
-    how far ahead of the clock a point may be (s)."""
+    how far ahead of the clock a point may be (us)."""
 
     velocity: float
     acceleration: float
     jump: float
-    max_lead: float
+    max_lead: int
 
 
 class SetpointBuffer:
-    """`knot` = (t, p, v) the present setpoint; `points` the buffered future ones, in time order."""
+    """`knot` = (t us, p m, v m/s) the present setpoint; `points` the buffered future ones, in
+    time order."""
 
     def __init__(self, capacity: int, limits: Plausibility, cubic: bool = True) -> None:
         self.capacity = capacity
         self.limits = limits
         self.cubic = cubic
-        self.points: deque[tuple[float, float, float]] = deque()
-        self.knot: tuple[float, float, float] = (0.0, 0.0, 0.0)
-        self.last_time = 0.0  # s, bus time of the last point of the path (the knot's when none is buffered)
+        self.points: deque[tuple[int, float, float]] = deque()
+        self.knot: tuple[int, float, float] = (0, 0.0, 0.0)
+        self.last_time = 0  # us, bus time of the last point of the path (the knot's when none is buffered)
         self.received = False  # a point arrived since the buffer was (re)started
 
-    def start(self, now: float, position: float) -> None:
-        """Hold `position` from bus time `now`, nothing buffered (ENABLE)."""
+    def start(self, now: int, position: float) -> None:
+        """Hold `position` (m) from bus time `now` (us), nothing buffered (ENABLE)."""
         self.points.clear()
         self.knot = (now, position, 0.0)
         self.last_time = now
         self.received = False
 
-    def offer(self, t: float, p: float, v: float, now: float) -> str | None:
-        """Buffer the point (t s, p m, v m/s) received at bus time `now`; None when taken,
-        else the reason it was refused."""
+    def offer(self, t: int, p: float, v: float, now: int) -> str | None:
+        """Buffer the point (t us, p m, v m/s) received at bus time `now` (us); None when
+        taken, else the reason it was refused."""
         limits = self.limits
         if t <= now:
             return LATE
@@ -69,9 +71,9 @@ class SetpointBuffer:
         while kept and points[kept - 1][0] >= t:
             kept -= 1
         before = points[kept - 1] if kept else self.knot
-        dt = t - before[0]
-        if dt <= 0.0:
+        if t <= before[0]:
             return LATE
+        dt = (t - before[0]) * 1e-6  # s
         if (
             abs(p - before[1]) > limits.velocity * dt + limits.jump
             or abs(v - before[2]) > limits.acceleration * dt
@@ -86,9 +88,11 @@ class SetpointBuffer:
         self.received = True
         return None
 
-    def sample(self, now: float) -> tuple[float, float, float] | None:
-        """(position m, velocity m/s, acceleration m/s^2) of the path at bus time `now`, or
-        None when the buffer has run dry (the clock passed the last point)."""
+    def sample(self, now: int) -> tuple[float, float, float] | None:
+        """(position m, velocity m/s, acceleration m/s^2) of the path at bus time `now` (us),
+        or None when the buffer has run dry (the clock passed the last point). A segment runs
+        from its knot (inclusive) to its point (exclusive): at a point, the acceleration is
+        the next segment's."""
         points = self.points
         while points and points[0][0] <= now:
             self.knot = points.popleft()
@@ -96,11 +100,11 @@ class SetpointBuffer:
             return None if now > self.knot[0] else (self.knot[1], self.knot[2], 0.0)
         t0, p0, v0 = self.knot
         t1, p1, v1 = points[0]
-        h = t1 - t0
-        s = (now - t0) / h
+        s = (now - t0) / (t1 - t0)  # of two ints: correctly rounded, as in C
+        h = (t1 - t0) * 1e-6  # s
         if not self.cubic:
             slope = (p1 - p0) / h
-            return p0 + slope * (now - t0), slope, 0.0
+            return p0 + slope * ((now - t0) * 1e-6), slope, 0.0
         # cubic Hermite on [t0, t1]: positions p0, p1 and velocities v0, v1 at its ends
         dp = p1 - p0
         a = 2.0 * (p0 - p1) + h * (v0 + v1)
@@ -110,7 +114,7 @@ class SetpointBuffer:
         acceleration = (2.0 * b + 6.0 * s * a) / (h * h)
         return position, velocity, acceleration
 
-    def lead(self, now: float) -> float:
-        """How far the buffered path reaches beyond `now` (s, >= 0)."""
+    def lead(self, now: int) -> int:
+        """How far the buffered path reaches beyond `now` (us, >= 0)."""
         reach = self.last_time - now
-        return reach if reach > 0.0 else 0.0
+        return reach if reach > 0 else 0

@@ -139,7 +139,7 @@ class Bench:
 
     def record(self) -> None:
         """One sample per simulated instant (a failed send does not advance time)."""
-        states = tuple(self.rig.firmware.nodes[n].sm.state for n in sorted(self.rig.firmware.nodes))
+        states = tuple(self.rig.firmware.nodes[n].state for n in sorted(self.rig.firmware.nodes))
         sample = (self.manager.clock.now(), states, tuple(self.rig.true_extensions()))
         if self.samples and abs(self.samples[-1][0] - sample[0]) < 1e-12:
             self.samples[-1] = sample
@@ -237,7 +237,7 @@ class Bench:
                 None,
             )
             if when is not None:
-                left[node.node_id] = (when - node.buffer.last_time) * 1e3
+                left[node.node_id] = (when - node.path_end) * 1e3
         return {"self-stop after the last buffered point, ms (worst)": max(left.values())} if left else {}
 
     def path_errors(self) -> list[float]:

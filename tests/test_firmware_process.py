@@ -60,7 +60,7 @@ def test_lockstep_process_bring_up_enable_move_fault_clear(remote_url, host_on):
         host.wait_ready()
         statuses = host.bring_up()
         assert all(s.signals["state"] is NodeState.DISABLED for s in statuses.values())
-        for k in range(1, 81):  # a move: 0 -> 6 mm on every leg at 30 mm/s
+        for k in range(1, 101):  # a move: 0 -> 6 mm on every leg at 30 mm/s, then 300 ms at 6 mm
             statuses = host.cycle(positions=min(k, 40) * 0.03 * 0.005)
         for status in statuses.values():
             assert status.signals["state"] is NodeState.ENABLED

@@ -51,7 +51,7 @@ def test_running_dry_stops_the_leg_from_the_last_buffered_point(corrupt):
         host.bring_up()
         last = moving(host)
         node = runtime.nodes[1]
-        last_time = node.buffer.last_time  # the last point's bus time
+        last_time = node.path_end  # the last point's bus time
         if corrupt:  # one more setpoint, damaged on the way: not a valid one
             message = host.sender.encode(
                 "setpoint",

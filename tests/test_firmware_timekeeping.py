@@ -1,6 +1,6 @@
 """The node keeps the time: its bus clock (disciplined by SYNC, never pulled by a late one) and
 its setpoint buffer (a time-stamped path, replaced from a point on, refusing what no real path
-could be, running dry at its last point)."""
+could be, running dry at its last point). Times are whole microseconds, as the node keeps them."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from firmware_sim.clock import DRIFT, RESYNC, BusClock, unwrap
+from firmware_sim.clock import DRIFT, RESYNC, WRAP, BusClock, unwrap
 from firmware_sim.setpoints import (
     AHEAD,
     FAST,
@@ -18,111 +18,124 @@ from firmware_sim.setpoints import (
     Plausibility,
     SetpointBuffer,
 )
-from protocol.frames import TIME_WRAP, wire_time
+from protocol.frames import wire_time
 
-LIMITS = Plausibility(velocity=0.18, acceleration=10.0, jump=0.0002, max_lead=1.0)
+LIMITS = Plausibility(velocity=0.18, acceleration=10.0, jump=0.0002, max_lead=1_000_000)
+MS = 1000  # us
+PERIOD = 5 * MS  # us, one point per SYNC period
 
 
-@given(st.floats(0, 1e5), st.floats(-2.0, 2.0))
+def us(seconds: float) -> int:
+    return round(seconds * 1e6)
+
+
+@given(st.integers(0, 10**11), st.integers(-2 * 10**6, 2 * 10**6))
 def test_unwrap_finds_the_time_nearest_the_clock(t, offset):
     near = t + offset
-    assert unwrap(wire_time(t), near) == pytest.approx(t, abs=5e-4)
-    assert abs(unwrap(wire_time(t), near) - near) <= TIME_WRAP / 2 + 1e-9
+    assert abs(unwrap(wire_time(t * 1e-6), near) - t) <= 500
+    assert abs(unwrap(wire_time(t * 1e-6), near) - near) <= WRAP // 2
 
 
 def test_a_late_sync_never_pulls_the_clock_and_the_earliest_wins():
     clock = BusClock()
-    clock.sync(wire_time(10.0), arrival=3.0)  # sets the time base: bus = local + 7
-    assert clock.now(3.0) == pytest.approx(10.0 % TIME_WRAP, abs=1e-9)
+    clock.sync(wire_time(10.0), arrival=us(3.0))  # sets the time base: bus = local + 7 s
+    assert clock.now(us(3.0)) == us(10.0) % WRAP
     base = clock.offset
     for k in range(1, 20):  # a stuttering host: every SYNC 2 ms late
-        clock.sync(wire_time(10.0 + 0.005 * k), arrival=3.0 + 0.005 * k + 0.002)
-    assert clock.offset == pytest.approx(base - 19 * DRIFT)
-    clock.sync(wire_time(10.1), arrival=3.1 - 0.0001)  # one that came early: the clock was behind
-    assert clock.offset == pytest.approx(base + 0.0001, abs=1e-6)
+        clock.sync(wire_time(10.0 + 0.005 * k), arrival=us(3.0 + 0.005 * k + 0.002))
+    assert clock.offset == base - 19 * DRIFT
+    clock.sync(wire_time(10.1), arrival=us(3.1 - 0.0001))  # one that came early: the clock was behind
+    assert clock.offset == base + 100
 
 
 def test_without_sync_the_clock_runs_on_and_a_new_host_is_a_new_time_base():
     clock = BusClock()
-    clock.sync(wire_time(1.0), arrival=0.5)
-    assert clock.now(0.5 + 10.0) == pytest.approx(clock.offset + 10.5)
-    far = wire_time(1.0 + 2 * RESYNC)  # a host restarted with another clock
-    clock.sync(far, arrival=0.6, allow_resync=False)  # while a leg moves: ignored
-    assert clock.offset == pytest.approx(0.5, abs=1e-3)
-    clock.sync(far, arrival=0.6)
-    assert clock.resyncs == 2 and clock.offset == pytest.approx(1.0 + 2 * RESYNC - 0.6, abs=1e-3)
+    clock.sync(wire_time(1.0), arrival=us(0.5))
+    assert clock.now(us(0.5 + 10.0)) == clock.offset + us(10.5)
+    far = wire_time(1.0 + 2 * RESYNC * 1e-6)  # a host restarted with another clock
+    clock.sync(far, arrival=us(0.6), allow_resync=False)  # while a leg moves: ignored
+    assert clock.offset == us(0.5)
+    clock.sync(far, arrival=us(0.6))
+    assert clock.resyncs == 2 and clock.offset == us(1.0) + 2 * RESYNC - us(0.6)
 
 
 def _buffer(capacity=64, cubic=True):
     buffer = SetpointBuffer(capacity, LIMITS, cubic)
-    buffer.start(0.0, 0.01)
+    buffer.start(0, 0.01)
     return buffer
 
 
 def test_the_path_passes_through_every_point_with_its_velocity_and_runs_dry_after_the_last():
     buffer = _buffer()
     for k in range(1, 21):  # 30 mm/s from 10 mm
-        assert buffer.offer(0.005 * k, 0.01 + 0.03 * 0.005 * k, 0.03, now=0.0) is None
+        assert buffer.offer(PERIOD * k, 0.01 + 0.03 * 0.005 * k, 0.03, now=0) is None
     for k in range(1, 21):
-        p, v, _ = buffer.sample(0.005 * k)
+        p, v, _ = buffer.sample(PERIOD * k)
         assert p == pytest.approx(0.01 + 0.03 * 0.005 * k) and v == pytest.approx(0.03)
-    assert buffer.sample(0.1) is not None and buffer.sample(0.1 + 1e-4) is None  # dry just after the last
+    assert (
+        buffer.sample(us(0.1)) is not None and buffer.sample(us(0.1) + 100) is None
+    )  # dry just after the last
 
 
 @settings(max_examples=50)
 @given(st.lists(st.floats(-0.04, 0.04), min_size=3, max_size=10))
 def test_the_cubic_path_is_continuous_in_position_and_velocity(changes):
     """Any plausible path (velocity changes up to 0.04 m/s per 5 ms point: 8 m/s^2)."""
-    buffer, t, p, v = _buffer(), 0.0, 0.01, 0.0
+    buffer, t, p, v = _buffer(), 0, 0.01, 0.0
     points = []
     for dv in changes:
         v = max(-0.17, min(0.17, v + dv))
-        t, p = t + 0.005, p + v * 0.005
+        t, p = t + PERIOD, p + v * 0.005
         points.append((t, p, v))
-        assert buffer.offer(t, p, v, now=0.0) is None
+        assert buffer.offer(t, p, v, now=0) is None
     for t, _, _ in points[:-1]:
-        before, after = buffer.sample(t - 1e-9), buffer.sample(t + 1e-9)
-        assert before[0] == pytest.approx(after[0], abs=1e-9) and before[1] == pytest.approx(
-            after[1], abs=1e-5
+        before, after = buffer.sample(t - 1), buffer.sample(t + 1)
+        assert before[0] == pytest.approx(after[0], abs=1e-6) and before[1] == pytest.approx(
+            after[1], abs=1e-4
         )
 
 
 def test_a_point_not_later_than_the_last_replaces_it_and_all_after_it():
     buffer = _buffer()
     for k in range(1, 11):
-        buffer.offer(0.005 * k, 0.01, 0.0, now=0.0)
-    assert buffer.offer(0.025, 0.0101, 0.0, now=0.0) is None  # a new move from 25 ms on
-    assert [round(t, 3) for t, _, _ in buffer.points] == [0.005, 0.01, 0.015, 0.02, 0.025]
-    assert buffer.last_time == pytest.approx(0.025)
+        buffer.offer(PERIOD * k, 0.01, 0.0, now=0)
+    assert buffer.offer(25 * MS, 0.0101, 0.0, now=0) is None  # a new move from 25 ms on
+    assert [t for t, _, _ in buffer.points] == [5 * MS, 10 * MS, 15 * MS, 20 * MS, 25 * MS]
+    assert buffer.last_time == 25 * MS
 
 
 @pytest.mark.parametrize(
     "point, reason",
     [
-        ((-0.001, 0.01, 0.0), LATE),  # its time has passed
-        ((1.5, 0.01, 0.0), AHEAD),  # further ahead than max_lead
-        ((0.005, 0.01, 0.2), FAST),  # faster than the velocity limit
-        ((0.005, 0.02, 0.0), JUMP),  # 10 mm in 5 ms
-        ((0.005, 0.01, 0.1), JUMP),  # 0 -> 0.1 m/s in 5 ms: 20 m/s^2
+        ((-MS, 0.01, 0.0), LATE),  # its time has passed
+        ((1500 * MS, 0.01, 0.0), AHEAD),  # further ahead than max_lead
+        ((PERIOD, 0.01, 0.2), FAST),  # faster than the velocity limit
+        ((PERIOD, 0.02, 0.0), JUMP),  # 10 mm in 5 ms
+        ((PERIOD, 0.01, 0.1), JUMP),  # 0 -> 0.1 m/s in 5 ms: 20 m/s^2
     ],
 )
 def test_points_no_real_path_could_have_are_refused(point, reason):
     buffer = _buffer()
-    assert buffer.offer(*point, now=0.0) == reason
+    assert buffer.offer(*point, now=0) == reason
     assert not buffer.points and not buffer.received
 
 
 def test_a_full_buffer_refuses_more_points():
     buffer = _buffer(capacity=4)
-    assert [buffer.offer(0.005 * k, 0.01, 0.0, now=0.0) for k in range(1, 6)] == [None] * 4 + [FULL]
+    assert [buffer.offer(PERIOD * k, 0.01, 0.0, now=0) for k in range(1, 6)] == [None] * 4 + [FULL]
 
 
 @settings(max_examples=200)
-@given(st.floats(-1e6, 1e6, allow_nan=False), st.floats(-0.8, 0.8), st.floats(-0.32, 0.32))
+@given(st.integers(-(10**12), 10**12), st.floats(-0.8, 0.8), st.floats(-0.32, 0.32))
 def test_a_random_point_is_almost_never_plausible(t, position, velocity):
     """What a frame that passed the CRC by chance would carry: refused unless it happens to lie
     where a real path from the present setpoint could go."""
     buffer = _buffer()
-    if buffer.offer(t, position, velocity, now=0.0) is None:
+    if buffer.offer(t, position, velocity, now=0) is None:
         _t0, p0, _ = buffer.knot
-        assert 0 < t <= 1.0 and abs(position - p0) <= 0.18 * t + 0.0002 and abs(velocity) <= 10.0 * t
+        seconds = t * 1e-6
+        assert (
+            0 < t <= 10**6
+            and abs(position - p0) <= 0.18 * seconds + 0.0002
+            and abs(velocity) <= 10.0 * seconds
+        )
