@@ -1,6 +1,6 @@
 """`firmware_sim`: simulated link controllers on a CAN bus, until SIGINT/SIGTERM.
 
-    firmware_sim --can vcan0 [--interface socketcan] [--nodes 1-6] [--lockstep] [--config F]
+    firmware_sim --can vcan0 [--interface socketcan] [--nodes 1-6] [--lockstep] [--config F] [--engine c]
     firmware_sim --interface remote --can ws://127.0.0.1:PORT/ --nodes 1,2
 
 `--can` and `--interface` go straight to python-can; without them python-can's own config
@@ -19,7 +19,7 @@ import threading
 
 from firmware_sim.config import default_config, load_firmware_config
 from firmware_sim.record import StepRecorder
-from firmware_sim.runtime import FirmwareRuntime
+from firmware_sim.runtime import ENGINES, FirmwareRuntime
 from protocol.frames import NODE_IDS
 from stewart_common.canbus import close_bus, open_bus, prepare_realtime
 from stewart_common.cli import seed
@@ -70,6 +70,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="advance simulated time only with the host's SYNC (default: wall clock, 1 kHz)",
     )
     parser.add_argument("--config", metavar="FILE", help="YAML overriding firmware_sim/defaults.yaml")
+    parser.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="python",
+        help="what runs the nodes' logic: python (the reference, default) or c (the C firmware, "
+        "built with `make -C firmware`; found in $STEWART_LINK_LIBRARY or the source tree's firmware/build)",
+    )
     parser.add_argument("--seed", type=seed, default=0, help="seed of encoder noise and fault injection")
     parser.add_argument("--quiet", action="store_true", help="log faults only, not state changes")
     parser.add_argument(
@@ -107,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
             config=config,
             seed=args.seed,
             recorder=recorder,
+            engine=args.engine,
         )
         try:
             with runtime:

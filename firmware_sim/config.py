@@ -152,6 +152,11 @@ _NON_NEGATIVE = {
 }
 
 
+def sign_rule(key: str) -> str:
+    """What a number field may be: "signed", "non_negative" or "positive" (the rest)."""
+    return "signed" if key in _SIGNED else "non_negative" if key in _NON_NEGATIVE else "positive"
+
+
 def _defaults_text() -> str:
     return resources.files("firmware_sim").joinpath("defaults.yaml").read_text(encoding="utf-8")
 
@@ -217,38 +222,109 @@ def field_value(key: str, kind, value, source: str):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise InputError(f"{source}: {key}: expected a whole number >= 1, got {value!r}")
         return value
-    number = as_float(value, key, source, positive=key not in _SIGNED | _NON_NEGATIVE)
-    if key in _NON_NEGATIVE and number < 0:
+    rule = sign_rule(key)
+    number = as_float(value, key, source, positive=rule == "positive")
+    if rule == "non_negative" and number < 0:
         raise InputError(f"{source}: {key}: must be >= 0, got {number}")
     return number
 
 
+@dataclass(frozen=True)
+class Rule:
+    """A cross-field rule: `scale` x `left` `relation` `right` (a field or a number) must hold,
+    else the error names `field` with `message`. Relations: "<", "<=", and "whole multiple of"
+    (within 1e-9, and at least once)."""
+
+    field: str
+    left: str
+    relation: str
+    right: str | float
+    message: str
+    scale: float = 1.0
+
+    def holds(self, config: FirmwareConfig) -> bool:
+        left = self.scale * _value(config, self.left)
+        right = _value(config, self.right) if isinstance(self.right, str) else self.right
+        if self.relation == "<":
+            return left < right
+        if self.relation == "<=":
+            return left <= right
+        steps = left / right
+        return abs(steps - round(steps)) <= 1e-9 and round(steps) >= 1
+
+
+def _value(config: FirmwareConfig, key: str):
+    section, field = key.split(".")
+    return getattr(getattr(config, section), field)
+
+
+#: The most setpoints a node buffers (the C firmware's fixed buffer).
+BUFFER_POINTS_MAX = 256
+#: The valid setpoints the C firmware remembers for the degraded-stream check (half a window's
+#: worth must fit: limits.e2e_window at most 2 x this many SYNC periods).
+STREAM_SLOTS = 64
+_SOFT = "soft limits must satisfy stroke.minimum <= stroke_min < stroke_max <= stroke.maximum"
+#: The cross-field rules in the order they are checked (firmware_sim.cgen writes them for the
+#: C firmware too).
+RULES = (
+    Rule("stroke.minimum", "stroke.minimum", "<", "stroke.maximum", "must be below stroke.maximum"),
+    Rule("limits.stroke_min", "stroke.minimum", "<=", "limits.stroke_min", _SOFT),
+    Rule("limits.stroke_min", "limits.stroke_min", "<", "limits.stroke_max", _SOFT),
+    Rule("limits.stroke_min", "limits.stroke_max", "<=", "stroke.maximum", _SOFT),
+    Rule(
+        "timing.sync_period",
+        "timing.sync_period",
+        "whole multiple of",
+        "timing.control_period",
+        "must be a whole number of control periods",
+    ),
+    *(
+        Rule(
+            f"timing.{name}",
+            "timing.control_period",
+            "<=",
+            f"timing.{name}",
+            "must be at least one control period",
+        )
+        for name in (
+            "heartbeat_period",
+            "diagnostic_period",
+            "boot_time",
+            "host_heartbeat_timeout",
+            "setpoint_timeout",
+            "max_lead",
+        )
+    ),
+    Rule(
+        "timing.heartbeat_stagger",
+        "timing.heartbeat_stagger",
+        "<",
+        "timing.heartbeat_period",
+        "six nodes' heartbeats must fit in one heartbeat period",
+        scale=5.0,
+    ),
+    Rule("control.u_max", "control.u_max", "<=", 1.0, "must be <= 1 (the drive command is normalised)"),
+    Rule(
+        "timing.buffer_points",
+        "timing.buffer_points",
+        "<=",
+        BUFFER_POINTS_MAX,
+        f"at most {BUFFER_POINTS_MAX} (the firmware's buffer)",
+    ),
+    Rule(
+        "limits.e2e_window",
+        "limits.e2e_window",
+        "<=",
+        "timing.sync_period",
+        f"at most {2 * STREAM_SLOTS} SYNC periods (the firmware counts the valid setpoints of half a "
+        f"window in {STREAM_SLOTS} slots)",
+        scale=1.0 / (2 * STREAM_SLOTS),
+    ),
+)
+
+
 def check_consistency(config: FirmwareConfig, source: str) -> None:
-    """Cross-field rules; InputError naming the first field that breaks one."""
-    lim, stroke, t = config.limits, config.stroke, config.timing
-    if not stroke.minimum < stroke.maximum:
-        raise InputError(f"{source}: stroke.minimum: must be below stroke.maximum")
-    if not stroke.minimum <= lim.stroke_min < lim.stroke_max <= stroke.maximum:
-        raise InputError(
-            f"{source}: limits.stroke_min: soft limits must satisfy "
-            f"stroke.minimum <= stroke_min < stroke_max <= stroke.maximum"
-        )
-    steps = t.sync_period / t.control_period
-    if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
-        raise InputError(f"{source}: timing.sync_period: must be a whole number of control periods")
-    for name in (
-        "heartbeat_period",
-        "diagnostic_period",
-        "boot_time",
-        "host_heartbeat_timeout",
-        "setpoint_timeout",
-        "max_lead",
-    ):
-        if getattr(t, name) < t.control_period:
-            raise InputError(f"{source}: timing.{name}: must be at least one control period")
-    if t.heartbeat_stagger * 5 >= t.heartbeat_period:
-        raise InputError(
-            f"{source}: timing.heartbeat_stagger: six nodes' heartbeats must fit in one heartbeat period"
-        )
-    if config.control.u_max > 1.0:
-        raise InputError(f"{source}: control.u_max: must be <= 1 (the drive command is normalised)")
+    """Cross-field rules (RULES); InputError naming the first field that breaks one."""
+    for rule in RULES:
+        if not rule.holds(config):
+            raise InputError(f"{source}: {rule.field}: {rule.message}")

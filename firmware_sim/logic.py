@@ -49,7 +49,7 @@ from firmware_sim.clock import BusClock, unwrap
 from firmware_sim.config import PARAMETERS, FirmwareConfig, check_consistency, field_value
 from firmware_sim.control import PositionLoop
 from firmware_sim.profile import approach, brake
-from firmware_sim.setpoints import Plausibility, SetpointBuffer
+from firmware_sim.setpoints import AHEAD, FAST, FULL, JUMP, LATE, Plausibility, SetpointBuffer
 from firmware_sim.statemachine import (
     BOOT,
     DISABLED,
@@ -83,6 +83,20 @@ STANDSTILL_SPEED = 0.001  # m/s, a stop ends once the measured speed is below th
 STOP_SETTLE_MAX = 0.1  # s, ... or this long after the settle time, whatever the speed
 FOLLOWING_ERROR, VELOCITY_LIMIT, STROKE_LIMIT, ENCODER = (
     int(f) for f in (Fault.FOLLOWING_ERROR, Fault.VELOCITY_LIMIT, Fault.STROKE_LIMIT, Fault.ENCODER)
+)
+#: Every count in `counters` (the C firmware keeps the same, in this order: firmware_sim.cgen).
+COUNTERS = (
+    "dropped",
+    *(
+        f"dropped_{reason}"
+        for reason in ("bad_frame", "wrong_dlc", "bad_crc", "out_of_range", "alive", "implausible")
+    ),
+    *(f"rx_{kind}" for kind in ("sync", "setpoint", "command", "param_request", "host_heartbeat", "estop")),
+    "setpoints_ignored",
+    *(f"refused_{reason}" for reason in (LATE, AHEAD, FAST, JUMP, FULL)),
+    "host_version_mismatch",
+    "rejected_commands",
+    "buffer_dry",
 )
 #: Codec refusal reasons -> the DIAGNOSTIC field that counts them (the rest: malformed).
 DIAGNOSTIC_REASONS = {"bad_crc": "bad_crc", "alive": "bad_counter", "implausible": "implausible"}

@@ -20,7 +20,8 @@ API (what the host's simulator and the CLI call)::
 - `initial_extensions`: per node extension at power-on (m): a sequence in node_ids order or
   a dict id -> m; None = 0 (home).
 - `seed`: encoder noise and fault-injection draws; lockstep runs are repeatable for a seed.
-- `engine`: what runs the nodes' logic (`ENGINES`): "python", firmware_sim/logic.py. Each
+- `engine`: what runs the nodes' logic (`ENGINES`): "python", firmware_sim/logic.py (the
+  reference, the default), or "c", the C firmware (firmware/) through firmware_sim/cengine.py. Each
   node is a board (firmware_sim/node.py: the actuator and encoder models, injected faults)
   around its engine's firmware; the engine steps all the boards at once (`step`).
 
@@ -50,6 +51,7 @@ from collections.abc import Iterable, Mapping, Sequence
 
 import can
 
+from firmware_sim.cengine import CEngine
 from firmware_sim.config import FirmwareConfig, default_config
 from firmware_sim.logic import PythonEngine
 from firmware_sim.node import LinkNode
@@ -60,7 +62,7 @@ log = logging.getLogger("firmware_sim")
 
 CLOCKS = ("lockstep", "realtime")
 #: engine name -> what makes it
-ENGINES = {"python": PythonEngine}
+ENGINES = {"python": PythonEngine, "c": CEngine}
 BUS_ERRORS_FATAL = 10  # receive errors in a row that mean the bus is gone
 BUS_ERROR_PAUSE = 0.05  # s, no receiving after a receive error
 MAX_CATCH_UP = 20  # realtime: steps run at once after a stall before giving up on the lost time

@@ -20,8 +20,8 @@ class DirectRig(SimulatedRig):
     """The simulated rig's six lockstep nodes with the host's LinkManager on it (`manager`),
     no true geometry: for the fault matrix and the soak, which inject on `host_bus`."""
 
-    def __init__(self, seed: int = 0, firmware_config=None) -> None:
-        super().__init__(None, seed, firmware_config)
+    def __init__(self, seed: int = 0, firmware_config=None, engine: str = "python") -> None:
+        super().__init__(None, seed, firmware_config, engine=engine)
         self.manager = self.link()
 
     def dropped(self) -> int:

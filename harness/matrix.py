@@ -12,6 +12,7 @@ assert the safe outcome; `python -m benchmarks reliability` prints the table.
 
 from __future__ import annotations
 
+import functools
 import os
 import random
 import signal
@@ -75,8 +76,9 @@ class Row:
 
 
 class Bench:
-    """A DirectRig enabled and ready, optional vision, and a recorder of every control period:
-    (time s, node states, true extensions m) after each SYNC or firmware advance."""
+    """A DirectRig enabled and ready (its nodes' logic run by `engine`), optional vision, and a
+    recorder of every control period: (time s, node states, true extensions m) after each SYNC
+    or firmware advance."""
 
     def __init__(
         self,
@@ -84,8 +86,9 @@ class Bench:
         vision: bool = False,
         render_options: RenderOptions = RenderOptions(),
         stray: StrayDevice | None = None,
+        engine: str = "python",
     ) -> None:
-        self.rig = DirectRig(seed)
+        self.rig = DirectRig(seed, engine=engine)
         self.stray = stray  # frames of a third device, delivered before every host cycle
         self.manager = self.rig.manager
         self.truth = PoseFromExtensions(TRUE)
@@ -264,10 +267,10 @@ def moving_trajectory(duration: float = 3.0):
     return concatenate(hold(np.zeros(6), 0.2), move, hold(goal, max(0.1, duration - 0.2 - move.duration)))
 
 
-def node_silent() -> Row:
+def node_silent(engine: str = "python") -> Row:
     """Node 3's transceiver goes deaf and mute (it receives nothing, SYNC included): the host
     stops the five it can reach; node 3 follows its buffer to the end and stops by itself."""
-    bench = Bench()
+    bench = Bench(engine=engine)
     try:
         error = bench.run(moving_trajectory(), lambda: bench.rig.firmware.nodes[3].inject_frame_loss(1.0))
         bench.idle(0.3)
@@ -278,10 +281,10 @@ def node_silent() -> Row:
         bench.close()
 
 
-def node_hang() -> Row:
+def node_hang(engine: str = "python") -> Row:
     """Node 3's MCU hangs (no frames, no control; its valve keeps its last opening); its
     hardware watchdog resets it 50 ms later (reboot: BOOT, valve closed)."""
-    bench = Bench()
+    bench = Bench(engine=engine)
     try:
         node = bench.rig.firmware.nodes[3]
         error = bench.run(moving_trajectory(), node.freeze)
@@ -304,9 +307,9 @@ class HostStalled(Exception):
     so the loop does not get to stop the legs itself)."""
 
 
-def host_silent() -> Row:
+def host_silent(engine: str = "python") -> Row:
     """The host process stalls: no SYNC, no setpoint, no heartbeat; the nodes' time goes on."""
-    bench = Bench()
+    bench = Bench(engine=engine)
     try:
 
         def stall():
@@ -326,9 +329,9 @@ def host_silent() -> Row:
         bench.close()
 
 
-def host_heartbeat_lost() -> Row:
+def host_heartbeat_lost(engine: str = "python") -> Row:
     """The host's heartbeat stops (its task died) while SYNC and setpoints go on."""
-    bench = Bench()
+    bench = Bench(engine=engine)
     try:
 
         def cut():
@@ -341,10 +344,10 @@ def host_heartbeat_lost() -> Row:
         bench.close()
 
 
-def corrupted(share: float) -> Row:
+def corrupted(share: float, engine: str = "python") -> Row:
     """`share` of the frames corrupted in both directions: nodes see flipped bits / short
     frames (firmware injection), the host sees flipped bits on what the nodes send."""
-    bench = Bench(seed=7)
+    bench = Bench(seed=7, engine=engine)
     try:
 
         def corrupt():
@@ -369,9 +372,9 @@ def corrupted(share: float) -> Row:
         bench.close()
 
 
-def filtered(name: str, make_filter) -> Row:
+def filtered(name: str, make_filter, engine: str = "python") -> Row:
     """A bus filter on both directions from INJECT_AT on (duplicates, delays, reordering)."""
-    bench = Bench(seed=5)
+    bench = Bench(seed=5, engine=engine)
     try:
 
         def start():
@@ -386,10 +389,10 @@ def filtered(name: str, make_filter) -> Row:
         bench.close()
 
 
-def adapter_gone() -> Row:
+def adapter_gone(engine: str = "python") -> Row:
     """The host's CAN adapter vanishes (bus-off, unplugged): every send raises can.CanError.
     The nodes' time goes on without the host."""
-    bench = Bench()
+    bench = Bench(engine=engine)
     try:
 
         def unplug():
@@ -404,9 +407,9 @@ def adapter_gone() -> Row:
         bench.close()
 
 
-def leg_jam() -> Row:
+def leg_jam(engine: str = "python") -> Row:
     """Leg 2 jams mid-move (the valve drives, the leg does not follow)."""
-    bench = Bench()
+    bench = Bench(engine=engine)
     try:
         node = bench.rig.firmware.nodes[2]
         error = bench.run(moving_trajectory(), lambda: setattr(node, "leg", JammedLeg(node.leg)))
@@ -416,9 +419,9 @@ def leg_jam() -> Row:
         bench.close()
 
 
-def node_reboot() -> Row:
+def node_reboot(engine: str = "python") -> Row:
     """Node 5 reboots mid-move (watchdog reset, brown-out): BOOT, then DISABLED, leg held."""
-    bench = Bench()
+    bench = Bench(engine=engine)
     try:
         error = bench.run(moving_trajectory(), bench.rig.firmware.nodes[5].reboot)
         bench.idle(0.3)
@@ -427,10 +430,10 @@ def node_reboot() -> Row:
         bench.close()
 
 
-def leaves_workspace() -> Row:
+def leaves_workspace(engine: str = "python") -> Row:
     """A trajectory beyond the legs' stroke: refused before the first frame (check_motion),
     and, if it got past that check, refused by the loop at the first setpoint beyond a limit."""
-    bench = Bench()
+    bench = Bench(engine=engine)
     try:
         far = concatenate(
             hold(np.zeros(6), 0.2),
@@ -462,9 +465,9 @@ def leaves_workspace() -> Row:
         bench.close()
 
 
-def stop_signal(signame: str, at: int) -> Row:
+def stop_signal(signame: str, at: int, engine: str = "python") -> Row:
     """SIGINT or SIGTERM delivered to this process at setpoint cycle `at`."""
-    bench = Bench()
+    bench = Bench(engine=engine)
     try:
         with StopSignals() as stop:
             error = bench.run(
@@ -481,10 +484,10 @@ def stop_signal(signame: str, at: int) -> Row:
         bench.close()
 
 
-def camera_fault(mode: str) -> Row:
+def camera_fault(mode: str, engine: str = "python") -> Row:
     """Closed loop on vision; from INJECT_AT the cameras drop every third pair ("drop") or
     freeze on the last pair ("freeze"), for the rest of the run."""
-    bench = Bench(vision=True)
+    bench = Bench(vision=True, engine=engine)
     try:
         error = bench.run(moving_trajectory(2.5), lambda: setattr(bench.camera, "mode", mode), closed=True)
         bench.idle(0.3)
@@ -496,10 +499,10 @@ def camera_fault(mode: str) -> Row:
         bench.close()
 
 
-def vision_options(name: str, options: RenderOptions) -> Row:
+def vision_options(name: str, options: RenderOptions, engine: str = "python") -> Row:
     """Closed loop on vision; from INJECT_AT the cameras see the scene rendered with `options`
     (a marker hidden, reflection blobs)."""
-    bench = Bench(vision=True)
+    bench = Bench(vision=True, engine=engine)
     try:
         other = SimulatedCameras(
             TRUE, CAMERAS, bench.rig.true_extensions, bench.manager.clock.now, 2, options=options
@@ -528,11 +531,11 @@ def vision_options(name: str, options: RenderOptions) -> Row:
         bench.close()
 
 
-def process_killed() -> Row:
+def process_killed(engine: str = "python") -> Row:
     """The firmware process is killed (kill -9 on a bench): no node receives, sends or steps
     any more. The host finds all six silent and stops; in wall time that ends within a bound
     (benchmarks/bench_reliability.py measures it across processes)."""
-    bench = Bench()
+    bench = Bench(engine=engine)
     try:
 
         def kill():
@@ -547,12 +550,12 @@ def process_killed() -> Row:
         bench.close()
 
 
-def stray_device(rate: float) -> Row:
+def stray_device(rate: float, engine: str = "python") -> Row:
     """A third device sends random frames at `rate` per second on the host's identifiers (the
     emergency stop aside) and on unused ones, from before bring-up to the end: every frame
     that fails its checks is counted and changes nothing; the rig enables and runs."""
     stray = StrayDevice(rate, seed=int(rate))
-    bench = Bench(stray=stray)
+    bench = Bench(stray=stray, engine=engine)
     try:
         oracle = CrcOracle(bench.rig.firmware.codec)
         try:
@@ -573,8 +576,9 @@ def stray_device(rate: float) -> Row:
         bench.close()
 
 
-def scenarios(quick: bool = False):
-    """(name, function) of every matrix row, in the README's order."""
+def scenarios(quick: bool = False, engine: str = "python"):
+    """(name, function) of every matrix row, in the README's order; `engine` runs the nodes'
+    logic (firmware_sim.runtime.ENGINES)."""
     rng = random.Random(20261213)
     moments = {sig: sorted(rng.sample(range(1, 500), 2 if quick else 4)) for sig in ("SIGINT", "SIGTERM")}
     rows = [
@@ -582,29 +586,38 @@ def scenarios(quick: bool = False):
         ("node_hang", node_hang),
         ("host_silent", host_silent),
         ("host_heartbeat_lost", host_heartbeat_lost),
-        ("corrupt_1", lambda: corrupted(0.01)),
-        ("corrupt_10", lambda: corrupted(0.10)),
-        ("duplicated", lambda: filtered("10% of frames duplicated", lambda s: Duplicate(0.1, seed=s))),
-        ("delayed", lambda: filtered("10% of frames delayed by 3 frames", lambda s: Delay(0.1, 3, seed=s))),
-        ("reordered", lambda: filtered("frames reordered (pairs swapped)", lambda s: Reorder())),
+        ("corrupt_1", functools.partial(corrupted, 0.01)),
+        ("corrupt_10", functools.partial(corrupted, 0.10)),
+        (
+            "duplicated",
+            functools.partial(filtered, "10% of frames duplicated", lambda s: Duplicate(0.1, seed=s)),
+        ),
+        (
+            "delayed",
+            functools.partial(filtered, "10% of frames delayed by 3 frames", lambda s: Delay(0.1, 3, seed=s)),
+        ),
+        ("reordered", functools.partial(filtered, "frames reordered (pairs swapped)", lambda s: Reorder())),
         ("adapter_gone", adapter_gone),
-        ("camera_drops", lambda: camera_fault("drop")),
-        ("camera_freezes", lambda: camera_fault("freeze")),
+        ("camera_drops", functools.partial(camera_fault, "drop")),
+        ("camera_freezes", functools.partial(camera_fault, "freeze")),
         (
             "marker_hidden",
-            lambda: vision_options("marker hidden (left view)", RenderOptions(occluded=((0, 1),))),
+            functools.partial(vision_options, "marker hidden (left view)", RenderOptions(occluded=((0, 1),))),
         ),
-        ("reflection", lambda: vision_options("reflection blob (2 per image)", RenderOptions(spurious=2))),
+        (
+            "reflection",
+            functools.partial(vision_options, "reflection blob (2 per image)", RenderOptions(spurious=2)),
+        ),
         ("leg_jam", leg_jam),
         ("node_reboot", node_reboot),
         ("leaves_workspace", leaves_workspace),
         ("process_killed", process_killed),
-        ("stray_100", lambda: stray_device(100.0)),
-        ("stray_1000", lambda: stray_device(1000.0)),
+        ("stray_100", functools.partial(stray_device, 100.0)),
+        ("stray_1000", functools.partial(stray_device, 1000.0)),
     ]
     for sig, cycles in moments.items():
-        rows += [(f"{sig}_{at}", lambda sig=sig, at=at: stop_signal(sig, at)) for at in cycles]
-    return rows
+        rows += [(f"{sig}_{at}", functools.partial(stop_signal, sig, at)) for at in cycles]
+    return [(name, functools.partial(row, engine=engine)) for name, row in rows]
 
 
 KEEP_RUNNING = {

@@ -1,6 +1,7 @@
 """The command-line tools as users run them, from tests and benchmarks: `python -m MODULE`
-in a subprocess (exit status, stdout and stderr as a user sees them), and a python-can-remote
-server on 127.0.0.1 for the multi-process bench bus (no vcan needed)."""
+in a subprocess (exit status, stdout and stderr as a user sees them), a python-can-remote
+server on 127.0.0.1 for the multi-process bench bus (no vcan needed), and the C firmware
+built with `make -C firmware`."""
 
 from __future__ import annotations
 
@@ -45,6 +46,27 @@ def start_module(module: str, *args: str, cwd: Path = REPO) -> subprocess.Popen:
         stderr=subprocess.PIPE,
         text=True,
     )
+
+
+def make_firmware(build: Path, *targets: str) -> subprocess.CompletedProcess:
+    """`make -C firmware BUILD=build targets...` (its host libraries by default); RuntimeError
+    with make's last lines if it fails or make is missing (the C tests fail, not skip, where
+    the firmware cannot be built)."""
+    try:
+        done = subprocess.run(
+            ["make", "-C", str(REPO / "firmware"), f"BUILD={build}", f"PYTHON={sys.executable}", *targets],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+    except FileNotFoundError:
+        raise RuntimeError(
+            "make -C firmware: no `make` on PATH (the C firmware needs make and a C compiler)"
+        ) from None
+    if done.returncode != 0:
+        tail = "\n".join((done.stdout + done.stderr).strip().splitlines()[-15:])
+        raise RuntimeError(f"make -C firmware {' '.join(targets)} failed ({done.returncode}):\n{tail}")
+    return done
 
 
 @contextlib.contextmanager

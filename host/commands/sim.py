@@ -26,6 +26,7 @@ WORLD_PRESETS = (
     "lab",
     "paper",
 )  # host.sim.world.PRESETS, without importing the simulator for --help
+ENGINES = ("python", "c")  # firmware_sim.runtime.ENGINES, likewise
 
 
 def register(sub) -> None:
@@ -97,6 +98,13 @@ def register(sub) -> None:
     parser.add_argument(
         "--out", default="runs", metavar="DIR", help="where the run directory is made (default ./runs)"
     )
+    parser.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="python",
+        help="what runs the six nodes' logic: python (firmware_sim, the default) or c (the C firmware, "
+        "built with `make -C firmware`; docs/firmware.md)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument(
         "--json",
@@ -142,6 +150,7 @@ def handle(args) -> int:
         corrector=corrector_settings(args.gain),
         plots=not args.no_plots,
         labels=labels,
+        engine=args.engine,
     )
     try:
         experiment_trajectory(

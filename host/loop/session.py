@@ -45,6 +45,7 @@ class RigTarget:
     leg_growth: Callable[[float], object] | None = (
         None  # simulated: each leg's thermal growth (m) at time t (s)
     )
+    engine: str = "python"  # simulated: what runs the nodes' logic (firmware_sim.runtime.ENGINES)
 
 
 class RigSession:
@@ -85,6 +86,7 @@ class RigSession:
                         self.target.seed,
                         self.target.firmware_config,
                         self.target.leg_growth,
+                        self.target.engine,
                     )
                 )
                 self.manager = self.rig.link(self._listeners, self.lead)

@@ -42,13 +42,15 @@ RUNS = (("open_loop", False), ("closed_loop", True))
 @dataclass(frozen=True)
 class ExperimentSettings:
     """duration: the paper's trajectory (s); preroll: settling hold at home before it (s);
-    the corrector's settings; `labels`: what the summary says the run used (world, files)."""
+    the corrector's settings; `labels`: what the summary says the run used (world, files);
+    `engine`: what runs the nodes' logic (firmware_sim.runtime.ENGINES)."""
 
     duration: float = 20.0
     preroll: float = 1.0
     corrector: CorrectorSettings = CorrectorSettings()
     plots: bool = True
     labels: dict = field(default_factory=dict)
+    engine: str = "python"
 
 
 @dataclass
@@ -106,7 +108,12 @@ def run_experiment(
             with (
                 one_opencv_thread(),
                 RigSession(
-                    RigTarget(simulated=truth.geometry, seed=seed, leg_growth=truth.leg_growth),
+                    RigTarget(
+                        simulated=truth.geometry,
+                        seed=seed,
+                        leg_growth=truth.leg_growth,
+                        engine=settings.engine,
+                    ),
                     listeners=[can_log],
                 ) as session,
             ):

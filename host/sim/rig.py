@@ -102,7 +102,8 @@ class PoseFromExtensions:
 class SimulatedRig:
     """The nodes' side of the simulation: six firmware_sim nodes in lockstep on a synchronous
     in-process bus (stewart_common.directbus: each frame reaches the others inside `send`, so a
-    lockstep cycle runs in one thread), and the true geometry (None: no truth is asked for).
+    lockstep cycle runs in one thread), their logic run by `engine` (firmware_sim's "python" or
+    "c"), and the true geometry (None: no truth is asked for).
     `link()` is the host's end: a LinkManager on `host_bus`; `node_bus` and `host_bus` carry
     the DirectBus fault hooks (filter, gone) for tests."""
 
@@ -112,12 +113,15 @@ class SimulatedRig:
         seed: int = 0,
         firmware_config=None,
         leg_growth: Callable[[float], np.ndarray] | None = None,
+        engine: str = "python",
     ) -> None:
         self.true_geometry = true_geometry
         self._hub: list = []
         self.node_bus = DirectBus(self._hub)
         self.host_bus = DirectBus(self._hub)
-        self.firmware = FirmwareRuntime(self.node_bus, clock="lockstep", config=firmware_config, seed=seed)
+        self.firmware = FirmwareRuntime(
+            self.node_bus, clock="lockstep", config=firmware_config, seed=seed, engine=engine
+        )
         self.node_bus.deliver = self.firmware.on_message_received
         self._truth = PoseFromExtensions(true_geometry, leg_growth)
 

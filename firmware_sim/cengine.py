@@ -1,0 +1,390 @@
+"""The C engine: the nodes' logic run by the C firmware (firmware/), built for the host as a
+shared library and called through ctypes; the boards (actuator and encoder models, injected
+faults), the bus and the clocks stay in Python (firmware_sim/node.py, runtime.py).
+
+    FirmwareRuntime(bus, engine="c")      # or firmware_sim --engine c, stewart-host sim --engine c
+
+The library is built with `make -C firmware` (any C11 compiler, `cc`); it is looked for in
+$STEWART_LINK_LIBRARY, else in firmware/build/host/ of the source tree firmware_sim runs from
+(an editable install, a checkout). Missing, or built from another firmware_sim's config
+layout: a JobError naming it and how to build it.
+
+One call steps every board of a runtime (`step`); a broadcast frame no board injects a fault
+into is one call for all. The library holds its nodes in a static pool of slots (no heap);
+each CNode takes one for its life.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import weakref
+from collections import Counter
+from pathlib import Path
+
+import can
+
+from firmware_sim.cgen import CHOICES, config_fields, layout
+from firmware_sim.config import ACTUATORS, SECTIONS, FirmwareConfig
+from firmware_sim.logic import COUNTERS
+from protocol import Fault, NodeState
+from stewart_common.errors import JobError
+
+LIBRARY_VARIABLE = "STEWART_LINK_LIBRARY"
+SOURCE_BUILD = Path(__file__).resolve().parents[1] / "firmware" / "build" / "host"
+LIBRARY = "libstewart_link.so"
+SLOTS = 64  # firmware/host/link_host.h LINK_HOST_SLOTS
+OUTBOX = 256  # LINK_HOST_OUTBOX
+ENCODER_OK, FROZEN = 0x01, 0x02  # LINK_HOST_ENCODER_OK, LINK_HOST_FROZEN
+#: frame flags (firmware/src/node.h LINK_FRAME_*)
+EXTENDED, REMOTE, ERROR, FD = 0x01, 0x02, 0x04, 0x08
+#: the C types of firmware_sim.cgen.C_TYPES
+_CTYPES = {"choice": ctypes.c_uint8, "count": ctypes.c_int32, "real": ctypes.c_double}
+
+
+def library_path() -> Path:
+    """Where the C engine's library is: $STEWART_LINK_LIBRARY, else the source tree's build."""
+    named = os.environ.get(LIBRARY_VARIABLE)
+    return Path(named) if named else SOURCE_BUILD / LIBRARY
+
+
+def _section_type(section: str) -> type[ctypes.Structure]:
+    fields = [
+        (key.split(".")[1], _CTYPES[kind]) for key, kind in config_fields() if key.startswith(section + ".")
+    ]
+    return type(f"link_config_{section}", (ctypes.Structure,), {"_fields_": fields})
+
+
+class ConfigStruct(ctypes.Structure):
+    """struct link_config (firmware/src/link_config.h), laid out from the same field list."""
+
+    _fields_ = [("actuator", ctypes.c_uint8), *((name, _section_type(name)) for name in SECTIONS)]
+
+
+def to_struct(config: FirmwareConfig) -> ConfigStruct:
+    """The C configuration of a FirmwareConfig."""
+    struct = ConfigStruct()
+    for key, kind in config_fields():
+        section, _, field = key.rpartition(".")
+        value = getattr(getattr(config, section), field) if section else getattr(config, field)
+        target = getattr(struct, section) if section else struct
+        setattr(target, field, CHOICES[key].index(value) if kind == "choice" else value)
+    return struct
+
+
+def from_struct(struct: ConfigStruct) -> FirmwareConfig:
+    """The FirmwareConfig of a C configuration."""
+    sections: dict[str, dict] = {name: {} for name in SECTIONS}
+    actuator = ACTUATORS[struct.actuator]
+    for key, kind in config_fields():
+        section, _, field = key.rpartition(".")
+        if section:
+            value = getattr(getattr(struct, section), field)
+            sections[section][field] = CHOICES[key][value] if kind == "choice" else value
+    return FirmwareConfig(
+        actuator=actuator, **{name: SECTIONS[name](**values) for name, values in sections.items()}
+    )
+
+
+class _Frame(ctypes.Structure):
+    _fields_ = [
+        ("slot", ctypes.c_int32),
+        ("id", ctypes.c_uint16),
+        ("len", ctypes.c_uint8),
+        ("data", ctypes.c_uint8 * 8),
+    ]
+
+
+def _view_type(real: type) -> type[ctypes.Structure]:
+    fields = [(name, ctypes.c_int64) for name in ("tick", "bus_time_us", "lead_us", "path_end_us")]
+    fields += [
+        (name, real) for name in ("measured", "setpoint", "setpoint_velocity", "setpoint_acceleration")
+    ]
+    fields += [
+        ("loop_velocity", real),
+        ("state", ctypes.c_uint8),
+        ("clock_known", ctypes.c_uint8),
+        ("faults", ctypes.c_uint16),
+        ("counters", ctypes.c_uint32 * len(COUNTERS)),
+        ("config", ConfigStruct),
+    ]
+    return type("link_host_view", (ctypes.Structure,), {"_fields_": fields})
+
+
+_READER = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_int32)
+
+
+class _Library:
+    """The loaded library, its call signatures and its slots."""
+
+    def __init__(self, path: Path) -> None:
+        if not path.is_file():
+            raise JobError(f"C engine: {path}: library not found (build it with `make -C firmware`)")
+        try:
+            lib = ctypes.CDLL(str(path))
+        except OSError as exc:
+            raise JobError(f"C engine: {path}: cannot load: {exc}") from None
+        lib.link_host_layout.restype = ctypes.c_uint32
+        if lib.link_host_layout() != layout():
+            raise JobError(
+                f"C engine: {path}: built for another firmware_sim configuration layout "
+                "(rebuild it with `make -C firmware`)"
+            )
+        self.real = ctypes.c_double if lib.link_host_real_size() == 8 else ctypes.c_float
+        self.view_type = _view_type(self.real)
+        slots, i32, u8 = ctypes.POINTER(ctypes.c_int32), ctypes.c_int32, ctypes.c_uint8
+        for name, arguments in {
+            "link_host_init": (i32, u8, ctypes.POINTER(ConfigStruct), ctypes.POINTER(i32)),
+            "link_host_frame": (slots, i32, ctypes.c_uint32, u8, u8, ctypes.c_char_p, ctypes.c_int64),
+            "link_host_step": (
+                slots,
+                i32,
+                slots,
+                ctypes.POINTER(u8),
+                ctypes.POINTER(self.real),
+                ctypes.POINTER(u8),
+            ),
+            "link_host_foreign": (i32,),
+            "link_host_internal_error": (i32,),
+            "link_host_reboot": (i32,),
+        }.items():
+            function = getattr(lib, name)
+            function.argtypes, function.restype = arguments, i32
+        lib.link_host_deferrable_steps.argtypes = (slots, i32, ctypes.c_int64)
+        lib.link_host_deferrable_steps.restype = ctypes.c_int64
+        lib.link_host_view.argtypes = (i32, ctypes.POINTER(self.view_type))
+        lib.link_host_outbox.restype = ctypes.POINTER(_Frame * OUTBOX)
+        self.outbox = lib.link_host_outbox().contents
+        self.lib = lib
+        self.path = path
+        # slot -> the board (the hal) of the node in it; a board gone frees its slot
+        self.boards: weakref.WeakValueDictionary[int, object] = weakref.WeakValueDictionary()
+        # between steps the C asks the board for its encoder (at power-on and at ENABLE)
+        self._callbacks = (
+            _READER(lambda slot: self.boards[slot].read_encoder()),
+            _READER(lambda slot: int(self.boards[slot].encoder_ok)),
+        )
+        lib.link_host_callbacks(*self._callbacks)
+
+    def take(self, board) -> int:
+        """A free slot for `board`'s node."""
+        free = next((slot for slot in range(SLOTS) if slot not in self.boards), None)
+        if free is None:
+            raise JobError(f"C engine: all {SLOTS} node slots of {self.path.name} are in use")
+        self.boards[free] = board
+        return free
+
+    def deliver(self, count: int) -> None:
+        """Send what the last call left in the outbox, each frame by its node's board."""
+        if count > OUTBOX:
+            raise RuntimeError(f"C engine: {count} frames in one call, more than the outbox's {OUTBOX}")
+        for frame in self.outbox[:count]:
+            self.boards[frame.slot].send(
+                can.Message(
+                    arbitration_id=frame.id, is_extended_id=False, data=bytes(frame.data[: frame.len])
+                )
+            )
+
+
+_LIBRARIES: dict[Path, _Library] = {}
+
+
+def _library(path: Path) -> _Library:
+    path = path.resolve()
+    if path not in _LIBRARIES:
+        _LIBRARIES[path] = _Library(path)
+    return _LIBRARIES[path]
+
+
+def _frame_arguments(msg: can.Message) -> tuple[int, int, int, bytes]:
+    """(id, flags, dlc, data) of a python-can message for the C; a DLC that disagrees with the
+    data (which the codec refuses as wrong_dlc) is passed as 255."""
+    flags = (
+        (EXTENDED if msg.is_extended_id else 0)
+        | (REMOTE if msg.is_remote_frame else 0)
+        | (ERROR if msg.is_error_frame else 0)
+        | (FD if msg.is_fd else 0)
+    )
+    data = bytes(msg.data)
+    return msg.arbitration_id, flags, len(data) if msg.dlc == len(data) else 255, data
+
+
+class CNode:
+    """One node's logic in the C library, with NodeLogic's interface (firmware_sim/logic.py)."""
+
+    def __init__(self, library: _Library, node_id: int, config: FirmwareConfig, *, codec, hal) -> None:
+        self.node_id = node_id
+        self.codec = codec
+        self.hal = hal
+        self.dt = config.timing.control_period
+        self._library = library
+        self._lib = library.lib
+        self.slot = library.take(hal)
+        self._slots = (ctypes.c_int32 * 1)(self.slot)
+        self._reading = (ctypes.c_int32 * 1)()
+        self._flags = (ctypes.c_uint8 * 1)()
+        self._drive = (library.real * 1)()
+        self._hold = (ctypes.c_uint8 * 1)()
+        self._view = library.view_type()
+        broken = ctypes.c_int32()
+        library.deliver(self._lib.link_host_init(self.slot, node_id, ctypes.byref(to_struct(config)), broken))
+        if broken.value != -1:
+            field = config_fields()[broken.value][0]
+            raise JobError(f"C engine: node {node_id}: the firmware refuses the configuration's {field}")
+
+    def _viewed(self):
+        self._lib.link_host_view(self.slot, ctypes.byref(self._view))
+        return self._view
+
+    # -- what the board, the runtime and tests read ------------------------------------------
+
+    @property
+    def state(self) -> NodeState:
+        return NodeState(self._viewed().state)
+
+    @property
+    def faults(self) -> Fault:
+        return Fault(self._viewed().faults)
+
+    @property
+    def tick(self) -> int:
+        return self._viewed().tick
+
+    @property
+    def time(self) -> float:
+        """Time since power-on (s), counted in control steps."""
+        return self._viewed().tick * self.dt
+
+    @property
+    def measured(self) -> float:
+        return self._viewed().measured
+
+    @property
+    def setpoint(self) -> float:
+        return self._viewed().setpoint
+
+    @property
+    def counters(self) -> Counter:
+        counts = self._viewed().counters
+        return Counter({name: counts[i] for i, name in enumerate(COUNTERS) if counts[i]})
+
+    @property
+    def config(self) -> FirmwareConfig:
+        return from_struct(self._viewed().config)
+
+    @property
+    def path_end(self) -> float:
+        return self._viewed().path_end_us * 1e-6
+
+    def bus_time(self) -> float | None:
+        view = self._viewed()
+        return view.bus_time_us * 1e-6 if view.clock_known else None
+
+    def lead(self) -> float | None:
+        view = self._viewed()
+        return view.lead_us * 1e-6 if view.clock_known else None
+
+    # -- the runtime's calls -----------------------------------------------------------------
+
+    def handle(self, msg: can.Message, kind: str, frame=None, since: int = 0) -> None:
+        """A received frame (`kind` and `frame` are the runtime's; the C decodes it itself)."""
+        self._library.deliver(self._lib.link_host_frame(self._slots, 1, *_frame_arguments(msg), since))
+
+    def step(self) -> float | None:
+        """One control period: the drive command, or None to hold."""
+        self._reading[0] = self.hal.read_encoder()
+        self._flags[0] = ENCODER_OK if self.hal.encoder_ok else 0
+        self._library.deliver(
+            self._lib.link_host_step(self._slots, 1, self._reading, self._flags, self._drive, self._hold)
+        )
+        return None if self._hold[0] else self._drive[0]
+
+    def stall(self) -> None:
+        self._flags[0] = FROZEN
+        self._library.deliver(
+            self._lib.link_host_step(self._slots, 1, self._reading, self._flags, self._drive, self._hold)
+        )
+
+    def deferrable_steps(self) -> int:
+        return self._lib.link_host_deferrable_steps(self._slots, 1, 1 << 62)
+
+    def foreign(self) -> None:
+        self._library.deliver(self._lib.link_host_foreign(self.slot))
+
+    def internal_error(self) -> None:
+        self._library.deliver(self._lib.link_host_internal_error(self.slot))
+
+    def reboot(self) -> None:
+        self._library.deliver(self._lib.link_host_reboot(self.slot))
+
+
+class _Batch:
+    """The ctypes arrays of one runtime's boards, for a call that steps them all."""
+
+    def __init__(self, library: _Library, boards) -> None:
+        count = len(boards)
+        self.count = count
+        self.slots = (ctypes.c_int32 * count)(*(board.firmware.slot for board in boards))
+        self.readings = (ctypes.c_int32 * count)()
+        self.flags = (ctypes.c_uint8 * count)()
+        self.drive = (library.real * count)()
+        self.hold = (ctypes.c_uint8 * count)()
+
+
+class CEngine:
+    """The nodes' logic in C: a CNode on each board; one call steps them all."""
+
+    def __init__(self, library: str | os.PathLike | None = None) -> None:
+        self.library = _library(Path(library) if library is not None else library_path())
+        self._batches: dict[tuple, _Batch] = {}
+
+    def firmware(self, node_id: int, config: FirmwareConfig, *, codec, hal) -> CNode:
+        """A board's firmware."""
+        return CNode(self.library, node_id, config, codec=codec, hal=hal)
+
+    def _batch(self, boards) -> _Batch:
+        batch = self._batches.get(boards)
+        if batch is None:
+            batch = self._batches[boards] = _Batch(self.library, boards)
+        return batch
+
+    def step(self, boards) -> None:
+        """One control period of every board, in one call (a hung board's valve as it was)."""
+        batch = self._batch(boards)
+        readings, flags = batch.readings, batch.flags
+        for i, board in enumerate(boards):
+            if board.frozen:
+                board.coast()
+                flags[i] = FROZEN
+            else:
+                readings[i] = board.read_encoder()
+                flags[i] = ENCODER_OK if board.encoder_ok else 0
+        self.library.deliver(
+            self.library.lib.link_host_step(
+                batch.slots, batch.count, readings, flags, batch.drive, batch.hold
+            )
+        )
+        drive, hold = batch.drive, batch.hold
+        for i, board in enumerate(boards):
+            if not board.frozen:
+                board.actuate(None if hold[i] else drive[i])
+
+    def deferrable_steps(self, boards, most: int) -> int:
+        """The steps every board may run late, at most `most` (none while one is frozen)."""
+        if any(board.frozen for board in boards):
+            return 0
+        batch = self._batch(boards)
+        return self.library.lib.link_host_deferrable_steps(batch.slots, batch.count, most)
+
+    def broadcast(self, boards, msg: can.Message, kind: str, frame, since: int) -> None:
+        """A broadcast frame to every board: one call when none loses or corrupts it."""
+        admitted = [board.admit(msg, kind) for board in boards]
+        if all(each is msg for each in admitted):
+            batch = self._batch(boards)
+            self.library.deliver(
+                self.library.lib.link_host_frame(batch.slots, batch.count, *_frame_arguments(msg), since)
+            )
+            return
+        for board, each in zip(boards, admitted):
+            if each is not None:
+                board.firmware.handle(each, kind, None, since)
