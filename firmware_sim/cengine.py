@@ -196,7 +196,7 @@ def _library(path: Path) -> _Library:
     return _LIBRARIES[path]
 
 
-def _frame_arguments(msg: can.Message) -> tuple[int, int, int, bytes]:
+def frame_arguments(msg: can.Message) -> tuple[int, int, int, bytes]:
     """(id, flags, dlc, data) of a python-can message for the C; a DLC that disagrees with the
     data (which the codec refuses as wrong_dlc) is passed as 255."""
     flags = (
@@ -288,7 +288,7 @@ class CNode:
 
     def handle(self, msg: can.Message, kind: str, frame=None, since: int = 0) -> None:
         """A received frame (`kind` and `frame` are the runtime's; the C decodes it itself)."""
-        self._library.deliver(self._lib.link_host_frame(self._slots, 1, *_frame_arguments(msg), since))
+        self._library.deliver(self._lib.link_host_frame(self._slots, 1, *frame_arguments(msg), since))
 
     def step(self) -> float | None:
         """One control period: the drive command, or None to hold."""
@@ -382,7 +382,7 @@ class CEngine:
         if all(each is msg for each in admitted):
             batch = self._batch(boards)
             self.library.deliver(
-                self.library.lib.link_host_frame(batch.slots, batch.count, *_frame_arguments(msg), since)
+                self.library.lib.link_host_frame(batch.slots, batch.count, *frame_arguments(msg), since)
             )
             return
         for board, each in zip(boards, admitted):

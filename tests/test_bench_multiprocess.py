@@ -1,6 +1,7 @@
 """The multi-process bench as a user runs it (README, "a bench without vcan"): a
 python-can-remote server on 127.0.0.1, firmware_sim and `stewart-host run`, each its own
-process (harness/bench.py starts them and stops every one of them, also on a failure).
+process (harness/bench.py starts them and stops every one of them, also on a failure), the
+nodes' logic in firmware_sim's Python engine and in its C one (--engine c), with one verdict.
 
 Outcomes only: every timing goal (how fast the host exits, how far a leg strays during a
 freeze) is measured by `python -m benchmarks realtime` and `reliability`, never asserted here.
@@ -41,6 +42,14 @@ LOAD_SYMPTOMS = (
 ATTEMPTS = 3
 
 
+@pytest.fixture(params=["python", "c"])
+def engine(request) -> str:
+    """What runs the nodes' logic in firmware_sim (--engine): the verdicts are the same on both."""
+    if request.param == "c":
+        request.getfixturevalue("c_library")
+    return request.param
+
+
 @pytest.fixture
 def bench(tmp_path):
     with Bench(tmp_path / "bench") as bench:
@@ -74,9 +83,9 @@ def logs_complete(run) -> dict:
     return summary
 
 
-def test_the_readme_recipe_succeeds(tmp_path):
+def test_the_readme_recipe_succeeds(tmp_path, engine):
     def recipe(bench):
-        bench.start_firmware()
+        bench.start_firmware("--engine", engine)
         return bench.finish_host(bench.start_host("--pose", POSE, "--hold", "1"), timeout=RUN_TIMEOUT), None
 
     run, _, reasons = real_time(tmp_path, recipe)
@@ -88,8 +97,8 @@ def test_the_readme_recipe_succeeds(tmp_path):
     assert abs(summary["pose_measured"]["x"] - 0.05) < 1e-3
 
 
-def test_a_killed_lockstep_firmware_ends_the_run_with_a_reason_and_complete_logs(bench):
-    firmware = bench.start_firmware(lockstep=True)
+def test_a_killed_lockstep_firmware_ends_the_run_with_a_reason_and_complete_logs(bench, engine):
+    firmware = bench.start_firmware("--engine", engine, lockstep=True)
     host = bench.start_host("--pose", POSE, "--hold", "20", lockstep=True)
     assert bench.wait_for_text(host, "moving from", RUN_TIMEOUT) is not None, host.stderr_text()
     time.sleep(0.5)
@@ -103,11 +112,11 @@ def test_a_killed_lockstep_firmware_ends_the_run_with_a_reason_and_complete_logs
     assert any(run.last_line.split("error: ", 1)[1] in fault for fault in summary["faults"])
 
 
-def test_a_stray_device_at_1000_frames_per_second_does_not_keep_the_rig_from_running(bench):
+def test_a_stray_device_at_1000_frames_per_second_does_not_keep_the_rig_from_running(bench, engine):
     """Frames that fail their checks only ever count. The stray sends only such frames
     (harness.stray --refusable leaves out the 1 in ~4000 whose CRC matches by chance, which a
     node then obeys 1 time in 5: the reliability benchmark's row h measures those)."""
-    bench.start_firmware(lockstep=True)
+    bench.start_firmware("--engine", engine, lockstep=True)
     stray = bench.start_stray(1000, seed=1, refusable=True)
     run = bench.finish_host(
         bench.start_host("--pose", POSE, "--hold", "1", lockstep=True), timeout=RUN_TIMEOUT
@@ -120,9 +129,9 @@ def test_a_stray_device_at_1000_frames_per_second_does_not_keep_the_rig_from_run
     assert json.loads(stray.summary.read_text())["sent"] > 1000
 
 
-def test_the_host_frozen_for_50_ms_mid_run_does_not_stop_it(tmp_path):
+def test_the_host_frozen_for_50_ms_mid_run_does_not_stop_it(tmp_path, engine):
     def frozen(bench):
-        bench.start_firmware()
+        bench.start_firmware("--engine", engine)
         host = bench.start_host("--pose", POSE, "--hold", "2")
         seen = bench.wait_for_text(host, "moving from", RUN_TIMEOUT)
         assert seen is not None, host.stderr_text()
