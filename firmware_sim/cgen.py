@@ -190,8 +190,8 @@ def render_header() -> str:
     return "\n".join(lines)
 
 
-def _initializer(config: FirmwareConfig) -> list[str]:
-    """The designated initializer of `config`."""
+def initializer(config: FirmwareConfig) -> list[str]:
+    """The designated initializer of `config` (the lines between its braces)."""
     lines = [f"    .actuator = LINK_ACTUATOR_{config.actuator.upper()},"]
     for section in SECTIONS:
         values = []
@@ -242,7 +242,7 @@ def render_source() -> str:
             f"    {{{field_constant(rule.field)}, {field_constant(rule.left)}, {RELATIONS[rule.relation]}, "
             f"{right}, {value}, {_number(rule.scale)}}},"
         )
-    lines += ["};", "", "const struct link_config LINK_CONFIG_DEFAULT = {", *_initializer(default_config())]
+    lines += ["};", "", "const struct link_config LINK_CONFIG_DEFAULT = {", *initializer(default_config())]
     lines += ["};", ""]
     return "\n".join(lines)
 

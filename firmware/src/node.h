@@ -17,6 +17,7 @@
 #include <stdint.h>
 
 #include "clock.h"
+#include "config.h"
 #include "control.h"
 #include "link_config.h"
 #include "real.h"

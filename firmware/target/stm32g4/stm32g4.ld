@@ -1,0 +1,7 @@
+/* STM32G474RE: 512 KB of flash at 0x08000000; SRAM1 and SRAM2, 96 KB contiguous at 0x20000000. */
+MEMORY
+{
+    CODE (rx) : ORIGIN = 0x08000000, LENGTH = 512K
+    RAM (rwx) : ORIGIN = 0x20000000, LENGTH = 96K
+}
+INCLUDE sections.ld
