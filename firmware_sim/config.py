@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import os
 from dataclasses import dataclass
 from importlib import resources
@@ -233,7 +234,7 @@ def field_value(key: str, kind, value, source: str):
 class Rule:
     """A cross-field rule: `scale` x `left` `relation` `right` (a field or a number) must hold,
     else the error names `field` with `message`. Relations: "<", "<=", and "whole multiple of"
-    (within 1e-9, and at least once)."""
+    (within 1e-9, finite, and at least once)."""
 
     field: str
     left: str
@@ -249,8 +250,8 @@ class Rule:
             return left < right
         if self.relation == "<=":
             return left <= right
-        steps = left / right
-        return abs(steps - round(steps)) <= 1e-9 and round(steps) >= 1
+        steps = left / right  # inf for a subnormal right: not a whole number either
+        return math.isfinite(steps) and abs(steps - round(steps)) <= 1e-9 and round(steps) >= 1
 
 
 def _value(config: FirmwareConfig, key: str):

@@ -122,3 +122,11 @@ def test_yaml_numbers_without_a_dot_read_as_written(tmp_path):
         InputError, match=r"timing.host_heartbeat_timeout: must be within 0.15..1 s .*got 1e\+09$"
     ):
         load_firmware_config(path)
+
+
+def test_a_control_period_too_small_to_divide_by_is_named_not_a_traceback():
+    """sync_period / 1e-320 is inf, which no round() takes (found by test_firmware_c)."""
+    with pytest.raises(
+        InputError, match=r"^f.yaml: timing.sync_period: must be a whole number of control periods"
+    ):
+        config_from_dict({"timing": {"control_period": 1e-320}}, "f.yaml")
