@@ -26,7 +26,7 @@ import can
 
 from firmware_sim.cgen import CHOICES, config_fields, layout
 from firmware_sim.config import ACTUATORS, SECTIONS, FirmwareConfig
-from firmware_sim.logic import COUNTERS
+from firmware_sim.logic import COUNTERS, log_fault, log_state_change
 from protocol import Fault, NodeState
 from stewart_common.errors import JobError
 
@@ -36,6 +36,7 @@ LIBRARY = "libstewart_link.so"
 SLOTS = 64  # firmware/host/link_host.h LINK_HOST_SLOTS
 OUTBOX = 256  # LINK_HOST_OUTBOX
 ENCODER_OK, FROZEN = 0x01, 0x02  # LINK_HOST_ENCODER_OK, LINK_HOST_FROZEN
+STATE_NOTE, FAULT_NOTE = 0xFFFF, 0xFFFE  # LINK_HOST_STATE, LINK_HOST_FAULT: for the log
 #: frame flags (firmware/src/node.h LINK_FRAME_*)
 EXTENDED, REMOTE, ERROR, FD = 0x01, 0x02, 0x04, 0x08
 #: the C types of firmware_sim.cgen.C_TYPES
@@ -157,33 +158,42 @@ class _Library:
         self.outbox = lib.link_host_outbox().contents
         self.lib = lib
         self.path = path
-        # slot -> the board (the hal) of the node in it; a board gone frees its slot
-        self.boards: weakref.WeakValueDictionary[int, object] = weakref.WeakValueDictionary()
-        # between steps the C asks the board for its encoder (at power-on and at ENABLE)
+        # slot -> the node in it; a node gone frees its slot
+        self.nodes: weakref.WeakValueDictionary[int, CNode] = weakref.WeakValueDictionary()
+        # between steps the C asks the node's board for its encoder (at power-on and at ENABLE)
         self._callbacks = (
-            _READER(lambda slot: self.boards[slot].read_encoder()),
-            _READER(lambda slot: int(self.boards[slot].encoder_ok)),
+            _READER(lambda slot: self.nodes[slot].hal.read_encoder()),
+            _READER(lambda slot: int(self.nodes[slot].hal.encoder_ok)),
         )
         lib.link_host_callbacks(*self._callbacks)
 
-    def take(self, board) -> int:
-        """A free slot for `board`'s node."""
-        free = next((slot for slot in range(SLOTS) if slot not in self.boards), None)
+    def take(self, node: CNode) -> int:
+        """A free slot for `node`."""
+        free = next((slot for slot in range(SLOTS) if slot not in self.nodes), None)
         if free is None:
             raise JobError(f"C engine: all {SLOTS} node slots of {self.path.name} are in use")
-        self.boards[free] = board
+        self.nodes[free] = node
         return free
 
     def deliver(self, count: int) -> None:
-        """Send what the last call left in the outbox, each frame by its node's board."""
+        """Send what the last call left in the outbox, each frame by its node's board, and log
+        the state changes and faults noted in it as the Python engine logs them."""
         if count > OUTBOX:
             raise RuntimeError(f"C engine: {count} frames in one call, more than the outbox's {OUTBOX}")
         for frame in self.outbox[:count]:
-            self.boards[frame.slot].send(
-                can.Message(
-                    arbitration_id=frame.id, is_extended_id=False, data=bytes(frame.data[: frame.len])
+            node = self.nodes[frame.slot]
+            if frame.id == STATE_NOTE:
+                log_state_change(node.node_id, NodeState(frame.data[0]), NodeState(frame.data[1]))
+            elif frame.id == FAULT_NOTE:
+                data = bytes(frame.data)
+                tick = int.from_bytes(data[2:], "little")
+                log_fault(node.node_id, int.from_bytes(data[:2], "little"), node.measured, tick * node.dt)
+            else:
+                node.hal.send(
+                    can.Message(
+                        arbitration_id=frame.id, is_extended_id=False, data=bytes(frame.data)[: frame.len]
+                    )
                 )
-            )
 
 
 _LIBRARIES: dict[Path, _Library] = {}
@@ -219,7 +229,7 @@ class CNode:
         self.dt = config.timing.control_period
         self._library = library
         self._lib = library.lib
-        self.slot = library.take(hal)
+        self.slot = library.take(self)
         self._slots = (ctypes.c_int32 * 1)(self.slot)
         self._reading = (ctypes.c_int32 * 1)()
         self._flags = (ctypes.c_uint8 * 1)()
@@ -351,23 +361,22 @@ class CEngine:
     def step(self, boards) -> None:
         """One control period of every board, in one call (a hung board's valve as it was)."""
         batch = self._batch(boards)
-        readings, flags = batch.readings, batch.flags
-        for i, board in enumerate(boards):
-            if board.frozen:
+        frozen = [board.frozen for board in boards]
+        for board, hung in zip(boards, frozen):
+            if hung:
                 board.coast()
-                flags[i] = FROZEN
-            else:
-                readings[i] = board.read_encoder()
-                flags[i] = ENCODER_OK if board.encoder_ok else 0
+        batch.readings[:] = [0 if hung else board.read_encoder() for board, hung in zip(boards, frozen)]
+        batch.flags[:] = [
+            FROZEN if hung else ENCODER_OK if board.encoder_ok else 0 for board, hung in zip(boards, frozen)
+        ]
         self.library.deliver(
             self.library.lib.link_host_step(
-                batch.slots, batch.count, readings, flags, batch.drive, batch.hold
+                batch.slots, batch.count, batch.readings, batch.flags, batch.drive, batch.hold
             )
         )
-        drive, hold = batch.drive, batch.hold
-        for i, board in enumerate(boards):
-            if not board.frozen:
-                board.actuate(None if hold[i] else drive[i])
+        for board, hung, u, held in zip(boards, frozen, batch.drive[:], batch.hold[:]):
+            if not hung:
+                board.actuate(None if held else u)
 
     def deferrable_steps(self, boards, most: int) -> int:
         """The steps every board may run late, at most `most` (none while one is frozen)."""

@@ -493,13 +493,7 @@ class NodeLogic:
     def _emcy(self, new: Fault) -> None:
         if not new:
             return
-        log.warning(
-            "node %d: fault %s at %.6f m (t = %.3f s)",
-            self.node_id,
-            describe_faults(new),
-            self.measured,
-            self.time,
-        )
+        log_fault(self.node_id, new, self.measured, self.time)
         self.hal.send(
             self._sender.encode(
                 "emcy",
@@ -512,7 +506,7 @@ class NodeLogic:
         )
 
     def _on_state_change(self, old, new) -> None:
-        log.info("node %d: %s -> %s", self.node_id, old.name, new.name)
+        log_state_change(self.node_id, old, new)
         if old is BOOT and new is not BOOT and self._next_heartbeat is None:
             self._next_heartbeat = self.tick  # booted, or stopped by an ESTOP / internal error while booting
             self._next_diagnostic = self.tick + self._diagnostic_delay_ticks
@@ -726,6 +720,16 @@ class NodeLogic:
         )
         self._diag.clear()
         self._lead_min = None
+
+
+def log_state_change(node_id: int, old, new) -> None:
+    """The log line of a state change (NodeState old -> new)."""
+    log.info("node %d: %s -> %s", node_id, old.name, new.name)
+
+
+def log_fault(node_id: int, fresh, measured: float, time: float) -> None:
+    """The log line of fault bits latched afresh, with the reading (m) and the node's time (s)."""
+    log.warning("node %d: fault %s at %.6f m (t = %.3f s)", node_id, describe_faults(fresh), measured, time)
 
 
 def _ms(us: int) -> int:

@@ -7,6 +7,7 @@ fixture (make -C firmware); these tests fail where it cannot be built."""
 from __future__ import annotations
 
 import dataclasses
+import logging
 
 import pytest
 from hypothesis import given, settings
@@ -122,8 +123,14 @@ def _run(engine: str):
         )
 
 
-def test_a_runtime_on_the_c_does_what_one_on_python_does(c_library):
-    python, c = _run("python"), _run("c")
+def test_a_runtime_on_the_c_does_what_one_on_python_does(c_library, caplog):
+    logs = {}
+    for engine in ("python", "c"):
+        caplog.clear()
+        with caplog.at_level(logging.INFO, logger="firmware_sim"):
+            logs[engine] = (_run(engine), [m for m in caplog.messages if "->" in m or "fault" in m])
+    (python, python_log), (c, c_log) = logs["python"], logs["c"]
+    assert c_log == python_log and any("fault ESTOP" in line for line in c_log)  # state changes, faults
     assert c[0] == python[0]  # every frame, to the bit
     assert c[1] == python[1]  # every leg, to the bit
     assert c[2] == python[2]

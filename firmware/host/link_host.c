@@ -41,6 +41,26 @@ void hal_can_send(const struct link_node *node, uint16_t id, const uint8_t *data
     memcpy(frame->data, data, len);
 }
 
+void hal_note_state(const struct link_node *node, uint8_t from, uint8_t to)
+{
+    uint8_t data[2] = {from, to};
+    hal_can_send(node, LINK_HOST_STATE, data, 2u);
+}
+
+void hal_note_fault(const struct link_node *node, uint16_t fresh)
+{
+    uint8_t data[8];
+    uint64_t tick = (uint64_t)node->tick;
+    int i;
+
+    data[0] = (uint8_t)(fresh & 0xFFu);
+    data[1] = (uint8_t)(fresh >> 8);
+    for (i = 0; i < 6; i++) {
+        data[2 + i] = (uint8_t)(tick >> (8 * i));
+    }
+    hal_can_send(node, LINK_HOST_FAULT, data, 8u);
+}
+
 int32_t hal_encoder_read(const struct link_node *node)
 {
     return step_readings != NULL ? step_readings[step_index] : read_encoder(slot_of(node));

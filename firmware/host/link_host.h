@@ -17,8 +17,12 @@
 
 #define LINK_HOST_SLOTS 64
 #define LINK_HOST_OUTBOX 256
+#define LINK_HOST_STATE 0xFFFFu
+#define LINK_HOST_FAULT 0xFFFEu
 
-/** A frame a node sent: the slot of its node, its id, its data. */
+/** A frame a node sent: the slot of its node, its id, its data; or a note for the log (id
+ * LINK_HOST_STATE: data[0] from, data[1] to; LINK_HOST_FAULT: data[0..1] the fresh bits,
+ * data[2..7] the node's tick then, little-endian). */
 struct link_host_frame {
     int32_t slot;
     uint16_t id;

@@ -71,6 +71,19 @@ void hal_actuator_hold(const struct link_node *from)
     holding = true;
 }
 
+void hal_note_state(const struct link_node *from, uint8_t old, uint8_t state)
+{
+    (void)from;
+    (void)old;
+    (void)state;
+}
+
+void hal_note_fault(const struct link_node *from, uint16_t fresh)
+{
+    (void)from;
+    (void)fresh;
+}
+
 static bool near(int32_t a, int32_t b, int32_t most)
 {
     return a - b <= most && b - a <= most;

@@ -1,6 +1,6 @@
 /*
  * What a port provides the link node: the hardware abstraction layer. The core (every other
- * file of firmware/src) touches no register; a port implements these five functions for its
+ * file of firmware/src) touches no register; a port implements these functions for its
  * chip (firmware/target/stm32g4/hal_stm32g4.c) or its host (firmware/host/host_hal.c), and
  * its main loop calls link_step() once per control period and link_on_frame() for each
  * received frame (node.h). The node's parameters live in RAM: a reset restores the
@@ -30,5 +30,10 @@ void hal_actuator_drive(const struct link_node *node, real u);
 
 /** Hold the leg: valve closed, brake on. */
 void hal_actuator_hold(const struct link_node *node);
+
+/** The node changed state (enum link_state), and latched fault bits afresh: for a log, where
+ * the port keeps one (else nothing to do). */
+void hal_note_state(const struct link_node *node, uint8_t from, uint8_t to);
+void hal_note_fault(const struct link_node *node, uint16_t fresh);
 
 #endif

@@ -103,6 +103,7 @@ static void on_state_change(void *context, uint8_t old, uint8_t state)
 {
     struct link_node *node = context;
 
+    hal_note_state(node, old, state);
     if (old == LINK_BOOT && state != LINK_BOOT && !node->periodic) {
         /* booted, or stopped by an ESTOP or internal error while booting: the heartbeat starts */
         node->periodic = true;
@@ -168,6 +169,7 @@ int64_t link_bus_time(const struct link_node *node)
 void link_emcy(struct link_node *node, uint16_t fresh)
 {
     if (fresh != 0u) {
+        hal_note_fault(node, fresh);
         link_send_emcy(node, fresh);
     }
 }

@@ -202,3 +202,17 @@ void hal_actuator_hold(const struct link_node *node)
     DAC_DHR12R1 = 2048u;
     GPIO_BSRR(GPIOA) = 1u << (5 + 16); /* valve closed, brake on */
 }
+
+/* this board keeps no log: the host has the node's STATUS, HEARTBEAT and EMCY */
+void hal_note_state(const struct link_node *node, uint8_t from, uint8_t to)
+{
+    (void)node;
+    (void)from;
+    (void)to;
+}
+
+void hal_note_fault(const struct link_node *node, uint16_t fresh)
+{
+    (void)node;
+    (void)fresh;
+}
