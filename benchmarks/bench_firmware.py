@@ -1,26 +1,37 @@
 """firmware_sim speed: lockstep real-time factor with six nodes, per-frame and per-step costs,
 the CPU a real-time `firmware_sim` process uses (idle and following setpoints), its STATUS
 reply time, and how many nodes a real-time (1 kHz) process sustains on one core; every figure
-beside the baseline commit's, measured in the same run (benchmarks/baseline.py).
+beside the baseline commit's, measured in the same run (benchmarks/baseline.py). Then the C
+firmware (firmware/, built here with make): the differential test over 100 000 frames and
+more, firmware_sim's CPU with --engine c beside --engine python (same run, alternating), the
+target image's flash and RAM, and the worst-case 1 kHz step in Cortex-M4 instructions (QEMU).
 
 Reference: six nodes in lockstep >= 20x real time on one core, i.e. about
 120 000 node steps per wall second including frame handling; a real-time process of six nodes
-<= 5 % of one core idle and <= 15 % following setpoints.
+<= 5 % of one core idle and <= 15 % following setpoints. The C firmware: 0 mismatches over
+100 000 frames; --engine c at most half the CPU of --engine python; the worst-case step under
+10 % of a 170 MHz Cortex-M4's 1 ms.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import os
+import re
+import tempfile
 import time
+from pathlib import Path
 
 import can
 
 from benchmarks.baseline import BASELINE, measure, print_comparison, side_by_side
 from firmware_sim.benchhost import BenchHost, in_process
+from firmware_sim.cengine import LIBRARY, LIBRARY_VARIABLE, CEngine
 from firmware_sim.config import default_config
 from firmware_sim.runtime import FirmwareRuntime
-from harness.processes import remote_server, start_module
+from harness.differential import FLOAT32_DRIVE, FLOAT32_FRAMES, RandomChoices, Stream, compare, frames_within
+from harness.processes import make_firmware, remote_server, start_module
 from protocol import Command, E2ESender, NodeState, default_codec
 from protocol.busload import STATUS_DEADLINE
 from protocol.frames import wire_time
@@ -189,15 +200,17 @@ def _cpu_percent(pid: int, during) -> float:
     return 100 * (_cpu_seconds(pid) - cpu) / (time.monotonic() - wall)
 
 
-def realtime_cpu(seconds: float) -> dict[str, float]:
+def realtime_cpu(seconds: float, engine: str = "python") -> dict[str, float]:
     """CPU of a real-time `firmware_sim` process with six nodes on a python-can-remote server on
     127.0.0.1, in % of one core: `idle` (nodes DISABLED, no host traffic) for `seconds`, then
     `enabled` following the sine from a bench host at 200 Hz (200 ms ahead) for `seconds`;
     `still_enabled`, the nodes ENABLED at the end. The host runs as stewart-host does, with
-    real-time scheduling where allowed (it is this benchmark's subprocess)."""
+    real-time scheduling where allowed (it is this benchmark's subprocess). `engine`: its
+    --engine (the C one's library from $STEWART_LINK_LIBRARY)."""
     prepare_realtime()
     with remote_server() as url:
-        process = start_module("firmware_sim", "--interface", "remote", "--can", url)
+        engine_option = () if engine == "python" else ("--engine", engine)  # older trees have no --engine
+        process = start_module("firmware_sim", "--interface", "remote", "--can", url, *engine_option)
         try:
             for line in process.stderr:  # until it is on the bus
                 if "firmware_sim: nodes" in line:
@@ -334,6 +347,7 @@ def run(quick: bool) -> None:
         ]
     print()
     print_comparison("real-time runtimes in one process, no bus traffic", rows)
+    _c_firmware(quick)
 
 
 def _least_cpu(runs: list[dict[str, float]]) -> dict[str, float]:
@@ -345,3 +359,115 @@ def _least_cpu(runs: list[dict[str, float]]) -> dict[str, float]:
 
 def _quantile(ordered: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, int(len(ordered) * q))]
+
+
+CLOCK_HZ = 170e6  # the target's clock: an STM32G474 at 170 MHz
+BUDGET = 0.1  # of the 1 ms control period, the goal for the worst-case step
+
+
+def differential(frames: int, build: str) -> dict:
+    """Seeded streams (harness.differential, seeds from 10 000) played on the reference and on
+    the C node until `frames` frames: per build ("double" exact, "float32" within its
+    tolerances) the frames, steps and frames sent, the streams with a mismatch, the largest
+    drive command difference."""
+    logging.getLogger("firmware_sim").setLevel(logging.ERROR)
+    out = {}
+    for name, library, options in (
+        ("double", LIBRARY, {}),
+        (
+            "float32",
+            LIBRARY.replace(".so", "_f32.so"),
+            {"drive_tolerance": FLOAT32_DRIVE, "frames_equal": frames_within(FLOAT32_FRAMES)},
+        ),
+    ):
+        engine = CEngine(Path(build) / "host" / library)
+        figures = {"frames": 0, "steps": 0, "sent": 0, "streams": 0, "mismatching": 0, "drive": 0.0}
+        while figures["frames"] < frames:
+            result = compare(
+                Stream(RandomChoices(10_000 + figures["streams"]), periods=300), engine, **options
+            )
+            figures["streams"] += 1
+            figures["frames"] += result.frames
+            figures["steps"] += result.steps
+            figures["sent"] += result.sent
+            figures["mismatching"] += bool(result.mismatches)
+            figures["drive"] = max(figures["drive"], result.drive_error)
+        out[name] = figures
+    return out
+
+
+def target(build: str) -> dict:
+    """`make target` and `make qemu-check` into `build`: flash and RAM of the STM32G4 image, the
+    check's events and mismatches, and its instruction counts (worst-case millisecond, dearest
+    step, dearest frame)."""
+    size = make_firmware(Path(build), "target").stdout
+    check = make_firmware(Path(build), "qemu-check").stdout
+    flash, ram = map(int, re.search(r"flash (\d+) bytes, RAM (\d+) bytes", size).groups())
+    events, streams, mismatching = map(
+        int, re.search(r"qemu-check: (\d+) events of (\d+) streams, (\d+) mismatching", check).groups()
+    )
+    worst, step, frame = map(
+        int,
+        re.search(r"worst-case millisecond (\d+), dearest step (\d+), dearest frame (\d+)", check).groups(),
+    )
+    return {
+        "flash": flash,
+        "ram": ram,
+        "events": events,
+        "streams": streams,
+        "mismatching": mismatching,
+        "worst": worst,
+        "step": step,
+        "frame": frame,
+    }
+
+
+def _c_firmware(quick: bool) -> None:
+    """The C firmware's figures (module docstring), built into a temporary directory."""
+    build = tempfile.mkdtemp(prefix="bench-firmware-")
+    make_firmware(Path(build))
+    os.environ[LIBRARY_VARIABLE] = str(Path(build) / "host" / LIBRARY)  # for firmware_sim --engine c
+    frames = 20_000 if quick else 100_000
+    started = time.perf_counter()
+    found = differential(frames, build)
+    print(
+        f"\nC firmware: differential test (harness.differential, seeded streams of 300 SYNC periods, "
+        f"{time.perf_counter() - started:.0f} s)"
+    )
+    for name, f in found.items():
+        print(
+            f"  {name:7s} build: {f['frames']} frames and {f['steps']} steps in {f['streams']} streams, "
+            f"{f['sent']} frames sent by the reference; streams mismatching: {f['mismatching']}; largest "
+            f"drive difference {f['drive']:.2e}"
+        )
+    seconds, rounds = (2.0, 1) if quick else (10.0, 3)
+    runs = {engine: [] for engine in ("python", "c")}
+    for _ in range(rounds):
+        for engine, found in runs.items():
+            found.append(realtime_cpu(seconds, engine))
+    least = {engine: _least_cpu(found) for engine, found in runs.items()}  # enabled: runs that stayed ENABLED
+    print(
+        f"\nfirmware_sim process, six nodes in real time on a python-can-remote bus, % of one core over "
+        f"{seconds:g} s, least of {rounds}, engines alternating (goal: c at most half of python, enabled)"
+    )
+    for state in ("idle", "enabled"):
+        python, c = least["python"][state], least["c"][state]
+        print(f"  {state:8s} python {python:5.1f}  c {c:5.1f}  c/python {c / python:.2f}")
+    print(
+        "  runs whose six nodes stayed ENABLED: "
+        + ", ".join(f"{e} {sum(r['still_enabled'] == 6 for r in runs[e])} of {rounds}" for e in runs)
+    )
+    t = target(build)
+    worst = t["worst"] / CLOCK_HZ * 1e3  # ms at one instruction per cycle
+    print(
+        f"\ntarget (STM32G474, Cortex-M4F): flash {t['flash']} bytes, RAM {t['ram']} bytes without the stack; "
+        f"qemu-check: {t['events']} events of {t['streams']} streams, {t['mismatching']} mismatching"
+    )
+    print(
+        f"  worst-case 1 kHz step (SYNC + SETPOINT replacing a full buffer + the step with every protection and "
+        f"a DIAGNOSTIC): {t['worst']} instructions (QEMU -icount, +-40 per call) = {worst:.1%} of 1 ms at "
+        f"170 MHz at one cycle per instruction, {2 * worst:.1%} at two (goal {BUDGET:.0%})"
+    )
+    print(
+        f"  dearest step of the vectors {t['step']} instructions; dearest frame {t['frame']} (REBOOT: power-on)"
+    )
