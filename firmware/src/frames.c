@@ -276,7 +276,7 @@ static void on_sync(struct link_node *node, const struct link_frame *frame, int6
     }
     node->sync_seen = true;
     node->sync_tick = node->tick;
-    link_clock_sync(&node->clock, sync.time, arrival_us, !link_moving(node->sm.state));
+    link_clock_sync(&node->clock, sync.time, arrival_us, link_moving(node->sm.state));
     link_send_status(node);
 }
 
