@@ -11,13 +11,15 @@ layout: a JobError naming it and how to build it.
 
 One call steps every board of a runtime (`step`); a broadcast frame no board injects a fault
 into is one call for all. The library holds its nodes in a static pool of slots (no heap);
-each CNode takes one for its life.
+each CNode takes one for its life. Its calls are one at a time (a lock per library: runtimes
+in several threads share it), and the frames a call leaves are sent after it.
 """
 
 from __future__ import annotations
 
 import ctypes
 import os
+import threading
 import weakref
 from collections import Counter
 from pathlib import Path
@@ -158,6 +160,7 @@ class _Library:
         self.outbox = lib.link_host_outbox().contents
         self.lib = lib
         self.path = path
+        self.lock = threading.Lock()
         # slot -> the node in it; a node gone frees its slot
         self.nodes: weakref.WeakValueDictionary[int, CNode] = weakref.WeakValueDictionary()
         # between steps the C asks the node's board for its encoder (at power-on and at ENABLE)
@@ -175,25 +178,29 @@ class _Library:
         self.nodes[free] = node
         return free
 
-    def deliver(self, count: int) -> None:
-        """Send what the last call left in the outbox, each frame by its node's board, and log
-        the state changes and faults noted in it as the Python engine logs them."""
-        if count > OUTBOX:
-            raise RuntimeError(f"C engine: {count} frames in one call, more than the outbox's {OUTBOX}")
-        for frame in self.outbox[:count]:
-            node = self.nodes[frame.slot]
-            if frame.id == STATE_NOTE:
-                log_state_change(node.node_id, NodeState(frame.data[0]), NodeState(frame.data[1]))
-            elif frame.id == FAULT_NOTE:
-                data = bytes(frame.data)
+    def run(self, function, *arguments) -> None:
+        """Call the library (one call at a time: it has one outbox), then send what the call left
+        in the outbox, each frame by its node's board, and log the state changes and faults
+        noted in it as the Python engine logs them (after the lock: a send may come back)."""
+        with self.lock:
+            count = function(*arguments)
+            if count > OUTBOX:
+                raise RuntimeError(f"C engine: {count} frames in one call, more than the outbox's {OUTBOX}")
+            left = [(frame.slot, frame.id, bytes(frame.data)[: frame.len]) for frame in self.outbox[:count]]
+        for slot, ident, data in left:
+            node = self.nodes[slot]
+            if ident == STATE_NOTE:
+                log_state_change(node.node_id, NodeState(data[0]), NodeState(data[1]))
+            elif ident == FAULT_NOTE:
                 tick = int.from_bytes(data[2:], "little")
                 log_fault(node.node_id, int.from_bytes(data[:2], "little"), node.measured, tick * node.dt)
             else:
-                node.hal.send(
-                    can.Message(
-                        arbitration_id=frame.id, is_extended_id=False, data=bytes(frame.data)[: frame.len]
-                    )
-                )
+                node.hal.send(can.Message(arbitration_id=ident, is_extended_id=False, data=data))
+
+    def ask(self, function, *arguments):
+        """What a call that sends nothing returns (one call at a time)."""
+        with self.lock:
+            return function(*arguments)
 
 
 _LIBRARIES: dict[Path, _Library] = {}
@@ -237,13 +244,13 @@ class CNode:
         self._hold = (ctypes.c_uint8 * 1)()
         self._view = library.view_type()
         broken = ctypes.c_int32()
-        library.deliver(self._lib.link_host_init(self.slot, node_id, ctypes.byref(to_struct(config)), broken))
+        library.run(self._lib.link_host_init, self.slot, node_id, ctypes.byref(to_struct(config)), broken)
         if broken.value != -1:
             field = config_fields()[broken.value][0]
             raise JobError(f"C engine: node {node_id}: the firmware refuses the configuration's {field}")
 
     def _viewed(self):
-        self._lib.link_host_view(self.slot, ctypes.byref(self._view))
+        self._library.ask(self._lib.link_host_view, self.slot, ctypes.byref(self._view))
         return self._view
 
     # -- what the board, the runtime and tests read ------------------------------------------
@@ -298,34 +305,34 @@ class CNode:
 
     def handle(self, msg: can.Message, kind: str, frame=None, since: int = 0) -> None:
         """A received frame (`kind` and `frame` are the runtime's; the C decodes it itself)."""
-        self._library.deliver(self._lib.link_host_frame(self._slots, 1, *frame_arguments(msg), since))
+        self._library.run(self._lib.link_host_frame, self._slots, 1, *frame_arguments(msg), since)
 
     def step(self) -> float | None:
         """One control period: the drive command, or None to hold."""
         self._reading[0] = self.hal.read_encoder()
         self._flags[0] = ENCODER_OK if self.hal.encoder_ok else 0
-        self._library.deliver(
-            self._lib.link_host_step(self._slots, 1, self._reading, self._flags, self._drive, self._hold)
+        self._library.run(
+            self._lib.link_host_step, self._slots, 1, self._reading, self._flags, self._drive, self._hold
         )
         return None if self._hold[0] else self._drive[0]
 
     def stall(self) -> None:
         self._flags[0] = FROZEN
-        self._library.deliver(
-            self._lib.link_host_step(self._slots, 1, self._reading, self._flags, self._drive, self._hold)
+        self._library.run(
+            self._lib.link_host_step, self._slots, 1, self._reading, self._flags, self._drive, self._hold
         )
 
     def deferrable_steps(self) -> int:
-        return self._lib.link_host_deferrable_steps(self._slots, 1, 1 << 62)
+        return self._library.ask(self._lib.link_host_deferrable_steps, self._slots, 1, 1 << 62)
 
     def foreign(self) -> None:
-        self._library.deliver(self._lib.link_host_foreign(self.slot))
+        self._library.run(self._lib.link_host_foreign, self.slot)
 
     def internal_error(self) -> None:
-        self._library.deliver(self._lib.link_host_internal_error(self.slot))
+        self._library.run(self._lib.link_host_internal_error, self.slot)
 
     def reboot(self) -> None:
-        self._library.deliver(self._lib.link_host_reboot(self.slot))
+        self._library.run(self._lib.link_host_reboot, self.slot)
 
 
 class _Batch:
@@ -369,10 +376,14 @@ class CEngine:
         batch.flags[:] = [
             FROZEN if hung else ENCODER_OK if board.encoder_ok else 0 for board, hung in zip(boards, frozen)
         ]
-        self.library.deliver(
-            self.library.lib.link_host_step(
-                batch.slots, batch.count, batch.readings, batch.flags, batch.drive, batch.hold
-            )
+        self.library.run(
+            self.library.lib.link_host_step,
+            batch.slots,
+            batch.count,
+            batch.readings,
+            batch.flags,
+            batch.drive,
+            batch.hold,
         )
         for board, hung, u, held in zip(boards, frozen, batch.drive[:], batch.hold[:]):
             if not hung:
@@ -383,15 +394,15 @@ class CEngine:
         if any(board.frozen for board in boards):
             return 0
         batch = self._batch(boards)
-        return self.library.lib.link_host_deferrable_steps(batch.slots, batch.count, most)
+        return self.library.ask(self.library.lib.link_host_deferrable_steps, batch.slots, batch.count, most)
 
     def broadcast(self, boards, msg: can.Message, kind: str, frame, since: int) -> None:
         """A broadcast frame to every board: one call when none loses or corrupts it."""
         admitted = [board.admit(msg, kind) for board in boards]
         if all(each is msg for each in admitted):
             batch = self._batch(boards)
-            self.library.deliver(
-                self.library.lib.link_host_frame(batch.slots, batch.count, *frame_arguments(msg), since)
+            self.library.run(
+                self.library.lib.link_host_frame, batch.slots, batch.count, *frame_arguments(msg), since
             )
             return
         for board, each in zip(boards, admitted):

@@ -151,3 +151,21 @@ def test_a_missing_library_is_one_line_and_exit_1(tmp_path, monkeypatch):
         .endswith("none.so: library not found (build it with `make -C firmware`)")
     ), done.stderr
     assert "Traceback" not in done.stderr
+
+
+def test_two_runtimes_on_the_c_at_once_each_do_what_python_does(c_library):
+    """Two runtimes in their own threads share the library (its one outbox, its slots): each
+    run is still the Python engine's, frame for frame."""
+    import threading
+
+    expected, results = _run("python"), {}
+
+    def run(name):
+        results[name] = _run("c")
+
+    threads = [threading.Thread(target=run, args=(name,)) for name in "ab"]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(120)
+    assert results["a"] == expected and results["b"] == expected
