@@ -27,10 +27,8 @@ import can
 
 from benchmarks.baseline import BASELINE, measure, print_comparison, side_by_side
 from firmware_sim.benchhost import BenchHost, in_process
-from firmware_sim.cengine import LIBRARY, LIBRARY_VARIABLE, CEngine
 from firmware_sim.config import default_config
 from firmware_sim.runtime import FirmwareRuntime
-from harness.differential import FLOAT32_DRIVE, FLOAT32_FRAMES, RandomChoices, Stream, compare, frames_within
 from harness.processes import make_firmware, remote_server, start_module
 from protocol import Command, E2ESender, NodeState, default_codec
 from protocol.busload import STATUS_DEADLINE
@@ -370,6 +368,16 @@ def differential(frames: int, build: str) -> dict:
     the C node until `frames` frames: per build ("double" exact, "float32" within its
     tolerances) the frames, steps and frames sent, the streams with a mismatch, the largest
     drive command difference."""
+    from firmware_sim.cengine import LIBRARY, CEngine  # this module runs on older trees too (baseline.py)
+    from harness.differential import (
+        FLOAT32_DRIVE,
+        FLOAT32_FRAMES,
+        RandomChoices,
+        Stream,
+        compare,
+        frames_within,
+    )
+
     logging.getLogger("firmware_sim").setLevel(logging.ERROR)
     out = {}
     for name, library, options in (
@@ -424,6 +432,8 @@ def target(build: str) -> dict:
 
 def _c_firmware(quick: bool) -> None:
     """The C firmware's figures (module docstring), built into a temporary directory."""
+    from firmware_sim.cengine import LIBRARY, LIBRARY_VARIABLE
+
     build = tempfile.mkdtemp(prefix="bench-firmware-")
     make_firmware(Path(build))
     os.environ[LIBRARY_VARIABLE] = str(Path(build) / "host" / LIBRARY)  # for firmware_sim --engine c
