@@ -1,7 +1,7 @@
 """Simulated link microcontrollers: the firmware of each leg, reproduced in Python.
 
-`FirmwareRuntime(bus, node_ids, clock, config, seed, initial_extensions)` hosts nodes on a
-python-can bus (see firmware_sim/runtime.py); `load_firmware_config(path)` reads a YAML of
+`FirmwareRuntime(bus, node_ids, clock, config, seed, initial_extensions, engine)` hosts nodes
+on a python-can bus, their logic in Python or in the C firmware (see firmware_sim/runtime.py); `load_firmware_config(path)` reads a YAML of
 overrides on the packaged defaults (firmware_sim/defaults.yaml).
 """
 

@@ -140,7 +140,7 @@ class InternalError:
     """The firmware fails handling a frame (the runtime latches INTERNAL)."""
 
 
-class _Hal:
+class StreamHal:
     """A node's hardware for the stream: the encoder the stream sets, the frames it sends."""
 
     def __init__(self) -> None:
@@ -377,7 +377,7 @@ class Stream:
         return Step(counts, not self.lost)
 
 
-def _play(node, hal: _Hal, event) -> float | str | None:
+def play(node, hal: StreamHal, event) -> float | str | None:
     """One event on one node, routed as firmware_sim.runtime routes it: a step's drive command
     (None: hold), or "frame"."""
     if isinstance(event, InternalError):
@@ -412,14 +412,14 @@ def compare(stream: Stream, engine, drive_tolerance: float = 0.0, frames_equal=N
     frames_equal = frames_equal or (
         lambda a, b: (a.arbitration_id, bytes(a.data)) == (b.arbitration_id, bytes(b.data))
     )
-    hal_py, hal_c = _Hal(), _Hal()
+    hal_py, hal_c = StreamHal(), StreamHal()
     reference = NodeLogic(stream.node_id, stream.config, codec=CODEC, hal=hal_py)
     node = engine.firmware(stream.node_id, stream.config, codec=CODEC, hal=hal_c)
     result = Result()
     for index, event in enumerate(stream.events(reference)):
         result.states.add(reference.state)
         result.faults |= int(reference.faults)
-        expected, got = _play(reference, hal_py, event), _play(node, hal_c, event)
+        expected, got = play(reference, hal_py, event), play(node, hal_c, event)
         if isinstance(event, Frame):
             result.frames += 1
         elif isinstance(event, Step) and not event.lost:

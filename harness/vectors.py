@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 from firmware_sim.cengine import frame_arguments
-from firmware_sim.cgen import initializer
+from firmware_sim.cgen import initializer, scaled_signals
 from firmware_sim.config import FirmwareConfig, default_config
 from firmware_sim.logic import NodeLogic
 from harness.differential import (
@@ -34,8 +34,8 @@ from harness.differential import (
     RandomChoices,
     Step,
     Stream,
-    _Hal,
-    _play,
+    StreamHal,
+    play,
 )
 from protocol import Command, E2ESender, NodeState
 from protocol.frames import wire_time
@@ -51,14 +51,14 @@ class _Recorder:
 
     def __init__(self, node_id: int, config: FirmwareConfig) -> None:
         self.config = config
-        self.hal = _Hal()
+        self.hal = StreamHal()
         self.node = NodeLogic(node_id, config, codec=CODEC, hal=self.hal)
         self.events: list[str] = []
         self.outputs: list[str] = []
         self.hal.sent.clear()  # nothing is sent at power-on
 
     def play(self, event, measured: bool = False) -> None:
-        drive = _play(self.node, self.hal, event)
+        drive = play(self.node, self.hal, event)
         first = len(self.outputs)
         for msg in self.hal.sent:
             data = ", ".join(str(b) for b in bytes(msg.data)) or "0"
@@ -148,8 +148,9 @@ def render(recorders: list[tuple[str, _Recorder]]) -> str:
         "",
         f"const float CHECK_DRIVE_TOLERANCE = {FLOAT32_DRIVE!r}f;",
     ]
+    scales = {(kind, signal): scale for kind, signal, scale, _ in scaled_signals()}
     for (kind, signal), most in FLOAT32_FRAMES.items():
-        scale = next(s.scale for s in CODEC._spec(kind, 1).fields if s.name == signal)
+        scale = scales[kind, signal]
         lines.append(f"const int32_t CHECK_{kind.upper()}_{signal.upper()}_COUNTS = {round(most / scale)};")
     for index, (_, recorder) in enumerate(recorders):
         lines += [
