@@ -141,16 +141,19 @@ def test_a_runtime_on_the_c_does_what_one_on_python_does(c_library, caplog):
 
 def test_a_missing_library_is_one_line_and_exit_1(tmp_path, monkeypatch):
     monkeypatch.setenv(LIBRARY_VARIABLE, str(tmp_path / "none.so"))
+    missing = "none.so: library not found (build it with `make -C firmware`)"
     done = run_module(
         "firmware_sim", "--interface", "virtual", "--can", "nothing", "--engine", "c", timeout=60
     )
-    assert done.returncode == 1, done.stderr
-    assert (
-        done.stderr.strip()
-        .splitlines()[-1]
-        .endswith("none.so: library not found (build it with `make -C firmware`)")
-    ), done.stderr
+    assert done.returncode == 1 and done.stderr.strip().splitlines()[-1].endswith(missing), done.stderr
     assert "Traceback" not in done.stderr
+    runs = tmp_path / "runs"
+    done = run_module("host", "sim", "--engine", "c", "--no-plots", "--out", str(runs), timeout=120)
+    assert (
+        done.returncode == 1
+        and done.stderr.strip() == f"stewart-host sim: error: C engine: {tmp_path}/{missing}"
+    )
+    assert not runs.exists()  # refused before a run directory was made
 
 
 def test_two_runtimes_on_the_c_at_once_each_do_what_python_does(c_library):

@@ -131,6 +131,7 @@ def handle(args) -> int:
     # Imported here: the simulator pulls in OpenCV, firmware_sim and matplotlib, which the
     # other sub-commands do not need.
     from host.sim.experiment import ExperimentSettings, experiment_trajectory, run_experiment
+    from host.sim.rig import check_engine
     from host.sim.table1 import format_table1
     from host.sim.world import load_world, truth_of, with_camera_overrides
     from host.telemetry.rundir import make_run_directory
@@ -138,6 +139,7 @@ def handle(args) -> int:
     from host.vision.cameras import load_cameras
 
     _check_numbers(args)
+    check_engine(args.engine)
     world = with_camera_overrides(load_world(args.world), args.camera_rate, args.vision_latency)
     nominal = load_geometry(args.geometry or paper_rig())
     true_geometry = load_geometry(args.true_geometry) if args.true_geometry else None

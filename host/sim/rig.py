@@ -13,6 +13,7 @@ from collections.abc import Callable
 import numpy as np
 
 from firmware_sim import FirmwareRuntime
+from firmware_sim.runtime import ENGINES
 from host.geometry import Geometry
 from host.kinematics import forward_kinematics
 from host.loop.link import DEFAULT_LEAD, LinkManager, LockstepClock
@@ -81,6 +82,12 @@ def turned_camera(camera: Camera, rotation_vector, centre=None) -> Camera:
     return Camera(camera.name, camera.K, camera.dist, R, -R @ centre, camera.image_size)
 
 
+def check_engine(engine: str) -> None:
+    """A JobError now if firmware_sim's `engine` cannot run here (the C engine's library not
+    built): before a run directory is made."""
+    ENGINES[engine]()
+
+
 class PoseFromExtensions:
     """The platform pose (relative to home) of `geometry` for six actuator extensions (m),
     by forward kinematics warm-started from the previous answer. `leg_growth(t)` (m, (6,)):
@@ -119,9 +126,14 @@ class SimulatedRig:
         self._hub: list = []
         self.node_bus = DirectBus(self._hub)
         self.host_bus = DirectBus(self._hub)
-        self.firmware = FirmwareRuntime(
-            self.node_bus, clock="lockstep", config=firmware_config, seed=seed, engine=engine
-        )
+        try:
+            self.firmware = FirmwareRuntime(
+                self.node_bus, clock="lockstep", config=firmware_config, seed=seed, engine=engine
+            )
+        except BaseException:  # e.g. the C engine's library missing: the buses go with the rig
+            self.host_bus.shutdown()
+            self.node_bus.shutdown()
+            raise
         self.node_bus.deliver = self.firmware.on_message_received
         self._truth = PoseFromExtensions(true_geometry, leg_growth)
 
