@@ -147,6 +147,7 @@ class _Library:
                 ctypes.POINTER(self.real),
                 ctypes.POINTER(u8),
             ),
+            "link_host_step_held": (slots, i32, slots, ctypes.POINTER(u8), i32, ctypes.POINTER(u8)),
             "link_host_foreign": (i32,),
             "link_host_internal_error": (i32,),
             "link_host_reboot": (i32,),
@@ -281,6 +282,10 @@ class CNode:
         return self._viewed().setpoint
 
     @property
+    def velocity(self) -> float:
+        return self._viewed().loop_velocity
+
+    @property
     def counters(self) -> Counter:
         counts = self._viewed().counters
         return Counter({name: counts[i] for i, name in enumerate(COUNTERS) if counts[i]})
@@ -388,6 +393,37 @@ class CEngine:
         for board, hung, u, held in zip(boards, frozen, batch.drive[:], batch.hold[:]):
             if not hung:
                 board.actuate(None if held else u)
+
+    def advance(self, boards, steps: int) -> None:
+        """`steps` control periods of every board: those in which every leg is held and nothing
+        falls due (deferrable_steps) in one call for them all, the others one by one."""
+        while steps:
+            held = self.deferrable_steps(boards, steps)
+            if held > 1:
+                self._step_held(boards, held)
+                steps -= held
+            else:
+                self.step(boards)
+                steps -= 1
+
+    def _step_held(self, boards, steps: int) -> None:
+        """`steps` periods of held legs: every reading first (each board's encoder in its turn,
+        as one by one), one call, then each leg held as often."""
+        count = len(boards)
+        readings = (ctypes.c_int32 * (count * steps))(
+            *(board.read_encoder() for board in boards for _ in range(steps))
+        )
+        flags = (ctypes.c_uint8 * count)(*(ENCODER_OK if board.encoder_ok else 0 for board in boards))
+        held = (ctypes.c_uint8 * count)()
+        batch = self._batch(boards)
+        self.library.run(
+            self.library.lib.link_host_step_held, batch.slots, count, readings, flags, steps, held
+        )
+        if not all(held):
+            raise RuntimeError("C engine: a step deferred as idle drove a leg")
+        for board in boards:
+            for _ in range(steps):
+                board.actuate(None)
 
     def deferrable_steps(self, boards, most: int) -> int:
         """The steps every board may run late, at most `most` (none while one is frozen)."""

@@ -276,6 +276,11 @@ class NodeLogic:
         return None if now is None else now * 1e-6
 
     @property
+    def velocity(self) -> float:
+        """The measured speed the protections watch and STATUS reports (m/s)."""
+        return self.loop.velocity
+
+    @property
     def path_end(self) -> float:
         """Bus time of the last point of the path the node follows (s)."""
         return self.buffer.last_time * 1e-6
@@ -756,6 +761,12 @@ class PythonEngine:
         """One control period of every board."""
         for board in boards:
             board.step()
+
+    @classmethod
+    def advance(cls, boards, steps: int) -> None:
+        """`steps` control periods of every board."""
+        for _ in range(steps):
+            cls.step(boards)
 
     @staticmethod
     def broadcast(boards, msg: can.Message, kind: str, frame, since: int) -> None:

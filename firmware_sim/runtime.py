@@ -258,11 +258,13 @@ class FirmwareRuntime:
     def advance(self, steps: int) -> None:
         """Run `steps` control periods on every node (lockstep does this on each SYNC)."""
         with self.lock:
-            nodes, step = self._node_list, self.engine.step
-            for _ in range(steps):
-                step(nodes)
-                if self.recorder is not None:
-                    self.recorder.sample(nodes)
+            nodes = self._node_list
+            if self.recorder is None:
+                self.engine.advance(nodes, steps)
+                return
+            for _ in range(steps):  # every step recorded
+                self.engine.step(nodes)
+                self.recorder.sample(nodes)
 
     def _run_due(self, now: float) -> None:
         """Real time, under the lock: run every step due by `now` (monotonic s); after a stall

@@ -37,9 +37,13 @@ def clock(monkeypatch):
     return now
 
 
-def _runtime() -> FirmwareRuntime:
+def _runtime(engine: str) -> FirmwareRuntime:
     return FirmwareRuntime(
-        _Sink(), clock="realtime", seed=7, initial_extensions=[0.0, 0.01, 0.0, -0.02, 0.0, 0.03]
+        _Sink(),
+        clock="realtime",
+        seed=7,
+        initial_extensions=[0.0, 0.01, 0.0, -0.02, 0.0, 0.03],
+        engine=engine,
     )
 
 
@@ -47,7 +51,7 @@ def _state(runtime: FirmwareRuntime):
     return (
         runtime.bus.sent,
         [
-            (n.tick, n.sm.state, n.measured, n.loop.velocity, n.leg.position, n.leg.velocity)
+            (n.tick, n.state, n.measured, n.velocity, n.leg.position, n.leg.velocity)
             for n in runtime.nodes.values()
         ],
     )
@@ -71,14 +75,17 @@ def _run(runtime: FirmwareRuntime, clock, steps: int, deferring: bool, frames=()
     return wakes
 
 
-def test_held_legs_step_late_exactly_as_on_time(clock):
+@pytest.mark.parametrize("engine", ["python", "c"])
+def test_held_legs_step_late_exactly_as_on_time(clock, engine, request):
+    if engine == "c":
+        request.getfixturevalue("c_library")
     sender = E2ESender(CODEC)
     frames = [
         (0.2003 + 0.1 * k, sender.encode("host_heartbeat", None, version=CODEC.version)) for k in range(5)
     ]
     frames += [(0.4507, sender.encode("sync", None, time=wire_time(0.45)))]
     frames += [(0.6002, sender.encode("command", 4, command=Command.REBOOT, sequence=1))]
-    each, lazy = _runtime(), _runtime()
+    each, lazy = _runtime(engine), _runtime(engine)
     on_time = _run(each, clock, 1000, deferring=False, frames=frames)
     deferred = _run(lazy, clock, 1000, deferring=True, frames=frames)
     assert _state(lazy) == _state(each)

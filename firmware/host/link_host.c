@@ -151,6 +151,31 @@ int32_t link_host_step(const int32_t *slots, int32_t count, const int32_t *readi
     return sent;
 }
 
+int32_t link_host_step_held(const int32_t *slots, int32_t count, const int32_t *readings, const uint8_t *flags,
+                            int32_t steps, uint8_t *held)
+{
+    static real drive; /* each step's command: a hold, by the caller's promise */
+    static uint8_t hold;
+    int32_t i, k;
+
+    sent = 0;
+    step_drive = &drive;
+    step_hold = &hold;
+    step_index = 0;
+    for (i = 0; i < count; i++) {
+        held[i] = 1u;
+        step_flags = &flags[i];
+        for (k = 0; k < steps; k++) {
+            step_readings = &readings[i * steps + k];
+            link_step(&nodes[slots[i]]);
+            held[i] = (uint8_t)(held[i] & hold);
+        }
+    }
+    step_readings = NULL;
+    step_flags = NULL;
+    return sent;
+}
+
 int32_t link_host_foreign(int32_t slot)
 {
     sent = 0;

@@ -69,6 +69,11 @@ int32_t link_host_frame(const int32_t *slots, int32_t count, uint32_t id, uint8_
  * LINK_HOST_* flags; drive[i] gets its command, hold[i] 1 if it holds the leg instead. */
 int32_t link_host_step(const int32_t *slots, int32_t count, const int32_t *readings, const uint8_t *flags,
                        real *drive, uint8_t *hold);
+/** `steps` control periods of each node of `slots`, none of which may drive its leg (the
+ * deferrable steps of held legs): readings[i * steps + k] node i's encoder at step k, flags[i]
+ * its LINK_HOST_* flags for them all; held[i] 1 if node i held its leg in every one. */
+int32_t link_host_step_held(const int32_t *slots, int32_t count, const int32_t *readings, const uint8_t *flags,
+                            int32_t steps, uint8_t *held);
 int32_t link_host_foreign(int32_t slot);
 int32_t link_host_internal_error(int32_t slot);
 int32_t link_host_reboot(int32_t slot);
