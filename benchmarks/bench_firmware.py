@@ -71,14 +71,15 @@ def _host_frames(sender: E2ESender, first: int, cycles: int, nodes=NODES) -> lis
     return out
 
 
-def _enabled_runtime(nodes=NODES) -> tuple[FirmwareRuntime, E2ESender, int]:
-    """A lockstep runtime on a null bus, its nodes booted and ENABLED by frames from a host
-    sender; returns (runtime, the sender, the next SYNC's number)."""
+def _enabled_runtime(nodes=NODES, engine: str = "python") -> tuple[FirmwareRuntime, E2ESender, int]:
+    """A lockstep runtime on a null bus (its nodes' logic run by `engine`), its nodes booted and
+    ENABLED by frames from a host sender; returns (runtime, the sender, the next SYNC's number)."""
     codec = default_codec()
-    runtime = FirmwareRuntime(_NullBus(), node_ids=nodes)
+    options = {} if engine == "python" else {"engine": engine}  # older trees have no engine
+    runtime = FirmwareRuntime(_NullBus(), node_ids=nodes, **options)
     sender = E2ESender(codec)
     k = 0
-    while any(node.sm.state is NodeState.BOOT for node in runtime.nodes.values()):
+    while any(node.state is NodeState.BOOT for node in runtime.nodes.values()):
         if k % 20 == 0:
             runtime.on_message_received(sender.encode("host_heartbeat", None, version=codec.version))
         runtime.on_message_received(sender.encode("sync", None, time=wire_time(k * PERIOD)))
@@ -88,11 +89,11 @@ def _enabled_runtime(nodes=NODES) -> tuple[FirmwareRuntime, E2ESender, int]:
     return runtime, sender, k
 
 
-def lockstep_firmware_only(cycles: int, repeats: int) -> tuple[float, float]:
+def lockstep_firmware_only(cycles: int, repeats: int, engine: str = "python") -> tuple[float, float]:
     """Best (simulated s per wall s, node steps per wall s) feeding frames straight to the runtime."""
     best = 0.0
     for _ in range(repeats):
-        runtime, sender, first = _enabled_runtime()
+        runtime, sender, first = _enabled_runtime(engine=engine)
         frames = _host_frames(sender, first, cycles)
         handle = runtime.on_message_received
         started = time.perf_counter()
@@ -100,7 +101,7 @@ def lockstep_firmware_only(cycles: int, repeats: int) -> tuple[float, float]:
             for msg in batch:
                 handle(msg)
         wall = time.perf_counter() - started
-        assert all(node.sm.state is NodeState.ENABLED for node in runtime.nodes.values())
+        assert all(node.state is NodeState.ENABLED for node in runtime.nodes.values())
         best = max(best, cycles * PERIOD / wall)
     return best, best * 1000 * len(NODES)
 
@@ -450,6 +451,15 @@ def _c_firmware(quick: bool) -> None:
             f"{f['sent']} frames sent by the reference; streams mismatching: {f['mismatching']}; largest "
             f"drive difference {f['drive']:.2e}"
         )
+    factors = {engine: [] for engine in ("python", "c")}
+    for _ in range(1 if quick else 3):
+        for engine, found in factors.items():
+            found.append(lockstep_firmware_only(400 if quick else 2000, 3, engine)[0])
+    python, c = max(factors["python"]), max(factors["c"])
+    print(
+        f"\nfirmware alone, six nodes in lockstep, frames fed to the runtime (best of {3 * len(factors['c'])}): "
+        f"python {python:.1f}x real time, c {c:.1f}x: c takes {python / c:.2f} of python's time"
+    )
     seconds, rounds = (2.0, 1) if quick else (10.0, 3)
     runs = {engine: [] for engine in ("python", "c")}
     for _ in range(rounds):

@@ -546,7 +546,7 @@ class NodeLogic:
     def step(self) -> float | None:
         """One control period: read, control or hold, protect, heartbeat. Returns the drive
         command u for the actuator, or None: hold the leg."""
-        m = self._read_encoder()
+        m = self.hal.read_encoder() * self._resolution  # _read_encoder, inline: once a millisecond
         last, self.measured = self.measured, m
         state = self.sm.state
         u = None
