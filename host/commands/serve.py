@@ -61,6 +61,7 @@ def handle(args) -> int:
     from host.frames import load_frames
     from host.loop.closed_loop import ClosedLoop
     from host.loop.session import RigSession
+    from host.reach import Reachability
     from host.serve.channel import Channel
     from host.serve.controller import Controller
     from host.serve.pictures import SCALE as PICTURE_SCALE
@@ -73,6 +74,7 @@ def handle(args) -> int:
         write_server_file,
     )
     from host.serve.web import WebSettings, web_main
+    from host.telemetry.offthread import LogWriter, OffThreadCanLog, OffThreadTelemetry
     from host.telemetry.rotation import RotatingCanLog, RotatingTelemetry
     from host.telemetry.rundir import make_run_directory
     from host.telemetry.summary import write_summary
@@ -87,11 +89,12 @@ def handle(args) -> int:
         load_frames(args.frames)  # a bad file is found before anything starts
     rig = _simulated_rig(args) if args.sim else _real_rig(args)
     path = server_file()
-    claim(path)
+    lock = claim(path)
     token = new_token()
     run_directory = make_run_directory(args.log, "serve") if args.log else None
-    can_log = RotatingCanLog(run_directory, channel="can0") if run_directory else None
-    telemetry = RotatingTelemetry(run_directory) if run_directory else None
+    writer = LogWriter() if run_directory else None  # the files are written off the SYNC loop's thread
+    can_log = OffThreadCanLog(RotatingCanLog(run_directory, channel="can0"), writer) if writer else None
+    telemetry = OffThreadTelemetry(RotatingTelemetry(run_directory), writer) if writer else None
     if not (args.sim or args.lockstep) and not prepare_realtime():
         print(
             "stewart-host serve: note: no real-time scheduling (not permitted); a loaded machine may delay SYNC",
@@ -149,6 +152,7 @@ def handle(args) -> int:
             controller = Controller(
                 loop,
                 channel,
+                Reachability(rig.geometry, cameras=rig.cameras),
                 pace=session.lockstep,
                 frames=pictures,
                 on_listening=listening,
@@ -162,6 +166,7 @@ def handle(args) -> int:
         failure = exc
     finally:
         remove_server_file(path)
+        lock.close()  # the next server may start from here on
         if web.is_alive():
             channel.publish("exit", True)  # the web process sends the answers in flight, then ends
             web.join(WEB_EXIT_TIMEOUT)
@@ -175,6 +180,8 @@ def handle(args) -> int:
             can_log.stop()
         if failure is not None:
             outcome["faults"].append(str(failure))
+        if writer is not None and writer.failure:
+            outcome["faults"].append(writer.failure)
         if run_directory:
             write_summary(run_directory / "summary.json", outcome)
     if failure is not None:
