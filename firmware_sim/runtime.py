@@ -23,7 +23,7 @@ API (what the host's simulator and the CLI call)::
 - `engine`: what runs the nodes' logic (`ENGINES`): "python", firmware_sim/logic.py (the
   reference, the default), or "c", the C firmware (firmware/) through firmware_sim/cengine.py. Each
   node is a board (firmware_sim/node.py: the actuator and encoder models, injected faults)
-  around its engine's firmware; the engine steps all the boards at once (`step`).
+  around its engine's firmware; the engine steps all the boards at once (`step`, `advance`).
 
 Clocks. ``lockstep``: simulated time advances only with the host's SYNC; at each SYNC every
 node latches its setpoint and sends STATUS at once, then every node runs the control steps
