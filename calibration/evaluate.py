@@ -38,7 +38,11 @@ def open_loop_error(planning: Geometry, truth: Geometry, duration: float = 20.0,
         here = forward_kinematics(planning, planning.leg_length_at_zero + np.array(manager.extensions())).pose
         trajectory = lead_in(here, paper_trajectory(duration))
         loop = ClosedLoop(
-            manager, planning, None, truth=session.rig.true_pose, settings=LoopSettings(closed_loop=False)
+            manager,
+            planning,
+            None,
+            truth=session.simulated_rig.true_pose,
+            settings=LoopSettings(closed_loop=False),
         )
         result = loop.run(trajectory, record_from=trajectory.lead_time)
         manager.controlled_stop()
@@ -140,11 +144,13 @@ def motions_from(home: np.ndarray, poses: np.ndarray) -> np.ndarray:
 class TrueErrors:
     """Mean absolute TRUE pose errors per axis (6,) (m, rad): `absolute`, the pose against
     the truth in the base-frame convention (None when the model is not in the base frame);
-    `relative`, the motion from home against the true motion; over `samples` poses."""
+    `relative`, the motion from home against the true motion; over `samples` poses;
+    `translation_3d`, the mean norm (m) of the absolute translation error, where known."""
 
     absolute: np.ndarray | None
     relative: np.ndarray
     samples: int
+    translation_3d: float | None = None
 
     def to_json(self) -> dict:
         """{"absolute": {x..theta} or None, "relative": {x..theta}, "samples": n} (m, rad)."""
@@ -242,8 +248,10 @@ def run_errors(
         raise ValueError(f"the run has no home hold before {start:g} s or no trajectory after it")
     _, _, expressed = express(truth, None, true_poses[moving], frame)
     relative = motions_from(np.mean(true_poses[held], axis=0), true_poses[moving]) - desired[moving]
+    absolute = expressed - desired[moving]
     return TrueErrors(
-        np.mean(np.abs(expressed - desired[moving]), axis=0),
+        np.mean(np.abs(absolute), axis=0),
         np.mean(np.abs(relative), axis=0),
         int(moving.sum()),
+        float(np.mean(np.linalg.norm(absolute[:, :3], axis=1))),
     )

@@ -7,6 +7,7 @@ with its exit status (0 success, 1 the job failed, 2 bad usage or input). With `
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import json
 import os
 import re
@@ -16,6 +17,20 @@ import traceback
 from stewart_common.errors import StewartError
 
 _NEGATIVE_VALUE = re.compile(r"^-\.?\d")
+DISTRIBUTION = "stewart-vision-can"
+
+
+def project_version() -> str:
+    """The installed version (setuptools_scm derives it from the git tags when installing)."""
+    try:
+        return importlib.metadata.version(DISTRIBUTION)
+    except importlib.metadata.PackageNotFoundError:  # a source tree run without installing
+        return "unknown (not installed)"
+
+
+def add_version_option(parser: argparse.ArgumentParser) -> None:
+    """`--version`: the program's name and the installed version, then exit 0."""
+    parser.add_argument("--version", action="version", version=f"%(prog)s {project_version()}")
 
 
 def join_negative_values(argv: list[str]) -> list[str]:
@@ -52,6 +67,7 @@ def seed(text: str) -> int:
 def build_parser(prog: str, description: str, commands) -> argparse.ArgumentParser:
     """A parser with one sub-command per module of `commands` (NAME, register(sub))."""
     parser = argparse.ArgumentParser(prog=prog, description=description)
+    add_version_option(parser)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for module in commands:
         module.register(sub)
@@ -77,7 +93,7 @@ def parse_cli(prog: str, description: str, commands, argv: list[str], default: s
             file=sys.stderr,
         )
         return parser, None
-    if default and argv and argv[0] not in names and argv[0] not in ("-h", "--help"):
+    if default and argv and argv[0] not in names and argv[0] not in ("-h", "--help", "--version"):
         argv.insert(0, default)
     return parser, parser.parse_args(argv)
 
@@ -111,7 +127,7 @@ def run_cli(prog: str, description: str, commands, argv: list[str], default: str
 def print_cause(exc: BaseException) -> None:
     """The traceback of `exc` on stderr with every exception behind it, also those that
     `raise ... from None` keeps out of the one-line error (still in __context__)."""
-    link = exc
+    link: BaseException | None = exc
     while link is not None:
         link.__suppress_context__ = False
         link = link.__cause__ or link.__context__

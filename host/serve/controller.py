@@ -112,7 +112,8 @@ class Controller:
         self._next_status = self._next_picture = self._next_prune = 0.0
         self._rate_mark = (time.monotonic(), 0, 0)
         self.rates = {"loop": 0.0, "vision": 0.0}
-        self._wall_zero = self._clock_zero = None
+        self._wall_zero: float | None = None  # s, monotonic and the manager's clock when pacing began
+        self._clock_zero = 0.0
 
     # -- the outer loop ----------------------------------------------------------------------
 
@@ -208,7 +209,7 @@ class Controller:
             self._enabled = []
         self._between_cycles()
         if self._recheck is not None:
-            self._advance_recheck()
+            self._advance_recheck(self._recheck)
         if self._stop_requests:
             raise StopCommand("stopped by a client: platform stopped")
 
@@ -263,10 +264,8 @@ class Controller:
                 if self.on_listening is not None:
                     self.on_listening(request["port"])
             elif op == "base":
-                self._require_armed()
-                self.channel.reply(
-                    request, {"pose": self.timeline.end.tolist(), "sequence": self.timeline.sequence}
-                )
+                timeline = self._require_armed()
+                self.channel.reply(request, {"pose": timeline.end.tolist(), "sequence": timeline.sequence})
             elif op == "append":
                 self._append(request)
             elif op == "stop":
@@ -290,18 +289,20 @@ class Controller:
         except StewartError as exc:
             self.channel.reply(request, error=exc)
 
-    def _require_armed(self) -> None:
+    def _require_armed(self) -> Timeline:
+        """The timeline moves are added to; JobError while the platform is stopped or stopping."""
         if self.timeline is None or self._stop_requests:
             raise JobError(
                 f"platform {self.state}"
                 + (f" ({self.reason})" if self.reason else "")
                 + ": moves are refused until `stewart-host enable`"
             )
+        return self.timeline
 
     def _append(self, request: dict) -> None:
         """Take a move to re-check; it is appended (and the request answered) once checked."""
-        self._require_armed()
-        if request.get("sequence") != self.timeline.sequence or self._recheck is not None:
+        timeline = self._require_armed()
+        if request.get("sequence") != timeline.sequence or self._recheck is not None:
             raise JobError("move: another move was planned meanwhile; plan it again")
         move = request.get("move")
         if not isinstance(move, Trajectory):
@@ -311,9 +312,8 @@ class Controller:
         steps = motion_checks(self.model, move, chunk=RECHECK_CHUNK)
         self._recheck = _Recheck(request, move, earliest, steps, time.monotonic() + RECHECK_TIMEOUT)
 
-    def _advance_recheck(self) -> None:
+    def _advance_recheck(self, pending: _Recheck) -> None:
         """Run the re-check for up to RECHECK_BUDGET s; append the move once it passed whole."""
-        pending = self._recheck
         deadline = time.perf_counter() + RECHECK_BUDGET
         try:
             while True:
@@ -333,8 +333,9 @@ class Controller:
             return
         self._recheck = None
         try:
+            timeline = self._require_armed()  # a stop may have come during the re-check
             earliest = max(pending.earliest, self._tau() + self.manager.lead + 2 * CONTROL_PERIOD)
-            start = self.timeline.append(pending.move, earliest)
+            start = timeline.append(pending.move, earliest)
         except StewartError as exc:
             self.channel.reply(pending.request, error=exc)
             return
@@ -344,7 +345,7 @@ class Controller:
             {
                 "start_in": start - self._tau(),
                 "duration": float(pending.move.duration),
-                "sequence": self.timeline.sequence,
+                "sequence": timeline.sequence,
             },
         )
 
@@ -360,7 +361,8 @@ class Controller:
     def snapshot(self) -> dict:
         """The status clients see (home convention poses, m and rad; extensions m)."""
         manager, result = self.manager, self._result
-        armed = self.timeline is not None
+        timeline = self.timeline
+        armed = timeline is not None
         effect = self.loop.history.at(manager.clock.now()) if armed else None
         commanded = effect[0].tolist() if effect is not None else None
         commanded_extensions = effect[2].tolist() if effect is not None else [None] * 6
@@ -386,7 +388,7 @@ class Controller:
             "desired": result.last_desired.tolist() if armed and result.last_desired is not None else None,
             "measured": result.last_measured.tolist() if armed and result.last_measured is not None else None,
             "measured_age": now - exposed if armed and exposed is not None else None,
-            "at_rest_for": max(0.0, self._tau() - self.timeline.end_time) if armed else 0.0,
+            "at_rest_for": max(0.0, self._tau() - timeline.end_time) if timeline is not None else 0.0,
             "vision_timeout": self.loop.settings.vision_timeout,
             "commanded": commanded,
             "legs": legs,
@@ -397,8 +399,8 @@ class Controller:
                 "period_ms_max": float(periods.max()),
                 "cycles": manager.cycles,
             },
-            "moving_for": max(0.0, self.timeline.end_time - self._tau()) if armed else 0.0,
-            "sequence": self.timeline.sequence if armed else None,
+            "moving_for": max(0.0, timeline.end_time - self._tau()) if timeline is not None else 0.0,
+            "sequence": timeline.sequence if timeline is not None else None,
             "vision_failure": getattr(self.vision, "last_failure", "") or "",
             "log_failure": self.log_failure,
         }
