@@ -99,7 +99,9 @@ class _Frame(ctypes.Structure):
 
 
 def _view_type(real: type) -> type[ctypes.Structure]:
-    fields = [(name, ctypes.c_int64) for name in ("tick", "bus_time_us", "lead_us", "path_end_us")]
+    fields: list[tuple[str, type]] = [
+        (name, ctypes.c_int64) for name in ("tick", "bus_time_us", "lead_us", "path_end_us")
+    ]
     fields += [
         (name, real) for name in ("measured", "setpoint", "setpoint_velocity", "setpoint_acceleration")
     ]

@@ -235,9 +235,10 @@ def render_source() -> str:
         )
     lines += ["};", "", "const struct link_rule LINK_RULES[LINK_RULES_COUNT] = {"]
     for rule in RULES:
-        constant = isinstance(rule.right, str)
-        right = field_constant(rule.right) if constant else "LINK_NO_FIELD"
-        value = "0.0" if constant else _number(rule.right)
+        if isinstance(rule.right, str):
+            right, value = field_constant(rule.right), "0.0"
+        else:
+            right, value = "LINK_NO_FIELD", _number(rule.right)
         lines.append(
             f"    {{{field_constant(rule.field)}, {field_constant(rule.left)}, {RELATIONS[rule.relation]}, "
             f"{right}, {value}, {_number(rule.scale)}}},"

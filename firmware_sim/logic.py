@@ -206,15 +206,15 @@ class NodeLogic:
         self.setpoint_velocity = 0.0
         self.setpoint_acceleration = 0.0
         self._enabled_tick = 0
-        self._stream_tick = None  # when the first valid setpoint after ENABLE arrived
-        self._host_tick = None
-        self._sync_tick = None
-        self._next_heartbeat = None
-        self._next_diagnostic = None
+        self._stream_tick: int | None = None  # when the first valid setpoint after ENABLE arrived
+        self._host_tick: int | None = None
+        self._sync_tick: int | None = None
+        self._next_heartbeat: int | None = None  # set when BOOT ends, with _next_diagnostic
+        self._next_diagnostic = 0
         self._bad_setpoint_ticks: deque[int] = deque()
         self._good_setpoint_ticks: deque[int] = deque()
         self._diag: Counter[str] = Counter()
-        self._lead_min = None  # the buffer's least reach since the last DIAGNOSTIC (us)
+        self._lead_min: int | None = None  # the buffer's least reach since the last DIAGNOSTIC (us)
         self._stop_controlled = False
         self._settle_left = 0
         self._configure()
@@ -274,6 +274,14 @@ class NodeLogic:
         """The node's idea of bus time now (s), None before the first SYNC."""
         now = self.clock.now(self.tick * self.dt_us)
         return None if now is None else now * 1e-6
+
+    def _enabled_bus_time(self, local: int) -> int:
+        """Bus time (us) at local time `local` (us) in a state that follows setpoints: ENABLE
+        needs a time base (active_causes), so there is one."""
+        now = self.clock.now(local)
+        if now is None:
+            raise RuntimeError(f"node {self.node_id}: following setpoints without a time base")
+        return now
 
     @property
     def velocity(self) -> float:
@@ -521,7 +529,7 @@ class NodeLogic:
             self.measured = self._read_encoder()  # a fresh reading to hold
             self.loop.reset(self.measured)
             self.setpoint, self.setpoint_velocity, self.setpoint_acceleration = self.measured, 0.0, 0.0
-            self.buffer.start(self.clock.now(self.tick * self.dt_us), self.measured)
+            self.buffer.start(self._enabled_bus_time(self.tick * self.dt_us), self.measured)
             self._enabled_tick = self.tick
             self._stream_tick = None
             self._bad_setpoint_ticks.clear()
@@ -538,7 +546,7 @@ class NodeLogic:
             self._settle_left = self._settle_ticks if old in MOVING else 0
         elif new is ENABLED and old is HOMING:
             self.setpoint_acceleration = 0.0
-            self.buffer.start(self.clock.now(self.tick * self.dt_us), self.setpoint)
+            self.buffer.start(self._enabled_bus_time(self.tick * self.dt_us), self.setpoint)
             self._enabled_tick = self.tick
 
     # -- the 1 kHz step ---------------------------------------------------------------------
@@ -596,7 +604,10 @@ class NodeLogic:
         state = self.sm.state
         if state in MOVING or state is STOPPING:
             return 0
-        due = self._boot_ticks if state is BOOT else min(self._next_heartbeat, self._next_diagnostic)
+        if state is BOOT or self._next_heartbeat is None:  # (set when BOOT ends)
+            due = self._boot_ticks
+        else:
+            due = min(self._next_heartbeat, self._next_diagnostic)
         return max(0, due - self.tick - 1)
 
     def _follow_path(self) -> None:
@@ -604,7 +615,7 @@ class NodeLogic:
         within setpoint_timeout, a buffer run dry or a degraded stream trips SETPOINT_TIMEOUT /
         E2E_ERRORS (the stop then starts from the present setpoint and its speed)."""
         buffer = self.buffer
-        now = self.clock.now((self.tick + 1) * self.dt_us)  # the end of this step
+        now = self._enabled_bus_time((self.tick + 1) * self.dt_us)  # the end of this step
         if not buffer.received:
             if self.tick - self._enabled_tick >= self._setpoint_timeout_ticks:
                 self._trip(Fault.SETPOINT_TIMEOUT)
@@ -669,7 +680,7 @@ class NodeLogic:
         if self._next_heartbeat is not None and self.tick >= self._next_heartbeat:
             self._next_heartbeat += self._heartbeat_ticks
             self.send_heartbeat()
-        if self._next_diagnostic is not None and self.tick >= self._next_diagnostic:
+        if self.tick >= self._next_diagnostic:
             self._next_diagnostic += self._diagnostic_ticks
             self.send_diagnostic()
 
