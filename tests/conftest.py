@@ -39,3 +39,12 @@ def c_library(tmp_path_factory):
     path = build / "host" / LIBRARY
     os.environ[LIBRARY_VARIABLE] = str(path)
     return path
+
+
+@pytest.fixture(params=["python", "c"])
+def engine(request) -> str:
+    """What runs the nodes' logic in firmware_sim (--engine), each test run on both:
+    the verdicts are the same. The C library is built first (c_library)."""
+    if request.param == "c":
+        request.getfixturevalue("c_library")
+    return request.param

@@ -54,14 +54,6 @@ class RealTimeRetry(UserWarning):
     """A real-time run stopped for a load symptom and was run again."""
 
 
-@pytest.fixture(params=["python", "c"])
-def engine(request) -> str:
-    """What runs the nodes' logic in firmware_sim (--engine): the verdicts are the same on both."""
-    if request.param == "c":
-        request.getfixturevalue("c_library")
-    return request.param
-
-
 @pytest.fixture
 def bench(tmp_path):
     with Bench(tmp_path / "bench") as bench:

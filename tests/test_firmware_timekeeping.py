@@ -177,11 +177,11 @@ def test_a_random_point_is_almost_never_plausible(t, position, velocity):
 
 
 @pytest.mark.parametrize("jump", [-0.13, -0.499, -0.01, 0.3, -1.6, 2.0])
-def test_a_node_follows_a_new_host_after_a_run_whatever_its_time_base(jump):
+def test_a_node_follows_a_new_host_after_a_run_whatever_its_time_base(jump, engine):
     """A run (enable, a 30 mm/s ramp, disable), then a new host whose bus time lies `jump` s
     from the old one's (a lockstep host starts again at 0): its points are taken, not refused
-    as late or ahead, and the second ramp runs without a fault."""
-    with in_process((1,)) as (runtime, host):
+    as late or ahead, and the second ramp runs without a fault, on either engine."""
+    with in_process((1,), engine=engine) as (runtime, host):
         node = runtime.nodes[1]
         for run in range(2):
             host.bring_up()
