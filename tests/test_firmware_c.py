@@ -139,6 +139,7 @@ def test_a_runtime_on_the_c_does_what_one_on_python_does(c_library, caplog):
     assert c[2][0][1] == Fault.ESTOP and c[2][2][3].limits.velocity == pytest.approx(0.05)
 
 
+@pytest.mark.slow
 def test_a_missing_library_is_one_line_and_exit_1(tmp_path, monkeypatch):
     monkeypatch.setenv(LIBRARY_VARIABLE, str(tmp_path / "none.so"))
     missing = "none.so: library not found (build it with `make -C firmware`)"

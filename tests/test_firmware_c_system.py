@@ -19,6 +19,7 @@ ENGINE_SPECIFIC = ("protected frames decoded",)
 PYTHON, C = scenarios(quick=True), dict(scenarios(quick=True, engine="c"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, python_row", PYTHON, ids=[name for name, _ in PYTHON])
 def test_every_fault_matrix_row_is_the_same_on_the_c(c_library, name, python_row):
     expected, got = dataclasses.asdict(python_row()), dataclasses.asdict(C[name]())
@@ -28,6 +29,7 @@ def test_every_fault_matrix_row_is_the_same_on_the_c(c_library, name, python_row
     assert got == expected
 
 
+@pytest.mark.slow
 def test_stewart_host_sim_gives_the_same_table_on_the_c(c_library, tmp_path):
     tables = {}
     for engine in ("python", "c"):

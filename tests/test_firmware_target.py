@@ -24,12 +24,14 @@ def _make(build, *targets, **variables):
         pytest.fail(str(exc))
 
 
+@pytest.mark.slow
 def test_the_target_builds_and_fits_the_microcontroller(tmp_path):
     done = _make(tmp_path, "target")
     flash, ram = map(int, re.search(r"flash (\d+) bytes, RAM (\d+) bytes", done.stdout).groups())
     assert 0 < flash < FLASH and 0 < ram < RAM, done.stdout
 
 
+@pytest.mark.slow
 def test_the_core_on_an_emulated_cortex_m4_agrees_with_the_reference(tmp_path):
     done = _make(tmp_path, "qemu-check")
     summary = re.search(r"qemu-check: (\d+) events of (\d+) streams, (\d+) mismatching", done.stdout)
@@ -38,6 +40,7 @@ def test_the_core_on_an_emulated_cortex_m4_agrees_with_the_reference(tmp_path):
     assert mismatching == 0 and streams == 13 and events > 10_000, done.stdout
 
 
+@pytest.mark.slow
 def test_the_emulated_check_fails_on_one_changed_value(tmp_path):
     path = tmp_path / "vectors.c"
     vectors.main([str(path), "2", "60"])
