@@ -45,7 +45,7 @@ target: $(BUILD)/stm32g4/link.elf
 	@$(ARM_SIZE) -A $< | awk '/^\.(isr_vector|text|ARM.exidx|init_array|fini_array|data) / {flash += $$2} \
 		/^\.(data|bss) / {ram += $$2} END {printf "flash %d bytes, RAM %d bytes (without the stack)\n", flash, ram}'
 
-$(BUILD)/stm32g4/link.elf: $(CORE) $(STM32G4) $(HEADERS) $(wildcard target/stm32g4/*.h) target/sections.ld
+$(BUILD)/stm32g4/link.elf: $(CORE) $(STM32G4) $(HEADERS) $(wildcard target/*.h target/stm32g4/*.h) target/sections.ld
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_CFLAGS) -Itarget/stm32g4 $(ARM_LDFLAGS) -specs=nano.specs -specs=nosys.specs \
 		-Ttarget/stm32g4/stm32g4.ld -o $@ $(CORE) $(STM32G4) -lm
@@ -60,7 +60,7 @@ $(BUILD)/qemu/vectors.c: FORCE
 	@mkdir -p $(@D)
 	cd .. && $(PYTHON) -m harness.vectors $(abspath $@)
 
-$(BUILD)/qemu/check.elf: $(CORE) qemu/check.c qemu/startup.c qemu/check.h $(VECTORS) $(HEADERS) FORCE
+$(BUILD)/qemu/check.elf: $(CORE) qemu/check.c qemu/startup.c qemu/check.h target/cortex_m4f.h $(VECTORS) $(HEADERS) FORCE
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_CFLAGS) -Iqemu $(ARM_LDFLAGS) -specs=rdimon.specs -Tqemu/mps2.ld -o $@ \
 		$(CORE) qemu/check.c qemu/startup.c $(VECTORS) -lm

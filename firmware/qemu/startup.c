@@ -6,12 +6,11 @@
 #include <stdint.h>
 #include <stdlib.h>
 
-extern uint32_t _sidata, _sdata, _edata, _sbss, _ebss, _estack;
+#include "../target/cortex_m4f.h"
+
 int main(void);
 void __libc_init_array(void);
 void reset_handler(void);
-
-#define CPACR (*(volatile uint32_t *)0xE000ED88u)
 
 static void fault_handler(void)
 {
@@ -30,17 +29,7 @@ void _fini(void) {}
 
 void reset_handler(void)
 {
-    uint32_t *from = &_sidata;
-    uint32_t *to;
-
-    for (to = &_sdata; to < &_edata;) {
-        *to++ = *from++;
-    }
-    for (to = &_sbss; to < &_ebss;) {
-        *to++ = 0u;
-    }
-    CPACR |= 0xFu << 20; /* CP10 and CP11: full access to the FPU */
-    __asm volatile("dsb\n\tisb");
+    cortex_m4f_start();
     __libc_init_array();
     exit(main());
 }

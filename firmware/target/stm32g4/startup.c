@@ -5,13 +5,13 @@
  */
 #include <stdint.h>
 
-extern uint32_t _sidata, _sdata, _edata, _sbss, _ebss, _estack;
+#include "../cortex_m4f.h"
+
 int main(void);
 void reset_handler(void);
 void fdcan1_it0_handler(void);
 void tim6_handler(void);
 
-#define CPACR (*(volatile uint32_t *)0xE000ED88u)
 #define FDCAN1_IT0_IRQ 21
 #define TIM6_DAC_IRQ 54
 
@@ -34,17 +34,7 @@ __attribute__((section(".isr_vector"), used)) static void (*const vectors[16 + T
 
 void reset_handler(void)
 {
-    uint32_t *from = &_sidata;
-    uint32_t *to;
-
-    for (to = &_sdata; to < &_edata;) {
-        *to++ = *from++;
-    }
-    for (to = &_sbss; to < &_ebss;) {
-        *to++ = 0u;
-    }
-    CPACR |= 0xFu << 20; /* CP10 and CP11: full access to the FPU */
-    __asm volatile("dsb\n\tisb");
+    cortex_m4f_start();
     main();
     halt();
 }
