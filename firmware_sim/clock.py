@@ -15,46 +15,49 @@ can only arrive after its time (the host was late, the bus was busy), never befo
 SYNC gives `bus time - local arrival time` <= the true offset; the estimate follows the largest
 of them, decaying by `DRIFT` per SYNC so it tracks a slow crystal drift both ways. A late SYNC
 therefore never pulls the clock, a missing one leaves it running on its own crystal, and one
-more than RESYNC from the estimate (not this host's time) is ignored. Times in seconds.
+more than RESYNC from the estimate (not this host's time) is ignored.
+
+Times are whole microseconds (Python ints), as the C firmware keeps them: exact however long
+the node runs (a float32 of seconds loses a millisecond after a few hours), and every
+comparison of two times means the same in both.
 """
 
 from __future__ import annotations
 
-import math
-
 from protocol.frames import TIME_WRAP
 
-#: The estimate decays by this much per SYNC when no earlier-arriving SYNC lifts it (s): 1 us
+#: The estimate decays by this much per SYNC when no earlier-arriving SYNC lifts it (us): 1 us
 #: per 5 ms SYNC tracks a crystal 200 ppm off, far beyond any real one.
-DRIFT = 1e-6
-#: While the leg follows setpoints, a SYNC this far from the estimate is ignored (s).
-RESYNC = 0.5
+DRIFT = 1
+#: While the leg follows setpoints, a SYNC this far from the estimate is ignored (us).
+RESYNC = 500_000
+#: The wire's time wraps after this (us).
+WRAP = round(TIME_WRAP * 1e6)
 
 
-def unwrap(wire_ms: int, near: float) -> float:
-    """The bus time (s) whose value on the wire (ms modulo 4096) is `wire_ms` and which lies
-    nearest to `near` (s)."""
-    base = wire_ms / 1000.0
-    turns = round((near - base) / TIME_WRAP)
-    return base + turns * TIME_WRAP
+def unwrap(wire_ms: int, near: int) -> int:
+    """The bus time (us) whose value on the wire (ms modulo 4096) is `wire_ms` and which lies
+    nearest to `near` (us; halfway: the later one)."""
+    base = wire_ms * 1000
+    return base + (near - base + WRAP // 2) // WRAP * WRAP
 
 
 class BusClock:
-    """`offset` (s) with bus time = local time + offset; None until the first SYNC."""
+    """`offset` (us) with bus time = local time + offset; None until the first SYNC."""
 
     def __init__(self) -> None:
-        self.offset: float | None = None
+        self.offset: int | None = None
 
-    def now(self, local: float) -> float | None:
-        """Bus time (s) at local time `local`, or None without a time base."""
+    def now(self, local: int) -> int | None:
+        """Bus time (us) at local time `local` (us), or None without a time base."""
         return None if self.offset is None else local + self.offset
 
-    def sync(self, wire_ms: int, arrival: float, *, following: bool) -> float:
-        """Take one SYNC (its time on the wire, its local arrival time, s); returns its full
-        bus time. `following`: the leg follows setpoints, so the SYNC only disciplines the
+    def sync(self, wire_ms: int, arrival: int, *, following: bool) -> int:
+        """Take one SYNC (its time on the wire, its local arrival time, us); returns its full
+        bus time (us). `following`: the leg follows setpoints, so the SYNC only disciplines the
         clock (see the module's docstring); else it sets the clock."""
         if self.offset is None:
-            full = wire_ms / 1000.0
+            full = wire_ms * 1000
             self.offset = full - arrival
             return full
         full = unwrap(wire_ms, arrival + self.offset)
@@ -67,4 +70,4 @@ class BusClock:
 
     @property
     def known(self) -> bool:
-        return self.offset is not None and math.isfinite(self.offset)
+        return self.offset is not None
