@@ -17,8 +17,9 @@ from host.sim.cameras import SimulatedCameras
 from host.sim.experiment import ExperimentSettings, run_experiment
 from host.sim.rig import SimulatedRig, perturbed_geometry
 from host.sim.world import CameraBehaviour, Truth
+from host.telemetry.csvlog import TelemetryCsv, read_telemetry
 from host.telemetry.plots import error_series
-from host.trajectory import concatenate, hold, paper_trajectory
+from host.trajectory import concatenate, hold, paper_trajectory, point_to_point
 from host.vision.cameras import load_cameras
 from host.vision.feed import LockstepVision
 from host.vision.meter import PoseMeter
@@ -144,6 +145,31 @@ def test_node_fault_mid_run_stops_every_leg(rig):
             break
     assert stopped(rig)
     assert rig.firmware.nodes[4].state == NodeState.FAULT
+
+
+def test_telemetry_has_the_fine_following_error_and_each_measurement_s_exposure(rig, tmp_path):
+    """The following error is the setpoint in effect at the SYNC a STATUS answered minus its
+    1 um position (in lockstep: the row before's commanded extension minus this row's
+    reported one), not STATUS's own 10 um field; measured_t_s is when the images were exposed."""
+    path = tmp_path / "telemetry.csv"
+    with TelemetryCsv(path, has_truth=True) as telemetry:
+        loop = make_loop(rig)
+        loop.telemetry = telemetry
+        loop.run(
+            concatenate(hold(np.zeros(6), 0.2), point_to_point(np.zeros(6), [0.01, 0, 0.005, 0, 0, 0.01]))
+        )
+    data = read_telemetry(path)
+    following, expected = data["following_error_s"][1:], data["commanded_s"][:-1] - data["reported_s"][1:]
+    moving = np.abs(np.diff(data["commanded_s"], axis=0)).max(axis=1) > 1e-7
+    np.testing.assert_allclose(following, expected, atol=1e-12)
+    assert np.abs(following[moving]).max() > 10e-6  # a leg at speed lags its setpoint
+    assert np.abs(following).max() < 1e-3
+    fine = np.abs(following[np.isfinite(following)])
+    assert np.any((fine > 0.5e-6) & (fine < 9.5e-6))  # finer than STATUS's 10 um steps
+    measured = np.isfinite(data["measured_x_m"])
+    assert np.array_equal(measured, np.isfinite(data["measured_t_s"])) and measured.sum() > 20
+    age = data["t_s"][measured] - data["measured_t_s"][measured]
+    assert np.all((age >= 0) & (age < 0.1))
 
 
 class StatusRecorder:

@@ -94,7 +94,9 @@ def handle(args) -> int:
     run_directory = make_run_directory(args.log, "serve") if args.log else None
     writer = LogWriter() if run_directory else None  # the files are written off the SYNC loop's thread
     can_log = OffThreadCanLog(RotatingCanLog(run_directory, channel="can0"), writer) if writer else None
-    telemetry = OffThreadTelemetry(RotatingTelemetry(run_directory), writer) if writer else None
+    telemetry = (
+        OffThreadTelemetry(RotatingTelemetry(run_directory, has_truth=args.sim), writer) if writer else None
+    )
     if not (args.sim or args.lockstep) and not prepare_realtime():
         print(
             "stewart-host serve: note: no real-time scheduling (not permitted); a loaded machine may delay SYNC",
@@ -146,7 +148,12 @@ def handle(args) -> int:
                     picture_scale=PICTURE_SCALE,
                 )
             loop = ClosedLoop(
-                session.manager, rig.geometry, MeasurementTap(feed), telemetry, settings=rig.loop_settings
+                session.manager,
+                rig.geometry,
+                MeasurementTap(feed),
+                telemetry,
+                truth=_truth(session) if args.sim else None,
+                settings=rig.loop_settings,
             )
             pictures = frames_tap if args.sim else (feed if isinstance(feed, ProcessVision) else None)
             controller = Controller(
@@ -187,6 +194,13 @@ def handle(args) -> int:
     if failure is not None:
         raise failure
     return 0
+
+
+def _truth(session):
+    """The simulated rig's true pose now (home convention, m and rad): the true_* columns of
+    the telemetry and of the data recorder."""
+    clock = session.manager.clock
+    return lambda: session.rig.true_pose(clock.now())
 
 
 @dataclass

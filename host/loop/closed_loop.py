@@ -73,6 +73,7 @@ class LoopResult:
     last_measured: np.ndarray | None = None
     last_measured_at: float | None = None  # bus time (s) of last_measured's exposure
     last_extensions: list = field(default_factory=list)
+    last_following: np.ndarray | None = None  # the legs' following errors in the last row (m)
     true_errors: list = field(default_factory=list)  # desired - true pose per step, simulation only
     wall_time: float = 0.0
 
@@ -152,6 +153,7 @@ class ClosedLoop:
     ) -> None:
         self.manager, self.geometry, self.vision = manager, geometry, vision
         self.telemetry, self.truth, self.settings = telemetry, truth, settings
+        self.recorder = None  # a second sink of the telemetry rows (serve's data recorder), or None
         self.status_line = status_line
         self.corrector = PoseCorrector(settings.corrector)
         self.history = CommandHistory()
@@ -246,7 +248,7 @@ class ClosedLoop:
                     next_point += period
                 tau = now - origin
                 if tau >= -1e-9:
-                    self._record(trajectory, tau, measured, record_from, result)
+                    self._record(trajectory, tau, newest, record_from, result)
                     if newest is not None:
                         last_seen = newest
                 if self.status_line is not None and self.status_line.due():
@@ -296,8 +298,9 @@ class ClosedLoop:
         self.history.add(t, commanded, self.corrector.applied.copy(), ext, np.asarray(desired, float))
         self._previous_setpoint = ext
 
-    def _record(self, trajectory, tau: float, measured, record_from: float, result: LoopResult) -> None:
-        """The observation at trajectory time tau: truth error (simulation) and a telemetry row."""
+    def _record(self, trajectory, tau: float, newest, record_from: float, result: LoopResult) -> None:
+        """The observation at trajectory time tau: truth error (simulation) and a telemetry row
+        (`newest`: the measurement taken this cycle, or None)."""
         desired = trajectory.sample_many(np.array([tau]))[0]
         true_pose = self.truth() if self.truth is not None else None
         if true_pose is not None and tau >= record_from - 1e-12:
@@ -307,22 +310,39 @@ class ClosedLoop:
             effect if effect is not None else (desired, np.zeros(6), np.full(6, np.nan), desired)
         )
         views = self.manager.nodes
-        if self.telemetry is not None:
-            nodes = self.manager.node_ids
-            self.telemetry.write(
-                tau,
-                desired,
-                measured,
-                commanded,
-                correction,
-                ext,
-                [views[n].position for n in nodes],
-                [name_of(views[n].state) for n in nodes],
-                true=true_pose,
-            )
+        nodes = self.manager.node_ids
+        reported = [views[n].position for n in nodes]
+        following = self._following_errors(reported, [views[n].sampled_at for n in nodes])
+        for sink in (self.telemetry, self.recorder):
+            if sink is not None:
+                sink.write(
+                    tau,
+                    desired,
+                    None if newest is None else newest.pose,
+                    commanded,
+                    correction,
+                    ext,
+                    reported,
+                    [name_of(views[n].state) for n in nodes],
+                    true=true_pose,
+                    measured_at=None if newest is None else newest.timestamp - self.origin,
+                    following=following,
+                )
         result.last_desired = desired
         result.last_extensions = ext.tolist()
+        result.last_following = following
         self.recorded += 1
+
+    def _following_errors(self, reported: list[float], sampled_at: list[float]) -> np.ndarray:
+        """Per leg (m): the extension commanded for the instant its last STATUS read the
+        position, minus that 1 um position (NaN when that instant is outside the history)."""
+        errors = np.full(6, np.nan)
+        for instant in set(sampled_at):
+            effect = self.history.at(instant) if np.isfinite(instant) else None
+            if effect is not None:
+                legs = [i for i, t in enumerate(sampled_at) if t == instant]
+                errors[legs] = effect[2][legs] - np.asarray(reported)[legs]
+        return errors
 
     def _take_measurements(self, result: LoopResult):
         """Feed new vision measurements to the corrector, each against the command in effect

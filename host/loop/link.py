@@ -139,10 +139,11 @@ class NodeView:
     faults: Fault = Fault(0)
     position: float = math.nan  # reported extension, m
     velocity: float = math.nan  # m/s
-    following_error: float = math.nan  # m
+    following_error: float = math.nan  # m, STATUS's own (10 um steps)
     protocol_version: int | None = None
     last_heartbeat: float = -math.inf
     last_status: float = -math.inf
+    sampled_at: float = math.nan  # bus time (s) of the SYNC its last STATUS answered: `position`'s
     unanswered: int = 0  # SYNCs sent since its last STATUS
     answered: bool = False  # a STATUS came since the last health check
     behind: int = 0  # health checks in a row without its STATUS while others' came (real time)
@@ -183,6 +184,7 @@ class LinkManager:
         self.acks: dict[int, object] = {}
         self.counters = {"late_points": 0, "stalls": 0}
         self.longest_stall = 0.0  # s, the longest gap between two cycles while streaming
+        self.last_sync_time = math.nan  # the bus time the last SYNC carried (s)
         self._sequence = 0
         self._last_heartbeat_sent = -math.inf
         self._last_cycle: float | None = None
@@ -219,6 +221,7 @@ class LinkManager:
                 if signals["fault"]:
                     view.faults |= signals["fault"]
                 view.last_status, view.unanswered, view.answered = now, 0, True
+                view.sampled_at = self.last_sync_time
                 self._last_any_status = now
             elif frame.kind == "heartbeat":
                 view.state, view.faults = signals["state"], Fault(signals["faults"])
@@ -371,7 +374,8 @@ class LinkManager:
             self.cycles += 1
             for view in self.nodes.values():
                 view.unanswered += 1
-        self._send(self.sender.encode("sync", None, time=wire_time(now if at is None else at)))
+        self.last_sync_time = now if at is None else at
+        self._send(self.sender.encode("sync", None, time=wire_time(self.last_sync_time)))
         if self.clock.lockstep:
             self._wait_for_replies()
         self.clock.advance()

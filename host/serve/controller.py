@@ -15,6 +15,7 @@ moves without the vision correction: the way back after a vision fault.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections import deque
 from collections.abc import Iterator
@@ -163,7 +164,8 @@ class Controller:
         self._enabled = requests  # answered by the first cycle of the loop: the state reached
         try:
             self._result = LoopResult()
-            self.loop.run(self.timeline, stop_signals=stop_signals, on_cycle=self._on_cycle)
+            # record_from inf: a day of serving keeps no list of the truth's errors
+            self.loop.run(self.timeline, math.inf, stop_signals=stop_signals, on_cycle=self._on_cycle)
         except WebProcessLost:
             raise
         except StopCommand as exc:
@@ -364,8 +366,11 @@ class Controller:
         effect = self.loop.history.at(manager.clock.now()) if armed else None
         commanded = effect[0].tolist() if effect is not None else None
         commanded_extensions = effect[2].tolist() if effect is not None else [None] * 6
+        following = (
+            result.last_following if armed and result.last_following is not None else np.full(6, np.nan)
+        )
         legs = []
-        for node, command in zip(manager.node_ids, commanded_extensions):
+        for node, command, lag in zip(manager.node_ids, commanded_extensions, following):
             view = manager.nodes[node]
             legs.append(
                 {
@@ -373,7 +378,7 @@ class Controller:
                     "state": name_of(view.state) if view.state is not None else "UNKNOWN",
                     "extension": _number(view.position),
                     "commanded": command,
-                    "following_error": _number(view.following_error),
+                    "following_error": _number(lag),
                     "faults": describe_faults(view.faults) if view.faults else "",
                 }
             )

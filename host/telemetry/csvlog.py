@@ -23,22 +23,39 @@ POSE_GROUPS = ("desired", "measured", "commanded", "correction", "true")
 FLUSH_EVERY = 1.0
 
 
+#: Groups of six extensions (m), one per leg, in column order: commanded, reported (STATUS's
+#: 1 um position) and the following error (the setpoint in effect when STATUS read the
+#: position, minus it: finer than STATUS's own 10 um FollowingError).
+LEG_GROUPS = ("commanded_s", "reported_s", "following_error_s")
+
+
+def pose_columns(group: str) -> list[str]:
+    """A pose group's six column names: desired_x_m, ..., desired_theta_rad."""
+    return [f"{group}_{axis}_{unit}" for axis, unit in zip(POSE_AXES, AXIS_UNITS)]
+
+
+def leg_columns(group: str) -> list[str]:
+    """A leg group's six column names: commanded_s1_m, ..., commanded_s6_m."""
+    return [f"{group}{i}_m" for i in range(1, 7)]
+
+
 def telemetry_columns(has_truth: bool) -> list[str]:
-    """The CSV header: names carry their units (t_s, desired_x_m, ..., state1)."""
-    groups = [g for g in POSE_GROUPS if has_truth or g != "true"]
+    """The CSV header: names carry their units (t_s, desired_x_m, ..., state1). After the
+    measured pose, measured_t_s: when its images were exposed (the row's time base, s)."""
     columns = ["t_s"]
-    for group in groups:
-        columns += [f"{group}_{axis}_{unit}" for axis, unit in zip(POSE_AXES, AXIS_UNITS)]
-    columns += [f"commanded_s{i}_m" for i in range(1, 7)]
-    columns += [f"reported_s{i}_m" for i in range(1, 7)]
+    for group in POSE_GROUPS:
+        if has_truth or group != "true":
+            columns += pose_columns(group) + (["measured_t_s"] if group == "measured" else [])
+    for group in LEG_GROUPS:
+        columns += leg_columns(group)
     columns += [f"state{i}" for i in range(1, 7)]
     return columns
 
 
 class TelemetryCsv:
     """One row per control cycle: time (s), desired, measured (NaN when no measurement this
-    row), commanded pose, correction, true pose (simulation only), six commanded and six
-    reported extensions (m), six node states. Usable as a context manager; `write` may be
+    row) with its exposure time (s), commanded pose, correction, true pose (simulation only),
+    six commanded and six reported extensions and six following errors (m), six node states. Usable as a context manager; `write` may be
     called from several threads; after `close` further rows are counted in `dropped`."""
 
     def __init__(self, path: str | os.PathLike, has_truth: bool):
@@ -74,9 +91,12 @@ class TelemetryCsv:
         reported_extensions,
         states,
         true=None,
+        measured_at=None,
+        following=None,
     ) -> None:
-        """Append one row. measured / true / reported_extensions may be None (written as NaN);
-        states are six names or numbers."""
+        """Append one row. measured / its exposure time measured_at (s) / true /
+        reported_extensions / following (errors, m) may be None (written as NaN); states are
+        six names or numbers."""
         self.write_row(
             self.format_row(
                 t,
@@ -88,6 +108,8 @@ class TelemetryCsv:
                 reported_extensions,
                 states,
                 true,
+                measured_at,
+                following,
             )
         )
 
@@ -102,13 +124,15 @@ class TelemetryCsv:
         reported_extensions,
         states,
         true=None,
+        measured_at=None,
+        following=None,
     ) -> list[str]:
         """One row as text, from values that may change after the call (write's arguments)."""
-        poses = [desired, measured, commanded, correction] + ([true] if self.has_truth else [])
-        values = [float(t)]
-        for pose in poses:
+        values = [float(t), *_values(desired, 6), *_values(measured, 6)]
+        values.append(math.nan if measured_at is None else float(measured_at))
+        for pose in [commanded, correction] + ([true] if self.has_truth else []):
             values += _values(pose, 6)
-        values += _values(commanded_extensions, 6) + _values(reported_extensions, 6)
+        values += _values(commanded_extensions, 6) + _values(reported_extensions, 6) + _values(following, 6)
         row = [repr(v) if math.isfinite(v) else "nan" for v in values]  # one pass: a call per value costs
         row += [str(s) for s in (list(states) + [""] * 6)[:6]]
         return row
@@ -185,7 +209,8 @@ def incomplete_rows(path: str | os.PathLike) -> list[int]:
 
 def read_telemetry(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """A telemetry CSV back as {column: array}; pose groups also as (N, 6) under their group
-    name ("desired", ...), extensions as "commanded_s" / "reported_s" (N, 6); rows with too
+    name ("desired", ...), extensions as "commanded_s" / "reported_s" / "following_error_s"
+    (N, 6); rows with too
     few or too many fields are left out (incomplete_rows names them)."""
     path = Path(path)
     try:
@@ -208,12 +233,8 @@ def read_telemetry(path: str | os.PathLike) -> dict[str, np.ndarray]:
             data[name] = np.array(cells, dtype=float)
         except ValueError:
             raise InputError(f"{path}: column {name}: expected numbers") from None
-    for group in POSE_GROUPS:
-        names = [f"{group}_{axis}_{unit}" for axis, unit in zip(POSE_AXES, AXIS_UNITS)]
-        if all(n in data for n in names):
-            data[group] = np.column_stack([data[n] for n in names]) if body else np.zeros((0, 6))
-    for group in ("commanded_s", "reported_s"):
-        names = [f"{group}{i}_m" for i in range(1, 7)]
+    groups = [(g, pose_columns(g)) for g in POSE_GROUPS] + [(g, leg_columns(g)) for g in LEG_GROUPS]
+    for group, names in groups:
         if all(n in data for n in names):
             data[group] = np.column_stack([data[n] for n in names]) if body else np.zeros((0, 6))
     return data
