@@ -24,7 +24,15 @@ from host.reach import Reachability
 from host.workspace import WorkspaceLimits
 from protocol.frames import SYNC_RATE
 from stewart_common.errors import InputError
-from stewart_common.files import as_array, as_float, check_keys, read_csv_table, read_yaml_mapping, require
+from stewart_common.files import (
+    as_array,
+    as_float,
+    check_keys,
+    parse_csv_table,
+    parse_yaml_mapping,
+    read_text,
+    require,
+)
 
 #: The paper's motion limits (§4): x, y 150 mm; z 50 mm; alpha, beta 5 deg; theta 10 deg.
 PAPER_LIMITS = (0.150, 0.150, 0.050, math.radians(5), math.radians(5), math.radians(10))
@@ -218,6 +226,31 @@ class Sequence(Trajectory):
         return times, np.concatenate([poses for _, poses in parts])
 
 
+class Converted(Trajectory):
+    """A trajectory given in other coordinates (a named frame's), seen through `convert`, a
+    function of one pose (6,) -> (6,) (to the home convention): poses converted one by one,
+    their rates by central differences over 2 * RATE_STEP s (what a setpoint's velocity needs)."""
+
+    RATE_STEP = 1e-4  # s
+
+    def __init__(self, inner: Trajectory, convert) -> None:
+        self.inner, self.convert = inner, convert
+        self.duration, self.source = inner.duration, inner.source
+
+    def _converted(self, times: np.ndarray) -> np.ndarray:
+        return np.array([self.convert(pose) for pose in self.inner.sample_many(times)]).reshape(-1, 6)
+
+    def _evaluate(self, times: np.ndarray, derivative: int) -> np.ndarray:
+        if derivative == 0:
+            return self._converted(times)
+        step = self.RATE_STEP
+        return (self._converted(times + step) - self._converted(times - step)) / (2 * step)
+
+    def targets(self) -> tuple[np.ndarray, np.ndarray]:
+        times, poses = self.inner.targets()
+        return times, np.array([self.convert(pose) for pose in poses]).reshape(-1, 6)
+
+
 def paper_trajectory(duration: float = 20.0, limits=PAPER_LIMITS, blend: float = 0.5) -> Trajectory:
     """The paper's experiment (§4): "6-axis closed loop control ... at uniform velocities within
     20 seconds", to the limits x, y 150 mm, z 50 mm, alpha, beta 5°, theta 10°.
@@ -383,19 +416,30 @@ def load_trajectory(path: str | os.PathLike) -> Trajectory:
     Waypoints are joined smoothly (see `Waypoints`: shape-preserving cubic, no overshoot, at
     rest at both ends); times are taken relative to the first waypoint's t.
     """
-    path = Path(path)
-    if path.suffix.lower() == ".csv":
-        return _load_csv(path)
-    if path.suffix.lower() in (".yaml", ".yml"):
-        return _load_yaml(path)
+    _format(str(path))  # an unknown suffix is named before the file is read
+    return parse_trajectory(read_text(path), str(path))
+
+
+def parse_trajectory(text: str, source: str) -> Trajectory:
+    """The text of a trajectory file named `source` (its suffix says the format, as for
+    load_trajectory): what a client of serve sends, the server never opening its paths."""
+    if _format(source) == "csv":
+        table = parse_csv_table(text, source, ("t", *POSE_AXES))
+        return _waypoints(table[:, 0], table[:, 1:], source, "line {}: t", first=2)
+    return _parse_yaml(parse_yaml_mapping(text, source), source)
+
+
+def _format(source: str) -> str:
+    """'csv' or 'yaml' from a trajectory file's name; InputError for another suffix."""
+    suffix = Path(source).suffix.lower()
+    if suffix in (".csv", ".yaml", ".yml"):
+        return "csv" if suffix == ".csv" else "yaml"
     raise InputError(
-        f"{path}: unknown trajectory format {path.suffix or '(no suffix)'}; expected .csv, .yaml or .yml"
+        f"{source}: unknown trajectory format {suffix or '(no suffix)'}; expected .csv, .yaml or .yml"
     )
 
 
-def _load_yaml(path: Path) -> Trajectory:
-    data = read_yaml_mapping(path)
-    source = str(path)
+def _parse_yaml(data: dict, source: str) -> Trajectory:
     if ("waypoints" in data) == ("moves" in data):
         raise InputError(f"{source}: expected exactly one of 'waypoints' or 'moves'")
     if "waypoints" in data:
@@ -434,11 +478,6 @@ def _load_yaml(path: Path) -> Trajectory:
     whole = concatenate(*pieces)
     whole.source = source
     return whole
-
-
-def _load_csv(path: Path) -> Trajectory:
-    table = read_csv_table(path, ("t", *POSE_AXES))
-    return _waypoints(table[:, 0], table[:, 1:], str(path), "line {}: t", first=2)
 
 
 def _waypoints(times, poses, source: str, field: str, first: int = 0) -> Trajectory:

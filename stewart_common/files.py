@@ -89,15 +89,19 @@ def _number(cell: str, line: int, column: str, source: str, nan_ok: bool = False
 
 def read_yaml_mapping(path: str | os.PathLike) -> dict:
     """Load a YAML file whose top level must be a mapping; clear errors for everything else."""
-    text = read_text(path)
+    return parse_yaml_mapping(read_text(path), str(path))
+
+
+def parse_yaml_mapping(text: str, source: str) -> dict:
+    """YAML text (of the file named `source`) whose top level must be a mapping."""
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise InputError(f"{path}: not valid YAML{where}") from None
+        raise InputError(f"{source}: not valid YAML{where}") from None
     if not isinstance(data, dict):
-        raise InputError(f"{path}: expected a mapping of keys at the top level, got {type(data).__name__}")
+        raise InputError(f"{source}: expected a mapping of keys at the top level, got {type(data).__name__}")
     return data
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from host.geometry import load_geometry
-from host.trajectory import check_motion, load_trajectory
+from host.trajectory import check_motion, load_trajectory, parse_trajectory
 from stewart_common.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -22,6 +22,20 @@ def test_examples_load_and_are_reachable(name):
     assert path.source.endswith(name)
     check_motion(GEOMETRY, path)
     np.testing.assert_allclose(path.velocity_many([0.0, path.duration]), 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "name", ["trajectory-moves.yaml", "trajectory-waypoints.yaml", "trajectory-waypoints.csv"]
+)
+def test_a_file_s_text_is_the_trajectory_the_file_is(name):
+    """What serve's clients send: the text and the file's name, never a path to open."""
+    file = ROOT / "examples" / name
+    loaded, parsed = load_trajectory(file), parse_trajectory(file.read_text(), f"sent/{name}")
+    times = np.linspace(0, loaded.duration, 500)
+    np.testing.assert_array_equal(parsed.sample_many(times), loaded.sample_many(times))
+    assert parsed.source == f"sent/{name}"
+    with pytest.raises(InputError, match=r"^sent/x.txt: unknown trajectory format .txt"):
+        parse_trajectory(file.read_text(), "sent/x.txt")
 
 
 def test_waypoints_pass_through_every_waypoint_without_overshoot(tmp_path):
