@@ -425,7 +425,7 @@ def parse_trajectory(text: str, source: str) -> Trajectory:
     load_trajectory): what a client of serve sends, the server never opening its paths."""
     if _format(source) == "csv":
         table = parse_csv_table(text, source, ("t", *POSE_AXES))
-        return _waypoints(table[:, 0], table[:, 1:], source, "line {}: t", first=2)
+        return waypoints(table[:, 0], table[:, 1:], source, "line {}: t", first=2)
     return _parse_yaml(parse_yaml_mapping(text, source), source)
 
 
@@ -453,7 +453,7 @@ def _parse_yaml(data: dict, source: str) -> Trajectory:
             check_keys(row, ("t", "pose"), source, f"{field}.")
             times.append(as_float(require(row, "t", f"{source}: {field}"), f"{field}.t", source))
             poses.append(as_array(require(row, "pose", f"{source}: {field}"), f"{field}.pose", source, (6,)))
-        return _waypoints(times, poses, source, "waypoints[{}].t")
+        return waypoints(times, poses, source, "waypoints[{}].t")
     check_keys(data, ("moves", "max_velocity", "max_acceleration", "profile", "start"), source)
     vmax = as_array(require(data, "max_velocity", source), "max_velocity", source, (6,))
     amax = as_array(require(data, "max_acceleration", source), "max_acceleration", source, (6,))
@@ -480,7 +480,9 @@ def _parse_yaml(data: dict, source: str) -> Trajectory:
     return whole
 
 
-def _waypoints(times, poses, source: str, field: str, first: int = 0) -> Trajectory:
+def waypoints(times, poses, source: str, field: str = "t[{}]", first: int = 0) -> Trajectory:
+    """Waypoints through timed poses, at least two, times increasing (InputError naming
+    `field` formatted with the index + `first`)."""
     if len(times) < 2:
         raise InputError(f"{source}: need at least 2 waypoints, got {len(times)}")
     for index in range(1, len(times)):

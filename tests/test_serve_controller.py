@@ -160,11 +160,13 @@ def test_the_control_process_re_checks_every_move_it_is_handed():
 
 
 def test_a_move_too_long_to_re_check_in_time_is_refused_not_started_late(monkeypatch):
-    """The web process gives up waiting after 30 s: a re-check that cannot end before that
-    refuses the move, so none starts after its caller was told it failed."""
-    import host.serve.controller
+    """The web process gives up waiting 30 s after the re-check's time (host.serve.channel.
+    recheck_time): a re-check that cannot end in its time refuses the move, so none starts
+    after its caller was told it failed."""
+    import host.serve.channel
 
-    monkeypatch.setattr(host.serve.controller, "RECHECK_TIMEOUT", 0.0)
+    monkeypatch.setattr(host.serve.channel, "RECHECK_TIMEOUT", 0.0)
+    monkeypatch.setattr(host.serve.channel, "RECHECK_PACE", math.inf)
 
     def script(client, _session):
         start = client.call("base")["result"]

@@ -9,11 +9,13 @@ from host.commands import (
     measure,
     move,
     plot,
+    record,
     run,
     serve,
     sim,
     stop,
+    wave,
     where,
 )
 
-COMMANDS = (run, sim, serve, where, move, stop, enable, limits, ik, fk, measure, plot)
+COMMANDS = (run, sim, serve, where, move, wave, record, stop, enable, limits, ik, fk, measure, plot)

@@ -1,6 +1,6 @@
-"""What the client sub-commands (where, move, stop, enable, limits) share: the options that
-find the server and the output (--json: one JSON object on stdout; else lines for people),
-the state and the measured pose as people read them."""
+"""What the client sub-commands (where, move, wave, record, stop, enable, limits) share: the
+options that find the server, --record, the output (--json: one JSON object on stdout; else
+lines for people), the state and the measured pose as people read them."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from host.cliutil import format_pose, parse_pose
 from host.kinematics import POSE_AXES
 from stewart_common.cli import print_json
 from stewart_common.errors import InputError
+from stewart_common.files import atomic_write_text, check_output_file
 
 
 def add_client_options(parser) -> None:
@@ -21,6 +22,27 @@ def add_client_options(parser) -> None:
         help="wait up to S seconds for a server to appear (default: none)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def add_record_option(parser, what: str) -> None:
+    parser.add_argument(
+        "--record",
+        metavar="R",
+        help=f"record {what} (every signal at the control rate) to the CSV R: t_s and run's telemetry columns",
+    )
+
+
+def check_record_file(path: str | None, option: str = "--record") -> None:
+    """A recording's file can be written (checked before anything moves), when one is asked."""
+    if path:
+        check_output_file(path, option)
+
+
+def save_recording(data: dict, path: str) -> None:
+    """A recording the client read back, as a CSV written atomically (host.telemetry.csvlog)."""
+    from host.telemetry.csvlog import recording_csv
+
+    atomic_write_text(path, recording_csv(data))
 
 
 def connect(args):

@@ -28,13 +28,20 @@ from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
-from host.serve.planner import HOME, Planner, parse_pose, pose_dict
+from host.serve.channel import REPLY_TIMEOUT, recheck_time
+from host.serve.planner import HOME, Planner, parse_pose, pose_dict, velocity_scale
+from host.serve.stream import TIMEOUT as STREAM_TIMEOUT
 from stewart_common.errors import InputError, JobError, StewartError
 
 STATIC = Path(__file__).with_name("static")
 ALLOWED_HOSTS = ["127.0.0.1", "localhost"]
 #: Longest wait a client may ask for (s).
 MAX_WAIT = 3600.0
+#: Waves whose plans are kept for reading their response (the newest).
+WAVES_KEPT = 16
+#: Signals a wave records for its response: the measured pose with its exposure, the desired
+#: pose, and the true pose in simulation.
+WAVE_SIGNALS = ["desired", "measured"]
 
 
 def status_in(status: dict | None, planner: Planner, frame: str) -> dict:
@@ -67,12 +74,56 @@ def _field(body: dict, name: str, kind, default=None):
     return value
 
 
+def _record_field(body: dict) -> dict | None:
+    """body["record"]: None or false (no recording), true (every signal at the control rate)
+    or {"signals"?, "rate"?} (the control process checks them)."""
+    value = body.get("record")
+    if value is None or value is False:
+        return None
+    if value is True:
+        return {}
+    if not isinstance(value, dict) or set(value) - {"signals", "rate"}:
+        raise InputError(f'record: expected true or {{"signals", "rate"}}, got {value!r}')
+    return value
+
+
 def make_app(bridge, planner: Planner, token: str) -> FastAPI:
     """The application for one server: `bridge` to the control process (host.serve.web)."""
     app = FastAPI(title="stewart-host serve", docs_url=None, redoc_url=None, openapi_url=None)
     app.add_middleware(TrustedHostMiddleware, allowed_hosts=ALLOWED_HOSTS)
     moving = threading.Lock()  # one move planned at a time
     rest: dict = {}  # where the last move queued by this process ends, and the timeline's count of moves then
+    waves: dict[int, tuple] = {}  # recording number -> (WavePlan, the motion's start s), the newest
+    streams: dict[int, dict] = {}  # stream number -> {"frame", "points"}
+
+    def append(plan, record: dict | None = None) -> dict:
+        """Plan a motion from where the platform comes to rest (`plan(start pose)` -> a
+        trajectory, checked) and hand it to the control process; its answer with "motion":
+        the trajectory. Planned from where the last motion queued here ends (one hop to the
+        control process) unless the timeline changed meanwhile."""
+
+        def queue(base: dict) -> dict:
+            motion = plan(np.array(base["pose"]))
+            extra = {} if record is None else {"record": record}
+            result = bridge.call(
+                "append",
+                reply_within=recheck_time(motion.duration) + REPLY_TIMEOUT,
+                move=motion,
+                sequence=base["sequence"],
+                **extra,
+            )
+            rest.update(pose=motion.end.tolist(), sequence=result["sequence"])
+            return {**result, "motion": motion}
+
+        with moving:
+            if rest:
+                known = dict(rest)
+                rest.clear()
+                try:
+                    return queue(known)
+                except StewartError:
+                    pass  # the timeline changed meanwhile (a stop, an enable): plan from what it says
+            return queue(bridge.call("base"))
 
     def authorised(request: Request) -> None:
         given = request.headers.get("authorization", "")
@@ -115,23 +166,111 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
         pose, frame = parse_pose(body.get("pose"))
         relative = _field(body, "relative", bool, False)
 
-        def queue(base: dict) -> dict:
-            start = np.array(base["pose"])
-            goal_in_frame = planner.from_home(start, frame) + pose if relative else pose
-            trajectory = planner.plan(start, planner.to_home(goal_in_frame, frame), body.get("velocity"))
-            result = bridge.call("append", move=trajectory, sequence=base["sequence"])
-            rest.update(pose=trajectory.end.tolist(), sequence=result["sequence"])
-            return {**result, "goal": pose_dict(goal_in_frame, frame)}
+        goal = {}
 
-        with moving:
-            if rest:  # planned from where the last move queued here ends: one hop to the control process
-                known = dict(rest)
-                rest.clear()
-                try:
-                    return queue(known)
-                except StewartError:
-                    pass  # the timeline changed meanwhile (a stop, an enable): plan from what it says
-            return queue(bridge.call("base"))
+        def plan(start):
+            goal["pose"] = planner.from_home(start, frame) + pose if relative else pose
+            return planner.plan(start, planner.to_home(goal["pose"], frame), body.get("velocity"))
+
+        result = append(plan, _record_field(body))
+        return {**_answer(result), "goal": pose_dict(goal["pose"], frame)}
+
+    @app.post("/api/trajectory", dependencies=api)
+    def trajectory(body: dict = Body(...)):
+        path = planner.trajectory(body)
+        result = append(lambda start: planner.lead_in(start, path), _record_field(body))
+        return {**_answer(result), "lead_in": result["motion"].lead_time}
+
+    @app.post("/api/wave", dependencies=api)
+    def wave(body: dict = Body(...)):
+        planned = {}
+
+        def plan(start):
+            motion, planned["wave"] = planner.wave(start, body)
+            return motion
+
+        asked = _record_field(body)
+        if asked is not None and "rate" in asked:
+            raise InputError(
+                "record.rate: a wave records at the control rate (its response needs every measurement)"
+            )
+        simulated = bool(bridge.status and bridge.status.get("simulated"))
+        needed = WAVE_SIGNALS + (["true"] if simulated else [])
+        if asked is None:  # only what its response needs
+            signals = needed
+        else:  # what was asked (every signal: none named) and what the response needs
+            signals = list(asked["signals"]) + needed if asked.get("signals") else None
+        result = append(plan, {"signals": signals})
+        number = result["recording"]["recording"]
+        waves[number] = (planned["wave"], result["start"])
+        while len(waves) > WAVES_KEPT:
+            del waves[min(waves)]
+        return {**_answer(result), "lead_in": planned["wave"].lead_time, "wave": number}
+
+    @app.get("/api/waves/{number}", dependencies=api)
+    def wave_response(number: int, wait: float = Query(0.0)):
+        if number not in waves:
+            raise InputError(f"wave: no wave {number} (kept: {', '.join(map(str, waves)) or 'none'})")
+        if not 0 <= wait <= MAX_WAIT:
+            raise InputError(f"wait: expected 0..{MAX_WAIT:g} s, got {wait}")
+        recording = bridge.recordings.wait(number, wait)
+        if recording.reason:
+            raise JobError(f"wave {number}: {recording.reason}")
+        plan, start = waves[number]
+        return {**planner.wave_response(plan, bridge.recordings.arrays(number), start), "wave": number}
+
+    @app.post("/api/record", dependencies=api)
+    def record(body: dict = Body(...)):
+        duration = _field(body, "duration", (int, float))
+        return bridge.call("record", duration=duration, signals=body.get("signals"), rate=body.get("rate"))
+
+    @app.get("/api/recordings/{number}", dependencies=api)
+    def recording(number: int, start: int = Query(0), count: int = Query(10_000), wait: float = Query(0.0)):
+        if not 0 <= wait <= MAX_WAIT:
+            raise InputError(f"wait: expected 0..{MAX_WAIT:g} s, got {wait}")
+        if wait > 0:
+            bridge.recordings.wait(number, wait)
+        return bridge.recordings.page(number, start, count)
+
+    @app.post("/api/streams", dependencies=api)
+    def open_stream(body: dict = Body(...)):
+        frame = _field(body, "frame", str, HOME)
+        planner.to_home(np.zeros(6), frame)  # an unknown frame is named now
+        opened = bridge.call(
+            "stream_open",
+            rate=_field(body, "rate", (int, float)),
+            timeout=_field(body, "timeout", (int, float), STREAM_TIMEOUT),
+            scale=velocity_scale(body.get("velocity")),
+        )
+        streams[opened["stream"]] = {"frame": frame, "points": 0}
+        return opened
+
+    @app.post("/api/streams/{number}", dependencies=api)
+    async def stream_point(number: int, body: dict = Body(...)):
+        ended = bridge.stream_ended(number)
+        if ended is None and number not in streams:
+            raise InputError(f"stream: no stream {number}")
+        if ended is not None:
+            raise (InputError if ended["status"] == 2 else JobError)(
+                f"stream {number} ended: {ended['reason']}"
+            )
+        known = streams[number]
+        pose, frame = parse_pose(body.get("pose"))
+        named = isinstance(body.get("pose"), dict) and "frame" in body["pose"]
+        known["points"] += 1
+        try:
+            home = planner.stream_point(pose, frame if named else known["frame"])
+        except InputError as exc:
+            reason = f"point {known['points']}: {exc}: stopped at the last point"
+            bridge.end_stream(number, reason, 2)
+            raise InputError(f"stream {number} ended: {reason}") from None
+        bridge.send("stream_point", stream=number, pose=home.tolist())
+        return {"stream": number, "points": known["points"]}
+
+    @app.post("/api/streams/{number}/close", dependencies=api)
+    def close_stream(number: int):
+        streams.pop(number, None)
+        return bridge.call("stream_close", stream=number)
 
     @app.post("/api/wait", dependencies=api)
     def wait(body: dict = Body(default={})):
@@ -210,3 +349,9 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
             return
 
     return app
+
+
+def _answer(result: dict) -> dict:
+    """The control process's answer to a motion, for the client: its start, duration,
+    sequence and recording (the trajectory itself stays here)."""
+    return {key: value for key, value in result.items() if key != "motion"}

@@ -9,6 +9,20 @@ import queue
 
 #: Requests the control process takes in one cycle at most (the rest wait a cycle).
 REQUESTS_PER_CYCLE = 4
+#: Seconds the web process waits for the control process's answer to a request (beyond a
+#: motion's re-check, recheck_time).
+REPLY_TIMEOUT = 30.0
+#: The control process re-checks a motion in steps (host.serve.controller): it may take
+#: RECHECK_TIMEOUT s plus the motion's duration over RECHECK_PACE (20 to 40 times faster than
+#: real time on the development machine, 5 under load), then refuses it.
+RECHECK_TIMEOUT = 20.0
+RECHECK_PACE = 5.0
+
+
+def recheck_time(duration: float) -> float:
+    """Seconds the control process may take to re-check a motion of `duration` s; the web
+    process waits longer for its answer, so no motion starts after its caller gave up."""
+    return RECHECK_TIMEOUT + duration / RECHECK_PACE
 
 
 class Channel:
@@ -47,7 +61,8 @@ class Channel:
             )
 
     def publish(self, kind: str, data) -> None:
-        """A status snapshot ("status") or camera pictures ("images") for every client."""
+        """A status snapshot ("status"), camera pictures ("pictures"), a recording's chunk
+        ("recording") or a stream's end ("stream_end") for the web process."""
         self.events.put({kind: data})
 
     def abandon(self) -> None:

@@ -2,10 +2,12 @@
 clients ask for, one after another, until told to stop.
 
 Every cycle of the closed loop (host.loop.closed_loop) calls `Controller._on_cycle`, which
-takes the waiting requests off the channel without blocking, re-checks the move it was handed
-a few setpoints a cycle (the web process checked it too, but nothing the control process
-sends is taken on trust) and appends it to the Timeline once checked whole, publishes a
-status snapshot ten times a second and camera pictures three times a second. A stop request,
+takes the waiting requests off the channel without blocking, re-checks the motion it was handed
+(a move, a trajectory, a wave) a few setpoints a cycle (the web process checked it too, but
+nothing the control process sends is taken on trust) and appends it to the Timeline once
+checked whole, follows a client's stream of target poses (host.serve.stream), feeds the data
+recorder (host.serve.recorder), publishes a status snapshot ten times a second and camera
+pictures three times a second. A stop request,
 a fault, a lost camera or a signal ends the loop the way it ends a `run`: the legs stop in a
 controlled way. The controller then keeps the bus alive and reports why; nothing moves again
 before an `enable` request (a fault) and a new move. `enable` with `open_loop` holds and
@@ -15,6 +17,7 @@ moves without the vision correction: the way back after a vision fault.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import time
 from collections import deque
@@ -27,11 +30,13 @@ from host.loop.closed_loop import ClosedLoop, LoopResult, StopRequested, VisionL
 from host.loop.correction import apply_correction
 from host.loop.link import CONTROL_PERIOD
 from host.reach import Reachability
-from host.serve.channel import Channel
+from host.serve.channel import Channel, recheck_time
 from host.serve.pictures import MeasurementTap, picture_message
+from host.serve.recorder import TAIL, Recorder
+from host.serve.stream import Stream, stream_settings
 from host.serve.timeline import Timeline
 from host.telemetry.offthread import LogFailed
-from host.trajectory import Trajectory, motion_checks
+from host.trajectory import DEFAULT_MAX_ACCELERATION, DEFAULT_MAX_VELOCITY, Trajectory, motion_checks
 from protocol.enums import describe_faults, name_of
 from stewart_common.errors import InputError, JobError, StewartError
 
@@ -44,12 +49,12 @@ TIMING_WINDOW = 2000
 PRUNE_PERIOD = 10.0
 #: Setpoints a move's re-check takes per step, and the time (s) a cycle spends on it at most
 #: beyond one step: a 1.25 s move with the cameras' views is re-checked in about 7 cycles
-#: (0.3-0.5 ms a step on the development machine), well within the lead.
+#: (0.3-0.5 ms a step on the development machine), well within the lead. A re-check that
+#: takes longer than host.serve.channel.recheck_time refuses the motion.
 RECHECK_CHUNK = 20
 RECHECK_BUDGET = 0.001
-#: Seconds a re-check may take before the move is refused: less than the web process waits
-#: for the answer (host.serve.web.REPLY_TIMEOUT), so no move starts after its caller gave up.
-RECHECK_TIMEOUT = 20.0
+#: The longest recording asked for on its own (s).
+MAX_RECORD = 3600.0
 
 
 @dataclasses.dataclass
@@ -62,6 +67,7 @@ class _Recheck:
     earliest: float
     steps: Iterator
     deadline: float
+    record: dict | None  # {"signals", "rate"}: a recording of the motion, started with it
 
 
 class StopCommand(JobError):
@@ -114,6 +120,12 @@ class Controller:
         self._rate_mark = (time.monotonic(), 0, 0)
         self.rates = {"loop": 0.0, "vision": 0.0}
         self._wall_zero = self._clock_zero = None
+        self.recorder = loop.recorder = Recorder(channel.publish, has_truth=loop.truth is not None)
+        self._stream: Stream | None = None  # the stream open, or coming to rest
+        self._stream_timeout = 0.0
+        self._last_point = 0.0  # wall time (s) the newest point of the stream came
+        self._stream_numbers = itertools.count(1)
+        self._closing: list[dict] = []  # close requests, answered once the stream is at rest
 
     # -- the outer loop ----------------------------------------------------------------------
 
@@ -195,6 +207,10 @@ class Controller:
         if self._recheck is not None:
             self.channel.reply(self._recheck.request, error=refused)
             self._recheck = None
+        self.recorder.stop_all(str(refused))
+        if self._stream is not None:
+            self._end_stream(str(refused), refused.exit_status)
+            self._forget_stream(refused)
         self._publish_status()
 
     # -- every cycle -------------------------------------------------------------------------
@@ -211,6 +227,8 @@ class Controller:
         self._between_cycles()
         if self._recheck is not None:
             self._advance_recheck()
+        if self._stream is not None:
+            self._watch_stream()
         if self._stop_requests:
             raise StopCommand("stopped by a client: platform stopped")
 
@@ -266,11 +284,20 @@ class Controller:
                     self.on_listening(request["port"])
             elif op == "base":
                 self._require_armed()
+                self._require_no_stream()
                 self.channel.reply(
                     request, {"pose": self.timeline.end.tolist(), "sequence": self.timeline.sequence}
                 )
             elif op == "append":
                 self._append(request)
+            elif op == "record":
+                self._record(request)
+            elif op == "stream_open":
+                self._open_stream(request)
+            elif op == "stream_point":
+                self._stream_point(request)
+            elif op == "stream_close":
+                self._close_stream(request)
             elif op == "stop":
                 self._shutdown = self._shutdown or bool(request.get("shutdown"))
                 if self.timeline is None:
@@ -300,18 +327,32 @@ class Controller:
                 + ": moves are refused until `stewart-host enable`"
             )
 
+    def _require_no_stream(self) -> None:
+        if self._stream is not None:
+            raise JobError(
+                f"stream {self._stream.number} is "
+                + ("open: close it first" if not self._stream.ended else "coming to rest: wait for it")
+            )
+
+    def _earliest(self) -> float:
+        """The first point not yet planned (timeline s): a new motion starts there, from rest."""
+        return self._tau() + self.manager.lead + 2 * CONTROL_PERIOD
+
     def _append(self, request: dict) -> None:
-        """Take a move to re-check; it is appended (and the request answered) once checked."""
+        """Take a motion to re-check; it is appended (and the request answered) once checked."""
         self._require_armed()
+        self._require_no_stream()
         if request.get("sequence") != self.timeline.sequence or self._recheck is not None:
             raise JobError("move: another move was planned meanwhile; plan it again")
         move = request.get("move")
         if not isinstance(move, Trajectory):
             raise InputError("move: expected a trajectory")
-        # the first point not yet planned: the move starts there, from rest
-        earliest = self._tau() + self.manager.lead + 2 * CONTROL_PERIOD
+        record = request.get("record")
+        if record is not None:  # a bad recording is refused before the move is taken
+            self.recorder.check(record.get("signals"), record.get("rate"), move.duration + TAIL)
         steps = motion_checks(self.model, move, chunk=RECHECK_CHUNK)
-        self._recheck = _Recheck(request, move, earliest, steps, time.monotonic() + RECHECK_TIMEOUT)
+        deadline = time.monotonic() + recheck_time(move.duration)
+        self._recheck = _Recheck(request, move, self._earliest(), steps, deadline, record)
 
     def _advance_recheck(self) -> None:
         """Run the re-check for up to RECHECK_BUDGET s; append the move once it passed whole."""
@@ -323,7 +364,7 @@ class Controller:
                 if time.monotonic() > pending.deadline:
                     raise InputError(
                         f"move: lasts {pending.move.duration:g} s, more than the control process can check "
-                        f"in {RECHECK_TIMEOUT:g} s; split it"
+                        f"in {recheck_time(pending.move.duration):g} s; split it"
                     )
                 if time.perf_counter() >= deadline:
                     return
@@ -335,20 +376,122 @@ class Controller:
             return
         self._recheck = None
         try:
-            earliest = max(pending.earliest, self._tau() + self.manager.lead + 2 * CONTROL_PERIOD)
-            start = self.timeline.append(pending.move, earliest)
+            start = self.timeline.append(pending.move, max(pending.earliest, self._earliest()))
         except StewartError as exc:
             self.channel.reply(pending.request, error=exc)
             return
         self.state = "moving"
-        self.channel.reply(
-            pending.request,
-            {
-                "start_in": start - self._tau(),
-                "duration": float(pending.move.duration),
-                "sequence": self.timeline.sequence,
-            },
+        answer = {
+            "start_in": start - self._tau(),
+            "start": start,
+            "duration": float(pending.move.duration),
+            "sequence": self.timeline.sequence,
+        }
+        if pending.record is not None:
+            recording = self.recorder.start(
+                pending.record.get("signals"),
+                pending.record.get("rate"),
+                start,
+                start + pending.move.duration + TAIL,
+            )
+            answer["recording"] = recording.describe()
+        self.channel.reply(pending.request, answer)
+
+    # -- the data recorder and streams -----------------------------------------------------------
+
+    def _record(self, request: dict) -> None:
+        """A recording of `duration` s from now: answered at once with its number and columns."""
+        self._require_armed()
+        duration = request.get("duration")
+        if (
+            isinstance(duration, bool)
+            or not isinstance(duration, (int, float))
+            or not 0 < duration <= MAX_RECORD
+        ):
+            raise InputError(f"duration: expected (0, {MAX_RECORD:g}] s, got {duration!r}")
+        now = self._tau()
+        recording = self.recorder.start(request.get("signals"), request.get("rate"), now, now + duration)
+        self.channel.reply(request, recording.describe())
+
+    def _open_stream(self, request: dict) -> None:
+        """A stream from where the timeline comes to rest, after the moves queued."""
+        self._require_armed()
+        self._require_no_stream()
+        if self._recheck is not None:
+            raise JobError("stream: a move is being checked; open the stream once it is queued")
+        rate, timeout = stream_settings(request.get("rate"), request.get("timeout"))
+        scale = request.get("scale", 1.0)
+        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not 0 < scale <= 1:
+            raise InputError(f"scale: expected a share (0, 1] of the fastest motion, got {scale!r}")
+        stream = Stream(
+            next(self._stream_numbers),
+            self.timeline.end,
+            self.model,
+            np.array(DEFAULT_MAX_VELOCITY) * scale,
+            np.array(DEFAULT_MAX_ACCELERATION) * scale,
         )
+        start = self.timeline.append(stream, self._earliest(), grid=CONTROL_PERIOD)
+        self._stream, self._stream_timeout, self._last_point = stream, timeout, time.monotonic()
+        self.state = "moving"
+        self.channel.reply(
+            request,
+            {"stream": stream.number, "start_in": start - self._tau(), "rate": rate, "timeout": timeout},
+        )
+
+    def _stream_point(self, request: dict) -> None:
+        """A target for the open stream; one out of reach ends it (the web process checked it
+        too). Points of a stream that ended meanwhile are dropped: its client is told why."""
+        stream = self._stream
+        if stream is None or stream.ended or request.get("stream") != stream.number:
+            return
+        self._last_point = time.monotonic()
+        try:
+            stream.point(request["pose"])
+        except InputError as exc:
+            self._end_stream(f"refused by the control process: {exc}", exc.exit_status)
+
+    def _close_stream(self, request: dict) -> None:
+        """Its client closes it, or the web process ends it (`reason`, `status`: a point out of
+        reach); a close request with an id is answered once the stream is at rest."""
+        stream = self._stream
+        if stream is None or request.get("stream") != stream.number:
+            raise JobError(f"stream {request.get('stream')}: not open")
+        if not stream.ended:
+            self._end_stream(request.get("reason", "closed by its client"), request.get("status", 0))
+        if "id" in request:
+            self._closing.append(request)
+
+    def _watch_stream(self) -> None:
+        """Once a cycle: end a stream whose client has gone quiet; answer the close requests
+        once it has come to rest."""
+        stream = self._stream
+        quiet = time.monotonic() - self._last_point
+        if not stream.ended and quiet > self._stream_timeout:
+            self._end_stream(
+                f"no point for {quiet:.2f} s (timeout {self._stream_timeout:g} s): stopped at the last point",
+                JobError.exit_status,
+            )
+        if stream.at_rest:
+            self._forget_stream(None)
+
+    def _end_stream(self, reason: str, status: int) -> None:
+        """No more points: the stream comes to rest at its last target; its client is told why
+        and the exit status its next point gets (0: it closed the stream itself)."""
+        stream = self._stream
+        stream.finish(reason)
+        self.channel.publish("stream_end", {"stream": stream.number, "reason": reason, "status": status})
+
+    def _forget_stream(self, error: StewartError | None) -> None:
+        """The stream is at rest (or the platform stopped: `error`): answer who closed it."""
+        stream, self._stream = self._stream, None
+        for request in self._closing:
+            if error is None:
+                self.channel.reply(
+                    request, {"stream": stream.number, "reason": stream.ended, "points": stream.points}
+                )
+            else:
+                self.channel.reply(request, error=error)
+        self._closing = []
 
     # -- status -----------------------------------------------------------------------------
 
@@ -402,10 +545,32 @@ class Controller:
                 "period_ms_max": float(periods.max()),
                 "cycles": manager.cycles,
             },
-            "moving_for": max(0.0, self.timeline.end_time - self._tau()) if armed else 0.0,
+            "moving_for": self._moving_for(),
             "sequence": self.timeline.sequence if armed else None,
             "vision_failure": getattr(self.vision, "last_failure", "") or "",
             "log_failure": self.log_failure,
+            "simulated": self.loop.truth is not None,
+            "stream": self._stream_status(),
+            "recordings": [recording.number for recording in self.recorder.active],
+        }
+
+    def _moving_for(self) -> float | None:
+        """Seconds until the motions queued end; None while a stream goes on (no end known)."""
+        if self.timeline is None:
+            return 0.0
+        left = self.timeline.end_time - self._tau()
+        return max(0.0, left) if math.isfinite(left) else None
+
+    def _stream_status(self) -> dict | None:
+        stream = self._stream
+        if stream is None:
+            return None
+        return {
+            "stream": stream.number,
+            "points": stream.points,
+            "since_point": time.monotonic() - self._last_point,
+            "timeout": self._stream_timeout,
+            "ended": stream.ended,
         }
 
     def _update_rates(self) -> None:

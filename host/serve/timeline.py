@@ -1,5 +1,6 @@
 """The serving controller's desired pose over time: a hold at one pose, then moves appended
-one after another as clients ask, each a rest-to-rest trajectory the controller checked whole. Times are the
+one after another as clients ask, each a rest-to-rest trajectory the controller checked whole
+(a move, a trajectory with its lead-in, a wave), or a stream (host.serve.stream), last. Times are the
 closed loop's trajectory time (s); poses home convention (m, rad)."""
 
 from __future__ import annotations
@@ -26,7 +27,6 @@ class Timeline(Trajectory):
     def __init__(self, pose) -> None:
         self._starts: list[float] = [0.0]
         self._pieces: list[Trajectory] = [hold(pose, 0.0)]
-        self._end_time = 0.0
         self.sequence = 0
 
     @property
@@ -36,29 +36,31 @@ class Timeline(Trajectory):
 
     @property
     def end_time(self) -> float:
-        """When the last move ends (s)."""
-        return self._end_time
+        """When the last move ends (s): inf while a stream (host.serve.stream) is open."""
+        return self._starts[-1] + self._pieces[-1].duration
 
-    def append(self, move: Trajectory, earliest: float) -> float:
+    def append(self, move: Trajectory, earliest: float, grid: float | None = None) -> float:
         """Run `move` (checked whole by the caller: host.serve.controller re-checks every move
-        it is handed) from the later of `earliest` and the end of the last move; returns its
-        start time (s). InputError if it does not start at `end`."""
+        it is handed) from the later of `earliest` and the end of the last move (rounded up to
+        a whole number of `grid` s, when given: a stream plans on the loop's grid of points);
+        returns its start time (s). InputError if it does not start at `end`."""
         jump = float(np.max(np.abs(move.start - self.end)))
         if jump > JOIN_TOLERANCE:
             raise InputError(
                 f"move: starts {jump:.3g} away from where the platform comes to rest; plan it again"
             )
-        start = max(earliest, self._end_time)
+        start = max(earliest, self.end_time)
+        if grid is not None:
+            start = math.ceil(start / grid - 1e-9) * grid
         self._starts.append(start)
         self._pieces.append(move)
-        self._end_time = start + move.duration
         self.sequence += 1
         return start
 
     def moving_at(self, t: float) -> bool:
         """Whether a move is in progress or still to come at time t (s); a timeline without
         moves holds (also before its time 0, during the lead after an enable)."""
-        return self.sequence > 0 and t < self._end_time
+        return self.sequence > 0 and t < self.end_time
 
     def forget_before(self, t: float) -> None:
         """Drop the moves that ended before time t (s), so a day of moves does not pile up."""

@@ -12,11 +12,9 @@ import threading
 import time
 from dataclasses import dataclass
 
-from host.serve.channel import Channel
+from host.serve.channel import REPLY_TIMEOUT, Channel
+from host.serve.recordings import Recordings
 from stewart_common.errors import InputError, JobError
-
-#: Seconds a request waits for the control process's answer.
-REPLY_TIMEOUT = 30.0
 
 
 @dataclass(frozen=True)
@@ -33,9 +31,11 @@ class WebSettings:
 
 class Bridge:
     """The web process's end of the channel: `call(op, **args)` waits for the control
-    process's answer (raising its error: InputError exit 2, JobError exit 1); `status` and
-    `pictures` are the newest it published (pictures already drawn by `draw`); `on_exit()`
-    is called when the control process says it is ending."""
+    process's answer (raising its error: InputError exit 2, JobError exit 1), `send(op,
+    **args)` does not; `status` and `pictures` are the newest it published (pictures already
+    drawn by `draw`), `recordings` what the data recorder sent, `stream_ends` why each stream
+    ended ({"reason", "status"} by number); `on_exit()` is called when the control process
+    says it is ending."""
 
     def __init__(self, channel: Channel, draw=None) -> None:
         self.channel = channel
@@ -44,29 +44,45 @@ class Bridge:
         self.status: dict | None = None
         self.pictures: list[str] | None = None
         self.updates = 0  # status snapshots received
+        self.recordings = Recordings()
+        self.stream_ends: dict[int, dict] = {}
         self._ids = itertools.count(1)
         self._waiting: dict[int, list] = {}
         self._lock = threading.Lock()
         self._changed = threading.Condition(self._lock)
         threading.Thread(target=self._receive, name="bridge", daemon=True).start()
 
-    def call(self, op: str, **args):
+    def call(self, op: str, reply_within: float = REPLY_TIMEOUT, **args):
         request_id = next(self._ids)
         with self._lock:
             self._waiting[request_id] = []
         self.channel.requests.put({"id": request_id, "op": op, **args})
-        deadline = time.monotonic() + REPLY_TIMEOUT
+        deadline = time.monotonic() + reply_within
         with self._changed:
             while not self._waiting[request_id]:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     del self._waiting[request_id]
-                    raise JobError(f"{op}: the control process did not answer within {REPLY_TIMEOUT:g} s")
+                    raise JobError(f"{op}: the control process did not answer within {reply_within:g} s")
                 self._changed.wait(left)
             reply = self._waiting.pop(request_id)[0]
         if reply["ok"]:
             return reply["result"]
         raise (InputError if reply["exit_status"] == 2 else JobError)(reply["error"])
+
+    def send(self, op: str, **args) -> None:
+        """A request the control process does not answer (a stream's point)."""
+        self.channel.requests.put({"op": op, **args})
+
+    def stream_ended(self, number: int) -> dict | None:
+        with self._lock:
+            return self.stream_ends.get(number)
+
+    def end_stream(self, number: int, reason: str, status: int) -> None:
+        """The web process ends a stream (a point out of reach): the control process is told."""
+        with self._lock:
+            self.stream_ends.setdefault(number, {"reason": reason, "status": status})
+        self.send("stream_close", stream=number, reason=reason, status=status)
 
     def wait_for_update(self, seen: int, timeout: float) -> int:
         """Block until a status newer than update number `seen` arrives (or timeout s)."""
@@ -89,6 +105,9 @@ class Bridge:
             if "pictures" in event and self.draw is not None:
                 self.pictures = self.draw(event["pictures"])
                 continue
+            if "recording" in event:
+                self.recordings.take(event["recording"])
+                continue
             with self._changed:
                 if "reply" in event:
                     if event["reply"] in self._waiting:
@@ -96,6 +115,9 @@ class Bridge:
                 elif "status" in event:
                     self.status = event["status"]
                     self.updates += 1
+                elif "stream_end" in event:
+                    ended = event["stream_end"]
+                    self.stream_ends.setdefault(ended["stream"], ended)
                 self._changed.notify_all()
 
 
@@ -116,6 +138,10 @@ def web_main(channel: Channel, settings: WebSettings) -> None:
     bridge = Bridge(channel, draw=lambda message: draw_jpegs(message, geometry, cameras))
     listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    # the connections it accepts inherit it: without, uvicorn's answer (its headers and its
+    # body written apart) waits for the client's delayed ACK, 40 ms a request on a kept-alive
+    # connection (a stream's points)
+    listener.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     listener.bind(("127.0.0.1", settings.port))
     listener.listen(64)
     channel.requests.put({"op": "listening", "port": listener.getsockname()[1]})

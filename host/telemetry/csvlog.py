@@ -198,6 +198,20 @@ def _values(values, count: int) -> list[float]:
     return values.tolist()
 
 
+def recording_csv(data: dict) -> str:
+    """A recording ({column: array}, t_s first, the telemetry's names) as the text of a CSV
+    that read_telemetry reads: numbers as repr (every bit kept), NaN as nan, states as names."""
+    columns = list(data)
+    cells = [
+        [str(v) for v in data[name]]
+        if name.startswith("state")
+        else ["nan" if not math.isfinite(v) else repr(v) for v in np.asarray(data[name], float).tolist()]
+        for name in columns
+    ]
+    lines = [",".join(columns)] + [",".join(row) for row in zip(*cells)]
+    return "\n".join(lines) + "\n"
+
+
 def incomplete_rows(path: str | os.PathLike) -> list[int]:
     """Line numbers of the rows of a telemetry CSV that read_telemetry leaves out: fields
     not as many as the header's (a file cut off mid-row)."""
