@@ -116,6 +116,19 @@ def frames_to_home(pose, frames: Frames, home_height: float) -> np.ndarray:
     return transform_to_pose(platform_in_base, home_height)
 
 
+@dataclass(frozen=True)
+class ToHome:
+    """frames_to_home for one set of frames, a function of the pose alone: what a trajectory
+    given in a frame is seen through (host.trajectory.Converted); it pickles, so the motion
+    can be handed to serve's control process."""
+
+    frames: Frames
+    home_height: float
+
+    def __call__(self, pose) -> np.ndarray:
+        return frames_to_home(pose, self.frames, self.home_height)
+
+
 def convert(pose, source: Frames, target: Frames, home_height: float) -> np.ndarray:
     """A pose given in `source` frames -> the same platform pose in `target` frames."""
     return home_to_frames(frames_to_home(pose, source, home_height), target, home_height)

@@ -228,7 +228,8 @@ class Sequence(Trajectory):
 
 class Converted(Trajectory):
     """A trajectory given in other coordinates (a named frame's), seen through `convert`, a
-    function of one pose (6,) -> (6,) (to the home convention): poses converted one by one,
+    function of one pose (6,) -> (6,) (to the home convention, host.frames.ToHome; it must
+    pickle for the trajectory to reach serve's control process): poses converted one by one,
     their rates by central differences over 2 * RATE_STEP s (what a setpoint's velocity needs)."""
 
     RATE_STEP = 1e-4  # s

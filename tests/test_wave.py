@@ -5,13 +5,14 @@ the gain, lag and error that made them."""
 from __future__ import annotations
 
 import math
+import pickle
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from host.frames import Frames, frames_to_home
+from host.frames import Frames, ToHome, frames_to_home
 from host.trajectory import Converted
 from host.wave import FADE, MAX_FREQUENCY, make_wave, phasor, response
 from stewart_common.errors import InputError
@@ -121,14 +122,12 @@ def test_the_response_leaves_out_missing_samples_and_needs_enough_of_them():
 def test_a_wave_in_a_frame_turns_about_its_pivot():
     frames = Frames(pivot=np.array([0.0, 0.0, 0.2]))
     wave = make_wave(np.zeros(6), "beta", 0.01, 1.0, 2)
-
-    def convert(pose):
-        return frames_to_home(pose, frames, 0.9)
-
-    seen = Converted(wave, convert)
+    seen = Converted(wave, ToHome(frames, 0.9))
     times = np.linspace(0, wave.duration, 300)
     homes = seen.sample_many(times)
-    np.testing.assert_allclose(homes, [convert(p) for p in wave.sample_many(times)])
+    np.testing.assert_allclose(homes, [frames_to_home(p, frames, 0.9) for p in wave.sample_many(times)])
+    # handed to serve's control process through a queue: it pickles
+    np.testing.assert_array_equal(pickle.loads(pickle.dumps(seen)).sample_many(times), homes)
     assert np.abs(homes[:, 0]).max() > 1e-3  # turning about a pivot 0.2 m up moves the origin sideways
     step = 1e-6
     numeric = (seen.sample_many(times[1:-1] + step) - seen.sample_many(times[1:-1] - step)) / (2 * step)

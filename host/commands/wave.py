@@ -33,7 +33,7 @@ def register(sub) -> None:
         "(the measured pose at its images' exposure against the wave), the RMS tracking error; with serve --sim "
         "the same for the true pose. --json: SI units (m or rad, Hz, phase lags in rad).",
     )
-    parser.add_argument("--axis", required=True, choices=POSE_AXES, help="the axis that moves")
+    parser.add_argument("--axis", required=True, help=f"the axis that moves: {', '.join(POSE_AXES)}")
     parser.add_argument("--amplitude", required=True, type=float, metavar="A", help="m (x, y, z) or rad")
     parser.add_argument("--frequency", required=True, type=float, metavar="HZ", help="Hz")
     parser.add_argument(
@@ -43,7 +43,7 @@ def register(sub) -> None:
         "--offset", type=float, default=0.0, metavar="O", help="centre's offset on the axis (m or rad)"
     )
     parser.add_argument("--frame", default="home", help="the frame whose axis moves (default home)")
-    parser.add_argument("--shape", choices=SHAPES, default="sine", help="sine (default) or triangle")
+    parser.add_argument("--shape", default="sine", help=f"{' or '.join(SHAPES)} (default sine)")
     add_record_option(parser, "the wave")
     add_client_options(parser)
     parser.set_defaults(handler=handle)

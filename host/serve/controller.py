@@ -409,8 +409,8 @@ class Controller:
             or not 0 < duration <= MAX_RECORD
         ):
             raise InputError(f"duration: expected (0, {MAX_RECORD:g}] s, got {duration!r}")
-        now = self._tau()
-        recording = self.recorder.start(request.get("signals"), request.get("rate"), now, now + duration)
+        first = self._tau() + CONTROL_PERIOD  # this cycle's row is written already
+        recording = self.recorder.start(request.get("signals"), request.get("rate"), first, first + duration)
         self.channel.reply(request, recording.describe())
 
     def _open_stream(self, request: dict) -> None:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.frames import Frames, frames_from_dict, frames_to_home, home_to_frames
+from host.frames import Frames, ToHome, frames_from_dict, frames_to_home, home_to_frames
 from host.kinematics import POSE_AXES
 from host.reach import Reachability
 from host.telemetry.csvlog import pose_columns
@@ -163,8 +163,7 @@ class Planner:
         """A trajectory given in `frame`'s coordinates, in the home convention."""
         if frame == HOME:
             return trajectory
-        frames = self._named(frame)
-        return Converted(trajectory, lambda pose: frames_to_home(pose, frames, self.geometry.home_height))
+        return Converted(trajectory, ToHome(self._named(frame), self.geometry.home_height))
 
     def trajectory(self, body: dict) -> Trajectory:
         """The trajectory a client sends: {"file": {"name", "text"}} (a trajectory file's text,

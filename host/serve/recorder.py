@@ -199,7 +199,8 @@ class Recorder:
         recording.filled = 0
 
     def _finish(self, recording: Recording, reason: str) -> None:
-        self._send(recording)
+        if recording.filled:
+            self._send(recording)
         self.active.remove(recording)
         self.publish(
             "recording",

@@ -22,15 +22,17 @@ PAGE_ROWS = 20_000
 
 class Recorded:
     """One recording as received: `columns`, `rate` (Hz), `start`/`end` (timeline s), the
-    chunks, `done` with the control process's own count of `rows` and `cycles`, `reason` ('':
-    its window ended), `lost` (rows missing between chunks or at the end)."""
+    chunks (`received` rows), `done` with the control process's own count of the rows it
+    `taken` and the `cycles` its window spanned, `reason` ('': the window ended), `lost`: rows
+    it took that are not here (between chunks so far; once done, all)."""
 
     def __init__(self, info: dict) -> None:
         self.number, self.columns, self.rate = info["recording"], info["columns"], info["rate"]
         self.start, self.end = info["start"], info["end"]
         self.chunks: list[np.ndarray] = []
-        self.received = 0
+        self.received = 0  # rows here
         self.lost = 0
+        self._next = 0  # the row the next chunk should start with
         self.done = False
         self.taken = 0  # rows the control process took
         self.cycles = 0
@@ -38,19 +40,17 @@ class Recorded:
         self._array: np.ndarray | None = None
 
     def add(self, first: int, rows: np.ndarray) -> None:
-        self.lost += max(0, first - self.received)
+        """A chunk of rows, the first of them row `first` of those the control process took."""
+        self.lost += max(0, first - self._next)
+        self._next = first + len(rows)
         self.chunks.append(rows)
-        self.received = first + len(rows)
+        self.received += len(rows)
         self._array = None
 
     def finish(self, event: dict) -> None:
-        self.done, self.taken, self.cycles, self.reason = (
-            True,
-            event["rows"],
-            event["cycles"],
-            event["reason"],
-        )
-        self.lost += max(0, self.taken - self.received)
+        self.done, self.taken = True, event["rows"]
+        self.cycles, self.reason = event["cycles"], event["reason"]
+        self.lost = self.taken - self.received
 
     def array(self) -> np.ndarray:
         """Every row received (rows, columns)."""

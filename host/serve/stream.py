@@ -42,13 +42,12 @@ def follow(position, velocity, target, max_velocity, max_acceleration, period: f
     axis can still stop on the target, decelerating at max_acceleration one period at a time
     (the last step lands on it). Returns (position, velocity) a period later; arrays (6,)."""
     error = target - position
-    distance = np.abs(error)
-    steps = distance / (max_acceleration * period * period)  # the distance in a * period² units
-    stopping = np.where(
-        steps <= 1.0,
-        distance / period,
-        max_acceleration * period * (np.sqrt(1.0 + 8.0 * steps) - 1.0) / 2.0,
-    )
+    step = max_acceleration * period  # the speed one period's acceleration changes (m/s)
+    distance = np.abs(error) / (step * period)  # in units of a * period²
+    # at speed u steps it moves u this period, then u-1, u-2, ... to a stop: in all
+    # (n+1) u - n(n+1)/2 for n = floor(u); the largest u whose total is `distance`:
+    n = np.floor((np.sqrt(1.0 + 8.0 * distance) - 1.0) / 2.0)
+    stopping = step * (distance + n * (n + 1) / 2) / (n + 1)
     wanted = np.sign(error) * np.minimum(max_velocity, stopping)
     change = max_acceleration * period
     velocity = np.clip(wanted, velocity - change, velocity + change)
