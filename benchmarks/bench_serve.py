@@ -64,6 +64,41 @@ BROWSER_ARGS = [
 ]
 
 
+@contextlib.contextmanager
+def bench_server(bench: Bench, record: Path | None = None):
+    """On the real-time bench: the relay, firmware_sim (with `record`: its steps) and `serve`
+    with its vision and web processes, open loop, lead LEAD, its server file in the bench's
+    directory; yields (serve, firmware_sim, a Hexapod connected to it, the server file)."""
+    server_file = bench.directory / "server.json"
+    os.environ["STEWART_HOST_SERVER_FILE"] = str(server_file)
+    try:
+        bench.start_bus()
+        firmware = bench.start_firmware(record=record)
+        host = bench.start(
+            "serve",
+            sys.executable,
+            "-m",
+            "host",
+            "serve",
+            "--interface",
+            "remote",
+            "--can",
+            bench.url,
+            "--geometry",
+            str(GEOMETRY),
+            "--cameras",
+            str(CAMERAS),
+            "--camera",
+            f"sim:{bench.true_geometry()}",
+            "--open-loop",
+            "--lead",
+            str(LEAD),
+        )
+        yield host, firmware, Hexapod(server_file=server_file, wait_for_server=90), server_file
+    finally:
+        del os.environ["STEWART_HOST_SERVER_FILE"]
+
+
 def server_cpu(pid: int) -> tuple[float, float]:
     """CPU seconds so far of the control process and of its children (web, vision)."""
     own = cpu_seconds(pid) or 0.0
@@ -255,33 +290,8 @@ def run(quick: bool = False) -> None:
     count = 6 if quick else 20
     with tempfile.TemporaryDirectory(prefix="bench-serve-") as scratch, Bench(Path(scratch)) as bench:
         directory = Path(scratch)
-        server_file = directory / "server.json"
-        os.environ["STEWART_HOST_SERVER_FILE"] = str(server_file)
-        try:
-            bench.start_bus()
-            record = directory / "steps.npz"
-            firmware = bench.start_firmware(record=record)
-            host = bench.start(
-                "serve",
-                sys.executable,
-                "-m",
-                "host",
-                "serve",
-                "--interface",
-                "remote",
-                "--can",
-                bench.url,
-                "--geometry",
-                str(GEOMETRY),
-                "--cameras",
-                str(CAMERAS),
-                "--camera",
-                f"sim:{bench.true_geometry()}",
-                "--open-loop",
-                "--lead",
-                str(LEAD),
-            )
-            client = Hexapod(server_file=server_file, wait_for_server=90)
+        record = directory / "steps.npz"
+        with bench_server(bench, record) as (host, firmware, client, server_file):
             faults: list[str] = []
             recover(client)
             rows = [("no client", watch(client, host.pid, PHASE))]
@@ -303,8 +313,6 @@ def run(quick: bool = False) -> None:
             client.stop(shutdown=True)
             host.wait(30)
             firmware.stop()
-        finally:
-            del os.environ["STEWART_HOST_SERVER_FILE"]
         delays = np.array(latencies(record, calls)) * 1e3
     print(f"serve on the real-time bench, open loop ({load_average()} at the end)")
     if delays.size:
