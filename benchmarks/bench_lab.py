@@ -32,15 +32,19 @@ from benchmarks.timing import print_table
 from harness.bench import Bench, load_average
 from harness.serving import served
 from host.loop.link import CONTROL_PERIOD
+from stewart_common.errors import JobError
 
 #: The waves of the Bode table: (axis, amplitude m or rad) at each frequency (Hz) with the
 #: full cycles each runs (at least 2 s of them, and two cycles).
 AXES = (("x", 1e-3), ("theta", 1e-3))
 FREQUENCIES = (0.1, 0.5, 1.0, 2.0, 5.0)
-#: The stream: its rate (Hz), the step of its target (m, on x), the time at each level (s).
+#: The stream: its rate (Hz), the step of its target (m, on x), the time at each level (s),
+#: its timeout (s): longer than the default 0.5 s, which a machine this loaded (load average
+#: 15 on 2 cores) exceeds now and then, holding up the client or the web process.
 STREAM_RATE = 100.0
 STEP = 0.0005
 LEVEL = 0.5
+STREAM_TIMEOUT = 2.0
 
 
 def cycles_at(frequency: float) -> int:
@@ -98,26 +102,34 @@ def plot_bode(rows: list[dict], path: Path) -> None:
     print(f"  plot: {path}")
 
 
-def stream_steps(rig, count: int) -> tuple[list[float], dict]:
+def stream_steps(rig, count: int, sends: list[float], ended: list[str]) -> tuple[list[float], dict]:
     """A stream at STREAM_RATE whose target steps by STEP on x every LEVEL s, `count` times;
-    the monotonic time of each step's first send(), and the server's status at the end (its
-    timing: the last 10 s, the stream and a recording running)."""
+    the monotonic time each step's first point was posted, and the server's status at the end
+    (its timing: the last 10 s, the stream and a recording running). Each point's round trip
+    (s) goes to `sends`; a stream the server ended (a timeout) to `ended`, and another opens."""
     here = np.array([rig.status()["desired"][axis] for axis in ("x", "y", "z", "alpha", "beta", "theta")])
     calls = []
-    with rig.stream(rate=STREAM_RATE) as stream:
-        for k in range(count):
-            target = here + [STEP * (k % 2 == 0), 0, 0, 0, 0, 0]
+    stream = rig.stream(rate=STREAM_RATE, timeout=STREAM_TIMEOUT)
+    for k in range(count):
+        target = here + [STEP * (k % 2 == 0), 0, 0, 0, 0, 0]
+        try:
             for n in range(int(LEVEL * STREAM_RATE)):
-                if n == 0:
-                    calls.append(time.monotonic())
                 stream.send(target.tolist())
-        status = rig.status()
+                if n == 0:
+                    calls.append(time.monotonic() - stream.round_trip)
+                sends.append(stream.round_trip)
+        except JobError as exc:
+            ended.append(str(exc))
+            rig.wait(timeout=30)
+            stream = rig.stream(rate=STREAM_RATE, timeout=STREAM_TIMEOUT)
+    status = rig.status()
+    stream.close()
     return calls, status
 
 
-def stream_latency(directory: Path, count: int) -> tuple[np.ndarray, dict, int]:
+def stream_latency(directory: Path, count: int, sends: list, ended: list) -> tuple[np.ndarray, dict, int]:
     """On the bench: the latencies (s), the status with a stream and a recorder running, and
-    the steps sent."""
+    the steps sent (see stream_steps for `sends` and `ended`)."""
     with Bench(directory) as bench:
         record = directory / "steps.npz"
         with bench_server(bench, record) as (host, firmware, rig, _):
@@ -128,7 +140,7 @@ def stream_latency(directory: Path, count: int) -> tuple[np.ndarray, dict, int]:
             )
             recorder.start()
             time.sleep(1.0)
-            calls, status = stream_steps(rig, count)
+            calls, status = stream_steps(rig, count, sends, ended)
             recorder.join(count * LEVEL + 120)
             rig.stop(shutdown=True)
             host.wait(30)
@@ -187,8 +199,17 @@ def run(quick: bool = False) -> None:
 
         count = 10 if quick else 60
         print(f"2. A stream at {STREAM_RATE:g} Hz on the real-time bench ({load_average()} at the start)")
-        delays, status, steps = stream_latency(scratch / "stream", count)
+        sends, ended = [], []
+        delays, status, steps = stream_latency(scratch / "stream", count, sends, ended)
         delays *= 1e3
+        took = np.array(sends) * 1e3
+        print(
+            f"  a point's round trip (its POST answered; the wait for its period left out): p50 "
+            f"{np.percentile(took, 50):.1f} ms, p99 {np.percentile(took, 99):.1f} ms, max {took.max():.0f} ms "
+            f"over {took.size}"
+        )
+        for reason in ended:
+            print(f"  a stream ended (another was opened): {reason}")
         if delays.size:
             print_table(
                 f"stream-to-applied latency (send() -> first changed setpoint a node applies; lead {LEAD * 1e3:g} ms)",

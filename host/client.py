@@ -311,6 +311,7 @@ class Stream:
         )
         self._next = time.monotonic()
         self.sent = 0
+        self.round_trip = 0.0  # s the last point took to be answered, the wait for its period left out
 
     def send(self, pose, frame: str | None = None) -> dict:
         """Send the next target pose (a dict or six numbers, missing axes 0, in the stream's
@@ -321,10 +322,12 @@ class Stream:
         self._next = max(self._next + 1.0 / self.rate, time.monotonic())
         body = json.dumps({"pose": _pose(pose, frame)}, allow_nan=False).encode()
         headers = {"Authorization": f"Bearer {self._hexapod._token}", "Content-Type": "application/json"}
+        began = time.monotonic()
         try:
             self._connection.request("POST", self._route, body, headers)
             response = self._connection.getresponse()
             data = response.read()
+            self.round_trip = time.monotonic() - began
         except (OSError, http.client.HTTPException) as exc:
             self._connection.close()
             raise JobError(f"stream {self.number}: cannot reach stewart-host serve: {exc}") from None

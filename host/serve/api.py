@@ -251,6 +251,7 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
         if ended is None and number not in streams:
             raise InputError(f"stream: no stream {number}")
         if ended is not None:
+            streams.pop(number, None)
             raise (InputError if ended["status"] == 2 else JobError)(
                 f"stream {number} ended: {ended['reason']}"
             )
