@@ -25,6 +25,7 @@ import os
 import socket
 import time
 import urllib.error
+import urllib.parse
 import urllib.request
 
 import numpy as np
@@ -245,7 +246,7 @@ class Hexapod:
     # -- state
     def status(self, frame: str = "home") -> dict:
         """Everything the server reports: state and why, poses, legs, rates, loop timing, frames."""
-        return self._call("GET", f"/api/status?frame={urllib.request.quote(frame)}")
+        return self._call("GET", f"/api/status?frame={urllib.parse.quote(frame)}")
 
     def pose(self, frame: str = "home") -> dict:
         """{"desired", "measured", "commanded"} pose dicts in `frame` (None when unknown)."""
@@ -280,7 +281,7 @@ class Hexapod:
     def limits(self, axis: str, from_pose=None, frame: str = "home") -> dict:
         """Travel along `axis` both ways to the first limit, from `from_pose` (default: the
         desired pose now), in `frame`: {"low", "high", "negative", "positive", ...}."""
-        body = {"axis": axis, "frame": frame}
+        body: dict[str, object] = {"axis": axis, "frame": frame}
         if from_pose is not None:
             body["from_pose"] = _pose(from_pose, frame)
         return self._call("POST", "/api/limits", body)

@@ -119,7 +119,8 @@ class Controller:
         self._next_status = self._next_picture = self._next_prune = 0.0
         self._rate_mark = (time.monotonic(), 0, 0)
         self.rates = {"loop": 0.0, "vision": 0.0}
-        self._wall_zero = self._clock_zero = None
+        self._wall_zero: float | None = None  # s, monotonic and the manager's clock when pacing began
+        self._clock_zero = 0.0
         self.recorder = loop.recorder = Recorder(channel.publish, has_truth=loop.truth is not None)
         self._stream: Stream | None = None  # the stream open, or coming to rest
         self._stream_timeout = 0.0
@@ -226,9 +227,9 @@ class Controller:
             self._enabled = []
         self._between_cycles()
         if self._recheck is not None:
-            self._advance_recheck()
+            self._advance_recheck(self._recheck)
         if self._stream is not None:
-            self._watch_stream()
+            self._watch_stream(self._stream)
         if self._stop_requests:
             raise StopCommand("stopped by a client: platform stopped")
 
@@ -283,11 +284,9 @@ class Controller:
                 if self.on_listening is not None:
                     self.on_listening(request["port"])
             elif op == "base":
-                self._require_armed()
+                timeline = self._require_armed()
                 self._require_no_stream()
-                self.channel.reply(
-                    request, {"pose": self.timeline.end.tolist(), "sequence": self.timeline.sequence}
-                )
+                self.channel.reply(request, {"pose": timeline.end.tolist(), "sequence": timeline.sequence})
             elif op == "append":
                 self._append(request)
             elif op == "record":
@@ -319,13 +318,15 @@ class Controller:
         except StewartError as exc:
             self.channel.reply(request, error=exc)
 
-    def _require_armed(self) -> None:
+    def _require_armed(self) -> Timeline:
+        """The timeline moves are added to; JobError while the platform is stopped or stopping."""
         if self.timeline is None or self._stop_requests:
             raise JobError(
                 f"platform {self.state}"
                 + (f" ({self.reason})" if self.reason else "")
                 + ": moves are refused until `stewart-host enable`"
             )
+        return self.timeline
 
     def _require_no_stream(self) -> None:
         if self._stream is not None:
@@ -340,9 +341,9 @@ class Controller:
 
     def _append(self, request: dict) -> None:
         """Take a motion to re-check; it is appended (and the request answered) once checked."""
-        self._require_armed()
+        timeline = self._require_armed()
         self._require_no_stream()
-        if request.get("sequence") != self.timeline.sequence or self._recheck is not None:
+        if request.get("sequence") != timeline.sequence or self._recheck is not None:
             raise JobError("move: another move was planned meanwhile; plan it again")
         move = request.get("move")
         if not isinstance(move, Trajectory):
@@ -354,9 +355,8 @@ class Controller:
         deadline = time.monotonic() + recheck_time(move.duration)
         self._recheck = _Recheck(request, move, self._earliest(), steps, deadline, record)
 
-    def _advance_recheck(self) -> None:
+    def _advance_recheck(self, pending: _Recheck) -> None:
         """Run the re-check for up to RECHECK_BUDGET s; append the move once it passed whole."""
-        pending = self._recheck
         deadline = time.perf_counter() + RECHECK_BUDGET
         try:
             while True:
@@ -376,7 +376,8 @@ class Controller:
             return
         self._recheck = None
         try:
-            start = self.timeline.append(pending.move, max(pending.earliest, self._earliest()))
+            timeline = self._require_armed()  # a stop may have come during the re-check
+            start = timeline.append(pending.move, max(pending.earliest, self._earliest()))
         except StewartError as exc:
             self.channel.reply(pending.request, error=exc)
             return
@@ -385,7 +386,7 @@ class Controller:
             "start_in": start - self._tau(),
             "start": start,
             "duration": float(pending.move.duration),
-            "sequence": self.timeline.sequence,
+            "sequence": timeline.sequence,
         }
         if pending.record is not None:
             recording = self.recorder.start(
@@ -415,7 +416,7 @@ class Controller:
 
     def _open_stream(self, request: dict) -> None:
         """A stream from where the timeline comes to rest, after the moves queued."""
-        self._require_armed()
+        timeline = self._require_armed()
         self._require_no_stream()
         if self._recheck is not None:
             raise JobError("stream: a move is being checked; open the stream once it is queued")
@@ -425,12 +426,12 @@ class Controller:
             raise InputError(f"scale: expected a share (0, 1] of the fastest motion, got {scale!r}")
         stream = Stream(
             next(self._stream_numbers),
-            self.timeline.end,
+            timeline.end,
             self.model,
             np.array(DEFAULT_MAX_VELOCITY) * scale,
             np.array(DEFAULT_MAX_ACCELERATION) * scale,
         )
-        start = self.timeline.append(stream, self._earliest(), grid=CONTROL_PERIOD)
+        start = timeline.append(stream, self._earliest(), grid=CONTROL_PERIOD)
         self._stream, self._stream_timeout, self._last_point = stream, timeout, time.monotonic()
         self.state = "moving"
         self.channel.reply(
@@ -461,10 +462,9 @@ class Controller:
         if "id" in request:
             self._closing.append(request)
 
-    def _watch_stream(self) -> None:
+    def _watch_stream(self, stream: Stream) -> None:
         """Once a cycle: end a stream whose client has gone quiet; answer the close requests
         once it has come to rest."""
-        stream = self._stream
         quiet = time.monotonic() - self._last_point
         if not stream.ended and quiet > self._stream_timeout:
             self._end_stream(
@@ -505,7 +505,8 @@ class Controller:
     def snapshot(self) -> dict:
         """The status clients see (home convention poses, m and rad; extensions m)."""
         manager, result = self.manager, self._result
-        armed = self.timeline is not None
+        timeline = self.timeline
+        armed = timeline is not None
         effect = self.loop.history.at(manager.clock.now()) if armed else None
         commanded = effect[0].tolist() if effect is not None else None
         commanded_extensions = effect[2].tolist() if effect is not None else [None] * 6
@@ -534,7 +535,7 @@ class Controller:
             "desired": result.last_desired.tolist() if armed and result.last_desired is not None else None,
             "measured": result.last_measured.tolist() if armed and result.last_measured is not None else None,
             "measured_age": now - exposed if armed and exposed is not None else None,
-            "at_rest_for": max(0.0, self._tau() - self.timeline.end_time) if armed else 0.0,
+            "at_rest_for": max(0.0, self._tau() - timeline.end_time) if timeline is not None else 0.0,
             "vision_timeout": self.loop.settings.vision_timeout,
             "commanded": commanded,
             "legs": legs,
@@ -546,7 +547,7 @@ class Controller:
                 "cycles": manager.cycles,
             },
             "moving_for": self._moving_for(),
-            "sequence": self.timeline.sequence if armed else None,
+            "sequence": timeline.sequence if timeline is not None else None,
             "vision_failure": getattr(self.vision, "last_failure", "") or "",
             "log_failure": self.log_failure,
             "simulated": self.loop.truth is not None,

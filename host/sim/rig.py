@@ -27,16 +27,21 @@ BOARD_FOCAL_ERROR = 1e-3  # relative, on fx and fy
 BOARD_BASELINE_ERROR = 1e-4  # m, the right camera along the baseline
 
 
-def perturbed_geometry(nominal: Geometry, seed: int, error: float = MANUFACTURING_ERROR) -> Geometry:
-    """`nominal` with each base/platform joint coordinate and each leg_length_at_zero moved
-    by an independent uniform draw in [-error, +error] (m). Markers stay where they are: they
-    are the measurement's reference and are surveyed on the real platform."""
+def perturbed_geometry(
+    nominal: Geometry, seed: int, error: float = MANUFACTURING_ERROR, leg_zero_error: float | None = None
+) -> Geometry:
+    """`nominal` with each base/platform joint coordinate moved by an independent uniform draw
+    in [-error, +error] (m) and each leg_length_at_zero by one in ±leg_zero_error (m; None:
+    ±error). Markers stay where they are: they are the measurement's reference and are
+    surveyed on the real platform."""
     rng = np.random.default_rng(seed)
+    legs = error if leg_zero_error is None else leg_zero_error
+    errors = f"{error * 1e3:g} mm errors" + ("" if legs == error else f", leg zeros {legs * 1e3:g} mm")
     return nominal.with_changes(
         base_joints=nominal.base_joints + rng.uniform(-error, error, (6, 3)),
         platform_joints=nominal.platform_joints + rng.uniform(-error, error, (6, 3)),
-        leg_length_at_zero=nominal.leg_length_at_zero + rng.uniform(-error, error, 6),
-        source=f"{nominal.source} + {error * 1e3:g} mm errors (seed {seed})",
+        leg_length_at_zero=nominal.leg_length_at_zero + rng.uniform(-legs, legs, 6),
+        source=f"{nominal.source} + {errors} (seed {seed})",
     )
 
 
@@ -68,7 +73,9 @@ def perturbed_cameras(
                 Camera(camera.name, K, camera.dist, camera.R, camera.t, camera.image_size), turn, centre
             )
         )
-    return StereoCameras(*moved, source=f"{cameras.source} + board-calibration errors (seed {seed})")
+    return StereoCameras(
+        moved[0], moved[1], source=f"{cameras.source} + board-calibration errors (seed {seed})"
+    )
 
 
 def turned_camera(camera: Camera, rotation_vector, centre=None) -> Camera:
@@ -119,7 +126,7 @@ class SimulatedRig:
         self.host_bus = DirectBus(self._hub)
         self.firmware = FirmwareRuntime(self.node_bus, clock="lockstep", config=firmware_config, seed=seed)
         self.node_bus.deliver = self.firmware.on_message_received
-        self._truth = PoseFromExtensions(true_geometry, leg_growth)
+        self._truth = PoseFromExtensions(true_geometry, leg_growth) if true_geometry is not None else None
 
     def link(self, listeners=(), lead: float = DEFAULT_LEAD) -> LinkManager:
         """The host's LinkManager on this rig, in lockstep; `listeners` (a CAN log) see every
@@ -138,6 +145,8 @@ class SimulatedRig:
     def true_pose(self, t: float = 0.0) -> np.ndarray:
         """The platform's real pose now (relative to home): FK of the true geometry, its legs
         grown as they are at clock time t (s)."""
+        if self._truth is None:
+            raise RuntimeError("SimulatedRig.true_pose: the rig was made without its true geometry")
         return self._truth(self.true_extensions(), t)
 
     def close(self) -> None:
