@@ -123,7 +123,9 @@ class Hexapod:
         waypoints (arrays (N,) and (N, 6), or a dict {"t", "poses"}), in `frame` (default home).
         Returns at once; `wait()` for the end; `record` as for move."""
         if isinstance(path_or_points, (str, os.PathLike)):
-            body = {"file": {"name": os.fspath(path_or_points), "text": _read_text(path_or_points)}}
+            body: dict[str, object] = {
+                "file": {"name": os.fspath(path_or_points), "text": _read_text(path_or_points)}
+            }
         else:
             times, poses = (
                 (path_or_points["t"], path_or_points["poses"])

@@ -154,7 +154,7 @@ class ClosedLoop:
     ) -> None:
         self.manager, self.geometry, self.vision = manager, geometry, vision
         self.telemetry, self.truth, self.settings = telemetry, truth, settings
-        self.recorder = None  # a second sink of the telemetry rows (serve's data recorder), or None
+        self.recorder: Any = None  # a second sink of the telemetry rows (serve's data recorder), or None
         self.status_line = status_line
         self.corrector = PoseCorrector(settings.corrector)
         self.history = CommandHistory()

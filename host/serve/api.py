@@ -197,7 +197,7 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
         simulated = bool(bridge.status and bridge.status.get("simulated"))
         needed = WAVE_SIGNALS + (["true"] if simulated else [])
         if asked is None:  # only what its response needs
-            signals = needed
+            signals: list[str] | None = needed
         else:  # what was asked (every signal: none named) and what the response needs
             signals = list(asked["signals"]) + needed if asked.get("signals") else None
         result = append(plan, {"signals": signals})

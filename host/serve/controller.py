@@ -210,8 +210,8 @@ class Controller:
             self._recheck = None
         self.recorder.stop_all(str(refused))
         if self._stream is not None:
-            self._end_stream(str(refused), refused.exit_status)
-            self._forget_stream(refused)
+            self._end_stream(self._stream, str(refused), refused.exit_status)
+            self._forget_stream(self._stream, refused)
         self._publish_status()
 
     # -- every cycle -------------------------------------------------------------------------
@@ -382,7 +382,7 @@ class Controller:
             self.channel.reply(pending.request, error=exc)
             return
         self.state = "moving"
-        answer = {
+        answer: dict[str, object] = {
             "start_in": start - self._tau(),
             "start": start,
             "duration": float(pending.move.duration),
@@ -449,7 +449,7 @@ class Controller:
         try:
             stream.point(request["pose"])
         except InputError as exc:
-            self._end_stream(f"refused by the control process: {exc}", exc.exit_status)
+            self._end_stream(stream, f"refused by the control process: {exc}", exc.exit_status)
 
     def _close_stream(self, request: dict) -> None:
         """Its client closes it, or the web process ends it (`reason`, `status`: a point out of
@@ -458,7 +458,7 @@ class Controller:
         if stream is None or request.get("stream") != stream.number:
             raise JobError(f"stream {request.get('stream')}: not open")
         if not stream.ended:
-            self._end_stream(request.get("reason", "closed by its client"), request.get("status", 0))
+            self._end_stream(stream, request.get("reason", "closed by its client"), request.get("status", 0))
         if "id" in request:
             self._closing.append(request)
 
@@ -468,22 +468,22 @@ class Controller:
         quiet = time.monotonic() - self._last_point
         if not stream.ended and quiet > self._stream_timeout:
             self._end_stream(
+                stream,
                 f"no point for {quiet:.2f} s (timeout {self._stream_timeout:g} s): stopped at the last point",
                 JobError.exit_status,
             )
         if stream.at_rest:
-            self._forget_stream(None)
+            self._forget_stream(stream, None)
 
-    def _end_stream(self, reason: str, status: int) -> None:
+    def _end_stream(self, stream: Stream, reason: str, status: int) -> None:
         """No more points: the stream comes to rest at its last target; its client is told why
         and the exit status its next point gets (0: it closed the stream itself)."""
-        stream = self._stream
         stream.finish(reason)
         self.channel.publish("stream_end", {"stream": stream.number, "reason": reason, "status": status})
 
-    def _forget_stream(self, error: StewartError | None) -> None:
+    def _forget_stream(self, stream: Stream, error: StewartError | None) -> None:
         """The stream is at rest (or the platform stopped: `error`): answer who closed it."""
-        stream, self._stream = self._stream, None
+        self._stream = None
         for request in self._closing:
             if error is None:
                 self.channel.reply(

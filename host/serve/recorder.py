@@ -165,8 +165,14 @@ class Recorder:
         if not self.active:
             return
         row = self._row
-        values = (t, desired, measured, measured_at, commanded, correction, true)
-        values += (
+        values = (
+            t,
+            desired,
+            measured,
+            measured_at,
+            commanded,
+            correction,
+            true,
             commanded_extensions,
             reported_extensions,
             following,
