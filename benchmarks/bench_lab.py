@@ -14,10 +14,14 @@
 3. On the real-time bench: the data recorder at the control rate for 10 minutes (1 with
    --quick), every signal: rows the control process took, rows received, rows lost (none
    expected), the loop's cycles late (a gap in t_s of more than 1.5 periods: the loop ran
-   late, no row lost)."""
+   late, no row lost).
+4. What each costs the control process a cycle: a row of every signal into a recording, and
+   a stream's point taken and pose planned (each checked against the reachability model with
+   the cameras' views; the follower; the legs' speed and acceleration): CPU time per call."""
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import tempfile
@@ -29,7 +33,7 @@ import numpy as np
 
 from benchmarks.bench_serve import LEAD, bench_server, latencies, recover
 from benchmarks.timing import print_table
-from harness.bench import Bench, load_average
+from harness.bench import CAMERAS, GEOMETRY, Bench, load_average
 from harness.serving import served
 from host.loop.link import CONTROL_PERIOD
 from stewart_common.errors import JobError
@@ -169,6 +173,45 @@ def recorder_loss(directory: Path, seconds: float) -> dict:
     }
 
 
+def cycle_costs() -> tuple[float, float]:
+    """(s a recorded row of every signal, s a stream's point and planned pose) in the control
+    process, CPU time per cycle."""
+    from host.geometry import load_geometry
+    from host.reach import Reachability
+    from host.serve.recorder import Recorder
+    from host.serve.stream import Stream
+    from host.trajectory import DEFAULT_MAX_ACCELERATION, DEFAULT_MAX_VELOCITY
+    from host.vision.cameras import load_cameras
+
+    recorder = Recorder(lambda kind, data: None, has_truth=True)
+    recorder.start(None, None, 0.0, 100.0)
+    pose, legs = np.full(6, 1e-3), [0.01] * 6
+    row = (pose, pose, pose, pose, legs, legs, ["ENABLED"] * 6)
+
+    def record() -> None:
+        recorder.write(0.0, *row, true=pose, measured_at=0.0, following=legs)
+
+    model = Reachability(load_geometry(GEOMETRY), cameras=load_cameras(CAMERAS))
+    stream = Stream(1, np.zeros(6), model, DEFAULT_MAX_VELOCITY, DEFAULT_MAX_ACCELERATION)
+    cycles = itertools.count(1)
+
+    def plan() -> None:  # a point taken (checked) and the next pose planned (checked), each cycle
+        k = next(cycles)
+        stream.point(np.array([0.02, 0, 0.01, 0, 0, 0.02]) * math.sin(k / 400))
+        stream.sample_many(np.array([k * CONTROL_PERIOD]))
+
+    return cpu_per_call(record, 5000), cpu_per_call(plan, 1000)
+
+
+def cpu_per_call(function, calls: int) -> float:
+    """CPU seconds per call of this process (not the wall time: the machine is shared, and a
+    descheduled call would count another job's time)."""
+    started = time.process_time()
+    for _ in range(calls):
+        function()
+    return (time.process_time() - started) / calls
+
+
 def run(quick: bool = False) -> None:
     with tempfile.TemporaryDirectory(prefix="bench-lab-") as scratch:
         scratch = Path(scratch)
@@ -261,3 +304,9 @@ def run(quick: bool = False) -> None:
             ],
         )
         print(f"  ({load_average()} at the end)")
+    row, pose = cycle_costs()
+    print(
+        f"4. A cycle's cost in the control process (CPU): a row of every signal recorded {row * 1e6:.0f} us; "
+        f"a stream's point and planned pose (reach with the cameras' views, follower, legs' limits) {pose * 1e6:.0f} us "
+        f"({load_average()})"
+    )
