@@ -1,5 +1,6 @@
 """The map of docs/architecture.md, checked against the code: the direction of the imports
-between packages, no import cycles, and no document citing a file the repository lacks."""
+between packages, no import cycles, no document citing a file the repository lacks, and the
+Python client importing only the standard library and numpy."""
 
 from __future__ import annotations
 
@@ -185,3 +186,19 @@ def test_the_benchmarks_load_without_the_test_extras():
         check=False,
     )
     assert done.returncode == 0, done.stderr.strip().splitlines()[-1:]
+
+
+def test_the_client_needs_only_the_standard_library_and_numpy():
+    found = subprocess.run(
+        [sys.executable, "-c", "import sys, host.client; print(' '.join(sorted(sys.modules)))"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
+    heavy = {"scipy", "yaml", "cv2", "fastapi", "cantools", "can"}
+    assert not heavy & {name.split(".")[0] for name in found}
+    from host.client import POSE_AXES as CLIENT_AXES
+    from host.kinematics import POSE_AXES
+
+    assert CLIENT_AXES == POSE_AXES

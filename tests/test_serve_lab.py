@@ -7,15 +7,12 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 import threading
 import time
 
 import numpy as np
 import pytest
 
-from harness.processes import REPO
 from harness.serving import served
 from host.kinematics import POSE_AXES
 from host.loop.link import CONTROL_PERIOD
@@ -23,6 +20,9 @@ from host.serve.stream import TIMEOUT
 from host.telemetry.csvlog import read_telemetry
 from host.trajectory import DEFAULT_MAX_ACCELERATION, DEFAULT_MAX_VELOCITY, load_trajectory
 from stewart_common.errors import InputError, JobError
+
+#: serve --sim runs in real time, and every test shares its start (a module fixture).
+pytestmark = [pytest.mark.realtime, pytest.mark.slow]
 
 
 @pytest.fixture(scope="module")
@@ -262,18 +262,3 @@ def test_bad_input_is_one_line_exit_2_and_nothing_moves(server, tmp_path, args, 
     one_line_exit_2(result)
     assert message in result.stderr
     assert server.client.status()["sequence"] == before
-
-
-def test_the_client_needs_only_the_standard_library_and_numpy():
-    found = subprocess.run(
-        [sys.executable, "-c", "import sys, host.client; print(' '.join(sorted(sys.modules)))"],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.split()
-    heavy = {"scipy", "yaml", "cv2", "fastapi", "cantools", "can"}
-    assert not heavy & {name.split(".")[0] for name in found}
-    from host.client import POSE_AXES as CLIENT_AXES
-
-    assert CLIENT_AXES == POSE_AXES
