@@ -31,10 +31,10 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.bench_serve import LEAD, bench_server, latencies, recover
+from benchmarks.bench_serve import LEAD, OPEN_LOOP, latencies, recover
 from benchmarks.timing import print_table
 from harness.bench import CAMERAS, GEOMETRY, Bench, load_average
-from harness.serving import served
+from harness.serving import served, served_on_bench
 from host.loop.link import CONTROL_PERIOD
 from stewart_common.errors import JobError
 
@@ -136,7 +136,7 @@ def stream_latency(directory: Path, count: int, sends: list, ended: list) -> tup
     the steps sent (see stream_steps for `sends` and `ended`)."""
     with Bench(directory) as bench:
         record = directory / "steps.npz"
-        with bench_server(bench, record) as (host, firmware, rig, _):
+        with served_on_bench(bench, *OPEN_LOOP, record=record) as (host, firmware, rig, _):
             recover(rig)
             recorded = {}
             recorder = threading.Thread(
@@ -154,7 +154,7 @@ def stream_latency(directory: Path, count: int, sends: list, ended: list) -> tup
 
 def recorder_loss(directory: Path, seconds: float) -> dict:
     """On the bench: a recording of every signal at the control rate for `seconds`."""
-    with Bench(directory) as bench, bench_server(bench) as (host, _firmware, rig, _):
+    with Bench(directory) as bench, served_on_bench(bench, *OPEN_LOOP) as (host, _firmware, rig, _):
         recover(rig)
         started = time.monotonic()
         data = rig.record(seconds)

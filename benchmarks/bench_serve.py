@@ -19,9 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
 import shutil
-import sys
 import time
 from pathlib import Path
 
@@ -36,7 +34,7 @@ from harness.bench import (
     cpu_seconds,
     load_average,
 )
-from harness.serving import served
+from harness.serving import served, served_on_bench
 from host.client import Hexapod
 from host.loop.link import CONTROL_PERIOD
 from protocol.enums import NodeState
@@ -44,6 +42,9 @@ from stewart_common.errors import JobError
 
 #: The setpoint lead of the bench (s): the README's bench recipe on a loaded laptop.
 LEAD = 0.25
+#: serve's options on the bench: open loop (a hold's setpoints are constant, so the first changed
+#: one is the motion's), lead LEAD.
+OPEN_LOOP = ("--open-loop", "--lead", str(LEAD))
 #: Bus time as frames carry it wraps every 4.096 s (protocol.frames.wire_time).
 WIRE_WRAP = 4.096
 #: A move whose onset is not found this soon after a lead from its call (s) is left out, counted as unmatched.
@@ -62,41 +63,6 @@ BROWSER_ARGS = [
     "--disable-component-update",
     "--disable-sync",
 ]
-
-
-@contextlib.contextmanager
-def bench_server(bench: Bench, record: Path | None = None):
-    """On the real-time bench: the relay, firmware_sim (with `record`: its steps) and `serve`
-    with its vision and web processes, open loop, lead LEAD, its server file in the bench's
-    directory; yields (serve, firmware_sim, a Hexapod connected to it, the server file)."""
-    server_file = bench.directory / "server.json"
-    os.environ["STEWART_HOST_SERVER_FILE"] = str(server_file)
-    try:
-        bench.start_bus()
-        firmware = bench.start_firmware(record=record)
-        host = bench.start(
-            "serve",
-            sys.executable,
-            "-m",
-            "host",
-            "serve",
-            "--interface",
-            "remote",
-            "--can",
-            bench.url,
-            "--geometry",
-            str(GEOMETRY),
-            "--cameras",
-            str(CAMERAS),
-            "--camera",
-            f"sim:{bench.true_geometry()}",
-            "--open-loop",
-            "--lead",
-            str(LEAD),
-        )
-        yield host, firmware, Hexapod(server_file=server_file, wait_for_server=90), server_file
-    finally:
-        del os.environ["STEWART_HOST_SERVER_FILE"]
 
 
 def server_cpu(pid: int) -> tuple[float, float]:
@@ -291,7 +257,7 @@ def run(quick: bool = False) -> None:
     with tempfile.TemporaryDirectory(prefix="bench-serve-") as scratch, Bench(Path(scratch)) as bench:
         directory = Path(scratch)
         record = directory / "steps.npz"
-        with bench_server(bench, record) as (host, firmware, client, server_file):
+        with served_on_bench(bench, *OPEN_LOOP, record=record) as (host, firmware, client, server_file):
             faults: list[str] = []
             recover(client)
             rows = [("no client", watch(client, host.pid, PHASE))]

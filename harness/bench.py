@@ -280,16 +280,17 @@ class Bench:
         self._count += 1
         return self.directory / f"{self._count:02d}-{name}"
 
-    def start(self, name: str, *argv: str, stem: Path | None = None) -> Process:
+    def start(self, name: str, *argv: str, stem: Path | None = None, env: dict | None = None) -> Process:
         """Start `argv` from the repository root in its own session (process group), stdout
-        and stderr to files in the directory (`stem`.out, `stem`.err)."""
+        and stderr to files in the directory (`stem`.out, `stem`.err), `env` added to the
+        environment."""
         stem = self._stem(name) if stem is None else stem
         stdout, stderr = stem.with_suffix(".out"), stem.with_suffix(".err")
         with open(stdout, "wb") as out, open(stderr, "wb") as err:
             popen = subprocess.Popen(
                 list(argv),
                 cwd=REPO,
-                env=_env(),
+                env=_env() | (env or {}),
                 stdin=subprocess.DEVNULL,
                 stdout=out,
                 stderr=err,

@@ -1,6 +1,6 @@
 """`stewart-host serve --sim` as users run it, for tests and benchmarks: a subprocess with a
 server file of its own (so it never meets another server on this machine), the Hexapod
-client connected to it, stopped on leaving."""
+client connected to it, stopped on leaving; and serve on the real-time bench."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+from harness.bench import CAMERAS, GEOMETRY, Bench
 from harness.processes import REPO
 
 #: Seconds serve --sim may take to come up on a loaded machine.
@@ -45,6 +46,40 @@ def serving_env(server_file: Path) -> dict:
         STEWART_HOST_SERVER_FILE=str(server_file),
         PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""),
     )
+
+
+@contextlib.contextmanager
+def served_on_bench(bench: Bench, *args: str, record: Path | None = None):
+    """`stewart-host serve ARGS` on the real-time bench: the python-can-remote relay,
+    firmware_sim (with `record`: the steps its nodes apply) and serve on the bus with the paper
+    rig, its cameras and the simulated camera of the bench's true geometry, its vision and web
+    processes, its server file in the bench's directory. Yields (serve, firmware_sim, a Hexapod
+    connected to it, the server file); the bench stops them on leaving."""
+    from host.client import Hexapod
+
+    server_file = bench.directory / "server.json"
+    url = bench.start_bus()
+    firmware = bench.start_firmware(record=record)
+    host = bench.start(
+        "serve",
+        sys.executable,
+        "-m",
+        "host",
+        "serve",
+        "--interface",
+        "remote",
+        "--can",
+        url,
+        "--geometry",
+        str(GEOMETRY),
+        "--cameras",
+        str(CAMERAS),
+        "--camera",
+        f"sim:{bench.true_geometry()}",
+        *args,
+        env={"STEWART_HOST_SERVER_FILE": str(server_file)},
+    )
+    yield host, firmware, Hexapod(server_file=server_file, wait_for_server=90), server_file
 
 
 @contextlib.contextmanager

@@ -418,40 +418,16 @@ def test_a_lost_web_process_stops_the_platform_and_ends_the_server(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_real_time_rig_sends_its_camera_pictures(tmp_path, monkeypatch):
+def test_a_real_time_rig_sends_its_camera_pictures(tmp_path):
     """On a bus (python-can-remote, firmware_sim in its own process) the vision child process
     measures; it also sends reduced pairs, which reach a dashboard's stream as two JPEGs."""
     from websockets.sync.client import connect
 
     from harness.bench import Bench
-    from harness.processes import REPO
-    from host.client import Hexapod
+    from harness.serving import served_on_bench
 
-    server_file = tmp_path / "server.json"
-    monkeypatch.setenv("STEWART_HOST_SERVER_FILE", str(server_file))
-    with Bench(tmp_path / "bench") as bench:
-        bench.start_bus()
-        bench.start_firmware()
-        host = bench.start(
-            "serve",
-            sys.executable,
-            "-m",
-            "host",
-            "serve",
-            "--interface",
-            "remote",
-            "--can",
-            bench.url,
-            "--geometry",
-            str(REPO / "examples" / "paper-rig.yaml"),
-            "--cameras",
-            str(REPO / "examples" / "paper-cameras.yaml"),
-            "--camera",
-            f"sim:{bench.true_geometry()}",
-            "--lead",
-            "0.25",
-        )
-        client = Hexapod(server_file=server_file, wait_for_server=90)
+    with Bench(tmp_path / "bench") as bench, served_on_bench(bench, "--lead", "0.25") as served:
+        host, _firmware, client, server_file = served
         info = json.loads(server_file.read_text())
         pictures = None
         with connect(
