@@ -178,6 +178,39 @@ def test_a_move_too_long_to_re_check_in_time_is_refused_not_started_late(monkeyp
     serve_with(script)
 
 
+def test_recordings_that_fill_up_during_a_re_check_refuse_its_move_not_the_platform(monkeypatch):
+    """A move asked with a recording is re-checked over cycles; if the recorder's slots fill
+    meanwhile (other clients' recordings), the move is refused with why and nothing is
+    appended, and the platform holds on."""
+    import host.serve.controller
+    from host.serve.recorder import MAX_RECORDINGS
+
+    monkeypatch.setattr(host.serve.controller, "RECHECK_BUDGET", 0.0)  # a chunk a cycle
+
+    def script(client, _session):
+        client.until(lambda: client.status and client.status["state"] == "holding")
+        start = client.call("base")["result"]
+        # 20 s at 0.25 mm/s: its re-check takes 200 cycles (20 setpoints a cycle), the recordings a few
+        move = point_to_point(np.array(start["pose"]), [0.0, 0.0, 0.005, 0, 0, 0], [2.5e-4] * 6, [0.01] * 6)
+        append = {
+            "op": "append",
+            "move": move,
+            "sequence": start["sequence"],
+            "record": {"signals": ["desired"]},
+        }
+        client.channel.requests.put({"id": 0, **append})  # answered once re-checked, cycles later
+        for _ in range(MAX_RECORDINGS):
+            recording = client.call("record", duration=5.0)
+            assert recording["ok"], recording
+        refused = client.until(lambda: client._replies.get(0))
+        assert not refused["ok"] and "recordings are running already" in refused["error"], refused
+        assert client.call("base")["result"]["sequence"] == start["sequence"]
+        assert client.status["state"] == "holding"
+
+    ended, _ = serve_with(script)
+    assert ended.startswith("stopped by a client")
+
+
 def test_a_full_disk_stops_the_platform_with_the_reason_and_serving_goes_on_without_logs(tmp_path):
     """The telemetry's second part cannot be written (/dev/full: ENOSPC, as a full disk): the
     loop is told, stops the platform, and the status says why; enable holds again unlogged."""

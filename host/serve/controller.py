@@ -377,6 +377,8 @@ class Controller:
         self._recheck = None
         try:
             timeline = self._require_armed()  # a stop may have come during the re-check
+            if pending.record is not None:  # recordings may have filled the recorder meanwhile
+                self.recorder.check(pending.record.get("signals"), pending.record.get("rate"), 0.0)
             start = timeline.append(pending.move, max(pending.earliest, self._earliest()))
         except StewartError as exc:
             self.channel.reply(pending.request, error=exc)
