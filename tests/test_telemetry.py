@@ -206,7 +206,9 @@ def test_measured_poses_are_set_against_the_pose_desired_at_their_exposure(tmp_p
             exposed = t - latency if k % 4 == 0 and t >= latency else None
             measured = trajectory.sample(exposed) if exposed is not None else None
             desired = trajectory.sample(t)
-            log.write(t, desired, measured, desired, np.zeros(6), np.zeros(6), None, STATES, exposed=exposed)
+            log.write(
+                t, desired, measured, desired, np.zeros(6), np.zeros(6), None, STATES, measured_at=exposed
+            )
     data = read_telemetry(path)
     when, measured, errors = measured_errors(data)
     assert len(when) == 197 and np.abs(errors).max() < 1e-6  # every 4th row from 0.08 s on

@@ -104,7 +104,7 @@ def handle(args) -> int:
     if run_directory is not None:  # the files are written off the SYNC loop's thread
         writer = LogWriter()
         can_log = OffThreadCanLog(RotatingCanLog(run_directory, channel="can0"), writer)
-        telemetry = OffThreadTelemetry(RotatingTelemetry(run_directory), writer)
+        telemetry = OffThreadTelemetry(RotatingTelemetry(run_directory, has_truth=args.sim), writer)
     if not (args.sim or args.lockstep) and not prepare_realtime():
         print(
             "stewart-host serve: note: no real-time scheduling (not permitted); a loaded machine may delay SYNC",
@@ -161,6 +161,7 @@ def handle(args) -> int:
                 rig.geometry,
                 MeasurementTap(feed),
                 telemetry,
+                truth=_truth(session) if args.sim else None,
                 settings=rig.loop_settings,
                 cameras=rig.cameras,
             )
@@ -203,6 +204,13 @@ def handle(args) -> int:
     if failure is not None:
         raise failure
     return 0
+
+
+def _truth(session):
+    """The simulated rig's true pose now (home convention, m and rad): the true_* columns of
+    the telemetry and of the data recorder."""
+    clock = session.manager.clock
+    return lambda: session.rig.true_pose(clock.now())
 
 
 @dataclass

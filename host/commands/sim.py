@@ -28,6 +28,7 @@ WORLD_PRESETS = (
     "lab",
     "paper",
 )  # host.sim.world.PRESETS, without importing the simulator for --help
+ENGINES = ("python", "c")  # firmware_sim.runtime.ENGINES, likewise
 
 
 def register(sub) -> None:
@@ -100,6 +101,13 @@ def register(sub) -> None:
     parser.add_argument(
         "--out", dest="log", default=argparse.SUPPRESS, help=argparse.SUPPRESS
     )  # the old --log
+    parser.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="python",
+        help="what runs the six nodes' logic: python (firmware_sim, the default) or c (the C firmware, "
+        "built with `make -C firmware`; docs/firmware.md)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument(
         "--json",
@@ -126,6 +134,7 @@ def handle(args) -> int:
     # Imported here: the simulator pulls in OpenCV, firmware_sim and matplotlib, which the
     # other sub-commands do not need.
     from host.sim.experiment import ExperimentSettings, experiment_trajectory, run_experiment
+    from host.sim.rig import check_engine
     from host.sim.table1 import format_table1
     from host.sim.world import load_world, truth_of, with_camera_overrides
     from host.telemetry.rundir import make_run_directory
@@ -133,6 +142,7 @@ def handle(args) -> int:
     from host.vision.cameras import load_cameras
 
     _check_numbers(args)
+    check_engine(args.engine)
     world = with_camera_overrides(load_world(args.world), args.camera_rate, args.vision_latency)
     nominal = load_geometry(args.geometry or paper_rig())
     true_geometry = load_geometry(args.true_geometry) if args.true_geometry else None
@@ -146,6 +156,7 @@ def handle(args) -> int:
         max_correction=max_correction(args.max_correction),
         plots=not args.no_plots,
         labels=labels,
+        engine=args.engine,
     )
     try:
         # too short a duration is found before the run directory is made

@@ -49,6 +49,7 @@ class RigTarget:
     leg_growth: Callable[[float], np.ndarray] | None = (
         None  # simulated: each leg's thermal growth (m) at time t (s)
     )
+    engine: str = "python"  # simulated: what runs the nodes' logic (firmware_sim.runtime.ENGINES)
 
 
 class RigSession:
@@ -115,6 +116,7 @@ class RigSession:
                         self.target.seed,
                         self.target.firmware_config,
                         self.target.leg_growth,
+                        self.target.engine,
                     )
                 )
                 self.rig = rig

@@ -50,7 +50,8 @@ RUNS = (("open_loop", False), ("closed_loop", True))
 class ExperimentSettings:
     """duration: the paper's trajectory (s); preroll: settling hold at home before it (s);
     the corrector's settings and size limits (m, rad; None: from the nominal geometry's
-    tolerance); `labels`: what the summary says the run used (world, files)."""
+    tolerance); `labels`: what the summary says the run used (world, files); `engine`: what
+    runs the nodes' logic (firmware_sim.runtime.ENGINES)."""
 
     duration: float = 20.0
     preroll: float = 1.0
@@ -58,6 +59,7 @@ class ExperimentSettings:
     max_correction: tuple[float, float] | None = None
     plots: bool = True
     labels: dict = field(default_factory=dict)
+    engine: str = "python"
 
 
 @dataclass
@@ -123,7 +125,12 @@ def run_experiment(
             with (
                 one_opencv_thread(),
                 RigSession(
-                    RigTarget(simulated=truth.geometry, seed=seed, leg_growth=truth.leg_growth),
+                    RigTarget(
+                        simulated=truth.geometry,
+                        seed=seed,
+                        leg_growth=truth.leg_growth,
+                        engine=settings.engine,
+                    ),
                     listeners=[can_log] if can_log else [],
                 ) as session,
             ):
