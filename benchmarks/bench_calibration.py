@@ -3,7 +3,9 @@ cameras and geometry from marker images and encoders, stereo calibration on rend
 views, camera registration, and end to end in simulation (collect -> fit -> open-loop error of
 the sim).
 
-Goals: stereo RMS <= 0.3 px on clean rendered views; from 40 poses with 0.05 mm /
+Goals: stereo RMS <= 0.3 px on clean rendered views, and for any board turned any way up
+(one that looks the same turned 180 degrees included) within 1.5x the cameras' own with the
+baseline within 0.2 %; from 40 poses with 0.05 mm /
 0.1 mrad pose noise, predicted leg extensions within 0.05 mm RMS of the truth on fresh poses
 (nominal: several mm); collect -> fit cuts the sim's open-loop error by >= 90 %."""
 
@@ -14,6 +16,7 @@ import io
 import math
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +46,7 @@ from calibration.register import (
     measure_markers,
     registered_cameras,
 )
-from calibration.render import RenderNoise, default_stereo_pair, render_stereo_views
+from calibration.render import RenderNoise, default_stereo_pair, random_board_poses, render_stereo_views
 from calibration.stereo import calibrate_stereo
 from calibration.synthetic import synthetic_bundle_dataset, synthetic_dataset
 from host.geometry import load_geometry, save_geometry
@@ -175,15 +178,21 @@ def bundle_fit(quick: bool) -> None:
 def stereo(quick: bool) -> None:
     cameras = default_stereo_pair()
     clean, harsh = RenderNoise(), RenderNoise(blur=2.5, noise=10.0, gradient=0.6)
-    boards = [("chessboard 9x6", Board(9, 6, 0.025), clean)]
+    upright, any_way_up = random_board_poses, partial(random_board_poses, turn=math.pi)
+    symmetric = Board(4, 6, 0.03)  # 5x7 squares, all four corner squares white: the same turned 180 degrees
+    boards = [("chessboard 9x6", Board(9, 6, 0.025), Board(9, 6, 0.025), clean, upright)]
     if not quick:
         boards += [
-            ("chessboard 9x6, blur 2.5 px, noise 10", Board(9, 6, 0.025), harsh),
-            ("ChArUco 10x7", parse_board("10x7", 0.025, "DICT_5X5_100", 0.018), clean),
+            ("chessboard 9x6, blur 2.5 px, noise 10", Board(9, 6, 0.025), Board(9, 6, 0.025), harsh, upright),
+            ("ChArUco 10x7", parse_board("10x7", 0.025, "DICT_5X5_100", 0.018), None, clean, upright),
+            ("chessboard 4x6 (symmetric), any way up", symmetric, None, clean, any_way_up),
+            ("the same, spelt 6x4", symmetric, Board(6, 4, 0.03), clean, any_way_up),
+            ("the same, blur 2.5 px, noise 10", symmetric, None, harsh, any_way_up),
         ]
     rows = []
-    for name, board, noise in boards:
-        images, _ = render_stereo_views(board, cameras, 8 if quick else 15, seed=11, noise=noise)
+    for name, drawn, board, noise, place in boards:
+        board = board or drawn
+        images, _ = render_stereo_views(drawn, cameras, 8 if quick else 15, seed=11, noise=noise, place=place)
         started = time.perf_counter()
         pairs = [(detect(board, left), detect(board, right)) for left, right in images]
         detection = (time.perf_counter() - started) / (2 * len(images))
@@ -207,12 +216,14 @@ def stereo(quick: bool) -> None:
                 f"{focal * 100:.3f}",
                 f"{field:.3f}",
                 f"{rotation_error_deg(result.R, cameras[1].R):.4f}",
+                len(result.renumbered),
                 f"{detection * 1e3:.0f}",
             )
         )
     print_table(
         "stereo calibration on rendered views (768x576, f 800 px, 0.15 m baseline, blur 0.7 px, noise 2 grey levels); "
-        "goal: stereo RMS <= 0.3 px",
+        "goals: stereo RMS <= 0.3 px; any board any way up: stereo RMS within 1.5x the cameras', "
+        "baseline within 0.2 % (0.3 mm)",
         (
             "board",
             "pairs",
@@ -223,6 +234,7 @@ def stereo(quick: bool) -> None:
             "focal err [%]",
             "dist field [px]",
             "R err [deg]",
+            "renumbered",
             "detect [ms/img]",
         ),
         rows,

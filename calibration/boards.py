@@ -40,6 +40,13 @@ class Board:
         return self.dictionary is not None
 
     @property
+    def symmetric(self) -> bool:
+        """True for a chessboard that looks the same turned 180 degrees about its centre (odd
+        squares across and down, i.e. an even number of inner corners across plus down): its
+        four corner squares have one colour, so no image can say which end is corner 0."""
+        return not self.charuco and (self.columns + self.rows) % 2 == 0
+
+    @property
     def squares(self) -> tuple[int, int]:
         """(across, down) squares of the printed pattern."""
         return (self.columns, self.rows) if self.charuco else (self.columns + 1, self.rows + 1)
@@ -159,15 +166,25 @@ def _subpix_window(board: Board, pixels: np.ndarray) -> tuple[int, int]:
     return half, half
 
 
+def turned(detection: Detection) -> Detection:
+    """A chessboard detection numbered from the board's other end: corner k becomes corner M-1-k,
+    what OpenCV reports for the board turned 180 degrees about its centre (its corner grid is
+    the same)."""
+    return Detection(detection.ids, detection.pixels[::-1].copy())
+
+
 def _canonical_order(board: Board, grey: np.ndarray, pixels: np.ndarray) -> np.ndarray:
     """Chessboard corners ordered so that corner 0 has a white square diagonally outside it.
 
     OpenCV may start the grid from either end (a 180 degree turn): then the two stereo views
     of one board would not match. The board is printed with a white top-left square (see
     Board.image), so corner 0 is the one whose outer diagonal square is lighter than the square
-    beside it on the board's edge; a grid found the other way round is reversed. Any printed
-    chessboard works the same way in both cameras: one with a black top-left square just gets
-    its bottom-right corner as corner 0."""
+    beside it on the board's edge; a grid found the other way round is reversed. A board whose
+    top-left and bottom-right squares differ in colour (an odd number of inner corners across
+    plus down) gets one numbering in every view whichever colour its top-left square is. A
+    board whose corner squares all have one colour (Board.symmetric) looks the same either way
+    round and its numbering here is arbitrary: stereo.number_consistently decides it from the
+    pair's geometry instead."""
     grid = pixels.reshape(board.rows, board.columns, 2)
     first = grid[0, 0]
     outside = first + 0.5 * (first - grid[1, 1])  # centre of the square diagonally outside corner 0

@@ -139,10 +139,12 @@ def random_board_poses(
     distance: tuple[float, float] = (0.45, 0.8),
     tilt: float = 0.6,
     border: float = 12.0,
+    turn: float = 0.4,
 ) -> list[np.ndarray]:
     """`count` 4x4 board -> rig transforms with the whole board (and margin) at least `border` px
-    inside every camera's image, facing the cameras, tilted up to `tilt` rad, centred
-    `distance` m in front of the first camera."""
+    inside every camera's image, facing the cameras, centred `distance` m in front of the first
+    camera, turned by the rotation vector (rx, ry, rz): tilted by rx, ry up to `tilt` rad and
+    turned in its plane by rz up to `turn` rad (pi: any way up, upside down included)."""
     outline = board_outline(board)
     centre = np.r_[0.5 * np.array(board.size), 0.0]
     poses: list[np.ndarray] = []
@@ -150,7 +152,7 @@ def random_board_poses(
         if len(poses) == count:
             break
         rx, ry = rng.uniform(-tilt, tilt, 2)
-        rz = rng.uniform(-0.4, 0.4)
+        rz = rng.uniform(-turn, turn)
         rotation = cv2.Rodrigues(np.array([rx, ry, rz]))[0]
         depth = rng.uniform(*distance)
         lateral = rng.uniform(-0.25, 0.25, 2) * depth

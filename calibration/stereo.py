@@ -3,10 +3,13 @@ pair with the intrinsics fixed (stereoCalibrate), then optionally everything joi
 
 Views whose reprojection error is an outlier (above OUTLIER_FACTOR x the median view error
 and above OUTLIER_FLOOR px) are dropped one at a time, worst first, and reported. Before the
-stereo fit, each pair is also checked against the median of the per-view relative poses, so a
-mismatched pair (images from different moments) cannot spread its error over the others. The left
-camera is the reference frame (R = I, t = 0) until `stewart-calib register` places the pair
-in the platform's base frame. Pixels, metres.
+stereo fit, each chessboard pair's right view is numbered from the end of the board that agrees
+with the other pairs' geometry (number_consistently: a board can look the same turned 180
+degrees), and each pair is checked against the median of the per-view relative poses, so a
+mismatched pair (images from different moments) cannot spread its error over the others. A
+result whose views still disagree (check_agreement) is refused. The left camera is the
+reference frame (R = I, t = 0) until `stewart-calib register` places the pair in the platform's
+base frame. Pixels, metres.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from calibration.boards import Board, Detection
+from calibration.boards import Board, Detection, turned
 from stewart_common.errors import JobError
 
 #: A view is an outlier when its RMS error exceeds this many times the median view's ...
@@ -28,6 +31,15 @@ OUTLIER_FLOOR = 0.5
 MIN_VIEWS = 5
 #: Fewest corners a view must share between the cameras to be used in the stereo step.
 MIN_COMMON_CORNERS = 8
+#: Largest stereo RMS over the worse camera's own: one relative pose fits consistent pairs about
+#: as well as each camera alone (0.96-1.19 on rendered views, blurred and noisy ones included);
+#: pairs numbered from opposite ends of the board give hundreds.
+MAX_RMS_RATIO = 3.0
+#: Most a kept pair's own relative pose (from its two board poses) may differ from the fitted one:
+#: in rotation (rad) and in the right camera's place as a fraction of the pair's board distance.
+#: Both are about the board poses' angular error: up to 0.015 on blurred, noisy rendered views;
+#: a pair numbered from opposite ends is pi rad off.
+MAX_POSE_DISAGREEMENT = 0.1
 CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
 
 Log = Callable[[str], None]
@@ -58,6 +70,7 @@ class StereoCalibration:
     dropped: dict[int, tuple[float, float]]
     image_size: tuple[int, int]
     refined: bool
+    renumbered: tuple[int, ...] = ()  # views whose right corners were numbered from the board's other end
 
     @property
     def baseline(self) -> float:
@@ -146,10 +159,21 @@ def calibrate_stereo(
     right = calibrate_camera(
         board, {v: p[1] for v, p in enumerate(pairs) if p[1] is not None}, image_size, "right", log
     )
+    seen = {
+        view: (dl, dr)
+        for view, (dl, dr) in enumerate(pairs)
+        if dl is not None and dr is not None and view not in left.dropped and view not in right.dropped
+    }
+    _enough_pairs(seen)
+    seen, renumbered = number_consistently(board, seen, left, right)
+    if renumbered:
+        why = " (the board looks the same turned 180 degrees)" if board.symmetric else ""
+        log(
+            f"stereo: right view renumbered from the board's other end to agree with the other pairs{why}: "
+            f"view {', '.join(str(view + 1) for view in renumbered)}"
+        )
     usable = {}
-    for view, (dl, dr) in enumerate(pairs):
-        if dl is None or dr is None or view in left.dropped or view in right.dropped:
-            continue
+    for view, (dl, dr) in seen.items():
         common = common_corners(board, dl, dr)
         if common is not None:
             usable[view] = common
@@ -189,7 +213,11 @@ def calibrate_stereo(
     if refine:
         rms, R, T, per_view, left, right = _refine(usable, views, left, right, image_size, R, T)
         errors = {v: (float(e[0]), float(e[1])) for v, e in zip(views, per_view)}
-    return StereoCalibration(left, right, R, np.ravel(T), float(rms), errors, dropped, image_size, refine)
+    result = StereoCalibration(
+        left, right, R, np.ravel(T), float(rms), errors, dropped, image_size, refine, tuple(renumbered)
+    )
+    check_agreement(board, result, usable)
+    return result
 
 
 def _enough_pairs(usable: dict) -> None:
@@ -207,15 +235,21 @@ def _board_pose(points, camera: CameraCalibration) -> tuple[np.ndarray, np.ndarr
     return cv2.Rodrigues(rvec)[0], tvec.ravel()
 
 
+def _relative_pose(left_pose, right_pose) -> tuple[np.ndarray, np.ndarray]:
+    """(R, T) of the right camera relative to the left from the board's pose in each camera."""
+    (R_left, t_left), (R_right, t_right) = left_pose, right_pose
+    relative = R_right @ R_left.T
+    return relative, t_right - relative @ t_left
+
+
 def _view_relative_poses(usable, left: CameraCalibration, right: CameraCalibration) -> dict:
     """Per view: (R, T) of the right camera relative to the left from the two board poses."""
-    poses = {}
-    for view, (objects, pixels_left, pixels_right) in usable.items():
-        R_left, t_left = _board_pose((objects, pixels_left), left)
-        R_right, t_right = _board_pose((objects, pixels_right), right)
-        relative = R_right @ R_left.T
-        poses[view] = (relative, t_right - relative @ t_left)
-    return poses
+    return {
+        view: _relative_pose(
+            _board_pose((objects, pixels_left), left), _board_pose((objects, pixels_right), right)
+        )
+        for view, (objects, pixels_left, pixels_right) in usable.items()
+    }
 
 
 def robust_relative_pose(
@@ -232,13 +266,98 @@ def robust_relative_pose(
 def consistency_errors(usable, left: CameraCalibration, right: CameraCalibration, R, T) -> dict[int, float]:
     """Per view: RMS (px) of the right view's corners predicted from the left view's board pose
     and the relative pose (R, T), against the detected ones."""
-    errors = {}
-    for view, (objects, pixels_left, pixels_right) in usable.items():
-        R_left, t_left = _board_pose((objects, pixels_left), left)
-        rvec = cv2.Rodrigues(R @ R_left)[0]
-        predicted, _ = cv2.projectPoints(objects, rvec, R @ t_left + T, right.K, right.dist)
-        errors[view] = float(np.sqrt(np.mean(np.sum((predicted.reshape(-1, 2) - pixels_right) ** 2, axis=1))))
-    return errors
+    return {
+        view: _consistency_error(
+            _board_pose((objects, pixels_left), left), (objects, pixels_right), right, R, T
+        )
+        for view, (objects, pixels_left, pixels_right) in usable.items()
+    }
+
+
+def _consistency_error(left_pose, right_points, right: CameraCalibration, R, T) -> float:
+    """RMS (px) of the right view's corners (board points, pixels) predicted from the board's
+    pose in the left camera and the relative pose (R, T), against the detected ones."""
+    R_left, t_left = left_pose
+    objects, pixels = right_points
+    rvec = cv2.Rodrigues(R @ R_left)[0]
+    predicted, _ = cv2.projectPoints(objects, rvec, R @ t_left + T, right.K, right.dist)
+    return float(np.sqrt(np.mean(np.sum((predicted.reshape(-1, 2) - pixels) ** 2, axis=1))))
+
+
+def number_consistently(
+    board: Board, seen: dict, left: CameraCalibration, right: CameraCalibration
+) -> tuple[dict, list[int]]:
+    """The pairs (view -> left, right detection) with every right view numbered from the end of
+    the board its left view is numbered from, and the views whose right view was renumbered.
+
+    A chessboard's corner grid is the same turned 180 degrees; only the squares' colours tell
+    its ends apart, and a board whose corner squares share a colour (Board.symmetric) cannot be
+    told apart at all. So the geometry decides. Each pair, its right view numbered either way,
+    gives a relative pose of the cameras: a consistently numbered pair the true one, the other
+    numbering one turned half a turn about that pair's own board normal, which other pairs share
+    only if they show the board in the same place. Of all those candidates, the one that the
+    pairs agree with best (the smallest median over pairs of the consistency error, each pair
+    numbered its better way) is the cameras', and each right view keeps the numbering that
+    agrees with it: every good pair agrees with the true one. ChArUco corners carry their ids."""
+    if board.charuco:
+        return seen, []
+    left_poses = {view: _board_pose(board_points(board, dl), left) for view, (dl, _) in seen.items()}
+    numberings = {view: (dr, turned(dr)) for view, (_, dr) in seen.items()}
+    points = {view: [board_points(board, dr) for dr in both] for view, both in numberings.items()}
+
+    def errors(R, T) -> dict[int, list[float]]:
+        return {
+            view: [_consistency_error(left_poses[view], p, right, R, T) for p in points[view]]
+            for view in seen
+        }
+
+    candidates = [
+        _relative_pose(left_poses[view], _board_pose(p, right)) for view in seen for p in points[view]
+    ]
+    best = min(candidates, key=lambda pose: np.median([min(e) for e in errors(*pose).values()]))
+    chosen = {view: int(np.argmin(e)) for view, e in errors(*best).items()}
+    numbered = {view: (seen[view][0], numberings[view][chosen[view]]) for view in seen}
+    return numbered, sorted(view for view, k in chosen.items() if k == 1)
+
+
+def check_agreement(board: Board, result: StereoCalibration, usable) -> None:
+    """JobError when the kept pairs do not agree on one relative pose of the cameras: the stereo
+    RMS far above the cameras' own (MAX_RMS_RATIO), or a pair whose own board poses put the right
+    camera far from the fitted pose (MAX_POSE_DISAGREEMENT). A fit that averages disagreeing
+    pairs is wrong for all of them."""
+    problems = []
+    cameras_rms = max(result.left.rms, result.right.rms)
+    if result.rms_stereo > MAX_RMS_RATIO * cameras_rms:
+        problems.append(
+            f"stereo RMS {result.rms_stereo:.3f} px against {result.left.rms:.3f}/{result.right.rms:.3f} px "
+            "for each camera alone"
+        )
+    baselines, offsets, angles, disagreement = {}, {}, {}, {}
+    for view in result.view_errors:
+        objects, pixels_left, pixels_right = usable[view]
+        left_pose = _board_pose((objects, pixels_left), result.left)
+        R, T = _relative_pose(left_pose, _board_pose((objects, pixels_right), result.right))
+        baselines[view], offsets[view] = float(np.linalg.norm(T)), float(np.linalg.norm(T - result.T))
+        angles[view] = float(np.linalg.norm(cv2.Rodrigues(R @ result.R.T)[0]))
+        disagreement[view] = max(angles[view], offsets[view] / float(np.linalg.norm(left_pose[1])))
+    worst = max(disagreement, key=disagreement.get)
+    if disagreement[worst] > MAX_POSE_DISAGREEMENT:
+        problems.append(
+            f"view {worst + 1} puts the right camera {offsets[worst] * 1e3:.0f} mm and "
+            f"{np.degrees(angles[worst]):.1f} degrees from the fitted pose"
+        )
+    if problems:
+        symmetric = (
+            "a board that looks the same turned 180 degrees numbered from opposite ends, "
+            if board.symmetric
+            else ""
+        )
+        raise JobError(
+            f"stereo: refused, nothing written: {'; '.join(problems)}; the pairs' own baselines "
+            f"{min(baselines.values()) * 1e3:.1f} to {max(baselines.values()) * 1e3:.1f} mm, fitted "
+            f"{result.baseline * 1e3:.1f} mm: likely {symmetric}left and right images not taken at the same "
+            "moment, or the cameras moved between pairs"
+        )
 
 
 def _stereo(

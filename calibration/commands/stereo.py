@@ -21,7 +21,11 @@ def register(sub) -> None:
         description="Find the board in every image pair, calibrate each camera (calibrateCamera), then the "
         "pair with the intrinsics fixed (stereoCalibrate), optionally refine everything jointly, and write "
         "the cameras file (docs/files.md) with the left camera as the reference frame until `register` runs. "
-        "Views with outlier errors are reported and dropped. Progress and per-view errors go to stderr.",
+        "Views with outlier errors are reported and dropped. A chessboard's right views are numbered from the "
+        "end of the board that agrees with the other pairs (a board can look the same turned 180 degrees) and "
+        "reported when renumbered. A result whose pairs disagree about the cameras' relative pose (stereo RMS "
+        "over 3x the cameras' own, or a pair's baseline far off) is refused and nothing is written (exit 1). "
+        "Progress and per-view errors go to stderr.",
     )
     parser.add_argument("--left", required=True, metavar="GLOB", help="left images, e.g. 'pairs/left_*.png'")
     parser.add_argument(
@@ -47,7 +51,8 @@ def register(sub) -> None:
     parser.add_argument(
         "--json",
         action="store_true",
-        help='print {"rms_left": px, "rms_right": px, "rms_stereo": px, "baseline": m, ...}',
+        help='print {"rms_left": px, "rms_right": px, "rms_stereo": px, "baseline": m, "dropped": [...], '
+        '"renumbered": [...], ...}',
     )
     parser.set_defaults(handler=handle)
 
@@ -81,21 +86,28 @@ def handle(args) -> int:
     _log_view_errors(result, pairs)
     cameras = cameras_from_dict(result.cameras_dict(), source=args.out)
     save_cameras(cameras, args.out, header=_header(result, args))
+    dropped = sorted(set(result.left.dropped) | set(result.right.dropped) | set(result.dropped))
     summary = {
         "rms_left": result.left.rms,
         "rms_right": result.right.rms,
         "rms_stereo": result.rms_stereo,
         "baseline": result.baseline,
         "views": len(result.view_errors),
-        "dropped": sorted(set(result.left.dropped) | set(result.right.dropped) | set(result.dropped)),
+        "dropped": [pairs[v][0] for v in dropped],
+        "renumbered": [pairs[v][1] for v in result.renumbered],
     }
-    summary["dropped"] = [pairs[v][0] for v in summary["dropped"]]
     if args.json:
         print_json(summary)
     else:
+        notes = []
+        if dropped:
+            notes.append(f"{len(dropped)} dropped")
+        if result.renumbered:
+            notes.append(f"{len(result.renumbered)} renumbered")
         print(
             f"RMS reprojection error: left {result.left.rms:.3f} px, right {result.right.rms:.3f} px, "
-            f"stereo {result.rms_stereo:.3f} px over {summary['views']} pairs; baseline {result.baseline * 1e3:.2f} mm"
+            f"stereo {result.rms_stereo:.3f} px over {summary['views']} of {len(pairs)} pairs"
+            f"{' (' + ', '.join(notes) + ')' if notes else ''}; baseline {result.baseline * 1e3:.2f} mm"
         )
         print(f"wrote {args.out}")
     return 0
@@ -113,7 +125,7 @@ def _log_view_errors(result: StereoCalibration, pairs) -> None:
             "  dropped"
             if view in result.left.dropped or view in result.right.dropped or view in result.dropped
             else ""
-        )
+        ) + ("  right view renumbered" if view in result.renumbered else "")
         _log(f"{view + 1:4d}  {cells[0]}  {cells[1]}   {pair}  {left_path}{note}")
 
 
