@@ -125,10 +125,13 @@ def parse_board(text: str, square: float, charuco: str | None = None, marker: fl
 
 @dataclass(frozen=True)
 class Detection:
-    """Corners found in one image: ids index Board.corners(), pixels (K, 2)."""
+    """Corners found in one image: ids index Board.corners(), pixels (K, 2); `classic` when
+    findChessboardCornersSB missed the board and the older, less precise findChessboardCorners
+    found it."""
 
     ids: np.ndarray
     pixels: np.ndarray
+    classic: bool = False
 
 
 def detect(board: Board, image: np.ndarray) -> Detection | None:
@@ -139,7 +142,8 @@ def detect(board: Board, image: np.ndarray) -> Detection | None:
     pattern = (board.columns, board.rows)
     flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
     found, corners = cv2.findChessboardCornersSB(grey, pattern, flags=flags)
-    if not found:
+    classic = not found
+    if classic:
         found, corners = cv2.findChessboardCorners(
             grey, pattern, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
         )
@@ -148,7 +152,7 @@ def detect(board: Board, image: np.ndarray) -> Detection | None:
     pixels = np.asarray(corners, dtype=np.float32).reshape(-1, 1, 2)
     pixels = cv2.cornerSubPix(grey, pixels, _subpix_window(board, pixels), (-1, -1), SUBPIX_CRITERIA)
     pixels = pixels.reshape(-1, 2).astype(float)
-    return Detection(np.arange(len(pixels)), _canonical_order(board, grey, pixels))
+    return Detection(np.arange(len(pixels)), _canonical_order(board, grey, pixels), classic)
 
 
 def _subpix_window(board: Board, pixels: np.ndarray) -> tuple[int, int]:
@@ -166,11 +170,13 @@ def _subpix_window(board: Board, pixels: np.ndarray) -> tuple[int, int]:
     return half, half
 
 
-def turned(detection: Detection) -> Detection:
-    """A chessboard detection numbered from the board's other end: corner k becomes corner M-1-k,
-    what OpenCV reports for the board turned 180 degrees about its centre (its corner grid is
-    the same)."""
-    return Detection(detection.ids, detection.pixels[::-1].copy())
+def turned(board: Board, detection: Detection) -> Detection:
+    """A chessboard detection numbered from the board's other end: corner k becomes corner M-1-k
+    (M corners), what OpenCV reports for the board turned 180 degrees about its centre (its
+    corner grid is the same)."""
+    ids = board.columns * board.rows - 1 - detection.ids
+    order = np.argsort(ids)
+    return Detection(ids[order], detection.pixels[order], detection.classic)
 
 
 def _canonical_order(board: Board, grey: np.ndarray, pixels: np.ndarray) -> np.ndarray:

@@ -71,6 +71,7 @@ class StereoCalibration:
     image_size: tuple[int, int]
     refined: bool
     renumbered: tuple[int, ...] = ()  # views whose right corners were numbered from the board's other end
+    unpaired: tuple[int, ...] = ()  # views with the board in a camera, left out for too few common corners
 
     @property
     def baseline(self) -> float:
@@ -177,6 +178,19 @@ def calibrate_stereo(
         common = common_corners(board, dl, dr)
         if common is not None:
             usable[view] = common
+    unpaired = tuple(
+        view
+        for view, detections in enumerate(pairs)
+        if view not in usable
+        and any(d is not None for d in detections)
+        and view not in left.dropped
+        and view not in right.dropped
+    )
+    if unpaired:
+        log(
+            f"stereo: left out of the stereo step, the board not seen by both cameras (fewer than "
+            f"{MIN_COMMON_CORNERS} corners in common): view {', '.join(str(view + 1) for view in unpaired)}"
+        )
     dropped: dict[int, tuple[float, float]] = {}
     _enough_pairs(usable)
     R, T = robust_relative_pose(usable, left, right)
@@ -214,7 +228,17 @@ def calibrate_stereo(
         rms, R, T, per_view, left, right = _refine(usable, views, left, right, image_size, R, T)
         errors = {v: (float(e[0]), float(e[1])) for v, e in zip(views, per_view)}
     result = StereoCalibration(
-        left, right, R, np.ravel(T), float(rms), errors, dropped, image_size, refine, tuple(renumbered)
+        left,
+        right,
+        R,
+        np.ravel(T),
+        float(rms),
+        errors,
+        dropped,
+        image_size,
+        refine,
+        tuple(renumbered),
+        unpaired,
     )
     check_agreement(board, result, usable)
     return result
@@ -302,7 +326,7 @@ def number_consistently(
     if board.charuco:
         return seen, []
     left_poses = {view: _board_pose(board_points(board, dl), left) for view, (dl, _) in seen.items()}
-    numberings = {view: (dr, turned(dr)) for view, (_, dr) in seen.items()}
+    numberings = {view: (dr, turned(board, dr)) for view, (_, dr) in seen.items()}
     points = {view: [board_points(board, dr) for dr in both] for view, both in numberings.items()}
 
     def errors(R, T) -> dict[int, list[float]]:

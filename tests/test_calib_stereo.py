@@ -23,6 +23,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from calibration.boards import Board, Detection, detect, parse_board, turned
+from calibration.cli import main
 from calibration.evaluate import distortion_field_rms, rotation_error_deg
 from calibration.render import (
     RenderNoise,
@@ -148,6 +149,44 @@ def test_mismatched_pairs_are_reported_and_dropped(chessboard_views):
     assert_recovered(to_plain(result.cameras_dict()))
 
 
+def test_pairs_without_the_board_in_both_cameras_are_reported(chessboard_views):
+    """A pair whose right camera missed the board, and one whose views share 5 corners: each
+    camera still uses its view, the stereo step leaves the pair out and says so."""
+    board = Board(9, 6, 0.025)
+    pairs = detect_pairs(chessboard_views, board)
+    pairs[0] = (pairs[0][0], None)
+    corners = [0, 8, 22, 45, 53]  # the four outer corners and one inside
+    pairs[1] = (pairs[1][0], Detection(pairs[1][1].ids[corners], pairs[1][1].pixels[corners]))
+    messages = []
+    result = calibrate_stereo(board, pairs, CAMERAS[0].size, log=messages.append)
+    assert result.unpaired == (0, 1) and sorted(result.view_errors) == list(range(2, 12))
+    assert 0 in result.left.view_errors and 0 not in result.right.view_errors
+    assert any(
+        m.startswith("stereo: left out of the stereo step") and m.endswith("view 1, 2") for m in messages
+    )
+
+
+def test_an_image_only_the_classic_detector_read_is_reported(chessboard_views, tmp_path, monkeypatch, capsys):
+    """findChessboardCornersSB missing the board in the first image: findChessboardCorners finds
+    it, and the progress line, the summary and the JSON say which image it was."""
+    precise = cv2.findChessboardCornersSB
+    calls = []
+
+    def missing_the_first(*args, **kwargs):
+        calls.append(args)
+        return (False, None) if len(calls) == 1 else precise(*args, **kwargs)
+
+    monkeypatch.setattr(cv2, "findChessboardCornersSB", missing_the_first)
+    left = str(chessboard_views / "left_*.png")
+    right = str(chessboard_views / "right_*.png")
+    out = str(tmp_path / "c.yaml")
+    options = ["--left", left, "--right", right, "--board", "9x6", "--square", "0.025", "--out", out]
+    assert main(["stereo", *options, "--json"]) == 0
+    printed, err = capsys.readouterr()
+    assert json.loads(printed)["classic_detector"] == [str(chessboard_views / "left_00.png")]
+    assert "left_00.png: 54 corners (classic detector: the SB one missed it)" in err
+
+
 def test_charuco_board_recovers_the_cameras():
     board = parse_board("10x7", 0.025, "DICT_5X5_100", 0.018)
     images, _ = render_stereo_views(board, CAMERAS, 12, seed=5, noise=FAST)
@@ -264,7 +303,9 @@ def test_right_views_numbered_from_the_other_end_are_renumbered(symmetric_pairs)
     board = Board(4, 6, 0.03)
     found = calibrate_stereo(board, symmetric_pairs, CAMERAS[0].size)
     flipped = set(range(0, 12, 2))
-    pairs = [(dl, turned(dr) if view in flipped else dr) for view, (dl, dr) in enumerate(symmetric_pairs)]
+    pairs = [
+        (dl, turned(board, dr) if view in flipped else dr) for view, (dl, dr) in enumerate(symmetric_pairs)
+    ]
     messages = []
     result = calibrate_stereo(board, pairs, CAMERAS[0].size, log=messages.append)
     assert set(result.renumbered) == flipped ^ set(found.renumbered)
@@ -358,6 +399,10 @@ def test_turned_numbering_is_the_board_turned_half_a_turn_about_its_centre(colum
     corners = board.corners()
     detection = Detection(np.arange(len(corners)), corners[:, :2])
     width, height = board.size
-    turned_corners = turned(detection).pixels
+    turned_corners = turned(board, detection).pixels
     assert np.allclose(turned_corners, np.array([width, height]) - corners[:, :2])
-    assert np.array_equal(turned(turned(detection)).pixels, detection.pixels)
+    assert np.array_equal(turned(board, turned(board, detection)).pixels, detection.pixels)
+    some = Detection(detection.ids[::3], detection.pixels[::3])  # a partial view turns the same way
+    assert np.allclose(
+        corners[turned(board, some).ids, :2], np.array([width, height]) - turned(board, some).pixels
+    )

@@ -51,8 +51,8 @@ def register(sub) -> None:
     parser.add_argument(
         "--json",
         action="store_true",
-        help='print {"rms_left": px, "rms_right": px, "rms_stereo": px, "baseline": m, "dropped": [...], '
-        '"renumbered": [...], ...}',
+        help='print {"rms_left": px, "rms_right": px, "rms_stereo": px, "baseline": m, "views": n, '
+        '"dropped": [...], "renumbered": [...], "unpaired": [...], "classic_detector": [...]}',
     )
     parser.set_defaults(handler=handle)
 
@@ -71,7 +71,12 @@ def detect_pairs(board: Board, pairs: list[tuple[str, str]]):
             image = read_grey(path, size)
             size = (image.shape[1], image.shape[0])
             row.append(detect(board, image))
-        counts = ["not found" if d is None else f"{len(d.ids)} corners" for d in row]
+        counts = [
+            "not found"
+            if d is None
+            else f"{len(d.ids)} corners" + (" (classic detector: the SB one missed it)" if d.classic else "")
+            for d in row
+        ]
         _log(f"[{index}/{len(pairs)}] {left_path}: {counts[0]}; {right_path}: {counts[1]}")
         found.append(tuple(row))
     return found, size
@@ -95,6 +100,10 @@ def handle(args) -> int:
         "views": len(result.view_errors),
         "dropped": [pairs[v][0] for v in dropped],
         "renumbered": [pairs[v][1] for v in result.renumbered],
+        "unpaired": [pairs[v][0] for v in result.unpaired],
+        "classic_detector": [
+            path for pair, found in zip(pairs, detections) for path, d in zip(pair, found) if d and d.classic
+        ],
     }
     if args.json:
         print_json(summary)
@@ -104,6 +113,10 @@ def handle(args) -> int:
             notes.append(f"{len(dropped)} dropped")
         if result.renumbered:
             notes.append(f"{len(result.renumbered)} renumbered")
+        if result.unpaired:
+            notes.append(f"{len(result.unpaired)} not seen by both cameras")
+        if summary["classic_detector"]:
+            notes.append(f"{len(summary['classic_detector'])} images by the classic detector")
         print(
             f"RMS reprojection error: left {result.left.rms:.3f} px, right {result.right.rms:.3f} px, "
             f"stereo {result.rms_stereo:.3f} px over {summary['views']} of {len(pairs)} pairs"
@@ -125,7 +138,9 @@ def _log_view_errors(result: StereoCalibration, pairs) -> None:
             "  dropped"
             if view in result.left.dropped or view in result.right.dropped or view in result.dropped
             else ""
-        ) + ("  right view renumbered" if view in result.renumbered else "")
+        )
+        note += "  right view renumbered" if view in result.renumbered else ""
+        note += "  not seen by both cameras" if view in result.unpaired else ""
         _log(f"{view + 1:4d}  {cells[0]}  {cells[1]}   {pair}  {left_path}{note}")
 
 
