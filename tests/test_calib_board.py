@@ -8,11 +8,13 @@ import pytest
 from calibration.cli import main
 
 
-def test_the_board_image_is_written_at_the_printer_resolution(tmp_path):
+def test_the_board_image_is_written_at_the_printer_resolution(tmp_path, capsys):
     out = tmp_path / "board.png"
     assert main(["board", "--board", "9x6", "--square", "0.03", "--dpi", "100", "--out", str(out)]) == 0
     image = cv2.imread(str(out), cv2.IMREAD_GRAYSCALE)
     assert image.shape == (7 * 118 + 2 * 118, 10 * 118 + 2 * 118)  # 118 px squares, one square of margin
+    # 118 px at 100 dpi print 29.972 mm, not the 30 mm asked for: the line says what is printed
+    assert "squares 29.972 mm (118 px), pattern 299.7 x 209.8 mm" in capsys.readouterr().out
     assert not [p for p in tmp_path.iterdir() if p.name != "board.png"]
 
 
@@ -25,6 +27,10 @@ def test_the_board_image_is_written_at_the_printer_resolution(tmp_path):
         (["--dpi", "1e9"], "--square 0.03 m at --dpi 1e+09: the image would be"),
         (["--dpi", "inf"], "--dpi: must be > 0 and finite"),
         (["--square", "100"], "--square 100 m at --dpi 300: the image would be"),
+        (
+            ["--square", "0.0005", "--dpi", "100"],
+            "--square 0.0005 m at --dpi 100: 2 px a square, need at least 8",
+        ),
     ],
 )
 def test_an_image_that_cannot_be_written_is_one_line(tmp_path, capsys, args, message):

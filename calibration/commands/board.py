@@ -14,6 +14,8 @@ NAME = "board"
 INCH = 0.0254
 #: The largest image side (px): 1.39 m at 300 dpi (the image of a 9x6 board of 0.1 m squares is 1.2 m wide).
 MAX_SIDE = 16384
+#: The fewest pixels a printed square may have (fewer and the squares' edges are not straight).
+MIN_SQUARE_PIXELS = 8
 
 
 def register(sub) -> None:
@@ -21,8 +23,9 @@ def register(sub) -> None:
         NAME,
         help="write a printable board image (chessboard or ChArUco)",
         description="Write the board as an image to print at --dpi (with one square of white margin). "
-        "Chessboards have a white top-left square, which `stereo` relies on to order the corners. "
-        "Measure the printed square with a ruler and pass that to `stereo --square`.",
+        "Chessboards have a white top-left square. The squares are a whole number of pixels, so the printed "
+        "square is --square to within half a pixel (the line printed says by how much). Measure the printed "
+        "square with a ruler and pass that to `stereo --square`.",
     )
     parser.add_argument(
         "--board", required=True, metavar="CxR", help="chessboard inner corners (9x6) or ChArUco squares"
@@ -46,7 +49,12 @@ def handle(args) -> int:
     check_output_file(args.out, "--out")
     if not cv2.haveImageWriter(args.out):
         raise InputError(f"--out: {args.out}: not an image file name OpenCV can write (use .png)")
-    pixels = max(int(round(board.square / INCH * args.dpi)), 8)
+    pixels = int(round(board.square / INCH * args.dpi))
+    if pixels < MIN_SQUARE_PIXELS:
+        raise InputError(
+            f"--square {args.square:g} m at --dpi {args.dpi:g}: {pixels} px a square, "
+            f"need at least {MIN_SQUARE_PIXELS} (a larger --square or --dpi)"
+        )
     pixels_across, pixels_down, _ = board.page(pixels)
     if max(pixels_across, pixels_down) > MAX_SIDE:
         raise InputError(
@@ -55,9 +63,11 @@ def handle(args) -> int:
         )
     image, _ = board.image(pixels)
     write_image(args.out, image)
-    width, height = board.size
+    printed = pixels / args.dpi * INCH  # a whole number of pixels: up to half a pixel off --square
+    across, down = board.squares
     print(
         f"wrote {args.out}: {image.shape[1]}x{image.shape[0]} px; print at {args.dpi:g} dpi, no scaling: "
-        f"squares {board.square * 1e3:g} mm, pattern {width * 1e3:g} x {height * 1e3:g} mm"
+        f"squares {printed * 1e3:.3f} mm ({pixels} px), pattern {across * printed * 1e3:.1f} x "
+        f"{down * printed * 1e3:.1f} mm; measure a row of squares and give stereo that as --square"
     )
     return 0
