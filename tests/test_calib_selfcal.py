@@ -17,6 +17,7 @@ from calibration.poses import PoseRange, markers_visible, plan_calibration_poses
 from calibration.selfcal import closed_loop
 from calibration.synthetic import synthetic_bundle_dataset
 from host.geometry import load_geometry, save_geometry
+from host.kinematics import POSE_AXES
 from host.packaged import paper_rig
 from host.sim.world import load_world, truth_of
 from host.vision.cameras import load_cameras, save_cameras
@@ -136,3 +137,39 @@ def test_evaluate_refuses_a_folder_without_a_run_in_one_line(tmp_path, capsys):
     assert calib(["evaluate", "--true-geometry", str(tmp_path / "true.yaml"), "--run", str(tmp_path)]) == 2
     error = capsys.readouterr().err
     assert "summary.json: file not found" in error and error.count("\n") == 1
+
+
+def test_evaluate_names_the_run_it_took_and_the_rows_it_left_out(tmp_path, capsys):
+    """--run given the folder of runs: the newest is taken and named; a closed_loop.csv cut off
+    mid-row loses that row with a warning, not without a word."""
+    from host.telemetry.csvlog import AXIS_UNITS
+
+    save_geometry(NOMINAL, tmp_path / "true.yaml")
+    columns = [
+        f"{group}_{axis}_{unit}" for group in ("desired", "true") for axis, unit in zip(POSE_AXES, AXIS_UNITS)
+    ]
+    times = np.arange(0.0, 2.0, 0.01)
+    desired = np.outer(np.clip(times - 1.0, 0.0, None), [0.01, 0, 0, 0, 0, 0.001])
+    rows = [",".join(repr(float(v)) for v in [t, *d, *(d + 1e-5)]) for t, d in zip(times, desired)]
+    for name in ("run-1", "run-2"):
+        run = tmp_path / "runs" / name
+        run.mkdir(parents=True)
+        (run / "summary.json").write_text(json.dumps({"preroll_s": 1.0}))
+        (run / "closed_loop.csv").write_text(
+            ",".join(["t_s", *columns]) + "\n" + "\n".join(rows) + "\n1.99,0.0\n"
+        )
+    status = calib(
+        [
+            "evaluate",
+            "--true-geometry",
+            str(tmp_path / "true.yaml"),
+            "--run",
+            str(tmp_path / "runs"),
+            "--json",
+        ]
+    )
+    assert status == 0
+    out, err = capsys.readouterr()
+    assert f"evaluating the newest of 2 runs in {tmp_path / 'runs'}: {tmp_path / 'runs' / 'run-2'}" in err
+    assert f"closed_loop.csv: line {len(rows) + 2}: incomplete row left out" in err
+    assert json.loads(out)["samples"] == int(np.sum(times >= 1.0 - 1e-9))

@@ -5,6 +5,7 @@ of a closed-loop run of `stewart-host sim`."""
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 from calibration.baseframe import CONVENTIONS, DEFAULT_CONVENTION
@@ -93,13 +94,16 @@ def handle(args) -> int:
 
 def run_directory_errors(truth, run: Path, frame: str):
     """TrueErrors of the closed loop of run directory `run` (closed_loop.csv, summary.json), or
-    of the newest run directory in the folder `run`."""
+    of the newest run directory in the folder `run`; which one, and any incomplete row of its
+    CSV (left out), is said on stderr."""
     from calibration.evaluate import run_errors
-    from host.telemetry.csvlog import read_telemetry
+    from host.telemetry.csvlog import incomplete_rows, read_telemetry
 
     if not (run / "summary.json").exists():
         runs = sorted(path.parent for path in run.glob("*/summary.json"))
-        run = runs[-1] if runs else run
+        if runs:
+            run = runs[-1]
+            _log(f"evaluating the newest of {len(runs)} runs in {runs[-1].parent}: {run}")
     summary_path = run / "summary.json"
     try:
         preroll = json.loads(summary_path.read_text(encoding="utf-8"))["preroll_s"]
@@ -108,12 +112,20 @@ def run_directory_errors(truth, run: Path, frame: str):
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise InputError(f"{summary_path}: preroll_s: cannot read ({exc})") from None
     data = read_telemetry(run / "closed_loop.csv")
+    for line in incomplete_rows(run / "closed_loop.csv"):
+        _log(
+            f"warning: {run / 'closed_loop.csv'}: line {line}: incomplete row left out (the file was cut off?)"
+        )
     if "true" not in data:
         raise InputError(f"{run / 'closed_loop.csv'}: no true_* columns (not a simulated run)")
     try:
         return run_errors(truth, data["t_s"], data["desired"], data["true"], float(preroll), frame)
     except ValueError as exc:
         raise InputError(f"{run / 'closed_loop.csv'}: {exc}") from None
+
+
+def _log(message: str) -> None:
+    print(f"stewart-calib evaluate: {message}", file=sys.stderr, flush=True)
 
 
 def report(errors, frame: str) -> str:
