@@ -160,37 +160,7 @@ def calibrate_stereo(
     right = calibrate_camera(
         board, {v: p[1] for v, p in enumerate(pairs) if p[1] is not None}, image_size, "right", log
     )
-    seen = {
-        view: (dl, dr)
-        for view, (dl, dr) in enumerate(pairs)
-        if dl is not None and dr is not None and view not in left.dropped and view not in right.dropped
-    }
-    _enough_pairs(seen)
-    seen, renumbered = number_consistently(board, seen, left, right)
-    if renumbered:
-        why = " (the board looks the same turned 180 degrees)" if board.symmetric else ""
-        log(
-            f"stereo: right view renumbered from the board's other end to agree with the other pairs{why}: "
-            f"view {', '.join(str(view + 1) for view in renumbered)}"
-        )
-    usable = {}
-    for view, (dl, dr) in seen.items():
-        common = common_corners(board, dl, dr)
-        if common is not None:
-            usable[view] = common
-    unpaired = tuple(
-        view
-        for view, detections in enumerate(pairs)
-        if view not in usable
-        and any(d is not None for d in detections)
-        and view not in left.dropped
-        and view not in right.dropped
-    )
-    if unpaired:
-        log(
-            f"stereo: left out of the stereo step, the board not seen by both cameras (fewer than "
-            f"{MIN_COMMON_CORNERS} corners in common): view {', '.join(str(view + 1) for view in unpaired)}"
-        )
+    usable, renumbered, unpaired = pair_views(board, pairs, left, right, log)
     dropped: dict[int, tuple[float, float]] = {}
     _enough_pairs(usable)
     R, T = robust_relative_pose(usable, left, right)
@@ -237,11 +207,56 @@ def calibrate_stereo(
         dropped,
         image_size,
         refine,
-        tuple(renumbered),
+        renumbered,
         unpaired,
     )
     check_agreement(board, result, usable)
     return result
+
+
+def pair_views(
+    board: Board,
+    pairs: list[tuple[Detection | None, Detection | None]],
+    left: CameraCalibration,
+    right: CameraCalibration,
+    log: Log,
+) -> tuple[dict, tuple[int, ...], tuple[int, ...]]:
+    """The pairs the stereo step can use (view -> board points, left pixels, right pixels), each
+    right view numbered from its left view's end of the board (number_consistently); the views
+    so renumbered; and those with the board in a camera but not in both (fewer than
+    MIN_COMMON_CORNERS corners in common), left out. Views a camera dropped are not used."""
+    seen = {
+        view: (dl, dr)
+        for view, (dl, dr) in enumerate(pairs)
+        if dl is not None and dr is not None and view not in left.dropped and view not in right.dropped
+    }
+    _enough_pairs(seen)
+    seen, renumbered = number_consistently(board, seen, left, right)
+    if renumbered:
+        why = " (the board looks the same turned 180 degrees)" if board.symmetric else ""
+        log(
+            f"stereo: right view renumbered from the board's other end to agree with the other pairs{why}: "
+            f"view {', '.join(str(view + 1) for view in renumbered)}"
+        )
+    usable = {}
+    for view, (dl, dr) in seen.items():
+        common = common_corners(board, dl, dr)
+        if common is not None:
+            usable[view] = common
+    unpaired = tuple(
+        view
+        for view, detections in enumerate(pairs)
+        if view not in usable
+        and any(d is not None for d in detections)
+        and view not in left.dropped
+        and view not in right.dropped
+    )
+    if unpaired:
+        log(
+            f"stereo: left out of the stereo step, the board not seen by both cameras (fewer than "
+            f"{MIN_COMMON_CORNERS} corners in common): view {', '.join(str(view + 1) for view in unpaired)}"
+        )
+    return usable, tuple(renumbered), unpaired
 
 
 def _enough_pairs(usable: dict) -> None:
