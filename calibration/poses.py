@@ -36,7 +36,7 @@ import numpy as np
 
 from calibration.geometry_fit import leg_jacobians
 from host.geometry import Geometry
-from host.kinematics import characteristic_length
+from host.kinematics import POSE_AXES, characteristic_length
 from host.workspace import WorkspaceLimits, check_pose
 from stewart_common.errors import InputError
 
@@ -222,19 +222,19 @@ def markers_visible(geometry: Geometry, cameras, margin: float = 20.0) -> Callab
 REGISTRATION_STEP = (0.05, 0.05, 0.04, 0.05, 0.05, 0.05)
 
 
-def registration_poses(geometry: Geometry, step=REGISTRATION_STEP) -> np.ndarray:
+def registration_poses(geometry: Geometry, step=REGISTRATION_STEP) -> tuple[np.ndarray, list[str]]:
     """(N, 6) poses for `register` to drive through: home, then plus and minus `step` along each
-    pose axis in turn (13 poses, those inside the workspace). Moderate on purpose: the cameras
-    are not registered yet, so nothing can check that the markers stay in view, and the
-    markers' spread over these poses (their triangle moved by centimetres and tilted by a few
-    degrees) already fixes the cameras' rotation and position."""
-    poses = [np.zeros(6)]
+    pose axis in turn (13 poses, those inside the workspace), and the names of those left out
+    for being outside it ("x +0.05", SI). Moderate on purpose: the cameras are not registered yet, so
+    nothing can check that the markers stay in view, and the markers' spread over these poses
+    (their triangle moved by centimetres and tilted by a few degrees) already fixes the cameras'
+    rotation and position."""
+    poses = {"home": np.zeros(6)}
     for axis, size in enumerate(step):
         for sign in (1.0, -1.0):
-            pose = np.zeros(6)
-            pose[axis] = sign * size
-            poses.append(pose)
-    kept = [pose for pose in poses if not check_pose(geometry, pose)]
+            poses[f"{POSE_AXES[axis]} {sign * size:+g}"] = np.eye(6)[axis] * sign * size
+    outside = [name for name, pose in poses.items() if check_pose(geometry, pose)]
+    kept = [pose for name, pose in poses.items() if name not in outside]
     if len(kept) < 4:
         raise InputError(f"{geometry.source}: only {len(kept)} registration poses inside the workspace")
-    return np.array(kept)
+    return np.array(kept), outside

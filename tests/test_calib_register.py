@@ -11,11 +11,11 @@ import pytest
 
 from calibration.dataset import format_dataset
 from calibration.evaluate import in_left_camera_frame, rotation_error_deg
-from calibration.poses import plan_calibration_poses
+from calibration.poses import plan_calibration_poses, registration_poses
 from calibration.register import fit_registration
 from harness.processes import run_module
 from host.geometry import load_geometry
-from host.kinematics import POSE_AXES
+from host.kinematics import POSE_AXES, leg_lengths_batch
 from host.sim.render import StereoRenderer
 from host.vision.cameras import load_cameras, save_cameras
 from stewart_common.errors import InputError
@@ -66,6 +66,7 @@ def test_cli_recovers_the_camera_placement_from_commanded_poses(rig_views, tmp_p
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary["residual"] < 0.2e-3 and summary["points"] >= 24
+    assert summary["points"] + summary["dropped"] + summary["unmeasured"] == 12 * 3  # 12 poses, 3 markers
     placed = load_cameras(out)
     for camera, truth in zip(placed.views, TRUTH.views):
         assert np.linalg.norm(camera.centre - truth.centre) < 0.5e-3
@@ -103,6 +104,15 @@ def test_known_base_points_with_an_outlier(tmp_path):
     placed = load_cameras(tmp_path / "cameras.yaml")  # rewritten in place
     for camera, truth in zip(placed.views, TRUTH.views):
         assert np.linalg.norm(camera.centre - truth.centre) < 1e-3
+
+
+def test_default_poses_outside_the_workspace_are_named():
+    poses, outside = registration_poses(GEOMETRY)
+    assert len(poses) == 13 and outside == []
+    home = float(leg_lengths_batch(GEOMETRY, np.zeros((1, 6))).max())
+    short = GEOMETRY.with_changes(leg_length_max=home + 0.03)  # the legs reach 30 mm above home's length
+    poses, outside = registration_poses(short)
+    assert outside == ["z +0.04"] and len(poses) == 12 and not np.any(poses[:, 2] > 0)
 
 
 def test_collinear_points_are_rejected():

@@ -72,7 +72,7 @@ def register(sub) -> None:
     parser.add_argument(
         "--json",
         action="store_true",
-        help='print {"residual": m, "points": n, "dropped": n, "centres": [[x, y, z], [x, y, z]]}',
+        help='print {"residual": m, "points": n, "dropped": n, "unmeasured": n, "centres": [[x, y, z], [x, y, z]]}',
     )
     parser.set_defaults(handler=handle)
 
@@ -94,7 +94,7 @@ def correspondences(args, cameras) -> tuple[np.ndarray, np.ndarray]:
         )
     geometry = load_geometry(args.geometry)
     if driving:
-        poses = read_csv_table(args.poses, POSE_AXES) if args.poses else registration_poses(geometry)
+        poses = read_csv_table(args.poses, POSE_AXES) if args.poses else default_poses(geometry)
         measured = drive(args, geometry, cameras, poses)
     else:
         poses = read_csv_table(args.poses, POSE_AXES)
@@ -103,6 +103,14 @@ def correspondences(args, cameras) -> tuple[np.ndarray, np.ndarray]:
         f"markers measured at {int(np.sum(np.any(np.isfinite(measured[..., 0]), axis=1)))} of {len(poses)} poses"
     )
     return marker_correspondences(geometry, poses, measured)
+
+
+def default_poses(geometry) -> np.ndarray:
+    """registration_poses, saying which were left out for being outside the workspace."""
+    poses, outside = registration_poses(geometry)
+    if outside:
+        _log(f"default poses outside the workspace, left out: {', '.join(outside)} (m, rad)")
+    return poses
 
 
 def recorded_pairs(args, cameras, count: int) -> list:
@@ -148,19 +156,21 @@ def handle(args) -> int:
     registration = fit_registration(base, measured, source=args.points or args.poses or "register")
     placed = registered_cameras(cameras, registration.R, registration.t)
     save_cameras(placed, out, header=_header(registration, args))
-    dropped = int(np.count_nonzero(~registration.kept & np.all(np.isfinite(measured), axis=1)))
+    measured_points = np.all(np.isfinite(measured), axis=1)
+    dropped = int(np.count_nonzero(~registration.kept & measured_points))
     summary = {
         "residual": registration.residual,
         "points": int(np.count_nonzero(registration.kept)),
         "dropped": dropped,
+        "unmeasured": int(np.count_nonzero(~measured_points)),
         "centres": [camera.centre.tolist() for camera in placed.views],
     }
     if args.json:
         print_json(summary)
     else:
         print(
-            f"registered {summary['points']} points ({dropped} outliers dropped): residual "
-            f"{registration.residual * 1e3:.3f} mm RMS"
+            f"registered {summary['points']} of {len(measured)} points ({dropped} outliers dropped, "
+            f"{summary['unmeasured']} not measured): residual {registration.residual * 1e3:.3f} mm RMS"
         )
         for camera in placed.views:
             print(
