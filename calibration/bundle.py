@@ -98,7 +98,9 @@ class BundleSettings:
     robust: bool = False
     holdout: float = DEFAULT_HOLDOUT
     seed: int = 0
-    max_iterations: int = 50
+    #: Evaluations of the residuals a fit may take; one that needs more is refused. The tests'
+    #: fits converge in 4-36 (tests/test_calib_bundle.py, test_calib_selfcal.py).
+    max_iterations: int = 100
     frame: str = baseframe.DEFAULT_CONVENTION  # the base-frame convention (calibration.baseframe)
 
     def check(self) -> None:
@@ -482,6 +484,11 @@ def _solve(problem: BundleProblem, loss: str, scale: float, start: np.ndarray):
         )
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise JobError(f"{problem.data.source}: bundle fit failed: {exc}") from None
+    if result.status == 0:  # stopped at max_nfev: a result that only looks like a fit
+        raise JobError(
+            f"{problem.data.source}: bundle fit failed: not converged in {problem.settings.max_iterations} "
+            "evaluations (starting cameras or geometry far off, or markers named wrongly?)"
+        )
     if result.status < 0 or not np.all(np.isfinite(result.x)):
         raise JobError(f"{problem.data.source}: bundle fit failed: {result.message}")
     return result
@@ -501,11 +508,18 @@ def _fit(
     """(problem, plain or robust least_squares result, robust scale or 0) of the whole fit."""
     free = FULL + (("markers",) if settings.fit_markers else ())
     problem = BundleProblem(geometry, cameras, data, settings, free, log, stage)
+    return (problem, *_plain_then_robust(problem, settings.robust))
+
+
+def _plain_then_robust(problem: BundleProblem, robust: bool):
+    """(least_squares result, robust scale or 0): the plain fit, and with `robust` the soft-L1
+    fit started from it, its scale from the plain fit's residuals (robust_scale, in standard
+    deviations of the given noise, at least 1)."""
     result = _solve(problem, "linear", 1.0, np.zeros(problem.E.shape[1]))
-    if not settings.robust:
-        return problem, result, 0.0
+    if not robust:
+        return result, 0.0
     scale = robust_scale(result.fun, 1.0)
-    return problem, _solve(problem, "soft_l1", scale, result.x), scale
+    return _solve(problem, "soft_l1", scale, result.x), scale
 
 
 def fit_poses(
@@ -527,11 +541,7 @@ def _located(
     """fit_poses, and with `redundancy` the image rows' degrees of freedom left by the poses'
     6 unknowns each (image_redundancy)."""
     problem = BundleProblem(geometry, cameras, data, settings, ("poses",))
-    start = np.zeros(problem.E.shape[1])
-    if settings.robust:
-        result = _solve(problem, "soft_l1", robust_scale(problem.residuals(start), 1.0), start)
-    else:
-        result = _solve(problem, "linear", 1.0, start)
+    result, _ = _plain_then_robust(problem, settings.robust)
     images, _ = problem.parts(result.x)
     left = image_redundancy(problem.jacobian(result.x), len(images)) if redundancy else None
     return problem.scene(result.x)[2], images, left

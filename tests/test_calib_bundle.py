@@ -30,7 +30,7 @@ from host.geometry import load_geometry
 from host.kinematics import pose_to_transform, transform_to_pose
 from host.sim.rig import perturbed_cameras, perturbed_geometry
 from host.vision.cameras import Camera, StereoCameras, load_cameras
-from stewart_common.errors import InputError
+from stewart_common.errors import InputError, JobError
 
 ROOT = Path(__file__).resolve().parents[1]
 NOMINAL = load_geometry(ROOT / "examples" / "paper-rig.yaml")
@@ -115,6 +115,15 @@ def test_degenerate_data_is_refused_naming_the_parameters():
         fit_bundle(NOMINAL, CAMERAS, few)
     with pytest.raises(InputError, match="--intrinsics: unknown zoom"):
         fit_bundle(NOMINAL, CAMERAS, few, BundleSettings(free_intrinsics=("fx", "zoom")))
+
+
+def test_a_fit_stopped_at_its_evaluation_cap_is_refused():
+    """A fit that has not converged when it reaches max_iterations is not a result: a JobError,
+    not files that look fitted."""
+    truth, true_cameras = _rig(5)
+    data = synthetic_bundle_dataset(truth, true_cameras, _poses(5, 30)[:14], 5)
+    with pytest.raises(JobError, match="bundle fit failed: not converged in 2 evaluations"):
+        fit_bundle(NOMINAL, CAMERAS, data, BundleSettings(holdout=0.0, max_iterations=2))
 
 
 def test_robust_loss_survives_outliers():
