@@ -170,6 +170,6 @@ def test_evaluate_names_the_run_it_took_and_the_rows_it_left_out(tmp_path, capsy
     )
     assert status == 0
     out, err = capsys.readouterr()
-    assert f"evaluating the newest of 2 runs in {tmp_path / 'runs'}: {tmp_path / 'runs' / 'run-2'}" in err
+    assert f"evaluating {tmp_path / 'runs' / 'run-2'}, the newest of 2 runs" in err
     assert f"closed_loop.csv: line {len(rows) + 2}: incomplete row left out" in err
     assert json.loads(out)["samples"] == int(np.sum(times >= 1.0 - 1e-9))

@@ -103,7 +103,7 @@ def run_directory_errors(truth, run: Path, frame: str):
         runs = sorted(path.parent for path in run.glob("*/summary.json"))
         if runs:
             run = runs[-1]
-            _log(f"evaluating the newest of {len(runs)} runs in {runs[-1].parent}: {run}")
+            _log(f"evaluating {run}" + (f", the newest of {len(runs)} runs" if len(runs) > 1 else ""))
     summary_path = run / "summary.json"
     try:
         preroll = json.loads(summary_path.read_text(encoding="utf-8"))["preroll_s"]
