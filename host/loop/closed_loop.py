@@ -29,7 +29,7 @@ from host.kinematics import extensions, jacobian
 from host.loop.correction import CorrectorSettings, PoseCorrector, apply_correction, pose_error
 from host.loop.link import CONTROL_PERIOD, LinkManager
 from protocol.enums import name_of
-from stewart_common.errors import JobError, StewartError
+from stewart_common.errors import JobError
 
 #: Largest extension change per control period the loop will command (m): 0.25 m/s.
 MAX_SETPOINT_STEP = 0.25 * CONTROL_PERIOD
@@ -71,6 +71,7 @@ class LoopResult:
     vision_failures: int = 0
     last_desired: np.ndarray | None = None  # None until the first observation is recorded
     last_measured: np.ndarray | None = None
+    last_measured_at: float | None = None  # bus time (s) of last_measured's exposure
     last_extensions: list = field(default_factory=list)
     true_errors: list = field(default_factory=list)  # desired - true pose per step, simulation only
     wall_time: float = 0.0
@@ -275,11 +276,7 @@ class ClosedLoop:
                     self.vision.publish_extensions(manager.extensions())
                 result.cycles += 1
         except BaseException:
-            # Whatever ended the loop (a fault, a signal, a bug), the legs stop first.
-            try:
-                manager.controlled_stop()
-            except StewartError:
-                pass  # the bus itself is gone: the nodes' watchdogs stop the legs
+            manager.stop_after_failure()  # whatever ended the loop (a fault, a signal, a bug)
             raise
         finally:
             result.wall_time = time.perf_counter() - start_wall
@@ -335,7 +332,7 @@ class ClosedLoop:
         newest = None
         for measurement in self.vision.poll():
             result.measurements += 1
-            result.last_measured = measurement.pose
+            result.last_measured, result.last_measured_at = measurement.pose, measurement.timestamp
             if self.settings.closed_loop:
                 effect = self.history.at(measurement.timestamp)
                 if effect is None:
