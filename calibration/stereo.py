@@ -97,7 +97,7 @@ def board_points(board: Board, detection: Detection) -> tuple[np.ndarray, np.nda
 def _outlier(errors: dict[int, float]) -> int | None:
     """The worst view if it is an outlier, else None."""
     median = float(np.median(list(errors.values())))
-    worst = max(errors, key=errors.get)
+    worst = max(errors, key=lambda view: errors[view])
     if errors[worst] > max(OUTLIER_FACTOR * median, OUTLIER_FLOOR):
         return worst
     return None
@@ -115,9 +115,9 @@ def calibrate_camera(
         views = sorted(kept)
         points = [board_points(board, kept[v]) for v in views]
         try:
-            rms, K, dist, _, _, _, _, per_view = cv2.calibrateCameraExtended(
+            rms, K, dist, _, _, _, _, per_view = cv2.calibrateCameraExtended(  # type: ignore[call-overload]
                 [p[0] for p in points], [p[1] for p in points], image_size, None, None, criteria=CRITERIA
-            )
+            )  # (OpenCV's stubs lack the None camera matrix and distortion that start from scratch)
         except cv2.error as exc:
             raise JobError(
                 f"{name} camera: calibrateCamera failed: {str(exc).strip().splitlines()[-1]}"
@@ -371,7 +371,10 @@ def check_agreement(board: Board, result: StereoCalibration, usable) -> None:
             f"stereo RMS {result.rms_stereo:.3f} px against {result.left.rms:.3f}/{result.right.rms:.3f} px "
             "for each camera alone"
         )
-    baselines, offsets, angles, disagreement = {}, {}, {}, {}
+    baselines: dict[int, float] = {}
+    offsets: dict[int, float] = {}
+    angles: dict[int, float] = {}
+    disagreement: dict[int, float] = {}
     for view in result.view_errors:
         objects, pixels_left, pixels_right = usable[view]
         left_pose = _board_pose((objects, pixels_left), result.left)
@@ -379,7 +382,7 @@ def check_agreement(board: Board, result: StereoCalibration, usable) -> None:
         baselines[view], offsets[view] = float(np.linalg.norm(T)), float(np.linalg.norm(T - result.T))
         angles[view] = float(np.linalg.norm(cv2.Rodrigues(R @ result.R.T)[0]))
         disagreement[view] = max(angles[view], offsets[view] / float(np.linalg.norm(left_pose[1])))
-    worst = max(disagreement, key=disagreement.get)
+    worst = max(disagreement, key=lambda view: disagreement[view])
     if disagreement[worst] > MAX_POSE_DISAGREEMENT:
         problems.append(
             f"view {worst + 1} puts the right camera {offsets[worst] * 1e3:.0f} mm and "

@@ -118,6 +118,7 @@ def symmetric_views(tmp_path_factory):
     return write_pairs(tmp_path_factory.mktemp("symmetric"), images), poses
 
 
+@pytest.mark.slow
 def test_cli_recovers_the_rendered_cameras(chessboard_views, tmp_path):
     out = tmp_path / "cameras.yaml"
     result = run_stereo(chessboard_views, "9x6", "0.025", out, "--json")

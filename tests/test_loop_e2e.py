@@ -30,6 +30,7 @@ CAMERAS = load_cameras(paper_cameras())
 TRUE = perturbed_geometry(NOMINAL, seed=3)
 
 
+@pytest.mark.slow
 def test_closed_loop_error_below_a_tenth_of_open_loop(tmp_path):
     settings = ExperimentSettings(duration=8.0, preroll=0.5, plots=False)
     result = run_experiment(NOMINAL, Truth(TRUE, CAMERAS), CAMERAS, tmp_path, seed=3, settings=settings)
@@ -46,6 +47,7 @@ def test_closed_loop_error_below_a_tenth_of_open_loop(tmp_path):
     assert summary["wall_time_s"] == result.wall_time  # what `stewart-host sim` prints
 
 
+@pytest.mark.slow
 def test_a_symmetric_marker_layout_closes_the_loop_as_well(tmp_path):
     """Three markers 120 degrees apart, named from the prior pose all along the trajectory."""
     symmetric = load_geometry(REPO / "examples" / "symmetric-rig.yaml")
@@ -167,6 +169,7 @@ class StatusRecorder:
         pass
 
 
+@pytest.mark.slow
 def test_the_status_line_error_is_against_the_pose_desired_at_the_exposure(tmp_path):
     """With 80 ms of camera latency on a 53 mm/s trajectory, a measurement set against the pose
     desired now would show about 4 mm of error the platform does not have."""
@@ -210,3 +213,16 @@ def test_a_fault_still_writes_the_summary_with_what_was_measured(tmp_path):
     assert summary["samples"]["open_loop"] > 1000 and 0 < summary["samples"]["closed_loop"] < 1000
     assert summary["open_loop"]["x"] > 0 and summary["closed_loop"]["x"] > 0
     assert summary["vision_measurements"]["closed_loop"] > 0
+
+
+def test_without_a_run_directory_nothing_is_written_and_the_result_is_the_same(tmp_path, monkeypatch):
+    """A study's sample (run_directory None) measures what a run into a directory measures."""
+    settings = ExperimentSettings(duration=8.0, preroll=0.5, plots=False)
+    written = run_experiment(NOMINAL, Truth(TRUE, CAMERAS), CAMERAS, tmp_path, seed=5, settings=settings)
+    elsewhere = tmp_path / "cwd"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    silent = run_experiment(NOMINAL, Truth(TRUE, CAMERAS), CAMERAS, None, seed=5, settings=settings)
+    assert silent.run_directory is None and list(elsewhere.iterdir()) == []
+    assert silent.table.to_json() == written.table.to_json()
+    assert silent.measurements == written.measurements

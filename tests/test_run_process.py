@@ -12,6 +12,7 @@ from pathlib import Path
 
 import can
 import numpy as np
+import pytest
 
 from harness.processes import REPO, run_module, start_module
 from host.geometry import save_geometry
@@ -57,6 +58,7 @@ def stop(firmware) -> str:
     return firmware.communicate(timeout=20)[1]
 
 
+@pytest.mark.slow
 def test_run_reaches_the_pose_closed_loop(remote_url, tmp_path):
     host, firmware = bench(remote_url, tmp_path)
     try:
@@ -79,6 +81,7 @@ def test_run_reaches_the_pose_closed_loop(remote_url, tmp_path):
     assert "DISABLED" in log  # the legs were disabled at the end
 
 
+@pytest.mark.slow
 def test_sigint_stops_the_platform_and_keeps_the_logs(remote_url, tmp_path):
     host, firmware = bench(remote_url, tmp_path)
     try:
@@ -114,6 +117,7 @@ def test_sigint_stops_the_platform_and_keeps_the_logs(remote_url, tmp_path):
     assert (run_directory / "tracking.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_plot_names_what_is_missing(tmp_path):
     result = run_module("host", "plot", str(tmp_path))
     assert result.returncode == 2 and "no telemetry.csv" in result.stderr and "Traceback" not in result.stderr
@@ -121,6 +125,7 @@ def test_plot_names_what_is_missing(tmp_path):
     assert result.returncode == 2 and "not a directory" in result.stderr
 
 
+@pytest.mark.slow
 def test_a_lead_outside_its_range_is_refused_before_the_bus_opens():
     result = run_module(
         "host",
@@ -143,6 +148,7 @@ def test_a_lead_outside_its_range_is_refused_before_the_bus_opens():
     assert result.returncode == 2 and "--lead: must be in [0.02, 0.25] s" in result.stderr
 
 
+@pytest.mark.slow
 def test_sim_stopped_by_a_signal_writes_its_summary(tmp_path):
     for stop_signal in (signal.SIGINT, signal.SIGTERM):
         out = tmp_path / stop_signal.name

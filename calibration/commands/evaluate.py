@@ -92,10 +92,10 @@ def handle(args) -> int:
     return 0
 
 
-def run_directory_errors(truth, run: Path, frame: str):
-    """TrueErrors of the closed loop of run directory `run` (closed_loop.csv, summary.json), or
-    of the newest run directory in the folder `run`; which one, and any incomplete row of its
-    CSV (left out), is said on stderr."""
+def run_directory_errors(truth, run: Path, frame: str, label: str = "closed_loop"):
+    """TrueErrors of the closed loop (or of the run `label`: open_loop) of run directory `run`
+    (LABEL.csv, summary.json), or of the newest run directory in the folder `run`; which one,
+    and any incomplete row of its CSV (left out), is said on stderr."""
     from calibration.evaluate import run_errors
     from host.telemetry.csvlog import incomplete_rows, read_telemetry
 
@@ -111,17 +111,16 @@ def run_directory_errors(truth, run: Path, frame: str):
         raise InputError(f"{summary_path}: file not found (a run directory of stewart-host sim?)") from None
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise InputError(f"{summary_path}: preroll_s: cannot read ({exc})") from None
-    data = read_telemetry(run / "closed_loop.csv")
-    for line in incomplete_rows(run / "closed_loop.csv"):
-        _log(
-            f"warning: {run / 'closed_loop.csv'}: line {line}: incomplete row left out (the file was cut off?)"
-        )
+    telemetry = run / f"{label}.csv"
+    data = read_telemetry(telemetry)
+    for line in incomplete_rows(telemetry):
+        _log(f"warning: {telemetry}: line {line}: incomplete row left out (the file was cut off?)")
     if "true" not in data:
-        raise InputError(f"{run / 'closed_loop.csv'}: no true_* columns (not a simulated run)")
+        raise InputError(f"{telemetry}: no true_* columns (not a simulated run)")
     try:
         return run_errors(truth, data["t_s"], data["desired"], data["true"], float(preroll), frame)
     except ValueError as exc:
-        raise InputError(f"{run / 'closed_loop.csv'}: {exc}") from None
+        raise InputError(f"{telemetry}: {exc}") from None
 
 
 def _log(message: str) -> None:

@@ -91,6 +91,9 @@ def handle(args) -> int:
     _log_view_errors(result, pairs)
     cameras = cameras_from_dict(result.cameras_dict(), source=args.out)
     save_cameras(cameras, args.out, header=_header(result, args))
+    classic = [
+        path for pair, found in zip(pairs, detections) for path, d in zip(pair, found) if d and d.classic
+    ]
     dropped = sorted(set(result.left.dropped) | set(result.right.dropped) | set(result.dropped))
     summary = {
         "rms_left": result.left.rms,
@@ -101,9 +104,7 @@ def handle(args) -> int:
         "dropped": [pairs[v][0] for v in dropped],
         "renumbered": [pairs[v][1] for v in result.renumbered],
         "unpaired": [pairs[v][0] for v in result.unpaired],
-        "classic_detector": [
-            path for pair, found in zip(pairs, detections) for path, d in zip(pair, found) if d and d.classic
-        ],
+        "classic_detector": classic,
     }
     if args.json:
         print_json(summary)
@@ -115,8 +116,8 @@ def handle(args) -> int:
             notes.append(f"{len(result.renumbered)} renumbered")
         if result.unpaired:
             notes.append(f"{len(result.unpaired)} not seen by both cameras")
-        if summary["classic_detector"]:
-            notes.append(f"{len(summary['classic_detector'])} images by the classic detector")
+        if classic:
+            notes.append(f"{len(classic)} images by the classic detector")
         print(
             f"RMS reprojection error: left {result.left.rms:.3f} px, right {result.right.rms:.3f} px, "
             f"stereo {result.rms_stereo:.3f} px over {summary['views']} of {len(pairs)} pairs"
