@@ -7,7 +7,8 @@ stereo fit, each chessboard pair's right view is numbered from the end of the bo
 with the other pairs' geometry (number_consistently: a board can look the same turned 180
 degrees), and each pair is checked against the median of the per-view relative poses, so a
 mismatched pair (images from different moments) cannot spread its error over the others. A
-result whose views still disagree (check_agreement) is refused. The left camera is the
+result whose views still disagree (check_agreement), or whose views cannot decide the numbering
+(the board in the same place in every pair), is refused. The left camera is the
 reference frame (R = I, t = 0) until `stewart-calib register` places the pair in the platform's
 base frame. Pixels, metres.
 """
@@ -40,6 +41,10 @@ MAX_RMS_RATIO = 3.0
 #: Both are about the board poses' angular error: up to 0.015 on blurred, noisy rendered views;
 #: a pair numbered from opposite ends is pi rad off.
 MAX_POSE_DISAGREEMENT = 0.1
+#: Least factor by which a relative pose turned more than MAX_POSE_DISAGREEMENT from the chosen one
+#: must fit the pairs worse (median consistency error) for the board's numbering to be decided:
+#: 480-3600 on rendered views; about 1 when the board stands in the same place in every pair.
+MIN_NUMBERING_MARGIN = 10.0
 CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
 
 Log = Callable[[str], None]
@@ -337,7 +342,9 @@ def number_consistently(
     only if they show the board in the same place. Of all those candidates, the one that the
     pairs agree with best (the smallest median over pairs of the consistency error, each pair
     numbered its better way) is the cameras', and each right view keeps the numbering that
-    agrees with it: every good pair agrees with the true one. ChArUco corners carry their ids."""
+    agrees with it: every good pair agrees with the true one. JobError when a candidate turned
+    away from the best fits nearly as well (MIN_NUMBERING_MARGIN): the views cannot decide, as
+    when the board stands in the same place in every pair. ChArUco corners carry their ids."""
     if board.charuco:
         return seen, []
     left_poses = {view: _board_pose(board_points(board, dl), left) for view, (dl, _) in seen.items()}
@@ -353,10 +360,27 @@ def number_consistently(
     candidates = [
         _relative_pose(left_poses[view], _board_pose(p, right)) for view in seen for p in points[view]
     ]
-    best = min(candidates, key=lambda pose: np.median([min(e) for e in errors(*pose).values()]))
-    chosen = {view: int(np.argmin(e)) for view, e in errors(*best).items()}
+    scores = [float(np.median([min(e) for e in errors(*pose).values()])) for pose in candidates]
+    best = int(np.argmin(scores))
+    turns = [_angle(R @ candidates[best][0].T) for R, _ in candidates]
+    rival = min(
+        ((score, turn) for score, turn in zip(scores, turns) if turn > MAX_POSE_DISAGREEMENT), default=None
+    )
+    if rival is not None and rival[0] <= MIN_NUMBERING_MARGIN * scores[best]:
+        raise JobError(
+            f"stereo: refused, nothing written: the pairs do not tell which end of the board is which: "
+            f"a relative pose of the cameras turned {np.degrees(rival[1]):.0f} degrees from the best fits "
+            f"them to {rival[0]:.3f} px against {scores[best]:.3f} px; likely the board in about the same "
+            "place in every pair: move and tilt it between pairs"
+        )
+    chosen = {view: int(np.argmin(e)) for view, e in errors(*candidates[best]).items()}
     numbered = {view: (seen[view][0], numberings[view][chosen[view]]) for view in seen}
     return numbered, sorted(view for view, k in chosen.items() if k == 1)
+
+
+def _angle(rotation: np.ndarray) -> float:
+    """The angle (rad) of a rotation matrix."""
+    return float(np.linalg.norm(cv2.Rodrigues(rotation)[0]))
 
 
 def check_agreement(board: Board, result: StereoCalibration, usable) -> None:
@@ -380,7 +404,7 @@ def check_agreement(board: Board, result: StereoCalibration, usable) -> None:
         left_pose = _board_pose((objects, pixels_left), result.left)
         R, T = _relative_pose(left_pose, _board_pose((objects, pixels_right), result.right))
         baselines[view], offsets[view] = float(np.linalg.norm(T)), float(np.linalg.norm(T - result.T))
-        angles[view] = float(np.linalg.norm(cv2.Rodrigues(R @ result.R.T)[0]))
+        angles[view] = _angle(R @ result.R.T)
         disagreement[view] = max(angles[view], offsets[view] / float(np.linalg.norm(left_pose[1])))
     worst = max(disagreement, key=lambda view: disagreement[view])
     if disagreement[worst] > MAX_POSE_DISAGREEMENT:

@@ -407,3 +407,25 @@ def test_turned_numbering_is_the_board_turned_half_a_turn_about_its_centre(colum
     assert np.allclose(
         corners[turned(board, some).ids, :2], np.array([width, height]) - turned(board, some).pixels
     )
+
+
+def test_pairs_that_cannot_tell_the_ends_of_the_board_apart_are_refused(symmetric_pairs):
+    """The board in the same place in every pair (one pair seen six times, 0.05 px of noise): the
+    right camera turned half a turn about the board's normal explains every pair as well, so
+    which end is which, and the baseline, are undecided; refused rather than a guess."""
+    board = Board(4, 6, 0.03)
+    result = calibrate_stereo(board, symmetric_pairs, CAMERAS[0].size)
+    rng = np.random.default_rng(0)
+    left, right = symmetric_pairs[0]
+    seen = {
+        view: tuple(Detection(d.ids, d.pixels + rng.normal(0, 0.05, d.pixels.shape)) for d in (left, right))
+        for view in range(6)
+    }
+    with pytest.raises(
+        JobError, match=r"the pairs do not tell which end of the board is which: .* turned 180 degrees"
+    ):
+        number_consistently(board, seen, result.left, result.right)
+    numbered, renumbered = number_consistently(
+        board, dict(enumerate(symmetric_pairs)), result.left, result.right
+    )
+    assert len(numbered) == 12 and renumbered == sorted(result.renumbered)

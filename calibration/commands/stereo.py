@@ -24,7 +24,8 @@ def register(sub) -> None:
         "Views with outlier errors are reported and dropped. A chessboard's right views are numbered from the "
         "end of the board that agrees with the other pairs (a board can look the same turned 180 degrees) and "
         "reported when renumbered. A result whose pairs disagree about the cameras' relative pose (stereo RMS "
-        "over 3x the cameras' own, or a pair's baseline far off) is refused and nothing is written (exit 1). "
+        "over 3x the cameras' own, or a pair's baseline far off), or whose views cannot say which end of the board "
+        "is which (the board in the same place in every pair), is refused and nothing is written (exit 1). "
         "Progress and per-view errors go to stderr.",
     )
     parser.add_argument("--left", required=True, metavar="GLOB", help="left images, e.g. 'pairs/left_*.png'")
