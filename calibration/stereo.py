@@ -36,6 +36,10 @@ MIN_COMMON_CORNERS = 8
 #: as well as each camera alone (0.96-1.19 on rendered views, blurred and noisy ones included);
 #: pairs numbered from opposite ends of the board give hundreds.
 MAX_RMS_RATIO = 3.0
+#: A stereo RMS over this many times the worse camera's is said on stderr and in the summary line:
+#: the intrinsics fitted camera by camera fit the pair less well than they could (rendered: 1.7 for
+#: 5-6 views of a 3x5-corner board, 1.0 with --refine).
+RMS_RATIO_NOTED = 1.5
 #: Most a kept pair's own relative pose (from its two board poses) may differ from the fitted one:
 #: in rotation (rad) and in the right camera's place as a fraction of the pair's board distance.
 #: Both are about the board poses' angular error: up to 0.015 on blurred, noisy rendered views;
@@ -77,6 +81,11 @@ class StereoCalibration:
     refined: bool
     renumbered: tuple[int, ...] = ()  # views whose right corners were numbered from the board's other end
     unpaired: tuple[int, ...] = ()  # views with the board in a camera, left out for too few common corners
+
+    @property
+    def rms_ratio(self) -> float:
+        """The stereo RMS over the worse camera's own: about 1 when one relative pose fits the pairs."""
+        return self.rms_stereo / max(self.left.rms, self.right.rms)
 
     @property
     def baseline(self) -> float:
@@ -216,6 +225,12 @@ def calibrate_stereo(
         unpaired,
     )
     check_agreement(board, result, usable)
+    if result.rms_ratio > RMS_RATIO_NOTED:
+        log(
+            f"stereo: warning: stereo RMS {result.rms_ratio:.1f} x the worse camera's own: the intrinsics "
+            "fitted camera by camera fit the pair less well (few views, or a small board?)"
+            + ("" if refine else "; --refine fits them with the pair")
+        )
     return result
 
 
@@ -389,8 +404,7 @@ def check_agreement(board: Board, result: StereoCalibration, usable) -> None:
     camera far from the fitted pose (MAX_POSE_DISAGREEMENT). A fit that averages disagreeing
     pairs is wrong for all of them."""
     problems = []
-    cameras_rms = max(result.left.rms, result.right.rms)
-    if result.rms_stereo > MAX_RMS_RATIO * cameras_rms:
+    if result.rms_ratio > MAX_RMS_RATIO:
         problems.append(
             f"stereo RMS {result.rms_stereo:.3f} px against {result.left.rms:.3f}/{result.right.rms:.3f} px "
             "for each camera alone"

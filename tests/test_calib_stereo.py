@@ -11,6 +11,7 @@ own and the baseline within 0.2 % of the truth (issue 25), or are refused.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import replace
 from functools import partial
 from pathlib import Path
@@ -429,3 +430,25 @@ def test_pairs_that_cannot_tell_the_ends_of_the_board_apart_are_refused(symmetri
         board, dict(enumerate(symmetric_pairs)), result.left, result.right
     )
     assert len(numbered) == 12 and renumbered == sorted(result.renumbered)
+
+
+@pytest.mark.slow
+def test_a_stereo_rms_well_above_the_cameras_is_said_and_refine_closes_it(tmp_path, capsys):
+    """Five pairs of a small board (3x5 corners, 15 a view): the intrinsics fitted camera by camera
+    fit the pair at 1.7x their own RMS, the baseline still within 0.2 %; the summary line and a
+    warning naming --refine say so, and with --refine the issue's goal holds."""
+    board = Board(3, 5, 0.03)
+    images, _ = render_stereo_views(board, CAMERAS, 5, seed=5, noise=FAST, place=ANY_WAY_UP)
+    folder = write_pairs(tmp_path, images)
+    options = ["--left", str(folder / "left_*.png"), "--right", str(folder / "right_*.png")]
+    options += ["--board", "3x5", "--square", "0.03", "--out", str(tmp_path / "c.yaml")]
+    assert main(["stereo", *options]) == 0
+    printed, err = capsys.readouterr()
+    assert re.search(r"over 5 of 5 pairs \(.*stereo 1\.\d x the cameras' RMS\); baseline", printed), printed
+    baseline = np.linalg.norm(yaml.safe_load((tmp_path / "c.yaml").read_text())["cameras"][1]["t"])
+    assert abs(baseline - np.linalg.norm(CAMERAS[1].t)) <= 0.002 * np.linalg.norm(CAMERAS[1].t)
+    assert re.search(r"stereo: warning: stereo RMS 1\.\d x .*; --refine fits them with the pair\n", err)
+    messages: list[str] = []
+    refined = calibrate_stereo(board, detect_images(board, images), CAMERAS[0].size, True, messages.append)
+    assert_goal(refined)
+    assert not any("warning" in m for m in messages)

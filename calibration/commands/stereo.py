@@ -6,7 +6,7 @@ import sys
 
 from calibration.boards import Board, detect, parse_board
 from calibration.images import image_pairs, read_grey
-from calibration.stereo import StereoCalibration, calibrate_stereo
+from calibration.stereo import RMS_RATIO_NOTED, StereoCalibration, calibrate_stereo
 from host.vision.cameras import cameras_from_dict, save_cameras
 from stewart_common.cli import print_json
 from stewart_common.files import check_output_file
@@ -119,6 +119,8 @@ def handle(args) -> int:
             notes.append(f"{len(result.unpaired)} not seen by both cameras")
         if classic:
             notes.append(f"{len(classic)} images by the classic detector")
+        if result.rms_ratio > RMS_RATIO_NOTED:
+            notes.append(f"stereo {result.rms_ratio:.1f} x the cameras' RMS")
         print(
             f"RMS reprojection error: left {result.left.rms:.3f} px, right {result.right.rms:.3f} px, "
             f"stereo {result.rms_stereo:.3f} px over {summary['views']} of {len(pairs)} pairs"
