@@ -270,6 +270,7 @@ def symmetric_pairs(symmetric_views):
     return detect_pairs(symmetric_views[0], Board(4, 6, 0.03))
 
 
+@pytest.mark.slow
 def test_a_board_that_looks_the_same_turned_calibrates_any_way_up_in_both_spellings(
     symmetric_views, tmp_path
 ):
@@ -323,6 +324,7 @@ def asymmetric_images():
     return images
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("spelling", ["7x4", "4x7"])
 def test_a_board_whose_ends_differ_calibrates_any_way_up_in_both_spellings(asymmetric_images, spelling):
     board = parse_board(spelling, 0.03)
@@ -333,6 +335,7 @@ def test_a_board_whose_ends_differ_calibrates_any_way_up_in_both_spellings(asymm
     assert_goal(result)
 
 
+@pytest.mark.slow
 def test_an_odd_by_odd_charuco_board_calibrates_any_way_up():
     board = parse_board("5x7", 0.04, "DICT_5X5_100", 0.03)
     images, poses = render_stereo_views(board, CAMERAS, 12, seed=1, noise=FAST, place=ANY_WAY_UP)
@@ -342,6 +345,7 @@ def test_an_odd_by_odd_charuco_board_calibrates_any_way_up():
     assert_goal(result)
 
 
+@pytest.mark.slow
 def test_pairs_that_disagree_about_the_cameras_are_refused_and_nothing_is_written(tmp_path):
     """The right camera moved 20 mm after six of the twelve pairs: no relative pose fits them all."""
     board = Board(9, 6, 0.025)
