@@ -46,7 +46,10 @@ def register(sub) -> None:
         "--marker", type=float, metavar="M", help="ChArUco marker side, metres (default 0.75 x --square)"
     )
     parser.add_argument(
-        "--refine", action="store_true", help="finally refine intrinsics and the pair's pose jointly"
+        "--refine",
+        action="store_true",
+        help="finally refine intrinsics and the pair's pose jointly (recommended: without it each camera's "
+        "own intrinsics put their errors into the baseline, docs/calibration.md)",
     )
     parser.add_argument("--out", required=True, metavar="C", help="cameras file to write (YAML)")
     parser.add_argument(
