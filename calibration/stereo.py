@@ -383,10 +383,11 @@ def number_consistently(
     )
     if rival is not None and rival[0] <= MIN_NUMBERING_MARGIN * scores[best]:
         raise JobError(
-            f"stereo: refused, nothing written: the pairs do not tell which end of the board is which: "
-            f"a relative pose of the cameras turned {np.degrees(rival[1]):.0f} degrees from the best fits "
-            f"them to {rival[0]:.3f} px against {scores[best]:.3f} px; likely the board in about the same "
-            "place in every pair: move and tilt it between pairs"
+            f"stereo: refused, nothing written: no relative pose of the cameras fits the pairs clearly best, "
+            f"so neither which end of the board is which: one turned {np.degrees(rival[1]):.0f} degrees from "
+            f"the best fits them to {rival[0]:.3f} px against {scores[best]:.3f} px; likely the board in about "
+            "the same place in every pair (move and tilt it between pairs), or half the pairs' left and right "
+            "images not taken at the same moment"
         )
     chosen = {view: int(np.argmin(e)) for view, e in errors(*candidates[best]).items()}
     numbered = {view: (seen[view][0], numberings[view][chosen[view]]) for view in seen}

@@ -427,7 +427,7 @@ def test_pairs_that_cannot_tell_the_ends_of_the_board_apart_are_refused(symmetri
         for view in range(6)
     }
     with pytest.raises(
-        JobError, match=r"the pairs do not tell which end of the board is which: .* turned 180 degrees"
+        JobError, match=r"no relative pose of the cameras fits the pairs clearly best, .* turned 180 degrees"
     ):
         number_consistently(board, seen, result.left, result.right)
     numbered, renumbered = number_consistently(
