@@ -456,3 +456,21 @@ def test_a_stereo_rms_well_above_the_cameras_is_said_and_refine_closes_it(tmp_pa
     refined = calibrate_stereo(board, detect_images(board, images), CAMERAS[0].size, True, messages.append)
     assert_goal(refined)
     assert not any("warning" in m for m in messages)
+
+
+def mismatched_first(pairs, count: int) -> list:
+    """The pairs with the right images of the first `count` swapped round (not taken with their left)."""
+    swapped = list(pairs)
+    swapped[:count] = [(pairs[v][0], pairs[(v + 1) % count][1]) for v in range(count)]
+    return swapped
+
+
+def test_five_mismatched_pairs_of_twelve_are_dropped_and_the_rest_calibrate(symmetric_pairs):
+    result = calibrate_stereo(Board(4, 6, 0.03), mismatched_first(symmetric_pairs, 5), CAMERAS[0].size)
+    assert sorted(result.dropped) == [0, 1, 2, 3, 4]
+    assert_goal(result)
+
+
+def test_half_the_pairs_mismatched_leave_no_pose_clearly_best_and_are_refused(symmetric_pairs):
+    with pytest.raises(JobError, match="no relative pose of the cameras fits the pairs clearly best"):
+        calibrate_stereo(Board(4, 6, 0.03), mismatched_first(symmetric_pairs, 6), CAMERAS[0].size)
