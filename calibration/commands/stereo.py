@@ -6,7 +6,7 @@ import sys
 
 from calibration.boards import Board, detect, parse_board
 from calibration.images import image_pairs, read_grey
-from calibration.stereo import StereoCalibration, calibrate_stereo
+from calibration.stereo import RMS_RATIO_NOTED, StereoCalibration, calibrate_stereo
 from host.vision.cameras import cameras_from_dict, save_cameras
 from stewart_common.cli import print_json
 from stewart_common.files import check_output_file
@@ -21,7 +21,12 @@ def register(sub) -> None:
         description="Find the board in every image pair, calibrate each camera (calibrateCamera), then the "
         "pair with the intrinsics fixed (stereoCalibrate), optionally refine everything jointly, and write "
         "the cameras file (docs/files.md) with the left camera as the reference frame until `register` runs. "
-        "Views with outlier errors are reported and dropped. Progress and per-view errors go to stderr.",
+        "Views with outlier errors are reported and dropped. A chessboard's right views are numbered from the "
+        "end of the board that agrees with the other pairs (a board can look the same turned 180 degrees) and "
+        "reported when renumbered. A result whose pairs disagree about the cameras' relative pose (stereo RMS "
+        "over 3x the cameras' own, or a pair's baseline far off), or whose views cannot say which end of the board "
+        "is which (the board in the same place in every pair), is refused and nothing is written (exit 1). "
+        "Progress and per-view errors go to stderr.",
     )
     parser.add_argument("--left", required=True, metavar="GLOB", help="left images, e.g. 'pairs/left_*.png'")
     parser.add_argument(
@@ -41,13 +46,17 @@ def register(sub) -> None:
         "--marker", type=float, metavar="M", help="ChArUco marker side, metres (default 0.75 x --square)"
     )
     parser.add_argument(
-        "--refine", action="store_true", help="finally refine intrinsics and the pair's pose jointly"
+        "--refine",
+        action="store_true",
+        help="finally refine intrinsics and the pair's pose jointly (recommended: without it each camera's "
+        "own intrinsics put their errors into the baseline, docs/calibration.md)",
     )
     parser.add_argument("--out", required=True, metavar="C", help="cameras file to write (YAML)")
     parser.add_argument(
         "--json",
         action="store_true",
-        help='print {"rms_left": px, "rms_right": px, "rms_stereo": px, "baseline": m, ...}',
+        help='print {"rms_left": px, "rms_right": px, "rms_stereo": px, "baseline": m, "views": n, '
+        '"dropped": [...], "renumbered": [...], "unpaired": [...], "classic_detector": [...]}',
     )
     parser.set_defaults(handler=handle)
 
@@ -66,7 +75,12 @@ def detect_pairs(board: Board, pairs: list[tuple[str, str]]):
             image = read_grey(path, size)
             size = (image.shape[1], image.shape[0])
             row.append(detect(board, image))
-        counts = ["not found" if d is None else f"{len(d.ids)} corners" for d in row]
+        counts = [
+            "not found"
+            if d is None
+            else f"{len(d.ids)} corners" + (" (classic detector: the SB one missed it)" if d.classic else "")
+            for d in row
+        ]
         _log(f"[{index}/{len(pairs)}] {left_path}: {counts[0]}; {right_path}: {counts[1]}")
         found.append(tuple(row))
     return found, size
@@ -81,6 +95,9 @@ def handle(args) -> int:
     _log_view_errors(result, pairs)
     cameras = cameras_from_dict(result.cameras_dict(), source=args.out)
     save_cameras(cameras, args.out, header=_header(result, args))
+    classic = [
+        path for pair, found in zip(pairs, detections) for path, d in zip(pair, found) if d and d.classic
+    ]
     dropped = sorted(set(result.left.dropped) | set(result.right.dropped) | set(result.dropped))
     summary = {
         "rms_left": result.left.rms,
@@ -89,13 +106,28 @@ def handle(args) -> int:
         "baseline": result.baseline,
         "views": len(result.view_errors),
         "dropped": [pairs[v][0] for v in dropped],
+        "renumbered": [pairs[v][1] for v in result.renumbered],
+        "unpaired": [pairs[v][0] for v in result.unpaired],
+        "classic_detector": classic,
     }
     if args.json:
         print_json(summary)
     else:
+        notes = []
+        if dropped:
+            notes.append(f"{len(dropped)} dropped")
+        if result.renumbered:
+            notes.append(f"{len(result.renumbered)} renumbered")
+        if result.unpaired:
+            notes.append(f"{len(result.unpaired)} not seen by both cameras")
+        if classic:
+            notes.append(f"{len(classic)} images by the classic detector")
+        if result.rms_ratio > RMS_RATIO_NOTED:
+            notes.append(f"stereo {result.rms_ratio:.1f} x the cameras' RMS")
         print(
             f"RMS reprojection error: left {result.left.rms:.3f} px, right {result.right.rms:.3f} px, "
-            f"stereo {result.rms_stereo:.3f} px over {summary['views']} pairs; baseline {result.baseline * 1e3:.2f} mm"
+            f"stereo {result.rms_stereo:.3f} px over {summary['views']} of {len(pairs)} pairs"
+            f"{' (' + ', '.join(notes) + ')' if notes else ''}; baseline {result.baseline * 1e3:.2f} mm"
         )
         print(f"wrote {args.out}")
     return 0
@@ -114,6 +146,8 @@ def _log_view_errors(result: StereoCalibration, pairs) -> None:
             if view in result.left.dropped or view in result.right.dropped or view in result.dropped
             else ""
         )
+        note += "  right view renumbered" if view in result.renumbered else ""
+        note += "  not seen by both cameras" if view in result.unpaired else ""
         _log(f"{view + 1:4d}  {cells[0]}  {cells[1]}   {pair}  {left_path}{note}")
 
 
