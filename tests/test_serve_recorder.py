@@ -9,6 +9,7 @@ import json
 import numpy as np
 import pytest
 
+from host.loop.correction import CorrectionState
 from host.serve.recorder import CHUNK_ROWS, COLUMNS, Recorder, columns_of, decimation
 from host.serve.recordings import Recordings
 from host.telemetry.csvlog import read_telemetry, recording_csv, telemetry_columns
@@ -62,6 +63,7 @@ def feed(recorder: Recorder, times) -> None:
             true=np.full(6, t + 1e-6),
             measured_at=t - 0.01 if measured is not None else None,
             following=np.full(6, 1e-6),
+            correction_state=CorrectionState(k % 2 == 0, False, False, np.full(6, 3e-6)),
         )
 
 
@@ -88,6 +90,9 @@ def test_rows_are_kept_for_their_window_at_their_rate_and_sent_in_chunks():
     measured = np.isfinite(data["measured_x_m"])
     assert measured.sum() == 150 and np.all(np.isfinite(data["measured_t_s"]) == measured)
     assert list(data["state6"][:2]) == ["HOMING", "HOMING"] and data["following_error_s4_m"][0] == 1e-6
+    # the correction's state as the telemetry CSV has it: the residual and the limited flags
+    assert np.all(data["residual_beta_rad"] == 3e-6) and np.all(data["limited_rotation"] == 0)
+    assert list(data["limited_translation"][:4]) == [1.0, 0.0, 1.0, 0.0]
     half = store.arrays(halves.number)
     assert list(half) == [
         "t_s",

@@ -3,6 +3,7 @@ desired, measured (with its age) and commanded poses."""
 
 from __future__ import annotations
 
+from host.cliutil import describe_residual
 from host.commands.clientcli import (
     add_client_options,
     connect,
@@ -37,6 +38,20 @@ def handle(args) -> int:
             show_pose("desired", status["desired"]),
             measured_line(status),
             show_pose("commanded", status["commanded"]),
+            *correction_lines(status.get("correction")),
         ],
     )
     return 0
+
+
+def correction_lines(correction: dict | None) -> list[str]:
+    """A line when the vision correction is cut to its size limit or held back by its rate
+    limits, with what it leaves uncorrected (mm, mrad); none otherwise."""
+    if not correction or not correction.get("residual"):
+        return []
+    limited = [part for part, cut in correction["limited"].items() if cut]
+    if not limited and not correction["converging"]:
+        return []
+    left = " / ".join(describe_residual(correction["residual"].values()))
+    what = f"LIMITED ({' and '.join(limited)})" if limited else "converging"
+    return [f"correction {what}: {left} left uncorrected"]

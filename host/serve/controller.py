@@ -26,7 +26,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from host.kinematics import forward_kinematics
-from host.loop.closed_loop import ClosedLoop, LoopResult, StopRequested, VisionLost
+from host.loop.closed_loop import ClosedLoop, LoopResult, StopRequested, VisionLost, correction_report
 from host.loop.correction import apply_correction
 from host.loop.link import CONTROL_PERIOD
 from host.reach import Reachability
@@ -551,6 +551,7 @@ class Controller:
             "moving_for": self._moving_for(),
             "sequence": timeline.sequence if timeline is not None else None,
             "vision_failure": getattr(self.vision, "last_failure", "") or "",
+            "correction": correction_report(self.loop, result) if armed else None,
             "log_failure": self.log_failure,
             "simulated": self.loop.truth is not None,
             "stream": self._stream_status(),

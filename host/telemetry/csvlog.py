@@ -18,8 +18,13 @@ from stewart_common.errors import InputError
 
 #: Units of the six pose axes in files (SI).
 AXIS_UNITS = ("m", "m", "m", "rad", "rad", "rad")
-#: Pose groups in the CSV, in column order; "true" only in simulation.
-POSE_GROUPS = ("desired", "measured", "commanded", "correction", "true")
+#: Pose groups in the CSV, in column order; "true" only in simulation. "residual": what the
+#: correction left uncorrected (host.loop.correction.CorrectionState; NaN in open loop).
+POSE_GROUPS = ("desired", "measured", "commanded", "correction", "residual", "true")
+#: The column of the measured pose's exposure time (s, the rows' clock).
+EXPOSURE_COLUMN = "measured_t_s"
+#: Whether the correction's size limit cut its translation and its rotation (1/0; NaN in open loop).
+LIMITED_COLUMNS = ("limited_translation", "limited_rotation")
 #: Seconds of data between forced flushes of the CSV.
 FLUSH_EVERY = 1.0
 
@@ -46,7 +51,8 @@ def telemetry_columns(has_truth: bool) -> list[str]:
     columns = ["t_s"]
     for group in POSE_GROUPS:
         if has_truth or group != "true":
-            columns += pose_columns(group) + (["measured_t_s"] if group == "measured" else [])
+            columns += pose_columns(group) + ([EXPOSURE_COLUMN] if group == "measured" else [])
+    columns += LIMITED_COLUMNS
     for group in LEG_GROUPS:
         columns += leg_columns(group)
     columns += [f"state{i}" for i in range(1, 7)]
@@ -55,9 +61,12 @@ def telemetry_columns(has_truth: bool) -> list[str]:
 
 class TelemetryCsv:
     """One row per control cycle: time (s), desired, measured (NaN when no measurement this
-    row) with its exposure time (s), commanded pose, correction, true pose (simulation only),
-    six commanded and six reported extensions and six following errors (m), six node states. Usable as a context manager; `write` may be
-    called from several threads; after `close` further rows are counted in `dropped`."""
+    row) with its exposure time (s, the rows' clock: what it is to be compared with), commanded
+    pose, correction, the residual it left, true pose (simulation only), whether the
+    correction's size limit cut its translation and its rotation (1/0; NaN in open loop), six
+    commanded and six reported extensions and six following errors (m), six node states.
+    Usable as a context manager; `write` may be called from several threads; after `close`
+    further rows are counted in `dropped`."""
 
     def __init__(self, path: str | os.PathLike, has_truth: bool):
         self.path = Path(path)
@@ -95,10 +104,11 @@ class TelemetryCsv:
         true=None,
         measured_at=None,
         following=None,
+        correction_state=None,
     ) -> None:
         """Append one row. measured / its exposure time measured_at (s) / true /
-        reported_extensions / following (errors, m) may be None (written as NaN); states are
-        six names or numbers."""
+        reported_extensions / following (errors, m) / correction_state (a CorrectionState)
+        may be None (written as NaN); states are six names or numbers."""
         self.write_row(
             self.format_row(
                 t,
@@ -112,6 +122,7 @@ class TelemetryCsv:
                 true,
                 measured_at,
                 following,
+                correction_state,
             )
         )
 
@@ -128,12 +139,16 @@ class TelemetryCsv:
         true=None,
         measured_at=None,
         following=None,
+        correction_state=None,
     ) -> list[str]:
         """One row as text, from values that may change after the call (write's arguments)."""
+        state = correction_state
         values = [float(t), *_values(desired, 6), *_values(measured, 6)]
         values.append(math.nan if measured_at is None else float(measured_at))
-        for pose in [commanded, correction] + ([true] if self.has_truth else []):
+        residual = None if state is None else state.residual
+        for pose in [commanded, correction, residual] + ([true] if self.has_truth else []):
             values += _values(pose, 6)
+        values += _limited_values(state)
         values += _values(commanded_extensions, 6) + _values(reported_extensions, 6) + _values(following, 6)
         row = [repr(v) if math.isfinite(v) else "nan" for v in values]  # one pass: a call per value costs
         row += [str(s) for s in (list(states) + [""] * 6)[:6]]
@@ -198,6 +213,19 @@ def _values(values, count: int) -> list[float]:
     if values.shape != (count,):
         raise ValueError(f"telemetry: expected {count} values, got {values.shape[0]}")
     return values.tolist()
+
+
+def _limited_values(state) -> list[float]:
+    """The LIMITED_COLUMNS of a CorrectionState (1.0/0.0), NaN for None (open loop)."""
+    if state is None:
+        return [math.nan, math.nan]
+    return [float(state.limited_translation), float(state.limited_rotation)]
+
+
+def telemetry_header(path: str | os.PathLike) -> list[str]:
+    """The column names of a telemetry CSV (its first row), read alone."""
+    with Path(path).open(newline="", encoding="utf-8", errors="replace") as handle:
+        return next(csv.reader(handle), [])
 
 
 def recording_csv(data: dict) -> str:
