@@ -151,6 +151,11 @@ def report(summary: dict) -> str:
         f"{summary['completed']} samples completed, {summary['failed']} failed "
         f"({summary['world']}, the paper's trajectory in {summary['duration_s']:g} s)"
     ]
+    if summary.get("limited"):
+        lines.append(
+            f"{summary['limited']} of them had their vision correction limited (a rig beyond the tolerance "
+            "its geometry states: stewart-calib geometry or bundle, or --max-correction; docs/correction.md)"
+        )
     if summary["percentiles"]:
         lines.append(f"{'error':<12}{'p50':>10}{'p95':>10}{'worst':>10}")
         for name in ERRORS:

@@ -24,7 +24,7 @@ import numpy as np
 from host.geometry import Geometry, load_geometry
 from host.kinematics import POSE_AXES
 from host.loop.closed_loop import StopRequested
-from host.sim.experiment import ExperimentSettings, experiment_trajectory, run_experiment
+from host.sim.experiment import ExperimentResult, ExperimentSettings, experiment_trajectory, run_experiment
 from host.sim.rig import perturbed_cameras, perturbed_geometry
 from host.sim.world import Truth, World, load_world, truth_of
 from host.vision.cameras import StereoCameras, load_cameras
@@ -37,6 +37,8 @@ METRICS = (
     *(f"closed_{axis}" for axis in POSE_AXES),
     "open_3d",
     "closed_3d",
+    "limited_translation_s",
+    "limited_rotation_s",
     "frame",
     "measurements",
     "failed",
@@ -147,7 +149,8 @@ def run_sample(setup: StudySetup, k: int) -> dict:
     nominal, truth, cameras = rig_of(setup, values, seed)
     commissioning = values.get("commissioning", "none")
     settings = ExperimentSettings(duration=setup.spec.duration, plots=False)
-    errors, frame, measurements, failed = {}, "truth", 0, ""
+    errors, frame, failed = {}, "truth", ""
+    result: ExperimentResult | None = None
     try:
         if commissioning == "none":
             result = run_experiment(nominal, truth, cameras, None, seed, settings)
@@ -155,9 +158,8 @@ def run_sample(setup: StudySetup, k: int) -> dict:
                 "open": (result.table.open_errors, result.table.open_translation_3d),
                 "closed": (result.table.closed_errors, result.table.closed_translation_3d),
             }
-            measurements = result.measurements["closed_loop"]
         else:
-            errors, measurements = commissioned_errors(setup, nominal, truth, commissioning, seed, settings)
+            errors, result = commissioned_errors(setup, nominal, truth, commissioning, seed, settings)
             frame = "zero-pose"
     except StopRequested:
         raise
@@ -168,7 +170,14 @@ def run_sample(setup: StudySetup, k: int) -> dict:
         axes, norm = errors.get(run, (np.full(6, np.nan), np.nan))
         row.update({f"{run}_{axis}": float(value) for axis, value in zip(POSE_AXES, axes)})
         row[f"{run}_3d"] = float(norm)
-    row.update(frame=frame, measurements=measurements, failed=failed)
+    limited = result.correction["limited_s"] if result is not None and result.correction else {}
+    row.update(
+        limited_translation_s=float(limited.get("translation", np.nan)),
+        limited_rotation_s=float(limited.get("rotation", np.nan)),
+        frame=frame,
+        measurements=result.measurements["closed_loop"] if result is not None else 0,
+        failed=failed,
+    )
     row["run_time_s"] = time.perf_counter() - started
     return row
 
@@ -180,11 +189,11 @@ def commissioned_errors(
     commissioning: str,
     seed: int,
     settings: ExperimentSettings,
-) -> tuple[dict, int]:
+) -> tuple[dict, ExperimentResult]:
     """The rig commissioned as the chain does (docs/calibration.md: the board step, then
     collect and bundle for `board+bundle`), in a temporary folder, then the experiment with the
     files it made: ({"open"|"closed": (errors (6,), mean 3D error)} in the zero-pose
-    convention, closed-loop measurements)."""
+    convention, the experiment's result)."""
     from calibration.commands.evaluate import run_directory_errors
     from calibration.presets import SESSIONS, board_steps
     from calibration.selfcal import ChainSettings, collect_and_bundle, step
@@ -224,4 +233,4 @@ def commissioned_errors(
         for label, key in (("open_loop", "open"), ("closed_loop", "closed")):
             found = run_directory_errors(truth.geometry, run, "zero-pose", label)
             errors[key] = (found.absolute, found.translation_3d)
-    return errors, result.measurements["closed_loop"]
+    return errors, result

@@ -91,6 +91,11 @@ def summarize(rows: list[dict], varied: dict[str, bool]) -> dict:
         "samples": len(rows),
         "completed": len(completed),
         "failed": len(rows) - len(completed),
+        # samples whose vision correction hit its size limit at some time (docs/correction.md)
+        "limited": sum(
+            number(row["limited_translation_s"]) > 0 or number(row["limited_rotation_s"]) > 0
+            for row in completed
+        ),
         "percentiles": {},
         "sensitivity": {},
     }

@@ -114,6 +114,11 @@ def test_a_sample_that_varies_nothing_is_stewart_host_sim_with_its_seed(tmp_path
         )
         assert row[f"{run}_3d"] == printed[f"{run}_loop_translation_3d"]
     assert row["measurements"] > 0
+    limited = printed["correction"]["limited_s"]
+    assert (row["limited_translation_s"], row["limited_rotation_s"]) == (
+        limited["translation"],
+        limited["rotation"],
+    )
 
 
 def test_the_results_file_keeps_complete_rows_and_resumes_only_its_own_study(tmp_path):
@@ -178,6 +183,8 @@ def test_the_summary_reads_percentiles_and_sensitivity_off_the_rows():
             "a": repr(a),
             "b": repr(b),
             "layout": "x.yaml" if k % 2 else "y.yaml",
+            "limited_translation_s": "0.25" if k % 10 == 0 else "0.0",
+            "limited_rotation_s": "0.5" if k % 15 == 0 else "0.0",
             "failed": "",
         }
         row.update({name: repr(error) for name in ("closed_3d", "open_3d")})
@@ -192,6 +199,7 @@ def test_the_summary_reads_percentiles_and_sensitivity_off_the_rows():
     rows.append({**rows[0], "sample": "300", "closed_3d": "nan", "failed": "vision lost"})
     summary = summarize(rows, {"a": False, "b": False, "layout": True})
     assert (summary["samples"], summary["completed"], summary["failed"]) == (301, 300, 1)
+    assert summary["limited"] == 30 + 20 - 10  # every 10th, every 15th, counted once when both
     errors = np.array([float(row["closed_3d"]) for row in rows[:300]])
     cell = summary["percentiles"]["closed_3d"]
     assert cell == {"p50": np.percentile(errors, 50), "p95": np.percentile(errors, 95), "worst": errors.max()}
