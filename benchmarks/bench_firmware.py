@@ -1,4 +1,5 @@
-"""firmware_sim speed: lockstep real-time factor with six nodes, per-frame and per-step costs,
+"""firmware_sim: the position loop's step and ramp figures in simulated time (harness/innerloop.py),
+then its speed: lockstep real-time factor with six nodes, per-frame and per-step costs,
 the CPU a real-time `firmware_sim` process uses (idle and following setpoints), its STATUS
 reply time, and how many nodes a real-time (1 kHz) process sustains on one core; every figure
 beside the baseline commit's, measured in the same run (benchmarks/baseline.py).
@@ -17,9 +18,11 @@ import time
 import can
 
 from benchmarks.baseline import BASELINE, measure, print_comparison, side_by_side
+from benchmarks.timing import print_table
 from firmware_sim.benchhost import BenchHost, in_process
 from firmware_sim.config import default_config
 from firmware_sim.runtime import FirmwareRuntime
+from harness.innerloop import ACTUATORS, GOAL, KAFF, ramp_errors, step_response
 from harness.processes import remote_server, start_module
 from protocol import Command, E2ESender, NodeState, default_codec
 from protocol.busload import STATUS_DEADLINE
@@ -252,7 +255,54 @@ def _per_sync(per: dict[str, float]) -> float:
     return 6 * (5 * per["node step"] + per["STATUS encode"] + per["SETPOINT decode"]) + per["SYNC decode"]
 
 
+def inner_loop() -> None:
+    """The position loop's figures per actuator, in simulated time (the same whatever the load)."""
+    responses = {actuator: step_response(actuator) for actuator in ACTUATORS}
+    ramps = {actuator: ramp_errors(actuator) for actuator in ACTUATORS}
+
+    def row(name, value, unit, goal):
+        return (name, *(f"{value(a):.3g} {unit}" for a in ACTUATORS), goal)
+
+    print_table(
+        "position loop, one node, defaults, SYNC every 5 ms, simulated time (kaff = the actuator's lag: "
+        + ", ".join(f"{a} {KAFF[a]:g} s" for a in ACTUATORS)
+        + ")",
+        ("figure", *ACTUATORS, "tests' bound"),
+        [
+            row("1 mm step: rise time 10-90 %", lambda a: responses[a].rise * 1e3, "ms", "<= 40 ms"),
+            row("1 mm step: overshoot", lambda a: responses[a].overshoot * 100, "%", "<= 5 %"),
+            row(
+                "1 mm step: steady-state error (last 0.1 s)",
+                lambda a: responses[a].steady * 1e6,
+                "µm",
+                "<= 2 µm",
+            ),
+            row("30 mm/s ramp: following error, settled", lambda a: ramps[a].settled * 1e6, "µm", ""),
+            row(
+                "30 mm/s ramp: max error from 50 ms after an instant start",
+                lambda a: ramps[a].from_50ms * 1e6,
+                "µm",
+                f"<= {GOAL * 1e6:g} µm",
+            ),
+            row(
+                f"instant 0 -> 30 mm/s: error above {GOAL * 1e6:g} µm for",
+                lambda a: ramps[a].above_goal * 1e3,
+                "ms",
+                "<= 50 ms",
+            ),
+            row(
+                "30 mm/s from rest at 0.5 m/s²: max error",
+                lambda a: ramps[a].smooth_start * 1e6,
+                "µm",
+                f"<= {GOAL * 1e6:g} µm",
+            ),
+        ],
+    )
+    print()
+
+
 def run(quick: bool) -> None:
+    inner_loop()
     cycles, rounds = (400, 1) if quick else (2000, 3)
     now, then = side_by_side(lockstep_firmware_only, cycles, rounds, rounds=rounds)
     bus_now, bus_then = side_by_side(lockstep_virtual_bus, cycles // 4 if quick else 1000, rounds=rounds)
