@@ -46,11 +46,13 @@ def machine() -> str:
     )
 
 
-def header(name: str, quick: bool, started: datetime.datetime, load: str, seconds: float) -> list[str]:
+def header(
+    name: str, quick: bool, revision: str, started: datetime.datetime, load: str, seconds: float
+) -> list[str]:
     """The lines that say where a section's figures come from."""
     command = shlex.join(["python", "-m", "benchmarks", name, *(["--quick"] if quick else [])])
     return [
-        f"Run {started:%Y-%m-%d %H:%M} UTC: `{command}`, commit {page.commit()}, {seconds:.0f} s.",
+        f"Run {started:%Y-%m-%d %H:%M} UTC: `{command}`, commit {revision}, {seconds:.0f} s.",
         f"Machine: {cpu_model()}, {os.cpu_count()} cores, {load} at the start; "
         f"{platform.python_implementation()} {platform.python_version()}, {sys.platform}.",
     ]
@@ -82,6 +84,7 @@ def main() -> int:
     if not args.no_page and not args.page.parent.is_dir():
         parser.error(f"--page: {args.page}: folder {args.page.parent} does not exist")
     print(machine())
+    revision = page.commit()  # of the code that runs, before a benchmark writes anything
     for name in args.names or names:
         load = load_average()
         print(f"\n=== {name} === ({load} at its start)")
@@ -91,7 +94,9 @@ def main() -> int:
         seconds = time.perf_counter() - clock
         print(f"({name}: {seconds:.1f} s)")
         if not args.no_page:
-            text = page.section(name, header(name, args.quick, started, load, seconds), output.getvalue())
+            text = page.section(
+                name, header(name, args.quick, revision, started, load, seconds), output.getvalue()
+            )
             page.write_section(args.page, name, text)
             print(f"(wrote its section of {args.page})")
     return 0
