@@ -22,7 +22,9 @@ import csv
 import importlib
 import io
 import os
+import struct
 import time
+import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +35,8 @@ import numpy as np
 
 from host.vision.markers import to_grey
 from stewart_common.errors import InputError, JobError
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 @dataclass(frozen=True)
@@ -195,15 +199,39 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
     return image
 
 
-def write_image(path: str | os.PathLike, image: np.ndarray) -> None:
-    """Write an image atomically (PNG by the suffix of `path`)."""
+def write_image(path: str | os.PathLike, image: np.ndarray, *, pixels_per_metre: int | None = None) -> None:
+    """Write an image atomically (PNG by the suffix of `path`); `pixels_per_metre`, for a PNG,
+    records the resolution it prints at (which cv2.imencode cannot)."""
     path = Path(path)
     ok, data = cv2.imencode(path.suffix or ".png", image)
     if not ok:
         raise JobError(f"{path}: cannot encode the image")
+    data = data.tobytes()
+    if pixels_per_metre is not None:
+        data = png_with_resolution(data, pixels_per_metre)
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(data.tobytes())
+    tmp.write_bytes(data)
     os.replace(tmp, path)
+
+
+def png_with_resolution(png: bytes, pixels_per_metre: int) -> bytes:
+    """`png` with a pHYs chunk (the physical pixel size, the same both ways) after its IHDR
+    chunk, replacing any it had: what image viewers print "at 100 %" by."""
+    if png[:8] != PNG_SIGNATURE or png[12:16] != b"IHDR":
+        raise ValueError("not a PNG")
+    if not 0 < pixels_per_metre < 2**31:
+        raise ValueError(f"pixels per metre must be in 1..2**31-1, got {pixels_per_metre}")
+    header_end = 8 + 12 + struct.unpack(">I", png[8:12])[0]
+    body = struct.pack(">IIB", pixels_per_metre, pixels_per_metre, 1)  # unit 1: the metre
+    chunk = struct.pack(">I", len(body)) + b"pHYs" + body + struct.pack(">I", zlib.crc32(b"pHYs" + body))
+    rest, position = [], header_end
+    while position < len(png):
+        length = struct.unpack(">I", png[position : position + 4])[0]
+        end = position + 12 + length
+        if png[position + 4 : position + 8] != b"pHYs":
+            rest.append(png[position:end])
+        position = end
+    return png[:header_end] + chunk + b"".join(rest)
 
 
 class FrameRecorder(ClosingSource):
