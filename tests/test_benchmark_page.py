@@ -31,7 +31,7 @@ def test_each_section_holds_its_last_run_and_the_prose_stays(runs, prose):
     for name, output in last.items():
         assert text.count(page.begin_marker(name)) == 1 and text.count(page.end_marker(name)) == 1
         assert _section(name, output) in text
-    assert text.startswith(f"# Benchmarks\n\n{prose}")
+    assert text.startswith(f"# Benchmarks\n\n{prose}".rstrip())  # a new section may take trailing blanks
 
 
 def test_a_new_section_gets_a_heading_and_an_old_one_keeps_its_place():
