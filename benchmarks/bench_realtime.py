@@ -1,11 +1,11 @@
-"""Real time across processes: the bench as a user runs it (README, "a bench without vcan"),
+"""Real time across processes: the bench as a user runs it (docs/closed-loop.md, "A bench"),
 each part its own process (python-can-remote server on 127.0.0.1, firmware_sim, stewart-host
 run with its vision child), under CPU burners and freezes of the host, measured from what the
 runs leave (the host's CAN log, telemetry and exit, firmware_sim --record). harness/bench.py
 starts and stops the processes; harness/runlog.py reads the logs.
 
 Rows (protocol/SPEC.md, version 2: the nodes keep the time; the host streams 100 ms ahead):
-  a. the README recipe 20 times in a row beside one CPU burner: successes, each failure's reason;
+  a. the bench recipe 20 times in a row beside one CPU burner: successes, each failure's reason;
   b. a 10-minute closed-loop hold beside one burner (no stop expected), then beside two: SYNC
      periods from the CAN log, the nodes' DIAGNOSTIC lead_min and sync_gap, host stalls;
   c. the host frozen (SIGSTOP) for 50 ms in the middle of a 30 mm/s move: no stop expected; from
@@ -16,7 +16,7 @@ Rows (protocol/SPEC.md, version 2: the nodes keep the time; the host streams 100
   e. the bus load of the hold's CAN log: steady state (budget 40 %) and per SYNC window (60 %);
   f. the CPU of each process over a 30 s hold, cameras at 50 Hz and at 1 Hz, with the SYNC periods.
 
-Row a runs the recipe as the README gives it (stewart-relay, at SCHED_FIFO RELAY_PRIORITY where
+Row a runs the recipe as docs/closed-loop.md gives it (stewart-relay, at SCHED_FIFO RELAY_PRIORITY where
 allowed, below the host's and firmware_sim's own priority), and as often with python-can-remote's
 own server at a normal priority in its place, to show what the relay's priority is worth; rows
 b-f use stewart-relay.
@@ -62,7 +62,7 @@ from protocol import NodeState
 from protocol.busload import BUDGET, PEAK_BUDGET
 from stewart_common.canbus import RELAY_PRIORITY
 
-POSE = "0.05,0,0,0,0,0"  # the README's --pose
+POSE = "0.05,0,0,0,0,0"  # the bench recipe's --pose
 #: A 30 mm/s move along x (trapezoid: 0.15 s to speed, 3.2 s at it), then a short hold.
 MOVE = """profile: trapezoid
 max_velocity: [0.03, 0.03, 0.03, 0.1, 0.1, 0.1]
@@ -80,8 +80,8 @@ SELF_STOP_GOAL = 0.015  # s
 DEVIATION_GOAL = 20e-6  # m
 #: The relay of every row (stewart-relay, harness.bench.start_bus), named in the titles.
 RELAY = f"stewart-relay at SCHED_FIFO {RELAY_PRIORITY}"
-#: The README recipe's `--lead` (s): four processes on two cores need more than the default.
-README_LEAD = "0.25"
+#: The bench recipe's `--lead` (s): four processes on two cores need more than the default.
+RECIPE_LEAD = "0.25"
 ATTEMPTS = 3  # row f: a hold that stops by itself inside the CPU window is run again
 
 
@@ -164,7 +164,7 @@ def _outcome(run: Run) -> str:
 
 
 def row_a(settings: Settings, directory: Path) -> None:
-    """The README recipe `repeats` times beside one burner, and as often with python-can-remote's
+    """The bench recipe `repeats` times beside one burner, and as often with python-can-remote's
     own server at a normal priority as the relay, the two in alternating runs so that both meet
     the same load from other jobs."""
     variants = {"stewart-relay": False, "python -m can_remote": True}  # name: plain
@@ -184,7 +184,7 @@ def row_a(settings: Settings, directory: Path) -> None:
                             )
                         bench.start_firmware()
                         run = bench.finish_host(
-                            bench.start_host("--pose", POSE, "--lead", README_LEAD), timeout=120.0
+                            bench.start_host("--pose", POSE, "--lead", RECIPE_LEAD), timeout=120.0
                         )
                     except RuntimeError as exc:  # the bench itself did not come up
                         results[name].append((index, None, f"bench: {exc}", {}))
@@ -211,12 +211,12 @@ def row_a(settings: Settings, directory: Path) -> None:
                 )
             )
         how = (
-            f"the README's: {RELAY}, firmware_sim and stewart-host at their own SCHED_FIFO 10"
+            f"the recipe's: {RELAY}, firmware_sim and stewart-host at their own SCHED_FIFO 10"
             if not variants[name]
-            else "NOT the README's: python-can-remote's own server at a normal priority as the relay"
+            else "NOT the recipe's: python-can-remote's own server at a normal priority as the relay"
         )
         print_table(
-            f"a. the README recipe (relay, firmware_sim, stewart-host --pose {POSE} --lead {README_LEAD}, "
+            f"a. the bench recipe (relay, firmware_sim, stewart-host --pose {POSE} --lead {RECIPE_LEAD}, "
             "default 2 s hold) beside one "
             f"CPU burner, {how}: {ok}/{settings.repeats} succeeded [{before} -> {after}; the two series alternate]",
             (

@@ -10,7 +10,7 @@ browser closed and open.
 
 Goal: latency p99 <= the setpoint lead + 50 ms, planning and the motion check included (a move
 starts at the first point not yet planned, a lead ahead of the legs). The bench runs with
-`--lead 0.25`, as the README's bench recipe does on a shared 2-core machine, with stewart-relay
+`--lead 0.25`, as docs/closed-loop.md's bench recipe does on a shared 2-core machine, with stewart-relay
 as the bus (a 0.1 s lead faults there when the machine stalls the host); the overhead beyond the lead is the figure
 to hold against the 50 ms. Open loop (the cameras still measure, in their process), so a
 hold's setpoints are constant and the first changed one is the move's."""
@@ -42,7 +42,7 @@ from host.loop.link import CONTROL_PERIOD
 from protocol.enums import NodeState
 from stewart_common.errors import JobError
 
-#: The setpoint lead of the bench (s): the README's bench recipe on a loaded laptop.
+#: The setpoint lead of the bench (s): docs/closed-loop.md's bench recipe on a loaded laptop.
 LEAD = 0.25
 #: Bus time as frames carry it wraps every 4.096 s (protocol.frames.wire_time).
 WIRE_WRAP = 4.096

@@ -1,4 +1,4 @@
-"""The multi-process bench as a user runs it (README, "a bench without vcan"), for benchmarks
+"""The multi-process bench as a user runs it (docs/closed-loop.md, "A bench"), for benchmarks
 and tests: a python-can-remote server on 127.0.0.1, `firmware_sim` (optionally `--record`),
 `stewart-host run`, CPU burners and a stray device, each its own process in its own process
 group; SIGSTOP/SIGCONT of a process after a delay measured with time.monotonic; what each run
@@ -300,7 +300,7 @@ class Bench:
         return process
 
     def start_bus(self, timeout: float = 30.0, plain: bool = False) -> str:
-        """`stewart-relay --port PORT` (the README's command: python-can-remote's server on
+        """`stewart-relay --port PORT` (docs/firmware.md's command: python-can-remote's server on
         127.0.0.1 at SCHED_FIFO stewart_common.canbus.RELAY_PRIORITY where allowed; `server_realtime`
         says whether it got it); or, `plain`, python-can-remote's own `python -m can_remote -i
         virtual -c 0 -H 127.0.0.1 -p PORT` at a normal priority, to measure what the priority
@@ -345,7 +345,8 @@ class Bench:
         return firmware
 
     def true_geometry(self) -> Path:
-        """The README's true.yaml: the paper's rig with seeded errors (perturbed_geometry, seed 1)."""
+        """The bench's true.yaml: the paper's rig with seeded errors (perturbed_geometry, seed 1), the
+        rig of examples/paper-rig-as-built.yaml."""
         if self._true is None:
             from host.geometry import load_geometry, save_geometry
             from host.packaged import paper_rig
@@ -359,7 +360,7 @@ class Bench:
         self, *args: str, lockstep: bool = False, log: bool = True, camera: str | None = None
     ) -> Process:
         """`stewart-host run --interface remote --can URL --geometry examples/paper-rig.yaml
-        --cameras examples/paper-cameras.yaml --camera sim:true.yaml` + args (the README's
+        --cameras examples/paper-cameras.yaml --camera sim:true.yaml` + args (docs/closed-loop.md's
         recipe), `--log` to a directory of its own, `--lockstep` on request."""
         stem = self._stem("host")
         argv = [

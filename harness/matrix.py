@@ -574,7 +574,7 @@ def stray_device(rate: float) -> Row:
 
 
 def scenarios(quick: bool = False):
-    """(name, function) of every matrix row, in the README's order."""
+    """(name, function) of every matrix row, in docs/safety.md's order."""
     rng = random.Random(20261213)
     moments = {sig: sorted(rng.sample(range(1, 500), 2 if quick else 4)) for sig in ("SIGINT", "SIGTERM")}
     rows = [

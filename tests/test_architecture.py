@@ -149,10 +149,10 @@ def test_no_file_cites_what_the_repository_does_not_contain():
         if path.suffix == ".md":
             for cited in re.findall(
                 r"(?<![\w/.-])((?:docs|protocol|examples|host|firmware_sim|calibration|benchmarks|"
-                r"tests|harness|stewart_common)/[\w./-]*\w)",
+                r"tests|harness|stewart_common)/[\w./-]*\w)(?![\w<*])",  # a path, not a pattern (<name>, *)
                 text,
             ):
-                if not (REPO / cited).exists() and not any(ch in cited for ch in "*<"):
+                if not (REPO / cited).exists():
                     missing.append(f"{path.relative_to(REPO)}: cites {cited}")
     assert missing == []
 

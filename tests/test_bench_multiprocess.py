@@ -1,4 +1,4 @@
-"""The multi-process bench as a user runs it (README, "a bench without vcan"): a
+"""The multi-process bench as a user runs it (docs/closed-loop.md, "A bench"): a
 python-can-remote server on 127.0.0.1, firmware_sim and `stewart-host run`, each its own
 process (harness/bench.py starts them and stops every one of them, also on a failure).
 

@@ -1,5 +1,5 @@
 """A candump log written by python-can's Logger decodes with `python -m cantools decode` to the
-values the codec put in (the README's way of watching a bus)."""
+values the codec put in (protocol/SPEC.md's way of watching a bus)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """The paper's Table 1 (pose accuracy, open vs closed loop) computed for a run, pure (the
-definitions and the paper's own inconsistencies are in docs/accuracy.md)."""
+definitions and the paper's own inconsistencies are in docs/closed-loop.md)."""
 
 from __future__ import annotations
 
