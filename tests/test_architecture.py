@@ -1,9 +1,11 @@
 """The map of docs/architecture.md, checked against the code: the direction of the imports
-between packages, no import cycles, and no document citing a file the repository lacks."""
+between packages, no import cycles, an owner for every module, and no document citing a file
+the repository lacks."""
 
 from __future__ import annotations
 
 import ast
+import fnmatch
 import re
 import subprocess
 import sys
@@ -130,6 +132,22 @@ def _tracked(*patterns: str) -> list:
         ["git", "ls-files", *patterns], cwd=REPO, capture_output=True, text=True, check=True
     )
     return [REPO / name for name in listed.stdout.split()]
+
+
+def test_the_ownership_table_names_every_module():
+    """Every module of the packages (a package's __init__ and __main__ aside) is in the table
+    of docs/architecture.md, by its path or a pattern (`host/commands/<name>.py`: any name)."""
+    text = (REPO / "docs" / "architecture.md").read_text(encoding="utf-8")
+    table = text[text.index("## Which module owns what") : text.index("## Conventions")]
+    owners = {owner.replace("<name>", "*") for owner in re.findall(r"`([\w/.<>-]+)`", table)}
+    modules = {
+        str(path.relative_to(REPO))
+        for top in PACKAGES
+        for path in (REPO / top).rglob("*.py")
+        if top != "tests" and path.name not in ("__init__.py", "__main__.py")
+    }
+    unowned = sorted(m for m in modules if not any(fnmatch.fnmatchcase(m, owner) for owner in owners))
+    assert not unowned, f"docs/architecture.md, 'Which module owns what', lacks {unowned}"
 
 
 #: Documents outside the repository that no file may cite, spelled in parts so that this file
