@@ -1,7 +1,7 @@
 """The README, docs/ and protocol/SPEC.md as a new user follows them: every Python block runs
-as written, every command line of stewart-host, stewart-calib and firmware_sim is accepted by
-the real parser, every `python -m` module exists, and every file of the repository a command
-names is there.
+as written, every command line of stewart-host, stewart-calib, firmware_sim, stewart-relay and
+stewart-study is accepted by the real parser, every `python -m` module exists, and every file of
+the repository a command names is there.
 
 Every block runs as written, in order, unless it is preceded by `<!-- not run: reason -->` (it
 needs a rig, a camera, root, or many minutes); the command lines of those are still parsed. A
@@ -39,6 +39,7 @@ from harness.processes import REPO
 from host import cli as host_cli
 from stewart_common import relay
 from stewart_common.cli import parse_cli
+from stewart_study import cli as study_cli
 
 DOCUMENTS = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md")), REPO / "protocol" / "SPEC.md"]
 FENCE = re.compile(r"(?:<!-- not run: (?P<skip>[^>]*) -->\n)?```(?P<lang>\w*)\n(?P<body>.*?)```", re.S)
@@ -49,6 +50,7 @@ PARSERS = {
     "stewart-calib": lambda argv: parse_cli("stewart-calib", calib_cli.DESCRIPTION, calib_cli.COMMANDS, argv),
     "firmware_sim": lambda argv: (None, firmware_cli.build_parser().parse_args(argv)),
     "stewart-relay": lambda argv: (None, relay.build_parser().parse_args(argv)),
+    "stewart-study": lambda argv: (None, study_cli.build_parser().parse_args(argv)),
 }
 #: How a step runs a program of the documents without relying on PATH or a shell.
 PROGRAMS = {
@@ -58,6 +60,7 @@ PROGRAMS = {
     "stewart-calib": [sys.executable, "-m", "calibration"],
     "firmware_sim": [sys.executable, "-m", "firmware_sim"],
     "stewart-relay": [sys.executable, "-m", "stewart_common.relay"],
+    "stewart-study": [sys.executable, "-m", "stewart_study"],
 }
 #: Commands of the documents besides the project's, run as they are (`cd` moves the reader).
 SHELL_COMMANDS = ("mkdir", "cp")
@@ -291,6 +294,7 @@ def run_block(
     return directory
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("document", DOCUMENTS, ids=[d.name for d in DOCUMENTS])
 def test_walk_through_the_document(document, tmp_path):
     """Every block not marked `not run` runs, in order (a block may use what an earlier one

@@ -8,11 +8,19 @@ import multiprocessing
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from host.cliutil import corrector_settings
 from host.commands.run import add_rig_options, check_lead
 from stewart_common.cli import seed
 from stewart_common.errors import InputError, StewartError
+
+if TYPE_CHECKING:  # imported when serve runs: --help stays light
+    from host.geometry import Geometry
+    from host.loop.closed_loop import LoopSettings
+    from host.loop.session import RigTarget
+    from host.vision.cameras import StereoCameras
+    from host.vision.sources import CameraSpec
 
 NAME = "serve"
 DEFAULT_WORLD = "lab"
@@ -92,9 +100,11 @@ def handle(args) -> int:
     lock = claim(path)
     token = new_token()
     run_directory = make_run_directory(args.log, "serve") if args.log else None
-    writer = LogWriter() if run_directory else None  # the files are written off the SYNC loop's thread
-    can_log = OffThreadCanLog(RotatingCanLog(run_directory, channel="can0"), writer) if writer else None
-    telemetry = OffThreadTelemetry(RotatingTelemetry(run_directory), writer) if writer else None
+    writer = can_log = telemetry = None
+    if run_directory is not None:  # the files are written off the SYNC loop's thread
+        writer = LogWriter()
+        can_log = OffThreadCanLog(RotatingCanLog(run_directory, channel="can0"), writer)
+        telemetry = OffThreadTelemetry(RotatingTelemetry(run_directory), writer)
     if not (args.sim or args.lockstep) and not prepare_realtime():
         print(
             "stewart-host serve: note: no real-time scheduling (not permitted); a loaded machine may delay SYNC",
@@ -128,10 +138,11 @@ def handle(args) -> int:
         with session:
             frames_tap = FrameTap(None)
             meter = PoseMeter(rig.geometry, rig.cameras)
-            if args.sim:
+            simulated_cameras = rig.simulated_cameras
+            if simulated_cameras is not None:  # --sim
 
                 def tapped_cameras(extensions, clock):
-                    frames_tap.source = rig.simulated_cameras(extensions, clock)
+                    frames_tap.source = simulated_cameras(extensions, clock)
                     return frames_tap
 
                 feed = session.open_vision(None, meter, rig.rate, simulated_cameras=tapped_cameras)
@@ -195,15 +206,15 @@ class Rig:
     measures with (and their files, for the web process), the loop's settings, the camera
     (or, simulated, a maker of the simulated rig's cameras) and its rate (Hz)."""
 
-    target: object
-    geometry: object
-    cameras: object
+    target: RigTarget
+    geometry: Geometry
+    cameras: StereoCameras
     geometry_path: str
     cameras_path: str
-    loop_settings: object
+    loop_settings: LoopSettings
     rate: float
-    camera: object = None
-    true_cameras: object = None
+    camera: CameraSpec | None = None
+    true_cameras: StereoCameras | None = None
     simulated_cameras: Callable | None = None
 
 

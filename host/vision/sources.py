@@ -28,7 +28,7 @@ import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import cv2
 import numpy as np
@@ -37,6 +37,10 @@ from host.vision.markers import to_grey
 from stewart_common.errors import InputError, JobError
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+if TYPE_CHECKING:
+    from host.geometry import Geometry
+    from host.vision.cameras import StereoCameras
 
 
 @dataclass(frozen=True)
@@ -95,10 +99,10 @@ class OpenCVCameras(ClosingSource):
         left: int,
         right: int,
         clock: Callable[[], float] = time.monotonic,
-        open_capture: Callable[[int], object] | None = None,
+        open_capture: Callable[[int], cv2.VideoCapture] | None = None,
     ):
         self._clock = clock
-        self._captures = []
+        self._captures: list[cv2.VideoCapture] = []
         for index in (left, right):
             capture = (open_capture or _quiet_capture)(index)
             if not capture.isOpened():
@@ -203,10 +207,10 @@ def write_image(path: str | os.PathLike, image: np.ndarray, *, pixels_per_metre:
     """Write an image atomically (PNG by the suffix of `path`); `pixels_per_metre`, for a PNG,
     records the resolution it prints at (which cv2.imencode cannot)."""
     path = Path(path)
-    ok, data = cv2.imencode(path.suffix or ".png", image)
+    ok, encoded = cv2.imencode(path.suffix or ".png", image)
     if not ok:
         raise JobError(f"{path}: cannot encode the image")
-    data = data.tobytes()
+    data = encoded.tobytes()
     if pixels_per_metre is not None:
         data = png_with_resolution(data, pixels_per_metre)
     tmp = path.with_name(f".{path.name}.tmp")
@@ -274,9 +278,9 @@ class CameraContext:
     simulated frames, a seed and the frame rate simulated cameras run at (`camera_rate`, Hz;
     None: their own)."""
 
-    cameras: object = None
-    true_cameras: object = None
-    geometry: object = None
+    cameras: StereoCameras | None = None
+    true_cameras: StereoCameras | None = None
+    geometry: Geometry | None = None
     extensions: Callable[[], Sequence[float]] | None = None
     clock: Callable[[], float] = time.monotonic
     seed: int = 0
