@@ -12,7 +12,7 @@ import contextlib
 import signal
 import sys
 
-from stewart_common.cli import print_json
+from stewart_common.cli import add_version_option, print_json
 from stewart_common.errors import StewartError
 from stewart_common.files import atomic_write_text, check_output_folder
 
@@ -44,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
         "the parameters varied and their distributions) is one closed-loop experiment, one row of DIR/results.csv "
         "(errors in m and rad); the summary (p50, p95, worst, sensitivity) in DIR/summary.json.",
     )
+    add_version_option(parser)
     parser.add_argument("spec", metavar="SPEC.yaml", help="the study file (docs/study.md)")
     parser.add_argument("--out", required=True, metavar="DIR", help="the study's folder (made if missing)")
     parser.add_argument(

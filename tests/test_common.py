@@ -49,6 +49,7 @@ def test_the_default_subcommand_still_takes_options_first():
         ("calibration.cli", "stewart-calib"),
         ("firmware_sim.cli", "firmware_sim"),
         ("stewart_common.relay", "stewart-relay"),
+        ("stewart_study.cli", "stewart-study"),
     ],
 )
 def test_every_program_says_its_version(main, prog, capsys):
