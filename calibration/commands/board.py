@@ -24,7 +24,7 @@ def register(sub) -> None:
     parser = sub.add_parser(
         NAME,
         help="write a printable board image (chessboard or ChArUco)",
-        description="Write the board as a PNG to print at 100 %% (with one square of white margin; the PNG "
+        description="Write the board as a PNG to print at 100 % (with one square of white margin; the PNG "
         "records its resolution, so the squares print at --square). The default, a 9x6 chessboard of 20 mm "
         "squares, fits A4 and Letter in landscape. Chessboards have a white top-left square, which `stereo` "
         "relies on to order the corners. Measure the printed squares with a ruler and pass that to "
