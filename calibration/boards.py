@@ -40,6 +40,13 @@ class Board:
         return self.dictionary is not None
 
     @property
+    def symmetric(self) -> bool:
+        """True for a chessboard that looks the same turned 180 degrees about its centre (odd
+        squares across and down, i.e. an even number of inner corners across plus down): its
+        four corner squares have one colour, so no image can say which end is corner 0."""
+        return not self.charuco and (self.columns + self.rows) % 2 == 0
+
+    @property
     def squares(self) -> tuple[int, int]:
         """(across, down) squares of the printed pattern."""
         return (self.columns, self.rows) if self.charuco else (self.columns + 1, self.rows + 1)
@@ -120,10 +127,13 @@ def parse_board(text: str, square: float, charuco: str | None = None, marker: fl
 
 @dataclass(frozen=True)
 class Detection:
-    """Corners found in one image: ids index Board.corners(), pixels (K, 2)."""
+    """Corners found in one image: ids index Board.corners(), pixels (K, 2); `classic` when
+    findChessboardCornersSB missed the board and the older, less precise findChessboardCorners
+    found it."""
 
     ids: np.ndarray
     pixels: np.ndarray
+    classic: bool = False
 
 
 def detect(board: Board, image: np.ndarray) -> Detection | None:
@@ -134,7 +144,8 @@ def detect(board: Board, image: np.ndarray) -> Detection | None:
     pattern = (board.columns, board.rows)
     flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
     found, corners = cv2.findChessboardCornersSB(grey, pattern, flags=flags)
-    if not found:
+    classic = not found
+    if classic:
         found, corners = cv2.findChessboardCorners(
             grey, pattern, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
         )
@@ -143,7 +154,7 @@ def detect(board: Board, image: np.ndarray) -> Detection | None:
     found_at = np.asarray(corners, dtype=np.float32).reshape(-1, 1, 2)
     refined = cv2.cornerSubPix(grey, found_at, _subpix_window(board, found_at), (-1, -1), SUBPIX_CRITERIA)
     pixels = np.asarray(refined).reshape(-1, 2).astype(float)
-    return Detection(np.arange(len(pixels)), _canonical_order(board, grey, pixels))
+    return Detection(np.arange(len(pixels)), _canonical_order(board, grey, pixels), classic)
 
 
 def _subpix_window(board: Board, pixels: np.ndarray) -> tuple[int, int]:
@@ -161,15 +172,27 @@ def _subpix_window(board: Board, pixels: np.ndarray) -> tuple[int, int]:
     return half, half
 
 
+def turned(board: Board, detection: Detection) -> Detection:
+    """A chessboard detection numbered from the board's other end: corner k becomes corner M-1-k
+    (M corners), what OpenCV reports for the board turned 180 degrees about its centre (its
+    corner grid is the same)."""
+    ids = board.columns * board.rows - 1 - detection.ids
+    order = np.argsort(ids)
+    return Detection(ids[order], detection.pixels[order], detection.classic)
+
+
 def _canonical_order(board: Board, grey: np.ndarray, pixels: np.ndarray) -> np.ndarray:
     """Chessboard corners ordered so that corner 0 has a white square diagonally outside it.
 
     OpenCV may start the grid from either end (a 180 degree turn): then the two stereo views
     of one board would not match. The board is printed with a white top-left square (see
     Board.image), so corner 0 is the one whose outer diagonal square is lighter than the square
-    beside it on the board's edge; a grid found the other way round is reversed. Any printed
-    chessboard works the same way in both cameras: one with a black top-left square just gets
-    its bottom-right corner as corner 0."""
+    beside it on the board's edge; a grid found the other way round is reversed. A board whose
+    top-left and bottom-right squares differ in colour (an odd number of inner corners across
+    plus down) gets one numbering in every view whichever colour its top-left square is. A
+    board whose corner squares all have one colour (Board.symmetric) looks the same either way
+    round and its numbering here is arbitrary: stereo.number_consistently decides it from the
+    pair's geometry instead."""
     grid = pixels.reshape(board.rows, board.columns, 2)
     first = grid[0, 0]
     outside = first + 0.5 * (first - grid[1, 1])  # centre of the square diagonally outside corner 0

@@ -36,7 +36,10 @@ def test_the_board_image_is_written_at_the_printer_resolution(tmp_path, capsys):
     assert (pixels == image).all()
     assert 118 / dpi * INCH == pytest.approx(0.03, rel=1e-4)  # a square prints at --square
     assert not [p for p in tmp_path.iterdir() if p.name != "board.png"]
-    assert "print at 100 %" in capsys.readouterr().out
+    # 118 px recorded at 3933 px/m (99.9 dpi) print 30.003 mm: the line says what is printed
+    line = capsys.readouterr().out
+    assert "at 99.9 dpi (recorded in the PNG); print at 100 %" in line
+    assert "squares 30.003 mm (118 px), pattern 300.0 x 210.0 mm" in line
 
 
 def test_the_default_board_prints_on_a4_and_letter_without_scaling(tmp_path, capsys):
@@ -82,6 +85,10 @@ def test_the_resolution_chunk_leaves_the_pixels_and_replaces_any_earlier_one(
         (["--dpi", "1e9"], "--square 0.03 m at --dpi 1e+09: the image would be"),
         (["--dpi", "inf"], "--dpi: must be > 0 and finite"),
         (["--square", "100"], "--square 100 m at --dpi 300: the image would be"),
+        (
+            ["--square", "0.0005", "--dpi", "100"],
+            "--square 0.0005 m at --dpi 100: 2 px a square, need at least 8",
+        ),
     ],
 )
 def test_an_image_that_cannot_be_written_is_one_line(tmp_path, capsys, args, message):

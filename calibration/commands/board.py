@@ -18,6 +18,8 @@ DEFAULT_BOARD, DEFAULT_SQUARE = "9x6", 0.020
 #: Paper sizes (width, height, m) and the margin a printer leaves unprinted on each side (m).
 PAPERS = {"A4": (0.210, 0.297), "Letter": (0.2159, 0.2794)}
 PRINTER_MARGIN = 0.00635
+#: The fewest pixels a printed square may have (fewer and the squares' edges are not straight).
+MIN_SQUARE_PIXELS = 8
 
 
 def register(sub) -> None:
@@ -27,8 +29,9 @@ def register(sub) -> None:
         description="Write the board as a PNG to print at 100 % (with one square of white margin; the PNG "
         "records its resolution, so the squares print at --square). The default, a 9x6 chessboard of 20 mm "
         "squares, fits A4 and Letter in landscape. Chessboards have a white top-left square, which `stereo` "
-        "relies on to order the corners. Measure the printed squares with a ruler and pass that to "
-        "`stereo --square`.",
+        "relies on to order the corners. The squares are a whole number of pixels and the recorded resolution "
+        "a whole number of pixels per metre, so the printed square is --square to within that rounding (the "
+        "line printed says it). Measure the printed squares with a ruler and pass that to `stereo --square`.",
     )
     parser.add_argument(
         "--board",
@@ -80,7 +83,12 @@ def handle(args) -> int:
     check_output_file(args.out, "--out")
     if not args.out.lower().endswith(".png"):
         raise InputError(f"--out: {args.out}: the board is written as PNG (a name ending in .png)")
-    pixels = max(int(round(board.square / INCH * args.dpi)), 8)
+    pixels = int(round(board.square / INCH * args.dpi))
+    if pixels < MIN_SQUARE_PIXELS:
+        raise InputError(
+            f"--square {args.square:g} m at --dpi {args.dpi:g}: {pixels} px a square, "
+            f"need at least {MIN_SQUARE_PIXELS} (a larger --square or --dpi)"
+        )
     pixels_across, pixels_down, _ = board.page(pixels)
     if max(pixels_across, pixels_down) > MAX_SIDE:
         raise InputError(
@@ -90,11 +98,14 @@ def handle(args) -> int:
     image, _ = board.image(pixels)
     pixels_per_metre = round(pixels / board.square)  # so that a square prints at --square
     write_image(args.out, image, pixels_per_metre=pixels_per_metre)
-    width, height = board.size
+    printed = pixels / pixels_per_metre  # --square to within a pixel per metre's rounding
+    across, down = board.squares
     page_width, page_height = pixels_across / pixels_per_metre, pixels_down / pixels_per_metre
     print(
         f"wrote {args.out}: {image.shape[1]}x{image.shape[0]} px at {pixels_per_metre * INCH:.1f} dpi "
-        f"(recorded in the PNG); print at 100 %, no scaling: squares {board.square * 1e3:g} mm, pattern "
-        f"{width * 1e3:g} x {height * 1e3:g} mm, page {page_width * 1e3:.0f} x {page_height * 1e3:.0f} mm; {paper_fit(page_width, page_height)}"
+        f"(recorded in the PNG); print at 100 %, no scaling: squares {printed * 1e3:.3f} mm ({pixels} px), "
+        f"pattern {across * printed * 1e3:.1f} x {down * printed * 1e3:.1f} mm, page {page_width * 1e3:.0f} x "
+        f"{page_height * 1e3:.0f} mm; {paper_fit(page_width, page_height)}; measure a row of squares and give "
+        "stereo that as --square"
     )
     return 0
