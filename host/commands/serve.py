@@ -10,7 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from host.cliutil import corrector_settings
+from host.cliutil import corrector_settings, max_correction
 from host.commands.run import add_rig_options, check_lead
 from stewart_common.cli import seed
 from stewart_common.errors import InputError, StewartError
@@ -163,6 +163,7 @@ def handle(args) -> int:
                 telemetry,
                 truth=_truth(session) if args.sim else None,
                 settings=rig.loop_settings,
+                cameras=rig.cameras,
             )
             pictures = frames_tap if args.sim else (feed if isinstance(feed, ProcessVision) else None)
             controller = Controller(
@@ -289,6 +290,7 @@ def _simulated_rig(args) -> Rig:
     settings = LoopSettings(
         closed_loop=not args.open_loop,
         corrector=corrector_settings(args.gain),
+        max_correction=max_correction(args.max_correction),
         vision_timeout=vision_timeout(behaviour.rate, behaviour.latency),
     )
     return Rig(
