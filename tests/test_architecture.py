@@ -1,10 +1,11 @@
 """The map of docs/architecture.md, checked against the code: the direction of the imports
-between packages, no import cycles, no document citing a file the repository lacks, and the
-Python client importing only the standard library and numpy."""
+between packages, no import cycles, an owner for every module, no document citing a file the
+repository lacks, and the Python client importing only the standard library and numpy."""
 
 from __future__ import annotations
 
 import ast
+import fnmatch
 import re
 import subprocess
 import sys
@@ -135,6 +136,22 @@ def _tracked(*patterns: str) -> list:
     return [REPO / name for name in listed.stdout.split()]
 
 
+def test_the_ownership_table_names_every_module():
+    """Every module of the packages (a package's __init__ and __main__ aside) is in the table
+    of docs/architecture.md, by its path or a pattern (`host/commands/<name>.py`: any name)."""
+    text = (REPO / "docs" / "architecture.md").read_text(encoding="utf-8")
+    table = text[text.index("## Which module owns what") : text.index("## Conventions")]
+    owners = {owner.replace("<name>", "*") for owner in re.findall(r"`([\w/.<>-]+)`", table)}
+    modules = {
+        str(path.relative_to(REPO))
+        for top in PACKAGES
+        for path in (REPO / top).rglob("*.py")
+        if top != "tests" and path.name not in ("__init__.py", "__main__.py")
+    }
+    unowned = sorted(m for m in modules if not any(fnmatch.fnmatchcase(m, owner) for owner in owners))
+    assert not unowned, f"docs/architecture.md, 'Which module owns what', lacks {unowned}"
+
+
 #: Documents outside the repository that no file may cite, spelled in parts so that this file
 #: does not cite them either (the project stands on its own: README.md, docs/, protocol/SPEC.md).
 OUTSIDE_DOCUMENTS = tuple(
@@ -152,10 +169,10 @@ def test_no_file_cites_what_the_repository_does_not_contain():
         if path.suffix == ".md":
             for cited in re.findall(
                 r"(?<![\w/.-])((?:docs|protocol|examples|host|firmware_sim|calibration|benchmarks|"
-                r"tests|harness|stewart_common|stewart_study)/[\w./-]*\w)",
+                r"tests|harness|stewart_common|stewart_study)/[\w./-]*\w)(?![\w<*])",  # a path, not a pattern (<name>, *)
                 text,
             ):
-                if not (REPO / cited).exists() and not any(ch in cited for ch in "*<"):
+                if not (REPO / cited).exists():
                     missing.append(f"{path.relative_to(REPO)}: cites {cited}")
     assert missing == []
 
