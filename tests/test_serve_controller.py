@@ -81,6 +81,10 @@ def serve_with(script, model: Reachability | None = None, telemetry=None) -> tup
         client.start()
         ended = controller.run(session.stop)
         client.join(10)
+    # What either end queued after the other stopped reading is dropped, or this process would
+    # wait at exit for the queues' feeder threads to deliver it to no one.
+    channel.abandon()
+    channel.requests.cancel_join_thread()
     if client.failure is not None:
         raise client.failure
     return ended, client
