@@ -96,24 +96,29 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
     waves: dict[int, tuple] = {}  # recording number -> (WavePlan, the motion's start s), the newest
     streams: dict[int, dict] = {}  # stream number -> {"frame", "points"}
 
+    def hand_over(motion, sequence: int, record: dict | None, **extra) -> dict:
+        """Give the control process a checked motion planned on its timeline's `sequence`;
+        its answer with "motion": the trajectory. Called holding `moving`."""
+        if record is not None:
+            extra["record"] = record
+        result = bridge.call(
+            "append",
+            reply_within=recheck_time(motion.duration) + REPLY_TIMEOUT,
+            move=motion,
+            sequence=sequence,
+            **extra,
+        )
+        rest.update(pose=motion.end.tolist(), sequence=result["sequence"])
+        return {**result, "motion": motion}
+
     def append(plan, record: dict | None = None) -> dict:
         """Plan a motion from where the platform comes to rest (`plan(start pose)` -> a
-        trajectory, checked) and hand it to the control process; its answer with "motion":
-        the trajectory. Planned from where the last motion queued here ends (one hop to the
-        control process) unless the timeline changed meanwhile."""
+        trajectory, checked) and hand it to the control process. Planned from where the last
+        motion queued here ends (one hop to the control process) unless the timeline changed
+        meanwhile."""
 
         def queue(base: dict) -> dict:
-            motion = plan(np.array(base["pose"]))
-            extra = {} if record is None else {"record": record}
-            result = bridge.call(
-                "append",
-                reply_within=recheck_time(motion.duration) + REPLY_TIMEOUT,
-                move=motion,
-                sequence=base["sequence"],
-                **extra,
-            )
-            rest.update(pose=motion.end.tolist(), sequence=result["sequence"])
-            return {**result, "motion": motion}
+            return hand_over(plan(np.array(base["pose"])), base["sequence"], record)
 
         with moving:
             if rest:
@@ -124,6 +129,16 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
                 except StewartError:
                     pass  # the timeline changed meanwhile (a stop, an enable): plan from what it says
             return queue(bridge.call("base"))
+
+    def retarget(pose, frame: str, relative: bool, velocity, record: dict | None) -> dict:
+        """A move that replaces the motion in progress (host.serve.retarget) rather than
+        queuing after it: planned from where the control process says it would take over."""
+        with moving:
+            rest.clear()
+            splice = bridge.call("splice")
+            approach, goal = planner.retarget(splice, pose, frame, relative, velocity)
+            result = hand_over(approach, splice["sequence"], record, at=splice["at"])
+        return {**_answer(result), "goal": pose_dict(goal, frame)}
 
     def authorised(request: Request) -> None:
         given = request.headers.get("authorization", "")
@@ -165,6 +180,8 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
     def move(body: dict = Body(...)):
         pose, frame = parse_pose(body.get("pose"))
         relative = _field(body, "relative", bool, False)
+        if _field(body, "retarget", bool, False):
+            return retarget(pose, frame, relative, body.get("velocity"), _record_field(body))
 
         goal = {}
 

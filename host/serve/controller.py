@@ -33,6 +33,7 @@ from host.reach import Reachability
 from host.serve.channel import Channel, recheck_time
 from host.serve.pictures import MeasurementTap, picture_message
 from host.serve.recorder import TAIL, Recorder
+from host.serve.retarget import RETARGETABLE, Approach, splice_time
 from host.serve.stream import Stream, stream_settings
 from host.serve.timeline import Timeline
 from host.telemetry.offthread import LogFailed
@@ -68,6 +69,7 @@ class _Recheck:
     steps: Iterator
     deadline: float
     record: dict | None  # {"signals", "rate"}: a recording of the motion, started with it
+    at: float | None = None  # a retarget: the timeline time (s) it takes over at
 
 
 class StopCommand(JobError):
@@ -290,6 +292,8 @@ class Controller:
                 )
             elif op == "append":
                 self._append(request)
+            elif op == "splice":
+                self._splice_base(request)
             elif op == "record":
                 self._record(request)
             elif op == "stream_open":
@@ -350,9 +354,50 @@ class Controller:
         record = request.get("record")
         if record is not None:  # a bad recording is refused before the move is taken
             self.recorder.check(record.get("signals"), record.get("rate"), move.duration + TAIL)
+        at = request.get("at")
+        if at is not None:
+            self._check_takeover(move, at)
         steps = motion_checks(self.model, move, chunk=RECHECK_CHUNK)
         deadline = time.monotonic() + recheck_time(move.duration)
-        self._recheck = _Recheck(request, move, self._earliest(), steps, deadline, record)
+        self._recheck = _Recheck(request, move, self._earliest(), steps, deadline, record, at)
+
+    def _splice_base(self, request: dict) -> None:
+        """Where a retarget asked for now would take over: {"at" (timeline s), "previous" and
+        "pose" (the setpoints one control period before and at it), "sequence"}."""
+        self._require_armed()
+        self._require_no_stream()
+        if self._recheck is not None:
+            raise JobError("move: another move is being checked; plan it again")
+        at = splice_time(self._earliest())
+        self._require_retargetable(at)
+        previous, pose = self.timeline.sample_many(np.array([at - CONTROL_PERIOD, at]))
+        self.channel.reply(
+            request,
+            {
+                "at": at,
+                "previous": previous.tolist(),
+                "pose": pose.tolist(),
+                "sequence": self.timeline.sequence,
+            },
+        )
+
+    def _require_retargetable(self, at: float) -> None:
+        for piece in self.timeline.pieces_from(at):
+            if piece.source not in RETARGETABLE:
+                raise JobError(
+                    f"move: retarget: {piece.source} is running and runs to its end; wait for it or stop it"
+                )
+
+    def _check_takeover(self, move, at) -> None:
+        """A retarget must take over exactly where and as fast as this process's timeline is at
+        `at` (what the re-check then sees across the junction), and only from a move."""
+        if not isinstance(move, Approach) or isinstance(at, bool) or not isinstance(at, (int, float)):
+            raise InputError("move: a retarget expects an approach and the time it takes over at")
+        self._require_retargetable(at)
+        expected = self.timeline.sample_many(np.array([at - CONTROL_PERIOD, at]))
+        given = move.sample_many(np.array([-CONTROL_PERIOD, 0.0]))
+        if not np.allclose(given, expected, rtol=0.0, atol=1e-12):
+            raise InputError(f"move: a retarget does not take over where the platform is at t={at:.3f} s")
 
     def _advance_recheck(self) -> None:
         """Run the re-check for up to RECHECK_BUDGET s; append the move once it passed whole."""
@@ -376,7 +421,13 @@ class Controller:
             return
         self._recheck = None
         try:
-            start = self.timeline.append(pending.move, max(pending.earliest, self._earliest()))
+            if pending.at is None:
+                start = self.timeline.append(pending.move, max(pending.earliest, self._earliest()))
+            elif pending.at < self._earliest() - 1e-9:
+                raise JobError("move: retarget checked too late to take over; ask again")
+            else:
+                self.timeline.splice(pending.move, pending.at)
+                start = pending.at
         except StewartError as exc:
             self.channel.reply(pending.request, error=exc)
             return

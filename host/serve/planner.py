@@ -18,6 +18,7 @@ import numpy as np
 from host.frames import Frames, ToHome, frames_from_dict, frames_to_home, home_to_frames
 from host.kinematics import POSE_AXES
 from host.reach import Reachability
+from host.serve.retarget import Approach, stopping_point
 from host.telemetry.csvlog import pose_columns
 from host.trajectory import (
     DEFAULT_MAX_ACCELERATION,
@@ -158,6 +159,22 @@ class Planner:
         )
         check_move(self.model, move)
         return move
+
+    def retarget(self, splice: dict, pose, frame: str, relative: bool, velocity=None) -> tuple:
+        """(an Approach taking over at the control process's `splice` ({"previous", "pose"}:
+        host.serve.retarget), the goal in `frame`), checked whole like a move; a `relative`
+        pose is added to where the platform can come to rest from there."""
+        scale = velocity_scale(velocity)
+        top, brake = np.array(DEFAULT_MAX_VELOCITY) * scale, np.array(DEFAULT_MAX_ACCELERATION) * scale
+        previous, start = np.array(splice["previous"]), np.array(splice["pose"])
+        goal = self.from_home(stopping_point(previous, start, brake), frame) + pose if relative else pose
+        home = self.to_home(goal, frame)
+        found = self.model.check(home)
+        if not found:
+            raise InputError(f"pose: out of reach: {found}")
+        approach = Approach(previous, start, home, top, brake)
+        check_move(self.model, approach)
+        return approach, goal
 
     def in_frame(self, trajectory: Trajectory, frame: str) -> Trajectory:
         """A trajectory given in `frame`'s coordinates, in the home convention."""

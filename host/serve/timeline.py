@@ -1,7 +1,8 @@
 """The serving controller's desired pose over time: a hold at one pose, then moves appended
 one after another as clients ask, each a rest-to-rest trajectory the controller checked whole
-(a move, a trajectory with its lead-in, a wave), or a stream (host.serve.stream), last. Times are the
-closed loop's trajectory time (s); poses home convention (m, rad)."""
+(a move, a trajectory with its lead-in, a wave), or a stream (host.serve.stream), last; a
+retarget (host.serve.retarget) replaces the moves from a time on. Times are the closed loop's
+trajectory time (s); poses home convention (m, rad)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import math
 
 import numpy as np
 
-from host.trajectory import Trajectory, hold
+from host.trajectory import Hold, Trajectory
 from stewart_common.errors import InputError
 
 #: Largest distance (m or rad) between the end of the timeline and a move's start.
@@ -26,7 +27,7 @@ class Timeline(Trajectory):
 
     def __init__(self, pose) -> None:
         self._starts: list[float] = [0.0]
-        self._pieces: list[Trajectory] = [hold(pose, 0.0)]
+        self._pieces: list[Trajectory] = [Hold(pose, 0.0, source="hold")]
         self.sequence = 0
 
     @property
@@ -56,6 +57,25 @@ class Timeline(Trajectory):
         self._pieces.append(move)
         self.sequence += 1
         return start
+
+    def pieces_from(self, t: float) -> list[Trajectory]:
+        """The piece in progress at time t (s) and those queued after it."""
+        return self._pieces[max(bisect.bisect_right(self._starts, t) - 1, 0) :]
+
+    def splice(self, move: Trajectory, at: float) -> None:
+        """Run `move` from time `at` (s) instead of what the timeline does from then on (a
+        retarget, host.serve.retarget: checked whole by the caller, taking over at the speed
+        the timeline has there); InputError if it does not start where the timeline is at `at`."""
+        jump = float(np.max(np.abs(move.start - self.sample(at))))
+        if jump > JOIN_TOLERANCE:
+            raise InputError(
+                f"move: takes over {jump:.3g} away from where the platform is then; plan it again"
+            )
+        keep = bisect.bisect_left(self._starts, at)  # the pieces begun before `at`
+        del self._starts[keep:], self._pieces[keep:]
+        self._starts.append(at)
+        self._pieces.append(move)
+        self.sequence += 1
 
     def moving_at(self, t: float) -> bool:
         """Whether a move is in progress or still to come at time t (s); a timeline without
