@@ -99,7 +99,8 @@ def test_a_splice_drops_the_moves_queued_after_it():
     previous, start = timeline.sample_many([at - CONTROL_PERIOD, at])
     approach = Approach(previous, start, [0, 0, 0.01, 0, 0, 0], VMAX, AMAX)
     timeline.splice(approach, at)
-    assert [piece.source for piece in timeline.pieces_from(0.0)] == ["hold", "move", "retarget"]
+    assert [piece.source for piece in timeline.running_from(0.0)] == ["move", "retarget"]
+    assert timeline.running_from(at + approach.duration) == []
     np.testing.assert_array_equal(timeline.end, [0, 0, 0.01, 0, 0, 0])
     assert timeline.end_time == pytest.approx(at + approach.duration)
     with pytest.raises(InputError, match="takes over"):
@@ -136,6 +137,8 @@ def test_the_control_process_splices_only_what_takes_over_where_it_is():
         client.call("append", move=wave, sequence=base["sequence"])
         refused = client.call("splice")
         assert not refused["ok"] and "runs to its end" in refused["error"]
+        client.until(lambda: client.status["state"] == "holding" and client.status["sequence"] == 3, 60)
+        assert client.call("splice")["ok"]  # once the wave has ended, from where it rests
 
     ended, _ = serve_with(script)
     assert "stopped by a client" in ended

@@ -45,12 +45,21 @@ WAVE_SIGNALS = ["desired", "measured"]
 
 
 def status_in(status: dict | None, planner: Planner, frame: str) -> dict:
-    """A control-process snapshot with its poses in `frame` (pose dicts naming it)."""
+    """A control-process snapshot with its poses in `frame` (pose dicts naming it), those of
+    `at_stop` (the last held before a stop) too."""
     if status is None:
         raise JobError("the control process has not reported yet")
     view = dict(status)
     for key in ("desired", "measured", "commanded"):
         view[key] = pose_dict(planner.from_home(status[key], frame), frame)
+    if status.get("at_stop") is not None:
+        view["at_stop"] = {
+            **status["at_stop"],
+            **{
+                key: pose_dict(planner.from_home(status["at_stop"][key], frame), frame)
+                for key in ("desired", "measured")
+            },
+        }
     return view
 
 
@@ -95,6 +104,16 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
     rest: dict = {}  # where the last move queued by this process ends, and the timeline's count of moves then
     waves: dict[int, tuple] = {}  # recording number -> (WavePlan, the motion's start s), the newest
     streams: dict[int, dict] = {}  # stream number -> {"frame", "points"}
+    watchers = 0  # the dashboards' streams open (counted on the event loop's thread)
+
+    def watching(change: int) -> None:
+        """A dashboard's stream opened (+1) or closed (-1): the control process makes camera
+        pictures only while one is open, and a picture from before is not shown again."""
+        nonlocal watchers
+        watchers += change
+        if not watchers:
+            bridge.pictures = None
+        bridge.send("watch", pictures=watchers > 0)
 
     def hand_over(motion, sequence: int, record: dict | None, **extra) -> dict:
         """Give the control process a checked motion planned on its timeline's `sequence`;
@@ -353,6 +372,7 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
             await socket.close(code=1008)
             return
         await socket.accept()
+        watching(+1)
         seen, pictures = 0, None
         try:
             while True:
@@ -364,6 +384,8 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
                     await socket.send_json({"pictures": pictures})
         except WebSocketDisconnect:
             return
+        finally:
+            watching(-1)
 
     return app
 

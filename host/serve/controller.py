@@ -6,8 +6,8 @@ takes the waiting requests off the channel without blocking, re-checks the motio
 (a move, a trajectory, a wave) a few setpoints a cycle (the web process checked it too, but
 nothing the control process sends is taken on trust) and appends it to the Timeline once
 checked whole, follows a client's stream of target poses (host.serve.stream), feeds the data
-recorder (host.serve.recorder), publishes a status snapshot ten times a second and camera
-pictures three times a second. A stop request,
+recorder (host.serve.recorder), publishes a status snapshot ten times a second and, while a
+dashboard is open, camera pictures three times a second. A stop request,
 a fault, a lost camera or a signal ends the loop the way it ends a `run`: the legs stop in a
 controlled way. The controller then keeps the bus alive and reports why; nothing moves again
 before an `enable` request (a fault) and a new move. `enable` with `open_loop` holds and
@@ -119,6 +119,8 @@ class Controller:
         self._periods: deque[float] = deque(maxlen=TIMING_WINDOW)
         self._last_wall: float | None = None
         self._next_status = self._next_picture = self._next_prune = 0.0
+        self._watched = False  # whether a dashboard is open: camera pictures are made only then
+        self._at_stop: dict | None = None  # the last poses held, once stopped
         self._rate_mark = (time.monotonic(), 0, 0)
         self.rates = {"loop": 0.0, "vision": 0.0}
         self._wall_zero = self._clock_zero = None
@@ -156,6 +158,7 @@ class Controller:
     def _arm_and_run(self, stop_signals) -> None:
         requests, self._arm_requests = self._arm_requests, []
         closed_loop = self.closed_loop_by_default and not requests[-1].get("open_loop")
+        self._result = LoopResult()
         try:
             self.manager.clear_faults()
             here = forward_kinematics(
@@ -177,7 +180,6 @@ class Controller:
         self.state, self.reason = "holding", ""
         self._enabled = requests  # answered by the first cycle of the loop: the state reached
         try:
-            self._result = LoopResult()
             # record_from inf: a day of serving keeps no list of the truth's errors
             self.loop.run(self.timeline, math.inf, stop_signals=stop_signals, on_cycle=self._on_cycle)
         except WebProcessLost:
@@ -201,6 +203,12 @@ class Controller:
 
     def _stopped(self, state: str, reason: str) -> None:
         self.state, self.reason = state, reason
+        if self.timeline is not None and self._result.last_desired is not None:  # the loop ran
+            self._at_stop = {
+                "t": self.manager.clock.now(),
+                "desired": _listed(self._result.last_desired),
+                "measured": _listed(self._result.last_measured),
+            }
         self.timeline = None
         refused = JobError(f"platform {state}: {reason}")
         for request in self._enabled:
@@ -251,7 +259,7 @@ class Controller:
                     "the web process ended (no client can reach the server): platform stopped"
                 )
             self._publish_status()
-        if wall >= self._next_picture:
+        if self._watched and wall >= self._next_picture:
             self._next_picture = wall + PICTURE_PERIOD
             message = (
                 picture_message(self.frames, self.vision) if isinstance(self.vision, MeasurementTap) else None
@@ -294,6 +302,8 @@ class Controller:
                 self._append(request)
             elif op == "splice":
                 self._splice_base(request)
+            elif op == "watch":
+                self._watched = bool(request.get("pictures"))
             elif op == "record":
                 self._record(request)
             elif op == "stream_open":
@@ -382,7 +392,7 @@ class Controller:
         )
 
     def _require_retargetable(self, at: float) -> None:
-        for piece in self.timeline.pieces_from(at):
+        for piece in self.timeline.running_from(at):
             if piece.source not in RETARGETABLE:
                 raise JobError(
                     f"move: retarget: {piece.source} is running and runs to its end; wait for it or stop it"
@@ -582,8 +592,9 @@ class Controller:
         return {
             "t": now,
             **self._summary(),
-            "desired": result.last_desired.tolist() if armed and result.last_desired is not None else None,
-            "measured": result.last_measured.tolist() if armed and result.last_measured is not None else None,
+            "desired": _listed(result.last_desired) if armed else None,
+            "measured": _listed(result.last_measured) if armed else None,
+            "at_stop": None if armed else self._at_stop,
             "measured_age": now - exposed if armed and exposed is not None else None,
             "at_rest_for": max(0.0, self._tau() - self.timeline.end_time) if armed else 0.0,
             "vision_timeout": self.loop.settings.vision_timeout,
@@ -636,6 +647,10 @@ class Controller:
 
     def _publish_status(self) -> None:
         self.channel.publish("status", self.snapshot())
+
+
+def _listed(pose) -> list | None:
+    return None if pose is None else np.asarray(pose, dtype=float).tolist()
 
 
 def _number(value: float):

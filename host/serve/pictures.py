@@ -1,8 +1,9 @@
 """Camera pictures for the dashboard. The control process taps the frames a simulated or
 in-process camera delivers (or takes the reduced copies a vision child process sends) and the
 measurements made of them, and hands the web process a half-size copy of the newest pair a
-few times a second; the web process draws the markers
-found (green) and the model projected at the measured pose (red) and encodes small JPEGs."""
+few times a second while a dashboard watches; the web process draws the markers found (green
+crosses) and the model at the measured pose (red: each marker's rim projected through the
+camera, as the cameras should see it) and encodes small JPEGs."""
 
 from __future__ import annotations
 
@@ -11,12 +12,15 @@ import base64
 import cv2
 import numpy as np
 
-from host.kinematics import platform_points_in_base
+from host.vision.eccentricity import facing, marker_outlines, projected_markers
 
 #: Pictures are sent at this fraction of the camera's size.
 SCALE = 0.5
 #: JPEG quality (0..100).
 QUALITY = 70
+#: Points of each marker's rim drawn; fixed-point bits of their pixel coordinates.
+RIM_POINTS = 32
+SHIFT = 4
 
 
 class FrameTap:
@@ -81,9 +85,12 @@ def draw_jpegs(message: dict, geometry, cameras) -> list[str]:
     for view, (image, camera) in enumerate(zip(message["images"], cameras.views)):
         picture = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
         if message["pose"] is not None:
-            model = platform_points_in_base(geometry, message["pose"], geometry.markers)
-            for u, v in camera.project(model) * SCALE:
-                cv2.circle(picture, (int(round(u)), int(round(v))), 9, (0, 0, 255), 1, cv2.LINE_AA)
+            centres, outlines, normals = marker_outlines(geometry, message["pose"], RIM_POINTS)
+            seen = facing(camera, centres, normals)
+            if seen.any():
+                _, rims = projected_markers(camera, centres[seen], outlines[seen])
+                rims = np.round(rims * SCALE * (1 << SHIFT)).astype(np.int32)
+                cv2.polylines(picture, list(rims), True, (0, 0, 255), 1, cv2.LINE_AA, SHIFT)
         if message["points"] is not None:
             for u, v in message["points"][view] * SCALE:
                 if np.isfinite(u) and np.isfinite(v):

@@ -23,9 +23,9 @@ from stewart_common.errors import InputError
 #: hop to the web process and back, its planning and check (a jog: 5-15 ms), and the control
 #: process's re-check (a few cycles), with room for a loaded machine.
 SPLICE_MARGIN = 0.15
-#: The timeline pieces a retarget may replace (a wave, a trajectory or a stream runs to its
-#: end): moves, earlier retargets and the hold a timeline starts with.
-RETARGETABLE = ("move", "retarget", "hold")
+#: The motions a retarget may replace while they run (a wave, a trajectory or a stream runs
+#: to its end): moves and earlier retargets.
+RETARGETABLE = ("move", "retarget")
 
 
 class Approach(Trajectory):

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from host.trajectory import Hold, Trajectory
+from host.trajectory import Trajectory, hold
 from stewart_common.errors import InputError
 
 #: Largest distance (m or rad) between the end of the timeline and a move's start.
@@ -27,7 +27,7 @@ class Timeline(Trajectory):
 
     def __init__(self, pose) -> None:
         self._starts: list[float] = [0.0]
-        self._pieces: list[Trajectory] = [Hold(pose, 0.0, source="hold")]
+        self._pieces: list[Trajectory] = [hold(pose, 0.0)]
         self.sequence = 0
 
     @property
@@ -58,9 +58,9 @@ class Timeline(Trajectory):
         self.sequence += 1
         return start
 
-    def pieces_from(self, t: float) -> list[Trajectory]:
-        """The piece in progress at time t (s) and those queued after it."""
-        return self._pieces[max(bisect.bisect_right(self._starts, t) - 1, 0) :]
+    def running_from(self, t: float) -> list[Trajectory]:
+        """The pieces not ended by time t (s): the one in progress and those queued after it."""
+        return [piece for start, piece in zip(self._starts, self._pieces) if start + piece.duration > t]
 
     def splice(self, move: Trajectory, at: float) -> None:
         """Run `move` from time `at` (s) instead of what the timeline does from then on (a
