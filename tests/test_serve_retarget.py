@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from host.geometry import load_geometry
 from host.loop.link import CONTROL_PERIOD
 from host.reach import Reachability
-from host.serve.retarget import Approach, splice_time, stopping_point
+from host.serve.retarget import MAX_SPLICE_MARGIN, SPLICE_MARGIN, Approach, splice_time, stopping_point
 from host.serve.timeline import Timeline
 from host.trajectory import (
     DEFAULT_MAX_ACCELERATION,
@@ -88,6 +88,23 @@ def test_braking_to_the_stopping_point_never_reverses(first_goal, share):
     )
     moving = np.sign(start - previous)
     assert np.all(steps * moving >= -1e-12)  # each axis keeps its direction until it rests
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    st.floats(0.0, 1e4, allow_nan=False),
+    st.floats(SPLICE_MARGIN, MAX_SPLICE_MARGIN, allow_nan=False),
+)
+def test_a_splice_takes_over_on_the_control_grid_at_least_its_margin_ahead(earliest, margin):
+    at = splice_time(earliest, margin)
+    assert earliest + margin - 1e-9 <= at < earliest + margin + CONTROL_PERIOD + 1e-9
+    assert abs(at / CONTROL_PERIOD - round(at / CONTROL_PERIOD)) < 1e-6
+
+
+@pytest.mark.parametrize("margin", [0.1, 2 * MAX_SPLICE_MARGIN, True, "0.2", float("nan")])
+def test_a_splice_margin_out_of_range_is_named(margin):
+    with pytest.raises(InputError, match=r"^margin: expected"):
+        splice_time(1.0, margin)
 
 
 def test_a_splice_drops_the_moves_queued_after_it():

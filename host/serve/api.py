@@ -30,6 +30,7 @@ from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from host.serve.channel import REPLY_TIMEOUT, recheck_time
 from host.serve.planner import HOME, Planner, parse_pose, pose_dict, velocity_scale
+from host.serve.retarget import MAX_SPLICE_MARGIN, SPLICE_MARGIN, TOO_LATE
 from host.serve.stream import TIMEOUT as STREAM_TIMEOUT
 from stewart_common.errors import InputError, JobError, StewartError
 
@@ -154,9 +155,17 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
         queuing after it: planned from where the control process says it would take over."""
         with moving:
             rest.clear()
-            splice = bridge.call("splice")
-            approach, goal = planner.retarget(splice, pose, frame, relative, velocity)
-            result = hand_over(approach, splice["sequence"], record, at=splice["at"])
+            margin = SPLICE_MARGIN
+            while True:
+                splice = bridge.call("splice", margin=margin)
+                approach, goal = planner.retarget(splice, pose, frame, relative, velocity)
+                try:
+                    result = hand_over(approach, splice["sequence"], record, at=splice["at"])
+                    break
+                except JobError as exc:  # checked too late on a loaded machine: more margin
+                    if not str(exc).startswith(TOO_LATE) or 2 * margin > MAX_SPLICE_MARGIN:
+                        raise
+                    margin *= 2
         return {**_answer(result), "goal": pose_dict(goal, frame)}
 
     def authorised(request: Request) -> None:

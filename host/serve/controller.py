@@ -33,7 +33,7 @@ from host.reach import Reachability
 from host.serve.channel import Channel, recheck_time
 from host.serve.pictures import MeasurementTap, picture_message
 from host.serve.recorder import TAIL, Recorder
-from host.serve.retarget import RETARGETABLE, Approach, splice_time
+from host.serve.retarget import RETARGETABLE, SPLICE_MARGIN, TOO_LATE, Approach, splice_time
 from host.serve.stream import Stream, stream_settings
 from host.serve.timeline import Timeline
 from host.telemetry.offthread import LogFailed
@@ -372,13 +372,14 @@ class Controller:
         self._recheck = _Recheck(request, move, self._earliest(), steps, deadline, record, at)
 
     def _splice_base(self, request: dict) -> None:
-        """Where a retarget asked for now would take over: {"at" (timeline s), "previous" and
-        "pose" (the setpoints one control period before and at it), "sequence"}."""
+        """Where a retarget asked for now would take over, `margin` s after the first point not
+        yet planned: {"at" (timeline s), "previous" and "pose" (the setpoints one control
+        period before and at it), "sequence"}."""
         self._require_armed()
         self._require_no_stream()
         if self._recheck is not None:
             raise JobError("move: another move is being checked; plan it again")
-        at = splice_time(self._earliest())
+        at = splice_time(self._earliest(), request.get("margin", SPLICE_MARGIN))
         self._require_retargetable(at)
         previous, pose = self.timeline.sample_many(np.array([at - CONTROL_PERIOD, at]))
         self.channel.reply(
@@ -434,7 +435,7 @@ class Controller:
             if pending.at is None:
                 start = self.timeline.append(pending.move, max(pending.earliest, self._earliest()))
             elif pending.at < self._earliest() - 1e-9:
-                raise JobError("move: retarget checked too late to take over; ask again")
+                raise JobError(f"{TOO_LATE} at t={pending.at:.3f} s; plan it again")
             else:
                 self.timeline.splice(pending.move, pending.at)
                 start = pending.at

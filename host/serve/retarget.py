@@ -21,8 +21,12 @@ from stewart_common.errors import InputError
 
 #: Seconds between the first point not yet planned and the time a retarget takes over: a
 #: hop to the web process and back, its planning and check (a jog: 5-15 ms), and the control
-#: process's re-check (a few cycles), with room for a loaded machine.
+#: process's re-check (a few cycles). A retarget checked too late for it is planned again
+#: with twice the margin (a loaded machine, a long approach), up to MAX_SPLICE_MARGIN.
 SPLICE_MARGIN = 0.15
+MAX_SPLICE_MARGIN = 2.4
+#: How the control process's refusal of a retarget checked too late begins.
+TOO_LATE = "move: retarget checked too late to take over"
 #: The motions a retarget may replace while they run (a wave, a trajectory or a stream runs
 #: to its end): moves and earlier retargets.
 RETARGETABLE = ("move", "retarget")
@@ -75,7 +79,14 @@ def stopping_point(previous, start, max_acceleration) -> np.ndarray:
     return np.asarray(start, dtype=float) + velocity * np.abs(velocity) / (2.0 * np.asarray(max_acceleration))
 
 
-def splice_time(earliest: float) -> float:
-    """The time (timeline s) a retarget asked for now takes over: SPLICE_MARGIN after the first
-    point not yet planned (`earliest`), rounded up to the control grid."""
-    return float(np.ceil((earliest + SPLICE_MARGIN) / CONTROL_PERIOD - 1e-9) * CONTROL_PERIOD)
+def splice_time(earliest: float, margin=SPLICE_MARGIN) -> float:
+    """The time (timeline s) a retarget asked for now takes over: `margin` s (SPLICE_MARGIN ..
+    MAX_SPLICE_MARGIN) after the first point not yet planned (`earliest`), rounded up to the
+    control grid; InputError naming the margin out of range."""
+    if (
+        isinstance(margin, bool)
+        or not isinstance(margin, (int, float))
+        or not SPLICE_MARGIN <= margin <= MAX_SPLICE_MARGIN
+    ):
+        raise InputError(f"margin: expected {SPLICE_MARGIN:g}..{MAX_SPLICE_MARGIN:g} s, got {margin!r}")
+    return float(np.ceil((earliest + margin) / CONTROL_PERIOD - 1e-9) * CONTROL_PERIOD)
