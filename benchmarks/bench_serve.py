@@ -70,18 +70,27 @@ def server_cpu(pid: int) -> tuple[float, float]:
     return own, sum(cpu_seconds(child) or 0.0 for child in children(pid))
 
 
-def watch(client: Hexapod, pid: int, seconds: float, during=None) -> dict:
+def watch(client: Hexapod, pid: int, seconds: float, during=None, browser_pids=()) -> dict:
     """Over `seconds` (calling `during()` meanwhile, if given): CPU shares of the control
-    process and its children, and the server's cycle timing at the end."""
+    process, its children and the browser's processes, the cycles run a second of wall time
+    and the control process's CPU a cycle (s: what a loaded machine does not change), and the
+    server's cycle timing at the end."""
+    cycles = client.status()["timing"]["cycles"]
     start, began = server_cpu(pid), time.monotonic()
+    browser_start = sum(cpu_seconds(browser_pid) or 0.0 for browser_pid in browser_pids)
     if during is not None:
         during()
     time.sleep(max(0.0, seconds - (time.monotonic() - began)))
     end, wall = server_cpu(pid), time.monotonic() - began
+    browser_end = sum(cpu_seconds(browser_pid) or 0.0 for browser_pid in browser_pids)
     status = client.status()
+    cycles = status["timing"]["cycles"] - cycles
     return {
         "control_cpu": (end[0] - start[0]) / wall,
         "children_cpu": (end[1] - start[1]) / wall,
+        "browser_cpu": (browser_end - browser_start) / wall,
+        "cycles_hz": cycles / wall,
+        "control_cpu_per_cycle": (end[0] - start[0]) / max(cycles, 1),
         **status["timing"],
         "loop_hz": status["rates"]["loop"],
         "state": status["state"],
@@ -144,6 +153,18 @@ def recover(client: Hexapod) -> None:
             time.sleep(1.0)
 
 
+def processes_using(directory: Path) -> list[int]:
+    """The processes whose command line names `directory` (a browser's profile: chromium's)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        try:
+            if entry.name.isdigit() and str(directory).encode() in (entry / "cmdline").read_bytes():
+                found.append(int(entry.name))
+        except OSError:
+            continue
+    return found
+
+
 @contextlib.contextmanager
 def browser(url: str, directory: Path):
     """The dashboard open in headless chromium; yields the page (None without chromium)."""
@@ -181,7 +202,7 @@ def simulated_dashboard(directory: Path) -> dict | None:
             if page is None:
                 return None
             seen = page.evaluate("[window.dashboard.updates, window.dashboard.pictures]")
-            shown = watch(server.client, pid, PHASE)
+            shown = watch(server.client, pid, PHASE, browser_pids=processes_using(directory / "profile"))
             now = page.evaluate("[window.dashboard.updates, window.dashboard.pictures]")
     return {
         "idle": idle,
@@ -366,28 +387,42 @@ def run(quick: bool = False) -> None:
         print(f"dashboard: {dashboard_hz:.1f} status updates/s in the browser")
     else:
         print("dashboard: not measured (no chromium or playwright)")
+    report_simulated_dashboard()
+
+
+def report_simulated_dashboard() -> None:
+    """Print simulated_dashboard's table (or why there is none): `python -c "from
+    benchmarks.bench_serve import report_simulated_dashboard as r; r()"` runs it alone."""
+    import tempfile
+
     with tempfile.TemporaryDirectory(prefix="bench-serve-sim-") as scratch:
         sim = simulated_dashboard(Path(scratch))
-    if sim is not None:
-        print_table(
-            "serve --sim with the dashboard (lockstep paced to wall time; CPU: share of one core)",
-            ("browser", "loop Hz", "control CPU", "web CPU", "status updates/s", "pictures/s"),
-            [
-                (
-                    "closed",
-                    f"{sim['idle']['loop_hz']:.1f}",
-                    f"{sim['idle']['control_cpu']:.0%}",
-                    f"{sim['idle']['children_cpu']:.0%}",
-                    "",
-                    "",
-                ),
-                (
-                    "open",
-                    f"{sim['shown']['loop_hz']:.1f}",
-                    f"{sim['shown']['control_cpu']:.0%}",
-                    f"{sim['shown']['children_cpu']:.0%}",
-                    f"{sim['updates']:.1f}",
-                    f"{sim['pictures']:.1f}",
-                ),
-            ],
-        )
+    if sim is None:
+        print("dashboard on serve --sim: not measured (no chromium or playwright)")
+        return
+    print_table(
+        f"serve --sim with the dashboard (lockstep paced to wall time; CPU: share of one core; {load_average()})",
+        (
+            "browser",
+            "cycles/s",
+            "control CPU",
+            "control ms/cycle",
+            "web CPU",
+            "browser CPU",
+            "status updates/s",
+            "pictures/s",
+        ),
+        [
+            (
+                name,
+                f"{phase['cycles_hz']:.1f}",
+                f"{phase['control_cpu']:.0%}",
+                f"{phase['control_cpu_per_cycle'] * 1e3:.2f}",
+                f"{phase['children_cpu']:.0%}",
+                f"{phase['browser_cpu']:.0%}" if shown else "",
+                f"{sim['updates']:.1f}" if shown else "",
+                f"{sim['pictures']:.1f}" if shown else "",
+            )
+            for name, phase, shown in (("closed", sim["idle"], False), ("open", sim["shown"], True))
+        ],
+    )
