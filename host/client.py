@@ -25,6 +25,7 @@ import os
 import socket
 import time
 import urllib.error
+import urllib.parse
 import urllib.request
 
 import numpy as np
@@ -122,7 +123,9 @@ class Hexapod:
         waypoints (arrays (N,) and (N, 6), or a dict {"t", "poses"}), in `frame` (default home).
         Returns at once; `wait()` for the end; `record` as for move."""
         if isinstance(path_or_points, (str, os.PathLike)):
-            body = {"file": {"name": os.fspath(path_or_points), "text": _read_text(path_or_points)}}
+            body: dict[str, object] = {
+                "file": {"name": os.fspath(path_or_points), "text": _read_text(path_or_points)}
+            }
         else:
             times, poses = (
                 (path_or_points["t"], path_or_points["poses"])
@@ -245,7 +248,7 @@ class Hexapod:
     # -- state
     def status(self, frame: str = "home") -> dict:
         """Everything the server reports: state and why, poses, legs, rates, loop timing, frames."""
-        return self._call("GET", f"/api/status?frame={urllib.request.quote(frame)}")
+        return self._call("GET", f"/api/status?frame={urllib.parse.quote(frame)}")
 
     def pose(self, frame: str = "home") -> dict:
         """{"desired", "measured", "commanded"} pose dicts in `frame` (None when unknown)."""
@@ -280,7 +283,7 @@ class Hexapod:
     def limits(self, axis: str, from_pose=None, frame: str = "home") -> dict:
         """Travel along `axis` both ways to the first limit, from `from_pose` (default: the
         desired pose now), in `frame`: {"low", "high", "negative", "positive", ...}."""
-        body = {"axis": axis, "frame": frame}
+        body: dict[str, object] = {"axis": axis, "frame": frame}
         if from_pose is not None:
             body["from_pose"] = _pose(from_pose, frame)
         return self._call("POST", "/api/limits", body)
@@ -311,6 +314,7 @@ class Stream:
         )
         self._next = time.monotonic()
         self.sent = 0
+        self.round_trip = 0.0  # s the last point took to be answered, the wait for its period left out
 
     def send(self, pose, frame: str | None = None) -> dict:
         """Send the next target pose (a dict or six numbers, missing axes 0, in the stream's
@@ -321,10 +325,12 @@ class Stream:
         self._next = max(self._next + 1.0 / self.rate, time.monotonic())
         body = json.dumps({"pose": _pose(pose, frame)}, allow_nan=False).encode()
         headers = {"Authorization": f"Bearer {self._hexapod._token}", "Content-Type": "application/json"}
+        began = time.monotonic()
         try:
             self._connection.request("POST", self._route, body, headers)
             response = self._connection.getresponse()
             data = response.read()
+            self.round_trip = time.monotonic() - began
         except (OSError, http.client.HTTPException) as exc:
             self._connection.close()
             raise JobError(f"stream {self.number}: cannot reach stewart-host serve: {exc}") from None

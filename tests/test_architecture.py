@@ -1,5 +1,6 @@
 """The map of docs/architecture.md, checked against the code: the direction of the imports
-between packages, no import cycles, and no document citing a file the repository lacks."""
+between packages, no import cycles, no document citing a file the repository lacks, and the
+Python client importing only the standard library and numpy."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ PACKAGES = (
     "firmware_sim",
     "host",
     "calibration",
+    "stewart_study",
     "harness",
     "benchmarks",
     "tests",
@@ -29,6 +31,7 @@ ALLOWED = {
     "firmware_sim": {"protocol", "stewart_common"},
     "host": {"protocol", "stewart_common", "firmware_sim"},
     "calibration": {"host", "protocol", "stewart_common", "firmware_sim"},
+    "stewart_study": {"calibration", "host", "protocol", "stewart_common", "firmware_sim"},
     "harness": {"host", "protocol", "stewart_common", "firmware_sim", "calibration"},
 }
 
@@ -83,9 +86,9 @@ def test_only_the_simulated_world_of_the_host_imports_firmware_sim(graph):
 
 def test_only_the_simulation_its_commands_and_calibration_read_worlds(graph):
     """The host is given cameras files, never the simulated world's truth (host.sim.world):
-    outside tests and benchmarks (which use everything), only host.sim, host.commands and
-    calibration import it."""
-    allowed = ("host.sim", "host.commands", "calibration", "tests", "benchmarks")
+    outside tests and benchmarks (which use everything), only host.sim, host.commands,
+    calibration and stewart_study (which sits above both) import it."""
+    allowed = ("host.sim", "host.commands", "calibration", "stewart_study", "tests", "benchmarks")
     wrong = [
         module
         for module, targets in graph.items()
@@ -149,7 +152,7 @@ def test_no_file_cites_what_the_repository_does_not_contain():
         if path.suffix == ".md":
             for cited in re.findall(
                 r"(?<![\w/.-])((?:docs|protocol|examples|host|firmware_sim|calibration|benchmarks|"
-                r"tests|harness|stewart_common)/[\w./-]*\w)",
+                r"tests|harness|stewart_common|stewart_study)/[\w./-]*\w)",
                 text,
             ):
                 if not (REPO / cited).exists() and not any(ch in cited for ch in "*<"):
@@ -183,3 +186,19 @@ def test_the_benchmarks_load_without_the_test_extras():
         check=False,
     )
     assert done.returncode == 0, done.stderr.strip().splitlines()[-1:]
+
+
+def test_the_client_needs_only_the_standard_library_and_numpy():
+    found = subprocess.run(
+        [sys.executable, "-c", "import sys, host.client; print(' '.join(sorted(sys.modules)))"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
+    heavy = {"scipy", "yaml", "cv2", "fastapi", "cantools", "can"}
+    assert not heavy & {name.split(".")[0] for name in found}
+    from host.client import POSE_AXES as CLIENT_AXES
+    from host.kinematics import POSE_AXES
+
+    assert CLIENT_AXES == POSE_AXES

@@ -21,6 +21,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -83,7 +84,7 @@ class StopSignals:
 
     def __init__(self) -> None:
         self.received: str | None = None
-        self._previous = {}
+        self._previous: dict[signal.Signals, Any] = {}
 
     def __enter__(self) -> StopSignals:
         if threading.current_thread() is threading.main_thread():
@@ -153,7 +154,7 @@ class ClosedLoop:
     ) -> None:
         self.manager, self.geometry, self.vision = manager, geometry, vision
         self.telemetry, self.truth, self.settings = telemetry, truth, settings
-        self.recorder = None  # a second sink of the telemetry rows (serve's data recorder), or None
+        self.recorder: Any = None  # a second sink of the telemetry rows (serve's data recorder), or None
         self.status_line = status_line
         self.corrector = PoseCorrector(settings.corrector)
         self.history = CommandHistory()

@@ -242,7 +242,7 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
         simulated = bool(bridge.status and bridge.status.get("simulated"))
         needed = WAVE_SIGNALS + (["true"] if simulated else [])
         if asked is None:  # only what its response needs
-            signals = needed
+            signals: list[str] | None = needed
         else:  # what was asked (every signal: none named) and what the response needs
             signals = list(asked["signals"]) + needed if asked.get("signals") else None
         result = append(plan, {"signals": signals})
@@ -296,6 +296,7 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
         if ended is None and number not in streams:
             raise InputError(f"stream: no stream {number}")
         if ended is not None:
+            streams.pop(number, None)
             raise (InputError if ended["status"] == 2 else JobError)(
                 f"stream {number} ended: {ended['reason']}"
             )

@@ -123,7 +123,8 @@ class Controller:
         self._at_stop: dict | None = None  # the last poses held, once stopped
         self._rate_mark = (time.monotonic(), 0, 0)
         self.rates = {"loop": 0.0, "vision": 0.0}
-        self._wall_zero = self._clock_zero = None
+        self._wall_zero: float | None = None  # s, monotonic and the manager's clock when pacing began
+        self._clock_zero = 0.0
         self.recorder = loop.recorder = Recorder(channel.publish, has_truth=loop.truth is not None)
         self._stream: Stream | None = None  # the stream open, or coming to rest
         self._stream_timeout = 0.0
@@ -219,8 +220,8 @@ class Controller:
             self._recheck = None
         self.recorder.stop_all(str(refused))
         if self._stream is not None:
-            self._end_stream(str(refused), refused.exit_status)
-            self._forget_stream(refused)
+            self._end_stream(self._stream, str(refused), refused.exit_status)
+            self._forget_stream(self._stream, refused)
         self._publish_status()
 
     # -- every cycle -------------------------------------------------------------------------
@@ -236,9 +237,9 @@ class Controller:
             self._enabled = []
         self._between_cycles()
         if self._recheck is not None:
-            self._advance_recheck()
+            self._advance_recheck(self._recheck)
         if self._stream is not None:
-            self._watch_stream()
+            self._watch_stream(self._stream)
         if self._stop_requests:
             raise StopCommand("stopped by a client: platform stopped")
 
@@ -293,11 +294,9 @@ class Controller:
                 if self.on_listening is not None:
                     self.on_listening(request["port"])
             elif op == "base":
-                self._require_armed()
+                timeline = self._require_armed()
                 self._require_no_stream()
-                self.channel.reply(
-                    request, {"pose": self.timeline.end.tolist(), "sequence": self.timeline.sequence}
-                )
+                self.channel.reply(request, {"pose": timeline.end.tolist(), "sequence": timeline.sequence})
             elif op == "append":
                 self._append(request)
             elif op == "splice":
@@ -333,13 +332,15 @@ class Controller:
         except StewartError as exc:
             self.channel.reply(request, error=exc)
 
-    def _require_armed(self) -> None:
+    def _require_armed(self) -> Timeline:
+        """The timeline moves are added to; JobError while the platform is stopped or stopping."""
         if self.timeline is None or self._stop_requests:
             raise JobError(
                 f"platform {self.state}"
                 + (f" ({self.reason})" if self.reason else "")
                 + ": moves are refused until `stewart-host enable`"
             )
+        return self.timeline
 
     def _require_no_stream(self) -> None:
         if self._stream is not None:
@@ -354,9 +355,9 @@ class Controller:
 
     def _append(self, request: dict) -> None:
         """Take a motion to re-check; it is appended (and the request answered) once checked."""
-        self._require_armed()
+        timeline = self._require_armed()
         self._require_no_stream()
-        if request.get("sequence") != self.timeline.sequence or self._recheck is not None:
+        if request.get("sequence") != timeline.sequence or self._recheck is not None:
             raise JobError("move: another move was planned meanwhile; plan it again")
         move = request.get("move")
         if not isinstance(move, Trajectory):
@@ -366,7 +367,7 @@ class Controller:
             self.recorder.check(record.get("signals"), record.get("rate"), move.duration + TAIL)
         at = request.get("at")
         if at is not None:
-            self._check_takeover(move, at)
+            self._check_takeover(timeline, move, at)
         steps = motion_checks(self.model, move, chunk=RECHECK_CHUNK)
         deadline = time.monotonic() + recheck_time(move.duration)
         self._recheck = _Recheck(request, move, self._earliest(), steps, deadline, record, at)
@@ -375,44 +376,43 @@ class Controller:
         """Where a retarget asked for now would take over, `margin` s after the first point not
         yet planned: {"at" (timeline s), "previous" and "pose" (the setpoints one control
         period before and at it), "sequence"}."""
-        self._require_armed()
+        timeline = self._require_armed()
         self._require_no_stream()
         if self._recheck is not None:
             raise JobError("move: another move is being checked; plan it again")
         at = splice_time(self._earliest(), request.get("margin", SPLICE_MARGIN))
-        self._require_retargetable(at)
-        previous, pose = self.timeline.sample_many(np.array([at - CONTROL_PERIOD, at]))
+        self._require_retargetable(timeline, at)
+        previous, pose = timeline.sample_many(np.array([at - CONTROL_PERIOD, at]))
         self.channel.reply(
             request,
             {
                 "at": at,
                 "previous": previous.tolist(),
                 "pose": pose.tolist(),
-                "sequence": self.timeline.sequence,
+                "sequence": timeline.sequence,
             },
         )
 
-    def _require_retargetable(self, at: float) -> None:
-        for piece in self.timeline.running_from(at):
+    def _require_retargetable(self, timeline: Timeline, at: float) -> None:
+        for piece in timeline.running_from(at):
             if piece.source not in RETARGETABLE:
                 raise JobError(
                     f"move: retarget: {piece.source} is running and runs to its end; wait for it or stop it"
                 )
 
-    def _check_takeover(self, move, at) -> None:
+    def _check_takeover(self, timeline: Timeline, move, at) -> None:
         """A retarget must take over exactly where and as fast as this process's timeline is at
         `at` (what the re-check then sees across the junction), and only from a move."""
         if not isinstance(move, Approach) or isinstance(at, bool) or not isinstance(at, (int, float)):
             raise InputError("move: a retarget expects an approach and the time it takes over at")
-        self._require_retargetable(at)
-        expected = self.timeline.sample_many(np.array([at - CONTROL_PERIOD, at]))
+        self._require_retargetable(timeline, at)
+        expected = timeline.sample_many(np.array([at - CONTROL_PERIOD, at]))
         given = move.sample_many(np.array([-CONTROL_PERIOD, 0.0]))
         if not np.allclose(given, expected, rtol=0.0, atol=1e-12):
             raise InputError(f"move: a retarget does not take over where the platform is at t={at:.3f} s")
 
-    def _advance_recheck(self) -> None:
+    def _advance_recheck(self, pending: _Recheck) -> None:
         """Run the re-check for up to RECHECK_BUDGET s; append the move once it passed whole."""
-        pending = self._recheck
         deadline = time.perf_counter() + RECHECK_BUDGET
         try:
             while True:
@@ -432,22 +432,23 @@ class Controller:
             return
         self._recheck = None
         try:
+            timeline = self._require_armed()  # a stop may have come during the re-check
             if pending.at is None:
-                start = self.timeline.append(pending.move, max(pending.earliest, self._earliest()))
+                start = timeline.append(pending.move, max(pending.earliest, self._earliest()))
             elif pending.at < self._earliest() - 1e-9:
                 raise JobError(f"{TOO_LATE} at t={pending.at:.3f} s; plan it again")
             else:
-                self.timeline.splice(pending.move, pending.at)
+                timeline.splice(pending.move, pending.at)
                 start = pending.at
         except StewartError as exc:
             self.channel.reply(pending.request, error=exc)
             return
         self.state = "moving"
-        answer = {
+        answer: dict[str, object] = {
             "start_in": start - self._tau(),
             "start": start,
             "duration": float(pending.move.duration),
-            "sequence": self.timeline.sequence,
+            "sequence": timeline.sequence,
         }
         if pending.record is not None:
             recording = self.recorder.start(
@@ -477,7 +478,7 @@ class Controller:
 
     def _open_stream(self, request: dict) -> None:
         """A stream from where the timeline comes to rest, after the moves queued."""
-        self._require_armed()
+        timeline = self._require_armed()
         self._require_no_stream()
         if self._recheck is not None:
             raise JobError("stream: a move is being checked; open the stream once it is queued")
@@ -487,12 +488,12 @@ class Controller:
             raise InputError(f"scale: expected a share (0, 1] of the fastest motion, got {scale!r}")
         stream = Stream(
             next(self._stream_numbers),
-            self.timeline.end,
+            timeline.end,
             self.model,
             np.array(DEFAULT_MAX_VELOCITY) * scale,
             np.array(DEFAULT_MAX_ACCELERATION) * scale,
         )
-        start = self.timeline.append(stream, self._earliest(), grid=CONTROL_PERIOD)
+        start = timeline.append(stream, self._earliest(), grid=CONTROL_PERIOD)
         self._stream, self._stream_timeout, self._last_point = stream, timeout, time.monotonic()
         self.state = "moving"
         self.channel.reply(
@@ -510,7 +511,7 @@ class Controller:
         try:
             stream.point(request["pose"])
         except InputError as exc:
-            self._end_stream(f"refused by the control process: {exc}", exc.exit_status)
+            self._end_stream(stream, f"refused by the control process: {exc}", exc.exit_status)
 
     def _close_stream(self, request: dict) -> None:
         """Its client closes it, or the web process ends it (`reason`, `status`: a point out of
@@ -519,33 +520,32 @@ class Controller:
         if stream is None or request.get("stream") != stream.number:
             raise JobError(f"stream {request.get('stream')}: not open")
         if not stream.ended:
-            self._end_stream(request.get("reason", "closed by its client"), request.get("status", 0))
+            self._end_stream(stream, request.get("reason", "closed by its client"), request.get("status", 0))
         if "id" in request:
             self._closing.append(request)
 
-    def _watch_stream(self) -> None:
+    def _watch_stream(self, stream: Stream) -> None:
         """Once a cycle: end a stream whose client has gone quiet; answer the close requests
         once it has come to rest."""
-        stream = self._stream
         quiet = time.monotonic() - self._last_point
         if not stream.ended and quiet > self._stream_timeout:
             self._end_stream(
+                stream,
                 f"no point for {quiet:.2f} s (timeout {self._stream_timeout:g} s): stopped at the last point",
                 JobError.exit_status,
             )
         if stream.at_rest:
-            self._forget_stream(None)
+            self._forget_stream(stream, None)
 
-    def _end_stream(self, reason: str, status: int) -> None:
+    def _end_stream(self, stream: Stream, reason: str, status: int) -> None:
         """No more points: the stream comes to rest at its last target; its client is told why
         and the exit status its next point gets (0: it closed the stream itself)."""
-        stream = self._stream
         stream.finish(reason)
         self.channel.publish("stream_end", {"stream": stream.number, "reason": reason, "status": status})
 
-    def _forget_stream(self, error: StewartError | None) -> None:
+    def _forget_stream(self, stream: Stream, error: StewartError | None) -> None:
         """The stream is at rest (or the platform stopped: `error`): answer who closed it."""
-        stream, self._stream = self._stream, None
+        self._stream = None
         for request in self._closing:
             if error is None:
                 self.channel.reply(
@@ -567,7 +567,8 @@ class Controller:
     def snapshot(self) -> dict:
         """The status clients see (home convention poses, m and rad; extensions m)."""
         manager, result = self.manager, self._result
-        armed = self.timeline is not None
+        timeline = self.timeline
+        armed = timeline is not None
         effect = self.loop.history.at(manager.clock.now()) if armed else None
         commanded = effect[0].tolist() if effect is not None else None
         commanded_extensions = effect[2].tolist() if effect is not None else [None] * 6
@@ -597,7 +598,7 @@ class Controller:
             "measured": _listed(result.last_measured) if armed else None,
             "at_stop": None if armed else self._at_stop,
             "measured_age": now - exposed if armed and exposed is not None else None,
-            "at_rest_for": max(0.0, self._tau() - self.timeline.end_time) if armed else 0.0,
+            "at_rest_for": max(0.0, self._tau() - timeline.end_time) if timeline is not None else 0.0,
             "vision_timeout": self.loop.settings.vision_timeout,
             "commanded": commanded,
             "legs": legs,
@@ -609,7 +610,7 @@ class Controller:
                 "cycles": manager.cycles,
             },
             "moving_for": self._moving_for(),
-            "sequence": self.timeline.sequence if armed else None,
+            "sequence": timeline.sequence if timeline is not None else None,
             "vision_failure": getattr(self.vision, "last_failure", "") or "",
             "log_failure": self.log_failure,
             "simulated": self.loop.truth is not None,
