@@ -97,6 +97,7 @@ function showPoses(status) {
   poseRow("pose-commanded", held ? status.commanded : null);
   const table = document.getElementById("pose");
   table.classList.toggle("stale", !held);
+  document.querySelector(".cameras").classList.toggle("stale", !held);  // the last pictures before the stop
   setText(document.getElementById("pose-note"), held
     ? "home frame; mm and mrad"
     : status.at_stop ? `at the stop, ${(status.t - status.at_stop.t).toFixed(1)} s ago: not held now` : "not held");
