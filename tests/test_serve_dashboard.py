@@ -82,6 +82,17 @@ def test_the_plots_and_numbers_follow_a_move(dashboard):
     assert min(desired_x) < 0.001 and max(desired_x) > 0.0199  # the plot's data went from home to the goal
     assert cells(page, "pose-desired")[0] == "20.000" and cells(page, "pose-desired")[5] == "30.000"
     assert abs(float(cells(page, "pose-measured")[0]) - 20.0) < 0.2  # mm, measured by vision
+    # the error plotted sets each measurement against the desired pose at its exposure: in a
+    # move at 40 mm/s, the camera's latency would read as a millimetre or more
+    errors = page.evaluate(
+        """(() => {
+        const h = window.dashboard.history.filter(e => e.desired && e.measured && e.exposed != null);
+        const wanted = desiredAt(h.map(e => e.exposed));
+        const worst = pairs => Math.max(...pairs.filter(([m, d]) => d).map(([m, d]) => Math.abs(m[0] - d[0])));
+        return [worst(h.map((e, k) => [e.measured, wanted[k]])), worst(h.map(e => [e.measured, e.desired]))];
+        })()"""
+    )
+    assert errors[0] < 0.5 * errors[1], errors  # m: at the exposure, at the status's time
     page.wait_for_timeout(600)  # a redraw and a fresh camera picture
     page.screenshot(path=str(directory / "dashboard.png"), full_page=True)
     assert (directory / "dashboard.png").stat().st_size > 20_000

@@ -13,7 +13,7 @@ const COLUMN_UNITS = ["m", "m", "m", "rad", "rad", "rad"];
 const COLOURS = { desired: "#2e7d32", measured: "#1565c0", true: "#8e24aa", error: "#c62828" };
 const KEPT = 300;  // s of history (the longest window)
 const REDRAW = 200;  // ms between redraws at most
-const history = [];  // {t, desired, measured} (home convention, m and rad; null when stopped)
+const history = [];  // {t, desired, measured, exposed: s, the measurement's exposure} (home convention, m and rad; null when stopped)
 window.dashboard = { updates: 0, pictures: 0, history, recording: null, response: null };
 let stale = true;  // the plots need a redraw
 
@@ -126,7 +126,8 @@ function showStatus(status) {
   setText(state, status.state + (open ? " (open loop: no vision correction)" : ""));
   state.className = "state " + status.state + (open ? " open" : "");
   setLine(document.getElementById("reason"), status.reason);
-  history.push({ t: status.t, desired: status.desired, measured: status.measured });
+  const exposed = status.measured_age == null ? null : status.t - status.measured_age;
+  history.push({ t: status.t, desired: status.desired, measured: status.measured, exposed });
   while (history.length && history[0].t < status.t - KEPT) history.shift();
   showPoses(status);
   showLegs(status);
@@ -145,15 +146,34 @@ function redraw() {
   stale = false;
   const now = history[history.length - 1].t, span = windowSeconds();
   const time = { from: now - span, to: now, step: span / 5, label: agoLabel(now) };
-  const along = (key, i) => history.map(h => h[key] ? [h.t, h[key][i] * 1000] : null);
+  // the measured pose at its images' exposure (the camera's latency is not the platform's lag),
+  // set against the desired pose then
+  const desired = history.map(h => h.desired ? [h.t, h.desired] : null);
+  const measured = history.map(h => h.measured && h.exposed != null ? [h.exposed, h.measured] : null);
+  const wanted = desiredAt(measured.map(p => p && p[0]));
+  const along = (series, i) => series.map(p => p ? [p[0], p[1][i] * 1000] : null);
   AXES.forEach((axis, i) => drawTimePlot(document.getElementById("plot-" + axis), `${NAMES[i]} ${UNITS[i]}`,
-    [{ points: along("measured", i), colour: COLOURS.measured }, { points: along("desired", i), colour: COLOURS.desired, dash: true }],
+    [{ points: along(measured, i), colour: COLOURS.measured }, { points: along(desired, i), colour: COLOURS.desired, dash: true }],
     time, { minSpan: 0.02 }));
   for (const [name, axes, unit] of [["mm", [0, 1, 2], "mm"], ["mrad", [3, 4, 5], "mrad"]]) {
-    const points = history.map(h => h.desired && h.measured ? [h.t, 1000 * Math.hypot(...axes.map(i => h.measured[i] - h.desired[i]))] : null);
-    drawTimePlot(document.getElementById("plot-error-" + name), `error |measured − desired| ${unit}`,
+    const points = measured.map((p, k) => p && wanted[k] ? [p[0], 1000 * Math.hypot(...axes.map(i => p[1][i] - wanted[k][i]))] : null);
+    drawTimePlot(document.getElementById("plot-error-" + name), `error |measured − desired| ${unit}, at the exposure`,
       [{ points, colour: COLOURS.error }], time, { minSpan: 0.01, zero: true });
   }
+}
+
+// The desired pose (m, rad) at each of `times` (s, rising; null for none), interpolated in the
+// history between two held poses; null outside them.
+function desiredAt(times) {
+  let k = 0;
+  return times.map(t => {
+    if (t == null) return null;
+    while (k < history.length - 2 && history[k + 1].t < t) k++;
+    const a = history[k], b = history[k + 1];
+    if (!b || !a.desired || !b.desired || t < a.t || t > b.t) return null;
+    const share = (t - a.t) / (b.t - a.t);
+    return a.desired.map((v, i) => v + share * (b.desired[i] - v));
+  });
 }
 
 // -- moves and the jog
