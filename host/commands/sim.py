@@ -27,6 +27,7 @@ WORLD_PRESETS = (
     "lab",
     "paper",
 )  # host.sim.world.PRESETS, without importing the simulator for --help
+ENGINES = ("python", "c")  # firmware_sim.runtime.ENGINES, likewise
 
 
 def register(sub) -> None:
@@ -104,6 +105,13 @@ def register(sub) -> None:
     parser.add_argument(
         "--out", dest="log", default=argparse.SUPPRESS, help=argparse.SUPPRESS
     )  # the old --log
+    parser.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="python",
+        help="what runs the six nodes' logic: python (firmware_sim, the default) or c (the C firmware, "
+        "built with `make -C firmware`; docs/firmware.md)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument(
         "--json",
@@ -130,6 +138,7 @@ def handle(args) -> int:
     # Imported here: the simulator pulls in OpenCV, firmware_sim and matplotlib, which the
     # other sub-commands do not need.
     from host.sim.experiment import ExperimentSettings, experiment_trajectory, run_experiment
+    from host.sim.rig import check_engine
     from host.sim.table1 import format_table1
     from host.sim.world import load_world, truth_of, with_camera_overrides
     from host.telemetry.rundir import make_run_directory
@@ -137,6 +146,7 @@ def handle(args) -> int:
     from host.vision.cameras import load_cameras
 
     _check_numbers(args)
+    check_engine(args.engine)
     world = with_camera_overrides(load_world(args.world), args.camera_rate, args.vision_latency)
     nominal = load_geometry(args.geometry or paper_rig())
     true_geometry = load_geometry(args.true_geometry) if args.true_geometry else None
@@ -149,6 +159,7 @@ def handle(args) -> int:
         corrector=corrector_settings(args.gain),
         plots=not args.no_plots,
         labels=labels,
+        engine=args.engine,
     )
     try:
         experiment_trajectory(

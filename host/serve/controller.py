@@ -433,6 +433,8 @@ class Controller:
         self._recheck = None
         try:
             timeline = self._require_armed()  # a stop may have come during the re-check
+            if pending.record is not None:  # recordings may have filled the recorder meanwhile
+                self.recorder.check(pending.record.get("signals"), pending.record.get("rate"), 0.0)
             if pending.at is None:
                 start = timeline.append(pending.move, max(pending.earliest, self._earliest()))
             elif pending.at < self._earliest() - 1e-9:

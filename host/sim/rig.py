@@ -13,6 +13,7 @@ from collections.abc import Callable
 import numpy as np
 
 from firmware_sim import FirmwareRuntime
+from firmware_sim.runtime import ENGINES
 from host.geometry import Geometry
 from host.kinematics import forward_kinematics
 from host.loop.link import DEFAULT_LEAD, LinkManager, LockstepClock
@@ -88,6 +89,12 @@ def turned_camera(camera: Camera, rotation_vector, centre=None) -> Camera:
     return Camera(camera.name, camera.K, camera.dist, R, -R @ centre, camera.image_size)
 
 
+def check_engine(engine: str) -> None:
+    """A JobError now if firmware_sim's `engine` cannot run here (the C engine's library not
+    built): before a run directory is made."""
+    ENGINES[engine]()
+
+
 class PoseFromExtensions:
     """The platform pose (relative to home) of `geometry` for six actuator extensions (m),
     by forward kinematics warm-started from the previous answer. `leg_growth(t)` (m, (6,)):
@@ -109,7 +116,8 @@ class PoseFromExtensions:
 class SimulatedRig:
     """The nodes' side of the simulation: six firmware_sim nodes in lockstep on a synchronous
     in-process bus (stewart_common.directbus: each frame reaches the others inside `send`, so a
-    lockstep cycle runs in one thread), and the true geometry (None: no truth is asked for).
+    lockstep cycle runs in one thread), their logic run by `engine` (firmware_sim's "python" or
+    "c"), and the true geometry (None: no truth is asked for).
     `link()` is the host's end: a LinkManager on `host_bus`; `node_bus` and `host_bus` carry
     the DirectBus fault hooks (filter, gone) for tests."""
 
@@ -119,12 +127,20 @@ class SimulatedRig:
         seed: int = 0,
         firmware_config=None,
         leg_growth: Callable[[float], np.ndarray] | None = None,
+        engine: str = "python",
     ) -> None:
         self.true_geometry = true_geometry
         self._hub: list = []
         self.node_bus = DirectBus(self._hub)
         self.host_bus = DirectBus(self._hub)
-        self.firmware = FirmwareRuntime(self.node_bus, clock="lockstep", config=firmware_config, seed=seed)
+        try:
+            self.firmware = FirmwareRuntime(
+                self.node_bus, clock="lockstep", config=firmware_config, seed=seed, engine=engine
+            )
+        except BaseException:  # e.g. the C engine's library missing: the buses go with the rig
+            self.host_bus.shutdown()
+            self.node_bus.shutdown()
+            raise
         self.node_bus.deliver = self.firmware.on_message_received
         self._truth = PoseFromExtensions(true_geometry, leg_growth) if true_geometry is not None else None
 
