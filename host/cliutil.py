@@ -1,5 +1,6 @@
 """Small helpers shared by the command-line tools: vectors from the command line, poses
-as JSON objects and as human tables (mm, degrees), the correction's settings from --gain."""
+as JSON objects and as human tables (mm, degrees), the correction's settings from --gain and
+--max-correction."""
 
 from __future__ import annotations
 
@@ -51,6 +52,18 @@ def format_pose(pose) -> str:
     )
 
 
+def describe_residual(residual) -> tuple[str, str]:
+    """What a correction leaves uncorrected, for people, by part: ('0.012 mm (x +0.010 y -0.006
+    z +0.002)', '1.92 mrad (x +0.21 y -1.9 z +0.12)'), from (6,) translation m and rotation
+    vector rad (base frame), as the correction's JSON "residual" gives it by pose axis."""
+    values = [float(v) for v in residual]
+    parts = []
+    for size, unit, (x, y, z) in ((1e3, "mm", values[:3]), (1e3, "mrad", values[3:])):
+        each = f"x {x * size:+.3g} y {y * size:+.3g} z {z * size:+.3g}"
+        parts.append(f"{math.hypot(x, y, z) * size:.3g} {unit} ({each})")
+    return parts[0], parts[1]
+
+
 def corrector_settings(gain: float | None):
     """host.loop.correction.CorrectorSettings with --gain (None: the default gain);
     InputError outside (0, 1]."""
@@ -61,3 +74,14 @@ def corrector_settings(gain: float | None):
     if not 0 < gain <= 1:
         raise InputError(f"--gain: must be in (0, 1], got {gain}")
     return CorrectorSettings(gain=gain)
+
+
+def max_correction(text: str | None) -> tuple[float, float] | None:
+    """--max-correction 'M,RAD' -> (m, rad), both > 0; None when not given (the limits then
+    come from the rig's tolerance)."""
+    if text is None:
+        return None
+    limits = parse_vector(text, 2, "--max-correction")
+    if not np.all(limits > 0):
+        raise InputError(f"--max-correction: translation (m) and rotation (rad) must be > 0, got {text!r}")
+    return float(limits[0]), float(limits[1])

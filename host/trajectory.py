@@ -523,7 +523,8 @@ def check_motion(
     (6,), and, when given, pose-space speed and acceleration (6,) per axis. Speeds are the
     change between consecutive setpoints per period and accelerations the change of that, so a
     move planned exactly at its limits passes. At most MAX_DURATION s long. Run before the
-    first frame; the limit broken first in time is the one named."""
+    first frame; the limit broken first in time is the one named. The closed loop checks every
+    point it sends, corrected, against the same limits (host.loop.closed_loop)."""
     for _ in motion_checks(
         Reachability(geometry, limits, cameras),
         trajectory,
@@ -609,6 +610,12 @@ def check_move(model: Reachability, trajectory: Trajectory) -> None:
         pass
 
 
+def within(value, bound):
+    """value <= bound with check_motion's relative slack, so a motion planned exactly at a
+    limit passes (elementwise on arrays)."""
+    return value <= bound * (1 + _TOLERANCE)
+
+
 def _target_out_of_reach(model: Reachability, trajectory: Trajectory) -> str:
     """For the first of the trajectory's targets out of reach: how far, its worst limit
     first, as the head of check_motion's message; '' when every target is reachable."""
@@ -629,7 +636,7 @@ def _rate_broken(kind: str, what: str, values: np.ndarray, bound, times: np.ndar
     if bound is None:
         return None
     bound = np.broadcast_to(np.asarray(bound, dtype=float), (6,))
-    excess = np.abs(values) > bound * (1 + _TOLERANCE)
+    excess = ~within(np.abs(values), bound)
     if not np.any(excess):
         return None
     row, column = (int(i) for i in np.argwhere(excess)[0])

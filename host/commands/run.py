@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from host.cliutil import corrector_settings, format_pose, parse_pose, pose_to_dict
+from host.cliutil import corrector_settings, format_pose, max_correction, parse_pose, pose_to_dict
 from host.loop.link import DEFAULT_LEAD, MAX_LEAD, MIN_LEAD
 from host.vision.sources import camera_kinds_help
 from protocol.frames import SYNC_RATE
@@ -57,7 +57,9 @@ def register(sub) -> None:
     parser.add_argument(
         "--json",
         action="store_true",
-        help='print {"pose_desired": {...}, "pose_measured": {...}, "extensions": [6], "faults": [...]} at the end',
+        help='print {"pose_desired": {...}, "pose_measured": {...}, "extensions": [6], "faults": [...], '
+        '"correction": {"limited": {...}, "residual": {...}, ...}, "vision": {"measurements", "failures", '
+        '"last_failure"}, "link": {"late_points", "stalls", "longest_stall_s"}} at the end',
     )
     parser.set_defaults(handler=handle)
 
@@ -146,12 +148,7 @@ def add_rig_options(parser, required: bool = True) -> None:
     parser.add_argument(
         "--open-loop", action="store_true", help="no vision correction (the cameras still measure)"
     )
-    parser.add_argument(
-        "--gain",
-        type=float,
-        metavar="G",
-        help="the weight of each vision measurement in the online correction model, (0, 1] (default 0.02: it remembers about the last 50 measurements)",
-    )
+    add_correction_options(parser)
     parser.add_argument(
         "--lead",
         type=float,
@@ -165,6 +162,22 @@ def add_rig_options(parser, required: bool = True) -> None:
         "--log",
         metavar="DIR",
         help="write telemetry CSV, CAN log (candump .log), summary and plots in a run directory under DIR",
+    )
+
+
+def add_correction_options(parser) -> None:
+    """The vision correction's options, of every command that closes the loop (run, serve, sim)."""
+    parser.add_argument(
+        "--gain",
+        type=float,
+        metavar="G",
+        help="the weight of each vision measurement in the online correction model, (0, 1] (default 0.02: it remembers about the last 50 measurements)",
+    )
+    parser.add_argument(
+        "--max-correction",
+        metavar="M,RAD",
+        help="the largest correction vision may apply, translation m and rotation rad (default: what a rig "
+        "within the geometry file's tolerance can need at each pose, times 1.5; docs/correction.md)",
     )
 
 
@@ -216,13 +229,14 @@ def rig_options(args) -> RigOptions:
         closed_loop=not args.open_loop,
         vision_timeout=vision_timeout(rate, latency),
         corrector=corrector_settings(args.gain),
+        max_correction=max_correction(args.max_correction),
     )
     return RigOptions(geometry, cameras, cameras_path, camera, true_cameras, rate, loop_settings)
 
 
 def handle(args) -> int:
     from host.kinematics import forward_kinematics
-    from host.loop.closed_loop import ClosedLoop, StopRequested
+    from host.loop.closed_loop import ClosedLoop, StopRequested, correction_report, correction_warning
     from host.loop.session import RigSession, RigTarget
     from host.telemetry.canlog import open_can_log
     from host.telemetry.csvlog import TelemetryCsv
@@ -262,7 +276,15 @@ def handle(args) -> int:
         lead=args.lead,
     )
     telemetry = None
-    outcome: dict = {"pose_desired": None, "pose_measured": None, "extensions": [], "faults": []}
+    outcome: dict = {
+        "pose_desired": None,
+        "pose_measured": None,
+        "extensions": [],
+        "faults": [],
+        "correction": None,
+        "vision": None,
+        "link": None,
+    }
     status = StatusLine(sys.stderr)
     failure: StewartError | None = None
     loop = None
@@ -274,7 +296,8 @@ def handle(args) -> int:
             ).pose
             trajectory = lead_in(here, goal if goal is not None else hold(target, args.hold))
             # closed loop needs every marker in view all the way (host.reach.Reachability)
-            check_motion(geometry, trajectory, cameras=rig.cameras if rig.loop_settings.closed_loop else None)
+            viewed = rig.cameras if rig.loop_settings.closed_loop else None
+            check_motion(geometry, trajectory, cameras=viewed)
             vision = session.open_vision(
                 rig.camera,
                 PoseMeter(geometry, rig.cameras),
@@ -288,7 +311,13 @@ def handle(args) -> int:
                     TelemetryCsv(run_directory / "telemetry.csv", has_truth=False), writer
                 )
             loop = ClosedLoop(
-                manager, geometry, vision, telemetry, settings=rig.loop_settings, status_line=status
+                manager,
+                geometry,
+                vision,
+                telemetry,
+                settings=rig.loop_settings,
+                status_line=status,
+                cameras=viewed,  # every point sent is checked as the plan was
             )
             print(
                 f"stewart-host run: moving from {format_pose(here)} ({trajectory.duration:.1f} s)",
@@ -320,8 +349,27 @@ def handle(args) -> int:
             outcome["faults"] = [
                 f"node {v.node}: {describe_faults(v.faults)}" for v in manager.nodes.values() if v.faults
             ]
+            outcome["link"] = {**manager.counters, "longest_stall_s": manager.longest_stall}
+            if manager.counters["late_points"]:  # points the legs never got: not silent either
+                print(
+                    f"stewart-host run: warning: {manager.counters['late_points']} setpoint(s) not sent, "
+                    f"already past their time: the host fell more than --lead {manager.lead:g} s behind "
+                    f"(longest stall {manager.longest_stall:.3f} s)",
+                    file=sys.stderr,
+                )
         if failure is not None:
             outcome["faults"].append(str(failure))
+        if loop is not None:
+            outcome["correction"] = correction_report(loop, last)
+            if last is not None:  # measurements that failed are not silent either
+                outcome["vision"] = {
+                    "measurements": last.measurements,
+                    "failures": last.vision_failures,
+                    "last_failure": loop.vision.last_failure or None,
+                }
+            warning = correction_warning(loop, last)
+            if warning:
+                print(f"stewart-host run: warning: {warning}", file=sys.stderr)
         if run_directory:
             write_summary(run_directory / "summary.json", outcome)
             if telemetry is not None and telemetry.rows:

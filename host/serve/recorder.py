@@ -40,9 +40,10 @@ def _slot(first: str, count: int = 6) -> slice:
 
 #: Where each of write's values goes in a row of COLUMNS, in write's order.
 SLOTS = [
-    _slot(name, 1 if name.endswith("t_s") else 6)
+    _slot(name, {"t_s": 1, "measured_t_s": 1, "limited_translation": 2}.get(name, 6))
     for name in ("t_s", "desired_x_m", "measured_x_m", "measured_t_s", "commanded_x_m", "correction_x_m")
-    + ("true_x_m", "commanded_s1_m", "reported_s1_m", "following_error_s1_m", "state1")
+    + ("residual_x_m", "limited_translation", "true_x_m", "commanded_s1_m", "reported_s1_m")
+    + ("following_error_s1_m", "state1")
 ]
 
 
@@ -161,10 +162,12 @@ class Recorder:
         true=None,
         measured_at=None,
         following=None,
+        correction_state=None,
     ) -> None:
         if not self.active:
             return
         row = self._row
+        state = correction_state
         values = (
             t,
             desired,
@@ -172,6 +175,8 @@ class Recorder:
             measured_at,
             commanded,
             correction,
+            None if state is None else state.residual,
+            None if state is None else (state.limited_translation, state.limited_rotation),
             true,
             commanded_extensions,
             reported_extensions,

@@ -29,19 +29,29 @@ BOARD_BASELINE_ERROR = 1e-4  # m, the right camera along the baseline
 
 
 def perturbed_geometry(
-    nominal: Geometry, seed: int, error: float = MANUFACTURING_ERROR, leg_zero_error: float | None = None
+    nominal: Geometry,
+    seed: int,
+    error: float = MANUFACTURING_ERROR,
+    leg_zero_error: float | None = None,
+    normal: bool = False,
 ) -> Geometry:
     """`nominal` with each base/platform joint coordinate moved by an independent uniform draw
     in [-error, +error] (m) and each leg_length_at_zero by one in ±leg_zero_error (m; None:
-    ±error). Markers stay where they are: they are the measurement's reference and are
-    surveyed on the real platform."""
+    ±error), or, `normal`, by normal draws of those standard deviations (issue 25's rigs).
+    Markers stay where they are: they are the measurement's reference and are surveyed on the
+    real platform."""
     rng = np.random.default_rng(seed)
     legs = error if leg_zero_error is None else leg_zero_error
-    errors = f"{error * 1e3:g} mm errors" + ("" if legs == error else f", leg zeros {legs * 1e3:g} mm")
+
+    def draw(size: float, shape) -> np.ndarray:
+        return rng.normal(0.0, size, shape) if normal else rng.uniform(-size, size, shape)
+
+    kind = "normal sigma " if normal else ""
+    errors = f"{kind}{error * 1e3:g} mm errors" + ("" if legs == error else f", leg zeros {legs * 1e3:g} mm")
     return nominal.with_changes(
-        base_joints=nominal.base_joints + rng.uniform(-error, error, (6, 3)),
-        platform_joints=nominal.platform_joints + rng.uniform(-error, error, (6, 3)),
-        leg_length_at_zero=nominal.leg_length_at_zero + rng.uniform(-legs, legs, 6),
+        base_joints=nominal.base_joints + draw(error, (6, 3)),
+        platform_joints=nominal.platform_joints + draw(error, (6, 3)),
+        leg_length_at_zero=nominal.leg_length_at_zero + draw(legs, 6),
         source=f"{nominal.source} + {errors} (seed {seed})",
     )
 
