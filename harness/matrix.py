@@ -577,7 +577,7 @@ def stray_device(rate: float, engine: str = "python") -> Row:
 
 
 def scenarios(quick: bool = False, engine: str = "python"):
-    """(name, function) of every matrix row, in the README's order; `engine` runs the nodes'
+    """(name, function) of every matrix row, in docs/safety.md's order; `engine` runs the nodes'
     logic (firmware_sim.runtime.ENGINES)."""
     rng = random.Random(20261213)
     moments = {sig: sorted(rng.sample(range(1, 500), 2 if quick else 4)) for sig in ("SIGINT", "SIGTERM")}
