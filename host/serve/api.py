@@ -30,6 +30,7 @@ from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from host.serve.channel import REPLY_TIMEOUT, recheck_time
 from host.serve.planner import HOME, Planner, parse_pose, pose_dict, velocity_scale
+from host.serve.retarget import MAX_SPLICE_MARGIN, SPLICE_MARGIN, TOO_LATE
 from host.serve.stream import TIMEOUT as STREAM_TIMEOUT
 from stewart_common.errors import InputError, JobError, StewartError
 
@@ -45,12 +46,21 @@ WAVE_SIGNALS = ["desired", "measured"]
 
 
 def status_in(status: dict | None, planner: Planner, frame: str) -> dict:
-    """A control-process snapshot with its poses in `frame` (pose dicts naming it)."""
+    """A control-process snapshot with its poses in `frame` (pose dicts naming it), those of
+    `at_stop` (the last held before a stop) too."""
     if status is None:
         raise JobError("the control process has not reported yet")
     view = dict(status)
     for key in ("desired", "measured", "commanded"):
         view[key] = pose_dict(planner.from_home(status[key], frame), frame)
+    if status.get("at_stop") is not None:
+        view["at_stop"] = {
+            **status["at_stop"],
+            **{
+                key: pose_dict(planner.from_home(status["at_stop"][key], frame), frame)
+                for key in ("desired", "measured")
+            },
+        }
     return view
 
 
@@ -95,25 +105,40 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
     rest: dict = {}  # where the last move queued by this process ends, and the timeline's count of moves then
     waves: dict[int, tuple] = {}  # recording number -> (WavePlan, the motion's start s), the newest
     streams: dict[int, dict] = {}  # stream number -> {"frame", "points"}
+    watchers = 0  # the dashboards' streams open (counted on the event loop's thread)
+
+    def watching(change: int) -> None:
+        """A dashboard's stream opened (+1) or closed (-1): the control process makes camera
+        pictures only while one is open, and a picture from before is not shown again."""
+        nonlocal watchers
+        watchers += change
+        if not watchers:
+            bridge.pictures = None
+        bridge.send("watch", pictures=watchers > 0)
+
+    def hand_over(motion, sequence: int, record: dict | None, **extra) -> dict:
+        """Give the control process a checked motion planned on its timeline's `sequence`;
+        its answer with "motion": the trajectory. Called holding `moving`."""
+        if record is not None:
+            extra["record"] = record
+        result = bridge.call(
+            "append",
+            reply_within=recheck_time(motion.duration) + REPLY_TIMEOUT,
+            move=motion,
+            sequence=sequence,
+            **extra,
+        )
+        rest.update(pose=motion.end.tolist(), sequence=result["sequence"])
+        return {**result, "motion": motion}
 
     def append(plan, record: dict | None = None) -> dict:
         """Plan a motion from where the platform comes to rest (`plan(start pose)` -> a
-        trajectory, checked) and hand it to the control process; its answer with "motion":
-        the trajectory. Planned from where the last motion queued here ends (one hop to the
-        control process) unless the timeline changed meanwhile."""
+        trajectory, checked) and hand it to the control process. Planned from where the last
+        motion queued here ends (one hop to the control process) unless the timeline changed
+        meanwhile."""
 
         def queue(base: dict) -> dict:
-            motion = plan(np.array(base["pose"]))
-            extra = {} if record is None else {"record": record}
-            result = bridge.call(
-                "append",
-                reply_within=recheck_time(motion.duration) + REPLY_TIMEOUT,
-                move=motion,
-                sequence=base["sequence"],
-                **extra,
-            )
-            rest.update(pose=motion.end.tolist(), sequence=result["sequence"])
-            return {**result, "motion": motion}
+            return hand_over(plan(np.array(base["pose"])), base["sequence"], record)
 
         with moving:
             if rest:
@@ -124,6 +149,24 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
                 except StewartError:
                     pass  # the timeline changed meanwhile (a stop, an enable): plan from what it says
             return queue(bridge.call("base"))
+
+    def retarget(pose, frame: str, relative: bool, velocity, record: dict | None) -> dict:
+        """A move that replaces the motion in progress (host.serve.retarget) rather than
+        queuing after it: planned from where the control process says it would take over."""
+        with moving:
+            rest.clear()
+            margin = SPLICE_MARGIN
+            while True:
+                splice = bridge.call("splice", margin=margin)
+                approach, goal = planner.retarget(splice, pose, frame, relative, velocity)
+                try:
+                    result = hand_over(approach, splice["sequence"], record, at=splice["at"])
+                    break
+                except JobError as exc:  # checked too late on a loaded machine: more margin
+                    if not str(exc).startswith(TOO_LATE) or 2 * margin > MAX_SPLICE_MARGIN:
+                        raise
+                    margin *= 2
+        return {**_answer(result), "goal": pose_dict(goal, frame)}
 
     def authorised(request: Request) -> None:
         given = request.headers.get("authorization", "")
@@ -165,6 +208,8 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
     def move(body: dict = Body(...)):
         pose, frame = parse_pose(body.get("pose"))
         relative = _field(body, "relative", bool, False)
+        if _field(body, "retarget", bool, False):
+            return retarget(pose, frame, relative, body.get("velocity"), _record_field(body))
 
         goal = {}
 
@@ -337,6 +382,7 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
             await socket.close(code=1008)
             return
         await socket.accept()
+        watching(+1)
         seen, pictures = 0, None
         try:
             while True:
@@ -348,6 +394,8 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
                     await socket.send_json({"pictures": pictures})
         except WebSocketDisconnect:
             return
+        finally:
+            watching(-1)
 
     return app
 

@@ -6,8 +6,8 @@ takes the waiting requests off the channel without blocking, re-checks the motio
 (a move, a trajectory, a wave) a few setpoints a cycle (the web process checked it too, but
 nothing the control process sends is taken on trust) and appends it to the Timeline once
 checked whole, follows a client's stream of target poses (host.serve.stream), feeds the data
-recorder (host.serve.recorder), publishes a status snapshot ten times a second and camera
-pictures three times a second. A stop request,
+recorder (host.serve.recorder), publishes a status snapshot ten times a second and, while a
+dashboard is open, camera pictures three times a second. A stop request,
 a fault, a lost camera or a signal ends the loop the way it ends a `run`: the legs stop in a
 controlled way. The controller then keeps the bus alive and reports why; nothing moves again
 before an `enable` request (a fault) and a new move. `enable` with `open_loop` holds and
@@ -33,6 +33,7 @@ from host.reach import Reachability
 from host.serve.channel import Channel, recheck_time
 from host.serve.pictures import MeasurementTap, picture_message
 from host.serve.recorder import TAIL, Recorder
+from host.serve.retarget import RETARGETABLE, SPLICE_MARGIN, TOO_LATE, Approach, splice_time
 from host.serve.stream import Stream, stream_settings
 from host.serve.timeline import Timeline
 from host.telemetry.offthread import LogFailed
@@ -68,6 +69,7 @@ class _Recheck:
     steps: Iterator
     deadline: float
     record: dict | None  # {"signals", "rate"}: a recording of the motion, started with it
+    at: float | None = None  # a retarget: the timeline time (s) it takes over at
 
 
 class StopCommand(JobError):
@@ -117,6 +119,8 @@ class Controller:
         self._periods: deque[float] = deque(maxlen=TIMING_WINDOW)
         self._last_wall: float | None = None
         self._next_status = self._next_picture = self._next_prune = 0.0
+        self._watched = False  # whether a dashboard is open: camera pictures are made only then
+        self._at_stop: dict | None = None  # the last poses held, once stopped
         self._rate_mark = (time.monotonic(), 0, 0)
         self.rates = {"loop": 0.0, "vision": 0.0}
         self._wall_zero: float | None = None  # s, monotonic and the manager's clock when pacing began
@@ -155,6 +159,7 @@ class Controller:
     def _arm_and_run(self, stop_signals) -> None:
         requests, self._arm_requests = self._arm_requests, []
         closed_loop = self.closed_loop_by_default and not requests[-1].get("open_loop")
+        self._result = LoopResult()
         try:
             self.manager.clear_faults()
             here = forward_kinematics(
@@ -176,7 +181,6 @@ class Controller:
         self.state, self.reason = "holding", ""
         self._enabled = requests  # answered by the first cycle of the loop: the state reached
         try:
-            self._result = LoopResult()
             # record_from inf: a day of serving keeps no list of the truth's errors
             self.loop.run(self.timeline, math.inf, stop_signals=stop_signals, on_cycle=self._on_cycle)
         except WebProcessLost:
@@ -200,6 +204,12 @@ class Controller:
 
     def _stopped(self, state: str, reason: str) -> None:
         self.state, self.reason = state, reason
+        if self.timeline is not None and self._result.last_desired is not None:  # the loop ran
+            self._at_stop = {
+                "t": self.manager.clock.now(),
+                "desired": _listed(self._result.last_desired),
+                "measured": _listed(self._result.last_measured),
+            }
         self.timeline = None
         refused = JobError(f"platform {state}: {reason}")
         for request in self._enabled:
@@ -250,7 +260,7 @@ class Controller:
                     "the web process ended (no client can reach the server): platform stopped"
                 )
             self._publish_status()
-        if wall >= self._next_picture:
+        if self._watched and wall >= self._next_picture:
             self._next_picture = wall + PICTURE_PERIOD
             message = (
                 picture_message(self.frames, self.vision) if isinstance(self.vision, MeasurementTap) else None
@@ -289,6 +299,10 @@ class Controller:
                 self.channel.reply(request, {"pose": timeline.end.tolist(), "sequence": timeline.sequence})
             elif op == "append":
                 self._append(request)
+            elif op == "splice":
+                self._splice_base(request)
+            elif op == "watch":
+                self._watched = bool(request.get("pictures"))
             elif op == "record":
                 self._record(request)
             elif op == "stream_open":
@@ -351,9 +365,51 @@ class Controller:
         record = request.get("record")
         if record is not None:  # a bad recording is refused before the move is taken
             self.recorder.check(record.get("signals"), record.get("rate"), move.duration + TAIL)
+        at = request.get("at")
+        if at is not None:
+            self._check_takeover(timeline, move, at)
         steps = motion_checks(self.model, move, chunk=RECHECK_CHUNK)
         deadline = time.monotonic() + recheck_time(move.duration)
-        self._recheck = _Recheck(request, move, self._earliest(), steps, deadline, record)
+        self._recheck = _Recheck(request, move, self._earliest(), steps, deadline, record, at)
+
+    def _splice_base(self, request: dict) -> None:
+        """Where a retarget asked for now would take over, `margin` s after the first point not
+        yet planned: {"at" (timeline s), "previous" and "pose" (the setpoints one control
+        period before and at it), "sequence"}."""
+        timeline = self._require_armed()
+        self._require_no_stream()
+        if self._recheck is not None:
+            raise JobError("move: another move is being checked; plan it again")
+        at = splice_time(self._earliest(), request.get("margin", SPLICE_MARGIN))
+        self._require_retargetable(timeline, at)
+        previous, pose = timeline.sample_many(np.array([at - CONTROL_PERIOD, at]))
+        self.channel.reply(
+            request,
+            {
+                "at": at,
+                "previous": previous.tolist(),
+                "pose": pose.tolist(),
+                "sequence": timeline.sequence,
+            },
+        )
+
+    def _require_retargetable(self, timeline: Timeline, at: float) -> None:
+        for piece in timeline.running_from(at):
+            if piece.source not in RETARGETABLE:
+                raise JobError(
+                    f"move: retarget: {piece.source} is running and runs to its end; wait for it or stop it"
+                )
+
+    def _check_takeover(self, timeline: Timeline, move, at) -> None:
+        """A retarget must take over exactly where and as fast as this process's timeline is at
+        `at` (what the re-check then sees across the junction), and only from a move."""
+        if not isinstance(move, Approach) or isinstance(at, bool) or not isinstance(at, (int, float)):
+            raise InputError("move: a retarget expects an approach and the time it takes over at")
+        self._require_retargetable(timeline, at)
+        expected = timeline.sample_many(np.array([at - CONTROL_PERIOD, at]))
+        given = move.sample_many(np.array([-CONTROL_PERIOD, 0.0]))
+        if not np.allclose(given, expected, rtol=0.0, atol=1e-12):
+            raise InputError(f"move: a retarget does not take over where the platform is at t={at:.3f} s")
 
     def _advance_recheck(self, pending: _Recheck) -> None:
         """Run the re-check for up to RECHECK_BUDGET s; append the move once it passed whole."""
@@ -379,7 +435,13 @@ class Controller:
             timeline = self._require_armed()  # a stop may have come during the re-check
             if pending.record is not None:  # recordings may have filled the recorder meanwhile
                 self.recorder.check(pending.record.get("signals"), pending.record.get("rate"), 0.0)
-            start = timeline.append(pending.move, max(pending.earliest, self._earliest()))
+            if pending.at is None:
+                start = timeline.append(pending.move, max(pending.earliest, self._earliest()))
+            elif pending.at < self._earliest() - 1e-9:
+                raise JobError(f"{TOO_LATE} at t={pending.at:.3f} s; plan it again")
+            else:
+                timeline.splice(pending.move, pending.at)
+                start = pending.at
         except StewartError as exc:
             self.channel.reply(pending.request, error=exc)
             return
@@ -534,8 +596,9 @@ class Controller:
         return {
             "t": now,
             **self._summary(),
-            "desired": result.last_desired.tolist() if armed and result.last_desired is not None else None,
-            "measured": result.last_measured.tolist() if armed and result.last_measured is not None else None,
+            "desired": _listed(result.last_desired) if armed else None,
+            "measured": _listed(result.last_measured) if armed else None,
+            "at_stop": None if armed else self._at_stop,
             "measured_age": now - exposed if armed and exposed is not None else None,
             "at_rest_for": max(0.0, self._tau() - timeline.end_time) if timeline is not None else 0.0,
             "vision_timeout": self.loop.settings.vision_timeout,
@@ -589,6 +652,10 @@ class Controller:
 
     def _publish_status(self) -> None:
         self.channel.publish("status", self.snapshot())
+
+
+def _listed(pose) -> list | None:
+    return None if pose is None else np.asarray(pose, dtype=float).tolist()
 
 
 def _number(value: float):

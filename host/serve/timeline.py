@@ -1,7 +1,8 @@
 """The serving controller's desired pose over time: a hold at one pose, then moves appended
 one after another as clients ask, each a rest-to-rest trajectory the controller checked whole
-(a move, a trajectory with its lead-in, a wave), or a stream (host.serve.stream), last. Times are the
-closed loop's trajectory time (s); poses home convention (m, rad)."""
+(a move, a trajectory with its lead-in, a wave), or a stream (host.serve.stream), last; a
+retarget (host.serve.retarget) replaces the moves from a time on. Times are the closed loop's
+trajectory time (s); poses home convention (m, rad)."""
 
 from __future__ import annotations
 
@@ -56,6 +57,25 @@ class Timeline(Trajectory):
         self._pieces.append(move)
         self.sequence += 1
         return start
+
+    def running_from(self, t: float) -> list[Trajectory]:
+        """The pieces not ended by time t (s): the one in progress and those queued after it."""
+        return [piece for start, piece in zip(self._starts, self._pieces) if start + piece.duration > t]
+
+    def splice(self, move: Trajectory, at: float) -> None:
+        """Run `move` from time `at` (s) instead of what the timeline does from then on (a
+        retarget, host.serve.retarget: checked whole by the caller, taking over at the speed
+        the timeline has there); InputError if it does not start where the timeline is at `at`."""
+        jump = float(np.max(np.abs(move.start - self.sample(at))))
+        if jump > JOIN_TOLERANCE:
+            raise InputError(
+                f"move: takes over {jump:.3g} away from where the platform is then; plan it again"
+            )
+        keep = bisect.bisect_left(self._starts, at)  # the pieces begun before `at`
+        del self._starts[keep:], self._pieces[keep:]
+        self._starts.append(at)
+        self._pieces.append(move)
+        self.sequence += 1
 
     def moving_at(self, t: float) -> bool:
         """Whether a move is in progress or still to come at time t (s); a timeline without
