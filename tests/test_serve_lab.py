@@ -218,6 +218,7 @@ def test_a_move_waits_for_no_stream_to_be_open(server):
         stream.send(rig.status()["desired"])
         with pytest.raises(JobError, match=r"stream \d+ is open: close it first"):
             rig.move({"x": 0.0})
+    rig.wait()  # the closed stream's stop at its last point is done before the next test
 
 
 @pytest.mark.parametrize(

@@ -5,7 +5,7 @@ the gain, lag and error that made them."""
 from __future__ import annotations
 
 import math
-import pickle
+import multiprocessing
 
 import numpy as np
 import pytest
@@ -126,8 +126,10 @@ def test_a_wave_in_a_frame_turns_about_its_pivot():
     times = np.linspace(0, wave.duration, 300)
     homes = seen.sample_many(times)
     np.testing.assert_allclose(homes, [frames_to_home(p, frames, 0.9) for p in wave.sample_many(times)])
-    # handed to serve's control process through a queue: it pickles
-    np.testing.assert_array_equal(pickle.loads(pickle.dumps(seen)).sample_many(times), homes)
+    # handed to serve's control process through a queue, as serve's channel does
+    channel = multiprocessing.get_context("spawn").Queue()
+    channel.put(seen)
+    np.testing.assert_array_equal(channel.get(timeout=10).sample_many(times), homes)
     assert np.abs(homes[:, 0]).max() > 1e-3  # turning about a pivot 0.2 m up moves the origin sideways
     step = 1e-6
     numeric = (seen.sample_many(times[1:-1] + step) - seen.sample_many(times[1:-1] - step)) / (2 * step)
