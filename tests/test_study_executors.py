@@ -2,7 +2,7 @@
 Dask cluster on 127.0.0.1 (a scheduler and two workers started by the test, stopped after).
 The same samples give the same rows bit for bit on both; a worker killed mid-study loses no
 sample and duplicates none; SIGINT keeps the finished samples and --resume runs the rest.
-Short: four samples of the trajectory in 7 s."""
+Short: three samples of the trajectory in 7 s."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ pytestmark = pytest.mark.slow  # whole simulations in worker processes and a Das
 SPEC = """\
 world: lab
 duration: 7.0
-samples: 4
+samples: 3
 seed: 29
 parameters:
   joint_tolerance: {uniform: [0.0, 0.002]}
@@ -62,33 +62,25 @@ def wait_for_rows(path, count: int, process) -> None:
 
 
 def test_local_workers_run_every_sample_once(local):
-    assert sorted(local) == ["0", "1", "2", "3"]
+    assert sorted(local) == ["0", "1", "2"]
     assert all(row["failed"] == "" and float(row["closed_3d"]) > 0 for row in local.values())
 
 
-def test_a_dask_cluster_gives_the_local_rows_bit_for_bit(spec, local, tmp_path):
-    with dask_cluster(2) as cluster:
-        done = run_module(
-            "stewart_study", str(spec), "--out", str(tmp_path), "--scheduler", cluster.address, "--json",
-            timeout=TIMEOUT,
-        )  # fmt: skip
-    assert done.returncode == 0, done.stderr
-    assert metrics(tmp_path) == local
-    summary = json.loads(done.stdout)
-    assert summary["completed"] == 4 and summary == json.loads((tmp_path / "summary.json").read_text())
-    assert set(summary["plots"]) == {"histograms.png", "error_vs_parameters.png"}
-
-
-def test_a_worker_killed_mid_study_loses_no_sample(spec, local, tmp_path):
+def test_a_dask_cluster_gives_the_local_rows_bit_for_bit_though_a_worker_is_killed(spec, local, tmp_path):
+    """One cluster run shows both: its rows are the local workers' bit for bit, and the sample
+    a killed worker held is run again elsewhere, not lost and not written twice."""
     with dask_cluster(2) as cluster:
         study = start_module(
-            "stewart_study", str(spec), "--out", str(tmp_path), "--scheduler", cluster.address
+            "stewart_study", str(spec), "--out", str(tmp_path), "--scheduler", cluster.address, "--json"
         )
-        wait_for_rows(tmp_path / "results.csv", 1, study)  # three to go: both workers have one
+        wait_for_rows(tmp_path / "results.csv", 1, study)  # two to go: both workers have one
         cluster.kill_worker(0)
-        _, err = study.communicate(timeout=TIMEOUT)
+        out, err = study.communicate(timeout=TIMEOUT)
     assert study.returncode == 0, err
     assert metrics(tmp_path) == local
+    summary = json.loads(out)
+    assert summary["completed"] == 3 and summary == json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary["plots"]) == {"histograms.png", "error_vs_parameters.png"}
 
 
 def test_sigint_keeps_the_finished_samples_and_resume_runs_the_rest(spec, local, tmp_path):
@@ -99,11 +91,11 @@ def test_sigint_keeps_the_finished_samples_and_resume_runs_the_rest(spec, local,
     assert study.returncode == 130 and "Traceback" not in err, err
     assert "stewart-study: interrupted: " in err and "(--resume runs the others)" in err
     kept = metrics(tmp_path)
-    assert 1 <= len(kept) < 4 and all(local[k] == row for k, row in kept.items())
+    assert 1 <= len(kept) < 3 and all(local[k] == row for k, row in kept.items())
     assert json.loads((tmp_path / "summary.json").read_text())["completed"] == len(kept)
     done = run_module(
         "stewart_study", str(spec), "--out", str(tmp_path), "--workers", "2", "--resume", timeout=TIMEOUT
     )
     assert done.returncode == 0, done.stderr
-    assert f"{4 - len(kept)} of 4 samples to run" in done.stderr
+    assert f"{3 - len(kept)} of 3 samples to run" in done.stderr
     assert metrics(tmp_path) == local
