@@ -223,7 +223,7 @@ def make_leg(
     stroke: StrokeParams,
     dt: float,
     position: float,
-):
+) -> HydraulicLeg | BallScrewLeg:
     """The actuator model named by kind ("hydraulic" or "ballscrew") at the given extension (m)."""
     if kind == "hydraulic":
         return HydraulicLeg(hydraulic, stroke, dt, position)

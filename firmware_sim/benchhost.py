@@ -14,11 +14,14 @@ import contextlib
 import itertools
 import time
 from collections import defaultdict
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from typing import TYPE_CHECKING, Any
 
 import can
 
 from protocol import (
     AckResult,
+    Codec,
     Command,
     E2ESender,
     Frame,
@@ -27,6 +30,9 @@ from protocol import (
     default_codec,
 )
 from protocol.frames import NODE_IDS, SYNC_PERIOD, wire_time
+
+if TYPE_CHECKING:  # imported where it is used, in in_process
+    from firmware_sim.runtime import FirmwareRuntime
 
 _channels = itertools.count()
 
@@ -41,12 +47,12 @@ class BenchHost:
     def __init__(
         self,
         bus: can.BusABC,
-        node_ids=NODE_IDS,
+        node_ids: Iterable[int] = NODE_IDS,
         timeout: float = 2.0,
         heartbeat_every: int = 20,
         lead: int = 4,
         realtime: bool = False,
-        codec=None,
+        codec: Codec | None = None,
     ):
         self.bus = bus
         self.node_ids = tuple(node_ids)
@@ -63,7 +69,7 @@ class BenchHost:
         self.errors = 0
         self.latest: dict[int, Frame] = {}
 
-    def send(self, kind: str, node: int | None = None, **signals) -> None:
+    def send(self, kind: str, node: int | None = None, **signals: object) -> None:
         """Encode (with alive counter where protected) and send one frame."""
         self.bus.send(self.sender.encode(kind, node, **signals))
 
@@ -95,7 +101,11 @@ class BenchHost:
             self.setpoint(node, t1, p1, self.codec.saturate("setpoint", velocity=slope)["velocity"])
 
     def cycle(
-        self, positions=None, velocities=None, wait_for=None, heartbeat: bool = True
+        self,
+        positions: dict[int, float] | float | Iterable[float] | None = None,
+        velocities: dict[int, float] | float | Iterable[float] | None = None,
+        wait_for: Iterable[int] | None = None,
+        heartbeat: bool = True,
     ) -> dict[int, Frame]:
         """One control period: heartbeat when due, setpoints (m, m/s per node; None = none) for
         `lead` SYNC periods ahead (without velocities: one period later, see `_through`), SYNC,
@@ -168,7 +178,7 @@ class BenchHost:
             f"command_ack from node {node}",
         )
 
-    def param(self, node: int, param, value: float | None = None) -> Frame:
+    def param(self, node: int, param: int, value: float | None = None) -> Frame:
         """Read (value None) or write a parameter, return the PARAM_REPLY."""
         self.send(
             "param_request",
@@ -191,7 +201,7 @@ class BenchHost:
                 return
             self._record(msg)
 
-    def _collect(self, done, what: str):
+    def _collect(self, done: Callable[[Frame], bool], what: str) -> Frame:
         deadline = time.monotonic() + self.timeout
         while True:
             left = deadline - time.monotonic()
@@ -214,7 +224,9 @@ class BenchHost:
         return frame
 
 
-def _per_node(values, node_ids) -> dict[int, float]:
+def _per_node(
+    values: dict[int, float] | float | Iterable[float], node_ids: Iterable[int]
+) -> dict[int, float]:
     if isinstance(values, dict):
         return values
     if isinstance(values, (int, float)):
@@ -223,7 +235,9 @@ def _per_node(values, node_ids) -> dict[int, float]:
 
 
 @contextlib.contextmanager
-def in_process(node_ids=NODE_IDS, **runtime_options):
+def in_process(
+    node_ids: Sequence[int] = NODE_IDS, **runtime_options: Any
+) -> Iterator[tuple[FirmwareRuntime, BenchHost]]:
     """A FirmwareRuntime and a BenchHost on a fresh python-can virtual channel: (runtime, host)."""
     from firmware_sim.runtime import FirmwareRuntime
 

@@ -22,15 +22,20 @@ import os
 import threading
 import weakref
 from collections import Counter
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import can
 
 from firmware_sim.cgen import CHOICES, config_fields, layout
 from firmware_sim.config import ACTUATORS, SECTIONS, FirmwareConfig
-from firmware_sim.logic import COUNTERS, log_fault, log_state_change
-from protocol import Fault, NodeState
+from firmware_sim.logic import COUNTERS, Hal, log_fault, log_state_change
+from protocol import Codec, Fault, Frame, NodeState
 from stewart_common.errors import JobError
+
+if TYPE_CHECKING:  # node.py imports this module
+    from firmware_sim.node import LinkNode
 
 LIBRARY_VARIABLE = "STEWART_LINK_LIBRARY"
 SOURCE_BUILD = Path(__file__).resolve().parents[1] / "firmware" / "build" / "host"
@@ -98,7 +103,29 @@ class _Frame(ctypes.Structure):
     ]
 
 
-def _view_type(real: type) -> type[ctypes.Structure]:
+if TYPE_CHECKING:
+
+    class _View(ctypes.Structure):
+        """struct link_host_view's fields as ctypes reads them (the type itself is laid out when
+        the library is loaded, `_view_type`: its real is the library's float or double)."""
+
+        tick: int
+        bus_time_us: int
+        lead_us: int
+        path_end_us: int
+        measured: float
+        setpoint: float
+        setpoint_velocity: float
+        setpoint_acceleration: float
+        loop_velocity: float
+        state: int
+        clock_known: int
+        faults: int
+        counters: ctypes.Array[ctypes.c_uint32]
+        config: ConfigStruct
+
+
+def _view_type(real: type) -> type[_View]:
     fields: list[tuple[str, type]] = [
         (name, ctypes.c_int64) for name in ("tick", "bus_time_us", "lead_us", "path_end_us")
     ]
@@ -181,7 +208,7 @@ class _Library:
         self.nodes[free] = node
         return free
 
-    def run(self, function, *arguments) -> None:
+    def run(self, function: Callable[..., int], *arguments: object) -> None:
         """Call the library (one call at a time: it has one outbox), then send what the call left
         in the outbox, each frame by its node's board, and log the state changes and faults
         noted in it as the Python engine logs them (after the lock: a send may come back)."""
@@ -200,7 +227,7 @@ class _Library:
             else:
                 node.hal.send(can.Message(arbitration_id=ident, is_extended_id=False, data=data))
 
-    def ask(self, function, *arguments):
+    def ask(self, function: Callable[..., int], *arguments: object) -> int:
         """What a call that sends nothing returns (one call at a time)."""
         with self.lock:
             return function(*arguments)
@@ -232,7 +259,9 @@ def frame_arguments(msg: can.Message) -> tuple[int, int, int, bytes]:
 class CNode:
     """One node's logic in the C library, with NodeLogic's interface (firmware_sim/logic.py)."""
 
-    def __init__(self, library: _Library, node_id: int, config: FirmwareConfig, *, codec, hal) -> None:
+    def __init__(
+        self, library: _Library, node_id: int, config: FirmwareConfig, *, codec: Codec, hal: Hal
+    ) -> None:
         self.node_id = node_id
         self.codec = codec
         self.hal = hal
@@ -252,7 +281,7 @@ class CNode:
             field = config_fields()[broken.value][0]
             raise JobError(f"C engine: node {node_id}: the firmware refuses the configuration's {field}")
 
-    def _viewed(self):
+    def _viewed(self) -> _View:
         self._library.ask(self._lib.link_host_view, self.slot, ctypes.byref(self._view))
         return self._view
 
@@ -288,7 +317,7 @@ class CNode:
         return self._viewed().loop_velocity
 
     @property
-    def counters(self) -> Counter:
+    def counters(self) -> Counter[str]:
         counts = self._viewed().counters
         return Counter({name: counts[i] for i, name in enumerate(COUNTERS) if counts[i]})
 
@@ -310,7 +339,7 @@ class CNode:
 
     # -- the runtime's calls -----------------------------------------------------------------
 
-    def handle(self, msg: can.Message, kind: str, frame=None, since: int = 0) -> None:
+    def handle(self, msg: can.Message, kind: str, frame: Frame | None = None, since: int = 0) -> None:
         """A received frame (`kind` and `frame` are the runtime's; the C decodes it itself)."""
         self._library.run(self._lib.link_host_frame, self._slots, 1, *frame_arguments(msg), since)
 
@@ -345,10 +374,11 @@ class CNode:
 class _Batch:
     """The ctypes arrays of one runtime's boards, for a call that steps them all."""
 
-    def __init__(self, library: _Library, boards) -> None:
+    def __init__(self, library: _Library, boards: Sequence[LinkNode]) -> None:
         count = len(boards)
         self.count = count
-        self.slots = (ctypes.c_int32 * count)(*(board.firmware.slot for board in boards))
+        # a board's firmware is typed as either engine's: this engine made these, CNodes all
+        self.slots = (ctypes.c_int32 * count)(*(cast(CNode, board.firmware).slot for board in boards))
         self.readings = (ctypes.c_int32 * count)()
         self.flags = (ctypes.c_uint8 * count)()
         self.drive = (library.real * count)()
@@ -360,19 +390,19 @@ class CEngine:
 
     def __init__(self, library: str | os.PathLike | None = None) -> None:
         self.library = _library(Path(library) if library is not None else library_path())
-        self._batches: dict[tuple, _Batch] = {}
+        self._batches: dict[tuple[LinkNode, ...], _Batch] = {}
 
-    def firmware(self, node_id: int, config: FirmwareConfig, *, codec, hal) -> CNode:
+    def firmware(self, node_id: int, config: FirmwareConfig, *, codec: Codec, hal: Hal) -> CNode:
         """A board's firmware."""
         return CNode(self.library, node_id, config, codec=codec, hal=hal)
 
-    def _batch(self, boards) -> _Batch:
+    def _batch(self, boards: tuple[LinkNode, ...]) -> _Batch:
         batch = self._batches.get(boards)
         if batch is None:
             batch = self._batches[boards] = _Batch(self.library, boards)
         return batch
 
-    def step(self, boards) -> None:
+    def step(self, boards: tuple[LinkNode, ...]) -> None:
         """One control period of every board, in one call (a hung board's valve as it was)."""
         batch = self._batch(boards)
         frozen = [board.frozen for board in boards]
@@ -396,7 +426,7 @@ class CEngine:
             if not hung:
                 board.actuate(None if held else u)
 
-    def advance(self, boards, steps: int) -> None:
+    def advance(self, boards: tuple[LinkNode, ...], steps: int) -> None:
         """`steps` control periods of every board: those in which every leg is held and nothing
         falls due (deferrable_steps) in one call for them all, the others one by one."""
         while steps:
@@ -408,7 +438,7 @@ class CEngine:
                 self.step(boards)
                 steps -= 1
 
-    def _step_held(self, boards, steps: int) -> None:
+    def _step_held(self, boards: tuple[LinkNode, ...], steps: int) -> None:
         """`steps` periods of held legs: every reading first (each board's encoder in its turn,
         as one by one), one call, then each leg held as often."""
         count = len(boards)
@@ -427,14 +457,16 @@ class CEngine:
             for _ in range(steps):
                 board.actuate(None)
 
-    def deferrable_steps(self, boards, most: int) -> int:
+    def deferrable_steps(self, boards: tuple[LinkNode, ...], most: int) -> int:
         """The steps every board may run late, at most `most` (none while one is frozen)."""
         if any(board.frozen for board in boards):
             return 0
         batch = self._batch(boards)
         return self.library.ask(self.library.lib.link_host_deferrable_steps, batch.slots, batch.count, most)
 
-    def broadcast(self, boards, msg: can.Message, kind: str, frame, since: int) -> None:
+    def broadcast(
+        self, boards: tuple[LinkNode, ...], msg: can.Message, kind: str, frame: Frame | None, since: int
+    ) -> None:
         """A broadcast frame to every board: one call when none loses or corrupts it."""
         admitted = [board.admit(msg, kind) for board in boards]
         if all(each is msg for each in admitted):

@@ -16,6 +16,7 @@ import math
 import os
 from dataclasses import dataclass
 from importlib import resources
+from typing import TYPE_CHECKING, Any, TypeVar, cast
 
 import yaml
 
@@ -25,6 +26,9 @@ from protocol.enums import Param
 from protocol.params import WRITE_BOUNDS
 from stewart_common.errors import InputError
 from stewart_common.files import as_float, check_keys, read_yaml_mapping
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 ACTUATORS = ("hydraulic", "ballscrew")
 INTERPOLATIONS = ("cubic", "linear")
@@ -87,9 +91,9 @@ class FirmwareConfig:
     limits: LimitsParams
     timing: TimingParams
 
-    def with_changes(self, **sections) -> FirmwareConfig:
+    def with_changes(self, **sections: object) -> FirmwareConfig:
         """A copy with some sections or fields replaced: ``with_changes(limits={"velocity": 0.1})``."""
-        updates = {}
+        updates: dict[str, Any] = {}  # a section, or the actuator's name: one type per key
         for name, value in sections.items():
             current = getattr(self, name)
             updates[name] = dataclasses.replace(current, **value) if isinstance(value, dict) else value
@@ -101,7 +105,8 @@ class FirmwareConfig:
         return (self.hydraulic if self.actuator == "hydraulic" else self.ballscrew).rated_velocity
 
 
-SECTIONS = {
+# section name -> its dataclass (one table for seven types: a lookup is not typed per section)
+SECTIONS: dict[str, type[Any]] = {
     "hydraulic": HydraulicParams,
     "ballscrew": BallScrewParams,
     "stroke": StrokeParams,
@@ -163,8 +168,9 @@ def _defaults_text() -> str:
 
 
 @functools.lru_cache(maxsize=1)
-def _defaults_mapping() -> dict:
-    return yaml.safe_load(_defaults_text())
+def _defaults_mapping() -> dict[str, Any]:
+    # safe_load is typed Any; the packaged defaults.yaml is a mapping of sections
+    return cast("dict[str, Any]", yaml.safe_load(_defaults_text()))
 
 
 def default_config() -> FirmwareConfig:
@@ -193,12 +199,15 @@ def config_from_dict(data: dict, source: str) -> FirmwareConfig:
     return config
 
 
-def _section(name: str, cls, defaults: dict, data, source: str):
+_Section = TypeVar("_Section", bound="DataclassInstance")
+
+
+def _section(name: str, cls: type[_Section], defaults: dict, data: object, source: str) -> _Section:
     """One validated section dataclass from its defaults and overrides."""
     if not isinstance(data, dict):
         raise InputError(f"{source}: {name}: expected a mapping of keys, got {type(data).__name__}")
     check_keys(data, defaults, source, f"{name}.")
-    values = {}
+    values: dict[str, Any] = {}  # str, int or float by field, as the section's dataclass takes them
     for field in dataclasses.fields(cls):
         key = f"{name}.{field.name}"
         value = data.get(field.name, defaults[field.name])
@@ -213,7 +222,7 @@ def _section(name: str, cls, defaults: dict, data, source: str):
     return cls(**values)
 
 
-def field_value(key: str, kind, value, source: str):
+def field_value(key: str, kind: type | str, value: object, source: str) -> str | int | float:
     """A validated field value: str choices, int counts, floats with their sign rule."""
     if kind in ("str", str):
         if value not in INTERPOLATIONS:
@@ -254,9 +263,10 @@ class Rule:
         return math.isfinite(steps) and abs(steps - round(steps)) <= 1e-9 and round(steps) >= 1
 
 
-def _value(config: FirmwareConfig, key: str):
+def _value(config: FirmwareConfig, key: str) -> float:
     section, field = key.split(".")
-    return getattr(getattr(config, section), field)
+    # getattr is typed Any; the rules name number fields only (float, or int counts)
+    return cast(float, getattr(getattr(config, section), field))
 
 
 #: The most setpoints a node buffers (the C firmware's fixed buffer).

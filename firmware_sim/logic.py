@@ -42,6 +42,8 @@ from __future__ import annotations
 
 import logging
 from collections import Counter, deque
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING, Protocol
 
 import can
 
@@ -63,10 +65,13 @@ from firmware_sim.statemachine import (
 )
 from protocol import (
     AckResult,
+    Codec,
     Command,
     E2EReceiver,
     E2ESender,
     Fault,
+    Frame,
+    NodeState,
     Param,
     ParamResult,
     ProtocolError,
@@ -74,6 +79,9 @@ from protocol import (
 from protocol.enums import describe_faults, name_of
 from protocol.params import write_allowed
 from stewart_common.errors import InputError
+
+if TYPE_CHECKING:  # node.py imports this module
+    from firmware_sim.node import LinkNode
 
 log = logging.getLogger("firmware_sim")
 
@@ -100,6 +108,17 @@ COUNTERS = (
 )
 #: Codec refusal reasons -> the DIAGNOSTIC field that counts them (the rest: malformed).
 DIAGNOSTIC_REASONS = {"bad_crc": "bad_crc", "alive": "bad_counter", "implausible": "implausible"}
+
+
+class Hal(Protocol):
+    """The node's hardware as the logic sees it (firmware_sim/node.py's board, a test's stand-in)."""
+
+    def send(self, msg: can.Message) -> None: ...
+
+    def read_encoder(self) -> int: ...
+
+    @property
+    def encoder_ok(self) -> bool: ...
 
 
 class NodeLogic:
@@ -165,7 +184,7 @@ class NodeLogic:
         "tick",
     )
 
-    def __init__(self, node_id: int, config: FirmwareConfig, *, codec, hal):
+    def __init__(self, node_id: int, config: FirmwareConfig, *, codec: Codec, hal: Hal):
         """Power-on: BOOT, the leg where `hal`'s encoder reads it."""
         self.node_id = node_id
         self.codec = codec
@@ -256,7 +275,7 @@ class NodeLogic:
     # -- what the board and tests read ------------------------------------------------------
 
     @property
-    def state(self):
+    def state(self) -> NodeState:
         """protocol.NodeState."""
         return self.sm.state
 
@@ -308,7 +327,7 @@ class NodeLogic:
 
     # -- frame handler ("ISR") --------------------------------------------------------------
 
-    def handle(self, msg: can.Message, kind: str, frame=None, since: int = 0) -> None:
+    def handle(self, msg: can.Message, kind: str, frame: Frame | None = None, since: int = 0) -> None:
         """Validate and act on one received frame of `kind` (the runtime routes by id);
         `frame` = the runtime's decode of a broadcast frame, None = decode here; `since` =
         when it arrived, us after the last step began."""
@@ -341,7 +360,7 @@ class NodeLogic:
 
     # -- frame kinds ------------------------------------------------------------------------
 
-    def _on_sync(self, frame, arrival: int) -> None:
+    def _on_sync(self, frame: Frame, arrival: int) -> None:
         """Set the clock, or only discipline it while the leg follows setpoints; reply with STATUS."""
         if self._sync_tick is not None:
             gap = (self.tick - self._sync_tick) * self.dt_us
@@ -350,7 +369,7 @@ class NodeLogic:
         self.clock.sync(frame.signals["time"], arrival, following=self.sm.state in MOVING)
         self.send_status()
 
-    def _on_setpoint(self, frame, arrival: int) -> None:
+    def _on_setpoint(self, frame: Frame, arrival: int) -> None:
         if self.sm.state is not ENABLED:
             self.counters["setpoints_ignored"] += 1  # only a node that follows setpoints buffers them
             return
@@ -374,16 +393,16 @@ class NodeLogic:
         self._good_setpoint_ticks.append(self.tick)
         self._expire(self._good_setpoint_ticks)  # kept to the window here, so the step need not
 
-    def _on_host_heartbeat(self, frame, arrival: int) -> None:
+    def _on_host_heartbeat(self, frame: Frame, arrival: int) -> None:
         if frame.signals["version"] != self.codec.version:
             self.counters["host_version_mismatch"] += 1
             return
         self._host_tick = self.tick
 
-    def _on_estop(self, frame, arrival: int) -> None:
+    def _on_estop(self, frame: Frame, arrival: int) -> None:
         self._emcy(self.sm.estop())
 
-    def _on_command(self, frame, arrival: int) -> None:
+    def _on_command(self, frame: Frame, arrival: int) -> None:
         command, sequence = frame.signals["command"], frame.signals["sequence"]
         causes = self.active_causes() if command in (Command.ENABLE, Command.CLEAR_FAULT) else NO_FAULT
         result = self.sm.command(command, causes)
@@ -410,7 +429,7 @@ class NodeLogic:
             )
         )
 
-    def _on_param(self, frame, arrival: int) -> None:
+    def _on_param(self, frame: Frame, arrival: int) -> None:
         param, write, value = frame.signals["param"], frame.signals["write"], frame.signals["value"]
         where = PARAMETERS.get(param)
         if where is None:
@@ -518,7 +537,7 @@ class NodeLogic:
             )
         )
 
-    def _on_state_change(self, old, new) -> None:
+    def _on_state_change(self, old: NodeState, new: NodeState) -> None:
         log_state_change(self.node_id, old, new)
         if old is BOOT and new is not BOOT and self._next_heartbeat is None:
             self._next_heartbeat = self.tick  # booted, or stopped by an ESTOP / internal error while booting
@@ -738,12 +757,12 @@ class NodeLogic:
         self._lead_min = None
 
 
-def log_state_change(node_id: int, old, new) -> None:
+def log_state_change(node_id: int, old: NodeState, new: NodeState) -> None:
     """The log line of a state change (NodeState old -> new)."""
     log.info("node %d: %s -> %s", node_id, old.name, new.name)
 
 
-def log_fault(node_id: int, fresh, measured: float, time: float) -> None:
+def log_fault(node_id: int, fresh: int, measured: float, time: float) -> None:
     """The log line of fault bits latched afresh, with the reading (m) and the node's time (s)."""
     log.warning("node %d: fault %s at %.6f m (t = %.3f s)", node_id, describe_faults(fresh), measured, time)
 
@@ -763,30 +782,32 @@ class PythonEngine:
     """The nodes' logic in Python: a NodeLogic on each board, the boards stepped in turn."""
 
     @staticmethod
-    def firmware(node_id: int, config: FirmwareConfig, *, codec, hal) -> NodeLogic:
+    def firmware(node_id: int, config: FirmwareConfig, *, codec: Codec, hal: Hal) -> NodeLogic:
         """A board's firmware."""
         return NodeLogic(node_id, config, codec=codec, hal=hal)
 
     @staticmethod
-    def step(boards) -> None:
+    def step(boards: Iterable[LinkNode]) -> None:
         """One control period of every board."""
         for board in boards:
             board.step()
 
     @classmethod
-    def advance(cls, boards, steps: int) -> None:
+    def advance(cls, boards: Sequence[LinkNode], steps: int) -> None:
         """`steps` control periods of every board."""
         for _ in range(steps):
             cls.step(boards)
 
     @staticmethod
-    def broadcast(boards, msg: can.Message, kind: str, frame, since: int) -> None:
+    def broadcast(
+        boards: Iterable[LinkNode], msg: can.Message, kind: str, frame: Frame | None, since: int
+    ) -> None:
         """A broadcast frame (`frame`: the runtime's decode of it) to every board in turn."""
         for board in boards:
             board.handle(msg, kind, frame, since)
 
     @staticmethod
-    def deferrable_steps(boards, most: int) -> int:
+    def deferrable_steps(boards: Iterable[LinkNode], most: int) -> int:
         """The steps every board may run late, at most `most` (0 as soon as a leg may move)."""
         for board in boards:
             most = min(most, board.deferrable_steps())

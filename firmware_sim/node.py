@@ -14,12 +14,16 @@ from __future__ import annotations
 import random
 import threading
 from collections import Counter
+from collections.abc import Callable
+from typing import Any
 
 import can
 
 from firmware_sim.actuator import Encoder, make_leg
+from firmware_sim.cengine import CNode
 from firmware_sim.config import PARAMETERS, FirmwareConfig
 from firmware_sim.logic import NodeLogic
+from protocol import Codec, Fault, Frame, NodeState
 
 __all__ = ["PARAMETERS", "LinkNode"]  # PARAMETERS: where the tests have always found it
 
@@ -50,12 +54,12 @@ class LinkNode:
         node_id: int,
         config: FirmwareConfig,
         *,
-        codec,
-        send,
-        lock=None,
+        codec: Codec,
+        send: Callable[[can.Message], None],
+        lock: threading.RLock | None = None,
         seed: int = 0,
         initial_extension: float = 0.0,
-        engine=NodeLogic,
+        engine: Callable[..., NodeLogic | CNode] = NodeLogic,
     ):
         """The board powered on with its leg at `initial_extension` (m); `engine(node_id,
         config, codec=, hal=)` makes the firmware (the board is its hal)."""
@@ -78,7 +82,7 @@ class LinkNode:
         )
         self.firmware = engine(node_id, config, codec=codec, hal=self)
 
-    def __getattr__(self, name: str):
+    def __getattr__(self, name: str) -> Any:  # any of the firmware's: NodeLogic's and CNode's differ
         """The firmware's own state (sm, buffer, loop, setpoint, tick, config, ...)."""
         if name == "firmware":  # not set yet: no recursion during __init__
             raise AttributeError(name)
@@ -102,13 +106,13 @@ class LinkNode:
     # -- what the host and tests read ---------------------------------------------------------
 
     @property
-    def state(self):
+    def state(self) -> NodeState:
         """protocol.NodeState."""
         with self._lock:
             return self.firmware.state
 
     @property
-    def faults(self):
+    def faults(self) -> Fault:
         """Latched fault bits (protocol.Fault)."""
         with self._lock:
             return self.firmware.faults
@@ -120,7 +124,7 @@ class LinkNode:
             return self.leg.position
 
     @property
-    def counters(self):
+    def counters(self) -> Counter[str]:
         """The firmware's counts (frames by kind and refusal, ...) and the board's: frames
         `received`, `injected_loss`, `injected_corruption`."""
         with self._lock:
@@ -155,7 +159,7 @@ class LinkNode:
         """Steps that may run late (firmware_sim/logic.py); none while frozen (the valve as it was)."""
         return 0 if self.frozen else self.firmware.deferrable_steps()
 
-    def handle(self, msg: can.Message, kind: str, frame=None, since: int = 0) -> None:
+    def handle(self, msg: can.Message, kind: str, frame: Frame | None = None, since: int = 0) -> None:
         """A frame of `kind` reaching the node: lost or corrupted here when injected, else the
         firmware's (`frame` = the runtime's decode of a broadcast frame; `since` = us after the
         last step began)."""

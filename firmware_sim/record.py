@@ -8,10 +8,13 @@ the setpoint (m), the actuator's true extension (m) and how far its setpoint buf
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from firmware_sim.node import LinkNode
 
 FIELDS = ("time", "bus_time", "state", "setpoint", "extension", "lead")
 BLOCK = 10_000  # steps per block (10 s at 1 kHz)
@@ -20,12 +23,12 @@ BLOCK = 10_000  # steps per block (10 s at 1 kHz)
 class StepRecorder:
     """`sample(nodes)` after each control step of all nodes; `save(path)`."""
 
-    def __init__(self, node_ids) -> None:
+    def __init__(self, node_ids: Iterable[int]) -> None:
         self.node_ids = tuple(node_ids)
         self._blocks: list[np.ndarray] = []
         self._used = BLOCK
 
-    def sample(self, nodes) -> None:
+    def sample(self, nodes: Iterable[LinkNode]) -> None:
         if self._used == BLOCK:
             self._blocks.append(np.full((BLOCK, len(self.node_ids), len(FIELDS)), np.nan))
             self._used = 0

@@ -55,14 +55,15 @@ from firmware_sim.cengine import CEngine
 from firmware_sim.config import FirmwareConfig, default_config
 from firmware_sim.logic import PythonEngine
 from firmware_sim.node import LinkNode
-from protocol import E2EReceiver, ProtocolError, default_codec
+from firmware_sim.record import StepRecorder
+from protocol import Codec, E2EReceiver, ProtocolError, default_codec
 from protocol.frames import BROADCAST, HOST_TO_NODE, NODE_IDS
 
 log = logging.getLogger("firmware_sim")
 
 CLOCKS = ("lockstep", "realtime")
 #: engine name -> what makes it
-ENGINES = {"python": PythonEngine, "c": CEngine}
+ENGINES: dict[str, type[PythonEngine] | type[CEngine]] = {"python": PythonEngine, "c": CEngine}
 BUS_ERRORS_FATAL = 10  # receive errors in a row that mean the bus is gone
 BUS_ERROR_PAUSE = 0.05  # s, no receiving after a receive error
 MAX_CATCH_UP = 20  # realtime: steps run at once after a stall before giving up on the lost time
@@ -82,8 +83,8 @@ class FirmwareRuntime:
         config: FirmwareConfig | None = None,
         seed: int = 0,
         initial_extensions: Sequence[float] | Mapping[int, float] | None = None,
-        codec=None,
-        recorder=None,
+        codec: Codec | None = None,
+        recorder: StepRecorder | None = None,
         engine: str = "python",
     ):
         if clock not in CLOCKS:
@@ -170,7 +171,7 @@ class FirmwareRuntime:
     def __enter__(self) -> FirmwareRuntime:
         return self.start()
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.stop()
 
     # -- receive path -----------------------------------------------------------------------
@@ -323,7 +324,9 @@ class _Receiver(can.Listener):
         time.sleep(BUS_ERROR_PAUSE)
 
 
-def _initial(values, node_ids: tuple[int, ...]) -> dict[int, float]:
+def _initial(
+    values: Sequence[float] | Mapping[int, float] | None, node_ids: tuple[int, ...]
+) -> dict[int, float]:
     """Per-node start extension (m) from None, a sequence in node_ids order or a mapping."""
     if values is None:
         return dict.fromkeys(node_ids, 0.0)
