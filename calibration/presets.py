@@ -85,6 +85,10 @@ def board_steps(
             session.board,
             "--square",
             f"{session.square!r}",
+            # The committed worlds' cameras were calibrated holding each camera's own intrinsics
+            # (the worse calibration: their errors go into the baseline); every world figure in
+            # the docs is of those cameras, so they are made so again.
+            "--no-refine",
             "--out",
             str(folder / "stereo.yaml"),
         ],

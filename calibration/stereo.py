@@ -38,7 +38,7 @@ MIN_COMMON_CORNERS = 8
 MAX_RMS_RATIO = 3.0
 #: A stereo RMS over this many times the worse camera's is said on stderr and in the summary line:
 #: the intrinsics fitted camera by camera fit the pair less well than they could (rendered: 1.7 for
-#: 5-6 views of a 3x5-corner board, 1.0 with --refine).
+#: 5-6 views of a 3x5-corner board with --no-refine, 1.0 refined).
 RMS_RATIO_NOTED = 1.5
 #: Most a kept pair's own relative pose (from its two board poses) may differ from the fitted one:
 #: in rotation (rad) and in the right camera's place as a fraction of the pair's board distance.
@@ -164,10 +164,11 @@ def calibrate_stereo(
     board: Board,
     pairs: list[tuple[Detection | None, Detection | None]],
     image_size: tuple[int, int],
-    refine: bool = False,
+    refine: bool = True,
     log: Log = lambda message: None,
 ) -> StereoCalibration:
-    """Calibrate both cameras and the pair from detections in view pairs (None: not found)."""
+    """Calibrate both cameras and the pair from detections in view pairs (None: not found); `refine`
+    fits the intrinsics with the pair at the end (False holds each camera's own)."""
     left = calibrate_camera(
         board, {v: p[0] for v, p in enumerate(pairs) if p[0] is not None}, image_size, "left", log
     )
@@ -229,7 +230,7 @@ def calibrate_stereo(
         log(
             f"stereo: warning: stereo RMS {result.rms_ratio:.1f} x the worse camera's own: the intrinsics "
             "fitted camera by camera fit the pair less well (few views, or a small board?)"
-            + ("" if refine else "; --refine fits them with the pair")
+            + ("" if refine else "; without --no-refine they are fitted with the pair")
         )
     return result
 

@@ -437,25 +437,34 @@ def test_pairs_that_cannot_tell_the_ends_of_the_board_apart_are_refused(symmetri
 
 
 @pytest.mark.slow
-def test_a_stereo_rms_well_above_the_cameras_is_said_and_refine_closes_it(tmp_path, capsys):
-    """Five pairs of a small board (3x5 corners, 15 a view): the intrinsics fitted camera by camera
-    fit the pair at 1.7x their own RMS, the baseline still within 0.2 %; the summary line and a
-    warning naming --refine say so, and with --refine the issue's goal holds."""
+def test_the_default_refines_and_no_refine_says_what_it_costs(tmp_path, capsys):
+    """Five pairs of a small board (3x5 corners, 15 a view). By default the intrinsics are fitted
+    with the pair and the issue's goal holds with no warning. With --no-refine the intrinsics
+    fitted camera by camera fit the pair at 1.7x their own RMS, the baseline still within 0.2 %;
+    the summary line and a warning say so."""
     board = Board(3, 5, 0.03)
     images, _ = render_stereo_views(board, CAMERAS, 5, seed=5, noise=FAST, place=ANY_WAY_UP)
     folder = write_pairs(tmp_path, images)
     options = ["--left", str(folder / "left_*.png"), "--right", str(folder / "right_*.png")]
-    options += ["--board", "3x5", "--square", "0.03", "--out", str(tmp_path / "c.yaml")]
-    assert main(["stereo", *options]) == 0
+    options += ["--board", "3x5", "--square", "0.03", "--json"]
+
+    def baseline(path):
+        return np.linalg.norm(yaml.safe_load(path.read_text())["cameras"][1]["t"])
+
+    assert main(["stereo", *options, "--out", str(tmp_path / "refined.yaml")]) == 0
+    printed, err = capsys.readouterr()
+    summary = json.loads(printed.splitlines()[-1])
+    assert summary["rms_stereo"] <= 1.5 * max(summary["rms_left"], summary["rms_right"]), summary
+    true_baseline = np.linalg.norm(CAMERAS[1].t)
+    assert abs(baseline(tmp_path / "refined.yaml") - true_baseline) <= 0.002 * true_baseline
+    assert "warning" not in err
+
+    held = tmp_path / "held.yaml"
+    assert main(["stereo", *options[:-1], "--no-refine", "--out", str(held)]) == 0
     printed, err = capsys.readouterr()
     assert re.search(r"over 5 of 5 pairs \(.*stereo 1\.\d x the cameras' RMS\); baseline", printed), printed
-    baseline = np.linalg.norm(yaml.safe_load((tmp_path / "c.yaml").read_text())["cameras"][1]["t"])
-    assert abs(baseline - np.linalg.norm(CAMERAS[1].t)) <= 0.002 * np.linalg.norm(CAMERAS[1].t)
-    assert re.search(r"stereo: warning: stereo RMS 1\.\d x .*; --refine fits them with the pair\n", err)
-    messages: list[str] = []
-    refined = calibrate_stereo(board, detect_images(board, images), CAMERAS[0].size, True, messages.append)
-    assert_goal(refined)
-    assert not any("warning" in m for m in messages)
+    assert abs(baseline(held) - true_baseline) <= 0.002 * true_baseline
+    assert re.search(r"stereo: warning: stereo RMS 1\.\d x .*; without --no-refine they are fitted", err)
 
 
 def mismatched_first(pairs, count: int) -> list:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 from calibration.boards import Board, detect, parse_board
@@ -19,7 +20,7 @@ def register(sub) -> None:
         NAME,
         help="calibrate the stereo cameras from board image pairs",
         description="Find the board in every image pair, calibrate each camera (calibrateCamera), then the "
-        "pair with the intrinsics fixed (stereoCalibrate), optionally refine everything jointly, and write "
+        "pair with the intrinsics fixed (stereoCalibrate), then refine everything jointly, and write "
         "the cameras file (docs/files.md) with the left camera as the reference frame until `register` runs. "
         "Views with outlier errors are reported and dropped. A chessboard's right views are numbered from the "
         "end of the board that agrees with the other pairs (a board can look the same turned 180 degrees) and "
@@ -47,16 +48,18 @@ def register(sub) -> None:
     )
     parser.add_argument(
         "--refine",
-        action="store_true",
-        help="finally refine intrinsics and the pair's pose jointly (recommended: without it each camera's "
-        "own intrinsics put their errors into the baseline, docs/calibration.md)",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="finally refine intrinsics and the pair's pose jointly (default); --no-refine holds each camera's "
+        "own intrinsics, whose errors then go into the baseline (docs/calibration.md)",
     )
     parser.add_argument("--out", required=True, metavar="C", help="cameras file to write (YAML)")
     parser.add_argument(
         "--json",
         action="store_true",
         help='print {"rms_left": px, "rms_right": px, "rms_stereo": px, "baseline": m, "views": n, '
-        '"dropped": [...], "renumbered": [...], "unpaired": [...], "classic_detector": [...]}',
+        '"dropped": [...], "renumbered": [...], "unpaired": [...], "classic_detector": [...], '
+        '"refined": true|false}',
     )
     parser.set_defaults(handler=handle)
 
@@ -109,6 +112,7 @@ def handle(args) -> int:
         "renumbered": [pairs[v][1] for v in result.renumbered],
         "unpaired": [pairs[v][0] for v in result.unpaired],
         "classic_detector": classic,
+        "refined": result.refined,
     }
     if args.json:
         print_json(summary)
@@ -155,6 +159,7 @@ def _header(result: StereoCalibration, args) -> str:
     return (
         f"# Written by stewart-calib stereo from {args.left} and {args.right} ({len(result.view_errors)} pairs).\n"
         f"# RMS reprojection error: left {result.left.rms:.3f} px, right {result.right.rms:.3f} px, "
-        f"stereo {result.rms_stereo:.3f} px; baseline {result.baseline:.5f} m.\n"
+        f"stereo {result.rms_stereo:.3f} px; baseline {result.baseline:.5f} m; intrinsics "
+        f"{'refined with the pair' if result.refined else 'held (--no-refine)'}.\n"
         "# Base frame = the left camera until `stewart-calib register` places the cameras.\n"
     )
