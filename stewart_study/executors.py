@@ -100,6 +100,9 @@ class LocalWorkers:
 class DaskCluster:
     """The Dask cluster whose scheduler is at `address` (tcp://HOST:PORT)."""
 
+    #: How long to try to reach the scheduler before giving up (s).
+    connect_timeout = 10.0
+
     def __init__(self, address: str) -> None:
         self.address = address
         self.name = f"the Dask cluster at {address}"
@@ -113,7 +116,7 @@ class DaskCluster:
                 "--scheduler: needs the Dask extra: pip install 'stewart-vision-can[study]'"
             ) from None
         try:
-            self.client = Client(self.address, timeout=10, set_as_default=False)
+            self.client = Client(self.address, timeout=self.connect_timeout, set_as_default=False)
         except (OSError, TimeoutError, ValueError) as exc:
             raise InputError(f"--scheduler {self.address}: cannot reach the scheduler: {exc}") from None
         return self

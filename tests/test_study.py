@@ -16,6 +16,7 @@ from harness.processes import run_module
 from host.cli import main as host
 from stewart_common.errors import InputError
 from stewart_study.cli import main as study
+from stewart_study.executors import DaskCluster
 from stewart_study.results import ResultsFile, read_rows
 from stewart_study.sample import draw, load_setup, run_sample, sample_seed
 from stewart_study.spec import load_spec
@@ -209,7 +210,8 @@ def test_the_summary_reads_percentiles_and_sensitivity_off_the_rows():
     assert sensitivity["layout"]["src"] is None and sensitivity["r2"] == pytest.approx(1.0)
 
 
-def test_bad_options_are_one_line_and_exit_2(tmp_path, capsys):
+def test_bad_options_are_one_line_and_exit_2(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(DaskCluster, "connect_timeout", 1.0)  # nothing listens there: no need to wait 10 s
     path = write(tmp_path / "s.yaml", SPEC)
     done = run_module("stewart_study", str(path), "--out", str(tmp_path / "o"), "--samples", "-3")
     assert done.returncode == 2 and done.stderr.strip().splitlines() == [
