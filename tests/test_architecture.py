@@ -44,11 +44,26 @@ def _module_name(path) -> str:
     return ".".join(parts)
 
 
-def _imports(path) -> set[str]:
-    """Every project module a file imports (module level and inside functions)."""
+def _typing_only(tree) -> set[ast.AST]:
+    """The imports under `if TYPE_CHECKING:`, which only the type checker runs."""
+    return {
+        node
+        for block in ast.walk(tree)
+        if isinstance(block, ast.If) and isinstance(block.test, ast.Name) and block.test.id == "TYPE_CHECKING"
+        for statement in block.body
+        for node in ast.walk(statement)
+    }
+
+
+def _imports(path, *, runtime=False) -> set[str]:
+    """Every project module a file imports (module level and inside functions); with `runtime`,
+    not those imported for annotations only."""
     found = set()
     tree = ast.parse(path.read_text(encoding="utf-8"))
+    skipped = _typing_only(tree) if runtime else set()
     for node in ast.walk(tree):
+        if node in skipped:
+            continue
         if isinstance(node, ast.Import):
             found |= {alias.name for alias in node.names}
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
@@ -57,10 +72,17 @@ def _imports(path) -> set[str]:
     return {name for name in found if name.split(".")[0] in PACKAGES}
 
 
+def _graph(*, runtime=False) -> dict[str, set[str]]:
+    modules = {_module_name(p): p for top in PACKAGES for p in (REPO / top).rglob("*.py")}
+    return {
+        name: {m for m in _imports(path, runtime=runtime) if m in modules} - {name}
+        for name, path in modules.items()
+    }
+
+
 @pytest.fixture(scope="module")
 def graph() -> dict[str, set[str]]:
-    modules = {_module_name(p): p for top in PACKAGES for p in (REPO / top).rglob("*.py")}
-    return {name: {m for m in _imports(path) if m in modules} - {name} for name, path in modules.items()}
+    return _graph()
 
 
 def test_packages_import_only_in_the_documented_direction(graph):
@@ -98,8 +120,11 @@ def test_only_the_simulation_its_commands_and_calibration_read_worlds(graph):
     assert wrong == []
 
 
-def test_no_import_cycles(graph):
-    """Tarjan's strongly connected components: every one must be a single module."""
+def test_no_import_cycles():
+    """Tarjan's strongly connected components of what Python imports: every one must be a single
+    module. An import for annotations only (`if TYPE_CHECKING:`, e.g. the engines naming the
+    LinkNode that holds them) is not run, so it makes no cycle."""
+    graph = _graph(runtime=True)
     index, low, stack, on_stack, cycles = {}, {}, [], set(), []
 
     def visit(node):
