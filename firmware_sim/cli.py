@@ -22,7 +22,7 @@ from firmware_sim.record import StepRecorder
 from firmware_sim.runtime import ENGINES, FirmwareRuntime
 from protocol.frames import NODE_IDS
 from stewart_common.canbus import close_bus, open_bus, prepare_realtime
-from stewart_common.cli import add_version_option, seed
+from stewart_common.cli import add_traceback_option, add_version_option, report_error, seed
 from stewart_common.errors import InputError, JobError, StewartError
 
 PROG = "firmware_sim"
@@ -58,6 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
         "platform on a CAN bus (python-can), until SIGINT or SIGTERM.",
     )
     add_version_option(parser)
+    add_traceback_option(parser)
     parser.add_argument(
         "--can", metavar="CHANNEL", help="python-can channel, e.g. vcan0 or ws://127.0.0.1:PORT/"
     )
@@ -136,7 +137,6 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return run(args)
     except StewartError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return exc.exit_status
+        return report_error(PROG, exc, args)
     except KeyboardInterrupt:
         return 0

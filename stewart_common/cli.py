@@ -1,8 +1,9 @@
-"""The command-line dispatcher shared by stewart-host, stewart-calib and firmware_sim: one
-sub-command per module (NAME, register(subparsers)), every StewartError one line on stderr
-with its exit status (0 success, 1 the job failed, 2 bad usage or input). With `--traceback`
-(any sub-command) or STEWART_DEBUG=1 the traceback behind the line comes first, the cause a
-`raise ... from None` hid from the line included."""
+"""The command-line dispatcher shared by stewart-host and stewart-calib, and the habits every
+program shares: one sub-command per module (NAME, register(subparsers)), every StewartError
+one line on stderr with its exit status (0 success, 1 the job failed, 2 bad usage or input).
+With `--traceback` (any sub-command, firmware_sim, stewart-study) or STEWART_DEBUG=1 the
+traceback behind the line comes first, the cause a `raise ... from None` hid from the line
+included."""
 
 from __future__ import annotations
 
@@ -72,12 +73,26 @@ def build_parser(prog: str, description: str, commands) -> argparse.ArgumentPars
     for module in commands:
         module.register(sub)
     for command in sub.choices.values():
-        command.add_argument(
-            "--traceback",
-            action="store_true",
-            help="on an error, print the traceback and its cause before the one line (also STEWART_DEBUG=1)",
-        )
+        add_traceback_option(command)
     return parser
+
+
+def add_traceback_option(parser: argparse.ArgumentParser) -> None:
+    """--traceback: for a bug report, the cause of an error as well as its line."""
+    parser.add_argument(
+        "--traceback",
+        action="store_true",
+        help="on an error, print the traceback and its cause before the one line (also STEWART_DEBUG=1)",
+    )
+
+
+def report_error(prog: str, exc: StewartError, args: argparse.Namespace) -> int:
+    """`exc` as one line on stderr, after its traceback when `args.traceback` or STEWART_DEBUG=1
+    asks for it; its exit status."""
+    if args.traceback or os.environ.get("STEWART_DEBUG") == "1":
+        print_cause(exc)
+    print(f"{prog}: error: {exc}", file=sys.stderr)
+    return exc.exit_status
 
 
 def parse_cli(prog: str, description: str, commands, argv: list[str], default: str | None = None):
@@ -112,10 +127,7 @@ def run_cli(prog: str, description: str, commands, argv: list[str], default: str
         sys.stdout.flush()  # a closed pipe is found here, not in the interpreter's shutdown
         return status
     except StewartError as exc:
-        if args.traceback or os.environ.get("STEWART_DEBUG") == "1":
-            print_cause(exc)
-        print(f"{parser.prog} {args.command}: error: {exc}", file=sys.stderr)
-        return exc.exit_status
+        return report_error(f"{parser.prog} {args.command}", exc, args)
     except KeyboardInterrupt:
         print(f"{parser.prog} {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -12,7 +12,7 @@ import contextlib
 import signal
 import sys
 
-from stewart_common.cli import add_version_option, print_json
+from stewart_common.cli import add_traceback_option, add_version_option, print_json, report_error
 from stewart_common.errors import StewartError
 from stewart_common.files import atomic_write_text, check_output_folder
 
@@ -45,6 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(errors in m and rad); the summary (p50, p95, worst, sensitivity) in DIR/summary.json.",
     )
     add_version_option(parser)
+    add_traceback_option(parser)
     parser.add_argument("spec", metavar="SPEC.yaml", help="the study file (docs/study.md)")
     parser.add_argument("--out", required=True, metavar="DIR", help="the study's folder (made if missing)")
     parser.add_argument(
@@ -82,8 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return run(args)
     except StewartError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return exc.exit_status
+        return report_error(PROG, exc, args)
     finally:
         signal.signal(signal.SIGTERM, previous)
 

@@ -107,17 +107,25 @@ def test_an_atomic_write_that_cannot_be_done_is_an_input_error_naming_the_path(t
     assert not list(tmp_path.rglob("*.tmp"))
 
 
+@pytest.mark.parametrize(
+    ("module", "args", "prog"),
+    [
+        ("host", ["ik", "--geometry", "missing.yaml", "--pose", "0,0,0,0,0,0"], "stewart-host ik"),
+        ("firmware_sim", ["--config", "missing.yaml"], "firmware_sim"),
+        ("stewart_study", ["missing.yaml", "--out", "study"], "stewart-study"),
+    ],
+)
 @pytest.mark.parametrize("debug", ["--traceback", "STEWART_DEBUG=1", None])
-def test_the_cause_behind_a_one_line_error_is_shown_on_request(debug, monkeypatch):
+def test_the_cause_behind_a_one_line_error_is_shown_on_request(module, args, prog, debug, monkeypatch):
     """`raise InputError(...) from None` keeps the cause out of the line; --traceback or
-    STEWART_DEBUG=1 shows it (here the FileNotFoundError) before the same last line."""
+    STEWART_DEBUG=1 shows it (here the FileNotFoundError) before the same last line, in every
+    program that reads files."""
     monkeypatch.delenv("STEWART_DEBUG", raising=False)
     if debug == "STEWART_DEBUG=1":
         monkeypatch.setenv("STEWART_DEBUG", "1")
-    args = ["ik", "--geometry", "missing.yaml", "--pose", "0,0,0,0,0,0"]
-    result = run_module("host", *args, *([debug] if debug == "--traceback" else []))
+    result = run_module(module, *args, *([debug] if debug == "--traceback" else []))
     lines = result.stderr.strip().splitlines()
-    assert result.returncode == 2 and lines[-1] == "stewart-host ik: error: missing.yaml: file not found"
+    assert result.returncode == 2 and lines[-1] == f"{prog}: error: missing.yaml: file not found"
     if debug is None:
         assert len(lines) == 1
     else:
