@@ -230,7 +230,7 @@ def calibrate_stereo(
         log(
             f"stereo: warning: stereo RMS {result.rms_ratio:.1f} x the worse camera's own: the intrinsics "
             "fitted camera by camera fit the pair less well (few views, or a small board?)"
-            + ("" if refine else "; without --no-refine they are fitted with the pair")
+            + ("" if refine else "; leave out --no-refine to fit them with the pair")
         )
     return result
 

@@ -464,7 +464,7 @@ def test_the_default_refines_and_no_refine_says_what_it_costs(tmp_path, capsys):
     printed, err = capsys.readouterr()
     assert re.search(r"over 5 of 5 pairs \(.*stereo 1\.\d x the cameras' RMS\); baseline", printed), printed
     assert abs(baseline(held) - true_baseline) <= 0.002 * true_baseline
-    assert re.search(r"stereo: warning: stereo RMS 1\.\d x .*; without --no-refine they are fitted", err)
+    assert re.search(r"stereo: warning: stereo RMS 1\.\d x .*; leave out --no-refine to fit them", err)
 
 
 def mismatched_first(pairs, count: int) -> list:
