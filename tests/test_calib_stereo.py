@@ -138,6 +138,7 @@ def test_cli_recovers_the_rendered_cameras(chessboard_views, tmp_path):
     assert abs(loaded.baseline - summary["baseline"]) < 1e-9 and loaded.image_size == (768, 576)
 
 
+@pytest.mark.slow
 def test_mismatched_pairs_are_reported_and_dropped(chessboard_views):
     """Two right images swapped: those views disagree with the others and are dropped."""
     board = Board(9, 6, 0.025)
@@ -151,6 +152,7 @@ def test_mismatched_pairs_are_reported_and_dropped(chessboard_views):
     assert_recovered(to_plain(result.cameras_dict()))
 
 
+@pytest.mark.slow
 def test_pairs_without_the_board_in_both_cameras_are_reported(chessboard_views):
     """A pair whose right camera missed the board, and one whose views share 5 corners: each
     camera still uses its view, the stereo step leaves the pair out and says so."""
@@ -168,6 +170,7 @@ def test_pairs_without_the_board_in_both_cameras_are_reported(chessboard_views):
     )
 
 
+@pytest.mark.slow
 def test_an_image_only_the_classic_detector_read_is_reported(chessboard_views, tmp_path, monkeypatch, capsys):
     """findChessboardCornersSB missing the board in the first image: findChessboardCorners finds
     it, and the progress line, the summary and the JSON say which image it was."""

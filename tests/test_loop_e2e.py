@@ -253,6 +253,7 @@ class FaultingStatus(StatusRecorder):
             raise JobError("node 3: OVERCURRENT")
 
 
+@pytest.mark.slow
 def test_a_fault_still_writes_the_summary_with_what_was_measured(tmp_path):
     settings = ExperimentSettings(duration=8.0, preroll=0.5, plots=False)
     with pytest.raises(JobError, match="OVERCURRENT"):
@@ -328,6 +329,7 @@ def test_a_rig_beyond_every_limit_rejects_its_measurements_and_the_stop_says_so(
         to_the_issue_pose(max_correction=(0.002, 0.002))
 
 
+@pytest.mark.slow
 def test_without_a_run_directory_nothing_is_written_and_the_result_is_the_same(tmp_path, monkeypatch):
     """A study's sample (run_directory None) measures what a run into a directory measures."""
     settings = ExperimentSettings(duration=8.0, preroll=0.5, plots=False)

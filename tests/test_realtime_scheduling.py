@@ -67,6 +67,7 @@ def _count_torn(shared, reads, done, result) -> None:
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="fork start method")
+@pytest.mark.slow
 def test_shared_extensions_are_read_whole_while_written_from_another_process():
     context = multiprocessing.get_context("fork")
     shared = SharedExtensions(context)

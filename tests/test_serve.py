@@ -249,6 +249,7 @@ def test_stop_refuses_moves_until_enable(server):
     assert server.client.status()["state"] == "holding"
 
 
+@pytest.mark.slow
 def test_the_tilt_of_issue_25_is_reached_and_held_in_closed_loop(server):
     """limits said a 0.62 rad tilt is reachable, move reported 34.26 deg measured against
     35.52 deg and vision then refused every pair (angles <= 0.6 rad): the loop faulted. Now

@@ -124,6 +124,7 @@ def test_a_splice_drops_the_moves_queued_after_it():
         timeline.splice(approach, at + 0.1)
 
 
+@pytest.mark.slow
 def test_the_control_process_splices_only_what_takes_over_where_it_is():
     """Against the controller on a simulated rig: a retarget of a move in progress takes over
     and ends on its goal; one that starts elsewhere is refused; none is taken over a wave."""

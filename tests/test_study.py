@@ -99,6 +99,7 @@ def test_a_sample_draws_its_values_within_the_distributions_whatever_the_order(t
     assert len({seed for _, seed in forwards}) == 20
 
 
+@pytest.mark.slow
 def test_a_sample_that_varies_nothing_is_stewart_host_sim_with_its_seed(tmp_path, capsys):
     """The sample's rig is the world's rig of the sample's seed, and its errors Table 1's."""
     spec = load_spec(
