@@ -28,7 +28,7 @@ parameters:
   principal_point: {uniform: [0.0, 0.5]}
   latency: {uniform: [0.005, 0.04]}
 """
-TIMEOUT = 900.0  # s: four samples on two busy cores
+TIMEOUT = 900.0  # s: three samples on two busy cores
 
 
 @pytest.fixture(scope="module")
