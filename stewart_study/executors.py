@@ -9,11 +9,13 @@ finished.
 - DaskCluster: a dask.distributed Client on an existing scheduler (tcp://HOST:PORT). Its
   workers' nannies set the same one-thread variables before the worker starts (distributed's
   `distributed.nanny.pre-spawn-environ`); start them with `--nthreads 1` (docs/study.md). A
-  worker lost mid-study has its samples run again on another by the scheduler.
+  worker lost mid-study has its samples run again on another by the scheduler. Each sample
+  first undoes the slowdown the nannies' MALLOC_TRIM_THRESHOLD_ brings (heap_for_large_arrays).
 """
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing
 import os
 import signal
@@ -38,6 +40,35 @@ ONE_THREAD = dict.fromkeys(
     ),
     "1",
 )
+
+
+#: glibc's mallopt() parameter for the size from which a block is mmapped, and the largest
+#: value its dynamic threshold reaches on a 64-bit machine (bytes).
+M_MMAP_THRESHOLD = -3
+DYNAMIC_MMAP_THRESHOLD_MAX = 32 * 1024 * 1024
+
+
+def heap_for_large_arrays() -> None:
+    """Keep blocks up to 32 MiB on the heap in a process started with MALLOC_TRIM_THRESHOLD_
+    (a Dask nanny sets 65536 by default), as glibc would without it.
+
+    Setting any glibc malloc tunable turns off its dynamic mmap threshold, so every block over
+    128 KiB (a rendered image, an array of the fit) is mmapped and unmapped anew: a lab sample
+    took 34 s of CPU instead of 14 s. The trimming the nanny asked for stays. Nothing to do
+    elsewhere (not glibc, or the threshold set explicitly)."""
+    if "MALLOC_TRIM_THRESHOLD_" not in os.environ or "MALLOC_MMAP_THRESHOLD_" in os.environ:
+        return
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):  # not glibc
+        return
+    mallopt(M_MMAP_THRESHOLD, DYNAMIC_MMAP_THRESHOLD_MAX)
+
+
+def _in_dask_worker(function: Callable, setup, k: int) -> dict:
+    """function(setup, k) in a Dask worker, its allocator first set as a plain process's."""
+    heap_for_large_arrays()
+    return function(setup, k)
 
 
 @contextmanager
@@ -131,7 +162,7 @@ class DaskCluster:
         client = self.client
         if client is None:
             raise RuntimeError("DaskCluster.results outside its with block")
-        futures = [client.submit(function, setup, k, pure=False) for k in samples]
+        futures = [client.submit(_in_dask_worker, function, setup, k, pure=False) for k in samples]
         try:
             for future in as_completed(futures, loop=client.loop):
                 yield future.result()

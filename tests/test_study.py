@@ -3,8 +3,12 @@ sim`, the results file, the summary's statistics (hypothesis) and the command's 
 
 from __future__ import annotations
 
+import ctypes
 import json
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -12,7 +16,7 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from harness.processes import run_module
+from harness.processes import REPO, run_module
 from host.cli import main as host
 from stewart_common.errors import InputError
 from stewart_study.cli import main as study
@@ -209,6 +213,48 @@ def test_the_summary_reads_percentiles_and_sensitivity_off_the_rows():
     assert sensitivity["a"]["src"] > 0.99 and abs(sensitivity["b"]["src"]) < 0.06
     assert sensitivity["a"]["first_order"] > 0.9 and sensitivity["layout"]["first_order"] < 0.02
     assert sensitivity["layout"]["src"] is None and sensitivity["r2"] == pytest.approx(1.0)
+
+
+MMAPPED_MEGABYTES = """
+import ctypes
+from stewart_study.executors import heap_for_large_arrays
+
+class MallInfo2(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_size_t) for name in (
+        "arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks", "fordblks", "keepcost")]
+
+libc = ctypes.CDLL(None)
+libc.mallinfo2.restype = MallInfo2
+libc.malloc.restype = ctypes.c_void_p
+libc.free.argtypes = [ctypes.c_void_p]
+
+def mmapped_while_held():
+    counts = []
+    for _ in range(3):  # the first is mmapped by any glibc; a free then raises the dynamic threshold
+        block = libc.malloc(1 << 20)
+        counts.append(libc.mallinfo2().hblks)
+        libc.free(block)
+    return [count - libc.mallinfo2().hblks for count in counts]
+
+print(mmapped_while_held(), end=" ")
+heap_for_large_arrays()
+print(mmapped_while_held())
+"""
+
+
+@pytest.mark.skipif(not hasattr(ctypes.CDLL(None), "mallinfo2"), reason="glibc's allocator (mallinfo2)")
+def test_a_dask_nannys_malloc_setting_no_longer_mmaps_every_large_array():
+    """A Dask nanny starts its worker with MALLOC_TRIM_THRESHOLD_=65536, which turns glibc's
+    dynamic mmap threshold off: every block of 1 MiB is mmapped anew (a lab sample 2.4x the
+    CPU). heap_for_large_arrays, run before each sample in a worker, keeps them on the heap."""
+    done = subprocess.run(
+        [sys.executable, "-c", MMAPPED_MEGABYTES],
+        env=dict(os.environ, MALLOC_TRIM_THRESHOLD_="65536", PYTHONPATH=str(REPO)),
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert done.stdout.split(" [") == ["[1, 1, 1]", "0, 0, 0]\n"], done.stdout
 
 
 def test_bad_options_are_one_line_and_exit_2(tmp_path, capsys, monkeypatch):
