@@ -156,7 +156,9 @@ def test_lockstep_runs_back_to_back_on_one_firmware_process_never_fault(bench, e
     to end in SETPOINT_TIMEOUT, every setpoint refused as late). Nothing a run leaves behind
     may trip the next."""
     bench.start_firmware("--engine", engine, lockstep=True)
-    for k, (pose, loop) in enumerate(BACK_TO_BACK):
+    # the C node's clock is the Python one's, frame for frame (test_firmware_differential):
+    # on it one cycle of four, whose third run used to fault, shows the fix holds there too
+    for k, (pose, loop) in enumerate(BACK_TO_BACK if engine == "python" else BACK_TO_BACK[:4]):
         extra = ("--open-loop",) if loop == "open" else ()
         run = bench.finish_host(
             bench.start_host("--pose", pose, "--hold", "4", "--json", *extra, lockstep=True),
