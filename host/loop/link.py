@@ -77,8 +77,9 @@ STALL, STALL_GRACE = 3 * CONTROL_PERIOD, 0.050
 #: Lockstep: longest wall time (s) to wait for the replies to one SYNC.
 LOCKSTEP_REPLY_TIMEOUT = 0.5
 #: Longest wall time (s) a stop path (controlled stop, disable, bring-up) may take, and the
-#: emergency stop's repetition.
-STOP_WALL_TIME, ESTOP_WALL_TIME = 2.0, 0.5
+#: emergency stop's repetition (in clock seconds too: a lockstep run repeats it as often on any
+#: machine).
+STOP_WALL_TIME, ESTOP_REPEAT_TIME = 2.0, 0.5
 #: Pacing: points per node per cycle, and the bits the host may put on the bus per 5 ms cycle
 #: (60 % of the window less the worst the nodes send in it: six STATUS, six EMCY, one
 #: heartbeat or diagnostic).
@@ -257,12 +258,14 @@ class LinkManager:
     def emergency_stop(self, reason: int = EStopReason.UNSPECIFIED) -> None:
         """Broadcast the emergency stop (highest priority frame): every node stops and latches
         ESTOP. Repeated every cycle until every node reports ESTOP latched, for at most
-        ESTOP_WALL_TIME of wall time (a node that is gone cannot report)."""
+        ESTOP_REPEAT_TIME of clock and of wall time (a node that is gone cannot report)."""
         self._end_stream()
-        deadline = time.monotonic() + ESTOP_WALL_TIME
+        start, wall = self.clock.now(), time.monotonic() + ESTOP_REPEAT_TIME
         while True:
             self._send(self.sender.encode("estop", None, reason=reason))
-            if all(Fault.ESTOP in v.faults for v in self.nodes.values()) or time.monotonic() > deadline:
+            if all(Fault.ESTOP in v.faults for v in self.nodes.values()):
+                return
+            if self.clock.now() - start > ESTOP_REPEAT_TIME or time.monotonic() > wall:
                 return
             self.idle_cycle()
 
