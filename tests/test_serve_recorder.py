@@ -11,7 +11,7 @@ import pytest
 
 from host.loop.correction import CorrectionState
 from host.serve.recorder import CHUNK_ROWS, COLUMNS, Recorder, columns_of, decimation
-from host.serve.recordings import Recordings
+from host.serve.recordings import Recordings, page_json
 from host.telemetry.csvlog import read_telemetry, recording_csv, telemetry_columns
 from stewart_common.errors import InputError, JobError
 
@@ -102,6 +102,12 @@ def test_rows_are_kept_for_their_window_at_their_rate_and_sent_in_chunks():
     ]
     np.testing.assert_allclose(np.diff(half["t_s"]), 0.01)
     assert len(half["t_s"]) == 50 and store.get(halves.number).cycles == 100
+
+    # what the API sends: strict JSON (NaN as null), node states by name, every value as it is
+    page = store.page(everything.number, 0, 600)
+    sent = json.loads(page_json(page))
+    assert sent == page and sent["data"]["measured_x_m"].count(None) == 450
+    assert sent["data"]["state6"][0] == "HOMING" and sent["data"]["t_s"] == list(times[200:800])
 
 
 def test_a_chunk_that_never_came_counts_as_lost_and_a_stop_says_why():

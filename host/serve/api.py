@@ -24,12 +24,13 @@ from fastapi import (
     WebSocketDisconnect,
 )
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from host.serve.channel import REPLY_TIMEOUT, recheck_time
 from host.serve.planner import HOME, Planner, parse_pose, pose_dict, velocity_scale
+from host.serve.recordings import page_json
 from host.serve.retarget import MAX_SPLICE_MARGIN, SPLICE_MARGIN, TOO_LATE
 from host.serve.stream import TIMEOUT as STREAM_TIMEOUT
 from stewart_common.errors import InputError, JobError, StewartError
@@ -275,7 +276,10 @@ def make_app(bridge, planner: Planner, token: str) -> FastAPI:
             raise InputError(f"wait: expected 0..{MAX_WAIT:g} s, got {wait}")
         if wait > 0:
             bridge.recordings.wait(number, wait)
-        return bridge.recordings.page(number, start, count)
+        # encoded here, in the thread pool, not by FastAPI on the event loop (seconds for a page)
+        return Response(
+            page_json(bridge.recordings.page(number, start, count)), media_type="application/json"
+        )
 
     @app.post("/api/streams", dependencies=api)
     def open_stream(body: dict = Body(...)):

@@ -5,6 +5,7 @@ chunk that does not start where the last one ended counts its missing rows as lo
 
 from __future__ import annotations
 
+import json
 import math
 import threading
 from collections import OrderedDict
@@ -92,6 +93,16 @@ class Recorded:
             else:
                 data[name] = [None if math.isnan(v) else v for v in values.tolist()]
         return {**self.summary(), "first": first, "data": data}
+
+
+def page_json(page: dict) -> bytes:
+    """A page (Recordings.page) as JSON, one json.dumps call per column: in one call a page of
+    20 000 rows of 58 signals is 0.6 s of encoding without a release of the GIL, in which the
+    web process answers nothing (a stream's points wait, and a stream may time out)."""
+    encode = json.JSONEncoder(allow_nan=False, separators=(",", ":")).encode
+    head = encode({key: value for key, value in page.items() if key != "data"})
+    columns = ",".join(f"{encode(name)}:{encode(values)}" for name, values in page["data"].items())
+    return f'{head[:-1]},"data":{{{columns}}}}}'.encode()
 
 
 def _state_names(codes: np.ndarray) -> np.ndarray:
