@@ -5,7 +5,8 @@
    amplitude ratio and phase lag of the fundamental, desired -> measured (the pose vision
    measures, at its images' exposure) and desired -> true (the simulated rig's), and the RMS
    tracking error; a Bode table and plot (lab-bode.png in $STEWART_BENCH_DIR, else here).
-   Simulated time: the load of the machine changes how long it takes, not the figures.
+   serve --sim runs in real time: where each wave falls on the loop's cycles and the camera
+   frames differs from run to run, and so do the measured figures (not the true ones).
 2. On the real-time bench (python-can-remote relay, firmware_sim --record, serve open loop,
    lead 0.25 s as bench_serve): the stream-to-applied latency at 100 Hz, from the client's
    send() of a point that steps the target by 0.5 mm to the first changed setpoint a node
