@@ -258,14 +258,22 @@ class LinkManager:
     def emergency_stop(self, reason: int = EStopReason.UNSPECIFIED) -> None:
         """Broadcast the emergency stop (highest priority frame): every node stops and latches
         ESTOP. Repeated every cycle until every node reports ESTOP latched, for at most
-        ESTOP_REPEAT_TIME of clock and of wall time (a node that is gone cannot report)."""
+        ESTOP_REPEAT_TIME of clock and of wall time (a node that is gone cannot report: it
+        is named in a warning)."""
         self._end_stream()
         start, wall = self.clock.now(), time.monotonic() + ESTOP_REPEAT_TIME
         while True:
             self._send(self.sender.encode("estop", None, reason=reason))
-            if all(Fault.ESTOP in v.faults for v in self.nodes.values()):
+            unconfirmed = [v.node for v in self.nodes.values() if Fault.ESTOP not in v.faults]
+            if not unconfirmed:
                 return
             if self.clock.now() - start > ESTOP_REPEAT_TIME or time.monotonic() > wall:
+                log.warning(
+                    "emergency stop: node(s) %s did not confirm it within %g s; their own watchdogs "
+                    "must stop their legs",
+                    unconfirmed,
+                    ESTOP_REPEAT_TIME,
+                )
                 return
             self.idle_cycle()
 
