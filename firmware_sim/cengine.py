@@ -18,6 +18,7 @@ in several threads share it), and the frames a call leaves are sent after it.
 from __future__ import annotations
 
 import ctypes
+import gc
 import os
 import threading
 import weakref
@@ -201,12 +202,19 @@ class _Library:
         lib.link_host_callbacks(*self._callbacks)
 
     def take(self, node: CNode) -> int:
-        """A free slot for `node`."""
-        free = next((slot for slot in range(SLOTS) if slot not in self.nodes), None)
+        """A free slot for `node`. A node and its board refer to each other, so the slots of a
+        dropped runtime come back only when the cycle collector runs: run it before refusing."""
+        free = self._free()
+        if free is None:
+            gc.collect()
+            free = self._free()
         if free is None:
             raise JobError(f"C engine: all {SLOTS} node slots of {self.path.name} are in use")
         self.nodes[free] = node
         return free
+
+    def _free(self) -> int | None:
+        return next((slot for slot in range(SLOTS) if slot not in self.nodes), None)
 
     def run(self, function: Callable[..., int], *arguments: object) -> None:
         """Call the library (one call at a time: it has one outbox), then send what the call left

@@ -173,3 +173,19 @@ def test_two_runtimes_on_the_c_at_once_each_do_what_python_does(c_library):
     for thread in threads:
         thread.join(120)
     assert results["a"] == expected and results["b"] == expected
+
+
+def test_runtimes_dropped_one_after_another_give_back_their_slots(c_library):
+    """A node and its board refer to each other, so a dropped runtime's slots are freed by the
+    cycle collector: with it held off, more runtimes than the library has slots still start."""
+    import gc
+
+    from firmware_sim.cengine import SLOTS
+    from firmware_sim.runtime import FirmwareRuntime
+
+    gc.disable()
+    try:
+        for _ in range(SLOTS // 6 + 3):
+            FirmwareRuntime(None, node_ids=range(1, 7), engine="c")
+    finally:
+        gc.enable()
