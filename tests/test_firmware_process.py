@@ -4,7 +4,6 @@ test starts and stops, driven by a test host through the codec; and its usage er
 import itertools
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -14,6 +13,7 @@ import can
 import pytest
 
 from firmware_sim.benchhost import BenchHost
+from harness.bench import free_port
 from protocol import AckResult, Command, Fault, NodeState
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -138,14 +138,8 @@ def test_a_bus_that_cannot_be_opened_is_one_line_exit_1():
     assert err.startswith("firmware_sim: error: cannot open CAN bus") and err.count("\n") == 1
 
 
-def _free_port():
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
 def test_losing_the_bus_is_one_line_exit_1():
-    port = _free_port()
+    port = free_port()
     server = subprocess.Popen(
         [
             sys.executable,

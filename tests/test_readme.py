@@ -23,7 +23,6 @@ import os
 import re
 import shlex
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -35,6 +34,7 @@ import pytest
 
 from calibration import cli as calib_cli
 from firmware_sim import cli as firmware_cli
+from harness.bench import free_port
 from harness.processes import REPO
 from host import cli as host_cli
 from stewart_common import relay
@@ -222,12 +222,6 @@ def test_the_documents_have_examples():
     assert len(PYTHON_BLOCKS) >= 4 and len(COMMANDS) >= 40
 
 
-def free_port() -> str:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return str(probe.getsockname()[1])
-
-
 def run_block(
     document: str, line: int, body: str, lang: str, directory: Path, scratch: Path, env: dict
 ) -> Path:
@@ -241,7 +235,7 @@ def run_block(
         steps = [Step([sys.executable, "-c", checked_python(body, f"{document}:{line}")])]
         env = dict(env, DOC_CLAIMS=str(claims_file))
     else:
-        port = free_port()
+        port = str(free_port())
         steps = [
             Step([*PROGRAMS.get(s.words[0], s.words[:1]), *s.words[1:]], s.background, s.claim)
             for s in shell_steps(body.replace(DOCUMENTED_PORT, port))
